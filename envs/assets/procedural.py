@@ -1,0 +1,57 @@
+"""The bundled procedural assets: one generator module per category, deterministic in (category, id), cached."""
+from __future__ import annotations
+
+import importlib
+import os
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from envs.categories import ALL_CATEGORIES, check_category
+from envs.assets.urdf_writer import ArticulationSpec
+
+# Bump when any generator changes its output, so stale caches are not reused.
+ASSET_VERSION = "v1"
+
+_MODULES = {
+    "Refrigerator": "refrigerator", "FoldingChair": "folding_chair", "Laptop": "laptop", "Stapler": "stapler",
+    "TrashCan": "trash_can", "Microwave": "microwave", "Toilet": "toilet", "Window": "window",
+    "StorageFurniture": "storage_furniture", "Kettle": "kettle", "Box": "box", "Phone": "phone",
+    "Dishwasher": "dishwasher", "Safe": "safe", "Oven": "oven", "WashingMachine": "washing_machine",
+    "Table": "table", "KitchenPot": "kitchen_pot", "Door": "door",
+}
+assert set(_MODULES) == set(ALL_CATEGORIES)
+
+
+def default_cache_root() -> Path:
+    """Where bundled assets are generated: ``$ARTICULATED_GOAL_ASSETS`` or ``~/.cache/articulated_goal/assets``."""
+    base = os.environ.get("ARTICULATED_GOAL_ASSETS")
+    root = Path(base) if base else Path.home() / ".cache" / "articulated_goal" / "assets"
+    return root / ASSET_VERSION
+
+
+def instance_seed(category: str, instance_id: int) -> int:
+    """A stable seed for (category, id), independent of Python's hash randomization."""
+    return zlib.crc32(f"{category}/{int(instance_id)}".encode())
+
+
+def build_spec(category: str, instance_id: int) -> ArticulationSpec:
+    """Run the category's generator for one instance (no disk I/O)."""
+    check_category(category)
+    module = importlib.import_module(f"envs.assets.generators.{_MODULES[category]}")
+    spec = module.build(np.random.default_rng(instance_seed(category, instance_id)))
+    if not spec.movable_links():
+        raise RuntimeError(f"generator for {category} produced no movable joint (instance {instance_id})")
+    return spec
+
+
+def ensure_instance(category: str, instance_id: int, root: str | os.PathLike | None = None) -> Path:
+    """Return the folder of a bundled instance, generating it on first use."""
+    root = Path(root) if root is not None else default_cache_root()
+    folder = root / category / str(int(instance_id))
+    if not (folder / "mobility.urdf").exists():
+        build_spec(category, instance_id).write(
+            folder, {"seed": instance_seed(category, instance_id), "instance": str(instance_id),
+                     "asset_version": ASSET_VERSION})
+    return folder
