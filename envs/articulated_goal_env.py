@@ -1,0 +1,326 @@
+"""``ArticulatedGoal-v0``: move one joint of an articulated object to a goal state with a suction gripper."""
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import sapien
+from gymnasium import spaces
+
+from envs.assets.loader import AssetInstance, find_instance, list_instances
+from envs.cameras import DepthCameraRig, FusedCloud, sample_points
+from envs.categories import step_budget
+from envs.episodes import EpisodeSpec, benchmark_seed, sample_joint_values, sample_yaw
+from envs.metrics import EpisodeProgress
+from envs.scene import ArticulatedScene, LoadedObject
+from envs.suction import ATTACH_RADIUS, MAX_DISPLACEMENT, SuctionGripper, clip_displacement
+
+DEFAULT_CAMERA_RESOLUTION = (320, 240)  # width, height; see eval/bench_env.py for the step-time trade-off
+MAX_JOINTS = 64  # privileged qpos vectors are zero-padded to this length
+STATE_DIM = 14
+WORKSPACE_LOW = np.array([-1.5, -1.5, 0.0], dtype=np.float32)
+WORKSPACE_HIGH = np.array([1.5, 1.5, 2.0], dtype=np.float32)
+SCORINGS = ("strict", "paper")
+OBS_MODES = ("pointcloud", "state")
+
+
+class ArticulatedGoalEnv(gym.Env):
+    """Goal-conditioned articulated-object manipulation with a floating suction gripper (UMPNet protocol).
+
+    ## Description
+    An articulated object (fridge, laptop, drawer cabinet, door, ...) stands on the floor with a random yaw. One of
+    its joints (the target) must be moved from its start value to its goal value. The agent sees point clouds of the
+    current state and of the goal state, fused from three fixed depth cameras, and acts through a suction gripper:
+    each step it names a point to hold and a displacement to drag it by. Simulated with SAPIEN 3 (PhysX CPU,
+    rendering with SAPIEN's Vulkan renderer).
+
+    ## Action Space
+    ``Box(shape=(6,), float32)``: ``[p_x, p_y, p_z, u_x, u_y, u_z]`` in the world frame (metres). The gripper
+    attaches to the visible object surface point nearest to ``p`` (none if it is farther than 3 cm), drags the held
+    point toward ``p' + u`` (``p'`` the held point) with a force-limited spring drive under physics, releases, and
+    lets the object settle. ``|u|`` is clipped to 0.3 m; ``p`` outside the box bounds is clipped to them. Holding
+    the static base attaches but moves nothing. Actions with the wrong shape, a non-numeric dtype, or NaN/inf raise
+    ``ValueError`` and leave the state unchanged.
+
+    ## Observation Space
+    ``obs_mode="pointcloud"`` (default), a ``Dict`` of float32 world-frame arrays:
+    - ``pointcloud`` (N, 3): the current state, fused from the three cameras, floor removed, sampled to N points;
+    - ``goal_pointcloud`` (N, 3): the goal state seen by the same cameras, object in the same pose.
+    With ``privileged=True`` also ``segmentation`` and ``goal_segmentation`` (N,) int32 (per point, the index of the
+    moving link that carries it, -1 for the static base), ``qpos`` and ``goal_qpos`` (64,) float32 (joint values,
+    zero-padded) and ``target_joint`` (the index of the target among the active joints).
+    ``obs_mode="state"``: a (14,) float32 privileged vector ``[q, q_goal, q_goal - q, range, is_revolute,
+    axis direction (3), a point on the axis (3), a point on the target part far from the axis (3)]`` (world frame),
+    an upper bound for learning without perception.
+
+    ## Rewards
+    The decrease of the normalized distance d_t / d_0 over the step (dense; it sums to 1 − d_T/d_0 over an
+    episode). Success is reported in ``info``.
+
+    ## Starting State
+    UMPNet's manipulation protocol (``envs.episodes``): target joint uniform among the movable joints; goal at its
+    upper limit or at lower + 0.1·range; start in the opposite half, 0.45–0.9 of the range away; all other joints
+    equal in start and goal; object yaw uniform in ±45°. ``reset(seed=s)`` samples an episode deterministically;
+    ``reset(options={"episode": spec})`` replays a spec (dict, JSON string or :class:`EpisodeSpec`);
+    ``env.unwrapped.episode_spec`` returns the current one.
+
+    ## Episode End
+    Terminated on success (normalized distance < 0.1; under ``scoring="paper"`` the paper's rule, which also counts
+    crossing the goal). Truncated after the category's step budget: UMPNet's ``step_num_dict`` plus one step.
+
+    ## Info
+    ``normalized_distance`` (strict), ``normalized_distance_paper``, ``success``, ``success_paper``, ``d0``,
+    ``distance`` (rad or m), ``attached``, ``on_target_link``, ``category``, ``instance``, ``joint_type``, ``step``,
+    ``max_steps``.
+
+    ## Arguments
+    - ``split``: ``"train"``, ``"val"``, ``"test_seen"`` (novel instances of train categories) or ``"test_unseen"``
+      (test categories).
+    - ``categories``: list of category names, or None for all of the split.
+    - ``asset_root``: None for the bundled procedural assets, or a PartNet-Mobility folder (raw ``<id>/`` or
+      UMPNet's ``<Category>/<id>/`` layout).
+    - ``num_points``: points per cloud (default 5000).
+    - ``camera_resolution``: (width, height) of each depth camera (default 320×240; 640×480 is UMPNet's).
+    - ``obs_mode``: ``"pointcloud"`` or ``"state"``.
+    - ``privileged``: add ground-truth keys to point-cloud observations.
+    - ``render_mode``: None or ``"rgb_array"`` (camera 0's colour image).
+    - ``scoring``: ``"strict"`` or ``"paper"``: which success rule terminates the episode.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(self, split: str = "train", categories: list[str] | None = None, asset_root: str | None = None,
+                 num_points: int = 5000, camera_resolution: tuple[int, int] = DEFAULT_CAMERA_RESOLUTION,
+                 obs_mode: str = "pointcloud", privileged: bool = False, render_mode: str | None = None,
+                 scoring: str = "strict"):
+        if obs_mode not in OBS_MODES:
+            raise ValueError(f"unknown obs_mode {obs_mode!r}; valid: {', '.join(OBS_MODES)}")
+        if scoring not in SCORINGS:
+            raise ValueError(f"unknown scoring {scoring!r}; valid: {', '.join(SCORINGS)}")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array'")
+        if int(num_points) < 1:
+            raise ValueError(f"num_points must be positive, got {num_points}")
+        self.split, self.asset_root = split, asset_root
+        self.instances: list[AssetInstance] = list_instances(asset_root, split, categories)
+        self.categories = sorted({i.category for i in self.instances})
+        self.num_points, self.obs_mode, self.privileged = int(num_points), obs_mode, bool(privileged)
+        self.render_mode, self.scoring = render_mode, scoring
+
+        self.world = ArticulatedScene()
+        self.cameras = DepthCameraRig(self.world.scene, camera_resolution)
+        self.gripper = SuctionGripper(self.world.scene)
+
+        self.action_space = spaces.Box(
+            low=np.concatenate([WORKSPACE_LOW, np.full(3, -MAX_DISPLACEMENT, np.float32)]),
+            high=np.concatenate([WORKSPACE_HIGH, np.full(3, MAX_DISPLACEMENT, np.float32)]), dtype=np.float32)
+        self.observation_space = self._make_observation_space()
+
+        self.object: LoadedObject | None = None
+        self.episode_spec: EpisodeSpec | None = None
+        self._cloud: FusedCloud | None = None
+        self._goal_obs: dict[str, np.ndarray] = {}
+        self._done = True
+        self._joint_cache: dict[tuple[str, str], tuple[np.ndarray, list[int]]] = {}
+
+    # ------------------------------------------------------------------ spaces
+    def _make_observation_space(self) -> spaces.Space:
+        if self.obs_mode == "state":
+            return spaces.Box(-np.inf, np.inf, shape=(STATE_DIM,), dtype=np.float32)
+        n = self.num_points
+        cloud = spaces.Box(-np.inf, np.inf, shape=(n, 3), dtype=np.float32)
+        d: dict[str, spaces.Space] = {"pointcloud": cloud, "goal_pointcloud": cloud}
+        if self.privileged:
+            seg = spaces.Box(-1, 10_000, shape=(n,), dtype=np.int32)
+            q = spaces.Box(-np.inf, np.inf, shape=(MAX_JOINTS,), dtype=np.float32)
+            d.update(segmentation=seg, goal_segmentation=seg, qpos=q, goal_qpos=q,
+                     target_joint=spaces.Discrete(MAX_JOINTS))
+        return spaces.Dict(d)
+
+    # ------------------------------------------------------------------ episodes
+    def sample_episode_spec(self, rng: np.random.Generator, category: str | None = None) -> EpisodeSpec:
+        """Draw an episode of this env's split (optionally of one category) from ``rng``."""
+        pool = [i for i in self.instances if category is None or i.category == category]
+        if not pool:
+            raise ValueError(f"unknown category {category!r} for this env; valid: {', '.join(self.categories)}")
+        instance = pool[int(rng.integers(len(pool)))]
+        limits, movable = self._joint_info(instance)
+        target, start, goal = sample_joint_values(rng, limits, movable)
+        return EpisodeSpec(instance.category, instance.instance, sample_yaw(rng), target,
+                           tuple(float(v) for v in start), tuple(float(v) for v in goal))
+
+    def _joint_info(self, instance: AssetInstance) -> tuple[np.ndarray, list[int]]:
+        """Joint limits and movable joints of an instance (loaded once into a scratch scene, then cached)."""
+        key = (instance.category, instance.instance)
+        if key not in self._joint_cache:
+            scratch = ArticulatedScene(lights=False)
+            obj = scratch.load(instance, 0.0)
+            self._joint_cache[key] = (obj.limits.copy(), list(obj.movable_joints))
+            scratch.unload()
+        return self._joint_cache[key]
+
+    def benchmark_episodes(self, category: str, count: int, base_seed: int = 0) -> list[EpisodeSpec]:
+        """The fixed benchmark episodes 0..count-1 of (this split, ``category``)."""
+        return [self.sample_episode_spec(np.random.default_rng(benchmark_seed(self.split, category, i, base_seed)),
+                                         category) for i in range(count)]
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        if "episode" in options:
+            spec = EpisodeSpec.from_dict(options["episode"])
+        else:
+            spec = self.sample_episode_spec(self.np_random)
+        self._start_episode(spec)
+        obs = self._observe()
+        return obs, self._info(attached=False, on_target=False)
+
+    def _start_episode(self, spec: EpisodeSpec) -> None:
+        instance = find_instance(self.asset_root, spec.category, spec.instance)
+        obj = self.world.load(instance, spec.yaw)
+        self.gripper.bind(obj)
+        if len(spec.qpos_start) != obj.articulation.dof:
+            raise ValueError(f"episode spec has {len(spec.qpos_start)} joint values but {instance.urdf} has "
+                             f"{obj.articulation.dof} active joints")
+        if spec.target_joint not in obj.movable_joints:
+            raise ValueError(f"episode spec target_joint {spec.target_joint} is not a movable joint of "
+                             f"{instance.urdf} (movable: {obj.movable_joints})")
+        self.object, self.episode_spec = obj, spec
+        j = spec.target_joint
+        self.joint_type = obj.joint_types[j]
+        self.target_link = obj.link_of_joint[j]
+        lo, hi = obj.limits[j]
+        self.progress = EpisodeProgress(spec.qpos_goal[j], spec.qpos_start[j], self.joint_type, float(hi - lo))
+        self.max_steps = step_budget(spec.category)
+        self.steps = 0
+
+        self.world.set_qpos(np.asarray(spec.qpos_goal))
+        goal_cloud = self.cameras.capture(obj.link_index_of_entity)
+        idx = sample_points(goal_cloud, self.num_points, self.np_random)
+        self._goal_obs = {"goal_pointcloud": goal_cloud.points[idx],
+                          "goal_segmentation": self._labels(goal_cloud.link_index[idx]),
+                          "goal_qpos": self._padded(spec.qpos_goal)}
+        self.world.set_qpos(np.asarray(spec.qpos_start))
+        self._cloud = self.cameras.capture(obj.link_index_of_entity)
+        self._grasp_local = self._far_point_on_target(self._cloud)
+        self._done = False
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, action):
+        a = self._validate_action(action)
+        if self._done:
+            raise RuntimeError("the episode has ended; call reset() before step()")
+        obj = self.object
+        p = np.clip(a[:3], WORKSPACE_LOW, WORKSPACE_HIGH).astype(np.float64)
+        u = clip_displacement(a[3:].astype(np.float64))
+        dist = np.linalg.norm(self._cloud.points - p, axis=1)
+        k = int(np.argmin(dist))
+        attached = bool(dist[k] <= ATTACH_RADIUS)
+        on_target = False
+        before = self.progress.distance / self.progress.d0 if self.progress.d0 > 0 else 1.0
+        if attached:
+            link = int(self._cloud.link_index[k])
+            on_target = obj.moves_with(link, self.target_link)
+            self.gripper.drag(obj, link, self._cloud.points[k].astype(np.float64), u)
+            self._cloud = self.cameras.capture(obj.link_index_of_entity)
+        self.steps += 1
+        self.progress.update(float(self.world.qpos()[self.episode_spec.target_joint]))
+        after = self.progress.distance / self.progress.d0 if self.progress.d0 > 0 else 1.0
+        reward = float(before - after)
+        success = self.progress.success if self.scoring == "strict" else self.progress.success_paper
+        terminated = bool(success)
+        truncated = bool(not terminated and self.steps >= self.max_steps)
+        self._done = terminated or truncated
+        return self._observe(), reward, terminated, truncated, self._info(attached, on_target)
+
+    def _validate_action(self, action) -> np.ndarray:
+        try:
+            a = np.asarray(action)
+        except Exception as exc:
+            raise ValueError(f"action must be an array of 6 numbers, got {type(action).__name__}") from exc
+        if a.dtype.kind not in "fiu":
+            raise ValueError(f"action dtype must be a real number type (float or int), got {a.dtype}")
+        if a.shape != (6,):
+            raise ValueError(f"action must have shape (6,) = suction point (3) + displacement (3), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains NaN or inf: {a.tolist()}")
+        return a.astype(np.float64)
+
+    # ------------------------------------------------------------------ observations
+    def _observe(self):
+        if self.obs_mode == "state":
+            return self._state_vector()
+        idx = sample_points(self._cloud, self.num_points, self.np_random)
+        obs = {"pointcloud": self._cloud.points[idx], "goal_pointcloud": self._goal_obs["goal_pointcloud"]}
+        if self.privileged:
+            obs.update(segmentation=self._labels(self._cloud.link_index[idx]),
+                       goal_segmentation=self._goal_obs["goal_segmentation"],
+                       qpos=self._padded(self.world.qpos()), goal_qpos=self._goal_obs["goal_qpos"],
+                       target_joint=int(self.episode_spec.target_joint))
+        return obs
+
+    def _labels(self, link_index: np.ndarray) -> np.ndarray:
+        return np.asarray(self.object.part_of_link, dtype=np.int32)[link_index]
+
+    def _padded(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=np.float32)
+        if len(q) > MAX_JOINTS:
+            raise ValueError(f"object has {len(q)} joints; privileged observations hold at most {MAX_JOINTS}")
+        out = np.zeros(MAX_JOINTS, dtype=np.float32)
+        out[: len(q)] = q
+        return out
+
+    def joint_axis_world(self) -> tuple[np.ndarray, np.ndarray]:
+        """(unit axis direction, a point on the axis) of the target joint, world frame, current state."""
+        joint = self.object.articulation.get_active_joints()[self.episode_spec.target_joint]
+        pose = joint.get_global_pose().to_transformation_matrix()
+        return pose[:3, 0].copy(), pose[:3, 3].copy()  # PhysX joints move along / about their frame's x axis
+
+    def _far_point_on_target(self, cloud: FusedCloud) -> np.ndarray:
+        """A visible target-part point far from the joint axis (revolute) or its centroid (prismatic), link frame."""
+        mask = self._labels(cloud.link_index) == self.target_link
+        pts = cloud.points[mask] if mask.any() else cloud.points
+        axis, origin = self.joint_axis_world()
+        if self.joint_type == "revolute":
+            rel = pts - origin
+            radial = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
+            world = pts[int(np.argmax(radial))]
+        else:
+            centre = pts.mean(axis=0)
+            world = pts[int(np.argmin(np.linalg.norm(pts - centre, axis=1)))]
+        pose = self.object.links[self.target_link].entity_pose
+        return (pose.inv() * _pose_at(world)).p
+
+    def _state_vector(self) -> np.ndarray:
+        j = self.episode_spec.target_joint
+        q = float(self.world.qpos()[j])
+        q_goal = self.progress.q_goal
+        axis, origin = self.joint_axis_world()
+        grasp = (self.object.links[self.target_link].entity_pose * _pose_at(self._grasp_local)).p
+        lo, hi = self.object.limits[j]
+        return np.concatenate([[q, q_goal, q_goal - q, hi - lo, float(self.joint_type == "revolute")],
+                               axis, origin, grasp]).astype(np.float32)
+
+    def _info(self, attached: bool, on_target: bool) -> dict[str, Any]:
+        p = self.progress
+        return {"normalized_distance": p.normalized_distance, "normalized_distance_paper": p.normalized_distance_paper,
+                "success": p.success, "success_paper": p.success_paper, "d0": p.d0, "distance": p.distance,
+                "attached": attached, "on_target_link": on_target, "category": self.episode_spec.category,
+                "instance": self.episode_spec.instance, "joint_type": self.joint_type, "step": self.steps,
+                "max_steps": self.max_steps}
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        rgba = self.cameras.cameras[0].get_picture("Color")
+        return (np.clip(rgba[..., :3], 0, 1) * 255).astype(np.uint8)
+
+    def close(self) -> None:
+        if getattr(self, "world", None) is not None:
+            self.world.unload()
+
+
+def _pose_at(p: np.ndarray) -> sapien.Pose:
+    return sapien.Pose(np.asarray(p, dtype=np.float64))

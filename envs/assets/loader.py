@@ -1,0 +1,211 @@
+"""Find and describe articulated-object instances: the bundled procedural set or a user's PartNet-Mobility tree.
+
+Layouts accepted for ``asset_root`` (DESIGN §3.3):
+- ``None``: the bundled procedural assets (generated on first use, then cached);
+- UMPNet's layout ``<root>/<Category>/<id>/mobility.urdf``;
+- raw PartNet-Mobility ``<root>/<id>/mobility.urdf`` with the category in ``<id>/meta.json`` (``model_cat``).
+
+PartNet-Mobility objects are normalized to about two units and y-up in their meshes; their URDF's root joint turns
+them z-up. UMPNet loads them at scale 0.55 (reference notes §1.1); ``object_meta_info.json`` (UMPNet) may override
+``scale``, ``orientation`` (x, y, z, w as PyBullet writes it) and ``moveable_link``.
+"""
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from envs.categories import (ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, categories_for_split,
+                             procedural_instance_ids)
+
+PARTNET_SCALE = 0.55  # UMPNet sim.py: every PartNet-Mobility test instance is loaded at 0.55
+# PartNet-Mobility fronts face -x once z-up (ManiSkill places robots on -x of its cabinets); a quarter turn makes
+# them face the main camera on -y like the procedural assets.
+PARTNET_FRONT_QUAT = (np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4))  # w, x, y, z
+MIN_RANGE = {"revolute": 0.05, "prismatic": 0.002}  # below this a joint is treated as fixed
+
+
+@dataclass(frozen=True)
+class AssetInstance:
+    """One object instance on disk."""
+
+    category: str
+    instance: str
+    folder: Path
+    source: str  # "procedural" | "partnet-mobility"
+    scale: float = 1.0
+    orientation: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)  # w, x, y, z
+    movable_links: tuple[str, ...] | None = None  # None: every revolute/prismatic joint
+    meta: dict = field(default_factory=dict, compare=False, hash=False)
+
+    @property
+    def urdf(self) -> Path:
+        return self.folder / "mobility.urdf"
+
+    def movable_joint_indices(self, joints, limits: np.ndarray) -> list[int]:
+        """Active joints that may be an episode's target: finite range, and listed in the meta when it lists."""
+        out = []
+        for i, j in enumerate(joints):
+            kind = "prismatic" if j.type == "prismatic" else "revolute"
+            lo, hi = limits[i]
+            if not (np.isfinite(lo) and np.isfinite(hi)) or hi - lo < MIN_RANGE[kind]:
+                continue
+            if self.movable_links is not None and j.child_link.name not in self.movable_links:
+                continue
+            out.append(i)
+        return out
+
+
+def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
+    """Describe the instance in ``folder``; raises ``ValueError`` naming the file and the problem."""
+    folder = Path(folder)
+    urdf = folder / "mobility.urdf"
+    if not urdf.is_file():
+        raise FileNotFoundError(f"{urdf}: missing (an instance folder needs mobility.urdf)")
+    _check_urdf(urdf)
+    meta_path = folder / "meta.json"
+    meta: dict = {}
+    if meta_path.is_file():
+        try:
+            meta = json.loads(meta_path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{meta_path}: not valid JSON ({exc})") from exc
+        if not isinstance(meta, dict):
+            raise ValueError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
+    elif category is None:
+        raise FileNotFoundError(f"{meta_path}: missing (needed to know the category of a raw PartNet-Mobility id)")
+    cat = category or meta.get("model_cat")
+    if not cat:
+        raise ValueError(f"{meta_path}: no 'model_cat' key")
+    if meta.get("source") == "procedural":
+        return AssetInstance(cat, folder.name, folder, "procedural", 1.0, (1.0, 0.0, 0.0, 0.0),
+                             tuple(meta.get("movable_links", [])) or None, meta)
+    scale, quat, movable = PARTNET_SCALE, PARTNET_FRONT_QUAT, None
+    info_path = folder / "object_meta_info.json"
+    if info_path.is_file():
+        try:
+            info = json.loads(info_path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{info_path}: not valid JSON ({exc})") from exc
+        scale = float(info.get("scale", scale))
+        if "orientation" in info:
+            x, y, z, w = (float(v) for v in info["orientation"])
+            quat = (w, x, y, z)
+        if info.get("moveable_link"):
+            movable = tuple(info["moveable_link"])
+    return AssetInstance(cat, folder.name, folder, "partnet-mobility", scale, tuple(quat), movable, meta)
+
+
+def _check_urdf(urdf: Path) -> None:
+    """Fail early, naming the file, on XML errors and missing meshes (SAPIEN's own errors are terse)."""
+    try:
+        root = ET.parse(urdf).getroot()
+    except ET.ParseError as exc:
+        raise ValueError(f"{urdf}: malformed URDF ({exc})") from exc
+    if root.tag != "robot":
+        raise ValueError(f"{urdf}: malformed URDF (root element is <{root.tag}>, expected <robot>)")
+    if not root.findall("link"):
+        raise ValueError(f"{urdf}: malformed URDF (no <link>)")
+    for mesh in root.iter("mesh"):
+        name = mesh.get("filename")
+        if not name:
+            raise ValueError(f"{urdf}: malformed URDF (<mesh> without filename)")
+        if not (urdf.parent / name).is_file():
+            raise FileNotFoundError(f"{urdf}: mesh file {name} does not exist")
+    for joint in root.findall("joint"):
+        if joint.get("type") in ("revolute", "prismatic"):
+            limit = joint.find("limit")
+            if limit is None:
+                raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} has no <limit>)")
+            try:
+                lo, hi = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
+            except ValueError as exc:
+                raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} limit: {exc})") from exc
+            if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
+                raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} limits {lo}..{hi})")
+
+
+# ---------------------------------------------------------------------------------------------- collections
+def list_instances(asset_root: str | Path | None, split: str,
+                   categories: list[str] | tuple[str, ...] | None = None) -> list[AssetInstance]:
+    """All instances of ``split`` (restricted to ``categories``), in a deterministic order."""
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; valid splits: {', '.join(SPLITS)}")
+    if asset_root is None:
+        from envs.assets.procedural import ensure_instance
+        cats = _check_categories(categories, categories_for_split(split), "the bundled assets of split " + split)
+        return [read_instance(ensure_instance(c, i)) for c in cats for i in procedural_instance_ids(c, split)]
+    by_cat = scan_root(asset_root)
+    valid = [c for c in by_cat if split_of_user_category(c, split)]
+    cats = _check_categories(categories, tuple(valid), f"{asset_root} for split {split}")
+    out = []
+    for c in cats:
+        out += user_split(by_cat[c], c, split)
+    if not out:
+        raise ValueError(f"{asset_root}: no instances for split {split!r} and categories {list(cats)}")
+    return out
+
+
+def _check_categories(requested, valid: tuple[str, ...], where: str) -> tuple[str, ...]:
+    if requested is None:
+        return valid
+    if isinstance(requested, str):
+        requested = [requested]
+    bad = [c for c in requested if c not in valid]
+    if bad:
+        raise ValueError(f"unknown categor{'y' if len(bad) == 1 else 'ies'} {bad} for {where}; "
+                         f"valid categories: {', '.join(valid) or '(none)'}")
+    return tuple(requested)
+
+
+def scan_root(asset_root: str | Path) -> dict[str, list[AssetInstance]]:
+    """Instances under a user's root, by category (either PartNet-Mobility layout)."""
+    root = Path(asset_root).expanduser()
+    if not root.is_dir():
+        raise FileNotFoundError(f"asset_root {root}: no such directory")
+    found: dict[str, list[AssetInstance]] = {}
+    for child in sorted(root.iterdir(), key=lambda p: p.name):
+        if not child.is_dir():
+            continue
+        if (child / "mobility.urdf").exists():  # raw layout: <root>/<id>/
+            inst = read_instance(child)
+            found.setdefault(inst.category, []).append(inst)
+        else:  # UMPNet layout: <root>/<Category>/<id>/
+            for sub in sorted(child.iterdir(), key=lambda p: p.name):
+                if (sub / "mobility.urdf").exists():
+                    found.setdefault(child.name, []).append(read_instance(sub, category=child.name))
+    if not found:
+        raise FileNotFoundError(f"asset_root {root}: no <id>/mobility.urdf or <Category>/<id>/mobility.urdf found")
+    return found
+
+
+def split_of_user_category(category: str, split: str) -> bool:
+    """Train categories serve train/val/test_seen; every other category (test or unknown) serves test_unseen."""
+    return (split != "test_unseen") == (category in TRAIN_CATEGORIES)
+
+
+def user_split(instances: list[AssetInstance], category: str, split: str) -> list[AssetInstance]:
+    """Deterministic instance split for a user root: train categories give 1 in 5 instances to test_seen and
+    1 in 10 to val (by sorted id), the rest to train; other categories are all test_unseen."""
+    if category not in TRAIN_CATEGORIES:
+        return list(instances) if split == "test_unseen" else []
+    buckets = {"test_seen": [], "val": [], "train": []}
+    for k, inst in enumerate(sorted(instances, key=lambda i: i.instance)):
+        buckets["test_seen" if k % 5 == 4 else "val" if k % 10 == 8 else "train"].append(inst)
+    return buckets.get(split, [])
+
+
+def find_instance(asset_root: str | Path | None, category: str, instance: str) -> AssetInstance:
+    """The instance named by an episode spec."""
+    if asset_root is None:
+        from envs.assets.procedural import ensure_instance
+        if category not in ALL_CATEGORIES:
+            raise ValueError(f"unknown category {category!r}; valid categories: {', '.join(ALL_CATEGORIES)}")
+        return read_instance(ensure_instance(category, int(instance)))
+    for inst in scan_root(asset_root).get(category, []):
+        if inst.instance == str(instance):
+            return inst
+    raise FileNotFoundError(f"asset_root {asset_root}: no instance {instance!r} of category {category!r}")

@@ -1,0 +1,168 @@
+"""The SAPIEN world of one environment: physics settings, lights, a visual floor and the loaded object.
+
+Physics follows UMPNet (reference notes §1.1, §5.3): gravity is off for the object's links, the object's root link is fixed, and its
+links collide with nothing (PyBullet, which UMPNet and the 3D Implicit Transporter use, disables self-collision by
+default; with PartNet-Mobility's raw collision meshes self-collision makes parts drift at rest). A viscous joint
+damping stops parts once the suction releases them. A part can therefore only move as its joint allows.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import numpy as np
+import sapien
+import sapien.physx as physx
+
+from envs.assets.loader import AssetInstance
+
+SIM_TIMESTEP = 1.0 / 240.0  # PyBullet's default rate, used by UMPNet
+JOINT_DAMPING_REVOLUTE = 8.0  # N·m·s/rad
+JOINT_DAMPING_PRISMATIC = 40.0  # N·s/m
+OBJECT_DENSITY = 400.0  # kg/m³ for links without inertial data (wood/plastic-like)
+
+
+@dataclass
+class LoadedObject:
+    """An articulation in the scene plus the bookkeeping the env needs."""
+
+    articulation: physx.PhysxArticulation
+    instance: AssetInstance
+    joint_types: list[str]  # "revolute" | "prismatic" per active joint
+    limits: np.ndarray  # (J, 2)
+    link_of_joint: list[int]  # index into links() of each active joint's child link
+    movable_joints: list[int]  # active joints eligible as targets
+    part_of_link: list[int]  # per link: the nearest ancestor-or-self link with an active joint, -1 if static
+    link_index_of_entity: dict[int, int]  # render per_scene_id -> link index
+
+    @property
+    def links(self) -> list[physx.PhysxArticulationLinkComponent]:
+        return self.articulation.get_links()
+
+    def moves_with(self, link_index: int, part: int) -> bool:
+        """Whether link ``link_index`` is carried by the joint of link ``part`` (it is ``part`` or below it)."""
+        link = self.links[link_index]
+        while link is not None:
+            if self.links.index(link) == part:
+                return True
+            link = link.parent
+        return False
+
+
+class ArticulatedScene:
+    """Owns a ``sapien.Scene`` and swaps articulated objects in and out of it."""
+
+    def __init__(self, lights: bool = True) -> None:
+        self.scene = sapien.Scene()
+        self.scene.set_timestep(SIM_TIMESTEP)
+        if lights:
+            self.scene.set_ambient_light([0.45, 0.45, 0.45])
+            self.scene.add_directional_light([0.3, 0.6, -1.0], [0.7, 0.7, 0.7])
+            self.scene.add_directional_light([-0.5, -0.4, -1.0], [0.3, 0.3, 0.3])
+            self._add_visual_floor()
+        self.object: LoadedObject | None = None
+
+    def _add_visual_floor(self) -> None:
+        builder = self.scene.create_actor_builder()
+        material = sapien.render.RenderMaterial(base_color=[0.92, 0.92, 0.9, 1.0])
+        builder.add_plane_visual(sapien.Pose(q=[0.7071068, 0, -0.7071068, 0]), [10, 10, 10], material)
+        self.floor = builder.build_static(name="floor")
+
+    # ------------------------------------------------------------------ objects
+    def load(self, instance: AssetInstance, yaw: float) -> LoadedObject:
+        """Replace the current object by ``instance``, rotated by ``yaw`` about z, resting on the floor."""
+        self.unload()
+        loader = self.scene.create_urdf_loader()
+        loader.fix_root_link = True
+        loader.scale = instance.scale
+        loader.set_density(OBJECT_DENSITY)
+        try:
+            art = loader.load(str(instance.urdf))
+        except Exception as exc:  # SAPIEN raises RuntimeError with little context
+            raise ValueError(f"{instance.urdf}: SAPIEN could not load the URDF ({exc})") from exc
+        if art is None:
+            raise ValueError(f"{instance.urdf}: the URDF holds no articulation")
+        for link in art.get_links():
+            link.set_disable_gravity(True)
+            for shape in link.collision_shapes:
+                shape.set_collision_groups([0, 0, 0, 0])
+        joints = art.get_active_joints()
+        joint_types, link_of_joint = [], []
+        links = art.get_links()
+        index_of = {id(l): i for i, l in enumerate(links)}
+        for j in joints:
+            kind = "prismatic" if j.type == "prismatic" else "revolute"
+            joint_types.append(kind)
+            j.set_drive_properties(0.0, JOINT_DAMPING_PRISMATIC if kind == "prismatic" else JOINT_DAMPING_REVOLUTE)
+            j.set_friction(0.0)
+            link_of_joint.append(index_of[id(j.child_link)])
+        limits = np.asarray(art.get_qlimits(), dtype=np.float64).reshape(-1, 2)
+        movable = instance.movable_joint_indices(joints, limits)
+        if not movable:
+            raise ValueError(f"{instance.urdf}: no movable joint with a finite range (revolute or prismatic)")
+        moving_links = set(link_of_joint)
+        part_of_link = [_nearest_moving_ancestor(l, index_of, moving_links) for l in links]
+        obj = LoadedObject(art, instance, joint_types, limits, link_of_joint, movable, part_of_link,
+                           {l.entity.per_scene_id: i for i, l in enumerate(links)})
+        self.object = obj
+        self._place(obj, yaw)
+        return obj
+
+    def _place(self, obj: LoadedObject, yaw: float) -> None:
+        """Yaw the object about z, then shift it so its q = lower bounding box sits on the floor at the origin."""
+        art = obj.articulation
+        base_rot = sapien.Pose(q=obj.instance.orientation)
+        yaw_rot = sapien.Pose(q=_quat_z(yaw))
+        art.set_root_pose(yaw_rot * base_rot)
+        self.set_qpos(np.clip(np.zeros(art.dof), obj.limits[:, 0], obj.limits[:, 1]))
+        lo, hi = self.object_aabb()
+        shift = np.array([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
+        art.set_root_pose(sapien.Pose(p=shift) * yaw_rot * base_rot)
+        self._refresh()
+
+    def object_aabb(self) -> tuple[np.ndarray, np.ndarray]:
+        los, his = [], []
+        for link in self.object.links:
+            if link.collision_shapes:
+                lo, hi = link.compute_global_aabb_tight()
+                los.append(lo)
+                his.append(hi)
+        if not los:
+            raise ValueError(f"{self.object.instance.urdf}: the object has no geometry")
+        return np.min(los, axis=0), np.max(his, axis=0)
+
+    def unload(self) -> None:
+        if self.object is not None:
+            self.scene.remove_articulation(self.object.articulation)
+            self.object = None
+
+    # ------------------------------------------------------------------ state
+    def set_qpos(self, qpos: np.ndarray) -> None:
+        art = self.object.articulation
+        art.set_qpos(np.asarray(qpos, dtype=np.float32))
+        art.set_qvel(np.zeros(art.dof, dtype=np.float32))
+        self._refresh()
+
+    def qpos(self) -> np.ndarray:
+        return np.asarray(self.object.articulation.get_qpos(), dtype=np.float64)
+
+    def _refresh(self) -> None:
+        """Make link poses valid after load or ``set_qpos`` (PhysX updates them only on a step)."""
+        self.scene.step()
+        art = self.object.articulation
+        art.set_qvel(np.zeros(art.dof, dtype=np.float32))
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(n):
+            self.scene.step()
+
+
+def _nearest_moving_ancestor(link, index_of: dict, moving: set[int]) -> int:
+    while link is not None:
+        if index_of[id(link)] in moving:
+            return index_of[id(link)]
+        link = link.parent
+    return -1
+
+
+def _quat_z(yaw: float) -> list[float]:
+    return [float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2))]
+
