@@ -1,6 +1,7 @@
 """``ArticulatedGoal-v0``: move one joint of an articulated object to a goal state with a suction gripper."""
 from __future__ import annotations
 
+import zlib
 from typing import Any
 
 import gymnasium as gym
@@ -172,6 +173,10 @@ class ArticulatedGoalEnv(gym.Env):
             spec = EpisodeSpec.from_dict(options["episode"])
         else:
             spec = self.sample_episode_spec(self.np_random)
+        # Point sampling has its own stream, a function of (seed, episode): a replayed spec under the same seed
+        # sees exactly the clouds of the seeded reset that drew it.
+        base = int(seed) if seed is not None else int(self.np_random.integers(2**31))
+        self._obs_rng = np.random.default_rng([base, zlib.crc32(spec.to_json().encode())])
         self._start_episode(spec)
         obs = self._observe()
         return obs, self._info(attached=False, on_target=False)
@@ -197,7 +202,7 @@ class ArticulatedGoalEnv(gym.Env):
 
         self.world.set_qpos(np.asarray(spec.qpos_goal))
         goal_cloud = self.cameras.capture(obj.link_index_of_entity)
-        idx = sample_points(goal_cloud, self.num_points, self.np_random)
+        idx = sample_points(goal_cloud, self.num_points, self._obs_rng)
         self._goal_obs = {"goal_pointcloud": goal_cloud.points[idx],
                           "goal_segmentation": self._labels(goal_cloud.link_index[idx]),
                           "goal_qpos": self._padded(spec.qpos_goal)}
@@ -251,13 +256,13 @@ class ArticulatedGoalEnv(gym.Env):
     def _observe(self):
         if self.obs_mode == "state":
             return self._state_vector()
-        idx = sample_points(self._cloud, self.num_points, self.np_random)
-        obs = {"pointcloud": self._cloud.points[idx], "goal_pointcloud": self._goal_obs["goal_pointcloud"]}
+        idx = sample_points(self._cloud, self.num_points, self._obs_rng)
+        obs = {"pointcloud": self._cloud.points[idx], "goal_pointcloud": self._goal_obs["goal_pointcloud"].copy()}
         if self.privileged:
             obs.update(segmentation=self._labels(self._cloud.link_index[idx]),
-                       goal_segmentation=self._goal_obs["goal_segmentation"],
-                       qpos=self._padded(self.world.qpos()), goal_qpos=self._goal_obs["goal_qpos"],
-                       target_joint=int(self.episode_spec.target_joint))
+                       goal_segmentation=self._goal_obs["goal_segmentation"].copy(),
+                       qpos=self._padded(self.world.qpos()), goal_qpos=self._goal_obs["goal_qpos"].copy(),
+                       target_joint=np.int64(self.episode_spec.target_joint))
         return obs
 
     def _labels(self, link_index: np.ndarray) -> np.ndarray:

@@ -18,7 +18,7 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     z0 = plinth + gap
     dh = h - gap - z0
     spec.add_link("link_0", "base", "revolute", (0, back - door_t, z0), axis=(1, 0, 0),
-                  limits=(0.0, rng.uniform(1.4, 1.57)), semantic="door")
+                  limits=(0.0, rng.uniform(1.5, 1.57)), semantic="door")
     spec.add_box("link_0", (w - 2 * gap, door_t, dh), (0, back - door_t / 2, z0 + dh / 2))
     spec.add_box("link_0", (w - 2 * gap, 0.004, 0.07), (0, back - door_t - 0.002, h - gap - 0.035), role="handle")
     spec.add_box("link_0", (0.5 * w, 0.025, 0.02), (0, back - door_t - 0.0125, h - gap - 0.1), role="handle")
@@ -27,7 +27,7 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     inner_h = h - plinth - 2 * wall
     rack_d = d - wall - 0.03
     rack_y = -d / 2 + 0.01 + rack_d / 2
-    bottoms = [z0 + door_t + 0.015, plinth + wall + 0.55 * inner_h][:n_racks]
+    bottoms = [z0 + door_t + 0.04, plinth + wall + 0.55 * inner_h][:n_racks]
     for i, zb in enumerate(bottoms):
         rh = rng.uniform(0.1, 0.14) if i == 0 else min(rng.uniform(0.1, 0.14), h - wall - 0.02 - zb)
         name = f"link_{i + 1}"

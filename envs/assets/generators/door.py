@@ -27,7 +27,8 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     spec.add_box("link_0", (lw, t, lh), (0, 0, z0 + lh / 2))
     n_panels = int(rng.integers(0, 3))  # raised panels on the front face
     for k in range(n_panels):
-        spec.add_box("link_0", (0.6 * lw, 0.006, 0.8 * lh / n_panels), (0, front - 0.003, z0 + (k + 0.5) / n_panels * lh))
+        zc = z0 + (k + 0.5) / n_panels * lh
+        spec.add_box("link_0", (0.6 * lw, 0.006, 0.8 * lh / n_panels), (0, front - 0.003, zc))
     # Lever handles on both faces near the free edge.
     xh, zh = -sign * (w / 2 - 0.07), z0 + rng.uniform(0.45, 0.52) * lh
     for face in (-1, 1):

@@ -1,4 +1,4 @@
-"""WashingMachine: a front loader with a porthole door on a vertical side hinge, or a top loader with a back-hinged lid."""
+"""WashingMachine: a front loader with a porthole door on a vertical side hinge, or a top loader with a back lid."""
 from __future__ import annotations
 
 import numpy as np

@@ -1,0 +1,42 @@
+# The README's commands. Each target sets up what it needs (idempotent, quick once done).
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-$(shell cat setup.cfg pyproject.toml | cksum | cut -d' ' -f1)
+TORCH_PIN := torch==2.13.0
+
+.PHONY: setup test test-slow benchmark validate contact-sheet bench-env clean
+
+setup: $(STAMP) .render-ok
+
+$(STAMP): setup.cfg pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q $(TORCH_PIN)
+	$(PY) -m pip install -q -e '.[test]'
+	@rm -f $(VENV)/.installed-*
+	@touch $@
+
+# SAPIEN needs a Vulkan device; without one, install Mesa >= 24.3 lavapipe (scripts/install_vulkan_driver.sh).
+.render-ok: $(STAMP)
+	@$(PY) -m envs.render_check || { bash scripts/install_vulkan_driver.sh && $(PY) -m envs.render_check; } \
+	  || { echo "SAPIEN cannot render on this machine: see the messages above and README 'Rendering'."; exit 1; }
+	@touch $@
+
+test: setup
+	$(PY) -m pytest -q -m "not slow"
+
+test-slow: setup
+	$(PY) -m pytest -q -m slow
+
+validate: setup
+	$(PY) -m envs.assets.validate
+
+contact-sheet: setup
+	$(PY) -m envs.assets.contact_sheet
+
+bench-env: setup
+	$(PY) eval/bench_env.py
+
+clean:
+	rm -rf $(VENV) .render-ok .pytest_cache

@@ -1,0 +1,1 @@
+"""Baselines: keypoint detectors and learned manipulation policies to compare the keypoint policy against."""

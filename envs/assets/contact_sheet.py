@@ -1,0 +1,119 @@
+"""Render a contact sheet (one row per category, a few instances each) so a person can check the assets by eye.
+
+The benchmark's observations are point clouds, which make it hard to see whether an asset is plausible: a door
+opening into its body, a part detached from its hinge, a container that is not hollow. This command renders each
+instance in colour with every movable joint opened to 75 % of its range, seen from a 3/4 front view framed to the
+object, and labels each tile with the category, the instance id and the object's size (its bounding box, opened).
+Set ``ARTICULATED_GOAL_ASSETS`` to an empty folder to regenerate the bundled assets instead of reusing the cache.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+from tqdm import tqdm
+
+from envs.assets.loader import AssetInstance, list_instances
+from envs.cameras import look_at_pose
+from envs.categories import ALL_CATEGORIES, TRAIN_CATEGORIES
+from envs.scene import ArticulatedScene
+
+OPEN_FRACTION = 0.75
+VIEW_DIRECTION = np.array([1.2, -1.8, 1.05])  # eye minus target of the default 3/4 front view
+FOVY_DEG = 40.0
+
+
+def default_split(category: str) -> str:
+    """The split a benchmark draws this category's instances from."""
+    return "test_seen" if category in TRAIN_CATEGORIES else "test_unseen"
+
+
+def pick_instances(asset_root: str | None, category: str, split: str, k: int) -> list[AssetInstance]:
+    splits = ("train", "val", "test_seen") if category in TRAIN_CATEGORIES else ("test_unseen",)
+    chosen = [default_split(category)] if split == "default" else list(splits) if split == "all" else [split]
+    out: list[AssetInstance] = []
+    for s in chosen:
+        out += list_instances(asset_root, s, [category])
+    if split == "all" and len(out) > k:  # spread the picks over the whole range of ids
+        out = [out[i] for i in np.linspace(0, len(out) - 1, k).round().astype(int)]
+    return out[:k]
+
+
+def render_tile(scene: ArticulatedScene, camera, inst: AssetInstance, size: tuple[int, int]) -> Image.Image:
+    """Load ``inst``, open its movable joints, frame it and return the labelled RGB render."""
+    obj = scene.load(inst, yaw=0.0)
+    qpos = np.clip(np.zeros(len(obj.limits)), obj.limits[:, 0], obj.limits[:, 1])
+    lo, hi = obj.limits[obj.movable_joints, 0], obj.limits[obj.movable_joints, 1]
+    qpos[obj.movable_joints] = lo + OPEN_FRACTION * (hi - lo)
+    scene.set_qpos(qpos)
+    box_lo, box_hi = scene.object_aabb()
+    target, radius = (box_lo + box_hi) / 2, np.linalg.norm(box_hi - box_lo) / 2
+    w, h = size
+    half_fov = min(np.deg2rad(FOVY_DEG) / 2, np.arctan(np.tan(np.deg2rad(FOVY_DEG) / 2) * w / h))
+    eye = target + VIEW_DIRECTION / np.linalg.norm(VIEW_DIRECTION) * radius / np.sin(half_fov) * 1.15
+    camera.entity.set_pose(look_at_pose(eye, target))
+    scene.scene.update_render()
+    camera.take_picture()
+    rgb = (np.clip(camera.get_picture("Color")[..., :3], 0, 1) * 255).astype(np.uint8)
+    tile = Image.fromarray(rgb)
+    dims = "x".join(f"{v:.2f}" for v in box_hi - box_lo)
+    _label(tile, f"{inst.category} #{inst.instance}\n{dims} m, {len(obj.movable_joints)} joint(s)")
+    return tile
+
+
+def _label(tile: Image.Image, text: str, colour: tuple[int, int, int] = (0, 0, 0)) -> None:
+    draw = ImageDraw.Draw(tile)
+    font = ImageFont.load_default(size=max(11, tile.height // 18))
+    box = draw.multiline_textbbox((4, 3), text, font=font)
+    draw.rectangle((box[0] - 2, box[1] - 2, box[2] + 2, box[3] + 2), fill=(255, 255, 255))
+    draw.multiline_text((4, 3), text, fill=colour, font=font)
+
+
+def main(argv: list[str] | None = None) -> Path:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--asset-root", default=None, help="PartNet-Mobility root (default: the bundled assets)")
+    parser.add_argument("--categories", default=None, help="comma-separated categories (default: all 19)")
+    parser.add_argument("--per-category", type=int, default=3, help="instances (columns) per category")
+    parser.add_argument("--split", default="default", help="train|val|test_seen|test_unseen|all; default: "
+                        "test_seen for train categories and test_unseen for test categories")
+    parser.add_argument("--resolution", default="320x240", help="tile size WxH in pixels")
+    parser.add_argument("--out", default="results/contact_sheet.png", help="output PNG")
+    args = parser.parse_args(argv)
+    start = time.time()
+    cats = args.categories.split(",") if args.categories else list(ALL_CATEGORIES)
+    w, h = (int(v) for v in args.resolution.lower().split("x"))
+    k = args.per_category
+    scene = ArticulatedScene()
+    camera = scene.scene.add_camera("contact_sheet", w, h, float(np.deg2rad(FOVY_DEG)), 0.01, 50.0)
+    sheet = Image.new("RGB", (w * k, h * len(cats)), (255, 255, 255))
+    with tqdm(total=len(cats) * k, desc="contact sheet", unit="tile") as bar:
+        for row, cat in enumerate(cats):
+            error: Exception | str = "no instance"
+            try:
+                instances = pick_instances(args.asset_root, cat, args.split, k)
+            except Exception as exc:  # a category's generator may be missing or broken: show it, go on
+                instances, error = [], f"FAILED: {exc}"
+            for col in range(k):
+                if col < len(instances):
+                    try:
+                        tile = render_tile(scene, camera, instances[col], (w, h))
+                    except Exception as exc:
+                        tile = Image.new("RGB", (w, h), (255, 235, 235))
+                        _label(tile, f"{cat} #{instances[col].instance}\nFAILED: {exc}"[:200], (160, 0, 0))
+                else:
+                    tile = Image.new("RGB", (w, h), (255, 235, 235))
+                    _label(tile, f"{cat}\n{error}"[:160], (160, 0, 0))
+                sheet.paste(tile, (col * w, row * h))
+                bar.update()
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    sheet.save(out)
+    print(f"wrote {out} ({sheet.width}x{sheet.height}) in {time.time() - start:.1f} s")
+    return out
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,355 @@
+"""Check that articulated-object instances are physically valid (DESIGN §3.3), as a function and as a CLI.
+
+An instance is valid when
+(a) it loads in SAPIEN through :class:`envs.scene.ArticulatedScene` (the env's own physics settings);
+(b) it rests still with zero action: from a seeded random in-range ``qpos`` and from the lower limits,
+    ``rest_seconds`` of simulation move no joint by more than 1% of its range;
+(c) every movable joint can traverse its full range: a PD position drive on that joint (the other joints held where
+    they are) brings it from its lower limit to within 2% of the range of its upper limit, and back, each within
+    ``DRIVE_SECONDS`` of simulated time;
+(d) it has at least one movable joint.
+
+A bad instance never raises: loader errors (``ValueError``/``FileNotFoundError`` naming the file) and SAPIEN errors
+become a failed :class:`ValidationReport` carrying the message.
+
+CLI::
+
+    python -m envs.assets.validate                         # every bundled procedural instance, all splits
+    python -m envs.assets.validate --asset-root ~/partnet  # a user's PartNet-Mobility tree (raw or UMPNet layout)
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import zlib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from envs.assets.loader import MIN_RANGE, AssetInstance
+from envs.scene import (JOINT_DAMPING_PRISMATIC, JOINT_DAMPING_REVOLUTE, SIM_TIMESTEP, ArticulatedScene,
+                        LoadedObject)
+
+REST_DRIFT_TOLERANCE = 0.01  # fraction of a joint's range it may drift at rest
+REACH_TOLERANCE = 0.02  # fraction of a joint's range within which a driven joint must reach each limit
+DRIVE_SECONDS = 3.0  # simulated time allowed per stroke (lower -> upper, upper -> lower)
+# PD drive in acceleration mode (independent of the links' masses): critically damped, natural frequency ~32 rad/s,
+# so a stroke settles to 2% in about 0.2 s of simulated time.
+DRIVE_STIFFNESS = 1000.0
+DRIVE_DAMPING = 2.0 * math.sqrt(DRIVE_STIFFNESS)
+_CHECK_EVERY = 6  # simulation steps between convergence checks while driving
+_UNBOUNDED_SCALE = {"revolute": 2.0 * math.pi, "prismatic": 1.0}  # drift scale of joints without finite limits
+
+
+@dataclass
+class ValidationReport:
+    """The outcome of :func:`validate_instance` for one instance (JSON-serializable through :meth:`to_json`)."""
+
+    category: str
+    instance: str
+    path: str
+    source: str
+    ok: bool = False
+    problems: list[str] = field(default_factory=list)
+    num_joints: int = 0  # active (revolute/prismatic) joints
+    movable_joints: list[int] = field(default_factory=list)  # indices among the active joints
+    joint_ranges: list[float] = field(default_factory=list)  # per active joint, upper - lower (rad or m)
+    rest_drift: list[float] = field(default_factory=list)  # per active joint, max |drift| / range at rest
+    reach: list[float] = field(default_factory=list)  # per movable joint, min fraction of range covered per stroke
+    reach_seconds: list[float] = field(default_factory=list)  # per movable joint, sim time for the slower stroke
+    # to come within the tolerance of its limit
+    seconds: float = 0.0  # wall time of the validation
+
+    @property
+    def max_rest_drift(self) -> float:
+        return max(self.rest_drift, default=0.0)
+
+    @property
+    def min_reach(self) -> float:
+        return min(self.reach, default=0.0)
+
+    def to_json(self) -> str:
+        d = asdict(self)
+        d["max_rest_drift"] = self.max_rest_drift
+        d["min_reach"] = self.min_reach
+        return json.dumps(d)
+
+
+def validate_instance(instance: AssetInstance, rest_seconds: float = 2.0,
+                      scene: ArticulatedScene | None = None) -> ValidationReport:
+    """Validate one instance; never raises for a bad instance. Pass ``scene`` to reuse one across instances."""
+    t0 = time.perf_counter()
+    report = ValidationReport(instance.category, str(instance.instance), str(instance.folder), instance.source)
+    own_scene = scene is None
+    try:
+        if own_scene:
+            scene = ArticulatedScene(lights=False)
+        try:
+            obj = scene.load(instance, yaw=0.0)  # (a), and (d): load raises when no joint is movable
+        except (ValueError, FileNotFoundError, RuntimeError) as exc:
+            report.problems.append(f"load: {exc}")
+            return report
+        try:
+            _check(scene, obj, instance, rest_seconds, report)
+        except Exception as exc:  # a SAPIEN/PhysX error mid-check: report it, never raise
+            report.problems.append(f"simulation: {type(exc).__name__}: {exc}")
+        finally:
+            scene.unload()
+    except Exception as exc:
+        report.problems.append(f"{type(exc).__name__}: {exc}")
+    finally:
+        report.ok = not report.problems
+        report.seconds = time.perf_counter() - t0
+    return report
+
+
+def _check(scene: ArticulatedScene, obj: LoadedObject, instance: AssetInstance, rest_seconds: float,
+           report: ValidationReport) -> None:
+    joints = obj.articulation.get_active_joints()
+    lo, hi = obj.limits[:, 0], obj.limits[:, 1]
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    ranges = np.where(finite, hi - lo, np.inf)
+    report.num_joints = len(joints)
+    report.joint_ranges = [float(r) for r in ranges]
+    report.movable_joints = [int(i) for i in obj.movable_joints]
+    if not obj.movable_joints:  # (d); ArticulatedScene.load already refuses this, kept for safety
+        report.problems.append("no movable joint")
+        return
+    # Drift is measured relative to the joint's range; unbounded joints use a full turn (or 1 m), degenerate
+    # (zero-range) joints the smallest range the loader treats as movable.
+    scale = np.array([_UNBOUNDED_SCALE[k] if not f else max(r, MIN_RANGE[k])
+                      for k, f, r in zip(obj.joint_types, finite, ranges)])
+
+    # (b) rest with zero action, from a seeded random in-range qpos and from the lower limits.
+    rng = np.random.default_rng(zlib.crc32(f"{instance.category}/{instance.instance}".encode()))
+    q_random = np.where(finite, lo + rng.uniform(0.0, 1.0, len(joints)) * np.where(finite, ranges, 0.0), 0.0)
+    q_lower = np.where(finite, lo, 0.0)
+    n_rest = max(1, int(round(rest_seconds / SIM_TIMESTEP)))
+    drift = np.zeros(len(joints))
+    for start in (q_random, q_lower):
+        scene.set_qpos(start)
+        scene.step(n_rest)
+        q = scene.qpos()
+        if not np.all(np.isfinite(q)):
+            report.problems.append("rest: qpos became NaN/inf")
+            return
+        drift = np.maximum(drift, np.abs(q - start) / scale)
+    report.rest_drift = [float(d) for d in drift]
+    for i in np.flatnonzero(drift > REST_DRIFT_TOLERANCE):
+        report.problems.append(f"rest: joint {i} ({joints[i].name}) drifted {drift[i]:.1%} of its range in "
+                               f"{rest_seconds:g} s with zero action (limit {REST_DRIFT_TOLERANCE:.0%})")
+
+    # (c) drive every movable joint across its range (lower -> upper, then upper -> lower).
+    max_steps = int(round(DRIVE_SECONDS / SIM_TIMESTEP))
+    try:
+        for i in obj.movable_joints:
+            base = q_lower.copy()
+            for k, j in enumerate(joints):  # hold every joint at its start value, the target joint included
+                j.set_drive_properties(DRIVE_STIFFNESS, DRIVE_DAMPING, mode="acceleration")
+                j.set_drive_target(float(base[k]))
+                j.set_drive_velocity_target(0.0)
+            scene.set_qpos(base)
+            covered, seconds = [], []
+            for target, other in ((hi[i], lo[i]), (lo[i], hi[i])):
+                joints[i].set_drive_target(float(target))
+                # Step until settled near the target (a tenth of the tolerance), stalled, or out of time; the
+                # pass/fail rule is the tolerance itself, the extra settling only makes ``reach`` informative.
+                steps, q_i, reached_at = 0, float(scene.qpos()[i]), None
+                while abs(q_i - target) > 0.1 * REACH_TOLERANCE * ranges[i] and steps < max_steps:
+                    scene.step(_CHECK_EVERY)
+                    steps += _CHECK_EVERY
+                    q_prev, q_i = q_i, float(scene.qpos()[i])
+                    if reached_at is None and abs(q_i - target) <= REACH_TOLERANCE * ranges[i]:
+                        reached_at = steps
+                    if reached_at is not None and abs(q_i - q_prev) < 1e-4 * ranges[i]:
+                        break  # stalled within tolerance (e.g. a limit PhysX enforces a hair short)
+                    if not math.isfinite(q_i):
+                        break
+                if not math.isfinite(q_i):
+                    report.problems.append(f"drive: joint {i} ({joints[i].name}) qpos became NaN/inf")
+                    return
+                covered.append(abs(q_i - other) / ranges[i])
+                seconds.append((reached_at if reached_at is not None else steps) * SIM_TIMESTEP)
+                if abs(q_i - target) > REACH_TOLERANCE * ranges[i]:
+                    report.problems.append(
+                        f"drive: joint {i} ({joints[i].name}) driven toward {target:.4g} stopped at {q_i:.4g} "
+                        f"after {DRIVE_SECONDS:g} s (range {lo[i]:.4g}..{hi[i]:.4g}, needs within "
+                        f"{REACH_TOLERANCE:.0%})")
+            report.reach.append(float(min(covered)))
+            report.reach_seconds.append(float(max(seconds)))
+    finally:
+        _restore_damping(obj, joints)
+
+
+def _restore_damping(obj: LoadedObject, joints) -> None:
+    """Back to the env's damping-only drive (envs/scene.py): no stiffness, viscous damping per joint type."""
+    for kind, j in zip(obj.joint_types, joints):
+        j.set_drive_properties(0.0, JOINT_DAMPING_PRISMATIC if kind == "prismatic" else JOINT_DAMPING_REVOLUTE)
+        j.set_drive_target(0.0)
+        j.set_drive_velocity_target(0.0)
+
+
+def validate_many(instances: Iterable[AssetInstance], rest_seconds: float = 2.0) -> Iterable[ValidationReport]:
+    """Validate instances one by one with a single reused scene."""
+    scene = ArticulatedScene(lights=False)
+    for inst in instances:
+        yield validate_instance(inst, rest_seconds, scene=scene)
+
+
+# ---------------------------------------------------------------------------------------------------- CLI
+def _collect(asset_root: str | None, splits: Sequence[str], categories: Sequence[str] | None,
+             limit: int | None) -> tuple[list[tuple[str | None, AssetInstance]], list[ValidationReport]]:
+    """Instances to validate (with their split), and failed reports for folders that could not even be read."""
+    from envs.assets.loader import split_of_user_category, user_split
+    from envs.categories import categories_for_split, procedural_instance_ids
+
+    out: list[tuple[str | None, AssetInstance]] = []
+    unreadable: list[ValidationReport] = []
+    if asset_root is None:
+        from envs.assets.loader import read_instance
+        from envs.assets.procedural import ensure_instance
+        for split in splits:
+            cats = [c for c in categories_for_split(split) if categories is None or c in categories]
+            for c in cats:
+                ids = procedural_instance_ids(c, split)
+                for i in ids[:limit] if limit else ids:
+                    try:
+                        out.append((split, read_instance(ensure_instance(c, i))))
+                    except Exception as exc:  # a generator bug must not stop the sweep
+                        unreadable.append(ValidationReport(c, str(i), "", "procedural",
+                                                           problems=[f"generate: {type(exc).__name__}: {exc}"]))
+        return out, unreadable
+    by_cat = _scan_tolerant(Path(asset_root), unreadable)
+    for split in splits:
+        for c in sorted(by_cat):
+            if (categories is None or c in categories) and split_of_user_category(c, split):
+                insts = user_split(by_cat[c], c, split)
+                out += [(split, inst) for inst in (insts[:limit] if limit else insts)]
+    return out, unreadable
+
+
+def _scan_tolerant(root: Path, unreadable: list[ValidationReport]) -> dict[str, list[AssetInstance]]:
+    """Like ``loader.scan_root`` but a broken instance becomes a failed report instead of aborting the scan."""
+    from envs.assets.loader import read_instance, scan_root
+    try:
+        return scan_root(root)
+    except FileNotFoundError:
+        if not root.expanduser().is_dir():
+            raise
+    except ValueError:
+        pass
+    root = root.expanduser()
+    found: dict[str, list[AssetInstance]] = {}
+    for child in sorted(root.iterdir(), key=lambda p: p.name):
+        if not child.is_dir():
+            continue
+        folders = ([(child, None)] if (child / "mobility.urdf").exists() else
+                   [(sub, child.name) for sub in sorted(child.iterdir(), key=lambda p: p.name)
+                    if (sub / "mobility.urdf").exists()])
+        for folder, cat in folders:
+            try:
+                inst = read_instance(folder, category=cat)
+                found.setdefault(inst.category, []).append(inst)
+            except (ValueError, FileNotFoundError) as exc:
+                unreadable.append(ValidationReport(cat or "?", folder.name, str(folder), "partnet-mobility",
+                                                   problems=[f"load: {exc}"]))
+    if not found and not unreadable:
+        raise FileNotFoundError(f"asset_root {root}: no <id>/mobility.urdf or <Category>/<id>/mobility.urdf found")
+    return found
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from envs.categories import SPLITS
+    parser = argparse.ArgumentParser(
+        prog="python -m envs.assets.validate",
+        description="Check that articulated-object instances load in SAPIEN, rest still with zero action, and let "
+                    "every movable joint traverse its range (DESIGN §3.3). Writes one JSON line per instance and "
+                    "exits with status 1 if any instance fails.")
+    parser.add_argument("--asset-root", default=None,
+                        help="a PartNet-Mobility tree (raw <id>/mobility.urdf + meta.json, or UMPNet's "
+                             "<Category>/<id>/ layout); default: the bundled procedural assets")
+    parser.add_argument("--split", nargs="+", choices=SPLITS, default=list(SPLITS),
+                        help="splits to validate (default: all)")
+    parser.add_argument("--categories", default=None, help="comma-separated categories (default: all)")
+    parser.add_argument("--limit-per-category", type=int, default=None, metavar="K",
+                        help="validate at most K instances per category and split")
+    parser.add_argument("--rest-seconds", type=float, default=2.0,
+                        help="simulated seconds of the zero-action rest check (default: 2)")
+    parser.add_argument("--out", default="results/validation.jsonl",
+                        help="JSON-lines report, one line per instance (default: results/validation.jsonl)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    categories = [c.strip() for c in args.categories.split(",") if c.strip()] if args.categories else None
+    if args.limit_per_category is not None and args.limit_per_category < 1:
+        parser.error("--limit-per-category must be at least 1")
+    if categories is not None and args.asset_root is None:
+        from envs.categories import ALL_CATEGORIES
+        bad = [c for c in categories if c not in ALL_CATEGORIES]
+        if bad:
+            parser.error(f"unknown categories {bad}; valid: {', '.join(ALL_CATEGORIES)}")
+
+    t0 = time.perf_counter()
+    try:
+        todo, reports = _collect(args.asset_root, args.split, categories, args.limit_per_category)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if not todo and not reports:
+        print("error: nothing to validate for these splits/categories", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    from tqdm import tqdm
+    with out.open("w") as fh:
+        for r in reports:  # folders that could not be read at all
+            fh.write(json.dumps({"split": None, **json.loads(r.to_json())}) + "\n")
+        bar = tqdm(total=len(todo), unit="inst", disable=args.no_progress, dynamic_ncols=True)
+        scene = ArticulatedScene(lights=False)
+        for split, inst in todo:
+            bar.set_postfix_str(f"{inst.category}/{inst.instance}", refresh=False)
+            r = validate_instance(inst, args.rest_seconds, scene=scene)
+            reports.append(r)
+            fh.write(json.dumps({"split": split, **json.loads(r.to_json())}) + "\n")
+            fh.flush()
+            if not r.ok:
+                bar.write(f"FAIL {r.category}/{r.instance}: {'; '.join(r.problems)}")
+            bar.update(1)
+        bar.close()
+    _print_summary(reports, time.perf_counter() - t0, out)
+    return 1 if any(not r.ok for r in reports) else 0
+
+
+def _print_summary(reports: list[ValidationReport], seconds: float, out: Path) -> None:
+    cats: dict[str, list[ValidationReport]] = {}
+    for r in reports:
+        cats.setdefault(r.category, []).append(r)
+    failed = [r for r in reports if not r.ok]
+    print(f"validated {len(reports)} instances in {seconds:.1f} s: {len(reports) - len(failed)} ok, "
+          f"{len(failed)} failed  (report: {out})")
+    width = max((len(c) for c in cats), default=8)
+    print(f"  {'category':<{width}}  instances  failed  max rest drift  min reach")
+    for c in sorted(cats):
+        rs = cats[c]
+        ok = [r for r in rs if r.rest_drift]
+        drift = max((r.max_rest_drift for r in ok), default=float("nan"))
+        reach = min((r.min_reach for r in rs if r.reach), default=float("nan"))
+        print(f"  {c:<{width}}  {len(rs):>9}  {sum(not r.ok for r in rs):>6}  {drift:>14.2e}  {reach:>9.4f}")
+    measured = [r for r in reports if r.rest_drift]
+    if measured:
+        worst = max(measured, key=lambda r: r.max_rest_drift)
+        print(f"worst rest drift: {worst.max_rest_drift:.2e} of range ({worst.category}/{worst.instance})")
+    reached = [r for r in reports if r.reach]
+    if reached:
+        worst = min(reached, key=lambda r: r.min_reach)
+        print(f"worst reach: {worst.min_reach:.4f} of range ({worst.category}/{worst.instance})")
+    for r in failed:
+        print(f"FAILED {r.category}/{r.instance} ({r.path}): {'; '.join(r.problems)}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

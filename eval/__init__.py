@@ -1,0 +1,1 @@
+"""Evaluation: the manipulation and perception benchmarks, their tables, plots and speed benchmarks."""

@@ -1,0 +1,56 @@
+"""A privileged oracle: suction on the target part, drag along the true articulation toward the goal.
+
+It reads the target joint's axis and value from the environment (ground truth) and the part's points from the
+privileged segmentation; it bounds what any policy can reach in the suite and proves each task solvable (like
+FlowBot3D's ground-truth-flow agent).
+"""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from envs.articulated_goal_env import ArticulatedGoalEnv
+from envs.suction import MAX_DISPLACEMENT
+
+
+def rotation_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues' formula: rotation by ``angle`` about the unit ``axis``."""
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+class OraclePolicy:
+    """Ground-truth articulation policy; needs an env created with ``privileged=True``."""
+
+    def __init__(self, env: gym.Env, max_displacement: float = MAX_DISPLACEMENT):
+        self.env: ArticulatedGoalEnv = env.unwrapped
+        if not self.env.privileged or self.env.obs_mode != "pointcloud":
+            raise ValueError("OraclePolicy needs ArticulatedGoal-v0 with privileged=True and obs_mode='pointcloud'")
+        self.max_displacement = max_displacement
+
+    def reset(self, obs: dict, info: dict) -> None:
+        pass
+
+    def act(self, obs: dict) -> np.ndarray:
+        env = self.env
+        j = int(obs["target_joint"])
+        q, q_goal = float(obs["qpos"][j]), float(obs["goal_qpos"][j])
+        part = env.object.link_of_joint[j]
+        points = obs["pointcloud"][obs["segmentation"] == part].astype(np.float64)
+        if len(points) == 0:  # the part is hidden: push where the policy would have to guess
+            points = obs["pointcloud"].astype(np.float64)
+        axis, origin = env.joint_axis_world()
+        dq = q_goal - q
+        if env.object.joint_types[j] == "revolute":
+            rel = points - origin
+            radial = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
+            k = int(np.argmax(radial))
+            # Largest rotation whose chord fits the drag limit, so the target lies on the point's arc.
+            max_angle = 2 * np.arcsin(min(1.0, self.max_displacement / (2 * max(radial[k], 1e-6))))
+            angle = float(np.clip(dq, -max_angle, max_angle))
+            u = rotation_matrix(axis, angle) @ rel[k] - rel[k]
+        else:
+            k = int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))
+            u = axis * float(np.clip(dq, -self.max_displacement, self.max_displacement))
+        return np.concatenate([points[k], u]).astype(np.float32)

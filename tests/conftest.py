@@ -1,0 +1,24 @@
+"""Shared fixtures: environments are expensive to build (SAPIEN compiles shaders once per process)."""
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+
+import envs  # noqa: F401  (registers ArticulatedGoal-v0)
+
+SHARED_FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "partnet_mobility"
+
+
+@pytest.fixture(scope="session")
+def door_env():
+    env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], privileged=True)
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="session")
+def fridge_env():
+    env = gym.make("ArticulatedGoal-v0", split="test_seen", categories=["Refrigerator"], privileged=True,
+                   render_mode="rgb_array")
+    yield env
+    env.close()

@@ -1,0 +1,182 @@
+"""ArticulatedGoal-v0: API checkers, determinism, suction physics, bad inputs (DESIGN §3.1)."""
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+from envs.articulated_goal_env import ArticulatedGoalEnv
+from policies.oracle import OraclePolicy
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"privileged": True}, {"obs_mode": "state"}])
+def test_gymnasium_and_sb3_checkers(kwargs):
+    env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Box"], num_points=512, **kwargs)
+    check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(env.unwrapped, warn=False)
+    env.close()
+
+
+def test_observation_contract(fridge_env):
+    obs, info = fridge_env.reset(seed=3)
+    assert obs["pointcloud"].shape == (5000, 3) and obs["pointcloud"].dtype == np.float32
+    assert obs["goal_pointcloud"].shape == (5000, 3)
+    assert obs["pointcloud"][:, 2].min() > 0.005  # floor removed
+    assert set(np.unique(obs["segmentation"])) >= {-1}
+    spec = fridge_env.unwrapped.episode_spec
+    j = spec.target_joint
+    assert obs["qpos"][j] == pytest.approx(spec.qpos_start[j], abs=1e-5)
+    assert obs["goal_qpos"][j] == pytest.approx(spec.qpos_goal[j], abs=1e-5)
+    for key in ("normalized_distance", "normalized_distance_paper", "success", "d0", "distance", "attached",
+                "on_target_link", "category", "instance", "joint_type", "step"):
+        assert key in info
+    assert info["normalized_distance"] == 1.0 and info["step"] == 0
+    frame = fridge_env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 1
+
+
+def _rollout(env, seed, actions):
+    obs, info = env.reset(seed=seed)
+    out = [obs]
+    infos = [info]
+    for a in actions:
+        obs, r, te, tr, info = env.step(a)
+        out.append(obs)
+        infos.append(info)
+        if te or tr:
+            break
+    return out, infos
+
+
+def test_same_seed_same_episode_same_numbers(door_env):
+    pol = OraclePolicy(door_env)
+    obs, info = door_env.reset(seed=11)
+    actions = [pol.act(obs)]
+    spec = door_env.unwrapped.episode_spec
+    a, ia = _rollout(door_env, 11, actions)
+    b, ib = _rollout(door_env, 11, actions)
+    assert door_env.unwrapped.episode_spec == spec
+    for oa, ob in zip(a, b):
+        for k in oa:
+            np.testing.assert_array_equal(oa[k], ob[k])
+    assert ia == ib
+    # a different seed gives a different episode
+    door_env.reset(seed=12)
+    assert door_env.unwrapped.episode_spec != spec
+
+
+def test_replay_from_spec_matches_seeded_reset(door_env):
+    obs_seeded, _ = door_env.reset(seed=5)
+    spec = door_env.unwrapped.episode_spec
+    door_env.reset(seed=6)
+    obs_replay, info = door_env.reset(seed=5, options={"episode": spec.to_dict()})
+    for key in obs_seeded:
+        np.testing.assert_array_equal(obs_replay[key], obs_seeded[key])
+    assert door_env.unwrapped.episode_spec == spec
+    assert info["category"] == "Door" and info["instance"] == spec.instance
+
+
+def _target_point(env, obs, far=True):
+    u = env.unwrapped
+    part = u.object.link_of_joint[int(obs["target_joint"])]
+    pts = obs["pointcloud"][obs["segmentation"] == part]
+    axis, origin = u.joint_axis_world()
+    rel = pts - origin
+    radial = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
+    return pts[np.argmax(radial) if far else np.argmin(radial)]
+
+
+def test_suction_on_target_moves_joint_and_base_moves_nothing(door_env):
+    obs, _ = door_env.reset(seed=7)
+    j = int(obs["target_joint"])
+    q0 = obs["qpos"].copy()
+    base_pts = obs["pointcloud"][obs["segmentation"] == -1]
+    assert len(base_pts) > 0
+    obs, r, te, tr, info = door_env.step(np.concatenate([base_pts[0], [0.0, -0.25, 0.0]]).astype(np.float32))
+    assert info["attached"] and not info["on_target_link"]
+    np.testing.assert_allclose(obs["qpos"], q0, atol=1e-4)
+    assert r == pytest.approx(0.0, abs=1e-4)
+
+    pol = OraclePolicy(door_env)
+    obs, r, te, tr, info = door_env.step(pol.act(obs))
+    assert info["attached"] and info["on_target_link"]
+    assert abs(obs["qpos"][j] - q0[j]) > 0.1
+    assert r > 0.1 and info["normalized_distance"] < 0.9
+
+
+def test_no_attachment_far_from_the_object(door_env):
+    obs, _ = door_env.reset(seed=8)
+    q0 = obs["qpos"].copy()
+    obs, r, te, tr, info = door_env.step(np.array([1.4, 1.4, 1.9, 0.0, -0.3, 0.0], dtype=np.float32))
+    assert not info["attached"]
+    np.testing.assert_array_equal(obs["qpos"], q0)
+
+
+def test_unactuated_joints_do_not_drift(fridge_env):
+    obs, _ = fridge_env.reset(seed=21)
+    q0 = obs["qpos"].copy()
+    u = fridge_env.unwrapped
+    u.world.step(480)  # 2 s with zero action
+    assert np.abs(u.world.qpos() - q0[: len(u.world.qpos())]).max() < 1e-4
+
+
+def test_truncated_at_category_budget(door_env):
+    obs, info = door_env.reset(seed=9)
+    steps = 0
+    while True:
+        obs, r, te, tr, info = door_env.step(np.array([1.4, 1.4, 1.9, 0, 0, 0], dtype=np.float32))
+        steps += 1
+        if te or tr:
+            break
+    assert tr and not te and steps == info["max_steps"] == 11  # UMPNet Door budget 10 + first step
+    with pytest.raises(RuntimeError, match="reset"):
+        door_env.step(np.zeros(6, dtype=np.float32))
+
+
+@pytest.mark.parametrize("action, message", [
+    (np.zeros(5, dtype=np.float32), "shape"),
+    (np.zeros((2, 3), dtype=np.float32), "shape"),
+    (np.array(["a"] * 6), "dtype"),
+    (np.array([0, 0, 0.5, np.nan, 0, 0], dtype=np.float32), "NaN"),
+    (np.array([0, 0, 0.5, 0, np.inf, 0], dtype=np.float64), "NaN or inf"),
+])
+def test_bad_actions_raise_and_change_nothing(door_env, action, message):
+    obs, _ = door_env.reset(seed=4)
+    u = door_env.unwrapped
+    q0, steps = u.world.qpos().copy(), u.steps
+    with pytest.raises(ValueError, match=message):
+        u.step(action)
+    np.testing.assert_array_equal(u.world.qpos(), q0)
+    assert u.steps == steps
+
+
+def test_unknown_split_category_and_kwargs_list_valid_ones():
+    with pytest.raises(ValueError, match="test_unseen"):
+        ArticulatedGoalEnv(split="validation")
+    with pytest.raises(ValueError, match="Refrigerator"):
+        ArticulatedGoalEnv(split="train", categories=["Fridge"])
+    with pytest.raises(ValueError, match="Door"):  # a test category asked for in a train split
+        ArticulatedGoalEnv(split="test_seen", categories=["Door"])
+    with pytest.raises(ValueError, match="state"):
+        ArticulatedGoalEnv(obs_mode="rgbd")
+    with pytest.raises(ValueError, match="paper"):
+        ArticulatedGoalEnv(scoring="lenient")
+
+
+def test_episode_spec_for_another_object_is_rejected(door_env):
+    door_env.reset(seed=1)
+    spec = door_env.unwrapped.episode_spec.to_dict()
+    with pytest.raises(ValueError, match="joint values"):
+        door_env.reset(options={"episode": {**spec, "qpos_start": [0.1] * 7, "qpos_goal": [0.1] * 7}})
+
+
+def test_state_mode_observation():
+    env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Oven"], obs_mode="state")
+    obs, info = env.reset(seed=0)
+    spec = env.unwrapped.episode_spec
+    j = spec.target_joint
+    assert obs.shape == (14,) and obs.dtype == np.float32
+    assert obs[0] == pytest.approx(spec.qpos_start[j], abs=1e-5)
+    assert obs[1] == pytest.approx(spec.qpos_goal[j], abs=1e-5)
+    assert np.linalg.norm(obs[5:8]) == pytest.approx(1.0, abs=1e-4)
+    env.close()
