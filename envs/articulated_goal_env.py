@@ -17,7 +17,7 @@ from envs.metrics import EpisodeProgress
 from envs.scene import ArticulatedScene, LoadedObject
 from envs.suction import ATTACH_RADIUS, MAX_DISPLACEMENT, SuctionGripper, clip_displacement
 
-DEFAULT_CAMERA_RESOLUTION = (320, 240)  # width, height; see eval/bench_env.py for the step-time trade-off
+DEFAULT_CAMERA_RESOLUTION = (640, 480)  # UMPNet's; meets the 0.3 s step target on 2 cores (eval/bench_env.py)
 MAX_JOINTS = 64  # privileged qpos vectors are zero-padded to this length
 STATE_DIM = 14
 WORKSPACE_LOW = np.array([-1.5, -1.5, 0.0], dtype=np.float32)
@@ -82,7 +82,7 @@ class ArticulatedGoalEnv(gym.Env):
     - ``asset_root``: None for the bundled procedural assets, or a PartNet-Mobility folder (raw ``<id>/`` or
       UMPNet's ``<Category>/<id>/`` layout).
     - ``num_points``: points per cloud (default 5000).
-    - ``camera_resolution``: (width, height) of each depth camera (default 320×240; 640×480 is UMPNet's).
+    - ``camera_resolution``: (width, height) of each depth camera (default 640×480, UMPNet's; 320×240 is four times cheaper).
     - ``obs_mode``: ``"pointcloud"`` or ``"state"``.
     - ``privileged``: add ground-truth keys to point-cloud observations.
     - ``render_mode``: None or ``"rgb_array"`` (camera 0's colour image).
@@ -320,6 +320,8 @@ class ArticulatedGoalEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         rgba = self.cameras.cameras[0].get_picture("Color")
+        if rgba.dtype == np.uint8:
+            return rgba[..., :3].copy()
         return (np.clip(rgba[..., :3], 0, 1) * 255).astype(np.uint8)
 
     def close(self) -> None:

@@ -46,6 +46,9 @@ class DepthCameraRig:
         if width < 16 or height < 16:
             raise ValueError(f"camera_resolution must be at least 16x16, got {resolution}")
         self.scene = scene
+        # The shader pack is global render state that other SAPIEN users (ManiSkill's "minimal") change; the rig
+        # needs the default pack's Position and Segmentation targets.
+        sapien.render.set_camera_shader_dir("default")
         fovy = 2 * np.arctan(np.tan(np.deg2rad(HORIZONTAL_FOV_DEG) / 2) * height / width)
         self.cameras = []
         for k, eye in enumerate(eyes):

@@ -13,12 +13,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import sapien
 from PIL import Image, ImageDraw, ImageFont
 from tqdm import tqdm
 
 from envs.assets.loader import AssetInstance, list_instances
 from envs.cameras import look_at_pose
-from envs.categories import ALL_CATEGORIES, TRAIN_CATEGORIES
+from envs.categories import ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES
 from envs.scene import ArticulatedScene
 
 OPEN_FRACTION = 0.75
@@ -42,7 +43,7 @@ def pick_instances(asset_root: str | None, category: str, split: str, k: int) ->
     return out[:k]
 
 
-def render_tile(scene: ArticulatedScene, camera, inst: AssetInstance, size: tuple[int, int]) -> Image.Image:
+def render_tile(scene: ArticulatedScene, camera: sapien.render.RenderCameraComponent, inst: AssetInstance, size: tuple[int, int]) -> Image.Image:
     """Load ``inst``, open its movable joints, frame it and return the labelled RGB render."""
     obj = scene.load(inst, yaw=0.0)
     qpos = np.clip(np.zeros(len(obj.limits)), obj.limits[:, 0], obj.limits[:, 1])
@@ -64,6 +65,16 @@ def render_tile(scene: ArticulatedScene, camera, inst: AssetInstance, size: tupl
     return tile
 
 
+def _resolution(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH such as 320x240, got {text!r}") from None
+    if w < 16 or h < 16:
+        raise argparse.ArgumentTypeError(f"tiles must be at least 16x16, got {text!r}")
+    return w, h
+
+
 def _label(tile: Image.Image, text: str, colour: tuple[int, int, int] = (0, 0, 0)) -> None:
     draw = ImageDraw.Draw(tile)
     font = ImageFont.load_default(size=max(11, tile.height // 18))
@@ -77,42 +88,62 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--asset-root", default=None, help="PartNet-Mobility root (default: the bundled assets)")
     parser.add_argument("--categories", default=None, help="comma-separated categories (default: all 19)")
     parser.add_argument("--per-category", type=int, default=3, help="instances (columns) per category")
-    parser.add_argument("--split", default="default", help="train|val|test_seen|test_unseen|all; default: "
-                        "test_seen for train categories and test_unseen for test categories")
-    parser.add_argument("--resolution", default="320x240", help="tile size WxH in pixels")
+    parser.add_argument("--split", default="default", choices=("default", "all") + SPLITS,
+                        help="instances to show; default: test_seen for train categories and test_unseen for test "
+                        "categories (the instances a benchmark uses); all: spread over every split")
+    parser.add_argument("--resolution", default=(320, 240), type=_resolution, help="tile size WxH (default 320x240)")
     parser.add_argument("--out", default="results/contact_sheet.png", help="output PNG")
+    parser.add_argument("--readme-out", default=None, help="also write a small copy (e.g. docs/contact_sheet.png): "
+                        "the rows in two side-by-side blocks, at most 1400 px wide, 256 colours")
     args = parser.parse_args(argv)
     start = time.time()
     cats = args.categories.split(",") if args.categories else list(ALL_CATEGORIES)
-    w, h = (int(v) for v in args.resolution.lower().split("x"))
-    k = args.per_category
+    bad = [c for c in cats if c not in ALL_CATEGORIES] if args.asset_root is None else []
+    if bad:
+        parser.error(f"unknown categories {bad}; valid categories: {', '.join(ALL_CATEGORIES)}")
+    (w, h), k = args.resolution, max(1, args.per_category)
     scene = ArticulatedScene()
     camera = scene.scene.add_camera("contact_sheet", w, h, float(np.deg2rad(FOVY_DEG)), 0.01, 50.0)
     sheet = Image.new("RGB", (w * k, h * len(cats)), (255, 255, 255))
     with tqdm(total=len(cats) * k, desc="contact sheet", unit="tile") as bar:
         for row, cat in enumerate(cats):
-            error: Exception | str = "no instance"
+            error = "no instance"
             try:
                 instances = pick_instances(args.asset_root, cat, args.split, k)
             except Exception as exc:  # a category's generator may be missing or broken: show it, go on
                 instances, error = [], f"FAILED: {exc}"
             for col in range(k):
-                if col < len(instances):
+                tile = Image.new("RGB", (w, h), (255, 235, 235))
+                if col >= len(instances):
+                    _label(tile, f"{cat}\n{error}"[:160], (160, 0, 0))
+                else:
                     try:
                         tile = render_tile(scene, camera, instances[col], (w, h))
-                    except Exception as exc:
-                        tile = Image.new("RGB", (w, h), (255, 235, 235))
+                    except Exception as exc:  # show a broken instance, go on
                         _label(tile, f"{cat} #{instances[col].instance}\nFAILED: {exc}"[:200], (160, 0, 0))
-                else:
-                    tile = Image.new("RGB", (w, h), (255, 235, 235))
-                    _label(tile, f"{cat}\n{error}"[:160], (160, 0, 0))
                 sheet.paste(tile, (col * w, row * h))
                 bar.update()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     sheet.save(out)
-    print(f"wrote {out} ({sheet.width}x{sheet.height}) in {time.time() - start:.1f} s")
+    print(f"wrote {out} ({sheet.width}x{sheet.height})")
+    if args.readme_out:
+        print(f"wrote {save_small(sheet, len(cats), h, Path(args.readme_out))}")
+    print(f"done in {time.time() - start:.1f} s")
     return out
+
+
+def save_small(sheet: Image.Image, rows: int, tile_h: int, path: Path, max_width: int = 1400) -> Path:
+    """Re-lay the sheet's rows as two blocks side by side (train | test categories by default) and shrink it."""
+    half, gap = (rows + 1) // 2, 16
+    small = Image.new("RGB", (2 * sheet.width + gap, half * tile_h), (255, 255, 255))
+    small.paste(sheet.crop((0, 0, sheet.width, half * tile_h)), (0, 0))
+    small.paste(sheet.crop((0, half * tile_h, sheet.width, rows * tile_h)), (sheet.width + gap, 0))
+    if small.width > max_width:
+        small = small.resize((max_width, round(small.height * max_width / small.width)), Image.LANCZOS)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    small.quantize(256).save(path, optimize=True)
+    return path
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """The bundled procedural assets: one generator module per category, deterministic in (category, id), cached."""
 from __future__ import annotations
 
+import hashlib
 import importlib
 import os
 import zlib
@@ -11,8 +12,20 @@ import numpy as np
 from envs.categories import ALL_CATEGORIES, check_category
 from envs.assets.urdf_writer import ArticulationSpec
 
-# Bump when any generator changes its output, so stale caches are not reused.
-ASSET_VERSION = "v1"
+ASSET_FORMAT = "v1"
+
+
+def _source_digest() -> str:
+    """A digest of the generator and writer sources: editing any of them invalidates the cache by itself."""
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha1()
+    for path in sorted([here / "urdf_writer.py", here / "procedural.py", *(here / "generators").glob("*.py")]):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:10]
+
+
+ASSET_VERSION = f"{ASSET_FORMAT}-{_source_digest()}"
 
 _MODULES = {
     "Refrigerator": "refrigerator", "FoldingChair": "folding_chair", "Laptop": "laptop", "Stapler": "stapler",

@@ -31,7 +31,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from envs.assets.loader import MIN_RANGE, AssetInstance
+from envs.assets.loader import MIN_RANGE, AssetInstance, _check_urdf
 from envs.scene import (JOINT_DAMPING_PRISMATIC, JOINT_DAMPING_REVOLUTE, SIM_TIMESTEP, ArticulatedScene,
                         LoadedObject)
 
@@ -62,7 +62,7 @@ class ValidationReport:
     rest_drift: list[float] = field(default_factory=list)  # per active joint, max |drift| / range at rest
     reach: list[float] = field(default_factory=list)  # per movable joint, min fraction of range covered per stroke
     reach_seconds: list[float] = field(default_factory=list)  # per movable joint, sim time for the slower stroke
-    # to come within the tolerance of its limit
+    # to come (and stay) within the tolerance of its limit
     seconds: float = 0.0  # wall time of the validation
 
     @property
@@ -82,29 +82,40 @@ class ValidationReport:
 
 def validate_instance(instance: AssetInstance, rest_seconds: float = 2.0,
                       scene: ArticulatedScene | None = None) -> ValidationReport:
-    """Validate one instance; never raises for a bad instance. Pass ``scene`` to reuse one across instances."""
+    """Validate one instance; never raises for a bad instance. Pass ``scene`` to reuse one across instances (the
+    instance is loaded into it and unloaded again)."""
     t0 = time.perf_counter()
     report = ValidationReport(instance.category, str(instance.instance), str(instance.folder), instance.source)
-    own_scene = scene is None
     try:
-        if own_scene:
+        if scene is None:
             scene = ArticulatedScene(lights=False)
         try:
-            obj = scene.load(instance, yaw=0.0)  # (a), and (d): load raises when no joint is movable
+            _check_urdf(instance.urdf)  # the loader's checks name the file and the problem; SAPIEN's are terse
+            obj = scene.load(instance, yaw=0.0)  # (a), and (d): load refuses an object without a movable joint
         except (ValueError, FileNotFoundError, RuntimeError) as exc:
             report.problems.append(f"load: {exc}")
             return report
         try:
-            _check(scene, obj, instance, rest_seconds, report)
-        except Exception as exc:  # a SAPIEN/PhysX error mid-check: report it, never raise
-            report.problems.append(f"simulation: {type(exc).__name__}: {exc}")
+            validate_loaded(scene, obj, rest_seconds, report)
         finally:
             scene.unload()
-    except Exception as exc:
-        report.problems.append(f"{type(exc).__name__}: {exc}")
+    except Exception as exc:  # a SAPIEN/PhysX error mid-check: report it, never raise
+        report.problems.append(f"simulation: {type(exc).__name__}: {exc}")
     finally:
         report.ok = not report.problems
         report.seconds = time.perf_counter() - t0
+    return report
+
+
+def validate_loaded(scene: ArticulatedScene, obj: LoadedObject, rest_seconds: float = 2.0,
+                    report: ValidationReport | None = None) -> ValidationReport:
+    """Run checks (b)-(d) on the object loaded in ``scene``; it stays loaded, with the env's damping-only joint
+    drives restored (its qpos is left wherever the last check put it). Errors propagate."""
+    inst = obj.instance
+    if report is None:
+        report = ValidationReport(inst.category, str(inst.instance), str(inst.folder), inst.source)
+    _check(scene, obj, inst, rest_seconds, report)
+    report.ok = not report.problems
     return report
 
 
@@ -157,17 +168,18 @@ def _check(scene: ArticulatedScene, obj: LoadedObject, instance: AssetInstance, 
             covered, seconds = [], []
             for target, other in ((hi[i], lo[i]), (lo[i], hi[i])):
                 joints[i].set_drive_target(float(target))
-                # Step until settled near the target (a tenth of the tolerance), stalled, or out of time; the
-                # pass/fail rule is the tolerance itself, the extra settling only makes ``reach`` informative.
+                # Step until settled near the target (a tenth of the tolerance) or out of time; pass/fail is the
+                # tolerance on the final value (a transient overshoot, e.g. from a coaxial joint's inertial
+                # coupling, does not count as reaching), the extra settling only makes ``reach`` informative.
                 steps, q_i, reached_at = 0, float(scene.qpos()[i]), None
                 while abs(q_i - target) > 0.1 * REACH_TOLERANCE * ranges[i] and steps < max_steps:
                     scene.step(_CHECK_EVERY)
                     steps += _CHECK_EVERY
-                    q_prev, q_i = q_i, float(scene.qpos()[i])
-                    if reached_at is None and abs(q_i - target) <= REACH_TOLERANCE * ranges[i]:
+                    q_i = float(scene.qpos()[i])
+                    if abs(q_i - target) > REACH_TOLERANCE * ranges[i]:
+                        reached_at = None
+                    elif reached_at is None:
                         reached_at = steps
-                    if reached_at is not None and abs(q_i - q_prev) < 1e-4 * ranges[i]:
-                        break  # stalled within tolerance (e.g. a limit PhysX enforces a hair short)
                     if not math.isfinite(q_i):
                         break
                 if not math.isfinite(q_i):

@@ -28,7 +28,7 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     cheek_t = (wb - wa) / 2 - gap
     for s in (-1, 1):
         spec.add_box("base", (cheek_t, 2.4 * r, z_h - hb), (s * (wb - cheek_t) / 2, y_h, (z_h + hb) / 2))
-    spec.add_cylinder("base", r * 0.5, wb + 0.01, (0, y_h, z_h), axis="x", role="handle")  # hinge pin caps
+        spec.add_cylinder("base", r * 0.5, 0.008, (s * (wb / 2 + 0.004), y_h, z_h), axis="x", role="handle")  # pin
     y_front = -length / 2 + length * rng.uniform(0.0, 0.04)
     two_piece = rng.random() < 0.4
     # Opening lifts the arm's front: the arm extends toward -y from the axis, so rotate about -x.

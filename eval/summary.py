@@ -1,0 +1,129 @@
+"""Per-category summaries of benchmark episodes, with 95% confidence intervals, and cross-policy comparisons.
+
+Success rates get Wilson score intervals; mean normalized distances get a seeded percentile bootstrap (so the same
+episodes always give the same table). Train/test means are plain means over the evaluated categories (the authors'
+code divided by the total category count instead: reference notes §5.7).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from envs.categories import ALL_CATEGORIES, TEST_CATEGORIES, TRAIN_CATEGORIES
+
+Z95 = 1.959964
+BOOTSTRAP_SAMPLES = 2000
+
+
+def wilson_interval(successes: int, n: int) -> tuple[float, float]:
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = successes / n
+    denom = 1 + Z95**2 / n
+    centre = (p + Z95**2 / (2 * n)) / denom
+    half = Z95 * math.sqrt(p * (1 - p) / n + Z95**2 / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def bootstrap_interval(values: list[float], seed: int = 0) -> tuple[float, float]:
+    if not values:
+        return (float("nan"), float("nan"))
+    v = np.asarray(values, dtype=float)
+    rng = np.random.default_rng(seed)
+    means = v[rng.integers(0, len(v), size=(BOOTSTRAP_SAMPLES, len(v)))].mean(axis=1)
+    return (float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5)))
+
+
+def read_episodes(path: str | Path) -> list[dict]:
+    """Episode records of a run folder's ``episodes.jsonl`` (a torn last line from a kill is ignored)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "episodes.jsonl"
+    records = []
+    if not path.exists():
+        return records
+    lines = path.read_text().splitlines()
+    for k, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            if k == len(lines) - 1:
+                continue  # interrupted mid-write; the episode is rerun on resume
+            raise ValueError(f"{path}: line {k + 1} is not valid JSON")
+    return records
+
+
+def summarize(records: list[dict]) -> list[dict]:
+    """One row per category (benchmark order), then mean rows over train, test and all categories."""
+    by_cat: dict[str, list[dict]] = defaultdict(list)
+    for r in records:
+        by_cat[r["category"]].append(r)
+    order = [c for c in ALL_CATEGORIES if c in by_cat] + sorted(c for c in by_cat if c not in ALL_CATEGORIES)
+    rows = []
+    for cat in order:
+        eps = sorted(by_cat[cat], key=lambda r: r["index"])
+        succ = [bool(r["success"]) for r in eps]
+        nd = [float(r["normalized_distance"]) for r in eps]
+        ndp = [float(r["normalized_distance_paper"]) for r in eps]
+        rows.append({
+            "category": cat, "group": "train" if cat in TRAIN_CATEGORIES else "test", "episodes": len(eps),
+            "success_rate": float(np.mean(succ)), "success_ci": wilson_interval(sum(succ), len(succ)),
+            "success_rate_paper": float(np.mean([bool(r["success_paper"]) for r in eps])),
+            "normalized_distance": float(np.mean(nd)), "normalized_distance_ci": bootstrap_interval(nd),
+            "normalized_distance_paper": float(np.mean(ndp)), "normalized_distance_paper_ci": bootstrap_interval(ndp),
+            "steps": float(np.mean([r["steps"] for r in eps])), "wall_s": float(np.sum([r["wall_s"] for r in eps])),
+        })
+    for name, members in (("Mean train", TRAIN_CATEGORIES), ("Mean test", TEST_CATEGORIES), ("Mean all", None)):
+        sel = [r for r in rows if members is None or r["category"] in members]
+        if not sel:
+            continue
+        rows.append({"category": name, "group": "mean", "episodes": sum(r["episodes"] for r in sel),
+                     **{k: float(np.mean([r[k] for r in sel])) for k in
+                        ("success_rate", "success_rate_paper", "normalized_distance", "normalized_distance_paper",
+                         "steps")},
+                     "wall_s": float(np.sum([r["wall_s"] for r in sel]))})
+    return rows
+
+
+def _ci(row: dict, key: str) -> str:
+    ci = row.get(key)
+    return f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else ""
+
+
+def summary_markdown(rows: list[dict], title: str) -> str:
+    lines = [f"## {title}", "",
+             "| category | episodes | success ↑ (95% CI) | success, paper rule ↑ | norm. dist. ↓ (95% CI) | "
+             "norm. dist., paper rule ↓ | steps | wall s |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        name = f"**{r['category']}**" if r["group"] == "mean" else r["category"]
+        lines.append(f"| {name} | {r['episodes']} | {r['success_rate']:.2f}{_ci(r, 'success_ci')} | "
+                     f"{r['success_rate_paper']:.2f} | {r['normalized_distance']:.3f}"
+                     f"{_ci(r, 'normalized_distance_ci')} | {r['normalized_distance_paper']:.3f} | "
+                     f"{r['steps']:.1f} | {r['wall_s']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_summary(run_dir: str | Path, title: str) -> list[dict]:
+    """Write ``summary.md`` and ``summary.csv`` of a run folder; return the rows."""
+    run_dir = Path(run_dir)
+    rows = summarize(read_episodes(run_dir))
+    (run_dir / "summary.md").write_text(summary_markdown(rows, title))
+    fields = ["category", "group", "episodes", "success_rate", "success_lo", "success_hi", "success_rate_paper",
+              "normalized_distance", "nd_lo", "nd_hi", "normalized_distance_paper", "steps", "wall_s"]
+    with open(run_dir / "summary.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        for r in rows:
+            s_ci = r.get("success_ci", (None, None))
+            n_ci = r.get("normalized_distance_ci", (None, None))
+            w.writerow({**{k: r[k] for k in fields if k in r}, "success_lo": s_ci[0], "success_hi": s_ci[1],
+                        "nd_lo": n_ci[0], "nd_hi": n_ci[1]})
+    return rows
