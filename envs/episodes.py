@@ -65,21 +65,30 @@ class EpisodeSpec:
         return cls(str(d["category"]), str(d["instance"]), float(d["yaw"]), int(d["target_joint"]), start, goal)
 
 
+def sample_initial_qpos(rng: np.random.Generator, limits: np.ndarray, movable: list[int]) -> np.ndarray:
+    """UMPNet's initial-value rule for every movable joint (others at their lower limit); also used by the
+    perception data (``transporter.make_dataset``) for the joints that are not swept."""
+    limits = np.asarray(limits, dtype=float)
+    lo, hi = limits[:, 0], limits[:, 1]
+    qpos = lo.copy()
+    for j in movable:
+        r = rng.random()
+        if r < OTHER_JOINT_RULE[0]:
+            qpos[j] = lo[j] + GOAL_LOW_FRACTION * (hi[j] - lo[j])
+        elif r < OTHER_JOINT_RULE[0] + OTHER_JOINT_RULE[1]:
+            qpos[j] = hi[j]
+        else:
+            qpos[j] = rng.uniform(lo[j], hi[j])
+    return qpos
+
+
 def sample_joint_values(rng: np.random.Generator, limits: np.ndarray, movable: list[int]
                         ) -> tuple[int, np.ndarray, np.ndarray]:
     """(target joint, start qpos, goal qpos) per the protocol above."""
     limits = np.asarray(limits, dtype=float)
     lo, hi = limits[:, 0], limits[:, 1]
     rng_ = hi - lo
-    qpos = lo.copy()
-    for j in movable:
-        r = rng.random()
-        if r < OTHER_JOINT_RULE[0]:
-            qpos[j] = lo[j] + GOAL_LOW_FRACTION * rng_[j]
-        elif r < OTHER_JOINT_RULE[0] + OTHER_JOINT_RULE[1]:
-            qpos[j] = hi[j]
-        else:
-            qpos[j] = rng.uniform(lo[j], hi[j])
+    qpos = sample_initial_qpos(rng, limits, movable)
     target = int(movable[rng.integers(len(movable))])
     frac = rng.uniform(*START_DISTANCE_FRACTION)
     goal, start = qpos.copy(), qpos.copy()

@@ -11,7 +11,8 @@ SHARED_FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / 
 
 @pytest.fixture(scope="session")
 def door_env():
-    env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], privileged=True)
+    env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], privileged=True,
+                   camera_resolution=(320, 240))
     yield env
     env.close()
 

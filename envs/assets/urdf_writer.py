@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -190,17 +191,14 @@ class ArticulationSpec:
         full_meta = {"model_cat": self.category, "source": "procedural", **meta,
                      "movable_links": self.movable_links()}
         (tmp / "meta.json").write_text(json.dumps(full_meta, indent=1) + "\n")
-        if folder.exists():  # another process won the race; keep its (identical) output
-            _rmtree(tmp)
-        else:
+        try:
             os.replace(tmp, folder)
+        except OSError:
+            if not (folder / "mobility.urdf").exists():
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)  # another process wrote the same (deterministic) instance first; keep its output
         return folder
 
 
 def _fmt(v: np.ndarray) -> str:
     return " ".join(f"{float(x):.6f}" for x in v)
-
-
-def _rmtree(path: Path) -> None:
-    import shutil
-    shutil.rmtree(path, ignore_errors=True)
