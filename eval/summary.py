@@ -80,8 +80,9 @@ def summarize(records: list[dict]) -> list[dict]:
             "normalized_distance_paper": float(np.mean(ndp)), "normalized_distance_paper_ci": bootstrap_interval(ndp),
             "steps": float(np.mean([r["steps"] for r in eps])), "wall_s": float(np.sum([r["wall_s"] for r in eps])),
         })
+    per_category = list(rows)
     for name, members in (("Mean train", TRAIN_CATEGORIES), ("Mean test", TEST_CATEGORIES), ("Mean all", None)):
-        sel = [r for r in rows if members is None or r["category"] in members]
+        sel = [r for r in per_category if members is None or r["category"] in members]
         if not sel:
             continue
         rows.append({"category": name, "group": "mean", "episodes": sum(r["episodes"] for r in sel),

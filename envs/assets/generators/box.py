@@ -14,8 +14,8 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     if rng.random() < 0.6:
         t = rng.uniform(0.02, 0.03)
         top = h + gap + t
-        # Hinge along the lid's top back edge; about -x the front edge rises.
-        spec.add_link("link_0", "base", "revolute", (0, d / 2, top), axis=(-1, 0, 0),
+        # Hinge along the lid's bottom back edge (on the rim); about -x the front edge rises.
+        spec.add_link("link_0", "base", "revolute", (0, d / 2, top - t), axis=(-1, 0, 0),
                       limits=(0.0, rng.uniform(1.5, 2.0)), semantic="lid")
         spec.add_box("link_0", (w, d, t), (0, 0, top - t / 2))
         spec.add_box("link_0", (min(0.12, 0.3 * w), 0.02, 0.015), (0, -d / 2 - 0.01, top - t / 2), role="handle")

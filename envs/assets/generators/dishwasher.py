@@ -13,11 +13,12 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     spec = ArticulationSpec("Dishwasher")
     spec.add_box("base", (w - 0.04, d - 0.06, plinth), (0, 0.03, plinth / 2))
     spec.add_hollow_box("base", (w, d, h - plinth), (0, 0, (h + plinth) / 2), wall, open_side="-y")
-    # Hinge on the door's front bottom edge; about +x the top edge swings toward -y and down to horizontal.
+    # Hinge on the door's back bottom edge (against the tub); about +x the top edge swings toward -y and down to
+    # horizontal, the door's thickness ending below the hinge line.
     back = -d / 2 - gap
     z0 = plinth + gap
     dh = h - gap - z0
-    spec.add_link("link_0", "base", "revolute", (0, back - door_t, z0), axis=(1, 0, 0),
+    spec.add_link("link_0", "base", "revolute", (0, back, z0), axis=(1, 0, 0),
                   limits=(0.0, rng.uniform(1.5, 1.57)), semantic="door")
     spec.add_box("link_0", (w - 2 * gap, door_t, dh), (0, back - door_t / 2, z0 + dh / 2))
     spec.add_box("link_0", (w - 2 * gap, 0.004, 0.07), (0, back - door_t - 0.002, h - gap - 0.035), role="handle")

@@ -10,6 +10,7 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     w, d, h = rng.uniform(0.5, 0.75), rng.uniform(0.5, 0.65), rng.uniform(0.65, 0.95)
     foot, panel = rng.uniform(0.06, 0.1), rng.uniform(0.08, 0.12)
     wall, door_t, gap = 0.02, rng.uniform(0.035, 0.05), 0.005
+    foot = max(foot, door_t + 0.045)  # a lower door open flat hangs door_t + its 3 cm handle below the hinge
     spec = ArticulationSpec("Oven")
     spec.add_hollow_box("base", (w, d, h - foot), (0, 0, (h + foot) / 2), wall, open_side="-y")
     for sx in (-1, 1):
@@ -30,8 +31,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     front = back - door_t
     for i, (z0, z1) in enumerate(doors):
         name, dh = f"link_{i}", z1 - z0 - 2 * gap
-        # Hinge on the door's front bottom edge; about +x the top edge swings toward -y and down to horizontal.
-        spec.add_link(name, "base", "revolute", (0, front, z0 + gap), axis=(1, 0, 0),
+        # Hinge on the door's back bottom edge (against the body); about +x the top edge swings toward -y and down
+        # to horizontal.
+        spec.add_link(name, "base", "revolute", (0, back, z0 + gap), axis=(1, 0, 0),
                       limits=(0.0, rng.uniform(1.4, 1.57)), semantic="door")
         spec.add_box(name, (w - 2 * gap, door_t, dh), (0, back - door_t / 2, z0 + gap + dh / 2))
         spec.add_box(name, (0.6 * w, 0.004, 0.45 * dh), (0, front - 0.002, z0 + gap + 0.45 * dh), role="glass")

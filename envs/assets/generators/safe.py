@@ -17,8 +17,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         spec.add_box("base", (w - 2 * wall, d - 2 * wall, 0.015), (0, 0, z))
     sign = 1.0 if rng.random() < 0.5 else -1.0  # hinge on the +x (-x) edge
     front = -d / 2 - gap - door_t
-    # Hinge on the door's front face edge; about +z (-z) the free edge swings toward -y.
-    spec.add_link("link_0", "base", "revolute", (sign * (w / 2 - gap), front, h / 2), axis=(0, 0, sign),
+    # Hinge on the door's back face edge (flush with the body), so the open door stays against the body;
+    # about +z (-z) the free edge swings toward -y.
+    spec.add_link("link_0", "base", "revolute", (sign * (w / 2 - gap), front + door_t, h / 2), axis=(0, 0, sign),
                   limits=(0.0, rng.uniform(1.4, 1.9)), semantic="door")
     spec.add_box("link_0", (w - 2 * gap, door_t, h - 2 * gap), (0, front + door_t / 2, h / 2))
     # Dial in the upper middle, a hub with a horizontal lever below it toward the free edge.

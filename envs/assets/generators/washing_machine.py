@@ -34,8 +34,8 @@ def _front_loader(spec: ArticulationSpec, rng: np.random.Generator, w: float, d:
     t = rng.uniform(0.04, 0.06)
     front = -d / 2 - gap - t
     sign = 1.0 if rng.random() < 0.5 else -1.0  # hinge on the +x (-x) edge of the door
-    # Hinge on the door's front face edge; about +z (-z) the free edge swings toward -y.
-    spec.add_link("link_0", "base", "revolute", (sign * r, front, cz), axis=(0, 0, sign),
+    # Hinge on the door's back face edge, against the front panel; about +z (-z) the free edge swings toward -y.
+    spec.add_link("link_0", "base", "revolute", (sign * r, front + t, cz), axis=(0, 0, sign),
                   limits=(0.0, rng.uniform(1.4, 1.9)), semantic="door")
     if rng.random() < 0.7:
         spec.add_cylinder("link_0", r, t, (0, front + t / 2, cz), axis="y", sections=32)

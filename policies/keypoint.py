@@ -1,0 +1,120 @@
+"""The paper's closed-loop keypoint policy (§3.2 "Manipulation using Consistent Keypoints"), over any detector.
+
+Each step: detect corresponding keypoints on (current cloud, goal cloud); the flow of keypoint i is
+F_i = k_goal,i − k_cur,i. Suction goes on the observed point nearest the keypoint with the largest flow (the
+principle of leverage). The rigid motion of all keypoints is fitted (Kabsch); if its angle exceeds θ_thr = 0.1 rad the
+part is treated as rotating and the drag direction is the tangent obtained by rotating the suction keypoint by θ_thr
+about the fitted axis through the keypoint centroid (the authors' "interpolated intermediate state", reference notes
+§5.4); otherwise the flow itself. The drag length is λ·‖F_s‖ (paper: λ = 8; the released code used 10), clipped by
+the env. No joint-type classification is made.
+
+When a step changed nothing the next step uses the keypoint with the next-largest flow; after all m keypoints failed
+in a row the policy gives up (it then returns actions that touch nothing), as the authors' loop stops.
+"""
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from envs.suction import MAX_DISPLACEMENT
+from eval.perception import kabsch
+from policies.oracle import rotation_matrix
+
+PAPER_GAIN = 8.0  # λ of the paper; the authors' code ran --action_distance_ratio 10
+ROTATION_THRESHOLD = 0.1  # θ_thr, rad (paper and code)
+# "Nothing changed": of the previous cloud's points within CHANGE_RADIUS of the suction point, fewer than
+# CHANGE_FRACTION have no point of the new cloud within CHANGE_DISTANCE. Resampling noise alone stays near 1%.
+CHANGE_RADIUS = 0.15
+CHANGE_DISTANCE = 0.03
+CHANGE_FRACTION = 0.1
+NO_OP_ACTION = np.array([1.5, 1.5, 2.0, 0.0, 0.0, 0.0], dtype=np.float32)  # a workspace corner: attaches nowhere
+
+
+class Detector(Protocol):
+    def detect(self, pc_a: np.ndarray, pc_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def rotation_angle_axis(rotation: np.ndarray) -> tuple[float, np.ndarray]:
+    """Angle (rad, in [0, π]) and unit axis of a rotation matrix; axis is +z for a negligible rotation."""
+    cos = np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0)
+    angle = float(np.arccos(cos))
+    axis = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
+                     rotation[1, 0] - rotation[0, 1]])
+    norm = np.linalg.norm(axis)
+    if norm < 1e-9:
+        if angle < 1e-6:
+            return 0.0, np.array([0.0, 0.0, 1.0])
+        # angle near π: axis from the symmetric part
+        w, v = np.linalg.eigh((rotation + rotation.T) / 2)
+        return angle, v[:, np.argmax(w)]
+    return angle, axis / norm
+
+
+def drag_direction(kp_cur: np.ndarray, kp_goal: np.ndarray, index: int,
+                   theta_threshold: float = ROTATION_THRESHOLD) -> np.ndarray:
+    """Unit drag direction for keypoint ``index``: the rotation tangent if the keypoints turn, else their flow."""
+    flow = kp_goal[index] - kp_cur[index]
+    rot, _ = kabsch(kp_cur, kp_goal)
+    angle, axis = rotation_angle_axis(rot)
+    if angle > theta_threshold:
+        rel = kp_cur[index] - kp_cur.mean(axis=0)
+        tangent = rotation_matrix(axis, theta_threshold) @ rel - rel
+        norm = np.linalg.norm(tangent)
+        if norm > 1e-9:
+            tangent /= norm
+            return tangent if tangent @ flow >= 0 else -tangent
+    norm = np.linalg.norm(flow)
+    return flow / norm if norm > 1e-12 else np.zeros(3)
+
+
+class KeypointPolicy:
+    """Closed-loop keypoint policy; ``detector`` is anything with DESIGN §3.5's ``detect``."""
+
+    def __init__(self, detector: Detector, gain: float = PAPER_GAIN, theta_threshold: float = ROTATION_THRESHOLD,
+                 max_displacement: float = MAX_DISPLACEMENT):
+        self.detector = detector
+        self.gain = gain
+        self.theta_threshold = theta_threshold
+        self.max_displacement = max_displacement
+        self.last: dict | None = None  # what the last step did, for videos and debugging
+
+    def reset(self, obs: dict, info: dict) -> None:
+        self.rank = 0  # 0 = the largest-flow keypoint
+        self.gave_up = False
+        self._prev_cloud: np.ndarray | None = None
+        self._prev_point: np.ndarray | None = None
+        self.last = None
+
+    def act(self, obs: dict) -> np.ndarray:
+        if self.gave_up:
+            return NO_OP_ACTION.copy()
+        cloud = np.asarray(obs["pointcloud"], dtype=np.float64)
+        if self._prev_cloud is not None:
+            self.rank = 0 if changed(self._prev_cloud, cloud, self._prev_point) else self.rank + 1
+        kp_cur, kp_goal = self.detector.detect(obs["pointcloud"], obs["goal_pointcloud"])
+        kp_cur, kp_goal = np.asarray(kp_cur, np.float64), np.asarray(kp_goal, np.float64)
+        if self.rank >= len(kp_cur):
+            self.gave_up = True
+            self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "gave_up": True}
+            return NO_OP_ACTION.copy()
+        flow = kp_goal - kp_cur
+        order = np.argsort(-np.linalg.norm(flow, axis=1), kind="stable")
+        s = int(order[self.rank])
+        direction = drag_direction(kp_cur, kp_goal, s, self.theta_threshold)
+        length = min(self.gain * float(np.linalg.norm(flow[s])), self.max_displacement)
+        point = cloud[int(np.argmin(np.linalg.norm(cloud - kp_cur[s], axis=1)))]
+        self._prev_cloud, self._prev_point = cloud, point
+        self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,
+                     "displacement": direction * length}
+        return np.concatenate([point, direction * length]).astype(np.float32)
+
+
+def changed(previous: np.ndarray, current: np.ndarray, point: np.ndarray) -> bool:
+    """Whether the scene around ``point`` changed between two (independently sampled) clouds."""
+    local = previous[np.linalg.norm(previous - point, axis=1) < CHANGE_RADIUS]
+    if len(local) == 0:
+        return True
+    distance, _ = cKDTree(current).query(local)
+    return bool(np.mean(distance > CHANGE_DISTANCE) > CHANGE_FRACTION)
