@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import sapien
 from gymnasium import spaces
+from scipy.spatial import cKDTree
 
 from envs.assets.loader import AssetInstance, find_instance, list_instances
 from envs.cameras import DepthCameraRig, FusedCloud, sample_points
@@ -201,6 +202,7 @@ class ArticulatedGoalEnv(gym.Env):
         self.steps = 0
 
         self.world.set_qpos(np.asarray(spec.qpos_goal))
+        self._goal_link_pose = obj.links[self.target_link].entity_pose.to_transformation_matrix()
         goal_cloud = self.cameras.capture(obj.link_index_of_entity)
         idx = sample_points(goal_cloud, self.num_points, self._obs_rng)
         self._goal_obs = {"goal_pointcloud": goal_cloud.points[idx],
@@ -281,6 +283,16 @@ class ArticulatedGoalEnv(gym.Env):
         joint = self.object.articulation.get_active_joints()[self.episode_spec.target_joint]
         pose = joint.get_global_pose().to_transformation_matrix()
         return pose[:3, 0].copy(), pose[:3, 3].copy()  # PhysX joints move along / about their frame's x axis
+
+    def target_motion_to_goal(self) -> np.ndarray:
+        """Ground truth: the rigid motion (4×4, world) taking the target part from its current pose to the goal's."""
+        current = self.object.links[self.target_link].entity_pose.to_transformation_matrix()
+        return self._goal_link_pose @ np.linalg.inv(current)
+
+    def part_labels_of(self, points: np.ndarray) -> np.ndarray:
+        """Ground truth: the part label of each of ``points`` (taken from the current full-resolution render)."""
+        _, idx = cKDTree(self._cloud.points).query(np.asarray(points, dtype=np.float32))
+        return self._labels(self._cloud.link_index[idx])
 
     def _far_point_on_target(self, cloud: FusedCloud) -> np.ndarray:
         """A visible target-part point far from the joint axis (revolute) or its centroid (prismatic), link frame."""

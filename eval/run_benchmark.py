@@ -77,8 +77,7 @@ def run_episode(task: tuple[str, str, int]) -> dict:
     spec = env.unwrapped.sample_episode_spec(np.random.default_rng(seed), category)
     np.random.seed(seed % 2**32)  # the authors reseed before every episode; here with the episode's own seed
     torch.manual_seed(seed)
-    if hasattr(policy, "rng"):
-        policy.rng = np.random.default_rng(seed)
+    policy.seed(seed)
     obs, info = env.reset(seed=seed, options={"episode": spec})
     policy.reset(obs, info)
     trajectory = [info["normalized_distance"]]

@@ -8,7 +8,9 @@ import numpy as np
 
 @runtime_checkable
 class Policy(Protocol):
-    """``reset`` at the start of an episode, then ``act`` once per step."""
+    """``seed`` and ``reset`` at the start of an episode, then ``act`` once per step."""
+
+    def seed(self, seed: int) -> None: ...
 
     def reset(self, obs: Any, info: dict) -> None: ...
 

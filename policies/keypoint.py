@@ -5,8 +5,13 @@ F_i = k_goal,i − k_cur,i. Suction goes on the observed point nearest the keypo
 principle of leverage). The rigid motion of all keypoints is fitted (Kabsch); if its angle exceeds θ_thr = 0.1 rad the
 part is treated as rotating and the drag direction is the tangent obtained by rotating the suction keypoint by θ_thr
 about the fitted axis through the keypoint centroid (the authors' "interpolated intermediate state", reference notes
-§5.4); otherwise the flow itself. The drag length is λ·‖F_s‖ (paper: λ = 8; the released code used 10), clipped by
-the env. No joint-type classification is made.
+§5.4); otherwise the flow itself. The drag length is λ·‖F_s‖, clipped by the env. No joint-type classification is made.
+
+The gain: the paper's λ = 8 (code: 10) compensates the authors' PyBullet drag, which loses about 5 cm of every
+commanded drag and stalls on arcs (reference notes §5.5). This suite's suction drive tracks the commanded path, so
+the flow itself is the step that lands on the goal: the default is λ = 1 (measured with ground-truth keypoints,
+3 episodes per category: strict success 0.98 at λ = 1, 0.65 at λ = 2, 0.63 at λ = 4, which overshoot). The paper's
+λ stays available (``PAPER_GAIN``, policy ``keypoint-paper-gain``).
 
 When a step changed nothing the next step uses the keypoint with the next-largest flow; after all m keypoints failed
 in a row the policy gives up (it then returns actions that touch nothing), as the authors' loop stops.
@@ -22,6 +27,7 @@ from envs.suction import MAX_DISPLACEMENT
 from eval.perception import kabsch
 from policies.oracle import rotation_matrix
 
+DEFAULT_GAIN = 1.0  # λ for this suite's drive (see the module docstring)
 PAPER_GAIN = 8.0  # λ of the paper; the authors' code ran --action_distance_ratio 10
 ROTATION_THRESHOLD = 0.1  # θ_thr, rad (paper and code)
 # "Nothing changed": of the previous cloud's points within CHANGE_RADIUS of the suction point, fewer than
@@ -56,8 +62,9 @@ def drag_direction(kp_cur: np.ndarray, kp_goal: np.ndarray, index: int,
                    theta_threshold: float = ROTATION_THRESHOLD) -> np.ndarray:
     """Unit drag direction for keypoint ``index``: the rotation tangent if the keypoints turn, else their flow."""
     flow = kp_goal[index] - kp_cur[index]
-    rot, _ = kabsch(kp_cur, kp_goal)
-    angle, axis = rotation_angle_axis(rot)
+    angle, axis = 0.0, None
+    if len(kp_cur) >= 3:  # a rotation needs three non-collinear keypoints to be fitted
+        angle, axis = rotation_angle_axis(kabsch(kp_cur, kp_goal)[0])
     if angle > theta_threshold:
         rel = kp_cur[index] - kp_cur.mean(axis=0)
         tangent = rotation_matrix(axis, theta_threshold) @ rel - rel
@@ -72,13 +79,18 @@ def drag_direction(kp_cur: np.ndarray, kp_goal: np.ndarray, index: int,
 class KeypointPolicy:
     """Closed-loop keypoint policy; ``detector`` is anything with DESIGN §3.5's ``detect``."""
 
-    def __init__(self, detector: Detector, gain: float = PAPER_GAIN, theta_threshold: float = ROTATION_THRESHOLD,
+    def __init__(self, detector: Detector, gain: float = DEFAULT_GAIN, theta_threshold: float = ROTATION_THRESHOLD,
                  max_displacement: float = MAX_DISPLACEMENT):
         self.detector = detector
         self.gain = gain
         self.theta_threshold = theta_threshold
         self.max_displacement = max_displacement
         self.last: dict | None = None  # what the last step did, for videos and debugging
+
+    def seed(self, seed: int) -> None:
+        """Reseed a stochastic detector (random keypoints, FPS starts) for a reproducible episode."""
+        if hasattr(self.detector, "rng"):
+            self.detector.rng = np.random.default_rng(seed)
 
     def reset(self, obs: dict, info: dict) -> None:
         self.rank = 0  # 0 = the largest-flow keypoint
@@ -95,6 +107,10 @@ class KeypointPolicy:
             self.rank = 0 if changed(self._prev_cloud, cloud, self._prev_point) else self.rank + 1
         kp_cur, kp_goal = self.detector.detect(obs["pointcloud"], obs["goal_pointcloud"])
         kp_cur, kp_goal = np.asarray(kp_cur, np.float64), np.asarray(kp_goal, np.float64)
+        if len(kp_cur) == 0:  # the detector found nothing this time: touch nothing, count it as a failed step
+            self._prev_cloud, self._prev_point = cloud, cloud[0]
+            self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal}
+            return NO_OP_ACTION.copy()
         if self.rank >= len(kp_cur):
             self.gave_up = True
             self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "gave_up": True}
@@ -118,3 +134,28 @@ def changed(previous: np.ndarray, current: np.ndarray, point: np.ndarray) -> boo
         return True
     distance, _ = cKDTree(current).query(local)
     return bool(np.mean(distance > CHANGE_DISTANCE) > CHANGE_FRACTION)
+
+
+class GroundTruthKeypoints:
+    """A detector adapter giving the keypoint policy ground-truth correspondences (its upper bound): keypoints on
+    the target part of the current cloud and where the true motion to the goal takes them."""
+
+    def __init__(self, env, num_keypoints: int = 6, seed: int = 0):
+        from baselines.detectors.oracle import OracleDetector
+        self.env = env.unwrapped
+        if not hasattr(self.env, "target_motion_to_goal"):
+            raise ValueError("GroundTruthKeypoints needs an ArticulatedGoal-v0 env")
+        self.oracle = OracleDetector(num_keypoints, seed)
+
+    @property
+    def rng(self) -> np.random.Generator:
+        return self.oracle.rng
+
+    @rng.setter
+    def rng(self, value: np.random.Generator) -> None:
+        self.oracle.rng = value
+
+    def detect(self, pc_a: np.ndarray, pc_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        mask = self.env.part_labels_of(pc_a) == self.env.target_link
+        self.oracle.set_pair(self.env.target_motion_to_goal(), mask)
+        return self.oracle.detect(pc_a, pc_b)

@@ -29,6 +29,9 @@ class OraclePolicy:
             raise ValueError("OraclePolicy needs ArticulatedGoal-v0 with privileged=True and obs_mode='pointcloud'")
         self.max_displacement = max_displacement
 
+    def seed(self, seed: int) -> None:
+        pass  # deterministic
+
     def reset(self, obs: dict, info: dict) -> None:
         pass
 

@@ -14,6 +14,9 @@ class RandomActionPolicy:
         self.rng = np.random.default_rng(seed)
         self.max_displacement = max_displacement
 
+    def seed(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+
     def reset(self, obs: dict, info: dict) -> None:
         pass
 

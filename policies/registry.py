@@ -2,11 +2,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable
 
 import gymnasium as gym
 
 from policies.base import Policy
+from policies.keypoint import DEFAULT_GAIN, PAPER_GAIN
 
 
 @dataclass(frozen=True)
@@ -26,8 +28,42 @@ def _random_action(env, checkpoint, seed):
     return RandomActionPolicy(seed)
 
 
+def _keypoint_with(detector_name: str):
+    def factory(env, checkpoint, seed):
+        from baselines.detectors import make_detector
+        from policies.keypoint import KeypointPolicy
+        return KeypointPolicy(make_detector(detector_name, seed=seed))
+    return factory
+
+
+def _oracle_keypoints(env, checkpoint, seed):
+    from policies.keypoint import GroundTruthKeypoints, KeypointPolicy
+    return KeypointPolicy(GroundTruthKeypoints(env, seed=seed))
+
+
+def _transporter_keypoints(gain: float):
+    def factory(env, checkpoint, seed):
+        from policies.keypoint import KeypointPolicy
+        from transporter import KeypointDetector
+        path = Path(checkpoint) if checkpoint else DEFAULT_TRANSPORTER_CHECKPOINT
+        if not path.exists():
+            raise FileNotFoundError(f"Transporter checkpoint {path} does not exist (train one with "
+                                    f"`python -m transporter.train`, or pass --checkpoint)")
+        return KeypointPolicy(KeypointDetector.from_checkpoint(path), gain=gain)
+    return factory
+
+
+DEFAULT_TRANSPORTER_CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "transporter_cpu.pt"
+
 POLICIES: dict[str, PolicyEntry] = {
+    "keypoint": PolicyEntry(_transporter_keypoints(DEFAULT_GAIN), {},
+                            "the paper's policy on 3D Implicit Transporter keypoints"),
+    "keypoint-paper-gain": PolicyEntry(_transporter_keypoints(PAPER_GAIN), {},
+                                       "the same with the paper's gain λ = 8"),
     "oracle": PolicyEntry(_oracle, {"privileged": True}, "ground-truth articulation (upper bound)"),
+    "oracle-kp": PolicyEntry(_oracle_keypoints, {}, "the keypoint policy on ground-truth keypoints"),
+    "random-kp": PolicyEntry(_keypoint_with("random"), {}, "the keypoint policy on random keypoints"),
+    "iss-kp": PolicyEntry(_keypoint_with("iss"), {}, "the keypoint policy on ISS+FPFH keypoints"),
     "random-action": PolicyEntry(_random_action, {}, "random point, random direction (floor)"),
 }
 

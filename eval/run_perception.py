@@ -1,0 +1,248 @@
+"""The perception benchmark: correspondent keypoints of a detector on the fixed test pairs (paper §4.3, Tab. 1).
+
+    python eval/run_perception.py --detector random --split test_seen --mask
+    python eval/run_perception.py --detector iss --split test_unseen --no-mask --out results/perception/x
+    python eval/run_perception.py --detector oracle --split test_seen --categories Laptop,Kettle
+
+Pairs come from ``eval.perception_pairs`` on the sequences of ``--data`` (default ``data/perception/<split>``,
+written by ``python -m transporter.make_dataset``); metrics from ``eval.perception``. ``--mask`` gives the detector
+the ground-truth moving-part masks (the paper's setting for its baselines in Tab. 1); ``--no-mask`` does not.
+Each finished pair is appended to ``OUT/pairs.jsonl`` at once, so an interrupted run resumes; ``OUT/summary.md`` and
+``OUT/summary.csv`` hold the per-category table (the split mean is the plain mean over categories), and
+``OUT/keypoints.png`` shows a few pairs with corresponding keypoints in the same colours.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+import zlib
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
+
+from baselines.detectors import DETECTORS, DEFAULT_NUM_KEYPOINTS, make_detector  # noqa: E402
+from envs.categories import TEST_CATEGORIES, TRAIN_CATEGORIES  # noqa: E402
+from eval.perception import RR_THRESHOLDS, pair_metrics, relative_motion  # noqa: E402
+from eval.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs  # noqa: E402
+from eval.summary import read_episodes  # noqa: E402
+from transporter.sequences import load_sequence  # noqa: E402
+
+SPLIT_CATEGORIES = {"test_seen": TRAIN_CATEGORIES, "test_unseen": TEST_CATEGORIES}
+METRICS = ("ackd", *(f"rr@{r:g}" for r in RR_THRESHOLDS), "add")
+FIGURE_PAIRS = 4
+FIGURE_POINTS = 1500  # per cloud, so the keypoints stay visible
+
+
+@lru_cache(maxsize=64)
+def _sequence(path: str) -> dict:
+    return load_sequence(path)
+
+
+def evaluate_pair(detector, root: Path, pair: EvalPair, use_mask: bool, seed: int) -> dict:
+    """Run the detector on one pair and score it; returns the pair's JSON record."""
+    seq = _sequence(str(root / pair.sequence))
+    a, b = pair.source, pair.target
+    pc_a, pc_b = seq["points"][a], seq["points"][b]
+    part_a = seq["link_index"][a] == seq["moving_link"]
+    part_b = seq["link_index"][b] == seq["moving_link"]
+    T_gt = relative_motion(seq["moving_link_pose"][a], seq["moving_link_pose"][b])
+    if hasattr(detector, "rng"):
+        detector.rng = np.random.default_rng(zlib.crc32(f"{seed}/{pair.key}".encode()))
+    if detector.needs_ground_truth:
+        detector.set_pair(T_gt, part_a)
+    t0 = time.perf_counter()
+    kp_a, kp_b = detector.detect(pc_a, pc_b, part_a if use_mask else None, part_b if use_mask else None)
+    wall = time.perf_counter() - t0
+    metrics = pair_metrics(kp_a, kp_b, T_gt, pc_a[part_a])
+    return {"key": pair.key, "category": pair.category, "instance": seq["instance"], "sequence": pair.sequence,
+            "source": a, "target": b, "joint_type": seq["joint_type"],
+            "fraction_change": float(abs(seq["fractions"][b] - seq["fractions"][a])), **metrics,
+            "kp_source": np.round(kp_a, 5).tolist(), "kp_target": np.round(kp_b, 5).tolist(), "detect_s": wall}
+
+
+# ------------------------------------------------------------------------------------------------ tables
+def category_table(records: list[dict], categories: list[str]) -> list[dict]:
+    """One row per category with pairs (mean of each metric), then the split mean over those categories."""
+    rows = []
+    for cat in categories:
+        rs = [r for r in records if r["category"] == cat]
+        if rs:
+            rows.append({"category": cat, "pairs": len(rs),
+                         **{m: float(np.mean([r[m] for r in rs])) for m in METRICS},
+                         "empty": sum(r["n_keypoints"] == 0 for r in rs)})
+    if rows:
+        rows.append({"category": "Mean", "pairs": sum(r["pairs"] for r in rows),
+                     **{m: float(np.mean([r[m] for r in rows])) for m in METRICS},
+                     "empty": sum(r["empty"] for r in rows)})
+    return rows
+
+
+def write_summary(out: Path, title: str, rows: list[dict]) -> None:
+    header = ["category", "pairs", *METRICS, "empty"]
+    with open(out / "summary.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=header)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in r.items()})
+    lines = [f"# {title}", "",
+             "ACKD and ADD in metres (lower is better); RR = fraction of keypoints within 0.1 / 0.05 m of the true "
+             "motion (higher is better); 'empty' = pairs where the detector found no keypoint (scored RR 0, "
+             "ACKD = ADD = 0.5 m).", "",
+             "| " + " | ".join(["Category", "Pairs", "ACKD", "RR@0.1", "RR@0.05", "ADD", "Empty"]) + " |",
+             "|" + "---|" * 7]
+    for r in rows:
+        name = f"**{r['category']}**" if r["category"] == "Mean" else r["category"]
+        lines.append(f"| {name} | {r['pairs']} | " + " | ".join(f"{r[m]:.3f}" for m in METRICS)
+                     + f" | {r['empty']} |")
+    (out / "summary.md").write_text("\n".join(lines) + "\n")
+
+
+def write_figure(out: Path, root: Path, records: list[dict], title: str) -> None:
+    """Source and target clouds of a few pairs (one per category), keypoints i drawn in colour i in both."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    chosen, seen = [], set()
+    for r in records:
+        if r["category"] not in seen and r["n_keypoints"] > 0:
+            chosen.append(r)
+            seen.add(r["category"])
+        if len(chosen) == FIGURE_PAIRS:
+            break
+    if not chosen:
+        return
+    fig = plt.figure(figsize=(8, 3.6 * len(chosen)))
+    colours = plt.get_cmap("tab10")
+    rng = np.random.default_rng(0)
+    for row, r in enumerate(chosen):
+        seq = _sequence(str(root / r["sequence"]))
+        kps = (np.asarray(r["kp_source"]), np.asarray(r["kp_target"]))
+        frames = (r["source"], r["target"])
+        for col in range(2):
+            ax = fig.add_subplot(len(chosen), 2, 2 * row + col + 1, projection="3d")
+            pts, lab = seq["points"][frames[col]], seq["link_index"][frames[col]]
+            idx = rng.choice(len(pts), size=min(FIGURE_POINTS, len(pts)), replace=False)
+            moving = lab[idx] == seq["moving_link"]
+            ax.scatter(*pts[idx][~moving].T, s=1, c="0.75", depthshade=False)
+            ax.scatter(*pts[idx][moving].T, s=1, c="0.45", depthshade=False)
+            for i, k in enumerate(kps[col]):
+                ax.scatter(*k, s=60, color=colours(i % 10), edgecolors="k", depthshade=False)
+            ax.set_title(f"{r['category']} {r['instance']} {'source' if col == 0 else 'target'} "
+                         f"(frame {frames[col]})" + (f"\nACKD {r['ackd']:.3f} m" if col else ""), fontsize=8)
+            ax.set_box_aspect(np.ptp(pts, axis=0) + 1e-3)
+            ax.set_axis_off()
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out / "keypoints.png", dpi=90)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------------------ driver
+def _check_config(out: Path, config: dict) -> None:
+    """A run folder belongs to one configuration; resuming with another would mix results."""
+    path = out / "config.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        keys = ("detector", "checkpoint", "split", "mask", "num_keypoints", "seed", "pair_seed", "data")
+        if any(old.get(k) != config.get(k) for k in keys):
+            raise SystemExit(f"{out} holds a run with a different configuration ({ {k: old.get(k) for k in keys} }); "
+                             f"use another --out")
+    path.write_text(json.dumps(config, indent=1))
+
+
+def _repair_torn_tail(path: Path) -> None:
+    if path.exists() and path.stat().st_size and not path.read_bytes().endswith(b"\n"):
+        text = path.read_text()
+        path.write_text(text[: text.rfind("\n") + 1])
+
+
+def run(args: argparse.Namespace) -> Path:
+    root, out = Path(args.data), Path(args.out)
+    categories = list(args.categories or SPLIT_CATEGORIES[args.split])
+    bad = [c for c in categories if c not in SPLIT_CATEGORIES[args.split]]
+    if bad:
+        raise SystemExit(f"categories {bad} are not in split {args.split}; valid: "
+                         f"{', '.join(SPLIT_CATEGORIES[args.split])}")
+    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint)
+    pairs = evaluation_pairs(root, categories, args.pairs_per_category, args.pair_seed)
+    short = {c: sum(p.category == c for p in pairs) for c in categories}
+    for c, n in short.items():
+        if n < args.pairs_per_category:
+            print(f"warning: {c} has only {n} evaluation pairs in {root}", file=sys.stderr)
+    out.mkdir(parents=True, exist_ok=True)
+    config = {"detector": args.detector, "checkpoint": args.checkpoint, "split": args.split, "mask": args.mask,
+              "num_keypoints": args.num_keypoints, "seed": args.seed, "pair_seed": args.pair_seed,
+              "data": str(root), "categories": categories, "pairs_per_category": args.pairs_per_category}
+    _check_config(out, config)
+    log_path = out / "pairs.jsonl"
+    _repair_torn_tail(log_path)
+    done = {r["key"] for r in read_episodes(log_path)}
+    todo = [p for p in pairs if p.key not in done]
+    setting = "w/ mask" if args.mask else "w/o mask"
+    print(f"{args.detector} ({setting}) on {args.split}: {len(pairs)} pairs, {len(pairs) - len(todo)} already "
+          f"done, {len(todo)} to run -> {out}")
+    t0 = time.perf_counter()
+    with open(log_path, "a") as log, tqdm(total=len(todo), unit="pair") as bar:
+        for pair in todo:
+            record = evaluate_pair(detector, root, pair, args.mask, args.seed)
+            log.write(json.dumps(record) + "\n")
+            log.flush()
+            os.fsync(log.fileno())
+            bar.update(1)
+            bar.set_postfix(category=pair.category, ackd=f"{record['ackd']:.3f}")
+    if todo:
+        print(f"ran {len(todo)} pairs in {time.perf_counter() - t0:.0f} s")
+    keys = {p.key for p in pairs}
+    records = [r for r in read_episodes(log_path) if r["key"] in keys]
+    title = f"{args.detector} ({setting}), {args.split}, m = {args.num_keypoints}"
+    write_summary(out, title, category_table(records, categories))
+    write_figure(out, root, records, title)
+    print((out / "summary.md").read_text())
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p.add_argument("--detector", required=True, choices=DETECTORS, help="keypoint detector to evaluate")
+    p.add_argument("--checkpoint", help="model checkpoint for the transporter detector")
+    p.add_argument("--split", required=True, choices=sorted(SPLIT_CATEGORIES), help="test split")
+    p.add_argument("--categories", type=lambda s: s.split(","), help="comma-separated categories (default: all)")
+    p.add_argument("--pairs-per-category", type=int, default=DEFAULT_PAIRS_PER_CATEGORY,
+                   help="evaluation pairs per category (default: %(default)s, the paper's)")
+    p.add_argument("--mask", action=argparse.BooleanOptionalAction, default=False,
+                   help="give the detector the ground-truth moving-part masks (default: --no-mask)")
+    p.add_argument("--num-keypoints", type=int, default=DEFAULT_NUM_KEYPOINTS,
+                   help="keypoints per cloud, m (default: %(default)s, the paper's)")
+    p.add_argument("--data", help="sequence folder (default: data/perception/<split>)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the detector's random draws (default: 0)")
+    p.add_argument("--pair-seed", type=int, default=0, help="seed that selects the evaluation pairs (default: 0)")
+    p.add_argument("--out", help="results folder (default: results/perception/<split>/<detector>[-mask])")
+    return p
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    if args.num_keypoints < 1:
+        raise SystemExit(f"--num-keypoints must be positive, got {args.num_keypoints}")
+    args.data = args.data or f"data/perception/{args.split}"
+    if args.out is None:
+        suffix = "" if args.detector == "oracle" else ("-mask" if args.mask else "-nomask")
+        args.out = f"results/perception/{args.split}/{args.detector}{suffix}"
+    try:
+        run(args)
+    except (NotImplementedError, FileNotFoundError) as exc:
+        raise SystemExit(str(exc)) from exc
+
+
+if __name__ == "__main__":
+    main()
