@@ -29,6 +29,10 @@ test: setup
 test-slow: setup
 	$(PY) -m pytest -q -m slow
 
+# The main job: the paper's keypoint policy with the shipped Transporter checkpoint, quick protocol.
+benchmark: setup
+	$(PY) eval/run_benchmark.py --policy keypoint --workers 2
+
 validate: setup
 	$(PY) -m envs.assets.validate
 

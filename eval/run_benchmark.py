@@ -51,10 +51,12 @@ def task_key(split: str, category: str, index: int) -> str:
 _WORKER: dict = {}
 
 
-def _init_worker(policy: str, checkpoint: str | None, seed: int, env_kwargs: dict) -> None:
+def _init_worker(policy: str, checkpoint: str | None, seed: int, env_kwargs: dict, video: int = 0,
+                 video_dir: str | None = None) -> None:
     import torch
     torch.set_num_threads(1)
-    _WORKER.update(policy=policy, checkpoint=checkpoint, seed=seed, env_kwargs=env_kwargs, envs={})
+    _WORKER.update(policy=policy, checkpoint=checkpoint, seed=seed, env_kwargs=env_kwargs, envs={}, video=video,
+                   video_dir=video_dir)
 
 
 def _env_for(split: str):
@@ -80,15 +82,24 @@ def run_episode(task: tuple[str, str, int]) -> dict:
     policy.seed(seed)
     obs, info = env.reset(seed=seed, options={"episode": spec})
     policy.reset(obs, info)
+    recorder = None
+    if index < _WORKER["video"]:
+        from eval.video import EpisodeRecorder
+        recorder = EpisodeRecorder()
     trajectory = [info["normalized_distance"]]
     attached = on_target = 0
     done = False
     while not done:
-        obs, _, terminated, truncated, info = env.step(policy.act(obs))
+        action = policy.act(obs)
+        if recorder is not None:
+            recorder.add(obs, action, info, getattr(policy, "last", None))
+        obs, _, terminated, truncated, info = env.step(action)
         trajectory.append(info["normalized_distance"])
         attached += info["attached"]
         on_target += info["on_target_link"]
         done = terminated or truncated
+    if recorder is not None:
+        recorder.save(Path(_WORKER["video_dir"]) / f"{split}_{category}_{index}.gif")
     return {"key": task_key(*task), "split": split, "category": category, "index": index,
             "instance": info["instance"], "joint_type": info["joint_type"], "policy": _WORKER["policy"],
             "success": bool(info["success"]), "success_paper": bool(info["success_paper"]),
@@ -119,7 +130,7 @@ def run(args: argparse.Namespace) -> Path:
           f"{len(tasks) - len(todo)} already done, {len(todo)} to run, {args.workers} worker(s) -> {out}")
     _repair_torn_tail(out / "episodes.jsonl")
     t0 = time.perf_counter()
-    init = (args.policy, args.checkpoint, args.seed, args.env_kwargs)
+    init = (args.policy, args.checkpoint, args.seed, args.env_kwargs, args.video, str(out / "videos"))
     with open(out / "episodes.jsonl", "a") as log, tqdm(total=len(todo), unit="ep") as bar:
         if args.workers > 1 and len(todo) > 1:
             with mp.get_context("spawn").Pool(args.workers, initializer=_init_worker, initargs=init) as pool:
@@ -210,6 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="benchmark seed: selects the episode set (default: 0)")
     p.add_argument("--camera-resolution", type=lambda s: tuple(int(v) for v in s.split("x")),
                    help="override the env's camera resolution, WxH")
+    p.add_argument("--video", type=int, default=0, metavar="N",
+                   help="save GIFs of the first N episodes of each category to OUT/videos (default: none)")
     p.add_argument("--out", help="results folder (default: results/benchmark/<policy>)")
     p.add_argument("--merge", nargs="+", metavar="DIR", help="merge these shard folders into --out and exit")
     p.add_argument("--compare", nargs="+", metavar="DIR", help="write a comparison table of these runs and exit")
