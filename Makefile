@@ -7,7 +7,7 @@ TORCH_PIN := torch==2.13.0
 
 .PHONY: setup test test-slow benchmark validate contact-sheet bench-env clean
 
-setup: $(STAMP) .render-ok
+setup: $(STAMP) .render-ok .open3d-ok
 
 $(STAMP): setup.cfg pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -21,6 +21,11 @@ $(STAMP): setup.cfg pyproject.toml
 .render-ok: $(STAMP)
 	@$(PY) -m envs.render_check || { bash scripts/install_vulkan_driver.sh && $(PY) -m envs.render_check; } \
 	  || { echo "SAPIEN cannot render on this machine: see the messages above and README 'Rendering'."; exit 1; }
+	@touch $@
+
+# Open3D (ISS/FPFH baselines) needs libusb-1.0 from the system.
+.open3d-ok: $(STAMP)
+	@$(PY) -c "import open3d" 2>/dev/null || { bash scripts/install_open3d_libs.sh && $(PY) -c "import open3d"; }
 	@touch $@
 
 test: setup
@@ -43,4 +48,4 @@ bench-env: setup
 	$(PY) eval/bench_env.py
 
 clean:
-	rm -rf $(VENV) .render-ok .pytest_cache
+	rm -rf $(VENV) .render-ok .open3d-ok .pytest_cache

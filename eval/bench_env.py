@@ -21,15 +21,8 @@ from tqdm import tqdm
 
 import envs  # noqa: F401  (registers ArticulatedGoal-v0)
 from envs.categories import ALL_CATEGORIES, TRAIN_CATEGORIES
+from envs.cli import parse_resolution
 from policies.oracle import OraclePolicy
-
-
-def parse_resolution(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"resolution must look like 320x240, got {text!r}") from exc
-    return w, h
 
 
 def bench_suite(resolution: tuple[int, int], episodes: int, seed: int) -> dict:

@@ -26,6 +26,7 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
 from envs.categories import TEST_CATEGORIES, TRAIN_CATEGORIES  # noqa: E402
+from envs.cli import parse_resolution, parse_shard  # noqa: E402
 from envs.episodes import benchmark_seed  # noqa: E402
 from eval.summary import read_episodes, write_summary  # noqa: E402
 from policies.registry import POLICIES, make_policy, policy_entry  # noqa: E402
@@ -195,16 +196,6 @@ def merge(folders: list[str], out: str) -> None:
     print((dest / "summary.md").read_text())
 
 
-def parse_shard(text: str) -> tuple[int, int]:
-    try:
-        i, n = (int(v) for v in text.split("/"))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"--shard takes i/n, got {text!r}") from exc
-    if not 0 <= i < n:
-        raise argparse.ArgumentTypeError(f"--shard i/n needs 0 <= i < n, got {text!r}")
-    return i, n
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
@@ -219,7 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: %(default)s)")
     p.add_argument("--shard", type=parse_shard, help="run only shard i of n (i/n), for job arrays")
     p.add_argument("--seed", type=int, default=0, help="benchmark seed: selects the episode set (default: 0)")
-    p.add_argument("--camera-resolution", type=lambda s: tuple(int(v) for v in s.split("x")),
+    p.add_argument("--camera-resolution", type=parse_resolution,
                    help="override the env's camera resolution, WxH")
     p.add_argument("--video", type=int, default=0, metavar="N",
                    help="save GIFs of the first N episodes of each category to OUT/videos (default: none)")

@@ -101,6 +101,12 @@ def test_load_sequence_rejects_bad_files(tiny_root, tmp_path):
     truncated.write_bytes((tiny_root / "Laptop" / "26_0.npz").read_bytes()[:500])
     with pytest.raises(ValueError, match="1_0.npz"):
         load_sequence(truncated)
+    garbage = tmp_path / "Laptop" / "4_0.npz"
+    garbage.write_bytes(b"not a zip file")
+    with pytest.raises(ValueError, match="4_0.npz: unreadable"):
+        load_sequence(garbage)
+    with pytest.raises(FileNotFoundError, match="5_0.npz"):
+        load_sequence(tmp_path / "Laptop" / "5_0.npz")
     missing = tmp_path / "Laptop" / "2_0.npz"
     np.savez(missing, points=good["points"])
     with pytest.raises(ValueError, match="2_0.npz.*missing keys"):

@@ -1,0 +1,39 @@
+"""Keypoint detectors behind one interface (DESIGN §3.5; ``base.KeypointDetector``), made by name."""
+from __future__ import annotations
+
+from baselines.detectors.base import DEFAULT_NUM_KEYPOINTS, KeypointDetector
+
+DETECTORS = ("random", "iss", "oracle", "transporter")
+
+
+def make_detector(name: str, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, seed: int = 0,
+                  checkpoint: str | None = None) -> KeypointDetector:
+    """A detector by name. ``seed`` seeds the random and oracle draws and the Transporter's input resampling (ISS
+    is deterministic); ``checkpoint`` is the learned Transporter's (default: the shipped
+    ``checkpoints/transporter_cpu.pt``)."""
+    if name == "random":
+        from baselines.detectors.random_points import RandomDetector
+        return RandomDetector(num_keypoints, seed)
+    if name == "iss":
+        from baselines.detectors.iss import ISSDetector
+        return ISSDetector(num_keypoints)
+    if name == "oracle":
+        from baselines.detectors.oracle import OracleDetector
+        return OracleDetector(num_keypoints, seed)
+    if name == "transporter":
+        from pathlib import Path
+
+        from transporter.detector import DEFAULT_CHECKPOINT, KeypointDetector
+        path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
+        if not path.is_file():
+            raise FileNotFoundError(f"Transporter checkpoint {path} does not exist (train one with "
+                                    f"`python -m transporter.train`, or pass --checkpoint)")
+        detector = KeypointDetector.from_checkpoint(path, seed=seed)
+        if detector.num_keypoints != num_keypoints:
+            raise ValueError(f"the checkpoint's model detects {detector.num_keypoints} keypoints, "
+                             f"not {num_keypoints}")
+        return detector
+    raise ValueError(f"unknown detector {name!r}; valid detectors: {', '.join(DETECTORS)}")
+
+
+__all__ = ["DETECTORS", "DEFAULT_NUM_KEYPOINTS", "KeypointDetector", "make_detector"]

@@ -1,0 +1,50 @@
+"""The ground-truth oracle: m points spread over the moving part of the source cloud and their true positions in
+the target. An upper bound for every detector, and a check of the metric code (ACKD = 0, ADD ≈ 0).
+
+It needs the pair's ground truth: call ``set_pair(T_gt, part_mask_a)`` before ``detect``, with ``T_gt`` the 4x4
+world-frame motion of the moving link from A to B (``eval.perception.relative_motion``) and ``part_mask_a`` the
+boolean moving-part mask of ``pc_a``. Points are chosen by farthest-point sampling from a seeded start, so the
+Kabsch fit of ADD is well conditioned; ``pc_b`` is not used.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from baselines.detectors.base import DEFAULT_NUM_KEYPOINTS, check_cloud, check_mask, empty
+
+
+def farthest_point_indices(points: np.ndarray, m: int, start: int) -> np.ndarray:
+    chosen = [start]
+    dist = np.linalg.norm(points - points[start], axis=1)
+    for _ in range(min(m, len(points)) - 1):
+        chosen.append(int(dist.argmax()))
+        dist = np.minimum(dist, np.linalg.norm(points - points[chosen[-1]], axis=1))
+    return np.asarray(chosen, dtype=int)
+
+
+class OracleDetector:
+    needs_ground_truth = True
+
+    def __init__(self, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, seed: int = 0) -> None:
+        self.num_keypoints = int(num_keypoints)
+        self.rng = np.random.default_rng(seed)
+        self._pair: tuple[np.ndarray, np.ndarray] | None = None
+
+    def set_pair(self, T_gt, part_mask_a) -> None:
+        T = np.asarray(T_gt, dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ValueError(f"T_gt must be a finite 4x4 matrix, got shape {T.shape}")
+        self._pair = (T, np.asarray(part_mask_a))
+
+    def detect(self, pc_a, pc_b, mask_a=None, mask_b=None) -> tuple[np.ndarray, np.ndarray]:
+        if self._pair is None:
+            raise RuntimeError("the oracle detector needs the ground truth: call set_pair(T_gt, part_mask_a) first")
+        pc_a = check_cloud(pc_a, "pc_a")
+        T, part = self._pair
+        part = check_mask(part, len(pc_a), "part_mask_a")
+        idx = np.flatnonzero(part)
+        if len(idx) == 0:
+            return empty()
+        pts = pc_a[idx]
+        kp_a = pts[farthest_point_indices(pts, self.num_keypoints, int(self.rng.integers(len(pts))))]
+        return kp_a, kp_a @ T[:3, :3].T + T[:3, 3]

@@ -1,0 +1,120 @@
+"""Training samples: ordered frame triplets of one sequence, augmented, normalized, with occupancy queries.
+
+A sample (notes §3.3, with its bugs fixed) is three frames i₁ < i₂ < i₃ of one sequence whose consecutive joint
+changes lie in ``gap_range`` (fraction of the joint range; the authors' 5–14 states of 0.03), in time order or
+reversed with probability ½ (the losses ignore direction; the authors' index wrap-around made 60% of triplets
+unordered, B3). All frames get one extra yaw about world z and per-point Gaussian jitter (the authors' jitter was a
+constant shift, B2), are resampled to N₁ points, and are normalized by their joint bounding box (all three frames, B1).
+Occupancy queries of frame 2: points of its clean cloud (label 1) and uniform points of the cube (label 0).
+
+Training indices are global sample numbers 0, 1, 2, … (see :class:`SampleStream`): sample k is drawn from a seeded
+RNG of (seed, k) from a per-epoch permutation, so a run is reproducible and resumes mid-epoch exactly, whatever the
+worker count. Validation indices 0 … size−1 are fixed samples (B4: the authors' val set was re-augmented each time).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset, Sampler
+
+from transporter.config import DataConfig
+from transporter.normalize import resample_indices, shared_frame, to_normalized
+from transporter.sequences import list_sequences, load_sequence
+
+TRAIN_STREAM, VAL_STREAM = 0, 1  # RNG stream ids: train and val never share draws
+
+
+def ordered_triplets(fractions: np.ndarray, gap_range: tuple[float, float]) -> np.ndarray:
+    """All (i₁, i₂, i₃), i₁ < i₂ < i₃, whose two joint changes lie in ``gap_range`` -> (K, 3) int."""
+    lo, hi = gap_range
+    gap = np.abs(fractions[None, :] - fractions[:, None])
+    ok = (gap >= lo - 1e-6) & (gap <= hi + 1e-6)  # tolerance: fractions are float32 multiples of the step
+    t = len(fractions)
+    return np.array([(a, b, c) for a in range(t) for b in range(a + 1, t) for c in range(b + 1, t)
+                     if ok[a, b] and ok[b, c]], dtype=np.int64).reshape(-1, 3)
+
+
+def yaw_matrix(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class TripletDataset(Dataset):
+    """Triplet samples of the sequences under ``root`` (optionally only ``categories``), held in memory."""
+
+    def __init__(self, root: str | Path, cfg: DataConfig, seed: int, val_size: int | None = None,
+                 categories: list[str] | None = None):
+        self.cfg, self.seed, self.val_size = cfg, seed, val_size
+        paths = list_sequences(root, categories)
+        if not paths:
+            raise FileNotFoundError(f"{root}: no sequence files (expected <Category>/<instance>_<k>.npz)")
+        self.points, self.triplets = [], []
+        for path in paths:
+            seq = load_sequence(path)
+            triplets = ordered_triplets(seq["fractions"], cfg.gap_range)
+            if not len(triplets):
+                raise ValueError(f"{path}: no frame triplet with joint changes in {cfg.gap_range} of the range "
+                                 f"(fractions {np.round(seq['fractions'], 3).tolist()})")
+            self.points.append(seq["points"].astype(np.float16))  # the files' precision; halves the memory
+            self.triplets.append(triplets)
+        self.paths = paths
+        self.epoch_size = sum(len(p) for p in self.points)  # one middle frame per stored frame, as the authors
+        self._order: tuple[int, np.ndarray] | None = None
+
+    def __len__(self) -> int:
+        return self.val_size if self.val_size is not None else self.epoch_size
+
+    def _sequence_of(self, k: int) -> int:
+        if self.val_size is not None:
+            return k % len(self.points)
+        epoch, pos = divmod(k, self.epoch_size)
+        if self._order is None or self._order[0] != epoch:
+            perm = np.random.default_rng((self.seed, TRAIN_STREAM, epoch, 0)).permutation(self.epoch_size)
+            self._order = (epoch, perm % len(self.points))
+        return int(self._order[1][pos])
+
+    def __getitem__(self, k: int) -> dict[str, torch.Tensor]:
+        if self.val_size is not None and not 0 <= k < self.val_size:
+            raise IndexError(k)
+        s = self._sequence_of(k)
+        rng = np.random.default_rng((self.seed, VAL_STREAM if self.val_size is not None else TRAIN_STREAM, k, 1))
+        return make_sample(self.points[s], self.triplets[s], self.cfg, rng)
+
+
+def make_sample(points: np.ndarray, triplets: np.ndarray, cfg: DataConfig,
+                rng: np.random.Generator) -> dict[str, torch.Tensor]:
+    """One training sample from a sequence's frames (T, N, 3) world metres and its valid triplets."""
+    frames = triplets[rng.integers(len(triplets))]
+    if rng.random() < 0.5:
+        frames = frames[::-1]
+    rot = yaw_matrix(rng.uniform(-cfg.yaw_range, cfg.yaw_range))
+    clouds = [points[f].astype(np.float64) @ rot.T for f in frames]
+    inputs = []
+    for cloud in clouds:
+        picked = cloud[resample_indices(len(cloud), cfg.num_points, rng)]
+        noise = np.clip(rng.normal(0.0, cfg.jitter_sigma, picked.shape), -cfg.jitter_clip, cfg.jitter_clip)
+        inputs.append(picked + noise)
+    center, scale = shared_frame(inputs)
+    on = clouds[1][resample_indices(len(clouds[1]), cfg.on_queries, rng)]
+    off = rng.uniform(-0.5, 0.5, (cfg.off_queries, 3)).astype(np.float32)
+    queries = np.concatenate([to_normalized(on, center, scale), off])
+    labels = np.concatenate([np.ones(cfg.on_queries), np.zeros(cfg.off_queries)]).astype(np.float32)
+    pc1, pc2, pc3 = (torch.from_numpy(to_normalized(c, center, scale)) for c in inputs)
+    return {"pc1": pc1, "pc2": pc2, "pc3": pc3, "queries": torch.from_numpy(queries),
+            "labels": torch.from_numpy(labels)}
+
+
+class SampleStream(Sampler[int]):
+    """Endless global sample numbers for one rank: start + rank, start + rank + world, … (resume = a new start)."""
+
+    def __init__(self, start: int = 0, rank: int = 0, world: int = 1):
+        self.start, self.rank, self.world = start, rank, world
+
+    def __iter__(self) -> Iterator[int]:
+        k = self.start + self.rank
+        while True:
+            yield k
+            k += self.world

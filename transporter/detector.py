@@ -1,0 +1,74 @@
+"""Keypoint detector API of the trained Transporter (DESIGN §3.5): world-frame clouds in, world keypoints out.
+
+``detect(pc_a, pc_b)`` resamples both clouds to the model's N₁ points with a fixed seed, normalizes them by their
+joint bounding box (notes §1.2), runs the keypoint pass and maps the keypoints back to the world. It is a pure
+function of its inputs: the same pair always gives the same keypoints, and translating or scaling both clouds
+translates or scales the keypoints (up to float rounding). With ground-truth part masks (the paper's "w/ mask"
+setting for its baselines), only the masked points are given to the network, so every keypoint lies on the part.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from transporter.checkpoint import load_model
+from transporter.config import TransporterConfig
+from transporter.model import Transporter
+from transporter.normalize import keypoints_to_world, resample_indices, shared_frame, to_normalized
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "transporter_cpu.pt"  # the shipped one
+
+
+class KeypointDetector:
+    """m corresponding keypoints of two world-frame clouds; rows i of ``kp_a`` and ``kp_b`` correspond."""
+
+    needs_ground_truth = False
+
+    def __init__(self, model: Transporter, config: TransporterConfig, num_points: int | None = None,
+                 device: str | torch.device = "cpu", seed: int = 0, meta: dict | None = None):
+        self.model = model.to(device).eval()
+        self.config = config
+        self.num_points = num_points or config.data.num_points
+        self.device = torch.device(device)
+        self.seed = seed
+        self.meta = meta or {}
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path = DEFAULT_CHECKPOINT, device: str | torch.device | None = None,
+                        num_points: int | None = None, seed: int = 0) -> "KeypointDetector":
+        """Load a checkpoint written by ``transporter.train`` (``CheckpointError`` if unusable)."""
+        model, config, meta = load_model(path)
+        device = device or ("cuda" if torch.cuda.is_available() else "cpu")
+        return cls(model, config, num_points=num_points, device=device, seed=seed, meta=meta)
+
+    @property
+    def num_keypoints(self) -> int:
+        return self.config.model.num_keypoints
+
+    def detect(self, pc_a: np.ndarray, pc_b: np.ndarray, mask_a: np.ndarray | None = None,
+               mask_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """pc_a (N, 3), pc_b (M, 3) world metres [, boolean part masks] -> kp_a, kp_b (m, 3) float64 world metres."""
+        clouds = []
+        for name, pc, mask in (("pc_a", pc_a, mask_a), ("pc_b", pc_b, mask_b)):
+            pc = np.asarray(pc, dtype=np.float64)
+            if pc.ndim != 2 or pc.shape[1] != 3 or len(pc) == 0 or not np.isfinite(pc).all():
+                raise ValueError(f"{name} must be a non-empty, finite (N, 3) array, got shape {pc.shape}")
+            if mask is not None:
+                mask = np.asarray(mask)
+                if mask.dtype != bool or mask.shape != (len(pc),):
+                    raise ValueError(f"mask of {name} must be boolean of shape ({len(pc)},), got {mask.dtype} "
+                                     f"{mask.shape}")
+                if not mask.any():
+                    return np.zeros((0, 3)), np.zeros((0, 3))
+                pc = pc[mask]
+            clouds.append(pc)
+        rng = np.random.default_rng(self.seed)
+        picked = [pc[resample_indices(len(pc), self.num_points, rng)] for pc in clouds]
+        center, scale = shared_frame(picked)
+        batch = [torch.from_numpy(to_normalized(pc, center, scale)).unsqueeze(0).to(self.device) for pc in picked]
+        with torch.inference_mode():
+            kp_a, kp_b = self.model.keypoints(*batch)
+        return (keypoints_to_world(kp_a[0].cpu().numpy(), center, scale),
+                keypoints_to_world(kp_b[0].cpu().numpy(), center, scale))

@@ -1,0 +1,220 @@
+"""Generate perception sequences (DESIGN §3.4): one object, one joint swept through its range, fused clouds per state.
+
+    python -m transporter.make_dataset --split train --out data/perception/train
+    python -m transporter.make_dataset --split test_seen --out data/perception/test_seen --shard 0/4
+
+For each instance and sequence k: a random yaw U(±45°), UMPNet's initial-value rule for every movable joint
+(``envs.episodes.sample_initial_qpos``), then one movable joint, drawn uniformly (the authors always took the first:
+reference notes §3.1), is set to lower + f·range for T fractions f evenly spaced in [0.1, 1.0] (the authors used 31
+states 0.10…1.00). Each state is rendered by the env's three cameras (``envs.cameras``), fused, and sampled to N
+points. Everything is deterministic in (seed, split, category, instance, k), so shards and reruns give the same
+files. A file is written atomically, and a rerun skips the files that exist; ``--shard i/n`` takes every n-th task.
+Format: ``transporter.sequences``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import sys
+import time
+import zlib
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from envs.assets.loader import AssetInstance, list_instances
+from envs.cameras import DepthCameraRig, sample_points
+from envs.categories import SPLITS
+from envs.cli import parse_resolution, parse_shard
+from envs.episodes import sample_initial_qpos, sample_yaw
+from envs.scene import ArticulatedScene
+from transporter.sequences import save_sequence, sequence_path
+
+DEFAULT_FRAMES = 11  # 0.1..1.0 in steps of 0.09 of the range: the authors' 31 states cost too much on 2 cores
+DEFAULT_POINTS = 4096
+DEFAULT_CAMERA_RESOLUTION = (640, 480)  # the env's default (envs.articulated_goal_env)
+SWEEP_FRACTIONS = (0.1, 1.0)  # authors: np.arange(0.1, 1.0, 0.03) -> 0.10..1.00 (reference notes §3.1)
+# Enough test sequences for 100 evaluation pairs per category from 6 (seen) or 8 (unseen) instances with distinct
+# objects and poses; training gets two sweeps per instance (different joint, yaw and other joints).
+DEFAULT_SEQUENCES_PER_INSTANCE = {"train": 2, "val": 2, "test_seen": 4, "test_unseen": 3}
+
+
+@dataclass(frozen=True)
+class Task:
+    """One sequence to generate."""
+
+    instance: AssetInstance
+    k: int
+
+    def path(self, out: Path) -> Path:
+        return sequence_path(out, self.instance.category, self.instance.instance, self.k)
+
+
+def sequence_seed(seed: int, split: str, category: str, instance: str, k: int) -> int:
+    """The RNG seed of one sequence: fixed by its identity, independent of sharding and order."""
+    return zlib.crc32(f"{seed}/{split}/{category}/{instance}/{int(k)}".encode())
+
+
+def sweep_fractions(frames: int) -> np.ndarray:
+    if frames < 2:
+        raise ValueError(f"a sequence needs at least 2 frames, got {frames}")
+    return np.linspace(*SWEEP_FRACTIONS, frames)
+
+
+def make_tasks(split: str, categories: list[str] | None, sequences_per_instance: int,
+               asset_root: str | None = None) -> list[Task]:
+    if sequences_per_instance < 1:
+        raise ValueError(f"--sequences-per-instance must be positive, got {sequences_per_instance}")
+    instances = list_instances(asset_root, split, categories)
+    return [Task(inst, k) for inst in instances for k in range(sequences_per_instance)]
+
+
+class SequenceRenderer:
+    """A scene and camera rig reused across sequences (building them is the expensive part)."""
+
+    def __init__(self, camera_resolution: tuple[int, int]) -> None:
+        self.world = ArticulatedScene(lights=False)  # position/segmentation images need no light or floor
+        self.rig = DepthCameraRig(self.world.scene, camera_resolution)
+
+    def render(self, instance: AssetInstance, rng: np.random.Generator, frames: int, points: int) -> dict:
+        """One sequence of ``instance`` (see the module docstring), as the dict ``save_sequence`` writes."""
+        yaw = sample_yaw(rng)
+        obj = self.world.load(instance, yaw)
+        qpos = sample_initial_qpos(rng, obj.limits, obj.movable_joints)
+        joint = int(obj.movable_joints[rng.integers(len(obj.movable_joints))])
+        lo, hi = obj.limits[joint]
+        moving_link = obj.link_of_joint[joint]
+        part_of_link = np.asarray(obj.part_of_link, dtype=np.int64)
+        fractions = sweep_fractions(frames)
+        clouds, labels, qs, poses = [], [], [], []
+        for f in fractions:
+            qpos[joint] = lo + f * (hi - lo)
+            self.world.set_qpos(qpos)
+            cloud = self.rig.capture(obj.link_index_of_entity)
+            if len(cloud.points) == 0:
+                raise RuntimeError(f"{instance.urdf}: the cameras see no point of the object at yaw {yaw:.3f}, "
+                                   f"joint {joint} at {f:.2f} of its range")
+            idx = sample_points(cloud, points, rng)
+            clouds.append(cloud.points[idx])
+            labels.append(part_of_link[cloud.link_index[idx]])
+            qs.append(self.world.qpos())
+            poses.append(obj.links[moving_link].entity_pose.to_transformation_matrix())
+        return {"points": np.stack(clouds), "link_index": np.stack(labels), "qpos": np.stack(qs),
+                "moving_link_pose": np.stack(poses), "fractions": fractions, "joint_index": joint,
+                "moving_link": moving_link, "joint_type": obj.joint_types[joint],
+                "category": instance.category, "instance": instance.instance, "yaw": yaw}
+
+
+# ------------------------------------------------------------------------------------------------ workers
+_WORKER: dict = {}
+
+
+@lru_cache(maxsize=2)
+def _renderer(camera_resolution: tuple[int, int]) -> SequenceRenderer:
+    """One renderer per process and resolution: a new scene's first pictures cost seconds (pipeline set-up)."""
+    return SequenceRenderer(camera_resolution)
+
+
+def _init_worker(settings: dict) -> None:
+    _WORKER.clear()
+    _WORKER.update(settings)
+    _WORKER["renderer"] = _renderer(settings["camera_resolution"])
+
+
+def _run_task(task: Task) -> Path:
+    s = _WORKER
+    rng = np.random.default_rng(sequence_seed(s["seed"], s["split"], task.instance.category,
+                                              task.instance.instance, task.k))
+    seq = s["renderer"].render(task.instance, rng, s["frames"], s["points"])
+    path = task.path(s["out"])
+    save_sequence(path, seq)
+    return path
+
+
+# ------------------------------------------------------------------------------------------------ driver
+def _check_config(out: Path, config: dict) -> None:
+    """A data folder holds one configuration; resuming with other settings would mix incompatible files."""
+    path = out / "config.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old != config:
+            raise SystemExit(f"{out} was generated with other settings ({old}); use another --out")
+        return
+    tmp = path.with_name(".config.json.tmp")
+    tmp.write_text(json.dumps(config, indent=1))
+    tmp.replace(path)
+
+
+def generate(args: argparse.Namespace) -> None:
+    out = Path(args.out)
+    per_instance = (DEFAULT_SEQUENCES_PER_INSTANCE[args.split] if args.sequences_per_instance is None
+                    else args.sequences_per_instance)
+    tasks = make_tasks(args.split, args.categories, per_instance, args.asset_root)
+    config = {"split": args.split, "categories": args.categories, "asset_root": args.asset_root,
+              "sequences_per_instance": per_instance, "frames": args.frames, "points": args.points,
+              "camera_resolution": list(args.camera_resolution), "seed": args.seed}
+    out.mkdir(parents=True, exist_ok=True)
+    _check_config(out, config)
+    if args.shard:
+        i, n = args.shard
+        tasks = tasks[i::n]
+    todo = [t for t in tasks if not t.path(out).exists()]
+    print(f"{args.split}: {len(tasks)} sequences ({per_instance} per instance, {args.frames} frames, "
+          f"{args.points} points), {len(tasks) - len(todo)} already done, {len(todo)} to generate -> {out}")
+    settings = {"split": args.split, "seed": args.seed, "frames": args.frames, "points": args.points,
+                "camera_resolution": tuple(args.camera_resolution), "out": out}
+    t0 = time.perf_counter()
+    with tqdm(total=len(todo), unit="seq") as bar:
+        if args.workers > 1 and len(todo) > 1:
+            with mp.get_context("spawn").Pool(args.workers, initializer=_init_worker, initargs=(settings,)) as pool:
+                for _ in pool.imap_unordered(_run_task, todo):
+                    bar.update(1)
+        else:
+            _init_worker(settings)
+            for task in todo:
+                _run_task(task)
+                bar.update(1)
+    elapsed = time.perf_counter() - t0
+    size = sum(t.path(out).stat().st_size for t in tasks if t.path(out).exists())
+    print(f"generated {len(todo)} sequences in {elapsed:.0f} s"
+          + (f" ({elapsed / len(todo):.1f} s each)" if todo else "")
+          + f"; {len(tasks)} sequences of this run take {size / 2**20:.1f} MiB on disk")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m transporter.make_dataset", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p.add_argument("--split", required=True, choices=SPLITS, help="instance split to render")
+    p.add_argument("--out", required=True, help="output folder (files go to OUT/<Category>/<instance>_<k>.npz)")
+    p.add_argument("--categories", type=lambda s: s.split(","), help="comma-separated categories (default: all)")
+    p.add_argument("--asset-root", help="PartNet-Mobility folder (default: the bundled procedural assets)")
+    p.add_argument("--sequences-per-instance", type=int,
+                   help=f"sequences per instance (default per split: {DEFAULT_SEQUENCES_PER_INSTANCE})")
+    p.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help="states per sequence (default: %(default)s)")
+    p.add_argument("--points", type=int, default=DEFAULT_POINTS, help="points per frame (default: %(default)s)")
+    p.add_argument("--camera-resolution", type=parse_resolution, default=DEFAULT_CAMERA_RESOLUTION,
+                   help="camera resolution WxH (default: 640x480, the env's)")
+    p.add_argument("--shard", type=parse_shard, help="generate only shard i of n (i/n), for job arrays")
+    p.add_argument("--seed", type=int, default=0, help="data seed (default: %(default)s)")
+    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: %(default)s)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    if args.points < 1:
+        sys.exit(f"--points must be positive, got {args.points}")
+    if args.frames < 2:
+        sys.exit(f"--frames must be at least 2, got {args.frames}")
+    try:
+        generate(args)
+    except (ValueError, FileNotFoundError) as exc:  # bad categories, asset root or counts: say so, no traceback
+        sys.exit(f"make_dataset: {exc}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,142 @@
+"""Pure-PyTorch PointNet++ with cross-attention between two clouds: the feature backbone of the keypoint module Ψ.
+
+Notes §1.5 A–C: two set-abstraction levels (FPS centres, ball query, shared MLP, max over neighbours) applied to each
+cloud with shared weights; parameter-free scaled dot-product cross-attention between the two clouds' coarse features
+(paper Eq. 1–2, with the partner's features as values, as the released code does); then two feature-propagation
+levels (3-NN inverse-squared-distance interpolation) back to every input point.
+
+Farthest-point sampling starts at point 0 instead of a random point (bug B7): callers feed seeded random resamples of
+the clouds, so the start is still a random surface point, but a reproducible one.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn as nn
+
+from transporter.config import ModelConfig, SetAbstractionConfig
+
+INTERP_EPS = 1e-8  # notes §1.5 C: weights ∝ 1/(d² + 1e-8)
+
+
+def gather_points(points: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """points (B, N, C), index (B, ...) -> (B, ..., C)."""
+    b, _, c = points.shape
+    flat = index.reshape(b, -1, 1).expand(-1, -1, c)
+    return points.gather(1, flat).view(*index.shape, c)
+
+
+@torch.no_grad()
+def farthest_point_sample(xyz: torch.Tensor, count: int) -> torch.Tensor:
+    """Indices (B, count) of iteratively farthest points, starting at point 0."""
+    b, n, _ = xyz.shape
+    index = xyz.new_zeros(b, count, dtype=torch.long)
+    nearest = xyz.new_full((b, n), float("inf"))
+    farthest = xyz.new_zeros(b, dtype=torch.long)
+    rows = torch.arange(b, device=xyz.device)
+    for i in range(count):
+        index[:, i] = farthest
+        d2 = ((xyz - xyz[rows, farthest].unsqueeze(1)) ** 2).sum(-1)
+        nearest = torch.minimum(nearest, d2)
+        farthest = nearest.argmax(-1)
+    return index
+
+
+@torch.no_grad()
+def ball_query(xyz: torch.Tensor, centres: torch.Tensor, radius: float, count: int) -> torch.Tensor:
+    """The first ``count`` point indices (in index order) within ``radius`` of each centre; short balls repeat
+    their first member (notes §1.5 A). xyz (B, N, 3), centres (B, S, 3) -> (B, S, count)."""
+    n = xyz.shape[1]
+    order = torch.arange(n, device=xyz.device).expand(*centres.shape[:2], n)
+    order = torch.where(torch.cdist(centres, xyz) <= radius, order, n)
+    index = order.topk(min(count, n), dim=-1, largest=False).values
+    index = torch.where(index == n, index[..., :1], index)
+    if index.shape[-1] < count:
+        index = torch.cat([index, index[..., :1].expand(*index.shape[:2], count - index.shape[-1])], dim=-1)
+    return index
+
+
+class SharedMLP(nn.Module):
+    """Per-point Linear (with bias) → BatchNorm → ReLU layers on channels-last features (…, C) (notes §1.5, §7).
+
+    The same parameters as the authors' 1×1 convolutions, as plain matrix products (much faster on the CPU).
+    """
+
+    def __init__(self, c_in: int, widths: tuple[int, ...]):
+        super().__init__()
+        self.linears = nn.ModuleList()
+        self.norms = nn.ModuleList()
+        for w in widths:
+            self.linears.append(nn.Linear(c_in, w))
+            self.norms.append(nn.BatchNorm1d(w))
+            c_in = w
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        shape = x.shape[:-1]
+        x = x.reshape(-1, x.shape[-1])
+        for linear, norm in zip(self.linears, self.norms):
+            x = torch.relu(norm(linear(x)))
+        return x.view(*shape, -1)
+
+
+class SetAbstraction(nn.Module):
+    """FPS centres, ball-query neighbourhoods of [xyz − centre, features], shared MLP, max over neighbours."""
+
+    def __init__(self, cfg: SetAbstractionConfig, c_in: int):
+        super().__init__()
+        self.cfg = cfg
+        self.mlp = SharedMLP(c_in + 3, cfg.mlp)
+
+    def forward(self, xyz: torch.Tensor, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """xyz (B, N, 3), features (B, N, C) -> centres (B, S, 3), features (B, S, C')."""
+        centres = gather_points(xyz, farthest_point_sample(xyz, self.cfg.centres))
+        index = ball_query(xyz, centres, self.cfg.radius, self.cfg.neighbours)
+        grouped = torch.cat([gather_points(xyz, index) - centres.unsqueeze(2), gather_points(features, index)], -1)
+        return centres, self.mlp(grouped).max(dim=2).values
+
+
+class FeaturePropagation(nn.Module):
+    """Interpolate coarse features to fine points from their 3 nearest coarse points, concat skip features, MLP."""
+
+    def __init__(self, c_in: int, widths: tuple[int, ...]):
+        super().__init__()
+        self.mlp = SharedMLP(c_in, widths)
+
+    def forward(self, fine_xyz: torch.Tensor, coarse_xyz: torch.Tensor, fine_feat: torch.Tensor | None,
+                coarse_feat: torch.Tensor) -> torch.Tensor:
+        d2, index = (torch.cdist(fine_xyz, coarse_xyz) ** 2).topk(3, dim=-1, largest=False)
+        weight = 1.0 / (d2 + INTERP_EPS)
+        weight = weight / weight.sum(-1, keepdim=True)
+        x = (gather_points(coarse_feat, index) * weight.unsqueeze(-1)).sum(2)
+        if fine_feat is not None:
+            x = torch.cat([fine_feat, x], dim=-1)
+        return self.mlp(x)
+
+
+def cross_attention(query: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
+    """softmax(f_q f_oᵀ / √C) f_o: each coarse point of one cloud gathers the features of the other (B, S, C)."""
+    weights = torch.softmax(query @ other.transpose(1, 2) / math.sqrt(query.shape[-1]), dim=-1)
+    return weights @ other
+
+
+class PointNet2Cross(nn.Module):
+    """(P (B, N, 3), Q (B, N', 3)) -> per-point features of P and of Q, each cloud attending to the other."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.sa1 = SetAbstraction(cfg.sa1, c_in=3)  # a cloud's own coordinates are its input features
+        self.sa2 = SetAbstraction(cfg.sa2, c_in=cfg.sa1.mlp[-1])
+        self.fp2 = FeaturePropagation(cfg.sa1.mlp[-1] + 2 * cfg.sa2.mlp[-1], cfg.fp2)
+        self.fp1 = FeaturePropagation(cfg.fp2[-1], cfg.fp1)
+
+    def forward(self, p: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if p.shape[1] != q.shape[1]:
+            raise ValueError(f"both clouds need the same point count, got {p.shape[1]} and {q.shape[1]}")
+        xyz = torch.cat([p, q])  # one pass for both clouds: the weights are shared
+        xyz1, f1 = self.sa1(xyz, xyz)
+        xyz2, f2 = self.sa2(xyz1, f1)
+        fp, fq = f2.chunk(2)
+        f2 = torch.cat([f2, torch.cat([cross_attention(fp, fq), cross_attention(fq, fp)])], dim=-1)
+        f1 = self.fp2(xyz1, xyz2, f1, f2)
+        return self.fp1(xyz, xyz1, None, f1).chunk(2)
