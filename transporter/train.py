@@ -8,9 +8,10 @@
 Adam with one ×0.1 step decay at 60% of the steps (the authors' epoch 30 of 50, notes §6.1). Every ``val_every``
 steps the loss on a fixed, seeded subset of the disjoint val split is measured (B4); ``OUT/best.pt`` keeps the
 weights with the lowest val loss and ``OUT/last.pt`` the full training state, which ``--resume`` continues exactly
-(the sample stream restarts at the next sample). ``OUT/log.csv`` holds every logged loss (and TensorBoard event
-files go to ``OUT/tb`` when tensorboard is installed). On CUDA the forward pass runs under autocast (bf16 where
-supported, else fp16 with loss scaling); under ``torchrun`` each process drives one GPU with DDP and SyncBatchNorm.
+(the sample stream restarts at the next sample); Ctrl-C or SIGTERM saves ``last.pt`` before stopping.
+``OUT/log.csv`` holds every logged loss (and TensorBoard event files go to ``OUT/tb`` when tensorboard is installed).
+On CUDA the forward pass runs under autocast (bf16 where supported, else fp16 with loss scaling); under ``torchrun``
+each process drives one GPU with DDP and SyncBatchNorm.
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ import argparse
 import csv
 import math
 import os
+import signal
 import sys
 import time
 from contextlib import nullcontext
@@ -165,7 +167,12 @@ def resolve_config(args: argparse.Namespace, out: Path) -> tuple[TransporterConf
     return cfg, payload
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def train(args: argparse.Namespace) -> Path:
+    signal.signal(signal.SIGTERM, _interrupt)  # schedulers pre-empt with SIGTERM: save last.pt, then stop
     out = Path(args.out)
     run = Run(args.threads)
     cfg, payload = resolve_config(args, out)
@@ -273,7 +280,7 @@ def train(args: argparse.Namespace) -> Path:
                 check_and_save()
         if val_step != step:
             check_and_save()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM
         stop = "interrupted"
         if run.main:  # keep what was trained; --resume continues from here
             save("last.pt", val_terms, with_state=True)

@@ -1,0 +1,96 @@
+"""Figure of what the Transporter learned: keypoints on source/target pairs and the decoded target occupancy.
+
+For a few evaluation pairs (unseen categories by default) it draws the source and target clouds with corresponding
+keypoints in the same colours, and the target reconstructed by the implicit decoder from the *transported* volume
+(source features moved by the keypoint heatmaps, Eq. 3): the queries of a dense grid whose occupancy exceeds 0.5.
+
+    python eval/plot_transporter.py --data data/perception/test_unseen --out docs/transporter_keypoints.png
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from eval.video import KEYPOINT_COLOURS  # noqa: E402
+from transporter.detector import KeypointDetector  # noqa: E402
+from transporter.keypoints import gaussian_heatmaps, transport  # noqa: E402
+from transporter.normalize import keypoints_to_world, resample_indices, shared_frame, to_normalized  # noqa: E402
+from transporter.sequences import list_sequences, load_sequence  # noqa: E402
+
+GRID_QUERIES = 48  # per axis of the decoded occupancy grid in the normalized cube [-0.5, 0.5]³
+
+
+@torch.inference_mode()
+def decode_pair(detector: KeypointDetector, src: np.ndarray, tgt: np.ndarray, seed: int = 0) -> dict:
+    """Keypoints of both clouds and the target's occupancy decoded from transported source features (world)."""
+    model, cfg = detector.model, detector.model.cfg
+    rng = np.random.default_rng(seed)
+    picked = [pc[resample_indices(len(pc), detector.num_points, rng)] for pc in (src, tgt)]
+    center, scale = shared_frame(picked)
+    p, q = (torch.from_numpy(to_normalized(pc, center, scale)).unsqueeze(0) for pc in picked)
+    kp_src, kp_tgt = model.keypoints(p, q)
+    moved = transport(gaussian_heatmaps(kp_src, cfg.grid, cfg.sigma), gaussian_heatmaps(kp_tgt, cfg.grid, cfg.sigma),
+                      model.geometry(p), model.geometry(q))
+    axis = (np.arange(GRID_QUERIES) + 0.5) / GRID_QUERIES - 0.5
+    queries = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3).astype(np.float32)
+    occupancy = torch.sigmoid(model.decoder(torch.from_numpy(queries).unsqueeze(0), moved))[0].numpy()
+    return {"kp_src": keypoints_to_world(kp_src[0].numpy(), center, scale),
+            "kp_tgt": keypoints_to_world(kp_tgt[0].numpy(), center, scale),
+            "occupied": queries[occupancy > 0.5] * scale + center}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--checkpoint", default=None, help="Transporter checkpoint (default: the shipped one)")
+    parser.add_argument("--data", default="data/perception/test_unseen", help="sequence folder to draw pairs from")
+    parser.add_argument("--categories", default="Door,Oven,Dishwasher,Table",
+                        help="comma-separated categories, one pair each (default: %(default)s)")
+    parser.add_argument("--out", default="docs/transporter_keypoints.png", help="output PNG")
+    args = parser.parse_args()
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    detector = (KeypointDetector.from_checkpoint(args.checkpoint) if args.checkpoint
+                else KeypointDetector.from_checkpoint())
+    categories = args.categories.split(",")
+    fig = plt.figure(figsize=(10.5, 3.2 * len(categories)))
+    for row, cat in enumerate(categories):
+        paths = list_sequences(args.data, [cat])
+        if not paths:
+            raise SystemExit(f"{args.data}: no sequences of {cat}")
+        seq = load_sequence(paths[0])
+        a, b = 1, len(seq["points"]) - 2  # two well separated states of the sweep
+        src, tgt = seq["points"][a], seq["points"][b]
+        out = decode_pair(detector, src, tgt)
+        panels = (("source", src, out["kp_src"]), ("target", tgt, out["kp_tgt"]),
+                  ("target decoded from transported features", out["occupied"], None))
+        everything = np.concatenate([src, tgt])
+        for col, (title, cloud, kps) in enumerate(panels):
+            ax = fig.add_subplot(len(categories), 3, 3 * row + col + 1, projection="3d")
+            shown = cloud[np.random.default_rng(0).permutation(len(cloud))[:3000]]
+            ax.scatter(*shown.T, s=0.6, c="0.55" if kps is not None else "tab:cyan", depthshade=False)
+            if kps is not None:
+                ax.scatter(*kps.T, s=55, depthshade=False, edgecolors="k",
+                           c=[KEYPOINT_COLOURS[i % len(KEYPOINT_COLOURS)] for i in range(len(kps))])
+            centre, half = (everything.max(0) + everything.min(0)) / 2, (everything.max(0) - everything.min(0)).max() / 2
+            for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+                setter(c - half, c + half)
+            ax.view_init(elev=25, azim=-70)
+            ax.set_axis_off()
+            ax.set_title(f"{cat} #{seq['instance']}: {title}" if col == 0 else title, fontsize=9)
+    fig.tight_layout()
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=90)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
