@@ -67,7 +67,7 @@ def _bar_chart(runs: dict, columns: list[str], path: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, axes = plt.subplots(2, 1, figsize=(max(8, 0.6 * len(columns) * max(1, len(runs)) / 2), 7), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(max(8.0, 0.6 * len(columns) + 2), 7), sharex=True)
     x = np.arange(len(columns))
     width = 0.8 / len(runs)
     for k, (policy, rows) in enumerate(runs.items()):
