@@ -79,3 +79,12 @@ def test_resuming_with_another_configuration_is_refused(full_run):
     out, _ = full_run
     with pytest.raises(SystemExit, match="different configuration"):
         run_benchmark.main(["--policy", "oracle", *ARGS, "--out", str(out)])
+
+
+@pytest.mark.slow
+def test_keypoint_policy_with_the_shipped_checkpoint_runs_end_to_end(tmp_path):
+    run_benchmark.main(["--policy", "keypoint", "--split", "test_unseen", "--categories", "Door",
+                        "--episodes-per-category", "2", "--camera-resolution", "320x240", "--out", str(tmp_path)])
+    records = read_episodes(tmp_path)
+    assert len(records) == 2 and all(r["attached_steps"] >= 1 for r in records)
+    assert min(r["normalized_distance"] for r in records) < 1.0  # the detected keypoints moved the door
