@@ -16,7 +16,7 @@ manual_help() {
    - an NVIDIA/AMD/Intel GPU driver with its Vulkan ICD (e.g. libnvidia-gl-<ver> on NVIDIA servers), or
    - Mesa >= 24.3 lavapipe (CPU): Ubuntu 24.10+/Debian 13: `apt install mesa-vulkan-drivers libvulkan1`;
      Debian 12: enable bookworm-backports and `apt install -t bookworm-backports mesa-vulkan-drivers libvulkan1`;
-     conda: `conda install -c conda-forge mesa-vulkan-drivers` (then set VK_ICD_FILENAMES to its lvp_icd json).
+     elsewhere any Mesa >= 24.3 build with lavapipe, with VK_ICD_FILENAMES pointing at its lvp_icd.*.json.
   Then rerun `make setup`. Check with: .venv/bin/python -m envs.render_check
 MSG
 }
