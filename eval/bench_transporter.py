@@ -64,7 +64,7 @@ def bench_training(preset: str, threads: int, device: str, steps: int, batch: in
     from transporter.config import get_preset
     from transporter.losses import transporter_loss
     from transporter.model import Transporter
-    from transporter.train import autocast_context
+    from transporter.train import autocast_context, optimizer_step
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     cfg = get_preset(preset)
@@ -82,14 +82,7 @@ def bench_training(preset: str, threads: int, device: str, steps: int, batch: in
         with amp:
             out = model(*clouds, queries)
         loss, _ = transporter_loss(out, labels, cfg.train)
-        opt.zero_grad(set_to_none=True)
-        if scaler is not None:
-            scaler.scale(loss).backward()
-            scaler.step(opt)
-            scaler.update()
-        else:
-            loss.backward()
-            opt.step()
+        optimizer_step(loss, opt, scaler)
         if device == "cuda":
             torch.cuda.synchronize()
 

@@ -81,6 +81,18 @@ def autocast_context(device: torch.device):
     return torch.autocast("cuda", dtype=dtype), scaler
 
 
+def optimizer_step(loss: torch.Tensor, optimizer: torch.optim.Optimizer, scaler) -> None:
+    """Backward and update, through the fp16 grad scaler when AMP uses one."""
+    optimizer.zero_grad(set_to_none=True)
+    if scaler is not None:
+        scaler.scale(loss).backward()
+        scaler.step(optimizer)
+        scaler.update()
+    else:
+        loss.backward()
+        optimizer.step()
+
+
 def lr_factor(step: int, cfg: TransporterConfig) -> float:
     return cfg.train.lr_drop if step >= cfg.train.lr_drop_at * cfg.train.max_steps else 1.0
 
@@ -254,14 +266,7 @@ def train(args: argparse.Namespace) -> Path:
             loss, terms = transporter_loss(outputs, batch["labels"], tc)
             if not math.isfinite(terms["loss"]):
                 raise FloatingPointError(f"non-finite loss at step {step}: {terms}")
-            optimizer.zero_grad(set_to_none=True)
-            if scaler is not None:
-                scaler.scale(loss).backward()
-                scaler.step(optimizer)
-                scaler.update()
-            else:
-                loss.backward()
-                optimizer.step()
+            optimizer_step(loss, optimizer, scaler)
             step += 1
             bar.update(1)
             for k, v in terms.items():
