@@ -278,6 +278,13 @@ class ArticulatedGoalEnv(gym.Env):
         out[: len(q)] = q
         return out
 
+    @property
+    def surface_points(self) -> np.ndarray:
+        """The visible object surface the gripper can attach to (the full-resolution fused cloud, world frame)."""
+        if self._cloud is None:
+            raise RuntimeError("no episode yet; call reset() first")
+        return self._cloud.points
+
     def joint_axis_world(self) -> tuple[np.ndarray, np.ndarray]:
         """(unit axis direction, a point on the axis) of the target joint, world frame, current state."""
         joint = self.object.articulation.get_active_joints()[self.episode_spec.target_joint]

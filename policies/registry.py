@@ -53,7 +53,28 @@ def _transporter_keypoints(gain: float):
     return factory
 
 
-DEFAULT_TRANSPORTER_CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "transporter_cpu.pt"
+CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
+DEFAULT_TRANSPORTER_CHECKPOINT = CHECKPOINTS / "transporter_cpu.pt"
+
+
+def _learned(kind: str, default: str):
+    """A factory for a learned baseline whose shipped checkpoint is ``checkpoints/<default>``."""
+    def factory(env, checkpoint, seed):
+        path = Path(checkpoint) if checkpoint else CHECKPOINTS / default
+        if kind == "inverse":
+            from baselines.inverse.policy import InversePolicy
+            return InversePolicy(path, seed)
+        if kind == "where2act":
+            from baselines.where2act.policy import Where2ActPolicy
+            return Where2ActPolicy(path, seed)
+        from baselines.sb3_agent.policy import SB3Policy
+        return SB3Policy(env, path)
+    return factory
+
+
+def _sb3_env_kwargs(obs_mode: str) -> dict:
+    from baselines.sb3_agent.agent import env_kwargs
+    return env_kwargs(obs_mode)
 
 POLICIES: dict[str, PolicyEntry] = {
     "keypoint": PolicyEntry(_transporter_keypoints(DEFAULT_GAIN), {},
@@ -64,6 +85,14 @@ POLICIES: dict[str, PolicyEntry] = {
     "oracle-kp": PolicyEntry(_oracle_keypoints, {}, "the keypoint policy on ground-truth keypoints"),
     "random-kp": PolicyEntry(_keypoint_with("random"), {}, "the keypoint policy on random keypoints"),
     "iss-kp": PolicyEntry(_keypoint_with("iss"), {}, "the keypoint policy on ISS+FPFH keypoints"),
+    "inverse": PolicyEntry(_learned("inverse", "inverse.pt"), {},
+                           "Agrawal et al.'s inverse model on (current, goal) clouds"),
+    "where2act": PolicyEntry(_learned("where2act", "where2act.pt"), {},
+                             "Where2Act-style actionability + goal-conditioned critic with CEM"),
+    "sb3": PolicyEntry(_learned("sb3", "sb3_ppo.zip"), _sb3_env_kwargs("pointcloud"),
+                       "stable-baselines3 PPO on point clouds (PointNet extractor)"),
+    "sb3-state": PolicyEntry(_learned("sb3", "sb3_ppo_state.zip"), _sb3_env_kwargs("state"),
+                             "stable-baselines3 PPO on the privileged state vector (RL upper bound)"),
     "random-action": PolicyEntry(_random_action, {}, "random point, random direction (floor)"),
 }
 

@@ -82,10 +82,11 @@ class TransporterConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "TransporterConfig":
         """Inverse of ``to_dict``; unknown or missing keys raise ``ValueError`` (an incompatible checkpoint)."""
-        return _build(cls, d, "config")
+        return dataclass_from_dict(cls, d, "config")
 
 
-def _build(kind: type, d: Any, where: str) -> Any:
+def dataclass_from_dict(kind: type, d: Any, where: str) -> Any:
+    """Rebuild a (nested) frozen dataclass from ``asdict`` output; ``where`` names the record in errors."""
     if not isinstance(d, dict):
         raise ValueError(f"{where}: expected a mapping, got {type(d).__name__}")
     hints = get_type_hints(kind)
@@ -97,7 +98,7 @@ def _build(kind: type, d: Any, where: str) -> Any:
     for name in names:
         hint = hints[name]
         if is_dataclass(hint):
-            values[name] = _build(hint, d[name], f"{where}.{name}")
+            values[name] = dataclass_from_dict(hint, d[name], f"{where}.{name}")
         elif get_origin(hint) is tuple:
             values[name] = tuple(d[name])
         else:

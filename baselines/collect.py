@@ -1,0 +1,178 @@
+"""Random suction interactions in ``ArticulatedGoal-v0``: the training data of the learned baselines.
+
+    python -m baselines.collect --split train --out data/interactions --episodes 2000 --workers 2
+    python -m baselines.collect --split train --out data/interactions --episodes 2000 --shard 3/8   # one array job
+
+Each collected episode resets the env on a protocol episode of the split (reference notes §1.7) and takes
+``--steps`` random interactions: a suction point drawn on the observed cloud (with probability
+``MOVABLE_POINT_PROB`` among the points of movable parts, as Where2Act samples "a random movable pixel", notes §3.2,
+else anywhere), a drag direction drawn from the 64 Fibonacci directions (UMPNet's candidates) and a drag length
+uniform in ``LENGTH_RANGE``. A file per episode, ``OUT/ep_<index>.npz``, holds the clouds before and after every
+step, the goal cloud, the action, whether the gripper held the target part, the reward toward the episode's goal and
+every joint value, so learners can relabel goals in hindsight (the state reached becomes the goal). Files are
+written atomically and existing ones are skipped, so an interrupted run resumes.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from baselines.directions import NUM_DIRECTIONS, fibonacci_sphere
+from envs.cli import parse_resolution, parse_shard
+
+MOVABLE_POINT_PROB = 0.8
+LENGTH_RANGE = (0.05, 0.3)  # m; up to the env's drag limit
+DEFAULT_RESOLUTION = (320, 240)  # 4x cheaper than the benchmark's 640x480; clouds are resampled to N points anyway
+DEFAULT_NUM_POINTS = 2048
+FORMAT_VERSION = 1
+
+
+def episode_seed(seed: int, index: int) -> int:
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+
+
+def random_action(obs: dict, rng: np.random.Generator, directions: np.ndarray) -> tuple[np.ndarray, int, int, float]:
+    """(action, point index, direction index, length) of one random interaction."""
+    cloud, seg = obs["pointcloud"], obs["segmentation"]
+    movable = np.flatnonzero(seg >= 0)
+    if len(movable) and rng.random() < MOVABLE_POINT_PROB:
+        k = int(movable[rng.integers(len(movable))])
+    else:
+        k = int(rng.integers(len(cloud)))
+    d = int(rng.integers(len(directions)))
+    length = float(rng.uniform(*LENGTH_RANGE))
+    return np.concatenate([cloud[k], directions[d] * length]).astype(np.float32), k, d, length
+
+
+def collect_episode(env, index: int, seed: int, steps: int) -> dict[str, np.ndarray]:
+    """Run one random-interaction episode; returns the arrays of its file."""
+    s = episode_seed(seed, index)
+    rng = np.random.default_rng(s)
+    directions = fibonacci_sphere(NUM_DIRECTIONS)
+    obs, info = env.reset(seed=s)
+    base = env.unwrapped
+    dof = base.object.articulation.dof
+    clouds, segs, qpos, nd = [obs["pointcloud"]], [obs["segmentation"]], [obs["qpos"][:dof]], [info["normalized_distance"]]
+    actions, points, dirs, lengths, attached, on_target, rewards = [], [], [], [], [], [], []
+    for _ in range(steps):
+        action, k, d, length = random_action(obs, rng, directions)
+        obs, reward, terminated, truncated, info = env.step(action)
+        clouds.append(obs["pointcloud"]); segs.append(obs["segmentation"]); qpos.append(obs["qpos"][:dof])
+        nd.append(info["normalized_distance"])
+        actions.append(action); points.append(k); dirs.append(d); lengths.append(length)
+        attached.append(info["attached"]); on_target.append(info["on_target_link"]); rewards.append(reward)
+        if terminated or truncated:
+            break
+    spec = base.episode_spec
+    return {
+        "clouds": np.stack(clouds).astype(np.float32), "segmentation": np.stack(segs).astype(np.int16),
+        "goal_cloud": obs["goal_pointcloud"].astype(np.float32),
+        "goal_segmentation": obs["goal_segmentation"].astype(np.int16),
+        "qpos": np.stack(qpos).astype(np.float32), "goal_qpos": obs["goal_qpos"][:dof].astype(np.float32),
+        "limits": base.object.limits.astype(np.float32), "target_joint": np.int64(spec.target_joint),
+        "target_part": np.int64(base.target_link), "joint_type": np.array(base.joint_type),
+        "action": np.asarray(actions, np.float32).reshape(-1, 6), "point_index": np.asarray(points, np.int64),
+        "direction_index": np.asarray(dirs, np.int64), "length": np.asarray(lengths, np.float32),
+        "attached": np.asarray(attached, bool), "on_target": np.asarray(on_target, bool),
+        "reward": np.asarray(rewards, np.float32), "normalized_distance": np.asarray(nd, np.float32),
+        "category": np.array(spec.category), "instance": np.array(spec.instance), "spec": np.array(spec.to_json()),
+        "version": np.int64(FORMAT_VERSION),
+    }
+
+
+def episode_path(out: Path, index: int) -> Path:
+    return out / f"ep_{index:06d}.npz"
+
+
+def save_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+_WORKER: dict = {}
+
+
+def _init_worker(split: str, num_points: int, resolution: tuple[int, int], seed: int, steps: int, out: str) -> None:
+    import gymnasium as gym
+    import torch
+    import envs  # noqa: F401
+    torch.set_num_threads(1)
+    env = gym.make("ArticulatedGoal-v0", split=split, num_points=num_points, camera_resolution=resolution,
+                   privileged=True)
+    _WORKER.update(env=env, seed=seed, steps=steps, out=Path(out))
+
+
+def _run(index: int) -> tuple[int, int]:
+    arrays = collect_episode(_WORKER["env"], index, _WORKER["seed"], _WORKER["steps"])
+    save_atomic(episode_path(_WORKER["out"], index), arrays)
+    return index, int(arrays["on_target"].sum())
+
+
+def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: int = 4, seed: int = 0,
+            num_points: int = DEFAULT_NUM_POINTS, resolution: tuple[int, int] = DEFAULT_RESOLUTION,
+            shard: tuple[int, int] | None = None, workers: int = 1) -> Path:
+    """Collect episodes ``0..episodes-1`` (or one shard of them) into ``out``; skips the files already there."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    config = {"split": split, "steps": steps, "seed": seed, "num_points": num_points, "resolution": list(resolution),
+              "version": FORMAT_VERSION}
+    cfg_path = out / "collect_config.json"
+    if cfg_path.exists() and json.loads(cfg_path.read_text()) != config:
+        raise SystemExit(f"{out} holds data collected with {cfg_path.read_text().strip()}; use another --out")
+    cfg_path.write_text(json.dumps(config))
+    indices = range(episodes) if shard is None else range(shard[0], episodes, shard[1])
+    todo = [i for i in indices if not episode_path(out, i).exists()]
+    print(f"collecting {len(todo)} episodes ({len(indices) - len(todo)} already in {out})")
+    init = (split, num_points, tuple(resolution), seed, steps, str(out))
+    t0 = time.perf_counter()
+    held = 0
+    with tqdm(total=len(todo), unit="ep") as bar:
+        if workers > 1 and len(todo) > 1:
+            with mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=init) as pool:
+                for _, n in pool.imap_unordered(_run, todo):
+                    held += n
+                    bar.update(1)
+        else:
+            _init_worker(*init)
+            for i in todo:
+                held += _run(i)[1]
+                bar.update(1)
+    if todo:
+        print(f"{len(todo)} episodes in {time.perf_counter() - t0:.0f} s; {held} interactions held the target part")
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--split", default="train", help="env split to interact with (default: %(default)s)")
+    p.add_argument("--out", required=True, help="output folder (one .npz per episode)")
+    p.add_argument("--episodes", type=int, required=True, help="number of episodes (indices 0..N-1)")
+    p.add_argument("--steps", type=int, default=4, help="random interactions per episode (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="base seed (default: %(default)s)")
+    p.add_argument("--num-points", type=int, default=DEFAULT_NUM_POINTS, help="points per cloud (default: %(default)s)")
+    p.add_argument("--camera-resolution", type=parse_resolution, default=DEFAULT_RESOLUTION,
+                   help="camera WxH (default: 320x240)")
+    p.add_argument("--shard", type=parse_shard, help="collect only episodes i, i+n, ... (i/n), for job arrays")
+    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: %(default)s)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    if args.episodes < 1 or args.steps < 1:
+        raise SystemExit("--episodes and --steps must be positive")
+    collect(args.out, args.split, args.episodes, args.steps, args.seed, args.num_points, args.camera_resolution,
+            args.shard, args.workers)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,79 @@
+"""The random-interaction data of ``baselines.collect``, loaded for learning: one record per interaction.
+
+Hindsight relabelling (Andrychowicz et al. 2017; reference notes §1.11): the cloud after an interaction is a goal
+that the interaction reaches, so every interaction that moved a joint is a labelled (current, goal, action) example
+for a goal-conditioned model. The episode's own (protocol) goal gives a second label per interaction: the reward,
+the decrease of the normalized distance to it, which is negative when the drag went the wrong way.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+MOVED_THRESHOLD = 0.01  # rad or m: Where2Act's "moved" (|Δq| > 0.01, reference notes §3.2)
+
+
+@dataclass
+class InteractionData:
+    """Flat arrays over interactions; clouds are shared per episode (``clouds[episode][t]``)."""
+
+    clouds: list[np.ndarray]        # per episode (T+1, N, 3)
+    goal_clouds: list[np.ndarray]   # per episode (N, 3)
+    episode: np.ndarray             # (K,) episode of each interaction
+    step: np.ndarray                # (K,) step t: before = clouds[e][t], after = clouds[e][t+1]
+    point_index: np.ndarray         # (K,) suction point, an index into the before cloud
+    direction: np.ndarray           # (K, 3) unit drag direction
+    direction_index: np.ndarray     # (K,) index among the collector's Fibonacci directions
+    length: np.ndarray              # (K,) commanded drag length, m
+    reward: np.ndarray              # (K,) decrease of d/d0 toward the episode's goal
+    moved: np.ndarray               # (K,) any joint moved by more than MOVED_THRESHOLD
+    category: np.ndarray            # (K,) str
+
+    def __len__(self) -> int:
+        return len(self.episode)
+
+    def before(self, k: int) -> np.ndarray:
+        return self.clouds[self.episode[k]][self.step[k]]
+
+    def after(self, k: int) -> np.ndarray:
+        return self.clouds[self.episode[k]][self.step[k] + 1]
+
+    def goal(self, k: int) -> np.ndarray:
+        return self.goal_clouds[self.episode[k]]
+
+    def suction_point(self, k: int) -> np.ndarray:
+        return self.before(k)[self.point_index[k]]
+
+
+def load_interactions(folder: str | Path, max_episodes: int | None = None) -> InteractionData:
+    """Every ``ep_*.npz`` of a collection folder; a clear error for an empty folder or a damaged file."""
+    files = sorted(Path(folder).glob("ep_*.npz"))[:max_episodes]
+    if not files:
+        raise FileNotFoundError(f"{folder}: no ep_*.npz interaction files (collect them with "
+                                f"`python -m baselines.collect --out {folder} --episodes N`)")
+    from baselines.directions import fibonacci_sphere
+    directions = fibonacci_sphere()
+    clouds, goals, cols = [], [], {k: [] for k in ("episode", "step", "point_index", "direction_index", "length",
+                                                   "reward", "moved", "category")}
+    for e, f in enumerate(files):
+        try:
+            with np.load(f) as d:
+                c, qpos = d["clouds"], d["qpos"]
+                n = len(d["point_index"])
+                clouds.append(c)
+                goals.append(d["goal_cloud"])
+                cols["point_index"].append(d["point_index"])
+                cols["direction_index"].append(d["direction_index"])
+                cols["length"].append(d["length"])
+                cols["reward"].append(d["reward"])
+                cols["category"].append(np.full(n, str(d["category"])))
+        except Exception as exc:  # zip/npz errors come in many types
+            raise ValueError(f"{f}: unreadable interaction file ({type(exc).__name__}: {exc})") from exc
+        cols["episode"].append(np.full(n, e))
+        cols["step"].append(np.arange(n))
+        cols["moved"].append(np.abs(np.diff(qpos, axis=0)).max(axis=1) > MOVED_THRESHOLD)
+    arrays = {k: np.concatenate(v) for k, v in cols.items()}
+    return InteractionData(clouds=clouds, goal_clouds=goals, direction=directions[arrays["direction_index"]],
+                           **arrays)

@@ -1,0 +1,94 @@
+"""The inverse model (Agrawal et al. 2016, "Learning to Poke by Poking"), adapted to suction on point clouds.
+
+Agrawal et al. encode the current and the next image with a shared (Siamese) network and classify the poke that
+links them: location, angle and length, each discretized (reference notes §1.11). Here: the shared encoder is
+:class:`baselines.pair_encoder.PairEncoder`; the location is a per-point classification over the current cloud
+(a soft target: every point within ``soft_radius`` of the suction point); the direction is a classification over the
+64 Fibonacci directions of the collector; the length is regressed. Direction and length are read from the feature
+of the suction point (the true one in training, the predicted one at test time). Agrawal et al.'s forward model
+(a regularizer of the feature space) is left out: the training signal here is already dense (one label per point).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from baselines.directions import NUM_DIRECTIONS
+from baselines.interactions import InteractionData
+from baselines.pair_encoder import PairEncoder, mlp, prepare_pair
+
+FORMAT = "articulated-goal/inverse"
+
+
+@dataclass(frozen=True)
+class InverseConfig:
+    num_points: int = 512  # per cloud; ~0.6 s per batch of 16 on one core (1024: ~2x)
+    soft_radius: float = 0.05  # m: points this close to the suction point share the location label
+    num_directions: int = NUM_DIRECTIONS
+    hidden: int = 128
+    length_weight: float = 10.0  # lengths are O(0.1 m); MSE × 10 keeps the term comparable to the two CEs
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "InverseConfig":
+        unknown = set(d) - set(asdict(cls()))
+        if unknown:
+            raise ValueError(f"unknown inverse-model config keys {sorted(unknown)}")
+        return cls(**d)
+
+
+class InverseModel(nn.Module):
+    def __init__(self, cfg: InverseConfig = InverseConfig()):
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = PairEncoder()
+        c, g = self.encoder.point_dim, self.encoder.global_dim
+        self.point_head = mlp(c + g, cfg.hidden, 1)
+        self.action_head = mlp(c + g, cfg.hidden, cfg.hidden, cfg.num_directions + 1)
+
+    def forward(self, current: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """-> point logits (B, n), per-point features (B, n, C), global features (B, G)."""
+        f, _, g = self.encoder(current, goal)
+        joint = torch.cat([f, g[:, None].expand(-1, f.shape[1], -1)], dim=-1)
+        return self.point_head(joint).squeeze(-1), f, g
+
+    def action(self, point_features: torch.Tensor, g: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, C), (B, G) -> direction logits (B, K), length (B,) in metres."""
+        out = self.action_head(torch.cat([point_features, g], dim=-1))
+        return out[:, :-1], out[:, -1]
+
+
+def make_batch(data: InteractionData, indices: np.ndarray, rng: np.random.Generator,
+               cfg: InverseConfig) -> dict[str, torch.Tensor]:
+    """Hindsight examples: goal = the cloud after the interaction."""
+    cur, goal, target, point, dirs, lengths = [], [], [], [], [], []
+    for k in indices:
+        before, p = data.before(k), int(data.point_index[k])
+        pair = prepare_pair(before, data.after(k), cfg.num_points, rng, include=p)
+        near = np.linalg.norm(before[pair.current_index] - before[p], axis=1) <= cfg.soft_radius
+        row = int(np.flatnonzero(pair.current_index == p)[0])
+        near[row] = True
+        cur.append(pair.current); goal.append(pair.goal)
+        target.append(near / near.sum()); point.append(row)
+        dirs.append(data.direction_index[k]); lengths.append(data.length[k])
+    return {"current": torch.from_numpy(np.stack(cur)), "goal": torch.from_numpy(np.stack(goal)),
+            "point_target": torch.from_numpy(np.stack(target).astype(np.float32)),
+            "point": torch.tensor(point), "direction": torch.tensor(np.array(dirs)),
+            "length": torch.tensor(np.array(lengths), dtype=torch.float32)}
+
+
+def loss(model: InverseModel, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    logits, f, g = model(batch["current"], batch["goal"])
+    point_loss = -(batch["point_target"] * F.log_softmax(logits, dim=-1)).sum(-1).mean()
+    fp = f[torch.arange(len(f)), batch["point"]]
+    dir_logits, length = model.action(fp, g)
+    dir_loss = F.cross_entropy(dir_logits, batch["direction"])
+    length_loss = F.mse_loss(length, batch["length"])
+    with torch.no_grad():
+        dir_acc = (dir_logits.argmax(-1) == batch["direction"]).float().mean()
+        hit = batch["point_target"][torch.arange(len(f)), logits.argmax(-1)] > 0
+    return {"loss": point_loss + dir_loss + model.cfg.length_weight * length_loss, "point": point_loss,
+            "direction": dir_loss, "length": length_loss, "direction_acc": dir_acc, "point_hit": hit.float().mean()}

@@ -1,0 +1,71 @@
+"""The Siamese point encoder of the learned manipulation baselines: per-point features of a (current, goal) pair.
+
+Both baselines need to know, per point of the current cloud, how the scene must change there; Agrawal et al.'s
+inverse model encodes both images with shared weights (reference notes §1.11). Here the encoder is the Transporter's
+PointNet++ with cross-attention (:class:`transporter.pointnet2.PointNet2Cross`, cpu-preset widths): shared weights
+for both clouds, and each cloud's coarse features attend to the other's. ``prepare_pair`` resamples both clouds to
+a fixed point count and normalizes them by their joint bounding box (the Transporter's frame).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from transporter.config import CPU_MODEL, ModelConfig
+from transporter.normalize import resample_indices, shared_frame, to_normalized
+from transporter.pointnet2 import PointNet2Cross
+
+ENCODER = CPU_MODEL  # SA 128/64 centres, FP to 32 features per point
+
+
+@dataclass
+class PreparedPair:
+    """A resampled, normalized (current, goal) pair; ``current_index`` maps rows back to the input cloud."""
+
+    current: np.ndarray        # (n, 3) normalized
+    goal: np.ndarray           # (n, 3) normalized
+    current_index: np.ndarray  # (n,) rows of the input current cloud
+    center: np.ndarray         # (3,) world
+    scale: float               # world metres per normalized unit
+
+
+def prepare_pair(current: np.ndarray, goal: np.ndarray, num_points: int, rng: np.random.Generator,
+                 include: int | None = None) -> PreparedPair:
+    """Resample both clouds to ``num_points`` (``include``: a row of ``current`` that must be kept) and normalize."""
+    for name, pc in (("current", current), ("goal", goal)):
+        if pc.ndim != 2 or pc.shape[1] != 3 or len(pc) == 0 or not np.isfinite(pc).all():
+            raise ValueError(f"{name} cloud must be a non-empty, finite (N, 3) array, got shape {pc.shape}")
+    ci = resample_indices(len(current), num_points, rng)
+    if include is not None and include not in ci:
+        ci[rng.integers(num_points)] = include
+    gi = resample_indices(len(goal), num_points, rng)
+    cur, gl = current[ci], goal[gi]
+    center, scale = shared_frame([cur, gl])
+    return PreparedPair(to_normalized(cur, center, scale), to_normalized(gl, center, scale), ci, center, scale)
+
+
+class PairEncoder(nn.Module):
+    """(current (B, n, 3), goal (B, n, 3)) normalized -> per-point features of each (B, n, C), global (B, 2C)."""
+
+    def __init__(self, cfg: ModelConfig = ENCODER):
+        super().__init__()
+        self.net = PointNet2Cross(cfg)
+        self.point_dim = cfg.fp1[-1]
+        self.global_dim = 2 * self.point_dim
+
+    def forward(self, current: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        f_current, f_goal = self.net(current, goal)
+        return f_current, f_goal, torch.cat([f_current.amax(dim=1), f_goal.amax(dim=1)], dim=-1)
+
+
+def mlp(*widths: int) -> nn.Sequential:
+    """Linear layers with ReLU between them (none after the last)."""
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(widths[:-1], widths[1:])):
+        layers.append(nn.Linear(a, b))
+        if i < len(widths) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)

@@ -1,0 +1,72 @@
+"""Learning curves of SB3 runs from their monitor files: success rate and progress per episode over env steps.
+
+    python -m baselines.sb3_agent.learning_curve runs/sb3_ppo runs/sb3_ppo_state --out docs/sb3_learning_curve.png
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+WINDOW = 100  # episodes in the rolling mean
+
+
+def read_monitor(run: str | Path) -> dict[str, np.ndarray]:
+    """Episodes of a run in order (all ``monitor-*.csv`` segments of resumed runs): steps (cumulative), return,
+    success."""
+    files = sorted(Path(run).glob("monitor-*.monitor.csv"))
+    if not files:
+        raise FileNotFoundError(f"{run}: no monitor-*.monitor.csv files (not an SB3 training run folder?)")
+    returns, lengths, success = [], [], []
+    for f in files:
+        with open(f) as fh:
+            fh.readline()  # the JSON header line
+            for row in csv.DictReader(fh):
+                returns.append(float(row["r"]))
+                lengths.append(int(row["l"]))
+                success.append(row.get("success", "False") == "True")
+    return {"steps": np.cumsum(lengths), "return": np.array(returns), "success": np.array(success, float)}
+
+
+def rolling(x: np.ndarray, window: int = WINDOW) -> np.ndarray:
+    c = np.cumsum(np.insert(x, 0, 0.0))
+    n = np.minimum(np.arange(1, len(x) + 1), window)
+    return (c[1:] - c[np.arange(1, len(x) + 1) - n]) / n
+
+
+def plot(runs: list[str], out: str | Path, labels: list[str] | None = None) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for run, label in zip(runs, labels or [Path(r).name for r in runs]):
+        m = read_monitor(run)
+        axes[0].plot(m["steps"], rolling(m["success"]), label=label)
+        axes[1].plot(m["steps"], rolling(m["return"]), label=label)
+    axes[0].set_ylabel(f"training success rate ({WINDOW}-episode mean)")
+    axes[1].set_ylabel("episode return = 1 − d_T/d_0")
+    for ax in axes:
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("runs", nargs="+", help="SB3 run folders (written by baselines.sb3_agent.train)")
+    p.add_argument("--labels", type=lambda s: s.split(","), help="comma-separated legend labels")
+    p.add_argument("--out", default="results/sb3_learning_curve.png", help="PNG path (default: %(default)s)")
+    args = p.parse_args(argv)
+    print(plot(args.runs, args.out, args.labels))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""A Where2Act-style per-point affordance model with a goal-conditioned critic."""

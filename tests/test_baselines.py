@@ -1,0 +1,254 @@
+"""Learned manipulation baselines: interaction collection, the inverse and Where2Act-style models, the SB3 agent."""
+from dataclasses import asdict
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from baselines import collect
+from baselines.directions import cem_directions, fibonacci_sphere, nearest_direction
+from baselines.fit import FitConfig, fit, split_by_episode
+from baselines.interactions import load_interactions
+from baselines.inverse import model as inverse
+from baselines.inverse.policy import InversePolicy, load_inverse
+from baselines.model_checkpoint import save_model_checkpoint
+from baselines.where2act import model as where2act
+from baselines.where2act.policy import Where2ActPolicy, load_where2act
+from transporter.checkpoint import CheckpointError
+
+TINY = dict(num_points=256, resolution=(160, 120))
+
+
+@pytest.fixture(scope="module")
+def interactions(tmp_path_factory):
+    out = tmp_path_factory.mktemp("interactions")
+    collect.collect(out, episodes=3, steps=3, seed=5, **TINY)
+    return out
+
+
+def test_fibonacci_directions_are_unit_and_spread():
+    d = fibonacci_sphere(64)
+    assert d.shape == (64, 3) and np.allclose(np.linalg.norm(d, axis=1), 1)
+    assert abs(d.mean(axis=0)).max() < 0.05  # balanced over the sphere
+    assert (nearest_direction(d, d) == np.arange(64)).all()
+
+
+def test_cem_finds_the_best_direction_of_a_known_score():
+    target = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    best, value = cem_directions(lambda dirs: dirs @ target, np.random.default_rng(0))
+    assert best @ target > 0.97 and value == pytest.approx(best @ target)
+
+
+def test_collection_writes_labelled_episodes_and_resumes(interactions, capsys):
+    files = sorted(interactions.glob("ep_*.npz"))
+    assert len(files) == 3
+    with np.load(files[0]) as d:
+        t = len(d["point_index"])
+        assert 1 <= t <= 3 and d["clouds"].shape == (t + 1, 256, 3) and d["action"].shape == (t, 6)
+        # the action's point is the recorded cloud point, its displacement a Fibonacci direction × length
+        assert np.allclose(d["action"][:, :3], d["clouds"][np.arange(t), d["point_index"]])
+        dirs = fibonacci_sphere()[d["direction_index"]] * d["length"][:, None]
+        assert np.allclose(d["action"][:, 3:], dirs, atol=1e-6)
+        assert d["qpos"].shape[0] == t + 1 and np.isfinite(d["reward"]).all()
+    collect.collect(interactions, episodes=3, steps=3, seed=5, **TINY)
+    assert "collecting 0 episodes" in capsys.readouterr().out
+
+
+def test_collection_is_deterministic_and_shards_partition(interactions, tmp_path):
+    collect.collect(tmp_path, episodes=3, steps=3, seed=5, shard=(1, 2), **TINY)
+    assert sorted(p.name for p in tmp_path.glob("ep_*.npz")) == ["ep_000001.npz"]
+    with np.load(tmp_path / "ep_000001.npz") as a, np.load(interactions / "ep_000001.npz") as b:
+        assert all(np.array_equal(a[k], b[k]) for k in ("clouds", "action", "qpos", "reward"))
+
+
+def test_collection_refuses_another_configuration(interactions):
+    with pytest.raises(SystemExit, match="collected with"):
+        collect.collect(interactions, episodes=3, steps=2, seed=5, **TINY)
+
+
+def test_loading_interactions_labels_motion(interactions, tmp_path):
+    data = load_interactions(interactions)
+    assert len(data) == len(data.moved) == len(data.reward) >= 3
+    k = 0
+    assert np.allclose(data.suction_point(k), data.before(k)[data.point_index[k]])
+    with pytest.raises(FileNotFoundError, match="baselines.collect"):
+        load_interactions(tmp_path)
+    (tmp_path / "ep_000000.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="unreadable interaction file"):
+        load_interactions(tmp_path)
+
+
+MODELS = {
+    "inverse": (inverse, inverse.InverseModel, inverse.InverseConfig(num_points=128), load_inverse, InversePolicy),
+    "where2act": (where2act, where2act.Where2ActModel, where2act.Where2ActConfig(num_points=128), load_where2act,
+                  Where2ActPolicy),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(MODELS))
+def trained(request, interactions, tmp_path_factory):
+    """A model of each kind trained for a few steps on the tiny collection."""
+    module, cls, cfg, loader, policy = MODELS[request.param]
+    data = load_interactions(interactions)
+    eligible = np.ones(len(data), dtype=bool)
+    train_idx, val_idx = split_by_episode(data, eligible)
+    if len(val_idx) == 0:  # three episodes: episode 0 is the only validation episode
+        pytest.skip("no validation interactions")
+    torch.manual_seed(0)
+    out = tmp_path_factory.mktemp(request.param)
+    fit_cfg = FitConfig(steps=3, batch_size=2, val_every=3, val_batches=1, threads=1)
+    batch_fn = lambda ix, rng: module.make_batch(data, ix, rng, cfg)  # noqa: E731
+    best = fit(cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx, fit_cfg, out)
+    return request.param, best, out, (module, cls, cfg, loader, policy, data, batch_fn, train_idx, val_idx)
+
+
+def test_model_forward_and_loss_are_finite_and_trainable(trained):
+    name, _, _, (module, cls, cfg, _, _, data, batch_fn, train_idx, _) = trained
+    torch.manual_seed(0)
+    model = cls(cfg)
+    batch = batch_fn(train_idx[:2], np.random.default_rng(0))
+    terms = module.loss(model, batch)
+    assert all(torch.isfinite(v) for v in terms.values())
+    terms["loss"].backward()
+    grads = [p.grad for p in model.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)
+    assert any(g.abs().sum() > 0 for g in grads)
+
+
+def test_training_writes_checkpoints_and_a_log_and_resumes(trained):
+    name, best, out, (module, cls, cfg, loader, *_rest, data, batch_fn, train_idx, val_idx) = trained
+    assert best.exists() and (out / "last.pt").exists()
+    assert "val" in (out / "log.csv").read_text()
+    model = loader(best)
+    assert model.cfg == cfg
+    with pytest.raises(SystemExit, match="--resume"):
+        fit(cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx,
+            FitConfig(steps=3, batch_size=2, val_every=3, val_batches=1, threads=1), out)
+    fit(cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx,
+        FitConfig(steps=4, batch_size=2, val_every=2, val_batches=1, threads=1), out, resume=True)
+    assert torch.load(out / "last.pt", weights_only=True)["train_state"]["step"] == 4
+
+
+def test_missing_corrupt_or_foreign_checkpoints_fail_clearly(trained, tmp_path):
+    name, best, *_ , (module, cls, cfg, loader, *_rest) = trained
+    with pytest.raises(CheckpointError, match="no such checkpoint"):
+        loader(tmp_path / "missing.pt")
+    (tmp_path / "bad.pt").write_bytes(b"\x00garbage")
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        loader(tmp_path / "bad.pt")
+    other = "where2act" if name == "inverse" else "inverse"
+    o_module, o_cls, o_cfg = MODELS[other][:3]
+    save_model_checkpoint(tmp_path / "other.pt", o_module.FORMAT, o_cls(o_cfg), asdict(o_cfg), {})
+    with pytest.raises(CheckpointError, match=f"not a {module.FORMAT} checkpoint"):
+        loader(tmp_path / "other.pt")
+    wrong = cls(cfg)
+    save_model_checkpoint(tmp_path / "wrong.pt", module.FORMAT, wrong, {**asdict(cfg), "hidden": 7}, {})
+    with pytest.raises(CheckpointError, match="do not match"):
+        loader(tmp_path / "wrong.pt")
+
+
+def _episode(env, policy, seed=3):
+    obs, info = env.reset(seed=seed)
+    policy.seed(seed)
+    policy.reset(obs, info)
+    actions, infos, done = [], [], False
+    while not done:
+        action = policy.act(obs)
+        actions.append(action)
+        obs, _, terminated, truncated, info = env.step(action)
+        infos.append(info)
+        done = terminated or truncated
+    return np.array(actions), infos
+
+
+def test_learned_policies_run_episodes_deterministically(trained, door_env):
+    *_, (_, _, _, _, policy_cls, *_rest) = trained
+    policy = policy_cls(trained[1], seed=0)
+    a1, infos = _episode(door_env, policy)
+    a2, _ = _episode(door_env, policy)
+    assert a1.shape[1] == 6 and np.isfinite(a1).all() and infos[-1]["step"] == len(a1)
+    assert np.array_equal(a1, a2)
+    # every suction point is an observed point, every drag within the env's limit
+    assert (np.linalg.norm(a1[:, 3:], axis=1) <= 0.3 + 1e-6).all()
+
+
+# ------------------------------------------------------------------------------------------------ SB3 agent
+from baselines.sb3_agent.action_adapter import NormalizedSuctionActions, to_env_action  # noqa: E402
+from baselines.sb3_agent.agent import env_kwargs, load_agent, save_agent  # noqa: E402
+from baselines.sb3_agent.features import PointCloudPairExtractor  # noqa: E402
+
+
+def test_action_adapter_snaps_onto_the_surface_and_checks_input():
+    surface = np.random.default_rng(0).uniform(-0.3, 0.3, size=(100, 3)) + [0, -0.2, 0.5]
+    a = to_env_action(np.array([0.1, -0.2, 0.3, 1.0, -1.0, 0.5]), surface)
+    assert any(np.allclose(a[:3], p) for p in surface)
+    assert np.allclose(a[3:], [0.3, -0.3, 0.15])
+    with pytest.raises(ValueError, match="shape"):
+        to_env_action(np.zeros(5), surface)
+    with pytest.raises(ValueError, match="NaN"):
+        to_env_action(np.array([np.nan, 0, 0, 0, 0, 0]), surface)
+
+
+def test_features_extractor_output_and_errors():
+    space = gym.spaces.Dict({k: gym.spaces.Box(-np.inf, np.inf, (64, 3), np.float32)
+                             for k in ("pointcloud", "goal_pointcloud")})
+    ex = PointCloudPairExtractor(space, width=32)
+    obs = {k: torch.randn(5, 64, 3) for k in space.spaces}
+    out = ex(obs)
+    assert out.shape == (5, ex.features_dim) == (5, 67) and torch.isfinite(out).all()
+    # the goal matters: moving part of the goal cloud changes the features
+    moved = {**obs, "goal_pointcloud": obs["goal_pointcloud"].clone()}
+    moved["goal_pointcloud"][:, :10] += 0.5
+    assert not torch.allclose(ex(moved), out)
+    with pytest.raises(ValueError, match="pointcloud"):
+        PointCloudPairExtractor(gym.spaces.Dict({"pointcloud": space["pointcloud"]}))
+
+
+@pytest.fixture(scope="module")
+def sb3_env():
+    env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=(160, 120),
+                   **env_kwargs("pointcloud"))
+    yield env
+    env.close()
+
+
+def test_sb3_agent_saves_loads_and_acts_as_a_policy(sb3_env, tmp_path):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from baselines.sb3_agent.policy import SB3Policy
+    from baselines.sb3_agent.train import build_model
+    venv = DummyVecEnv([lambda: NormalizedSuctionActions(sb3_env)])
+    model = build_model("pointcloud", venv, seed=0)
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    model.learn(1)  # PPO collects one full rollout (n_steps), then runs its update epochs
+    assert any(not torch.equal(a, b.detach()) for a, b in zip(before, model.policy.parameters()))
+    save_agent(model, tmp_path / "agent.zip", {"algorithm": "PPO", "obs_mode": "pointcloud"})
+    policy = SB3Policy(sb3_env, tmp_path / "agent.zip")
+    actions, infos = _episode(sb3_env, policy)
+    again, _ = _episode(sb3_env, policy)
+    assert np.array_equal(actions, again)
+    assert all(i["attached"] for i in infos)  # the adapter puts every suction point on the surface
+
+
+def test_sb3_checkpoint_errors_are_clear(sb3_env, tmp_path):
+    from baselines.sb3_agent.policy import SB3Policy
+    with pytest.raises(FileNotFoundError, match="baselines.sb3_agent.train"):
+        SB3Policy(sb3_env, tmp_path / "none.zip")
+    (tmp_path / "bad.zip").write_bytes(b"junk")
+    with pytest.raises(CheckpointError, match="not an articulated-goal SB3 checkpoint"):
+        load_agent(tmp_path / "bad.zip")
+
+
+def test_sb3_agent_refuses_an_env_with_other_observations(sb3_env, door_env, tmp_path):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from baselines.sb3_agent.policy import SB3Policy
+    from baselines.sb3_agent.train import build_model
+    model = build_model("pointcloud", DummyVecEnv([lambda: NormalizedSuctionActions(sb3_env)]), seed=0)
+    save_agent(model, tmp_path / "agent.zip", {"algorithm": "PPO", "obs_mode": "pointcloud"})
+    with pytest.raises(CheckpointError, match="trained on observations"):
+        SB3Policy(door_env, tmp_path / "agent.zip")
+    save_agent(model, tmp_path / "sac.zip", {"algorithm": "SAC"})
+    with pytest.raises(CheckpointError, match="SAC"):
+        load_agent(tmp_path / "sac.zip")
