@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat setup.cfg pyproject.toml | cksum | cut -d' ' -f1)
 TORCH_PIN := torch==2.13.0
 
-.PHONY: setup test test-slow benchmark validate contact-sheet bench-env clean
+.PHONY: setup test test-slow benchmark benchmark-baselines validate contact-sheet bench-env clean
 
 setup: $(STAMP) .render-ok .open3d-ok
 
@@ -37,6 +37,11 @@ test-slow: setup
 # The main job: the paper's keypoint policy with the shipped Transporter checkpoint, quick protocol.
 benchmark: setup
 	$(PY) eval/run_benchmark.py --policy keypoint --workers 2
+
+# The learned baselines on their shipped checkpoints and the random floor, 20 episodes per category (README).
+BASELINES := inverse where2act sb3 sb3-state random-action
+benchmark-baselines: setup
+	@for p in $(BASELINES); do $(PY) eval/run_benchmark.py --policy $$p --episodes-per-category 20 --workers 2 || exit 1; done
 
 validate: setup
 	$(PY) -m envs.assets.validate

@@ -1,4 +1,4 @@
-"""Closed-loop bookkeeping shared by the learned baselines: suction points that moved nothing are not tried again.
+"""The closed loop shared by the learned baselines' policies; suction points that moved nothing are not tried again.
 
 UMPNet bans directions that did not move the object until something moves (reference notes §1.10); with a
 per-point suction choice the analogue is to ban the neighbourhood of a suction point after a step that changed
@@ -7,7 +7,10 @@ nothing near it (the keypoint policy's change test, :func:`policies.keypoint.cha
 from __future__ import annotations
 
 import numpy as np
+import torch
 
+from baselines.goal_mask import goal_difference_weight
+from baselines.pair_encoder import prepare_pair
 from policies.keypoint import changed
 
 BAN_RADIUS = 0.05  # m around a failed suction point
@@ -40,3 +43,39 @@ class FailedPoints:
 
     def chose(self, cloud: np.ndarray, point: np.ndarray) -> None:
         self._prev_cloud, self._prev_point = np.asarray(cloud, np.float64), np.asarray(point, np.float64)
+
+
+class PairPolicy:
+    """What the learned baselines' policies share: seeding, the failed-point memory, resampling the (current, goal)
+    pair, UMPNet's goal-difference mask, the action. Subclasses choose the point and the drag (``choose``)."""
+
+    def __init__(self, model: torch.nn.Module, seed: int = 0):
+        self.model = model
+        self.failed = FailedPoints()
+        self.seed(seed)
+        self.last: dict | None = None
+
+    def seed(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, obs: dict, info: dict) -> None:
+        self.failed.reset()
+        self.last = None
+
+    def act(self, obs: dict) -> np.ndarray:
+        cloud = np.asarray(obs["pointcloud"], dtype=np.float64)
+        goal = np.asarray(obs["goal_pointcloud"], dtype=np.float64)
+        self.failed.observe(cloud)
+        pair = prepare_pair(cloud, goal, self.model.cfg.num_points, self.rng)
+        points = cloud[pair.current_index]
+        weight = goal_difference_weight(points, goal) * self.failed.allowed(points)
+        inputs = torch.from_numpy(pair.current)[None], torch.from_numpy(pair.goal)[None]
+        with torch.no_grad():
+            row, displacement, extra = self.choose(inputs, weight)
+        self.failed.chose(cloud, points[row])
+        self.last = {"point": points[row], "displacement": displacement, **extra}
+        return np.concatenate([points[row], displacement]).astype(np.float32)
+
+    def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray) -> tuple[int, np.ndarray, dict]:
+        """(row of the resampled current cloud to hold, displacement (3,), extra debug info)."""
+        raise NotImplementedError

@@ -2,11 +2,12 @@
 set, best/last checkpoints, a CSV log, exact resume.
 
 Batches are drawn with ``np.random.default_rng([seed, step])``, so a resumed run sees the batches an uninterrupted
-one would have. ``OUT/best.pt`` holds the weights with the lowest validation loss (the file to ship), ``OUT/last.pt``
-the full training state (written every ``val_every`` steps and on interruption).
+one would have. ``OUT/best.pt`` holds the weights with the lowest validation loss (the file to ship, no optimizer state),
+``OUT/last.pt`` the full training state (written every ``val_every`` steps and on interruption).
 """
 from __future__ import annotations
 
+import argparse
 import csv
 import time
 from dataclasses import asdict, dataclass
@@ -19,8 +20,7 @@ import torch.nn as nn
 from tqdm import tqdm
 
 from baselines.interactions import InteractionData
-from baselines.model_checkpoint import read_model_checkpoint, save_model_checkpoint
-from transporter.checkpoint import git_commit
+from transporter.checkpoint import git_commit, read_model_checkpoint, save_model_checkpoint
 
 VAL_EVERY_NTH_EPISODE = 20  # episodes e with e % 20 == 0 are held out for validation
 
@@ -35,6 +35,29 @@ class FitConfig:
     val_batches: int = 8
     seed: int = 0
     threads: int = 2
+
+
+def fit_parser(doc: str, num_points: int) -> argparse.ArgumentParser:
+    """The command line of a baseline's training script (data, run folder, FitConfig fields, points per cloud)."""
+    d = FitConfig()
+    p = argparse.ArgumentParser(description=doc.split("\n\n")[0], epilog=doc,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", required=True, help="interaction folder written by baselines.collect")
+    p.add_argument("--out", required=True, help="run folder (best.pt, last.pt, log.csv)")
+    p.add_argument("--steps", type=int, default=d.steps, help="optimizer steps (default: %(default)s)")
+    p.add_argument("--batch-size", type=int, default=d.batch_size, help="default: %(default)s")
+    p.add_argument("--lr", type=float, default=d.lr, help="Adam learning rate (default: %(default)s)")
+    p.add_argument("--val-every", type=int, default=d.val_every, help="steps between validations and saves")
+    p.add_argument("--num-points", type=int, default=num_points, help="points per cloud (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--threads", type=int, default=d.threads, help="torch CPU threads (default: %(default)s)")
+    p.add_argument("--resume", action="store_true", help="continue OUT/last.pt")
+    return p
+
+
+def fit_config(args: argparse.Namespace) -> FitConfig:
+    return FitConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, val_every=args.val_every,
+                     seed=args.seed, threads=args.threads)
 
 
 def split_by_episode(data: InteractionData, eligible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -80,11 +103,11 @@ def fit(model: nn.Module, fmt: str, model_config: dict, make_batch: Callable[[np
     t0 = time.perf_counter()
     step = start
 
-    def save(path: Path, val: float) -> None:
+    def save(path: Path, val: float, with_state: bool = True) -> None:
         wall = wall_before + time.perf_counter() - t0
+        state = {"optimizer": optimizer.state_dict(), "step": step, "best_val": best} if with_state else None
         save_model_checkpoint(path, fmt, model, model_config, {**meta, "step": step, "wall_s": round(wall, 1),
-                                                               "val_loss": val},
-                              {"optimizer": optimizer.state_dict(), "step": step, "best_val": best})
+                                                               "val_loss": val}, state)
 
     try:
         bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, unit="step")
@@ -101,7 +124,7 @@ def fit(model: nn.Module, fmt: str, model_config: dict, make_batch: Callable[[np
                 val = evaluate(model, loss_fn, val_batches)
                 if val["loss"] < best:
                     best = val["loss"]
-                    save(out / "best.pt", best)
+                    save(out / "best.pt", best, with_state=False)  # weights only: the file to ship
                 save(out / "last.pt", val["loss"])
                 if writer is None:
                     writer = csv.DictWriter(log, fieldnames=["step", "split", *terms, "wall_s"])

@@ -3,7 +3,11 @@
 Both baselines need to know, per point of the current cloud, how the scene must change there; Agrawal et al.'s
 inverse model encodes both images with shared weights (reference notes §1.11). Here the encoder is the Transporter's
 PointNet++ with cross-attention (:class:`transporter.pointnet2.PointNet2Cross`, cpu-preset widths): shared weights
-for both clouds, and each cloud's coarse features attend to the other's. ``prepare_pair`` resamples both clouds to
+for both clouds, and each cloud's coarse features attend to the other's. Each point also carries its offset to the
+nearest point of the other cloud and that offset's length (``nearest_offsets``): zero where nothing changes, and on
+a part that must move, a vector toward where the part is in the other state. Without them the heads had to infer
+per-point change from 64 coarse cross-attended centres and did not learn in a CPU budget (validation losses flat
+at chance after 500 steps). ``prepare_pair`` resamples both clouds to
 a fixed point count and normalizes them by their joint bounding box (the Transporter's frame).
 """
 from __future__ import annotations
@@ -47,17 +51,26 @@ def prepare_pair(current: np.ndarray, goal: np.ndarray, num_points: int, rng: np
     return PreparedPair(to_normalized(cur, center, scale), to_normalized(gl, center, scale), ci, center, scale)
 
 
+def nearest_offsets(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per point of ``a`` (B, n, 3): [offset to the nearest point of ``b``, its length] (B, n, 4); and of ``b``."""
+    distance = torch.cdist(a, b)
+    to_b = b.gather(1, distance.argmin(dim=2, keepdim=True).expand(-1, -1, 3)) - a
+    to_a = a.gather(1, distance.argmin(dim=1).unsqueeze(-1).expand(-1, -1, 3)) - b
+    return (torch.cat([to_b, to_b.norm(dim=-1, keepdim=True)], -1),
+            torch.cat([to_a, to_a.norm(dim=-1, keepdim=True)], -1))
+
+
 class PairEncoder(nn.Module):
     """(current (B, n, 3), goal (B, n, 3)) normalized -> per-point features of each (B, n, C), global (B, 2C)."""
 
     def __init__(self, cfg: ModelConfig = ENCODER):
         super().__init__()
-        self.net = PointNet2Cross(cfg)
+        self.net = PointNet2Cross(cfg, extra_features=4)
         self.point_dim = cfg.fp1[-1]
         self.global_dim = 2 * self.point_dim
 
     def forward(self, current: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        f_current, f_goal = self.net(current, goal)
+        f_current, f_goal = self.net(current, goal, nearest_offsets(current, goal))
         return f_current, f_goal, torch.cat([f_current.amax(dim=1), f_goal.amax(dim=1)], dim=-1)
 
 

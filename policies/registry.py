@@ -68,7 +68,7 @@ def _learned(kind: str, default: str):
             from baselines.where2act.policy import Where2ActPolicy
             return Where2ActPolicy(path, seed)
         from baselines.sb3_agent.policy import SB3Policy
-        return SB3Policy(env, path)
+        return SB3Policy(env, path, seed=seed)
     return factory
 
 

@@ -12,10 +12,9 @@ from baselines.fit import FitConfig, fit, split_by_episode
 from baselines.interactions import load_interactions
 from baselines.inverse import model as inverse
 from baselines.inverse.policy import InversePolicy, load_inverse
-from baselines.model_checkpoint import save_model_checkpoint
 from baselines.where2act import model as where2act
 from baselines.where2act.policy import Where2ActPolicy, load_where2act
-from transporter.checkpoint import CheckpointError
+from transporter.checkpoint import CheckpointError, save_model_checkpoint
 
 TINY = dict(num_points=256, resolution=(160, 120))
 

@@ -88,3 +88,13 @@ def test_keypoint_policy_with_the_shipped_checkpoint_runs_end_to_end(tmp_path):
     records = read_episodes(tmp_path)
     assert len(records) == 2 and all(r["attached_steps"] >= 1 for r in records)
     assert min(r["normalized_distance"] for r in records) < 1.0  # the detected keypoints moved the door
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("policy", ["inverse", "where2act", "sb3", "sb3-state"])
+def test_learned_baselines_with_shipped_checkpoints_run_end_to_end(policy, tmp_path):
+    run_benchmark.main(["--policy", policy, "--split", "test_unseen", "--categories", "Door",
+                        "--episodes-per-category", "2", "--camera-resolution", "320x240", "--out", str(tmp_path)])
+    records = read_episodes(tmp_path)
+    assert len(records) == 2 and all(r["policy"] == policy and r["steps"] >= 1 for r in records)
+    assert all(r["attached_steps"] >= 1 for r in records)

@@ -3,7 +3,8 @@
 Layout: {"format", "version", "config" (TransporterConfig.to_dict), "model" (state_dict), "meta" {data, commit, step,
 wall_s, metrics, ...}, optionally "train_state" {optimizer, scheduler, step, ...}}. Only tensors and plain Python
 values are stored, so files load with ``weights_only=True``. Anything unreadable, of another format or version, or
-whose weights do not fit its config raises :class:`CheckpointError` naming the file and the problem.
+whose weights do not fit its config raises :class:`CheckpointError` naming the file and the problem. The same
+layout, under another format tag, serves the learned manipulation baselines (``save_model_checkpoint``).
 """
 from __future__ import annotations
 
@@ -24,12 +25,13 @@ class CheckpointError(RuntimeError):
     """A checkpoint that cannot be used: corrupt, foreign, or incompatible with this code."""
 
 
-def save_checkpoint(path: str | Path, model: Transporter, config: TransporterConfig, meta: dict,
-                    train_state: dict | None = None) -> None:
-    """Write atomically (temporary file, then rename), so an interrupted save never leaves a broken file."""
+def save_model_checkpoint(path: str | Path, fmt: str, model: torch.nn.Module, config: dict, meta: dict,
+                          train_state: dict | None = None) -> None:
+    """Write any model's checkpoint in this layout under format tag ``fmt``, atomically (temporary file, then
+    rename), so an interrupted save never leaves a broken file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {"format": FORMAT, "version": VERSION, "config": config.to_dict(),
+    payload = {"format": fmt, "version": VERSION, "config": config,
                "model": {k: v.detach().cpu() for k, v in model.state_dict().items()}, "meta": meta}
     if train_state is not None:
         payload["train_state"] = train_state
@@ -38,8 +40,8 @@ def save_checkpoint(path: str | Path, model: Transporter, config: TransporterCon
     os.replace(tmp, path)
 
 
-def read_checkpoint(path: str | Path) -> dict[str, Any]:
-    """The checkpoint's payload, validated; ``CheckpointError`` if it is not a usable Transporter checkpoint."""
+def read_model_checkpoint(path: str | Path, fmt: str) -> dict[str, Any]:
+    """The payload of a checkpoint of format ``fmt``, validated; ``CheckpointError`` naming the file and problem."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: no such checkpoint file")
@@ -48,13 +50,26 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     except Exception as exc:  # torch raises many types (pickle, zip, EOF, unsupported global) for a bad file
         first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {first_line})") from exc
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: not a {FORMAT} checkpoint (a bare state_dict or another model's file?)")
+    if not isinstance(payload, dict) or payload.get("format") != fmt:
+        found = payload.get("format") if isinstance(payload, dict) else None
+        raise CheckpointError(f"{path}: not a {fmt} checkpoint (format {found!r}: a bare state_dict or another "
+                              f"model's file?)")
     if payload.get("version") != VERSION:
         raise CheckpointError(f"{path}: checkpoint version {payload.get('version')!r}, this code reads {VERSION}")
     for key in ("config", "model", "meta"):
         if key not in payload:
             raise CheckpointError(f"{path}: checkpoint has no {key!r} entry")
+    return payload
+
+
+def save_checkpoint(path: str | Path, model: Transporter, config: TransporterConfig, meta: dict,
+                    train_state: dict | None = None) -> None:
+    save_model_checkpoint(path, FORMAT, model, config.to_dict(), meta, train_state)
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The checkpoint's payload, validated; ``CheckpointError`` if it is not a usable Transporter checkpoint."""
+    payload = read_model_checkpoint(path, FORMAT)
     try:
         payload["config"] = TransporterConfig.from_dict(payload["config"])
     except (ValueError, TypeError) as exc:

@@ -121,22 +121,32 @@ def cross_attention(query: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
 
 
 class PointNet2Cross(nn.Module):
-    """(P (B, N, 3), Q (B, N', 3)) -> per-point features of P and of Q, each cloud attending to the other."""
+    """(P (B, N, 3), Q (B, N', 3)) -> per-point features of P and of Q, each cloud attending to the other.
 
-    def __init__(self, cfg: ModelConfig):
+    ``extra_features`` > 0: each point also carries that many input features (``forward``'s ``features``), which
+    join its coordinates at the first level and reach its output through a skip connection into the last level.
+    """
+
+    def __init__(self, cfg: ModelConfig, extra_features: int = 0):
         super().__init__()
-        self.sa1 = SetAbstraction(cfg.sa1, c_in=3)  # a cloud's own coordinates are its input features
+        self.extra = extra_features
+        self.sa1 = SetAbstraction(cfg.sa1, c_in=3 + extra_features)  # a cloud's own coordinates (+ extras)
         self.sa2 = SetAbstraction(cfg.sa2, c_in=cfg.sa1.mlp[-1])
         self.fp2 = FeaturePropagation(cfg.sa1.mlp[-1] + 2 * cfg.sa2.mlp[-1], cfg.fp2)
-        self.fp1 = FeaturePropagation(cfg.fp2[-1], cfg.fp1)
+        self.fp1 = FeaturePropagation(cfg.fp2[-1] + extra_features, cfg.fp1)
 
-    def forward(self, p: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, p: torch.Tensor, q: torch.Tensor,
+                features: tuple[torch.Tensor, torch.Tensor] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         if p.shape[1] != q.shape[1]:
             raise ValueError(f"both clouds need the same point count, got {p.shape[1]} and {q.shape[1]}")
+        if (features is None) != (self.extra == 0):
+            raise ValueError(f"this network takes {self.extra} extra features per point; got "
+                             f"{'none' if features is None else features[0].shape[-1]}")
         xyz = torch.cat([p, q])  # one pass for both clouds: the weights are shared
-        xyz1, f1 = self.sa1(xyz, xyz)
+        extra = torch.cat(features) if features is not None else None
+        xyz1, f1 = self.sa1(xyz, xyz if extra is None else torch.cat([xyz, extra], dim=-1))
         xyz2, f2 = self.sa2(xyz1, f1)
         fp, fq = f2.chunk(2)
         f2 = torch.cat([f2, torch.cat([cross_attention(fp, fq), cross_attention(fq, fp)])], dim=-1)
         f1 = self.fp2(xyz1, xyz2, f1, f2)
-        return self.fp1(xyz, xyz1, None, f1).chunk(2)
+        return self.fp1(xyz, xyz1, extra, f1).chunk(2)

@@ -1,6 +1,7 @@
 """Learning curves of SB3 runs from their monitor files: success rate and progress per episode over env steps.
 
-    python -m baselines.sb3_agent.learning_curve runs/sb3_ppo runs/sb3_ppo_state --out docs/sb3_learning_curve.png
+    python -m baselines.sb3_agent.learning_curve runs/sb3_ppo runs/sb3_ppo_state --out docs/sb3_learning_curve.png \
+        --labels "PPO on point clouds" "PPO on the privileged state"
 """
 from __future__ import annotations
 
@@ -31,9 +32,9 @@ def read_monitor(run: str | Path) -> dict[str, np.ndarray]:
 
 
 def rolling(x: np.ndarray, window: int = WINDOW) -> np.ndarray:
-    c = np.cumsum(np.insert(x, 0, 0.0))
-    n = np.minimum(np.arange(1, len(x) + 1), window)
-    return (c[1:] - c[np.arange(1, len(x) + 1) - n]) / n
+    """Means over each full window of ``window`` consecutive episodes (len(x) - window + 1 values)."""
+    c = np.cumsum(np.insert(np.asarray(x, float), 0, 0.0))
+    return (c[window:] - c[:-window]) / window
 
 
 def plot(runs: list[str], out: str | Path, labels: list[str] | None = None) -> Path:
@@ -43,8 +44,9 @@ def plot(runs: list[str], out: str | Path, labels: list[str] | None = None) -> P
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     for run, label in zip(runs, labels or [Path(r).name for r in runs]):
         m = read_monitor(run)
-        axes[0].plot(m["steps"], rolling(m["success"]), label=label)
-        axes[1].plot(m["steps"], rolling(m["return"]), label=label)
+        window = min(WINDOW, len(m["steps"]))
+        axes[0].plot(m["steps"][window - 1:], rolling(m["success"], window), label=label)
+        axes[1].plot(m["steps"][window - 1:], rolling(m["return"], window), label=label)
     axes[0].set_ylabel(f"training success rate ({WINDOW}-episode mean)")
     axes[1].set_ylabel("episode return = 1 − d_T/d_0")
     for ax in axes:
@@ -62,7 +64,7 @@ def plot(runs: list[str], out: str | Path, labels: list[str] | None = None) -> P
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("runs", nargs="+", help="SB3 run folders (written by baselines.sb3_agent.train)")
-    p.add_argument("--labels", type=lambda s: s.split(","), help="comma-separated legend labels")
+    p.add_argument("--labels", nargs="+", help="legend labels, one per run (default: the folder names)")
     p.add_argument("--out", default="results/sb3_learning_curve.png", help="PNG path (default: %(default)s)")
     args = p.parse_args(argv)
     print(plot(args.runs, args.out, args.labels))

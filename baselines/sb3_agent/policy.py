@@ -1,4 +1,10 @@
-"""The trained SB3 agent as a benchmark Policy (DESIGN §3.5)."""
+"""The trained SB3 agent as a benchmark Policy (DESIGN §3.5).
+
+Actions are sampled from PPO's Gaussian policy (seeded per episode), as in training, not its mean: the mean is a
+function of the observation, and a drag that moves nothing leaves the observation unchanged, so the mean policy
+repeats that drag for the rest of the episode. Measured on the benchmark (20 episodes per category): the state agent's
+mean actions reached strict success 0.30 / 0.34 (train / test categories), its sampled actions the README's figures.
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,20 +17,22 @@ from baselines.sb3_agent.agent import load_agent
 
 
 class SB3Policy:
-    """Deterministic actions of a PPO checkpoint, mapped through the normalized action adapter."""
+    """Actions of a PPO checkpoint (sampled, or the mean with ``deterministic=True``), through the action adapter."""
 
-    def __init__(self, env: gym.Env, checkpoint: str | Path):
+    def __init__(self, env: gym.Env, checkpoint: str | Path, deterministic: bool = False, seed: int = 0):
         self.env = env.unwrapped
         if not hasattr(type(self.env), "surface_points"):
             raise ValueError("SB3Policy needs an ArticulatedGoal-v0 env")
         self.model = load_agent(checkpoint, env.observation_space)
+        self.deterministic = deterministic
+        self.seed(seed)
 
     def seed(self, seed: int) -> None:
-        pass  # deterministic actions
+        self.model.set_random_seed(seed)  # seeds torch (and numpy, random), which the Gaussian sampling draws from
 
     def reset(self, obs, info: dict) -> None:
         pass
 
     def act(self, obs) -> np.ndarray:
-        action, _ = self.model.predict(obs, deterministic=True)
+        action, _ = self.model.predict(obs, deterministic=self.deterministic)
         return to_env_action(action, self.env.surface_points)

@@ -6,12 +6,14 @@ direction) with BCE on interaction outcomes; an actionability head per point. He
 (point feature, global pair feature, direction, length) by regressing the reward of the interaction, the decrease of
 the normalized distance to the goal (UMPNet's direction net likewise regresses a magnitude, notes §1.10), so it can
 prefer the drag that lands on the goal over one that overshoots; actionability is Where2Act's: the probability that
-pulling at the point (in a random direction) moves a part. Goals are the episode's own goal (rewards of either
-sign) and, for a ``hindsight_fraction`` of the examples that moved a joint, the state reached (reward 1).
+pulling at the point (in a random direction) moves a part. The critic learns from the episodes' own goals only,
+with rewards of either sign: hindsight goals (the state reached, reward 1) carry that reward for whatever direction
+they are shown with, so they teach nothing about directions and let the critic score the goal alone (a run with half
+hindsight examples ended at validation critic MSE 0.21 after 1000 steps, no better than after 250).
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -20,6 +22,7 @@ import torch.nn.functional as F
 
 from baselines.interactions import InteractionData
 from baselines.pair_encoder import PairEncoder, mlp, prepare_pair
+from transporter.config import dataclass_from_dict
 
 FORMAT = "articulated-goal/where2act"
 
@@ -29,18 +32,11 @@ class Where2ActConfig:
     num_points: int = 512
     hidden: int = 128
     critic_weight: float = 5.0  # rewards are O(0.1-1): MSE × 5 keeps the term comparable to the BCE
-    hindsight_fraction: float = 0.5
     lengths: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2, 0.3)  # m, drag lengths the policy scores
 
     @classmethod
     def from_dict(cls, d: dict) -> "Where2ActConfig":
-        unknown = set(d) - set(asdict(cls()))
-        if unknown:
-            raise ValueError(f"unknown where2act config keys {sorted(unknown)}")
-        d = dict(d)
-        if "lengths" in d:
-            d["lengths"] = tuple(d["lengths"])
-        return cls(**d)
+        return dataclass_from_dict(cls, d, "where2act config")
 
 
 class Where2ActModel(nn.Module):
@@ -69,12 +65,10 @@ def make_batch(data: InteractionData, indices: np.ndarray, rng: np.random.Genera
     cur, goal, point, reward = [], [], [], []
     for k in indices:
         p = int(data.point_index[k])
-        hindsight = bool(data.moved[k]) and rng.random() < cfg.hindsight_fraction
-        target_cloud = data.after(k) if hindsight else data.goal(k)
-        pair = prepare_pair(data.before(k), target_cloud, cfg.num_points, rng, include=p)
+        pair = prepare_pair(data.before(k), data.goal(k), cfg.num_points, rng, include=p)
         cur.append(pair.current); goal.append(pair.goal)
         point.append(int(np.flatnonzero(pair.current_index == p)[0]))
-        reward.append(1.0 if hindsight else float(np.clip(data.reward[k], -1.0, 1.0)))
+        reward.append(float(np.clip(data.reward[k], -1.0, 1.0)))
     return {"current": torch.from_numpy(np.stack(cur)), "goal": torch.from_numpy(np.stack(goal)),
             "point": torch.tensor(point), "direction": torch.from_numpy(data.direction[indices].astype(np.float32)),
             "length": torch.from_numpy(data.length[indices].astype(np.float32)),

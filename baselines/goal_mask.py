@@ -1,0 +1,22 @@
+"""UMPNet's manipulation-mode mask: favour suction points where the current and the goal cloud differ.
+
+In manipulation mode UMPNet multiplies its position affordance by a mask of the pixels whose position differs
+between the current and the goal image (reference notes §1.10): the part to move is where the two states disagree.
+On clouds: a current point with no goal point within ``DIFF_DISTANCE`` differs.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+DIFF_DISTANCE = 0.02  # m
+OFF_MASK_WEIGHT = 0.05  # weight of points outside the mask: kept as a fallback, not excluded
+
+
+def goal_difference_weight(points: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """Per point of ``points`` (n, 3): 1 where it differs from the ``goal`` cloud, else ``OFF_MASK_WEIGHT``
+    (all 1 when nothing differs)."""
+    differs = cKDTree(goal).query(points)[0] > DIFF_DISTANCE
+    if not differs.any():
+        return np.ones(len(points))
+    return np.where(differs, 1.0, OFF_MASK_WEIGHT)
