@@ -47,10 +47,12 @@ class FailedPoints:
 
 class PairPolicy:
     """What the learned baselines' policies share: seeding, the failed-point memory, resampling the (current, goal)
-    pair, UMPNet's goal-difference mask, the action. Subclasses choose the point and the drag (``choose``)."""
+    pair, UMPNet's goal-difference mask (``goal_mask=False`` for the ablation without it), the action. Subclasses
+    choose the point and the drag (``choose``)."""
 
-    def __init__(self, model: torch.nn.Module, seed: int = 0):
+    def __init__(self, model: torch.nn.Module, seed: int = 0, goal_mask: bool = True):
         self.model = model
+        self.goal_mask = goal_mask
         self.failed = FailedPoints()
         self.seed(seed)
         self.last: dict | None = None
@@ -68,7 +70,9 @@ class PairPolicy:
         self.failed.observe(cloud)
         pair = prepare_pair(cloud, goal, self.model.cfg.num_points, self.rng)
         points = cloud[pair.current_index]
-        weight = goal_difference_weight(points, goal) * self.failed.allowed(points)
+        weight = self.failed.allowed(points).astype(np.float64)
+        if self.goal_mask:
+            weight *= goal_difference_weight(points, goal)
         inputs = torch.from_numpy(pair.current)[None], torch.from_numpy(pair.goal)[None]
         with torch.no_grad():
             row, displacement, extra = self.choose(inputs, weight)

@@ -57,16 +57,16 @@ CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
 DEFAULT_TRANSPORTER_CHECKPOINT = CHECKPOINTS / "transporter_cpu.pt"
 
 
-def _learned(kind: str, default: str):
+def _learned(kind: str, default: str, goal_mask: bool = True):
     """A factory for a learned baseline whose shipped checkpoint is ``checkpoints/<default>``."""
     def factory(env, checkpoint, seed):
         path = Path(checkpoint) if checkpoint else CHECKPOINTS / default
         if kind == "inverse":
             from baselines.inverse.policy import InversePolicy
-            return InversePolicy(path, seed)
+            return InversePolicy(path, seed, goal_mask)
         if kind == "where2act":
             from baselines.where2act.policy import Where2ActPolicy
-            return Where2ActPolicy(path, seed)
+            return Where2ActPolicy(path, seed, goal_mask)
         from baselines.sb3_agent.policy import SB3Policy
         return SB3Policy(env, path, seed=seed)
     return factory
@@ -87,6 +87,8 @@ POLICIES: dict[str, PolicyEntry] = {
     "iss-kp": PolicyEntry(_keypoint_with("iss"), {}, "the keypoint policy on ISS+FPFH keypoints"),
     "inverse": PolicyEntry(_learned("inverse", "inverse.pt"), {},
                            "Agrawal et al.'s inverse model on (current, goal) clouds"),
+    "inverse-nomask": PolicyEntry(_learned("inverse", "inverse.pt", goal_mask=False), {},
+                                  "the inverse model without UMPNet's goal-difference mask (ablation)"),
     "where2act": PolicyEntry(_learned("where2act", "where2act.pt"), {},
                              "Where2Act-style actionability + goal-conditioned critic with CEM"),
     "sb3": PolicyEntry(_learned("sb3", "sb3_ppo.zip"), _sb3_env_kwargs("pointcloud"),

@@ -24,8 +24,8 @@ def load_inverse(path: str | Path) -> InverseModel:
 
 
 class InversePolicy(PairPolicy):
-    def __init__(self, checkpoint: str | Path, seed: int = 0):
-        super().__init__(load_inverse(checkpoint), seed)
+    def __init__(self, checkpoint: str | Path, seed: int = 0, goal_mask: bool = True):
+        super().__init__(load_inverse(checkpoint), seed, goal_mask)
 
     def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray) -> tuple[int, np.ndarray, dict]:
         logits, f, g = self.model(*inputs)

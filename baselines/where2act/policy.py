@@ -27,8 +27,8 @@ def load_where2act(path: str | Path) -> Where2ActModel:
 
 
 class Where2ActPolicy(PairPolicy):
-    def __init__(self, checkpoint: str | Path, seed: int = 0):
-        super().__init__(load_where2act(checkpoint), seed)
+    def __init__(self, checkpoint: str | Path, seed: int = 0, goal_mask: bool = True):
+        super().__init__(load_where2act(checkpoint), seed, goal_mask)
         self.lengths = torch.tensor(self.model.cfg.lengths, dtype=torch.float32)
 
     def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray) -> tuple[int, np.ndarray, dict]:
