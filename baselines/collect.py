@@ -59,29 +59,38 @@ def collect_episode(env, index: int, seed: int, steps: int) -> dict[str, np.ndar
     obs, info = env.reset(seed=s)
     base = env.unwrapped
     dof = base.object.articulation.dof
-    clouds, segs, qpos, nd = [obs["pointcloud"]], [obs["segmentation"]], [obs["qpos"][:dof]], [info["normalized_distance"]]
-    actions, points, dirs, lengths, attached, on_target, rewards = [], [], [], [], [], [], []
+    states = {"clouds": [], "segs": [], "qpos": [], "nd": []}  # one entry per state: before, after each step
+    taken = {"action": [], "point": [], "dir": [], "length": [], "attached": [], "on_target": [], "reward": []}
+
+    def record_state(obs: dict, info: dict) -> None:
+        states["clouds"].append(obs["pointcloud"])
+        states["segs"].append(obs["segmentation"])
+        states["qpos"].append(obs["qpos"][:dof])
+        states["nd"].append(info["normalized_distance"])
+
+    record_state(obs, info)
     for _ in range(steps):
         action, k, d, length = random_action(obs, rng, directions)
         obs, reward, terminated, truncated, info = env.step(action)
-        clouds.append(obs["pointcloud"]); segs.append(obs["segmentation"]); qpos.append(obs["qpos"][:dof])
-        nd.append(info["normalized_distance"])
-        actions.append(action); points.append(k); dirs.append(d); lengths.append(length)
-        attached.append(info["attached"]); on_target.append(info["on_target_link"]); rewards.append(reward)
+        record_state(obs, info)
+        for key, value in zip(taken, (action, k, d, length, info["attached"], info["on_target_link"], reward)):
+            taken[key].append(value)
         if terminated or truncated:
             break
     spec = base.episode_spec
     return {
-        "clouds": np.stack(clouds).astype(np.float32), "segmentation": np.stack(segs).astype(np.int16),
+        "clouds": np.stack(states["clouds"]).astype(np.float32),
+        "segmentation": np.stack(states["segs"]).astype(np.int16),
         "goal_cloud": obs["goal_pointcloud"].astype(np.float32),
         "goal_segmentation": obs["goal_segmentation"].astype(np.int16),
-        "qpos": np.stack(qpos).astype(np.float32), "goal_qpos": obs["goal_qpos"][:dof].astype(np.float32),
+        "qpos": np.stack(states["qpos"]).astype(np.float32), "goal_qpos": obs["goal_qpos"][:dof].astype(np.float32),
         "limits": base.object.limits.astype(np.float32), "target_joint": np.int64(spec.target_joint),
         "target_part": np.int64(base.target_link), "joint_type": np.array(base.joint_type),
-        "action": np.asarray(actions, np.float32).reshape(-1, 6), "point_index": np.asarray(points, np.int64),
-        "direction_index": np.asarray(dirs, np.int64), "length": np.asarray(lengths, np.float32),
-        "attached": np.asarray(attached, bool), "on_target": np.asarray(on_target, bool),
-        "reward": np.asarray(rewards, np.float32), "normalized_distance": np.asarray(nd, np.float32),
+        "action": np.asarray(taken["action"], np.float32).reshape(-1, 6),
+        "point_index": np.asarray(taken["point"], np.int64), "direction_index": np.asarray(taken["dir"], np.int64),
+        "length": np.asarray(taken["length"], np.float32), "attached": np.asarray(taken["attached"], bool),
+        "on_target": np.asarray(taken["on_target"], bool), "reward": np.asarray(taken["reward"], np.float32),
+        "normalized_distance": np.asarray(states["nd"], np.float32),
         "category": np.array(spec.category), "instance": np.array(spec.instance), "spec": np.array(spec.to_json()),
         "version": np.int64(FORMAT_VERSION),
     }

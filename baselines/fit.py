@@ -2,8 +2,8 @@
 set, best/last checkpoints, a CSV log, exact resume.
 
 Batches are drawn with ``np.random.default_rng([seed, step])``, so a resumed run sees the batches an uninterrupted
-one would have. ``OUT/best.pt`` holds the weights with the lowest validation loss (the file to ship, no optimizer state),
-``OUT/last.pt`` the full training state (written every ``val_every`` steps and on interruption).
+one would have. ``OUT/best.pt`` holds the weights with the lowest validation loss (the file to ship, no
+optimizer state), ``OUT/last.pt`` the full training state (written every ``val_every`` steps and on interruption).
 """
 from __future__ import annotations
 

@@ -1,1 +1,1 @@
-"""A stable-baselines3 agent on ``ArticulatedGoal-v0``: action adapter, PointNet features extractor, training, policy."""
+"""A stable-baselines3 agent on ``ArticulatedGoal-v0``: action adapter, PointNet extractor, training, policy."""

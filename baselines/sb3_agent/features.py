@@ -9,7 +9,7 @@ clouds are centred on the current cloud's bounding-box centre; each point gets o
 nearest point of the other cloud (large where the object must move: the part to grasp and where it must go). One
 shared point MLP (4 → width/2 → width/2 → width) embeds the points of both clouds, max-pooled per cloud. Output:
 ``[max-pool(current), max-pool(goal), centre]``, ``2·width + 3`` numbers; the centre gives back the absolute position
-the action space needs. Cost is O(N·M) for the nearest-neighbour distances: a few hundred points per cloud suit the CPU.
+the action space needs. Cost is O(N·M) for the nearest-neighbour distances: a few hundred points per cloud suit a CPU.
 """
 from __future__ import annotations
 
