@@ -26,12 +26,6 @@ def fibonacci_sphere(n: int = NUM_DIRECTIONS) -> np.ndarray:
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
-def nearest_direction(vectors: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """Index of the direction closest in angle to each of ``vectors`` (…, 3)."""
-    v = np.asarray(vectors, dtype=np.float64)
-    return np.argmax(v @ directions.T, axis=-1)
-
-
 def cem_directions(score: Callable[[np.ndarray], np.ndarray], rng: np.random.Generator,
                    candidates: int = NUM_DIRECTIONS, iterations: int = 1) -> tuple[np.ndarray, float]:
     """Best unit direction and its score under ``score`` ((K, 3) -> (K,)), UMPNet-style CEM from a Fibonacci start."""

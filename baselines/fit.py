@@ -69,10 +69,12 @@ def split_by_episode(data: InteractionData, eligible: np.ndarray) -> tuple[np.nd
 Batch = dict[str, torch.Tensor]
 
 
-def fit(model: nn.Module, fmt: str, model_config: dict, make_batch: Callable[[np.ndarray, np.random.Generator], Batch],
+def fit(make_model: Callable[[], nn.Module], fmt: str, model_config: dict,
+        make_batch: Callable[[np.ndarray, np.random.Generator], Batch],
         loss_fn: Callable[[nn.Module, Batch], dict[str, torch.Tensor]], train_idx: np.ndarray, val_idx: np.ndarray,
         cfg: FitConfig, out: str | Path, resume: bool = False, meta: dict | None = None) -> Path:
-    """Train ``model``; returns the path of the best checkpoint."""
+    """Train the model ``make_model()`` builds (after seeding torch, so its initial weights follow ``cfg.seed``);
+    returns the path of the best checkpoint."""
     if len(train_idx) == 0 or len(val_idx) == 0:
         raise ValueError(f"need training and validation examples, got {len(train_idx)} and {len(val_idx)} "
                          f"(collect more interaction episodes)")
@@ -80,6 +82,7 @@ def fit(model: nn.Module, fmt: str, model_config: dict, make_batch: Callable[[np
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
+    model = make_model()
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     start, best, wall_before = 0, float("inf"), 0.0
     if resume and (out / "last.pt").exists():

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from baselines.directions import fibonacci_sphere
+
 MOVED_THRESHOLD = 0.01  # rad or m: Where2Act's "moved" (|Δq| > 0.01, reference notes §3.2)
 
 
@@ -25,11 +27,9 @@ class InteractionData:
     step: np.ndarray                # (K,) step t: before = clouds[e][t], after = clouds[e][t+1]
     point_index: np.ndarray         # (K,) suction point, an index into the before cloud
     direction: np.ndarray           # (K, 3) unit drag direction
-    direction_index: np.ndarray     # (K,) index among the collector's Fibonacci directions
     length: np.ndarray              # (K,) commanded drag length, m
     reward: np.ndarray              # (K,) decrease of d/d0 toward the episode's goal
     moved: np.ndarray               # (K,) any joint moved by more than MOVED_THRESHOLD
-    category: np.ndarray            # (K,) str
 
     def __len__(self) -> int:
         return len(self.episode)
@@ -43,9 +43,6 @@ class InteractionData:
     def goal(self, k: int) -> np.ndarray:
         return self.goal_clouds[self.episode[k]]
 
-    def suction_point(self, k: int) -> np.ndarray:
-        return self.before(k)[self.point_index[k]]
-
 
 def load_interactions(folder: str | Path, max_episodes: int | None = None) -> InteractionData:
     """Every ``ep_*.npz`` of a collection folder; a clear error for an empty folder or a damaged file."""
@@ -53,10 +50,9 @@ def load_interactions(folder: str | Path, max_episodes: int | None = None) -> In
     if not files:
         raise FileNotFoundError(f"{folder}: no ep_*.npz interaction files (collect them with "
                                 f"`python -m baselines.collect --out {folder} --episodes N`)")
-    from baselines.directions import fibonacci_sphere
     directions = fibonacci_sphere()
-    clouds, goals, cols = [], [], {k: [] for k in ("episode", "step", "point_index", "direction_index", "length",
-                                                   "reward", "moved", "category")}
+    clouds, goals = [], []
+    cols = {k: [] for k in ("episode", "step", "point_index", "direction_index", "length", "reward", "moved")}
     for e, f in enumerate(files):
         try:
             with np.load(f) as d:
@@ -68,12 +64,11 @@ def load_interactions(folder: str | Path, max_episodes: int | None = None) -> In
                 cols["direction_index"].append(d["direction_index"])
                 cols["length"].append(d["length"])
                 cols["reward"].append(d["reward"])
-                cols["category"].append(np.full(n, str(d["category"])))
         except Exception as exc:  # zip/npz errors come in many types
             raise ValueError(f"{f}: unreadable interaction file ({type(exc).__name__}: {exc})") from exc
         cols["episode"].append(np.full(n, e))
         cols["step"].append(np.arange(n))
         cols["moved"].append(np.abs(np.diff(qpos, axis=0)).max(axis=1) > MOVED_THRESHOLD)
     arrays = {k: np.concatenate(v) for k, v in cols.items()}
-    return InteractionData(clouds=clouds, goal_clouds=goals, direction=directions[arrays["direction_index"]],
+    return InteractionData(clouds=clouds, goal_clouds=goals, direction=directions[arrays.pop("direction_index")],
                            **arrays)

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from baselines import collect
-from baselines.directions import cem_directions, fibonacci_sphere, nearest_direction
+from baselines.directions import cem_directions, fibonacci_sphere
 from baselines.fit import FitConfig, fit, split_by_episode
 from baselines.interactions import load_interactions
 from baselines.inverse import model as inverse
@@ -30,7 +30,7 @@ def test_fibonacci_directions_are_unit_and_spread():
     d = fibonacci_sphere(64)
     assert d.shape == (64, 3) and np.allclose(np.linalg.norm(d, axis=1), 1)
     assert abs(d.mean(axis=0)).max() < 0.05  # balanced over the sphere
-    assert (nearest_direction(d, d) == np.arange(64)).all()
+    assert (d @ d.T - 2 * np.eye(64)).max() < 0.95  # no two directions nearly coincide
 
 
 def test_cem_finds_the_best_direction_of_a_known_score():
@@ -69,8 +69,13 @@ def test_collection_refuses_another_configuration(interactions):
 def test_loading_interactions_labels_motion(interactions, tmp_path):
     data = load_interactions(interactions)
     assert len(data) == len(data.moved) == len(data.reward) >= 3
-    k = 0
-    assert np.allclose(data.suction_point(k), data.before(k)[data.point_index[k]])
+    with np.load(sorted(interactions.glob("ep_*.npz"))[0]) as d:
+        t = len(d["point_index"])
+        assert np.array_equal(data.before(t - 1), d["clouds"][t - 1])
+        assert np.array_equal(data.after(t - 1), d["clouds"][t])
+        moved = np.abs(d["qpos"][1:] - d["qpos"][:-1]).max(axis=1) > 0.01
+        assert np.array_equal(data.moved[:t], moved)
+        assert np.allclose(data.direction[:t] * data.length[:t, None], d["action"][:, 3:], atol=1e-6)
     with pytest.raises(FileNotFoundError, match="baselines.collect"):
         load_interactions(tmp_path)
     (tmp_path / "ep_000000.npz").write_bytes(b"not a zip")
@@ -94,11 +99,10 @@ def trained(request, interactions, tmp_path_factory):
     train_idx, val_idx = split_by_episode(data, eligible)
     if len(val_idx) == 0:  # three episodes: episode 0 is the only validation episode
         pytest.skip("no validation interactions")
-    torch.manual_seed(0)
     out = tmp_path_factory.mktemp(request.param)
     fit_cfg = FitConfig(steps=3, batch_size=2, val_every=3, val_batches=1, threads=1)
     batch_fn = lambda ix, rng: module.make_batch(data, ix, rng, cfg)  # noqa: E731
-    best = fit(cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx, fit_cfg, out)
+    best = fit(lambda: cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx, fit_cfg, out)
     return request.param, best, out, (module, cls, cfg, loader, policy, data, batch_fn, train_idx, val_idx)
 
 
@@ -122,9 +126,9 @@ def test_training_writes_checkpoints_and_a_log_and_resumes(trained):
     model = loader(best)
     assert model.cfg == cfg
     with pytest.raises(SystemExit, match="--resume"):
-        fit(cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx,
+        fit(lambda: cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx,
             FitConfig(steps=3, batch_size=2, val_every=3, val_batches=1, threads=1), out)
-    fit(cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx,
+    fit(lambda: cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx,
         FitConfig(steps=4, batch_size=2, val_every=2, val_batches=1, threads=1), out, resume=True)
     assert torch.load(out / "last.pt", weights_only=True)["train_state"]["step"] == 4
 
@@ -168,7 +172,7 @@ def test_learned_policies_run_episodes_deterministically(trained, door_env):
     a2, _ = _episode(door_env, policy)
     assert a1.shape[1] == 6 and np.isfinite(a1).all() and infos[-1]["step"] == len(a1)
     assert np.array_equal(a1, a2)
-    # every suction point is an observed point, every drag within the env's limit
+    # every drag within the env's limit
     assert (np.linalg.norm(a1[:, 3:], axis=1) <= 0.3 + 1e-6).all()
 
 
@@ -251,3 +255,14 @@ def test_sb3_agent_refuses_an_env_with_other_observations(sb3_env, door_env, tmp
     save_agent(model, tmp_path / "sac.zip", {"algorithm": "SAC"})
     with pytest.raises(CheckpointError, match="SAC"):
         load_agent(tmp_path / "sac.zip")
+
+
+def test_training_is_reproducible_from_its_seed(trained, tmp_path):
+    *_, (module, cls, cfg, *_rest, data, batch_fn, train_idx, val_idx) = trained
+    fit_cfg = FitConfig(steps=2, batch_size=2, val_every=2, val_batches=1, threads=1, seed=3)
+    weights = []
+    for run in ("a", "b"):
+        best = fit(lambda: cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx, fit_cfg,
+                   tmp_path / run)
+        weights.append(torch.load(best, weights_only=True)["model"])
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])

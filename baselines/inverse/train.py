@@ -23,8 +23,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{len(data)} interactions, {int(data.moved.sum())} moved a joint: {len(train_idx)} train, "
           f"{len(val_idx)} val examples")
     cfg = InverseConfig(num_points=args.num_points)
-    best = fit(InverseModel(cfg), FORMAT, asdict(cfg), partial(make_batch, data, cfg=cfg), loss, train_idx, val_idx,
-               fit_config(args), args.out, args.resume, {"data": str(args.data)})
+    best = fit(partial(InverseModel, cfg), FORMAT, asdict(cfg), partial(make_batch, data, cfg=cfg), loss, train_idx,
+               val_idx, fit_config(args), args.out, args.resume, {"data": str(args.data)})
     print(f"best checkpoint: {best}")
 
 

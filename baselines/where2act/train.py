@@ -25,7 +25,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{len(data)} interactions ({int(data.moved.sum())} moved a joint, {int((data.reward > 0.05).sum())} "
           f"toward the goal): {len(train_idx)} train, {len(val_idx)} val examples")
     cfg = Where2ActConfig(num_points=args.num_points)
-    best = fit(Where2ActModel(cfg), FORMAT, asdict(cfg), partial(make_batch, data, cfg=cfg), loss, train_idx,
+    best = fit(partial(Where2ActModel, cfg), FORMAT, asdict(cfg), partial(make_batch, data, cfg=cfg), loss, train_idx,
                val_idx, fit_config(args), args.out, args.resume, {"data": str(args.data)})
     print(f"best checkpoint: {best}")
 
