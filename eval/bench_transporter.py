@@ -3,10 +3,16 @@
 Each measurement runs in a fresh process, so its peak memory (resident set on the CPU, allocated memory on CUDA) is
 its own. Inference is ``KeypointDetector.detect`` on two 4096-point world clouds (the perception data's size),
 including resampling and normalization. Training is full optimizer steps (forward, loss, backward, Adam) on
-synthetic batches of the preset's sizes. The ``cpu`` preset's target on 2 CPU cores: ≤ 0.2 s per pair.
+synthetic batches of the preset's sizes. Besides wall time, each step's process CPU time is recorded: on a shared
+machine, CPU seconds per sample at one thread measure the work itself, where wall time also measures the neighbours.
+
+``--code DIR ...`` measures other checkouts of the project with this same script (e.g. a ``git worktree`` of an
+older commit), interleaved over ``--rounds`` so that all of them see the same machine; code from before
+``transporter.precision`` existed trains in fp32.
 
     python eval/bench_transporter.py                        # both presets
     python eval/bench_transporter.py --presets cpu --threads 1 --train-steps 10
+    git worktree add /tmp/old <commit> && python eval/bench_transporter.py --presets cpu --code /tmp/old . --rounds 3
 """
 from __future__ import annotations
 
@@ -59,12 +65,27 @@ def bench_inference(preset: str, threads: int, device: str, pairs: int) -> dict:
             "s_per_pair_min": float(np.min(times)), "pairs": pairs, "peak_mb": _peak_memory_mb(device)}
 
 
-def bench_training(preset: str, threads: int, device: str, steps: int, batch: int | None) -> dict:
+def bench_training(preset: str, threads: int, device: str, steps: int, batch: int | None,
+                   precision: str) -> dict:
     import torch
     from transporter.config import get_preset
     from transporter.losses import transporter_loss
     from transporter.model import Transporter
-    from transporter.train import autocast_context, optimizer_step
+    import transporter
+    if (Path(transporter.__file__).parent / "precision.py").exists():
+        from transporter.precision import autocast_context, optimizer_step, resolve_precision
+        precision = resolve_precision(torch.device(device), precision)
+    else:  # a checkout from before mixed precision on the CPU: fp32
+        from contextlib import nullcontext
+        precision = "fp32"
+
+        def autocast_context(device, precision):
+            return nullcontext(), None
+
+        def optimizer_step(loss, optimizer, scaler):
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     cfg = get_preset(preset)
@@ -76,7 +97,7 @@ def bench_training(preset: str, threads: int, device: str, steps: int, batch: in
     clouds = [torch.rand(b, n, 3, device=dev) - 0.5 for _ in range(3)]
     queries = torch.rand(b, q, 3, device=dev) - 0.5
     labels = (torch.arange(q, device=dev) < cfg.data.on_queries).float().expand(b, q)
-    amp, scaler = autocast_context(dev)
+    amp, scaler = autocast_context(dev, precision)
 
     def step() -> None:
         with amp:
@@ -87,14 +108,22 @@ def bench_training(preset: str, threads: int, device: str, steps: int, batch: in
             torch.cuda.synchronize()
 
     step()  # warm-up
-    times = []
+    times, cpu_times = [], []
     for _ in range(steps):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         step()
         times.append(time.perf_counter() - t)
+        cpu_times.append(time.process_time() - c)
     per_step = float(np.median(times))
-    return {"preset": preset, "mode": "training", "batch": b, "s_per_step_median": per_step,
-            "samples_per_s": b / per_step, "steps": steps, "peak_mb": _peak_memory_mb(device)}
+    cpu_per_step = float(np.median(cpu_times))
+    return {"preset": preset, "mode": "training", "batch": b, "precision": precision, "s_per_step_median": per_step,
+            "samples_per_s": b / per_step, "cpu_s_per_step_median": cpu_per_step,
+            "samples_per_cpu_s": b / cpu_per_step, "steps": steps, "peak_mb": _peak_memory_mb(device)}
+
+
+def _use_code(code: str) -> None:
+    """Pool initializer: import the project from the checkout ``code``."""
+    sys.path.insert(0, str(Path(code).resolve()))
 
 
 def _run(job: tuple) -> dict:
@@ -102,7 +131,16 @@ def _run(job: tuple) -> dict:
     return bench_inference(*args) if kind == "inference" else bench_training(*args)
 
 
+def _commit(code: str) -> str:
+    import subprocess
+    out = subprocess.run(["git", "-C", code, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    dirty = subprocess.run(["git", "-C", code, "status", "--porcelain", "--untracked-files=no"],
+                           capture_output=True, text=True).stdout.strip()
+    return (out.stdout.strip() or "?") + ("+changes" if dirty else "")
+
+
 def main(argv: list[str] | None = None) -> None:
+    from transporter.precision import PRECISIONS
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--presets", default="cpu,paper", help="comma-separated presets (default: %(default)s)")
@@ -112,6 +150,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--train-steps", type=int, default=5, help="timed training steps (default: %(default)s; "
                                                                "the paper preset on a CPU always takes 1)")
     p.add_argument("--batch", type=int, help="training batch (default: the preset's; paper on CPU: 1)")
+    p.add_argument("--precision", default="auto", choices=PRECISIONS,
+                   help="training autocast, as transporter.train's --precision (default: %(default)s)")
+    p.add_argument("--code", nargs="+", default=[str(Path(__file__).resolve().parents[1])],
+                   help="checkouts of the project to measure (default: this one)")
+    p.add_argument("--rounds", type=int, default=1, help="interleaved repetitions per checkout (default: %(default)s)")
     p.add_argument("--out", default="results/bench_transporter.json", help="where to write the figures as JSON")
     args = p.parse_args(argv)
     import torch
@@ -121,22 +164,28 @@ def main(argv: list[str] | None = None) -> None:
     for preset in presets:
         slow = preset == "paper" and device == "cpu"
         jobs.append(("inference", preset, args.threads, device, min(args.pairs, 3) if slow else args.pairs))
-        jobs.append(("training", preset, args.threads, device, 1 if slow else args.train_steps, args.batch))
+        jobs.append(("training", preset, args.threads, device, 1 if slow else args.train_steps, args.batch,
+                     args.precision))
     results = []
     ctx = mp.get_context("spawn")
-    for job in tqdm(jobs, desc="bench_transporter", unit="job"):
-        with ctx.Pool(1) as pool:  # a fresh process per figure: its own peak memory
-            results.append(pool.apply(_run, (job,)))
+    runs = [(r, code, job) for r in range(args.rounds) for job in jobs for code in args.code]
+    for r, code, job in tqdm(runs, desc="bench_transporter", unit="job"):
+        with ctx.Pool(1, initializer=_use_code, initargs=(code,)) as pool:  # fresh process: its own peak memory
+            results.append({**pool.apply(_run, (job,)), "code": code, "commit": _commit(code), "round": r})
     where = f"{torch.cuda.get_device_name()}" if device == "cuda" else f"{args.threads} thread(s), " \
             f"{os.cpu_count()} CPU cores, load {os.getloadavg()[0]:.1f}"
-    print(f"\n3D Implicit Transporter on {where}")
-    print("| preset | inference s/pair (median) | peak MB | train batch | s/step | samples/s | peak MB |")
-    print("|---|---|---|---|---|---|---|")
-    for preset in presets:
-        inf = next(r for r in results if r["preset"] == preset and r["mode"] == "inference")
-        tr = next(r for r in results if r["preset"] == preset and r["mode"] == "training")
-        print(f"| {preset} | {inf['s_per_pair_median']:.3f} | {inf['peak_mb']:.0f} | {tr['batch']} | "
-              f"{tr['s_per_step_median']:.2f} | {tr['samples_per_s']:.2f} | {tr['peak_mb']:.0f} |")
+    print(f"\n3D Implicit Transporter on {where}; medians over {args.rounds} round(s)")
+    print("| code | preset | inference s/pair | peak MB | train batch | precision | s/step | samples/s | "
+          "samples per CPU-s | peak MB |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for code in args.code:
+        for preset in presets:
+            inf = [r for r in results if (r["code"], r["preset"], r["mode"]) == (code, preset, "inference")]
+            tr = [r for r in results if (r["code"], r["preset"], r["mode"]) == (code, preset, "training")]
+            med = lambda rows, key: float(np.median([row[key] for row in rows]))  # noqa: E731
+            print(f"| {tr[0]['commit']} | {preset} | {med(inf, 's_per_pair_median'):.3f} | {med(inf, 'peak_mb'):.0f} | "
+                  f"{tr[0]['batch']} | {tr[0]['precision']} | {med(tr, 's_per_step_median'):.2f} | "
+                  f"{med(tr, 'samples_per_s'):.2f} | {med(tr, 'samples_per_cpu_s'):.2f} | {med(tr, 'peak_mb'):.0f} |")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"device": device, "where": where, "results": results}, indent=1))

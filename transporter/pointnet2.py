@@ -29,17 +29,22 @@ def gather_points(points: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
 
 @torch.no_grad()
 def farthest_point_sample(xyz: torch.Tensor, count: int) -> torch.Tensor:
-    """Indices (B, count) of iteratively farthest points, starting at point 0."""
+    """Indices (B, count) of iteratively farthest points, starting at point 0.
+
+    Coordinates are laid out as (B, 3, N) planes and the squared distance is summed per axis, which keeps every
+    operation of the sequential loop contiguous (about 2× faster on the CPU than reducing over a last axis of 3).
+    """
     b, n, _ = xyz.shape
+    planes = xyz.transpose(1, 2).contiguous()
     index = xyz.new_zeros(b, count, dtype=torch.long)
     nearest = xyz.new_full((b, n), float("inf"))
-    farthest = xyz.new_zeros(b, dtype=torch.long)
-    rows = torch.arange(b, device=xyz.device)
+    farthest = xyz.new_zeros(b, 1, dtype=torch.long)
     for i in range(count):
-        index[:, i] = farthest
-        d2 = ((xyz - xyz[rows, farthest].unsqueeze(1)) ** 2).sum(-1)
-        nearest = torch.minimum(nearest, d2)
-        farthest = nearest.argmax(-1)
+        index[:, i] = farthest[:, 0]
+        offset = planes - planes.gather(2, farthest.unsqueeze(1).expand(b, 3, 1))
+        offset.mul_(offset)
+        torch.minimum(nearest, offset[:, 0] + offset[:, 1] + offset[:, 2], out=nearest)
+        farthest = nearest.argmax(-1, keepdim=True)
     return index
 
 
@@ -96,6 +101,23 @@ class SetAbstraction(nn.Module):
         return centres, self.mlp(grouped).max(dim=2).values
 
 
+@torch.no_grad()
+def interpolation_weights(fine_xyz: torch.Tensor, coarse_xyz: torch.Tensor, neighbours: int = 3) -> torch.Tensor:
+    """Dense (B, N, S) weights of each fine point's ``neighbours`` nearest coarse points, ∝ 1/(d² + ε), rows summing
+    to 1 (zero elsewhere), so interpolation is one batched matrix product.
+
+    The nearest points are found by repeated row minima, which is faster on the CPU than ``topk`` for k = 3; a
+    dense product and its backward beat gathering (B, N, k, C) neighbour features and scatter-adding their gradient.
+    """
+    d2 = torch.cdist(fine_xyz, coarse_xyz).square_()
+    weights = torch.zeros_like(d2)
+    for _ in range(neighbours):
+        nearest, index = d2.min(-1, keepdim=True)
+        weights.scatter_(-1, index, 1.0 / (nearest + INTERP_EPS))
+        d2.scatter_(-1, index, float("inf"))
+    return weights / weights.sum(-1, keepdim=True)
+
+
 class FeaturePropagation(nn.Module):
     """Interpolate coarse features to fine points from their 3 nearest coarse points, concat skip features, MLP."""
 
@@ -105,10 +127,8 @@ class FeaturePropagation(nn.Module):
 
     def forward(self, fine_xyz: torch.Tensor, coarse_xyz: torch.Tensor, fine_feat: torch.Tensor | None,
                 coarse_feat: torch.Tensor) -> torch.Tensor:
-        d2, index = (torch.cdist(fine_xyz, coarse_xyz) ** 2).topk(3, dim=-1, largest=False)
-        weight = 1.0 / (d2 + INTERP_EPS)
-        weight = weight / weight.sum(-1, keepdim=True)
-        x = (gather_points(coarse_feat, index) * weight.unsqueeze(-1)).sum(2)
+        weights = interpolation_weights(fine_xyz, coarse_xyz)
+        x = weights @ coarse_feat
         if fine_feat is not None:
             x = torch.cat([fine_feat, x], dim=-1)
         return self.mlp(x)

@@ -22,7 +22,6 @@ import os
 import signal
 import sys
 import time
-from contextlib import nullcontext
 from dataclasses import replace
 from datetime import datetime, timezone
 from pathlib import Path
@@ -37,6 +36,7 @@ from transporter.config import PRESETS, TransporterConfig, get_preset
 from transporter.dataset import SampleStream, TripletDataset
 from transporter.losses import transporter_loss
 from transporter.model import Transporter
+from transporter.precision import PRECISIONS, autocast_context, optimizer_step
 
 LOG_FIELDS = ("step", "split", "lr", "loss", "occ_t", "occ_s", "corr", "axis", "occ_t_acc", "samples_per_s",
               "wall_s")
@@ -73,26 +73,6 @@ class Run:
             dist.destroy_process_group()
 
 
-def autocast_context(device: torch.device):
-    if device.type != "cuda":
-        return nullcontext(), None
-    dtype = torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
-    scaler = torch.amp.GradScaler("cuda") if dtype == torch.float16 else None
-    return torch.autocast("cuda", dtype=dtype), scaler
-
-
-def optimizer_step(loss: torch.Tensor, optimizer: torch.optim.Optimizer, scaler) -> None:
-    """Backward and update, through the fp16 grad scaler when AMP uses one."""
-    optimizer.zero_grad(set_to_none=True)
-    if scaler is not None:
-        scaler.scale(loss).backward()
-        scaler.step(optimizer)
-        scaler.update()
-    else:
-        loss.backward()
-        optimizer.step()
-
-
 def lr_factor(step: int, cfg: TransporterConfig) -> float:
     return cfg.train.lr_drop if step >= cfg.train.lr_drop_at * cfg.train.max_steps else 1.0
 
@@ -102,12 +82,13 @@ def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str,
 
 
 @torch.no_grad()
-def validate(model: torch.nn.Module, loader: DataLoader, cfg: TransporterConfig, run: Run) -> dict[str, float]:
+def validate(model: torch.nn.Module, loader: DataLoader, cfg: TransporterConfig, run: Run,
+             precision: str) -> dict[str, float]:
     """Mean loss terms over this rank's share of the fixed val samples, averaged over ranks."""
     model.eval()
     totals: dict[str, float] = {}
     count = 0
-    amp, _ = autocast_context(run.device)
+    amp, _ = autocast_context(run.device, precision)
     for batch in loader:
         batch = to_device(batch, run.device)
         with amp:
@@ -209,7 +190,7 @@ def train(args: argparse.Namespace) -> Path:
             net = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)
         net = torch.nn.parallel.DistributedDataParallel(
             net, device_ids=[run.device.index] if run.device.type == "cuda" else None)
-    amp, scaler = autocast_context(run.device)
+    amp, scaler = autocast_context(run.device, args.precision)
 
     loader_kw = dict(batch_size=tc.batch_size, num_workers=args.workers, pin_memory=run.device.type == "cuda",
                      persistent_workers=args.workers > 0)
@@ -239,7 +220,7 @@ def train(args: argparse.Namespace) -> Path:
 
     def check_and_save() -> None:
         nonlocal val_terms, val_step, best_val
-        val_terms, val_step = validate(net, val_loader, cfg, run), step
+        val_terms, val_step = validate(net, val_loader, cfg, run, args.precision), step
         if run.main:
             log.write({"step": step, "split": "val", "lr": tc.lr * lr_factor(step, cfg), **val_terms,
                        "wall_s": wall_before + time.perf_counter() - t0})
@@ -314,6 +295,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, help="stop cleanly (validate, save) after this many minutes")
     p.add_argument("--workers", type=int, default=0, help="data-loader worker processes (default: %(default)s)")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default: %(default)s)")
+    p.add_argument("--precision", default="auto", choices=PRECISIONS,
+                   help="autocast: auto = bf16 where the GPU or CPU computes it natively, else fp32 (fp16 on older "
+                        "GPUs); default: %(default)s")
     p.add_argument("--log-every", type=int, default=10, help="steps between log rows (default: %(default)s)")
     return p
 
