@@ -15,16 +15,15 @@ written atomically and existing ones are skipped, so an interrupted run resumes.
 from __future__ import annotations
 
 import argparse
-import json
-import multiprocessing as mp
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from baselines.directions import NUM_DIRECTIONS, fibonacci_sphere
+from common.jobs import Worker, prepare_folder, run_tasks, shard_tasks
 from envs.cli import parse_resolution, parse_shard
 
 MOVABLE_POINT_PROB = 0.8
@@ -106,23 +105,30 @@ def save_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
     os.replace(tmp, path)
 
 
-_WORKER: dict = {}
+@dataclass
+class CollectWorker(Worker):
+    """A privileged env per process; a call collects one episode into its file."""
 
+    split: str
+    num_points: int
+    resolution: tuple[int, int]
+    seed: int
+    steps: int
+    out: Path
 
-def _init_worker(split: str, num_points: int, resolution: tuple[int, int], seed: int, steps: int, out: str) -> None:
-    import gymnasium as gym
-    import torch
-    import envs  # noqa: F401
-    torch.set_num_threads(1)
-    env = gym.make("ArticulatedGoal-v0", split=split, num_points=num_points, camera_resolution=resolution,
-                   privileged=True)
-    _WORKER.update(env=env, seed=seed, steps=steps, out=Path(out))
+    def setup(self) -> None:
+        import gymnasium as gym
+        import torch
+        import envs  # noqa: F401
+        torch.set_num_threads(1)
+        self.env = gym.make("ArticulatedGoal-v0", split=self.split, num_points=self.num_points,
+                            camera_resolution=self.resolution, privileged=True)
 
-
-def _run(index: int) -> tuple[int, int]:
-    arrays = collect_episode(_WORKER["env"], index, _WORKER["seed"], _WORKER["steps"])
-    save_atomic(episode_path(_WORKER["out"], index), arrays)
-    return index, int(arrays["on_target"].sum())
+    def __call__(self, index: int) -> int:
+        """Collect episode ``index``; returns how many of its interactions held the target part."""
+        arrays = collect_episode(self.env, index, self.seed, self.steps)
+        save_atomic(episode_path(self.out, index), arrays)
+        return int(arrays["on_target"].sum())
 
 
 def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: int = 4, seed: int = 0,
@@ -130,30 +136,15 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
             shard: tuple[int, int] | None = None, workers: int = 1) -> Path:
     """Collect episodes ``0..episodes-1`` (or one shard of them) into ``out``; skips the files already there."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     config = {"split": split, "steps": steps, "seed": seed, "num_points": num_points, "resolution": list(resolution),
               "version": FORMAT_VERSION}
-    cfg_path = out / "collect_config.json"
-    if cfg_path.exists() and json.loads(cfg_path.read_text()) != config:
-        raise SystemExit(f"{out} holds data collected with {cfg_path.read_text().strip()}; use another --out")
-    cfg_path.write_text(json.dumps(config))
-    indices = range(episodes) if shard is None else range(shard[0], episodes, shard[1])
+    prepare_folder(out, config, name="collect_config.json")
+    indices = shard_tasks(range(episodes), shard)
     todo = [i for i in indices if not episode_path(out, i).exists()]
     print(f"collecting {len(todo)} episodes ({len(indices) - len(todo)} already in {out})")
-    init = (split, num_points, tuple(resolution), seed, steps, str(out))
+    worker = CollectWorker(split, num_points, tuple(resolution), seed, steps, out)
     t0 = time.perf_counter()
-    held = 0
-    with tqdm(total=len(todo), unit="ep") as bar:
-        if workers > 1 and len(todo) > 1:
-            with mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=init) as pool:
-                for _, n in pool.imap_unordered(_run, todo):
-                    held += n
-                    bar.update(1)
-        else:
-            _init_worker(*init)
-            for i in todo:
-                held += _run(i)[1]
-                bar.update(1)
+    held = sum(run_tasks(worker, todo, workers, "ep"))
     if todo:
         print(f"{len(todo)} episodes in {time.perf_counter() - t0:.0f} s; {held} interactions held the target part")
     return out

@@ -14,31 +14,31 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
-import os
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
-from envs.categories import TEST_CATEGORIES, TRAIN_CATEGORIES  # noqa: E402
+from common.jobs import JsonlLog, Worker, merge_logs, prepare_folder, run_tasks, shard_tasks  # noqa: E402
+from envs.categories import categories_for_split  # noqa: E402
 from envs.cli import parse_resolution, parse_shard  # noqa: E402
 from envs.episodes import benchmark_seed  # noqa: E402
 from eval.summary import read_episodes, write_summary  # noqa: E402
 from policies.registry import POLICIES, make_policy, policy_entry  # noqa: E402
 
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
-SPLIT_CATEGORIES = {"test_seen": TRAIN_CATEGORIES, "test_unseen": TEST_CATEGORIES}
+SPLITS = ("test_seen", "test_unseen")
+GUARDED = ("policy", "checkpoint", "seed", "env_kwargs")  # what a resumed run folder must agree on
 
 
 def episode_tasks(splits: list[str], categories: list[str] | None, per_category: int) -> list[tuple[str, str, int]]:
     tasks = []
     for split in splits:
-        for cat in SPLIT_CATEGORIES[split]:
+        for cat in categories_for_split(split):
             if categories is None or cat in categories:
                 tasks += [(split, cat, i) for i in range(per_category)]
     return tasks
@@ -48,99 +48,92 @@ def task_key(split: str, category: str, index: int) -> str:
     return f"{split}/{category}/{index}"
 
 
-# ------------------------------------------------------------------------------------------------ worker side
-_WORKER: dict = {}
+@dataclass
+class EpisodeWorker(Worker):
+    """One env and policy per split, built on first use in each process; a call runs one benchmark episode."""
 
+    policy: str
+    checkpoint: str | None
+    seed: int
+    env_kwargs: dict
+    video: int = 0
+    video_dir: str | None = None
+    envs: dict = field(default_factory=dict, repr=False)
 
-def _init_worker(policy: str, checkpoint: str | None, seed: int, env_kwargs: dict, video: int = 0,
-                 video_dir: str | None = None) -> None:
-    import torch
-    torch.set_num_threads(1)
-    _WORKER.update(policy=policy, checkpoint=checkpoint, seed=seed, env_kwargs=env_kwargs, envs={}, video=video,
-                   video_dir=video_dir)
+    def setup(self) -> None:
+        import torch
+        torch.set_num_threads(1)
 
+    def _env_for(self, split: str):
+        import gymnasium as gym
+        import envs  # noqa: F401
+        if split not in self.envs:
+            kwargs = {**policy_entry(self.policy).env_kwargs, **self.env_kwargs}
+            env = gym.make("ArticulatedGoal-v0", split=split, **kwargs)
+            self.envs[split] = (env, make_policy(self.policy, env, self.checkpoint, self.seed))
+        return self.envs[split]
 
-def _env_for(split: str):
-    import gymnasium as gym
-    import envs  # noqa: F401
-    if split not in _WORKER["envs"]:
-        kwargs = {**policy_entry(_WORKER["policy"]).env_kwargs, **_WORKER["env_kwargs"]}
-        env = gym.make("ArticulatedGoal-v0", split=split, **kwargs)
-        _WORKER["envs"][split] = (env, make_policy(_WORKER["policy"], env, _WORKER["checkpoint"], _WORKER["seed"]))
-    return _WORKER["envs"][split]
-
-
-def run_episode(task: tuple[str, str, int]) -> dict:
-    """Run one benchmark episode; returns its JSON record."""
-    import torch
-    split, category, index = task
-    env, policy = _env_for(split)
-    seed = benchmark_seed(split, category, index, _WORKER["seed"])
-    t0 = time.perf_counter()
-    spec = env.unwrapped.sample_episode_spec(np.random.default_rng(seed), category)
-    np.random.seed(seed % 2**32)  # the authors reseed before every episode; here with the episode's own seed
-    torch.manual_seed(seed)
-    policy.seed(seed)
-    obs, info = env.reset(seed=seed, options={"episode": spec})
-    policy.reset(obs, info)
-    recorder = None
-    if index < _WORKER["video"]:
-        from eval.video import EpisodeRecorder
-        recorder = EpisodeRecorder()
-    trajectory = [info["normalized_distance"]]
-    attached = on_target = 0
-    done = False
-    while not done:
-        action = policy.act(obs)
+    def __call__(self, task: tuple[str, str, int]) -> dict:
+        """Run one benchmark episode; returns its JSON record."""
+        import torch
+        split, category, index = task
+        env, policy = self._env_for(split)
+        seed = benchmark_seed(split, category, index, self.seed)
+        t0 = time.perf_counter()
+        spec = env.unwrapped.sample_episode_spec(np.random.default_rng(seed), category)
+        np.random.seed(seed % 2**32)  # the authors reseed before every episode; here with the episode's own seed
+        torch.manual_seed(seed)
+        policy.seed(seed)
+        obs, info = env.reset(seed=seed, options={"episode": spec})
+        policy.reset(obs, info)
+        recorder = None
+        if index < self.video:
+            from eval.video import EpisodeRecorder
+            recorder = EpisodeRecorder()
+        trajectory = [info["normalized_distance"]]
+        attached = on_target = 0
+        done = False
+        while not done:
+            action = policy.act(obs)
+            if recorder is not None:
+                recorder.add(obs, action, info, getattr(policy, "last", None))
+            obs, _, terminated, truncated, info = env.step(action)
+            trajectory.append(info["normalized_distance"])
+            attached += info["attached"]
+            on_target += info["on_target_link"]
+            done = terminated or truncated
         if recorder is not None:
-            recorder.add(obs, action, info, getattr(policy, "last", None))
-        obs, _, terminated, truncated, info = env.step(action)
-        trajectory.append(info["normalized_distance"])
-        attached += info["attached"]
-        on_target += info["on_target_link"]
-        done = terminated or truncated
-    if recorder is not None:
-        recorder.save(Path(_WORKER["video_dir"]) / f"{split}_{category}_{index}.gif")
-    return {"key": task_key(*task), "split": split, "category": category, "index": index,
-            "instance": info["instance"], "joint_type": info["joint_type"], "policy": _WORKER["policy"],
-            "success": bool(info["success"]), "success_paper": bool(info["success_paper"]),
-            "normalized_distance": info["normalized_distance"],
-            "normalized_distance_paper": info["normalized_distance_paper"],
-            "d0": info["d0"], "distance": info["distance"], "steps": info["step"], "max_steps": info["max_steps"],
-            "attached_steps": attached, "on_target_steps": on_target, "trajectory": trajectory,
-            "wall_s": time.perf_counter() - t0, "spec": spec.to_dict()}
+            recorder.save(Path(self.video_dir) / f"{split}_{category}_{index}.gif")
+        return {"key": task_key(*task), "split": split, "category": category, "index": index,
+                "instance": info["instance"], "joint_type": info["joint_type"], "policy": self.policy,
+                "success": bool(info["success"]), "success_paper": bool(info["success_paper"]),
+                "normalized_distance": info["normalized_distance"],
+                "normalized_distance_paper": info["normalized_distance_paper"],
+                "d0": info["d0"], "distance": info["distance"], "steps": info["step"],
+                "max_steps": info["max_steps"], "attached_steps": attached, "on_target_steps": on_target,
+                "trajectory": trajectory, "wall_s": time.perf_counter() - t0, "spec": spec.to_dict()}
 
 
-# ------------------------------------------------------------------------------------------------ driver side
 def run(args: argparse.Namespace) -> Path:
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    splits = ["test_seen", "test_unseen"] if args.split == "all" else [args.split]
+    splits = list(SPLITS) if args.split == "all" else [args.split]
     per_cat = args.episodes_per_category or PROTOCOL_EPISODES[args.protocol]
-    tasks = episode_tasks(splits, args.categories, per_cat)
-    if args.shard:
-        i, n = args.shard
-        tasks = tasks[i::n]
-    done = {r["key"] for r in read_episodes(out)}
-    todo = [t for t in tasks if task_key(*t) not in done]
+    tasks = shard_tasks(episode_tasks(splits, args.categories, per_cat), args.shard)
     config = {"policy": args.policy, "checkpoint": args.checkpoint, "splits": splits, "categories": args.categories,
               "episodes_per_category": per_cat, "seed": args.seed, "shard": args.shard,
               "env_kwargs": args.env_kwargs}
-    _check_config(out, config)
+    prepare_folder(out, config, GUARDED)
+    log = JsonlLog(out / "episodes.jsonl")
+    done = log.keys()
+    todo = [t for t in tasks if task_key(*t) not in done]
     print(f"{args.policy}: {len(tasks)} episodes ({per_cat} per category, {', '.join(splits)}), "
           f"{len(tasks) - len(todo)} already done, {len(todo)} to run, {args.workers} worker(s) -> {out}")
-    _repair_torn_tail(out / "episodes.jsonl")
+    worker = EpisodeWorker(args.policy, args.checkpoint, args.seed, args.env_kwargs, args.video, str(out / "videos"))
     t0 = time.perf_counter()
-    init = (args.policy, args.checkpoint, args.seed, args.env_kwargs, args.video, str(out / "videos"))
-    with open(out / "episodes.jsonl", "a") as log, tqdm(total=len(todo), unit="ep") as bar:
-        if args.workers > 1 and len(todo) > 1:
-            with mp.get_context("spawn").Pool(args.workers, initializer=_init_worker, initargs=init) as pool:
-                for record in pool.imap_unordered(run_episode, todo):
-                    _append(log, record, bar)
-        else:
-            _init_worker(*init)
-            for task in todo:
-                _append(log, run_episode(task), bar)
+    with log:
+        for record in run_tasks(worker, todo, args.workers, "ep",
+                                lambda r: {"success": r["success"], "category": r["category"]}):
+            log.append(record)
     elapsed = time.perf_counter() - t0
     if todo:
         print(f"ran {len(todo)} episodes in {elapsed:.0f} s ({60 * len(todo) / elapsed:.1f} episodes/min)")
@@ -149,47 +142,15 @@ def run(args: argparse.Namespace) -> Path:
     return out
 
 
-def _append(log, record: dict, bar) -> None:
-    log.write(json.dumps(record) + "\n")
-    log.flush()
-    os.fsync(log.fileno())
-    bar.update(1)
-    bar.set_postfix(success=record["success"], category=record["category"])
-
-
-def _repair_torn_tail(path: Path) -> None:
-    """Drop a partial last line left by a kill, so appended records start on a fresh line."""
-    if path.exists() and path.stat().st_size and not path.read_bytes().endswith(b"\n"):
-        text = path.read_text()
-        path.write_text(text[: text.rfind("\n") + 1])
-
-
-def _check_config(out: Path, config: dict) -> None:
-    """A run folder belongs to one configuration; resuming with another would mix results."""
-    path = out / "config.json"
-    if path.exists():
-        old = json.loads(path.read_text())
-        keys = ("policy", "checkpoint", "seed", "env_kwargs")
-        if any(old.get(k) != config.get(k) for k in keys):
-            raise SystemExit(f"{out} holds a run with a different configuration ({ {k: old.get(k) for k in keys} }); "
-                             f"use another --out")
-    path.write_text(json.dumps(config, indent=1))
-
-
 def merge(folders: list[str], out: str) -> None:
     """Merge shard folders into one run folder (each episode once)."""
-    records: dict[str, dict] = {}
-    configs = []
-    for folder in folders:
-        configs.append(json.loads((Path(folder) / "config.json").read_text()))
-        for r in read_episodes(folder):
-            records.setdefault(r["key"], r)
+    configs = [json.loads((Path(folder) / "config.json").read_text()) for folder in folders]
     if len({(c["policy"], c["seed"], json.dumps(c.get("env_kwargs"))) for c in configs}) > 1:
         raise SystemExit("cannot merge runs of different policies, seeds or env settings")
     dest = Path(out)
     dest.mkdir(parents=True, exist_ok=True)
-    ordered = sorted(records.values(), key=lambda r: (r["split"], r["category"], r["index"]))
-    (dest / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in ordered))
+    ordered = merge_logs([Path(f) / "episodes.jsonl" for f in folders], dest / "episodes.jsonl",
+                         lambda r: (r["split"], r["category"], r["index"]))
     (dest / "config.json").write_text(json.dumps({**configs[0], "shard": None, "merged_from": folders}, indent=1))
     write_summary(dest, f"{configs[0]['policy']} (merged)")
     print(f"merged {len(ordered)} episodes from {len(folders)} folders -> {dest}")
@@ -201,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--policy", help=f"policy to evaluate: {', '.join(POLICIES)}")
     p.add_argument("--checkpoint", help="model checkpoint for learned policies (default: the shipped one)")
-    p.add_argument("--split", default="all", choices=["test_seen", "test_unseen", "all"],
+    p.add_argument("--split", default="all", choices=[*SPLITS, "all"],
                    help="episode split (default: %(default)s = both test splits)")
     p.add_argument("--categories", type=lambda s: s.split(","), help="comma-separated categories (default: all)")
     p.add_argument("--episodes-per-category", type=int, help="episodes per category (overrides --protocol)")

@@ -15,27 +15,26 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
-import os
 import sys
 import time
 import zlib
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
 from baselines.detectors import DETECTORS, DEFAULT_NUM_KEYPOINTS, make_detector  # noqa: E402
-from envs.categories import TEST_CATEGORIES, TRAIN_CATEGORIES  # noqa: E402
+from common.jobs import JsonlLog, Worker, prepare_folder, run_tasks  # noqa: E402
+from envs.categories import categories_for_split  # noqa: E402
 from eval.perception import RR_THRESHOLDS, pair_metrics, relative_motion  # noqa: E402
 from eval.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs  # noqa: E402
-from eval.summary import read_episodes  # noqa: E402
 from transporter.sequences import load_sequence  # noqa: E402
 
-SPLIT_CATEGORIES = {"test_seen": TRAIN_CATEGORIES, "test_unseen": TEST_CATEGORIES}
+SPLITS = ("test_seen", "test_unseen")
+GUARDED = ("detector", "checkpoint", "split", "mask", "num_keypoints", "seed", "pair_seed", "data")
 METRICS = ("ackd", *(f"rr@{r:g}" for r in RR_THRESHOLDS), "add")
 FIGURE_PAIRS = 4
 FIGURE_POINTS = 1500  # per cloud, so the keypoints stay visible
@@ -66,6 +65,19 @@ def evaluate_pair(detector, root: Path, pair: EvalPair, use_mask: bool, seed: in
             "source": a, "target": b, "joint_type": seq["joint_type"],
             "fraction_change": float(abs(seq["fractions"][b] - seq["fractions"][a])), **metrics,
             "kp_source": np.round(kp_a, 5).tolist(), "kp_target": np.round(kp_b, 5).tolist(), "detect_s": wall}
+
+
+@dataclass
+class PairWorker(Worker):
+    """Scores pairs with one detector (built by the driver, so a missing checkpoint fails before any work)."""
+
+    detector: object
+    root: Path
+    use_mask: bool
+    seed: int
+
+    def __call__(self, pair: EvalPair) -> dict:
+        return evaluate_pair(self.detector, self.root, pair, self.use_mask, self.seed)
 
 
 # ------------------------------------------------------------------------------------------------ tables
@@ -147,62 +159,38 @@ def write_figure(out: Path, root: Path, records: list[dict], title: str) -> None
 
 
 # ------------------------------------------------------------------------------------------------ driver
-def _check_config(out: Path, config: dict) -> None:
-    """A run folder belongs to one configuration; resuming with another would mix results."""
-    path = out / "config.json"
-    if path.exists():
-        old = json.loads(path.read_text())
-        keys = ("detector", "checkpoint", "split", "mask", "num_keypoints", "seed", "pair_seed", "data")
-        if any(old.get(k) != config.get(k) for k in keys):
-            raise SystemExit(f"{out} holds a run with a different configuration ({ {k: old.get(k) for k in keys} }); "
-                             f"use another --out")
-    path.write_text(json.dumps(config, indent=1))
-
-
-def _repair_torn_tail(path: Path) -> None:
-    if path.exists() and path.stat().st_size and not path.read_bytes().endswith(b"\n"):
-        text = path.read_text()
-        path.write_text(text[: text.rfind("\n") + 1])
-
-
 def run(args: argparse.Namespace) -> Path:
     root, out = Path(args.data), Path(args.out)
-    categories = list(args.categories or SPLIT_CATEGORIES[args.split])
-    bad = [c for c in categories if c not in SPLIT_CATEGORIES[args.split]]
+    split_categories = categories_for_split(args.split)
+    categories = list(args.categories or split_categories)
+    bad = [c for c in categories if c not in split_categories]
     if bad:
-        raise SystemExit(f"categories {bad} are not in split {args.split}; valid: "
-                         f"{', '.join(SPLIT_CATEGORIES[args.split])}")
+        raise SystemExit(f"categories {bad} are not in split {args.split}; valid: {', '.join(split_categories)}")
     detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint)
     pairs = evaluation_pairs(root, categories, args.pairs_per_category, args.pair_seed)
     short = {c: sum(p.category == c for p in pairs) for c in categories}
     for c, n in short.items():
         if n < args.pairs_per_category:
             print(f"warning: {c} has only {n} evaluation pairs in {root}", file=sys.stderr)
-    out.mkdir(parents=True, exist_ok=True)
     config = {"detector": args.detector, "checkpoint": args.checkpoint, "split": args.split, "mask": args.mask,
               "num_keypoints": args.num_keypoints, "seed": args.seed, "pair_seed": args.pair_seed,
               "data": str(root), "categories": categories, "pairs_per_category": args.pairs_per_category}
-    _check_config(out, config)
-    log_path = out / "pairs.jsonl"
-    _repair_torn_tail(log_path)
-    done = {r["key"] for r in read_episodes(log_path)}
+    prepare_folder(out, config, GUARDED)
+    log = JsonlLog(out / "pairs.jsonl")
+    done = log.keys()
     todo = [p for p in pairs if p.key not in done]
     setting = "w/ mask" if args.mask else "w/o mask"
     print(f"{args.detector} ({setting}) on {args.split}: {len(pairs)} pairs, {len(pairs) - len(todo)} already "
           f"done, {len(todo)} to run -> {out}")
     t0 = time.perf_counter()
-    with open(log_path, "a") as log, tqdm(total=len(todo), unit="pair") as bar:
-        for pair in todo:
-            record = evaluate_pair(detector, root, pair, args.mask, args.seed)
-            log.write(json.dumps(record) + "\n")
-            log.flush()
-            os.fsync(log.fileno())
-            bar.update(1)
-            bar.set_postfix(category=pair.category, ackd=f"{record['ackd']:.3f}")
+    with log:
+        for record in run_tasks(PairWorker(detector, root, args.mask, args.seed), todo, unit="pair",
+                                postfix=lambda r: {"category": r["category"], "ackd": f"{r['ackd']:.3f}"}):
+            log.append(record)
     if todo:
         print(f"ran {len(todo)} pairs in {time.perf_counter() - t0:.0f} s")
     keys = {p.key for p in pairs}
-    records = [r for r in read_episodes(log_path) if r["key"] in keys]
+    records = [r for r in log.records() if r["key"] in keys]
     title = f"{args.detector} ({setting}), {args.split}, m = {args.num_keypoints}"
     write_summary(out, title, category_table(records, categories))
     write_figure(out, root, records, title)
@@ -215,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--detector", required=True, choices=DETECTORS, help="keypoint detector to evaluate")
     p.add_argument("--checkpoint", help="model checkpoint for the transporter detector")
-    p.add_argument("--split", required=True, choices=sorted(SPLIT_CATEGORIES), help="test split")
+    p.add_argument("--split", required=True, choices=SPLITS, help="test split")
     p.add_argument("--categories", type=lambda s: s.split(","), help="comma-separated categories (default: all)")
     p.add_argument("--pairs-per-category", type=int, default=DEFAULT_PAIRS_PER_CATEGORY,
                    help="evaluation pairs per category (default: %(default)s, the paper's)")

@@ -7,13 +7,13 @@ code divided by the total category count instead: reference notes §5.7).
 from __future__ import annotations
 
 import csv
-import json
 import math
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
+from common.jobs import read_jsonl
 from envs.categories import ALL_CATEGORIES, TEST_CATEGORIES, TRAIN_CATEGORIES
 
 Z95 = 1.959964
@@ -42,22 +42,7 @@ def bootstrap_interval(values: list[float], seed: int = 0) -> tuple[float, float
 def read_episodes(path: str | Path) -> list[dict]:
     """Episode records of a run folder's ``episodes.jsonl`` (a torn last line from a kill is ignored)."""
     path = Path(path)
-    if path.is_dir():
-        path = path / "episodes.jsonl"
-    records = []
-    if not path.exists():
-        return records
-    lines = path.read_text().splitlines()
-    for k, line in enumerate(lines):
-        if not line.strip():
-            continue
-        try:
-            records.append(json.loads(line))
-        except json.JSONDecodeError:
-            if k == len(lines) - 1:
-                continue  # interrupted mid-write; the episode is rerun on resume
-            raise ValueError(f"{path}: line {k + 1} is not valid JSON")
-    return records
+    return read_jsonl(path / "episodes.jsonl" if path.is_dir() else path)
 
 
 def summarize(records: list[dict]) -> list[dict]:

@@ -62,7 +62,7 @@ def test_collection_is_deterministic_and_shards_partition(interactions, tmp_path
 
 
 def test_collection_refuses_another_configuration(interactions):
-    with pytest.raises(SystemExit, match="collected with"):
+    with pytest.raises(SystemExit, match="different configuration"):
         collect.collect(interactions, episodes=3, steps=2, seed=5, **TINY)
 
 

@@ -90,7 +90,7 @@ def test_rerun_skips_and_shards_partition(tiny_root, tmp_path, capsys):
     again, first = load_sequence(tmp_path / "Laptop" / "26_0.npz"), load_sequence(tiny_root / "Laptop" / "26_0.npz")
     for key in ("points", "link_index", "qpos", "moving_link_pose"):
         np.testing.assert_array_equal(again[key], first[key])
-    with pytest.raises(SystemExit, match="other settings"):
+    with pytest.raises(SystemExit, match="different configuration"):
         make_dataset.main([*TINY[:-2], "--camera-resolution", "320x240", "--out", str(tmp_path)])
 
 

@@ -14,8 +14,6 @@ Format: ``transporter.sequences``.
 from __future__ import annotations
 
 import argparse
-import json
-import multiprocessing as mp
 import sys
 import time
 import zlib
@@ -24,8 +22,8 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
+from common.jobs import Worker, prepare_folder, run_tasks, shard_tasks
 from envs.assets.loader import AssetInstance, list_instances
 from envs.cameras import DepthCameraRig, sample_points
 from envs.categories import SPLITS
@@ -110,45 +108,36 @@ class SequenceRenderer:
 
 
 # ------------------------------------------------------------------------------------------------ workers
-_WORKER: dict = {}
-
-
 @lru_cache(maxsize=2)
 def _renderer(camera_resolution: tuple[int, int]) -> SequenceRenderer:
     """One renderer per process and resolution: a new scene's first pictures cost seconds (pipeline set-up)."""
     return SequenceRenderer(camera_resolution)
 
 
-def _init_worker(settings: dict) -> None:
-    _WORKER.clear()
-    _WORKER.update(settings)
-    _WORKER["renderer"] = _renderer(settings["camera_resolution"])
+@dataclass
+class SequenceWorker(Worker):
+    """Renders tasks of one run into ``out`` with the process's renderer."""
 
+    split: str
+    seed: int
+    frames: int
+    points: int
+    camera_resolution: tuple[int, int]
+    out: Path
 
-def _run_task(task: Task) -> Path:
-    s = _WORKER
-    rng = np.random.default_rng(sequence_seed(s["seed"], s["split"], task.instance.category,
-                                              task.instance.instance, task.k))
-    seq = s["renderer"].render(task.instance, rng, s["frames"], s["points"])
-    path = task.path(s["out"])
-    save_sequence(path, seq)
-    return path
+    def setup(self) -> None:
+        self.renderer = _renderer(self.camera_resolution)
+
+    def __call__(self, task: Task) -> Path:
+        rng = np.random.default_rng(sequence_seed(self.seed, self.split, task.instance.category,
+                                                  task.instance.instance, task.k))
+        seq = self.renderer.render(task.instance, rng, self.frames, self.points)
+        path = task.path(self.out)
+        save_sequence(path, seq)
+        return path
 
 
 # ------------------------------------------------------------------------------------------------ driver
-def _check_config(out: Path, config: dict) -> None:
-    """A data folder holds one configuration; resuming with other settings would mix incompatible files."""
-    path = out / "config.json"
-    if path.exists():
-        old = json.loads(path.read_text())
-        if old != config:
-            raise SystemExit(f"{out} was generated with other settings ({old}); use another --out")
-        return
-    tmp = path.with_name(".config.json.tmp")
-    tmp.write_text(json.dumps(config, indent=1))
-    tmp.replace(path)
-
-
 def generate(args: argparse.Namespace) -> None:
     out = Path(args.out)
     per_instance = (DEFAULT_SEQUENCES_PER_INSTANCE[args.split] if args.sequences_per_instance is None
@@ -157,27 +146,15 @@ def generate(args: argparse.Namespace) -> None:
     config = {"split": args.split, "categories": args.categories, "asset_root": args.asset_root,
               "sequences_per_instance": per_instance, "frames": args.frames, "points": args.points,
               "camera_resolution": list(args.camera_resolution), "seed": args.seed}
-    out.mkdir(parents=True, exist_ok=True)
-    _check_config(out, config)
-    if args.shard:
-        i, n = args.shard
-        tasks = tasks[i::n]
+    prepare_folder(out, config)
+    tasks = shard_tasks(tasks, args.shard)
     todo = [t for t in tasks if not t.path(out).exists()]
     print(f"{args.split}: {len(tasks)} sequences ({per_instance} per instance, {args.frames} frames, "
           f"{args.points} points), {len(tasks) - len(todo)} already done, {len(todo)} to generate -> {out}")
-    settings = {"split": args.split, "seed": args.seed, "frames": args.frames, "points": args.points,
-                "camera_resolution": tuple(args.camera_resolution), "out": out}
+    worker = SequenceWorker(args.split, args.seed, args.frames, args.points, tuple(args.camera_resolution), out)
     t0 = time.perf_counter()
-    with tqdm(total=len(todo), unit="seq") as bar:
-        if args.workers > 1 and len(todo) > 1:
-            with mp.get_context("spawn").Pool(args.workers, initializer=_init_worker, initargs=(settings,)) as pool:
-                for _ in pool.imap_unordered(_run_task, todo):
-                    bar.update(1)
-        else:
-            _init_worker(settings)
-            for task in todo:
-                _run_task(task)
-                bar.update(1)
+    for _ in run_tasks(worker, todo, args.workers, "seq"):
+        pass
     elapsed = time.perf_counter() - t0
     size = sum(t.path(out).stat().st_size for t in tasks if t.path(out).exists())
     print(f"generated {len(todo)} sequences in {elapsed:.0f} s"

@@ -1,0 +1,1 @@
+"""Machinery shared by every package of the suite, below all of them: resumable jobs."""
