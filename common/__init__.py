@@ -1,1 +1,1 @@
-"""Machinery shared by every package of the suite, below all of them: resumable jobs."""
+"""Machinery shared by every package of the suite and below all of them: resumable jobs and geometry."""

@@ -38,7 +38,7 @@ def _peak_memory_mb(device: str) -> float:
 def bench_inference(preset: str, threads: int, device: str, pairs: int) -> dict:
     import torch
     from transporter.config import get_preset
-    from transporter.detector import KeypointDetector
+    from transporter.detector import TransporterDetector as KeypointDetector
     from transporter.model import Transporter
     torch.set_num_threads(threads)
     torch.manual_seed(0)

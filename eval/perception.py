@@ -9,23 +9,16 @@ moving link, T = pose_tgt · pose_src⁻¹. With predicted keypoints kp_src[i] �
   kp_src → kp_tgt (not normalized by object size, as in the authors' code).
 
 A detector that returns no keypoint scores the authors' penalty: RR 0, ACKD and ADD 0.5 m (reference notes §4.2).
-This is the one implementation; the policy and the Transporter's losses may call :func:`kabsch` too.
+The Kabsch fit is ``common.geometry.kabsch``, the one the keypoint policy uses.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from common.geometry import as_points, kabsch, to_matrix
+
 RR_THRESHOLDS = (0.1, 0.05)  # metres; 0.1 is the paper's (tools/eval_repeat.py --inlier_radius default)
 EMPTY_PENALTY = 0.5  # metres, ACKD and ADD of a pair without keypoints (tools/eval_repeat.py)
-
-
-def _points(x, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (n, 3), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains NaN or inf")
-    return a
 
 
 def _transform(T, name: str = "T") -> np.ndarray:
@@ -35,48 +28,19 @@ def _transform(T, name: str = "T") -> np.ndarray:
     return T
 
 
-def kabsch(src, dst, weights=None) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation R (3, 3) and translation t (3,) minimising Σ w_i ‖R·src_i + t − dst_i‖² (no scale, no reflection).
-
-    Safe on degenerate sets: a single point, identical points or collinear points give a valid rotation (the
-    least-squares problem then has many solutions; SVD picks one) and never NaN; an empty set gives the identity.
-    """
-    src, dst = _points(src, "src"), _points(dst, "dst")
-    if src.shape != dst.shape:
-        raise ValueError(f"src and dst must have the same shape, got {src.shape} and {dst.shape}")
-    if len(src) == 0:
-        return np.eye(3), np.zeros(3)
-    w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64).reshape(-1)
-    if w.shape != (len(src),) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
-        raise ValueError("weights must be finite, non-negative, one per point, and not all zero")
-    w = w / w.sum()
-    c_src, c_dst = w @ src, w @ dst
-    H = (src - c_src).T @ ((dst - c_dst) * w[:, None])
-    U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0  # reflection correction; det 0 (rank-deficient) -> keep
-    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
-    return R, c_dst - R @ c_src
-
-
-def to_matrix(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, t
-    return T
-
-
 def relative_motion(pose_src, pose_tgt) -> np.ndarray:
     """The world-frame motion T = pose_tgt · pose_src⁻¹ that carries the link from the source to the target state."""
     return _transform(pose_tgt, "pose_tgt") @ np.linalg.inv(_transform(pose_src, "pose_src"))
 
 
 def apply(T, x) -> np.ndarray:
-    T, x = _transform(T), _points(x, "points")
+    T, x = _transform(T), as_points(x, "points")
     return x @ T[:3, :3].T + T[:3, 3]
 
 
 def keypoint_errors(kp_src, kp_tgt, T_gt) -> np.ndarray:
     """CKD_i = ‖kp_tgt[i] − T_gt·kp_src[i]‖ per keypoint (metres)."""
-    kp_src, kp_tgt = _points(kp_src, "kp_src"), _points(kp_tgt, "kp_tgt")
+    kp_src, kp_tgt = as_points(kp_src, "kp_src"), as_points(kp_tgt, "kp_tgt")
     if kp_src.shape != kp_tgt.shape:
         raise ValueError(f"kp_src and kp_tgt must have the same shape, got {kp_src.shape} and {kp_tgt.shape}")
     return np.linalg.norm(kp_tgt - apply(T_gt, kp_src), axis=1)
@@ -94,7 +58,7 @@ def repeatability(kp_src, kp_tgt, T_gt, threshold: float = RR_THRESHOLDS[0]) -> 
 
 def add(kp_src, kp_tgt, T_gt, part_points_src) -> float:
     """Mean ‖T̂·x − T_gt·x‖ over the moving part's source points x, T̂ = Kabsch(kp_src → kp_tgt)."""
-    x = _points(part_points_src, "part_points_src")
+    x = as_points(part_points_src, "part_points_src")
     if len(x) == 0:
         raise ValueError("ADD needs at least one point of the moving part")
     if len(np.asarray(kp_src).reshape(-1, 3)) == 0:

@@ -18,7 +18,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from eval.video import KEYPOINT_COLOURS  # noqa: E402
-from transporter.detector import KeypointDetector  # noqa: E402
+from transporter.detector import TransporterDetector  # noqa: E402
 from transporter.keypoints import gaussian_heatmaps, transport  # noqa: E402
 from transporter.normalize import keypoints_to_world, resample_indices, shared_frame, to_normalized  # noqa: E402
 from transporter.sequences import list_sequences, load_sequence  # noqa: E402
@@ -27,7 +27,7 @@ GRID_QUERIES = 48  # per axis of the decoded occupancy grid in the normalized cu
 
 
 @torch.inference_mode()
-def decode_pair(detector: KeypointDetector, src: np.ndarray, tgt: np.ndarray, seed: int = 0) -> dict:
+def decode_pair(detector: TransporterDetector, src: np.ndarray, tgt: np.ndarray, seed: int = 0) -> dict:
     """Keypoints of both clouds and the target's occupancy decoded from transported source features (world)."""
     model, cfg = detector.model, detector.model.cfg
     rng = np.random.default_rng(seed)
@@ -58,8 +58,8 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    detector = (KeypointDetector.from_checkpoint(args.checkpoint) if args.checkpoint
-                else KeypointDetector.from_checkpoint())
+    detector = (TransporterDetector.from_checkpoint(args.checkpoint) if args.checkpoint
+                else TransporterDetector.from_checkpoint())
     categories = args.categories.split(",")
     fig = plt.figure(figsize=(10.5, 3.2 * len(categories)))
     for row, cat in enumerate(categories):

@@ -31,6 +31,7 @@ from common.jobs import JsonlLog, Worker, prepare_folder, run_tasks  # noqa: E40
 from envs.categories import categories_for_split  # noqa: E402
 from eval.perception import RR_THRESHOLDS, pair_metrics, relative_motion  # noqa: E402
 from eval.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs  # noqa: E402
+from policies.base import KeypointDetector  # noqa: E402
 from transporter.sequences import load_sequence  # noqa: E402
 
 SPLITS = ("test_seen", "test_unseen")
@@ -45,7 +46,7 @@ def _sequence(path: str) -> dict:
     return load_sequence(path)
 
 
-def evaluate_pair(detector, root: Path, pair: EvalPair, use_mask: bool, seed: int) -> dict:
+def evaluate_pair(detector: KeypointDetector, root: Path, pair: EvalPair, use_mask: bool, seed: int) -> dict:
     """Run the detector on one pair and score it; returns the pair's JSON record."""
     seq = _sequence(str(root / pair.sequence))
     a, b = pair.source, pair.target
@@ -53,8 +54,7 @@ def evaluate_pair(detector, root: Path, pair: EvalPair, use_mask: bool, seed: in
     part_a = seq["link_index"][a] == seq["moving_link"]
     part_b = seq["link_index"][b] == seq["moving_link"]
     T_gt = relative_motion(seq["moving_link_pose"][a], seq["moving_link_pose"][b])
-    if hasattr(detector, "rng"):
-        detector.rng = np.random.default_rng(zlib.crc32(f"{seed}/{pair.key}".encode()))
+    detector.seed(zlib.crc32(f"{seed}/{pair.key}".encode()))
     if detector.needs_ground_truth:
         detector.set_pair(T_gt, part_a)
     t0 = time.perf_counter()
@@ -71,7 +71,7 @@ def evaluate_pair(detector, root: Path, pair: EvalPair, use_mask: bool, seed: in
 class PairWorker(Worker):
     """Scores pairs with one detector (built by the driver, so a missing checkpoint fails before any work)."""
 
-    detector: object
+    detector: KeypointDetector
     root: Path
     use_mask: bool
     seed: int

@@ -18,14 +18,12 @@ in a row the policy gives up (it then returns actions that touch nothing), as th
 """
 from __future__ import annotations
 
-from typing import Protocol
-
 import numpy as np
 from scipy.spatial import cKDTree
 
+from common.geometry import kabsch, rotation_angle_axis, rotation_matrix
 from envs.suction import MAX_DISPLACEMENT
-from eval.perception import kabsch
-from policies.oracle import rotation_matrix
+from policies.base import KeypointDetector
 
 DEFAULT_GAIN = 1.0  # λ for this suite's drive (see the module docstring)
 PAPER_GAIN = 8.0  # λ of the paper; the authors' code ran --action_distance_ratio 10
@@ -36,26 +34,6 @@ CHANGE_RADIUS = 0.15
 CHANGE_DISTANCE = 0.03
 CHANGE_FRACTION = 0.1
 NO_OP_ACTION = np.array([1.5, 1.5, 2.0, 0.0, 0.0, 0.0], dtype=np.float32)  # a workspace corner: attaches nowhere
-
-
-class Detector(Protocol):
-    def detect(self, pc_a: np.ndarray, pc_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
-
-
-def rotation_angle_axis(rotation: np.ndarray) -> tuple[float, np.ndarray]:
-    """Angle (rad, in [0, π]) and unit axis of a rotation matrix; axis is +z for a negligible rotation."""
-    cos = np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0)
-    angle = float(np.arccos(cos))
-    axis = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
-                     rotation[1, 0] - rotation[0, 1]])
-    norm = np.linalg.norm(axis)
-    if norm < 1e-9:
-        if angle < 1e-6:
-            return 0.0, np.array([0.0, 0.0, 1.0])
-        # angle near π: axis from the symmetric part
-        w, v = np.linalg.eigh((rotation + rotation.T) / 2)
-        return angle, v[:, np.argmax(w)]
-    return angle, axis / norm
 
 
 def drag_direction(kp_cur: np.ndarray, kp_goal: np.ndarray, index: int,
@@ -79,8 +57,8 @@ def drag_direction(kp_cur: np.ndarray, kp_goal: np.ndarray, index: int,
 class KeypointPolicy:
     """Closed-loop keypoint policy; ``detector`` is anything with DESIGN §3.5's ``detect``."""
 
-    def __init__(self, detector: Detector, gain: float = DEFAULT_GAIN, theta_threshold: float = ROTATION_THRESHOLD,
-                 max_displacement: float = MAX_DISPLACEMENT):
+    def __init__(self, detector: KeypointDetector, gain: float = DEFAULT_GAIN,
+                 theta_threshold: float = ROTATION_THRESHOLD, max_displacement: float = MAX_DISPLACEMENT):
         self.detector = detector
         self.gain = gain
         self.theta_threshold = theta_threshold
@@ -89,8 +67,7 @@ class KeypointPolicy:
 
     def seed(self, seed: int) -> None:
         """Reseed a stochastic detector (random keypoints, FPS starts) for a reproducible episode."""
-        if hasattr(self.detector, "rng"):
-            self.detector.rng = np.random.default_rng(seed)
+        self.detector.seed(seed)
 
     def reset(self, obs: dict, info: dict) -> None:
         self.rank = 0  # 0 = the largest-flow keypoint
@@ -134,28 +111,3 @@ def changed(previous: np.ndarray, current: np.ndarray, point: np.ndarray) -> boo
         return True
     distance, _ = cKDTree(current).query(local)
     return bool(np.mean(distance > CHANGE_DISTANCE) > CHANGE_FRACTION)
-
-
-class GroundTruthKeypoints:
-    """A detector adapter giving the keypoint policy ground-truth correspondences (its upper bound): keypoints on
-    the target part of the current cloud and where the true motion to the goal takes them."""
-
-    def __init__(self, env, num_keypoints: int = 6, seed: int = 0):
-        from baselines.detectors.oracle import OracleDetector
-        self.env = env.unwrapped
-        if not hasattr(self.env, "target_motion_to_goal"):
-            raise ValueError("GroundTruthKeypoints needs an ArticulatedGoal-v0 env")
-        self.oracle = OracleDetector(num_keypoints, seed)
-
-    @property
-    def rng(self) -> np.random.Generator:
-        return self.oracle.rng
-
-    @rng.setter
-    def rng(self, value: np.random.Generator) -> None:
-        self.oracle.rng = value
-
-    def detect(self, pc_a: np.ndarray, pc_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        mask = self.env.part_labels_of(pc_a) == self.env.target_link
-        self.oracle.set_pair(self.env.target_motion_to_goal(), mask)
-        return self.oracle.detect(pc_a, pc_b)

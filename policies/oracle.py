@@ -9,15 +9,9 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from common.geometry import farthest_from_axis, rotation_matrix
 from envs.articulated_goal_env import ArticulatedGoalEnv
 from envs.suction import MAX_DISPLACEMENT
-
-
-def rotation_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rodrigues' formula: rotation by ``angle`` about the unit ``axis``."""
-    a = np.asarray(axis, float) / np.linalg.norm(axis)
-    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
 
 
 class OraclePolicy:
@@ -46,13 +40,12 @@ class OraclePolicy:
         axis, origin = env.joint_axis_world()
         dq = q_goal - q
         if env.object.joint_types[j] == "revolute":
-            rel = points - origin
-            radial = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
-            k = int(np.argmax(radial))
+            k, radius = farthest_from_axis(points, axis, origin)
             # Largest rotation whose chord fits the drag limit, so the target lies on the point's arc.
-            max_angle = 2 * np.arcsin(min(1.0, self.max_displacement / (2 * max(radial[k], 1e-6))))
+            max_angle = 2 * np.arcsin(min(1.0, self.max_displacement / (2 * max(radius, 1e-6))))
             angle = float(np.clip(dq, -max_angle, max_angle))
-            u = rotation_matrix(axis, angle) @ rel[k] - rel[k]
+            rel = points[k] - origin
+            u = rotation_matrix(axis, angle) @ rel - rel
         else:
             k = int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))
             u = axis * float(np.clip(dq, -self.max_displacement, self.max_displacement))

@@ -3,7 +3,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from policies.oracle import OraclePolicy, rotation_matrix
+from common.geometry import rotation_matrix
+from policies.oracle import OraclePolicy
 
 
 @pytest.mark.parametrize("split, category", [("test_seen", "Laptop"), ("test_seen", "StorageFurniture"),

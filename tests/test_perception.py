@@ -11,8 +11,9 @@ from scipy.spatial.transform import Rotation
 
 from baselines.detectors import make_detector
 from eval import run_perception
-from eval.perception import (EMPTY_PENALTY, ackd, add, apply, kabsch, keypoint_errors, pair_metrics,
-                             relative_motion, repeatability, to_matrix)
+from common.geometry import kabsch, to_matrix
+from eval.perception import (EMPTY_PENALTY, ackd, add, apply, keypoint_errors, pair_metrics, relative_motion,
+                             repeatability)
 from eval.perception_pairs import MIN_FRAME_GAP, evaluation_pairs
 from transporter import make_dataset
 from transporter.sequences import list_sequences, load_sequence, save_sequence

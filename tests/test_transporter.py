@@ -13,12 +13,14 @@ import pytest
 import torch
 from torch.utils.data import default_collate
 
-from transporter import KeypointDetector
+from common.geometry import kabsch_torch as kabsch
+from common.geometry import rotation_axis_angle_torch as rotation_axis_angle
+from transporter import TransporterDetector
 from transporter.checkpoint import CheckpointError, load_model, read_checkpoint, save_checkpoint
 from transporter.config import PRESETS, TransporterConfig, get_preset
 from transporter.dataset import SampleStream, TripletDataset, make_sample, ordered_triplets
 from transporter.keypoints import expected_keypoints, gaussian_heatmaps, transport
-from transporter.losses import axis_loss, correspondence_loss, kabsch, rotation_axis_angle, transporter_loss
+from transporter.losses import axis_loss, correspondence_loss, transporter_loss
 from transporter.model import Transporter
 from transporter.pointnet2 import ball_query, farthest_point_sample
 from transporter.sequences import save_sequence, sequence_path
@@ -319,7 +321,7 @@ def test_checkpoint_round_trip_and_clear_errors(tmp_path):
 def test_detect_is_world_frame_and_equivariant_to_translation_and_scale(tmp_path):
     torch.manual_seed(0)
     save_checkpoint(tmp_path / "tiny.pt", Transporter(TINY.model), TINY, {})
-    detector = KeypointDetector.from_checkpoint(tmp_path / "tiny.pt", device="cpu")
+    detector = TransporterDetector.from_checkpoint(tmp_path / "tiny.pt", device="cpu")
     seq = door_sequence(np.random.default_rng(3), points=700)
     pc_a, pc_b = seq["points"][1], seq["points"][8][:650]
     kp_a, kp_b = detector.detect(pc_a, pc_b)

@@ -21,8 +21,11 @@ from transporter.normalize import keypoints_to_world, resample_indices, shared_f
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "transporter_cpu.pt"  # the shipped one
 
 
-class KeypointDetector:
-    """m corresponding keypoints of two world-frame clouds; rows i of ``kp_a`` and ``kp_b`` correspond."""
+class TransporterDetector:
+    """m corresponding keypoints of two world-frame clouds; rows i of ``kp_a`` and ``kp_b`` correspond.
+
+    A ``KeypointDetector`` (``policies.base``): deterministic, its input resampling seeded once at construction.
+    """
 
     needs_ground_truth = False
 
@@ -32,13 +35,18 @@ class KeypointDetector:
         self.config = config
         self.num_points = num_points or config.data.num_points
         self.device = torch.device(device)
-        self.seed = seed
+        self.resample_seed = seed
         self.meta = meta or {}
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path = DEFAULT_CHECKPOINT, device: str | torch.device | None = None,
-                        num_points: int | None = None, seed: int = 0) -> "KeypointDetector":
-        """Load a checkpoint written by ``transporter.train`` (``CheckpointError`` if unusable)."""
+    def from_checkpoint(cls, path: str | Path | None = None, device: str | torch.device | None = None,
+                        num_points: int | None = None, seed: int = 0) -> "TransporterDetector":
+        """Load a checkpoint written by ``transporter.train`` (default: the shipped one); ``FileNotFoundError`` if
+        there is none, ``CheckpointError`` if it is unusable."""
+        path = Path(path) if path else DEFAULT_CHECKPOINT
+        if not path.is_file():
+            raise FileNotFoundError(f"Transporter checkpoint {path} does not exist (train one with "
+                                    f"`python -m transporter.train`, or pass --checkpoint)")
         model, config, meta = load_model(path)
         device = device or ("cuda" if torch.cuda.is_available() else "cpu")
         return cls(model, config, num_points=num_points, device=device, seed=seed, meta=meta)
@@ -46,6 +54,9 @@ class KeypointDetector:
     @property
     def num_keypoints(self) -> int:
         return self.config.model.num_keypoints
+
+    def seed(self, seed: int) -> None:
+        """Nothing to reseed: the same pair always gives the same keypoints (the resampling seed is fixed)."""
 
     def detect(self, pc_a: np.ndarray, pc_b: np.ndarray, mask_a: np.ndarray | None = None,
                mask_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -64,7 +75,7 @@ class KeypointDetector:
                     return np.zeros((0, 3)), np.zeros((0, 3))
                 pc = pc[mask]
             clouds.append(pc)
-        rng = np.random.default_rng(self.seed)
+        rng = np.random.default_rng(self.resample_seed)
         picked = [pc[resample_indices(len(pc), self.num_points, rng)] for pc in clouds]
         center, scale = shared_frame(picked)
         batch = [torch.from_numpy(to_normalized(pc, center, scale)).unsqueeze(0).to(self.device) for pc in picked]

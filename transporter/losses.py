@@ -7,8 +7,8 @@
   the paper writes a squared norm).
 - L_axis: 1 − |μ₁₂·μ₂₃| = min(1 − s, 1 + s) between the two fitted rotation axes, only for samples whose both
   rotations are clear of 0 and π, where the axis is noise (bug B6; prismatic motions have R ≈ I).
-The Kabsch SVD runs with ``torch.linalg.svd`` on the tensors' device, with a backward that stays finite on coincident,
-collinear or identity keypoint sets (see :class:`_PolarRotation`).
+The Kabsch fit and the rotation axes come from ``common.geometry`` (``kabsch_torch``: ``torch.linalg.svd`` on the
+tensors' device, with a backward that stays finite on coincident, collinear or identity keypoint sets).
 """
 from __future__ import annotations
 
@@ -17,63 +17,9 @@ import math
 import torch
 import torch.nn.functional as F
 
+from common.geometry import kabsch_torch as kabsch
+from common.geometry import rotation_axis_angle_torch as rotation_axis_angle
 from transporter.config import TrainConfig
-
-POLAR_EPS = 1e-6  # regularizes 1/(σ_i + σ_j) in the rotation's derivative; only matters for degenerate sets
-
-
-class _PolarRotation(torch.autograd.Function):
-    """Proper rotation R maximizing tr(Rᵀ C) for a (…, 3, 3) correlation C = Σ b aᵀ (the Kabsch rotation).
-
-    Forward: C = U S Vᵀ, R = U diag(1, 1, d) Vᵀ with d = sign det(U Vᵀ). Backward: C = R P with P = V diag(σ) Vᵀ,
-    σ = (s1, s2, d·s3); for dR = RΩ (Ω skew) the first-order condition gives Ω̃_ij = X̃_ij / (σ_i + σ_j) in the V basis,
-    hence ∂L/∂C = R V (W − Wᵀ) Vᵀ with W = K ∘ (Vᵀ Rᵀ ∂L/∂R V). Unlike the generic SVD backward, whose 1/(s_i² − s_j²)
-    is infinite whenever two singular values coincide (any symmetric or identity-like set), this only degenerates
-    when σ_i + σ_j → 0, i.e. a truly rank-deficient set, and K is regularized there.
-    """
-
-    @staticmethod
-    def forward(ctx, corr: torch.Tensor) -> torch.Tensor:
-        u, s, vh = torch.linalg.svd(corr)
-        v = vh.transpose(-1, -2)
-        d = torch.where(torch.linalg.det(u @ vh) < 0, -1.0, 1.0).to(corr.dtype)
-        sign = torch.stack([torch.ones_like(d), torch.ones_like(d), d], dim=-1)
-        rot = (u * sign.unsqueeze(-2)) @ vh
-        ctx.save_for_backward(rot, v, s * sign)
-        return rot
-
-    @staticmethod
-    def backward(ctx, grad_rot: torch.Tensor) -> torch.Tensor:
-        rot, v, sigma = ctx.saved_tensors
-        pair = sigma.unsqueeze(-1) + sigma.unsqueeze(-2)
-        k = pair / (pair ** 2 + POLAR_EPS)
-        w = k * (v.transpose(-1, -2) @ rot.transpose(-1, -2) @ grad_rot @ v)
-        return rot @ v @ (w - w.transpose(-1, -2)) @ v.transpose(-1, -2)
-
-
-def kabsch(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Least-squares rigid motion b ≈ R a + t for corresponding points (…, m, 3) -> R (…, 3, 3), t (…, 3).
-
-    Computed in float64 for a well-conditioned SVD; coincident points give R = I and finite gradients.
-    """
-    a64, b64 = a.double(), b.double()
-    ca, cb = a64.mean(-2, keepdim=True), b64.mean(-2, keepdim=True)
-    corr = (b64 - cb).transpose(-1, -2) @ (a64 - ca)
-    rot = _PolarRotation.apply(corr)
-    t = cb.squeeze(-2) - (rot @ ca.transpose(-1, -2)).squeeze(-1)
-    return rot.to(a.dtype), t.to(a.dtype)
-
-
-def rotation_axis_angle(rot: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Unit axis (…, 3) and angle (…) of rotations (…, 3, 3), from the skew part 2 sin θ · μ and the trace.
-
-    The axis is well-defined for θ away from 0 and π; callers mask those (the angle is always valid).
-    """
-    skew = torch.stack([rot[..., 2, 1] - rot[..., 1, 2], rot[..., 0, 2] - rot[..., 2, 0],
-                        rot[..., 1, 0] - rot[..., 0, 1]], dim=-1)
-    sin2 = torch.sqrt((skew ** 2).sum(-1) + 1e-12)  # 2 sin θ, never exactly 0 (finite gradients)
-    cos2 = rot.diagonal(dim1=-2, dim2=-1).sum(-1) - 1  # 2 cos θ
-    return skew / sin2.unsqueeze(-1), torch.atan2(sin2, cos2)
 
 
 def correspondence_loss(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -1,7 +1,8 @@
 """Keypoint detectors behind one interface (DESIGN §3.5; ``base.KeypointDetector``), made by name."""
 from __future__ import annotations
 
-from baselines.detectors.base import DEFAULT_NUM_KEYPOINTS, KeypointDetector
+from baselines.detectors.base import DEFAULT_NUM_KEYPOINTS
+from policies.base import KeypointDetector
 
 DETECTORS = ("random", "iss", "oracle", "transporter")
 
@@ -21,14 +22,8 @@ def make_detector(name: str, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, seed: i
         from baselines.detectors.oracle import OracleDetector
         return OracleDetector(num_keypoints, seed)
     if name == "transporter":
-        from pathlib import Path
-
-        from transporter.detector import DEFAULT_CHECKPOINT, KeypointDetector
-        path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
-        if not path.is_file():
-            raise FileNotFoundError(f"Transporter checkpoint {path} does not exist (train one with "
-                                    f"`python -m transporter.train`, or pass --checkpoint)")
-        detector = KeypointDetector.from_checkpoint(path, seed=seed)
+        from transporter.detector import TransporterDetector
+        detector = TransporterDetector.from_checkpoint(checkpoint, seed=seed)
         if detector.num_keypoints != num_keypoints:
             raise ValueError(f"the checkpoint's model detects {detector.num_keypoints} keypoints, "
                              f"not {num_keypoints}")
@@ -36,4 +31,4 @@ def make_detector(name: str, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, seed: i
     raise ValueError(f"unknown detector {name!r}; valid detectors: {', '.join(DETECTORS)}")
 
 
-__all__ = ["DETECTORS", "DEFAULT_NUM_KEYPOINTS", "KeypointDetector", "make_detector"]
+__all__ = ["DETECTORS", "DEFAULT_NUM_KEYPOINTS", "make_detector"]

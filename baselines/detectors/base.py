@@ -1,24 +1,12 @@
-"""What every keypoint detector implements (DESIGN §3.5), and the input checks they share.
+"""The input checks the keypoint detectors share, and the paper's keypoint count.
 
-``detect(pc_a (N, 3), pc_b (M, 3), mask_a=None, mask_b=None) -> (kp_a (m, 3), kp_b (m, 3))``: world-frame
-keypoints of two observations of one object, row i of ``kp_a`` corresponding to row i of ``kp_b``. ``mask_a`` and
-``mask_b`` (boolean, one per point) are the ground-truth moving-part masks of the paper's "w/ mask" setting: a
-detector that takes them keeps only keypoints on the part. A detector may return fewer than m rows (none found).
+Every detector here implements ``policies.base.KeypointDetector``.
 """
 from __future__ import annotations
-
-from typing import Protocol
 
 import numpy as np
 
 DEFAULT_NUM_KEYPOINTS = 6  # m = 6 for every method in the paper (§4.3)
-
-
-class KeypointDetector(Protocol):
-    needs_ground_truth: bool  # True: call ``set_pair`` (oracle) before each ``detect``
-
-    def detect(self, pc_a: np.ndarray, pc_b: np.ndarray, mask_a: np.ndarray | None = None,
-               mask_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 def check_cloud(pc, name: str) -> np.ndarray:

@@ -68,6 +68,9 @@ class ISSDetector:
     def __init__(self, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, nms_radius: float = NMS_RADIUS) -> None:
         self.num_keypoints, self.nms_radius = int(num_keypoints), float(nms_radius)
 
+    def seed(self, seed: int) -> None:
+        """Nothing to reseed: ISS and FPFH are deterministic."""
+
     def detect(self, pc_a, pc_b, mask_a=None, mask_b=None) -> tuple[np.ndarray, np.ndarray]:
         pc_a, pc_b = check_cloud(pc_a, "pc_a"), check_cloud(pc_b, "pc_b")
         mask_a, mask_b = check_mask(mask_a, len(pc_a), "mask_a"), check_mask(mask_b, len(pc_b), "mask_b")

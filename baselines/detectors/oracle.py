@@ -4,7 +4,8 @@ the target. An upper bound for every detector, and a check of the metric code (A
 It needs the pair's ground truth: call ``set_pair(T_gt, part_mask_a)`` before ``detect``, with ``T_gt`` the 4x4
 world-frame motion of the moving link from A to B (``eval.perception.relative_motion``) and ``part_mask_a`` the
 boolean moving-part mask of ``pc_a``. Points are chosen by farthest-point sampling from a seeded start, so the
-Kabsch fit of ADD is well conditioned; ``pc_b`` is not used.
+Kabsch fit of ADD is well conditioned; ``pc_b`` is not used. :class:`GroundTruthKeypoints` feeds it from an env's
+ground truth, so the keypoint policy can run on it.
 """
 from __future__ import annotations
 
@@ -27,8 +28,11 @@ class OracleDetector:
 
     def __init__(self, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, seed: int = 0) -> None:
         self.num_keypoints = int(num_keypoints)
-        self.rng = np.random.default_rng(seed)
+        self.seed(seed)
         self._pair: tuple[np.ndarray, np.ndarray] | None = None
+
+    def seed(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
 
     def set_pair(self, T_gt, part_mask_a) -> None:
         T = np.asarray(T_gt, dtype=np.float64)
@@ -48,3 +52,26 @@ class OracleDetector:
         pts = pc_a[idx]
         kp_a = pts[farthest_point_indices(pts, self.num_keypoints, int(self.rng.integers(len(pts))))]
         return kp_a, kp_a @ T[:3, :3].T + T[:3, 3]
+
+
+class GroundTruthKeypoints:
+    """The oracle on an ``ArticulatedGoal-v0`` env's ground truth, for the keypoint policy (its upper bound):
+    keypoints on the target part of the current cloud and where the true motion to the goal takes them."""
+
+    needs_ground_truth = False  # it reads the ground truth from the env itself
+
+    def __init__(self, env, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, seed: int = 0):
+        self.env = env.unwrapped
+        if not hasattr(self.env, "target_motion_to_goal"):
+            raise ValueError("GroundTruthKeypoints needs an ArticulatedGoal-v0 env")
+        self.oracle = OracleDetector(num_keypoints, seed)
+
+    def seed(self, seed: int) -> None:
+        self.oracle.seed(seed)
+
+    def detect(self, pc_a: np.ndarray, pc_b: np.ndarray, mask_a: np.ndarray | None = None,
+               mask_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Masks are not needed: the part is the env's target part."""
+        mask = self.env.part_labels_of(pc_a) == self.env.target_link
+        self.oracle.set_pair(self.env.target_motion_to_goal(), mask)
+        return self.oracle.detect(pc_a, pc_b)

@@ -1,7 +1,7 @@
 """Random keypoints: m random points of each cloud (of the masked part, when masks are given), matched by nearest
 FPFH descriptor like the paper's other baselines (§4.2). A floor for every learned or hand-crafted detector.
 
-All m pairs are kept (no suppression), so the detector always returns m rows. Set ``rng`` per pair for
+All m pairs are kept (no suppression), so the detector always returns m rows. ``seed`` it per pair for
 reproducible draws (``eval/run_perception.py`` does).
 """
 from __future__ import annotations
@@ -18,6 +18,9 @@ class RandomDetector:
 
     def __init__(self, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, seed: int = 0) -> None:
         self.num_keypoints = int(num_keypoints)
+        self.seed(seed)
+
+    def seed(self, seed: int) -> None:
         self.rng = np.random.default_rng(seed)
 
     def detect(self, pc_a, pc_b, mask_a=None, mask_b=None) -> tuple[np.ndarray, np.ndarray]:

@@ -1,4 +1,7 @@
-"""Policies by name, for ``eval/run_benchmark.py``: each entry says how to build it and what env it needs."""
+"""Policies by name, for ``eval/run_benchmark.py``: each entry says how to build it and what env it needs.
+
+It sits in ``eval``, the top of the import stack, because it names the policies of every package below.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -37,24 +40,20 @@ def _keypoint_with(detector_name: str):
 
 
 def _oracle_keypoints(env, checkpoint, seed):
-    from policies.keypoint import GroundTruthKeypoints, KeypointPolicy
+    from baselines.detectors.oracle import GroundTruthKeypoints
+    from policies.keypoint import KeypointPolicy
     return KeypointPolicy(GroundTruthKeypoints(env, seed=seed))
 
 
 def _transporter_keypoints(gain: float):
     def factory(env, checkpoint, seed):
         from policies.keypoint import KeypointPolicy
-        from transporter import KeypointDetector
-        path = Path(checkpoint) if checkpoint else DEFAULT_TRANSPORTER_CHECKPOINT
-        if not path.exists():
-            raise FileNotFoundError(f"Transporter checkpoint {path} does not exist (train one with "
-                                    f"`python -m transporter.train`, or pass --checkpoint)")
-        return KeypointPolicy(KeypointDetector.from_checkpoint(path), gain=gain)
+        from transporter.detector import TransporterDetector
+        return KeypointPolicy(TransporterDetector.from_checkpoint(checkpoint), gain=gain)
     return factory
 
 
 CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
-DEFAULT_TRANSPORTER_CHECKPOINT = CHECKPOINTS / "transporter_cpu.pt"
 
 
 def _learned(kind: str, default: str, goal_mask: bool = True):
@@ -75,6 +74,7 @@ def _learned(kind: str, default: str, goal_mask: bool = True):
 def _sb3_env_kwargs(obs_mode: str) -> dict:
     from baselines.sb3_agent.agent import env_kwargs
     return env_kwargs(obs_mode)
+
 
 POLICIES: dict[str, PolicyEntry] = {
     "keypoint": PolicyEntry(_transporter_keypoints(DEFAULT_GAIN), {},

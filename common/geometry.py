@@ -1,0 +1,156 @@
+"""Rigid-motion geometry, one implementation for every caller: Kabsch fits (numpy and torch), rotations, and the
+point of a part farthest from its joint axis.
+
+The numpy half is what the perception metrics, the keypoint policy, the oracle and the env use; the torch half
+(batched, differentiable) is the Transporter's correspondence and axis losses. torch is imported on first use of the
+torch half only, so the env and the data tools load without it.
+"""
+from __future__ import annotations
+
+from functools import cache
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import torch
+
+POLAR_EPS = 1e-6  # regularizes 1/(σ_i + σ_j) in the Kabsch rotation's derivative; only matters for degenerate sets
+
+
+def as_points(x, name: str) -> np.ndarray:
+    """``x`` as a finite (n, 3) float64 array; ``ValueError`` naming ``name`` otherwise."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (n, 3), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return a
+
+
+# ------------------------------------------------------------------------------------------------ numpy
+def kabsch(src, dst, weights=None) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation R (3, 3) and translation t (3,) minimising Σ w_i ‖R·src_i + t − dst_i‖² (no scale or reflection).
+
+    Safe on degenerate sets: a single point, identical points or collinear points give a valid rotation (the
+    least-squares problem then has many solutions; SVD picks one) and never NaN; an empty set gives the identity.
+    """
+    src, dst = as_points(src, "src"), as_points(dst, "dst")
+    if src.shape != dst.shape:
+        raise ValueError(f"src and dst must have the same shape, got {src.shape} and {dst.shape}")
+    if len(src) == 0:
+        return np.eye(3), np.zeros(3)
+    w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64).reshape(-1)
+    if w.shape != (len(src),) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+        raise ValueError("weights must be finite, non-negative, one per point, and not all zero")
+    w = w / w.sum()
+    c_src, c_dst = w @ src, w @ dst
+    H = (src - c_src).T @ ((dst - c_dst) * w[:, None])
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0  # reflection correction; det 0 (rank-deficient) -> keep
+    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+    return R, c_dst - R @ c_src
+
+
+def to_matrix(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The 4×4 homogeneous matrix of rotation ``R`` and translation ``t``."""
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+def rotation_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues' formula: rotation by ``angle`` about the unit ``axis``."""
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+def rotation_angle_axis(rotation: np.ndarray) -> tuple[float, np.ndarray]:
+    """Angle (rad, in [0, π]) and unit axis of a rotation matrix; axis is +z for a negligible rotation."""
+    cos = np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0)
+    angle = float(np.arccos(cos))
+    axis = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
+                     rotation[1, 0] - rotation[0, 1]])
+    norm = np.linalg.norm(axis)
+    if norm < 1e-9:
+        if angle < 1e-6:
+            return 0.0, np.array([0.0, 0.0, 1.0])
+        # angle near π: axis from the symmetric part
+        w, v = np.linalg.eigh((rotation + rotation.T) / 2)
+        return angle, v[:, np.argmax(w)]
+    return angle, axis / norm
+
+
+def farthest_from_axis(points: np.ndarray, axis: np.ndarray, origin: np.ndarray) -> tuple[int, float]:
+    """(index, distance) of the point farthest from the line through ``origin`` along the unit ``axis``: where a
+    drag turns a revolute part with the most leverage."""
+    rel = points - origin
+    radial = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
+    k = int(np.argmax(radial))
+    return k, float(radial[k])
+
+
+# ------------------------------------------------------------------------------------------------ torch
+@cache
+def _polar_rotation() -> type:
+    """The autograd Function of the Kabsch rotation (built on first use, so the numpy half needs no torch)."""
+    import torch
+
+    class PolarRotation(torch.autograd.Function):
+        """Proper rotation R maximizing tr(Rᵀ C) for a (…, 3, 3) correlation C = Σ b aᵀ (the Kabsch rotation).
+
+        Forward: C = U S Vᵀ, R = U diag(1, 1, d) Vᵀ with d = sign det(U Vᵀ). Backward: C = R P with
+        P = V diag(σ) Vᵀ, σ = (s1, s2, d·s3); for dR = RΩ (Ω skew) the first-order condition gives
+        Ω̃_ij = X̃_ij / (σ_i + σ_j) in the V basis, hence ∂L/∂C = R V (W − Wᵀ) Vᵀ with W = K ∘ (Vᵀ Rᵀ ∂L/∂R V).
+        Unlike the generic SVD backward, whose 1/(s_i² − s_j²) is infinite whenever two singular values coincide
+        (any symmetric or identity-like set), this only degenerates when σ_i + σ_j → 0, i.e. a truly rank-deficient
+        set, and K is regularized there.
+        """
+
+        @staticmethod
+        def forward(ctx, corr: torch.Tensor) -> torch.Tensor:
+            u, s, vh = torch.linalg.svd(corr)
+            v = vh.transpose(-1, -2)
+            d = torch.where(torch.linalg.det(u @ vh) < 0, -1.0, 1.0).to(corr.dtype)
+            sign = torch.stack([torch.ones_like(d), torch.ones_like(d), d], dim=-1)
+            rot = (u * sign.unsqueeze(-2)) @ vh
+            ctx.save_for_backward(rot, v, s * sign)
+            return rot
+
+        @staticmethod
+        def backward(ctx, grad_rot: torch.Tensor) -> torch.Tensor:
+            rot, v, sigma = ctx.saved_tensors
+            pair = sigma.unsqueeze(-1) + sigma.unsqueeze(-2)
+            k = pair / (pair ** 2 + POLAR_EPS)
+            w = k * (v.transpose(-1, -2) @ rot.transpose(-1, -2) @ grad_rot @ v)
+            return rot @ v @ (w - w.transpose(-1, -2)) @ v.transpose(-1, -2)
+
+    return PolarRotation
+
+
+def kabsch_torch(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Least-squares rigid motion b ≈ R a + t for corresponding points (…, m, 3) -> R (…, 3, 3), t (…, 3).
+
+    Batched and differentiable, computed in float64 for a well-conditioned SVD; coincident, collinear or identity
+    keypoint sets give finite gradients (the rotation's backward is the one of ``_polar_rotation``).
+    """
+    a64, b64 = a.double(), b.double()
+    ca, cb = a64.mean(-2, keepdim=True), b64.mean(-2, keepdim=True)
+    corr = (b64 - cb).transpose(-1, -2) @ (a64 - ca)
+    rot = _polar_rotation().apply(corr)
+    t = cb.squeeze(-2) - (rot @ ca.transpose(-1, -2)).squeeze(-1)
+    return rot.to(a.dtype), t.to(a.dtype)
+
+
+def rotation_axis_angle_torch(rot: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Unit axis (…, 3) and angle (…) of rotations (…, 3, 3), from the skew part 2 sin θ · μ and the trace.
+
+    The axis is well-defined for θ away from 0 and π; callers mask those (the angle is always valid).
+    """
+    import torch
+    skew = torch.stack([rot[..., 2, 1] - rot[..., 1, 2], rot[..., 0, 2] - rot[..., 2, 0],
+                        rot[..., 1, 0] - rot[..., 0, 1]], dim=-1)
+    sin2 = torch.sqrt((skew ** 2).sum(-1) + 1e-12)  # 2 sin θ, never exactly 0 (finite gradients)
+    cos2 = rot.diagonal(dim1=-2, dim2=-1).sum(-1) - 1  # 2 cos θ
+    return skew / sin2.unsqueeze(-1), torch.atan2(sin2, cos2)
