@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import zlib
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -10,6 +11,7 @@ import sapien
 from gymnasium import spaces
 from scipy.spatial import cKDTree
 
+from common.geometry import farthest_from_axis
 from envs.assets.loader import AssetInstance, find_instance, list_instances
 from envs.cameras import DepthCameraRig, FusedCloud, sample_points
 from envs.categories import step_budget
@@ -25,6 +27,25 @@ WORKSPACE_LOW = np.array([-1.5, -1.5, 0.0], dtype=np.float32)
 WORKSPACE_HIGH = np.array([1.5, 1.5, 2.0], dtype=np.float32)
 SCORINGS = ("strict", "paper")
 OBS_MODES = ("pointcloud", "state")
+
+
+@dataclass
+class EpisodeState:
+    """Everything one episode owns: created by ``reset``, advanced by ``step``, read by observations and ``info``."""
+
+    spec: EpisodeSpec
+    object: LoadedObject
+    joint_type: str  # of the target joint
+    target_link: int  # the part the target joint moves
+    progress: EpisodeProgress  # distances, reward and success of the target joint
+    max_steps: int
+    obs_rng: np.random.Generator  # point sampling, a function of (seed, episode)
+    goal_obs: dict[str, np.ndarray]  # the goal's sampled cloud (and privileged keys)
+    goal_link_pose: np.ndarray  # 4x4 world pose of the target part in the goal state
+    cloud: FusedCloud  # the current full-resolution render the gripper attaches to
+    grasp_local: np.ndarray  # the state vector's target-part point, in the part's frame
+    steps: int = 0
+    done: bool = False
 
 
 class ArticulatedGoalEnv(gym.Env):
@@ -88,6 +109,12 @@ class ArticulatedGoalEnv(gym.Env):
     - ``privileged``: add ground-truth keys to point-cloud observations.
     - ``render_mode``: None or ``"rgb_array"`` (camera 0's colour image).
     - ``scoring``: ``"strict"`` or ``"paper"``: which success rule terminates the episode.
+
+    ## Privileged helpers
+    Ground truth for oracles, the state observation and tools, never for a policy under test: ``joint_axis_world``
+    (the target joint's axis), ``target_motion_to_goal`` (the target part's rigid motion to its goal pose) and
+    ``part_labels_of`` (part labels of any points). ``surface_points`` is the full-resolution visible surface the
+    gripper attaches to (what the SB3 action adapter and ``eval/bench_env.py`` read). All need a ``reset`` first.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
@@ -119,11 +146,7 @@ class ArticulatedGoalEnv(gym.Env):
             high=np.concatenate([WORKSPACE_HIGH, np.full(3, MAX_DISPLACEMENT, np.float32)]), dtype=np.float32)
         self.observation_space = self._make_observation_space()
 
-        self.object: LoadedObject | None = None
-        self.episode_spec: EpisodeSpec | None = None
-        self._cloud: FusedCloud | None = None
-        self._goal_obs: dict[str, np.ndarray] = {}
-        self._done = True
+        self.episode: EpisodeState | None = None
         self._joint_cache: dict[tuple[str, str], tuple[np.ndarray, list[int]]] = {}
 
     # ------------------------------------------------------------------ spaces
@@ -167,6 +190,33 @@ class ArticulatedGoalEnv(gym.Env):
         return [self.sample_episode_spec(np.random.default_rng(benchmark_seed(self.split, category, i, base_seed)),
                                          category) for i in range(count)]
 
+    @property
+    def episode_spec(self) -> EpisodeSpec | None:
+        """The current episode's spec (JSON-able with ``to_dict``; replay with ``reset(options={"episode": spec})``)."""
+        return None if self.episode is None else self.episode.spec
+
+    @property
+    def object(self) -> LoadedObject | None:
+        return None if self.episode is None else self.episode.object
+
+    @property
+    def target_link(self) -> int:
+        return self._current().target_link
+
+    @property
+    def joint_type(self) -> str:
+        return self._current().joint_type
+
+    @property
+    def steps(self) -> int:
+        """Steps taken in the current episode."""
+        return self._current().steps
+
+    def _current(self) -> EpisodeState:
+        if self.episode is None:
+            raise RuntimeError("no episode yet; call reset() first")
+        return self.episode
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         options = options or {}
@@ -177,12 +227,12 @@ class ArticulatedGoalEnv(gym.Env):
         # Point sampling has its own stream, a function of (seed, episode): a replayed spec under the same seed
         # sees exactly the clouds of the seeded reset that drew it.
         base = int(seed) if seed is not None else int(self.np_random.integers(2**31))
-        self._obs_rng = np.random.default_rng([base, zlib.crc32(spec.to_json().encode())])
-        self._start_episode(spec)
-        obs = self._observe()
-        return obs, self._info(attached=False, on_target=False)
+        self.episode = None
+        self.episode = self._start_episode(spec, np.random.default_rng([base, zlib.crc32(spec.to_json().encode())]))
+        return self._observe(), self._info(attached=False, on_target=False)
 
-    def _start_episode(self, spec: EpisodeSpec) -> None:
+    def _start_episode(self, spec: EpisodeSpec, obs_rng: np.random.Generator) -> EpisodeState:
+        """Load the spec's object, render its goal and start states; returns the new episode's state."""
         instance = find_instance(self.asset_root, spec.category, spec.instance)
         obj = self.world.load(instance, spec.yaw)
         self.gripper.bind(obj)
@@ -192,53 +242,48 @@ class ArticulatedGoalEnv(gym.Env):
         if spec.target_joint not in obj.movable_joints:
             raise ValueError(f"episode spec target_joint {spec.target_joint} is not a movable joint of "
                              f"{instance.urdf} (movable: {obj.movable_joints})")
-        self.object, self.episode_spec = obj, spec
         j = spec.target_joint
-        self.joint_type = obj.joint_types[j]
-        self.target_link = obj.link_of_joint[j]
+        joint_type, target_link = obj.joint_types[j], obj.link_of_joint[j]
         lo, hi = obj.limits[j]
-        self.progress = EpisodeProgress(spec.qpos_goal[j], spec.qpos_start[j], self.joint_type, float(hi - lo))
-        self.max_steps = step_budget(spec.category)
-        self.steps = 0
+        progress = EpisodeProgress(spec.qpos_goal[j], spec.qpos_start[j], joint_type, float(hi - lo))
 
         self.world.set_qpos(np.asarray(spec.qpos_goal))
-        self._goal_link_pose = obj.links[self.target_link].entity_pose.to_transformation_matrix()
+        goal_link_pose = obj.links[target_link].entity_pose.to_transformation_matrix()
         goal_cloud = self.cameras.capture(obj.link_index_of_entity)
-        idx = sample_points(goal_cloud, self.num_points, self._obs_rng)
-        self._goal_obs = {"goal_pointcloud": goal_cloud.points[idx],
-                          "goal_segmentation": self._labels(goal_cloud.link_index[idx]),
-                          "goal_qpos": self._padded(spec.qpos_goal)}
+        idx = sample_points(goal_cloud, self.num_points, obs_rng)
+        goal_obs = {"goal_pointcloud": goal_cloud.points[idx],
+                    "goal_segmentation": _part_labels(obj, goal_cloud.link_index[idx]),
+                    "goal_qpos": _padded(spec.qpos_goal)}
         self.world.set_qpos(np.asarray(spec.qpos_start))
-        self._cloud = self.cameras.capture(obj.link_index_of_entity)
-        self._grasp_local = self._far_point_on_target(self._cloud)
-        self._done = False
+        cloud = self.cameras.capture(obj.link_index_of_entity)
+        grasp_local = _far_point_on_part(obj, cloud, target_link, joint_type, _joint_frame(obj, j))
+        return EpisodeState(spec, obj, joint_type, target_link, progress, step_budget(spec.category), obs_rng,
+                            goal_obs, goal_link_pose, cloud, grasp_local)
 
     # ------------------------------------------------------------------ stepping
     def step(self, action):
         a = self._validate_action(action)
-        if self._done:
+        ep = self.episode
+        if ep is None or ep.done:
             raise RuntimeError("the episode has ended; call reset() before step()")
-        obj = self.object
+        obj = ep.object
         p = np.clip(a[:3], WORKSPACE_LOW, WORKSPACE_HIGH).astype(np.float64)
         u = clip_displacement(a[3:].astype(np.float64))
-        dist = np.linalg.norm(self._cloud.points - p, axis=1)
+        dist = np.linalg.norm(ep.cloud.points - p, axis=1)
         k = int(np.argmin(dist))
         attached = bool(dist[k] <= ATTACH_RADIUS)
         on_target = False
-        before = self.progress.distance / self.progress.d0 if self.progress.d0 > 0 else 1.0
         if attached:
-            link = int(self._cloud.link_index[k])
-            on_target = obj.moves_with(link, self.target_link)
-            self.gripper.drag(obj, link, self._cloud.points[k].astype(np.float64), u)
-            self._cloud = self.cameras.capture(obj.link_index_of_entity)
-        self.steps += 1
-        self.progress.update(float(self.world.qpos()[self.episode_spec.target_joint]))
-        after = self.progress.distance / self.progress.d0 if self.progress.d0 > 0 else 1.0
-        reward = float(before - after)
-        success = self.progress.success if self.scoring == "strict" else self.progress.success_paper
+            link = int(ep.cloud.link_index[k])
+            on_target = obj.moves_with(link, ep.target_link)
+            self.gripper.drag(obj, link, ep.cloud.points[k].astype(np.float64), u)
+            ep.cloud = self.cameras.capture(obj.link_index_of_entity)
+        ep.steps += 1
+        reward = ep.progress.update(float(self.world.qpos()[ep.spec.target_joint]))
+        success = ep.progress.success if self.scoring == "strict" else ep.progress.success_paper
         terminated = bool(success)
-        truncated = bool(not terminated and self.steps >= self.max_steps)
-        self._done = terminated or truncated
+        truncated = bool(not terminated and ep.steps >= ep.max_steps)
+        ep.done = terminated or truncated
         return self._observe(), reward, terminated, truncated, self._info(attached, on_target)
 
     def _validate_action(self, action) -> np.ndarray:
@@ -258,81 +303,58 @@ class ArticulatedGoalEnv(gym.Env):
     def _observe(self):
         if self.obs_mode == "state":
             return self._state_vector()
-        idx = sample_points(self._cloud, self.num_points, self._obs_rng)
-        obs = {"pointcloud": self._cloud.points[idx], "goal_pointcloud": self._goal_obs["goal_pointcloud"].copy()}
+        ep = self.episode
+        idx = sample_points(ep.cloud, self.num_points, ep.obs_rng)
+        obs = {"pointcloud": ep.cloud.points[idx], "goal_pointcloud": ep.goal_obs["goal_pointcloud"].copy()}
         if self.privileged:
-            obs.update(segmentation=self._labels(self._cloud.link_index[idx]),
-                       goal_segmentation=self._goal_obs["goal_segmentation"].copy(),
-                       qpos=self._padded(self.world.qpos()), goal_qpos=self._goal_obs["goal_qpos"].copy(),
-                       target_joint=np.int64(self.episode_spec.target_joint))
+            obs.update(segmentation=_part_labels(ep.object, ep.cloud.link_index[idx]),
+                       goal_segmentation=ep.goal_obs["goal_segmentation"].copy(),
+                       qpos=_padded(self.world.qpos()), goal_qpos=ep.goal_obs["goal_qpos"].copy(),
+                       target_joint=np.int64(ep.spec.target_joint))
         return obs
 
-    def _labels(self, link_index: np.ndarray) -> np.ndarray:
-        return np.asarray(self.object.part_of_link, dtype=np.int32)[link_index]
-
-    def _padded(self, q) -> np.ndarray:
-        q = np.asarray(q, dtype=np.float32)
-        if len(q) > MAX_JOINTS:
-            raise ValueError(f"object has {len(q)} joints; privileged observations hold at most {MAX_JOINTS}")
-        out = np.zeros(MAX_JOINTS, dtype=np.float32)
-        out[: len(q)] = q
-        return out
-
-    @property
-    def surface_points(self) -> np.ndarray:
-        """The visible object surface the gripper can attach to (the full-resolution fused cloud, world frame)."""
-        if self._cloud is None:
-            raise RuntimeError("no episode yet; call reset() first")
-        return self._cloud.points
-
-    def joint_axis_world(self) -> tuple[np.ndarray, np.ndarray]:
-        """(unit axis direction, a point on the axis) of the target joint, world frame, current state."""
-        joint = self.object.articulation.get_active_joints()[self.episode_spec.target_joint]
-        pose = joint.get_global_pose().to_transformation_matrix()
-        return pose[:3, 0].copy(), pose[:3, 3].copy()  # PhysX joints move along / about their frame's x axis
-
-    def target_motion_to_goal(self) -> np.ndarray:
-        """Ground truth: the rigid motion (4×4, world) taking the target part from its current pose to the goal's."""
-        current = self.object.links[self.target_link].entity_pose.to_transformation_matrix()
-        return self._goal_link_pose @ np.linalg.inv(current)
-
-    def part_labels_of(self, points: np.ndarray) -> np.ndarray:
-        """Ground truth: the part label of each of ``points`` (taken from the current full-resolution render)."""
-        _, idx = cKDTree(self._cloud.points).query(np.asarray(points, dtype=np.float32))
-        return self._labels(self._cloud.link_index[idx])
-
-    def _far_point_on_target(self, cloud: FusedCloud) -> np.ndarray:
-        """A visible target-part point far from the joint axis (revolute) or its centroid (prismatic), link frame."""
-        mask = self._labels(cloud.link_index) == self.target_link
-        pts = cloud.points[mask] if mask.any() else cloud.points
-        axis, origin = self.joint_axis_world()
-        if self.joint_type == "revolute":
-            rel = pts - origin
-            radial = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
-            world = pts[int(np.argmax(radial))]
-        else:
-            centre = pts.mean(axis=0)
-            world = pts[int(np.argmin(np.linalg.norm(pts - centre, axis=1)))]
-        pose = self.object.links[self.target_link].entity_pose
-        return (pose.inv() * _pose_at(world)).p
-
     def _state_vector(self) -> np.ndarray:
-        j = self.episode_spec.target_joint
+        ep = self.episode
+        j = ep.spec.target_joint
         q = float(self.world.qpos()[j])
-        q_goal = self.progress.q_goal
+        q_goal = ep.progress.q_goal
         axis, origin = self.joint_axis_world()
-        grasp = (self.object.links[self.target_link].entity_pose * _pose_at(self._grasp_local)).p
-        lo, hi = self.object.limits[j]
-        return np.concatenate([[q, q_goal, q_goal - q, hi - lo, float(self.joint_type == "revolute")],
+        grasp = (ep.object.links[ep.target_link].entity_pose * _pose_at(ep.grasp_local)).p
+        lo, hi = ep.object.limits[j]
+        return np.concatenate([[q, q_goal, q_goal - q, hi - lo, float(ep.joint_type == "revolute")],
                                axis, origin, grasp]).astype(np.float32)
 
     def _info(self, attached: bool, on_target: bool) -> dict[str, Any]:
-        p = self.progress
+        ep = self.episode
+        p = ep.progress
         return {"normalized_distance": p.normalized_distance, "normalized_distance_paper": p.normalized_distance_paper,
                 "success": p.success, "success_paper": p.success_paper, "d0": p.d0, "distance": p.distance,
-                "attached": attached, "on_target_link": on_target, "category": self.episode_spec.category,
-                "instance": self.episode_spec.instance, "joint_type": self.joint_type, "step": self.steps,
-                "max_steps": self.max_steps}
+                "attached": attached, "on_target_link": on_target, "category": ep.spec.category,
+                "instance": ep.spec.instance, "joint_type": ep.joint_type, "step": ep.steps,
+                "max_steps": ep.max_steps}
+
+    # ------------------------------------------------------------------ privileged helpers (see the class docstring)
+    @property
+    def surface_points(self) -> np.ndarray:
+        """The visible object surface the gripper can attach to (the full-resolution fused cloud, world frame)."""
+        return self._current().cloud.points
+
+    def joint_axis_world(self) -> tuple[np.ndarray, np.ndarray]:
+        """(unit axis direction, a point on the axis) of the target joint, world frame, current state."""
+        ep = self._current()
+        return _joint_frame(ep.object, ep.spec.target_joint)
+
+    def target_motion_to_goal(self) -> np.ndarray:
+        """Ground truth: the rigid motion (4×4, world) taking the target part from its current pose to the goal's."""
+        ep = self._current()
+        current = ep.object.links[ep.target_link].entity_pose.to_transformation_matrix()
+        return ep.goal_link_pose @ np.linalg.inv(current)
+
+    def part_labels_of(self, points: np.ndarray) -> np.ndarray:
+        """Ground truth: the part label of each of ``points`` (taken from the current full-resolution render)."""
+        ep = self._current()
+        _, idx = cKDTree(ep.cloud.points).query(np.asarray(points, dtype=np.float32))
+        return _part_labels(ep.object, ep.cloud.link_index[idx])
 
     # ------------------------------------------------------------------ rendering
     def render(self):
@@ -350,3 +372,39 @@ class ArticulatedGoalEnv(gym.Env):
 
 def _pose_at(p: np.ndarray) -> sapien.Pose:
     return sapien.Pose(np.asarray(p, dtype=np.float64))
+
+
+def _part_labels(obj: LoadedObject, link_index: np.ndarray) -> np.ndarray:
+    """Per-point part labels (the moving link that carries each point, -1 for the base) from render link indices."""
+    return np.asarray(obj.part_of_link, dtype=np.int32)[link_index]
+
+
+def _padded(q) -> np.ndarray:
+    q = np.asarray(q, dtype=np.float32)
+    if len(q) > MAX_JOINTS:
+        raise ValueError(f"object has {len(q)} joints; privileged observations hold at most {MAX_JOINTS}")
+    out = np.zeros(MAX_JOINTS, dtype=np.float32)
+    out[: len(q)] = q
+    return out
+
+
+def _joint_frame(obj: LoadedObject, joint: int) -> tuple[np.ndarray, np.ndarray]:
+    """(unit axis direction, a point on the axis) of active joint ``joint``, world frame."""
+    pose = obj.articulation.get_active_joints()[joint].get_global_pose().to_transformation_matrix()
+    return pose[:3, 0].copy(), pose[:3, 3].copy()  # PhysX joints move along / about their frame's x axis
+
+
+def _far_point_on_part(obj: LoadedObject, cloud: FusedCloud, part: int, joint_type: str,
+                       joint_frame: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """A visible point of ``part`` far from the joint axis (revolute) or its centroid (prismatic), in the part's
+    frame: the state observation's grasp point."""
+    mask = _part_labels(obj, cloud.link_index) == part
+    pts = cloud.points[mask] if mask.any() else cloud.points
+    if joint_type == "revolute":
+        axis, origin = joint_frame
+        world = pts[farthest_from_axis(pts, axis, origin)[0]]
+    else:
+        centre = pts.mean(axis=0)
+        world = pts[int(np.argmin(np.linalg.norm(pts - centre, axis=1)))]
+    pose = obj.links[part].entity_pose
+    return (pose.inv() * _pose_at(world)).p

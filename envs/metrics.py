@@ -55,14 +55,22 @@ class EpisodeProgress:
         self.q_now = self.q_start
         self.reached_paper = False
 
-    def update(self, q_now: float) -> None:
+    def update(self, q_now: float) -> float:
+        """Record the target joint's new value; returns the decrease of d_t / d_0 over the step (the env's reward)."""
+        before = self.relative_distance
         self.q_prev, self.q_now = self.q_now, float(q_now)
         if self.d0 > 0 and reached_paper_rule(self.q_prev, self.q_now, self.q_goal, self.tolerance):
             self.reached_paper = True
+        return float(before - self.relative_distance)
 
     @property
     def distance(self) -> float:
         return abs(self.q_now - self.q_goal)
+
+    @property
+    def relative_distance(self) -> float:
+        """d_t / d_0, not clipped (1.0 when d_0 is zero): its decreases sum to 1 − d_T / d_0 over an episode."""
+        return self.distance / self.d0 if self.d0 > 0 else 1.0
 
     @property
     def normalized_distance(self) -> float:

@@ -40,7 +40,7 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
         t = time.perf_counter()
         obs, info = env.reset(options={"episode": spec})
         resets.append(time.perf_counter() - t)
-        full_points.append(len(env.unwrapped._cloud.points))
+        full_points.append(len(env.unwrapped.surface_points))
         policy = OraclePolicy(env)
         for _ in range(3):
             action = policy.act(obs)
