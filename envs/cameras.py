@@ -76,11 +76,6 @@ class DepthCameraRig:
             labels.append(_map(ids[keep], lookup_keys, lookup_vals))
         return FusedCloud(np.concatenate(points).astype(np.float32), np.concatenate(labels).astype(np.int32))
 
-    def remove(self) -> None:
-        for cam in self.cameras:
-            self.scene.remove_camera(cam)
-        self.cameras = []
-
 
 def _map(ids: np.ndarray, keys: np.ndarray, values: np.ndarray) -> np.ndarray:
     order = np.argsort(keys)

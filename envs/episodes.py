@@ -87,17 +87,17 @@ def sample_joint_values(rng: np.random.Generator, limits: np.ndarray, movable: l
     """(target joint, start qpos, goal qpos) per the protocol above."""
     limits = np.asarray(limits, dtype=float)
     lo, hi = limits[:, 0], limits[:, 1]
-    rng_ = hi - lo
+    span = hi - lo
     qpos = sample_initial_qpos(rng, limits, movable)
     target = int(movable[rng.integers(len(movable))])
     frac = rng.uniform(*START_DISTANCE_FRACTION)
     goal, start = qpos.copy(), qpos.copy()
     if rng.random() < GOAL_AT_UPPER_PROB:
         goal[target] = hi[target]
-        start[target] = hi[target] - frac * rng_[target]
+        start[target] = hi[target] - frac * span[target]
     else:
-        goal[target] = lo[target] + GOAL_LOW_FRACTION * rng_[target]
-        start[target] = goal[target] + frac * rng_[target]
+        goal[target] = lo[target] + GOAL_LOW_FRACTION * span[target]
+        start[target] = goal[target] + frac * span[target]
     return target, start, goal
 
 

@@ -1,12 +1,8 @@
 """Shared fixtures: environments are expensive to build (SAPIEN compiles shaders once per process)."""
-from pathlib import Path
-
 import gymnasium as gym
 import pytest
 
 import envs  # noqa: F401  (registers ArticulatedGoal-v0)
-
-SHARED_FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "partnet_mobility"
 
 
 @pytest.fixture(scope="session")

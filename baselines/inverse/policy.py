@@ -1,7 +1,7 @@
 """The inverse model as a closed-loop benchmark Policy: each step, predict (point, direction, length) toward the goal.
 
 The point is the arg-max of the location head after UMPNet's manipulation-mode mask (``baselines.goal_mask``, as the
-Where2Act-style policy uses it) and after removing points whose drag changed nothing (``baselines.closed_loop``).
+Where2Act-style policy uses it) and after removing points whose drag changed nothing (``baselines.pair_policy``).
 """
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from baselines.closed_loop import PairPolicy
+from baselines.pair_policy import PairPolicy
 from baselines.inverse.model import FORMAT, InverseConfig, InverseModel
 from baselines.model_checkpoint import load_model_checkpoint
 from envs.suction import MAX_DISPLACEMENT

@@ -4,7 +4,7 @@ Each step: actionability per point, multiplied by UMPNet's manipulation-mode mas
 between the current and the goal cloud, reference notes §1.10); the ``TOP_POINTS`` best points are scored by the
 critic over the Fibonacci directions × the configured drag lengths, refined by one CEM round (UMPNet's), and the
 best (point, direction, length) is executed. Points whose drag changed nothing are not tried again until something
-moves (``baselines.closed_loop``).
+moves (``baselines.pair_policy``).
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from baselines.closed_loop import PairPolicy
+from baselines.pair_policy import PairPolicy
 from baselines.directions import cem_directions
 from baselines.model_checkpoint import load_model_checkpoint
 from baselines.where2act.model import FORMAT, Where2ActConfig, Where2ActModel

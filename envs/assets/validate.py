@@ -27,7 +27,7 @@ import time
 import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -204,13 +204,6 @@ def _restore_damping(obj: LoadedObject, joints) -> None:
         j.set_drive_properties(0.0, JOINT_DAMPING_PRISMATIC if kind == "prismatic" else JOINT_DAMPING_REVOLUTE)
         j.set_drive_target(0.0)
         j.set_drive_velocity_target(0.0)
-
-
-def validate_many(instances: Iterable[AssetInstance], rest_seconds: float = 2.0) -> Iterable[ValidationReport]:
-    """Validate instances one by one with a single reused scene."""
-    scene = ArticulatedScene(lights=False)
-    for inst in instances:
-        yield validate_instance(inst, rest_seconds, scene=scene)
 
 
 # ---------------------------------------------------------------------------------------------------- CLI

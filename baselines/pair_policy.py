@@ -41,7 +41,8 @@ class FailedPoints:
             ok &= np.linalg.norm(points - b, axis=1) > self.radius
         return ok if ok.any() else np.ones(len(points), dtype=bool)
 
-    def chose(self, cloud: np.ndarray, point: np.ndarray) -> None:
+    def record_choice(self, cloud: np.ndarray, point: np.ndarray) -> None:
+        """Remember the step's cloud and suction point, for the next ``observe`` to judge."""
         self._prev_cloud, self._prev_point = np.asarray(cloud, np.float64), np.asarray(point, np.float64)
 
 
@@ -76,7 +77,7 @@ class PairPolicy:
         inputs = torch.from_numpy(pair.current)[None], torch.from_numpy(pair.goal)[None]
         with torch.no_grad():
             row, displacement, extra = self.choose(inputs, weight)
-        self.failed.chose(cloud, points[row])
+        self.failed.record_choice(cloud, points[row])
         self.last = {"point": points[row], "displacement": displacement, **extra}
         return np.concatenate([points[row], displacement]).astype(np.float32)
 
