@@ -3,14 +3,14 @@
     python -m baselines.collect --split train --out data/interactions --episodes 2000 --workers 2
     python -m baselines.collect --split train --out data/interactions --episodes 2000 --shard 3/8   # one array job
 
-Each collected episode resets the env on a protocol episode of the split (reference notes §1.7) and takes
-``--steps`` random interactions: a suction point drawn on the observed cloud (with probability
-``MOVABLE_POINT_PROB`` among the points of movable parts, as Where2Act samples "a random movable pixel", notes §3.2,
-else anywhere), a drag direction drawn from the 64 Fibonacci directions (UMPNet's candidates) and a drag length
-uniform in ``LENGTH_RANGE``. A file per episode, ``OUT/ep_<index>.npz``, holds the clouds before and after every
-step, the goal cloud, the action, whether the gripper held the target part, the reward toward the episode's goal and
-every joint value, so learners can relabel goals in hindsight (the state reached becomes the goal). Files are
-written atomically and existing ones are skipped, so an interrupted run resumes.
+Each collected episode resets the env on a protocol episode of the split (docs/paper_notes.md §8.2) and takes
+``--steps`` random interactions: a suction point drawn on the observed cloud (with probability ``MOVABLE_POINT_PROB``
+among the points of movable parts, as Where2Act samples "a random movable pixel", docs/paper_notes.md §9.1, else
+anywhere), a drag direction drawn from the 64 Fibonacci directions (UMPNet's candidates) and a drag length uniform in
+``LENGTH_RANGE``. A file per episode, ``OUT/ep_<index>.npz``, holds the clouds before and after every step, the goal
+cloud, the action, whether the gripper held the target part, the reward toward the episode's goal and every joint value,
+so learners can relabel goals in hindsight (the state reached becomes the goal). Files are written atomically and
+existing ones are skipped, so an interrupted run resumes.
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Unit directions on a Fibonacci sphere, and CEM over directions: shared by the collector and the learned baselines.
 
 UMPNet samples drag directions from a Fibonacci sphere (64 at test time, 1024 for CEM perturbations) and refines the
-best ones by the cross-entropy method (reference notes §1.10): resample ∝ exp(β·score), perturb by a small
+best ones by the cross-entropy method (docs/paper_notes.md §8.4): resample ∝ exp(β·score), perturb by a small
 Fibonacci offset, renormalize, rescore.
 """
 from __future__ import annotations

@@ -30,7 +30,7 @@ class FitConfig:
     steps: int = 1500
     batch_size: int = 16
     lr: float = 1e-3
-    weight_decay: float = 1e-5  # Where2Act's (reference notes §3.3)
+    weight_decay: float = 1e-5  # Where2Act's (docs/paper_notes.md §9.2)
     val_every: int = 250
     val_batches: int = 8
     seed: int = 0

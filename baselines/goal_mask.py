@@ -1,7 +1,7 @@
 """UMPNet's manipulation-mode mask: favour suction points where the current and the goal cloud differ.
 
 In manipulation mode UMPNet multiplies its position affordance by a mask of the pixels whose position differs
-between the current and the goal image (reference notes §1.10): the part to move is where the two states disagree.
+between the current and the goal image (docs/paper_notes.md §8.4): the part to move is where the two states disagree.
 On clouds: a current point with no goal point within ``DIFF_DISTANCE`` differs.
 """
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The random-interaction data of ``baselines.collect``, loaded for learning: one record per interaction.
 
-Hindsight relabelling (Andrychowicz et al. 2017; reference notes §1.11): the cloud after an interaction is a goal
+Hindsight relabelling (Andrychowicz et al. 2017; docs/paper_notes.md §8.5): the cloud after an interaction is a goal
 that the interaction reaches, so every interaction that moved a joint is a labelled (current, goal, action) example
 for a goal-conditioned model. The episode's own (protocol) goal gives a second label per interaction: the reward,
 the decrease of the normalized distance to it, which is negative when the drag went the wrong way.
@@ -14,7 +14,7 @@ import numpy as np
 
 from baselines.directions import fibonacci_sphere
 
-MOVED_THRESHOLD = 0.01  # rad or m: Where2Act's "moved" (|Δq| > 0.01, reference notes §3.2)
+MOVED_THRESHOLD = 0.01  # rad or m: Where2Act's "moved" (|Δq| > 0.01, docs/paper_notes.md §9.1)
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """The Siamese point encoder of the learned manipulation baselines: per-point features of a (current, goal) pair.
 
 Both baselines need to know, per point of the current cloud, how the scene must change there; Agrawal et al.'s
-inverse model encodes both images with shared weights (reference notes §1.11). Here the encoder is the Transporter's
+inverse model encodes both images with shared weights (docs/paper_notes.md §8.5). Here the encoder is the Transporter's
 PointNet++ with cross-attention (:class:`transporter.pointnet2.PointNet2Cross`, cpu-preset widths): shared weights
 for both clouds, and each cloud's coarse features attend to the other's. Each point also carries its offset to the
 nearest point of the other cloud and that offset's length (``nearest_offsets``): zero where nothing changes, and on

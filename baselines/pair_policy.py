@@ -1,6 +1,6 @@
 """The closed loop shared by the learned baselines' policies; suction points that moved nothing are not tried again.
 
-UMPNet bans directions that did not move the object until something moves (reference notes §1.10); with a
+UMPNet bans directions that did not move the object until something moves (docs/paper_notes.md §8.4); with a
 per-point suction choice the analogue is to ban the neighbourhood of a suction point after a step that changed
 nothing near it (the keypoint policy's change test, :func:`policies.keypoint.changed`).
 """

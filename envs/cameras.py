@@ -1,6 +1,6 @@
 """Three fixed depth cameras fused into one world-frame point cloud with per-point link labels.
 
-Camera placement is the 3D Implicit Transporter's (reference notes §5.2): eyes at [0, −2, 2], [1.732, 1, 2] and
+Camera placement is the 3D Implicit Transporter's (docs/paper_notes.md §5.2): eyes at [0, −2, 2], [1.732, 1, 2] and
 [−1.732, 1, 2], all looking at the origin with +z up, horizontal field of view 69.40° (UMPNet's camera). The ground is
 removed with UMPNet's crop z > 0.005 m (and by segmentation: only object pixels are kept).
 """

@@ -1,7 +1,7 @@
 """Object categories, benchmark splits and per-category step budgets.
 
 Categories are the 10 train + 9 test UMPNet categories evaluated by the 3D Implicit Transporter paper (UMPNet's
-Switch, Toy and Bucket are not evaluated there; reference notes §5.3). Step budgets are UMPNet's
+Switch, Toy and Bucket are not evaluated there; docs/paper_notes.md §5.3). Step budgets are UMPNet's
 ``step_num_dict`` (``test_quantitative.py``); an episode gets that many direction steps plus the first step.
 """
 from __future__ import annotations
@@ -28,7 +28,8 @@ UMPNET_STEP_BUDGET: dict[str, int] = {
 TRAIN_INSTANCES_PER_CATEGORY = 24
 TEST_SEEN_INSTANCES_PER_CATEGORY = 6
 TEST_UNSEEN_INSTANCES_PER_CATEGORY = 8
-# Instances held out for perception validation (disjoint from train; authors' bug B4 overlapped them).
+# Instances held out for perception validation (disjoint from train; the authors' overlapped: docs/paper_notes.md
+# §6.2 B4).
 VAL_INSTANCES_PER_CATEGORY = 2
 
 SPLITS: tuple[str, ...] = ("train", "val", "test_seen", "test_unseen")

@@ -1,4 +1,4 @@
-"""Episode specs and the UMPNet manipulation protocol that samples them (reference notes §1.1, §1.7).
+"""Episode specs and the UMPNet manipulation protocol that samples them (docs/paper_notes.md §8.1, §8.2).
 
 An episode is a JSON-able :class:`EpisodeSpec`. Sampling, given the object's joint limits:
 - the target joint is uniform among the movable joints;

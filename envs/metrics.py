@@ -1,12 +1,12 @@
-"""Manipulation metrics, one implementation for every caller (DESIGN §3.2).
+"""Manipulation metrics, one implementation for every caller (docs/design.md §3.2).
 
 - d_t = |q_t − q_goal| of the target joint, in its native unit (rad or m); d_0 at the start.
 - Strict normalized distance = min(d_T, d_0) / d_0 (the 3D Implicit Transporter's clipped UMPNet metric,
-  reference notes §5.7); success ⇔ < 0.1 (FlowBot3D's threshold). d_0 = 0 counts as 1.0 and no success.
-- Paper rule (notes §5.6): the goal counts as reached, and the distance as 0 from then on, once the joint comes within
-  τ of the goal or crosses it from either side, with τ = 0.1 rad (revolute) or 0.05 m (prismatic), capped at
-  range / 3.5 (UMPNet ``get_init_boundary``). The released code keeps the true residual when the goal is reached
-  exactly on the last step; this implementation applies the rule uniformly. Reported beside the strict metric.
+  docs/paper_notes.md §5.7); success ⇔ < 0.1 (FlowBot3D's threshold). d_0 = 0 counts as 1.0 and no success.
+- Paper rule (docs/paper_notes.md §5.6): the goal counts as reached, and the distance as 0 from then on, once the
+  joint comes within τ of the goal or crosses it from either side, with τ = 0.1 rad (revolute) or 0.05 m (prismatic),
+  capped at range / 3.5 (UMPNet ``get_init_boundary``). The released code keeps the true residual when the goal is
+  reached exactly on the last step; this implementation applies the rule uniformly. Reported beside the strict metric.
 """
 from __future__ import annotations
 

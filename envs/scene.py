@@ -1,9 +1,9 @@
 """The SAPIEN world of one environment: physics settings, lights, a visual floor and the loaded object.
 
-Physics follows UMPNet (reference notes §1.1, §5.3): gravity is off for the object's links, the object's root link is fixed, and its
-links collide with nothing (PyBullet, which UMPNet and the 3D Implicit Transporter use, disables self-collision by
-default; with PartNet-Mobility's raw collision meshes self-collision makes parts drift at rest). A viscous joint
-damping stops parts once the suction releases them. A part can therefore only move as its joint allows.
+Physics follows UMPNet (docs/paper_notes.md §8.1, §10): gravity is off for the object's links, the object's root link is
+fixed, and its links collide with nothing (PyBullet, which UMPNet and the 3D Implicit Transporter use, disables
+self-collision by default; with PartNet-Mobility's raw collision meshes self-collision makes parts drift at rest). A
+viscous joint damping stops parts once the suction releases them. A part can therefore only move as its joint allows.
 """
 from __future__ import annotations
 

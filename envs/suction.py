@@ -2,7 +2,7 @@
 
 The tip is a kinematic body with no collision shape moved along the straight drag path; it pulls the held point of
 the link through a spring-damper drive (``scene.create_drive``) whose force is capped, so the part follows only as
-far as its joint allows (reference notes §5.3: the floating-gripper PD of ManiSkill is too weak, a strong
+far as its joint allows (docs/paper_notes.md §10: the floating-gripper PD of ManiSkill is too weak, a strong
 force-limited drive works). One drive per link is created when an object is loaded and toggled on for the link
 being held, since PhysX scenes are cheapest to keep with a fixed topology.
 """

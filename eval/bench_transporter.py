@@ -25,7 +25,7 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
 PAIR_POINTS = 4096  # points per cloud in the perception sequences (transporter.make_dataset)
-PAPER_CPU_BATCH = 1  # the paper preset needs ≈ 6.4 GB of activations per training sample (notes §6.1)
+PAPER_CPU_BATCH = 1  # the paper preset needs ≈ 6.4 GB of activations per training sample (docs/paper_notes.md §6.1)
 
 
 def _peak_memory_mb(device: str) -> float:

@@ -1,4 +1,4 @@
-"""Perception metrics of correspondent keypoints (paper §4.3; definitions as in reference notes §4.2).
+"""Perception metrics of correspondent keypoints (paper §4.3; definitions as in docs/paper_notes.md §4.2).
 
 For a pair (source state, target state) of one sequence, the ground truth is the rigid motion of the swept joint's
 moving link, T = pose_tgt · pose_src⁻¹. With predicted keypoints kp_src[i] ↔ kp_tgt[i] (world frame, metres):
@@ -8,7 +8,7 @@ moving link, T = pose_tgt · pose_src⁻¹. With predicted keypoints kp_src[i] �
 - ADD = mean over the moving part's source points x of ‖T̂·x − T·x‖, where T̂ is the Kabsch fit of
   kp_src → kp_tgt (not normalized by object size, as in the authors' code).
 
-A detector that returns no keypoint scores the authors' penalty: RR 0, ACKD and ADD 0.5 m (reference notes §4.2).
+A detector that returns no keypoint scores the authors' penalty: RR 0, ACKD and ADD 0.5 m (docs/paper_notes.md §4.2).
 The Kabsch fit is ``common.geometry.kabsch``, the one the keypoint policy uses.
 """
 from __future__ import annotations

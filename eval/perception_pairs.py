@@ -5,7 +5,7 @@ default 11 frames), in either time order. Per category, each sequence's candidat
 by (seed, category), and pairs are taken round-robin over the (shuffled) sequences, so every instance contributes
 about equally and the set depends only on the files, the seed and the count. Pairs where either frame shows fewer
 than ``MIN_PART_POINTS`` points of the moving part are left out: the metrics need the part (the authors skipped
-such pairs: reference notes §4.2).
+such pairs: docs/paper_notes.md §4.2).
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from transporter.sequences import list_sequences, load_sequence
 
-DEFAULT_PAIRS_PER_CATEGORY = 100  # the paper's 100 test pairs per category (reference notes §3.2)
+DEFAULT_PAIRS_PER_CATEGORY = 100  # the paper's 100 test pairs per category (docs/paper_notes.md §3.2)
 MIN_FRAME_GAP = 2
 MIN_PART_POINTS = 10
 

@@ -1,1 +1,1 @@
-"""Policies for ``ArticulatedGoal-v0``: the Policy protocol, the privileged oracle and the keypoint policy."""
+"""Policies for ``ArticulatedGoal-v0``: the Policy and KeypointDetector protocols, the oracle, the keypoint policy."""

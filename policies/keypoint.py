@@ -1,17 +1,16 @@
 """The paper's closed-loop keypoint policy (§3.2 "Manipulation using Consistent Keypoints"), over any detector.
 
-Each step: detect corresponding keypoints on (current cloud, goal cloud); the flow of keypoint i is
-F_i = k_goal,i − k_cur,i. Suction goes on the observed point nearest the keypoint with the largest flow (the
-principle of leverage). The rigid motion of all keypoints is fitted (Kabsch); if its angle exceeds θ_thr = 0.1 rad the
-part is treated as rotating and the drag direction is the tangent obtained by rotating the suction keypoint by θ_thr
-about the fitted axis through the keypoint centroid (the authors' "interpolated intermediate state", reference notes
-§5.4); otherwise the flow itself. The drag length is λ·‖F_s‖, clipped by the env. No joint-type classification is made.
+Each step: detect corresponding keypoints on (current cloud, goal cloud); the flow of keypoint i is F_i = k_goal,i −
+k_cur,i. Suction goes on the observed point nearest the keypoint with the largest flow (the principle of leverage). The
+rigid motion of all keypoints is fitted (Kabsch); if its angle exceeds θ_thr = 0.1 rad the part is treated as rotating
+and the drag direction is the tangent obtained by rotating the suction keypoint by θ_thr about the fitted axis through
+the keypoint centroid (the authors' "interpolated intermediate state", docs/paper_notes.md §5.4); otherwise the flow
+itself. The drag length is λ·‖F_s‖, clipped by the env. No joint-type classification is made.
 
 The gain: the paper's λ = 8 (code: 10) compensates the authors' PyBullet drag, which loses about 5 cm of every
-commanded drag and stalls on arcs (reference notes §5.5). This suite's suction drive tracks the commanded path, so
-the flow itself is the step that lands on the goal: the default is λ = 1 (measured with ground-truth keypoints,
-3 episodes per category: strict success 0.98 at λ = 1, 0.65 at λ = 2, 0.63 at λ = 4, which overshoot). The paper's
-λ stays available (``PAPER_GAIN``, policy ``keypoint-paper-gain``).
+commanded drag and stalls on arcs (docs/paper_notes.md §5.5). This suite's suction drive tracks the commanded
+path, so the flow itself is the step that lands on the goal: the default is λ = 1 (larger gains overshoot; the
+measurements are in the README). The paper's λ stays available (``PAPER_GAIN``, policy ``keypoint-paper-gain``).
 
 When a step changed nothing the next step uses the keypoint with the next-largest flow; after all m keypoints failed
 in a row the policy gives up (it then returns actions that touch nothing), as the authors' loop stops.
@@ -55,7 +54,7 @@ def drag_direction(kp_cur: np.ndarray, kp_goal: np.ndarray, index: int,
 
 
 class KeypointPolicy:
-    """Closed-loop keypoint policy; ``detector`` is anything with DESIGN §3.5's ``detect``."""
+    """Closed-loop keypoint policy; ``detector`` is anything with docs/design.md §3.5's ``detect``."""
 
     def __init__(self, detector: KeypointDetector, gain: float = DEFAULT_GAIN,
                  theta_threshold: float = ROTATION_THRESHOLD, max_displacement: float = MAX_DISPLACEMENT):

@@ -1,4 +1,4 @@
-"""ArticulatedGoal-v0: API checkers, determinism, suction physics, bad inputs (DESIGN §3.1)."""
+"""ArticulatedGoal-v0: API checkers, determinism, suction physics, bad inputs (docs/design.md §3.1)."""
 import gymnasium as gym
 import numpy as np
 import pytest

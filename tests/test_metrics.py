@@ -1,4 +1,4 @@
-"""Manipulation metrics on hand-made trajectories (DESIGN §3.2)."""
+"""Manipulation metrics on hand-made trajectories (docs/design.md §3.2)."""
 import numpy as np
 import pytest
 

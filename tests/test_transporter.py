@@ -28,7 +28,7 @@ from transporter.volume import cell_centres, sample_volume, scatter_mean, voxel_
 from transporter import train as train_cli
 
 TINY = get_preset("tiny")
-PAPER_PARAMETERS = 8_965_991  # notes §1.5 / §7: the released model, [measured]
+PAPER_PARAMETERS = 8_965_991  # docs/paper_notes.md §1.5 / §7: the released model, [measured]
 
 
 def door_sequence(rng: np.random.Generator, frames: int = 11, points: int = 512) -> dict:

@@ -1,4 +1,5 @@
-"""One checkpoint file: config, weights and metadata (DESIGN §3.5), plus the optimizer state of a run's last save.
+"""One checkpoint file: config, weights and metadata (docs/design.md §3.5), plus the optimizer state of a run's last
+save.
 
 Layout: {"format", "version", "config" (TransporterConfig.to_dict), "model" (state_dict), "meta" {data, commit, step,
 wall_s, metrics, ...}, optionally "train_state" {optimizer, scheduler, step, ...}}. Only tensors and plain Python

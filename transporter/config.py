@@ -1,6 +1,6 @@
 """Presets of the 3D Implicit Transporter: network sizes, data sampling and training settings in one record.
 
-``paper`` is the authors' layout (reference notes §1, §6.1, §7; paper supplement Tab. "hyper-parameters"); its
+``paper`` is the authors' layout (docs/paper_notes.md §1, §6.1, §7; paper supplement Tab. "hyper-parameters"); its
 parameter count is the released model's 8,965,991. ``cpu`` is a smaller grid and narrower layers that train to
 useful keypoints on two CPU cores (the paper's "volume size" ablation shows 16³ and 32³ grids work). ``tiny`` only
 exists for fast tests. A config is stored inside every checkpoint (``to_dict``) and rebuilt from it (``from_dict``).
@@ -25,44 +25,44 @@ class SetAbstractionConfig:
 @dataclass(frozen=True)
 class ModelConfig:
     grid: int = 64                      # C_h = C_w = C_d (supplement Tab. hyper-parameters)
-    feat_dim: int = 32                  # C_1/C_2/C_3/C_5/C_e: point features, volume channels (notes §1.3)
+    feat_dim: int = 32                  # C_1/C_2/C_3/C_5/C_e: point and volume channels (docs/paper_notes.md §1.3)
     hidden_dim: int = 32                # ResnetBlockFC width of the local-pool PointNets and the decoder
     point_blocks: int = 5               # ResnetBlockFC blocks; blocks 1.. are preceded by local max pooling
-    unet_f_maps: int = 32               # notes §1.4: f_maps 32, 4 levels -> [32, 64, 128, 256]
+    unet_f_maps: int = 32               # docs/paper_notes.md §1.4: f_maps 32, 4 levels -> [32, 64, 128, 256]
     unet_levels: int = 4
     unet_groups: int = 8                # GroupNorm groups (gcd with the channel count when it does not divide)
-    sa1: SetAbstractionConfig = SetAbstractionConfig(512, 0.2, 32, (64, 64, 128))    # notes §1.5 A
+    sa1: SetAbstractionConfig = SetAbstractionConfig(512, 0.2, 32, (64, 64, 128))    # docs/paper_notes.md §1.5 A
     sa2: SetAbstractionConfig = SetAbstractionConfig(128, 0.4, 64, (128, 128, 256))  # N_2 = 128, C_4 = 256
-    fp2: tuple[int, ...] = (512, 256)   # notes §1.5 C: FP2 on [SA1 features, SA2 + attention]
+    fp2: tuple[int, ...] = (512, 256)   # docs/paper_notes.md §1.5 C: FP2 on [SA1 features, SA2 + attention]
     fp1: tuple[int, ...] = (256, 128, 64)
     num_keypoints: int = 6              # m (paper Tab. keypoint ablation: m = 6 best)
-    sigma: float = 0.15                 # heatmap e^-1 radius in grid units [-1, 1] (notes §1.7, B9)
+    sigma: float = 0.15                 # heatmap e^-1 radius in grid units [-1, 1] (docs/paper_notes.md §1.7, B9)
     decoder_blocks: int = 5
 
 
 @dataclass(frozen=True)
 class DataConfig:
-    num_points: int = 5000              # N_1 input points per frame (notes §3.3)
+    num_points: int = 5000              # N_1 input points per frame (docs/paper_notes.md §3.3)
     on_queries: int = 5000              # occupancy queries on the target surface, label 1
     off_queries: int = 5000             # uniform in the normalized cube, label 0
     gap_range: tuple[float, float] = (0.15, 0.45)  # frame-to-frame joint change in a triplet, fraction of range
-    jitter_sigma: float = 0.005         # per-point Gaussian noise in metres (the intent of the authors' B2)
+    jitter_sigma: float = 0.005         # per-point Gaussian noise, m (docs/paper_notes.md §6.2 B2)
     jitter_clip: float = 0.01
     yaw_range: float = math.pi          # extra yaw U(±yaw_range) about world z; π = the authors' U[0°, 360°)
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    batch_size: int = 8                 # notes §6.1
-    lr: float = 1e-4                    # Adam (notes §6.1)
+    batch_size: int = 8                 # docs/paper_notes.md §6.1
+    lr: float = 1e-4                    # Adam (docs/paper_notes.md §6.1)
     weight_decay: float = 5e-4
-    max_steps: int = 54_000             # 50 epochs x 1080 iterations (notes §6.1)
+    max_steps: int = 54_000             # 50 epochs x 1080 iterations (docs/paper_notes.md §6.1)
     lr_drop_at: float = 0.6             # x0.1 at epoch 30 of 50
     lr_drop: float = 0.1
     val_every: int = 500
     val_samples: int = 1230             # the authors' val size; a fixed, seeded subset of the val split
-    seed: int = 41                      # 42 + local_rank on one GPU (notes §6.1)
-    occ_t_weight: float = 1.0           # notes §2: BCE_transp + BCE_ori + 0.01 (0.1 axis + corr)
+    seed: int = 41                      # 42 + local_rank on one GPU (docs/paper_notes.md §6.1)
+    occ_t_weight: float = 1.0           # docs/paper_notes.md §2: BCE_transp + BCE_ori + 0.01 (0.1 axis + corr)
     occ_s_weight: float = 1.0
     corr_weight: float = 0.01           # lambda_1
     axis_weight: float = 0.001          # lambda_2

@@ -1,11 +1,11 @@
 """Training samples: ordered frame triplets of one sequence, augmented, normalized, with occupancy queries.
 
-A sample (notes §3.3, with its bugs fixed) is three frames i₁ < i₂ < i₃ of one sequence whose consecutive joint
-changes lie in ``gap_range`` (fraction of the joint range; the authors' 5–14 states of 0.03), in time order or
-reversed with probability ½ (the losses ignore direction; the authors' index wrap-around made 60% of triplets
-unordered, B3). All frames get one extra yaw about world z and per-point Gaussian jitter (the authors' jitter was a
-constant shift, B2), are resampled to N₁ points, and are normalized by their joint bounding box (all three frames, B1).
-Occupancy queries of frame 2: points of its clean cloud (label 1) and uniform points of the cube (label 0).
+A sample (docs/paper_notes.md §3.3, with its bugs fixed; B-numbers are §6.2's) is three frames i₁ < i₂ < i₃ of one
+sequence whose consecutive joint changes lie in ``gap_range`` (fraction of the joint range; the authors' 5–14 states of
+0.03), in time order or reversed with probability ½ (the losses ignore direction; the authors' index wrap-around made
+60% of triplets unordered, B3). All frames get one extra yaw about world z and per-point Gaussian jitter (the authors'
+jitter was a constant shift, B2), are resampled to N₁ points, and are normalized by their joint bounding box (all three
+frames, B1). Occupancy queries of frame 2: points of its clean cloud (label 1) and uniform points of the cube (label 0).
 
 Training indices are global sample numbers 0, 1, 2, … (see :class:`SampleStream`): sample k is drawn from a seeded
 RNG of (seed, k) from a per-epoch permutation, so a run is reproducible and resumes mid-epoch exactly, whatever the

@@ -1,8 +1,10 @@
-"""Implicit occupancy decoder Ω: surface-occupancy logit of query points from a feature volume (notes §1.9).
+"""Implicit occupancy decoder Ω: surface-occupancy logit of query points from a feature volume.
+
+The authors' decoder is docs/paper_notes.md §1.9.
 
 The query's own coordinates are embedded by a linear layer (q_e, paper Eq. 4); at each of the blocks the
 trilinearly sampled volume feature is added before a residual MLP block. Logits are returned, and the loss applies
-BCE-with-logits (the authors' probabilities + 1e-5 are replaced, bug B5).
+BCE-with-logits (the authors' probabilities + 1e-5 are replaced, docs/paper_notes.md §6.2 B5).
 """
 from __future__ import annotations
 

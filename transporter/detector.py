@@ -1,7 +1,8 @@
-"""Keypoint detector API of the trained Transporter (DESIGN §3.5): world-frame clouds in, world keypoints out.
+"""The trained Transporter as a ``KeypointDetector`` (docs/design.md §3.5): world-frame clouds in, world keypoints out.
 
 ``detect(pc_a, pc_b)`` resamples both clouds to the model's N₁ points with a fixed seed, normalizes them by their
-joint bounding box (notes §1.2), runs the keypoint pass and maps the keypoints back to the world. It is a pure
+joint bounding box (docs/paper_notes.md §1.2), runs the keypoint pass and maps the keypoints back to the world. It
+is a pure
 function of its inputs: the same pair always gives the same keypoints, and translating or scaling both clouds
 translates or scales the keypoints (up to float rounding). With ground-truth part masks (the paper's "w/ mask"
 setting for its baselines), only the masked points are given to the network, so every keypoint lies on the part.

@@ -1,4 +1,4 @@
-"""Training loss L = L_occ_t + L_occ_s + λ1·L_corr + λ2·L_axis (paper Eq. 8 and supplement; notes §2).
+"""Training loss L = L_occ_t + L_occ_s + λ1·L_corr + λ2·L_axis (paper Eq. 8; docs/paper_notes.md §2, bugs §6.2).
 
 - Occupancy: BCE-with-logits of the transported and of the target's own reconstruction, averaged over the queries
   (the authors' BCE on probabilities + 1e-5 with the weight applied twice is replaced, bug B5).

@@ -1,12 +1,13 @@
-"""Generate perception sequences (DESIGN §3.4): one object, one joint swept through its range, fused clouds per state.
+"""Generate perception sequences (docs/design.md §3.4): one object, one joint swept through its range, fused clouds
+per state.
 
     python -m transporter.make_dataset --split train --out data/perception/train
     python -m transporter.make_dataset --split test_seen --out data/perception/test_seen --shard 0/4
 
 For each instance and sequence k: a random yaw U(±45°), UMPNet's initial-value rule for every movable joint
 (``envs.episodes.sample_initial_qpos``), then one movable joint, drawn uniformly (the authors always took the first:
-reference notes §3.1), is set to lower + f·range for T fractions f evenly spaced in [0.1, 1.0] (the authors used 31
-states 0.10…1.00). Each state is rendered by the env's three cameras (``envs.cameras``), fused, and sampled to N
+docs/paper_notes.md §3.1), is set to lower + f·range for T fractions f evenly spaced in [0.1, 1.0] (the authors used
+31 states 0.10…1.00). Each state is rendered by the env's three cameras (``envs.cameras``), fused, and sampled to N
 points. Everything is deterministic in (seed, split, category, instance, k), so shards and reruns give the same
 files. A file is written atomically, and a rerun skips the files that exist; ``--shard i/n`` takes every n-th task.
 Format: ``transporter.sequences``.
@@ -35,7 +36,7 @@ from transporter.sequences import save_sequence, sequence_path
 DEFAULT_FRAMES = 11  # 0.1..1.0 in steps of 0.09 of the range: the authors' 31 states cost too much on 2 cores
 DEFAULT_POINTS = 4096
 DEFAULT_CAMERA_RESOLUTION = (640, 480)  # the env's default (envs.articulated_goal_env)
-SWEEP_FRACTIONS = (0.1, 1.0)  # authors: np.arange(0.1, 1.0, 0.03) -> 0.10..1.00 (reference notes §3.1)
+SWEEP_FRACTIONS = (0.1, 1.0)  # authors: np.arange(0.1, 1.0, 0.03) -> 0.10..1.00 (docs/paper_notes.md §3.1)
 # Enough test sequences for 100 evaluation pairs per category from 6 (seen) or 8 (unseen) instances with distinct
 # objects and poses; training gets two sweeps per instance (different joint, yaw and other joints).
 DEFAULT_SEQUENCES_PER_INSTANCE = {"train": 2, "val": 2, "test_seen": 4, "test_unseen": 3}

@@ -1,8 +1,9 @@
 """The 3D Implicit Transporter network: geometry encoder Φ, keypoint module Ψ, transport and decoder Ω (paper §3.1).
 
-Inputs are clouds in normalized object coordinates (shared bounding box, longest side [-0.5, 0.5], notes §1.2);
-keypoints come out in grid units [-1, 1], (x, y, z). Training runs on frame triplets (notes §1.1): keypoints for the
-pairs (1, 2) and (2, 3), frame 2 reconstructed from frame 1's features with frame 2's features transported in.
+Inputs are clouds in normalized object coordinates (shared bounding box, longest side [-0.5, 0.5], docs/paper_notes.md
+§1.2); keypoints come out in grid units [-1, 1], (x, y, z). Training runs on frame triplets (docs/paper_notes.md §1.1):
+keypoints for the pairs (1, 2) and (2, 3), frame 2 reconstructed from frame 1's features with frame 2's features
+transported in.
 """
 from __future__ import annotations
 
@@ -18,7 +19,10 @@ from transporter.unet3d import UNet3D
 
 
 class GeometryEncoder(nn.Module):
-    """Φ: xyz embedding, local-pool PointNet into the grid, 3D UNet -> (B, C, G, G, G) features (notes §1.3)."""
+    """Φ: xyz embedding, local-pool PointNet into the grid, 3D UNet -> (B, C, G, G, G) features.
+
+    The authors' encoder: docs/paper_notes.md §1.3.
+    """
 
     def __init__(self, cfg: ModelConfig):
         super().__init__()
@@ -62,8 +66,8 @@ class Transporter(nn.Module):
                 queries: torch.Tensor) -> dict[str, torch.Tensor]:
         """Training pass on a triplet; ``queries`` (B, M, 3) are frame 2's occupancy queries.
 
-        Both keypoint passes run as one batch. Gradient paths are the authors' (notes §1.10): frame 1's features
-        and heatmaps are constants in the transport, so Φ learns from frame 2 and k_1 only from the pose loss.
+        Both keypoint passes run as one batch. Gradient paths are the authors' (docs/paper_notes.md §1.10): frame 1's
+        features and heatmaps are constants in the transport, so Φ learns from frame 2 and k_1 only from the pose loss.
         """
         b = pc1.shape[0]
         kp_a, kp_b = self.keypoint(torch.cat([pc1, pc2]), torch.cat([pc2, pc3]))

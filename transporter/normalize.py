@@ -1,8 +1,8 @@
-"""World ↔ normalized object frame, shared by every frame of a sample (notes §1.2).
+"""World ↔ normalized object frame, shared by every frame of a sample (docs/paper_notes.md §1.2).
 
-center = middle of the axis-aligned bounding box of *all* the frames given (the authors' training box skipped the
-third frame, bug B1), scale = its longest side, so the object spans [-0.5, 0.5] on its longest axis (no padding).
-Keypoints come out of the network in grid units [-1, 1]: world = kp / 2 · scale + center.
+center = middle of the axis-aligned bounding box of *all* the frames given (the authors' training box skipped the third
+frame, docs/paper_notes.md §6.2 B1), scale = its longest side, so the object spans [-0.5, 0.5] on its longest axis (no
+padding). Keypoints come out of the network in grid units [-1, 1]: world = kp / 2 · scale + center.
 """
 from __future__ import annotations
 

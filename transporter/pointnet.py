@@ -1,4 +1,6 @@
-"""Point MLP with local pooling that turns per-point features into a feature volume (notes §1.3, §1.5 D).
+"""Point MLP with local pooling that turns per-point features into a feature volume.
+
+The authors' layout: docs/paper_notes.md §1.3 and §1.5 D.
 
 Block 0 maps the input features to the hidden width; every later block first max-pools the features over each
 point's voxel and concatenates that with the point's own features, so a point sees its neighbourhood. The final

@@ -1,12 +1,12 @@
 """Pure-PyTorch PointNet++ with cross-attention between two clouds: the feature backbone of the keypoint module Ψ.
 
-Notes §1.5 A–C: two set-abstraction levels (FPS centres, ball query, shared MLP, max over neighbours) applied to each
-cloud with shared weights; parameter-free scaled dot-product cross-attention between the two clouds' coarse features
-(paper Eq. 1–2, with the partner's features as values, as the released code does); then two feature-propagation
-levels (3-NN inverse-squared-distance interpolation) back to every input point.
+docs/paper_notes.md §1.5 A–C: two set-abstraction levels (FPS centres, ball query, shared MLP, max over neighbours)
+applied to each cloud with shared weights; parameter-free scaled dot-product cross-attention between the two clouds'
+coarse features (paper Eq. 1–2, with the partner's features as values, as the released code does); then two
+feature-propagation levels (3-NN inverse-squared-distance interpolation) back to every input point.
 
-Farthest-point sampling starts at point 0 instead of a random point (bug B7): callers feed seeded random resamples of
-the clouds, so the start is still a random surface point, but a reproducible one.
+Farthest-point sampling starts at point 0 instead of a random point (docs/paper_notes.md §6.2 B7): callers feed seeded
+random resamples of the clouds, so the start is still a random surface point, but a reproducible one.
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import torch.nn as nn
 
 from transporter.config import ModelConfig, SetAbstractionConfig
 
-INTERP_EPS = 1e-8  # notes §1.5 C: weights ∝ 1/(d² + 1e-8)
+INTERP_EPS = 1e-8  # docs/paper_notes.md §1.5 C: weights ∝ 1/(d² + 1e-8)
 
 
 def gather_points(points: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
@@ -46,7 +46,7 @@ def farthest_point_sample(xyz: torch.Tensor, count: int) -> torch.Tensor:
 @torch.no_grad()
 def ball_query(xyz: torch.Tensor, centres: torch.Tensor, radius: float, count: int) -> torch.Tensor:
     """The first ``count`` point indices (in index order) within ``radius`` of each centre; short balls repeat
-    their first member (notes §1.5 A). xyz (B, N, 3), centres (B, S, 3) -> (B, S, count)."""
+    their first member (docs/paper_notes.md §1.5 A). xyz (B, N, 3), centres (B, S, 3) -> (B, S, count)."""
     n = xyz.shape[1]
     order = torch.arange(n, device=xyz.device).expand(*centres.shape[:2], n)
     order = torch.where(torch.cdist(centres, xyz) <= radius, order, n)
@@ -58,7 +58,9 @@ def ball_query(xyz: torch.Tensor, centres: torch.Tensor, radius: float, count: i
 
 
 class SharedMLP(nn.Module):
-    """Per-point Linear (with bias) → BatchNorm → ReLU layers on channels-last features (…, C) (notes §1.5, §7).
+    """Per-point Linear (with bias) → BatchNorm → ReLU layers on channels-last features (…, C).
+
+    As the authors' PointNet++ (docs/paper_notes.md §1.5).
 
     The same parameters as the authors' 1×1 convolutions, as plain matrix products (much faster on the CPU).
     """

@@ -1,4 +1,4 @@
-"""The on-disk format of perception sequences (DESIGN §3.4) and the functions that list and read them.
+"""The on-disk format of perception sequences (docs/design.md §3.4) and the functions that list and read them.
 
 One ``.npz`` file per sequence at ``<root>/<Category>/<instance>_<k>.npz`` (k = sequence index within the instance),
 written by ``transporter.make_dataset``. Keys (T frames, N points per frame, J active joints):

@@ -1,17 +1,17 @@
-"""Train the 3D Implicit Transporter on perception sequences (DESIGN §3.4), self-supervised.
+"""Train the 3D Implicit Transporter on perception sequences (docs/design.md §3.4), self-supervised.
 
     python -m transporter.train --config cpu --data data/perception/train --val-data data/perception/val \\
         --out runs/transporter_cpu
     python -m transporter.train --config cpu ... --out runs/transporter_cpu --resume      # after an interruption
     torchrun --nproc_per_node 4 -m transporter.train --config paper ... --out runs/paper   # DDP, 4 GPUs
 
-Adam with one ×0.1 step decay at 60% of the steps (the authors' epoch 30 of 50, notes §6.1). Every ``val_every``
-steps the loss on a fixed, seeded subset of the disjoint val split is measured (B4); ``OUT/best.pt`` keeps the
-weights with the lowest val loss and ``OUT/last.pt`` the full training state, which ``--resume`` continues exactly
-(the sample stream restarts at the next sample); Ctrl-C or SIGTERM saves ``last.pt`` before stopping.
-``OUT/log.csv`` holds every logged loss (and TensorBoard event files go to ``OUT/tb`` when tensorboard is installed).
-On CUDA the forward pass runs under autocast (bf16 where supported, else fp16 with loss scaling); under ``torchrun``
-each process drives one GPU with DDP and SyncBatchNorm.
+Adam with one ×0.1 step decay at 60% of the steps (the authors' epoch 30 of 50, docs/paper_notes.md §6.1). Every
+``val_every`` steps the loss on a fixed, seeded subset of the disjoint val split is measured (§6.2 B4); ``OUT/best.pt``
+keeps the weights with the lowest val loss and ``OUT/last.pt`` the full training state, which ``--resume`` continues
+exactly (the sample stream restarts at the next sample); Ctrl-C or SIGTERM saves ``last.pt`` before stopping.
+``OUT/log.csv`` holds every logged loss (and TensorBoard event files go to ``OUT/tb`` when tensorboard is installed). On
+CUDA the forward pass runs under autocast (bf16 where supported, else fp16 with loss scaling); under ``torchrun`` each
+process drives one GPU with DDP and SyncBatchNorm.
 """
 from __future__ import annotations
 

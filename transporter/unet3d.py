@@ -1,4 +1,4 @@
-"""3D UNet with the layout of wolny/pytorch-3dunet ``UNet3D`` as the authors configure it (notes §1.4).
+"""3D UNet with the layout of wolny/pytorch-3dunet ``UNet3D`` as the authors configure it (docs/paper_notes.md §1.4).
 
 Each conv is GroupNorm (on its input) → Conv3d 3×3×3 without bias → ReLU; two per level. Encoder level l ≥ 1
 max-pools by 2 first and its first conv goes to max(out/2, in) channels. Decoder stages upsample (nearest) to the

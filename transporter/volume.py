@@ -1,11 +1,11 @@
 """Points ↔ voxel grid, with one cell-centred convention for binning, sampling, heatmaps and keypoints.
 
 Points live in normalized object coordinates: the longest side of the shared bounding box spans [-0.5, 0.5]
-(notes §1.2). Volumes are (B, C, D=z, H=y, W=x), as ``grid_sample`` expects. Cell i of G covers
+(docs/paper_notes.md §1.2). Volumes are (B, C, D=z, H=y, W=x), as ``grid_sample`` expects. Cell i of G covers
 [i/G, (i+1)/G) of the unit cube and its centre is at -1 + (2i + 1)/G in grid units [-1, 1]. Binning, trilinear
 sampling (``align_corners=False``), heatmaps and the keypoint expectation all use these centres; the authors mixed
-cell-centred binning with corner-aligned sampling, off by up to half a voxel (notes §1.2, bug B8).
-Scatter operations are pure PyTorch (no torch_scatter), as notes §1.11 describe.
+cell-centred binning with corner-aligned sampling, off by up to half a voxel (docs/paper_notes.md §1.2, §6.2 B8).
+Scatter operations are pure PyTorch (no torch_scatter), as docs/paper_notes.md §1.11 describes.
 """
 from __future__ import annotations
 

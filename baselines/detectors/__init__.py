@@ -1,4 +1,4 @@
-"""Keypoint detectors behind one interface (DESIGN §3.5; ``base.KeypointDetector``), made by name."""
+"""Keypoint detectors by name, each a ``policies.base.KeypointDetector`` (docs/design.md §3.5)."""
 from __future__ import annotations
 
 from baselines.detectors.base import DEFAULT_NUM_KEYPOINTS

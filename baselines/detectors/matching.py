@@ -1,5 +1,5 @@
 """Matching keypoints of two clouds by their descriptors, as the paper matches its baselines (§4.2: FPFH
-descriptors, nearest-neighbour search) with the authors' selection (reference notes §4.2: mutual nearest
+descriptors, nearest-neighbour search) with the authors' selection (docs/paper_notes.md §4.2: mutual nearest
 neighbours first, non-maximum suppression at 0.05 m, at most m kept).
 """
 from __future__ import annotations

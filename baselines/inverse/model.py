@@ -1,16 +1,15 @@
 """The inverse model (Agrawal et al. 2016, "Learning to Poke by Poking"), adapted to suction on point clouds.
 
-Agrawal et al. encode the current and the next image with a shared (Siamese) network and classify the poke that
-links them: location, angle and length, each discretized (reference notes §1.11). Here: the shared encoder is
-:class:`baselines.pair_encoder.PairEncoder`; the location is a per-point classification over the current cloud
-(a soft target: every point within ``soft_radius`` of the suction point); the drag direction is regressed as a
-vector (MSE to the unit direction, normalized at test time) and so is the length. Direction and length are read
-from the feature of the suction point (the true one in training, the predicted one at test time). Regression rather
-than Agrawal's angle bins: a constrained part reveals only the component of the drag along its path, so many
-directions explain one transition; the regressed vector is their mean, the direction along the path, where a
-classifier's arg-max picks one arbitrary member of the set (a 64-bin classifier stayed at chance, cross-entropy
-4.12 vs ln 64 = 4.16, after 500 steps). Agrawal et al.'s forward model
-(a regularizer of the feature space) is left out: the training signal here is already dense (one label per point).
+Agrawal et al. encode the current and the next image with a shared (Siamese) network and classify the poke that links
+them: location, angle and length, each discretized (docs/paper_notes.md §8.5). Here: the shared encoder is
+:class:`baselines.pair_encoder.PairEncoder`; the location is a per-point classification over the current cloud (a soft
+target: every point within ``soft_radius`` of the suction point); the drag direction is regressed as a vector (MSE to
+the unit direction, normalized at test time) and so is the length. Direction and length are read from the feature of the
+suction point (the true one in training, the predicted one at test time). Regression rather than Agrawal's angle bins: a
+constrained part reveals only the component of the drag along its path, so many directions explain one transition; the
+regressed vector is their mean, the direction along the path, where a classifier's arg-max picks one arbitrary member of
+the set (a 64-bin classifier stayed at chance: README, learned baselines). Agrawal et al.'s forward model (a regularizer
+of the feature space) is left out: the training signal here is already dense (one label per point).
 """
 from __future__ import annotations
 

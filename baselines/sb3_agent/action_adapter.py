@@ -1,7 +1,7 @@
 """A normalized action space for RL agents: ``[-1, 1]^6`` → the env's (suction point, displacement).
 
 The env takes a world-frame point and attaches only within 3 cm of the surface, which a Gaussian policy almost never
-hits early in training (reference notes §8 item 3: "a flat Box adapter for SB3"). The adapter maps the first three
+hits early in training (SB3 wants one flat Box). The adapter maps the first three
 numbers into ``REACH_LOW..REACH_HIGH`` (the region the bundled objects occupy, with margin) and moves that point to
 the nearest point of the visible surface, so every action attaches somewhere; the last three, times the drag limit,
 are the displacement.

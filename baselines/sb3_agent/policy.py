@@ -1,9 +1,8 @@
-"""The trained SB3 agent as a benchmark Policy (DESIGN §3.5).
+"""The trained SB3 agent as a benchmark Policy (docs/design.md §3.5).
 
 Actions are sampled from PPO's Gaussian policy (seeded per episode), as in training, not its mean: the mean is a
 function of the observation, and a drag that moves nothing leaves the observation unchanged, so the mean policy
-repeats that drag for the rest of the episode. Measured on the benchmark (20 episodes per category): the state agent's
-mean actions reached strict success 0.30 / 0.34 (train / test categories), its sampled actions the README's figures.
+repeats that drag for the rest of the episode (the README gives the benchmark numbers of both).
 """
 from __future__ import annotations
 

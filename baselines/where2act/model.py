@@ -1,15 +1,14 @@
 """Where2Act-style affordance (Mo et al. 2021) made goal-conditioned: actionability per point, critic per action.
 
-Where2Act (reference notes §3.3): a PointNet++ per-point backbone; a critic scoring (point feature, action
+Where2Act (docs/paper_notes.md §9.2): a PointNet++ per-point backbone; a critic scoring (point feature, action
 direction) with BCE on interaction outcomes; an actionability head per point. Here the backbone is the shared
-:class:`baselines.pair_encoder.PairEncoder`, so point features see the goal cloud; the critic scores
-(point feature, global pair feature, direction, length) by regressing the reward of the interaction, the decrease of
-the normalized distance to the goal (UMPNet's direction net likewise regresses a magnitude, notes §1.10), so it can
-prefer the drag that lands on the goal over one that overshoots; actionability is Where2Act's: the probability that
-pulling at the point (in a random direction) moves a part. The critic learns from the episodes' own goals only,
-with rewards of either sign: hindsight goals (the state reached, reward 1) carry that reward for whatever direction
-they are shown with, so they teach nothing about directions and let the critic score the goal alone (a run with half
-hindsight examples ended at validation critic MSE 0.21 after 1000 steps, no better than after 250).
+:class:`baselines.pair_encoder.PairEncoder`, so point features see the goal cloud; the critic scores (point feature,
+global pair feature, direction, length) by regressing the reward of the interaction, the decrease of the normalized
+distance to the goal (UMPNet's direction net likewise regresses a magnitude, docs/paper_notes.md §8.4), so it can prefer
+the drag that lands on the goal over one that overshoots; actionability is Where2Act's: the probability that pulling at
+the point (in a random direction) moves a part. The critic learns from the episodes' own goals only, with rewards of
+either sign: hindsight goals (the state reached, reward 1) carry that reward for whatever direction they are shown with,
+so they teach nothing about directions and let the critic score the goal alone (the README gives the measurement).
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """The Where2Act-style model as a closed-loop benchmark Policy.
 
 Each step: actionability per point, multiplied by UMPNet's manipulation-mode mask (points whose surroundings differ
-between the current and the goal cloud, reference notes §1.10); the ``TOP_POINTS`` best points are scored by the
+between the current and the goal cloud, docs/paper_notes.md §8.4); the ``TOP_POINTS`` best points are scored by the
 critic over the Fibonacci directions × the configured drag lengths, refined by one CEM round (UMPNet's), and the
 best (point, direction, length) is executed. Points whose drag changed nothing are not tried again until something
 moves (``baselines.pair_policy``).

@@ -1,12 +1,12 @@
 """Find and describe articulated-object instances: the bundled procedural set or a user's PartNet-Mobility tree.
 
-Layouts accepted for ``asset_root`` (DESIGN §3.3):
+Layouts accepted for ``asset_root`` (docs/design.md §3.3):
 - ``None``: the bundled procedural assets (generated on first use, then cached);
 - UMPNet's layout ``<root>/<Category>/<id>/mobility.urdf``;
 - raw PartNet-Mobility ``<root>/<id>/mobility.urdf`` with the category in ``<id>/meta.json`` (``model_cat``).
 
 PartNet-Mobility objects are normalized to about two units and y-up in their meshes; their URDF's root joint turns
-them z-up. UMPNet loads them at scale 0.55 (reference notes §1.1); ``object_meta_info.json`` (UMPNet) may override
+them z-up. UMPNet loads them at scale 0.55 (docs/paper_notes.md §8.1); ``object_meta_info.json`` (UMPNet) may override
 ``scale``, ``orientation`` (x, y, z, w as PyBullet writes it) and ``moveable_link``.
 """
 from __future__ import annotations

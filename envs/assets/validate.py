@@ -1,4 +1,4 @@
-"""Check that articulated-object instances are physically valid (DESIGN §3.3), as a function and as a CLI.
+"""Check that articulated-object instances are physically valid (docs/design.md §3.3), as a function and as a CLI.
 
 An instance is valid when
 (a) it loads in SAPIEN through :class:`envs.scene.ArticulatedScene` (the env's own physics settings);
@@ -273,8 +273,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m envs.assets.validate",
         description="Check that articulated-object instances load in SAPIEN, rest still with zero action, and let "
-                    "every movable joint traverse its range (DESIGN §3.3). Writes one JSON line per instance and "
-                    "exits with status 1 if any instance fails.")
+                    "every movable joint traverse its range (docs/design.md §3.3). Writes one JSON line per instance "
+                    "and exits with status 1 if any instance fails.")
     parser.add_argument("--asset-root", default=None,
                         help="a PartNet-Mobility tree (raw <id>/mobility.urdf + meta.json, or UMPNet's "
                              "<Category>/<id>/ layout); default: the bundled procedural assets")
