@@ -28,7 +28,7 @@ from envs.categories import categories_for_split  # noqa: E402
 from envs.cli import parse_resolution, parse_shard  # noqa: E402
 from envs.episodes import benchmark_seed  # noqa: E402
 from eval.registry import POLICIES, make_policy, policy_entry  # noqa: E402
-from eval.summary import read_episodes, write_summary  # noqa: E402
+from eval.summary import write_summary  # noqa: E402
 
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
 SPLITS = ("test_seen", "test_unseen")
