@@ -31,7 +31,7 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
 PAIR_POINTS = 4096  # points per cloud in the perception sequences (transporter.make_dataset)
-PAPER_CPU_BATCH = 1  # the paper preset needs ≈ 6.4 GB of activations per training sample (notes §6.1)
+PAPER_CPU_BATCH = 1  # the paper preset needs ≈ 6.4 GB of activations per training sample (docs/paper_notes.md §6.1)
 
 
 def _peak_memory_mb(device: str) -> float:
@@ -44,7 +44,7 @@ def _peak_memory_mb(device: str) -> float:
 def bench_inference(preset: str, threads: int, device: str, pairs: int) -> dict:
     import torch
     from transporter.config import get_preset
-    from transporter.detector import KeypointDetector
+    from transporter.detector import TransporterDetector as KeypointDetector
     from transporter.model import Transporter
     torch.set_num_threads(threads)
     torch.manual_seed(0)

@@ -11,8 +11,9 @@ from scipy.spatial.transform import Rotation
 
 from baselines.detectors import make_detector
 from eval import run_perception
-from eval.perception import (EMPTY_PENALTY, ackd, add, apply, kabsch, keypoint_errors, pair_metrics,
-                             relative_motion, repeatability, to_matrix)
+from common.geometry import kabsch, to_matrix
+from eval.perception import (EMPTY_PENALTY, ackd, add, apply, keypoint_errors, pair_metrics, relative_motion,
+                             repeatability)
 from eval.perception_pairs import MIN_FRAME_GAP, evaluation_pairs
 from transporter import make_dataset
 from transporter.sequences import list_sequences, load_sequence, save_sequence
@@ -90,7 +91,7 @@ def test_rerun_skips_and_shards_partition(tiny_root, tmp_path, capsys):
     again, first = load_sequence(tmp_path / "Laptop" / "26_0.npz"), load_sequence(tiny_root / "Laptop" / "26_0.npz")
     for key in ("points", "link_index", "qpos", "moving_link_pose"):
         np.testing.assert_array_equal(again[key], first[key])
-    with pytest.raises(SystemExit, match="other settings"):
+    with pytest.raises(SystemExit, match="different configuration"):
         make_dataset.main([*TINY[:-2], "--camera-resolution", "320x240", "--out", str(tmp_path)])
 
 

@@ -1,12 +1,13 @@
-"""Generate perception sequences (DESIGN §3.4): one object, one joint swept through its range, fused clouds per state.
+"""Generate perception sequences (docs/design.md §3.4): one object, one joint swept through its range, fused clouds
+per state.
 
     python -m transporter.make_dataset --split train --out data/perception/train
     python -m transporter.make_dataset --split test_seen --out data/perception/test_seen --shard 0/4
 
 For each instance and sequence k: a random yaw U(±45°), UMPNet's initial-value rule for every movable joint
 (``envs.episodes.sample_initial_qpos``), then one movable joint, drawn uniformly (the authors always took the first:
-reference notes §3.1), is set to lower + f·range for T fractions f evenly spaced in [0.1, 1.0] (the authors used 31
-states 0.10…1.00). Each state is rendered by the env's three cameras (``envs.cameras``), fused, and sampled to N
+docs/paper_notes.md §3.1), is set to lower + f·range for T fractions f evenly spaced in [0.1, 1.0] (the authors used
+31 states 0.10…1.00). Each state is rendered by the env's three cameras (``envs.cameras``), fused, and sampled to N
 points. Everything is deterministic in (seed, split, category, instance, k), so shards and reruns give the same
 files. A file is written atomically, and a rerun skips the files that exist; ``--shard i/n`` takes every n-th task.
 Format: ``transporter.sequences``.
@@ -14,8 +15,6 @@ Format: ``transporter.sequences``.
 from __future__ import annotations
 
 import argparse
-import json
-import multiprocessing as mp
 import sys
 import time
 import zlib
@@ -24,8 +23,8 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
+from common.jobs import Worker, prepare_folder, run_tasks, shard_tasks
 from envs.assets.loader import AssetInstance, list_instances
 from envs.cameras import DepthCameraRig, sample_points
 from envs.categories import SPLITS
@@ -37,7 +36,7 @@ from transporter.sequences import save_sequence, sequence_path
 DEFAULT_FRAMES = 11  # 0.1..1.0 in steps of 0.09 of the range: the authors' 31 states cost too much on 2 cores
 DEFAULT_POINTS = 4096
 DEFAULT_CAMERA_RESOLUTION = (640, 480)  # the env's default (envs.articulated_goal_env)
-SWEEP_FRACTIONS = (0.1, 1.0)  # authors: np.arange(0.1, 1.0, 0.03) -> 0.10..1.00 (reference notes §3.1)
+SWEEP_FRACTIONS = (0.1, 1.0)  # authors: np.arange(0.1, 1.0, 0.03) -> 0.10..1.00 (docs/paper_notes.md §3.1)
 # Enough test sequences for 100 evaluation pairs per category from 6 (seen) or 8 (unseen) instances with distinct
 # objects and poses; training gets two sweeps per instance (different joint, yaw and other joints).
 DEFAULT_SEQUENCES_PER_INSTANCE = {"train": 2, "val": 2, "test_seen": 4, "test_unseen": 3}
@@ -110,45 +109,36 @@ class SequenceRenderer:
 
 
 # ------------------------------------------------------------------------------------------------ workers
-_WORKER: dict = {}
-
-
 @lru_cache(maxsize=2)
 def _renderer(camera_resolution: tuple[int, int]) -> SequenceRenderer:
     """One renderer per process and resolution: a new scene's first pictures cost seconds (pipeline set-up)."""
     return SequenceRenderer(camera_resolution)
 
 
-def _init_worker(settings: dict) -> None:
-    _WORKER.clear()
-    _WORKER.update(settings)
-    _WORKER["renderer"] = _renderer(settings["camera_resolution"])
+@dataclass
+class SequenceWorker(Worker):
+    """Renders tasks of one run into ``out`` with the process's renderer."""
 
+    split: str
+    seed: int
+    frames: int
+    points: int
+    camera_resolution: tuple[int, int]
+    out: Path
 
-def _run_task(task: Task) -> Path:
-    s = _WORKER
-    rng = np.random.default_rng(sequence_seed(s["seed"], s["split"], task.instance.category,
-                                              task.instance.instance, task.k))
-    seq = s["renderer"].render(task.instance, rng, s["frames"], s["points"])
-    path = task.path(s["out"])
-    save_sequence(path, seq)
-    return path
+    def setup(self) -> None:
+        self.renderer = _renderer(self.camera_resolution)
+
+    def __call__(self, task: Task) -> Path:
+        rng = np.random.default_rng(sequence_seed(self.seed, self.split, task.instance.category,
+                                                  task.instance.instance, task.k))
+        seq = self.renderer.render(task.instance, rng, self.frames, self.points)
+        path = task.path(self.out)
+        save_sequence(path, seq)
+        return path
 
 
 # ------------------------------------------------------------------------------------------------ driver
-def _check_config(out: Path, config: dict) -> None:
-    """A data folder holds one configuration; resuming with other settings would mix incompatible files."""
-    path = out / "config.json"
-    if path.exists():
-        old = json.loads(path.read_text())
-        if old != config:
-            raise SystemExit(f"{out} was generated with other settings ({old}); use another --out")
-        return
-    tmp = path.with_name(".config.json.tmp")
-    tmp.write_text(json.dumps(config, indent=1))
-    tmp.replace(path)
-
-
 def generate(args: argparse.Namespace) -> None:
     out = Path(args.out)
     per_instance = (DEFAULT_SEQUENCES_PER_INSTANCE[args.split] if args.sequences_per_instance is None
@@ -157,27 +147,15 @@ def generate(args: argparse.Namespace) -> None:
     config = {"split": args.split, "categories": args.categories, "asset_root": args.asset_root,
               "sequences_per_instance": per_instance, "frames": args.frames, "points": args.points,
               "camera_resolution": list(args.camera_resolution), "seed": args.seed}
-    out.mkdir(parents=True, exist_ok=True)
-    _check_config(out, config)
-    if args.shard:
-        i, n = args.shard
-        tasks = tasks[i::n]
+    prepare_folder(out, config)
+    tasks = shard_tasks(tasks, args.shard)
     todo = [t for t in tasks if not t.path(out).exists()]
     print(f"{args.split}: {len(tasks)} sequences ({per_instance} per instance, {args.frames} frames, "
           f"{args.points} points), {len(tasks) - len(todo)} already done, {len(todo)} to generate -> {out}")
-    settings = {"split": args.split, "seed": args.seed, "frames": args.frames, "points": args.points,
-                "camera_resolution": tuple(args.camera_resolution), "out": out}
+    worker = SequenceWorker(args.split, args.seed, args.frames, args.points, tuple(args.camera_resolution), out)
     t0 = time.perf_counter()
-    with tqdm(total=len(todo), unit="seq") as bar:
-        if args.workers > 1 and len(todo) > 1:
-            with mp.get_context("spawn").Pool(args.workers, initializer=_init_worker, initargs=(settings,)) as pool:
-                for _ in pool.imap_unordered(_run_task, todo):
-                    bar.update(1)
-        else:
-            _init_worker(settings)
-            for task in todo:
-                _run_task(task)
-                bar.update(1)
+    for _ in run_tasks(worker, todo, args.workers, "seq"):
+        pass
     elapsed = time.perf_counter() - t0
     size = sum(t.path(out).stat().st_size for t in tasks if t.path(out).exists())
     print(f"generated {len(todo)} sequences in {elapsed:.0f} s"

@@ -1,4 +1,4 @@
-"""Check that articulated-object instances are physically valid (DESIGN §3.3), as a function and as a CLI.
+"""Check that articulated-object instances are physically valid (docs/design.md §3.3), as a function and as a CLI.
 
 An instance is valid when
 (a) it loads in SAPIEN through :class:`envs.scene.ArticulatedScene` (the env's own physics settings);
@@ -27,7 +27,7 @@ import time
 import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -206,13 +206,6 @@ def _restore_damping(obj: LoadedObject, joints) -> None:
         j.set_drive_velocity_target(0.0)
 
 
-def validate_many(instances: Iterable[AssetInstance], rest_seconds: float = 2.0) -> Iterable[ValidationReport]:
-    """Validate instances one by one with a single reused scene."""
-    scene = ArticulatedScene(lights=False)
-    for inst in instances:
-        yield validate_instance(inst, rest_seconds, scene=scene)
-
-
 # ---------------------------------------------------------------------------------------------------- CLI
 def _collect(asset_root: str | None, splits: Sequence[str], categories: Sequence[str] | None,
              limit: int | None) -> tuple[list[tuple[str | None, AssetInstance]], list[ValidationReport]]:
@@ -280,8 +273,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m envs.assets.validate",
         description="Check that articulated-object instances load in SAPIEN, rest still with zero action, and let "
-                    "every movable joint traverse its range (DESIGN §3.3). Writes one JSON line per instance and "
-                    "exits with status 1 if any instance fails.")
+                    "every movable joint traverse its range (docs/design.md §3.3). Writes one JSON line per instance "
+                    "and exits with status 1 if any instance fails.")
     parser.add_argument("--asset-root", default=None,
                         help="a PartNet-Mobility tree (raw <id>/mobility.urdf + meta.json, or UMPNet's "
                              "<Category>/<id>/ layout); default: the bundled procedural assets")
