@@ -1,7 +1,7 @@
 """Speed and memory of the 3D Implicit Transporter presets: inference per pair and training samples per second.
 
 Each measurement runs in a fresh process, so its peak memory (resident set on the CPU, allocated memory on CUDA) is
-its own. Inference is ``KeypointDetector.detect`` on two 4096-point world clouds (the perception data's size),
+its own. Inference is ``TransporterDetector.detect`` on two 4096-point world clouds (the perception data's size),
 including resampling and normalization. Training is full optimizer steps (forward, loss, backward, Adam) on
 synthetic batches of the preset's sizes. Besides wall time, each step's process CPU time is recorded: on a shared
 machine, CPU seconds per sample at one thread measure the work itself, where wall time also measures the neighbours.
@@ -44,12 +44,13 @@ def _peak_memory_mb(device: str) -> float:
 def bench_inference(preset: str, threads: int, device: str, pairs: int) -> dict:
     import torch
     from transporter.config import get_preset
-    from transporter.detector import TransporterDetector as KeypointDetector
+    from transporter import detector as detectors
     from transporter.model import Transporter
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     cfg = get_preset(preset)
-    detector = KeypointDetector(Transporter(cfg.model), cfg, device=device)
+    detector_class = getattr(detectors, "TransporterDetector", None) or detectors.KeypointDetector  # older code
+    detector = detector_class(Transporter(cfg.model), cfg, device=device)
     rng = np.random.default_rng(0)
     pc_a = rng.uniform(-0.5, 0.5, (PAIR_POINTS, 3)) * [1.0, 0.6, 0.9]
     pc_b = pc_a + [0.05, 0.0, 0.0]

@@ -13,6 +13,7 @@ from transporter.losses import transporter_loss
 from transporter.model import Transporter
 from transporter.pointnet2 import INTERP_EPS, farthest_point_sample, gather_points, interpolation_weights
 from transporter.precision import autocast_context, bf16_supported
+from transporter.volume import local_max_pool, occupied_cells, voxel_index
 
 
 def reference_fps(xyz: torch.Tensor, count: int) -> torch.Tensor:
@@ -35,6 +36,14 @@ def reference_interpolation(fine_xyz, coarse_xyz, coarse_feat):
     return (gather_points(coarse_feat, index) * weight.unsqueeze(-1)).sum(2)
 
 
+def reference_local_max_pool(features: torch.Tensor, index: torch.Tensor, grid: int) -> torch.Tensor:
+    b, n, c = features.shape
+    flat = (index + torch.arange(b).unsqueeze(1) * grid ** 3).reshape(-1)
+    pooled = features.new_zeros(b * grid ** 3, c).index_reduce(0, flat, features.reshape(-1, c), "amax",
+                                                               include_self=False)
+    return pooled[flat].view(b, n, c)
+
+
 @pytest.fixture
 def clouds() -> torch.Tensor:
     torch.manual_seed(0)
@@ -43,6 +52,18 @@ def clouds() -> torch.Tensor:
 
 def test_farthest_point_sample_matches_reference(clouds):
     assert torch.equal(farthest_point_sample(clouds, 96), reference_fps(clouds, 96))
+
+
+@pytest.mark.filterwarnings("ignore:index_reduce")
+def test_local_max_pool_matches_reference_values_and_gradients(clouds):
+    index = voxel_index(clouds, 8)
+    feat = torch.randn(6, 700, 5, requires_grad=True)
+    ref = reference_local_max_pool(feat, index, 8)
+    fast = local_max_pool(feat, occupied_cells(index, 8))
+    torch.testing.assert_close(fast, ref, rtol=0, atol=0)
+    weight = torch.randn_like(ref)
+    grads = [torch.autograd.grad((out * weight).sum(), feat)[0] for out in (ref, fast)]
+    torch.testing.assert_close(grads[1], grads[0])
 
 
 def test_interpolation_matches_reference_values_and_gradients(clouds):

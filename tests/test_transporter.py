@@ -6,6 +6,7 @@ needed.
 """
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -73,6 +74,7 @@ def data_roots(tmp_path_factory):
         rng = np.random.default_rng(seed)
         for k in range(count):
             save_sequence(sequence_path(root, "Synthetic", str(seed), k), door_sequence(rng))
+        (root / "config.json").write_text(json.dumps({"split": split, "asset_root": None}))  # as make_dataset
         roots[split] = root
     return roots
 
@@ -354,9 +356,14 @@ def test_train_cli_saves_logs_and_resumes(data_roots, tmp_path):
     train_cli.main([*base, "--max-steps", "6", "--resume"])
     last = read_checkpoint(out / "last.pt")
     assert last["train_state"]["step"] == 6 and last["meta"]["step"] == 6
-    assert last["meta"]["data"] == str(data_roots["train"]) and last["meta"]["metrics"]["val"]["loss"] > 0
+    assert last["meta"]["data"] == [str(data_roots["train"])] and last["meta"]["metrics"]["val"]["loss"] > 0
+    mix = last["meta"]["data_mix"]
+    assert mix["train"][0]["sequences_per_category"] == {"Synthetic": 3} and mix["val"][0]["split"] == "val"
+    assert last["train_state"]["lr_drop_step"] == 3  # 60% of the first run's 4 steps; kept on resume
     assert "train_state" not in read_checkpoint(out / "best.pt")
     rows = (out / "log.csv").read_text().splitlines()
     assert rows[0].startswith("step,split,lr,loss") and sum(",val," in r for r in rows) == 2
+    with pytest.raises(SystemExit, match="holds 'train' sequences; this argument takes 'val'"):
+        train_cli.main([*base[:4], "--val-data", str(data_roots["train"]), "--out", str(tmp_path / "other")])
     with pytest.raises(SystemExit, match="config 'tiny', not 'cpu'"):
         train_cli.main([*base[:1], "cpu", *base[2:], "--resume"])

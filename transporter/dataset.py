@@ -14,7 +14,7 @@ worker count. Validation indices 0 … size−1 are fixed samples (B4: the autho
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, Sequence
 
 import numpy as np
 import torch
@@ -43,14 +43,20 @@ def yaw_matrix(angle: float) -> np.ndarray:
 
 
 class TripletDataset(Dataset):
-    """Triplet samples of the sequences under ``root`` (optionally only ``categories``), held in memory."""
+    """Triplet samples of the sequences under one or several roots (optionally only ``categories``), in memory.
 
-    def __init__(self, root: str | Path, cfg: DataConfig, seed: int, val_size: int | None = None,
-                 categories: list[str] | None = None):
+    With several roots (e.g. procedural and real PartNet-Mobility sequences) every stored frame is one middle frame
+    per epoch, so each root is drawn in proportion to its frames.
+    """
+
+    def __init__(self, roots: str | Path | Sequence[str | Path], cfg: DataConfig, seed: int,
+                 val_size: int | None = None, categories: list[str] | None = None):
         self.cfg, self.seed, self.val_size = cfg, seed, val_size
-        paths = list_sequences(root, categories)
+        roots = [roots] if isinstance(roots, (str, Path)) else list(roots)
+        paths = [p for root in roots for p in list_sequences(root, categories)]
         if not paths:
-            raise FileNotFoundError(f"{root}: no sequence files (expected <Category>/<instance>_<k>.npz)")
+            raise FileNotFoundError(f"{', '.join(map(str, roots))}: no sequence files "
+                                    f"(expected <Category>/<instance>_<k>.npz)")
         self.points, self.triplets = [], []
         for path in paths:
             seq = load_sequence(path)

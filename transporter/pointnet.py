@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from transporter.volume import local_max_pool, scatter_mean, voxel_index
+from transporter.volume import local_max_pool, occupied_cells, scatter_mean, voxel_index
 
 
 class ResnetBlockFC(nn.Module):
@@ -42,7 +42,8 @@ class LocalPoolPointNet(nn.Module):
 
     def forward(self, points: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         index = voxel_index(points, self.grid)
+        cells = occupied_cells(index, self.grid)
         x = self.blocks[0](features)
         for block in self.blocks[1:]:
-            x = block(torch.cat([x, local_max_pool(x, index, self.grid)], dim=-1))
+            x = block(torch.cat([x, local_max_pool(x, cells)], dim=-1))
         return scatter_mean(self.fc_c(x), index, self.grid)

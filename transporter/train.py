@@ -5,7 +5,12 @@
     python -m transporter.train --config cpu ... --out runs/transporter_cpu --resume      # after an interruption
     torchrun --nproc_per_node 4 -m transporter.train --config paper ... --out runs/paper   # DDP, 4 GPUs
 
-Adam with one ×0.1 step decay at 60% of the steps (the authors' epoch 30 of 50, docs/paper_notes.md §6.1). Every
+Adam with one ×0.1 step decay at 60% of the steps (the authors' epoch 30 of 50, docs/paper_notes.md §6.1) or, with
+``--time-limit``, at 60% of the time limit if that comes first, so a run cut by time still ends at the low rate (the
+step of the drop is saved, and a resumed run keeps it). ``--data`` and ``--val-data`` take several sequence folders
+(e.g. procedural and real PartNet-Mobility ones); each folder's ``config.json`` must name the ``train`` (resp.
+``val``) split, and the checkpoint's metadata records the mix (folders, splits, asset roots, sequences per category).
+Every
 ``val_every`` steps the loss on a fixed, seeded subset of the disjoint val split is measured (§6.2 B4); ``OUT/best.pt``
 keeps the weights with the lowest val loss and ``OUT/last.pt`` the full training state, which ``--resume`` continues
 exactly (the sample stream restarts at the next sample); Ctrl-C or SIGTERM saves ``last.pt`` before stopping.
@@ -17,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import os
 import signal
@@ -34,6 +40,7 @@ from tqdm import tqdm
 from transporter.checkpoint import CheckpointError, build_model, git_commit, read_checkpoint, save_checkpoint
 from transporter.config import PRESETS, TransporterConfig, get_preset
 from transporter.dataset import SampleStream, TripletDataset
+from transporter.sequences import list_sequences
 from transporter.losses import transporter_loss
 from transporter.model import Transporter
 from transporter.precision import PRECISIONS, autocast_context, optimizer_step
@@ -68,13 +75,39 @@ class Run:
         dist.all_reduce(t)
         return {k: float(t[i] / t[-1]) for i, k in enumerate(keys)}
 
+    def any(self, flag: bool) -> bool:
+        """Whether ``flag`` holds on any rank."""
+        if self.world == 1:
+            return flag
+        t = torch.tensor([float(flag)], device=self.device)
+        dist.all_reduce(t, op=dist.ReduceOp.MAX)
+        return bool(t.item())
+
     def close(self) -> None:
         if self.world > 1:
             dist.destroy_process_group()
 
 
-def lr_factor(step: int, cfg: TransporterConfig) -> float:
-    return cfg.train.lr_drop if step >= cfg.train.lr_drop_at * cfg.train.max_steps else 1.0
+def lr_factor(step: int, drop_step: int | None, cfg: TransporterConfig) -> float:
+    """The step decay: ×``lr_drop`` from ``drop_step`` (the first step past ``lr_drop_at`` of the steps or time)."""
+    return cfg.train.lr_drop if drop_step is not None and step >= drop_step else 1.0
+
+
+def describe_data(roots: list[str], split: str) -> list[dict]:
+    """Each sequence folder's split, asset root and sequences per category; refuses a folder of another split."""
+    mix = []
+    for root in roots:
+        config_path = Path(root) / "config.json"
+        if not config_path.is_file():
+            raise SystemExit(f"{root}: no config.json (not a folder written by transporter.make_dataset)")
+        made = json.loads(config_path.read_text())
+        if made.get("split") != split:
+            raise SystemExit(f"{root} holds {made.get('split')!r} sequences; this argument takes {split!r} ones "
+                             f"(never train or validate on test instances)")
+        counts = {c: len(list_sequences(root, [c])) for c in sorted(d.name for d in Path(root).iterdir() if d.is_dir())}
+        mix.append({"folder": str(root), "split": split, "asset_root": made.get("asset_root"),
+                    "sequences": sum(counts.values()), "sequences_per_category": counts})
+    return mix
 
 
 def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
@@ -174,16 +207,18 @@ def train(args: argparse.Namespace) -> Path:
     if run.main:
         out.mkdir(parents=True, exist_ok=True)
 
+    data_mix = {"train": describe_data(args.data, "train"), "val": describe_data(args.val_data, "val")}
     train_set = TripletDataset(args.data, cfg.data, tc.seed)
     val_set = TripletDataset(args.val_data, cfg.data, tc.seed, val_size=tc.val_samples)
     model = build_model(payload, out / "last.pt") if payload else Transporter(cfg.model)
     model.to(run.device).train()
     optimizer = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
-    step, best_val, wall_before = 0, math.inf, 0.0
+    step, best_val, wall_before, drop_step = 0, math.inf, 0.0, None
     if payload:
         state = payload["train_state"]
         optimizer.load_state_dict(state["optimizer"])
         step, best_val, wall_before = state["step"], state["best_val"], state["wall_s"]
+        drop_step = state.get("lr_drop_step")  # absent in checkpoints from before the time-aware drop
     net: torch.nn.Module = model
     if run.world > 1:
         if run.device.type == "cuda":
@@ -198,7 +233,8 @@ def train(args: argparse.Namespace) -> Path:
     train_loader = DataLoader(train_set, sampler=stream, **loader_kw)
     val_loader = DataLoader(val_set, sampler=range(run.rank, len(val_set), run.world),
                             **{**loader_kw, "persistent_workers": False})
-    meta_base = {"config_name": cfg.name, "data": str(args.data), "val_data": str(args.val_data),
+    meta_base = {"config_name": cfg.name, "data": [str(d) for d in args.data],
+                 "val_data": [str(d) for d in args.val_data], "data_mix": data_mix,
                  "train_sequences": len(train_set.paths), "val_sequences": len(val_set.paths),
                  "val_samples": len(val_set), "git_commit": git_commit(), "torch": str(torch.__version__),
                  "world_size": run.world, "device": run.device.type}
@@ -208,7 +244,7 @@ def train(args: argparse.Namespace) -> Path:
                 "saved": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                 "metrics": {"val": val_terms, "best_val_loss": best_val}}
         state = ({"optimizer": optimizer.state_dict(), "step": step, "best_val": best_val,
-                  "wall_s": meta["wall_s"]} if with_state else None)
+                  "wall_s": meta["wall_s"], "lr_drop_step": drop_step} if with_state else None)
         save_checkpoint(out / name, model, cfg, meta, state)
 
     log = CsvLog(out / "log.csv") if run.main else None
@@ -218,11 +254,16 @@ def train(args: argparse.Namespace) -> Path:
     window_n, window_t = 0, time.perf_counter()
     val_terms, val_step, stop = None, -1, "max steps"
 
+    def drop_due() -> bool:
+        due = step >= tc.lr_drop_at * tc.max_steps or bool(
+            args.time_limit and (time.perf_counter() - t0) / 60 >= tc.lr_drop_at * args.time_limit)
+        return run.any(due)  # every rank drops at the same step
+
     def check_and_save() -> None:
         nonlocal val_terms, val_step, best_val
         val_terms, val_step = validate(net, val_loader, cfg, run, args.precision), step
         if run.main:
-            log.write({"step": step, "split": "val", "lr": tc.lr * lr_factor(step, cfg), **val_terms,
+            log.write({"step": step, "split": "val", "lr": tc.lr * lr_factor(step, drop_step, cfg), **val_terms,
                        "wall_s": wall_before + time.perf_counter() - t0})
             if val_terms["loss"] < best_val:
                 best_val = val_terms["loss"]
@@ -238,7 +279,10 @@ def train(args: argparse.Namespace) -> Path:
             if args.time_limit and (time.perf_counter() - t0) / 60 >= args.time_limit:
                 stop = "time limit"
                 break
-            lr = tc.lr * lr_factor(step, cfg)
+            if drop_step is None and drop_due():
+                drop_step = step
+                bar.write(f"step {step}: learning rate x{tc.lr_drop}")
+            lr = tc.lr * lr_factor(step, drop_step, cfg)
             for group in optimizer.param_groups:
                 group["lr"] = lr
             batch = to_device(batch, run.device)
@@ -286,8 +330,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m transporter.train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--config", required=True, choices=sorted(PRESETS), help="network/training preset")
-    p.add_argument("--data", required=True, help="training sequences (e.g. data/perception/train)")
-    p.add_argument("--val-data", required=True, help="validation sequences, disjoint instances (data/perception/val)")
+    p.add_argument("--data", required=True, nargs="+",
+                   help="training sequence folders of the train split (e.g. data/perception/train)")
+    p.add_argument("--val-data", required=True, nargs="+",
+                   help="validation sequence folders of the val split, disjoint instances (data/perception/val)")
     p.add_argument("--out", required=True, help="run folder: best.pt, last.pt, log.csv")
     p.add_argument("--max-steps", type=int, help="optimizer steps (default: the preset's)")
     p.add_argument("--batch-size", type=int, help="samples per step and process (default: the preset's)")

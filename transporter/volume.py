@@ -10,6 +10,7 @@ Scatter operations are pure PyTorch (no torch_scatter), as docs/paper_notes.md �
 from __future__ import annotations
 
 import warnings
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -31,18 +32,35 @@ def scatter_mean(features: torch.Tensor, index: torch.Tensor, grid: int) -> torc
     return (total / count.clamp_(min=1)).view(b, c, grid, grid, grid)
 
 
-def local_max_pool(features: torch.Tensor, index: torch.Tensor, grid: int) -> torch.Tensor:
-    """Max of the point features (B, N, C) over each point's cell, gathered back to the points (B, N, C).
+class OccupiedCells(NamedTuple):
+    """Each point's rank among the occupied cells of a batch (B·N,), and how many cells are occupied."""
 
-    Row-wise ``index_reduce`` over (B·G³, C) is several times faster on the CPU than a channel-wise scatter.
+    rank: torch.Tensor
+    count: int
+
+
+def occupied_cells(index: torch.Tensor, grid: int) -> OccupiedCells:
+    """The occupied cells of a batch of cell indices (B, N), for :func:`local_max_pool`.
+
+    Computed once per point set and shared by its pooling layers: pooling into the occupied cells only (a few
+    thousand) instead of all B·G³ cells is about twice as fast, forward and backward.
+    """
+    flat = index + torch.arange(index.shape[0], device=index.device).unsqueeze(1) * grid ** 3
+    cells, rank = torch.unique(flat.reshape(-1), return_inverse=True)
+    return OccupiedCells(rank, len(cells))
+
+
+def local_max_pool(features: torch.Tensor, cells: OccupiedCells) -> torch.Tensor:
+    """Max of the point features (B, N, C) over each point's cell (``occupied_cells``), gathered back to the points.
+
+    Row-wise ``index_reduce`` over (cells, C) is several times faster on the CPU than a channel-wise scatter.
     """
     b, n, c = features.shape
-    flat = (index + torch.arange(b, device=index.device).unsqueeze(1) * grid ** 3).reshape(-1)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="index_reduce", category=UserWarning)  # "in beta" notice
-        pooled = features.new_zeros(b * grid ** 3, c).index_reduce(0, flat, features.reshape(-1, c), "amax",
-                                                                     include_self=False)
-    return pooled[flat].view(b, n, c)
+        pooled = features.new_zeros(cells.count, c).index_reduce(0, cells.rank, features.reshape(-1, c), "amax",
+                                                                   include_self=False)
+    return pooled[cells.rank].view(b, n, c)
 
 
 def sample_volume(volume: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
