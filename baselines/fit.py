@@ -20,7 +20,7 @@ import torch.nn as nn
 from tqdm import tqdm
 
 from baselines.interactions import InteractionData
-from transporter.checkpoint import git_commit, read_model_checkpoint, save_model_checkpoint
+from common.checkpoint import git_commit, read_model_checkpoint, save_model_checkpoint
 
 VAL_EVERY_NTH_EPISODE = 20  # episodes e with e % 20 == 0 are held out for validation
 

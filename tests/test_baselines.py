@@ -14,7 +14,7 @@ from baselines.inverse import model as inverse
 from baselines.inverse.policy import InversePolicy, load_inverse
 from baselines.where2act import model as where2act
 from baselines.where2act.policy import Where2ActPolicy, load_where2act
-from transporter.checkpoint import CheckpointError, save_model_checkpoint
+from common.checkpoint import CheckpointError, save_model_checkpoint
 
 TINY = dict(num_points=256, resolution=(160, 120))
 

@@ -17,7 +17,8 @@ from torch.utils.data import default_collate
 from common.geometry import kabsch_torch as kabsch
 from common.geometry import rotation_axis_angle_torch as rotation_axis_angle
 from transporter import TransporterDetector
-from transporter.checkpoint import CheckpointError, load_model, read_checkpoint, save_checkpoint
+from common.checkpoint import CheckpointError
+from transporter.checkpoint import load_model, read_checkpoint, save_checkpoint
 from transporter.config import PRESETS, TransporterConfig, get_preset
 from transporter.dataset import SampleStream, TripletDataset, make_sample, ordered_triplets
 from transporter.keypoints import expected_keypoints, gaussian_heatmaps, transport

@@ -37,7 +37,8 @@ import torch.distributed as dist
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
-from transporter.checkpoint import CheckpointError, build_model, git_commit, read_checkpoint, save_checkpoint
+from common.checkpoint import CheckpointError, git_commit
+from transporter.checkpoint import build_model, read_checkpoint, save_checkpoint
 from transporter.config import PRESETS, TransporterConfig, get_preset
 from transporter.dataset import SampleStream, TripletDataset
 from transporter.sequences import list_sequences

@@ -12,7 +12,7 @@ import torch
 
 from baselines.pair_policy import PairPolicy
 from baselines.inverse.model import FORMAT, InverseConfig, InverseModel
-from baselines.model_checkpoint import load_model_checkpoint
+from common.checkpoint import load_model_checkpoint
 from envs.suction import MAX_DISPLACEMENT
 
 MIN_LENGTH = 0.02  # m; a predicted length below this would move nothing measurable

@@ -9,7 +9,7 @@ from pathlib import Path
 import gymnasium as gym
 
 from baselines.sb3_agent.action_adapter import NormalizedSuctionActions
-from transporter.checkpoint import CheckpointError
+from common.checkpoint import CheckpointError
 
 ALGORITHM = "PPO"
 NUM_POINTS = 512  # points per cloud the agent sees: the extractor's nearest-neighbour channel is O(N²)

@@ -26,7 +26,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 from baselines.sb3_agent.agent import ALGORITHM, TRAIN_RESOLUTION, env_kwargs, make_train_env, read_meta, save_agent
 from baselines.sb3_agent.features import PointCloudPairExtractor
 from baselines.sb3_agent.learning_curve import plot
-from transporter.checkpoint import git_commit
+from common.checkpoint import git_commit
 
 # PPO settings for short (4-16 step) episodes on a CPU: small rollouts, a few epochs, a moderate initial std.
 PPO_KWARGS = dict(n_steps=128, batch_size=64, n_epochs=5, learning_rate=3e-4, gamma=0.95, gae_lambda=0.95,

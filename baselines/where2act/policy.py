@@ -15,7 +15,7 @@ import torch
 
 from baselines.pair_policy import PairPolicy
 from baselines.directions import cem_directions
-from baselines.model_checkpoint import load_model_checkpoint
+from common.checkpoint import load_model_checkpoint
 from baselines.where2act.model import FORMAT, Where2ActConfig, Where2ActModel
 
 TOP_POINTS = 8
