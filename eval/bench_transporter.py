@@ -8,7 +8,7 @@ machine, CPU seconds per sample at one thread measure the work itself, where wal
 
 ``--code DIR ...`` measures other checkouts of the project with this same script (e.g. a ``git worktree`` of an
 older commit), interleaved over ``--rounds`` so that all of them see the same machine; code from before
-``transporter.precision`` existed trains in fp32.
+mixed precision (``common.precision``, before that ``transporter.precision``) trains in fp32.
 
     python eval/bench_transporter.py                        # both presets
     python eval/bench_transporter.py --presets cpu --threads 1 --train-steps 10
@@ -73,7 +73,11 @@ def bench_training(preset: str, threads: int, device: str, steps: int, batch: in
     from transporter.losses import transporter_loss
     from transporter.model import Transporter
     import transporter
-    if (Path(transporter.__file__).parent / "precision.py").exists():
+    code = Path(transporter.__file__).parents[1]
+    if (code / "common" / "precision.py").exists():
+        from common.precision import autocast_context, optimizer_step, resolve_precision
+        precision = resolve_precision(torch.device(device), precision)
+    elif (code / "transporter" / "precision.py").exists():  # a checkout from before common.training
         from transporter.precision import autocast_context, optimizer_step, resolve_precision
         precision = resolve_precision(torch.device(device), precision)
     else:  # a checkout from before mixed precision on the CPU: fp32
@@ -141,7 +145,7 @@ def _commit(code: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from transporter.precision import PRECISIONS
+    from common.precision import PRECISIONS
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--presets", default="cpu,paper", help="comma-separated presets (default: %(default)s)")

@@ -12,7 +12,7 @@ from transporter.config import get_preset
 from transporter.losses import transporter_loss
 from transporter.model import Transporter
 from transporter.pointnet2 import INTERP_EPS, farthest_point_sample, gather_points, interpolation_weights
-from transporter.precision import autocast_context, bf16_supported
+from common.precision import autocast_context, bf16_supported
 from transporter.volume import local_max_pool, occupied_cells, voxel_index
 
 

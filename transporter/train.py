@@ -44,7 +44,7 @@ from transporter.dataset import SampleStream, TripletDataset
 from transporter.sequences import list_sequences
 from transporter.losses import transporter_loss
 from transporter.model import Transporter
-from transporter.precision import PRECISIONS, autocast_context, optimizer_step
+from common.precision import PRECISIONS, autocast_context, optimizer_step
 
 LOG_FIELDS = ("step", "split", "lr", "loss", "occ_t", "occ_s", "corr", "axis", "occ_t_acc", "samples_per_s",
               "wall_s")

@@ -1,4 +1,4 @@
-"""Mixed precision for the Transporter's training: which autocast to use, and the optimizer step that goes with it.
+"""Mixed precision for training: which autocast to use, and the optimizer step that goes with it.
 
 ``auto`` picks bf16 wherever the hardware computes it natively — CUDA GPUs with bf16 (else fp16 with loss scaling),
 and CPUs with AVX512-BF16/AMX, where oneDNN runs the 3-D convolutions about 2.5× faster than in fp32 — and fp32
