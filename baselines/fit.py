@@ -1,28 +1,33 @@
-"""The training loop shared by the learned manipulation baselines (inverse, where2act): Adam, a fixed validation
-set, best/last checkpoints, a CSV log, exact resume.
+"""Training of the learned manipulation baselines (inverse, where2act) on random interactions: their batches, their
+command line and their train/val split; the loop, checkpoints, log and resume are ``common.training``'s
+(docs/design.md §3.7).
 
-Batches are drawn with ``np.random.default_rng([seed, step])``, so a resumed run sees the batches an uninterrupted
-one would have. ``OUT/best.pt`` holds the weights with the lowest validation loss (the file to ship, no
-optimizer state), ``OUT/last.pt`` the full training state (written every ``val_every`` steps and on interruption).
+Step k's batch is drawn with ``np.random.default_rng([seed, k])``, so a resumed run sees the batches an
+uninterrupted one would have; the validation batches are drawn once from their own seeded generator. ``OUT/best.pt``
+(weights only) is the file to ship.
 """
 from __future__ import annotations
 
 import argparse
-import csv
-import time
+import itertools
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 import torch
 import torch.nn as nn
-from tqdm import tqdm
 
-from baselines.interactions import InteractionData
-from common.checkpoint import git_commit, read_model_checkpoint, save_model_checkpoint
+from baselines.interactions import InteractionData, load_interactions
+from common.checkpoint import read_model_checkpoint
+from common.distributed import Distributed
+from common.precision import PRECISIONS
+from common.training import Schedule, TrainingJob, previous_run, train
 
 VAL_EVERY_NTH_EPISODE = 20  # episodes e with e % 20 == 0 are held out for validation
+
+Batch = dict[str, torch.Tensor]
 
 
 @dataclass(frozen=True)
@@ -35,6 +40,23 @@ class FitConfig:
     val_batches: int = 8
     seed: int = 0
     threads: int = 2
+    time_limit: float | None = None  # minutes
+    precision: str = "fp32"  # not "auto": the baselines' results were trained in fp32
+    keep_every: int | None = None
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """What a baseline's training script names: its format tag, config and model classes, batches and loss, which
+    interactions are its examples (a boolean mask) and how to describe the data in one line."""
+
+    fmt: str
+    config: Callable[..., Any]  # a dataclass with ``num_points``
+    model: Callable[[Any], nn.Module]
+    make_batch: Callable[..., Batch]  # (data, indices, rng, cfg)
+    loss: Callable[[nn.Module, Batch], dict[str, torch.Tensor]]
+    examples: Callable[[InteractionData], np.ndarray]
+    describe: Callable[[InteractionData], str]
 
 
 def fit_parser(doc: str, num_points: int) -> argparse.ArgumentParser:
@@ -52,12 +74,17 @@ def fit_parser(doc: str, num_points: int) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--threads", type=int, default=d.threads, help="torch CPU threads (default: %(default)s)")
     p.add_argument("--resume", action="store_true", help="continue OUT/last.pt")
+    p.add_argument("--time-limit", type=float, help="stop cleanly (validate, save) after this many minutes")
+    p.add_argument("--precision", default=d.precision, choices=PRECISIONS,
+                   help="autocast of the loss, as transporter.train's (default: %(default)s)")
+    p.add_argument("--keep-every", type=int, help="also keep the weights every this many steps (OUT/step_<k>.pt)")
     return p
 
 
 def fit_config(args: argparse.Namespace) -> FitConfig:
     return FitConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, val_every=args.val_every,
-                     seed=args.seed, threads=args.threads)
+                     seed=args.seed, threads=args.threads, time_limit=args.time_limit, precision=args.precision,
+                     keep_every=args.keep_every)
 
 
 def split_by_episode(data: InteractionData, eligible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -66,92 +93,51 @@ def split_by_episode(data: InteractionData, eligible: np.ndarray) -> tuple[np.nd
     return np.flatnonzero(eligible & ~val), np.flatnonzero(eligible & val)
 
 
-Batch = dict[str, torch.Tensor]
-
-
 def fit(make_model: Callable[[], nn.Module], fmt: str, model_config: dict,
         make_batch: Callable[[np.ndarray, np.random.Generator], Batch],
         loss_fn: Callable[[nn.Module, Batch], dict[str, torch.Tensor]], train_idx: np.ndarray, val_idx: np.ndarray,
         cfg: FitConfig, out: str | Path, resume: bool = False, meta: dict | None = None) -> Path:
     """Train the model ``make_model()`` builds (after seeding torch, so its initial weights follow ``cfg.seed``);
-    returns the path of the best checkpoint."""
+    returns the path of the best checkpoint. ``resume`` continues ``OUT/last.pt`` if there is one."""
     if len(train_idx) == 0 or len(val_idx) == 0:
         raise ValueError(f"need training and validation examples, got {len(train_idx)} and {len(val_idx)} "
                          f"(collect more interaction episodes)")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(cfg.threads)
+    dist = Distributed(cfg.threads)
     torch.manual_seed(cfg.seed)
     model = make_model()
-    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    start, best, wall_before = 0, float("inf"), 0.0
-    if resume and (out / "last.pt").exists():
-        payload = read_model_checkpoint(out / "last.pt", fmt)
+    payload = previous_run(out, resume, partial(read_model_checkpoint, fmt=fmt), required=False)
+    if payload:
         model.load_state_dict(payload["model"])
-        state = payload["train_state"]
-        optimizer.load_state_dict(state["optimizer"])
-        start, best, wall_before = state["step"], state["best_val"], payload["meta"]["wall_s"]
-        print(f"resuming {out / 'last.pt'} at step {start}")
-    elif (out / "last.pt").exists():
-        raise SystemExit(f"{out} already holds a run; pass --resume to continue it or use another --out")
     val_rng = np.random.default_rng([cfg.seed, 10**9])
     val_sets = [val_rng.choice(val_idx, cfg.batch_size) for _ in range(cfg.val_batches)]
     val_batches = [make_batch(ix, np.random.default_rng([cfg.seed, 10**9, i])) for i, ix in enumerate(val_sets)]
-    meta = {**(meta or {}), "fit": asdict(cfg), "train_examples": int(len(train_idx)),
-            "val_examples": int(len(val_idx)), "commit": git_commit()}
-    log_path = out / "log.csv"
-    new_log = not log_path.exists() or start == 0
-    log = open(log_path, "w" if new_log else "a", newline="")
-    writer = None
-    t0 = time.perf_counter()
-    step = start
 
-    def save(path: Path, val: float, with_state: bool = True) -> None:
-        wall = wall_before + time.perf_counter() - t0
-        state = {"optimizer": optimizer.state_dict(), "step": step, "best_val": best} if with_state else None
-        save_model_checkpoint(path, fmt, model, model_config, {**meta, "step": step, "wall_s": round(wall, 1),
-                                                               "val_loss": val}, state)
-
-    try:
-        bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, unit="step")
-        for step in bar:
-            model.train()
+    def batches(start: int) -> Iterator[Batch]:
+        for step in itertools.count(start):
             rng = np.random.default_rng([cfg.seed, step])
-            terms = loss_fn(model, make_batch(rng.choice(train_idx, cfg.batch_size), rng))
-            optimizer.zero_grad(set_to_none=True)
-            terms["loss"].backward()
-            optimizer.step()
-            step += 1
-            row = {"step": step, "split": "train", **{k: float(v.detach()) for k, v in terms.items()}}
-            if step % cfg.val_every == 0 or step == cfg.steps:
-                val = evaluate(model, loss_fn, val_batches)
-                if val["loss"] < best:
-                    best = val["loss"]
-                    save(out / "best.pt", best, with_state=False)  # weights only: the file to ship
-                save(out / "last.pt", val["loss"])
-                if writer is None:
-                    writer = csv.DictWriter(log, fieldnames=["step", "split", *terms, "wall_s"])
-                    if new_log:
-                        writer.writeheader()
-                writer.writerow({"step": step, "split": "val", **val,
-                                 "wall_s": round(wall_before + time.perf_counter() - t0, 1)})
-                log.flush()
-                bar.set_postfix(val=f"{val['loss']:.3f}", best=f"{best:.3f}")
-            elif step % 10 == 0:
-                bar.set_postfix(loss=f"{row['loss']:.3f}")
-    except KeyboardInterrupt:
-        save(out / "last.pt", float("nan"))
-        raise
-    finally:
-        log.close()
-    return out / "best.pt"
+            yield make_batch(rng.choice(train_idx, cfg.batch_size), rng)
+
+    def loss(net: nn.Module, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
+        terms = loss_fn(net, batch)
+        return terms["loss"], {k: float(v.detach()) for k, v in terms.items()}
+
+    job = TrainingJob(model=model, fmt=fmt, config=model_config, batches=batches, val_batches=val_batches, loss=loss,
+                      samples_per_step=cfg.batch_size,
+                      meta={**(meta or {}), "fit": asdict(cfg), "train_examples": int(len(train_idx)),
+                            "val_examples": int(len(val_idx))})
+    schedule = Schedule(max_steps=cfg.steps, lr=cfg.lr, weight_decay=cfg.weight_decay, val_every=cfg.val_every,
+                        time_limit=cfg.time_limit, precision=cfg.precision, keep_every=cfg.keep_every)
+    return train(job, schedule, out, dist, payload)
 
 
-@torch.no_grad()
-def evaluate(model: nn.Module, loss_fn, batches: list[Batch]) -> dict[str, float]:
-    model.eval()
-    totals: dict[str, float] = {}
-    for batch in batches:
-        for k, v in loss_fn(model, batch).items():
-            totals[k] = totals.get(k, 0.0) + float(v) / len(batches)
-    return totals
+def fit_main(baseline: Baseline, doc: str, argv: list[str] | None = None) -> None:
+    """A baseline's ``python -m baselines.<name>.train`` (``doc``: its module docstring, the help text)."""
+    args = fit_parser(doc, baseline.config.num_points).parse_args(argv)
+    data = load_interactions(args.data)
+    train_idx, val_idx = split_by_episode(data, baseline.examples(data))
+    print(f"{baseline.describe(data)}: {len(train_idx)} train, {len(val_idx)} val examples")
+    cfg = baseline.config(num_points=args.num_points)
+    best = fit(partial(baseline.model, cfg), baseline.fmt, asdict(cfg), partial(baseline.make_batch, data, cfg=cfg),
+               baseline.loss, train_idx, val_idx, fit_config(args), args.out, args.resume, {"data": str(args.data)})
+    print(f"best checkpoint: {best}")

@@ -1,4 +1,4 @@
-"""Mixed precision for training: which autocast to use, and the optimizer step that goes with it.
+"""Mixed precision for training (``common.training``): which autocast to use, and the optimizer step that goes with it.
 
 ``auto`` picks bf16 wherever the hardware computes it natively — CUDA GPUs with bf16 (else fp16 with loss scaling),
 and CPUs with AVX512-BF16/AMX, where oneDNN runs the 3-D convolutions about 2.5× faster than in fp32 — and fp32
@@ -56,3 +56,9 @@ def optimizer_step(loss: torch.Tensor, optimizer: torch.optim.Optimizer,
     else:
         loss.backward()
         optimizer.step()
+
+
+def without_autocast(device: torch.device) -> AbstractContextManager:
+    """A region of a loss function (which the trainer calls under autocast) that runs as outside autocast, so that
+    only the forward pass is autocast and the loss terms are computed as the model's outputs come."""
+    return torch.autocast(device.type, enabled=False)

@@ -1,5 +1,6 @@
 """Learned manipulation baselines: interaction collection, the inverse and Where2Act-style models, the SB3 agent."""
 from dataclasses import asdict
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -9,10 +10,12 @@ import torch
 from baselines import collect
 from baselines.directions import cem_directions, fibonacci_sphere
 from baselines.fit import FitConfig, fit, split_by_episode
-from baselines.interactions import load_interactions
+from baselines.interactions import InteractionData, load_interactions
 from baselines.inverse import model as inverse
+from baselines.inverse import train as inverse_train
 from baselines.inverse.policy import InversePolicy, load_inverse
 from baselines.where2act import model as where2act
+from baselines.where2act import train as where2act_train
 from baselines.where2act.policy import Where2ActPolicy, load_where2act
 from common.checkpoint import CheckpointError, save_model_checkpoint
 
@@ -266,3 +269,91 @@ def test_training_is_reproducible_from_its_seed(trained, tmp_path):
                    tmp_path / run)
         weights.append(torch.load(best, weights_only=True)["model"])
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+
+
+def synthetic_interactions(seed: int = 0, episodes: int = 4, steps: int = 3, points: int = 160) -> InteractionData:
+    """Random clouds and actions: examples whose batches depend on numpy alone, the same on every machine."""
+    rng = np.random.default_rng(seed)
+    clouds = [rng.normal(size=(steps + 1, points, 3)).astype(np.float32) for _ in range(episodes)]
+    goals = [rng.normal(size=(points, 3)).astype(np.float32) for _ in range(episodes)]
+    k = episodes * steps
+    d = rng.normal(size=(k, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return InteractionData(clouds=clouds, goal_clouds=goals, episode=np.repeat(np.arange(episodes), steps),
+                           step=np.tile(np.arange(steps), episodes), point_index=rng.integers(0, points, k),
+                           direction=d.astype(np.float32), length=rng.uniform(0.05, 0.2, k).astype(np.float32),
+                           reward=rng.normal(0, 0.2, k), moved=rng.random(k) < 0.6)
+
+
+# Training losses of the first four steps and the validation losses at steps 2 and 4 of a tiny fit (seed 3) on
+# ``synthetic_interactions()`` by the trainer from before common.training (commit 721dc31): a change of the batch
+# stream, of the update order or of the validation batches changes them.
+PREVIOUS_FIT_LOSSES = {
+    "inverse": ([5.889916896820068, 6.282370567321777, 6.396976947784424, 5.383512020111084],
+                [6.046558380126953, 6.067744731903076]),
+    "where2act": ([1.2105332612991333, 1.5571117401123047, 0.6640186905860901, 0.9891090989112854],
+                  [0.74564129114151, 0.7511853575706482]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_fit_matches_the_previous_trainer_and_resumes_its_last_pt(name, tmp_path):
+    module, cls, cfg = MODELS[name][:3]
+    data = synthetic_interactions()
+    train_idx, val_idx = np.flatnonzero(data.episode != 0), np.flatnonzero(data.episode == 0)
+    seen = []
+
+    def loss(model, batch):
+        terms = module.loss(model, batch)
+        if model.training:
+            seen.append(float(terms["loss"].detach()))
+        return terms
+
+    def run(out, steps: int, resume: bool = False) -> None:
+        fit(lambda: cls(cfg), module.FORMAT, asdict(cfg), lambda ix, rng: module.make_batch(data, ix, rng, cfg), loss,
+            train_idx, val_idx, FitConfig(steps=steps, batch_size=2, val_every=2, val_batches=1, threads=1, seed=3),
+            out, resume)
+
+    losses, val_losses = PREVIOUS_FIT_LOSSES[name]
+    run(tmp_path / "whole", 4)
+    assert seen == pytest.approx(losses, rel=1e-4)
+    rows = [r.split(",") for r in (tmp_path / "whole" / "log.csv").read_text().splitlines()]
+    val = [float(r[rows[0].index("loss")]) for r in rows[1:] if r[1] == "val"]
+    assert val == pytest.approx(val_losses, rel=1e-4)
+
+    cut = tmp_path / "cut"  # stopped at step 2, its last.pt rewritten in the layout of baselines.fit before
+    run(cut, 2)
+    payload = torch.load(cut / "last.pt", weights_only=True)
+    state = payload["train_state"]
+    payload["train_state"] = {k: state[k] for k in ("optimizer", "step", "best_val")}
+    payload["meta"] = {"fit": payload["meta"]["fit"], "train_examples": len(train_idx), "val_examples": len(val_idx),
+                       "commit": None, "step": 2, "wall_s": 0.5, "val_loss": state["best_val"]}
+    torch.save(payload, cut / "last.pt")
+    seen.clear()
+    run(cut, 4, resume=True)
+    assert seen == pytest.approx(losses[2:], rel=1e-4)
+    assert torch.load(cut / "last.pt", weights_only=True)["meta"]["wall_s"] > 0.5  # counts on from the old file
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_the_shipped_checkpoints_load(name):
+    model = MODELS[name][3](Path(__file__).resolve().parents[1] / "checkpoints" / f"{name}.pt")
+    assert not model.training and model.cfg.num_points > 0
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_training_command_lines_train_keep_snapshots_and_resume(name, interactions, tmp_path, capsys):
+    main = {"inverse": inverse_train.main, "where2act": where2act_train.main}[name]
+    args = ["--data", str(interactions), "--out", str(tmp_path), "--steps", "2", "--batch-size", "2",
+            "--val-every", "2", "--num-points", "128", "--threads", "1", "--keep-every", "1"]
+    try:
+        main(args)
+    except ValueError as exc:  # the inverse model needs interactions of the validation episode that moved a joint
+        if "need training and validation examples" not in str(exc):
+            raise
+        pytest.skip("no validation examples in the tiny collection")
+    assert "val examples" in capsys.readouterr().out
+    assert MODELS[name][3](tmp_path / "best.pt").cfg.num_points == 128
+    assert sorted(p.name for p in tmp_path.glob("step_*.pt")) == ["step_1.pt", "step_2.pt"]
+    main([*args, "--steps", "3", "--resume"])
+    assert torch.load(tmp_path / "last.pt", weights_only=True)["train_state"]["step"] == 3

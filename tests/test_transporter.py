@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -368,3 +369,46 @@ def test_train_cli_saves_logs_and_resumes(data_roots, tmp_path):
         train_cli.main([*base[:4], "--val-data", str(data_roots["train"]), "--out", str(tmp_path / "other")])
     with pytest.raises(SystemExit, match="config 'tiny', not 'cpu'"):
         train_cli.main([*base[:1], "cpu", *base[2:], "--resume"])
+
+
+# Losses of the first four steps and the validation of a tiny run (seed 0, fp32, the data of ``data_roots``) by the
+# trainer from before common.training (commit 721dc31): a change of the sample stream, of the update order or of the
+# schedule changes them.
+PREVIOUS_TRAINER_LOSSES = [1.3861852884292603, 1.3896454572677612, 1.3622844219207764, 1.3567959070205688]
+PREVIOUS_TRAINER_VAL_LOSS = 1.3491653800010681
+
+
+def logged_losses(out, split: str) -> list[float]:
+    rows = (out / "log.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    return [float(dict(zip(header, r.split(",")))["loss"]) for r in rows[1:] if f",{split}," in r]
+
+
+def test_training_matches_the_previous_trainer_and_resumes_its_last_pt(data_roots, tmp_path):
+    base = ["--config", "tiny", "--data", str(data_roots["train"]), "--val-data", str(data_roots["val"]),
+            "--threads", "1", "--precision", "fp32", "--log-every", "1"]
+    whole = tmp_path / "whole"
+    train_cli.main([*base, "--out", str(whole), "--max-steps", "4", "--keep-every", "2"])
+    assert logged_losses(whole, "train") == pytest.approx(PREVIOUS_TRAINER_LOSSES, rel=1e-4)
+    assert logged_losses(whole, "val") == pytest.approx([PREVIOUS_TRAINER_VAL_LOSS], rel=1e-4)
+    assert sorted(p.name for p in whole.glob("step_*.pt")) == ["step_2.pt", "step_4.pt"]
+    snapshot, cfg, meta = load_model(whole / "step_4.pt")
+    assert cfg.model == TINY.model and meta["step"] == 4 and "train_state" not in read_checkpoint(whole / "step_4.pt")
+    last = read_checkpoint(whole / "last.pt")["model"]
+    assert all(torch.equal(v, last[k]) for k, v in snapshot.state_dict().items())
+
+    cut = tmp_path / "cut"  # stopped at step 2, its last.pt rewritten in the layout of before the time-aware drop
+    train_cli.main([*base, "--out", str(cut), "--max-steps", "2"])
+    payload = torch.load(cut / "last.pt", weights_only=True)
+    payload["train_state"] = {k: payload["train_state"][k] for k in ("optimizer", "step", "best_val", "wall_s")}
+    payload["meta"].pop("precision")
+    payload["meta"]["metrics"].pop("val_step")
+    torch.save(payload, cut / "last.pt")
+    train_cli.main([*base, "--out", str(cut), "--max-steps", "4", "--resume"])
+    assert logged_losses(cut, "train") == pytest.approx(PREVIOUS_TRAINER_LOSSES, rel=1e-4)
+    assert read_checkpoint(cut / "last.pt")["train_state"]["lr_drop_step"] == 3
+
+
+def test_the_shipped_checkpoint_loads():
+    model, cfg, meta = load_model(Path(__file__).resolve().parents[1] / "checkpoints" / "transporter_cpu.pt")
+    assert cfg.name == "cpu" and not model.training and meta["step"] > 0

@@ -8,26 +8,19 @@ All interactions are examples (the critic needs the failures too). ``OUT/best.pt
 """
 from __future__ import annotations
 
-from dataclasses import asdict
-from functools import partial
-
 import numpy as np
 
-from baselines.fit import fit, fit_config, fit_parser, split_by_episode
-from baselines.interactions import load_interactions
+from baselines.fit import Baseline, fit_main
 from baselines.where2act.model import FORMAT, Where2ActConfig, Where2ActModel, loss, make_batch
+
+WHERE2ACT = Baseline(FORMAT, Where2ActConfig, Where2ActModel, make_batch, loss,
+                     examples=lambda data: np.ones(len(data), dtype=bool),
+                     describe=lambda data: f"{len(data)} interactions ({int(data.moved.sum())} moved a joint, "
+                                           f"{int((data.reward > 0.05).sum())} toward the goal)")
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = fit_parser(__doc__, Where2ActConfig.num_points).parse_args(argv)
-    data = load_interactions(args.data)
-    train_idx, val_idx = split_by_episode(data, np.ones(len(data), dtype=bool))
-    print(f"{len(data)} interactions ({int(data.moved.sum())} moved a joint, {int((data.reward > 0.05).sum())} "
-          f"toward the goal): {len(train_idx)} train, {len(val_idx)} val examples")
-    cfg = Where2ActConfig(num_points=args.num_points)
-    best = fit(partial(Where2ActModel, cfg), FORMAT, asdict(cfg), partial(make_batch, data, cfg=cfg), loss, train_idx,
-               val_idx, fit_config(args), args.out, args.resume, {"data": str(args.data)})
-    print(f"best checkpoint: {best}")
+    fit_main(WHERE2ACT, __doc__, argv)
 
 
 if __name__ == "__main__":
