@@ -104,7 +104,7 @@ def test_instance_zero_is_physically_valid(category, gen_root, scene):
     report = V.validate_instance(inst, scene=scene)
     _assert_valid(report)
     assert scene.object is None  # unloaded again
-    assert report.seconds < 2.0  # ~0.1 s here; generous for slow CI machines
+    assert report.seconds > 0  # timed, not bounded: speed is bench_env's job, not a test's
 
 
 @pytest.mark.slow
