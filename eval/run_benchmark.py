@@ -48,6 +48,16 @@ def task_key(split: str, category: str, index: int) -> str:
     return f"{split}/{category}/{index}"
 
 
+def step_record(env, info: dict) -> dict:
+    """What ``eval/failures.py`` needs of one step: whether the gripper held something, whether it held the target
+    part, and the signed progress (q − q_start) / (q_goal − q_start) of the target joint (1 = goal, > 1 past it,
+    < 0 moved away from it), which the unsigned normalized distance cannot tell apart."""
+    progress = env.unwrapped.episode.progress
+    span = progress.q_goal - progress.q_start
+    return {"attached": bool(info["attached"]), "on_target": bool(info["on_target_link"]),
+            "progress": float((progress.q_now - progress.q_start) / span) if span else 0.0}
+
+
 @dataclass
 class EpisodeWorker(Worker):
     """One env and policy per split, built on first use in each process; a call runs one benchmark episode."""
@@ -91,6 +101,7 @@ class EpisodeWorker(Worker):
             from eval.video import EpisodeRecorder
             recorder = EpisodeRecorder()
         trajectory = [info["normalized_distance"]]
+        per_step = []
         attached = on_target = 0
         done = False
         while not done:
@@ -99,6 +110,7 @@ class EpisodeWorker(Worker):
                 recorder.add(obs, action, info, getattr(policy, "last", None))
             obs, _, terminated, truncated, info = env.step(action)
             trajectory.append(info["normalized_distance"])
+            per_step.append(step_record(env, info))
             attached += info["attached"]
             on_target += info["on_target_link"]
             done = terminated or truncated
@@ -111,7 +123,8 @@ class EpisodeWorker(Worker):
                 "normalized_distance_paper": info["normalized_distance_paper"],
                 "d0": info["d0"], "distance": info["distance"], "steps": info["step"],
                 "max_steps": info["max_steps"], "attached_steps": attached, "on_target_steps": on_target,
-                "trajectory": trajectory, "wall_s": time.perf_counter() - t0, "spec": spec.to_dict()}
+                "trajectory": trajectory, "per_step": per_step, "wall_s": time.perf_counter() - t0,
+                "spec": spec.to_dict()}
 
 
 def run(args: argparse.Namespace) -> Path:

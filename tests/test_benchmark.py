@@ -38,6 +38,14 @@ def test_writes_one_record_per_episode_and_summaries(full_run):
     assert (out / "summary.csv").read_text().startswith("category,")
 
 
+def test_records_say_per_step_what_the_failure_analysis_needs(full_run):
+    for r in full_run[1].values():
+        assert len(r["per_step"]) == r["steps"]
+        assert sum(s["on_target"] for s in r["per_step"]) == r["on_target_steps"]
+        # the strict normalized distance is the signed progress's distance to the goal, clipped at the start's
+        assert [min(abs(1 - s["progress"]), 1.0) for s in r["per_step"]] == pytest.approx(r["trajectory"][1:])
+
+
 def test_rerun_with_same_seed_gives_identical_numbers(full_run, tmp_path):
     _, records = full_run
     assert _metrics(_run(tmp_path / "again")) == _metrics(records)

@@ -1,0 +1,63 @@
+"""eval/failures.py on a small synthetic run folder: one episode of each class, and an old record without per-step
+fields."""
+import json
+
+from eval import failures
+
+
+def _record(key, progress, on_target, success=False, joint="revolute", policy="keypoint", per_step=True):
+    trajectory = [1.0] + [min(abs(1 - p), 1.0) for p in progress]
+    record = {"key": key, "split": "test_seen", "category": "Microwave", "index": 0, "policy": policy,
+              "joint_type": joint, "success": success, "trajectory": trajectory,
+              "on_target_steps": sum(on_target), "steps": len(progress)}
+    if per_step:
+        record["per_step"] = [{"attached": True, "on_target": t, "progress": p} for p, t in zip(progress, on_target)]
+    return record
+
+
+EPISODES = {
+    "success": _record("a", [0.5, 0.95], [True, True], success=True),
+    "never_held": _record("b", [0.0] * 6, [False] * 6),
+    "overshoot_past": _record("c", [0.6, 1.4, 1.4, 1.4, 1.4], [True] * 5),  # passed the goal and stayed there
+    "overshoot_away": _record("d", [0.5, 0.8, 0.3, 0.3, 0.2, 0.1], [True] * 6, joint="prismatic"),
+    "gave_up": _record("e", [0.2, 0.3, 0.3, 0.3, 0.3, 0.3], [True, True, False, False, False, False]),
+    "out_of_steps": _record("f", [0.1, 0.2, 0.3, 0.4, 0.5], [True] * 5, joint="prismatic"),
+    "other": _record("h", [0.1, 0.2, 0.3, 0.4, 0.5], [True] * 4 + [False]),
+}
+
+
+def test_each_class_is_recognized():
+    for expected, record in EPISODES.items():
+        assert failures.classify(record)[0] == expected.split("_past")[0].split("_away")[0], expected
+    assert failures.classify(EPISODES["gave_up"]) == ("gave_up", True)
+    assert failures.classify(EPISODES["never_held"]) == ("never_held", True)  # stalled, but never held first
+    assert failures.classify(EPISODES["out_of_steps"]) == ("out_of_steps", False)
+
+
+def test_old_records_without_per_step_fields_stay_readable():
+    old = {k: _record(r["key"], [s["progress"] for s in r["per_step"]], [s["on_target"] for s in r["per_step"]],
+                      r["success"], r["joint_type"], per_step=False) for k, r in EPISODES.items()}
+    assert failures.classify(old["success"])[0] == "success"
+    assert failures.classify(old["never_held"])[0] == "never_held"  # from on_target_steps
+    assert failures.classify(old["overshoot_away"])[0] == "overshoot"  # ended worse than its best
+    assert failures.classify(old["gave_up"])[0] == "gave_up"  # the trajectory stayed flat
+    assert failures.classify(old["out_of_steps"])[0] == "unknown"  # was it still holding at the end? not recorded
+    assert failures.classify(old["other"])[0] == "unknown"
+    assert failures.classify({"success": False})[0] == "unknown"
+
+
+def test_table_per_policy_and_joint_type_written_as_markdown_and_csv(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    records = list(EPISODES.values()) + [_record("g", [1.0], [True], success=True, policy="keypoint+")]
+    (run / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    failures.main([str(run), "--out", str(tmp_path / "out")])
+    rows = {(r["policy"], r["joint_type"]): r for r in failures.write_failures([str(run)], tmp_path / "out")}
+    assert set(rows) == {("keypoint", "prismatic"), ("keypoint", "revolute"), ("keypoint", "all"),
+                         ("keypoint+", "revolute"), ("keypoint+", "all")}
+    total = rows[("keypoint", "all")]
+    assert total["episodes"] == 7 and total["overshoot"] == 2 and total["stalled_end"] == 2
+    assert rows[("keypoint", "prismatic")]["out_of_steps"] == 1
+    assert all(sum(r[c] for c in failures.CLASSES) == r["episodes"] for r in rows.values())
+    assert (tmp_path / "out" / "failures.md").read_text().startswith("| policy | joint type |")
+    assert (tmp_path / "out" / "failures.csv").read_text().splitlines()[0].startswith("policy,joint_type,episodes")
