@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from baselines.goal_mask import goal_difference_weight
+from policies.goal_mask import goal_difference_weight
 from baselines.pair_encoder import prepare_pair
 from policies.keypoint import changed
 

@@ -12,6 +12,7 @@ import gymnasium as gym
 
 from policies.base import Policy
 from policies.keypoint import DEFAULT_GAIN, PAPER_GAIN
+from policies.keypoint_plus import Options
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,16 @@ def _transporter_keypoints(gain: float):
     return factory
 
 
+def _keypoint_plus(without: str | None = None):
+    """``keypoint+`` on the Transporter; ``without`` names the element switched off (ablation)."""
+    def factory(env, checkpoint, seed):
+        from policies.keypoint_plus import KeypointPlusPolicy
+        from transporter.detector import TransporterDetector
+        options = Options.without(without) if without else Options()
+        return KeypointPlusPolicy(TransporterDetector.from_checkpoint(checkpoint), options, seed=seed)
+    return factory
+
+
 CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
 
 
@@ -81,6 +92,9 @@ POLICIES: dict[str, PolicyEntry] = {
                             "the paper's policy on 3D Implicit Transporter keypoints"),
     "keypoint-paper-gain": PolicyEntry(_transporter_keypoints(PAPER_GAIN), {},
                                        "the same with the paper's gain λ = 8"),
+    "keypoint+": PolicyEntry(_keypoint_plus(), {}, "the keypoint policy that does not give up, on the same detector"),
+    **{f"keypoint+-no-{name}": PolicyEntry(_keypoint_plus(name), {}, f"keypoint+ without its {name} element")
+       for name in Options.names()},
     "oracle": PolicyEntry(_oracle, {"privileged": True}, "ground-truth articulation (upper bound)"),
     "oracle-kp": PolicyEntry(_oracle_keypoints, {}, "the keypoint policy on ground-truth keypoints"),
     "random-kp": PolicyEntry(_keypoint_with("random"), {}, "the keypoint policy on random keypoints"),

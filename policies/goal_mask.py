@@ -13,10 +13,15 @@ DIFF_DISTANCE = 0.02  # m
 OFF_MASK_WEIGHT = 0.05  # weight of points outside the mask: kept as a fallback, not excluded
 
 
+def differs(points: np.ndarray, reference: np.ndarray, distance: float = DIFF_DISTANCE) -> np.ndarray:
+    """Boolean per point of ``points`` (n, 3): no point of ``reference`` lies within ``distance``."""
+    return cKDTree(reference).query(points)[0] > distance
+
+
 def goal_difference_weight(points: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """Per point of ``points`` (n, 3): 1 where it differs from the ``goal`` cloud, else ``OFF_MASK_WEIGHT``
     (all 1 when nothing differs)."""
-    differs = cKDTree(goal).query(points)[0] > DIFF_DISTANCE
-    if not differs.any():
+    mask = differs(points, goal)
+    if not mask.any():
         return np.ones(len(points))
-    return np.where(differs, 1.0, OFF_MASK_WEIGHT)
+    return np.where(mask, 1.0, OFF_MASK_WEIGHT)

@@ -1,0 +1,175 @@
+"""``keypoint+``: the paper's keypoint policy (``policies/keypoint.py``) made to use every step it has.
+
+The same detector and the same step (largest-flow keypoint, rotation tangent or flow, length λ·‖F‖), with what the
+failure table of ``eval/failures.py`` pointed at, each switchable for the ablation (``Options``):
+
+- ``retry`` — never give up while steps remain: the paper's loop walks down its m keypoints after steps that changed
+  nothing and then stops; here, after the m keypoints failed, each further round re-detects (every observation is a
+  fresh sample of the scene, so the keypoints differ), holds a random point near the keypoint instead of the
+  nearest, and drags ``RETRY_LENGTH_FACTORS`` times as far (longer, then shorter, in turn).
+- ``overshoot`` — notice a step that passed the goal or moved away from it, and correct with smaller steps in the
+  other direction. Two signals, both from observations: the suction keypoint's flow to the goal turned around
+  (its dot product with the previous flow is negative), or the clouds' gap to the goal (:func:`goal_gap`) grew.
+  On a grown gap the last drag is undone at ``OVERSHOOT_SCALE`` of its length from where the held point went; either
+  signal multiplies the step's length by ``OVERSHOOT_SCALE`` from then on.
+- ``mask`` — suction on the part that must move: among the observed points within ``SUCTION_RADIUS`` of the
+  keypoint, the nearest of those where the current and goal clouds differ (UMPNet's goal-difference mask,
+  ``policies/goal_mask.py``), else the nearest point.
+- ``mask_detect`` — the detector sees only the points where the clouds differ (each cloud's points with no point
+  of the other within ``MASK_DISTANCE``), so that its keypoints lie on the part that must move: the paper's "w/ mask"
+  setting, with the goal-difference mask in place of ground truth. Full clouds when a mask has fewer than
+  ``MIN_MASK_POINTS`` points.
+
+Both masks use ``MASK_DISTANCE`` = 4 cm, not the baselines' 2 cm: two independent 5000-point samples of one surface
+are often 2 cm apart, and at 2 cm a third to a half of the differing points lay off the target part (measured on
+Refrigerator, Toilet and StorageFurniture episodes of test_seen; 73–99% on the target at 4–5 cm).
+
+It sees what the non-privileged policies see: the two clouds, the detector's keypoints, its own actions and how the
+observation changed after them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from envs.suction import MAX_DISPLACEMENT
+from policies.base import KeypointDetector
+from policies.goal_mask import differs
+from policies.keypoint import DEFAULT_GAIN, NO_OP_ACTION, ROTATION_THRESHOLD, changed, drag_direction
+
+MASK_DISTANCE = 0.04  # m (module docstring)
+MIN_MASK_POINTS = 50  # fewer differing points than this: nothing reliable differs, detect on the full clouds
+SUCTION_RADIUS = 0.08  # m around the keypoint in which a point on the differing part is preferred to the nearest
+RETRY_LENGTH_FACTORS = (2.0, 0.5)  # drag length factors of successive retry rounds (longer, then shorter)
+OVERSHOOT_SCALE = 0.5  # step length factor after each detected overshoot
+GAP_CAP = 0.1  # m: a point's distance to the other cloud counts at most this much in the gap
+GAP_RISE = 0.1  # the gap grew: more than 10% above the previous step's (resampling noise stays below; measured)
+
+
+@dataclass(frozen=True)
+class Options:
+    """The elements of ``keypoint+``; all off is the paper's policy except that it keeps acting after giving up."""
+
+    retry: bool = True
+    overshoot: bool = True
+    mask: bool = True
+    mask_detect: bool = True
+
+    @classmethod
+    def without(cls, name: str) -> "Options":
+        """All elements on but ``name`` (the ablation's rows)."""
+        if name not in cls.names():
+            raise ValueError(f"unknown keypoint+ element {name!r}; valid: {', '.join(cls.names())}")
+        return cls(**{name: False})
+
+    @staticmethod
+    def names() -> tuple[str, ...]:
+        return tuple(f.name for f in fields(Options))
+
+
+def goal_gap(cloud: np.ndarray, goal: np.ndarray) -> float:
+    """Symmetric mean distance (each point's capped at ``GAP_CAP``) between the current and goal clouds: how far,
+    as seen by the cameras, the scene is from the goal."""
+    to_goal = np.minimum(cKDTree(goal).query(cloud)[0], GAP_CAP)
+    to_cloud = np.minimum(cKDTree(cloud).query(goal)[0], GAP_CAP)
+    return float((to_goal.mean() + to_cloud.mean()) / 2)
+
+
+def suction_point(cloud: np.ndarray, goal: np.ndarray, target: np.ndarray, use_mask: bool = True,
+                  rng: np.random.Generator | None = None) -> np.ndarray:
+    """The observed point to hold for ``target``: the nearest point where the clouds differ within
+    ``SUCTION_RADIUS`` (``use_mask``), else the nearest point; with ``rng`` a random one of those candidates."""
+    distance = np.linalg.norm(cloud - target, axis=1)
+    candidates = np.flatnonzero(distance < SUCTION_RADIUS)
+    if use_mask and len(candidates):
+        moving = differs(cloud[candidates], goal, MASK_DISTANCE)
+        if moving.any():
+            candidates = candidates[moving]
+    if len(candidates) == 0:
+        return cloud[int(np.argmin(distance))]
+    if rng is not None:
+        return cloud[int(rng.choice(candidates))]
+    return cloud[int(candidates[np.argmin(distance[candidates])])]
+
+
+class KeypointPlusPolicy:
+    """``keypoint+`` over any ``policies.base.KeypointDetector``."""
+
+    def __init__(self, detector: KeypointDetector, options: Options = Options(), gain: float = DEFAULT_GAIN,
+                 theta_threshold: float = ROTATION_THRESHOLD, max_displacement: float = MAX_DISPLACEMENT,
+                 seed: int = 0):
+        self.detector = detector
+        self.options = options
+        self.gain = gain
+        self.theta_threshold = theta_threshold
+        self.max_displacement = max_displacement
+        self.rng = np.random.default_rng(seed)
+        self.last: dict | None = None
+
+    def seed(self, seed: int) -> None:
+        """Seed the retries' random suction points and a stochastic detector's draws."""
+        self.rng = np.random.default_rng(seed)
+        self.detector.seed(seed)
+
+    def reset(self, obs: dict, info: dict) -> None:
+        self.failures = 0  # consecutive steps that changed nothing
+        self.scale = 1.0  # step length factor, shrunk by each overshoot
+        self._prev: dict | None = None  # cloud, point, displacement, gap, suction keypoint and its flow
+        self.last = None
+
+    def act(self, obs: dict) -> np.ndarray:
+        cloud = np.asarray(obs["pointcloud"], dtype=np.float64)
+        goal = np.asarray(obs["goal_pointcloud"], dtype=np.float64)
+        gap = goal_gap(cloud, goal) if self.options.overshoot else 0.0
+        prev, moved = self._prev, False
+        if prev is not None:
+            moved = changed(prev["cloud"], cloud, prev["point"])
+            self.failures = 0 if moved else self.failures + 1
+        if self.options.overshoot and moved and gap > prev["gap"] * (1 + GAP_RISE):
+            return self._undo(cloud, goal, gap)
+        kp_cur, kp_goal = self._detect(cloud, goal)
+        m = len(kp_cur)
+        if m == 0 or (self.failures >= m and not self.options.retry):
+            self._remember(cloud, cloud[0], np.zeros(3), gap)
+            self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "gave_up": m > 0}
+            return NO_OP_ACTION.copy()
+        flow = kp_goal - kp_cur
+        if (self.options.overshoot and moved and prev.get("keypoint") is not None and prev["keypoint"] < m
+                and flow[prev["keypoint"]] @ prev["flow"] < 0):
+            self.scale *= OVERSHOOT_SCALE  # the flow turned around: the last step passed the goal
+        order = np.argsort(-np.linalg.norm(flow, axis=1), kind="stable")
+        rank, retry_round = self.failures % m, self.failures // m
+        s = int(order[rank])
+        direction = drag_direction(kp_cur, kp_goal, s, self.theta_threshold)
+        factor = RETRY_LENGTH_FACTORS[(retry_round - 1) % len(RETRY_LENGTH_FACTORS)] if retry_round else 1.0
+        length = min(self.gain * self.scale * factor * float(np.linalg.norm(flow[s])), self.max_displacement)
+        point = suction_point(cloud, goal, kp_cur[s], self.options.mask, self.rng if retry_round else None)
+        self._remember(cloud, point, direction * length, gap, s, flow[s])
+        self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,
+                     "displacement": direction * length, "retry_round": retry_round, "scale": self.scale}
+        return np.concatenate([point, direction * length]).astype(np.float32)
+
+    def _detect(self, cloud: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.options.mask_detect:
+            mask_cur, mask_goal = differs(cloud, goal, MASK_DISTANCE), differs(goal, cloud, MASK_DISTANCE)
+            if min(mask_cur.sum(), mask_goal.sum()) >= MIN_MASK_POINTS:
+                cloud, goal = cloud[mask_cur], goal[mask_goal]
+        kp_cur, kp_goal = self.detector.detect(cloud, goal)
+        return np.asarray(kp_cur, np.float64), np.asarray(kp_goal, np.float64)
+
+    def _undo(self, cloud: np.ndarray, goal: np.ndarray, gap: float) -> np.ndarray:
+        """The last drag moved the scene away from the goal: drag back, shorter, from where the held point went."""
+        prev = self._prev
+        self.scale *= OVERSHOOT_SCALE
+        point = suction_point(cloud, goal, prev["point"] + prev["displacement"], self.options.mask)
+        displacement = -OVERSHOOT_SCALE * prev["displacement"]
+        self._remember(cloud, point, displacement, gap)
+        self.last = {"point": point, "displacement": displacement, "undo": True, "scale": self.scale}
+        return np.concatenate([point, displacement]).astype(np.float32)
+
+    def _remember(self, cloud: np.ndarray, point: np.ndarray, displacement: np.ndarray, gap: float,
+                  keypoint: int | None = None, flow: np.ndarray | None = None) -> None:
+        self._prev = {"cloud": cloud, "point": point, "displacement": displacement, "gap": gap,
+                      "keypoint": keypoint, "flow": flow}

@@ -1,0 +1,103 @@
+"""keypoint+ on hand-made keypoints: retries instead of giving up, overshoot correction, mask-based suction."""
+import numpy as np
+import pytest
+
+from policies.keypoint import NO_OP_ACTION, KeypointPolicy
+from policies.keypoint_plus import (OVERSHOOT_SCALE, RETRY_LENGTH_FACTORS, SUCTION_RADIUS, KeypointPlusPolicy,
+                                    Options, goal_gap, suction_point)
+from eval.registry import POLICIES
+from tests.test_keypoint_policy import DOOR, FixedDetector, _obs, _rotated
+
+RNG = np.random.default_rng(3)
+# the keypoints, points around each (candidates for a perturbed suction point), and clutter
+CLOUD = np.concatenate([DOOR, (DOOR[:, None] + RNG.normal(0, 0.02, (len(DOOR), 10, 3))).reshape(-1, 3),
+                        RNG.uniform(-0.6, 0.6, (500, 3))])
+
+
+class ScriptedDetector:
+    """Returns the given (kp_cur, kp_goal) pairs in turn."""
+
+    def __init__(self, pairs):
+        self.pairs = list(pairs)
+
+    def detect(self, pc_a, pc_b):
+        return self.pairs.pop(0)
+
+
+def test_give_up_is_replaced_by_retries_with_other_points_and_lengths():
+    goal = _rotated(DOOR, -0.6)
+    paper = KeypointPolicy(FixedDetector(DOOR, goal))
+    plus = KeypointPlusPolicy(FixedDetector(DOOR, goal), seed=0)
+    for p in (paper, plus):
+        p.reset(_obs(CLOUD), {})
+    m = len(DOOR)
+    first = [plus.act(_obs(CLOUD)) for _ in range(m)]  # nothing ever changes: the paper's walk down the keypoints
+    for _ in range(m):
+        paper.act(_obs(CLOUD))
+    assert np.array_equal(paper.act(_obs(CLOUD)), NO_OP_ACTION)
+    retries = [plus.act(_obs(CLOUD)) for _ in range(2 * m)]
+    assert not any(np.array_equal(a, NO_OP_ACTION) for a in retries)
+    assert [plus.last["retry_round"]] == [2]
+    for k, factor in enumerate(RETRY_LENGTH_FACTORS):
+        for rank in range(m):
+            base, retry = first[rank], retries[k * m + rank]
+            expected = min(factor * np.linalg.norm(base[3:]), 0.3)
+            assert np.linalg.norm(retry[3:]) == pytest.approx(expected, rel=1e-5)
+            assert np.linalg.norm(retry[:3] - base[:3]) < SUCTION_RADIUS  # a point near the same keypoint
+    points = np.array([a[:3] for a in retries])
+    assert len(np.unique(points.round(6), axis=0)) > m  # perturbed: not always the nearest point again
+    no_retry = KeypointPlusPolicy(FixedDetector(DOOR, goal), Options.without("retry"))
+    no_retry.reset(_obs(CLOUD), {})
+    assert np.array_equal([no_retry.act(_obs(CLOUD)) for _ in range(m + 1)][-1], NO_OP_ACTION)
+
+
+def _moved(cloud, shift):
+    out = cloud.copy()
+    out[len(DOOR):] += shift  # everything but the keypoints moved: the scene around the suction point changed
+    return out
+
+
+def test_flow_that_turned_around_shrinks_the_step_and_reverses_it():
+    shift = np.array([0.2, 0.0, 0.0])
+    past = np.array([-0.05, 0.0, 0.0])  # after the first step the goal lies behind the keypoints
+    policy = KeypointPlusPolicy(ScriptedDetector([(DOOR, DOOR + shift), (DOOR, DOOR + past)]))
+    policy.reset(_obs(CLOUD), {})
+    first = policy.act(_obs(CLOUD))
+    np.testing.assert_allclose(first[3:], shift, atol=1e-6)
+    cloud = _moved(CLOUD, [0.0, 0.0, 0.05])
+    second = policy.act({"pointcloud": cloud, "goal_pointcloud": cloud})  # the gap did not grow: no undo
+    assert policy.scale == OVERSHOOT_SCALE
+    np.testing.assert_allclose(second[3:], OVERSHOOT_SCALE * past, atol=1e-6)  # the other way, half as far
+
+
+def test_a_step_that_moved_away_from_the_goal_is_undone_shorter():
+    goal = CLOUD.copy()
+    policy = KeypointPlusPolicy(ScriptedDetector([(DOOR, DOOR + [0.1, 0.0, 0.0])]))
+    near = _moved(CLOUD, [0.01, 0.0, 0.0])
+    policy.reset({"pointcloud": near, "goal_pointcloud": goal}, {})
+    first = policy.act({"pointcloud": near, "goal_pointcloud": goal})
+    away = _moved(CLOUD, [0.05, 0.0, 0.0])
+    assert goal_gap(away, goal) > goal_gap(near, goal)
+    undo = policy.act({"pointcloud": away, "goal_pointcloud": goal})
+    assert policy.last["undo"]
+    np.testing.assert_allclose(undo[3:], -OVERSHOOT_SCALE * first[3:], atol=1e-6)
+    assert np.linalg.norm(undo[:3] - (first[:3] + first[3:])) < SUCTION_RADIUS  # where the held point went
+
+
+def test_suction_prefers_points_where_current_and_goal_differ():
+    keypoint = np.zeros(3)
+    static = np.array([[0.01, 0.0, 0.0], [0.0, 0.5, 0.0]])  # in both clouds
+    moving = np.array([[0.07, 0.0, 0.0]])  # absent from the goal: on the part that must move
+    cloud = np.concatenate([static, moving])
+    goal = np.concatenate([static, moving + [0.0, 0.0, 0.3]])
+    np.testing.assert_allclose(suction_point(cloud, goal, keypoint), moving[0])
+    np.testing.assert_allclose(suction_point(cloud, goal, keypoint, use_mask=False), static[0])
+    far = np.concatenate([static, moving + [0.3, 0.0, 0.0]])  # the differing point is out of reach: nearest
+    np.testing.assert_allclose(suction_point(far, goal, keypoint), static[0])
+
+
+def test_ablation_entries_switch_one_element_off():
+    assert {f"keypoint+-no-{name}" for name in Options.names()} <= set(POLICIES)
+    assert Options.without("mask") == Options(mask=False)
+    with pytest.raises(ValueError, match="valid"):
+        Options.without("wings")
