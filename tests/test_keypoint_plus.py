@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from policies.keypoint import NO_OP_ACTION, KeypointPolicy
-from policies.keypoint_plus import (OVERSHOOT_SCALE, RETRY_LENGTH_FACTORS, SUCTION_RADIUS, KeypointPlusPolicy,
-                                    Options, goal_gap, suction_point)
 from eval.registry import POLICIES
+from policies.keypoint import NO_OP_ACTION, KeypointPolicy
+from policies.keypoint_plus import (OVERSHOOT_SCALE, RETRY_LENGTH_FACTORS, RETRY_MIN_LENGTH,
+                                    SUCTION_RADIUS, KeypointPlusPolicy, Options, goal_gap, suction_point)
 from tests.test_keypoint_policy import DOOR, FixedDetector, _obs, _rotated
 
 RNG = np.random.default_rng(3)
@@ -41,7 +41,7 @@ def test_give_up_is_replaced_by_retries_with_other_points_and_lengths():
     for k, factor in enumerate(RETRY_LENGTH_FACTORS):
         for rank in range(m):
             base, retry = first[rank], retries[k * m + rank]
-            expected = min(factor * np.linalg.norm(base[3:]), 0.3)
+            expected = min(max(factor * np.linalg.norm(base[3:]), RETRY_MIN_LENGTH), 0.3)
             assert np.linalg.norm(retry[3:]) == pytest.approx(expected, rel=1e-5)
             assert np.linalg.norm(retry[:3] - base[:3]) < SUCTION_RADIUS  # a point near the same keypoint
     points = np.array([a[:3] for a in retries])
@@ -101,3 +101,19 @@ def test_ablation_entries_switch_one_element_off():
     assert Options.without("mask") == Options(mask=False)
     with pytest.raises(ValueError, match="valid"):
         Options.without("wings")
+
+
+def test_difference_regions_orient_the_drag():
+    part = RNG.uniform(-0.05, 0.05, (300, 3))
+    background = RNG.uniform(-0.6, 0.6, (500, 3)) + [0.0, 0.0, 1.0]
+    move = np.array([0.0, 0.12, 0.0])
+    cloud, goal = np.concatenate([part, background]), np.concatenate([part + move, background])
+    keypoints = part[:6]
+    wrong = (keypoints, keypoints - [0.0, 0.12, 0.0])  # the detector's flow: the wrong way
+    obs = {"pointcloud": cloud, "goal_pointcloud": goal}
+    policy = KeypointPlusPolicy(ScriptedDetector([wrong]))
+    policy.reset(obs, {})
+    np.testing.assert_allclose(policy.act(obs)[3:], move, atol=1e-6)
+    raw = KeypointPlusPolicy(ScriptedDetector([wrong]), Options.without("orient"))
+    raw.reset(obs, {})
+    np.testing.assert_allclose(raw.act(obs)[3:], -move, atol=1e-6)
