@@ -26,8 +26,8 @@ failure table of ``eval/failures.py`` pointed at, each switchable for the ablati
   regions say which way the part must go.
 
 Both masks use ``MASK_DISTANCE`` = 4 cm, not the baselines' 2 cm: two independent 5000-point samples of one surface
-are often 2 cm apart, and at 2 cm a third to a half of the differing points lay off the target part (measured on
-Refrigerator, Toilet and StorageFurniture episodes of test_seen; 73–99% on the target at 4–5 cm).
+are often 2 cm apart, and at 2 cm 30–70% of the differing points lay off the target part in 5 of 8 test_seen
+episodes looked at (Refrigerator, Toilet, Microwave, StorageFurniture), at 4–5 cm under 30% in 7 of 8.
 
 It sees what the non-privileged policies see: the two clouds, the detector's keypoints, its own actions and how the
 observation changed after them.
