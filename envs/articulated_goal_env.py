@@ -12,10 +12,10 @@ from gymnasium import spaces
 from scipy.spatial import cKDTree
 
 from common.geometry import farthest_from_axis
-from envs.assets.loader import AssetInstance, find_instance, list_instances
+from envs.assets.loader import AssetInstance, list_instances
 from envs.cameras import DepthCameraRig, FusedCloud, sample_points
 from envs.categories import step_budget
-from envs.episodes import EpisodeSpec, benchmark_seed, sample_joint_values, sample_yaw
+from envs.episodes import EpisodeSpec, benchmark_seed, check_spec_joints, sample_joint_values, sample_yaw
 from envs.metrics import EpisodeProgress
 from envs.scene import ArticulatedScene, LoadedObject
 from envs.suction import ATTACH_RADIUS, MAX_DISPLACEMENT, SuctionGripper, clip_displacement
@@ -85,8 +85,9 @@ class ArticulatedGoalEnv(gym.Env):
     UMPNet's manipulation protocol (``envs.episodes``): target joint uniform among the movable joints; goal at its
     upper limit or at lower + 0.1·range; start in the opposite half, 0.45–0.9 of the range away; all other joints
     equal in start and goal; object yaw uniform in ±45°. ``reset(seed=s)`` samples an episode deterministically;
-    ``reset(options={"episode": spec})`` replays a spec (dict, JSON string or :class:`EpisodeSpec`);
-    ``env.unwrapped.episode_spec`` returns the current one.
+    ``reset(options={"episode": spec})`` replays a spec (dict, JSON string or :class:`EpisodeSpec`), checked against
+    the env's split and categories and the object's joints before anything changes: a refused spec raises
+    ``ValueError`` and the running episode goes on. ``env.unwrapped.episode_spec`` returns the current one.
 
     ## Episode End
     Terminated on success (normalized distance < 0.1; under ``scoring="paper"`` the paper's rule, which also counts
@@ -134,6 +135,7 @@ class ArticulatedGoalEnv(gym.Env):
         self.split, self.asset_root = split, asset_root
         self.instances: list[AssetInstance] = list_instances(asset_root, split, categories)
         self.categories = sorted({i.category for i in self.instances})
+        self._instances_by_key = {(i.category, i.instance): i for i in self.instances}
         self.num_points, self.obs_mode, self.privileged = int(num_points), obs_mode, bool(privileged)
         self.render_mode, self.scoring = render_mode, scoring
 
@@ -147,6 +149,7 @@ class ArticulatedGoalEnv(gym.Env):
         self.observation_space = self._make_observation_space()
 
         self.episode: EpisodeState | None = None
+        self.closed = False
         self._joint_cache: dict[tuple[str, str], tuple[np.ndarray, list[int]]] = {}
 
     # ------------------------------------------------------------------ spaces
@@ -218,30 +221,42 @@ class ArticulatedGoalEnv(gym.Env):
         return self.episode
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+        self._check_open()
         options = options or {}
-        if "episode" in options:
-            spec = EpisodeSpec.from_dict(options["episode"])
-        else:
+        # A replayed spec is checked in full before anything changes (the RNG, the scene): a refused reset leaves
+        # the current episode running.
+        spec = self.check_episode_spec(options["episode"]) if "episode" in options else None
+        super().reset(seed=seed)
+        if spec is None:
             spec = self.sample_episode_spec(self.np_random)
         # Point sampling has its own stream, a function of (seed, episode): a replayed spec under the same seed
         # sees exactly the clouds of the seeded reset that drew it.
         base = int(seed) if seed is not None else int(self.np_random.integers(2**31))
-        self.episode = None
+        self.episode = None  # should loading fail from here on, the env clearly needs a reset
         self.episode = self._start_episode(spec, np.random.default_rng([base, zlib.crc32(spec.to_json().encode())]))
         return self._observe(), self._info(attached=False, on_target=False)
 
+    def check_episode_spec(self, spec: "EpisodeSpec | dict | str") -> EpisodeSpec:
+        """``spec`` parsed and checked against this env's split and categories and against its object's joints
+        (loaded into a scratch scene, never the env's); ``ValueError`` naming the problem and the valid values."""
+        spec = EpisodeSpec.from_dict(spec)
+        if spec.category not in self.categories:
+            raise ValueError(f"episode spec category {spec.category!r} is not in this env (split {self.split}); "
+                             f"valid categories: {', '.join(self.categories)}")
+        ids = [i.instance for i in self.instances if i.category == spec.category]
+        if spec.instance not in ids:
+            raise ValueError(f"episode spec instance {spec.instance!r} is not a {spec.category} instance of split "
+                             f"{self.split}; valid instances: {', '.join(ids)}")
+        instance = self._instances_by_key[(spec.category, spec.instance)]
+        limits, movable = self._joint_info(instance)
+        check_spec_joints(spec, limits, movable, str(instance.urdf))
+        return spec
+
     def _start_episode(self, spec: EpisodeSpec, obs_rng: np.random.Generator) -> EpisodeState:
-        """Load the spec's object, render its goal and start states; returns the new episode's state."""
-        instance = find_instance(self.asset_root, spec.category, spec.instance)
+        """Load the spec's (checked) object, render its goal and start states; returns the new episode's state."""
+        instance = self._instances_by_key[(spec.category, spec.instance)]
         obj = self.world.load(instance, spec.yaw)
         self.gripper.bind(obj)
-        if len(spec.qpos_start) != obj.articulation.dof:
-            raise ValueError(f"episode spec has {len(spec.qpos_start)} joint values but {instance.urdf} has "
-                             f"{obj.articulation.dof} active joints")
-        if spec.target_joint not in obj.movable_joints:
-            raise ValueError(f"episode spec target_joint {spec.target_joint} is not a movable joint of "
-                             f"{instance.urdf} (movable: {obj.movable_joints})")
         j = spec.target_joint
         joint_type, target_link = obj.joint_types[j], obj.link_of_joint[j]
         lo, hi = obj.limits[j]
@@ -262,9 +277,12 @@ class ArticulatedGoalEnv(gym.Env):
 
     # ------------------------------------------------------------------ stepping
     def step(self, action):
+        self._check_open()
         a = self._validate_action(action)
         ep = self.episode
-        if ep is None or ep.done:
+        if ep is None:
+            raise RuntimeError("no episode (none started yet, or the last reset failed); call reset() before step()")
+        if ep.done:
             raise RuntimeError("the episode has ended; call reset() before step()")
         obj = ep.object
         p = np.clip(a[:3], WORKSPACE_LOW, WORKSPACE_HIGH).astype(np.float64)
@@ -358,6 +376,7 @@ class ArticulatedGoalEnv(gym.Env):
 
     # ------------------------------------------------------------------ rendering
     def render(self):
+        self._check_open()
         if self.render_mode != "rgb_array":
             return None
         rgba = self.cameras.cameras[0].get_picture("Color")
@@ -366,8 +385,18 @@ class ArticulatedGoalEnv(gym.Env):
         return (np.clip(rgba[..., :3], 0, 1) * 255).astype(np.uint8)
 
     def close(self) -> None:
-        if getattr(self, "world", None) is not None:
-            self.world.unload()
+        """Release the scene, cameras and episode; afterwards ``reset`` and ``step`` raise (a new env is needed)."""
+        world = getattr(self, "world", None)
+        if world is not None:
+            world.unload()
+            world.scene.clear()
+        self.world = self.cameras = self.gripper = self.episode = None
+        self._joint_cache = {}
+        self.closed = True
+
+    def _check_open(self) -> None:
+        if getattr(self, "closed", False):
+            raise RuntimeError("this env is closed; make a new one with gym.make")
 
 
 def _pose_at(p: np.ndarray) -> sapien.Pose:

@@ -22,6 +22,7 @@ GOAL_LOW_FRACTION = 0.1  # goal "closed" end: lower + 0.1·range (UMPNet's "not 
 START_DISTANCE_FRACTION = (0.45, 0.9)
 OTHER_JOINT_RULE = (0.15, 0.15)  # P(lower + 0.1·range), P(upper); otherwise uniform
 SPEC_VERSION = 1
+LIMIT_TOLERANCE = 1e-6  # fraction of a joint's range a spec's value may exceed its limits by (rounding)
 
 
 @dataclass(frozen=True)
@@ -45,24 +46,88 @@ class EpisodeSpec:
         return json.dumps(self.to_dict())
 
     @classmethod
-    def from_dict(cls, d: "dict | EpisodeSpec") -> "EpisodeSpec":
+    def from_dict(cls, d: "dict | str | EpisodeSpec") -> "EpisodeSpec":
+        """A spec from a dict, a JSON string or a spec; ``ValueError`` naming the field for anything malformed.
+
+        This checks the spec on its own (types, finiteness, lengths); :func:`check_spec_joints` checks it against
+        the object, and the env checks its category and instance against its split.
+        """
         if isinstance(d, EpisodeSpec):
-            return d
+            d = d.to_dict()  # a spec built by hand gets the same checks as a parsed one
         if isinstance(d, str):
-            d = json.loads(d)
-        missing = [k for k in ("category", "instance", "yaw", "target_joint", "qpos_start", "qpos_goal")
-                   if k not in d]
+            try:
+                d = json.loads(d)
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"episode spec is not valid JSON ({exc})") from exc
+        if not isinstance(d, dict):
+            raise ValueError(f"episode spec must be a dict, a JSON string or an EpisodeSpec, got "
+                             f"{type(d).__name__} {d!r:.60}")
+        missing = [k for k in SPEC_FIELDS if k not in d]
         if missing:
             raise ValueError(f"episode spec is missing {missing}")
-        if int(d.get("version", SPEC_VERSION)) != SPEC_VERSION:
-            raise ValueError(f"episode spec version {d['version']} is not supported (expected {SPEC_VERSION})")
-        start = tuple(float(v) for v in d["qpos_start"])
-        goal = tuple(float(v) for v in d["qpos_goal"])
+        unknown = sorted(set(d) - set(SPEC_FIELDS) - {"version"})
+        if unknown:
+            raise ValueError(f"episode spec has unknown keys {unknown}; valid: {', '.join(SPEC_FIELDS)}, version")
+        version = _integer(d.get("version", SPEC_VERSION), "version")
+        if version != SPEC_VERSION:
+            raise ValueError(f"episode spec version {version} is not supported (expected {SPEC_VERSION})")
+        for key in ("category", "instance"):
+            if not isinstance(d[key], (str, int)) or isinstance(d[key], bool) or str(d[key]) == "":
+                raise ValueError(f"episode spec {key} must be a non-empty string (or an integer id), got {d[key]!r}")
+        start, goal = _numbers(d["qpos_start"], "qpos_start"), _numbers(d["qpos_goal"], "qpos_goal")
         if len(start) != len(goal):
             raise ValueError(f"episode spec: qpos_start has {len(start)} values, qpos_goal {len(goal)}")
-        if not all(np.isfinite(start + goal)) or not np.isfinite(float(d["yaw"])):
-            raise ValueError("episode spec holds a non-finite number")
-        return cls(str(d["category"]), str(d["instance"]), float(d["yaw"]), int(d["target_joint"]), start, goal)
+        yaw = _numbers([d["yaw"]], "yaw")[0]
+        return cls(str(d["category"]), str(d["instance"]), yaw, _integer(d["target_joint"], "target_joint"),
+                   start, goal)
+
+
+SPEC_FIELDS = ("category", "instance", "yaw", "target_joint", "qpos_start", "qpos_goal")
+
+
+def _integer(value, name: str) -> int:
+    """An integer field: ints and integral floats (JSON writers may emit 2.0), never bools or 0.7."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not float(value).is_integer():
+        raise ValueError(f"episode spec {name} must be an integer, got {value!r}")
+    return int(value)
+
+
+def _numbers(values, name: str) -> tuple[float, ...]:
+    if isinstance(values, (str, bytes, dict)) or not hasattr(values, "__iter__"):
+        raise ValueError(f"episode spec {name} must be a list of numbers, got {values!r:.60}")
+    values = list(values)
+    if any(isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) for v in values):
+        raise ValueError(f"episode spec {name} must hold numbers only, got {values!r:.80}")
+    if not all(np.isfinite(values)):
+        raise ValueError(f"episode spec {name} holds a non-finite number: {values}")
+    return tuple(float(v) for v in values)
+
+
+def check_spec_joints(spec: EpisodeSpec, limits: np.ndarray, movable: list[int], where: str) -> None:
+    """Refuse (``ValueError``) a spec that does not fit an object with these joint ``limits`` (J, 2) and
+    ``movable`` joints: wrong joint count, a target that is not movable, values outside the limits, or a start
+    equal to the goal (an episode nobody can succeed in; docs/design.md §3.2). ``where`` names the object."""
+    limits = np.asarray(limits, dtype=float)
+    if len(spec.qpos_start) != len(limits):
+        raise ValueError(f"episode spec has {len(spec.qpos_start)} joint values but {where} has {len(limits)} "
+                         f"active joints")
+    if spec.target_joint not in movable:
+        raise ValueError(f"episode spec target_joint {spec.target_joint} is not a movable joint of {where} "
+                         f"(movable: {list(movable)})")
+    lo, hi = limits[:, 0], limits[:, 1]
+    slack = LIMIT_TOLERANCE * np.where(np.isfinite(hi - lo), hi - lo, 0.0) + 1e-9
+    for name, q in (("qpos_start", spec.qpos_start), ("qpos_goal", spec.qpos_goal)):
+        q = np.asarray(q)
+        bad = np.flatnonzero((q < lo - slack) | (q > hi + slack))
+        if len(bad):
+            j = int(bad[0])
+            raise ValueError(f"episode spec {name}[{j}] = {q[j]:.6g} is outside joint {j}'s limits "
+                             f"[{lo[j]:.6g}, {hi[j]:.6g}] of {where}")
+    j = spec.target_joint
+    if abs(spec.qpos_start[j] - spec.qpos_goal[j]) <= 1e-9:
+        raise ValueError(f"episode spec starts the target joint {j} at its goal ({spec.qpos_goal[j]:.6g}): "
+                         f"nothing to do, the episode could never succeed")
 
 
 def sample_initial_qpos(rng: np.random.Generator, limits: np.ndarray, movable: list[int]) -> np.ndarray:

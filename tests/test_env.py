@@ -180,3 +180,78 @@ def test_state_mode_observation():
     assert obs[1] == pytest.approx(spec.qpos_goal[j], abs=1e-5)
     assert np.linalg.norm(obs[5:8]) == pytest.approx(1.0, abs=1e-4)
     env.close()
+
+
+# A refused reset used to leave the env on an object loaded before the spec was checked (issue 14: a segfault on the
+# next step), so this runs in its own process: a crash shows as a signal, not as a dead test session.
+REFUSED_RESET_SCRIPT = r"""
+import gymnasium as gym, numpy as np, envs
+env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=(160, 120))
+env.reset(seed=0)
+spec = env.unwrapped.episode_spec
+for bad in ({"target_joint": 5}, {"qpos_start": list(spec.qpos_start) * 2, "qpos_goal": list(spec.qpos_goal) * 2}):
+    try:
+        env.reset(seed=0, options={"episode": {**spec.to_dict(), **bad}})
+    except ValueError as exc:
+        print("refused:", exc)
+    else:
+        raise SystemExit("a bad spec was accepted")
+assert env.unwrapped.episode_spec == spec  # the episode that was running still is
+_, _, _, _, info = env.step(np.array([0.0, 0.0, 0.5, 0.0, 0.1, 0.0], dtype=np.float32))
+assert info["step"] == 1, info
+env.reset(seed=1)
+env.step(np.zeros(6, dtype=np.float32))
+env.close()
+try:
+    env.step(np.zeros(6, dtype=np.float32))
+except RuntimeError as exc:
+    assert "closed" in str(exc), exc
+    print("after close:", exc)
+print("OK")
+"""
+
+
+def test_refused_reset_leaves_the_env_usable_in_a_subprocess():
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, "-c", REFUSED_RESET_SCRIPT], cwd=root, capture_output=True, text=True,
+                          timeout=600, env={**__import__("os").environ, "PYTHONPATH": str(root)})
+    assert proc.returncode == 0, f"exit {proc.returncode}\n{proc.stdout}\n{proc.stderr[-3000:]}"
+    assert "not a movable joint" in proc.stdout and "joint values" in proc.stdout
+    assert "after close: this env is closed" in proc.stdout and proc.stdout.rstrip().endswith("OK")
+
+
+def _door_spec(env, **change):
+    env.reset(seed=3)
+    return {**env.unwrapped.episode_spec.to_dict(), **change}
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda s: {"qpos_start": [93.4] * len(s["qpos_start"])}, "outside joint 0's limits"),
+    (lambda s: {"qpos_goal": list(s["qpos_start"])}, "at its goal"),
+    (lambda s: {"target_joint": 0.7}, "target_joint must be an integer"),
+    (lambda s: {"instance": "999"}, "instance '999' is not a Door instance of split test_unseen; valid instances: 0"),
+    (lambda s: {"instance": -1}, "instance '-1' is not a Door instance"),
+    (lambda s: {"instance": "abc"}, "instance 'abc' is not a Door instance"),
+    (lambda s: {"category": "Laptop"}, "category 'Laptop' is not in this env.*valid categories: Door"),
+])
+def test_episode_spec_is_checked_against_the_object_and_the_split(door_env, change, message):
+    spec = _door_spec(door_env)
+    before = door_env.unwrapped.episode_spec
+    with pytest.raises(ValueError, match=message):
+        door_env.reset(options={"episode": {**spec, **change(spec)}})
+    assert door_env.unwrapped.episode_spec == before  # refused before anything changed
+
+
+@pytest.mark.parametrize("bad, message", [
+    (None, "must be a dict, a JSON string or an EpisodeSpec, got NoneType"),
+    (42, "must be a dict.*got int"),
+    ('{"category": "Door", ', "not valid JSON"),
+    ([1, 2], "must be a dict"),
+])
+def test_malformed_episode_specs_give_clear_errors(door_env, bad, message):
+    door_env.reset(seed=3)
+    with pytest.raises(ValueError, match=message):
+        door_env.reset(options={"episode": bad})
