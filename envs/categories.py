@@ -66,6 +66,18 @@ def procedural_instance_ids(category: str, split: str) -> list[int]:
     raise ValueError(f"unknown split {split!r}; valid splits: {', '.join(SPLITS)}")
 
 
+def check_categories(requested: list[str] | tuple[str, ...], valid: tuple[str, ...], where: str) -> list[str]:
+    """``requested`` if every name is in ``valid``; otherwise ``ValueError`` naming the bad ones (with the right
+    spelling of a wrong-case name) and listing the valid ones. A typo must never shrink a run silently."""
+    bad = [c for c in requested if c not in valid]
+    if bad:
+        by_lower = {v.lower(): v for v in valid}
+        hints = "".join(f" ({c!r}: did you mean {by_lower[c.lower()]!r}?)" for c in bad if c.lower() in by_lower)
+        raise ValueError(f"unknown categor{'y' if len(bad) == 1 else 'ies'} {bad} for {where}{hints}; "
+                         f"valid categories: {', '.join(valid) or '(none)'}")
+    return list(requested)
+
+
 def check_category(category: str) -> str:
     if category not in ALL_CATEGORIES:
         raise ValueError(f"unknown category {category!r}; valid categories: {', '.join(ALL_CATEGORIES)}")

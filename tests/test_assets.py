@@ -3,8 +3,10 @@ PartNet-Mobility fixture in both layouts, and errors on malformed inputs that na
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -419,3 +421,29 @@ def test_cli_user_root_reports_broken_instance(gen_root, tmp_path, capsys):
 def test_cli_missing_root(tmp_path, capsys):
     assert V.main(["--asset-root", str(tmp_path / "nope"), "--out", str(tmp_path / "v.jsonl")]) == 2
     assert "no such directory" in capsys.readouterr().err
+
+
+def test_random_bytes_in_a_mesh_fail_loading_and_validation(gen_root, tmp_path, scene):
+    folder = _copy_instance(gen_root, tmp_path / "inst")
+    inst = read_instance(folder)
+    (folder / "textured_objs" / "original-1.obj").write_bytes(np.random.default_rng(0).bytes(4096))
+    with pytest.raises(ValueError, match=r"original-1\.obj is not a usable mesh") as exc:
+        read_instance(folder)  # what every env reads at construction: the env refuses the instance
+    assert str(folder / "mobility.urdf") in str(exc.value)
+    report = V.validate_instance(inst, scene=scene)
+    assert not report.ok and any("not a usable mesh" in p for p in report.problems), report.problems
+
+
+def test_generation_removes_temp_folders_a_killed_writer_left(tmp_path):
+    from envs.assets.urdf_writer import STALE_TEMP_SECONDS
+    parent = tmp_path / "Laptop"
+    stale, live = parent / ".0.dead1234", parent / ".0.live5678"  # a kill -9 mid-write; another process writing
+    for tmp in (stale, live):
+        (tmp / "textured_objs").mkdir(parents=True)
+        (tmp / "textured_objs" / "original-0.obj").write_text("v 0 0 0\n")
+    old = time.time() - STALE_TEMP_SECONDS - 60
+    for path in (stale, stale / "textured_objs", stale / "textured_objs" / "original-0.obj"):
+        os.utime(path, (old, old))
+    folder = ensure_instance("Laptop", 0, root=tmp_path)
+    assert (folder / "mobility.urdf").is_file()
+    assert not stale.exists() and live.exists()

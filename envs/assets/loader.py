@@ -12,13 +12,14 @@ them z-up. UMPNet loads them at scale 0.55 (docs/paper_notes.md §8.1); ``object
 from __future__ import annotations
 
 import json
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from envs.categories import (ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, categories_for_split,
+from envs.categories import (SPLITS, TRAIN_CATEGORIES, categories_for_split, check_categories,
                              procedural_instance_ids)
 
 PARTNET_SCALE = 0.55  # UMPNet sim.py: every PartNet-Mobility test instance is loaded at 0.55
@@ -115,6 +116,9 @@ def _check_urdf(urdf: Path) -> None:
             raise ValueError(f"{urdf}: malformed URDF (<mesh> without filename)")
         if not (urdf.parent / name).is_file():
             raise FileNotFoundError(f"{urdf}: mesh file {name} does not exist")
+        problem = _mesh_problem(urdf.parent / name)
+        if problem:
+            raise ValueError(f"{urdf}: mesh file {name} is not a usable mesh ({problem})")
     for joint in root.findall("joint"):
         if joint.get("type") in ("revolute", "prismatic"):
             limit = joint.find("limit")
@@ -126,6 +130,36 @@ def _check_urdf(urdf: Path) -> None:
                 raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} limit: {exc})") from exc
             if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
                 raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} limits {lo}..{hi})")
+
+
+_OBJ_VERTEX = re.compile(rb"^v\s", re.MULTILINE)
+_OBJ_FACE = re.compile(rb"^f\s", re.MULTILINE)
+
+
+def _mesh_problem(path: Path) -> str | None:
+    """Why ``path`` is not a mesh SAPIEN can use, or None. SAPIEN only logs a "critical" line for a garbled mesh
+    and loads the object without that geometry; this check makes such a file an error naming it.
+
+    OBJ (PartNet-Mobility's and the bundled format) is checked as text with vertex and face lines, cheaply, since
+    every env reads its instances; other formats must parse with trimesh and hold faces.
+    """
+    if path.suffix.lower() == ".obj":
+        data = path.read_bytes()
+        if b"\0" in data:
+            return "binary bytes in an OBJ text file"
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            return f"not UTF-8 text at byte {exc.start}"
+        if not (_OBJ_VERTEX.search(data) and _OBJ_FACE.search(data)):
+            return "no vertex or face lines"
+        return None
+    import trimesh
+    try:
+        mesh = trimesh.load(path, force="mesh")
+    except Exception as exc:  # trimesh raises many types for a garbled file
+        return f"{type(exc).__name__}: {exc}"
+    return None if len(getattr(mesh, "faces", ())) else "no faces"
 
 
 # ---------------------------------------------------------------------------------------------- collections
@@ -152,13 +186,7 @@ def list_instances(asset_root: str | Path | None, split: str,
 def _check_categories(requested, valid: tuple[str, ...], where: str) -> tuple[str, ...]:
     if requested is None:
         return valid
-    if isinstance(requested, str):
-        requested = [requested]
-    bad = [c for c in requested if c not in valid]
-    if bad:
-        raise ValueError(f"unknown categor{'y' if len(bad) == 1 else 'ies'} {bad} for {where}; "
-                         f"valid categories: {', '.join(valid) or '(none)'}")
-    return tuple(requested)
+    return tuple(check_categories([requested] if isinstance(requested, str) else list(requested), valid, where))
 
 
 def scan_root(asset_root: str | Path) -> dict[str, list[AssetInstance]]:
@@ -198,14 +226,3 @@ def user_split(instances: list[AssetInstance], category: str, split: str) -> lis
     return buckets.get(split, [])
 
 
-def find_instance(asset_root: str | Path | None, category: str, instance: str) -> AssetInstance:
-    """The instance named by an episode spec."""
-    if asset_root is None:
-        from envs.assets.procedural import ensure_instance
-        if category not in ALL_CATEGORIES:
-            raise ValueError(f"unknown category {category!r}; valid categories: {', '.join(ALL_CATEGORIES)}")
-        return read_instance(ensure_instance(category, int(instance)))
-    for inst in scan_root(asset_root).get(category, []):
-        if inst.instance == str(instance):
-            return inst
-    raise FileNotFoundError(f"asset_root {asset_root}: no instance {instance!r} of category {category!r}")

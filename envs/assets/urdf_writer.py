@@ -11,6 +11,7 @@ import json
 import os
 import shutil
 import tempfile
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -20,6 +21,8 @@ import numpy as np
 import trimesh
 
 JOINT_TYPES = ("revolute", "prismatic", "fixed")
+# A writer's temporary folder untouched this long belongs to a killed process: writing an instance takes seconds.
+STALE_TEMP_SECONDS = 600.0
 
 # Colours per semantic role, so a rendered sheet tells body from moving parts at a glance.
 _COLOURS = {
@@ -146,6 +149,7 @@ class ArticulationSpec:
             if not link.primitives and link.name != "base":
                 raise ValueError(f"link {link.name!r} has no geometry")
         folder.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temp_folders(folder)
         tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
         (tmp / "textured_objs").mkdir()
         lines = ['<?xml version="1.0" ?>', f'<robot name="{self.category.lower()}">']
@@ -198,6 +202,25 @@ class ArticulationSpec:
                 raise
             shutil.rmtree(tmp, ignore_errors=True)  # another process wrote the same (deterministic) instance first; keep its output
         return folder
+
+
+def remove_stale_temp_folders(folder: Path, max_age: float = STALE_TEMP_SECONDS) -> list[Path]:
+    """Remove the temporary folders of ``folder`` (``.<name>.xxxx``) that a killed writer left; returns them.
+
+    Only folders untouched for ``max_age`` seconds go: a live writer in another process (generation is race-safe,
+    docs/design.md §3.3) keeps writing into its own and is never disturbed.
+    """
+    now = time.time()
+    removed = []
+    for tmp in folder.parent.glob(f".{folder.name}.*"):
+        try:
+            stale = tmp.is_dir() and now - max(p.stat().st_mtime for p in [tmp, *tmp.rglob("*")]) > max_age
+        except FileNotFoundError:  # its writer just renamed or removed it
+            continue
+        if stale:
+            shutil.rmtree(tmp, ignore_errors=True)
+            removed.append(tmp)
+    return removed
 
 
 def _fmt(v: np.ndarray) -> str:
