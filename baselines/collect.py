@@ -138,7 +138,7 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
     out = Path(out)
     config = {"split": split, "steps": steps, "seed": seed, "num_points": num_points, "resolution": list(resolution),
               "version": FORMAT_VERSION}
-    prepare_folder(out, config, name="collect_config.json")
+    prepare_folder(out, config, name="collect_config.json", shard=shard)
     indices = shard_tasks(range(episodes), shard)
     todo = [i for i in indices if not episode_path(out, i).exists()]
     print(f"collecting {len(todo)} episodes ({len(indices) - len(todo)} already in {out})")

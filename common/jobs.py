@@ -3,18 +3,22 @@
 A driver (``eval/run_benchmark.py``, ``eval/run_perception.py``, ``baselines/collect.py``,
 ``transporter/make_dataset.py``) lists its tasks, and this module does the rest:
 
-- :func:`prepare_folder`: a run folder belongs to one configuration; resuming it with another would mix results;
+- :func:`prepare_folder`: a run folder belongs to one configuration (resuming it with another would mix results) and
+  to one run at a time (it holds a lock on the folder: two runs appending to one log would duplicate tasks);
 - :func:`shard_tasks`: every n-th task from i, so the shards of a job array partition the tasks;
-- :class:`JsonlLog`: finished tasks as fsynced JSON lines with a ``key``, a torn last line (a kill mid-write)
-  dropped, so a rerun skips what is done and reruns the rest; :func:`merge_logs` joins the logs of shard folders;
+- :class:`JsonlLog`: finished tasks as fsynced JSON lines with a ``key``, a torn or corrupt last line (a kill
+  mid-write) moved to a side file, so a rerun skips what is done and reruns the rest; :func:`merge_logs` joins the
+  logs of shard folders;
 - :class:`Worker` and :func:`run_tasks`: per-process state built once (an env, a detector, a renderer) and one
   call per task, in this process or in spawned worker processes, with a progress bar.
 """
 from __future__ import annotations
 
+import fcntl
 import json
 import multiprocessing as mp
 import os
+import sys
 from pathlib import Path
 from typing import Any, Callable, Generic, Iterable, Iterator, Sequence, TypeVar
 
@@ -24,17 +28,63 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
-def prepare_folder(folder: str | Path, config: dict, keys: Sequence[str] | None = None,
-                   name: str = "config.json") -> Path:
-    """Create ``folder`` and record ``config`` in it; refuse (``SystemExit``) a folder of another configuration.
+LOCK_NAME = ".lock"
 
-    ``keys``: the entries that must agree with the recorded ones (None: all of them); the others (which categories,
-    how many episodes) may grow between runs, and the file then records the latest.
+# Locks this process holds ((folder, lock file name) -> [open file, exclusive?]): flock locks belong to an open file,
+# so they live as long as the process (a kill releases them), and taking one again here reuses (or upgrades) it.
+_held_locks: dict[tuple[Path, str], list] = {}
+
+
+def lock_folder(folder: str | Path, shard: tuple[int, int] | None = None) -> Path:
+    """Hold ``folder``'s lock until this process ends; refuse (``SystemExit``) a folder another run holds.
+
+    A run folder takes one run at a time (docs/design.md §3.6): two runs appending to one log write every task
+    twice. The shards of a job array may share a folder (their tasks are disjoint): a shard holds the folder's lock
+    shared and its own shard's lock exclusively, an unsharded run holds the folder's lock exclusively. The locks are
+    ``flock`` on hidden files in the folder, so a killed run never leaves a stale lock behind.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    _flock(folder, LOCK_NAME, exclusive=shard is None)
+    if shard is not None:
+        _flock(folder, f"{LOCK_NAME}-shard-{shard[0]}-of-{shard[1]}", exclusive=True)
+    return folder
+
+
+def _flock(folder: Path, name: str, exclusive: bool) -> None:
+    key = (folder.resolve(), name)
+    held = _held_locks.get(key)
+    if held is not None and (held[1] or not exclusive):
+        return
+    handle = held[0] if held is not None else open(folder / name, "a+")
+    try:
+        fcntl.flock(handle, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.seek(0)
+        holder = handle.read().strip() or "another process"
+        if held is None:
+            handle.close()
+        raise SystemExit(f"{folder} is in use by another run ({holder}); wait for it to finish or use another --out")
+    handle.seek(0)
+    handle.truncate()  # what a refused run names as the holder
+    handle.write(f"pid {os.getpid()}\n" if exclusive else "the shards of a job array\n")
+    handle.flush()
+    _held_locks[key] = [handle, exclusive]
+
+
+def prepare_folder(folder: str | Path, config: dict, keys: Sequence[str] | None = None,
+                   name: str = "config.json", shard: tuple[int, int] | None = None) -> Path:
+    """Lock ``folder`` for this run or ``shard`` (:func:`lock_folder`) and record ``config`` in it; refuse (``SystemExit``) a folder that holds
+    results of another configuration.
+
+    ``keys``: the entries that must agree with the recorded ones (None: all of them); the others (which categories,
+    how many episodes) may change between runs, and the file then records the latest. A folder with no results yet
+    (nothing but its config, empty files and hidden files: a run that failed before its first task) takes a new
+    configuration, so correcting a bad command needs no new folder.
+    """
+    folder = lock_folder(folder, shard)
     path = folder / name
-    if path.exists():
+    if path.exists() and _holds_results(folder, name):
         old = json.loads(path.read_text())
         checked = sorted(old.keys() | config.keys()) if keys is None else list(keys)
         if any(old.get(k) != config.get(k) for k in checked):
@@ -46,6 +96,17 @@ def prepare_folder(folder: str | Path, config: dict, keys: Sequence[str] | None 
     return folder
 
 
+def _holds_results(folder: Path, config_name: str) -> bool:
+    """Whether ``folder`` holds any non-empty, non-hidden file besides its config (at any depth)."""
+    for path in folder.rglob("*"):
+        rel = path.relative_to(folder)
+        if any(part.startswith(".") for part in rel.parts) or str(rel) == config_name:
+            continue
+        if path.is_file() and path.stat().st_size > 0:
+            return True
+    return False
+
+
 def shard_tasks(tasks: Sequence[T], shard: tuple[int, int] | None) -> list[T]:
     """Tasks i, i+n, i+2n, … of ``shard = (i, n)`` (all tasks for None): the n shards partition the tasks."""
     if shard is None:
@@ -55,19 +116,21 @@ def shard_tasks(tasks: Sequence[T], shard: tuple[int, int] | None) -> list[T]:
 
 
 def read_jsonl(path: str | Path) -> list[dict]:
-    """The records of a JSON-lines file (none if it does not exist); a torn last line from a kill is ignored."""
+    """The records of a JSON-lines file (none if it does not exist); a torn or corrupt last line (a kill
+    mid-write) is ignored here and quarantined by :class:`JsonlLog` before the next append."""
     path = Path(path)
     if not path.exists():
         return []
     records = []
-    lines = path.read_text().splitlines()
+    lines = path.read_text(errors="replace").splitlines()
+    last = max((k for k, line in enumerate(lines) if line.strip()), default=-1)
     for k, line in enumerate(lines):
         if not line.strip():
             continue
         try:
             records.append(json.loads(line))
         except json.JSONDecodeError:
-            if k == len(lines) - 1:
+            if k == last:
                 continue  # interrupted mid-write; the task is rerun on resume
             raise ValueError(f"{path}: line {k + 1} is not valid JSON")
     return records
@@ -76,8 +139,9 @@ def read_jsonl(path: str | Path) -> list[dict]:
 class JsonlLog:
     """The log of finished tasks of a run folder: one JSON record per line, each with a unique ``key``.
 
-    ``with JsonlLog(path) as log: log.append(record)`` first drops a torn last line, so appended records start on a
-    fresh line, and makes every record durable (flush + fsync) before the next task starts.
+    ``with JsonlLog(path) as log: log.append(record)`` first moves a torn or corrupt last line to
+    ``<path>.corrupt`` (the bytes are kept; every good line stays), so appended records start on a fresh line after
+    valid ones, and makes every record durable (flush + fsync) before the next task starts.
     """
 
     def __init__(self, path: str | Path) -> None:
@@ -92,7 +156,7 @@ class JsonlLog:
         return {r["key"] for r in self.records()}
 
     def __enter__(self) -> "JsonlLog":
-        self._repair_torn_tail()
+        self._quarantine_bad_tail()
         self._file = open(self.path, "a")
         return self
 
@@ -105,11 +169,36 @@ class JsonlLog:
         self._file.flush()
         os.fsync(self._file.fileno())
 
-    def _repair_torn_tail(self) -> None:
-        path = self.path
-        if path.exists() and path.stat().st_size and not path.read_bytes().endswith(b"\n"):
-            text = path.read_text()
-            path.write_text(text[: text.rfind("\n") + 1])
+    @property
+    def quarantine_path(self) -> Path:
+        return self.path.with_name(self.path.name + ".corrupt")
+
+    def _quarantine_bad_tail(self) -> None:
+        """Cut a last line that is torn (no newline) or not valid JSON, after saving its bytes to the side file."""
+        if not self.path.exists():
+            return
+        data = self.path.read_bytes()
+        body = data.rstrip(b"\n\r\t ")
+        start = body.rfind(b"\n") + 1
+        tail = body[start:]
+        if not tail:
+            return
+        try:
+            json.loads(tail)
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            pass
+        else:  # a good record: keep it, on a line of its own
+            if not data.endswith(b"\n"):
+                with open(self.path, "ab") as f:
+                    f.write(b"\n")
+            return
+        bad = data[start:] if data.endswith(b"\n") else data[start:] + b"\n"
+        with open(self.quarantine_path, "ab") as side:
+            side.write(bad)
+            side.flush()
+            os.fsync(side.fileno())
+        print(f"warning: {self.path}: moved a torn or corrupt last line to {self.quarantine_path}", file=sys.stderr)
+        os.truncate(self.path, start)
 
 
 def merge_logs(sources: Iterable[str | Path], dest: str | Path, sort_key: Callable[[dict], Any]) -> list[dict]:

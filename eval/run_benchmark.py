@@ -8,7 +8,9 @@
 
 Episodes are the same for every policy: episode i of (split, category) is drawn from a seed fixed by
 (--seed, split, category, i). Each finished episode is appended to ``OUT/episodes.jsonl`` at once, so an
-interrupted run resumes where it stopped; ``OUT/summary.md`` and ``OUT/summary.csv`` hold the per-category table.
+interrupted run resumes where it stopped; ``OUT/summary.md`` and ``OUT/summary.csv`` hold the per-category table
+of exactly the episodes this command asked for (a narrower rerun into a folder of a larger run reuses the finished
+episodes and reports only its own). A folder takes one run at a time.
 """
 from __future__ import annotations
 
@@ -23,9 +25,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
-from common.jobs import JsonlLog, Worker, merge_logs, prepare_folder, run_tasks, shard_tasks  # noqa: E402
-from envs.categories import categories_for_split  # noqa: E402
-from envs.cli import parse_resolution, parse_shard  # noqa: E402
+from common.jobs import JsonlLog, Worker, lock_folder, merge_logs, prepare_folder, run_tasks, shard_tasks  # noqa: E402
+from envs.categories import categories_for_split, check_categories  # noqa: E402
+from envs.cli import parse_list, parse_resolution, parse_shard, positive_int  # noqa: E402
 from envs.episodes import benchmark_seed  # noqa: E402
 from eval.registry import POLICIES, make_policy, policy_entry  # noqa: E402
 from eval.summary import write_summary  # noqa: E402
@@ -117,12 +119,16 @@ class EpisodeWorker(Worker):
 def run(args: argparse.Namespace) -> Path:
     out = Path(args.out)
     splits = list(SPLITS) if args.split == "all" else [args.split]
-    per_cat = args.episodes_per_category or PROTOCOL_EPISODES[args.protocol]
+    per_cat = PROTOCOL_EPISODES[args.protocol] if args.episodes_per_category is None else args.episodes_per_category
     tasks = shard_tasks(episode_tasks(splits, args.categories, per_cat), args.shard)
+    try:  # before the folder is touched or an env built: a bad file must not leave a config behind
+        policy_entry(args.policy).check_checkpoint(args.policy, args.checkpoint)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
     config = {"policy": args.policy, "checkpoint": args.checkpoint, "splits": splits, "categories": args.categories,
               "episodes_per_category": per_cat, "seed": args.seed, "shard": args.shard,
               "env_kwargs": args.env_kwargs}
-    prepare_folder(out, config, GUARDED)
+    prepare_folder(out, config, GUARDED, shard=args.shard)
     log = JsonlLog(out / "episodes.jsonl")
     done = log.keys()
     todo = [t for t in tasks if task_key(*t) not in done]
@@ -137,7 +143,11 @@ def run(args: argparse.Namespace) -> Path:
     elapsed = time.perf_counter() - t0
     if todo:
         print(f"ran {len(todo)} episodes in {elapsed:.0f} s ({60 * len(todo) / elapsed:.1f} episodes/min)")
-    write_summary(out, f"{args.policy} ({', '.join(splits)})")
+    asked = {task_key(*t) for t in tasks}
+    others = len(log.keys() - asked)
+    if others:
+        print(f"{out} also holds {others} episodes outside this command's request; the summary leaves them out")
+    write_summary(out, f"{args.policy} ({', '.join(splits)})", asked)
     print((out / "summary.md").read_text())
     return out
 
@@ -147,8 +157,7 @@ def merge(folders: list[str], out: str) -> None:
     configs = [json.loads((Path(folder) / "config.json").read_text()) for folder in folders]
     if len({(c["policy"], c["seed"], json.dumps(c.get("env_kwargs"))) for c in configs}) > 1:
         raise SystemExit("cannot merge runs of different policies, seeds or env settings")
-    dest = Path(out)
-    dest.mkdir(parents=True, exist_ok=True)
+    dest = lock_folder(out)
     ordered = merge_logs([Path(f) / "episodes.jsonl" for f in folders], dest / "episodes.jsonl",
                          lambda r: (r["split"], r["category"], r["index"]))
     (dest / "config.json").write_text(json.dumps({**configs[0], "shard": None, "merged_from": folders}, indent=1))
@@ -164,11 +173,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", help="model checkpoint for learned policies (default: the shipped one)")
     p.add_argument("--split", default="all", choices=[*SPLITS, "all"],
                    help="episode split (default: %(default)s = both test splits)")
-    p.add_argument("--categories", type=lambda s: s.split(","), help="comma-separated categories (default: all)")
-    p.add_argument("--episodes-per-category", type=int, help="episodes per category (overrides --protocol)")
+    p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
+    p.add_argument("--episodes-per-category", type=positive_int, help="episodes per category (overrides --protocol)")
     p.add_argument("--protocol", default="quick", choices=sorted(PROTOCOL_EPISODES),
                    help="quick = 10 episodes per category, full = the paper's 100 (default: %(default)s)")
-    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: %(default)s)")
+    p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
     p.add_argument("--shard", type=parse_shard, help="run only shard i of n (i/n), for job arrays")
     p.add_argument("--seed", type=int, default=0, help="benchmark seed: selects the episode set (default: 0)")
     p.add_argument("--camera-resolution", type=parse_resolution,
@@ -197,6 +206,13 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--policy is required; valid policies: {', '.join(POLICIES)}")
     if args.policy not in POLICIES:
         parser.error(f"unknown policy {args.policy!r}; valid policies: {', '.join(POLICIES)}")
+    if args.categories is not None:
+        splits = SPLITS if args.split == "all" else (args.split,)
+        valid = tuple(c for split in splits for c in categories_for_split(split))
+        try:
+            check_categories(args.categories, valid, f"split {args.split}")
+        except ValueError as exc:
+            parser.error(str(exc))
     args.env_kwargs = {"camera_resolution": list(args.camera_resolution)} if args.camera_resolution else {}
     args.out = args.out or f"results/benchmark/{args.policy}"
     run(args)

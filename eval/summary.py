@@ -46,7 +46,18 @@ def read_episodes(path: str | Path) -> list[dict]:
 
 
 def summarize(records: list[dict]) -> list[dict]:
-    """One row per category (benchmark order), then mean rows over train, test and all categories."""
+    """One row per category (benchmark order), then mean rows over train, test and all categories.
+
+    Refuses (``ValueError``) an episode that appears twice: counting it twice would narrow the intervals below what
+    the data supports (two runs writing into one folder did that before run folders were locked).
+    """
+    seen: set[str] = set()
+    for r in records:
+        key = r.get("key", f"{r.get('split')}/{r['category']}/{r['index']}")
+        if key in seen:
+            raise ValueError(f"episode {key} appears more than once in the records; a summary would count it "
+                             f"twice (two runs into one folder?)")
+        seen.add(key)
     by_cat: dict[str, list[dict]] = defaultdict(list)
     for r in records:
         by_cat[r["category"]].append(r)
@@ -97,10 +108,12 @@ def summary_markdown(rows: list[dict], title: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_summary(run_dir: str | Path, title: str) -> list[dict]:
-    """Write ``summary.md`` and ``summary.csv`` of a run folder; return the rows."""
+def write_summary(run_dir: str | Path, title: str, keys: set[str] | None = None) -> list[dict]:
+    """Write ``summary.md`` and ``summary.csv`` of a run folder (only the episodes of ``keys`` when given: what the
+    command asked for); return the rows."""
     run_dir = Path(run_dir)
-    rows = summarize(read_episodes(run_dir))
+    records = read_episodes(run_dir)
+    rows = summarize(records if keys is None else [r for r in records if r["key"] in keys])
     (run_dir / "summary.md").write_text(summary_markdown(rows, title))
     fields = ["category", "group", "episodes", "success_rate", "success_lo", "success_hi", "success_rate_paper",
               "normalized_distance", "nd_lo", "nd_hi", "normalized_distance_paper", "steps", "wall_s"]

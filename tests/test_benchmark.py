@@ -1,10 +1,13 @@
-"""eval/run_benchmark.py end to end: records, resume after an interruption, shards merging, reproducibility."""
+"""eval/run_benchmark.py end to end: records, resume after an interruption, shards merging, reproducibility, and
+clear refusals of bad arguments."""
 import json
+import re
+import shutil
 
 import pytest
 
 from eval import run_benchmark
-from eval.summary import read_episodes
+from eval.summary import read_episodes, summarize
 
 ARGS = ["--split", "test_unseen", "--categories", "Box,KitchenPot", "--episodes-per-category", "2",
         "--camera-resolution", "160x120"]
@@ -79,6 +82,60 @@ def test_resuming_with_another_configuration_is_refused(full_run):
     out, _ = full_run
     with pytest.raises(SystemExit, match="different configuration"):
         run_benchmark.main(["--policy", "oracle", *ARGS, "--out", str(out)])
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--episodes-per-category", "0"], "--episodes-per-category: must be a positive integer, got 0"),
+    (["--episodes-per-category", "-2"], "--episodes-per-category: must be a positive integer, got -2"),
+    (["--workers", "0"], "--workers: must be a positive integer, got 0"),
+    (["--workers", "-3"], "--workers: must be a positive integer, got -3"),
+    (["--categories", "door"], "unknown category \\['door'\\].*did you mean 'Door'.*valid categories: .*Door"),
+    (["--categories", "Foo"], "unknown category \\['Foo'\\].*valid categories: Refrigerator.*Door"),
+    (["--categories", "Door,Foo"], "unknown category \\['Foo'\\]"),
+    (["--split", "test_seen", "--categories", "Door"], "unknown category \\['Door'\\] for split test_seen"),
+    (["--categories", "Door,"], "comma-separated list"),
+])
+def test_bad_arguments_are_refused_with_the_valid_values(extra, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        run_benchmark.main(["--policy", "random-action", *extra, "--out", str(tmp_path / "run")])
+    assert exc.value.code == 2
+    assert re.search(message, capsys.readouterr().err), message
+    assert not (tmp_path / "run").exists()
+
+
+def test_checkpoint_errors_come_before_anything_is_built(tmp_path):
+    with pytest.raises(SystemExit, match="policy 'oracle' takes no checkpoint.*policies that do: keypoint"):
+        run_benchmark.main(["--policy", "oracle", "--checkpoint", "x.pt", *ARGS, "--out", str(tmp_path / "o")])
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    for policy in ("keypoint", "inverse"):
+        with pytest.raises(SystemExit, match=f"policy '{policy}': unusable checkpoint: .*bad.pt") as exc:
+            run_benchmark.main(["--policy", policy, "--checkpoint", str(bad), *ARGS, "--out", str(tmp_path / policy)])
+        assert "\n" not in str(exc.value.code)  # one line, no traceback
+        assert not (tmp_path / policy / "config.json").exists()  # the corrected command is not blocked
+
+
+def test_a_narrower_rerun_reports_exactly_what_it_asked_for(full_run, tmp_path, capsys):
+    out, records = full_run
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    narrow = [a if a != "Box,KitchenPot" else "Box" for a in ARGS]
+    narrow[narrow.index("--episodes-per-category") + 1] = "1"
+    run_benchmark.main(["--policy", "random-action", *narrow, "--out", str(copy)])
+    printed = capsys.readouterr().out
+    assert "0 to run" in printed and "also holds 3 episodes outside this command's request" in printed
+    summary = (copy / "summary.md").read_text()
+    assert "| Box | 1 |" in summary and "KitchenPot" not in summary
+    assert {r["key"] for r in read_episodes(copy)} == set(records)  # nothing lost: the wider rerun is instant
+    run_benchmark.main(["--policy", "random-action", *ARGS, "--out", str(copy)])
+    assert "| KitchenPot | 2 |" in (copy / "summary.md").read_text()
+
+
+def test_summary_refuses_an_episode_counted_twice(full_run):
+    out, records = full_run
+    doubled = [*records.values(), next(iter(records.values()))]
+    with pytest.raises(ValueError, match="appears more than once"):
+        summarize(doubled)
 
 
 @pytest.mark.slow

@@ -1,5 +1,10 @@
-"""common.jobs on its own: the config guard, shards, the JSON-lines log with a torn tail, merging, workers."""
+"""common.jobs on its own: the config guard, the folder lock, shards, the JSON-lines log with a torn or corrupt tail,
+merging, workers."""
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -8,6 +13,7 @@ from common.jobs import JsonlLog, Worker, merge_logs, prepare_folder, read_jsonl
 
 def test_a_folder_keeps_its_configuration(tmp_path):
     prepare_folder(tmp_path / "run", {"policy": "a", "episodes": 2}, keys=["policy"])
+    (tmp_path / "run" / "log.jsonl").write_text('{"key": "a"}\n')  # a finished task pins the configuration
     prepare_folder(tmp_path / "run", {"policy": "a", "episodes": 5}, keys=["policy"])  # unguarded keys may change
     assert json.loads((tmp_path / "run" / "config.json").read_text())["episodes"] == 5
     with pytest.raises(SystemExit, match="different configuration"):
@@ -54,3 +60,79 @@ def test_run_tasks_sets_up_once_and_yields_every_result():
 
 def test_run_tasks_in_spawned_workers_gives_the_same_results():
     assert sorted(run_tasks(Square(), [1, 2, 3], workers=2)) == [2, 5, 10]
+
+
+def test_a_folder_without_results_takes_a_new_configuration(tmp_path):
+    """A run that failed before its first task (a bad --checkpoint) must not block the corrected command."""
+    run = tmp_path / "run"
+    prepare_folder(run, {"checkpoint": "bad.pt"})
+    (run / "episodes.jsonl").write_text("")  # opened, nothing written
+    prepare_folder(run, {"checkpoint": "good.pt"})
+    assert json.loads((run / "config.json").read_text())["checkpoint"] == "good.pt"
+    (run / "episodes.jsonl").write_text('{"key": "a"}\n')
+    with pytest.raises(SystemExit, match="different configuration"):
+        prepare_folder(run, {"checkpoint": "other.pt"})
+
+
+HOLD_LOCK = """
+import ast, sys
+from common.jobs import prepare_folder
+prepare_folder(sys.argv[1], {"policy": "a"}, shard=ast.literal_eval(sys.argv[2]))
+print("held", flush=True)
+sys.stdin.read()
+"""
+
+
+def _hold(folder, shard=None):
+    """Another process that prepares ``folder`` (for ``shard``) and holds it until its stdin closes."""
+    root = Path(__file__).resolve().parents[1]
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(folder), repr(shard)], cwd=root, text=True,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, env={**os.environ, "PYTHONPATH": str(root)})
+    assert holder.stdout.readline().strip() == "held"
+    return holder
+
+
+def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path):
+    holder = _hold(tmp_path / "run")
+    try:
+        with pytest.raises(SystemExit, match=rf"in use by another run \(pid {holder.pid}\)"):
+            prepare_folder(tmp_path / "run", {"policy": "a"})
+    finally:
+        holder.communicate("", timeout=60)
+    prepare_folder(tmp_path / "run", {"policy": "a"})  # released when its holder ends
+    prepare_folder(tmp_path / "run", {"policy": "a"})  # and this process may prepare it again
+
+
+def test_shards_of_one_job_share_a_folder_but_not_a_shard(tmp_path):
+    holder = _hold(tmp_path / "run", (0, 2))
+    try:
+        with pytest.raises(SystemExit, match="in use by another run"):
+            prepare_folder(tmp_path / "run", {"policy": "a"}, shard=(0, 2))  # the same shard twice
+        with pytest.raises(SystemExit, match=r"in use by another run \(the shards of a job array\)"):
+            prepare_folder(tmp_path / "run", {"policy": "a"})  # an unsharded run would redo the shard's tasks
+        prepare_folder(tmp_path / "run", {"policy": "a"}, shard=(1, 2))  # the other shard runs beside it
+    finally:
+        holder.communicate("", timeout=60)
+
+
+@pytest.mark.parametrize("tail", ['{"key": "b", "v"\n', '{"key": "b", "v"', "\x00\x17garbage\n\n"])
+def test_a_torn_or_corrupt_last_line_is_quarantined(tmp_path, tail):
+    path = tmp_path / "log.jsonl"
+    path.write_text('{"key": "a"}\n' + tail)
+    assert JsonlLog(path).keys() == {"a"}
+    with JsonlLog(path) as log:
+        log.append({"key": "c"})
+    assert [r["key"] for r in read_jsonl(path)] == ["a", "c"]
+    with JsonlLog(path) as log:  # a later run appends after good lines only
+        log.append({"key": "d"})
+    assert [r["key"] for r in read_jsonl(path)] == ["a", "c", "d"]
+    assert (tmp_path / "log.jsonl.corrupt").read_text().rstrip("\n") == tail.rstrip("\n")
+
+
+def test_a_good_last_line_without_newline_is_kept(tmp_path):
+    path = tmp_path / "log.jsonl"
+    path.write_text('{"key": "a"}\n{"key": "b"}')
+    with JsonlLog(path) as log:
+        log.append({"key": "c"})
+    assert [r["key"] for r in read_jsonl(path)] == ["a", "b", "c"]
+    assert not (tmp_path / "log.jsonl.corrupt").exists()
