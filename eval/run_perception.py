@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import sys
 import time
 import zlib
@@ -28,7 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script 
 
 from baselines.detectors import DETECTORS, DEFAULT_NUM_KEYPOINTS, make_detector  # noqa: E402
 from common.jobs import JsonlLog, Worker, prepare_folder, run_tasks  # noqa: E402
-from envs.categories import categories_for_split  # noqa: E402
+from envs.categories import categories_for_split, check_categories  # noqa: E402
+from envs.cli import parse_list  # noqa: E402
 from eval.perception import RR_THRESHOLDS, pair_metrics, relative_motion  # noqa: E402
 from eval.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs  # noqa: E402
 from policies.base import KeypointDetector  # noqa: E402
@@ -159,13 +161,29 @@ def write_figure(out: Path, root: Path, records: list[dict], title: str) -> None
 
 
 # ------------------------------------------------------------------------------------------------ driver
+def check_data_split(root: Path, split: str) -> None:
+    """Refuse (``SystemExit``) sequences of another split: scoring training instances as test data would report
+    numbers on objects the detector was trained on. The split is the one ``make_dataset`` recorded in
+    ``root/config.json``."""
+    path = root / "config.json"
+    if not path.is_file():
+        raise SystemExit(f"{root}: no config.json naming the split of its sequences (written by "
+                         f"`python -m transporter.make_dataset`); cannot check it is {split} data")
+    recorded = json.loads(path.read_text()).get("split")
+    if recorded != split:
+        raise SystemExit(f"{root} holds {recorded} sequences (its config.json), not {split}; pass the {split} "
+                         f"data folder with --data")
+
+
 def run(args: argparse.Namespace) -> Path:
     root, out = Path(args.data), Path(args.out)
     split_categories = categories_for_split(args.split)
-    categories = list(args.categories or split_categories)
-    bad = [c for c in categories if c not in split_categories]
-    if bad:
-        raise SystemExit(f"categories {bad} are not in split {args.split}; valid: {', '.join(split_categories)}")
+    try:
+        categories = check_categories(args.categories or list(split_categories), split_categories,
+                                      f"split {args.split}")
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
+    check_data_split(root, args.split)
     detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint)
     pairs = evaluation_pairs(root, categories, args.pairs_per_category, args.pair_seed)
     short = {c: sum(p.category == c for p in pairs) for c in categories}
@@ -204,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--detector", required=True, choices=DETECTORS, help="keypoint detector to evaluate")
     p.add_argument("--checkpoint", help="model checkpoint for the transporter detector")
     p.add_argument("--split", required=True, choices=SPLITS, help="test split")
-    p.add_argument("--categories", type=lambda s: s.split(","), help="comma-separated categories (default: all)")
+    p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
     p.add_argument("--pairs-per-category", type=int, default=DEFAULT_PAIRS_PER_CATEGORY,
                    help="evaluation pairs per category (default: %(default)s, the paper's)")
     p.add_argument("--mask", action=argparse.BooleanOptionalAction, default=False,

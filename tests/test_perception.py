@@ -3,6 +3,7 @@ metrics, and each detector on one pair."""
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -250,3 +251,32 @@ def test_run_perception_end_to_end_and_resume(tiny_root, tmp_path, capsys):
     with pytest.raises(SystemExit, match="does not exist"):
         run_perception.main(["--detector", "transporter", "--checkpoint", str(tmp_path / "missing.pt"),
                              "--split", "test_seen", "--data", str(tiny_root), "--out", str(tmp_path / "t")])
+
+
+def test_run_perception_refuses_sequences_of_another_split(tiny_root, tmp_path):
+    train = tmp_path / "train"
+    shutil.copytree(tiny_root, train)
+    config = json.loads((train / "config.json").read_text())
+    (train / "config.json").write_text(json.dumps({**config, "split": "train"}))
+    argv = ["--detector", "random", "--split", "test_seen", "--categories", ",".join(CATEGORIES), "--data", str(train),
+            "--out", str(tmp_path / "out")]
+    with pytest.raises(SystemExit, match="holds train sequences .* not test_seen"):
+        run_perception.main(argv)
+    (train / "config.json").unlink()
+    with pytest.raises(SystemExit, match="no config.json naming the split"):
+        run_perception.main(argv)
+    with pytest.raises(SystemExit, match=r"unknown category \['laptop'\].*did you mean 'Laptop'"):
+        run_perception.main([*argv[:5], "laptop", *argv[6:]])
+    assert not (tmp_path / "out").exists()
+
+
+def test_make_dataset_regenerates_a_truncated_file_on_rerun(tiny_root, tmp_path, capsys):
+    root = tmp_path / "data"
+    shutil.copytree(tiny_root, root)
+    truncated = root / "Laptop" / "26_0.npz"
+    truncated.write_bytes(truncated.read_bytes()[:1000])
+    make_dataset.main([*TINY, "--shard", "0/6", "--out", str(root)])
+    captured = capsys.readouterr()
+    assert "1 already done, 1 to generate" in captured.out and "regenerating" in captured.err
+    again, first = load_sequence(truncated), load_sequence(tiny_root / "Laptop" / "26_0.npz")
+    np.testing.assert_array_equal(again["points"], first["points"])

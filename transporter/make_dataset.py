@@ -9,7 +9,8 @@ For each instance and sequence k: a random yaw U(±45°), UMPNet's initial-value
 docs/paper_notes.md §3.1), is set to lower + f·range for T fractions f evenly spaced in [0.1, 1.0] (the authors used
 31 states 0.10…1.00). Each state is rendered by the env's three cameras (``envs.cameras``), fused, and sampled to N
 points. Everything is deterministic in (seed, split, category, instance, k), so shards and reruns give the same
-files. A file is written atomically, and a rerun skips the files that exist; ``--shard i/n`` takes every n-th task.
+files. A file is written atomically, and a rerun skips the files that exist and read back whole (others are
+regenerated); ``--shard i/n`` takes every n-th task.
 Format: ``transporter.sequences``.
 """
 from __future__ import annotations
@@ -31,7 +32,7 @@ from envs.categories import SPLITS
 from envs.cli import parse_resolution, parse_shard
 from envs.episodes import sample_initial_qpos, sample_yaw
 from envs.scene import ArticulatedScene
-from transporter.sequences import save_sequence, sequence_path
+from transporter.sequences import load_sequence, save_sequence, sequence_path
 
 DEFAULT_FRAMES = 11  # 0.1..1.0 in steps of 0.09 of the range: the authors' 31 states cost too much on 2 cores
 DEFAULT_POINTS = 4096
@@ -139,6 +140,19 @@ class SequenceWorker(Worker):
 
 
 # ------------------------------------------------------------------------------------------------ driver
+def _finished(path: Path) -> bool:
+    """Whether ``path`` holds a readable sequence: a truncated or garbled file (a full disk, a copy cut short) is
+    regenerated, not counted as done (files are written atomically, so this is never a live writer's file)."""
+    if not path.exists():
+        return False
+    try:
+        load_sequence(path)
+    except ValueError as exc:
+        print(f"regenerating {path}: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
 def generate(args: argparse.Namespace) -> None:
     out = Path(args.out)
     per_instance = (DEFAULT_SEQUENCES_PER_INSTANCE[args.split] if args.sequences_per_instance is None
@@ -147,9 +161,9 @@ def generate(args: argparse.Namespace) -> None:
     config = {"split": args.split, "categories": args.categories, "asset_root": args.asset_root,
               "sequences_per_instance": per_instance, "frames": args.frames, "points": args.points,
               "camera_resolution": list(args.camera_resolution), "seed": args.seed}
-    prepare_folder(out, config)
+    prepare_folder(out, config, shard=args.shard)
     tasks = shard_tasks(tasks, args.shard)
-    todo = [t for t in tasks if not t.path(out).exists()]
+    todo = [t for t in tasks if not _finished(t.path(out))]
     print(f"{args.split}: {len(tasks)} sequences ({per_instance} per instance, {args.frames} frames, "
           f"{args.points} points), {len(tasks) - len(todo)} already done, {len(todo)} to generate -> {out}")
     worker = SequenceWorker(args.split, args.seed, args.frames, args.points, tuple(args.camera_resolution), out)
