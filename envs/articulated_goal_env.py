@@ -389,7 +389,6 @@ class ArticulatedGoalEnv(gym.Env):
         world = getattr(self, "world", None)
         if world is not None:
             world.unload()
-            world.scene.clear()
         self.world = self.cameras = self.gripper = self.episode = None
         self._joint_cache = {}
         self.closed = True
