@@ -6,7 +6,7 @@
 The losses come from the run's ``log.csv`` (``transporter.train``). ACKD (paper §4.3) is measured on fixed pairs of
 the validation sequences (``eval.perception_pairs``, no mask) for every checkpoint ``*.pt`` under ``--snapshots``
 (e.g. ``step_<k>.pt`` files kept during training) plus the run's ``last.pt``; each checkpoint's figures are cached
-in ``OUT.json`` beside the figure, so a rerun only scores new snapshots.
+in ``results/plot_training/<figure name>.json``, so a rerun only scores new snapshots.
 """
 from __future__ import annotations
 
@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> None:
     checkpoints = sorted(args.snapshots.glob("*.pt")) if args.snapshots else []
     if (args.run / "last.pt").is_file():
         checkpoints.append(args.run / "last.pt")
-    cache_path = args.out.with_suffix(".json")
+    cache_path = Path("results/plot_training") / f"{args.out.stem}.json"
     cache = json.loads(cache_path.read_text()) if cache_path.is_file() else {}
     for path in tqdm(checkpoints, desc="validation ACKD", unit="checkpoint"):
         key = f"{path.resolve()}:{path.stat().st_mtime_ns}"
