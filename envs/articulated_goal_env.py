@@ -94,7 +94,8 @@ class ArticulatedGoalEnv(gym.Env):
     crossing the goal). Truncated after the category's step budget: UMPNet's ``step_num_dict`` plus one step.
 
     ## Info
-    ``normalized_distance`` (strict), ``normalized_distance_paper``, ``success``, ``success_paper``, ``d0``,
+    ``normalized_distance`` (strict), ``normalized_distance_paper``, ``success``, ``success_paper``, ``is_success``
+    (success under ``scoring``, the key SB3's ``rollout/success_rate`` and ``EvalCallback`` read), ``d0``,
     ``distance`` (rad or m), ``attached``, ``on_target_link``, ``category``, ``instance``, ``joint_type``, ``step``,
     ``max_steps``.
 
@@ -298,8 +299,7 @@ class ArticulatedGoalEnv(gym.Env):
             ep.cloud = self.cameras.capture(obj.link_index_of_entity)
         ep.steps += 1
         reward = ep.progress.update(float(self.world.qpos()[ep.spec.target_joint]))
-        success = ep.progress.success if self.scoring == "strict" else ep.progress.success_paper
-        terminated = bool(success)
+        terminated = self._succeeded(ep.progress)
         truncated = bool(not terminated and ep.steps >= ep.max_steps)
         ep.done = terminated or truncated
         return self._observe(), reward, terminated, truncated, self._info(attached, on_target)
@@ -342,11 +342,16 @@ class ArticulatedGoalEnv(gym.Env):
         return np.concatenate([[q, q_goal, q_goal - q, hi - lo, float(ep.joint_type == "revolute")],
                                axis, origin, grasp]).astype(np.float32)
 
+    def _succeeded(self, progress: EpisodeProgress) -> bool:
+        """Success under this env's ``scoring`` rule: what terminates the episode, and ``info["is_success"]``."""
+        return bool(progress.success if self.scoring == "strict" else progress.success_paper)
+
     def _info(self, attached: bool, on_target: bool) -> dict[str, Any]:
         ep = self.episode
         p = ep.progress
         return {"normalized_distance": p.normalized_distance, "normalized_distance_paper": p.normalized_distance_paper,
-                "success": p.success, "success_paper": p.success_paper, "d0": p.d0, "distance": p.distance,
+                "success": p.success, "success_paper": p.success_paper, "is_success": self._succeeded(p),
+                "d0": p.d0, "distance": p.distance,
                 "attached": attached, "on_target_link": on_target, "category": ep.spec.category,
                 "instance": ep.spec.instance, "joint_type": ep.joint_type, "step": ep.steps,
                 "max_steps": ep.max_steps}

@@ -180,7 +180,7 @@ def test_learned_policies_run_episodes_deterministically(trained, door_env):
 
 
 # ------------------------------------------------------------------------------------------------ SB3 agent
-from baselines.sb3_agent.action_adapter import NormalizedSuctionActions, to_env_action  # noqa: E402
+from envs.wrappers import NormalizedSuctionActions, to_env_action  # noqa: E402
 from baselines.sb3_agent.agent import env_kwargs, load_agent, save_agent  # noqa: E402
 from baselines.sb3_agent.features import PointCloudPairExtractor  # noqa: E402
 

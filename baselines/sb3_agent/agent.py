@@ -8,8 +8,8 @@ from pathlib import Path
 
 import gymnasium as gym
 
-from baselines.sb3_agent.action_adapter import NormalizedSuctionActions
 from common.checkpoint import CheckpointError
+from envs.wrappers import NormalizedSuctionActions
 
 ALGORITHM = "PPO"
 NUM_POINTS = 512  # points per cloud the agent sees: the extractor's nearest-neighbour channel is O(N²)
