@@ -7,36 +7,35 @@ code divided by the total category count instead: docs/paper_notes.md §5.7).
 from __future__ import annotations
 
 import csv
-import math
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+from scipy import stats
 
 from common.jobs import read_jsonl
 from envs.categories import ALL_CATEGORIES, TEST_CATEGORIES, TRAIN_CATEGORIES
 
-Z95 = 1.959964
+CONFIDENCE = 0.95
 BOOTSTRAP_SAMPLES = 2000
 
 
 def wilson_interval(successes: int, n: int) -> tuple[float, float]:
+    """The 95% Wilson score interval of a success rate (``scipy.stats.binomtest``); NaNs for no episodes."""
     if n == 0:
         return (float("nan"), float("nan"))
-    p = successes / n
-    denom = 1 + Z95**2 / n
-    centre = (p + Z95**2 / (2 * n)) / denom
-    half = Z95 * math.sqrt(p * (1 - p) / n + Z95**2 / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    ci = stats.binomtest(int(successes), int(n)).proportion_ci(CONFIDENCE, method="wilson")
+    return (float(ci.low), float(ci.high))
 
 
 def bootstrap_interval(values: list[float], seed: int = 0) -> tuple[float, float]:
-    if not values:
-        return (float("nan"), float("nan"))
-    v = np.asarray(values, dtype=float)
-    rng = np.random.default_rng(seed)
-    means = v[rng.integers(0, len(v), size=(BOOTSTRAP_SAMPLES, len(v)))].mean(axis=1)
-    return (float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5)))
+    """The 95% percentile-bootstrap interval of a mean, seeded (``scipy.stats.bootstrap``); one value is its own
+    interval, no values give NaNs."""
+    if len(values) < 2:  # scipy needs two observations
+        return (float(values[0]), float(values[0])) if values else (float("nan"), float("nan"))
+    res = stats.bootstrap((np.asarray(values, dtype=float),), np.mean, n_resamples=BOOTSTRAP_SAMPLES,
+                          confidence_level=CONFIDENCE, method="percentile", rng=np.random.default_rng(seed))
+    return (float(res.confidence_interval.low), float(res.confidence_interval.high))
 
 
 def read_episodes(path: str | Path) -> list[dict]:

@@ -6,7 +6,6 @@
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
 import numpy as np
@@ -15,20 +14,16 @@ WINDOW = 100  # episodes in the rolling mean
 
 
 def read_monitor(run: str | Path) -> dict[str, np.ndarray]:
-    """Episodes of a run in order (all ``monitor-*.csv`` segments of resumed runs): steps (cumulative), return,
-    success."""
-    files = sorted(Path(run).glob("monitor-*.monitor.csv"))
-    if not files:
-        raise FileNotFoundError(f"{run}: no monitor-*.monitor.csv files (not an SB3 training run folder?)")
-    returns, lengths, success = [], [], []
-    for f in files:
-        with open(f) as fh:
-            fh.readline()  # the JSON header line
-            for row in csv.DictReader(fh):
-                returns.append(float(row["r"]))
-                lengths.append(int(row["l"]))
-                success.append(row.get("success", "False") == "True")
-    return {"steps": np.cumsum(lengths), "return": np.array(returns), "success": np.array(success, float)}
+    """Episodes of a run in time order, from all ``monitor-*.monitor.csv`` segments of resumed runs (SB3's
+    ``load_results``): steps (cumulative), return, success, and time (s since the first segment started)."""
+    from stable_baselines3.common.monitor import LoadMonitorResultsError, load_results
+    try:
+        episodes = load_results(str(run))
+    except LoadMonitorResultsError as exc:
+        raise FileNotFoundError(f"{run}: no monitor-*.monitor.csv files (not an SB3 training run folder?)") from exc
+    success = episodes["success"].to_numpy(bool) if "success" in episodes else np.zeros(len(episodes), bool)
+    return {"steps": np.cumsum(episodes["l"].to_numpy(int)), "return": episodes["r"].to_numpy(float),
+            "success": success.astype(float), "time": episodes["t"].to_numpy(float)}
 
 
 def rolling(x: np.ndarray, window: int = WINDOW) -> np.ndarray:

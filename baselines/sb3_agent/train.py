@@ -2,31 +2,38 @@
 
     python -m baselines.sb3_agent.train --obs-mode pointcloud --timesteps 24000 --out runs/sb3_ppo
     python -m baselines.sb3_agent.train --obs-mode state --timesteps 24000 --out runs/sb3_ppo_state
-    python -m baselines.sb3_agent.train ... --resume          # continue an interrupted run from OUT/last.zip
+    python -m baselines.sb3_agent.train ... --resume          # continue an interrupted run from OUT/checkpoints
 
 PPO, not SAC: on two CPU cores the rendering env is the bottleneck and SAC's one gradient step per env step over
 a replay of point-cloud pairs would cost more than the env itself; PPO's few epochs per rollout are cheap, and it
 runs the envs in parallel processes (``SubprocVecEnv``). Actions go through the normalized adapter
-(``action_adapter``), point-cloud observations through :class:`PointCloudPairExtractor`. Every ``--save-every`` steps
-``OUT/last.zip`` is rewritten (atomically); the end writes ``OUT/model.zip`` and ``OUT/learning_curve.png``.
-Episode returns and success go to ``OUT/monitor-<segment>.monitor.csv``.
+(``envs.wrappers.NormalizedSuctionActions``), point-cloud observations through :class:`PointCloudPairExtractor`.
+
+SB3's own tools do the bookkeeping: ``CheckpointCallback`` saves ``OUT/checkpoints/ppo_<steps>_steps.zip`` every
+``--save-every`` steps (and once more when training stops, however it stops), ``--resume`` continues the newest;
+``progress_bar=True`` shows progress; ``VecMonitor`` writes episode returns and success to
+``OUT/monitor-<segment>.monitor.csv``; with TensorBoard installed (the ``tensorboard`` extra) the SB3 logs,
+``rollout/success_rate`` included (``info["is_success"]``), go to ``OUT/tensorboard``. The end writes
+``OUT/model.zip`` (with our metadata, ``agent.save_agent``) and ``OUT/learning_curve.png``.
 """
 from __future__ import annotations
 
 import argparse
-import time
+import importlib.util
+import re
 from datetime import datetime, timezone
 from pathlib import Path
 
 import torch
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
-from baselines.sb3_agent.agent import ALGORITHM, TRAIN_RESOLUTION, env_kwargs, make_train_env, read_meta, save_agent
+from baselines.sb3_agent.agent import ALGORITHM, TRAIN_RESOLUTION, env_kwargs, make_train_env, save_agent
 from baselines.sb3_agent.features import PointCloudPairExtractor
-from baselines.sb3_agent.learning_curve import plot
+from baselines.sb3_agent.learning_curve import plot, read_monitor
 from common.checkpoint import git_commit
+from common.jobs import prepare_folder
 
 # PPO settings for short (4-16 step) episodes on a CPU: small rollouts, a few epochs, a moderate initial std.
 PPO_KWARGS = dict(n_steps=128, batch_size=64, n_epochs=5, learning_rate=3e-4, gamma=0.95, gae_lambda=0.95,
@@ -47,76 +54,58 @@ def make_vec_env(obs_mode: str, n: int, seed: int, monitor: Path | None, resolut
     return VecMonitor(venv, str(monitor) if monitor else None, info_keywords=("success",))
 
 
-def build_model(obs_mode: str, venv, seed: int) -> PPO:
+def build_model(obs_mode: str, venv, seed: int, tensorboard_log: str | Path | None = None) -> PPO:
     if obs_mode == "pointcloud":
         policy, kwargs = "MultiInputPolicy", {"features_extractor_class": PointCloudPairExtractor,
                                               "features_extractor_kwargs": {"width": 128}}
     else:
         policy, kwargs = "MlpPolicy", {}
     kwargs.update(net_arch=[128, 128], log_std_init=LOG_STD_INIT)
-    return PPO(policy, venv, seed=seed, device="cpu", policy_kwargs=kwargs, verbose=0, **PPO_KWARGS)
+    return PPO(policy, venv, seed=seed, device="cpu", policy_kwargs=kwargs, verbose=0,
+               tensorboard_log=None if tensorboard_log is None else str(tensorboard_log), **PPO_KWARGS)
 
 
-class PeriodicSave(BaseCallback):
-    """Rewrite OUT/last.zip every ``every`` steps and show progress."""
+CHECKPOINT_PREFIX = "ppo"
 
-    def __init__(self, out: Path, every: int, meta: dict, total: int):
-        super().__init__()
-        self.out, self.every, self.meta, self.total = out, every, meta, total
-        self.last_save = 0
-        self.t0 = time.perf_counter()
-        self.bar = None
 
-    def _on_training_start(self) -> None:
-        from tqdm import tqdm
-        self.bar = tqdm(total=self.total, initial=self.num_timesteps, unit="step")
-        self.last_save = self.num_timesteps
-
-    def _on_step(self) -> bool:
-        self.bar.update(self.num_timesteps - self.bar.n)
-        if self.num_timesteps - self.last_save >= self.every:
-            self.save(self.out / "last.zip")
-            self.last_save = self.num_timesteps
-        return True
-
-    def save(self, path: Path) -> None:
-        wall = self.meta.get("wall_s_before", 0.0) + time.perf_counter() - self.t0
-        save_agent(self.model, path, {**self.meta, "timesteps": int(self.num_timesteps), "wall_s": round(wall, 1),
-                                      "saved": datetime.now(timezone.utc).isoformat(timespec="seconds")})
-
-    def _on_training_end(self) -> None:
-        self.bar.close()
+def latest_checkpoint(folder: Path) -> Path | None:
+    """The ``CheckpointCallback`` file of ``folder`` with the most steps (None if there is none)."""
+    found = [(int(m.group(1)), p) for p in folder.glob(f"{CHECKPOINT_PREFIX}_*_steps.zip")
+             if (m := re.fullmatch(rf"{CHECKPOINT_PREFIX}_(\d+)_steps\.zip", p.name))]
+    return max(found)[1] if found else None
 
 
 def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_000, envs: int = 2, seed: int = 0,
           save_every: int = 1024, resume: bool = False, resolution: tuple[int, int] = TRAIN_RESOLUTION) -> Path:
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(1)
-    segment = len(list(out.glob("monitor-*.monitor.csv")))
-    venv = make_vec_env(obs_mode, envs, seed + segment, out / f"monitor-{segment:02d}", resolution)
+    checkpoints = out / "checkpoints"
+    latest = latest_checkpoint(checkpoints)
+    if latest is not None and not resume:
+        raise SystemExit(f"{out} already holds a run; pass --resume to continue it or use another --out")
     meta = {"algorithm": ALGORITHM, "obs_mode": obs_mode, "env_kwargs": env_kwargs(obs_mode), "split": "train",
             "train_resolution": list(resolution), "envs": envs, "seed": seed, "commit": git_commit(),
             "ppo": PPO_KWARGS, "timesteps_target": timesteps}
-    if resume and (out / "last.zip").exists():
-        before = read_meta(out / "last.zip")
-        if before.get("obs_mode") != obs_mode:
-            raise SystemExit(f"{out}/last.zip was trained with obs_mode={before.get('obs_mode')!r}")
-        model = PPO.load(out / "last.zip", env=venv, device="cpu")
-        meta["wall_s_before"] = before.get("wall_s", 0.0)
-        print(f"resuming {out}/last.zip at {model.num_timesteps} steps")
-    elif (out / "last.zip").exists():
-        raise SystemExit(f"{out} already holds a run; pass --resume to continue it or use another --out")
+    prepare_folder(out, meta, keys=("algorithm", "obs_mode", "env_kwargs", "seed"))  # a resume must agree
+    torch.set_num_threads(1)
+    segment = len(list(out.glob("monitor-*.monitor.csv")))
+    venv = make_vec_env(obs_mode, envs, seed + segment, out / f"monitor-{segment:02d}", resolution)
+    tensorboard = out / "tensorboard" if importlib.util.find_spec("tensorboard") else None
+    if latest is not None:
+        model = PPO.load(latest, env=venv, device="cpu", tensorboard_log=tensorboard)
+        print(f"resuming {latest} at {model.num_timesteps} steps")
     else:
-        model = build_model(obs_mode, venv, seed)
-    callback = PeriodicSave(out, save_every, meta, timesteps)
-    remaining = max(timesteps - model.num_timesteps, 0)
+        model = build_model(obs_mode, venv, seed, tensorboard)
+    saver = CheckpointCallback(max(save_every // envs, 1), str(checkpoints), name_prefix=CHECKPOINT_PREFIX)
     try:
-        model.learn(remaining, callback=callback, reset_num_timesteps=False)
+        model.learn(max(timesteps - model.num_timesteps, 0), callback=saver, reset_num_timesteps=False,
+                    progress_bar=True)
     finally:
-        callback.save(out / "last.zip")
+        model.save(checkpoints / f"{CHECKPOINT_PREFIX}_{model.num_timesteps}_steps.zip")
         venv.close()
-    callback.save(out / "model.zip")
+    elapsed = read_monitor(out)["time"]  # from the first segment's start to the last episode, pauses included
+    save_agent(model, out / "model.zip", {**meta, "timesteps": int(model.num_timesteps),
+                                          "wall_s": round(float(elapsed[-1]), 1) if len(elapsed) else 0.0,
+                                          "saved": datetime.now(timezone.utc).isoformat(timespec="seconds")})
     curve = plot([str(out)], out / "learning_curve.png", [f"PPO ({obs_mode})"])
     print(f"{model.num_timesteps} steps; model -> {out / 'model.zip'}; curve -> {curve}")
     return out / "model.zip"
@@ -130,9 +119,9 @@ def main(argv: list[str] | None = None) -> None:
                    help="env steps in all (default: %(default)s, about an hour on 2 cores for pointcloud)")
     p.add_argument("--envs", type=int, default=2, help="parallel env processes (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--save-every", type=int, default=1024, help="steps between saves of OUT/last.zip")
+    p.add_argument("--save-every", type=int, default=1024, help="steps between checkpoints in OUT/checkpoints")
     p.add_argument("--out", required=True, help="run folder")
-    p.add_argument("--resume", action="store_true", help="continue OUT/last.zip")
+    p.add_argument("--resume", action="store_true", help="continue the newest checkpoint of OUT/checkpoints")
     args = p.parse_args(argv)
     if args.timesteps < 1 or args.envs < 1:
         raise SystemExit("--timesteps and --envs must be positive")
