@@ -5,6 +5,7 @@ fail with ``ErrorFeatureNotPresent``). ``make setup`` runs this check and instal
 """
 from __future__ import annotations
 
+import argparse
 import sys
 
 
@@ -27,7 +28,8 @@ def check() -> str:
     return sapien.render.get_device_summary().strip().splitlines()[0]
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args(argv)
     try:
         device = check()
     except Exception as exc:  # any failure means: no usable Vulkan device

@@ -1,24 +1,31 @@
 """Policies by name, for ``eval/run_benchmark.py``: each entry says how to build it and what env it needs.
 
-It sits in ``eval``, the top of the import stack, because it names the policies of every package below.
+It sits in ``eval``, the top of the import stack, because it names the policies of every package below. A user adds
+a policy with :func:`register_policy` (no edit of this module): it is then a ``run_benchmark`` policy like the
+built-in ones. Factories are module-level functions or ``functools.partial`` of them, so an entry can be sent to
+the worker processes of ``--workers N`` (docs/design.md §3.5).
 """
 from __future__ import annotations
 
+import pickle
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, Callable
 
 import gymnasium as gym
 
+from common.resources import shipped_checkpoint
 from policies.base import Policy
 from policies.keypoint import DEFAULT_GAIN, PAPER_GAIN
 from policies.keypoint_plus import Options
 
+PolicyFactory = Callable[[gym.Env, "str | None", int], Policy]  # (env, checkpoint or None, seed) -> policy
 
 @dataclass(frozen=True)
 class PolicyEntry:
-    factory: Callable[[gym.Env, str | None, int], Policy]  # (env, checkpoint, seed) -> policy
-    env_kwargs: dict = field(default_factory=dict)
+    factory: PolicyFactory
+    env_kwargs: dict = field(default_factory=dict)  # gym.make arguments the policy needs, e.g. {"obs_mode": "state"}
     description: str = ""
     # Loads the checkpoint the factory would use (None: the default one), so a bad file fails before any env is
     # built; None for a policy that takes no checkpoint.
@@ -49,12 +56,10 @@ def _random_action(env, checkpoint, seed):
     return RandomActionPolicy(seed)
 
 
-def _keypoint_with(detector_name: str):
-    def factory(env, checkpoint, seed):
-        from baselines.detectors import make_detector
-        from policies.keypoint import KeypointPolicy
-        return KeypointPolicy(make_detector(detector_name, seed=seed))
-    return factory
+def _keypoint_with(detector_name: str, env, checkpoint, seed):
+    from baselines.detectors import make_detector
+    from policies.keypoint import KeypointPolicy
+    return KeypointPolicy(make_detector(detector_name, seed=seed))
 
 
 def _oracle_keypoints(env, checkpoint, seed):
@@ -68,53 +73,42 @@ def _load_transporter(checkpoint):
     return TransporterDetector.from_checkpoint(checkpoint)
 
 
-def _transporter_keypoints(gain: float):
-    def factory(env, checkpoint, seed):
-        from policies.keypoint import KeypointPolicy
-        return KeypointPolicy(_load_transporter(checkpoint), gain=gain)
-    return factory
+def _transporter_keypoints(gain: float, env, checkpoint, seed):
+    from policies.keypoint import KeypointPolicy
+    return KeypointPolicy(_load_transporter(checkpoint), gain=gain)
 
 
-def _keypoint_plus(without: str | None = None):
+def _keypoint_plus(without: str | None, env, checkpoint, seed):
     """``keypoint+`` on the Transporter; ``without`` names the element switched off (ablation)."""
-    def factory(env, checkpoint, seed):
-        from policies.keypoint_plus import KeypointPlusPolicy
-        options = Options.without(without) if without else Options()
-        return KeypointPlusPolicy(_load_transporter(checkpoint), options, seed=seed)
-    return factory
+    from policies.keypoint_plus import KeypointPlusPolicy
+    options = Options.without(without) if without else Options()
+    return KeypointPlusPolicy(_load_transporter(checkpoint), options, seed=seed)
 
 
-CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
+def _learned(kind: str, default: str, env, checkpoint, seed, goal_mask: bool = True):
+    """A learned baseline, on ``checkpoint`` or its shipped checkpoint ``default`` (``common.resources``)."""
+    path = Path(checkpoint) if checkpoint else shipped_checkpoint(default)
+    if kind == "inverse":
+        from baselines.inverse.policy import InversePolicy
+        return InversePolicy(path, seed, goal_mask)
+    if kind == "where2act":
+        from baselines.where2act.policy import Where2ActPolicy
+        return Where2ActPolicy(path, seed, goal_mask)
+    from baselines.sb3_agent.policy import SB3Policy
+    return SB3Policy(env, path, seed=seed)
 
 
-def _learned(kind: str, default: str, goal_mask: bool = True):
-    """A factory for a learned baseline whose shipped checkpoint is ``checkpoints/<default>``."""
-    def factory(env, checkpoint, seed):
-        path = Path(checkpoint) if checkpoint else CHECKPOINTS / default
-        if kind == "inverse":
-            from baselines.inverse.policy import InversePolicy
-            return InversePolicy(path, seed, goal_mask)
-        if kind == "where2act":
-            from baselines.where2act.policy import Where2ActPolicy
-            return Where2ActPolicy(path, seed, goal_mask)
-        from baselines.sb3_agent.policy import SB3Policy
-        return SB3Policy(env, path, seed=seed)
-    return factory
-
-
-def _learned_checkpoint(kind: str, default: str):
+def _learned_checkpoint(kind: str, default: str, checkpoint):
     """Loads the checkpoint of a learned baseline (what its factory's policy class loads)."""
-    def load(checkpoint):
-        path = Path(checkpoint) if checkpoint else CHECKPOINTS / default
-        if kind == "inverse":
-            from baselines.inverse.policy import load_inverse
-            return load_inverse(path)
-        if kind == "where2act":
-            from baselines.where2act.policy import load_where2act
-            return load_where2act(path)
-        from baselines.sb3_agent.agent import load_agent
-        return load_agent(path)
-    return load
+    path = Path(checkpoint) if checkpoint else shipped_checkpoint(default)
+    if kind == "inverse":
+        from baselines.inverse.policy import load_inverse
+        return load_inverse(path)
+    if kind == "where2act":
+        from baselines.where2act.policy import load_where2act
+        return load_where2act(path)
+    from baselines.sb3_agent.agent import load_agent
+    return load_agent(path)
 
 
 def _sb3_env_kwargs(obs_mode: str) -> dict:
@@ -123,43 +117,75 @@ def _sb3_env_kwargs(obs_mode: str) -> dict:
 
 
 POLICIES: dict[str, PolicyEntry] = {
-    "keypoint": PolicyEntry(_transporter_keypoints(DEFAULT_GAIN), {},
+    "keypoint": PolicyEntry(partial(_transporter_keypoints, DEFAULT_GAIN), {},
                             "the paper's policy on 3D Implicit Transporter keypoints", _load_transporter),
-    "keypoint-paper-gain": PolicyEntry(_transporter_keypoints(PAPER_GAIN), {},
+    "keypoint-paper-gain": PolicyEntry(partial(_transporter_keypoints, PAPER_GAIN), {},
                                        "the same with the paper's gain λ = 8", _load_transporter),
-    "keypoint+": PolicyEntry(_keypoint_plus(), {}, "the keypoint policy that does not give up, on the same detector",
-                             _load_transporter),
-    **{f"keypoint+-no-{name}": PolicyEntry(_keypoint_plus(name), {}, f"keypoint+ without its {name} element",
-                                           _load_transporter)
+    "keypoint+": PolicyEntry(partial(_keypoint_plus, None), {},
+                             "the keypoint policy that does not give up, on the same detector", _load_transporter),
+    **{f"keypoint+-no-{name}": PolicyEntry(partial(_keypoint_plus, name), {},
+                                           f"keypoint+ without its {name} element", _load_transporter)
        for name in Options.names()},
     "oracle": PolicyEntry(_oracle, {"privileged": True}, "ground-truth articulation (upper bound)"),
     "oracle-kp": PolicyEntry(_oracle_keypoints, {}, "the keypoint policy on ground-truth keypoints"),
-    "random-kp": PolicyEntry(_keypoint_with("random"), {}, "the keypoint policy on random keypoints"),
-    "iss-kp": PolicyEntry(_keypoint_with("iss"), {}, "the keypoint policy on ISS+FPFH keypoints"),
-    "inverse": PolicyEntry(_learned("inverse", "inverse.pt"), {},
+    "random-kp": PolicyEntry(partial(_keypoint_with, "random"), {}, "the keypoint policy on random keypoints"),
+    "iss-kp": PolicyEntry(partial(_keypoint_with, "iss"), {}, "the keypoint policy on ISS+FPFH keypoints"),
+    "inverse": PolicyEntry(partial(_learned, "inverse", "inverse.pt"), {},
                            "Agrawal et al.'s inverse model on (current, goal) clouds",
-                           _learned_checkpoint("inverse", "inverse.pt")),
-    "inverse-nomask": PolicyEntry(_learned("inverse", "inverse.pt", goal_mask=False), {},
+                           partial(_learned_checkpoint, "inverse", "inverse.pt")),
+    "inverse-nomask": PolicyEntry(partial(_learned, "inverse", "inverse.pt", goal_mask=False), {},
                                   "the inverse model without UMPNet's goal-difference mask (ablation)",
-                                  _learned_checkpoint("inverse", "inverse.pt")),
-    "where2act": PolicyEntry(_learned("where2act", "where2act.pt"), {},
+                                  partial(_learned_checkpoint, "inverse", "inverse.pt")),
+    "where2act": PolicyEntry(partial(_learned, "where2act", "where2act.pt"), {},
                              "Where2Act-style actionability + goal-conditioned critic with CEM",
-                             _learned_checkpoint("where2act", "where2act.pt")),
-    "sb3": PolicyEntry(_learned("sb3", "sb3_ppo.zip"), _sb3_env_kwargs("pointcloud"),
+                             partial(_learned_checkpoint, "where2act", "where2act.pt")),
+    "sb3": PolicyEntry(partial(_learned, "sb3", "sb3_ppo.zip"), _sb3_env_kwargs("pointcloud"),
                        "stable-baselines3 PPO on point clouds (PointNet extractor)",
-                       _learned_checkpoint("sb3", "sb3_ppo.zip")),
-    "sb3-state": PolicyEntry(_learned("sb3", "sb3_ppo_state.zip"), _sb3_env_kwargs("state"),
+                       partial(_learned_checkpoint, "sb3", "sb3_ppo.zip")),
+    "sb3-state": PolicyEntry(partial(_learned, "sb3", "sb3_ppo_state.zip"), _sb3_env_kwargs("state"),
                              "stable-baselines3 PPO on the privileged state vector (RL upper bound)",
-                             _learned_checkpoint("sb3", "sb3_ppo_state.zip")),
+                             partial(_learned_checkpoint, "sb3", "sb3_ppo_state.zip")),
     "random-action": PolicyEntry(_random_action, {}, "random point, random direction (floor)"),
 }
 
 
-def make_policy(name: str, env: gym.Env, checkpoint: str | None = None, seed: int = 0) -> Policy:
-    return policy_entry(name).factory(env, checkpoint, seed)
+def register_policy(name: str, factory: PolicyFactory, env_kwargs: dict | None = None, description: str = "",
+                    load_checkpoint: Callable[[str | None], Any] | None = None, replace: bool = False) -> PolicyEntry:
+    """Add a policy to the benchmark under ``name``: ``factory(env, checkpoint, seed)`` builds a ``Policy``
+    (``policies.base``: ``seed``, ``reset``, ``act``) for an env made with ``env_kwargs``. ``checkpoint`` is
+    ``run_benchmark``'s (None by default); a policy that takes one gives ``load_checkpoint``, which the benchmark
+    calls first so a bad file fails before any env is built. A name already taken is refused unless ``replace``."""
+    if not isinstance(name, str) or not name or name != name.strip():
+        raise ValueError(f"policy name must be a non-empty string without surrounding spaces, got {name!r}")
+    if not callable(factory):
+        raise TypeError(f"factory must be callable (env, checkpoint, seed) -> Policy, got {type(factory).__name__}")
+    if env_kwargs is not None and not isinstance(env_kwargs, dict):
+        raise TypeError(f"env_kwargs must be a dict of gym.make arguments, got {type(env_kwargs).__name__}")
+    if name in POLICIES and not replace:
+        raise ValueError(f"policy {name!r} is already registered; pass replace=True to redefine it")
+    POLICIES[name] = entry = PolicyEntry(factory, dict(env_kwargs or {}), description, load_checkpoint)
+    return entry
 
 
 def policy_entry(name: str) -> PolicyEntry:
     if name not in POLICIES:
         raise ValueError(f"unknown policy {name!r}; valid policies: {', '.join(POLICIES)}")
     return POLICIES[name]
+
+
+def build_policy(entry: PolicyEntry, env: gym.Env, checkpoint: str | None = None, seed: int = 0) -> Policy:
+    """The entry's policy for ``env``; ``TypeError`` if the factory returns something that is not a ``Policy``."""
+    policy = entry.factory(env, checkpoint, seed)
+    if not isinstance(policy, Policy):
+        raise TypeError(f"the policy factory {entry.factory!r} returned a {type(policy).__name__}, which lacks "
+                        f"the Policy methods seed(seed), reset(obs, info) and act(obs) (policies/base.py)")
+    return policy
+
+
+def check_picklable(name: str) -> None:
+    """Worker processes receive the entry pickled: a lambda or a function defined inside another one cannot be."""
+    try:
+        pickle.dumps(policy_entry(name))
+    except (pickle.PicklingError, AttributeError, TypeError) as exc:
+        raise ValueError(f"policy {name!r} cannot be sent to worker processes ({exc}); register a module-level "
+                         f"function as its factory, or run with workers=1") from exc

@@ -11,6 +11,9 @@ Episodes are the same for every policy: episode i of (split, category) is drawn 
 interrupted run resumes where it stopped; ``OUT/summary.md`` and ``OUT/summary.csv`` hold the per-category table
 of exactly the episodes this command asked for (a narrower rerun into a folder of a larger run reuses the finished
 episodes and reports only its own). A folder takes one run at a time.
+``--record DIR`` also saves every episode (observations, actions, rewards, infos and a GIF) with
+``envs.recording.RecordEpisode``. From Python: :func:`run_benchmark`, with policies of your own added by
+``eval.registry.register_policy`` (README, "Use it from Python").
 """
 from __future__ import annotations
 
@@ -29,7 +32,7 @@ from common.jobs import JsonlLog, Worker, lock_folder, merge_logs, prepare_folde
 from envs.categories import categories_for_split, check_categories  # noqa: E402
 from envs.cli import parse_list, parse_resolution, parse_shard, positive_int  # noqa: E402
 from envs.episodes import benchmark_seed  # noqa: E402
-from eval.registry import POLICIES, make_policy, policy_entry  # noqa: E402
+from eval.registry import POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry  # noqa: E402
 from eval.summary import write_summary  # noqa: E402
 
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
@@ -65,11 +68,13 @@ class EpisodeWorker(Worker):
     """One env and policy per split, built on first use in each process; a call runs one benchmark episode."""
 
     policy: str
+    entry: PolicyEntry  # carried, not looked up by name: a policy registered in the parent exists only there
     checkpoint: str | None
     seed: int
     env_kwargs: dict
     video: int = 0
     video_dir: str | None = None
+    record_dir: str | None = None
     envs: dict = field(default_factory=dict, repr=False)
 
     def setup(self) -> None:
@@ -80,9 +85,14 @@ class EpisodeWorker(Worker):
         import gymnasium as gym
         import envs  # noqa: F401
         if split not in self.envs:
-            kwargs = {**policy_entry(self.policy).env_kwargs, **self.env_kwargs}
-            env = gym.make("ArticulatedGoal-v0", split=split, **kwargs)
-            self.envs[split] = (env, make_policy(self.policy, env, self.checkpoint, self.seed))
+            kwargs = {**self.entry.env_kwargs, **self.env_kwargs}
+            if self.record_dir is None:
+                env = gym.make("ArticulatedGoal-v0", split=split, **kwargs)
+            else:
+                from envs.recording import RecordEpisode
+                env = RecordEpisode(gym.make("ArticulatedGoal-v0", split=split, render_mode="rgb_array", **kwargs),
+                                    self.record_dir)
+            self.envs[split] = (env, build_policy(self.entry, env, self.checkpoint, self.seed))
         return self.envs[split]
 
     def __call__(self, task: tuple[str, str, int]) -> dict:
@@ -96,6 +106,8 @@ class EpisodeWorker(Worker):
         np.random.seed(seed % 2**32)  # the authors reseed before every episode; here with the episode's own seed
         torch.manual_seed(seed)
         policy.seed(seed)
+        if self.record_dir is not None:
+            env.set_name(f"{split}_{category}_{index}")
         obs, info = env.reset(seed=seed, options={"episode": spec})
         policy.reset(obs, info)
         recorder = None
@@ -129,30 +141,58 @@ class EpisodeWorker(Worker):
                 "spec": spec.to_dict()}
 
 
-def run(args: argparse.Namespace) -> Path:
-    out = Path(args.out)
-    splits = list(SPLITS) if args.split == "all" else [args.split]
-    per_cat = PROTOCOL_EPISODES[args.protocol] if args.episodes_per_category is None else args.episodes_per_category
-    tasks = shard_tasks(episode_tasks(splits, args.categories, per_cat), args.shard)
+def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | None = None,
+                  episodes_per_category: int | None = None, protocol: str = "quick", seed: int = 0,
+                  workers: int = 1, out: str | Path | None = None, checkpoint: str | None = None,
+                  shard: tuple[int, int] | None = None, camera_resolution: tuple[int, int] | None = None,
+                  asset_root: str | None = None, video: int = 0, record: str | Path | None = None) -> list[dict]:
+    """Run ``policy`` (a name of ``eval.registry``, built-in or registered) on the benchmark episodes; returns the
+    summary rows (per category, then the train/test/all means) that ``OUT/summary.md`` tabulates.
+
+    ``split``: ``test_seen``, ``test_unseen`` or ``all`` (both); ``episodes_per_category`` overrides ``protocol``
+    (quick = 10, full = 100); ``out`` defaults to ``results/benchmark/<policy>`` and resumes an interrupted run of
+    the same configuration; ``asset_root`` is the env's (a PartNet-Mobility folder, None for the bundled assets);
+    ``video`` GIFs of the first N episodes per category go to ``OUT/videos``; ``record`` is a folder for
+    ``envs.recording`` files of every episode. Bad arguments raise ``ValueError``; a checkpoint the policy cannot
+    use, or a folder of another run, ``SystemExit`` before anything is written.
+    """
+    entry = policy_entry(policy)
+    if split not in (*SPLITS, "all"):
+        raise ValueError(f"unknown split {split!r}; valid: {', '.join(SPLITS)}, all")
+    if protocol not in PROTOCOL_EPISODES:
+        raise ValueError(f"unknown protocol {protocol!r}; valid: {', '.join(sorted(PROTOCOL_EPISODES))}")
+    splits = list(SPLITS) if split == "all" else [split]
+    if categories is not None:
+        check_categories(categories, tuple(c for s in splits for c in categories_for_split(s)), f"split {split}")
+    per_cat = PROTOCOL_EPISODES[protocol] if episodes_per_category is None else episodes_per_category
+    if per_cat < 1 or workers < 1:
+        raise ValueError(f"episodes_per_category and workers must be positive, got {per_cat} and {workers}")
+    if workers > 1:
+        check_picklable(policy)
+    out = Path(out or f"results/benchmark/{policy}")
+    env_kwargs = {"camera_resolution": list(camera_resolution)} if camera_resolution else {}
+    if asset_root is not None:
+        env_kwargs["asset_root"] = str(asset_root)
+    tasks = shard_tasks(episode_tasks(splits, categories, per_cat), shard)
     try:  # before the folder is touched or an env built: a bad file must not leave a config behind
-        policy_entry(args.policy).check_checkpoint(args.policy, args.checkpoint)
+        entry.check_checkpoint(policy, checkpoint)
     except ValueError as exc:
         raise SystemExit(f"error: {exc}") from None
-    config = {"policy": args.policy, "checkpoint": args.checkpoint, "splits": splits, "categories": args.categories,
-              "episodes_per_category": per_cat, "seed": args.seed, "shard": args.shard,
-              "env_kwargs": args.env_kwargs}
-    prepare_folder(out, config, GUARDED, shard=args.shard)
+    config = {"policy": policy, "checkpoint": checkpoint, "splits": splits, "categories": categories,
+              "episodes_per_category": per_cat, "seed": seed, "shard": shard, "env_kwargs": env_kwargs}
+    prepare_folder(out, config, GUARDED, shard=shard)
     log = JsonlLog(out / "episodes.jsonl")
     done = log.keys()
     todo = [t for t in tasks if task_key(*t) not in done]
-    print(f"{args.policy}: {len(tasks)} episodes ({per_cat} per category, {', '.join(splits)}), "
-          f"{len(tasks) - len(todo)} already done, {len(todo)} to run, {args.workers} worker(s) -> {out}")
-    worker = EpisodeWorker(args.policy, args.checkpoint, args.seed, args.env_kwargs, args.video, str(out / "videos"))
+    print(f"{policy}: {len(tasks)} episodes ({per_cat} per category, {', '.join(splits)}), "
+          f"{len(tasks) - len(todo)} already done, {len(todo)} to run, {workers} worker(s) -> {out}")
+    worker = EpisodeWorker(policy, entry, checkpoint, seed, env_kwargs, video, str(out / "videos"),
+                           None if record is None else str(record))
     t0 = time.perf_counter()
     with log:
-        for record in run_tasks(worker, todo, args.workers, "ep",
+        for result in run_tasks(worker, todo, workers, "ep",
                                 lambda r: {"success": r["success"], "category": r["category"]}):
-            log.append(record)
+            log.append(result)
     elapsed = time.perf_counter() - t0
     if todo:
         print(f"ran {len(todo)} episodes in {elapsed:.0f} s ({60 * len(todo) / elapsed:.1f} episodes/min)")
@@ -160,9 +200,9 @@ def run(args: argparse.Namespace) -> Path:
     others = len(log.keys() - asked)
     if others:
         print(f"{out} also holds {others} episodes outside this command's request; the summary leaves them out")
-    write_summary(out, f"{args.policy} ({', '.join(splits)})", asked)
+    rows = write_summary(out, f"{policy} ({', '.join(splits)})", asked)
     print((out / "summary.md").read_text())
-    return out
+    return rows
 
 
 def merge(folders: list[str], out: str) -> None:
@@ -197,6 +237,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override the env's camera resolution, WxH")
     p.add_argument("--video", type=int, default=0, metavar="N",
                    help="save GIFs of the first N episodes of each category to OUT/videos (default: none)")
+    p.add_argument("--asset-root", help="PartNet-Mobility folder for the env (default: the bundled assets)")
+    p.add_argument("--record", metavar="DIR",
+                   help="save every episode (observations, actions, rewards, infos, GIF) to DIR (envs/recording.py)")
     p.add_argument("--out", help="results folder (default: results/benchmark/<policy>)")
     p.add_argument("--merge", nargs="+", metavar="DIR", help="merge these shard folders into --out and exit")
     p.add_argument("--compare", nargs="+", metavar="DIR", help="write a comparison table of these runs and exit")
@@ -226,9 +269,11 @@ def main(argv: list[str] | None = None) -> None:
             check_categories(args.categories, valid, f"split {args.split}")
         except ValueError as exc:
             parser.error(str(exc))
-    args.env_kwargs = {"camera_resolution": list(args.camera_resolution)} if args.camera_resolution else {}
-    args.out = args.out or f"results/benchmark/{args.policy}"
-    run(args)
+    run_benchmark(args.policy, split=args.split, categories=args.categories,
+                  episodes_per_category=args.episodes_per_category, protocol=args.protocol, seed=args.seed,
+                  workers=args.workers, out=args.out, checkpoint=args.checkpoint, shard=args.shard,
+                  camera_resolution=args.camera_resolution, asset_root=args.asset_root, video=args.video,
+                  record=args.record)
 
 
 if __name__ == "__main__":

@@ -14,12 +14,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from common.resources import shipped_checkpoint
 from transporter.checkpoint import load_model
 from transporter.config import TransporterConfig
 from transporter.model import Transporter
 from transporter.normalize import keypoints_to_world, resample_indices, shared_frame, to_normalized
 
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "transporter_cpu.pt"  # the shipped one
+SHIPPED_CHECKPOINT = "transporter_cpu.pt"  # in the package data (common.resources)
 
 
 class TransporterDetector:
@@ -44,7 +45,7 @@ class TransporterDetector:
                         num_points: int | None = None, seed: int = 0) -> "TransporterDetector":
         """Load a checkpoint written by ``transporter.train`` (default: the shipped one); ``FileNotFoundError`` if
         there is none, ``CheckpointError`` if it is unusable."""
-        path = Path(path) if path else DEFAULT_CHECKPOINT
+        path = Path(path) if path else shipped_checkpoint(SHIPPED_CHECKPOINT)
         if not path.is_file():
             raise FileNotFoundError(f"Transporter checkpoint {path} does not exist (train one with "
                                     f"`python -m transporter.train`, or pass --checkpoint)")

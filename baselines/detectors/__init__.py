@@ -11,7 +11,7 @@ def make_detector(name: str, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, seed: i
                   checkpoint: str | None = None) -> KeypointDetector:
     """A detector by name. ``seed`` seeds the random and oracle draws and the Transporter's input resampling (ISS
     is deterministic); ``checkpoint`` is the learned Transporter's (default: the shipped
-    ``checkpoints/transporter_cpu.pt``)."""
+    ``transporter_cpu.pt``, ``common.resources``)."""
     if name == "random":
         from baselines.detectors.random_points import RandomDetector
         return RandomDetector(num_keypoints, seed)

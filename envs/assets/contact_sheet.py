@@ -83,7 +83,7 @@ def _label(tile: Image.Image, text: str, colour: tuple[int, int, int] = (0, 0, 0
     draw.multiline_text((4, 3), text, fill=colour, font=font)
 
 
-def main(argv: list[str] | None = None) -> Path:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--asset-root", default=None, help="PartNet-Mobility root (default: the bundled assets)")
     parser.add_argument("--categories", default=None, help="comma-separated categories (default: all 19)")
@@ -130,7 +130,6 @@ def main(argv: list[str] | None = None) -> Path:
     if args.readme_out:
         print(f"wrote {save_small(sheet, len(cats), h, Path(args.readme_out))}")
     print(f"done in {time.time() - start:.1f} s")
-    return out
 
 
 def save_small(sheet: Image.Image, rows: int, tile_h: int, path: Path, max_width: int = 1400) -> Path:
