@@ -1,6 +1,5 @@
 """Learned manipulation baselines: interaction collection, the inverse and Where2Act-style models, the SB3 agent."""
 from dataclasses import asdict
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -18,6 +17,7 @@ from baselines.where2act import model as where2act
 from baselines.where2act import train as where2act_train
 from baselines.where2act.policy import Where2ActPolicy, load_where2act
 from common.checkpoint import CheckpointError, save_model_checkpoint
+from common.resources import shipped_checkpoint
 
 TINY = dict(num_points=256, resolution=(160, 120))
 
@@ -180,9 +180,9 @@ def test_learned_policies_run_episodes_deterministically(trained, door_env):
 
 
 # ------------------------------------------------------------------------------------------------ SB3 agent
-from envs.wrappers import NormalizedSuctionActions, to_env_action  # noqa: E402
 from baselines.sb3_agent.agent import env_kwargs, load_agent, save_agent  # noqa: E402
 from baselines.sb3_agent.features import PointCloudPairExtractor  # noqa: E402
+from envs.wrappers import NormalizedSuctionActions, to_env_action  # noqa: E402
 
 
 def test_action_adapter_snaps_onto_the_surface_and_checks_input():
@@ -337,7 +337,7 @@ def test_fit_matches_the_previous_trainer_and_resumes_its_last_pt(name, tmp_path
 
 @pytest.mark.parametrize("name", sorted(MODELS))
 def test_the_shipped_checkpoints_load(name):
-    model = MODELS[name][3](Path(__file__).resolve().parents[1] / "checkpoints" / f"{name}.pt")
+    model = MODELS[name][3](shipped_checkpoint(f"{name}.pt"))
     assert not model.training and model.cfg.num_points > 0
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +15,7 @@ import torch
 from torch.utils.data import default_collate
 
 from common.geometry import kabsch_torch as kabsch
+from common.resources import shipped_checkpoint
 from common.geometry import rotation_axis_angle_torch as rotation_axis_angle
 from transporter import TransporterDetector
 from common.checkpoint import CheckpointError
@@ -410,5 +410,5 @@ def test_training_matches_the_previous_trainer_and_resumes_its_last_pt(data_root
 
 
 def test_the_shipped_checkpoint_loads():
-    model, cfg, meta = load_model(Path(__file__).resolve().parents[1] / "checkpoints" / "transporter_cpu.pt")
+    model, cfg, meta = load_model(shipped_checkpoint("transporter_cpu.pt"))
     assert cfg.name == "cpu" and not model.training and meta["step"] > 0

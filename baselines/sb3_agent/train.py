@@ -13,7 +13,7 @@ SB3's own tools do the bookkeeping: ``CheckpointCallback`` saves ``OUT/checkpoin
 ``--save-every`` steps (and once more when training stops, however it stops), ``--resume`` continues the newest;
 ``progress_bar=True`` shows progress; ``VecMonitor`` writes episode returns and success to
 ``OUT/monitor-<segment>.monitor.csv``; with TensorBoard installed (the ``tensorboard`` extra) the SB3 logs,
-``rollout/success_rate`` included (``info["is_success"]``), go to ``OUT/tensorboard``. The end writes
+``rollout/success_rate`` included (``info["is_success"]``), go to ``OUT/tb`` (as the other trainers'). The end writes
 ``OUT/model.zip`` (with our metadata, ``agent.save_agent``) and ``OUT/learning_curve.png``.
 """
 from __future__ import annotations
@@ -89,7 +89,7 @@ def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_000
     torch.set_num_threads(1)
     segment = len(list(out.glob("monitor-*.monitor.csv")))
     venv = make_vec_env(obs_mode, envs, seed + segment, out / f"monitor-{segment:02d}", resolution)
-    tensorboard = out / "tensorboard" if importlib.util.find_spec("tensorboard") else None
+    tensorboard = out / "tb" if importlib.util.find_spec("tensorboard") else None
     if latest is not None:
         model = PPO.load(latest, env=venv, device="cpu", tensorboard_log=tensorboard)
         print(f"resuming {latest} at {model.num_timesteps} steps")
