@@ -23,10 +23,11 @@ def _scripts() -> list[str]:
 @pytest.mark.slow
 def test_pip_install_into_a_fresh_venv_runs_the_benchmark_outside_the_checkout(tmp_path):
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True)
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
     # A venv made from the project's venv sees the base interpreter's packages, not the project venv's: reuse those
-    # through a .pth (nothing is downloaded; --no-deps and --no-build-isolation use what is installed).
+    # (pip and setuptools included, so the venv's own older copies cannot shadow them) through a .pth. Nothing is
+    # downloaded: --no-deps, --no-build-isolation and no index.
     purelib = subprocess.check_output([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                                       text=True).strip()
     Path(purelib, "_project_dependencies.pth").write_text("\n".join(site.getsitepackages()) + "\n")
@@ -45,6 +46,10 @@ def test_pip_install_into_a_fresh_venv_runs_the_benchmark_outside_the_checkout(t
     subprocess.run([venv / "bin" / "articulated-goal-benchmark", "--policy", "keypoint", "--episodes-per-category",
                     "1", "--categories", "Door", "--out", "out"], cwd=work, env=env, check=True)
     assert "| Door | 1 |" in (work / "out" / "summary.md").read_text()
-    for script in _scripts():
-        subprocess.run([venv / "bin" / script, "--help"], cwd=work, env=env, check=True, stdout=subprocess.DEVNULL)
-    print(f"install, benchmark and {len(_scripts())} --help runs: {time.perf_counter() - t0:.0f} s")
+    # Every console script is installed and its entry point loads (in one process: each would import torch).
+    assert all((venv / "bin" / script).is_file() for script in _scripts())
+    loaded = subprocess.check_output([py, "-c", "from importlib.metadata import entry_points; print(sum(callable("
+                                      "e.load()) for e in entry_points(group='console_scripts') "
+                                      "if e.name.startswith('articulated-goal-')))"], cwd=work, env=env, text=True)
+    assert int(loaded) == len(_scripts())
+    print(f"install, benchmark and {len(_scripts())} entry points: {time.perf_counter() - t0:.0f} s")
