@@ -1,7 +1,7 @@
 """Per-category summaries of benchmark episodes, with 95% confidence intervals, and cross-policy comparisons.
 
 Success rates get Wilson score intervals; mean normalized distances get a seeded percentile bootstrap (so the same
-episodes always give the same table). Train/test means are plain means over the evaluated categories (the authors'
+episodes always give the same table); both from ``scipy.stats``. Train/test means are plain means over the evaluated categories (the authors'
 code divided by the total category count instead: docs/paper_notes.md §5.7).
 """
 from __future__ import annotations
