@@ -14,12 +14,15 @@ Transporter's frame).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 import torch.nn as nn
 
-from transporter.config import CPU_MODEL, ModelConfig
+from common.checkpoint import load_model_checkpoint
+from transporter.config import CPU_MODEL, ModelConfig, dataclass_from_dict
 from transporter.normalize import resample_indices, shared_frame, to_normalized
 from transporter.pointnet2 import PointNet2Cross
 
@@ -73,6 +76,37 @@ class PairEncoder(nn.Module):
     def forward(self, current: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         f_current, f_goal = self.net(current, goal, nearest_offsets(current, goal))
         return f_current, f_goal, torch.cat([f_current.amax(dim=1), f_goal.amax(dim=1)], dim=-1)
+
+
+class PairModel(nn.Module):
+    """A learned baseline on the shared pair encoder. Subclasses add their heads (``joint_dim`` wide inputs) and name
+    their checkpoint format and config dataclass, which :meth:`load` uses:
+    ``class InverseModel(PairModel, format="articulated-goal/inverse", config=InverseConfig)``."""
+
+    FORMAT: str
+    Config: type
+
+    def __init_subclass__(cls, format: str, config: type, **kwargs: Any):
+        super().__init_subclass__(**kwargs)
+        cls.FORMAT, cls.Config = format, config
+
+    def __init__(self, cfg: Any):
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = PairEncoder()
+        self.joint_dim = self.encoder.point_dim + self.encoder.global_dim
+
+    def features(self, current: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """-> per-point features (B, n, C), global features (B, G), joint [point, global] features (B, n, C + G)."""
+        f, _, g = self.encoder(current, goal)
+        return f, g, torch.cat([f, g[:, None].expand(-1, f.shape[1], -1)], dim=-1)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "PairModel":
+        """The model of a checkpoint written by the baselines' trainer (``CheckpointError`` if it is not one)."""
+        model, _ = load_model_checkpoint(
+            path, cls.FORMAT, lambda c: cls(dataclass_from_dict(cls.Config, c, f"{cls.FORMAT} config")))
+        return model
 
 
 def mlp(*widths: int) -> nn.Sequential:

@@ -6,11 +6,13 @@ nothing near it (the keypoint policy's change test, :func:`policies.keypoint.cha
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import torch
 
 from policies.goal_mask import goal_difference_weight
-from baselines.pair_encoder import prepare_pair
+from baselines.pair_encoder import PairModel, prepare_pair
 from policies.keypoint import changed
 
 BAN_RADIUS = 0.05  # m around a failed suction point
@@ -49,10 +51,12 @@ class FailedPoints:
 class PairPolicy:
     """What the learned baselines' policies share: seeding, the failed-point memory, resampling the (current, goal)
     pair, UMPNet's goal-difference mask (``goal_mask=False`` for the ablation without it), the action. Subclasses
-    choose the point and the drag (``choose``)."""
+    choose the point and the drag (``choose``) and name their model (``model_class``), loaded from ``checkpoint``."""
 
-    def __init__(self, model: torch.nn.Module, seed: int = 0, goal_mask: bool = True):
-        self.model = model
+    model_class: type[PairModel]
+
+    def __init__(self, checkpoint: str | Path, seed: int = 0, goal_mask: bool = True):
+        self.model = self.model_class.load(checkpoint)
         self.goal_mask = goal_mask
         self.failed = FailedPoints()
         self.seed(seed)

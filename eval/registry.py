@@ -102,11 +102,11 @@ def _learned_checkpoint(kind: str, default: str, checkpoint):
     """Loads the checkpoint of a learned baseline (what its factory's policy class loads)."""
     path = Path(checkpoint) if checkpoint else shipped_checkpoint(default)
     if kind == "inverse":
-        from baselines.inverse.policy import load_inverse
-        return load_inverse(path)
+        from baselines.inverse.model import InverseModel
+        return InverseModel.load(path)
     if kind == "where2act":
-        from baselines.where2act.policy import load_where2act
-        return load_where2act(path)
+        from baselines.where2act.model import Where2ActModel
+        return Where2ActModel.load(path)
     from baselines.sb3_agent.agent import load_agent
     return load_agent(path)
 

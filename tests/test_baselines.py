@@ -12,10 +12,10 @@ from baselines.fit import FitConfig, fit, split_by_episode
 from baselines.interactions import InteractionData, load_interactions
 from baselines.inverse import model as inverse
 from baselines.inverse import train as inverse_train
-from baselines.inverse.policy import InversePolicy, load_inverse
+from baselines.inverse.policy import InversePolicy
 from baselines.where2act import model as where2act
 from baselines.where2act import train as where2act_train
-from baselines.where2act.policy import Where2ActPolicy, load_where2act
+from baselines.where2act.policy import Where2ActPolicy
 from common.checkpoint import CheckpointError, save_model_checkpoint
 from common.resources import shipped_checkpoint
 
@@ -87,8 +87,10 @@ def test_loading_interactions_labels_motion(interactions, tmp_path):
 
 
 MODELS = {
-    "inverse": (inverse, inverse.InverseModel, inverse.InverseConfig(num_points=128), load_inverse, InversePolicy),
-    "where2act": (where2act, where2act.Where2ActModel, where2act.Where2ActConfig(num_points=128), load_where2act,
+    "inverse": (inverse, inverse.InverseModel, inverse.InverseConfig(num_points=128), inverse.InverseModel.load,
+                InversePolicy),
+    "where2act": (where2act, where2act.Where2ActModel, where2act.Where2ActConfig(num_points=128),
+                  where2act.Where2ActModel.load,
                   Where2ActPolicy),
 }
 

@@ -21,8 +21,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from baselines.interactions import InteractionData
-from baselines.pair_encoder import PairEncoder, mlp, prepare_pair
-from transporter.config import dataclass_from_dict
+from baselines.pair_encoder import PairModel, mlp, prepare_pair
 
 FORMAT = "articulated-goal/inverse"
 
@@ -34,24 +33,16 @@ class InverseConfig:
     hidden: int = 128
     length_weight: float = 10.0  # lengths are O(0.1 m); MSE × 10 keeps the term comparable to the two CEs
 
-    @classmethod
-    def from_dict(cls, d: dict) -> "InverseConfig":
-        return dataclass_from_dict(cls, d, "inverse-model config")
 
-
-class InverseModel(nn.Module):
+class InverseModel(PairModel, format=FORMAT, config=InverseConfig):
     def __init__(self, cfg: InverseConfig = InverseConfig()):
-        super().__init__()
-        self.cfg = cfg
-        self.encoder = PairEncoder()
-        c, g = self.encoder.point_dim, self.encoder.global_dim
-        self.point_head = mlp(c + g, cfg.hidden, 1)
-        self.action_head = mlp(c + g, cfg.hidden, cfg.hidden, 4)
+        super().__init__(cfg)
+        self.point_head = mlp(self.joint_dim, cfg.hidden, 1)
+        self.action_head = mlp(self.joint_dim, cfg.hidden, cfg.hidden, 4)
 
     def forward(self, current: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """-> point logits (B, n), per-point features (B, n, C), global features (B, G)."""
-        f, _, g = self.encoder(current, goal)
-        joint = torch.cat([f, g[:, None].expand(-1, f.shape[1], -1)], dim=-1)
+        f, g, joint = self.features(current, goal)
         return self.point_head(joint).squeeze(-1), f, g
 
     def action(self, point_features: torch.Tensor, g: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -5,27 +5,18 @@ Where2Act-style policy uses it) and after removing points whose drag changed not
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import torch
 
 from baselines.pair_policy import PairPolicy
-from baselines.inverse.model import FORMAT, InverseConfig, InverseModel
-from common.checkpoint import load_model_checkpoint
+from baselines.inverse.model import InverseModel
 from envs.suction import MAX_DISPLACEMENT
 
 MIN_LENGTH = 0.02  # m; a predicted length below this would move nothing measurable
 
 
-def load_inverse(path: str | Path) -> InverseModel:
-    model, _ = load_model_checkpoint(path, FORMAT, lambda c: InverseModel(InverseConfig.from_dict(c)))
-    return model
-
-
 class InversePolicy(PairPolicy):
-    def __init__(self, checkpoint: str | Path, seed: int = 0, goal_mask: bool = True):
-        super().__init__(load_inverse(checkpoint), seed, goal_mask)
+    model_class = InverseModel
 
     def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray) -> tuple[int, np.ndarray, dict]:
         logits, f, g = self.model(*inputs)

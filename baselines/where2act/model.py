@@ -20,8 +20,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from baselines.interactions import InteractionData
-from baselines.pair_encoder import PairEncoder, mlp, prepare_pair
-from transporter.config import dataclass_from_dict
+from baselines.pair_encoder import PairModel, mlp, prepare_pair
 
 FORMAT = "articulated-goal/where2act"
 
@@ -33,24 +32,16 @@ class Where2ActConfig:
     critic_weight: float = 5.0  # rewards are O(0.1-1): MSE × 5 keeps the term comparable to the BCE
     lengths: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2, 0.3)  # m, drag lengths the policy scores
 
-    @classmethod
-    def from_dict(cls, d: dict) -> "Where2ActConfig":
-        return dataclass_from_dict(cls, d, "where2act config")
 
-
-class Where2ActModel(nn.Module):
+class Where2ActModel(PairModel, format=FORMAT, config=Where2ActConfig):
     def __init__(self, cfg: Where2ActConfig = Where2ActConfig()):
-        super().__init__()
-        self.cfg = cfg
-        self.encoder = PairEncoder()
-        c, g = self.encoder.point_dim, self.encoder.global_dim
-        self.actionability = mlp(c + g, cfg.hidden, 1)
-        self.critic = mlp(c + g + 4, cfg.hidden, cfg.hidden, 1)
+        super().__init__(cfg)
+        self.actionability = mlp(self.joint_dim, cfg.hidden, 1)
+        self.critic = mlp(self.joint_dim + 4, cfg.hidden, cfg.hidden, 1)
 
     def forward(self, current: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """-> actionability logits (B, n), per-point joint features [point, global] (B, n, C + G)."""
-        f, _, g = self.encoder(current, goal)
-        joint = torch.cat([f, g[:, None].expand(-1, f.shape[1], -1)], dim=-1)
+        _, _, joint = self.features(current, goal)
         return self.actionability(joint).squeeze(-1), joint
 
     def score(self, joint_features: torch.Tensor, directions: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:

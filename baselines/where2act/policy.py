@@ -8,31 +8,22 @@ moves (``baselines.pair_policy``).
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import torch
 
 from baselines.pair_policy import PairPolicy
 from baselines.directions import cem_directions
-from common.checkpoint import load_model_checkpoint
-from baselines.where2act.model import FORMAT, Where2ActConfig, Where2ActModel
+from baselines.where2act.model import Where2ActModel
 
 TOP_POINTS = 8
 
 
-def load_where2act(path: str | Path) -> Where2ActModel:
-    model, _ = load_model_checkpoint(path, FORMAT, lambda c: Where2ActModel(Where2ActConfig.from_dict(c)))
-    return model
-
-
 class Where2ActPolicy(PairPolicy):
-    def __init__(self, checkpoint: str | Path, seed: int = 0, goal_mask: bool = True):
-        super().__init__(load_where2act(checkpoint), seed, goal_mask)
-        self.lengths = torch.tensor(self.model.cfg.lengths, dtype=torch.float32)
+    model_class = Where2ActModel
 
     def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray) -> tuple[int, np.ndarray, dict]:
         logits, joint = self.model(*inputs)
+        lengths = torch.tensor(self.model.cfg.lengths, dtype=torch.float32)
         score = torch.sigmoid(logits[0]).numpy() * weight
         best = (-np.inf, 0, np.zeros(3), 0.0)
         for row in np.argsort(-score, kind="stable")[:TOP_POINTS]:
@@ -41,13 +32,13 @@ class Where2ActPolicy(PairPolicy):
             def values(dirs: np.ndarray) -> torch.Tensor:
                 """Predicted reward of each direction (k) × each length (m), (k, m)."""
                 d = torch.from_numpy(dirs.astype(np.float32))
-                k, m = len(d), len(self.lengths)
+                k, m = len(d), len(lengths)
                 return self.model.score(feature.expand(k * m, -1), d.repeat_interleave(m, 0),
-                                        self.lengths.repeat(k)).view(k, m)
+                                        lengths.repeat(k)).view(k, m)
 
             direction, value = cem_directions(lambda dirs: values(dirs).max(dim=1).values.numpy(), self.rng)
             if value > best[0]:
-                length = float(self.lengths[int(values(direction[None]).argmax())])
+                length = float(lengths[int(values(direction[None]).argmax())])
                 best = (value, int(row), direction, length)
         value, row, direction, length = best
         return row, direction * length, {"predicted_reward": value}
