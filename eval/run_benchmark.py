@@ -153,8 +153,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     (quick = 10, full = 100); ``out`` defaults to ``results/benchmark/<policy>`` and resumes an interrupted run of
     the same configuration; ``asset_root`` is the env's (a PartNet-Mobility folder, None for the bundled assets);
     ``video`` GIFs of the first N episodes per category go to ``OUT/videos``; ``record`` is a folder for
-    ``envs.recording`` files of every episode. Bad arguments raise ``ValueError``; a checkpoint the policy cannot
-    use, or a folder of another run, ``SystemExit`` before anything is written.
+    ``envs.recording`` files of every episode. Bad arguments, and a checkpoint the policy cannot use, raise
+    ``ValueError`` before anything is written; a folder that another run holds or is using, ``SystemExit``.
     """
     entry = policy_entry(policy)
     if split not in (*SPLITS, "all"):
@@ -174,10 +174,7 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     if asset_root is not None:
         env_kwargs["asset_root"] = str(asset_root)
     tasks = shard_tasks(episode_tasks(splits, categories, per_cat), shard)
-    try:  # before the folder is touched or an env built: a bad file must not leave a config behind
-        entry.check_checkpoint(policy, checkpoint)
-    except ValueError as exc:
-        raise SystemExit(f"error: {exc}") from None
+    entry.check_checkpoint(policy, checkpoint)  # before the folder is touched or an env built: no config left
     config = {"policy": policy, "checkpoint": checkpoint, "splits": splits, "categories": categories,
               "episodes_per_category": per_cat, "seed": seed, "shard": shard, "env_kwargs": env_kwargs}
     prepare_folder(out, config, GUARDED, shard=shard)
@@ -269,11 +266,14 @@ def main(argv: list[str] | None = None) -> None:
             check_categories(args.categories, valid, f"split {args.split}")
         except ValueError as exc:
             parser.error(str(exc))
-    run_benchmark(args.policy, split=args.split, categories=args.categories,
-                  episodes_per_category=args.episodes_per_category, protocol=args.protocol, seed=args.seed,
-                  workers=args.workers, out=args.out, checkpoint=args.checkpoint, shard=args.shard,
-                  camera_resolution=args.camera_resolution, asset_root=args.asset_root, video=args.video,
-                  record=args.record)
+    try:
+        run_benchmark(args.policy, split=args.split, categories=args.categories,
+                      episodes_per_category=args.episodes_per_category, protocol=args.protocol, seed=args.seed,
+                      workers=args.workers, out=args.out, checkpoint=args.checkpoint, shard=args.shard,
+                      camera_resolution=args.camera_resolution, asset_root=args.asset_root, video=args.video,
+                      record=args.record)
+    except ValueError as exc:  # one line, no traceback
+        raise SystemExit(f"error: {exc}") from None
 
 
 if __name__ == "__main__":

@@ -121,6 +121,8 @@ def test_checkpoint_errors_come_before_anything_is_built(tmp_path):
             run_benchmark.main(["--policy", policy, "--checkpoint", str(bad), *ARGS, "--out", str(tmp_path / policy)])
         assert "\n" not in str(exc.value.code)  # one line, no traceback
         assert not (tmp_path / policy / "config.json").exists()  # the corrected command is not blocked
+    with pytest.raises(ValueError, match="unusable checkpoint"):  # from Python: an exception to catch
+        run_benchmark.run_benchmark("inverse", checkpoint=str(bad), categories=["Box"], out=tmp_path / "api")
 
 
 def test_a_narrower_rerun_reports_exactly_what_it_asked_for(full_run, tmp_path, capsys):
