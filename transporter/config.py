@@ -124,6 +124,13 @@ PRESETS: dict[str, TransporterConfig] = {
         data=DataConfig(num_points=1024, on_queries=1024, off_queries=1024),
         train=TrainConfig(batch_size=8, lr=1e-3, max_steps=2000, val_every=250, val_samples=160),
     ),
+    # The 32³ candidate of the equal-wall-time preset comparison (README "Perception: choosing the preset"): the cpu
+    # preset with the paper's next "volume size" up, everything else the same.
+    "cpu-32": TransporterConfig(
+        name="cpu-32", model=replace(CPU_MODEL, grid=32),
+        data=DataConfig(num_points=1024, on_queries=1024, off_queries=1024),
+        train=TrainConfig(batch_size=8, lr=1e-3, max_steps=2000, val_every=250, val_samples=160),
+    ),
     "tiny": TransporterConfig(
         name="tiny",
         model=replace(CPU_MODEL, grid=8, feat_dim=8, hidden_dim=8, unet_f_maps=8, unet_levels=2, point_blocks=2,
