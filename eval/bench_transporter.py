@@ -12,6 +12,7 @@ mixed precision (``common.precision``, before that ``transporter.precision``) tr
 
     python eval/bench_transporter.py                        # both presets
     python eval/bench_transporter.py --presets cpu --threads 1 --train-steps 10
+    python eval/bench_transporter.py --presets cpu --threads 1 --profile 15   # + the top of the step's profile
     git worktree add /tmp/old <commit> && python eval/bench_transporter.py --presets cpu --code /tmp/old . --rounds 3
 """
 from __future__ import annotations
@@ -67,7 +68,7 @@ def bench_inference(preset: str, threads: int, device: str, pairs: int) -> dict:
 
 
 def bench_training(preset: str, threads: int, device: str, steps: int, batch: int | None,
-                   precision: str) -> dict:
+                   precision: str, profile: int = 0) -> dict:
     import torch
     from transporter.config import get_preset
     from transporter.losses import transporter_loss
@@ -121,9 +122,23 @@ def bench_training(preset: str, threads: int, device: str, steps: int, batch: in
         cpu_times.append(time.process_time() - c)
     per_step = float(np.median(times))
     cpu_per_step = float(np.median(cpu_times))
-    return {"preset": preset, "mode": "training", "batch": b, "precision": precision, "s_per_step_median": per_step,
-            "samples_per_s": b / per_step, "cpu_s_per_step_median": cpu_per_step,
-            "samples_per_cpu_s": b / cpu_per_step, "steps": steps, "peak_mb": _peak_memory_mb(device)}
+    result = {"preset": preset, "mode": "training", "batch": b, "precision": precision,
+              "s_per_step_median": per_step, "samples_per_s": b / per_step, "cpu_s_per_step_median": cpu_per_step,
+              "samples_per_cpu_s": b / cpu_per_step, "steps": steps, "peak_mb": _peak_memory_mb(device)}
+    if profile:
+        result["profile"] = profile_training_step(step, device, profile)
+    return result
+
+
+def profile_training_step(step, device: str, rows: int) -> str:
+    """torch.profiler's table of the ``rows`` operators with the most self time over two training steps."""
+    from torch.profiler import ProfilerActivity, profile
+    activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if device == "cuda" else [])
+    with profile(activities=activities) as prof:
+        for _ in range(2):
+            step()
+    key = "self_cuda_time_total" if device == "cuda" else "self_cpu_time_total"
+    return prof.key_averages().table(sort_by=key, row_limit=rows)
 
 
 def _use_code(code: str) -> None:
@@ -160,6 +175,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--code", nargs="+", default=[str(Path(__file__).resolve().parents[1])],
                    help="checkouts of the project to measure (default: this one)")
     p.add_argument("--rounds", type=int, default=1, help="interleaved repetitions per checkout (default: %(default)s)")
+    p.add_argument("--profile", type=int, default=0, metavar="N",
+                   help="also print torch.profiler's top N operators of two training steps (default: off)")
     p.add_argument("--out", default="results/bench_transporter.json", help="where to write the figures as JSON")
     args = p.parse_args(argv)
     import torch
@@ -170,7 +187,7 @@ def main(argv: list[str] | None = None) -> None:
         slow = preset == "paper" and device == "cpu"
         jobs.append(("inference", preset, args.threads, device, min(args.pairs, 3) if slow else args.pairs))
         jobs.append(("training", preset, args.threads, device, 1 if slow else args.train_steps, args.batch,
-                     args.precision))
+                     args.precision, args.profile))
     results = []
     ctx = mp.get_context("spawn")
     runs = [(r, code, job) for r in range(args.rounds) for job in jobs for code in args.code]
@@ -191,6 +208,9 @@ def main(argv: list[str] | None = None) -> None:
             print(f"| {tr[0]['commit']} | {preset} | {med(inf, 's_per_pair_median'):.3f} | {med(inf, 'peak_mb'):.0f} | "
                   f"{tr[0]['batch']} | {tr[0]['precision']} | {med(tr, 's_per_step_median'):.2f} | "
                   f"{med(tr, 'samples_per_s'):.2f} | {med(tr, 'samples_per_cpu_s'):.2f} | {med(tr, 'peak_mb'):.0f} |")
+    for r in results:
+        if r.get("profile") and r["round"] == 0:
+            print(f"\nprofile of two training steps, {r['commit']} {r['preset']}:\n{r['profile']}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"device": device, "where": where, "results": results}, indent=1))
