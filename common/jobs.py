@@ -6,9 +6,10 @@ A driver (``eval/run_benchmark.py``, ``eval/run_perception.py``, ``baselines/col
 - :func:`prepare_folder`: a run folder belongs to one configuration (resuming it with another would mix results) and
   to one run at a time (it holds a lock on the folder: two runs appending to one log would duplicate tasks);
 - :func:`shard_tasks`: every n-th task from i, so the shards of a job array partition the tasks;
-- :class:`JsonlLog`: finished tasks as fsynced JSON lines with a ``key``, a torn or corrupt last line (a kill
-  mid-write) moved to a side file, so a rerun skips what is done and reruns the rest; :func:`merge_logs` joins the
-  logs of shard folders;
+- :class:`JsonlLog`: finished tasks as fsynced JSON lines with a ``key``, torn or corrupt lines (a kill mid-write,
+  a damaged disk) moved to a side file, so a rerun skips what is done and reruns the rest; :func:`merge_logs` joins
+  the logs of shard folders, refusing a key with two different records;
+- :func:`finished_file`: whether a task's output file is done, read back so that a truncated one is redone;
 - :class:`Worker` and :func:`run_tasks`: per-process state built once (an env, a detector, a renderer) and one
   call per task, in this process or in spawned worker processes, with a progress bar.
 """
@@ -74,15 +75,22 @@ def _flock(folder: Path, name: str, exclusive: bool) -> None:
 
 def prepare_folder(folder: str | Path, config: dict, keys: Sequence[str] | None = None,
                    name: str = "config.json", shard: tuple[int, int] | None = None) -> Path:
-    """Lock ``folder`` for this run or ``shard`` (:func:`lock_folder`) and record ``config`` in it; refuse (``SystemExit``) a folder that holds
-    results of another configuration.
+    """Lock ``folder`` for this run or ``shard`` (:func:`lock_folder`) and record ``config`` in it; refuse
+    (``SystemExit``) a folder that holds results of another configuration (:func:`check_config`)."""
+    folder = lock_folder(folder, shard)
+    check_config(folder, config, keys, name)
+    write_atomic(folder / name, json.dumps(config, indent=1).encode())
+    return folder
+
+
+def check_config(folder: Path, config: dict, keys: Sequence[str] | None = None, name: str = "config.json") -> None:
+    """Refuse (``SystemExit``) ``folder`` if it holds results of a configuration other than ``config``.
 
     ``keys``: the entries that must agree with the recorded ones (None: all of them); the others (which categories,
     how many episodes) may change between runs, and the file then records the latest. A folder with no results yet
     (nothing but its config, empty files and hidden files: a run that failed before its first task) takes a new
     configuration, so correcting a bad command needs no new folder.
     """
-    folder = lock_folder(folder, shard)
     path = folder / name
     if path.exists() and _holds_results(folder, name):
         old = json.loads(path.read_text())
@@ -90,10 +98,16 @@ def prepare_folder(folder: str | Path, config: dict, keys: Sequence[str] | None 
         if any(old.get(k) != config.get(k) for k in checked):
             recorded = {k: old.get(k) for k in checked}
             raise SystemExit(f"{folder} holds a run with a different configuration ({recorded}); use another --out")
-    tmp = path.with_name(f".{name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(config, indent=1))
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Replace ``path`` by ``data`` at once (a hidden temporary file, fsynced, renamed over it)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
     tmp.replace(path)
-    return folder
 
 
 def _holds_results(folder: Path, config_name: str) -> bool:
@@ -115,33 +129,56 @@ def shard_tasks(tasks: Sequence[T], shard: tuple[int, int] | None) -> list[T]:
     return list(tasks[i::n])
 
 
-def read_jsonl(path: str | Path) -> list[dict]:
-    """The records of a JSON-lines file (none if it does not exist); a torn or corrupt last line (a kill
-    mid-write) is ignored here and quarantined by :class:`JsonlLog` before the next append."""
-    path = Path(path)
+def finished_file(path: Path, read: Callable[[Path], Any]) -> bool:
+    """Whether ``path`` holds a finished task's output: it exists and ``read(path)`` accepts it. A truncated or
+    garbled file (a full disk, a copy cut short), for which ``read`` raises ``ValueError``, is reported and done
+    again, not counted as done (drivers write files atomically, so this is never a live writer's file)."""
     if not path.exists():
-        return []
-    records = []
-    lines = path.read_text(errors="replace").splitlines()
-    last = max((k for k, line in enumerate(lines) if line.strip()), default=-1)
-    for k, line in enumerate(lines):
+        return False
+    try:
+        read(path)
+    except ValueError as exc:
+        print(f"regenerating {path}: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
+def _jsonl_lines(data: bytes) -> list[tuple[int, bytes, dict | None]]:
+    """(line number, bytes, record) of each non-blank line; the record is None unless the line is a JSON object."""
+    lines = []
+    for k, line in enumerate(data.split(b"\n"), 1):
         if not line.strip():
             continue
         try:
-            records.append(json.loads(line))
-        except json.JSONDecodeError:
-            if k == last:
-                continue  # interrupted mid-write; the task is rerun on resume
-            raise ValueError(f"{path}: line {k + 1} is not valid JSON")
-    return records
+            record = json.loads(line)
+        except ValueError:  # JSONDecodeError, UnicodeDecodeError
+            record = None
+        lines.append((k, line, record if isinstance(record, dict) else None))
+    return lines
+
+
+def read_jsonl(path: str | Path) -> list[dict]:
+    """The records of a JSON-lines file (none if it does not exist). A torn or corrupt last line (a kill mid-write)
+    is ignored; a corrupt line before it raises ``ValueError``. :class:`JsonlLog` quarantines either kind before the
+    next append."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    lines = _jsonl_lines(path.read_bytes())
+    bad = [k for k, _, record in lines[:-1] if record is None]
+    if bad:
+        raise ValueError(f"{path}: line {bad[0]} is not a JSON record (the next run into this folder moves such "
+                         f"lines to {path.name}.corrupt)")
+    return [record for _, _, record in lines if record is not None]
 
 
 class JsonlLog:
     """The log of finished tasks of a run folder: one JSON record per line, each with a unique ``key``.
 
-    ``with JsonlLog(path) as log: log.append(record)`` first moves a torn or corrupt last line to
-    ``<path>.corrupt`` (the bytes are kept; every good line stays), so appended records start on a fresh line after
-    valid ones, and makes every record durable (flush + fsync) before the next task starts.
+    ``records`` and ``keys`` skip lines that are not JSON records (a torn line of a killed run, a corrupt one
+    anywhere in the file), so their tasks run again. ``with JsonlLog(path) as log: log.append(record)`` first moves
+    such lines to ``<path>.corrupt`` (the bytes are kept; every good line stays, in order), so appended records start
+    on a fresh line after valid ones, and makes every record durable (flush + fsync) before the next task starts.
     """
 
     def __init__(self, path: str | Path) -> None:
@@ -149,14 +186,16 @@ class JsonlLog:
         self._file = None
 
     def records(self) -> list[dict]:
-        return read_jsonl(self.path)
+        if not self.path.exists():
+            return []
+        return [record for _, _, record in _jsonl_lines(self.path.read_bytes()) if record is not None]
 
     def keys(self) -> set[str]:
         """Keys of the finished tasks."""
         return {r["key"] for r in self.records()}
 
     def __enter__(self) -> "JsonlLog":
-        self._quarantine_bad_tail()
+        self._quarantine_bad_lines()
         self._file = open(self.path, "a")
         return self
 
@@ -173,42 +212,46 @@ class JsonlLog:
     def quarantine_path(self) -> Path:
         return self.path.with_name(self.path.name + ".corrupt")
 
-    def _quarantine_bad_tail(self) -> None:
-        """Cut a last line that is torn (no newline) or not valid JSON, after saving its bytes to the side file."""
+    def _quarantine_bad_lines(self) -> None:
+        """Move the lines that are not JSON records to the side file (saved first), keeping the good ones."""
         if not self.path.exists():
             return
         data = self.path.read_bytes()
-        body = data.rstrip(b"\n\r\t ")
-        start = body.rfind(b"\n") + 1
-        tail = body[start:]
-        if not tail:
-            return
-        try:
-            json.loads(tail)
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            pass
-        else:  # a good record: keep it, on a line of its own
-            if not data.endswith(b"\n"):
+        lines = _jsonl_lines(data)
+        bad = [(k, line) for k, line, record in lines if record is None]
+        if not bad:
+            if data and not data.endswith(b"\n"):  # a good last record: keep it, on a line of its own
                 with open(self.path, "ab") as f:
                     f.write(b"\n")
             return
-        bad = data[start:] if data.endswith(b"\n") else data[start:] + b"\n"
         with open(self.quarantine_path, "ab") as side:
-            side.write(bad)
+            side.write(b"".join(line + b"\n" for _, line in bad))
             side.flush()
             os.fsync(side.fileno())
-        print(f"warning: {self.path}: moved a torn or corrupt last line to {self.quarantine_path}", file=sys.stderr)
-        os.truncate(self.path, start)
+        write_atomic(self.path, b"".join(line + b"\n" for _, line, record in lines if record is not None))
+        numbers = ", ".join(str(k) for k, _ in bad)
+        print(f"warning: {self.path}: moved {len(bad)} torn or corrupt line(s) (line {numbers}) to "
+              f"{self.quarantine_path}", file=sys.stderr)
 
 
 def merge_logs(sources: Iterable[str | Path], dest: str | Path, sort_key: Callable[[dict], Any]) -> list[dict]:
-    """Write the records of several logs (shards of one job) to ``dest``, each key once, sorted; returns them."""
-    records: dict[str, dict] = {}
-    for source in sources:
+    """Write the records of several logs (the shards of one job) and those already in ``dest`` to ``dest``, each
+    key once, sorted; returns them.
+
+    A key may come more than once only with the same record (a merge repeated, a log named twice); two different
+    records of one key (runs that overlap, or two runs into one folder) raise ``ValueError`` naming both logs, before
+    ``dest`` is touched.
+    """
+    dest = Path(dest)
+    records: dict[str, tuple[dict, Path]] = {}
+    for source in [*map(Path, sources), dest]:
         for r in read_jsonl(source):
-            records.setdefault(r["key"], r)
-    ordered = sorted(records.values(), key=sort_key)
-    Path(dest).write_text("".join(json.dumps(r) + "\n" for r in ordered))
+            first = records.setdefault(r["key"], (r, source))
+            if first[0] != r:
+                raise ValueError(f"{r['key']!r} has two different records, in {first[1]} and {source}: these are "
+                                 f"not the disjoint shards of one job")
+    ordered = sorted((r for r, _ in records.values()), key=sort_key)
+    write_atomic(dest, "".join(json.dumps(r) + "\n" for r in ordered).encode())
     return ordered
 
 

@@ -28,7 +28,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
-from common.jobs import JsonlLog, Worker, lock_folder, merge_logs, prepare_folder, run_tasks, shard_tasks  # noqa: E402
+from common.jobs import (  # noqa: E402
+    JsonlLog, Worker, check_config, lock_folder, merge_logs, prepare_folder, run_tasks, shard_tasks)
 from envs.categories import categories_for_split, check_categories  # noqa: E402
 from envs.cli import parse_list, parse_resolution, parse_shard, positive_int  # noqa: E402
 from envs.episodes import benchmark_seed  # noqa: E402
@@ -203,14 +204,26 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
 
 
 def merge(folders: list[str], out: str) -> None:
-    """Merge shard folders into one run folder (each episode once)."""
-    configs = [json.loads((Path(folder) / "config.json").read_text()) for folder in folders]
-    if len({(c["policy"], c["seed"], json.dumps(c.get("env_kwargs"))) for c in configs}) > 1:
-        raise SystemExit("cannot merge runs of different policies, seeds or env settings")
+    """Merge shard folders into one run folder (each episode once). Refused (``SystemExit``): folders of different
+    runs, an ``out`` that holds a run of another configuration, and an episode with two different records (among
+    the folders or with those ``out`` already holds); a repeated merge changes nothing."""
+    configs = []
+    for folder in folders:
+        path = Path(folder) / "config.json"
+        if not path.is_file():
+            raise SystemExit(f"{folder} is not a benchmark run folder (no config.json)")
+        configs.append(json.loads(path.read_text()))
+    if len({json.dumps([c.get(k) for k in GUARDED]) for c in configs}) > 1:
+        raise SystemExit(f"cannot merge runs that differ in {', '.join(GUARDED)}")
+    config = {**configs[0], "shard": None, "merged_from": folders}
     dest = lock_folder(out)
-    ordered = merge_logs([Path(f) / "episodes.jsonl" for f in folders], dest / "episodes.jsonl",
-                         lambda r: (r["split"], r["category"], r["index"]))
-    (dest / "config.json").write_text(json.dumps({**configs[0], "shard": None, "merged_from": folders}, indent=1))
+    check_config(dest, config, GUARDED)
+    try:
+        ordered = merge_logs([Path(f) / "episodes.jsonl" for f in folders], dest / "episodes.jsonl",
+                             lambda r: (r["split"], r["category"], r["index"]))
+    except ValueError as exc:
+        raise SystemExit(f"cannot merge into {dest}: {exc}") from None
+    prepare_folder(dest, config, GUARDED)
     write_summary(dest, f"{configs[0]['policy']} (merged)")
     print(f"merged {len(ordered)} episodes from {len(folders)} folders -> {dest}")
     print((dest / "summary.md").read_text())

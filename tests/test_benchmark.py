@@ -80,6 +80,36 @@ def test_shards_partition_and_merge_into_the_unsharded_result(full_run, tmp_path
     assert _metrics({r["key"]: r for r in read_episodes(tmp_path / "merged")}) == _metrics(records)
 
 
+def _fake_run(folder, config, records):
+    """A run folder holding ``records`` under ``config`` (as a finished run leaves it)."""
+    folder.mkdir()
+    (folder / "config.json").write_text(json.dumps(config))
+    (folder / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    return str(folder)
+
+
+def test_merge_checks_its_destination_and_refuses_duplicate_episodes(full_run, tmp_path):
+    out, records = full_run
+    config = json.loads((out / "config.json").read_text())
+    ordered = [records[k] for k in sorted(records)]
+    shards = [_fake_run(tmp_path / f"s{i}", {**config, "shard": [i, 2]}, ordered[i::2]) for i in range(2)]
+    other = tmp_path / "other"
+    _fake_run(other, {**config, "policy": "oracle"}, ordered[:1])
+    with pytest.raises(SystemExit, match="holds a run with a different configuration"):
+        run_benchmark.main(["--merge", *shards, "--out", str(other)])
+    assert [r["key"] for r in read_episodes(other)] == [ordered[0]["key"]]  # the other run is left as it was
+    rerun = _fake_run(tmp_path / "rerun", config, [{**ordered[0], "wall_s": -1.0}])  # an episode run twice
+    with pytest.raises(SystemExit, match=f"'{ordered[0]['key']}' has two different records"):
+        run_benchmark.main(["--merge", *shards, rerun, "--out", str(tmp_path / "merged")])
+    assert not (tmp_path / "merged" / "episodes.jsonl").exists()
+    for _ in range(2):  # a repeated merge changes nothing
+        run_benchmark.main(["--merge", *shards, "--out", str(tmp_path / "merged")])
+        assert read_episodes(tmp_path / "merged") == sorted(ordered, key=lambda r: (r["split"], r["category"],
+                                                                                   r["index"]))
+    with pytest.raises(SystemExit, match="not a benchmark run folder"):
+        run_benchmark.main(["--merge", str(tmp_path / "missing"), "--out", str(tmp_path / "merged")])
+
+
 def test_unknown_policy_lists_the_valid_ones(capsys):
     with pytest.raises(SystemExit):
         run_benchmark.main(["--policy", "telepathy"])

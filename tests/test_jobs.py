@@ -38,12 +38,47 @@ def test_log_drops_a_torn_tail_and_merges_shards(tmp_path):
         log.append({"key": "b", "v": 2})
     assert [r["key"] for r in read_jsonl(path)] == ["a", "b"] and path.read_text().count("\n") == 2
     other = tmp_path / "other.jsonl"
-    other.write_text('{"key": "c", "v": 3}\n{"key": "a", "v": 9}\n')
+    other.write_text('{"key": "c", "v": 3}\n')
     merged = merge_logs([other, path], tmp_path / "merged.jsonl", lambda r: r["key"])
-    assert [(r["key"], r["v"]) for r in merged] == [("a", 9), ("b", 2), ("c", 3)]  # first source wins
+    assert [(r["key"], r["v"]) for r in merged] == [("a", 1), ("b", 2), ("c", 3)]
     path.write_text('{"key": "a"}\nnot json\n{"key": "b"}\n')
-    with pytest.raises(ValueError, match="line 2"):
+    with pytest.raises(ValueError, match="line 2"):  # a reader of results does not skip a damaged line
         read_jsonl(path)
+
+
+def test_merging_refuses_a_key_with_two_records_and_keeps_what_the_destination_holds(tmp_path):
+    shard0, shard1, dest = (tmp_path / name for name in ("s0.jsonl", "s1.jsonl", "merged.jsonl"))
+    shard0.write_text('{"key": "a", "v": 1}\n')
+    shard1.write_text('{"key": "b", "v": 2}\n')
+    dest.write_text('{"key": "c", "v": 3}\n')  # an earlier merge of another shard
+    merged = merge_logs([shard0, shard1], dest, lambda r: r["key"])
+    assert [(r["key"], r["v"]) for r in merged] == [("a", 1), ("b", 2), ("c", 3)]
+    assert merge_logs([shard0, shard1, shard0], dest, lambda r: r["key"]) == merged  # a repeated merge, a log twice
+    before = dest.read_bytes()
+    overlapping = tmp_path / "rerun.jsonl"
+    overlapping.write_text('{"key": "a", "v": 7}\n')  # the same task run again: not a shard of this job
+    with pytest.raises(ValueError, match=r"'a' has two different records, in .*s0.jsonl and .*rerun.jsonl"):
+        merge_logs([shard0, overlapping], dest, lambda r: r["key"])
+    dest.write_text(before.decode() + '{"key": "b", "v": 8}\n')
+    with pytest.raises(ValueError, match=r"'b' has two different records, in .*s1.jsonl and .*merged.jsonl"):
+        merge_logs([shard0, shard1], dest, lambda r: r["key"])
+    assert dest.read_text().endswith('{"key": "b", "v": 8}\n')  # refused before the destination is written
+
+
+def test_corrupt_lines_anywhere_are_quarantined_and_every_good_line_kept(tmp_path):
+    """A damaged line in the middle of a log (not only a torn last line) must not wedge the run folder."""
+    path = tmp_path / "log.jsonl"
+    path.write_bytes(b'{"key": "a"}\n\xff\xfe not json\n42\n{"key": "b"}\n{"key": "c", "v"')
+    log = JsonlLog(path)
+    assert log.keys() == {"a", "b"}  # the damaged tasks run again
+    with log:
+        log.append({"key": "d"})
+    assert [r["key"] for r in read_jsonl(path)] == ["a", "b", "d"]
+    assert log.quarantine_path.read_bytes() == b'\xff\xfe not json\n42\n{"key": "c", "v"\n'
+    with JsonlLog(path) as again:  # nothing left to move
+        again.append({"key": "e"})
+    assert [r["key"] for r in read_jsonl(path)] == ["a", "b", "d", "e"]
+    assert log.quarantine_path.read_bytes().count(b"\n") == 3
 
 
 class Square(Worker):

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.jobs import Worker, prepare_folder, run_tasks, shard_tasks
+from common.jobs import Worker, finished_file, prepare_folder, run_tasks, shard_tasks
 from envs.assets.loader import AssetInstance, list_instances
 from envs.cameras import DepthCameraRig, sample_points
 from envs.categories import SPLITS
@@ -140,19 +140,6 @@ class SequenceWorker(Worker):
 
 
 # ------------------------------------------------------------------------------------------------ driver
-def _finished(path: Path) -> bool:
-    """Whether ``path`` holds a readable sequence: a truncated or garbled file (a full disk, a copy cut short) is
-    regenerated, not counted as done (files are written atomically, so this is never a live writer's file)."""
-    if not path.exists():
-        return False
-    try:
-        load_sequence(path)
-    except ValueError as exc:
-        print(f"regenerating {path}: {exc}", file=sys.stderr)
-        return False
-    return True
-
-
 def generate(args: argparse.Namespace) -> None:
     out = Path(args.out)
     per_instance = (DEFAULT_SEQUENCES_PER_INSTANCE[args.split] if args.sequences_per_instance is None
@@ -163,7 +150,7 @@ def generate(args: argparse.Namespace) -> None:
               "camera_resolution": list(args.camera_resolution), "seed": args.seed}
     prepare_folder(out, config, shard=args.shard)
     tasks = shard_tasks(tasks, args.shard)
-    todo = [t for t in tasks if not _finished(t.path(out))]
+    todo = [t for t in tasks if not finished_file(t.path(out), load_sequence)]
     print(f"{args.split}: {len(tasks)} sequences ({per_instance} per instance, {args.frames} frames, "
           f"{args.points} points), {len(tasks) - len(todo)} already done, {len(todo)} to generate -> {out}")
     worker = SequenceWorker(args.split, args.seed, args.frames, args.points, tuple(args.camera_resolution), out)
