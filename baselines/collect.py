@@ -10,20 +10,22 @@ anywhere), a drag direction drawn from the 64 Fibonacci directions (UMPNet's can
 ``LENGTH_RANGE``. A file per episode, ``OUT/ep_<index>.npz``, holds the clouds before and after every step, the goal
 cloud, the action, whether the gripper held the target part, the reward toward the episode's goal and every joint value,
 so learners can relabel goals in hindsight (the state reached becomes the goal). Files are written atomically and
-existing ones are skipped, so an interrupted run resumes.
+existing ones are read back and skipped (a truncated or garbled one is collected again), so an interrupted run resumes.
 """
 from __future__ import annotations
 
 import argparse
 import os
 import time
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from baselines.directions import NUM_DIRECTIONS, fibonacci_sphere
-from common.jobs import Worker, prepare_folder, run_tasks, shard_tasks
+from common.jobs import Worker, finished_file, prepare_folder, run_tasks, shard_tasks
 from envs.cli import parse_resolution, parse_shard
 
 MOVABLE_POINT_PROB = 0.8
@@ -31,6 +33,9 @@ LENGTH_RANGE = (0.05, 0.3)  # m; up to the env's drag limit
 DEFAULT_RESOLUTION = (320, 240)  # 4x cheaper than the benchmark's 640x480; clouds are resampled to N points anyway
 DEFAULT_NUM_POINTS = 2048
 FORMAT_VERSION = 1
+EPISODE_KEYS = ("clouds", "segmentation", "goal_cloud", "goal_segmentation", "qpos", "goal_qpos", "limits",
+                "target_joint", "target_part", "joint_type", "action", "point_index", "direction_index", "length",
+                "attached", "on_target", "reward", "normalized_distance", "category", "instance", "spec", "version")
 
 
 def episode_seed(seed: int, index: int) -> int:
@@ -99,6 +104,21 @@ def episode_path(out: Path, index: int) -> Path:
     return out / f"ep_{index:06d}.npz"
 
 
+def read_episode(path: Path) -> dict[str, np.ndarray]:
+    """Every array of an episode file, read in full; ``ValueError`` for a truncated, garbled or foreign file."""
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {k: f[k] for k in f.files}
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as exc:
+        raise ValueError(f"{path}: unreadable interaction file ({type(exc).__name__}: {exc})") from exc
+    missing = [k for k in EPISODE_KEYS if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: not an interaction file, missing keys {missing}")
+    if int(arrays["version"]) != FORMAT_VERSION:
+        raise ValueError(f"{path}: interaction file format {int(arrays['version'])}, this code reads {FORMAT_VERSION}")
+    return arrays
+
+
 def save_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
     np.savez_compressed(tmp, **arrays)
@@ -140,7 +160,7 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
               "version": FORMAT_VERSION}
     prepare_folder(out, config, name="collect_config.json", shard=shard)
     indices = shard_tasks(range(episodes), shard)
-    todo = [i for i in indices if not episode_path(out, i).exists()]
+    todo = [i for i in indices if not finished_file(episode_path(out, i), read_episode)]
     print(f"collecting {len(todo)} episodes ({len(indices) - len(todo)} already in {out})")
     worker = CollectWorker(split, num_points, tuple(resolution), seed, steps, out)
     t0 = time.perf_counter()

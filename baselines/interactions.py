@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from baselines.collect import read_episode
 from baselines.directions import fibonacci_sphere
 
 MOVED_THRESHOLD = 0.01  # rad or m: Where2Act's "moved" (|Δq| > 0.01, docs/paper_notes.md §9.1)
@@ -54,18 +55,13 @@ def load_interactions(folder: str | Path, max_episodes: int | None = None) -> In
     clouds, goals = [], []
     cols = {k: [] for k in ("episode", "step", "point_index", "direction_index", "length", "reward", "moved")}
     for e, f in enumerate(files):
-        try:
-            with np.load(f) as d:
-                c, qpos = d["clouds"], d["qpos"]
-                n = len(d["point_index"])
-                clouds.append(c)
-                goals.append(d["goal_cloud"])
-                cols["point_index"].append(d["point_index"])
-                cols["direction_index"].append(d["direction_index"])
-                cols["length"].append(d["length"])
-                cols["reward"].append(d["reward"])
-        except Exception as exc:  # zip/npz errors come in many types
-            raise ValueError(f"{f}: unreadable interaction file ({type(exc).__name__}: {exc})") from exc
+        d = read_episode(f)
+        qpos = d["qpos"]
+        n = len(d["point_index"])
+        clouds.append(d["clouds"])
+        goals.append(d["goal_cloud"])
+        for key in ("point_index", "direction_index", "length", "reward"):
+            cols[key].append(d[key])
         cols["episode"].append(np.full(n, e))
         cols["step"].append(np.arange(n))
         cols["moved"].append(np.abs(np.diff(qpos, axis=0)).max(axis=1) > MOVED_THRESHOLD)

@@ -1,4 +1,5 @@
 """Learned manipulation baselines: interaction collection, the inverse and Where2Act-style models, the SB3 agent."""
+import shutil
 from dataclasses import asdict
 
 import gymnasium as gym
@@ -62,6 +63,20 @@ def test_collection_is_deterministic_and_shards_partition(interactions, tmp_path
     assert sorted(p.name for p in tmp_path.glob("ep_*.npz")) == ["ep_000001.npz"]
     with np.load(tmp_path / "ep_000001.npz") as a, np.load(interactions / "ep_000001.npz") as b:
         assert all(np.array_equal(a[k], b[k]) for k in ("clouds", "action", "qpos", "reward"))
+
+
+def test_collection_reruns_a_truncated_episode_file(interactions, tmp_path, capsys):
+    copy = tmp_path / "copy"
+    shutil.copytree(interactions, copy)
+    damaged = copy / "ep_000001.npz"
+    damaged.write_bytes(damaged.read_bytes()[:1000])  # a full disk, a copy cut short
+    with pytest.raises(ValueError, match="unreadable interaction file"):
+        collect.read_episode(damaged)
+    collect.collect(copy, episodes=3, steps=3, seed=5, **TINY)
+    captured = capsys.readouterr()
+    assert "collecting 1 episodes (2 already in" in captured.out and "regenerating" in captured.err
+    again, original = collect.read_episode(damaged), collect.read_episode(interactions / "ep_000001.npz")
+    assert all(np.array_equal(again[k], original[k]) for k in ("clouds", "action", "qpos", "reward"))
 
 
 def test_collection_refuses_another_configuration(interactions):
