@@ -19,6 +19,28 @@ JOINT_DAMPING_REVOLUTE = 8.0  # N·m·s/rad
 JOINT_DAMPING_PRISMATIC = 40.0  # N·s/m
 OBJECT_DENSITY = 400.0  # kg/m³ for links without inertial data (wood/plastic-like)
 
+_render_engine: sapien.render.RenderSystem | None = None  # an idle render system: keeps SAPIEN's render engine alive
+
+
+def hold_render_engine() -> sapien.render.RenderSystem:
+    """Keep SAPIEN's render engine for the rest of the process (or until :func:`release_render_engine`)."""
+    global _render_engine
+    if _render_engine is None:
+        _render_engine = sapien.render.RenderSystem()
+    return _render_engine
+
+
+def held_render_engine() -> sapien.render.RenderSystem | None:
+    """The render system that keeps the engine alive, None when it is not held."""
+    return _render_engine
+
+
+def release_render_engine() -> None:
+    """Stop holding the render engine: SAPIEN frees it (40 to 60 MiB) once no scene is left, and the next scene's
+    first picture compiles the shaders again."""
+    global _render_engine
+    _render_engine = None
+
 
 @dataclass
 class LoadedObject:
@@ -52,6 +74,7 @@ class ArticulatedScene:
 
     def __init__(self, lights: bool = True) -> None:
         self.scene = sapien.Scene()
+        hold_render_engine()
         self.scene.set_timestep(SIM_TIMESTEP)
         if lights:
             self.scene.set_ambient_light([0.45, 0.45, 0.45])

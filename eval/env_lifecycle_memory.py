@@ -1,61 +1,136 @@
-"""Resident memory over make/reset/step/close cycles of ``ArticulatedGoal-v0`` (issue 14, case 11).
+"""Resident memory over build/use/close cycles of ``ArticulatedGoal-v0`` or of bare SAPIEN scenes (issue 14, case 11).
 
-Each cycle builds an env, resets it to the same episode (so asset caches fill once), takes one step and closes it;
-a closed env must leave nothing behind, so after the first few cycles (shader compilation, allocator warm-up) RSS
-should stay flat. Prints RSS per cycle and the mean growth per cycle after ``--warmup`` cycles. A measurement, not a
-test: RSS depends on the allocator and the machine.
+Each cycle builds the subject, uses it and lets it go: ``env`` makes an env, resets it to the same episode (so asset
+caches fill once), takes one step and closes it (``--no-reset``: make and close only, nothing rendered); ``scene`` is a
+bare ``sapien.Scene`` stepped once; ``camera`` a bare scene with one 320x240 camera that takes a picture. Before each
+RSS read the garbage collector runs and glibc's ``malloc_trim(0)`` hands free heap pages back, so what grows is held
+memory, not allocator slack. Prints RSS per cycle and the growth per cycle after ``--warmup`` cycles (a least-squares
+slope); with ``--tracemalloc`` also the Python-side growth. A measurement, not a test: RSS depends on the allocator,
+the Vulkan driver and the machine.
 
-    python eval/env_lifecycle_memory.py --cycles 30
+Measured on 2 CPU cores with Mesa lavapipe (the README's "Bad input" section has the table): while the process holds
+SAPIEN's render engine, as every scene of ``envs/scene.py`` makes it do, the env, a bare scene and a camera scene stay
+flat (0.000 to 0.006 MiB per cycle). With ``--release-render-engine`` (what every cycle did before) each env or camera
+scene creates the engine again and compiles the camera shaders, 7.5 to 8.3 s of CPU, and RSS grows by 0.3 (camera)
+to 2.7 (env) MiB per cycle inside SAPIEN/Mesa; an env that renders nothing grows by 0.02 MiB per cycle.
+
+    python eval/env_lifecycle_memory.py --cycles 45 --warmup 5 --camera-resolution 320x240
 """
 from __future__ import annotations
 
 import argparse
+import ctypes
+import gc
 import os
 import sys
+import tracemalloc
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
+SUBJECTS = ("env", "scene", "camera")
 
-def measure(cycles: int, resolution: tuple[int, int]) -> list[float]:
-    """RSS (MiB) after each of ``cycles`` make/reset/step/close cycles."""
+
+def held_rss(process) -> float:
+    """RSS in MiB after a garbage collection and, on glibc, ``malloc_trim(0)``."""
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: RSS then includes free heap pages
+        pass
+    return process.memory_info().rss / 2**20
+
+
+def cycle_function(subject: str, resolution: tuple[int, int], reset: bool) -> Callable[[], None]:
+    """One build/use/close cycle of ``subject``."""
+    import sapien
+
+    if subject == "scene":
+        def cycle() -> None:
+            sapien.Scene().step()
+        return cycle
+    if subject == "camera":
+        def cycle() -> None:
+            scene = sapien.Scene()
+            camera = scene.add_camera("probe", *resolution, 1.0, 0.01, 10.0)
+            scene.update_render()
+            camera.take_picture()
+            camera.get_picture("Position")
+        return cycle
+
     import gymnasium as gym
-    import psutil
 
     import envs  # noqa: F401  (registers ArticulatedGoal-v0)
 
-    proc = psutil.Process(os.getpid())
     action = np.array([0.0, 0.0, 0.5, 0.0, 0.1, 0.0], dtype=np.float32)
-    rss = []
-    for k in range(cycles):
+
+    def cycle() -> None:
         env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=resolution)
-        env.reset(seed=0)
-        env.step(action)
+        if reset:
+            env.reset(seed=0)
+            env.step(action)
         env.close()
-        del env
-        rss.append(proc.memory_info().rss / 2**20)
-        print(f"cycle {k + 1:3d}: RSS {rss[-1]:8.1f} MiB", flush=True)
+    return cycle
+
+
+def measure(cycle: Callable[[], None], cycles: int, warmup: int, release_engine: bool,
+            trace: bool) -> list[float]:
+    """Held RSS (MiB) after each of ``cycles`` cycles; with ``trace``, prints the Python-side growth after
+    ``warmup`` cycles."""
+    import psutil
+
+    from envs.scene import hold_render_engine, release_render_engine
+
+    process = psutil.Process(os.getpid())
+    if not release_engine:
+        hold_render_engine()  # what every scene of the env does; the bare subjects get it here
+    if trace:
+        tracemalloc.start()
+    rss, start = [], None
+    for k in range(cycles):
+        cycle()
+        if release_engine:
+            release_render_engine()
+        rss.append(held_rss(process))
+        print(f"cycle {k + 1:3d}: RSS {rss[-1]:8.2f} MiB", flush=True)
+        if trace and k + 1 == warmup:
+            start = tracemalloc.take_snapshot()
+    if trace:
+        diff = tracemalloc.take_snapshot().compare_to(start, "lineno")
+        print(f"Python-side growth after warm-up: {sum(d.size_diff for d in diff) / 1024:+.1f} KiB; largest:")
+        for d in diff[:5]:
+            print(f"  {d}")
     return rss
 
 
 def main(argv: list[str] | None = None) -> None:
     from envs.cli import parse_resolution
 
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--cycles", type=int, default=30, help="make/reset/step/close cycles (default: %(default)s)")
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n")[2],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--subject", choices=SUBJECTS, default="env", help="what each cycle builds (default: %(default)s)")
+    p.add_argument("--cycles", type=int, default=45, help="build/use/close cycles (default: %(default)s)")
     p.add_argument("--warmup", type=int, default=5, help="cycles left out of the growth figure (default: %(default)s)")
     p.add_argument("--camera-resolution", type=parse_resolution, default=(640, 480),
                    help="camera WxH (default: 640x480, the env's)")
+    p.add_argument("--no-reset", action="store_true", help="env: make and close only (nothing is rendered)")
+    p.add_argument("--release-render-engine", action="store_true",
+                   help="do not hold SAPIEN's render engine across cycles (release_render_engine after each)")
+    p.add_argument("--tracemalloc", action="store_true", help="also report the Python-side growth (slower)")
     args = p.parse_args(argv)
     if args.cycles <= args.warmup + 1:
         p.error(f"--cycles must exceed --warmup + 1 ({args.warmup + 1}), got {args.cycles}")
-    rss = measure(args.cycles, args.camera_resolution)
+    if args.no_reset and args.subject != "env":
+        p.error("--no-reset applies to --subject env only")
+    cycle = cycle_function(args.subject, args.camera_resolution, reset=not args.no_reset)
+    rss = measure(cycle, args.cycles, args.warmup, args.release_render_engine, args.tracemalloc)
     after = rss[args.warmup:]
-    per_cycle = (after[-1] - after[0]) / (len(after) - 1)
-    print(f"{args.cycles} cycles: RSS {rss[0]:.1f} -> {rss[-1]:.1f} MiB; after {args.warmup} warm-up cycles "
-          f"{per_cycle:+.2f} MiB per cycle")
+    per_cycle = np.polyfit(np.arange(len(after)), after, 1)[0]
+    print(f"{args.subject}: {args.cycles} cycles: RSS {rss[0]:.1f} -> {rss[-1]:.1f} MiB; after {args.warmup} warm-up "
+          f"cycles {per_cycle:+.3f} MiB per cycle")
 
 
 if __name__ == "__main__":

@@ -223,6 +223,36 @@ def test_refused_reset_leaves_the_env_usable_in_a_subprocess():
     assert "after close: this env is closed" in proc.stdout and proc.stdout.rstrip().endswith("OK")
 
 
+def test_close_lets_go_of_every_sapien_object_and_the_render_engine_stays_for_the_next_env():
+    """Issue 14, case 11: what a closed env leaves behind. Its scene, cameras, gripper and object must be free (no
+    reference of the project keeps them); SAPIEN's render engine must stay (envs/scene.py): without it every new env
+    compiles the camera shaders again and SAPIEN/Mesa keep memory of each (README, "Bad input")."""
+    import gc
+    import weakref
+
+    from envs.scene import held_render_engine, release_render_engine
+
+    release_render_engine()  # as in a fresh process (another test's env may have taken it)
+    env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=(160, 120))
+    env.reset(seed=0)
+    env.step(np.array([0.0, 0.0, 0.5, 0.0, 0.1, 0.0], dtype=np.float32))
+    base = env.unwrapped
+    engine = held_render_engine()
+    assert engine is not None
+    refs = [weakref.ref(o) for o in (base.world.scene, base.world.floor, *base.cameras.cameras,
+                                     base.gripper.tip_entity, *base.gripper.drives, base.object.articulation,
+                                     *base.object.links)]
+    env.close()
+    del env, base
+    gc.collect()
+    assert [type(r()).__name__ for r in refs if r() is not None] == []
+    assert held_render_engine() is engine
+    again = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=(160, 120))
+    again.reset(seed=0)
+    assert held_render_engine() is engine  # the next env renders with the same engine
+    again.close()
+
+
 def _door_spec(env, **change):
     env.reset(seed=3)
     return {**env.unwrapped.episode_spec.to_dict(), **change}
