@@ -124,10 +124,16 @@ PRESETS: dict[str, TransporterConfig] = {
         data=DataConfig(num_points=1024, on_queries=1024, off_queries=1024),
         train=TrainConfig(batch_size=8, lr=1e-3, max_steps=2000, val_every=250, val_samples=160),
     ),
-    # The 32³ candidate of the equal-wall-time preset comparison (README "Perception: choosing the preset"): the cpu
+    # The 32³ candidate of the equal-wall-time preset comparison (README, Perception, "Choosing the preset"): the cpu
     # preset with the paper's next "volume size" up, everything else the same.
     "cpu-32": TransporterConfig(
         name="cpu-32", model=replace(CPU_MODEL, grid=32),
+        data=DataConfig(num_points=1024, on_queries=1024, off_queries=1024),
+        train=TrainConfig(batch_size=8, lr=1e-3, max_steps=2000, val_every=250, val_samples=160),
+    ),
+    # The wider candidate of the same comparison: the cpu preset's 16³ grid with twice the channels.
+    "cpu-wide": TransporterConfig(
+        name="cpu-wide", model=replace(CPU_MODEL, feat_dim=32, hidden_dim=32, unet_f_maps=32),
         data=DataConfig(num_points=1024, on_queries=1024, off_queries=1024),
         train=TrainConfig(batch_size=8, lr=1e-3, max_steps=2000, val_every=250, val_samples=160),
     ),
