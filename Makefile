@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat setup.cfg pyproject.toml | cksum | cut -d' ' -f1)
 TORCH_PIN := torch==2.13.0
 
-.PHONY: setup test test-slow benchmark benchmark-baselines validate contact-sheet bench-env clean
+.PHONY: setup test test-slow benchmark benchmark-baselines benchmark-real validate contact-sheet bench-env clean
 
 setup: $(STAMP) .render-ok .open3d-ok
 
@@ -42,6 +42,16 @@ benchmark: setup
 BASELINES := inverse where2act sb3 sb3-state random-action
 benchmark-baselines: setup
 	@for p in $(BASELINES); do $(PY) eval/run_benchmark.py --policy $$p --episodes-per-category 20 --workers 2 || exit 1; done
+
+# Both benchmarks on real PartNet-Mobility objects (README "Real PartNet-Mobility objects"): every policy and
+# detector on the test splits the tree has; skipped with a message when there is no tree at ASSETS.
+ASSETS ?= ../shared/partnet_mobility
+EPISODES ?= 3
+WORKERS ?= 2
+benchmark-real:
+	@if [ ! -d "$(ASSETS)" ]; then echo "benchmark-real: no PartNet-Mobility tree at $(ASSETS), skipped (pass ASSETS=DIR; README 'Real PartNet-Mobility objects')"; \
+	else $(MAKE) --no-print-directory setup && $(PY) eval/benchmark_real.py --asset-root $(ASSETS) \
+	  --episodes-per-category $(EPISODES) --workers $(WORKERS); fi
 
 validate: setup
 	$(PY) -m envs.assets.validate

@@ -2,6 +2,7 @@
 
     python -m baselines.collect --split train --out data/interactions --episodes 2000 --workers 2
     python -m baselines.collect --split train --out data/interactions --episodes 2000 --shard 3/8   # one array job
+    python -m baselines.collect --split train --asset-root DIR --out data/interactions_real --episodes 200
 
 Each collected episode resets the env on a protocol episode of the split (docs/paper_notes.md §8.2) and takes
 ``--steps`` random interactions: a suction point drawn on the observed cloud (with probability ``MOVABLE_POINT_PROB``
@@ -11,6 +12,8 @@ anywhere), a drag direction drawn from the 64 Fibonacci directions (UMPNet's can
 cloud, the action, whether the gripper held the target part, the reward toward the episode's goal and every joint value,
 so learners can relabel goals in hindsight (the state reached becomes the goal). Files are written atomically and
 existing ones are read back and skipped (a truncated or garbled one is collected again), so an interrupted run resumes.
+``--asset-root`` is the env's (a PartNet-Mobility tree); the folder's config records it with a digest of the split's
+instances, so a rerun on other assets is refused.
 """
 from __future__ import annotations
 
@@ -26,6 +29,7 @@ import numpy as np
 
 from baselines.directions import NUM_DIRECTIONS, fibonacci_sphere
 from common.jobs import Worker, finished_file, prepare_folder, run_tasks, shard_tasks
+from envs.assets.loader import assets_digest
 from envs.cli import parse_resolution, parse_shard
 
 MOVABLE_POINT_PROB = 0.8
@@ -135,14 +139,15 @@ class CollectWorker(Worker):
     seed: int
     steps: int
     out: Path
+    asset_root: str | None = None
 
     def setup(self) -> None:
         import gymnasium as gym
         import torch
         import envs  # noqa: F401
         torch.set_num_threads(1)
-        self.env = gym.make("ArticulatedGoal-v0", split=self.split, num_points=self.num_points,
-                            camera_resolution=self.resolution, privileged=True)
+        self.env = gym.make("ArticulatedGoal-v0", split=self.split, asset_root=self.asset_root,
+                            num_points=self.num_points, camera_resolution=self.resolution, privileged=True)
 
     def __call__(self, index: int) -> int:
         """Collect episode ``index``; returns how many of its interactions held the target part."""
@@ -153,16 +158,21 @@ class CollectWorker(Worker):
 
 def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: int = 4, seed: int = 0,
             num_points: int = DEFAULT_NUM_POINTS, resolution: tuple[int, int] = DEFAULT_RESOLUTION,
-            shard: tuple[int, int] | None = None, workers: int = 1) -> Path:
-    """Collect episodes ``0..episodes-1`` (or one shard of them) into ``out``; skips the files already there."""
+            shard: tuple[int, int] | None = None, workers: int = 1, asset_root: str | Path | None = None) -> Path:
+    """Collect episodes ``0..episodes-1`` (or one shard of them) into ``out``; skips the files already there.
+    ``asset_root`` is the env's (None: the bundled assets)."""
     out = Path(out)
+    asset_root = None if asset_root is None else str(Path(asset_root).expanduser().resolve())
     config = {"split": split, "steps": steps, "seed": seed, "num_points": num_points, "resolution": list(resolution),
               "version": FORMAT_VERSION}
-    prepare_folder(out, config, name="collect_config.json", shard=shard)
+    if asset_root is not None:  # bundled collections of before keep their config
+        config.update(asset_root=asset_root, assets=assets_digest(asset_root, [split]))
+    guarded = sorted(set(config) - {"asset_root"} | {"assets"})  # the digest, not the path the tree is at
+    prepare_folder(out, config, guarded, name="collect_config.json", shard=shard)
     indices = shard_tasks(range(episodes), shard)
     todo = [i for i in indices if not finished_file(episode_path(out, i), read_episode)]
     print(f"collecting {len(todo)} episodes ({len(indices) - len(todo)} already in {out})")
-    worker = CollectWorker(split, num_points, tuple(resolution), seed, steps, out)
+    worker = CollectWorker(split, num_points, tuple(resolution), seed, steps, out, asset_root)
     t0 = time.perf_counter()
     held = sum(run_tasks(worker, todo, workers, "ep"))
     if todo:
@@ -183,6 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="camera WxH (default: 320x240)")
     p.add_argument("--shard", type=parse_shard, help="collect only episodes i, i+n, ... (i/n), for job arrays")
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: %(default)s)")
+    p.add_argument("--asset-root", help="PartNet-Mobility tree for the env, as its asset_root (default: the bundled "
+                                        "assets); train only on train-category instances")
     return p
 
 
@@ -191,7 +203,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.episodes < 1 or args.steps < 1:
         raise SystemExit("--episodes and --steps must be positive")
     collect(args.out, args.split, args.episodes, args.steps, args.seed, args.num_points, args.camera_resolution,
-            args.shard, args.workers)
+            args.shard, args.workers, args.asset_root)
 
 
 if __name__ == "__main__":

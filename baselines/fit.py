@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
@@ -64,7 +65,9 @@ def fit_parser(doc: str, num_points: int) -> argparse.ArgumentParser:
     d = FitConfig()
     p = argparse.ArgumentParser(description=doc.split("\n\n")[0], epilog=doc,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--data", required=True, help="interaction folder written by baselines.collect")
+    p.add_argument("--data", required=True, nargs="+",
+                   help="interaction folders written by baselines.collect (several: their episodes together, e.g. "
+                        "the bundled assets' and a PartNet-Mobility tree's train split)")
     p.add_argument("--out", required=True, help="run folder (best.pt, last.pt, log.csv)")
     p.add_argument("--steps", type=int, default=d.steps, help="optimizer steps (default: %(default)s)")
     p.add_argument("--batch-size", type=int, default=d.batch_size, help="default: %(default)s")
@@ -85,6 +88,22 @@ def fit_config(args: argparse.Namespace) -> FitConfig:
     return FitConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, val_every=args.val_every,
                      seed=args.seed, threads=args.threads, time_limit=args.time_limit, precision=args.precision,
                      keep_every=args.keep_every)
+
+
+def data_mix(folders: list[str]) -> list[dict]:
+    """What each interaction folder holds, for the checkpoint's metadata: its collection config (split, asset root)
+    and its episodes per category and instance (docs/design.md §3.7)."""
+    mix = []
+    for folder in folders:
+        config = Path(folder) / "collect_config.json"
+        instances: dict[str, int] = {}
+        for path in sorted(Path(folder).glob("ep_*.npz")):
+            with np.load(path) as d:
+                name = f"{d['category']}/{d['instance']}"
+            instances[name] = instances.get(name, 0) + 1
+        mix.append({"folder": folder, "config": json.loads(config.read_text()) if config.is_file() else None,
+                    "episodes": sum(instances.values()), "episodes_per_instance": instances})
+    return mix
 
 
 def split_by_episode(data: InteractionData, eligible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -139,5 +158,6 @@ def fit_main(baseline: Baseline, doc: str, argv: list[str] | None = None) -> Non
     print(f"{baseline.describe(data)}: {len(train_idx)} train, {len(val_idx)} val examples")
     cfg = baseline.config(num_points=args.num_points)
     best = fit(partial(baseline.model, cfg), baseline.fmt, asdict(cfg), partial(baseline.make_batch, data, cfg=cfg),
-               baseline.loss, train_idx, val_idx, fit_config(args), args.out, args.resume, {"data": str(args.data)})
+               baseline.loss, train_idx, val_idx, fit_config(args), args.out, args.resume,
+               {"data": args.data, "data_mix": data_mix(args.data)})
     print(f"best checkpoint: {best}")

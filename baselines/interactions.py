@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -45,12 +46,18 @@ class InteractionData:
         return self.goal_clouds[self.episode[k]]
 
 
-def load_interactions(folder: str | Path, max_episodes: int | None = None) -> InteractionData:
-    """Every ``ep_*.npz`` of a collection folder; a clear error for an empty folder or a damaged file."""
-    files = sorted(Path(folder).glob("ep_*.npz"))[:max_episodes]
-    if not files:
-        raise FileNotFoundError(f"{folder}: no ep_*.npz interaction files (collect them with "
-                                f"`python -m baselines.collect --out {folder} --episodes N`)")
+def load_interactions(folders: str | Path | Sequence[str | Path], max_episodes: int | None = None) -> InteractionData:
+    """Every ``ep_*.npz`` of one or more collection folders (e.g. the bundled assets' and a PartNet-Mobility
+    tree's), episodes numbered across them in order; a clear error for an empty folder or a damaged file."""
+    folders = [folders] if isinstance(folders, (str, Path)) else list(folders)
+    files = []
+    for folder in folders:
+        found = sorted(Path(folder).glob("ep_*.npz"))
+        if not found:
+            raise FileNotFoundError(f"{folder}: no ep_*.npz interaction files (collect them with "
+                                    f"`python -m baselines.collect --out {folder} --episodes N`)")
+        files += found
+    files = files[:max_episodes]
     directions = fibonacci_sphere()
     clouds, goals = [], []
     cols = {k: [] for k in ("episode", "step", "point_index", "direction_index", "length", "reward", "moved")}

@@ -13,14 +13,13 @@ from scipy.spatial import cKDTree
 
 from common.geometry import farthest_from_axis
 from envs.assets.loader import AssetInstance, list_instances
-from envs.cameras import DepthCameraRig, FusedCloud, sample_points
+from envs.cameras import DEFAULT_CAMERA_RESOLUTION, DepthCameraRig, FusedCloud, sample_points
 from envs.categories import step_budget
 from envs.episodes import EpisodeSpec, benchmark_seed, check_spec_joints, sample_joint_values, sample_yaw
 from envs.metrics import EpisodeProgress
 from envs.scene import ArticulatedScene, LoadedObject
 from envs.suction import ATTACH_RADIUS, MAX_DISPLACEMENT, SuctionGripper, clip_displacement
 
-DEFAULT_CAMERA_RESOLUTION = (640, 480)  # UMPNet's; meets the 0.3 s step target on 2 cores (eval/bench_env.py)
 MAX_JOINTS = 64  # privileged qpos vectors are zero-padded to this length
 STATE_DIM = 14
 WORKSPACE_LOW = np.array([-1.5, -1.5, 0.0], dtype=np.float32)

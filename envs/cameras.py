@@ -12,6 +12,7 @@ import numpy as np
 import sapien
 
 CAMERA_EYES = ((0.0, -2.0, 2.0), (1.732, 1.0, 2.0), (-1.732, 1.0, 2.0))
+DEFAULT_CAMERA_RESOLUTION = (640, 480)  # UMPNet's; meets the 0.3 s step target on 2 cores (eval/bench_env.py)
 HORIZONTAL_FOV_DEG = 69.40
 NEAR, FAR = 0.01, 10.0
 GROUND_CROP_Z = 0.005

@@ -8,16 +8,19 @@ viscous joint damping stops parts once the suction releases them. A part can the
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 import sapien
 import sapien.physx as physx
 
-from envs.assets.loader import AssetInstance
+from envs.assets.loader import AssetInstance, untextured_copy
 
 SIM_TIMESTEP = 1.0 / 240.0  # PyBullet's default rate, used by UMPNet
 JOINT_DAMPING_REVOLUTE = 8.0  # N·m·s/rad
 JOINT_DAMPING_PRISMATIC = 40.0  # N·s/m
 OBJECT_DENSITY = 400.0  # kg/m³ for links without inertial data (wood/plastic-like)
+UNTEXTURED_COLOR = (0.7, 0.7, 0.7, 1.0)  # meshes whose texture is missing (envs/assets/loader.py)
 
 _render_engine: sapien.render.RenderSystem | None = None  # an idle render system: keeps SAPIEN's render engine alive
 
@@ -98,7 +101,9 @@ class ArticulatedScene:
         loader.scale = instance.scale
         loader.set_density(OBJECT_DENSITY)
         try:
-            art = loader.load(str(instance.urdf))
+            builder = loader.load_file_as_articulation_builder(str(instance.urdf))
+            _drop_textures(builder, instance.untextured)
+            art = builder.build()
         except Exception as exc:  # SAPIEN raises RuntimeError with little context
             raise ValueError(f"{instance.urdf}: SAPIEN could not load the URDF ({exc})") from exc
         if art is None:
@@ -176,6 +181,19 @@ class ArticulatedScene:
     def step(self, n: int = 1) -> None:
         for _ in range(n):
             self.scene.step()
+
+
+def _drop_textures(builder, meshes: tuple[Path, ...]) -> None:
+    """Load the visual meshes in ``meshes`` untextured, in a plain colour: SAPIEN reads a mesh's textures when it
+    first renders it and raises inside ``take_picture`` for one that does not exist."""
+    if not meshes:
+        return
+    material = sapien.render.RenderMaterial(base_color=list(UNTEXTURED_COLOR))
+    for link in builder.link_builders:
+        for record in link.visual_records:
+            if record.type == "file" and Path(record.filename).resolve() in meshes:
+                record.filename = str(untextured_copy(Path(record.filename)))
+                record.material = material
 
 
 def _nearest_moving_ancestor(link, index_of: dict, moving: set[int]) -> int:

@@ -30,7 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script 
 
 from common.jobs import (  # noqa: E402
     JsonlLog, Worker, check_config, lock_folder, merge_logs, prepare_folder, run_tasks, shard_tasks)
-from envs.categories import categories_for_split, check_categories  # noqa: E402
+from envs.assets.loader import assets_digest, split_categories  # noqa: E402
+from envs.categories import check_categories  # noqa: E402
 from envs.cli import parse_list, parse_resolution, parse_shard, positive_int  # noqa: E402
 from envs.episodes import benchmark_seed  # noqa: E402
 from eval.registry import POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry  # noqa: E402
@@ -38,13 +39,27 @@ from eval.summary import write_summary  # noqa: E402
 
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
 SPLITS = ("test_seen", "test_unseen")
-GUARDED = ("policy", "checkpoint", "seed", "env_kwargs")  # what a resumed run folder must agree on
+GUARDED = ("policy", "checkpoint", "seed", "env_kwargs", "assets")  # what a resumed run folder must agree on
 
 
-def episode_tasks(splits: list[str], categories: list[str] | None, per_category: int) -> list[tuple[str, str, int]]:
+def benchmark_splits(split: str, asset_root: str | Path | None) -> dict[str, tuple[str, ...]]:
+    """The splits ``split`` names (``all``: both test splits) with their categories under ``asset_root``; ``all``
+    leaves out a split the tree has no instance of. Raises ``ValueError`` when nothing is left."""
+    if split not in (*SPLITS, "all"):
+        raise ValueError(f"unknown split {split!r}; valid: {', '.join(SPLITS)}, all")
+    names = list(SPLITS) if split == "all" else [split]
+    found = {s: split_categories(asset_root, s) for s in names}
+    kept = {s: cats for s, cats in found.items() if cats}
+    if not kept:
+        raise ValueError(f"{asset_root}: no instances for split {split!r}")
+    return kept
+
+
+def episode_tasks(splits: dict[str, tuple[str, ...]], categories: list[str] | None,
+                  per_category: int) -> list[tuple[str, str, int]]:
     tasks = []
-    for split in splits:
-        for cat in categories_for_split(split):
+    for split, split_cats in splits.items():
+        for cat in split_cats:
             if categories is None or cat in categories:
                 tasks += [(split, cat, i) for i in range(per_category)]
     return tasks
@@ -158,13 +173,13 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     ``ValueError`` before anything is written; a folder that another run holds or is using, ``SystemExit``.
     """
     entry = policy_entry(policy)
-    if split not in (*SPLITS, "all"):
-        raise ValueError(f"unknown split {split!r}; valid: {', '.join(SPLITS)}, all")
     if protocol not in PROTOCOL_EPISODES:
         raise ValueError(f"unknown protocol {protocol!r}; valid: {', '.join(sorted(PROTOCOL_EPISODES))}")
-    splits = list(SPLITS) if split == "all" else [split]
+    asset_root = None if asset_root is None else str(Path(asset_root).expanduser().resolve())
+    split_cats = benchmark_splits(split, asset_root)
+    splits = list(split_cats)
     if categories is not None:
-        check_categories(categories, tuple(c for s in splits for c in categories_for_split(s)), f"split {split}")
+        check_categories(categories, tuple(c for cats in split_cats.values() for c in cats), f"split {split}")
     per_cat = PROTOCOL_EPISODES[protocol] if episodes_per_category is None else episodes_per_category
     if per_cat < 1 or workers < 1:
         raise ValueError(f"episodes_per_category and workers must be positive, got {per_cat} and {workers}")
@@ -172,20 +187,19 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
         check_picklable(policy)
     out = Path(out or f"results/benchmark/{policy}")
     env_kwargs = {"camera_resolution": list(camera_resolution)} if camera_resolution else {}
-    if asset_root is not None:
-        env_kwargs["asset_root"] = str(asset_root)
-    tasks = shard_tasks(episode_tasks(splits, categories, per_cat), shard)
+    tasks = shard_tasks(episode_tasks(split_cats, categories, per_cat), shard)
     entry.check_checkpoint(policy, checkpoint)  # before the folder is touched or an env built: no config left
     config = {"policy": policy, "checkpoint": checkpoint, "splits": splits, "categories": categories,
-              "episodes_per_category": per_cat, "seed": seed, "shard": shard, "env_kwargs": env_kwargs}
+              "episodes_per_category": per_cat, "seed": seed, "shard": shard, "env_kwargs": env_kwargs,
+              "asset_root": asset_root, "assets": assets_digest(asset_root, splits)}
     prepare_folder(out, config, GUARDED, shard=shard)
     log = JsonlLog(out / "episodes.jsonl")
     done = log.keys()
     todo = [t for t in tasks if task_key(*t) not in done]
     print(f"{policy}: {len(tasks)} episodes ({per_cat} per category, {', '.join(splits)}), "
           f"{len(tasks) - len(todo)} already done, {len(todo)} to run, {workers} worker(s) -> {out}")
-    worker = EpisodeWorker(policy, entry, checkpoint, seed, env_kwargs, video, str(out / "videos"),
-                           None if record is None else str(record))
+    worker = EpisodeWorker(policy, entry, checkpoint, seed, {**env_kwargs, "asset_root": asset_root}, video,
+                           str(out / "videos"), None if record is None else str(record))
     t0 = time.perf_counter()
     with log:
         for result in run_tasks(worker, todo, workers, "ep",
@@ -247,7 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override the env's camera resolution, WxH")
     p.add_argument("--video", type=int, default=0, metavar="N",
                    help="save GIFs of the first N episodes of each category to OUT/videos (default: none)")
-    p.add_argument("--asset-root", help="PartNet-Mobility folder for the env (default: the bundled assets)")
+    p.add_argument("--asset-root", help="PartNet-Mobility tree for the env, as its asset_root: raw or UMPNet layout; "
+                                        "--split all takes the test splits it has instances of (default: the "
+                                        "bundled assets)")
     p.add_argument("--record", metavar="DIR",
                    help="save every episode (observations, actions, rewards, infos, GIF) to DIR (envs/recording.py)")
     p.add_argument("--out", help="results folder (default: results/benchmark/<policy>)")
@@ -272,13 +288,13 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--policy is required; valid policies: {', '.join(POLICIES)}")
     if args.policy not in POLICIES:
         parser.error(f"unknown policy {args.policy!r}; valid policies: {', '.join(POLICIES)}")
-    if args.categories is not None:
-        splits = SPLITS if args.split == "all" else (args.split,)
-        valid = tuple(c for split in splits for c in categories_for_split(split))
-        try:
-            check_categories(args.categories, valid, f"split {args.split}")
-        except ValueError as exc:
-            parser.error(str(exc))
+    try:
+        split_cats = benchmark_splits(args.split, args.asset_root)
+        if args.categories is not None:
+            check_categories(args.categories, tuple(c for cats in split_cats.values() for c in cats),
+                             f"split {args.split}")
+    except (ValueError, FileNotFoundError) as exc:
+        parser.error(str(exc))
     try:
         run_benchmark(args.policy, split=args.split, categories=args.categories,
                       episodes_per_category=args.episodes_per_category, protocol=args.protocol, seed=args.seed,

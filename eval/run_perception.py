@@ -3,13 +3,15 @@
     python eval/run_perception.py --detector random --split test_seen --mask
     python eval/run_perception.py --detector iss --split test_unseen --no-mask --out results/perception/x
     python eval/run_perception.py --detector oracle --split test_seen --categories Laptop,Kettle
+    python eval/run_perception.py --detector iss --split test_unseen --asset-root DIR --data data/perception/real
 
 Pairs come from ``eval.perception_pairs`` on the sequences of ``--data`` (default ``data/perception/<split>``,
 written by ``python -m transporter.make_dataset``); metrics from ``eval.perception``. ``--mask`` gives the detector
 the ground-truth moving-part masks (the paper's setting for its baselines in Tab. 1); ``--no-mask`` does not.
 Each finished pair is appended to ``OUT/pairs.jsonl`` at once, so an interrupted run resumes; ``OUT/summary.md`` and
 ``OUT/summary.csv`` hold the per-category table (the split mean is the plain mean over categories), and
-``OUT/keypoints.png`` shows a few pairs with corresponding keypoints in the same colours.
+``OUT/keypoints.png`` shows a few pairs with corresponding keypoints in the same colours. ``--asset-root DIR``
+scores sequences that ``make_dataset --asset-root DIR`` made of a PartNet-Mobility tree, on the categories it has.
 """
 from __future__ import annotations
 
@@ -29,7 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script 
 
 from baselines.detectors import DETECTORS, DEFAULT_NUM_KEYPOINTS, make_detector  # noqa: E402
 from common.jobs import JsonlLog, Worker, prepare_folder, run_tasks  # noqa: E402
-from envs.categories import categories_for_split, check_categories  # noqa: E402
+from envs.assets.loader import instances_digest, split_categories  # noqa: E402
+from envs.categories import check_categories  # noqa: E402
 from envs.cli import parse_list  # noqa: E402
 from eval.perception import RR_THRESHOLDS, pair_metrics, relative_motion  # noqa: E402
 from eval.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs  # noqa: E402
@@ -37,7 +40,7 @@ from policies.base import KeypointDetector  # noqa: E402
 from transporter.sequences import load_sequence  # noqa: E402
 
 SPLITS = ("test_seen", "test_unseen")
-GUARDED = ("detector", "checkpoint", "split", "mask", "num_keypoints", "seed", "pair_seed", "data")
+GUARDED = ("detector", "checkpoint", "split", "mask", "num_keypoints", "seed", "pair_seed", "data", "assets")
 METRICS = ("ackd", *(f"rr@{r:g}" for r in RR_THRESHOLDS), "add")
 FIGURE_PAIRS = 4
 FIGURE_POINTS = 1500  # per cloud, so the keypoints stay visible
@@ -161,29 +164,40 @@ def write_figure(out: Path, root: Path, records: list[dict], title: str) -> None
 
 
 # ------------------------------------------------------------------------------------------------ driver
-def check_data_split(root: Path, split: str) -> None:
-    """Refuse (``SystemExit``) sequences of another split: scoring training instances as test data would report
-    numbers on objects the detector was trained on. The split is the one ``make_dataset`` recorded in
-    ``root/config.json``."""
+def check_data(root: Path, split: str, asset_root: str | None) -> None:
+    """Refuse (``SystemExit``) sequences of another split or of other assets than ``asset_root`` (None: the bundled
+    ones), as ``make_dataset`` recorded them in ``root/config.json``: scoring training instances as test data would
+    report numbers on objects the detector was trained on, and real objects scored as bundled ones (or the reverse)
+    would be filed under the wrong table."""
     path = root / "config.json"
     if not path.is_file():
         raise SystemExit(f"{root}: no config.json naming the split of its sequences (written by "
                          f"`python -m transporter.make_dataset`); cannot check it is {split} data")
-    recorded = json.loads(path.read_text()).get("split")
+    config = json.loads(path.read_text())
+    recorded = config.get("split")
     if recorded != split:
         raise SystemExit(f"{root} holds {recorded} sequences (its config.json), not {split}; pass the {split} "
                          f"data folder with --data")
+    made_from = config.get("asset_root")
+    if _resolved(made_from) != _resolved(asset_root):
+        raise SystemExit(f"{root} holds sequences of {made_from or 'the bundled assets'} (its config.json), not of "
+                         f"{asset_root or 'the bundled assets'}; make them with `python -m transporter.make_dataset "
+                         f"--split {split}{f' --asset-root {asset_root}' if asset_root else ''} --out DIR` and "
+                         f"pass --data DIR")
+
+
+def _resolved(path: str | None) -> str | None:
+    return None if path is None else str(Path(path).expanduser().resolve())
 
 
 def run(args: argparse.Namespace) -> Path:
     root, out = Path(args.data), Path(args.out)
-    split_categories = categories_for_split(args.split)
     try:
-        categories = check_categories(args.categories or list(split_categories), split_categories,
-                                      f"split {args.split}")
+        valid = split_categories(args.asset_root, args.split)
+        categories = check_categories(args.categories or list(valid), valid, f"split {args.split}")
     except ValueError as exc:
         raise SystemExit(str(exc)) from None
-    check_data_split(root, args.split)
+    check_data(root, args.split, args.asset_root)
     detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint)
     pairs = evaluation_pairs(root, categories, args.pairs_per_category, args.pair_seed)
     short = {c: sum(p.category == c for p in pairs) for c in categories}
@@ -192,7 +206,9 @@ def run(args: argparse.Namespace) -> Path:
             print(f"warning: {c} has only {n} evaluation pairs in {root}", file=sys.stderr)
     config = {"detector": args.detector, "checkpoint": args.checkpoint, "split": args.split, "mask": args.mask,
               "num_keypoints": args.num_keypoints, "seed": args.seed, "pair_seed": args.pair_seed,
-              "data": str(root), "categories": categories, "pairs_per_category": args.pairs_per_category}
+              "data": str(root), "categories": categories, "pairs_per_category": args.pairs_per_category,
+              "asset_root": _resolved(args.asset_root),
+              "assets": None if args.asset_root is None else instances_digest({p.sequence for p in pairs})}
     prepare_folder(out, config, GUARDED)
     log = JsonlLog(out / "pairs.jsonl")
     done = log.keys()
@@ -230,6 +246,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-keypoints", type=int, default=DEFAULT_NUM_KEYPOINTS,
                    help="keypoints per cloud, m (default: %(default)s, the paper's)")
     p.add_argument("--data", help="sequence folder (default: data/perception/<split>)")
+    p.add_argument("--asset-root", help="the PartNet-Mobility tree the sequences of --data were made from "
+                                        "(make_dataset's --asset-root; checked against their config.json) and "
+                                        "whose categories are scored (default: the bundled assets)")
     p.add_argument("--seed", type=int, default=0, help="seed of the detector's random draws (default: 0)")
     p.add_argument("--pair-seed", type=int, default=0, help="seed that selects the evaluation pairs (default: 0)")
     p.add_argument("--out", help="results folder (default: results/perception/<split>/<detector>[-mask])")

@@ -11,15 +11,20 @@ them z-up. UMPNet loads them at scale 0.55 (docs/paper_notes.md §8.1); ``object
 """
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 import re
+import tempfile
+import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 
-from envs.categories import (SPLITS, TRAIN_CATEGORIES, categories_for_split, check_categories,
+from envs.categories import (ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, categories_for_split, check_categories,
                              procedural_instance_ids)
 
 PARTNET_SCALE = 0.55  # UMPNet sim.py: every PartNet-Mobility test instance is loaded at 0.55
@@ -41,6 +46,8 @@ class AssetInstance:
     orientation: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)  # w, x, y, z
     movable_links: tuple[str, ...] | None = None  # None: every revolute/prismatic joint
     meta: dict = field(default_factory=dict, compare=False, hash=False)
+    # visual meshes (resolved paths) whose .mtl names a texture that does not exist: loaded untextured
+    untextured: tuple[Path, ...] = field(default=(), compare=False, hash=False)
 
     @property
     def urdf(self) -> Path:
@@ -66,7 +73,10 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
     urdf = folder / "mobility.urdf"
     if not urdf.is_file():
         raise FileNotFoundError(f"{urdf}: missing (an instance folder needs mobility.urdf)")
-    _check_urdf(urdf)
+    missing = _check_urdf(urdf)
+    for mesh, problem in missing:
+        warnings.warn(f"{problem}; {mesh} is loaded untextured", stacklevel=2)
+    untextured = tuple(sorted({mesh for mesh, _ in missing}))
     meta_path = folder / "meta.json"
     meta: dict = {}
     if meta_path.is_file():
@@ -83,7 +93,7 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
         raise ValueError(f"{meta_path}: no 'model_cat' key")
     if meta.get("source") == "procedural":
         return AssetInstance(cat, folder.name, folder, "procedural", 1.0, (1.0, 0.0, 0.0, 0.0),
-                             tuple(meta.get("movable_links", [])) or None, meta)
+                             tuple(meta.get("movable_links", [])) or None, meta, untextured)
     scale, quat, movable = PARTNET_SCALE, PARTNET_FRONT_QUAT, None
     info_path = folder / "object_meta_info.json"
     if info_path.is_file():
@@ -97,11 +107,13 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
             quat = (w, x, y, z)
         if info.get("moveable_link"):
             movable = tuple(info["moveable_link"])
-    return AssetInstance(cat, folder.name, folder, "partnet-mobility", scale, tuple(quat), movable, meta)
+    return AssetInstance(cat, folder.name, folder, "partnet-mobility", scale, tuple(quat), movable, meta, untextured)
 
 
-def _check_urdf(urdf: Path) -> None:
-    """Fail early, naming the file, on XML errors and missing meshes (SAPIEN's own errors are terse)."""
+def _check_urdf(urdf: Path) -> list[tuple[Path, str]]:
+    """Fail early, naming the file, on XML errors and missing meshes (SAPIEN's own errors are terse). Returns the
+    visual meshes whose material names a missing texture, each with the problem: SAPIEN would load them and then
+    crash in the first ``take_picture``, so they are loaded untextured (``envs.scene``)."""
     try:
         root = ET.parse(urdf).getroot()
     except ET.ParseError as exc:
@@ -110,15 +122,20 @@ def _check_urdf(urdf: Path) -> None:
         raise ValueError(f"{urdf}: malformed URDF (root element is <{root.tag}>, expected <robot>)")
     if not root.findall("link"):
         raise ValueError(f"{urdf}: malformed URDF (no <link>)")
+    untextured = []
     for mesh in root.iter("mesh"):
         name = mesh.get("filename")
         if not name:
             raise ValueError(f"{urdf}: malformed URDF (<mesh> without filename)")
-        if not (urdf.parent / name).is_file():
+        path = urdf.parent / name
+        if not path.is_file():
             raise FileNotFoundError(f"{urdf}: mesh file {name} does not exist")
-        problem = _mesh_problem(urdf.parent / name)
+        problem = _mesh_problem(path)
         if problem:
             raise ValueError(f"{urdf}: mesh file {name} is not a usable mesh ({problem})")
+        texture_problem = _missing_texture(path)
+        if texture_problem and path.resolve() not in {m for m, _ in untextured}:
+            untextured.append((path.resolve(), texture_problem))
     for joint in root.findall("joint"):
         if joint.get("type") in ("revolute", "prismatic"):
             limit = joint.find("limit")
@@ -130,10 +147,42 @@ def _check_urdf(urdf: Path) -> None:
                 raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} limit: {exc})") from exc
             if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
                 raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} limits {lo}..{hi})")
+    return untextured
 
 
 _OBJ_VERTEX = re.compile(rb"^v\s", re.MULTILINE)
 _OBJ_FACE = re.compile(rb"^f\s", re.MULTILINE)
+_OBJ_MTLLIB = re.compile(rb"^mtllib[ \t]+(.+?)[ \t]*$", re.MULTILINE)
+_MTL_MAP = re.compile(r"^[ \t]*(?:map_\w+|bump|disp|decal|norm)[ \t].*?(\S+)[ \t]*$", re.MULTILINE)  # last token
+
+
+def untextured_copy(mesh: Path) -> Path:
+    """A copy of the OBJ ``mesh`` without its material libraries, in the temporary folder (the user's tree is never
+    written): SAPIEN reads a mesh's textures even when its material is overridden."""
+    stat = mesh.stat()
+    key = hashlib.sha1(f"{mesh.resolve()}/{stat.st_size}/{stat.st_mtime_ns}".encode()).hexdigest()[:20]
+    out = Path(tempfile.gettempdir()) / "articulated_goal_untextured" / f"{key}.obj"
+    if not out.is_file():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f".{key}.{os.getpid()}.tmp")
+        tmp.write_bytes(re.sub(rb"^(mtllib|usemtl)[ \t].*$", b"", mesh.read_bytes(), flags=re.MULTILINE))
+        os.replace(tmp, out)
+    return out
+
+
+def _missing_texture(path: Path) -> str | None:
+    """The first texture that an OBJ's material libraries name and that does not exist (or a missing library),
+    as a message naming the file; None when every one exists or the mesh is not an OBJ."""
+    if path.suffix.lower() != ".obj":
+        return None
+    for lib in _OBJ_MTLLIB.findall(path.read_bytes()):
+        mtl = path.parent / lib.decode("utf-8", "replace")
+        if not mtl.is_file():
+            return f"{path}: material library {mtl.name} does not exist"
+        for texture in _MTL_MAP.findall(mtl.read_text(errors="replace")):
+            if not (mtl.parent / texture).is_file():
+                return f"{mtl}: texture {texture} does not exist"
+    return None
 
 
 def _mesh_problem(path: Path) -> str | None:
@@ -181,6 +230,33 @@ def list_instances(asset_root: str | Path | None, split: str,
     if not out:
         raise ValueError(f"{asset_root}: no instances for split {split!r} and categories {list(cats)}")
     return out
+
+
+def split_categories(asset_root: str | Path | None, split: str) -> tuple[str, ...]:
+    """The categories that ``split`` has under ``asset_root`` (the bundled ones for None): the paper's in its order,
+    then any others by name; empty when the tree yields no instance for the split."""
+    if asset_root is None:
+        return categories_for_split(split)
+    by_cat = scan_root(asset_root)
+    present = [c for c in by_cat if user_split(by_cat[c], c, split)]
+    known = [c for c in ALL_CATEGORIES if c in present]
+    return tuple(known + sorted(set(present) - set(known)))
+
+
+def instances_digest(names: Iterable[str]) -> str:
+    """A short digest of an instance list (``"<split>/<category>/<id>"`` or any other stable names, order-free):
+    run folders record it, so a rerun on another asset tree is refused (docs/design.md §3.6)."""
+    return hashlib.sha256("\n".join(sorted(names)).encode()).hexdigest()[:16]
+
+
+def assets_digest(asset_root: str | Path | None, splits: Iterable[str]) -> str | None:
+    """:func:`instances_digest` of the instances of ``splits`` under ``asset_root``; None for the bundled assets,
+    whose instances the code fixes."""
+    if asset_root is None:
+        return None
+    by_cat = scan_root(asset_root)
+    return instances_digest(f"{split}/{c}/{i.instance}" for split in splits for c in by_cat
+                            for i in user_split(by_cat[c], c, split))
 
 
 def _check_categories(requested, valid: tuple[str, ...], where: str) -> tuple[str, ...]:

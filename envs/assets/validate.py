@@ -7,7 +7,10 @@ An instance is valid when
 (c) every movable joint can traverse its full range: a PD position drive on that joint (the other joints held where
     they are) brings it from its lower limit to within 2% of the range of its upper limit, and back, each within
     ``DRIVE_SECONDS`` of simulated time;
-(d) it has at least one movable joint.
+(d) it has at least one movable joint;
+(e) it renders through the env's three cameras (``envs.cameras``, at the env's default resolution) and they see at
+    least ``MIN_VISIBLE_POINTS`` points of it. A mesh whose material names a missing texture is loaded untextured
+    (``envs.assets.loader``); the report lists it under ``untextured``.
 
 A bad instance never raises: loader errors (``ValueError``/``FileNotFoundError`` naming the file) and SAPIEN errors
 become a failed :class:`ValidationReport` carrying the message.
@@ -24,6 +27,7 @@ import json
 import math
 import sys
 import time
+import weakref
 import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -32,6 +36,7 @@ from typing import Sequence
 import numpy as np
 
 from envs.assets.loader import MIN_RANGE, AssetInstance, _check_urdf
+from envs.cameras import DEFAULT_CAMERA_RESOLUTION, DepthCameraRig
 from envs.scene import (JOINT_DAMPING_PRISMATIC, JOINT_DAMPING_REVOLUTE, SIM_TIMESTEP, ArticulatedScene,
                         LoadedObject)
 
@@ -44,6 +49,8 @@ DRIVE_STIFFNESS = 1000.0
 DRIVE_DAMPING = 2.0 * math.sqrt(DRIVE_STIFFNESS)
 _CHECK_EVERY = 6  # simulation steps between convergence checks while driving
 _UNBOUNDED_SCALE = {"revolute": 2.0 * math.pi, "prismatic": 1.0}  # drift scale of joints without finite limits
+MIN_VISIBLE_POINTS = 500  # fused object points at 640x480 (a fully visible object gives tens of thousands)
+_rigs: "weakref.WeakKeyDictionary[ArticulatedScene, DepthCameraRig]" = weakref.WeakKeyDictionary()
 
 
 @dataclass
@@ -63,6 +70,8 @@ class ValidationReport:
     reach: list[float] = field(default_factory=list)  # per movable joint, min fraction of range covered per stroke
     reach_seconds: list[float] = field(default_factory=list)  # per movable joint, sim time for the slower stroke
     # to come (and stay) within the tolerance of its limit
+    visible_points: int = 0  # fused object points the env's cameras see at rest
+    untextured: list[str] = field(default_factory=list)  # missing textures: those meshes load untextured
     seconds: float = 0.0  # wall time of the validation
 
     @property
@@ -90,13 +99,15 @@ def validate_instance(instance: AssetInstance, rest_seconds: float = 2.0,
         if scene is None:
             scene = ArticulatedScene(lights=False)
         try:
-            _check_urdf(instance.urdf)  # the loader's checks name the file and the problem; SAPIEN's are terse
+            # the loader's checks name the file and the problem; SAPIEN's are terse
+            report.untextured = [problem for _, problem in _check_urdf(instance.urdf)]
             obj = scene.load(instance, yaw=0.0)  # (a), and (d): load refuses an object without a movable joint
         except (ValueError, FileNotFoundError, RuntimeError) as exc:
             report.problems.append(f"load: {exc}")
             return report
         try:
-            validate_loaded(scene, obj, rest_seconds, report)
+            if _render_check(scene, obj, report):  # (e) first: it sees the object as loaded, at rest
+                validate_loaded(scene, obj, rest_seconds, report)
         finally:
             scene.unload()
     except Exception as exc:  # a SAPIEN/PhysX error mid-check: report it, never raise
@@ -105,6 +116,24 @@ def validate_instance(instance: AssetInstance, rest_seconds: float = 2.0,
         report.ok = not report.problems
         report.seconds = time.perf_counter() - t0
     return report
+
+
+def _render_check(scene: ArticulatedScene, obj: LoadedObject, report: ValidationReport) -> bool:
+    """(e): render the object once through the env's cameras; False (with the problem reported) when rendering
+    fails or too little of the object is visible."""
+    if scene not in _rigs:
+        _rigs[scene] = DepthCameraRig(scene.scene, DEFAULT_CAMERA_RESOLUTION)
+    try:
+        cloud = _rigs[scene].capture(obj.link_index_of_entity)
+    except RuntimeError as exc:  # SAPIEN's renderer: an unreadable texture or mesh, a lost device
+        report.problems.append(f"render: the env's cameras failed to render it ({exc})")
+        return False
+    report.visible_points = len(cloud.points)
+    if report.visible_points < MIN_VISIBLE_POINTS:
+        report.problems.append(f"render: the env's cameras see {report.visible_points} points of the object "
+                               f"(needs {MIN_VISIBLE_POINTS}; is it outside their view, or without visual meshes?)")
+        return False
+    return True
 
 
 def validate_loaded(scene: ArticulatedScene, obj: LoadedObject, rest_seconds: float = 2.0,
@@ -272,9 +301,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from envs.categories import SPLITS
     parser = argparse.ArgumentParser(
         prog="python -m envs.assets.validate",
-        description="Check that articulated-object instances load in SAPIEN, rest still with zero action, and let "
-                    "every movable joint traverse its range (docs/design.md §3.3). Writes one JSON line per instance "
-                    "and exits with status 1 if any instance fails.")
+        description="Check that articulated-object instances load in SAPIEN, render visibly through the env's "
+                    "cameras, rest still with zero action, and let every movable joint traverse its range "
+                    "(docs/design.md §3.3). Writes one JSON line per instance and exits with status 1 if any "
+                    "instance fails.")
     parser.add_argument("--asset-root", default=None,
                         help="a PartNet-Mobility tree (raw <id>/mobility.urdf + meta.json, or UMPNet's "
                              "<Category>/<id>/ layout); default: the bundled procedural assets")
@@ -323,6 +353,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             fh.flush()
             if not r.ok:
                 bar.write(f"FAIL {r.category}/{r.instance}: {'; '.join(r.problems)}")
+            for note in r.untextured:
+                bar.write(f"untextured {r.category}/{r.instance}: {note}")
             bar.update(1)
         bar.close()
     _print_summary(reports, time.perf_counter() - t0, out)

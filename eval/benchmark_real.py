@@ -1,0 +1,158 @@
+"""The real-object suite: the perception and manipulation benchmarks on a PartNet-Mobility tree (``make
+benchmark-real``), with their tables.
+
+    python eval/benchmark_real.py --asset-root DIR                          # every policy and detector, both splits
+    python eval/benchmark_real.py --asset-root DIR --episodes-per-category 3 --policies oracle,keypoint
+
+The tree is the env's ``asset_root`` (README "Real PartNet-Mobility objects"); a missing tree is skipped with a
+message, not an error, so the target runs anywhere. Each step is one of the suite's own commands, run as a
+subprocess into its own folder (``common.jobs``: an interrupted run resumes where it stopped): per test split the
+tree has instances of, ``transporter.make_dataset`` renders its sequences into ``DATA/<split>``, then
+``eval/run_perception.py`` scores every detector on them (no mask); ``eval/run_benchmark.py`` runs every policy on
+both splits. ``OUT/tables.md`` holds both tables: manipulation success (successes/episodes per category, 95% Wilson
+intervals on the means) and normalized distance (bootstrap intervals), perception ACKD, ADD and RR@0.1 per category
+(bootstrap intervals over the pairs on the means).
+"""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
+
+from common.jobs import read_jsonl  # noqa: E402
+from envs.categories import TRAIN_CATEGORIES  # noqa: E402
+from envs.cli import parse_list, positive_int  # noqa: E402
+from eval.run_benchmark import benchmark_splits  # noqa: E402
+from eval.summary import bootstrap_interval, read_episodes, wilson_interval  # noqa: E402
+
+POLICIES = ("oracle", "oracle-kp", "keypoint", "keypoint+", "inverse", "where2act", "sb3", "random-kp",
+            "random-action")
+DETECTORS = ("transporter", "iss", "random", "oracle")  # with no mask; the oracle is the ground truth
+DEFAULT_EPISODES = 3  # per category: the whole suite in about an hour on 2 workers (README)
+MAX_EPISODES = 10  # per category, hence per instance at most
+EVAL = Path(__file__).resolve().parent
+
+
+def run(command: list[str]) -> None:
+    """Run one of the suite's commands; stop (``SystemExit``) if it fails."""
+    print("+", " ".join(command), flush=True)
+    if subprocess.run([sys.executable, *command]).returncode:
+        raise SystemExit(f"failed: {' '.join(command)}")
+
+
+def perception_folder(out: Path, split: str, detector: str) -> Path:
+    return out / "perception" / split / (detector if detector == "oracle" else f"{detector}-nomask")
+
+
+def manipulation_table(out: Path, policies: list[str], per_category: int) -> list[str]:
+    """Success (successes/episodes per category) and normalized distance per category, policies as rows, of
+    episodes ``0..per_category-1`` (a folder may hold more)."""
+    runs = {p: [r for r in read_episodes(out / p) if r["index"] < per_category] for p in policies
+            if (out / p / "episodes.jsonl").exists()}
+    if not runs:
+        return []
+    cats = list(dict.fromkeys(r["category"] for rows in runs.values() for r in rows))
+    lines = []
+    for metric, title in (("success_rate", "Success rate (strict) ↑: successes/episodes; means with 95% Wilson "
+                                           "intervals"),
+                          ("normalized_distance", "Normalized distance (strict) ↓; means with 95% bootstrap "
+                                                  "intervals")):
+        groups = [("Mean train", [c for c in cats if c in TRAIN_CATEGORIES]),
+                  ("Mean test", [c for c in cats if c not in TRAIN_CATEGORIES])]
+        groups = [(name, members) for name, members in groups if members]
+        header = [c for name, members in groups for c in (*members, name)]
+        lines += [f"**{title}**", "", "| policy | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
+        for policy, episodes in runs.items():
+            cells = []
+            for name, members in groups:
+                for c in members:
+                    eps = [r for r in episodes if r["category"] == c]
+                    cells.append(_cell(metric, eps, per_category=True))
+                cells.append(_cell(metric, [r for r in episodes if r["category"] in members], per_category=False))
+            lines.append(f"| {policy} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
+
+
+def _cell(metric: str, episodes: list[dict], per_category: bool) -> str:
+    if not episodes:
+        return "–"
+    if metric == "success_rate":
+        k, n = sum(bool(r["success"]) for r in episodes), len(episodes)
+        if per_category:
+            return f"{k}/{n}"
+        lo, hi = wilson_interval(k, n)
+        return f"{k / n:.2f} [{lo:.2f}, {hi:.2f}]"
+    values = [float(r["normalized_distance"]) for r in episodes]
+    if per_category:
+        return f"{np.mean(values):.2f}"
+    lo, hi = bootstrap_interval(values)
+    return f"{np.mean(values):.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def perception_table(out: Path, split: str, detectors: list[str]) -> list[str]:
+    """ACKD, ADD and RR@0.1 per category of every detector's run on ``split``; means with bootstrap intervals."""
+    records = {d: read_jsonl(perception_folder(out, split, d) / "pairs.jsonl") for d in detectors}
+    records = {d: rs for d, rs in records.items() if rs}
+    if not records:
+        return []
+    cats = list(dict.fromkeys(r["category"] for rs in records.values() for r in rs))
+    lines = [f"**{split}**", "",
+             "| detector | metric | " + " | ".join(cats) + " | mean |", "|---" * (len(cats) + 3) + "|"]
+    for detector, rs in records.items():
+        for metric, label in (("ackd", "ACKD ↓"), ("add", "ADD ↓"), ("rr@0.1", "RR@0.1 ↑")):
+            means = [np.mean([r[metric] for r in rs if r["category"] == c]) for c in cats]
+            lo, hi = bootstrap_interval([float(r[metric]) for r in rs])
+            lines.append(f"| {detector} | {label} | " + " | ".join(f"{m:.2f}" for m in means)
+                         + f" | {np.mean(means):.2f} [{lo:.2f}, {hi:.2f}] |")
+    return lines + [""]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p.add_argument("--asset-root", required=True, help="the PartNet-Mobility tree (raw or UMPNet layout)")
+    p.add_argument("--episodes-per-category", type=positive_int, default=DEFAULT_EPISODES,
+                   help=f"manipulation episodes per category, at most {MAX_EPISODES} (default: %(default)s)")
+    p.add_argument("--workers", type=positive_int, default=2, help="worker processes per step (default: 2)")
+    p.add_argument("--policies", type=parse_list, default=list(POLICIES), help="comma-separated (default: all)")
+    p.add_argument("--detectors", type=parse_list, default=list(DETECTORS), help="comma-separated (default: all)")
+    p.add_argument("--data", default="data/perception/real", help="sequence folders, DATA/<split> (default: "
+                                                                   "%(default)s)")
+    p.add_argument("--out", default="results/benchmark-real", help="results folder (default: %(default)s)")
+    args = p.parse_args(argv)
+    if args.episodes_per_category > MAX_EPISODES:
+        p.error(f"--episodes-per-category is at most {MAX_EPISODES}, got {args.episodes_per_category}")
+    if not Path(args.asset_root).expanduser().is_dir():
+        print(f"skipping the real-object benchmarks: no PartNet-Mobility tree at {args.asset_root} (README "
+              f"'Real PartNet-Mobility objects' says how to get one; pass ASSETS=DIR to make)")
+        return 0
+    splits = list(benchmark_splits("all", args.asset_root))
+    out, data, workers = Path(args.out), Path(args.data), str(args.workers)
+    for split in splits:
+        run(["-m", "transporter.make_dataset", "--split", split, "--asset-root", args.asset_root,
+             "--out", str(data / split), "--workers", workers])
+        for detector in args.detectors:
+            run([str(EVAL / "run_perception.py"), "--detector", detector, "--split", split, "--no-mask",
+                 "--asset-root", args.asset_root, "--data", str(data / split),
+                 "--out", str(perception_folder(out, split, detector))])
+    for policy in args.policies:
+        run([str(EVAL / "run_benchmark.py"), "--policy", policy, "--asset-root", args.asset_root,
+             "--episodes-per-category", str(args.episodes_per_category), "--workers", workers,
+             "--out", str(out / policy)])
+    lines = ["# Real PartNet-Mobility objects", "", f"Assets: {args.asset_root}", "", "## Manipulation", "",
+             *manipulation_table(out, args.policies, args.episodes_per_category), "## Perception (no mask)", "",
+             *(line for split in splits for line in perception_table(out, split, args.detectors))]
+    (out / "tables.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    print(f"wrote {out / 'tables.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
