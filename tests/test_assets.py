@@ -346,6 +346,29 @@ def test_validate_reports_missing_mesh_and_missing_folder(gen_root, tmp_path, sc
     assert not report.ok and any(str(folder) in p for p in report.problems), report.problems
 
 
+def test_validate_reports_invisible_object(gen_root, tmp_path, scene):
+    folder = _copy_instance(gen_root, tmp_path / "inst")
+    urdf = folder / "mobility.urdf"
+    text, n = re.subn(r"<visual[ >].*?</visual>", "", urdf.read_text(), flags=re.DOTALL)
+    assert n > 0
+    urdf.write_text(text)  # collision geometry only: it simulates, but the cameras see nothing
+    report = V.validate_instance(read_instance(folder), scene=scene)
+    assert not report.ok and report.visible_points == 0
+    assert any(p.startswith("render: the env's cameras see 0 points") for p in report.problems), report.problems
+
+
+def test_validate_reports_render_failure(gen_root, scene, monkeypatch):
+    def fail(self, link_index_of_entity):
+        raise RuntimeError("filesystem error: cannot make canonical path")
+
+    monkeypatch.setattr(V.DepthCameraRig, "capture", fail)
+    report = V.validate_instance(read_instance(ensure_instance("Laptop", 0, root=gen_root)), scene=scene)
+    assert not report.ok
+    assert report.problems == ["render: the env's cameras failed to render it (filesystem error: cannot make "
+                               "canonical path)"]
+    assert scene.object is None  # unloaded for the next instance
+
+
 def test_validate_reports_joint_that_cannot_be_driven(gen_root, scene, monkeypatch):
     monkeypatch.setattr(V, "DRIVE_STIFFNESS", 0.0)  # as if the joint were stuck: the drive cannot move it
     inst = read_instance(ensure_instance("Laptop", 0, root=gen_root))
