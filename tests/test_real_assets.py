@@ -158,3 +158,31 @@ def test_collect_on_real_train_instances_and_train_on_two_folders(tmp_path):
     other = _tree(tmp_path / "other", ("Laptop", "10040"), ("Laptop", "10269"))
     with pytest.raises(SystemExit, match="different configuration"):
         collect(out, split="train", episodes=2, steps=2, num_points=256, resolution=(96, 72), asset_root=other)
+
+
+# ------------------------------------------------------------------------------------ make benchmark-real's driver
+def test_driver_skips_a_missing_tree(tmp_path, capsys):
+    from eval import benchmark_real
+    assert benchmark_real.main(["--asset-root", str(tmp_path / "none"), "--out", str(tmp_path / "out")]) == 0
+    assert "skipping the real-object benchmarks: no PartNet-Mobility tree at" in capsys.readouterr().out
+    assert not (tmp_path / "out").exists()
+    with pytest.raises(SystemExit):  # more than 10 episodes per category is refused
+        benchmark_real.main(["--asset-root", str(tmp_path), "--episodes-per-category", "11"])
+
+
+def test_driver_tables(tmp_path):
+    from eval import benchmark_real
+    from eval.summary import wilson_interval
+    outcomes = {("test_seen", "Laptop"): [True, False, True], ("test_unseen", "Door"): [True, True, False]}
+    lines = []
+    for (split, cat), successes in outcomes.items():
+        for i, ok in enumerate(successes + [True]):  # a fourth episode outside the request
+            lines.append(json.dumps({"key": f"{split}/{cat}/{i}", "split": split, "category": cat, "index": i,
+                                     "success": ok, "normalized_distance": 0.05 if ok else 0.5}))
+    (tmp_path / "oracle").mkdir()
+    (tmp_path / "oracle" / "episodes.jsonl").write_text("\n".join(lines) + "\n")
+    table = "\n".join(benchmark_real.manipulation_table(tmp_path, ["oracle", "keypoint"], per_category=3))
+    lo, hi = wilson_interval(2, 3)
+    assert f"| oracle | 2/3 | 0.67 [{lo:.2f}, {hi:.2f}] | 2/3 | 0.67 [{lo:.2f}, {hi:.2f}] |" in table
+    assert "| policy | Laptop | Mean train | Door | Mean test |" in table and "keypoint" not in table
+    assert "| oracle | 0.20 | " in table  # normalized distance: (0.05 + 0.5 + 0.05) / 3
