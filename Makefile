@@ -46,7 +46,7 @@ benchmark-baselines: setup
 # Both benchmarks on real PartNet-Mobility objects (README "Real PartNet-Mobility objects"): every policy and
 # detector on the test splits the tree has; skipped with a message when there is no tree at ASSETS.
 ASSETS ?= ../shared/partnet_mobility
-EPISODES ?= 3
+EPISODES ?= 5
 WORKERS ?= 2
 benchmark-real:
 	@if [ ! -d "$(ASSETS)" ]; then echo "benchmark-real: no PartNet-Mobility tree at $(ASSETS), skipped (pass ASSETS=DIR; README 'Real PartNet-Mobility objects')"; \

@@ -33,7 +33,7 @@ from eval.summary import bootstrap_interval, read_episodes, wilson_interval  # n
 POLICIES = ("oracle", "oracle-kp", "keypoint", "keypoint+", "inverse", "where2act", "sb3", "random-kp",
             "random-action")
 DETECTORS = ("transporter", "iss", "random", "oracle")  # with no mask; the oracle is the ground truth
-DEFAULT_EPISODES = 3  # per category: the whole suite in about an hour on 2 workers (README)
+DEFAULT_EPISODES = 5  # per category: the whole suite in about an hour on 2 workers of a shared machine (README)
 MAX_EPISODES = 10  # per category, hence per instance at most
 EVAL = Path(__file__).resolve().parent
 
