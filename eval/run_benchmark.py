@@ -2,13 +2,15 @@
 
     python eval/run_benchmark.py --policy keypoint                      # quick protocol, both test splits
     python eval/run_benchmark.py --policy oracle --protocol full --workers 2
+    python eval/run_benchmark.py --policy oracle --asset-root DIR       # a PartNet-Mobility tree: its categories
     python eval/run_benchmark.py --policy oracle --shard 0/4 --out results/oracle-s0   # one job of an array
     python eval/run_benchmark.py --merge results/oracle-s0 results/oracle-s1 ... --out results/oracle
     python eval/run_benchmark.py --compare results/oracle results/keypoint --out results/comparison
 
 Episodes are the same for every policy: episode i of (split, category) is drawn from a seed fixed by
-(--seed, split, category, i). Each finished episode is appended to ``OUT/episodes.jsonl`` at once, so an
-interrupted run resumes where it stopped; ``OUT/summary.md`` and ``OUT/summary.csv`` hold the per-category table
+(--seed, split, category, i) among the category's instances (of an asset tree: those whose digest the folder's
+``config.json`` pins). Each finished episode is appended to ``OUT/episodes.jsonl`` at once, so an interrupted run
+resumes where it stopped; ``OUT/summary.md`` and ``OUT/summary.csv`` hold the per-category table
 of exactly the episodes this command asked for (a narrower rerun into a folder of a larger run reuses the finished
 episodes and reports only its own). A folder takes one run at a time.
 ``--record DIR`` also saves every episode (observations, actions, rewards, infos and a GIF) with
