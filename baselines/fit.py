@@ -14,13 +14,14 @@ import json
 from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 import torch
 import torch.nn as nn
 
 from baselines.interactions import InteractionData, load_interactions
+from baselines.pair_encoder import PairModel
 from common.checkpoint import read_model_checkpoint
 from common.distributed import Distributed
 from common.precision import PRECISIONS
@@ -48,12 +49,11 @@ class FitConfig:
 
 @dataclass(frozen=True)
 class Baseline:
-    """What a baseline's training script names: its format tag, config and model classes, batches and loss, which
-    interactions are its examples (a boolean mask) and how to describe the data in one line."""
+    """What a baseline's training script names: its model class (``baselines.pair_encoder.PairModel``, which names
+    its checkpoint format and config dataclass), batches and loss, which interactions are its examples (a boolean
+    mask) and how to describe the data in one line."""
 
-    fmt: str
-    config: Callable[..., Any]  # a dataclass with ``num_points``
-    model: Callable[[Any], nn.Module]
+    model: type[PairModel]
     make_batch: Callable[..., Batch]  # (data, indices, rng, cfg)
     loss: Callable[[nn.Module, Batch], dict[str, torch.Tensor]]
     examples: Callable[[InteractionData], np.ndarray]
@@ -152,12 +152,12 @@ def fit(make_model: Callable[[], nn.Module], fmt: str, model_config: dict,
 
 def fit_main(baseline: Baseline, doc: str, argv: list[str] | None = None) -> None:
     """A baseline's ``python -m baselines.<name>.train`` (``doc``: its module docstring, the help text)."""
-    args = fit_parser(doc, baseline.config.num_points).parse_args(argv)
+    args = fit_parser(doc, baseline.model.Config.num_points).parse_args(argv)
     data = load_interactions(args.data)
     train_idx, val_idx = split_by_episode(data, baseline.examples(data))
     print(f"{baseline.describe(data)}: {len(train_idx)} train, {len(val_idx)} val examples")
-    cfg = baseline.config(num_points=args.num_points)
-    best = fit(partial(baseline.model, cfg), baseline.fmt, asdict(cfg), partial(baseline.make_batch, data, cfg=cfg),
+    cfg = baseline.model.Config(num_points=args.num_points)
+    best = fit(partial(baseline.model, cfg), baseline.model.FORMAT, asdict(cfg), partial(baseline.make_batch, data, cfg=cfg),
                baseline.loss, train_idx, val_idx, fit_config(args), args.out, args.resume,
                {"data": args.data, "data_mix": data_mix(args.data)})
     print(f"best checkpoint: {best}")

@@ -117,26 +117,20 @@ CPU_MODEL = ModelConfig(
     fp2=(128, 64), fp1=(64, 32),
 )
 
+CPU_PRESET = TransporterConfig(
+    name="cpu", model=CPU_MODEL,
+    data=DataConfig(num_points=1024, on_queries=1024, off_queries=1024),
+    train=TrainConfig(batch_size=8, lr=1e-3, max_steps=2000, val_every=250, val_samples=160),
+)
+
 PRESETS: dict[str, TransporterConfig] = {
     "paper": TransporterConfig(),
-    "cpu": TransporterConfig(
-        name="cpu", model=CPU_MODEL,
-        data=DataConfig(num_points=1024, on_queries=1024, off_queries=1024),
-        train=TrainConfig(batch_size=8, lr=1e-3, max_steps=2000, val_every=250, val_samples=160),
-    ),
-    # The 32³ candidate of the equal-wall-time preset comparison (README, Perception, "Choosing the preset"): the cpu
-    # preset with the paper's next "volume size" up, everything else the same.
-    "cpu-32": TransporterConfig(
-        name="cpu-32", model=replace(CPU_MODEL, grid=32),
-        data=DataConfig(num_points=1024, on_queries=1024, off_queries=1024),
-        train=TrainConfig(batch_size=8, lr=1e-3, max_steps=2000, val_every=250, val_samples=160),
-    ),
-    # The wider candidate of the same comparison: the cpu preset's 16³ grid with twice the channels.
-    "cpu-wide": TransporterConfig(
-        name="cpu-wide", model=replace(CPU_MODEL, feat_dim=32, hidden_dim=32, unet_f_maps=32),
-        data=DataConfig(num_points=1024, on_queries=1024, off_queries=1024),
-        train=TrainConfig(batch_size=8, lr=1e-3, max_steps=2000, val_every=250, val_samples=160),
-    ),
+    "cpu": CPU_PRESET,
+    # The candidates of the equal-compute preset comparison (README, Perception, "Choosing the preset"): the cpu
+    # preset with the paper's next "volume size" up (32³), and with twice the channels; everything else the same.
+    "cpu-32": replace(CPU_PRESET, name="cpu-32", model=replace(CPU_MODEL, grid=32)),
+    "cpu-wide": replace(CPU_PRESET, name="cpu-wide", model=replace(CPU_MODEL, feat_dim=32, hidden_dim=32,
+                                                                   unet_f_maps=32)),
     "tiny": TransporterConfig(
         name="tiny",
         model=replace(CPU_MODEL, grid=8, feat_dim=8, hidden_dim=8, unet_f_maps=8, unet_levels=2, point_blocks=2,

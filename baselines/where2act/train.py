@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from baselines.fit import Baseline, fit_main
-from baselines.where2act.model import FORMAT, Where2ActConfig, Where2ActModel, loss, make_batch
+from baselines.where2act.model import Where2ActModel, loss, make_batch
 
-WHERE2ACT = Baseline(FORMAT, Where2ActConfig, Where2ActModel, make_batch, loss,
+WHERE2ACT = Baseline(Where2ActModel, make_batch, loss,
                      examples=lambda data: np.ones(len(data), dtype=bool),
                      describe=lambda data: f"{len(data)} interactions ({int(data.moved.sum())} moved a joint, "
                                            f"{int((data.reward > 0.05).sum())} toward the goal)")

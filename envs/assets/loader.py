@@ -130,10 +130,11 @@ def _check_urdf(urdf: Path) -> list[tuple[Path, str]]:
         path = urdf.parent / name
         if not path.is_file():
             raise FileNotFoundError(f"{urdf}: mesh file {name} does not exist")
-        problem = _mesh_problem(path)
+        data = path.read_bytes()
+        problem = _mesh_problem(path, data)
         if problem:
             raise ValueError(f"{urdf}: mesh file {name} is not a usable mesh ({problem})")
-        texture_problem = _missing_texture(path)
+        texture_problem = _missing_texture(path, data)
         if texture_problem and path.resolve() not in {m for m, _ in untextured}:
             untextured.append((path.resolve(), texture_problem))
     for joint in root.findall("joint"):
@@ -170,12 +171,12 @@ def untextured_copy(mesh: Path) -> Path:
     return out
 
 
-def _missing_texture(path: Path) -> str | None:
-    """The first texture that an OBJ's material libraries name and that does not exist (or a missing library),
-    as a message naming the file; None when every one exists or the mesh is not an OBJ."""
+def _missing_texture(path: Path, data: bytes) -> str | None:
+    """The first texture that the material libraries of the OBJ ``path`` (its bytes ``data``) name and that does not
+    exist (or a missing library), as a message naming the file; None when every one exists or it is not an OBJ."""
     if path.suffix.lower() != ".obj":
         return None
-    for lib in _OBJ_MTLLIB.findall(path.read_bytes()):
+    for lib in _OBJ_MTLLIB.findall(data):
         mtl = path.parent / lib.decode("utf-8", "replace")
         if not mtl.is_file():
             return f"{path}: material library {mtl.name} does not exist"
@@ -185,15 +186,14 @@ def _missing_texture(path: Path) -> str | None:
     return None
 
 
-def _mesh_problem(path: Path) -> str | None:
-    """Why ``path`` is not a mesh SAPIEN can use, or None. SAPIEN only logs a "critical" line for a garbled mesh
+def _mesh_problem(path: Path, data: bytes) -> str | None:
+    """Why ``path`` (its bytes ``data``) is not a mesh SAPIEN can use, or None. SAPIEN only logs a "critical" line for a garbled mesh
     and loads the object without that geometry; this check makes such a file an error naming it.
 
     OBJ (PartNet-Mobility's and the bundled format) is checked as text with vertex and face lines, cheaply, since
     every env reads its instances; other formats must parse with trimesh and hold faces.
     """
     if path.suffix.lower() == ".obj":
-        data = path.read_bytes()
         if b"\0" in data:
             return "binary bytes in an OBJ text file"
         try:
