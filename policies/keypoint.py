@@ -35,6 +35,11 @@ CHANGE_FRACTION = 0.1
 NO_OP_ACTION = np.array([1.5, 1.5, 2.0, 0.0, 0.0, 0.0], dtype=np.float32)  # a workspace corner: attaches nowhere
 
 
+def rotating(kp_cur: np.ndarray, kp_goal: np.ndarray, theta_threshold: float = ROTATION_THRESHOLD) -> bool:
+    """Whether the keypoints' fitted rigid motion turns by more than ``theta_threshold`` (three keypoints at least)."""
+    return len(kp_cur) >= 3 and rotation_angle_axis(kabsch(kp_cur, kp_goal)[0])[0] > theta_threshold
+
+
 def drag_direction(kp_cur: np.ndarray, kp_goal: np.ndarray, index: int,
                    theta_threshold: float = ROTATION_THRESHOLD) -> np.ndarray:
     """Unit drag direction for keypoint ``index``: the rotation tangent if the keypoints turn, else their flow."""

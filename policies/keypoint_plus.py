@@ -17,8 +17,11 @@ failure table of ``eval/failures.py`` pointed at, each switchable for the ablati
   the gap: 24 against 27 of 32 development episodes; nor capping drags at the remaining gap over its decrease per
   metre of the last drag: 25 of 32; README "keypoint+".)
 - ``mask`` — suction on the part that must move: among the observed points within ``SUCTION_RADIUS`` of the
-  keypoint, the nearest of those where the current and goal clouds differ (UMPNet's goal-difference mask,
-  ``policies/goal_mask.py``), else the nearest point.
+  keypoint, the nearest of the part's region (:func:`moving_points`: the largest connected region of the points
+  where the current and goal clouds differ, UMPNet's goal-difference mask, ``policies/goal_mask.py``, without the
+  surfaces the part uncovers), else the region's point nearest the keypoint, else the nearest point. (Holding
+  the nearest differing point within reach instead, the KitchenPot lid was never held in 8 of its 9 closing
+  episodes of the benchmark: the keypoints lay on the pot's uncovered inside.)
 - ``mask_detect`` — the detector sees only the points where the clouds differ (each cloud's points with no point
   of the other within ``MASK_DISTANCE``), so that its keypoints lie on the part that must move: the paper's "w/ mask"
   setting, with the goal-difference mask in place of ground truth. Full clouds when a mask has fewer than
@@ -27,6 +30,13 @@ failure table of ``eval/failures.py`` pointed at, each switchable for the ablati
   centroids) is turned around: the detector's correspondences on a sliding or turning part can flip sign from one
   observation to the next (a Table drawer of test_unseen was pushed out and pulled in by turns), while the differing
   regions say which way the part must go.
+- ``shift_bound`` — a drag whose keypoints fit no rotation is no longer than the shift between the part's regions
+  in the two clouds (:func:`region_shift`): for a part that translates out of its own footprint (a lid lifted
+  straight up), its remaining displacement, where the detector's flow overshoots into the joint limit.
+- ``settle`` — goals 10% of the range from a joint limit (UMPNet's protocol) are passed and the part is pressed
+  against the limit, within ``MASK_DISTANCE`` of its goal pose, so nothing differs enough for the masks or the
+  detector to point at it again; then, after a drag that moved the scene, the policy searches along that drag
+  (:meth:`KeypointPlusPolicy._settle`) instead of detecting.
 
 Both masks use ``MASK_DISTANCE`` = 4 cm, not the baselines' 2 cm: two independent 5000-point samples of one surface
 are often 2 cm apart, and at 2 cm 30–70% of the differing points lay off the target part in 5 of 8 test_seen
@@ -40,22 +50,28 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from envs.suction import MAX_DISPLACEMENT
 from policies.base import KeypointDetector
 from policies.goal_mask import differs
-from policies.keypoint import DEFAULT_GAIN, NO_OP_ACTION, ROTATION_THRESHOLD, changed, drag_direction
+from policies.keypoint import DEFAULT_GAIN, NO_OP_ACTION, ROTATION_THRESHOLD, changed, drag_direction, rotating
 
 MASK_DISTANCE = 0.04  # m (module docstring)
 MIN_MASK_POINTS = 50  # fewer differing points than this: nothing reliable differs, detect on the full clouds
 SUCTION_RADIUS = 0.08  # m around the keypoint in which a point on the differing part is preferred to the nearest
+COMPONENT_RADIUS = 0.03  # m: differing points this close belong to one region (moving_points)
 RETRY_LENGTH_FACTORS = (2.0, 0.5)  # drag length factors of successive retry rounds (longer, then shorter)
 OVERSHOOT_SCALE = 0.5  # step length factor after each detected overshoot
 MIN_SCALE = 0.25  # the step length factor shrinks no further: steps this short still move a part off its limit
 RETRY_MIN_LENGTH = 0.05  # m: a retry drags at least this far (a near-zero flow gives a drag that moves nothing)
 GAP_CAP = 0.1  # m: a point's distance to the other cloud counts at most this much in the gap
 GAP_RISE = 0.1  # the gap grew: more than 10% above the previous step's (resampling noise stays below; measured)
+CUT_SHORT = 0.8  # the held point travelled less than this fraction of its drag: a joint limit stopped it
+SETTLE_FRACTION = 0.2  # first settling step: this fraction of the last drag's travel
+SETTLE_MIN = 0.01  # m: settling steps drag at least this far
 
 
 @dataclass(frozen=True)
@@ -67,6 +83,8 @@ class Options:
     mask: bool = True
     mask_detect: bool = True
     orient: bool = True
+    shift_bound: bool = True
+    settle: bool = True
 
     @classmethod
     def without(cls, name: str) -> "Options":
@@ -88,21 +106,50 @@ def goal_gap(cloud: np.ndarray, goal: np.ndarray) -> float:
     return float((to_goal.mean() + to_cloud.mean()) / 2)
 
 
+def moving_points(cloud: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """Boolean per point of ``cloud``: the largest connected region (``COMPONENT_RADIUS``) of the points that lie
+    more than ``MASK_DISTANCE`` from the goal cloud: the part that must move, without the smaller surfaces it
+    uncovers (a raised lid shows the pot's inside, which the goal's lowered lid hides)."""
+    differing = np.flatnonzero(differs(cloud, goal, MASK_DISTANCE))
+    moving = np.zeros(len(cloud), bool)
+    if len(differing) == 0:
+        return moving
+    pairs = cKDTree(cloud[differing]).query_pairs(COMPONENT_RADIUS, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(differing),) * 2)
+    _, labels = connected_components(graph, directed=False)
+    moving[differing[labels == np.bincount(labels).argmax()]] = True
+    return moving
+
+
 def suction_point(cloud: np.ndarray, goal: np.ndarray, target: np.ndarray, use_mask: bool = True,
-                  rng: np.random.Generator | None = None) -> np.ndarray:
-    """The observed point to hold for ``target``: the nearest point where the clouds differ within
-    ``SUCTION_RADIUS`` (``use_mask``), else the nearest point; with ``rng`` a random one of those candidates."""
+                  rng: np.random.Generator | None = None, anywhere: bool = True) -> np.ndarray:
+    """The observed point to hold for ``target``: with ``use_mask``, the nearest point of the part that must move
+    (:func:`moving_points`) within ``SUCTION_RADIUS``, else (``anywhere``) the nearest such point anywhere, else the
+    nearest point; with ``rng`` a random one of the candidates within ``SUCTION_RADIUS``."""
     distance = np.linalg.norm(cloud - target, axis=1)
     candidates = np.flatnonzero(distance < SUCTION_RADIUS)
-    if use_mask and len(candidates):
-        moving = differs(cloud[candidates], goal, MASK_DISTANCE)
-        if moving.any():
-            candidates = candidates[moving]
+    if use_mask:
+        moving = moving_points(cloud, goal)
+        if moving[candidates].any():
+            candidates = candidates[moving[candidates]]
+        elif anywhere and moving.any():
+            candidates = np.flatnonzero(moving)
+            candidates = candidates[[np.argmin(distance[candidates])]]
     if len(candidates) == 0:
         return cloud[int(np.argmin(distance))]
     if rng is not None:
         return cloud[int(rng.choice(candidates))]
     return cloud[int(candidates[np.argmin(distance[candidates])])]
+
+
+def region_shift(cloud: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+    """The shift from the current cloud's moving region (:func:`moving_points`) to the goal's, centroid to
+    centroid: for a part that translates out of its own footprint, its remaining displacement; None when either
+    region has fewer than ``MIN_MASK_POINTS`` points."""
+    cur, dst = moving_points(cloud, goal), moving_points(goal, cloud)
+    if min(cur.sum(), dst.sum()) < MIN_MASK_POINTS:
+        return None
+    return goal[dst].mean(axis=0) - cloud[cur].mean(axis=0)
 
 
 def difference_masks(cloud: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -140,14 +187,16 @@ class KeypointPlusPolicy:
     def act(self, obs: dict) -> np.ndarray:
         cloud = np.asarray(obs["pointcloud"], dtype=np.float64)
         goal = np.asarray(obs["goal_pointcloud"], dtype=np.float64)
-        gap = goal_gap(cloud, goal) if self.options.overshoot else 0.0
+        gap = goal_gap(cloud, goal) if self.options.overshoot or self.options.settle else 0.0
         prev, moved = self._prev, False
         if prev is not None:
             moved = changed(prev["cloud"], cloud, prev["point"])
             self.failures = 0 if moved else self.failures + 1
         if self.options.overshoot and moved and gap > prev["gap"] * (1 + GAP_RISE):
             return self._undo(cloud, goal, gap)
-        masks = difference_masks(cloud, goal) if self.options.mask_detect or self.options.orient else None
+        masks = difference_masks(cloud, goal)
+        if self.options.settle and masks is None and moved and np.any(prev["displacement"]):
+            return self._settle(cloud, goal, gap)
         kp_cur, kp_goal = self.detector.detect(*((cloud[masks[0]], goal[masks[1]])
                                                  if masks is not None and self.options.mask_detect else (cloud, goal)))
         kp_cur, kp_goal = np.asarray(kp_cur, np.float64), np.asarray(kp_goal, np.float64)
@@ -164,14 +213,23 @@ class KeypointPlusPolicy:
         rank, retry_round = self.failures % m, self.failures // m
         s = int(order[rank])
         direction = drag_direction(kp_cur, kp_goal, s, self.theta_threshold)
+        length_cap = None
         if self.options.orient and masks is not None:
             if direction @ (goal[masks[1]].mean(axis=0) - cloud[masks[0]].mean(axis=0)) < 0:
                 direction = -direction
+        if self.options.shift_bound and not rotating(kp_cur, kp_goal, self.theta_threshold):
+            shift = region_shift(cloud, goal)
+            if shift is not None:
+                length_cap = float(np.linalg.norm(shift))
         factor = RETRY_LENGTH_FACTORS[(retry_round - 1) % len(RETRY_LENGTH_FACTORS)] if retry_round else 1.0
         length = self.gain * self.scale * factor * float(np.linalg.norm(flow[s]))
         length = min(max(length, RETRY_MIN_LENGTH) if retry_round else length, self.max_displacement)
+        if length_cap is not None:
+            length = min(length, length_cap)
         point = suction_point(cloud, goal, kp_cur[s], self.options.mask, self.rng if retry_round else None)
-        self._remember(cloud, point, direction * length, gap, s, flow[s])
+        region = moving_points(goal, cloud) if self.options.settle else np.zeros(len(goal), bool)
+        self._remember(cloud, point, direction * length, gap, s, flow[s],
+                       goal_region=goal[region] if region.any() else None)
         self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,
                      "displacement": direction * length, "retry_round": retry_round, "scale": self.scale}
         return np.concatenate([point, direction * length]).astype(np.float32)
@@ -180,13 +238,41 @@ class KeypointPlusPolicy:
         """The last drag moved the scene away from the goal: drag back, shorter, from where the held point went."""
         prev = self._prev
         self.scale = max(MIN_SCALE, self.scale * OVERSHOOT_SCALE)
-        point = suction_point(cloud, goal, prev["point"] + prev["displacement"], self.options.mask)
+        point = suction_point(cloud, goal, prev["point"] + prev["displacement"], self.options.mask, anywhere=False)
         displacement = -OVERSHOOT_SCALE * prev["displacement"]
         self._remember(cloud, point, displacement, gap)
         self.last = {"point": point, "displacement": displacement, "undo": True, "scale": self.scale}
         return np.concatenate([point, displacement]).astype(np.float32)
 
+    def _settle(self, cloud: np.ndarray, goal: np.ndarray, gap: float) -> np.ndarray:
+        """Nothing differs enough to point at the part any more, but the last drag moved the scene: a line search
+        along that drag. The part now lies near its goal pose, so it is held where the previous goal region (the
+        goal's points that differed) comes nearest the drag's end; the first step reverses the drag if a limit cut
+        it short (the held point got less than ``CUT_SHORT`` of the way), else continues it, by ``SETTLE_FRACTION``
+        of the way it got; later steps hold where the last one ended and keep their way and length until the gap
+        grows, then reverse at half the length."""
+        prev = self._prev
+        length = float(np.linalg.norm(prev["displacement"]))
+        way = prev["displacement"] / length
+        end = prev["point"] + prev["displacement"]
+        if prev["settle"]:
+            target = end
+            if gap > prev["gap"] * (1 + GAP_RISE):
+                way, length = -way, length * OVERSHOOT_SCALE
+        else:
+            region = prev["goal_region"]
+            target = region[np.argmin(np.linalg.norm(region - end, axis=1))] if region is not None else end
+            travel = float(np.linalg.norm(target - prev["point"]))
+            way = -way if travel < CUT_SHORT * length else way
+            length = SETTLE_FRACTION * travel
+        displacement = way * max(length, SETTLE_MIN)
+        point = suction_point(cloud, goal, target, self.options.mask, anywhere=False)
+        self._remember(cloud, point, displacement, gap, settle=True)
+        self.last = {"point": point, "displacement": displacement, "settle": True, "scale": self.scale}
+        return np.concatenate([point, displacement]).astype(np.float32)
+
     def _remember(self, cloud: np.ndarray, point: np.ndarray, displacement: np.ndarray, gap: float,
-                  keypoint: int | None = None, flow: np.ndarray | None = None) -> None:
+                  keypoint: int | None = None, flow: np.ndarray | None = None, settle: bool = False,
+                  goal_region: np.ndarray | None = None) -> None:
         self._prev = {"cloud": cloud, "point": point, "displacement": displacement, "gap": gap,
-                      "keypoint": keypoint, "flow": flow}
+                      "keypoint": keypoint, "flow": flow, "settle": settle, "goal_region": goal_region}

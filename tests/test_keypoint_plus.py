@@ -5,7 +5,8 @@ import pytest
 from eval.registry import POLICIES
 from policies.keypoint import NO_OP_ACTION, KeypointPolicy
 from policies.keypoint_plus import (OVERSHOOT_SCALE, RETRY_LENGTH_FACTORS, RETRY_MIN_LENGTH,
-                                    SUCTION_RADIUS, KeypointPlusPolicy, Options, goal_gap, suction_point)
+                                    SETTLE_FRACTION, SUCTION_RADIUS, KeypointPlusPolicy, Options, goal_gap,
+                                    moving_points, region_shift, suction_point)
 from tests.test_keypoint_policy import DOOR, FixedDetector, _obs, _rotated
 
 RNG = np.random.default_rng(3)
@@ -60,7 +61,9 @@ def _moved(cloud, shift):
 def test_flow_that_turned_around_shrinks_the_step_and_reverses_it():
     shift = np.array([0.2, 0.0, 0.0])
     past = np.array([-0.05, 0.0, 0.0])  # after the first step the goal lies behind the keypoints
-    policy = KeypointPlusPolicy(ScriptedDetector([(DOOR, DOOR + shift), (DOOR, DOOR + past)]))
+    # (the clouds below show no difference, where ``settle`` would take over: test_settle_... has that case)
+    policy = KeypointPlusPolicy(ScriptedDetector([(DOOR, DOOR + shift), (DOOR, DOOR + past)]),
+                                Options.without("settle"))
     policy.reset(_obs(CLOUD), {})
     first = policy.act(_obs(CLOUD))
     np.testing.assert_allclose(first[3:], shift, atol=1e-6)
@@ -92,8 +95,53 @@ def test_suction_prefers_points_where_current_and_goal_differ():
     goal = np.concatenate([static, moving + [0.0, 0.0, 0.3]])
     np.testing.assert_allclose(suction_point(cloud, goal, keypoint), moving[0])
     np.testing.assert_allclose(suction_point(cloud, goal, keypoint, use_mask=False), static[0])
-    far = np.concatenate([static, moving + [0.3, 0.0, 0.0]])  # the differing point is out of reach: nearest
-    np.testing.assert_allclose(suction_point(far, goal, keypoint), static[0])
+    far = np.concatenate([static, moving + [0.3, 0.0, 0.0]])  # out of reach: still the part that must move
+    np.testing.assert_allclose(suction_point(far, goal, keypoint), far[2])
+    np.testing.assert_allclose(suction_point(cloud, cloud, keypoint), static[0])  # nothing differs: the nearest
+
+
+def _plate(n, size, z):
+    """n points on a horizontal square of side ``size`` at height ``z``."""
+    xy = RNG.uniform(-size / 2, size / 2, (n, 2))
+    return np.column_stack([xy, np.full(n, z)])
+
+
+def test_the_part_that_must_move_is_the_largest_differing_region_not_what_it_uncovers():
+    pot_bottom = _plate(400, 0.3, 0.0)  # hidden under the lowered lid in the goal, seen below the raised lid now
+    rim = _plate(600, 0.5, 0.1)
+    rim = rim[np.abs(rim[:, :2]).max(axis=1) > 0.2]
+    lid_up, lid_down = _plate(1500, 0.4, 0.3), _plate(1500, 0.4, 0.1)
+    cloud = np.concatenate([rim, pot_bottom[:60], lid_up])  # a little of the bottom shows under the raised lid
+    goal = np.concatenate([rim, lid_down])
+    moving = moving_points(cloud, goal)
+    assert moving[len(rim) + 60:].all() and not moving[:len(rim) + 60].any()
+    keypoint = pot_bottom[0]  # the detector's keypoint on the uncovered bottom
+    held = suction_point(cloud, goal, keypoint)
+    assert held[2] == pytest.approx(0.3)  # on the lid, not on the bottom next to the keypoint
+    assert suction_point(cloud, goal, keypoint, use_mask=False)[2] == pytest.approx(0.0)
+    np.testing.assert_allclose(region_shift(cloud, goal), [0.0, 0.0, -0.2], atol=0.02)
+
+
+def test_a_translating_drag_is_bounded_by_the_moving_region_shift():
+    lid_up, lid_down = _plate(1500, 0.4, 0.3), _plate(1500, 0.4, 0.1)
+    cloud, goal = lid_up, lid_down
+    keypoints = lid_up[:6]
+    too_far = (keypoints, keypoints + [0.0, 0.0, -0.29])  # the detector overestimates the remaining drop
+    obs = {"pointcloud": cloud, "goal_pointcloud": goal}
+    policy = KeypointPlusPolicy(ScriptedDetector([too_far]))
+    policy.reset(obs, {})
+    drag = policy.act(obs)[3:]
+    assert np.linalg.norm(drag) == pytest.approx(np.linalg.norm(region_shift(cloud, goal)))
+    assert np.linalg.norm(drag) == pytest.approx(0.2, abs=0.02)
+    free = KeypointPlusPolicy(ScriptedDetector([too_far]), Options.without("shift_bound"))
+    free.reset(obs, {})
+    np.testing.assert_allclose(free.act(obs)[3:], [0.0, 0.0, -0.29], atol=1e-6)
+    turning = KeypointPlusPolicy(ScriptedDetector([(DOOR, _rotated(DOOR, -0.6))]))  # a rotation: not bounded
+    door_obs = {"pointcloud": cloud + [0.0, 0.0, 0.3], "goal_pointcloud": goal}
+    turning.reset(door_obs, {})
+    unbounded = KeypointPlusPolicy(ScriptedDetector([(DOOR, _rotated(DOOR, -0.6))]), Options.without("shift_bound"))
+    unbounded.reset(door_obs, {})
+    np.testing.assert_allclose(turning.act(door_obs)[3:], unbounded.act(door_obs)[3:])
 
 
 def test_ablation_entries_switch_one_element_off():
@@ -117,3 +165,39 @@ def test_difference_regions_orient_the_drag():
     raw = KeypointPlusPolicy(ScriptedDetector([wrong]), Options.without("orient"))
     raw.reset(obs, {})
     np.testing.assert_allclose(raw.act(obs)[3:], -move, atol=1e-6)
+
+
+def _front(x):
+    """A drawer front (a vertical square in the y-z plane at ``x``) and a static background."""
+    yz = np.random.default_rng(5).uniform(-0.15, 0.15, (600, 2))
+    background = np.random.default_rng(6).uniform(-0.6, 0.6, (600, 3)) + [0.0, 0.0, 1.5]
+    return np.concatenate([np.column_stack([np.full(len(yz), x), yz]), background])
+
+
+def test_settle_pulls_back_from_a_limit_the_differences_no_longer_show():
+    goal, start = _front(0.0), _front(0.2)
+    keypoints = start[:6]
+    detector = ScriptedDetector([(keypoints, keypoints - [0.3, 0.0, 0.0])])  # overestimates the drag: 0.3 m
+    policy = KeypointPlusPolicy(detector, Options(shift_bound=False))  # (which would bound it at 0.2)
+    policy.reset({"pointcloud": start, "goal_pointcloud": goal}, {})
+    first = policy.act({"pointcloud": start, "goal_pointcloud": goal})
+    np.testing.assert_allclose(first[3:], [-0.3, 0.0, 0.0], atol=1e-6)
+    pressed = _front(-0.03)  # a limit stopped the front 3 cm past the goal: closer than the masks can tell
+    back = policy.act({"pointcloud": pressed, "goal_pointcloud": goal})
+    assert policy.last["settle"] and not detector.pairs  # no detection: the line search along the last drag
+    assert back[0] == pytest.approx(-0.03) and abs(back[1] - first[1]) < 0.03  # holds the front where it went
+    travel = 0.2  # from the held point to the goal's front, where the drag got (0.23 of 0.3: cut short)
+    np.testing.assert_allclose(back[3:], [SETTLE_FRACTION * travel, 0.0, 0.0], atol=0.01)  # back, a fraction
+    beyond = _front(0.005)  # the gap shrank: the same way and length
+    again = policy.act({"pointcloud": beyond, "goal_pointcloud": goal})
+    np.testing.assert_allclose(again[3:], back[3:], atol=1e-6)
+    worse = _front(0.039)  # past the goal, the gap grew: reverse at half the length
+    reverse = policy.act({"pointcloud": worse, "goal_pointcloud": goal})
+    np.testing.assert_allclose(reverse[3:], -OVERSHOOT_SCALE * back[3:], atol=1e-6)
+    plain = KeypointPlusPolicy(ScriptedDetector([(keypoints, keypoints - [0.3, 0.0, 0.0]),
+                                                 (pressed[:6], pressed[:6] + [0.3, 0.0, 0.0])]),
+                               Options(shift_bound=False, settle=False))
+    plain.reset({"pointcloud": start, "goal_pointcloud": goal}, {})
+    plain.act({"pointcloud": start, "goal_pointcloud": goal})
+    plain.act({"pointcloud": pressed, "goal_pointcloud": goal})
+    assert "settle" not in plain.last  # without it the detector decides, whatever it says
