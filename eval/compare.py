@@ -70,13 +70,15 @@ def _bar_chart(runs: dict, columns: list[str], path: Path) -> None:
     fig, axes = plt.subplots(2, 1, figsize=(max(8.0, 0.6 * len(columns) + 2), 7), sharex=True)
     x = np.arange(len(columns))
     width = 0.8 / len(runs)
+    palette = plt.get_cmap("tab20")  # its strong colours first, then the light ones: distinct for up to 20 runs
+    colours = [palette(i) for i in (*range(0, 20, 2), *range(1, 20, 2))]
     for k, (policy, rows) in enumerate(runs.items()):
         for ax, key in zip(axes, ("success_rate", "normalized_distance")):
             vals = [rows[c][key] if c in rows else np.nan for c in columns]
-            ax.bar(x + (k - (len(runs) - 1) / 2) * width, vals, width, label=policy)
+            ax.bar(x + (k - (len(runs) - 1) / 2) * width, vals, width, label=policy, color=colours[k % 20])
     axes[0].set_ylabel("success rate ↑")
     axes[1].set_ylabel("normalized distance ↓")
-    axes[0].legend(ncol=min(4, len(runs)), fontsize=8)
+    axes[0].legend(ncol=min(6, len(runs)), fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0))
     axes[1].set_xticks(x, columns, rotation=60, ha="right", fontsize=8)
     for ax in axes:
         ax.set_ylim(0, 1.05)
