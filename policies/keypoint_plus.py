@@ -106,30 +106,34 @@ def goal_gap(cloud: np.ndarray, goal: np.ndarray) -> float:
     return float((to_goal.mean() + to_cloud.mean()) / 2)
 
 
-def moving_points(cloud: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """Boolean per point of ``cloud``: the largest connected region (``COMPONENT_RADIUS``) of the points that lie
-    more than ``MASK_DISTANCE`` from the goal cloud: the part that must move, without the smaller surfaces it
-    uncovers (a raised lid shows the pot's inside, which the goal's lowered lid hides)."""
-    differing = np.flatnonzero(differs(cloud, goal, MASK_DISTANCE))
-    moving = np.zeros(len(cloud), bool)
-    if len(differing) == 0:
-        return moving
-    pairs = cKDTree(cloud[differing]).query_pairs(COMPONENT_RADIUS, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(differing),) * 2)
+def largest_region(points: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Boolean per point: the largest connected region (``COMPONENT_RADIUS``) of the points ``mask`` selects."""
+    selected = np.flatnonzero(mask)
+    region = np.zeros(len(points), bool)
+    if len(selected) == 0:
+        return region
+    pairs = cKDTree(points[selected]).query_pairs(COMPONENT_RADIUS, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(selected),) * 2)
     _, labels = connected_components(graph, directed=False)
-    moving[differing[labels == np.bincount(labels).argmax()]] = True
-    return moving
+    region[selected[labels == np.bincount(labels).argmax()]] = True
+    return region
 
 
-def suction_point(cloud: np.ndarray, goal: np.ndarray, target: np.ndarray, use_mask: bool = True,
+def moving_points(cloud: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """Boolean per point of ``cloud``: the largest connected region of the points that lie more than
+    ``MASK_DISTANCE`` from the goal cloud: the part that must move, without the smaller surfaces it uncovers (a
+    raised lid shows the pot's inside, which the goal's lowered lid hides)."""
+    return largest_region(cloud, differs(cloud, goal, MASK_DISTANCE))
+
+
+def suction_point(cloud: np.ndarray, target: np.ndarray, moving: np.ndarray | None = None,
                   rng: np.random.Generator | None = None, anywhere: bool = True) -> np.ndarray:
-    """The observed point to hold for ``target``: with ``use_mask``, the nearest point of the part that must move
-    (:func:`moving_points`) within ``SUCTION_RADIUS``, else (``anywhere``) the nearest such point anywhere, else the
-    nearest point; with ``rng`` a random one of the candidates within ``SUCTION_RADIUS``."""
+    """The observed point to hold for ``target``: given ``moving`` (the part that must move, :func:`moving_points`),
+    its nearest point within ``SUCTION_RADIUS``, else (``anywhere``) its nearest point anywhere, else the nearest
+    point; with ``rng`` a random one of the candidates within ``SUCTION_RADIUS``."""
     distance = np.linalg.norm(cloud - target, axis=1)
     candidates = np.flatnonzero(distance < SUCTION_RADIUS)
-    if use_mask:
-        moving = moving_points(cloud, goal)
+    if moving is not None:
         if moving[candidates].any():
             candidates = candidates[moving[candidates]]
         elif anywhere and moving.any():
@@ -142,21 +146,33 @@ def suction_point(cloud: np.ndarray, goal: np.ndarray, target: np.ndarray, use_m
     return cloud[int(candidates[np.argmin(distance[candidates])])]
 
 
-def region_shift(cloud: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
-    """The shift from the current cloud's moving region (:func:`moving_points`) to the goal's, centroid to
-    centroid: for a part that translates out of its own footprint, its remaining displacement; None when either
-    region has fewer than ``MIN_MASK_POINTS`` points."""
-    cur, dst = moving_points(cloud, goal), moving_points(goal, cloud)
-    if min(cur.sum(), dst.sum()) < MIN_MASK_POINTS:
+def region_shift(current: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+    """The shift from the part's region in the current cloud to its region in the goal cloud (the points
+    :func:`moving_points` selects of each), centroid to centroid: for a part that translates out of its own
+    footprint, its remaining displacement; None when either region has fewer than ``MIN_MASK_POINTS`` points."""
+    if min(len(current), len(goal)) < MIN_MASK_POINTS:
         return None
-    return goal[dst].mean(axis=0) - cloud[cur].mean(axis=0)
+    return goal.mean(axis=0) - current.mean(axis=0)
 
 
-def difference_masks(cloud: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """(current points away from the goal cloud, goal points away from the current cloud), ``MASK_DISTANCE`` apart;
-    None when either has fewer than ``MIN_MASK_POINTS`` points."""
-    mask_cur, mask_goal = differs(cloud, goal, MASK_DISTANCE), differs(goal, cloud, MASK_DISTANCE)
-    return (mask_cur, mask_goal) if min(mask_cur.sum(), mask_goal.sum()) >= MIN_MASK_POINTS else None
+@dataclass(frozen=True)
+class Differences:
+    """What differs between the current and goal clouds, found once per step for every element that reads it."""
+
+    current: np.ndarray  # per current point: no goal point within MASK_DISTANCE
+    goal: np.ndarray  # per goal point: no current point within MASK_DISTANCE
+    moving_current: np.ndarray  # the largest connected region of ``current``: the part that must move
+    moving_goal: np.ndarray  # the same in the goal cloud
+
+    @classmethod
+    def of(cls, cloud: np.ndarray, goal: np.ndarray) -> "Differences":
+        current, in_goal = differs(cloud, goal, MASK_DISTANCE), differs(goal, cloud, MASK_DISTANCE)
+        return cls(current, in_goal, largest_region(cloud, current), largest_region(goal, in_goal))
+
+    @property
+    def reliable(self) -> bool:
+        """Both clouds have at least ``MIN_MASK_POINTS`` differing points: enough to detect on and orient by."""
+        return min(self.current.sum(), self.goal.sum()) >= MIN_MASK_POINTS
 
 
 class KeypointPlusPolicy:
@@ -192,13 +208,15 @@ class KeypointPlusPolicy:
         if prev is not None:
             moved = changed(prev["cloud"], cloud, prev["point"])
             self.failures = 0 if moved else self.failures + 1
+        diff = Differences.of(cloud, goal)
+        moving = diff.moving_current if self.options.mask else None
         if self.options.overshoot and moved and gap > prev["gap"] * (1 + GAP_RISE):
-            return self._undo(cloud, goal, gap)
-        masks = difference_masks(cloud, goal)
-        if self.options.settle and masks is None and moved and np.any(prev["displacement"]):
-            return self._settle(cloud, goal, gap)
-        kp_cur, kp_goal = self.detector.detect(*((cloud[masks[0]], goal[masks[1]])
-                                                 if masks is not None and self.options.mask_detect else (cloud, goal)))
+            return self._undo(cloud, moving, gap)
+        if self.options.settle and not diff.reliable and moved and np.any(prev["displacement"]):
+            return self._settle(cloud, moving, gap)
+        detect_on_masks = diff.reliable and self.options.mask_detect
+        kp_cur, kp_goal = self.detector.detect(*((cloud[diff.current], goal[diff.goal]) if detect_on_masks
+                                                 else (cloud, goal)))
         kp_cur, kp_goal = np.asarray(kp_cur, np.float64), np.asarray(kp_goal, np.float64)
         m = len(kp_cur)
         if m == 0 or (self.failures >= m and not self.options.retry):
@@ -213,38 +231,34 @@ class KeypointPlusPolicy:
         rank, retry_round = self.failures % m, self.failures // m
         s = int(order[rank])
         direction = drag_direction(kp_cur, kp_goal, s, self.theta_threshold)
-        length_cap = None
-        if self.options.orient and masks is not None:
-            if direction @ (goal[masks[1]].mean(axis=0) - cloud[masks[0]].mean(axis=0)) < 0:
+        if self.options.orient and diff.reliable:
+            if direction @ (goal[diff.goal].mean(axis=0) - cloud[diff.current].mean(axis=0)) < 0:
                 direction = -direction
-        if self.options.shift_bound and not rotating(kp_cur, kp_goal, self.theta_threshold):
-            shift = region_shift(cloud, goal)
-            if shift is not None:
-                length_cap = float(np.linalg.norm(shift))
         factor = RETRY_LENGTH_FACTORS[(retry_round - 1) % len(RETRY_LENGTH_FACTORS)] if retry_round else 1.0
         length = self.gain * self.scale * factor * float(np.linalg.norm(flow[s]))
         length = min(max(length, RETRY_MIN_LENGTH) if retry_round else length, self.max_displacement)
-        if length_cap is not None:
-            length = min(length, length_cap)
-        point = suction_point(cloud, goal, kp_cur[s], self.options.mask, self.rng if retry_round else None)
-        region = moving_points(goal, cloud) if self.options.settle else np.zeros(len(goal), bool)
-        self._remember(cloud, point, direction * length, gap, s, flow[s],
-                       goal_region=goal[region] if region.any() else None)
+        if self.options.shift_bound and not rotating(kp_cur, kp_goal, self.theta_threshold):
+            shift = region_shift(cloud[diff.moving_current], goal[diff.moving_goal])
+            if shift is not None:
+                length = min(length, float(np.linalg.norm(shift)))
+        point = suction_point(cloud, kp_cur[s], moving, self.rng if retry_round else None)
+        goal_region = goal[diff.moving_goal] if self.options.settle and diff.moving_goal.any() else None
+        self._remember(cloud, point, direction * length, gap, s, flow[s], goal_region=goal_region)
         self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,
                      "displacement": direction * length, "retry_round": retry_round, "scale": self.scale}
         return np.concatenate([point, direction * length]).astype(np.float32)
 
-    def _undo(self, cloud: np.ndarray, goal: np.ndarray, gap: float) -> np.ndarray:
+    def _undo(self, cloud: np.ndarray, moving: np.ndarray | None, gap: float) -> np.ndarray:
         """The last drag moved the scene away from the goal: drag back, shorter, from where the held point went."""
         prev = self._prev
         self.scale = max(MIN_SCALE, self.scale * OVERSHOOT_SCALE)
-        point = suction_point(cloud, goal, prev["point"] + prev["displacement"], self.options.mask, anywhere=False)
+        point = suction_point(cloud, prev["point"] + prev["displacement"], moving, anywhere=False)
         displacement = -OVERSHOOT_SCALE * prev["displacement"]
         self._remember(cloud, point, displacement, gap)
         self.last = {"point": point, "displacement": displacement, "undo": True, "scale": self.scale}
         return np.concatenate([point, displacement]).astype(np.float32)
 
-    def _settle(self, cloud: np.ndarray, goal: np.ndarray, gap: float) -> np.ndarray:
+    def _settle(self, cloud: np.ndarray, moving: np.ndarray | None, gap: float) -> np.ndarray:
         """Nothing differs enough to point at the part any more, but the last drag moved the scene: a line search
         along that drag. The part now lies near its goal pose, so it is held where the previous goal region (the
         goal's points that differed) comes nearest the drag's end; the first step reverses the drag if a limit cut
@@ -266,7 +280,7 @@ class KeypointPlusPolicy:
             way = -way if travel < CUT_SHORT * length else way
             length = SETTLE_FRACTION * travel
         displacement = way * max(length, SETTLE_MIN)
-        point = suction_point(cloud, goal, target, self.options.mask, anywhere=False)
+        point = suction_point(cloud, target, moving, anywhere=False)
         self._remember(cloud, point, displacement, gap, settle=True)
         self.last = {"point": point, "displacement": displacement, "settle": True, "scale": self.scale}
         return np.concatenate([point, displacement]).astype(np.float32)

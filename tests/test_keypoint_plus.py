@@ -93,11 +93,11 @@ def test_suction_prefers_points_where_current_and_goal_differ():
     moving = np.array([[0.07, 0.0, 0.0]])  # absent from the goal: on the part that must move
     cloud = np.concatenate([static, moving])
     goal = np.concatenate([static, moving + [0.0, 0.0, 0.3]])
-    np.testing.assert_allclose(suction_point(cloud, goal, keypoint), moving[0])
-    np.testing.assert_allclose(suction_point(cloud, goal, keypoint, use_mask=False), static[0])
+    np.testing.assert_allclose(suction_point(cloud, keypoint, moving_points(cloud, goal)), moving[0])
+    np.testing.assert_allclose(suction_point(cloud, keypoint), static[0])
     far = np.concatenate([static, moving + [0.3, 0.0, 0.0]])  # out of reach: still the part that must move
-    np.testing.assert_allclose(suction_point(far, goal, keypoint), far[2])
-    np.testing.assert_allclose(suction_point(cloud, cloud, keypoint), static[0])  # nothing differs: the nearest
+    np.testing.assert_allclose(suction_point(far, keypoint, moving_points(far, goal)), far[2])
+    np.testing.assert_allclose(suction_point(cloud, keypoint, moving_points(cloud, cloud)), static[0])  # nothing differs
 
 
 def _plate(n, size, z):
@@ -116,10 +116,11 @@ def test_the_part_that_must_move_is_the_largest_differing_region_not_what_it_unc
     moving = moving_points(cloud, goal)
     assert moving[len(rim) + 60:].all() and not moving[:len(rim) + 60].any()
     keypoint = pot_bottom[0]  # the detector's keypoint on the uncovered bottom
-    held = suction_point(cloud, goal, keypoint)
+    held = suction_point(cloud, keypoint, moving)
     assert held[2] == pytest.approx(0.3)  # on the lid, not on the bottom next to the keypoint
-    assert suction_point(cloud, goal, keypoint, use_mask=False)[2] == pytest.approx(0.0)
-    np.testing.assert_allclose(region_shift(cloud, goal), [0.0, 0.0, -0.2], atol=0.02)
+    assert suction_point(cloud, keypoint)[2] == pytest.approx(0.0)
+    np.testing.assert_allclose(region_shift(cloud[moving], goal[moving_points(goal, cloud)]), [0.0, 0.0, -0.2],
+                               atol=0.02)
 
 
 def test_a_translating_drag_is_bounded_by_the_moving_region_shift():
@@ -131,7 +132,8 @@ def test_a_translating_drag_is_bounded_by_the_moving_region_shift():
     policy = KeypointPlusPolicy(ScriptedDetector([too_far]))
     policy.reset(obs, {})
     drag = policy.act(obs)[3:]
-    assert np.linalg.norm(drag) == pytest.approx(np.linalg.norm(region_shift(cloud, goal)))
+    shift = region_shift(cloud[moving_points(cloud, goal)], goal[moving_points(goal, cloud)])
+    assert np.linalg.norm(drag) == pytest.approx(np.linalg.norm(shift))
     assert np.linalg.norm(drag) == pytest.approx(0.2, abs=0.02)
     free = KeypointPlusPolicy(ScriptedDetector([too_far]), Options.without("shift_bound"))
     free.reset(obs, {})
