@@ -304,7 +304,11 @@ def synthetic_interactions(seed: int = 0, episodes: int = 4, steps: int = 3, poi
 
 # Training losses of the first four steps and the validation losses at steps 2 and 4 of a tiny fit (seed 3) on
 # ``synthetic_interactions()`` by the trainer from before common.training (commit 721dc31): a change of the batch
-# stream, of the update order or of the validation batches changes them.
+# stream, of the update order or of the validation batches changes them (by tens of percent: the steps' losses differ
+# that much). They were recorded on an AVX512 CPU; other CPUs' kernels round differently, which three Adam steps
+# of batch 2 grow to ~0.1% (an AVX2 CPU), hence CROSS_CPU_REL; a resumed run is compared with the whole one of the
+# same machine, tightly.
+CROSS_CPU_REL = 5e-3
 PREVIOUS_FIT_LOSSES = {
     "inverse": ([5.889916896820068, 6.282370567321777, 6.396976947784424, 5.383512020111084],
                 [6.046558380126953, 6.067744731903076]),
@@ -333,10 +337,11 @@ def test_fit_matches_the_previous_trainer_and_resumes_its_last_pt(name, tmp_path
 
     losses, val_losses = PREVIOUS_FIT_LOSSES[name]
     run(tmp_path / "whole", 4)
-    assert seen == pytest.approx(losses, rel=1e-4)
+    assert seen == pytest.approx(losses, rel=CROSS_CPU_REL)
+    whole = list(seen)
     rows = [r.split(",") for r in (tmp_path / "whole" / "log.csv").read_text().splitlines()]
     val = [float(r[rows[0].index("loss")]) for r in rows[1:] if r[1] == "val"]
-    assert val == pytest.approx(val_losses, rel=1e-4)
+    assert val == pytest.approx(val_losses, rel=CROSS_CPU_REL)
 
     cut = tmp_path / "cut"  # stopped at step 2, its last.pt rewritten in the layout of baselines.fit before
     run(cut, 2)
@@ -348,7 +353,7 @@ def test_fit_matches_the_previous_trainer_and_resumes_its_last_pt(name, tmp_path
     torch.save(payload, cut / "last.pt")
     seen.clear()
     run(cut, 4, resume=True)
-    assert seen == pytest.approx(losses[2:], rel=1e-4)
+    assert seen == pytest.approx(whole[2:], rel=1e-6)
     assert torch.load(cut / "last.pt", weights_only=True)["meta"]["wall_s"] > 0.5  # counts on from the old file
 
 

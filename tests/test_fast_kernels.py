@@ -1,7 +1,8 @@
 """The Transporter's faster CPU pieces agree with plain reference implementations on fixed inputs.
 
 The references below are the straightforward forms the fast kernels replaced (a farthest-point loop reducing over
-xyz, ``topk`` nearest neighbours with gathered features, fp32 training); they live here only to pin the results.
+xyz, ``topk`` nearest neighbours with gathered features, fp32 training, the default memory layout); they live here
+only to pin the results.
 """
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import torch
 from transporter.config import get_preset
 from transporter.losses import transporter_loss
 from transporter.model import Transporter
+from transporter import unet3d
 from transporter.pointnet2 import INTERP_EPS, farthest_point_sample, gather_points, interpolation_weights
 from common.precision import autocast_context, bf16_supported
 from transporter.volume import local_max_pool, occupied_cells, voxel_index
@@ -83,6 +85,33 @@ def test_interpolation_at_a_coarse_point_takes_its_feature(clouds):
     feat = torch.randn(6, 50, 4)
     out = interpolation_weights(clouds[:, :50], coarse_xyz) @ feat
     torch.testing.assert_close(out, feat, rtol=1e-3, atol=1e-3)  # cdist leaves d² ≈ 1e-7, not 0
+
+
+def test_channels_last_unet_matches_the_default_layout(monkeypatch):
+    """The two layouts' convolutions round differently (float32), which can flip a max-pool's near-tie and route
+    some gradient to a neighbouring cell, so the gradients are compared by direction."""
+    torch.manual_seed(0)
+    unet = unet3d.UNet3D(16, 6, f_maps=16, levels=3, groups=8)
+    volume = torch.randn(2, 16, 16, 16, 16, requires_grad=True)
+    weight = torch.randn(2, 6, 16, 16, 16)
+
+    def output_and_grads():
+        unet.zero_grad()
+        out = unet(volume)
+        (out * weight).sum().backward()
+        grads = torch.cat([volume.grad.flatten()] + [p.grad.flatten() for p in unet.parameters()])
+        volume.grad = None
+        return out, grads
+
+    assert unet3d.conv_memory_format(volume) == torch.channels_last_3d  # on the CPU, outside autocast
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert unet3d.conv_memory_format(volume) == torch.contiguous_format
+    fast_out, fast_grads = output_and_grads()
+    monkeypatch.setattr(unet3d, "conv_memory_format", lambda x: torch.contiguous_format)
+    ref_out, ref_grads = output_and_grads()
+    assert fast_out.is_contiguous()
+    torch.testing.assert_close(fast_out, ref_out, rtol=1e-4, atol=1e-4)
+    assert torch.nn.functional.cosine_similarity(fast_grads, ref_grads, dim=0) > 0.999
 
 
 @pytest.mark.skipif(not bf16_supported(), reason="this CPU has no native bf16 (AVX512-BF16/AMX)")

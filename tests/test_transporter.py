@@ -371,6 +371,30 @@ def test_train_cli_saves_logs_and_resumes(data_roots, tmp_path):
         train_cli.main([*base[:1], "cpu", *base[2:], "--resume"])
 
 
+def test_train_cli_starts_a_new_run_from_earlier_weights(data_roots, tmp_path):
+    base = ["--config", "tiny", "--data", str(data_roots["train"]), "--val-data", str(data_roots["val"]),
+            "--threads", "1", "--max-steps", "2"]
+    train_cli.main([*base, "--out", str(tmp_path / "first")])
+    first = read_checkpoint(tmp_path / "first" / "best.pt")
+    train_cli.main([*base, "--out", str(tmp_path / "second"), "--init-from", str(tmp_path / "first" / "best.pt")])
+    second = read_checkpoint(tmp_path / "second" / "last.pt")
+    init = second["meta"]["init_from"]
+    assert init["step"] == first["meta"]["step"] == 2 and init["cumulative_step"] == 2
+    assert init["data_mix"] == first["meta"]["data_mix"] and second["train_state"]["step"] == 2
+    third_out = tmp_path / "third"  # a chain keeps the cumulative count; a resumed run keeps its start
+    train_cli.main([*base, "--out", str(third_out), "--init-from", str(tmp_path / "second" / "last.pt")])
+    train_cli.main([*base[:-1], "3", "--out", str(third_out), "--resume"])
+    assert read_checkpoint(third_out / "last.pt")["meta"]["init_from"]["cumulative_step"] == 4
+    with pytest.raises(SystemExit, match="--init-from starts a new run"):
+        train_cli.main([*base, "--out", str(third_out), "--resume", "--init-from", str(tmp_path / "first" / "best.pt")])
+    with pytest.raises(SystemExit, match="differs from the 'cpu' preset"):
+        train_cli.main([*base[:1], "cpu", *base[2:], "--out", str(tmp_path / "other"),
+                        "--init-from", str(tmp_path / "first" / "best.pt")])
+    (tmp_path / "broken.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(SystemExit, match="--init-from: .*broken.pt"):
+        train_cli.main([*base, "--out", str(tmp_path / "other"), "--init-from", str(tmp_path / "broken.pt")])
+
+
 # Losses of the first four steps and the validation of a tiny run (seed 0, fp32, the data of ``data_roots``) by the
 # trainer from before common.training (commit 721dc31): a change of the sample stream, of the update order or of the
 # schedule changes them.

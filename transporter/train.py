@@ -3,6 +3,7 @@
     python -m transporter.train --config cpu --data data/perception/train --val-data data/perception/val \\
         --out runs/transporter_cpu
     python -m transporter.train --config cpu ... --out runs/transporter_cpu --resume      # after an interruption
+    python -m transporter.train --config cpu ... --out runs/cpu3 --init-from runs/transporter_cpu/best.pt  # restart
     torchrun --nproc_per_node 4 -m transporter.train --config paper ... --out runs/paper   # DDP, 4 GPUs
 
 Adam with one ×0.1 step decay at 60% of the steps (the authors' epoch 30 of 50, docs/paper_notes.md §6.1) or, with
@@ -13,7 +14,9 @@ category). Every ``val_every`` steps the loss on a fixed, seeded subset of the d
 (docs/paper_notes.md §6.2 B4). The loop, ``OUT/best.pt`` / ``OUT/last.pt`` / ``OUT/step_<k>.pt``, exact resume
 (the sample stream restarts at the next sample), ``OUT/log.csv``, autocast (``--precision``) and save on Ctrl-C or
 SIGTERM are ``common.training``'s (docs/design.md §3.7); under ``torchrun`` each process drives one GPU with DDP and
-SyncBatchNorm.
+SyncBatchNorm. ``--init-from`` starts a new run (fresh optimizer and schedule) from the weights of an earlier one of
+the same model, e.g. the shipped checkpoint, which has no optimizer state to resume; the new run's metadata keeps
+the earlier one's steps, wall time and data mix under ``init_from``.
 """
 from __future__ import annotations
 
@@ -26,6 +29,7 @@ from pathlib import Path
 import torch
 from torch.utils.data import DataLoader
 
+from common.checkpoint import CheckpointError
 from common.distributed import Distributed
 from common.precision import PRECISIONS, without_autocast
 from common.training import Schedule, TrainingJob, previous_run, train as run_training
@@ -75,6 +79,26 @@ def resolve_config(args: argparse.Namespace, out: Path) -> tuple[TransporterConf
     return cfg, payload
 
 
+def initial_weights(path: str, cfg: TransporterConfig) -> tuple[Transporter, dict]:
+    """The model of an earlier run's checkpoint ``path`` to start a new run from, and what the new run records of
+    it (``init_from``: its steps, wall time, data mix and commit, and in ``cumulative_step`` / ``cumulative_wall_s``
+    those of every run before the new one); refuses a file of another model than ``cfg``'s."""
+    try:
+        payload = read_checkpoint(path)
+    except CheckpointError as exc:
+        raise SystemExit(f"--init-from: {exc}") from exc
+    if payload["config"].model != cfg.model:
+        raise SystemExit(f"--init-from: {path} holds a {payload['config'].name!r} model, which differs from the "
+                         f"{cfg.name!r} preset's; start from a checkpoint of the same model")
+    meta = payload["meta"]
+    earlier = meta.get("init_from")  # that run may itself have started from another one
+    record = {"path": str(path), "config_name": payload["config"].name, "step": meta.get("step"),
+              "wall_s": meta.get("wall_s"), "data_mix": meta.get("data_mix"), "git_commit": meta.get("git_commit"),
+              "cumulative_step": meta.get("step", 0) + (earlier or {}).get("cumulative_step", 0),
+              "cumulative_wall_s": meta.get("wall_s", 0.0) + (earlier or {}).get("cumulative_wall_s", 0.0)}
+    return build_model(payload, path), record
+
+
 def transporter_job(cfg: TransporterConfig, model: Transporter, data: list[str], val_data: list[str],
                     dist: Distributed, workers: int) -> TrainingJob:
     """The Transporter's batches (triplets of sequence frames, docs/design.md §3.4) and loss for ``common.training``;
@@ -110,8 +134,18 @@ def train(args: argparse.Namespace) -> Path:
     cfg, payload = resolve_config(args, out)
     tc = cfg.train
     torch.manual_seed(tc.seed)
-    model = build_model(payload, out / "last.pt") if payload else Transporter(cfg.model)
+    init_from = payload["meta"].get("init_from") if payload else None
+    if payload:
+        if args.init_from:
+            raise SystemExit("--init-from starts a new run; --resume continues one (it keeps its own start)")
+        model = build_model(payload, out / "last.pt")
+    elif args.init_from:
+        model, init_from = initial_weights(args.init_from, cfg)
+    else:
+        model = Transporter(cfg.model)
     job = transporter_job(cfg, model, args.data, args.val_data, dist, args.workers)
+    if init_from:
+        job.meta["init_from"] = init_from
     schedule = Schedule(max_steps=tc.max_steps, lr=tc.lr, weight_decay=tc.weight_decay, val_every=tc.val_every,
                         lr_drop=tc.lr_drop, lr_drop_at=tc.lr_drop_at, time_limit=args.time_limit,
                         precision=args.precision, log_every=args.log_every, keep_every=args.keep_every)
@@ -131,6 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, help="optimizer steps (default: the preset's)")
     p.add_argument("--batch-size", type=int, help="samples per step and process (default: the preset's)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
+    p.add_argument("--init-from", metavar="CKPT",
+                   help="start a new run from the weights of CKPT (same model; fresh optimizer and schedule)")
     p.add_argument("--time-limit", type=float, help="stop cleanly (validate, save) after this many minutes")
     p.add_argument("--workers", type=int, default=0, help="data-loader worker processes (default: %(default)s)")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default: %(default)s)")
