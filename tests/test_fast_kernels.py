@@ -103,8 +103,10 @@ def test_channels_last_unet_matches_the_default_layout(monkeypatch):
         volume.grad = None
         return out, grads
 
-    assert unet3d.conv_memory_format(volume) == torch.channels_last_3d  # on the CPU, outside autocast
+    assert unet3d.conv_memory_format(volume) == torch.channels_last_3d  # training on the CPU, outside autocast
     with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert unet3d.conv_memory_format(volume) == torch.contiguous_format
+    with torch.no_grad():  # inference rounds as before
         assert unet3d.conv_memory_format(volume) == torch.contiguous_format
     fast_out, fast_grads = output_and_grads()
     monkeypatch.setattr(unet3d, "conv_memory_format", lambda x: torch.contiguous_format)

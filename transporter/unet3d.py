@@ -5,11 +5,12 @@ max-pools by 2 first and its first conv goes to max(out/2, in) channels. Decoder
 skip's size, concatenate [skip, x] and apply two convs to the skip's width. A 1×1×1 conv with bias maps to the
 output channels, with no activation (raw logits / features).
 
-On the CPU in fp32 the UNet computes in the ``channels_last_3d`` memory format, where oneDNN's 3-D convolutions run
-about 1.5× faster forward and backward than in the default layout and the whole UNet 1.3× (AVX2; README "Training
-speed"); under bf16 autocast (CPUs with AVX512-BF16/AMX) and on GPUs the default layout is the faster one and
-stays. The layout changes no value beyond float rounding (``tests/test_fast_kernels.py``); the output is returned
-in the default layout.
+In fp32 training on the CPU the UNet computes in the ``channels_last_3d`` memory format, where oneDNN's 3-D
+convolutions run about 1.5× faster forward and backward than in the default layout and the whole UNet 1.3× (AVX2;
+README "Training speed"); under bf16 autocast (CPUs with AVX512-BF16/AMX) and on GPUs the default layout is the
+faster one and stays. The layout changes no value beyond float rounding (``tests/test_fast_kernels.py``); inference
+(no gradient) keeps the default layout, so detections and benchmark episodes round as before, and the output is
+returned in the default layout.
 """
 from __future__ import annotations
 
@@ -21,8 +22,8 @@ import torch.nn.functional as F
 
 
 def conv_memory_format(x: torch.Tensor) -> torch.memory_format:
-    """The memory format the UNet computes ``x`` in: channels-last for fp32 on the CPU, else the default."""
-    if x.device.type == "cpu" and not torch.is_autocast_enabled("cpu"):
+    """The memory format the UNet computes ``x`` in: channels-last for fp32 training on the CPU, else the default."""
+    if x.device.type == "cpu" and torch.is_grad_enabled() and not torch.is_autocast_enabled("cpu"):
         return torch.channels_last_3d
     return torch.contiguous_format
 
