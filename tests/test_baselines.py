@@ -304,8 +304,8 @@ def synthetic_interactions(seed: int = 0, episodes: int = 4, steps: int = 3, poi
 
 # Training losses of the first four steps and the validation losses at steps 2 and 4 of a tiny fit (seed 3) on
 # ``synthetic_interactions()`` by the trainer from before common.training (commit 721dc31): a change of the batch
-# stream, of the update order or of the validation batches changes them (by tens of percent: the steps' losses differ
-# that much). They were recorded on an AVX512 CPU; other CPUs' kernels round differently, which three Adam steps
+# stream, of the update order or of the validation batches changes them (the four steps' losses differ from each
+# other by 20-60%). They were recorded on an AVX512 CPU; other CPUs' kernels round differently, which three Adam steps
 # of batch 2 grow to ~0.1% (an AVX2 CPU), hence CROSS_CPU_REL; a resumed run is compared with the whole one of the
 # same machine, tightly.
 CROSS_CPU_REL = 5e-3

@@ -91,11 +91,11 @@ def initial_weights(path: str, cfg: TransporterConfig) -> tuple[Transporter, dic
         raise SystemExit(f"--init-from: {path} holds a {payload['config'].name!r} model, which differs from the "
                          f"{cfg.name!r} preset's; start from a checkpoint of the same model")
     meta = payload["meta"]
-    earlier = meta.get("init_from")  # that run may itself have started from another one
+    earlier = meta.get("init_from") or {}  # that run may itself have started from another one
     record = {"path": str(path), "config_name": payload["config"].name, "step": meta.get("step"),
               "wall_s": meta.get("wall_s"), "data_mix": meta.get("data_mix"), "git_commit": meta.get("git_commit"),
-              "cumulative_step": meta.get("step", 0) + (earlier or {}).get("cumulative_step", 0),
-              "cumulative_wall_s": meta.get("wall_s", 0.0) + (earlier or {}).get("cumulative_wall_s", 0.0)}
+              "cumulative_step": meta.get("step", 0) + earlier.get("cumulative_step", 0),
+              "cumulative_wall_s": meta.get("wall_s", 0.0) + earlier.get("cumulative_wall_s", 0.0)}
     return build_model(payload, path), record
 
 
