@@ -105,10 +105,10 @@ class ArticulatedGoalEnv(gym.Env):
     - ``asset_root``: None for the bundled procedural assets, or a PartNet-Mobility folder (raw ``<id>/`` or
       UMPNet's ``<Category>/<id>/`` layout).
     - ``num_points``: points per cloud (default 5000).
-    - ``camera_resolution``: (width, height) of each depth camera (default 640×480, UMPNet's; 320×240 is four times cheaper).
+    - ``camera_resolution``: (width, height) of each depth camera (default 640×480, UMPNet's).
     - ``obs_mode``: ``"pointcloud"`` or ``"state"``.
     - ``privileged``: add ground-truth keys to point-cloud observations.
-    - ``render_mode``: None or ``"rgb_array"`` (camera 0's colour image).
+    - ``render_mode``: None or ``"rgb_array"`` (a lit colour image from camera 0's eye).
     - ``scoring``: ``"strict"`` or ``"paper"``: which success rule terminates the episode.
 
     ## Privileged helpers
@@ -140,7 +140,7 @@ class ArticulatedGoalEnv(gym.Env):
         self.render_mode, self.scoring = render_mode, scoring
 
         self.world = ArticulatedScene()
-        self.cameras = DepthCameraRig(self.world.scene, camera_resolution)
+        self.cameras = DepthCameraRig(self.world.scene, camera_resolution, color=render_mode == "rgb_array")
         self.gripper = SuctionGripper(self.world.scene)
 
         self.action_space = spaces.Box(
@@ -383,10 +383,7 @@ class ArticulatedGoalEnv(gym.Env):
         self._check_open()
         if self.render_mode != "rgb_array":
             return None
-        rgba = self.cameras.cameras[0].get_picture("Color")
-        if rgba.dtype == np.uint8:
-            return rgba[..., :3].copy()
-        return (np.clip(rgba[..., :3], 0, 1) * 255).astype(np.uint8)
+        return self.cameras.color_image()
 
     def close(self) -> None:
         """Release the scene, cameras and episode; afterwards ``reset`` and ``step`` raise (a new env is needed)."""

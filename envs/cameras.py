@@ -3,19 +3,28 @@
 Camera placement is the 3D Implicit Transporter's (docs/paper_notes.md §5.2): eyes at [0, −2, 2], [1.732, 1, 2] and
 [−1.732, 1, 2], all looking at the origin with +z up, horizontal field of view 69.40° (UMPNet's camera). The ground is
 removed with UMPNet's crop z > 0.005 m (and by segmentation: only object pixels are kept).
+
+The cameras render with the suite's own shader pack (``envs/shaders/depth_segmentation``): one geometry pass that
+writes camera-frame positions and segmentation ids, nothing else. SAPIEN's default pack also shades, lights and
+composites every frame, which cost ~90% of a capture on the CPU renderer; the positions and ids are bit for bit the
+default pack's (docs/design.md §3.1 "Cameras").
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import sapien
 
 CAMERA_EYES = ((0.0, -2.0, 2.0), (1.732, 1.0, 2.0), (-1.732, 1.0, 2.0))
-DEFAULT_CAMERA_RESOLUTION = (640, 480)  # UMPNet's; meets the 0.3 s step target on 2 cores (eval/bench_env.py)
+DEFAULT_CAMERA_RESOLUTION = (640, 480)  # UMPNet's
 HORIZONTAL_FOV_DEG = 69.40
 NEAR, FAR = 0.01, 10.0
 GROUND_CROP_Z = 0.005
+DEPTH_SHADER_DIR = Path(__file__).resolve().parent / "shaders" / "depth_segmentation"
+COLOR_SHADER_DIR = "default"  # SAPIEN's pack: lit colour images (videos, render_mode="rgb_array")
 
 
 @dataclass
@@ -39,48 +48,109 @@ def look_at_pose(eye, target=(0.0, 0.0, 0.0)) -> sapien.Pose:
     return sapien.Pose(mat)
 
 
-class DepthCameraRig:
-    """The three cameras of the benchmark, rendering position and segmentation images."""
+def add_camera(scene: sapien.Scene, name: str, resolution: tuple[int, int], fovy: float, shader_dir: str | Path,
+               near: float = NEAR, far: float = FAR) -> sapien.render.RenderCameraComponent:
+    """A camera rendering with ``shader_dir``. The shader pack is global SAPIEN state read when a camera is made
+    (ManiSkill and this suite set it to different packs), so it is set for this camera and then restored."""
+    previous = sapien.render.get_camera_shader_dir()
+    sapien.render.set_camera_shader_dir(str(shader_dir))
+    try:
+        return scene.add_camera(name, int(resolution[0]), int(resolution[1]), float(fovy), near, far)
+    finally:
+        sapien.render.set_camera_shader_dir(previous)
 
-    def __init__(self, scene: sapien.Scene, resolution: tuple[int, int], eyes=CAMERA_EYES):
+
+class DepthCameraRig:
+    """The three cameras of the benchmark, rendering position and segmentation images.
+
+    ``color=True`` adds a camera of SAPIEN's default pack at the first eye, for ``color_image`` (videos).
+    ``shader_dir`` is for checks against other packs: any pack whose Position and Segmentation targets follow SAPIEN's
+    default layout gives the same clouds.
+    """
+
+    def __init__(self, scene: sapien.Scene, resolution: tuple[int, int], eyes=CAMERA_EYES, color: bool = False,
+                 shader_dir: str | Path = DEPTH_SHADER_DIR):
         width, height = (int(v) for v in resolution)
         if width < 16 or height < 16:
             raise ValueError(f"camera_resolution must be at least 16x16, got {resolution}")
         self.scene = scene
-        # The shader pack is global render state that other SAPIEN users (ManiSkill's "minimal") change; the rig
-        # needs the default pack's Position and Segmentation targets.
-        sapien.render.set_camera_shader_dir("default")
-        fovy = 2 * np.arctan(np.tan(np.deg2rad(HORIZONTAL_FOV_DEG) / 2) * height / width)
+        self.fovy = float(2 * np.arctan(np.tan(np.deg2rad(HORIZONTAL_FOV_DEG) / 2) * height / width))
         self.cameras = []
         for k, eye in enumerate(eyes):
-            cam = scene.add_camera(f"depth_{k}", width, height, float(fovy), NEAR, FAR)
+            cam = add_camera(scene, f"depth_{k}", (width, height), self.fovy, shader_dir)
             cam.entity.set_pose(look_at_pose(eye))
             self.cameras.append(cam)
+        self.color_camera = None
+        if color:
+            self.color_camera = add_camera(scene, "color", (width, height), self.fovy, COLOR_SHADER_DIR)
+            self.color_camera.entity.set_pose(look_at_pose(eyes[0]))
 
-    def capture(self, link_index_of_entity: dict[int, int]) -> FusedCloud:
-        """Render all cameras and fuse the object's pixels into one world-frame cloud."""
+    def capture(self, link_index_of_entity: dict[int, int], timings: dict[str, float] | None = None) -> FusedCloud:
+        """Render all cameras and fuse the object's pixels into one world-frame cloud.
+
+        With ``timings``, the seconds spent in each stage are added to it (``eval/bench_env.py --profile``).
+        """
+        lap = _Laps(timings)
         self.scene.update_render()
-        points, labels = [], []
-        lookup_keys = np.fromiter(link_index_of_entity.keys(), dtype=np.int64)
-        lookup_vals = np.fromiter(link_index_of_entity.values(), dtype=np.int64)
-        for cam in self.cameras:
+        lap("update_render")
+        for cam in self.cameras:  # all three queued before the first read-back: numpy work overlaps rendering
             cam.take_picture()
-            position = cam.get_picture("Position")  # camera-frame xyz (OpenGL), w < 1 where geometry was hit
-            entity = cam.get_picture("Segmentation")[..., 1].astype(np.int64)
-            hit = position[..., 3] < 1.0
-            hit &= np.isin(entity, lookup_keys)
+        lap("submit")
+        lut = _link_lookup(link_index_of_entity)
+        points, labels = [], []
+        for cam in self.cameras:
+            ids = cam.get_picture("Segmentation")[..., 1]  # waits for this camera's render
+            lap("render wait + Segmentation read-back")
+            position = cam.get_picture("Position")  # camera-frame xyz (OpenGL)
+            lap("Position read-back")
+            link = np.take(lut, ids, mode="clip")  # ids beyond the table clip to its last entry, -1
+            pixels = np.flatnonzero(link >= 0)
+            lap("object mask")
             model = cam.get_model_matrix()
-            xyz = position[..., :3][hit] @ model[:3, :3].T + model[:3, 3]
-            ids = entity[hit]
+            xyz = position.reshape(-1, 4)[pixels, :3] @ model[:3, :3].T + model[:3, 3]
             keep = xyz[:, 2] > GROUND_CROP_Z
             points.append(xyz[keep])
-            labels.append(_map(ids[keep], lookup_keys, lookup_vals))
-        return FusedCloud(np.concatenate(points).astype(np.float32), np.concatenate(labels).astype(np.int32))
+            labels.append(link.reshape(-1)[pixels][keep])
+            lap("transform + ground crop")
+        cloud = FusedCloud(np.concatenate(points).astype(np.float32), np.concatenate(labels).astype(np.int32))
+        lap("concatenate")
+        return cloud
+
+    def color_image(self) -> np.ndarray:
+        """(H, W, 3) uint8 picture of the scene as it is now, from the first eye (needs ``color=True``)."""
+        if self.color_camera is None:
+            raise RuntimeError("this camera rig has no colour camera (made with color=False)")
+        self.scene.update_render()
+        self.color_camera.take_picture()
+        rgba = self.color_camera.get_picture("Color")
+        if rgba.dtype == np.uint8:
+            return rgba[..., :3].copy()
+        return (np.clip(rgba[..., :3], 0, 1) * 255).astype(np.uint8)
 
 
-def _map(ids: np.ndarray, keys: np.ndarray, values: np.ndarray) -> np.ndarray:
-    order = np.argsort(keys)
-    return values[order][np.searchsorted(keys[order], ids)]
+def _link_lookup(link_index_of_entity: dict[int, int]) -> np.ndarray:
+    """Table from render entity id to link index, -1 for every other id (floor, background); its last entry is -1,
+    so ids beyond the object's clip onto it."""
+    size = max(link_index_of_entity, default=-1) + 2
+    lut = np.full(size, -1, dtype=np.int32)
+    lut[np.fromiter(link_index_of_entity.keys(), dtype=np.int64, count=len(link_index_of_entity))] = \
+        np.fromiter(link_index_of_entity.values(), dtype=np.int32, count=len(link_index_of_entity))
+    return lut
+
+
+class _Laps:
+    """Adds the time since the previous lap to ``timings[name]``; does nothing without ``timings``."""
+
+    def __init__(self, timings: dict[str, float] | None) -> None:
+        self.timings = timings
+        self.last = time.perf_counter()
+
+    def __call__(self, name: str) -> None:
+        if self.timings is None:
+            return
+        now = time.perf_counter()
+        self.timings[name] = self.timings.get(name, 0.0) + now - self.last
+        self.last = now
 
 
 def sample_points(cloud: FusedCloud, n: int, rng: np.random.Generator) -> np.ndarray:

@@ -1,39 +1,57 @@
 """Speed and endurance of ``ArticulatedGoal-v0``, beside ManiSkill3's ``PushCube-v1`` at the same camera size.
 
-Prints median reset and step times, points per observation, the ratio to PushCube-v1 (pointcloud mode, CPU sim and
-render, one camera of the same resolution), and, with ``--endurance N``, the resident-memory growth over N
-reset+step cycles in one process. Steps are the oracle's actions, so they attach and drag under physics.
+Prints, per camera resolution, the median capture (render and fuse the three cameras), reset and step times and the
+points per observation; the ratio to PushCube-v1 (pointcloud mode, CPU sim and render, one camera of the same
+resolution); with ``--endurance N`` the resident-memory growth over N reset+step cycles in one process. Steps are
+the oracle's actions, so they attach and drag under physics.
+
+``--profile`` prints where a capture's time goes (render, read-back, masking, transform, concatenation, sampling),
+for the suite's shader pack and for SAPIEN's default pack on the same scenes. ``--code DIR ...`` measures other
+checkouts of the project (e.g. a ``git worktree`` of an older commit) with this same script, each round in fresh
+processes interleaved over ``--rounds``, and prints each one's ratio to the first.
 
     python eval/bench_env.py --resolutions 320x240,640x480 --episodes 20 --endurance 500
+    python eval/bench_env.py --profile --no-maniskill
+    git worktree add /tmp/old <commit> && python eval/bench_env.py --code /tmp/old . --rounds 3 --no-maniskill
 """
 from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing as mp
 import os
+import sys
 import time
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import psutil
 from tqdm import tqdm
 
-import envs  # noqa: F401  (registers ArticulatedGoal-v0)
-from envs.categories import ALL_CATEGORIES, TRAIN_CATEGORIES
-from envs.cli import parse_resolution
-from policies.oracle import OraclePolicy
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
+from eval.checkouts import THIS_CHECKOUT, commit_of, use_code  # noqa: E402
+
+CAPTURES_PER_EPISODE = 3  # timed captures of each episode's start state
 
 
 def bench_suite(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
-    """Median reset/step time over ``episodes`` episodes cycling through every category."""
-    resets, steps, full_points = [], [], []
+    """Median capture/reset/step time over ``episodes`` episodes cycling through every category.
+
+    Imports the project here, not at the top: under ``--code`` this runs in a process importing another checkout.
+    """
+    import gymnasium as gym
+
+    import envs  # noqa: F401  (registers ArticulatedGoal-v0)
+    from envs.categories import ALL_CATEGORIES, TRAIN_CATEGORIES
+    from policies.oracle import OraclePolicy
+
+    captures, resets, steps, full_points = [], [], [], []
     handles = {}
     for split in ("test_seen", "test_unseen"):
         env = gym.make("ArticulatedGoal-v0", split=split, privileged=True, camera_resolution=resolution)
         env.reset(seed=seed)  # first render compiles shaders; not counted
         handles[split] = env
-    for k in tqdm(range(episodes), desc=f"ArticulatedGoal {resolution[0]}x{resolution[1]}"):
+    for k in tqdm(range(episodes), desc=f"ArticulatedGoal {resolution[0]}x{resolution[1]}", leave=False):
         cat = ALL_CATEGORIES[k % len(ALL_CATEGORIES)]
         env = handles["test_seen" if cat in TRAIN_CATEGORIES else "test_unseen"]
         spec = env.unwrapped.benchmark_episodes(cat, 1, base_seed=seed + k)[0]
@@ -41,6 +59,10 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
         obs, info = env.reset(options={"episode": spec})
         resets.append(time.perf_counter() - t)
         full_points.append(len(env.unwrapped.surface_points))
+        for _ in range(CAPTURES_PER_EPISODE):
+            t = time.perf_counter()
+            env.unwrapped.cameras.capture(env.unwrapped.episode.object.link_index_of_entity)
+            captures.append(time.perf_counter() - t)
         policy = OraclePolicy(env)
         for _ in range(3):
             action = policy.act(obs)
@@ -51,20 +73,63 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
                 break
     for env in handles.values():
         env.close()
-    return {"resolution": f"{resolution[0]}x{resolution[1]}", "reset_median_s": float(np.median(resets)),
-            "step_median_s": float(np.median(steps)), "fused_points_median": int(np.median(full_points)),
+    return {"resolution": f"{resolution[0]}x{resolution[1]}", "capture_median_s": float(np.median(captures)),
+            "reset_median_s": float(np.median(resets)), "step_median_s": float(np.median(steps)),
+            "fused_points_median": int(np.median(full_points)),
             "points_per_observation": int(obs["pointcloud"].shape[0]), "episodes": episodes, "steps": len(steps)}
+
+
+def profile_capture(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
+    """Seconds per capture in each stage (median over ``episodes`` start states, ``CAPTURES_PER_EPISODE`` each), for
+    the suite's shader pack and SAPIEN's default pack; sampling is the env's draw of its N observation points."""
+    import gymnasium as gym
+
+    import envs  # noqa: F401
+    from envs.cameras import DepthCameraRig, sample_points
+    from envs.categories import ALL_CATEGORIES, TRAIN_CATEGORIES
+
+    handles = {split: gym.make("ArticulatedGoal-v0", split=split, camera_resolution=resolution)
+               for split in ("test_seen", "test_unseen")}
+    rigs = {}
+    for split, env in handles.items():
+        env.reset(seed=seed)
+        u = env.unwrapped
+        rigs[split] = {"suite": u.cameras, "default": DepthCameraRig(u.world.scene, resolution, shader_dir="default")}
+        for rig in rigs[split].values():  # compile both packs' shaders before timing
+            rig.capture(u.episode.object.link_index_of_entity)
+    rows: dict[str, list[dict[str, float]]] = {"suite": [], "default": []}
+    rng = np.random.default_rng(seed)
+    for k in tqdm(range(episodes), desc=f"profile {resolution[0]}x{resolution[1]}", leave=False):
+        cat = ALL_CATEGORIES[k % len(ALL_CATEGORIES)]
+        split = "test_seen" if cat in TRAIN_CATEGORIES else "test_unseen"
+        env = handles[split]
+        env.reset(options={"episode": env.unwrapped.benchmark_episodes(cat, 1, base_seed=seed + k)[0]})
+        links = env.unwrapped.episode.object.link_index_of_entity
+        for pack, rig in rigs[split].items():
+            for _ in range(CAPTURES_PER_EPISODE):
+                timings: dict[str, float] = {}
+                t = time.perf_counter()
+                cloud = rig.capture(links, timings)
+                timings["total capture"] = time.perf_counter() - t
+                t = time.perf_counter()
+                sample_points(cloud, env.unwrapped.num_points, rng)
+                timings["sampling (per observation)"] = time.perf_counter() - t
+                rows[pack].append(timings)
+    for env in handles.values():
+        env.close()
+    return {pack: {name: float(np.median([r[name] for r in rs])) for name in rs[0]} for pack, rs in rows.items()}
 
 
 def bench_push_cube(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
     """ManiSkill3's PushCube-v1 in pointcloud mode on the CPU, one camera at ``resolution``."""
+    import gymnasium as gym
     import mani_skill.envs  # noqa: F401  (registers PushCube-v1)
 
     env = gym.make("PushCube-v1", obs_mode="pointcloud", sim_backend="physx_cpu", render_backend="cpu",
                    sensor_configs=dict(width=resolution[0], height=resolution[1]))
     env.reset(seed=seed)
     resets, steps = [], []
-    for k in tqdm(range(episodes), desc=f"PushCube-v1 {resolution[0]}x{resolution[1]}"):
+    for k in tqdm(range(episodes), desc=f"PushCube-v1 {resolution[0]}x{resolution[1]}", leave=False):
         t = time.perf_counter()
         env.reset(seed=seed + k)
         resets.append(time.perf_counter() - t)
@@ -78,6 +143,11 @@ def bench_push_cube(resolution: tuple[int, int], episodes: int, seed: int) -> di
 
 def bench_endurance(cycles: int, resolution: tuple[int, int], seed: int) -> dict:
     """Resident memory before and after ``cycles`` reset+step cycles in one env."""
+    import gymnasium as gym
+
+    import envs  # noqa: F401
+    from policies.oracle import OraclePolicy
+
     env = gym.make("ArticulatedGoal-v0", split="test_unseen", privileged=True, camera_resolution=resolution)
     policy = OraclePolicy(env)
     proc = psutil.Process(os.getpid())
@@ -93,44 +163,83 @@ def bench_endurance(cycles: int, resolution: tuple[int, int], seed: int) -> dict
             "rss_growth_mb": (rss1 - rss0) / 2**20}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def _print_profile(profiles: dict[str, dict]) -> None:
+    for res, packs in profiles.items():
+        suite, default = packs["suite"], packs["default"]
+        print(f"\nCapture profile at {res} (ms per capture, 3 cameras; median; % of the total)")
+        print("| stage | suite's pack | SAPIEN default pack |")
+        print("|---|---|---|")
+        for name in suite:
+            cells = [f"{p[name] * 1e3:.2f} ({100 * p[name] / p['total capture']:.0f}%)"
+                     if name != "total capture" else f"**{p[name] * 1e3:.1f}**" for p in (suite, default)]
+            print(f"| {name} | {cells[0]} | {cells[1]} |")
+        print(f"default / suite capture: {default['total capture'] / suite['total capture']:.1f}x")
+
+
+def main(argv: list[str] | None = None) -> None:
+    from envs.cli import parse_resolution, positive_int
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     parser.add_argument("--resolutions", default="320x240,640x480",
                         help="comma-separated camera resolutions WxH to time (default: %(default)s)")
-    parser.add_argument("--episodes", type=int, default=19, help="episodes per resolution (default: %(default)s)")
+    parser.add_argument("--episodes", type=positive_int, default=19,
+                        help="episodes per resolution (default: %(default)s)")
     parser.add_argument("--endurance", type=int, default=0,
                         help="also run this many reset+step cycles and report memory growth (default: off)")
+    parser.add_argument("--profile", action="store_true", help="also print the capture's time per stage")
+    parser.add_argument("--code", nargs="+", default=[THIS_CHECKOUT],
+                        help="checkouts of the project to time, the first is the baseline (default: this one)")
+    parser.add_argument("--rounds", type=positive_int, default=1,
+                        help="interleaved repetitions per checkout (default: %(default)s)")
     parser.add_argument("--no-maniskill", action="store_true", help="skip the PushCube-v1 comparison")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="results/bench_env.json", help="where to write the figures as JSON")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
 
-    results = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": []}
     resolutions = [parse_resolution(r) for r in args.resolutions.split(",")]
-    for res in resolutions:
-        row = bench_suite(res, args.episodes, args.seed)
-        results["suite"].append(row)
-        if not args.no_maniskill:
-            ms = bench_push_cube(res, args.episodes, args.seed)
-            ms["resolution"] = row["resolution"]
-            row["step_ratio_vs_push_cube"] = row["step_median_s"] / ms["step_median_s"]
-            row["reset_ratio_vs_push_cube"] = row["reset_median_s"] / ms["reset_median_s"]
-            results["push_cube"].append(ms)
+    ctx = mp.get_context("spawn")
+    results = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {}}
+    runs = [(r, res, code) for r in range(args.rounds) for res in resolutions for code in args.code]
+    for r, res, code in tqdm(runs, desc="bench_env", unit="run"):
+        with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:  # fresh process per checkout and round
+            row = pool.apply(bench_suite, (res, args.episodes, args.seed))
+        results["suite"].append({**row, "code": code, "commit": commit_of(code), "round": r})
+    if not args.no_maniskill:
+        for res in resolutions:
+            results["push_cube"].append({**bench_push_cube(res, args.episodes, args.seed),
+                                         "resolution": f"{res[0]}x{res[1]}"})
+    if args.profile:
+        for res in resolutions:
+            results["profile"][f"{res[0]}x{res[1]}"] = profile_capture(res, args.episodes, args.seed)
     if args.endurance:
         results["endurance"] = bench_endurance(args.endurance, resolutions[0], args.seed)
 
-    print(f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions)")
-    print("| resolution | reset (median s) | step (median s) | fused points | obs points | step / PushCube | "
-          "reset / PushCube |")
-    print("|---|---|---|---|---|---|---|")
-    for row in results["suite"]:
-        print(f"| {row['resolution']} | {row['reset_median_s']:.3f} | {row['step_median_s']:.3f} | "
-              f"{row['fused_points_median']} | {row['points_per_observation']} | "
-              f"{row.get('step_ratio_vs_push_cube', float('nan')):.1f} | "
-              f"{row.get('reset_ratio_vs_push_cube', float('nan')):.1f} |")
+    push = {ms["resolution"]: ms for ms in results["push_cube"]}
+    print(f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions), "
+          f"medians over {args.rounds} round(s), load {os.getloadavg()[0]:.1f}")
+    print("| code | resolution | capture (s) | reset (s) | step (s) | fused points | obs points | capture / first "
+          "code | step / first code | step / PushCube |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for code in args.code:
+        for res in resolutions:
+            name = f"{res[0]}x{res[1]}"
+            rows = [row for row in results["suite"] if (row["code"], row["resolution"]) == (code, name)]
+            base = [row for row in results["suite"] if (row["code"], row["resolution"]) == (args.code[0], name)]
+            med = {key: float(np.median([row[key] for row in rows]))
+                   for key in ("capture_median_s", "reset_median_s", "step_median_s")}
+            base_med = {key: float(np.median([row[key] for row in base])) for key in med}
+            ms = push.get(name)
+            print(f"| {rows[0]['commit']} | {name} | {med['capture_median_s']:.4f} | {med['reset_median_s']:.3f} | "
+                  f"{med['step_median_s']:.4f} | {rows[0]['fused_points_median']} | "
+                  f"{rows[0]['points_per_observation']} | "
+                  f"{med['capture_median_s'] / base_med['capture_median_s']:.3f} | "
+                  f"{med['step_median_s'] / base_med['step_median_s']:.3f} | "
+                  f"{med['step_median_s'] / ms['step_median_s'] if ms else float('nan'):.1f} |")
     for ms in results["push_cube"]:
         print(f"PushCube-v1 {ms['resolution']} (1 camera): reset {ms['reset_median_s']:.3f} s, "
               f"step {ms['step_median_s']:.3f} s")
+    _print_profile(results["profile"])
     if "endurance" in results:
         e = results["endurance"]
         print(f"endurance: {e['cycles']} reset+step cycles, RSS {e['rss_start_mb']:.0f} -> {e['rss_end_mb']:.0f} MB "

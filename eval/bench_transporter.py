@@ -30,6 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
+from eval.checkouts import THIS_CHECKOUT, commit_of, use_code  # noqa: E402
 
 PAIR_POINTS = 4096  # points per cloud in the perception sequences (transporter.make_dataset)
 PAPER_CPU_BATCH = 1  # the paper preset needs ≈ 6.4 GB of activations per training sample (docs/paper_notes.md §6.1)
@@ -141,22 +142,9 @@ def profile_training_step(step, device: str, rows: int) -> str:
     return prof.key_averages().table(sort_by=key, row_limit=rows)
 
 
-def _use_code(code: str) -> None:
-    """Pool initializer: import the project from the checkout ``code``."""
-    sys.path.insert(0, str(Path(code).resolve()))
-
-
 def _run(job: tuple) -> dict:
     kind, *args = job
     return bench_inference(*args) if kind == "inference" else bench_training(*args)
-
-
-def _commit(code: str) -> str:
-    import subprocess
-    out = subprocess.run(["git", "-C", code, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    dirty = subprocess.run(["git", "-C", code, "status", "--porcelain", "--untracked-files=no"],
-                           capture_output=True, text=True).stdout.strip()
-    return (out.stdout.strip() or "?") + ("+changes" if dirty else "")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -172,7 +160,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--batch", type=int, help="training batch (default: the preset's; paper on CPU: 1)")
     p.add_argument("--precision", default="auto", choices=PRECISIONS,
                    help="training autocast, as transporter.train's --precision (default: %(default)s)")
-    p.add_argument("--code", nargs="+", default=[str(Path(__file__).resolve().parents[1])],
+    p.add_argument("--code", nargs="+", default=[THIS_CHECKOUT],
                    help="checkouts of the project to measure (default: this one)")
     p.add_argument("--rounds", type=int, default=1, help="interleaved repetitions per checkout (default: %(default)s)")
     p.add_argument("--profile", type=int, default=0, metavar="N",
@@ -192,8 +180,8 @@ def main(argv: list[str] | None = None) -> None:
     ctx = mp.get_context("spawn")
     runs = [(r, code, job) for r in range(args.rounds) for job in jobs for code in args.code]
     for r, code, job in tqdm(runs, desc="bench_transporter", unit="job"):
-        with ctx.Pool(1, initializer=_use_code, initargs=(code,)) as pool:  # fresh process: its own peak memory
-            results.append({**pool.apply(_run, (job,)), "code": code, "commit": _commit(code), "round": r})
+        with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:  # fresh process: its own peak memory
+            results.append({**pool.apply(_run, (job,)), "code": code, "commit": commit_of(code), "round": r})
     where = f"{torch.cuda.get_device_name()}" if device == "cuda" else f"{args.threads} thread(s), " \
             f"{os.cpu_count()} CPU cores, load {os.getloadavg()[0]:.1f}"
     print(f"\n3D Implicit Transporter on {where}; medians over {args.rounds} round(s)")
