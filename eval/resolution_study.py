@@ -1,0 +1,100 @@
+"""The camera-resolution study: the same benchmark episodes for several policies at several camera resolutions.
+
+The observation is a uniform sample of the fused pixels, so a lower resolution with enough fused points may give the
+same results for less rendering. Each (resolution, policy) is one resumable ``eval/run_benchmark.py`` run folder,
+``OUT/<W>x<H>/<policy>``; the table compares every resolution with the reference (the first of
+``--resolutions``): a rate agrees when it lies inside the reference's 95% Wilson interval, on both splits, for
+strict and paper-rule success. Wall time per episode is the runs' own (``wall_s`` of each record).
+
+    python eval/resolution_study.py --workers 2                           # the README's study, 20 per category
+    python eval/resolution_study.py --policies oracle --resolutions 640x480,320x240 --episodes-per-category 2
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
+
+from envs.categories import TRAIN_CATEGORIES  # noqa: E402
+from envs.cli import parse_list, parse_resolution, positive_int  # noqa: E402
+from eval.run_benchmark import run_benchmark  # noqa: E402
+from eval.summary import read_episodes, wilson_interval  # noqa: E402
+
+DEFAULT_POLICIES = ("oracle", "keypoint", "keypoint+", "inverse")
+DEFAULT_RESOLUTIONS = ("640x480", "480x360", "320x240", "240x180")
+RATES = (("success", "strict"), ("success_paper", "paper rule"))
+
+
+def split_rates(records: list[dict]) -> dict:
+    """Per split group (train / test categories): episodes, each success rate with its Wilson interval, wall s."""
+    out = {}
+    for group in ("train", "test"):
+        eps = [r for r in records if (r["category"] in TRAIN_CATEGORIES) == (group == "train")]
+        row = {"episodes": len(eps), "wall_s_per_episode": float(np.mean([r["wall_s"] for r in eps]))}
+        for key, _ in RATES:
+            k = sum(bool(r[key]) for r in eps)
+            row[key] = (k / len(eps), wilson_interval(k, len(eps)))
+        out[group] = row
+    return out
+
+
+def agrees(row: dict, reference: dict) -> bool:
+    """Every rate of ``row`` inside the reference's 95% interval, on both groups."""
+    return all(reference[g][key][1][0] <= row[g][key][0] <= reference[g][key][1][1]
+               for g in ("train", "test") for key, _ in RATES)
+
+
+def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], policies: list[str]) -> str:
+    ref = resolutions[0]
+    lines = ["| policy | resolution | strict train | strict test | paper rule train | paper rule test | "
+             f"s / episode | agrees with {ref} |", "|---|---|---|---|---|---|---|---|"]
+    for policy in policies:
+        for res in resolutions:
+            row = results[res].get(policy)
+            if row is None:
+                continue
+            cells = [f"{row[g][key][0]:.2f} [{row[g][key][1][0]:.2f}, {row[g][key][1][1]:.2f}]"
+                     for key, _ in RATES for g in ("train", "test")]
+            wall = np.mean([row[g]["wall_s_per_episode"] for g in ("train", "test")])
+            verdict = "—" if res == ref or policy not in results[ref] else ("yes" if agrees(row, results[ref][policy])
+                                                                            else "**no**")
+            lines.append(f"| {policy} | {res} | {' | '.join(cells)} | {wall:.2f} | {verdict} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p.add_argument("--policies", type=parse_list, default=list(DEFAULT_POLICIES),
+                   help="comma-separated policies (default: %(default)s)")
+    p.add_argument("--resolutions", type=parse_list, default=list(DEFAULT_RESOLUTIONS),
+                   help="comma-separated camera resolutions WxH, the reference first (default: %(default)s)")
+    p.add_argument("--episodes-per-category", type=positive_int, default=20,
+                   help="episodes per category, both test splits (default: %(default)s)")
+    p.add_argument("--workers", type=positive_int, default=1, help="worker processes (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="benchmark seed (default: %(default)s)")
+    p.add_argument("--out", default="results/resolution_study", help="results folder (default: %(default)s)")
+    args = p.parse_args(argv)
+    sizes = {r: parse_resolution(r) for r in args.resolutions}
+    out = Path(args.out)
+    results: dict[str, dict[str, dict]] = {r: {} for r in args.resolutions}
+    for res, size in sizes.items():
+        for policy in args.policies:
+            folder = out / res / policy
+            run_benchmark(policy, episodes_per_category=args.episodes_per_category, seed=args.seed,
+                          workers=args.workers, out=folder, camera_resolution=size)
+            results[res][policy] = split_rates(read_episodes(folder))
+    table = study_table(results, list(args.resolutions), list(args.policies))
+    (out / "study.md").write_text(table)
+    (out / "study.json").write_text(json.dumps(results, indent=1))
+    print(table)
+    print(f"wrote {out / 'study.md'}")
+
+
+if __name__ == "__main__":
+    main()
