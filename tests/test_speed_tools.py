@@ -1,0 +1,41 @@
+"""The speed and resolution tools run and judge agreement as their docstrings say (their figures are not tested)."""
+import pytest
+
+from envs.categories import TEST_CATEGORIES, TRAIN_CATEGORIES
+from eval import bench_env, resolution_study
+
+
+def _records(successes_train: int, successes_test: int, n: int = 20) -> list[dict]:
+    out = []
+    for group, cats, k in (("train", TRAIN_CATEGORIES, successes_train), ("test", TEST_CATEGORIES, successes_test)):
+        for i in range(n):
+            out.append({"category": cats[i % len(cats)], "success": i < k, "success_paper": i < k, "wall_s": 1.0})
+    return out
+
+
+def test_a_resolution_agrees_only_inside_the_references_intervals():
+    ref = resolution_study.split_rates(_records(10, 10))
+    assert ref["train"]["episodes"] == 20 and ref["train"]["success"][0] == 0.5
+    lo, hi = ref["train"]["success"][1]
+    assert lo < 0.5 < hi
+    assert resolution_study.agrees(resolution_study.split_rates(_records(12, 9)), ref)
+    assert not resolution_study.agrees(resolution_study.split_rates(_records(19, 10)), ref)  # 0.95 > Wilson high
+    assert not resolution_study.agrees(resolution_study.split_rates(_records(10, 1)), ref)  # either split counts
+
+
+@pytest.mark.slow
+def test_bench_env_prints_the_capture_split_and_the_ratio(tmp_path, capsys):
+    bench_env.main(["--resolutions", "64x48", "--episodes", "2", "--no-maniskill", "--profile",
+                    "--code", bench_env.THIS_CHECKOUT, bench_env.THIS_CHECKOUT, "--out", str(tmp_path / "b.json")])
+    out = capsys.readouterr().out
+    assert "| 64x48 |" in out and "capture / first code" in out
+    assert "Capture profile at 64x48" in out and "| Position read-back |" in out
+
+
+@pytest.mark.slow
+def test_resolution_study_runs_every_policy_at_every_resolution(tmp_path, capsys):
+    resolution_study.main(["--policies", "oracle", "--resolutions", "96x72,64x48", "--episodes-per-category", "1",
+                           "--out", str(tmp_path)])
+    table = (tmp_path / "study.md").read_text()
+    assert "| oracle | 96x72 |" in table and "| oracle | 64x48 |" in table
+    assert (tmp_path / "64x48" / "oracle" / "episodes.jsonl").exists()
