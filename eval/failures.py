@@ -29,7 +29,7 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from envs.metrics import SUCCESS_THRESHOLD  # noqa: E402
-from eval.summary import read_episodes  # noqa: E402
+from eval.summary import episode_key, read_episodes, unique_episodes  # noqa: E402
 
 CLASSES = ("success", "never_held", "overshoot", "gave_up", "out_of_steps", "other", "unknown")
 STALL_STEPS = 4  # how far back "the last steps changed nothing" looks
@@ -71,7 +71,10 @@ def classify(record: dict) -> tuple[str, bool]:
 
 
 def failure_table(records: list[dict]) -> list[dict]:
-    """Rows (policy, joint type incl. "all") with the episode count per class and ``stalled_end``."""
+    """Rows (policy, joint type incl. "all") with the episode count per class and ``stalled_end``. Each episode of a
+    policy counts once: an identical copy (a record or folder given twice) is dropped, two different records of one
+    episode raise ``ValueError`` (:func:`eval.summary.unique_episodes`)."""
+    records = unique_episodes(records, lambda r: f"{r.get('policy', '?')} {episode_key(r)}", repeats=True)
     counts: dict[tuple[str, str], Counter] = {}
     for r in tqdm(records, unit="ep", desc="classifying", disable=len(records) < 1000):
         cls, stalled = classify(r)
@@ -126,7 +129,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("runs", nargs="+", help="run folders written by eval/run_benchmark.py")
     parser.add_argument("--out", default="results/failures", help="output folder (default: %(default)s)")
     args = parser.parse_args(argv)
-    rows = write_failures(args.runs, args.out)
+    try:
+        rows = write_failures(args.runs, args.out)
+    except ValueError as exc:  # one line, no traceback
+        raise SystemExit(f"error: {exc}") from None
     print(table_markdown(rows))
     print(f"wrote {Path(args.out) / 'failures.md'}, {Path(args.out) / 'failures.csv'}")
 

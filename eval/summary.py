@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 from collections import defaultdict
 from pathlib import Path
+from typing import Callable, Hashable, Iterable
 
 import numpy as np
 from scipy import stats
@@ -44,19 +45,33 @@ def read_episodes(path: str | Path) -> list[dict]:
     return read_jsonl(path / "episodes.jsonl" if path.is_dir() else path)
 
 
-def summarize(records: list[dict]) -> list[dict]:
-    """One row per category (benchmark order), then mean rows over train, test and all categories.
+def episode_key(record: dict) -> str:
+    """The key of an episode record (``split/category/index``; records of before the key field get it built)."""
+    return record.get("key", f"{record.get('split')}/{record['category']}/{record['index']}")
 
-    Refuses (``ValueError``) an episode that appears twice: counting it twice would narrow the intervals below what
-    the data supports (two runs writing into one folder did that before run folders were locked).
-    """
-    seen: set[str] = set()
+
+def unique_episodes(records: Iterable[dict], key: Callable[[dict], Hashable] = episode_key,
+                    repeats: bool = False) -> list[dict]:
+    """``records`` with each episode (``key``) once, in order. An episode recorded twice raises ``ValueError``
+    naming it: counting it twice would narrow the intervals below what the data supports (two runs writing into one
+    folder did that before run folders were locked). With ``repeats``, a record identical to the first of its
+    episode (a folder or log named twice) is dropped instead, and only two different records are refused."""
+    first: dict[Hashable, dict] = {}
     for r in records:
-        key = r.get("key", f"{r.get('split')}/{r['category']}/{r['index']}")
-        if key in seen:
-            raise ValueError(f"episode {key} appears more than once in the records; a summary would count it "
-                             f"twice (two runs into one folder?)")
-        seen.add(key)
+        k = key(r)
+        if k not in first:
+            first[k] = r
+        elif not (repeats and first[k] == r):
+            what = "with two different records" if repeats else "more than once in the records"
+            raise ValueError(f"episode {k} appears {what}; a table would count it twice (two runs into one "
+                             f"folder?)")
+    return list(first.values())
+
+
+def summarize(records: list[dict]) -> list[dict]:
+    """One row per category (benchmark order), then mean rows over train, test and all categories; an episode that
+    appears twice is refused (:func:`unique_episodes`)."""
+    records = unique_episodes(records)
     by_cat: dict[str, list[dict]] = defaultdict(list)
     for r in records:
         by_cat[r["category"]].append(r)

@@ -2,6 +2,8 @@
 fields."""
 import json
 
+import pytest
+
 from eval import failures
 
 
@@ -61,3 +63,17 @@ def test_table_per_policy_and_joint_type_written_as_markdown_and_csv(tmp_path):
     assert all(sum(r[c] for c in failures.CLASSES) == r["episodes"] for r in rows.values())
     assert (tmp_path / "out" / "failures.md").read_text().startswith("| policy | joint type |")
     assert (tmp_path / "out" / "failures.csv").read_text().splitlines()[0].startswith("policy,joint_type,episodes")
+
+
+def test_a_record_given_twice_counts_once_and_two_different_records_of_an_episode_are_refused(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    records = list(EPISODES.values())
+    (run / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in [*records, records[1]]))
+    total = {r["joint_type"]: r for r in failures.write_failures([str(run), str(run)], tmp_path / "out")}["all"]
+    assert total["episodes"] == 7 and total["never_held"] == 1  # the repeated line and the folder named twice
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "episodes.jsonl").write_text(json.dumps({**records[1], "success": True}) + "\n")
+    with pytest.raises(SystemExit, match="error: episode keypoint b appears with two different records"):
+        failures.main([str(run), str(other), "--out", str(tmp_path / "out")])
