@@ -17,7 +17,7 @@ from envs.cameras import DEFAULT_CAMERA_RESOLUTION, DepthCameraRig, FusedCloud, 
 from envs.categories import step_budget
 from envs.episodes import EpisodeSpec, benchmark_seed, check_spec_joints, sample_joint_values, sample_yaw
 from envs.metrics import EpisodeProgress
-from envs.scene import ArticulatedScene, LoadedObject
+from envs.scene import ArticulatedScene, LoadedObject, check_render_process
 from envs.suction import ATTACH_RADIUS, MAX_DISPLACEMENT, SuctionGripper, clip_displacement
 
 MAX_JOINTS = 64  # privileged qpos vectors are zero-padded to this length
@@ -380,9 +380,13 @@ class ArticulatedGoalEnv(gym.Env):
 
     # ------------------------------------------------------------------ rendering
     def render(self):
+        """Camera 0's colour image of the last observation (``render_mode="rgb_array"``); ``RuntimeError`` before
+        the first ``reset``, when there is none."""
         self._check_open()
         if self.render_mode != "rgb_array":
             return None
+        self._current()
+        check_render_process(self.cameras.pid)
         rgba = self.cameras.cameras[0].get_picture("Color")
         if rgba.dtype == np.uint8:
             return rgba[..., :3].copy()

@@ -6,10 +6,13 @@ removed with UMPNet's crop z > 0.005 m (and by segmentation: only object pixels 
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
 import sapien
+
+from envs.scene import check_render_process
 
 CAMERA_EYES = ((0.0, -2.0, 2.0), (1.732, 1.0, 2.0), (-1.732, 1.0, 2.0))
 DEFAULT_CAMERA_RESOLUTION = (640, 480)  # UMPNet's; meets the 0.3 s step target on 2 cores (eval/bench_env.py)
@@ -47,6 +50,7 @@ class DepthCameraRig:
         if width < 16 or height < 16:
             raise ValueError(f"camera_resolution must be at least 16x16, got {resolution}")
         self.scene = scene
+        self.pid = os.getpid()  # the process whose render engine the cameras use
         # The shader pack is global render state that other SAPIEN users (ManiSkill's "minimal") change; the rig
         # needs the default pack's Position and Segmentation targets.
         sapien.render.set_camera_shader_dir("default")
@@ -59,6 +63,7 @@ class DepthCameraRig:
 
     def capture(self, link_index_of_entity: dict[int, int]) -> FusedCloud:
         """Render all cameras and fuse the object's pixels into one world-frame cloud."""
+        check_render_process(self.pid)
         self.scene.update_render()
         points, labels = [], []
         lookup_keys = np.fromiter(link_index_of_entity.keys(), dtype=np.int64)

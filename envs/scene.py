@@ -7,6 +7,8 @@ viscous joint damping stops parts once the suction releases them. A part can the
 """
 from __future__ import annotations
 
+import os
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,13 +25,30 @@ OBJECT_DENSITY = 400.0  # kg/m³ for links without inertial data (wood/plastic-l
 UNTEXTURED_COLOR = (0.7, 0.7, 0.7, 1.0)  # meshes whose texture is missing (envs/assets/loader.py)
 
 _render_engine: sapien.render.RenderSystem | None = None  # an idle render system: keeps SAPIEN's render engine alive
+_engine_pid: int | None = None  # the process that made the latest render engine held here
+_live_scenes: "weakref.WeakSet[ArticulatedScene]" = weakref.WeakSet()  # (with _render_engine) what keeps it alive
+
+FORKED_ENGINE = ("process {child} is a fork of process {parent}, which holds SAPIEN's render engine: a forked "
+                 "child cannot render with it (its first picture would wait forever). Start worker processes with "
+                 "multiprocessing.get_context(\"spawn\") (gym.make_vec: vector_kwargs={{\"context\": \"spawn\"}}), "
+                 "or fork before the parent makes an env")
+
+
+def check_render_process(pid: int | None = None) -> None:
+    """Refuse (``RuntimeError``, naming the spawn context) to render in a process other than ``pid`` (None: the
+    one that made the render engine, if one lives): a forked child inherits SAPIEN's render engine without the
+    threads behind its Vulkan device, and would hang in its first ``take_picture``."""
+    pid = _engine_pid if pid is None else pid
+    if pid is not None and pid != os.getpid():
+        raise RuntimeError(FORKED_ENGINE.format(child=os.getpid(), parent=pid))
 
 
 def hold_render_engine() -> sapien.render.RenderSystem:
     """Keep SAPIEN's render engine for the rest of the process (or until :func:`release_render_engine`)."""
-    global _render_engine
+    global _render_engine, _engine_pid
     if _render_engine is None:
         _render_engine = sapien.render.RenderSystem()
+        _engine_pid = os.getpid()
     return _render_engine
 
 
@@ -43,6 +62,17 @@ def release_render_engine() -> None:
     first picture compiles the shaders again."""
     global _render_engine
     _render_engine = None
+
+
+def _release_idle_engine_before_fork() -> None:
+    """An engine that only this module holds (no scene is left) is let go before a fork, so that a forked child
+    (``gym.make_vec``'s async mode forks after building and closing one env for its spaces) makes its own engine
+    instead of inheriting one it cannot use."""
+    if not _live_scenes:
+        release_render_engine()
+
+
+os.register_at_fork(before=_release_idle_engine_before_fork)
 
 
 @dataclass
@@ -76,8 +106,11 @@ class ArticulatedScene:
     """Owns a ``sapien.Scene`` and swaps articulated objects in and out of it."""
 
     def __init__(self, lights: bool = True) -> None:
+        if _live_scenes or _render_engine is not None:
+            check_render_process()
         self.scene = sapien.Scene()
         hold_render_engine()
+        _live_scenes.add(self)
         self.scene.set_timestep(SIM_TIMESTEP)
         if lights:
             self.scene.set_ambient_light([0.45, 0.45, 0.45])

@@ -285,3 +285,70 @@ def test_malformed_episode_specs_give_clear_errors(door_env, bad, message):
     door_env.reset(seed=3)
     with pytest.raises(ValueError, match=message):
         door_env.reset(options={"episode": bad})
+
+
+def test_render_before_the_first_reset_says_to_reset():
+    env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=(64, 48),
+                   render_mode="rgb_array")
+    with pytest.raises(RuntimeError, match=r"no episode yet; call reset\(\) first"):
+        env.unwrapped.render()  # SAPIEN's own error was "IndexError: _Map_base::at"
+    env.close()
+
+
+FORKED_CHILD_SCRIPT = r"""
+import os
+import gymnasium as gym, envs
+kwargs = dict(split="test_unseen", categories=["Door"], camera_resolution=(64, 48))
+env = gym.make("ArticulatedGoal-v0", **kwargs)
+pid = os.fork()
+if pid == 0:
+    refused = 0
+    for use in (lambda: env.reset(seed=0), lambda: gym.make("ArticulatedGoal-v0", **kwargs)):
+        try:
+            use()
+        except RuntimeError as exc:
+            print("child:", exc, flush=True)
+            refused += 1
+    os._exit(0 if refused == 2 else 1)
+_, status = os.waitpid(pid, 0)
+assert os.waitstatus_to_exitcode(status) == 0, "the child rendered"
+"""
+
+
+def test_an_env_in_a_forked_child_refuses_to_render_naming_the_spawn_context(run_script):
+    """The child would hang in its first picture (SAPIEN's render engine does not survive a fork)."""
+    out = run_script(FORKED_CHILD_SCRIPT, timeout=180)
+    assert out.count("is a fork of process") == 2 and 'multiprocessing.get_context("spawn")' in out
+
+
+ASYNC_VECTOR_SCRIPT = r"""
+import sys
+import gymnasium as gym, numpy as np, envs
+vec = gym.make_vec("ArticulatedGoal-v0", num_envs=2, vectorization_mode="async", split="test_unseen",
+                   categories=["Door"], camera_resolution=(64, 48))  # the default context: fork on Linux
+obs, _ = vec.reset(seed=[3, 4])
+actions = np.concatenate([obs["pointcloud"][:, 0], np.full((2, 3), 0.05, np.float32)], axis=1)
+stepped, reward, _, _, info = vec.step(actions)
+vec.close()
+np.savez(sys.argv[1], reset=obs["pointcloud"], goal=obs["goal_pointcloud"], stepped=stepped["pointcloud"],
+         reward=reward, distance=info["normalized_distance"])
+"""
+
+
+def test_make_vec_async_with_the_default_context_matches_the_sync_vector_env(run_script, tmp_path):
+    """Gymnasium's async mode builds one env in the parent (for its spaces), closes it, then forks the workers: the
+    engine that env left held is let go before the fork, so each worker makes its own (envs/scene.py)."""
+    run_script(ASYNC_VECTOR_SCRIPT, str(tmp_path / "async.npz"), timeout=300)
+    got = np.load(tmp_path / "async.npz")
+    vec = gym.make_vec("ArticulatedGoal-v0", num_envs=2, vectorization_mode="sync", split="test_unseen",
+                       categories=["Door"], camera_resolution=(64, 48))
+    obs, _ = vec.reset(seed=[3, 4])
+    actions = np.concatenate([obs["pointcloud"][:, 0], np.full((2, 3), 0.05, np.float32)], axis=1)
+    stepped, reward, _, _, info = vec.step(actions)
+    vec.close()
+    assert not np.array_equal(got["reset"][0], got["reset"][1])  # two episodes, not one twice
+    np.testing.assert_array_equal(got["reset"], obs["pointcloud"])
+    np.testing.assert_array_equal(got["goal"], obs["goal_pointcloud"])
+    np.testing.assert_array_equal(got["stepped"], stepped["pointcloud"])
+    np.testing.assert_array_equal(got["reward"], reward)
+    np.testing.assert_array_equal(got["distance"], info["normalized_distance"])
