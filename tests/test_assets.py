@@ -246,6 +246,37 @@ def test_broken_xml_names_file(gen_root, tmp_path):
     assert str(urdf) in str(exc.value)
 
 
+@pytest.mark.parametrize("info, message", [
+    ({"scale": "big"}, "'scale' must hold finite numbers, got 'big'"),
+    ({"scale": [0.5]}, "'scale' must hold finite numbers"),
+    ({"scale": 0}, "'scale' must be positive"),
+    ({"orientation": [0, 0, 1]}, r"'orientation' must be a quaternion \[x, y, z, w\], got \[0, 0, 1\]"),
+    ({"orientation": 1.0}, "'orientation' must be a quaternion"),
+    ({"orientation": [0, 0, "z", 1]}, "'orientation' must hold finite numbers, got 'z'"),
+    ({"moveable_link": "link_0"}, "'moveable_link' must name links"),
+    ({"moveable_link": [0, 1]}, "'moveable_link' must name links"),
+    ([1, 2], "expected a JSON object, got list"),
+])
+def test_object_meta_info_values_of_the_wrong_type_name_the_file_and_the_key(gen_root, tmp_path, info, message):
+    folder = _copy_instance(gen_root, tmp_path / "inst")
+    meta = json.loads((folder / "meta.json").read_text())
+    (folder / "meta.json").write_text(json.dumps({k: v for k, v in meta.items() if k != "source"}))  # PartNet-style
+    (folder / "object_meta_info.json").write_text(json.dumps(info))
+    with pytest.raises(ValueError, match=f"object_meta_info.json: {message}") as exc:
+        read_instance(folder, "Laptop")
+    assert str(folder / "object_meta_info.json") in str(exc.value)
+
+
+def test_object_meta_info_overrides_in_umpnet_form(gen_root, tmp_path):
+    folder = _copy_instance(gen_root, tmp_path / "inst")
+    meta = json.loads((folder / "meta.json").read_text())
+    (folder / "meta.json").write_text(json.dumps({k: v for k, v in meta.items() if k != "source"}))
+    (folder / "object_meta_info.json").write_text(json.dumps(
+        {"scale": 0.4, "orientation": [0, 0, 0, 1], "moveable_link": {"link_1": {"joint_type": "hinge"}}}))
+    inst = read_instance(folder, "Laptop")
+    assert (inst.scale, inst.orientation, inst.movable_links) == (0.4, (1.0, 0.0, 0.0, 0.0), ("link_1",))
+
+
 def test_missing_mesh_names_file_and_mesh(gen_root, tmp_path):
     folder = _copy_instance(gen_root, tmp_path / "inst")
     (folder / "textured_objs" / "original-1.obj").unlink()

@@ -97,17 +97,43 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
     scale, quat, movable = PARTNET_SCALE, PARTNET_FRONT_QUAT, None
     info_path = folder / "object_meta_info.json"
     if info_path.is_file():
-        try:
-            info = json.loads(info_path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{info_path}: not valid JSON ({exc})") from exc
-        scale = float(info.get("scale", scale))
-        if "orientation" in info:
-            x, y, z, w = (float(v) for v in info["orientation"])
-            quat = (w, x, y, z)
-        if info.get("moveable_link"):
-            movable = tuple(info["moveable_link"])
+        scale, quat, movable = _meta_info_overrides(info_path, scale, quat)
     return AssetInstance(cat, folder.name, folder, "partnet-mobility", scale, tuple(quat), movable, meta, untextured)
+
+
+def _meta_info_overrides(path: Path, scale: float, quat: tuple) -> tuple[float, tuple, tuple[str, ...] | None]:
+    """(scale, orientation as w, x, y, z, movable link names or None) from UMPNet's ``object_meta_info.json`` at
+    ``path``, each defaulting to the given one; raises ``ValueError`` naming the file and the key of a value of the
+    wrong type or shape (a string scale, three orientation numbers, a link name that is not a string)."""
+    try:
+        info = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+    if not isinstance(info, dict):
+        raise ValueError(f"{path}: expected a JSON object, got {type(info).__name__}")
+
+    def number(key: str, value) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            raise ValueError(f"{path}: {key!r} must hold finite numbers, got {value!r}")
+        return float(value)
+
+    if "scale" in info:
+        scale = number("scale", info["scale"])
+        if scale <= 0:
+            raise ValueError(f"{path}: 'scale' must be positive, got {info['scale']!r}")
+    if "orientation" in info:
+        value = info["orientation"]
+        if not isinstance(value, list) or len(value) != 4:
+            raise ValueError(f"{path}: 'orientation' must be a quaternion [x, y, z, w], got {value!r}")
+        x, y, z, w = (number("orientation", v) for v in value)
+        quat = (w, x, y, z)
+    movable = info.get("moveable_link") or None  # UMPNet: {link name: its joint}; a list of names is taken too
+    if movable is not None:
+        if not isinstance(movable, (dict, list)) or not all(isinstance(name, str) for name in movable):
+            raise ValueError(f"{path}: 'moveable_link' must name links (a list of names or an object keyed by "
+                             f"them), got {movable!r}")
+        movable = tuple(movable)
+    return scale, quat, movable
 
 
 def _check_urdf(urdf: Path) -> list[tuple[Path, str]]:
