@@ -11,15 +11,19 @@ A driver (``eval/run_benchmark.py``, ``eval/run_perception.py``, ``baselines/col
   the logs of shard folders, refusing a key with two different records;
 - :func:`finished_file`: whether a task's output file is done, read back so that a truncated one is redone;
 - :class:`Worker` and :func:`run_tasks`: per-process state built once (an env, a detector, a renderer) and one
-  call per task, in this process or in spawned worker processes, with a progress bar.
+  call per task, in this process or in spawned worker processes, with a progress bar; a worker process that dies
+  ends the run with :class:`WorkerDied` instead of leaving it waiting for that worker's task.
 """
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import json
 import multiprocessing as mp
 import os
 import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Callable, Generic, Iterable, Iterator, Sequence, TypeVar
 
@@ -37,19 +41,48 @@ _held_locks: dict[tuple[Path, str], list] = {}
 
 
 def lock_folder(folder: str | Path, shard: tuple[int, int] | None = None) -> Path:
-    """Hold ``folder``'s lock until this process ends; refuse (``SystemExit``) a folder another run holds.
+    """Hold ``folder``'s lock until this process ends; refuse (``SystemExit``) a folder another run holds, and a
+    path that cannot be a run folder (a file, a read-only place).
 
     A run folder takes one run at a time (docs/design.md §3.6): two runs appending to one log write every task
     twice. The shards of a job array may share a folder (their tasks are disjoint): a shard holds the folder's lock
-    shared and its own shard's lock exclusively, an unsharded run holds the folder's lock exclusively. The locks are
-    ``flock`` on hidden files in the folder, so a killed run never leaves a stale lock behind.
+    shared, the lock of its shard count shared and its own shard's lock exclusively, an unsharded run holds the
+    folder's lock exclusively. Shards of another count are refused (``0/2`` and ``0/4`` share tasks 0, 4, 8, …). The
+    locks are ``flock`` on hidden files in the folder, so a killed run never leaves a stale lock behind; a guard lock
+    makes taking them one step, so that two runs starting at once cannot both pass the checks.
     """
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    _flock(folder, LOCK_NAME, exclusive=shard is None)
-    if shard is not None:
-        _flock(folder, f"{LOCK_NAME}-shard-{shard[0]}-of-{shard[1]}", exclusive=True)
+    if folder.exists() and not folder.is_dir():
+        raise SystemExit(f"error: {folder} is a file, not a folder; use another --out")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        guard = open(folder / f"{LOCK_NAME}-guard", "a")
+    except OSError as exc:
+        raise SystemExit(f"error: cannot write the run folder {folder} ({exc.strerror}); use another --out") from None
+    with guard:
+        fcntl.flock(guard, fcntl.LOCK_EX)  # held for the moment it takes to check and take the locks below
+        _flock(folder, LOCK_NAME, exclusive=shard is None)
+        if shard is not None:
+            _refuse_other_shard_counts(folder, shard[1])
+            _flock(folder, f"{LOCK_NAME}-shards-of-{shard[1]}", exclusive=False)
+            _flock(folder, f"{LOCK_NAME}-shard-{shard[0]}-of-{shard[1]}", exclusive=True)
     return folder
+
+
+def _refuse_other_shard_counts(folder: Path, count: int) -> None:
+    """Refuse (``SystemExit``) ``folder`` while shards of a job array of another shard count than ``count`` run in
+    it (they hold the lock of their count)."""
+    prefix = f"{LOCK_NAME}-shards-of-"
+    for path in folder.glob(f"{prefix}*"):
+        other = path.name[len(prefix):]
+        if other == str(count):
+            continue
+        with open(path) as probe:
+            try:
+                fcntl.flock(probe, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise SystemExit(f"error: {folder} is in use by the shards of a job of {other} shards; shards of "
+                                 f"{count} would run some of the same tasks; use another --out") from None
 
 
 def _flock(folder: Path, name: str, exclusive: bool) -> None:
@@ -65,7 +98,8 @@ def _flock(folder: Path, name: str, exclusive: bool) -> None:
         holder = handle.read().strip() or "another process"
         if held is None:
             handle.close()
-        raise SystemExit(f"{folder} is in use by another run ({holder}); wait for it to finish or use another --out")
+        raise SystemExit(f"error: {folder} is in use by another run ({holder}); wait for it to finish or use "
+                         f"another --out")
     handle.seek(0)
     handle.truncate()  # what a refused run names as the holder
     handle.write(f"pid {os.getpid()}\n" if exclusive else "the shards of a job array\n")
@@ -74,30 +108,61 @@ def _flock(folder: Path, name: str, exclusive: bool) -> None:
 
 
 def prepare_folder(folder: str | Path, config: dict, keys: Sequence[str] | None = None,
-                   name: str = "config.json", shard: tuple[int, int] | None = None) -> Path:
+                   name: str = "config.json", shard: tuple[int, int] | None = None, log: str | None = None) -> Path:
     """Lock ``folder`` for this run or ``shard`` (:func:`lock_folder`) and record ``config`` in it; refuse
     (``SystemExit``) a folder that holds results of another configuration (:func:`check_config`)."""
     folder = lock_folder(folder, shard)
-    check_config(folder, config, keys, name)
+    check_config(folder, config, keys, name, log)
     write_atomic(folder / name, json.dumps(config, indent=1).encode())
     return folder
 
 
-def check_config(folder: Path, config: dict, keys: Sequence[str] | None = None, name: str = "config.json") -> None:
+def config_digest(config: dict, keys: Sequence[str] | None = None) -> str:
+    """A short digest of the entries ``keys`` (None: all) of ``config``: what each record of a :class:`JsonlLog`
+    carries, so that the records pin their configuration even when ``config.json`` is lost."""
+    pinned = {k: config.get(k) for k in (sorted(config) if keys is None else keys)}
+    return hashlib.sha256(json.dumps(pinned, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def read_config(path: Path) -> dict:
+    """The JSON object in ``path``; ``ValueError`` naming the file when it is not one (garbled, or a list)."""
+    try:
+        config = json.loads(path.read_bytes())
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
+        raise ValueError(f"{path} is not valid JSON ({exc})") from None
+    if not isinstance(config, dict):
+        raise ValueError(f"{path} holds a JSON {type(config).__name__}, not an object")
+    return config
+
+
+def check_config(folder: Path, config: dict, keys: Sequence[str] | None = None, name: str = "config.json",
+                 log: str | None = None) -> None:
     """Refuse (``SystemExit``) ``folder`` if it holds results of a configuration other than ``config``.
 
     ``keys``: the entries that must agree with the recorded ones (None: all of them); the others (which categories,
     how many episodes) may change between runs, and the file then records the latest. A folder with no results yet
     (nothing but its config, empty files and hidden files: a run that failed before its first task) takes a new
-    configuration, so correcting a bad command needs no new folder.
+    configuration, so correcting a bad command needs no new folder. ``log``: the folder's :class:`JsonlLog`, whose
+    records carry the :func:`config_digest` of ``keys`` (records written before they did are not checked), so a
+    folder whose config file was deleted still refuses another configuration.
     """
     path = folder / name
     if path.exists() and _holds_results(folder, name):
-        old = json.loads(path.read_text())
+        try:
+            old = read_config(path)
+        except ValueError as exc:
+            raise SystemExit(f"error: {exc}; repair or delete it, or use another --out") from None
         checked = sorted(old.keys() | config.keys()) if keys is None else list(keys)
         if any(old.get(k) != config.get(k) for k in checked):
             recorded = {k: old.get(k) for k in checked}
-            raise SystemExit(f"{folder} holds a run with a different configuration ({recorded}); use another --out")
+            raise SystemExit(f"error: {folder} holds a run with a different configuration ({recorded}); use another "
+                             f"--out")
+    if log is not None:
+        digest = config_digest(config, keys)
+        other = next((r for r in JsonlLog(folder / log).records() if r.get("config_digest", digest) != digest), None)
+        if other is not None:
+            raise SystemExit(f"error: {folder / log} holds records of another configuration ({other['key']!r} has "
+                             f"config digest {other['config_digest']}, this run {digest}); use another --out")
 
 
 def write_atomic(path: Path, data: bytes) -> None:
@@ -179,10 +244,12 @@ class JsonlLog:
     anywhere in the file), so their tasks run again. ``with JsonlLog(path) as log: log.append(record)`` first moves
     such lines to ``<path>.corrupt`` (the bytes are kept; every good line stays, in order), so appended records start
     on a fresh line after valid ones, and makes every record durable (flush + fsync) before the next task starts.
+    With ``config_digest`` (:func:`config_digest`), every appended record carries it, as ``config_digest``.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, config_digest: str | None = None) -> None:
         self.path = Path(path)
+        self.config_digest = config_digest
         self._file = None
 
     def records(self) -> list[dict]:
@@ -204,6 +271,8 @@ class JsonlLog:
         self._file = None
 
     def append(self, record: dict) -> None:
+        if self.config_digest is not None:
+            record = {**record, "config_digest": self.config_digest}
         self._file.write(json.dumps(record) + "\n")
         self._file.flush()
         os.fsync(self._file.fileno())
@@ -284,21 +353,55 @@ def _run_pool_task(task):
     return _pool_worker(task)
 
 
+class WorkerDied(RuntimeError):
+    """A worker process of :func:`run_tasks` ended while tasks were left (killed, out of memory, a failed setup)."""
+
+
 def run_tasks(worker: Worker[T, R], tasks: Sequence[T], workers: int = 1, unit: str = "task",
               postfix: Callable[[R], dict] | None = None) -> Iterator[R]:
     """Yield ``worker(task)`` for every task as it finishes, under a progress bar (``postfix(result)`` shown).
 
     One worker runs in this process; with ``workers > 1`` (and more than one task) that many spawned processes
-    run the tasks, and results come in the order they finish.
+    run the tasks, and results come in the order they finish. A worker process that dies raises
+    :class:`WorkerDied` once the results that finished before are yielded (a driver has written them, so the
+    same command resumes); a task's exception is raised as it would be in this process.
     """
     with tqdm(total=len(tasks), unit=unit) as bar:
         if workers > 1 and len(tasks) > 1:
-            with mp.get_context("spawn").Pool(workers, initializer=_start_pool_worker, initargs=(worker,)) as pool:
-                results = pool.imap_unordered(_run_pool_task, tasks)
-                yield from _progress(results, bar, postfix)
+            yield from _progress(_pool_results(worker, tasks, workers, unit), bar, postfix)
         else:
             worker.setup()
             yield from _progress(map(worker, tasks), bar, postfix)
+
+
+def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: str) -> Iterator[R]:
+    """``worker(task)`` of every task in ``workers`` spawned processes, in the order they finish.
+
+    ``ProcessPoolExecutor`` notices a worker process that ends (``multiprocessing.Pool`` replaces it and waits for
+    its task forever); on any early exit (an error, an interrupt, a consumer that stops) the workers are stopped,
+    as ``Pool.terminate`` did, rather than left to finish the tasks queued for them.
+    """
+    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_start_pool_worker,
+                               initargs=(worker,))
+    finished = lost = 0
+    try:
+        for future in as_completed([pool.submit(_run_pool_task, task) for task in tasks]):
+            try:
+                result = future.result()
+            except BrokenProcessPool:  # every task not finished by then: the results that were are still yielded
+                lost += 1
+                continue
+            finished += 1
+            yield result
+    finally:
+        if finished < len(tasks):
+            for process in list(pool._processes.values()):  # Python 3.14 names this pool.terminate_workers()
+                process.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
+    if lost:
+        raise WorkerDied(f"a worker process ended abruptly (killed, out of memory, or its setup failed: see above) "
+                         f"with {finished} of {len(tasks)} {unit}s finished; they are kept and the same command "
+                         f"resumes the other {lost}")
 
 
 def _progress(results: Iterable[R], bar: tqdm, postfix: Callable[[R], dict] | None) -> Iterator[R]:

@@ -31,7 +31,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
 from common.jobs import (  # noqa: E402
-    JsonlLog, Worker, check_config, lock_folder, merge_logs, prepare_folder, run_tasks, shard_tasks)
+    JsonlLog, Worker, WorkerDied, check_config, config_digest, lock_folder, merge_logs, prepare_folder, read_config,
+    run_tasks, shard_tasks)
 from envs.assets.loader import assets_digest, split_categories  # noqa: E402
 from envs.categories import check_categories  # noqa: E402
 from envs.cli import parse_list, parse_resolution, parse_shard, positive_int  # noqa: E402
@@ -42,6 +43,7 @@ from eval.summary import write_summary  # noqa: E402
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
 SPLITS = ("test_seen", "test_unseen")
 GUARDED = ("policy", "checkpoint", "seed", "env_kwargs", "assets")  # what a resumed run folder must agree on
+LOG = "episodes.jsonl"
 
 
 def benchmark_splits(split: str, asset_root: str | Path | None) -> dict[str, tuple[str, ...]]:
@@ -194,8 +196,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     config = {"policy": policy, "checkpoint": checkpoint, "splits": splits, "categories": categories,
               "episodes_per_category": per_cat, "seed": seed, "shard": shard, "env_kwargs": env_kwargs,
               "asset_root": asset_root, "assets": assets_digest(asset_root, splits)}
-    prepare_folder(out, config, GUARDED, shard=shard)
-    log = JsonlLog(out / "episodes.jsonl")
+    prepare_folder(out, config, GUARDED, shard=shard, log=LOG)
+    log = JsonlLog(out / LOG, config_digest(config, GUARDED))  # each record pins the configuration
     done = log.keys()
     todo = [t for t in tasks if task_key(*t) not in done]
     print(f"{policy}: {len(tasks)} episodes ({per_cat} per category, {', '.join(splits)}), "
@@ -228,18 +230,21 @@ def merge(folders: list[str], out: str) -> None:
         path = Path(folder) / "config.json"
         if not path.is_file():
             raise SystemExit(f"{folder} is not a benchmark run folder (no config.json)")
-        configs.append(json.loads(path.read_text()))
+        try:
+            configs.append(read_config(path))
+        except ValueError as exc:
+            raise SystemExit(f"error: cannot merge {folder}: {exc}") from None
     if len({json.dumps([c.get(k) for k in GUARDED]) for c in configs}) > 1:
         raise SystemExit(f"cannot merge runs that differ in {', '.join(GUARDED)}")
     config = {**configs[0], "shard": None, "merged_from": folders}
     dest = lock_folder(out)
-    check_config(dest, config, GUARDED)
+    check_config(dest, config, GUARDED, log=LOG)
     try:
-        ordered = merge_logs([Path(f) / "episodes.jsonl" for f in folders], dest / "episodes.jsonl",
+        ordered = merge_logs([Path(f) / LOG for f in folders], dest / LOG,
                              lambda r: (r["split"], r["category"], r["index"]))
     except ValueError as exc:
         raise SystemExit(f"cannot merge into {dest}: {exc}") from None
-    prepare_folder(dest, config, GUARDED)
+    prepare_folder(dest, config, GUARDED, log=LOG)
     write_summary(dest, f"{configs[0]['policy']} (merged)")
     print(f"merged {len(ordered)} episodes from {len(folders)} folders -> {dest}")
     print((dest / "summary.md").read_text())
@@ -303,7 +308,7 @@ def main(argv: list[str] | None = None) -> None:
                       workers=args.workers, out=args.out, checkpoint=args.checkpoint, shard=args.shard,
                       camera_resolution=args.camera_resolution, asset_root=args.asset_root, video=args.video,
                       record=args.record)
-    except ValueError as exc:  # one line, no traceback
+    except (ValueError, WorkerDied) as exc:  # one line, no traceback
         raise SystemExit(f"error: {exc}") from None
 
 

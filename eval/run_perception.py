@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import sys
 import time
 import zlib
@@ -30,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
 from baselines.detectors import DETECTORS, DEFAULT_NUM_KEYPOINTS, make_detector  # noqa: E402
-from common.jobs import JsonlLog, Worker, prepare_folder, run_tasks  # noqa: E402
+from common.jobs import JsonlLog, Worker, config_digest, prepare_folder, read_config, run_tasks  # noqa: E402
 from envs.assets.loader import instances_digest, split_categories  # noqa: E402
 from envs.categories import check_categories  # noqa: E402
 from envs.cli import parse_list  # noqa: E402
@@ -173,7 +172,10 @@ def check_data(root: Path, split: str, asset_root: str | None) -> None:
     if not path.is_file():
         raise SystemExit(f"{root}: no config.json naming the split of its sequences (written by "
                          f"`python -m transporter.make_dataset`); cannot check it is {split} data")
-    config = json.loads(path.read_text())
+    try:
+        config = read_config(path)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
     recorded = config.get("split")
     if recorded != split:
         raise SystemExit(f"{root} holds {recorded} sequences (its config.json), not {split}; pass the {split} "
@@ -209,8 +211,8 @@ def run(args: argparse.Namespace) -> Path:
               "data": str(root), "categories": categories, "pairs_per_category": args.pairs_per_category,
               "asset_root": _resolved(args.asset_root),
               "assets": None if args.asset_root is None else instances_digest({p.sequence for p in pairs})}
-    prepare_folder(out, config, GUARDED)
-    log = JsonlLog(out / "pairs.jsonl")
+    prepare_folder(out, config, GUARDED, log="pairs.jsonl")
+    log = JsonlLog(out / "pairs.jsonl", config_digest(config, GUARDED))  # each record pins the configuration
     done = log.keys()
     todo = [p for p in pairs if p.key not in done]
     setting = "w/ mask" if args.mask else "w/o mask"

@@ -3,6 +3,7 @@ clear refusals of bad arguments."""
 import json
 import re
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -110,6 +111,15 @@ def test_merge_checks_its_destination_and_refuses_duplicate_episodes(full_run, t
         run_benchmark.main(["--merge", str(tmp_path / "missing"), "--out", str(tmp_path / "merged")])
 
 
+def test_a_garbled_merge_source_config_is_one_line_of_error(full_run, tmp_path):
+    out, records = full_run
+    for text, message in (("{not json", "is not valid JSON"), ('"oracle"', "holds a JSON str, not an object")):
+        source = _fake_run(tmp_path / f"s{len(text)}", {}, list(records.values()))
+        (Path(source) / "config.json").write_text(text)
+        with pytest.raises(SystemExit, match=f"error: cannot merge {source}: .*config.json {message}"):
+            run_benchmark.main(["--merge", source, "--out", str(tmp_path / "merged")])
+
+
 def test_unknown_policy_lists_the_valid_ones(capsys):
     with pytest.raises(SystemExit):
         run_benchmark.main(["--policy", "telepathy"])
@@ -120,6 +130,24 @@ def test_resuming_with_another_configuration_is_refused(full_run):
     out, _ = full_run
     with pytest.raises(SystemExit, match="different configuration"):
         run_benchmark.main(["--policy", "oracle", *ARGS, "--out", str(out)])
+
+
+def test_a_folder_that_lost_its_config_file_still_refuses_another_configuration(full_run, tmp_path, capsys):
+    """Its records carry the configuration's digest: the old episodes are never relabelled with another policy."""
+    copy = tmp_path / "copy"
+    shutil.copytree(full_run[0], copy)
+    (copy / "config.json").unlink()
+    with pytest.raises(SystemExit, match="episodes.jsonl holds records of another configuration"):
+        run_benchmark.main(["--policy", "oracle", *ARGS, "--out", str(copy)])
+    assert {r["policy"] for r in read_episodes(copy)} == {"random-action"}
+    run_benchmark.main(["--policy", "random-action", *ARGS, "--out", str(copy)])  # the same run resumes
+    assert "0 to run" in capsys.readouterr().out
+
+
+def test_an_out_that_is_a_file_is_one_line_of_error(tmp_path):
+    (tmp_path / "results").write_text("")
+    with pytest.raises(SystemExit, match="error: .*results is a file, not a folder; use another --out"):
+        run_benchmark.main(["--policy", "random-action", *ARGS, "--out", str(tmp_path / "results")])
 
 
 @pytest.mark.parametrize("extra, message", [

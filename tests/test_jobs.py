@@ -2,13 +2,17 @@
 merging, workers."""
 import json
 import os
+import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
-from common.jobs import JsonlLog, Worker, merge_logs, prepare_folder, read_jsonl, run_tasks, shard_tasks
+from common.jobs import (JsonlLog, Worker, config_digest, merge_logs, prepare_folder, read_jsonl, run_tasks,
+                         shard_tasks)
 
 
 def test_a_folder_keeps_its_configuration(tmp_path):
@@ -97,6 +101,43 @@ def test_run_tasks_in_spawned_workers_gives_the_same_results():
     assert sorted(run_tasks(Square(), [1, 2, 3], workers=2)) == [2, 5, 10]
 
 
+class KilledOnTask(Worker):
+    """Squares its tasks; the worker process that draws task ``victim`` is killed (kill -9) in the middle of it."""
+
+    def __init__(self, victim: int | None) -> None:
+        self.victim = victim
+
+    def __call__(self, task: int) -> dict:
+        time.sleep(0.05)
+        if task == self.victim:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return {"key": str(task), "square": task * task}
+
+
+KILL_A_WORKER = """
+import sys
+from common.jobs import JsonlLog, WorkerDied, run_tasks
+from tests.test_jobs import KilledOnTask
+log = JsonlLog(sys.argv[1])
+for victim in (5, None):  # a worker is killed, then the same command resumes
+    todo = [t for t in range(12) if str(t) not in log.keys()]
+    try:
+        with log:
+            for record in run_tasks(KilledOnTask(victim), todo, workers=2):
+                log.append(record)
+    except WorkerDied as exc:
+        print(f"kept {len(log.keys())}: {exc}", flush=True)
+"""
+
+
+def test_a_killed_worker_ends_the_run_with_an_error_and_the_rerun_resumes(tmp_path, run_script):
+    log = tmp_path / "log.jsonl"
+    out = run_script(KILL_A_WORKER, str(log), timeout=120)
+    assert "a worker process ended abruptly (killed, out of memory" in out and "the same command resumes" in out
+    assert sorted(int(r["key"]) for r in read_jsonl(log)) == list(range(12))  # each task once, none lost
+    assert all(r["square"] == int(r["key"]) ** 2 for r in read_jsonl(log))
+
+
 def test_a_folder_without_results_takes_a_new_configuration(tmp_path):
     """A run that failed before its first task (a bad --checkpoint) must not block the corrected command."""
     run = tmp_path / "run"
@@ -148,6 +189,61 @@ def test_shards_of_one_job_share_a_folder_but_not_a_shard(tmp_path):
         prepare_folder(tmp_path / "run", {"policy": "a"}, shard=(1, 2))  # the other shard runs beside it
     finally:
         holder.communicate("", timeout=60)
+
+
+def test_shards_of_another_count_refuse_to_share_a_folder(tmp_path):
+    """0/2 and 0/4 both run tasks 0, 4, 8, ...: together in one folder they would write those twice."""
+    holder = _hold(tmp_path / "run", (0, 2))
+    try:
+        with pytest.raises(SystemExit, match="in use by the shards of a job of 2 shards; shards of 4 would run"):
+            prepare_folder(tmp_path / "run", {"policy": "a"}, shard=(0, 4))
+        prepare_folder(tmp_path / "run", {"policy": "a"}, shard=(1, 2))  # a shard of the same job still may
+    finally:
+        holder.communicate("", timeout=60)
+
+
+def test_records_pin_the_configuration_when_the_config_file_is_lost(tmp_path):
+    run, keys = tmp_path / "run", ["policy"]
+    old = tmp_path / "old"  # a folder of before: its records carry no digest and still resume
+    prepare_folder(old, {"policy": "a"}, keys, log="log.jsonl")
+    (old / "log.jsonl").write_text('{"key": "x"}\n')
+    (old / "config.json").unlink()
+    prepare_folder(old, {"policy": "a"}, keys, log="log.jsonl")
+    config = {"policy": "a", "episodes": 2}
+    prepare_folder(run, config, keys, log="log.jsonl")
+    with JsonlLog(run / "log.jsonl", config_digest(config, keys)) as log:
+        log.append({"key": "x"})
+    assert read_jsonl(run / "log.jsonl") == [{"key": "x", "config_digest": config_digest({"policy": "a"}, keys)}]
+    (run / "config.json").unlink()
+    with pytest.raises(SystemExit, match=r"log.jsonl holds records of another configuration \('x' has config digest"):
+        prepare_folder(run, {"policy": "b"}, keys, log="log.jsonl")
+    assert not (run / "config.json").exists()  # refused before anything was written
+    prepare_folder(run, {"policy": "a", "episodes": 5}, keys, log="log.jsonl")  # the same run resumes
+
+
+@pytest.mark.parametrize("text, message", [("{\"policy\": ", "is not valid JSON"),
+                                           ("[1, 2]", "holds a JSON list, not an object")])
+def test_a_garbled_config_file_is_one_line_of_error(tmp_path, text, message):
+    run = tmp_path / "run"
+    prepare_folder(run, {"policy": "a"})
+    (run / "log.jsonl").write_text('{"key": "x"}\n')
+    (run / "config.json").write_text(text)
+    with pytest.raises(SystemExit, match=f"error: .*config.json {re.escape(message)}.*; repair or delete it"):
+        prepare_folder(run, {"policy": "a"})
+
+
+def test_an_output_folder_that_cannot_be_one_is_one_line_of_error(tmp_path):
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(SystemExit, match="file is a file, not a folder; use another --out"):
+        prepare_folder(tmp_path / "file", {"policy": "a"})
+    with pytest.raises(SystemExit, match=r"cannot write the run folder .*file/run \(Not a directory\)"):
+        prepare_folder(tmp_path / "file" / "run", {"policy": "a"})
+    read_only = tmp_path / "read-only"
+    read_only.mkdir(mode=0o555)
+    if os.access(read_only, os.W_OK):  # root writes anywhere: take a folder the kernel keeps read-only
+        read_only = Path("/sys/kernel")
+    with pytest.raises(SystemExit, match=r"cannot write the run folder .* \((Permission denied|Read-only)"):
+        prepare_folder(read_only, {"policy": "a"})
 
 
 @pytest.mark.parametrize("tail", ['{"key": "b", "v"\n', '{"key": "b", "v"', "\x00\x17garbage\n\n"])
