@@ -380,9 +380,12 @@ class ArticulatedGoalEnv(gym.Env):
 
     # ------------------------------------------------------------------ rendering
     def render(self):
+        """Camera 0's colour image of the last observation (``render_mode="rgb_array"``); ``RuntimeError`` before
+        the first ``reset``, when there is none."""
         self._check_open()
         if self.render_mode != "rgb_array":
             return None
+        self._current()
         return self.cameras.color_image()
 
     def close(self) -> None:

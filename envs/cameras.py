@@ -11,12 +11,15 @@ and ids are bit for bit the default pack's (docs/design.md §3.1, "Cameras").
 """
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import sapien
+
+from envs.scene import check_render_process
 
 CAMERA_EYES = ((0.0, -2.0, 2.0), (1.732, 1.0, 2.0), (-1.732, 1.0, 2.0))
 DEFAULT_CAMERA_RESOLUTION = (640, 480)  # UMPNet's
@@ -74,6 +77,7 @@ class DepthCameraRig:
         if width < 16 or height < 16:
             raise ValueError(f"camera_resolution must be at least 16x16, got {resolution}")
         self.scene = scene
+        self.pid = os.getpid()  # the process whose render engine the cameras use
         self.fovy = float(2 * np.arctan(np.tan(np.deg2rad(HORIZONTAL_FOV_DEG) / 2) * height / width))
         self.cameras = []
         for k, eye in enumerate(eyes):
@@ -90,6 +94,7 @@ class DepthCameraRig:
 
         With ``timings``, the seconds spent in each stage are added to it (``eval/bench_env.py --profile``).
         """
+        check_render_process(self.pid)
         lap = _Laps(timings)
         self.scene.update_render()
         lap("update_render")
@@ -120,6 +125,7 @@ class DepthCameraRig:
         """(H, W, 3) uint8 picture of the scene as it is now, from the first eye (needs ``color=True``)."""
         if self.color_camera is None:
             raise RuntimeError("this camera rig has no colour camera (made with color=False)")
+        check_render_process(self.pid)
         self.scene.update_render()
         self.color_camera.take_picture()
         rgba = self.color_camera.get_picture("Color")
