@@ -47,6 +47,21 @@ class EpisodeState:
     done: bool = False
 
 
+def observation_space(obs_mode: str = "pointcloud", num_points: int = 5000, privileged: bool = False) -> spaces.Space:
+    """The observation space of an env made with these arguments (without building one: what a checkpoint's
+    loader checks its file against)."""
+    if obs_mode == "state":
+        return spaces.Box(-np.inf, np.inf, shape=(STATE_DIM,), dtype=np.float32)
+    cloud = spaces.Box(-np.inf, np.inf, shape=(num_points, 3), dtype=np.float32)
+    d: dict[str, spaces.Space] = {"pointcloud": cloud, "goal_pointcloud": cloud}
+    if privileged:
+        seg = spaces.Box(-1, 10_000, shape=(num_points,), dtype=np.int32)
+        q = spaces.Box(-np.inf, np.inf, shape=(MAX_JOINTS,), dtype=np.float32)
+        d.update(segmentation=seg, goal_segmentation=seg, qpos=q, goal_qpos=q,
+                 target_joint=spaces.Discrete(MAX_JOINTS))
+    return spaces.Dict(d)
+
+
 class ArticulatedGoalEnv(gym.Env):
     """Goal-conditioned articulated-object manipulation with a floating suction gripper (UMPNet protocol).
 
@@ -146,25 +161,11 @@ class ArticulatedGoalEnv(gym.Env):
         self.action_space = spaces.Box(
             low=np.concatenate([WORKSPACE_LOW, np.full(3, -MAX_DISPLACEMENT, np.float32)]),
             high=np.concatenate([WORKSPACE_HIGH, np.full(3, MAX_DISPLACEMENT, np.float32)]), dtype=np.float32)
-        self.observation_space = self._make_observation_space()
+        self.observation_space = observation_space(obs_mode, self.num_points, self.privileged)
 
         self.episode: EpisodeState | None = None
         self.closed = False
         self._joint_cache: dict[tuple[str, str], tuple[np.ndarray, list[int]]] = {}
-
-    # ------------------------------------------------------------------ spaces
-    def _make_observation_space(self) -> spaces.Space:
-        if self.obs_mode == "state":
-            return spaces.Box(-np.inf, np.inf, shape=(STATE_DIM,), dtype=np.float32)
-        n = self.num_points
-        cloud = spaces.Box(-np.inf, np.inf, shape=(n, 3), dtype=np.float32)
-        d: dict[str, spaces.Space] = {"pointcloud": cloud, "goal_pointcloud": cloud}
-        if self.privileged:
-            seg = spaces.Box(-1, 10_000, shape=(n,), dtype=np.int32)
-            q = spaces.Box(-np.inf, np.inf, shape=(MAX_JOINTS,), dtype=np.float32)
-            d.update(segmentation=seg, goal_segmentation=seg, qpos=q, goal_qpos=q,
-                     target_joint=spaces.Discrete(MAX_JOINTS))
-        return spaces.Dict(d)
 
     # ------------------------------------------------------------------ episodes
     def sample_episode_spec(self, rng: np.random.Generator, category: str | None = None) -> EpisodeSpec:

@@ -36,6 +36,11 @@ def to_env_action(action: np.ndarray, surface_points: np.ndarray, low: np.ndarra
     return np.concatenate([surface_points[k], a[3:] * MAX_DISPLACEMENT]).astype(np.float32)
 
 
+def normalized_action_space() -> spaces.Box:
+    """``Box(-1, 1, (6,))``: the actions of :class:`NormalizedSuctionActions` (and of the SB3 agent trained on it)."""
+    return spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+
+
 class NormalizedSuctionActions(gym.ActionWrapper):
     """``ArticulatedGoal-v0`` with ``Box(-1, 1, (6,))`` actions (see the module docstring); ``low``/``high``: the
     world-frame box the point part of an action spans."""
@@ -47,7 +52,7 @@ class NormalizedSuctionActions(gym.ActionWrapper):
         self.low, self.high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
         if self.low.shape != (3,) or self.high.shape != (3,) or not np.all(self.low < self.high):
             raise ValueError(f"low and high must be 3 numbers with low < high, got {low} and {high}")
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        self.action_space = normalized_action_space()
 
     def action(self, action: np.ndarray) -> np.ndarray:
         return to_env_action(action, self.env.unwrapped.surface_points, self.low, self.high)

@@ -8,7 +8,7 @@ the worker processes of ``--workers N`` (docs/design.md §3.5).
 from __future__ import annotations
 
 import pickle
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 from typing import Any, Callable
@@ -30,6 +30,18 @@ class PolicyEntry:
     # Loads the checkpoint the factory would use (None: the default one), so a bad file fails before any env is
     # built; None for a policy that takes no checkpoint.
     load_checkpoint: Callable[[str | None], Any] | None = None
+    # Whether factory and load_checkpoint take ``trust=True``: its checkpoints hold pickled objects, which are read
+    # only then (``--trust-checkpoint``); without it they load as data alone or are refused.
+    pickled_checkpoint: bool = False
+
+    def trusting(self, name: str) -> "PolicyEntry":
+        """This entry with its checkpoint loaded by the unpickling loader; ``ValueError`` for a policy without one."""
+        if not self.pickled_checkpoint:
+            takers = [n for n, e in POLICIES.items() if e.pickled_checkpoint]
+            raise ValueError(f"--trust-checkpoint: policy {name!r} reads no pickled checkpoint; policies that do: "
+                             f"{', '.join(takers)}")
+        return replace(self, factory=partial(self.factory, trust=True),
+                       load_checkpoint=partial(self.load_checkpoint, trust=True))
 
     def check_checkpoint(self, name: str, checkpoint: str | None) -> None:
         """Refuse (``ValueError``, one line) a checkpoint this policy cannot use, or any for one that takes none."""
@@ -85,7 +97,7 @@ def _keypoint_plus(without: str | None, env, checkpoint, seed):
     return KeypointPlusPolicy(_load_transporter(checkpoint), options, seed=seed)
 
 
-def _learned(kind: str, default: str, env, checkpoint, seed, goal_mask: bool = True):
+def _learned(kind: str, default: str, env, checkpoint, seed, goal_mask: bool = True, trust: bool = False):
     """A learned baseline, on ``checkpoint`` or its shipped checkpoint ``default`` (``common.resources``)."""
     path = Path(checkpoint) if checkpoint else shipped_checkpoint(default)
     if kind == "inverse":
@@ -95,11 +107,12 @@ def _learned(kind: str, default: str, env, checkpoint, seed, goal_mask: bool = T
         from baselines.where2act.policy import Where2ActPolicy
         return Where2ActPolicy(path, seed, goal_mask)
     from baselines.sb3_agent.policy import SB3Policy
-    return SB3Policy(env, path, seed=seed)
+    return SB3Policy(env, path, seed=seed, trust=trust)
 
 
-def _learned_checkpoint(kind: str, default: str, checkpoint):
-    """Loads the checkpoint of a learned baseline (what its factory's policy class loads)."""
+def _learned_checkpoint(kind: str, default: str, checkpoint, trust: bool = False):
+    """Loads the checkpoint of a learned baseline (what its factory's policy class loads; an SB3 one must be of the
+    observations its ``kind``, ``sb3`` or ``sb3-state``, sees)."""
     path = Path(checkpoint) if checkpoint else shipped_checkpoint(default)
     if kind == "inverse":
         from baselines.inverse.model import InverseModel
@@ -108,7 +121,11 @@ def _learned_checkpoint(kind: str, default: str, checkpoint):
         from baselines.where2act.model import Where2ActModel
         return Where2ActModel.load(path)
     from baselines.sb3_agent.agent import load_agent
-    return load_agent(path)
+    from envs.articulated_goal_env import observation_space
+    return load_agent(path, observation_space(**_sb3_env_kwargs(SB3_OBS_MODES[kind])), trust)
+
+
+SB3_OBS_MODES = {"sb3": "pointcloud", "sb3-state": "state"}
 
 
 def _sb3_env_kwargs(obs_mode: str) -> dict:
@@ -141,10 +158,10 @@ POLICIES: dict[str, PolicyEntry] = {
                              partial(_learned_checkpoint, "where2act", "where2act.pt")),
     "sb3": PolicyEntry(partial(_learned, "sb3", "sb3_ppo.zip"), _sb3_env_kwargs("pointcloud"),
                        "stable-baselines3 PPO on point clouds (PointNet extractor)",
-                       partial(_learned_checkpoint, "sb3", "sb3_ppo.zip")),
-    "sb3-state": PolicyEntry(partial(_learned, "sb3", "sb3_ppo_state.zip"), _sb3_env_kwargs("state"),
+                       partial(_learned_checkpoint, "sb3", "sb3_ppo.zip"), pickled_checkpoint=True),
+    "sb3-state": PolicyEntry(partial(_learned, "sb3-state", "sb3_ppo_state.zip"), _sb3_env_kwargs("state"),
                              "stable-baselines3 PPO on the privileged state vector (RL upper bound)",
-                             partial(_learned_checkpoint, "sb3", "sb3_ppo_state.zip")),
+                             partial(_learned_checkpoint, "sb3-state", "sb3_ppo_state.zip"), pickled_checkpoint=True),
     "random-action": PolicyEntry(_random_action, {}, "random point, random direction (floor)"),
 }
 

@@ -163,7 +163,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
                   episodes_per_category: int | None = None, protocol: str = "quick", seed: int = 0,
                   workers: int = 1, out: str | Path | None = None, checkpoint: str | None = None,
                   shard: tuple[int, int] | None = None, camera_resolution: tuple[int, int] | None = None,
-                  asset_root: str | None = None, video: int = 0, record: str | Path | None = None) -> list[dict]:
+                  asset_root: str | None = None, video: int = 0, record: str | Path | None = None,
+                  trust_checkpoint: bool = False) -> list[dict]:
     """Run ``policy`` (a name of ``eval.registry``, built-in or registered) on the benchmark episodes; returns the
     summary rows (per category, then the train/test/all means) that ``OUT/summary.md`` tabulates.
 
@@ -171,10 +172,14 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     (quick = 10, full = 100); ``out`` defaults to ``results/benchmark/<policy>`` and resumes an interrupted run of
     the same configuration; ``asset_root`` is the env's (a PartNet-Mobility folder, None for the bundled assets);
     ``video`` GIFs of the first N episodes per category go to ``OUT/videos``; ``record`` is a folder for
-    ``envs.recording`` files of every episode. Bad arguments, and a checkpoint the policy cannot use, raise
-    ``ValueError`` before anything is written; a folder that another run holds or is using, ``SystemExit``.
+    ``envs.recording`` files of every episode; ``trust_checkpoint`` lets an SB3 checkpoint's pickled objects be
+    read (they can run code; without it the weights are read as data alone, ``baselines/sb3_agent/agent.py``). Bad
+    arguments, and a checkpoint the policy cannot use, raise ``ValueError`` before anything is written; a folder that
+    another run holds or is using, ``SystemExit``.
     """
     entry = policy_entry(policy)
+    if trust_checkpoint:
+        entry = entry.trusting(policy)
     if protocol not in PROTOCOL_EPISODES:
         raise ValueError(f"unknown protocol {protocol!r}; valid: {', '.join(sorted(PROTOCOL_EPISODES))}")
     asset_root = None if asset_root is None else str(Path(asset_root).expanduser().resolve())
@@ -250,6 +255,9 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--policy", help=f"policy to evaluate: {', '.join(POLICIES)}")
     p.add_argument("--checkpoint", help="model checkpoint for learned policies (default: the shipped one)")
+    p.add_argument("--trust-checkpoint", action="store_true",
+                   help="read the pickled objects of an SB3 checkpoint (they can run code: only for a file you "
+                        "trust); without it the weights are read as data and a checkpoint that needs more is refused")
     p.add_argument("--split", default="all", choices=[*SPLITS, "all"],
                    help="episode split (default: %(default)s = both test splits)")
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
@@ -302,7 +310,7 @@ def main(argv: list[str] | None = None) -> None:
                       episodes_per_category=args.episodes_per_category, protocol=args.protocol, seed=args.seed,
                       workers=args.workers, out=args.out, checkpoint=args.checkpoint, shard=args.shard,
                       camera_resolution=args.camera_resolution, asset_root=args.asset_root, video=args.video,
-                      record=args.record)
+                      record=args.record, trust_checkpoint=args.trust_checkpoint)
     except ValueError as exc:  # one line, no traceback
         raise SystemExit(f"error: {exc}") from None
 

@@ -1,19 +1,42 @@
-"""Build, save and load the SB3 agent; every checkpoint problem is one clear error."""
+"""Build, save and load the SB3 agent; every checkpoint problem is one clear error.
+
+An SB3 zip stores the classes and spaces of its ``data`` entry as cloudpickle, which runs code when read, so a
+checkpoint from elsewhere could run anything. :func:`load_agent` therefore never reads them: it builds the policy
+the trainer builds (:func:`policy_spec`, the spaces the checkpoint's metadata names) and loads ``policy.pth`` with
+``torch.load(weights_only=True)``; the JSON beside each pickled entry that shapes the network must describe that
+policy, or the file is refused. ``trust=True`` (``--trust-checkpoint``) loads any zip with SB3's own loader instead.
+"""
 from __future__ import annotations
 
+import io
 import json
 import os
+import re
 import zipfile
 from pathlib import Path
 
 import gymnasium as gym
 
 from common.checkpoint import CheckpointError
-from envs.wrappers import NormalizedSuctionActions
+from envs.articulated_goal_env import observation_space as env_observation_space
+from envs.wrappers import NormalizedSuctionActions, normalized_action_space
 
 ALGORITHM = "PPO"
 NUM_POINTS = 512  # points per cloud the agent sees: the extractor's nearest-neighbour channel is O(N²)
 TRAIN_RESOLUTION = (320, 240)  # training renders at a quarter of the benchmark's pixels; clouds are resampled anyway
+LOG_STD_INIT = -0.5  # σ ≈ 0.6 of the [-1, 1] action range
+EXTRACTOR_WIDTH = 128
+# The entries of an SB3 zip's ``data`` that shape the policy network (checked against what policy_spec builds), and
+# those that hold training state only (never read here); a pickled entry of neither kind is refused.
+SHAPING = ("policy_class", "policy_kwargs", "observation_space", "action_space", "use_sde")
+TRAINING_STATE = frozenset({"_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer",
+                            "ep_success_buffer", "rollout_buffer_class", "lr_schedule", "clip_range",
+                            "clip_range_vf", "action_noise"})
+# Parts of that JSON that differ between two saves of the same policy: the pickle itself, docstrings, RNG states
+# and the memory addresses in reprs.
+_UNDESCRIPTIVE = frozenset({":serialized:", "__doc__", "_np_random"})
+_ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
+TRUST_HINT = "pass --trust-checkpoint to load it with SB3's unpickling loader if you trust the file"
 
 
 def env_kwargs(obs_mode: str) -> dict:
@@ -23,6 +46,18 @@ def env_kwargs(obs_mode: str) -> dict:
     if obs_mode == "state":
         return {"obs_mode": "state"}
     raise ValueError(f"unknown obs_mode {obs_mode!r}; valid: pointcloud, state")
+
+
+def policy_spec(obs_mode: str) -> tuple[str, dict]:
+    """The SB3 policy name and ``policy_kwargs`` the agent is trained with (and rebuilt from to load it)."""
+    env_kwargs(obs_mode)  # refuses an unknown obs_mode
+    kwargs: dict = {}
+    if obs_mode == "pointcloud":
+        from baselines.sb3_agent.features import PointCloudPairExtractor
+        kwargs = {"features_extractor_class": PointCloudPairExtractor,
+                  "features_extractor_kwargs": {"width": EXTRACTOR_WIDTH}}
+    kwargs.update(net_arch=[128, 128], log_std_init=LOG_STD_INIT)
+    return ("MultiInputPolicy" if obs_mode == "pointcloud" else "MlpPolicy"), kwargs
 
 
 def make_train_env(obs_mode: str, split: str = "train", resolution: tuple[int, int] = TRAIN_RESOLUTION) -> gym.Env:
@@ -54,17 +89,81 @@ def read_meta(path: str | Path) -> dict:
         raise CheckpointError(f"{path}: not an articulated-goal SB3 checkpoint ({type(exc).__name__}: {exc})") from exc
 
 
-def load_agent(path: str | Path, observation_space: gym.Space | None = None):
-    """The PPO model of a checkpoint; ``CheckpointError`` if unreadable or trained on other observations."""
-    from stable_baselines3 import PPO
+def load_agent(path: str | Path, observation_space: gym.Space | None = None, trust: bool = False):
+    """The PPO policy (an SB3 ``ActorCriticPolicy``) of a checkpoint, read without unpickling anything unless
+    ``trust`` (module docstring); ``CheckpointError`` if unreadable, not the trainer's policy, or trained on other
+    observations than ``observation_space``."""
     meta = read_meta(path)
     if meta.get("algorithm") != ALGORITHM:
         raise CheckpointError(f"{path}: holds a {meta.get('algorithm')!r} agent, this code loads {ALGORITHM}")
-    try:
-        model = PPO.load(path, device="cpu")
-    except Exception as exc:  # SB3 raises many types for a damaged archive
-        raise CheckpointError(f"{path}: cannot load the PPO model ({type(exc).__name__}: {exc})") from exc
-    if observation_space is not None and model.observation_space != observation_space:
-        raise CheckpointError(f"{path}: trained on observations {model.observation_space}, but this env gives "
+    if trust:
+        from stable_baselines3 import PPO
+        try:
+            policy = PPO.load(path, device="cpu").policy
+        except Exception as exc:  # SB3 raises many types for a damaged archive
+            raise CheckpointError(f"{path}: cannot load the PPO model ({type(exc).__name__}: {exc})") from exc
+    else:
+        policy = _load_policy_weights(Path(path), meta)
+    if observation_space is not None and policy.observation_space != observation_space:
+        raise CheckpointError(f"{path}: trained on observations {policy.observation_space}, but this env gives "
                               f"{observation_space} (obs_mode / num_points differ)")
-    return model
+    return policy
+
+
+def _load_policy_weights(path: Path, meta: dict):
+    """The trainer's policy for the checkpoint's observations, with the zip's ``policy.pth`` loaded into it."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import ConstantSchedule
+
+    obs_mode = meta.get("obs_mode")
+    if obs_mode not in ("pointcloud", "state"):
+        raise CheckpointError(f"{path}: its metadata names obs_mode {obs_mode!r}; valid: pointcloud, state")
+    settings = {**env_kwargs(obs_mode), **meta.get("env_kwargs", {})}
+    name, kwargs = policy_spec(obs_mode)
+    expected = {"policy_class": PPO.policy_aliases[name], "policy_kwargs": kwargs,
+                "observation_space": env_observation_space(obs_mode, settings.get("num_points", NUM_POINTS)),
+                "action_space": normalized_action_space(), "use_sde": False}
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+            weights = torch.load(io.BytesIO(archive.read("policy.pth")), map_location="cpu", weights_only=True)
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, OSError) as exc:
+        raise CheckpointError(f"{path}: not an SB3 checkpoint ({type(exc).__name__}: {exc})") from exc
+    except Exception as exc:  # torch's weights-only unpickler refuses anything but tensors and plain containers
+        raise CheckpointError(f"{path}: policy.pth holds more than weights ({type(exc).__name__}: {exc})") from exc
+    _check_data(path, data, expected)
+    policy = expected["policy_class"](expected["observation_space"], expected["action_space"], ConstantSchedule(0.0),
+                                      use_sde=False, **kwargs)
+    try:
+        policy.load_state_dict(weights)
+    except (RuntimeError, TypeError) as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise CheckpointError(f"{path}: policy.pth does not fit the trainer's {name} ({first}); {TRUST_HINT}") from exc
+    policy.set_training_mode(False)
+    return policy
+
+
+def _check_data(path: Path, data: dict, expected: dict) -> None:
+    """Refuse a ``data`` entry whose JSON describes another policy than ``expected``, and any pickled entry that is
+    neither one of those nor training state: either would need the pickle to be read."""
+    from stable_baselines3.common.save_util import data_to_json
+
+    if not isinstance(data, dict):
+        raise CheckpointError(f"{path}: its data entry is not a JSON object")
+    described = json.loads(data_to_json(expected))
+    for key in SHAPING:
+        if _description(data.get(key)) != _description(described[key]):
+            raise CheckpointError(f"{path}: data entry {key!r} describes another policy than the trainer's "
+                                  f"({_description(data.get(key))!r:.200}); {TRUST_HINT}")
+    for key, value in data.items():
+        if isinstance(value, dict) and ":serialized:" in value and key not in SHAPING and key not in TRAINING_STATE:
+            raise CheckpointError(f"{path}: data entry {key!r} holds a pickled {value.get(':type:', 'object')} that "
+                                  f"an SB3 PPO checkpoint does not have; {TRUST_HINT}")
+
+
+def _description(entry):
+    """What the JSON of an SB3 ``data`` entry says of its object, without the parts that differ between saves."""
+    if not isinstance(entry, dict):
+        return entry
+    return {k: _ADDRESS.sub("", v) if isinstance(v, str) else v for k, v in entry.items() if k not in _UNDESCRIPTIVE}

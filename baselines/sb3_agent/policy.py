@@ -18,20 +18,22 @@ from envs.wrappers import to_env_action
 class SB3Policy:
     """Actions of a PPO checkpoint (sampled, or the mean with ``deterministic=True``), through the action adapter."""
 
-    def __init__(self, env: gym.Env, checkpoint: str | Path, deterministic: bool = False, seed: int = 0):
+    def __init__(self, env: gym.Env, checkpoint: str | Path, deterministic: bool = False, seed: int = 0,
+                 trust: bool = False):
         self.env = env.unwrapped
         if not hasattr(type(self.env), "surface_points"):
             raise ValueError("SB3Policy needs an ArticulatedGoal-v0 env")
-        self.model = load_agent(checkpoint, env.observation_space)
+        self.policy = load_agent(checkpoint, env.observation_space, trust)  # trust: unpickle (agent.py)
         self.deterministic = deterministic
         self.seed(seed)
 
     def seed(self, seed: int) -> None:
-        self.model.set_random_seed(seed)  # seeds torch (and numpy, random), which the Gaussian sampling draws from
+        from stable_baselines3.common.utils import set_random_seed
+        set_random_seed(seed)  # torch (and numpy, random), which the Gaussian sampling draws from, as PPO's seeding
 
     def reset(self, obs, info: dict) -> None:
         pass
 
     def act(self, obs) -> np.ndarray:
-        action, _ = self.model.predict(obs, deterministic=self.deterministic)
+        action, _ = self.policy.predict(obs, deterministic=self.deterministic)
         return to_env_action(action, self.env.surface_points)

@@ -29,8 +29,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
-from baselines.sb3_agent.agent import ALGORITHM, TRAIN_RESOLUTION, env_kwargs, make_train_env, save_agent
-from baselines.sb3_agent.features import PointCloudPairExtractor
+from baselines.sb3_agent.agent import (ALGORITHM, TRAIN_RESOLUTION, env_kwargs, make_train_env, policy_spec,
+                                       save_agent)
 from baselines.sb3_agent.learning_curve import plot, read_monitor
 from common.checkpoint import git_commit
 from common.jobs import prepare_folder
@@ -38,7 +38,6 @@ from common.jobs import prepare_folder
 # PPO settings for short (4-16 step) episodes on a CPU: small rollouts, a few epochs, a moderate initial std.
 PPO_KWARGS = dict(n_steps=128, batch_size=64, n_epochs=5, learning_rate=3e-4, gamma=0.95, gae_lambda=0.95,
                   clip_range=0.2, ent_coef=0.0)
-LOG_STD_INIT = -0.5  # σ ≈ 0.6 of the [-1, 1] action range
 
 
 def _env_factory(obs_mode: str, resolution: tuple[int, int]):
@@ -55,12 +54,7 @@ def make_vec_env(obs_mode: str, n: int, seed: int, monitor: Path | None, resolut
 
 
 def build_model(obs_mode: str, venv, seed: int, tensorboard_log: str | Path | None = None) -> PPO:
-    if obs_mode == "pointcloud":
-        policy, kwargs = "MultiInputPolicy", {"features_extractor_class": PointCloudPairExtractor,
-                                              "features_extractor_kwargs": {"width": 128}}
-    else:
-        policy, kwargs = "MlpPolicy", {}
-    kwargs.update(net_arch=[128, 128], log_std_init=LOG_STD_INIT)
+    policy, kwargs = policy_spec(obs_mode)
     return PPO(policy, venv, seed=seed, device="cpu", policy_kwargs=kwargs, verbose=0,
                tensorboard_log=None if tensorboard_log is None else str(tensorboard_log), **PPO_KWARGS)
 
