@@ -23,6 +23,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from common.paths import plain_name
+
 VIDEO_FORMATS = ("gif", "mp4")
 
 
@@ -52,8 +54,9 @@ class RecordEpisode(gym.Wrapper):
         self._episode: dict[str, Any] | None = None
 
     def set_name(self, name: str) -> None:
-        """Name the files of the next episode (``<name>.npz``), e.g. by its benchmark key."""
-        self._name = name
+        """Name the files of the next episode (``<name>.npz``), e.g. by its benchmark key (a plain file name, so
+        they land in the output folder)."""
+        self._name = plain_name(name, "a recorded episode's name")
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         self._flush()

@@ -2,7 +2,11 @@
 import base64
 import json
 import pickle
+import shutil
+import stat
+import tempfile
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +17,13 @@ from baselines.sb3_agent.agent import load_agent
 from common.checkpoint import CheckpointError
 from common.resources import shipped_checkpoint
 from envs.articulated_goal_env import observation_space
+from envs.assets.loader import read_instance, untextured_copy
+from envs.assets.procedural import ensure_instance
+from envs.assets.validate import validate_instance
+from envs.recording import RecordEpisode
 from eval import run_benchmark
+from transporter import make_dataset
+from transporter.sequences import sequence_path
 
 SB3_ZIPS = {"sb3_ppo.zip": observation_space("pointcloud", 512), "sb3_ppo_state.zip": observation_space("state")}
 
@@ -100,3 +110,69 @@ def test_an_sb3_checkpoint_of_the_wrong_kind_is_refused_before_the_run_folder(tm
     assert "\n" not in str(exc.value.code) and not out.exists()
     with pytest.raises(SystemExit, match="--trust-checkpoint: policy 'oracle' reads no pickled checkpoint"):
         run_benchmark.main(["--policy", "oracle", "--trust-checkpoint", "--split", "test_unseen", "--out", str(out)])
+
+
+# ------------------------------------------------------------------------------------ paths stay under their roots
+@pytest.fixture(scope="module")
+def laptop(tmp_path_factory) -> Path:
+    """A procedural Laptop instance in a private cache (tests never write to the user's)."""
+    return ensure_instance("Laptop", 0, root=tmp_path_factory.mktemp("procedural"))
+
+
+def raw_tree(laptop: Path, root: Path, model_cat: str) -> Path:
+    """A raw-layout tree ``root/1/`` holding the Laptop with ``model_cat`` in its meta.json."""
+    folder = root / "1"
+    shutil.copytree(laptop, folder)
+    meta = json.loads((folder / "meta.json").read_text())
+    (folder / "meta.json").write_text(json.dumps({**meta, "model_cat": model_cat}))
+    return root
+
+
+def test_a_traversing_model_cat_writes_nothing_outside_out(laptop, tmp_path, capsys):
+    tree = raw_tree(laptop, tmp_path / "tree", "../escaped")  # OUT/../escaped: a sibling of --out
+    with pytest.raises(SystemExit, match=r"1/meta.json: field 'model_cat' must be a plain name.*'\.\./escaped'"):
+        make_dataset.main(["--split", "test_unseen", "--asset-root", str(tree), "--out", str(tmp_path / "out"),
+                           "--sequences-per-instance", "1", "--frames", "2", "--points", "64",
+                           "--camera-resolution", "64x48"])
+    assert not (tmp_path / "escaped").exists()
+    with pytest.raises(SystemExit):  # --record on that tree: one line of error, no traceback
+        run_benchmark.main(["--policy", "random-action", "--asset-root", str(tree), "--split", "test_unseen",
+                            "--episodes-per-category", "1", "--camera-resolution", "64x48",
+                            "--record", str(tmp_path / "rec"), "--out", str(tmp_path / "bench")])
+    err = capsys.readouterr().err
+    assert "field 'model_cat' must be a plain name" in err and "Traceback" not in err
+    assert not (tmp_path / "escaped").exists() and not (tmp_path / "rec").exists()
+    with pytest.raises(ValueError, match="must be a plain name"):
+        RecordEpisode.set_name(object.__new__(RecordEpisode), "../outside")
+    with pytest.raises(ValueError, match="leads outside"):
+        sequence_path(tmp_path / "out", "..", "1", 0)
+
+
+def test_mesh_and_material_paths_outside_the_instance_are_errors_naming_the_urdf(laptop, tmp_path):
+    (tmp_path / "outside").mkdir()
+    shutil.copy(laptop / "textured_objs" / "original-0.obj", tmp_path / "outside" / "evil.obj")
+    folder = tmp_path / "tree" / "1"
+    shutil.copytree(laptop, folder)
+    urdf = folder / "mobility.urdf"
+    text = urdf.read_text()
+    urdf.write_text(text.replace("textured_objs/original-0.obj", "../../outside/evil.obj", 1))
+    with pytest.raises(ValueError, match=r"mobility.urdf: mesh file \.\./\.\./outside/evil.obj leads outside") as e:
+        read_instance(folder)
+    assert str(urdf) in str(e.value)
+    report = validate_instance(replace(read_instance(laptop), folder=folder))  # read before the URDF changed
+    assert not report.ok and any("leads outside" in p for p in report.problems), report.problems
+    urdf.write_text(text)
+    mesh = folder / "textured_objs" / "original-0.obj"
+    mesh.write_text("mtllib ../../../outside/x.mtl\n" + mesh.read_text())
+    with pytest.raises(ValueError, match=r"original-0.obj: material library \.\./\.\./\.\./outside/x.mtl leads out"):
+        read_instance(folder)
+
+
+def test_untextured_copies_go_to_a_private_folder(laptop, tmp_path):
+    mesh = tmp_path / "m.obj"
+    mesh.write_text("mtllib gone.mtl\nusemtl x\n" + (laptop / "textured_objs" / "original-0.obj").read_text())
+    copy = untextured_copy(mesh)
+    folder = copy.parent
+    assert folder.parent == Path(tempfile.gettempdir()) and folder.name.startswith("articulated_goal_untextured_")
+    assert folder.name != "articulated_goal_untextured" and stat.S_IMODE(folder.stat().st_mode) == 0o700
+    assert b"mtllib" not in copy.read_bytes() and untextured_copy(mesh) == copy  # made once per process

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from common.paths import inside
+
 ARRAY_KEYS = ("points", "link_index", "qpos", "moving_link_pose", "fractions")
 SCALAR_KEYS = ("joint_index", "moving_link", "joint_type", "category", "instance", "yaw")
 SEQUENCE_KEYS = ARRAY_KEYS + SCALAR_KEYS
@@ -29,8 +31,9 @@ SUFFIX = ".npz"
 
 
 def sequence_path(root: str | Path, category: str, instance: str, k: int) -> Path:
-    """Where sequence ``k`` of (category, instance) lives under ``root``."""
-    return Path(root) / category / f"{instance}_{int(k)}{SUFFIX}"
+    """Where sequence ``k`` of (category, instance) lives under ``root``; ``ValueError`` for names that lead out."""
+    return inside(root, Path(root) / category / f"{instance}_{int(k)}{SUFFIX}",
+                  f"sequence file of category {category!r}, instance {instance!r}")
 
 
 def list_sequences(root: str | Path, categories: list[str] | tuple[str, ...] | None = None) -> list[Path]:

@@ -11,10 +11,12 @@ them z-up. UMPNet loads them at scale 0.55 (docs/paper_notes.md §8.1); ``object
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import json
 import os
 import re
+import shutil
 import tempfile
 import warnings
 import xml.etree.ElementTree as ET
@@ -24,6 +26,7 @@ from typing import Iterable
 
 import numpy as np
 
+from common.paths import inside, plain_name
 from envs.categories import (ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, categories_for_split, check_categories,
                              procedural_instance_ids)
 
@@ -91,6 +94,7 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
     cat = category or meta.get("model_cat")
     if not cat:
         raise ValueError(f"{meta_path}: no 'model_cat' key")
+    plain_name(cat, f"{meta_path}: field 'model_cat'")  # it names folders and files of every output
     if meta.get("source") == "procedural":
         return AssetInstance(cat, folder.name, folder, "procedural", 1.0, (1.0, 0.0, 0.0, 0.0),
                              tuple(meta.get("movable_links", [])) or None, meta, untextured)
@@ -127,14 +131,14 @@ def _check_urdf(urdf: Path) -> list[tuple[Path, str]]:
         name = mesh.get("filename")
         if not name:
             raise ValueError(f"{urdf}: malformed URDF (<mesh> without filename)")
-        path = urdf.parent / name
+        path = inside(urdf.parent, urdf.parent / name, f"{urdf}: mesh file {name}")
         if not path.is_file():
             raise FileNotFoundError(f"{urdf}: mesh file {name} does not exist")
         data = path.read_bytes()
         problem = _mesh_problem(path, data)
         if problem:
             raise ValueError(f"{urdf}: mesh file {name} is not a usable mesh ({problem})")
-        texture_problem = _missing_texture(path, data)
+        texture_problem = _missing_texture(path, data, urdf.parent)
         if texture_problem and path.resolve() not in {m for m, _ in untextured}:
             untextured.append((path.resolve(), texture_problem))
     for joint in root.findall("joint"):
@@ -157,31 +161,43 @@ _OBJ_MTLLIB = re.compile(rb"^mtllib[ \t]+(.+?)[ \t]*$", re.MULTILINE)
 _MTL_MAP = re.compile(r"^[ \t]*(?:map_\w+|bump|disp|decal|norm)[ \t].*?(\S+)[ \t]*$", re.MULTILINE)  # last token
 
 
+_untextured_folder: list[Path] = []  # this process's private folder of untextured copies, made on first use
+
+
 def untextured_copy(mesh: Path) -> Path:
-    """A copy of the OBJ ``mesh`` without its material libraries, in the temporary folder (the user's tree is never
-    written): SAPIEN reads a mesh's textures even when its material is overridden."""
+    """A copy of the OBJ ``mesh`` without its material libraries (SAPIEN reads a mesh's textures even when its
+    material is overridden), in a folder of this process's own (``tempfile.mkdtemp``: no other user can guess or
+    plant its files) removed when the process exits; the user's tree is never written."""
+    if not _untextured_folder:
+        _untextured_folder.append(Path(tempfile.mkdtemp(prefix="articulated_goal_untextured_")))
+        atexit.register(_remove_untextured_folder, _untextured_folder[0], os.getpid())
     stat = mesh.stat()
     key = hashlib.sha1(f"{mesh.resolve()}/{stat.st_size}/{stat.st_mtime_ns}".encode()).hexdigest()[:20]
-    out = Path(tempfile.gettempdir()) / "articulated_goal_untextured" / f"{key}.obj"
+    out = _untextured_folder[0] / f"{key}.obj"
     if not out.is_file():
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{key}.{os.getpid()}.tmp")
-        tmp.write_bytes(re.sub(rb"^(mtllib|usemtl)[ \t].*$", b"", mesh.read_bytes(), flags=re.MULTILINE))
-        os.replace(tmp, out)
+        out.write_bytes(re.sub(rb"^(mtllib|usemtl)[ \t].*$", b"", mesh.read_bytes(), flags=re.MULTILINE))
     return out
 
 
-def _missing_texture(path: Path, data: bytes) -> str | None:
+def _remove_untextured_folder(folder: Path, owner: int) -> None:
+    """At exit of the process that made ``folder``; a forked child that exits leaves its parent's copies alone."""
+    if os.getpid() == owner:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _missing_texture(path: Path, data: bytes, root: Path) -> str | None:
     """The first texture that the material libraries of the OBJ ``path`` (its bytes ``data``) name and that does not
-    exist (or a missing library), as a message naming the file; None when every one exists or it is not an OBJ."""
+    exist (or a missing library), as a message naming the file; None when every one exists or it is not an OBJ.
+    A library or texture outside the instance folder ``root`` is a ``ValueError``."""
     if path.suffix.lower() != ".obj":
         return None
     for lib in _OBJ_MTLLIB.findall(data):
-        mtl = path.parent / lib.decode("utf-8", "replace")
+        name = lib.decode("utf-8", "replace")
+        mtl = inside(root, path.parent / name, f"{path}: material library {name}")
         if not mtl.is_file():
             return f"{path}: material library {mtl.name} does not exist"
         for texture in _MTL_MAP.findall(mtl.read_text(errors="replace")):
-            if not (mtl.parent / texture).is_file():
+            if not inside(root, mtl.parent / texture, f"{mtl}: texture {texture}").is_file():
                 return f"{mtl}: texture {texture} does not exist"
     return None
 
