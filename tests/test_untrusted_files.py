@@ -17,7 +17,7 @@ from baselines.sb3_agent.agent import load_agent
 from common.checkpoint import CheckpointError
 from common.resources import shipped_checkpoint
 from envs.articulated_goal_env import observation_space
-from envs.assets.loader import read_instance, untextured_copy
+from envs.assets.loader import assets_digest, read_instance, untextured_copy
 from envs.assets.procedural import ensure_instance
 from envs.assets.validate import validate_instance
 from envs.recording import RecordEpisode
@@ -176,3 +176,16 @@ def test_untextured_copies_go_to_a_private_folder(laptop, tmp_path):
     assert folder.parent == Path(tempfile.gettempdir()) and folder.name.startswith("articulated_goal_untextured_")
     assert folder.name != "articulated_goal_untextured" and stat.S_IMODE(folder.stat().st_mode) == 0o700
     assert b"mtllib" not in copy.read_bytes() and untextured_copy(mesh) == copy  # made once per process
+
+
+# --------------------------------------------------------------------------------- the asset digest pins contents
+def test_the_asset_digest_pins_file_contents_not_just_instance_ids(laptop, tmp_path):
+    tree = raw_tree(laptop, tmp_path / "a", "Laptop")
+    digest = assets_digest(tree, ["train", "val", "test_seen"])
+    assert assets_digest(shutil.copytree(tree, tmp_path / "elsewhere"), ["train", "val", "test_seen"]) == digest
+    mesh = tree / "1" / "textured_objs" / "original-0.obj"
+    mesh.write_text(mesh.read_text().replace("v ", "v 0.01 ", 1))  # same ids, same size class, other geometry
+    changed = assets_digest(tree, ["train", "val", "test_seen"])
+    assert changed != digest
+    (tree / "1" / "object_meta_info.json").write_text(json.dumps({"scale": 0.5}))
+    assert assets_digest(tree, ["train", "val", "test_seen"]) not in (digest, changed)

@@ -51,6 +51,8 @@ class AssetInstance:
     meta: dict = field(default_factory=dict, compare=False, hash=False)
     # visual meshes (resolved paths) whose .mtl names a texture that does not exist: loaded untextured
     untextured: tuple[Path, ...] = field(default=(), compare=False, hash=False)
+    # the files that make the instance (URDF, meshes, metadata): what assets_digest hashes
+    files: tuple[Path, ...] = field(default=(), compare=False, hash=False)
 
     @property
     def urdf(self) -> Path:
@@ -76,7 +78,7 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
     urdf = folder / "mobility.urdf"
     if not urdf.is_file():
         raise FileNotFoundError(f"{urdf}: missing (an instance folder needs mobility.urdf)")
-    missing = _check_urdf(urdf)
+    meshes, missing = _check_urdf(urdf)
     for mesh, problem in missing:
         warnings.warn(f"{problem}; {mesh} is loaded untextured", stacklevel=2)
     untextured = tuple(sorted({mesh for mesh, _ in missing}))
@@ -91,15 +93,16 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
             raise ValueError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
     elif category is None:
         raise FileNotFoundError(f"{meta_path}: missing (needed to know the category of a raw PartNet-Mobility id)")
+    info_path = folder / "object_meta_info.json"
+    files = tuple(dict.fromkeys([urdf, *meshes, *(p for p in (meta_path, info_path) if p.is_file())]))
     cat = category or meta.get("model_cat")
     if not cat:
         raise ValueError(f"{meta_path}: no 'model_cat' key")
     plain_name(cat, f"{meta_path}: field 'model_cat'")  # it names folders and files of every output
     if meta.get("source") == "procedural":
         return AssetInstance(cat, folder.name, folder, "procedural", 1.0, (1.0, 0.0, 0.0, 0.0),
-                             tuple(meta.get("movable_links", [])) or None, meta, untextured)
+                             tuple(meta.get("movable_links", [])) or None, meta, untextured, files)
     scale, quat, movable = PARTNET_SCALE, PARTNET_FRONT_QUAT, None
-    info_path = folder / "object_meta_info.json"
     if info_path.is_file():
         try:
             info = json.loads(info_path.read_text())
@@ -111,13 +114,14 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
             quat = (w, x, y, z)
         if info.get("moveable_link"):
             movable = tuple(info["moveable_link"])
-    return AssetInstance(cat, folder.name, folder, "partnet-mobility", scale, tuple(quat), movable, meta, untextured)
+    return AssetInstance(cat, folder.name, folder, "partnet-mobility", scale, tuple(quat), movable, meta, untextured,
+                         files)
 
 
-def _check_urdf(urdf: Path) -> list[tuple[Path, str]]:
+def _check_urdf(urdf: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
     """Fail early, naming the file, on XML errors and missing meshes (SAPIEN's own errors are terse). Returns the
-    visual meshes whose material names a missing texture, each with the problem: SAPIEN would load them and then
-    crash in the first ``take_picture``, so they are loaded untextured (``envs.scene``)."""
+    mesh files, and the visual meshes whose material names a missing texture, each with the problem: SAPIEN would
+    load them and then crash in the first ``take_picture``, so they are loaded untextured (``envs.scene``)."""
     try:
         root = ET.parse(urdf).getroot()
     except ET.ParseError as exc:
@@ -126,7 +130,7 @@ def _check_urdf(urdf: Path) -> list[tuple[Path, str]]:
         raise ValueError(f"{urdf}: malformed URDF (root element is <{root.tag}>, expected <robot>)")
     if not root.findall("link"):
         raise ValueError(f"{urdf}: malformed URDF (no <link>)")
-    untextured = []
+    meshes, untextured = [], []
     for mesh in root.iter("mesh"):
         name = mesh.get("filename")
         if not name:
@@ -134,6 +138,7 @@ def _check_urdf(urdf: Path) -> list[tuple[Path, str]]:
         path = inside(urdf.parent, urdf.parent / name, f"{urdf}: mesh file {name}")
         if not path.is_file():
             raise FileNotFoundError(f"{urdf}: mesh file {name} does not exist")
+        meshes.append(path)
         data = path.read_bytes()
         problem = _mesh_problem(path, data)
         if problem:
@@ -152,7 +157,7 @@ def _check_urdf(urdf: Path) -> list[tuple[Path, str]]:
                 raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} limit: {exc})") from exc
             if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
                 raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} limits {lo}..{hi})")
-    return untextured
+    return meshes, untextured
 
 
 _OBJ_VERTEX = re.compile(rb"^v\s", re.MULTILINE)
@@ -266,13 +271,27 @@ def instances_digest(names: Iterable[str]) -> str:
 
 
 def assets_digest(asset_root: str | Path | None, splits: Iterable[str]) -> str | None:
-    """:func:`instances_digest` of the instances of ``splits`` under ``asset_root``; None for the bundled assets,
-    whose instances the code fixes."""
+    """:func:`instances_digest` of the instances of ``splits`` under ``asset_root`` and of their contents (the size and
+    hash of each file an instance is made of), so another tree with the same ids is another configuration; None for
+    the bundled assets, whose instances the code fixes."""
     if asset_root is None:
         return None
     by_cat = scan_root(asset_root)
-    return instances_digest(f"{split}/{c}/{i.instance}" for split in splits for c in by_cat
-                            for i in user_split(by_cat[c], c, split))
+    return instances_digest(f"{split}/{c}/{i.instance}:" + ",".join(
+        f"{f.relative_to(i.folder)}={_file_digest(f)}" for f in i.files)
+        for split in splits for c in by_cat for i in user_split(by_cat[c], c, split))
+
+
+_file_digests: dict[tuple[str, int, int], str] = {}  # (absolute path, size, mtime_ns) -> size and hash
+
+
+def _file_digest(path: Path) -> str:
+    """``<size>:<sha256>`` of a file, hashed once per process while its size and mtime stay the same."""
+    stat = path.stat()
+    key = (os.path.abspath(path), stat.st_size, stat.st_mtime_ns)
+    if key not in _file_digests:
+        _file_digests[key] = f"{stat.st_size}:{hashlib.sha256(path.read_bytes()).hexdigest()}"
+    return _file_digests[key]
 
 
 def _check_categories(requested, valid: tuple[str, ...], where: str) -> tuple[str, ...]:

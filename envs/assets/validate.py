@@ -100,7 +100,7 @@ def validate_instance(instance: AssetInstance, rest_seconds: float = 2.0,
             scene = ArticulatedScene(lights=False)
         try:
             # the loader's checks name the file and the problem; SAPIEN's are terse
-            report.untextured = [problem for _, problem in _check_urdf(instance.urdf)]
+            report.untextured = [problem for _, problem in _check_urdf(instance.urdf)[1]]
             obj = scene.load(instance, yaw=0.0)  # (a), and (d): load refuses an object without a movable joint
         except (ValueError, FileNotFoundError, RuntimeError) as exc:
             report.problems.append(f"load: {exc}")
