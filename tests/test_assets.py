@@ -470,3 +470,13 @@ def test_generation_removes_temp_folders_a_killed_writer_left(tmp_path):
     folder = ensure_instance("Laptop", 0, root=tmp_path)
     assert (folder / "mobility.urdf").is_file()
     assert not stale.exists() and live.exists()
+
+
+def test_validate_reports_a_moving_link_the_cameras_cannot_see(gen_root, tmp_path, scene):
+    folder = _copy_instance(gen_root, tmp_path / "inst")
+    urdf = folder / "mobility.urdf"
+    lid = re.search(r'<link name="link_0">.*?</link>', urdf.read_text(), flags=re.DOTALL).group(0)
+    urdf.write_text(urdf.read_text().replace(lid, re.sub(r"<visual[ >].*?</visual>", "", lid, flags=re.DOTALL)))
+    report = V.validate_instance(read_instance(folder), scene=scene)  # the base is seen, the lid it must move not
+    assert not report.ok and report.visible_points >= V.MIN_VISIBLE_POINTS
+    assert any("see no point of link 'link_0'" in p for p in report.problems), report.problems

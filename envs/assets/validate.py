@@ -9,8 +9,8 @@ An instance is valid when
     ``DRIVE_SECONDS`` of simulated time;
 (d) it has at least one movable joint;
 (e) it renders through the env's three cameras (``envs.cameras``, at the env's default resolution) and they see at
-    least ``MIN_VISIBLE_POINTS`` points of it. A mesh whose material names a missing texture is loaded untextured
-    (``envs.assets.loader``); the report lists it under ``untextured``.
+    least ``MIN_VISIBLE_POINTS`` points of it, and some of every part a movable joint moves. A mesh whose material
+    names a missing texture is loaded untextured (``envs.assets.loader``); the report lists it under ``untextured``.
 
 A bad instance never raises: loader errors (``ValueError``/``FileNotFoundError`` naming the file) and SAPIEN errors
 become a failed :class:`ValidationReport` carrying the message.
@@ -133,7 +133,29 @@ def _render_check(scene: ArticulatedScene, obj: LoadedObject, report: Validation
         report.problems.append(f"render: the env's cameras see {report.visible_points} points of the object "
                                f"(needs {MIN_VISIBLE_POINTS}; is it outside their view, or without visual meshes?)")
         return False
+    unseen = _unseen_parts(obj, cloud.link_index)
+    if unseen:  # a part may hide inside the object at rest (a dishwasher's rack): look again with it opened
+        rest = scene.qpos()
+        for end in (1, 0):  # every joint at its upper, then its lower limit, where finite
+            scene.set_qpos(np.where(np.isfinite(obj.limits[:, end]), obj.limits[:, end], rest))
+            seen = _rigs[scene].capture(obj.link_index_of_entity).link_index
+            unseen = [i for i in unseen if i in _unseen_parts(obj, seen)]
+        scene.set_qpos(rest)
+    joints = obj.articulation.get_active_joints()
+    for i in unseen:  # a target part nobody sees: no policy could find what it must move
+        link = obj.links[obj.link_of_joint[i]].name
+        report.problems.append(f"render: the env's cameras see no point of link {link!r}, which joint {i} "
+                               f"({joints[i].name}) moves, at rest or with every joint at a limit (has it no visual "
+                               f"mesh?)")
     return True
+
+
+def _unseen_parts(obj: LoadedObject, link_index: np.ndarray) -> list[int]:
+    """The movable joints none of whose moving links (the joint's child and what it carries) has a point among the
+    points labelled ``link_index``."""
+    labelled = set(np.unique(link_index).tolist())
+    return [i for i in obj.movable_joints
+            if not any(obj.moves_with(k, obj.link_of_joint[i]) for k in labelled)]
 
 
 def validate_loaded(scene: ArticulatedScene, obj: LoadedObject, rest_seconds: float = 2.0,
