@@ -30,6 +30,7 @@ import numpy as np
 from baselines.directions import NUM_DIRECTIONS, fibonacci_sphere
 from common.jobs import Worker, finished_file, prepare_folder, run_tasks, shard_tasks
 from envs.assets.loader import assets_digest
+from envs.categories import SPLITS, check_training_split
 from envs.cli import parse_resolution, parse_shard
 
 MOVABLE_POINT_PROB = 0.8
@@ -160,7 +161,9 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
             num_points: int = DEFAULT_NUM_POINTS, resolution: tuple[int, int] = DEFAULT_RESOLUTION,
             shard: tuple[int, int] | None = None, workers: int = 1, asset_root: str | Path | None = None) -> Path:
     """Collect episodes ``0..episodes-1`` (or one shard of them) into ``out``; skips the files already there.
-    ``asset_root`` is the env's (None: the bundled assets)."""
+    ``asset_root`` is the env's (None: the bundled assets). A test split is refused (``ValueError``): the
+    interactions train the learned baselines, as ``transporter.train`` refuses test sequences."""
+    check_training_split(split, "--split")
     out = Path(out)
     asset_root = None if asset_root is None else str(Path(asset_root).expanduser().resolve())
     config = {"split": split, "steps": steps, "seed": seed, "num_points": num_points, "resolution": list(resolution),
@@ -183,7 +186,8 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--split", default="train", help="env split to interact with (default: %(default)s)")
+    p.add_argument("--split", default="train", choices=SPLITS,
+                   help="env split to interact with; test splits are refused (default: %(default)s)")
     p.add_argument("--out", required=True, help="output folder (one .npz per episode)")
     p.add_argument("--episodes", type=int, required=True, help="number of episodes (indices 0..N-1)")
     p.add_argument("--steps", type=int, default=4, help="random interactions per episode (default: %(default)s)")
@@ -202,8 +206,11 @@ def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     if args.episodes < 1 or args.steps < 1:
         raise SystemExit("--episodes and --steps must be positive")
-    collect(args.out, args.split, args.episodes, args.steps, args.seed, args.num_points, args.camera_resolution,
-            args.shard, args.workers, args.asset_root)
+    try:
+        collect(args.out, args.split, args.episodes, args.steps, args.seed, args.num_points, args.camera_resolution,
+                args.shard, args.workers, args.asset_root)
+    except ValueError as exc:  # a test split, bad categories or asset root: one line, no traceback
+        raise SystemExit(f"collect: {exc}") from None
 
 
 if __name__ == "__main__":

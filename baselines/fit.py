@@ -26,6 +26,7 @@ from common.checkpoint import read_model_checkpoint
 from common.distributed import Distributed
 from common.precision import PRECISIONS
 from common.training import Schedule, TrainingJob, previous_run, train
+from envs.categories import check_training_split
 
 VAL_EVERY_NTH_EPISODE = 20  # episodes e with e % 20 == 0 are held out for validation
 
@@ -153,11 +154,17 @@ def fit(make_model: Callable[[], nn.Module], fmt: str, model_config: dict,
 def fit_main(baseline: Baseline, doc: str, argv: list[str] | None = None) -> None:
     """A baseline's ``python -m baselines.<name>.train`` (``doc``: its module docstring, the help text)."""
     args = fit_parser(doc, baseline.model.Config.num_points).parse_args(argv)
+    mix = data_mix(args.data)
+    for folder in mix:  # interactions collected on a test split (folders of before may carry no config to tell)
+        try:
+            check_training_split((folder["config"] or {}).get("split"), f"{folder['folder']}/collect_config.json")
+        except ValueError as exc:
+            raise SystemExit(str(exc)) from None
     data = load_interactions(args.data)
     train_idx, val_idx = split_by_episode(data, baseline.examples(data))
     print(f"{baseline.describe(data)}: {len(train_idx)} train, {len(val_idx)} val examples")
     cfg = baseline.model.Config(num_points=args.num_points)
     best = fit(partial(baseline.model, cfg), baseline.model.FORMAT, asdict(cfg), partial(baseline.make_batch, data, cfg=cfg),
                baseline.loss, train_idx, val_idx, fit_config(args), args.out, args.resume,
-               {"data": args.data, "data_mix": data_mix(args.data)})
+               {"data": args.data, "data_mix": mix})
     print(f"best checkpoint: {best}")

@@ -33,6 +33,15 @@ TEST_UNSEEN_INSTANCES_PER_CATEGORY = 8
 VAL_INSTANCES_PER_CATEGORY = 2
 
 SPLITS: tuple[str, ...] = ("train", "val", "test_seen", "test_unseen")
+TEST_SPLITS: tuple[str, ...] = ("test_seen", "test_unseen")
+
+
+def check_training_split(split: object, what: str) -> None:
+    """Refuse (``ValueError``, naming ``what``) data of a test split where training or validation data goes: a model
+    that saw the test instances would be scored on them (docs/design.md §5.2)."""
+    if split in TEST_SPLITS:
+        raise ValueError(f"{what}: {split!r} is a test split; never train or validate on test instances "
+                         f"(use train or val)")
 
 
 def step_budget(category: str) -> int:

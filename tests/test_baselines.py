@@ -1,4 +1,5 @@
 """Learned manipulation baselines: interaction collection, the inverse and Where2Act-style models, the SB3 agent."""
+import json
 import shutil
 from dataclasses import asdict
 
@@ -82,6 +83,21 @@ def test_collection_reruns_a_truncated_episode_file(interactions, tmp_path, caps
 def test_collection_refuses_another_configuration(interactions):
     with pytest.raises(SystemExit, match="different configuration"):
         collect.collect(interactions, episodes=3, steps=2, seed=5, **TINY)
+
+
+def test_collection_and_training_refuse_test_splits(interactions, tmp_path):
+    for split in ("test_seen", "test_unseen"):
+        with pytest.raises(SystemExit, match=f"--split: '{split}' is a test split; never train") as exc:
+            collect.main(["--split", split, "--episodes", "1", "--out", str(tmp_path / split)])
+        assert "\n" not in str(exc.value.code) and not (tmp_path / split).exists()
+    leaked = tmp_path / "leaked"
+    shutil.copytree(interactions, leaked)  # as if collected on a test split
+    config = json.loads((leaked / "collect_config.json").read_text())
+    (leaked / "collect_config.json").write_text(json.dumps({**config, "split": "test_unseen"}))
+    for main in (inverse_train.main, where2act_train.main):
+        with pytest.raises(SystemExit, match=r"leaked/collect_config.json: 'test_unseen' is a test split"):
+            main(["--data", str(interactions), str(leaked), "--out", str(tmp_path / "run"), "--steps", "1"])
+    assert not (tmp_path / "run").exists()
 
 
 def test_loading_interactions_labels_motion(interactions, tmp_path):
