@@ -75,6 +75,11 @@ class SuctionGripper:
 
 
 def clip_displacement(u: np.ndarray, max_norm: float = MAX_DISPLACEMENT) -> np.ndarray:
-    """Scale ``u`` down to ``max_norm`` if it is longer."""
+    """Scale ``u`` down to ``max_norm`` if it is longer. A finite but huge drag (1e200 m) is clipped like any other:
+    its squares would overflow the norm to inf and the drag to nothing, so it is first shortened (to a length of
+    2-3.5 times ``max_norm``, still clipped)."""
+    largest = float(np.max(np.abs(u)))
+    if largest > 1e100 * max_norm:
+        u = u * (2.0 * max_norm / largest)
     norm = float(np.linalg.norm(u))
     return u if norm <= max_norm else u * (max_norm / norm)

@@ -285,3 +285,17 @@ def test_malformed_episode_specs_give_clear_errors(door_env, bad, message):
     door_env.reset(seed=3)
     with pytest.raises(ValueError, match=message):
         door_env.reset(options={"episode": bad})
+
+
+def test_a_huge_finite_displacement_is_clipped_like_any_long_one(door_env):
+    u = door_env.unwrapped
+    moved = []
+    for length in (1.0, 1e200):  # both beyond the 0.3 m limit; 1e200 overflowed the norm to a drag of nothing
+        obs, _ = door_env.reset(seed=4)
+        action = OraclePolicy(door_env).act(obs).astype(np.float64)
+        action[3:] *= length / np.linalg.norm(action[3:])
+        door_env.step(action)
+        moved.append(u.world.qpos().copy())
+    np.testing.assert_array_equal(moved[0], moved[1])
+    obs, _ = door_env.reset(seed=4)
+    assert not np.array_equal(moved[0], u.world.qpos())  # the drag moved the door
