@@ -31,7 +31,7 @@ from baselines.directions import NUM_DIRECTIONS, fibonacci_sphere
 from common.jobs import Worker, finished_file, prepare_folder, run_tasks, shard_tasks
 from envs.assets.loader import assets_digest
 from envs.categories import SPLITS, check_training_split
-from envs.cli import parse_resolution, parse_shard
+from envs.cli import parse_resolution, parse_shard, positive_int
 
 MOVABLE_POINT_PROB = 0.8
 LENGTH_RANGE = (0.05, 0.3)  # m; up to the env's drag limit
@@ -189,14 +189,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="train", choices=SPLITS,
                    help="env split to interact with; test splits are refused (default: %(default)s)")
     p.add_argument("--out", required=True, help="output folder (one .npz per episode)")
-    p.add_argument("--episodes", type=int, required=True, help="number of episodes (indices 0..N-1)")
-    p.add_argument("--steps", type=int, default=4, help="random interactions per episode (default: %(default)s)")
+    p.add_argument("--episodes", type=positive_int, required=True, help="number of episodes (indices 0..N-1)")
+    p.add_argument("--steps", type=positive_int, default=4, help="random interactions per episode (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="base seed (default: %(default)s)")
-    p.add_argument("--num-points", type=int, default=DEFAULT_NUM_POINTS, help="points per cloud (default: %(default)s)")
+    p.add_argument("--num-points", type=positive_int, default=DEFAULT_NUM_POINTS, help="points per cloud (default: %(default)s)")
     p.add_argument("--camera-resolution", type=parse_resolution, default=DEFAULT_RESOLUTION,
                    help="camera WxH (default: 320x240)")
     p.add_argument("--shard", type=parse_shard, help="collect only episodes i, i+n, ... (i/n), for job arrays")
-    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: %(default)s)")
+    p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
     p.add_argument("--asset-root", help="PartNet-Mobility tree for the env, as its asset_root (default: the bundled "
                                         "assets); train only on train-category instances")
     return p
@@ -204,8 +204,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
-    if args.episodes < 1 or args.steps < 1:
-        raise SystemExit("--episodes and --steps must be positive")
     try:
         collect(args.out, args.split, args.episodes, args.steps, args.seed, args.num_points, args.camera_resolution,
                 args.shard, args.workers, args.asset_root)

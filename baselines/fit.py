@@ -27,6 +27,7 @@ from common.distributed import Distributed
 from common.precision import PRECISIONS
 from common.training import Schedule, TrainingJob, previous_run, train
 from envs.categories import check_training_split
+from envs.cli import STEPS, positive_int
 
 VAL_EVERY_NTH_EPISODE = 20  # episodes e with e % 20 == 0 are held out for validation
 
@@ -70,18 +71,18 @@ def fit_parser(doc: str, num_points: int) -> argparse.ArgumentParser:
                    help="interaction folders written by baselines.collect (several: their episodes together, e.g. "
                         "the bundled assets' and a PartNet-Mobility tree's train split)")
     p.add_argument("--out", required=True, help="run folder (best.pt, last.pt, log.csv)")
-    p.add_argument("--steps", type=int, default=d.steps, help="optimizer steps (default: %(default)s)")
-    p.add_argument("--batch-size", type=int, default=d.batch_size, help="default: %(default)s")
+    p.add_argument("--steps", type=STEPS, default=d.steps, help="optimizer steps (default: %(default)s)")
+    p.add_argument("--batch-size", type=positive_int, default=d.batch_size, help="default: %(default)s")
     p.add_argument("--lr", type=float, default=d.lr, help="Adam learning rate (default: %(default)s)")
-    p.add_argument("--val-every", type=int, default=d.val_every, help="steps between validations and saves")
-    p.add_argument("--num-points", type=int, default=num_points, help="points per cloud (default: %(default)s)")
+    p.add_argument("--val-every", type=positive_int, default=d.val_every, help="steps between validations and saves")
+    p.add_argument("--num-points", type=positive_int, default=num_points, help="points per cloud (default: %(default)s)")
     p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--threads", type=int, default=d.threads, help="torch CPU threads (default: %(default)s)")
+    p.add_argument("--threads", type=positive_int, default=d.threads, help="torch CPU threads (default: %(default)s)")
     p.add_argument("--resume", action="store_true", help="continue OUT/last.pt")
     p.add_argument("--time-limit", type=float, help="stop cleanly (validate, save) after this many minutes")
     p.add_argument("--precision", default=d.precision, choices=PRECISIONS,
                    help="autocast of the loss, as transporter.train's (default: %(default)s)")
-    p.add_argument("--keep-every", type=int, help="also keep the weights every this many steps (OUT/step_<k>.pt)")
+    p.add_argument("--keep-every", type=positive_int, help="also keep the weights every this many steps (OUT/step_<k>.pt)")
     return p
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Callable
 
 
 def parse_shard(text: str) -> tuple[int, int]:
@@ -26,15 +27,26 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return w, h
 
 
-def positive_int(text: str) -> int:
-    """A count that must be at least 1 (episodes per category, workers): 0 or -2 is a typo, never a request."""
-    try:
-        value = int(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from exc
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
+MAX_COUNT = 10**6  # beyond any count the suite takes: 1e12 episodes is a typo that would only run out of memory
+
+
+def count(low: int = 1, high: int = MAX_COUNT) -> Callable[[str], int]:
+    """An argparse type for a count from ``low`` to ``high``: 0 or -1 where a positive count goes is a typo, never a
+    request for a default, and a count no run could finish is refused too, each as one line."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"expected an integer from {low} to {high:,}, got {text!r}") from exc
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be an integer from {low} to {high:,}, got {value:,}")
+        return value
+    parse.__name__ = f"count from {low} to {high}"  # what argparse names in its own messages
+    return parse
+
+
+positive_int = count()  # the usual count (episodes per category, workers, points, ...)
+STEPS = count(high=10**9)  # optimizer or env steps: long runs count further
 
 
 def parse_list(text: str) -> list[str]:

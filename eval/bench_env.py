@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 import envs  # noqa: F401  (registers ArticulatedGoal-v0)
 from envs.categories import ALL_CATEGORIES, TRAIN_CATEGORIES
-from envs.cli import parse_resolution
+from envs.cli import count, parse_resolution, positive_int
 from policies.oracle import OraclePolicy
 
 
@@ -97,8 +97,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--resolutions", default="320x240,640x480",
                         help="comma-separated camera resolutions WxH to time (default: %(default)s)")
-    parser.add_argument("--episodes", type=int, default=19, help="episodes per resolution (default: %(default)s)")
-    parser.add_argument("--endurance", type=int, default=0,
+    parser.add_argument("--episodes", type=positive_int, default=19, help="episodes per resolution (default: %(default)s)")
+    parser.add_argument("--endurance", type=count(low=0), default=0,
                         help="also run this many reset+step cycles and report memory growth (default: off)")
     parser.add_argument("--no-maniskill", action="store_true", help="skip the PushCube-v1 comparison")
     parser.add_argument("--seed", type=int, default=0)

@@ -31,6 +31,8 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
+from envs.cli import count, positive_int  # noqa: E402
+
 PAIR_POINTS = 4096  # points per cloud in the perception sequences (transporter.make_dataset)
 PAPER_CPU_BATCH = 1  # the paper preset needs ≈ 6.4 GB of activations per training sample (docs/paper_notes.md §6.1)
 
@@ -164,18 +166,18 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--presets", default="cpu,paper", help="comma-separated presets (default: %(default)s)")
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default: %(default)s)")
+    p.add_argument("--threads", type=positive_int, default=2, help="torch CPU threads (default: %(default)s)")
     p.add_argument("--device", default=None, help="cpu or cuda (default: cuda if available)")
-    p.add_argument("--pairs", type=int, default=10, help="timed inference pairs per preset (default: %(default)s)")
-    p.add_argument("--train-steps", type=int, default=5, help="timed training steps (default: %(default)s; "
+    p.add_argument("--pairs", type=positive_int, default=10, help="timed inference pairs per preset (default: %(default)s)")
+    p.add_argument("--train-steps", type=positive_int, default=5, help="timed training steps (default: %(default)s; "
                                                                "the paper preset on a CPU always takes 1)")
-    p.add_argument("--batch", type=int, help="training batch (default: the preset's; paper on CPU: 1)")
+    p.add_argument("--batch", type=positive_int, help="training batch (default: the preset's; paper on CPU: 1)")
     p.add_argument("--precision", default="auto", choices=PRECISIONS,
                    help="training autocast, as transporter.train's --precision (default: %(default)s)")
     p.add_argument("--code", nargs="+", default=[str(Path(__file__).resolve().parents[1])],
                    help="checkouts of the project to measure (default: this one)")
-    p.add_argument("--rounds", type=int, default=1, help="interleaved repetitions per checkout (default: %(default)s)")
-    p.add_argument("--profile", type=int, default=0, metavar="N",
+    p.add_argument("--rounds", type=positive_int, default=1, help="interleaved repetitions per checkout (default: %(default)s)")
+    p.add_argument("--profile", type=count(low=0), default=0, metavar="N",
                    help="also print torch.profiler's top N operators of two training steps (default: off)")
     p.add_argument("--out", default="results/bench_transporter.json", help="where to write the figures as JSON")
     args = p.parse_args(argv)

@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script 
 
 from common.jobs import read_jsonl  # noqa: E402
 from envs.categories import TRAIN_CATEGORIES  # noqa: E402
-from envs.cli import parse_list, positive_int  # noqa: E402
+from envs.cli import count, parse_list, positive_int  # noqa: E402
 from eval.run_benchmark import benchmark_splits  # noqa: E402
 from eval.summary import bootstrap_interval, read_episodes, wilson_interval  # noqa: E402
 
@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("--asset-root", required=True, help="the PartNet-Mobility tree (raw or UMPNet layout)")
-    p.add_argument("--episodes-per-category", type=positive_int, default=DEFAULT_EPISODES,
+    p.add_argument("--episodes-per-category", type=count(high=10**4), default=DEFAULT_EPISODES,
                    help=f"manipulation episodes per category, at most {MAX_EPISODES} (default: %(default)s)")
     p.add_argument("--workers", type=positive_int, default=2, help="worker processes per step (default: 2)")
     p.add_argument("--policies", type=parse_list, default=list(POLICIES), help="comma-separated (default: all)")

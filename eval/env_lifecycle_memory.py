@@ -108,13 +108,13 @@ def measure(cycle: Callable[[], None], cycles: int, warmup: int, release_engine:
 
 def main(argv: list[str] | None = None) -> None:
     from envs.cameras import DEFAULT_CAMERA_RESOLUTION
-    from envs.cli import parse_resolution
+    from envs.cli import count, parse_resolution, positive_int
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n")[2],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--subject", choices=SUBJECTS, default="env", help="what each cycle builds (default: %(default)s)")
-    p.add_argument("--cycles", type=int, default=45, help="build/use/close cycles (default: %(default)s)")
-    p.add_argument("--warmup", type=int, default=5, help="cycles left out of the growth figure (default: %(default)s)")
+    p.add_argument("--cycles", type=positive_int, default=45, help="build/use/close cycles (default: %(default)s)")
+    p.add_argument("--warmup", type=count(low=0), default=5, help="cycles left out of the growth figure (default: %(default)s)")
     p.add_argument("--camera-resolution", type=parse_resolution, default=DEFAULT_CAMERA_RESOLUTION,
                    help="camera WxH (default: 640x480, the env's)")
     p.add_argument("--no-reset", action="store_true", help="env: make and close only (nothing is rendered)")

@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
+from envs.cli import count  # noqa: E402
 from eval.perception_pairs import evaluation_pairs  # noqa: E402
 from eval.run_perception import evaluate_pair  # noqa: E402
 from transporter.checkpoint import read_checkpoint  # noqa: E402
@@ -81,7 +82,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("run", type=Path, help="run folder of transporter.train (log.csv, last.pt)")
     p.add_argument("--snapshots", type=Path, help="folder of checkpoints saved during the run (default: none)")
     p.add_argument("--val-data", type=Path, nargs="+", required=True, help="validation sequence folders")
-    p.add_argument("--pairs-per-category", type=int, default=20, help="validation pairs per category (default: 20)")
+    p.add_argument("--pairs-per-category", type=count(high=10**4), default=20, help="validation pairs per category (default: 20)")
     p.add_argument("--out", type=Path, default=Path("docs/transporter_training.png"), help="figure path")
     args = p.parse_args(argv)
     checkpoints = sorted(args.snapshots.glob("*.pt")) if args.snapshots else []

@@ -34,7 +34,7 @@ from common.jobs import (  # noqa: E402
     JsonlLog, Worker, check_config, lock_folder, merge_logs, prepare_folder, run_tasks, shard_tasks)
 from envs.assets.loader import assets_digest, split_categories  # noqa: E402
 from envs.categories import check_categories  # noqa: E402
-from envs.cli import parse_list, parse_resolution, parse_shard, positive_int  # noqa: E402
+from envs.cli import count, parse_list, parse_resolution, parse_shard, positive_int  # noqa: E402
 from envs.episodes import benchmark_seed  # noqa: E402
 from eval.registry import POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry  # noqa: E402
 from eval.summary import write_summary  # noqa: E402
@@ -261,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="all", choices=[*SPLITS, "all"],
                    help="episode split (default: %(default)s = both test splits)")
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
-    p.add_argument("--episodes-per-category", type=positive_int, help="episodes per category (overrides --protocol)")
+    p.add_argument("--episodes-per-category", type=count(high=10**4), help="episodes per category (overrides --protocol)")
     p.add_argument("--protocol", default="quick", choices=sorted(PROTOCOL_EPISODES),
                    help="quick = 10 episodes per category, full = the paper's 100 (default: %(default)s)")
     p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
@@ -269,7 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="benchmark seed: selects the episode set (default: 0)")
     p.add_argument("--camera-resolution", type=parse_resolution,
                    help="override the env's camera resolution, WxH")
-    p.add_argument("--video", type=int, default=0, metavar="N",
+    p.add_argument("--video", type=count(low=0), default=0, metavar="N",
                    help="save GIFs of the first N episodes of each category to OUT/videos (default: none)")
     p.add_argument("--asset-root", help="PartNet-Mobility tree for the env, as its asset_root: raw or UMPNet layout; "
                                         "--split all takes the test splits it has instances of (default: the "

@@ -33,7 +33,7 @@ from baselines.detectors import DETECTORS, DEFAULT_NUM_KEYPOINTS, make_detector 
 from common.jobs import JsonlLog, Worker, prepare_folder, run_tasks  # noqa: E402
 from envs.assets.loader import instances_digest, split_categories  # noqa: E402
 from envs.categories import check_categories  # noqa: E402
-from envs.cli import parse_list  # noqa: E402
+from envs.cli import count, parse_list, positive_int  # noqa: E402
 from eval.perception import RR_THRESHOLDS, pair_metrics, relative_motion  # noqa: E402
 from eval.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs  # noqa: E402
 from policies.base import KeypointDetector  # noqa: E402
@@ -239,11 +239,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", help="model checkpoint for the transporter detector")
     p.add_argument("--split", required=True, choices=SPLITS, help="test split")
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
-    p.add_argument("--pairs-per-category", type=int, default=DEFAULT_PAIRS_PER_CATEGORY,
+    p.add_argument("--pairs-per-category", type=count(high=10**4), default=DEFAULT_PAIRS_PER_CATEGORY,
                    help="evaluation pairs per category (default: %(default)s, the paper's)")
     p.add_argument("--mask", action=argparse.BooleanOptionalAction, default=False,
                    help="give the detector the ground-truth moving-part masks (default: --no-mask)")
-    p.add_argument("--num-keypoints", type=int, default=DEFAULT_NUM_KEYPOINTS,
+    p.add_argument("--num-keypoints", type=positive_int, default=DEFAULT_NUM_KEYPOINTS,
                    help="keypoints per cloud, m (default: %(default)s, the paper's)")
     p.add_argument("--data", help="sequence folder (default: data/perception/<split>)")
     p.add_argument("--asset-root", help="the PartNet-Mobility tree the sequences of --data were made from "
@@ -257,8 +257,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
-    if args.num_keypoints < 1:
-        raise SystemExit(f"--num-keypoints must be positive, got {args.num_keypoints}")
     args.data = args.data or f"data/perception/{args.split}"
     if args.out is None:
         suffix = "" if args.detector == "oracle" else ("-mask" if args.mask else "-nomask")

@@ -189,3 +189,36 @@ def test_the_asset_digest_pins_file_contents_not_just_instance_ids(laptop, tmp_p
     assert changed != digest
     (tree / "1" / "object_meta_info.json").write_text(json.dumps({"scale": 0.5}))
     assert assets_digest(tree, ["train", "val", "test_seen"]) not in (digest, changed)
+
+
+# ----------------------------------------------------------------------------------------- count flags of every CLI
+def _mains():
+    from baselines import collect
+    from baselines.inverse import train as inverse_train
+    from eval import run_perception
+    from transporter import train as transporter_train
+    return {"transporter.train": (transporter_train.main, ["--data", "d", "--val-data", "v", "--out", "o"]),
+            "make_dataset": (make_dataset.main, ["--split", "train", "--out", "o"]),
+            "collect": (collect.main, ["--episodes", "1", "--out", "o"]),
+            "inverse.train": (inverse_train.main, ["--data", "d", "--out", "o"]),
+            "run_benchmark": (run_benchmark.main, ["--policy", "random-action"]),
+            "run_perception": (run_perception.main, ["--detector", "random", "--split", "test_seen"])}
+
+
+@pytest.mark.parametrize("tool, flag, value", [
+    ("transporter.train", "--max-steps", "-1"), ("transporter.train", "--max-steps", "0"),
+    ("transporter.train", "--batch-size", "0"), ("transporter.train", "--workers", "-1"),
+    ("make_dataset", "--workers", "0"), ("make_dataset", "--frames", "1"), ("collect", "--workers", "-1"),
+    ("collect", "--episodes", "0"), ("inverse.train", "--steps", "0"), ("run_benchmark", "--workers", "0"),
+    ("run_benchmark", "--episodes-per-category", "1000000000000"), ("run_perception", "--pairs-per-category", "0"),
+])
+def test_count_flags_refuse_nonpositive_and_absurd_values_in_one_line(tool, flag, value, tmp_path, capsys,
+                                                                      monkeypatch):
+    monkeypatch.chdir(tmp_path)  # whatever a tool would write lands here, and nothing may be written
+    main, required = _mains()[tool]
+    with pytest.raises(SystemExit) as exc:
+        main([*required, flag, value])
+    assert exc.value.code == 2  # argparse's usage error, before any work
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert f"argument {flag}: must be an integer from" in err and f"got {int(value):,}" in err
+    assert not list(tmp_path.iterdir())

@@ -29,7 +29,7 @@ from common.jobs import Worker, finished_file, prepare_folder, run_tasks, shard_
 from envs.assets.loader import AssetInstance, list_instances
 from envs.cameras import DepthCameraRig, sample_points
 from envs.categories import SPLITS
-from envs.cli import parse_resolution, parse_shard
+from envs.cli import count, parse_resolution, parse_shard, positive_int
 from envs.episodes import sample_initial_qpos, sample_yaw
 from envs.scene import ArticulatedScene
 from transporter.sequences import load_sequence, save_sequence, sequence_path
@@ -171,24 +171,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder (files go to OUT/<Category>/<instance>_<k>.npz)")
     p.add_argument("--categories", type=lambda s: s.split(","), help="comma-separated categories (default: all)")
     p.add_argument("--asset-root", help="PartNet-Mobility folder (default: the bundled procedural assets)")
-    p.add_argument("--sequences-per-instance", type=int,
+    p.add_argument("--sequences-per-instance", type=positive_int,
                    help=f"sequences per instance (default per split: {DEFAULT_SEQUENCES_PER_INSTANCE})")
-    p.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help="states per sequence (default: %(default)s)")
-    p.add_argument("--points", type=int, default=DEFAULT_POINTS, help="points per frame (default: %(default)s)")
+    p.add_argument("--frames", type=count(low=2), default=DEFAULT_FRAMES, help="states per sequence (default: %(default)s)")
+    p.add_argument("--points", type=positive_int, default=DEFAULT_POINTS, help="points per frame (default: %(default)s)")
     p.add_argument("--camera-resolution", type=parse_resolution, default=DEFAULT_CAMERA_RESOLUTION,
                    help="camera resolution WxH (default: 640x480, the env's)")
     p.add_argument("--shard", type=parse_shard, help="generate only shard i of n (i/n), for job arrays")
     p.add_argument("--seed", type=int, default=0, help="data seed (default: %(default)s)")
-    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: %(default)s)")
+    p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
     return p
 
 
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
-    if args.points < 1:
-        sys.exit(f"--points must be positive, got {args.points}")
-    if args.frames < 2:
-        sys.exit(f"--frames must be at least 2, got {args.frames}")
     try:
         generate(args)
     except (ValueError, FileNotFoundError) as exc:  # bad categories, asset root or counts: say so, no traceback

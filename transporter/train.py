@@ -33,6 +33,7 @@ from common.checkpoint import CheckpointError
 from common.distributed import Distributed
 from common.precision import PRECISIONS, without_autocast
 from common.training import Schedule, TrainingJob, previous_run, train as run_training
+from envs.cli import STEPS, count, positive_int
 from transporter.checkpoint import FORMAT, build_model, read_checkpoint
 from transporter.config import PRESETS, TransporterConfig, get_preset
 from transporter.dataset import SampleStream, TripletDataset
@@ -162,19 +163,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--val-data", required=True, nargs="+",
                    help="validation sequence folders of the val split, disjoint instances (data/perception/val)")
     p.add_argument("--out", required=True, help="run folder: best.pt, last.pt, log.csv")
-    p.add_argument("--max-steps", type=int, help="optimizer steps (default: the preset's)")
-    p.add_argument("--batch-size", type=int, help="samples per step and process (default: the preset's)")
+    p.add_argument("--max-steps", type=STEPS, help="optimizer steps (default: the preset's)")
+    p.add_argument("--batch-size", type=positive_int, help="samples per step and process (default: the preset's)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
     p.add_argument("--init-from", metavar="CKPT",
                    help="start a new run from the weights of CKPT (same model; fresh optimizer and schedule)")
     p.add_argument("--time-limit", type=float, help="stop cleanly (validate, save) after this many minutes")
-    p.add_argument("--workers", type=int, default=0, help="data-loader worker processes (default: %(default)s)")
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default: %(default)s)")
+    p.add_argument("--workers", type=count(low=0), default=0, help="data-loader worker processes (default: %(default)s)")
+    p.add_argument("--threads", type=positive_int, default=2, help="torch CPU threads (default: %(default)s)")
     p.add_argument("--precision", default="auto", choices=PRECISIONS,
                    help="autocast: auto = bf16 where the GPU or CPU computes it natively, else fp32 (fp16 on older "
                         "GPUs); default: %(default)s")
-    p.add_argument("--log-every", type=int, default=10, help="steps between log rows (default: %(default)s)")
-    p.add_argument("--keep-every", type=int, help="also keep the weights every this many steps (OUT/step_<k>.pt)")
+    p.add_argument("--log-every", type=positive_int, default=10, help="steps between log rows (default: %(default)s)")
+    p.add_argument("--keep-every", type=positive_int, help="also keep the weights every this many steps (OUT/step_<k>.pt)")
     return p
 
 

@@ -34,6 +34,7 @@ from baselines.sb3_agent.agent import (ALGORITHM, TRAIN_RESOLUTION, env_kwargs, 
 from baselines.sb3_agent.learning_curve import plot, read_monitor
 from common.checkpoint import git_commit
 from common.jobs import prepare_folder
+from envs.cli import STEPS, positive_int
 
 # PPO settings for short (4-16 step) episodes on a CPU: small rollouts, a few epochs, a moderate initial std.
 PPO_KWARGS = dict(n_steps=128, batch_size=64, n_epochs=5, learning_rate=3e-4, gamma=0.95, gae_lambda=0.95,
@@ -109,16 +110,14 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--obs-mode", default="pointcloud", choices=["pointcloud", "state"], help="observation mode")
-    p.add_argument("--timesteps", type=int, default=24_000,
+    p.add_argument("--timesteps", type=STEPS, default=24_000,
                    help="env steps in all (default: %(default)s, about an hour on 2 cores for pointcloud)")
-    p.add_argument("--envs", type=int, default=2, help="parallel env processes (default: %(default)s)")
+    p.add_argument("--envs", type=positive_int, default=2, help="parallel env processes (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--save-every", type=int, default=1024, help="steps between checkpoints in OUT/checkpoints")
+    p.add_argument("--save-every", type=STEPS, default=1024, help="steps between checkpoints in OUT/checkpoints")
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument("--resume", action="store_true", help="continue the newest checkpoint of OUT/checkpoints")
     args = p.parse_args(argv)
-    if args.timesteps < 1 or args.envs < 1:
-        raise SystemExit("--timesteps and --envs must be positive")
     train(args.out, args.obs_mode, args.timesteps, args.envs, args.seed, args.save_every, args.resume)
 
 

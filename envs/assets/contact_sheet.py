@@ -20,6 +20,7 @@ from tqdm import tqdm
 from envs.assets.loader import AssetInstance, list_instances
 from envs.cameras import look_at_pose
 from envs.categories import ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES
+from envs.cli import positive_int
 from envs.scene import ArticulatedScene
 
 OPEN_FRACTION = 0.75
@@ -87,7 +88,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--asset-root", default=None, help="PartNet-Mobility root (default: the bundled assets)")
     parser.add_argument("--categories", default=None, help="comma-separated categories (default: all 19)")
-    parser.add_argument("--per-category", type=int, default=3, help="instances (columns) per category")
+    parser.add_argument("--per-category", type=positive_int, default=3, help="instances (columns) per category")
     parser.add_argument("--split", default="default", choices=("default", "all") + SPLITS,
                         help="instances to show; default: test_seen for train categories and test_unseen for test "
                         "categories (the instances a benchmark uses); all: spread over every split")

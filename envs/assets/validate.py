@@ -37,6 +37,7 @@ import numpy as np
 
 from envs.assets.loader import MIN_RANGE, AssetInstance, _check_urdf
 from envs.cameras import DEFAULT_CAMERA_RESOLUTION, DepthCameraRig
+from envs.cli import positive_int
 from envs.scene import (JOINT_DAMPING_PRISMATIC, JOINT_DAMPING_REVOLUTE, SIM_TIMESTEP, ArticulatedScene,
                         LoadedObject)
 
@@ -333,7 +334,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--split", nargs="+", choices=SPLITS, default=list(SPLITS),
                         help="splits to validate (default: all)")
     parser.add_argument("--categories", default=None, help="comma-separated categories (default: all)")
-    parser.add_argument("--limit-per-category", type=int, default=None, metavar="K",
+    parser.add_argument("--limit-per-category", type=positive_int, default=None, metavar="K",
                         help="validate at most K instances per category and split")
     parser.add_argument("--rest-seconds", type=float, default=2.0,
                         help="simulated seconds of the zero-action rest check (default: 2)")
@@ -342,8 +343,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     categories = [c.strip() for c in args.categories.split(",") if c.strip()] if args.categories else None
-    if args.limit_per_category is not None and args.limit_per_category < 1:
-        parser.error("--limit-per-category must be at least 1")
     if categories is not None and args.asset_root is None:
         from envs.categories import ALL_CATEGORIES
         bad = [c for c in categories if c not in ALL_CATEGORIES]
