@@ -123,10 +123,10 @@ def test_resuming_with_another_configuration_is_refused(full_run):
 
 
 @pytest.mark.parametrize("extra, message", [
-    (["--episodes-per-category", "0"], "--episodes-per-category: must be a positive integer, got 0"),
-    (["--episodes-per-category", "-2"], "--episodes-per-category: must be a positive integer, got -2"),
-    (["--workers", "0"], "--workers: must be a positive integer, got 0"),
-    (["--workers", "-3"], "--workers: must be a positive integer, got -3"),
+    (["--episodes-per-category", "0"], "--episodes-per-category: must be an integer from 1 to [0-9,]+, got 0"),
+    (["--episodes-per-category", "-2"], "--episodes-per-category: must be an integer from 1 to [0-9,]+, got -2"),
+    (["--workers", "0"], "--workers: must be an integer from 1 to [0-9,]+, got 0"),
+    (["--workers", "-3"], "--workers: must be an integer from 1 to [0-9,]+, got -3"),
     (["--categories", "door"], "unknown category \\['door'\\].*did you mean 'Door'.*valid categories: .*Door"),
     (["--categories", "Foo"], "unknown category \\['Foo'\\].*valid categories: Refrigerator.*Door"),
     (["--categories", "Door,Foo"], "unknown category \\['Foo'\\]"),
