@@ -177,7 +177,7 @@ def _print_profile(profiles: dict[str, dict]) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from envs.cli import parse_resolution, positive_int
+    from envs.cli import count, parse_resolution, positive_int
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
@@ -185,7 +185,7 @@ def main(argv: list[str] | None = None) -> None:
                         help="comma-separated camera resolutions WxH to time (default: %(default)s)")
     parser.add_argument("--episodes", type=positive_int, default=19,
                         help="episodes per resolution (default: %(default)s)")
-    parser.add_argument("--endurance", type=int, default=0,
+    parser.add_argument("--endurance", type=count(low=0), default=0,
                         help="also run this many reset+step cycles and report memory growth (default: off)")
     parser.add_argument("--profile", action="store_true", help="also print the capture's time per stage")
     parser.add_argument("--code", nargs="+", default=[THIS_CHECKOUT],

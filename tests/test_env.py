@@ -352,3 +352,17 @@ def test_make_vec_async_with_the_default_context_matches_the_sync_vector_env(run
     np.testing.assert_array_equal(got["stepped"], stepped["pointcloud"])
     np.testing.assert_array_equal(got["reward"], reward)
     np.testing.assert_array_equal(got["distance"], info["normalized_distance"])
+
+
+def test_a_huge_finite_displacement_is_clipped_like_any_long_one(door_env):
+    u = door_env.unwrapped
+    moved = []
+    for length in (1.0, 1e200):  # both beyond the 0.3 m limit; 1e200 overflowed the norm to a drag of nothing
+        obs, _ = door_env.reset(seed=4)
+        action = OraclePolicy(door_env).act(obs).astype(np.float64)
+        action[3:] *= length / np.linalg.norm(action[3:])
+        door_env.step(action)
+        moved.append(u.world.qpos().copy())
+    np.testing.assert_array_equal(moved[0], moved[1])
+    obs, _ = door_env.reset(seed=4)
+    assert not np.array_equal(moved[0], u.world.qpos())  # the drag moved the door

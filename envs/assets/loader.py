@@ -11,10 +11,12 @@ them z-up. UMPNet loads them at scale 0.55 (docs/paper_notes.md §8.1); ``object
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import json
 import os
 import re
+import shutil
 import tempfile
 import warnings
 import xml.etree.ElementTree as ET
@@ -24,6 +26,7 @@ from typing import Iterable
 
 import numpy as np
 
+from common.paths import inside, plain_name
 from envs.categories import (ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, categories_for_split, check_categories,
                              procedural_instance_ids)
 
@@ -48,6 +51,8 @@ class AssetInstance:
     meta: dict = field(default_factory=dict, compare=False, hash=False)
     # visual meshes (resolved paths) whose .mtl names a texture that does not exist: loaded untextured
     untextured: tuple[Path, ...] = field(default=(), compare=False, hash=False)
+    # the files that make the instance (URDF, meshes, metadata): what assets_digest hashes
+    files: tuple[Path, ...] = field(default=(), compare=False, hash=False)
 
     @property
     def urdf(self) -> Path:
@@ -73,7 +78,7 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
     urdf = folder / "mobility.urdf"
     if not urdf.is_file():
         raise FileNotFoundError(f"{urdf}: missing (an instance folder needs mobility.urdf)")
-    missing = _check_urdf(urdf)
+    meshes, missing = _check_urdf(urdf)
     for mesh, problem in missing:
         warnings.warn(f"{problem}; {mesh} is loaded untextured", stacklevel=2)
     untextured = tuple(sorted({mesh for mesh, _ in missing}))
@@ -88,17 +93,20 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
             raise ValueError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
     elif category is None:
         raise FileNotFoundError(f"{meta_path}: missing (needed to know the category of a raw PartNet-Mobility id)")
+    info_path = folder / "object_meta_info.json"
+    files = tuple(dict.fromkeys([urdf, *meshes, *(p for p in (meta_path, info_path) if p.is_file())]))
     cat = category or meta.get("model_cat")
     if not cat:
         raise ValueError(f"{meta_path}: no 'model_cat' key")
+    plain_name(cat, f"{meta_path}: field 'model_cat'")  # it names folders and files of every output
     if meta.get("source") == "procedural":
         return AssetInstance(cat, folder.name, folder, "procedural", 1.0, (1.0, 0.0, 0.0, 0.0),
-                             tuple(meta.get("movable_links", [])) or None, meta, untextured)
+                             tuple(meta.get("movable_links", [])) or None, meta, untextured, files)
     scale, quat, movable = PARTNET_SCALE, PARTNET_FRONT_QUAT, None
-    info_path = folder / "object_meta_info.json"
     if info_path.is_file():
         scale, quat, movable = _meta_info_overrides(info_path, scale, quat)
-    return AssetInstance(cat, folder.name, folder, "partnet-mobility", scale, tuple(quat), movable, meta, untextured)
+    return AssetInstance(cat, folder.name, folder, "partnet-mobility", scale, tuple(quat), movable, meta, untextured,
+                         files)
 
 
 def _meta_info_overrides(path: Path, scale: float, quat: tuple) -> tuple[float, tuple, tuple[str, ...] | None]:
@@ -136,10 +144,10 @@ def _meta_info_overrides(path: Path, scale: float, quat: tuple) -> tuple[float, 
     return scale, quat, movable
 
 
-def _check_urdf(urdf: Path) -> list[tuple[Path, str]]:
+def _check_urdf(urdf: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
     """Fail early, naming the file, on XML errors and missing meshes (SAPIEN's own errors are terse). Returns the
-    visual meshes whose material names a missing texture, each with the problem: SAPIEN would load them and then
-    crash in the first ``take_picture``, so they are loaded untextured (``envs.scene``)."""
+    mesh files, and the visual meshes whose material names a missing texture, each with the problem: SAPIEN would
+    load them and then crash in the first ``take_picture``, so they are loaded untextured (``envs.scene``)."""
     try:
         root = ET.parse(urdf).getroot()
     except ET.ParseError as exc:
@@ -148,19 +156,20 @@ def _check_urdf(urdf: Path) -> list[tuple[Path, str]]:
         raise ValueError(f"{urdf}: malformed URDF (root element is <{root.tag}>, expected <robot>)")
     if not root.findall("link"):
         raise ValueError(f"{urdf}: malformed URDF (no <link>)")
-    untextured = []
+    meshes, untextured = [], []
     for mesh in root.iter("mesh"):
         name = mesh.get("filename")
         if not name:
             raise ValueError(f"{urdf}: malformed URDF (<mesh> without filename)")
-        path = urdf.parent / name
+        path = inside(urdf.parent, urdf.parent / name, f"{urdf}: mesh file {name}")
         if not path.is_file():
             raise FileNotFoundError(f"{urdf}: mesh file {name} does not exist")
+        meshes.append(path)
         data = path.read_bytes()
         problem = _mesh_problem(path, data)
         if problem:
             raise ValueError(f"{urdf}: mesh file {name} is not a usable mesh ({problem})")
-        texture_problem = _missing_texture(path, data)
+        texture_problem = _missing_texture(path, data, urdf.parent)
         if texture_problem and path.resolve() not in {m for m, _ in untextured}:
             untextured.append((path.resolve(), texture_problem))
     for joint in root.findall("joint"):
@@ -174,7 +183,7 @@ def _check_urdf(urdf: Path) -> list[tuple[Path, str]]:
                 raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} limit: {exc})") from exc
             if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
                 raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} limits {lo}..{hi})")
-    return untextured
+    return meshes, untextured
 
 
 _OBJ_VERTEX = re.compile(rb"^v\s", re.MULTILINE)
@@ -183,31 +192,43 @@ _OBJ_MTLLIB = re.compile(rb"^mtllib[ \t]+(.+?)[ \t]*$", re.MULTILINE)
 _MTL_MAP = re.compile(r"^[ \t]*(?:map_\w+|bump|disp|decal|norm)[ \t].*?(\S+)[ \t]*$", re.MULTILINE)  # last token
 
 
+_untextured_folder: list[Path] = []  # this process's private folder of untextured copies, made on first use
+
+
 def untextured_copy(mesh: Path) -> Path:
-    """A copy of the OBJ ``mesh`` without its material libraries, in the temporary folder (the user's tree is never
-    written): SAPIEN reads a mesh's textures even when its material is overridden."""
+    """A copy of the OBJ ``mesh`` without its material libraries (SAPIEN reads a mesh's textures even when its
+    material is overridden), in a folder of this process's own (``tempfile.mkdtemp``: no other user can guess or
+    plant its files) removed when the process exits; the user's tree is never written."""
+    if not _untextured_folder:
+        _untextured_folder.append(Path(tempfile.mkdtemp(prefix="articulated_goal_untextured_")))
+        atexit.register(_remove_untextured_folder, _untextured_folder[0], os.getpid())
     stat = mesh.stat()
     key = hashlib.sha1(f"{mesh.resolve()}/{stat.st_size}/{stat.st_mtime_ns}".encode()).hexdigest()[:20]
-    out = Path(tempfile.gettempdir()) / "articulated_goal_untextured" / f"{key}.obj"
+    out = _untextured_folder[0] / f"{key}.obj"
     if not out.is_file():
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{key}.{os.getpid()}.tmp")
-        tmp.write_bytes(re.sub(rb"^(mtllib|usemtl)[ \t].*$", b"", mesh.read_bytes(), flags=re.MULTILINE))
-        os.replace(tmp, out)
+        out.write_bytes(re.sub(rb"^(mtllib|usemtl)[ \t].*$", b"", mesh.read_bytes(), flags=re.MULTILINE))
     return out
 
 
-def _missing_texture(path: Path, data: bytes) -> str | None:
+def _remove_untextured_folder(folder: Path, owner: int) -> None:
+    """At exit of the process that made ``folder``; a forked child that exits leaves its parent's copies alone."""
+    if os.getpid() == owner:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _missing_texture(path: Path, data: bytes, root: Path) -> str | None:
     """The first texture that the material libraries of the OBJ ``path`` (its bytes ``data``) name and that does not
-    exist (or a missing library), as a message naming the file; None when every one exists or it is not an OBJ."""
+    exist (or a missing library), as a message naming the file; None when every one exists or it is not an OBJ.
+    A library or texture outside the instance folder ``root`` is a ``ValueError``."""
     if path.suffix.lower() != ".obj":
         return None
     for lib in _OBJ_MTLLIB.findall(data):
-        mtl = path.parent / lib.decode("utf-8", "replace")
+        name = lib.decode("utf-8", "replace")
+        mtl = inside(root, path.parent / name, f"{path}: material library {name}")
         if not mtl.is_file():
             return f"{path}: material library {mtl.name} does not exist"
         for texture in _MTL_MAP.findall(mtl.read_text(errors="replace")):
-            if not (mtl.parent / texture).is_file():
+            if not inside(root, mtl.parent / texture, f"{mtl}: texture {texture}").is_file():
                 return f"{mtl}: texture {texture} does not exist"
     return None
 
@@ -276,13 +297,27 @@ def instances_digest(names: Iterable[str]) -> str:
 
 
 def assets_digest(asset_root: str | Path | None, splits: Iterable[str]) -> str | None:
-    """:func:`instances_digest` of the instances of ``splits`` under ``asset_root``; None for the bundled assets,
-    whose instances the code fixes."""
+    """:func:`instances_digest` of the instances of ``splits`` under ``asset_root`` and of their contents (the size and
+    hash of each file an instance is made of), so another tree with the same ids is another configuration; None for
+    the bundled assets, whose instances the code fixes."""
     if asset_root is None:
         return None
     by_cat = scan_root(asset_root)
-    return instances_digest(f"{split}/{c}/{i.instance}" for split in splits for c in by_cat
-                            for i in user_split(by_cat[c], c, split))
+    return instances_digest(f"{split}/{c}/{i.instance}:" + ",".join(
+        f"{f.relative_to(i.folder)}={_file_digest(f)}" for f in i.files)
+        for split in splits for c in by_cat for i in user_split(by_cat[c], c, split))
+
+
+_file_digests: dict[tuple[str, int, int], str] = {}  # (absolute path, size, mtime_ns) -> size and hash
+
+
+def _file_digest(path: Path) -> str:
+    """``<size>:<sha256>`` of a file, hashed once per process while its size and mtime stay the same."""
+    stat = path.stat()
+    key = (os.path.abspath(path), stat.st_size, stat.st_mtime_ns)
+    if key not in _file_digests:
+        _file_digests[key] = f"{stat.st_size}:{hashlib.sha256(path.read_bytes()).hexdigest()}"
+    return _file_digests[key]
 
 
 def _check_categories(requested, valid: tuple[str, ...], where: str) -> tuple[str, ...]:

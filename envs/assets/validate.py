@@ -9,8 +9,8 @@ An instance is valid when
     ``DRIVE_SECONDS`` of simulated time;
 (d) it has at least one movable joint;
 (e) it renders through the env's three cameras (``envs.cameras``, at the env's default resolution) and they see at
-    least ``MIN_VISIBLE_POINTS`` points of it. A mesh whose material names a missing texture is loaded untextured
-    (``envs.assets.loader``); the report lists it under ``untextured``.
+    least ``MIN_VISIBLE_POINTS`` points of it, and some of every part a movable joint moves. A mesh whose material
+    names a missing texture is loaded untextured (``envs.assets.loader``); the report lists it under ``untextured``.
 
 A bad instance never raises: loader errors (``ValueError``/``FileNotFoundError`` naming the file) and SAPIEN errors
 become a failed :class:`ValidationReport` carrying the message.
@@ -37,6 +37,7 @@ import numpy as np
 
 from envs.assets.loader import MIN_RANGE, AssetInstance, _check_urdf
 from envs.cameras import DEFAULT_CAMERA_RESOLUTION, DepthCameraRig
+from envs.cli import positive_int
 from envs.scene import (JOINT_DAMPING_PRISMATIC, JOINT_DAMPING_REVOLUTE, SIM_TIMESTEP, ArticulatedScene,
                         LoadedObject)
 
@@ -100,7 +101,7 @@ def validate_instance(instance: AssetInstance, rest_seconds: float = 2.0,
             scene = ArticulatedScene(lights=False)
         try:
             # the loader's checks name the file and the problem; SAPIEN's are terse
-            report.untextured = [problem for _, problem in _check_urdf(instance.urdf)]
+            report.untextured = [problem for _, problem in _check_urdf(instance.urdf)[1]]
             obj = scene.load(instance, yaw=0.0)  # (a), and (d): load refuses an object without a movable joint
         except (ValueError, FileNotFoundError, RuntimeError) as exc:
             report.problems.append(f"load: {exc}")
@@ -133,7 +134,29 @@ def _render_check(scene: ArticulatedScene, obj: LoadedObject, report: Validation
         report.problems.append(f"render: the env's cameras see {report.visible_points} points of the object "
                                f"(needs {MIN_VISIBLE_POINTS}; is it outside their view, or without visual meshes?)")
         return False
+    unseen = _unseen_parts(obj, cloud.link_index)
+    if unseen:  # a part may hide inside the object at rest (a dishwasher's rack): look again with it opened
+        rest = scene.qpos()
+        for end in (1, 0):  # every joint at its upper, then its lower limit, where finite
+            scene.set_qpos(np.where(np.isfinite(obj.limits[:, end]), obj.limits[:, end], rest))
+            seen = _rigs[scene].capture(obj.link_index_of_entity).link_index
+            unseen = [i for i in unseen if i in _unseen_parts(obj, seen)]
+        scene.set_qpos(rest)
+    joints = obj.articulation.get_active_joints()
+    for i in unseen:  # a target part nobody sees: no policy could find what it must move
+        link = obj.links[obj.link_of_joint[i]].name
+        report.problems.append(f"render: the env's cameras see no point of link {link!r}, which joint {i} "
+                               f"({joints[i].name}) moves, at rest or with every joint at a limit (has it no visual "
+                               f"mesh?)")
     return True
+
+
+def _unseen_parts(obj: LoadedObject, link_index: np.ndarray) -> list[int]:
+    """The movable joints none of whose moving links (the joint's child and what it carries) has a point among the
+    points labelled ``link_index``."""
+    labelled = set(np.unique(link_index).tolist())
+    return [i for i in obj.movable_joints
+            if not any(obj.moves_with(k, obj.link_of_joint[i]) for k in labelled)]
 
 
 def validate_loaded(scene: ArticulatedScene, obj: LoadedObject, rest_seconds: float = 2.0,
@@ -311,7 +334,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--split", nargs="+", choices=SPLITS, default=list(SPLITS),
                         help="splits to validate (default: all)")
     parser.add_argument("--categories", default=None, help="comma-separated categories (default: all)")
-    parser.add_argument("--limit-per-category", type=int, default=None, metavar="K",
+    parser.add_argument("--limit-per-category", type=positive_int, default=None, metavar="K",
                         help="validate at most K instances per category and split")
     parser.add_argument("--rest-seconds", type=float, default=2.0,
                         help="simulated seconds of the zero-action rest check (default: 2)")
@@ -320,8 +343,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     categories = [c.strip() for c in args.categories.split(",") if c.strip()] if args.categories else None
-    if args.limit_per_category is not None and args.limit_per_category < 1:
-        parser.error("--limit-per-category must be at least 1")
     if categories is not None and args.asset_root is None:
         from envs.categories import ALL_CATEGORIES
         bad = [c for c in categories if c not in ALL_CATEGORIES]
