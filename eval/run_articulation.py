@@ -24,15 +24,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
-from baselines.detectors import DEFAULT_NUM_KEYPOINTS, DETECTORS, make_detector  # noqa: E402
+from baselines.detectors import make_detector  # noqa: E402
 from baselines.joint_from_points import estimate_joint_from_difference  # noqa: E402
-from common.jobs import JsonlLog, Worker, prepare_folder, run_tasks  # noqa: E402
+from common.jobs import JsonlLog, Worker, config_digest, prepare_folder, run_tasks  # noqa: E402
 from envs.assets.loader import split_categories  # noqa: E402
 from envs.categories import check_categories  # noqa: E402
-from envs.cli import parse_list, positive_int  # noqa: E402
 from eval.articulation import joint_errors, true_joint  # noqa: E402
 from eval.perception_pairs import EvalPair, evaluation_pairs  # noqa: E402
-from eval.run_perception import SPLITS, _sequence, check_data, evaluate_pair  # noqa: E402
+from eval.run_perception import _sequence, add_pair_arguments, check_data, evaluate_pair  # noqa: E402
 from policies.base import KeypointDetector  # noqa: E402
 from policies.joint_estimation import estimate_joint  # noqa: E402
 
@@ -110,8 +109,8 @@ def run(args: argparse.Namespace) -> Path:
     config = {"detector": args.detector, "checkpoint": args.checkpoint, "split": args.split,
               "num_keypoints": args.num_keypoints, "seed": args.seed, "pair_seed": args.pair_seed,
               "data": str(root), "categories": categories, "pairs_per_category": args.pairs_per_category}
-    prepare_folder(out, config, GUARDED)
-    log = JsonlLog(out / "pairs.jsonl")
+    prepare_folder(out, config, GUARDED, log="pairs.jsonl")
+    log = JsonlLog(out / "pairs.jsonl", config_digest(config, GUARDED))  # each record pins the configuration
     todo = [p for p in pairs if p.key not in log.keys()]
     print(f"joint estimation, {args.detector} keypoints on {args.split}: {len(pairs)} pairs, "
           f"{len(pairs) - len(todo)} already done -> {out}")
@@ -130,17 +129,7 @@ def run(args: argparse.Namespace) -> Path:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    p.add_argument("--detector", required=True, choices=DETECTORS, help="keypoint detector whose keypoints are read")
-    p.add_argument("--checkpoint", help="model checkpoint for the transporter detector")
-    p.add_argument("--split", required=True, choices=SPLITS, help="test split")
-    p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
-    p.add_argument("--pairs-per-category", type=positive_int, default=DEFAULT_PAIRS_PER_CATEGORY,
-                   help="evaluation pairs per category (default: %(default)s)")
-    p.add_argument("--num-keypoints", type=positive_int, default=DEFAULT_NUM_KEYPOINTS,
-                   help="keypoints per cloud (default: %(default)s, the paper's)")
-    p.add_argument("--data", help="sequence folder (default: data/perception/<split>)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the detector's random draws (default: 0)")
-    p.add_argument("--pair-seed", type=int, default=0, help="seed that selects the evaluation pairs (default: 0)")
+    add_pair_arguments(p, DEFAULT_PAIRS_PER_CATEGORY)
     p.add_argument("--out", help="results folder (default: results/articulation/<split>/<detector>)")
     return p
 
@@ -151,8 +140,8 @@ def main(argv: list[str] | None = None) -> None:
     args.out = args.out or f"results/articulation/{args.split}/{args.detector}"
     try:
         run(args)
-    except (NotImplementedError, FileNotFoundError) as exc:
-        raise SystemExit(str(exc)) from exc
+    except FileNotFoundError as exc:  # no sequences where --data points
+        raise SystemExit(f"error: {exc}") from None
 
 
 if __name__ == "__main__":

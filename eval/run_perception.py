@@ -234,25 +234,31 @@ def run(args: argparse.Namespace) -> Path:
     return out
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+def add_pair_arguments(p: argparse.ArgumentParser, pairs_per_category: int) -> None:
+    """The arguments that pick a detector and the evaluation pairs, shared by the tools that score detections on
+    the perception pairs (this one and ``eval/run_articulation.py``)."""
     p.add_argument("--detector", required=True, choices=DETECTORS, help="keypoint detector to evaluate")
     p.add_argument("--checkpoint", help="model checkpoint for the transporter detector")
     p.add_argument("--split", required=True, choices=SPLITS, help="test split")
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
-    p.add_argument("--pairs-per-category", type=count(high=10**4), default=DEFAULT_PAIRS_PER_CATEGORY,
-                   help="evaluation pairs per category (default: %(default)s, the paper's)")
-    p.add_argument("--mask", action=argparse.BooleanOptionalAction, default=False,
-                   help="give the detector the ground-truth moving-part masks (default: --no-mask)")
+    p.add_argument("--pairs-per-category", type=count(high=10**4), default=pairs_per_category,
+                   help="evaluation pairs per category (default: %(default)s)")
     p.add_argument("--num-keypoints", type=positive_int, default=DEFAULT_NUM_KEYPOINTS,
                    help="keypoints per cloud, m (default: %(default)s, the paper's)")
     p.add_argument("--data", help="sequence folder (default: data/perception/<split>)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the detector's random draws (default: 0)")
+    p.add_argument("--pair-seed", type=int, default=0, help="seed that selects the evaluation pairs (default: 0)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    add_pair_arguments(p, DEFAULT_PAIRS_PER_CATEGORY)  # the paper's 100
+    p.add_argument("--mask", action=argparse.BooleanOptionalAction, default=False,
+                   help="give the detector the ground-truth moving-part masks (default: --no-mask)")
     p.add_argument("--asset-root", help="the PartNet-Mobility tree the sequences of --data were made from "
                                         "(make_dataset's --asset-root; checked against their config.json) and "
                                         "whose categories are scored (default: the bundled assets)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the detector's random draws (default: 0)")
-    p.add_argument("--pair-seed", type=int, default=0, help="seed that selects the evaluation pairs (default: 0)")
     p.add_argument("--out", help="results folder (default: results/perception/<split>/<detector>[-mask])")
     return p
 
