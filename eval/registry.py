@@ -15,6 +15,7 @@ from typing import Any, Callable
 
 import gymnasium as gym
 
+from baselines.detectors.corrupted import Corruption
 from common.resources import shipped_checkpoint
 from policies.base import Policy
 from policies.keypoint import DEFAULT_GAIN, PAPER_GAIN
@@ -62,10 +63,18 @@ def _keypoint_with(detector_name: str, env, checkpoint, seed):
     return KeypointPolicy(make_detector(detector_name, seed=seed))
 
 
-def _oracle_keypoints(env, checkpoint, seed):
+def _oracle_keypoints(plus: bool, corruption: Corruption | None, env, checkpoint, seed):
+    """The keypoint policy (``plus``: ``keypoint+``) on ground-truth keypoints, corrupted by ``corruption``."""
     from baselines.detectors.oracle import GroundTruthKeypoints
+    detector = GroundTruthKeypoints(env, seed=seed)
+    if corruption is not None:
+        from baselines.detectors.corrupted import CorruptedDetector
+        detector = CorruptedDetector(detector, corruption, seed)
+    if plus:
+        from policies.keypoint_plus import KeypointPlusPolicy
+        return KeypointPlusPolicy(detector, seed=seed)
     from policies.keypoint import KeypointPolicy
-    return KeypointPolicy(GroundTruthKeypoints(env, seed=seed))
+    return KeypointPolicy(detector)
 
 
 def _load_transporter(checkpoint):
@@ -127,7 +136,9 @@ POLICIES: dict[str, PolicyEntry] = {
                                            f"keypoint+ without its {name} element", _load_transporter)
        for name in Options.names()},
     "oracle": PolicyEntry(_oracle, {"privileged": True}, "ground-truth articulation (upper bound)"),
-    "oracle-kp": PolicyEntry(_oracle_keypoints, {}, "the keypoint policy on ground-truth keypoints"),
+    "oracle-kp": PolicyEntry(partial(_oracle_keypoints, False, None), {},
+                             "the keypoint policy on ground-truth keypoints"),
+    "oracle-kp+": PolicyEntry(partial(_oracle_keypoints, True, None), {}, "keypoint+ on ground-truth keypoints"),
     "random-kp": PolicyEntry(partial(_keypoint_with, "random"), {}, "the keypoint policy on random keypoints"),
     "iss-kp": PolicyEntry(partial(_keypoint_with, "iss"), {}, "the keypoint policy on ISS+FPFH keypoints"),
     "inverse": PolicyEntry(partial(_learned, "inverse", "inverse.pt"), {},
@@ -167,10 +178,22 @@ def register_policy(name: str, factory: PolicyFactory, env_kwargs: dict | None =
     return entry
 
 
+# Ground-truth keypoint policies that take a corruption suffix: "oracle-kp@sigma=0.02", "oracle-kp+@swap=0.33".
+CORRUPTIBLE = ("oracle-kp", "oracle-kp+")
+CORRUPTED_NAMES = "oracle-kp@CORRUPTION, oracle-kp+@CORRUPTION (CORRUPTION: sigma=M,swap=F,drop=F)"
+
+
 def policy_entry(name: str) -> PolicyEntry:
-    if name not in POLICIES:
-        raise ValueError(f"unknown policy {name!r}; valid policies: {', '.join(POLICIES)}")
-    return POLICIES[name]
+    """The entry of ``name``: a registered policy, or a ground-truth keypoint policy of ``CORRUPTIBLE`` with a
+    corruption suffix ``@sigma=0.02,swap=0.2,drop=0.1`` (``baselines.detectors.corrupted.Corruption.parse``)."""
+    if name in POLICIES:
+        return POLICIES[name]
+    base, at, suffix = name.partition("@")
+    if at and base in CORRUPTIBLE:
+        corruption = Corruption.parse(suffix)  # ValueError naming the bad item
+        return PolicyEntry(partial(_oracle_keypoints, base == "oracle-kp+", corruption), {},
+                           f"{POLICIES[base].description}, corrupted ({corruption.label()})")
+    raise ValueError(f"unknown policy {name!r}; valid policies: {', '.join(POLICIES)}, {CORRUPTED_NAMES}")
 
 
 def build_policy(entry: PolicyEntry, env: gym.Env, checkpoint: str | None = None, seed: int = 0) -> Policy:
