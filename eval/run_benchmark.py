@@ -6,6 +6,8 @@
     python eval/run_benchmark.py --policy oracle --shard 0/4 --out results/oracle-s0   # one job of an array
     python eval/run_benchmark.py --merge results/oracle-s0 results/oracle-s1 ... --out results/oracle
     python eval/run_benchmark.py --compare results/oracle results/keypoint --out results/comparison
+    python eval/run_benchmark.py --policy keypoint --keypoint-diagnostics --out results/benchmark/keypoint-diag
+    python eval/run_benchmark.py --policy oracle-kp@sigma=0.02 --keypoint-diagnostics   # noisy ground truth
 
 Episodes are the same for every policy: episode i of (split, category) is drawn from a seed fixed by
 (--seed, split, category, i) among the category's instances (of an asset tree: those whose digest the folder's
@@ -14,7 +16,16 @@ resumes where it stopped; ``OUT/summary.md`` and ``OUT/summary.csv`` hold the pe
 of exactly the episodes this command asked for (a narrower rerun into a folder of a larger run reuses the finished
 episodes and reports only its own). A folder takes one run at a time.
 ``--record DIR`` also saves every episode (observations, actions, rewards, infos and a GIF) with
-``envs.recording.RecordEpisode``. From Python: :func:`run_benchmark`, with policies of your own added by
+``envs.recording.RecordEpisode``. ``--keypoint-diagnostics`` adds to each step of a keypoint policy's records the
+error of the keypoints it acted on against the simulator's ground truth, and their episode means
+(``eval/keypoint_diagnostics.py``); it only observes, so the episodes stay the same.
+
+Ground-truth keypoints with controlled errors (the error-to-success curve, ``eval/keypoint_noise.py``): the policy
+names ``oracle-kp@CORRUPTION`` (the paper's rules) and ``oracle-kp+@CORRUPTION`` (``keypoint+``), CORRUPTION a
+comma-separated list of ``sigma=M`` (isotropic Gaussian noise, metres per coordinate, on both clouds' keypoints),
+``swap=F`` (a fraction of the keypoints exchange their goal positions in pairs) and ``drop=F`` (a fraction replaced
+by random points of each cloud), e.g. ``oracle-kp@sigma=0.02``, ``oracle-kp+@swap=0.33,sigma=0.01``
+(``baselines/detectors/corrupted.py``). From Python: :func:`run_benchmark`, with policies of your own added by
 ``eval.registry.register_policy`` (README, "Use it from Python").
 """
 from __future__ import annotations
@@ -36,7 +47,9 @@ from envs.assets.loader import assets_digest, split_categories  # noqa: E402
 from envs.categories import check_categories  # noqa: E402
 from envs.cli import parse_list, parse_resolution, parse_shard, positive_int  # noqa: E402
 from envs.episodes import benchmark_seed  # noqa: E402
-from eval.registry import POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry  # noqa: E402
+from eval.keypoint_diagnostics import EpisodeDiagnostics  # noqa: E402
+from eval.registry import (  # noqa: E402
+    CORRUPTED_NAMES, POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry)
 from eval.summary import write_summary  # noqa: E402
 
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
@@ -93,6 +106,7 @@ class EpisodeWorker(Worker):
     video: int = 0
     video_dir: str | None = None
     record_dir: str | None = None
+    keypoint_diagnostics: bool = False
     envs: dict = field(default_factory=dict, repr=False)
 
     def setup(self) -> None:
@@ -132,23 +146,27 @@ class EpisodeWorker(Worker):
         if index < self.video:
             from eval.video import EpisodeRecorder
             recorder = EpisodeRecorder()
+        diagnostics = EpisodeDiagnostics(env, policy) if self.keypoint_diagnostics else None
         trajectory = [info["normalized_distance"]]
         per_step = []
         attached = on_target = 0
         done = False
         while not done:
             action = policy.act(obs)
+            measured = diagnostics.observe(obs) if diagnostics is not None else None  # before the step: its state
             if recorder is not None:
                 recorder.add(obs, action, info, getattr(policy, "last", None))
             obs, _, terminated, truncated, info = env.step(action)
             trajectory.append(info["normalized_distance"])
             per_step.append(step_record(env, info))
+            if diagnostics is not None:
+                per_step[-1]["keypoint_diagnostics"] = measured
             attached += info["attached"]
             on_target += info["on_target_link"]
             done = terminated or truncated
         if recorder is not None:
             recorder.save(Path(self.video_dir) / f"{split}_{category}_{index}.gif")
-        return {"key": task_key(*task), "split": split, "category": category, "index": index,
+        record = {"key": task_key(*task), "split": split, "category": category, "index": index,
                 "instance": info["instance"], "joint_type": info["joint_type"], "policy": self.policy,
                 "success": bool(info["success"]), "success_paper": bool(info["success_paper"]),
                 "normalized_distance": info["normalized_distance"],
@@ -157,13 +175,17 @@ class EpisodeWorker(Worker):
                 "max_steps": info["max_steps"], "attached_steps": attached, "on_target_steps": on_target,
                 "trajectory": trajectory, "per_step": per_step, "wall_s": time.perf_counter() - t0,
                 "spec": spec.to_dict()}
+        if diagnostics is not None:
+            record["keypoint_diagnostics"] = diagnostics.summary()
+        return record
 
 
 def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | None = None,
                   episodes_per_category: int | None = None, protocol: str = "quick", seed: int = 0,
                   workers: int = 1, out: str | Path | None = None, checkpoint: str | None = None,
                   shard: tuple[int, int] | None = None, camera_resolution: tuple[int, int] | None = None,
-                  asset_root: str | None = None, video: int = 0, record: str | Path | None = None) -> list[dict]:
+                  asset_root: str | None = None, video: int = 0, record: str | Path | None = None,
+                  keypoint_diagnostics: bool = False) -> list[dict]:
     """Run ``policy`` (a name of ``eval.registry``, built-in or registered) on the benchmark episodes; returns the
     summary rows (per category, then the train/test/all means) that ``OUT/summary.md`` tabulates.
 
@@ -171,7 +193,9 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     (quick = 10, full = 100); ``out`` defaults to ``results/benchmark/<policy>`` and resumes an interrupted run of
     the same configuration; ``asset_root`` is the env's (a PartNet-Mobility folder, None for the bundled assets);
     ``video`` GIFs of the first N episodes per category go to ``OUT/videos``; ``record`` is a folder for
-    ``envs.recording`` files of every episode. Bad arguments, and a checkpoint the policy cannot use, raise
+    ``envs.recording`` files of every episode; ``keypoint_diagnostics`` records the errors of a keypoint policy's
+    keypoints against the ground truth per step and per episode (``eval/keypoint_diagnostics.py``; a policy
+    without a decision to measure raises ``ValueError`` in its first episode). Bad arguments, and a checkpoint the policy cannot use, raise
     ``ValueError`` before anything is written; a folder that another run holds or is using, ``SystemExit``.
     """
     entry = policy_entry(policy)
@@ -193,7 +217,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     entry.check_checkpoint(policy, checkpoint)  # before the folder is touched or an env built: no config left
     config = {"policy": policy, "checkpoint": checkpoint, "splits": splits, "categories": categories,
               "episodes_per_category": per_cat, "seed": seed, "shard": shard, "env_kwargs": env_kwargs,
-              "asset_root": asset_root, "assets": assets_digest(asset_root, splits)}
+              "asset_root": asset_root, "assets": assets_digest(asset_root, splits),
+              "keypoint_diagnostics": bool(keypoint_diagnostics)}
     prepare_folder(out, config, GUARDED, shard=shard)
     log = JsonlLog(out / "episodes.jsonl")
     done = log.keys()
@@ -201,7 +226,7 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     print(f"{policy}: {len(tasks)} episodes ({per_cat} per category, {', '.join(splits)}), "
           f"{len(tasks) - len(todo)} already done, {len(todo)} to run, {workers} worker(s) -> {out}")
     worker = EpisodeWorker(policy, entry, checkpoint, seed, {**env_kwargs, "asset_root": asset_root}, video,
-                           str(out / "videos"), None if record is None else str(record))
+                           str(out / "videos"), None if record is None else str(record), keypoint_diagnostics)
     t0 = time.perf_counter()
     with log:
         for result in run_tasks(worker, todo, workers, "ep",
@@ -248,7 +273,8 @@ def merge(folders: list[str], out: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    p.add_argument("--policy", help=f"policy to evaluate: {', '.join(POLICIES)}")
+    p.add_argument("--policy", help=f"policy to evaluate: {', '.join(POLICIES)}; ground truth with controlled "
+                                    f"errors: {CORRUPTED_NAMES}, e.g. oracle-kp@sigma=0.02 (see below)")
     p.add_argument("--checkpoint", help="model checkpoint for learned policies (default: the shipped one)")
     p.add_argument("--split", default="all", choices=[*SPLITS, "all"],
                    help="episode split (default: %(default)s = both test splits)")
@@ -268,6 +294,9 @@ def build_parser() -> argparse.ArgumentParser:
                                         "bundled assets)")
     p.add_argument("--record", metavar="DIR",
                    help="save every episode (observations, actions, rewards, infos, GIF) to DIR (envs/recording.py)")
+    p.add_argument("--keypoint-diagnostics", action="store_true",
+                   help="record per step the error of the keypoints a keypoint policy acted on against the ground "
+                        "truth (ACKD, ADD, chosen keypoint, suction displacement), and episode means")
     p.add_argument("--out", help="results folder (default: results/benchmark/<policy>)")
     p.add_argument("--merge", nargs="+", metavar="DIR", help="merge these shard folders into --out and exit")
     p.add_argument("--compare", nargs="+", metavar="DIR", help="write a comparison table of these runs and exit")
@@ -288,8 +317,10 @@ def main(argv: list[str] | None = None) -> None:
         return
     if not args.policy:
         parser.error(f"--policy is required; valid policies: {', '.join(POLICIES)}")
-    if args.policy not in POLICIES:
-        parser.error(f"unknown policy {args.policy!r}; valid policies: {', '.join(POLICIES)}")
+    try:
+        policy_entry(args.policy)
+    except ValueError as exc:
+        parser.error(str(exc))
     try:
         split_cats = benchmark_splits(args.split, args.asset_root)
         if args.categories is not None:
@@ -302,7 +333,7 @@ def main(argv: list[str] | None = None) -> None:
                       episodes_per_category=args.episodes_per_category, protocol=args.protocol, seed=args.seed,
                       workers=args.workers, out=args.out, checkpoint=args.checkpoint, shard=args.shard,
                       camera_resolution=args.camera_resolution, asset_root=args.asset_root, video=args.video,
-                      record=args.record)
+                      record=args.record, keypoint_diagnostics=args.keypoint_diagnostics)
     except ValueError as exc:  # one line, no traceback
         raise SystemExit(f"error: {exc}") from None
 
