@@ -15,6 +15,10 @@ Each episode gets one class, tested in this order:
   ``eval/run_benchmark.py`` logged them, keep the classes their trajectory and step counts decide).
 
 ``stalled_end`` counts, whatever the class, the failed episodes whose last ``STALL_STEPS`` steps changed nothing.
+
+Runs with ``--keypoint-diagnostics`` also get ``diagnostics.md`` / ``.csv``: per policy, per category and per class,
+the in-episode keypoint errors (``eval/keypoint_diagnostics.py``) averaged over the episodes that recorded them
+(``DIAGNOSTIC_COLUMNS``); records without them are left out of that table, not of the failure table.
 """
 from __future__ import annotations
 
@@ -24,11 +28,14 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from envs.categories import ALL_CATEGORIES  # noqa: E402
 from envs.metrics import SUCCESS_THRESHOLD  # noqa: E402
+from eval.keypoint_diagnostics import MEDIAN_FIELDS  # noqa: E402
 from eval.summary import read_episodes  # noqa: E402
 
 CLASSES = ("success", "never_held", "overshoot", "gave_up", "out_of_steps", "other", "unknown")
@@ -101,6 +108,64 @@ def table_markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# (column, episode field of ``keypoint_diagnostics``): episodes' means averaged, their median ratios' median taken
+DIAGNOSTIC_COLUMNS = (("ACKD", "ackd"), ("ADD", "add"), ("chosen error", "chosen_error"),
+                      ("direction error °", "flow_direction_error_deg"), ("length ratio", "flow_length_ratio"),
+                      ("drag length ratio", "drag_length_ratio"))
+
+
+def diagnostics_table(records: list[dict]) -> list[dict]:
+    """Rows (policy, ``by`` = "category", "class" or "all", ``group``) with the episodes that recorded keypoint
+    diagnostics and, per ``DIAGNOSTIC_COLUMNS`` field, the mean of the episodes' values (median for the length
+    ratios, as per episode); None where no episode has the field. No rows when no record has diagnostics."""
+    groups: dict[tuple[str, str, str], list[dict]] = {}
+    for r in records:
+        diagnostics = r.get("keypoint_diagnostics")
+        if not diagnostics:
+            continue
+        policy = r.get("policy", "?")
+        for by, group in (("category", r.get("category", "?")), ("class", classify(r)[0]), ("all", "all")):
+            groups.setdefault((policy, by, group), []).append(diagnostics)
+    rank = {**{c: i for i, c in enumerate(ALL_CATEGORIES)}, **{c: i for i, c in enumerate(CLASSES)}}
+    policies = list(dict.fromkeys(p for p, _, _ in groups))
+    rows = []
+    for key in sorted(groups, key=lambda k: (policies.index(k[0]), ("category", "class", "all").index(k[1]),
+                                             rank.get(k[2], len(rank)), k[2])):
+        found = groups[key]
+        row = {"policy": key[0], "by": key[1], "group": key[2], "episodes": len(found)}
+        for _, field in DIAGNOSTIC_COLUMNS:
+            values = [d[field] for d in found if d.get(field) is not None]
+            reduce = np.median if field in MEDIAN_FIELDS else np.mean
+            row[field] = float(reduce(values)) if values else None
+        rows.append(row)
+    return rows
+
+
+def diagnostics_markdown(rows: list[dict]) -> str:
+    header = ["policy", "by", "group", "episodes", *(name for name, _ in DIAGNOSTIC_COLUMNS)]
+    lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
+    for r in rows:
+        cells = ["—" if r[f] is None else f"{r[f]:.3f}" if "deg" not in f else f"{r[f]:.1f}"
+                 for _, f in DIAGNOSTIC_COLUMNS]
+        group = f"**{r['group']}**" if r["by"] == "all" else r["group"]
+        lines.append(f"| {r['policy']} | {r['by']} | {group} | {r['episodes']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_diagnostics(records: list[dict], dest: Path) -> list[dict]:
+    """``diagnostics.md`` and ``diagnostics.csv`` of :func:`diagnostics_table` in ``dest``, when there are rows."""
+    rows = diagnostics_table(records)
+    for stale in (dest / "diagnostics.md", dest / "diagnostics.csv"):  # of an earlier run into ``dest``
+        stale.unlink(missing_ok=True)
+    if rows:
+        (dest / "diagnostics.md").write_text(diagnostics_markdown(rows))
+        with open(dest / "diagnostics.csv", "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    return rows
+
+
 def write_failures(run_dirs: list[str], out: str | Path) -> list[dict]:
     """Classify the episodes of ``run_dirs``; write ``failures.md`` and ``failures.csv`` to ``out``."""
     records = []
@@ -117,6 +182,7 @@ def write_failures(run_dirs: list[str], out: str | Path) -> list[dict]:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+    write_diagnostics(records, dest)
     return rows
 
 
@@ -129,6 +195,10 @@ def main(argv: list[str] | None = None) -> None:
     rows = write_failures(args.runs, args.out)
     print(table_markdown(rows))
     print(f"wrote {Path(args.out) / 'failures.md'}, {Path(args.out) / 'failures.csv'}")
+    diagnostics = Path(args.out) / "diagnostics.md"
+    if diagnostics.is_file():
+        print(diagnostics.read_text())
+        print(f"wrote {diagnostics}, {diagnostics.with_suffix('.csv')}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,8 @@
 """eval/failures.py on a small synthetic run folder: one episode of each class, and an old record without per-step
-fields."""
+fields; the keypoint-diagnostics columns per category and class."""
 import json
+
+import pytest
 
 from eval import failures
 
@@ -61,3 +63,49 @@ def test_table_per_policy_and_joint_type_written_as_markdown_and_csv(tmp_path):
     assert all(sum(r[c] for c in failures.CLASSES) == r["episodes"] for r in rows.values())
     assert (tmp_path / "out" / "failures.md").read_text().startswith("| policy | joint type |")
     assert (tmp_path / "out" / "failures.csv").read_text().splitlines()[0].startswith("policy,joint_type,episodes")
+
+
+def _diagnosed(record, ackd, ratio, category="Microwave", policy="keypoint"):
+    """``record`` with the episode means that --keypoint-diagnostics writes."""
+    return {**record, "category": category, "policy": policy,
+            "keypoint_diagnostics": {"steps": 3, "keypoint_steps": 3, "ackd": ackd, "add": ackd / 2,
+                                     "chosen_error": 2 * ackd, "flow_direction_error_deg": 100 * ackd,
+                                     "flow_length_ratio": ratio, "drag_length_ratio": None}}
+
+
+def test_diagnostic_columns_per_category_and_class_skip_records_without_them(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    records = [_diagnosed(EPISODES["success"], 0.1, 1.0), _diagnosed(EPISODES["overshoot_past"], 0.2, 1.5),
+               _diagnosed(EPISODES["overshoot_away"], 0.4, 3.0, category="Door"),
+               _diagnosed({**EPISODES["success"], "key": "s2"}, 0.3, 9.0, category="Door"),
+               EPISODES["never_held"]]  # an old record: no diagnostics
+    (run / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    out = tmp_path / "out"
+    assert failures.write_failures([str(run)], out)[-1]["episodes"] == 5  # the failure table keeps every record
+    rows = {(r["by"], r["group"]): r for r in failures.diagnostics_table(records)}
+    assert list(rows) == [("category", "Microwave"), ("category", "Door"), ("class", "success"),
+                          ("class", "overshoot"), ("all", "all")]  # benchmark order, then the classes' order
+    assert rows[("all", "all")]["episodes"] == 4  # the record without diagnostics is left out
+    assert rows[("category", "Microwave")]["ackd"] == pytest.approx(0.15)
+    assert rows[("class", "overshoot")]["ackd"] == pytest.approx(0.3)
+    assert rows[("class", "overshoot")]["add"] == pytest.approx(0.15)
+    assert rows[("class", "success")]["chosen_error"] == pytest.approx(0.4)
+    assert rows[("category", "Door")]["flow_direction_error_deg"] == pytest.approx(35)
+    assert rows[("all", "all")]["flow_length_ratio"] == pytest.approx(2.25)  # the median of the episodes' medians
+    assert rows[("all", "all")]["drag_length_ratio"] is None
+    table = (out / "diagnostics.md").read_text()
+    assert table.startswith("| policy | by | group | episodes | ACKD | ADD | chosen error | direction error °")
+    assert "| keypoint | class | overshoot | 2 | 0.300 | 0.150 | 0.600 | 30.0 | 2.250 | — |" in table
+    assert (out / "diagnostics.csv").read_text().splitlines()[0].startswith("policy,by,group,episodes,ackd,add")
+
+
+def test_no_diagnostics_table_without_diagnostics(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "episodes.jsonl").write_text(json.dumps(EPISODES["success"]) + "\n")
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "diagnostics.md").write_text("an earlier run's\n")
+    failures.write_failures([str(run)], tmp_path / "out")
+    assert failures.diagnostics_table([EPISODES["success"]]) == []
+    assert not (tmp_path / "out" / "diagnostics.md").exists()
