@@ -31,14 +31,16 @@ RATES = (("success", "strict"), ("success_paper", "paper rule"))
 
 
 def split_rates(records: list[dict]) -> dict:
-    """Per split group (train / test categories): episodes, each success rate with its Wilson interval, wall s."""
+    """Per split group (train / test categories): episodes, each success rate with its Wilson interval, wall s
+    (NaNs for a group without episodes)."""
     out = {}
     for group in ("train", "test"):
         eps = [r for r in records if (r["category"] in TRAIN_CATEGORIES) == (group == "train")]
-        row = {"episodes": len(eps), "wall_s_per_episode": float(np.mean([r["wall_s"] for r in eps]))}
+        row = {"episodes": len(eps),
+               "wall_s_per_episode": float(np.mean([r["wall_s"] for r in eps])) if eps else float("nan")}
         for key, _ in RATES:
             k = sum(bool(r[key]) for r in eps)
-            row[key] = (k / len(eps), wilson_interval(k, len(eps)))
+            row[key] = (k / len(eps) if eps else float("nan"), wilson_interval(k, len(eps)))
         out[group] = row
     return out
 

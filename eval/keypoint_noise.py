@@ -1,0 +1,245 @@
+"""The error-to-success curve: the keypoint policies on ground-truth keypoints with controlled errors.
+
+Each (policy, corruption level) is one resumable ``eval/run_benchmark.py`` run folder, ``OUT/<policy>@<level>``
+(e.g. ``results/keypoint_noise/oracle-kp@sigma=0.02``), run with ``--keypoint-diagnostics`` on the same benchmark
+episodes for every level. The corruptions (``baselines/detectors/corrupted.py``): isotropic noise of σ metres on
+both clouds' keypoints (``--sigmas``; σ = 0 is the exact oracle every series starts from), and correspondence
+errors, a fraction of the keypoints swapped in pairs (``--swaps``) or dropped for random surface points
+(``--drops``). The plot gives strict and paper-rule success of each policy (``oracle-kp``: the paper's rules,
+``oracle-kp+``: ``keypoint+``) on train and test categories against the in-episode ACKD the level produced (the
+mean over episodes of ``keypoint_diagnostics.ackd``, ``eval/keypoint_diagnostics.py``); ``--mark RUN_DIR`` places a
+run of any keypoint policy recorded with ``--keypoint-diagnostics`` (the shipped Transporter's ``keypoint``) on it.
+
+    python eval/keypoint_noise.py --workers 2                       # the sweep: 20 episodes per category
+    python eval/keypoint_noise.py --mark results/benchmark/keypoint-diag   # ... with the Transporter marked
+    python eval/keypoint_noise.py --sigmas 0,0.04 --swaps "" --drops "" --split test_unseen \\
+        --categories Door,Box --episodes-per-category 1 --camera-resolution 320x240 --out /tmp/kn --plot /tmp/kn.png
+
+Writes ``OUT/sweep.md`` (the markdown table it prints), ``OUT/sweep.json`` and the plot (``--plot``, default
+``docs/keypoint_noise.png``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
+
+from baselines.detectors.corrupted import Corruption  # noqa: E402
+from envs.categories import TRAIN_CATEGORIES  # noqa: E402
+from envs.cli import parse_list, parse_resolution, positive_int  # noqa: E402
+from eval.failures import DIAGNOSTIC_COLUMNS, diagnostics_table  # noqa: E402
+from eval.registry import CORRUPTIBLE  # noqa: E402
+from eval.resolution_study import RATES, split_rates  # noqa: E402
+from eval.run_benchmark import SPLITS, benchmark_splits, episode_tasks, run_benchmark, task_key  # noqa: E402
+from eval.summary import read_episodes  # noqa: E402
+
+DEFAULT_POLICIES = CORRUPTIBLE  # the paper's rules and keypoint+, on ground-truth keypoints
+DEFAULT_SIGMAS = (0.0, 0.01, 0.02, 0.03, 0.05, 0.08)  # m; ACKD ≈ 4σ/√π: 0 to 0.18, the Transporter's pair ACKD 0.11
+DEFAULT_SWAPS = (0.33, 0.67)  # of m = 6 keypoints: one and two pairs on average
+DEFAULT_DROPS = (0.33, 0.67)
+PAPER_SUCCESS = {"train": 0.87, "test": 0.83}  # the paper's manipulation success (docs/paper_notes.md §7)
+GROUPS = ("train", "test")
+
+
+def parse_values(text: str) -> list[float]:
+    """``"0,0.01"`` → [0.0, 0.01]; ``""`` → [] (no level of that kind)."""
+    if not text.strip():
+        return []
+    try:
+        return [float(v) for v in parse_list(text)]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"a comma-separated list of numbers, got {text!r}") from exc
+
+
+def sweep_levels(sigmas: list[float], swaps: list[float], drops: list[float]) -> list[tuple[str, Corruption]]:
+    """(kind, corruption) of every level, each once: ``noise`` per σ, ``swap`` and ``drop`` per fraction (without
+    noise); ``ValueError`` for a value no corruption takes (a negative σ, a fraction outside [0, 1])."""
+    levels = [("noise", Corruption(sigma=s)) for s in sigmas]
+    levels += [("swap", Corruption(swap=f)) for f in swaps] + [("drop", Corruption(drop=f)) for f in drops]
+    seen, out = set(), []
+    for kind, corruption in levels:
+        if corruption not in seen:
+            seen.add(corruption)
+            out.append((kind, corruption))
+    if not out:
+        raise ValueError("no corruption level: give --sigmas, --swaps or --drops")
+    return out
+
+
+def run_row(records: list[dict], policy: str, kind: str, label: str) -> dict:
+    """One point of the curve per group of categories (train, test): the episodes' keypoint errors (the row of all
+    episodes of ``eval.failures.diagnostics_table``, None for a group without episodes) and success rates with
+    their 95% intervals (``eval.resolution_study.split_rates``)."""
+    if not any(r.get("keypoint_diagnostics") for r in records):
+        raise ValueError(f"{policy} {label}: no episode has keypoint diagnostics (run with --keypoint-diagnostics)")
+    groups = split_rates(records)
+    for group, row in groups.items():
+        members = [r for r in records if (r["category"] in TRAIN_CATEGORIES) == (group == "train")]
+        summary = [d for d in diagnostics_table(members) if d["by"] == "all"]
+        row.update({field: summary[0][field] if summary else None for _, field in DIAGNOSTIC_COLUMNS})
+    return {"policy": policy, "kind": kind, "corruption": label, "episodes": len(records), "groups": groups}
+
+
+def asked_records(folder: Path, asked: set[str]) -> list[dict]:
+    """The records of ``folder`` among the episodes ``asked`` (a folder may hold more, of a larger run)."""
+    return [r for r in read_episodes(folder) if r["key"] in asked]
+
+
+def mark_row(run_dir: str, asked: set[str]) -> dict:
+    """A run of any keypoint policy with diagnostics, as a point of the curve, on the sweep's episodes it has."""
+    folder = Path(run_dir)
+    records = asked_records(folder, asked)
+    if not records:
+        raise ValueError(f"{run_dir}: none of the sweep's {len(asked)} episodes (same --seed, splits, categories?)")
+    if len(records) < len(asked):
+        print(f"note: {run_dir} holds {len(records)} of the sweep's {len(asked)} episodes; marked on those")
+    config = folder / "config.json"
+    policy = json.loads(config.read_text())["policy"] if config.is_file() else folder.name
+    return run_row(records, policy, "mark", folder.name)
+
+
+def _cell(value: float | None, digits: int = 3) -> str:
+    return "—" if value is None else f"{value:.{digits}f}"
+
+
+def sweep_table(rows: list[dict]) -> str:
+    """Markdown: per point and group of categories, the in-episode errors and the success rates."""
+    header = ["policy", "corruption", "categories", "episodes", *(name for name, _ in DIAGNOSTIC_COLUMNS),
+              *(f"{title} success" for _, title in RATES)]
+    lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
+    for r in rows:
+        corruption = r["corruption"] if r["kind"] != "mark" else f"**{r['corruption']}** (marked)"
+        for group in GROUPS:
+            g = r["groups"][group]
+            if not g["episodes"]:
+                continue
+            errors = [_cell(g[f], 1 if f.endswith("_deg") else 3) for _, f in DIAGNOSTIC_COLUMNS]
+            rates = [f"{g[key][0]:.2f} [{g[key][1][0]:.2f}, {g[key][1][1]:.2f}]" for key, _ in RATES]
+            lines.append(f"| {r['policy']} | {corruption} | {group} | {g['episodes']} | "
+                         + " | ".join(errors + rates) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_curve(rows: list[dict], path: str | Path) -> Path:
+    """Success (rows: strict, paper rule) against in-episode ACKD, per group of categories (columns), one line
+    per policy and kind of corruption (each through the exact oracle's σ = 0 point), marked runs as stars."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    groups = [g for g in GROUPS if any(r["groups"][g]["episodes"] for r in rows)]
+    fig, axes = plt.subplots(len(RATES), len(groups), figsize=(5.2 * len(groups), 7.5), squeeze=False,
+                             sharex=True, sharey=True)
+    policies = list(dict.fromkeys(r["policy"] for r in rows if r["kind"] != "mark"))
+    colours = dict(zip(policies, ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown")))
+    styles = {"noise": ("-", "o"), "swap": ("--", "s"), "drop": (":", "^")}
+    for i, (key, title) in enumerate(RATES):
+        for j, group in enumerate(groups):
+            ax = axes[i][j]
+            for policy in policies:
+                exact = [r for r in rows if r["policy"] == policy and r["corruption"] == "sigma=0"]
+                for kind, (line, marker) in styles.items():
+                    series = [r for r in rows if r["policy"] == policy and r["kind"] == kind and r not in exact]
+                    if not series and not (kind == "noise" and exact):
+                        continue
+                    points = sorted((r["groups"][group] for r in exact + series if r["groups"][group]["episodes"]),
+                                    key=lambda p: p["ackd"])
+                    ax.plot([p["ackd"] for p in points], [p[key][0] for p in points], line, marker=marker,
+                            color=colours.get(policy, "k"), label=f"{policy}, {kind}")
+            for r in rows:
+                point = r["groups"][group]
+                if r["kind"] == "mark" and point["episodes"]:
+                    ax.plot([point["ackd"]], [point[key][0]], "*", color="k", markersize=14)
+                    ax.annotate(r["policy"], (point["ackd"], point[key][0]), textcoords="offset points",
+                                xytext=(6, -12), fontsize=8)
+            ax.axhline(PAPER_SUCCESS[group], color="0.5", linewidth=1, linestyle="-.")
+            ax.text(0.0, PAPER_SUCCESS[group], f" paper {PAPER_SUCCESS[group]:.2f}", va="bottom", fontsize=8,
+                    color="0.4", transform=ax.get_yaxis_transform())
+            ax.set_title(f"{title} success, {group} categories", fontsize=10)
+            ax.set_ylim(-0.02, 1.02)
+            ax.grid(alpha=0.3)
+            if i == len(RATES) - 1:
+                ax.set_xlabel("in-episode ACKD (m)")
+            if j == 0:
+                ax.set_ylabel("success rate")
+    axes[0][0].legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def sweep(policies: list[str], levels: list[tuple[str, Corruption]], *, split: str = "all",
+          categories: list[str] | None = None, episodes_per_category: int = 20, seed: int = 0, workers: int = 1,
+          out: str | Path = "results/keypoint_noise", camera_resolution: tuple[int, int] | None = None,
+          asset_root: str | None = None) -> tuple[list[dict], set[str]]:
+    """Run (or resume) every (policy, level) folder; returns the curve's rows and the keys of its episodes."""
+    out = Path(out)
+    tasks = episode_tasks(benchmark_splits(split, asset_root), categories, episodes_per_category)
+    asked = {task_key(*t) for t in tasks}
+    rows = []
+    for policy in policies:
+        for kind, corruption in levels:
+            name = f"{policy}@{corruption.label()}"
+            folder = out / name
+            run_benchmark(name, split=split, categories=categories, episodes_per_category=episodes_per_category,
+                          seed=seed, workers=workers, out=folder, camera_resolution=camera_resolution,
+                          asset_root=asset_root, keypoint_diagnostics=True)
+            rows.append(run_row(asked_records(folder, asked), policy, kind, corruption.label()))
+    return rows, asked
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p.add_argument("--sigmas", type=parse_values, default=list(DEFAULT_SIGMAS),
+                   help="noise levels σ, metres per coordinate (default: %(default)s)")
+    p.add_argument("--swaps", type=parse_values, default=list(DEFAULT_SWAPS),
+                   help="fractions of keypoints swapped in pairs (default: %(default)s; \"\" for none)")
+    p.add_argument("--drops", type=parse_values, default=list(DEFAULT_DROPS),
+                   help="fractions of keypoints replaced by random surface points (default: %(default)s)")
+    p.add_argument("--policies", type=parse_list, default=list(DEFAULT_POLICIES),
+                   help="ground-truth keypoint policies to corrupt (default: %(default)s)")
+    p.add_argument("--split", default="all", choices=[*SPLITS, "all"], help="episode split (default: %(default)s)")
+    p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
+    p.add_argument("--episodes-per-category", type=positive_int, default=20,
+                   help="episodes per category, the same for every level (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="benchmark seed (default: %(default)s)")
+    p.add_argument("--workers", type=positive_int, default=1, help="worker processes (default: %(default)s)")
+    p.add_argument("--camera-resolution", type=parse_resolution, help="override the env's camera resolution, WxH")
+    p.add_argument("--asset-root", help="PartNet-Mobility tree for the env (default: the bundled assets)")
+    p.add_argument("--mark", action="append", default=[], metavar="RUN_DIR",
+                   help="a benchmark run folder with --keypoint-diagnostics to place on the curve (repeatable)")
+    p.add_argument("--out", default="results/keypoint_noise", help="results folder (default: %(default)s)")
+    p.add_argument("--plot", default="docs/keypoint_noise.png", help="the figure (default: %(default)s)")
+    args = p.parse_args(argv)
+    for policy in args.policies:
+        if policy not in CORRUPTIBLE:
+            p.error(f"--policies: {policy!r} takes no corruption; valid: {', '.join(CORRUPTIBLE)}")
+    for run_dir in args.mark:
+        if not (Path(run_dir) / "episodes.jsonl").is_file():
+            p.error(f"--mark {run_dir}: not a benchmark run folder (no episodes.jsonl)")
+    try:
+        levels = sweep_levels(args.sigmas, args.swaps, args.drops)
+        rows, asked = sweep(args.policies, levels, split=args.split, categories=args.categories,
+                            episodes_per_category=args.episodes_per_category, seed=args.seed, workers=args.workers,
+                            out=args.out, camera_resolution=args.camera_resolution, asset_root=args.asset_root)
+        rows += [mark_row(run_dir, asked) for run_dir in args.mark]
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    out = Path(args.out)
+    table = sweep_table(rows)
+    (out / "sweep.md").write_text(table)
+    (out / "sweep.json").write_text(json.dumps(rows, indent=1))
+    figure = plot_curve(rows, args.plot)
+    print(table)
+    print(f"wrote {out / 'sweep.md'}, {out / 'sweep.json'}, {figure}")
+
+
+if __name__ == "__main__":
+    main()
