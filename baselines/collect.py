@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from baselines.directions import NUM_DIRECTIONS, fibonacci_sphere
-from common.jobs import Worker, finished_file, prepare_folder, run_tasks, shard_tasks
+from common.jobs import Worker, WorkerDied, finished_file, prepare_folder, run_tasks, shard_tasks
 from envs.assets.loader import assets_digest
 from envs.categories import SPLITS, check_training_split
 from envs.cli import parse_resolution, parse_shard, positive_int
@@ -207,7 +207,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         collect(args.out, args.split, args.episodes, args.steps, args.seed, args.num_points, args.camera_resolution,
                 args.shard, args.workers, args.asset_root)
-    except ValueError as exc:  # a test split, bad categories or asset root: one line, no traceback
+    except (ValueError, WorkerDied) as exc:  # a test split, bad categories or asset root, a killed worker
         raise SystemExit(f"collect: {exc}") from None
 
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.jobs import Worker, finished_file, prepare_folder, run_tasks, shard_tasks
+from common.jobs import Worker, WorkerDied, finished_file, prepare_folder, run_tasks, shard_tasks
 from envs.assets.loader import AssetInstance, list_instances
 from envs.cameras import DepthCameraRig, sample_points
 from envs.categories import SPLITS
@@ -187,7 +187,7 @@ def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     try:
         generate(args)
-    except (ValueError, FileNotFoundError) as exc:  # bad categories, asset root or counts: say so, no traceback
+    except (ValueError, FileNotFoundError, WorkerDied) as exc:  # bad categories, asset root, a killed worker: one line
         sys.exit(f"make_dataset: {exc}")
 
 
