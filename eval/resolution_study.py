@@ -6,8 +6,16 @@ same results for less rendering. Each (resolution, policy) is one resumable ``ev
 ``--resolutions``): a rate agrees when it lies inside the reference's 95% Wilson interval, on both splits, for
 strict and paper-rule success. Wall time per episode is the runs' own (``wall_s`` of each record).
 
+The perception half: ``eval/run_perception.py`` run folders ``PERCEPTION/<W>x<H>/<split>`` on the sequences that
+``transporter.make_dataset --camera-resolution WxH`` made of the same objects and states (same seed), tabulated as
+ACKD and ADD with 95% bootstrap intervals; a resolution agrees when both means lie inside the reference's intervals.
+
     python eval/resolution_study.py --workers 2                           # the README's study, 20 per category
     python eval/resolution_study.py --policies oracle --resolutions 640x480,320x240 --episodes-per-category 2
+    for r in 640x480 320x240; do for s in test_seen test_unseen; do
+      python -m transporter.make_dataset --split $s --camera-resolution $r --out data/resolution/$r/$s
+      python eval/run_perception.py --detector transporter --split $s --no-mask --pairs-per-category 20 \
+        --data data/resolution/$r/$s --out results/resolution_study/perception/$r/$s; done; done
 """
 from __future__ import annotations
 
@@ -23,11 +31,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script 
 from envs.categories import TRAIN_CATEGORIES  # noqa: E402
 from envs.cli import parse_list, parse_resolution, positive_int  # noqa: E402
 from eval.run_benchmark import run_benchmark  # noqa: E402
-from eval.summary import read_episodes, wilson_interval  # noqa: E402
+from common.jobs import read_jsonl  # noqa: E402
+from eval.summary import bootstrap_interval, read_episodes, wilson_interval  # noqa: E402
 
 DEFAULT_POLICIES = ("oracle", "keypoint", "keypoint+", "inverse")
 DEFAULT_RESOLUTIONS = ("640x480", "480x360", "320x240", "240x180")
 RATES = (("success", "strict"), ("success_paper", "paper rule"))
+PERCEPTION_SPLITS = ("test_seen", "test_unseen")
+PERCEPTION_METRICS = ("ackd", "add")
 
 
 def split_rates(records: list[dict]) -> dict:
@@ -69,6 +80,34 @@ def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], pol
     return "\n".join(lines) + "\n"
 
 
+def perception_table(root: Path, resolutions: list[str]) -> str | None:
+    """ACKD and ADD per resolution and split of the perception run folders under ``root`` (None if the reference
+    has none), each mean with its 95% bootstrap interval, and whether both lie inside the reference's."""
+    stats = {}
+    for res in resolutions:
+        for split in PERCEPTION_SPLITS:
+            path = root / res / split / "pairs.jsonl"
+            if path.is_file():
+                records = read_jsonl(path)
+                stats[res, split] = {m: (float(np.mean([r[m] for r in records])),
+                                         bootstrap_interval([r[m] for r in records])) for m in PERCEPTION_METRICS}
+                stats[res, split]["pairs"] = len(records)
+    ref = resolutions[0]
+    if not any((ref, split) in stats for split in PERCEPTION_SPLITS):
+        return None
+    lines = [f"| resolution | split | pairs | ACKD (m) | ADD (m) | agrees with {ref} |", "|---|---|---|---|---|---|"]
+    for split in PERCEPTION_SPLITS:
+        for res in resolutions:
+            row, base = stats.get((res, split)), stats.get((ref, split))
+            if row is None:
+                continue
+            cells = [f"{row[m][0]:.3f} [{row[m][1][0]:.3f}, {row[m][1][1]:.3f}]" for m in PERCEPTION_METRICS]
+            inside = base is not None and all(base[m][1][0] <= row[m][0] <= base[m][1][1] for m in PERCEPTION_METRICS)
+            verdict = "—" if res == ref else ("yes" if inside else "**no**")
+            lines.append(f"| {res} | {split} | {row['pairs']} | {' | '.join(cells)} | {verdict} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
@@ -81,6 +120,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--workers", type=positive_int, default=1, help="worker processes (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="benchmark seed (default: %(default)s)")
     p.add_argument("--out", default="results/resolution_study", help="results folder (default: %(default)s)")
+    p.add_argument("--perception", help="folder of the perception runs, <W>x<H>/<split> (default: OUT/perception)")
     args = p.parse_args(argv)
     sizes = {r: parse_resolution(r) for r in args.resolutions}
     out = Path(args.out)
@@ -92,6 +132,9 @@ def main(argv: list[str] | None = None) -> None:
                           workers=args.workers, out=folder, camera_resolution=size)
             results[res][policy] = split_rates(read_episodes(folder))
     table = study_table(results, list(args.resolutions), list(args.policies))
+    perception = perception_table(Path(args.perception or out / "perception"), list(args.resolutions))
+    if perception:
+        table += "\n" + perception
     (out / "study.md").write_text(table)
     (out / "study.json").write_text(json.dumps(results, indent=1))
     print(table)

@@ -39,3 +39,21 @@ def test_resolution_study_runs_every_policy_at_every_resolution(tmp_path, capsys
     table = (tmp_path / "study.md").read_text()
     assert "| oracle | 96x72 |" in table and "| oracle | 64x48 |" in table
     assert (tmp_path / "64x48" / "oracle" / "episodes.jsonl").exists()
+
+
+def test_perception_agreement_uses_the_references_bootstrap_intervals(tmp_path):
+    import json
+
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    for res, shift in (("640x480", 0.0), ("320x240", 0.002), ("240x180", 0.08)):
+        folder = tmp_path / res / "test_seen"
+        folder.mkdir(parents=True)
+        rows = [{"ackd": float(a) + shift, "add": float(a) + shift} for a in rng.uniform(0.05, 0.15, 50)]
+        (folder / "pairs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    table = resolution_study.perception_table(tmp_path, ["640x480", "320x240", "240x180"])
+    lines = {line.split(" | ")[0].strip("| "): line for line in table.splitlines()[2:]}
+    assert lines["640x480"].endswith("| — |") and lines["320x240"].endswith("| yes |")
+    assert lines["240x180"].endswith("| **no** |")
+    assert resolution_study.perception_table(tmp_path, ["480x360", "640x480"]) is None  # no reference runs
