@@ -4,7 +4,8 @@ The observation is a uniform sample of the fused pixels, so a lower resolution w
 same results for less rendering. Each (resolution, policy) is one resumable ``eval/run_benchmark.py`` run folder,
 ``OUT/<W>x<H>/<policy>``; the table compares every resolution with the reference (the first of
 ``--resolutions``): a rate agrees when it lies inside the reference's 95% Wilson interval, on both splits, for
-strict and paper-rule success. Wall time per episode is the runs' own (``wall_s`` of each record).
+strict and paper-rule success; beside it, the paired test of the same episodes (``paired_p``), which a
+resolution passes with p ≥ 0.05. Wall time per episode is the runs' own (``wall_s`` of each record).
 
 The perception half: ``eval/run_perception.py`` run folders ``PERCEPTION/<W>x<H>/<split>`` on the sequences that
 ``transporter.make_dataset --camera-resolution WxH`` made of the same objects and states (same seed), tabulated as
@@ -25,6 +26,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import binomtest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
@@ -56,6 +58,22 @@ def split_rates(records: list[dict]) -> dict:
     return out
 
 
+def paired_p(records: list[dict], reference: list[dict]) -> float:
+    """The smallest exact McNemar p-value over both groups and both success rules: the same episodes run at two
+    resolutions, compared episode by episode (a sign test on those that succeeded at one resolution only). Being
+    paired, it sees a shift that the two rates' intervals, each as wide as 20 episodes per category allow, hide."""
+    ref = {r["key"]: r for r in reference}
+    pvalues = []
+    for group in ("train", "test"):
+        both = [(ref[r["key"]], r) for r in records
+                if r["key"] in ref and (r["category"] in TRAIN_CATEGORIES) == (group == "train")]
+        for key, _ in RATES:
+            lost = sum(bool(a[key]) and not b[key] for a, b in both)
+            gained = sum(bool(b[key]) and not a[key] for a, b in both)
+            pvalues.append(binomtest(lost, lost + gained).pvalue if lost + gained else 1.0)
+    return float(min(pvalues))
+
+
 def agrees(row: dict, reference: dict) -> bool:
     """Every rate of ``row`` inside the reference's 95% interval, on both groups."""
     return all(reference[g][key][1][0] <= row[g][key][0] <= reference[g][key][1][1]
@@ -65,7 +83,7 @@ def agrees(row: dict, reference: dict) -> bool:
 def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], policies: list[str]) -> str:
     ref = resolutions[0]
     lines = ["| policy | resolution | strict train | strict test | paper rule train | paper rule test | "
-             f"s / episode | agrees with {ref} |", "|---|---|---|---|---|---|---|---|"]
+             f"s / episode | inside {ref}'s intervals | paired p (min) |", "|---|---|---|---|---|---|---|---|---|"]
     for policy in policies:
         for res in resolutions:
             row = results[res].get(policy)
@@ -76,7 +94,8 @@ def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], pol
             wall = np.mean([row[g]["wall_s_per_episode"] for g in ("train", "test")])
             verdict = "—" if res == ref or policy not in results[ref] else ("yes" if agrees(row, results[ref][policy])
                                                                             else "**no**")
-            lines.append(f"| {policy} | {res} | {' | '.join(cells)} | {wall:.2f} | {verdict} |")
+            paired = f"{row['paired_p']:.2f}" if "paired_p" in row else "—"
+            lines.append(f"| {policy} | {res} | {' | '.join(cells)} | {wall:.2f} | {verdict} | {paired} |")
     return "\n".join(lines) + "\n"
 
 
@@ -131,6 +150,9 @@ def main(argv: list[str] | None = None) -> None:
             run_benchmark(policy, episodes_per_category=args.episodes_per_category, seed=args.seed,
                           workers=args.workers, out=folder, camera_resolution=size)
             results[res][policy] = split_rates(read_episodes(folder))
+            if res != args.resolutions[0]:
+                results[res][policy]["paired_p"] = paired_p(read_episodes(folder),
+                                                            read_episodes(out / args.resolutions[0] / policy))
     table = study_table(results, list(args.resolutions), list(args.policies))
     perception = perception_table(Path(args.perception or out / "perception"), list(args.resolutions))
     if perception:

@@ -57,3 +57,11 @@ def test_perception_agreement_uses_the_references_bootstrap_intervals(tmp_path):
     assert lines["640x480"].endswith("| — |") and lines["320x240"].endswith("| yes |")
     assert lines["240x180"].endswith("| **no** |")
     assert resolution_study.perception_table(tmp_path, ["480x360", "640x480"]) is None  # no reference runs
+
+
+def test_the_paired_test_sees_a_shift_the_intervals_hide():
+    ref = [{"key": str(i), "category": "Door", "success": i < 10, "success_paper": i < 10} for i in range(20)]
+    same = [dict(r) for r in ref]
+    assert resolution_study.paired_p(same, ref) == 1.0
+    worse = [{**r, "success": r["success"] and int(r["key"]) >= 6} for r in ref]  # 6 of 10 successes lost
+    assert resolution_study.paired_p(worse, ref) == pytest.approx(2 * 0.5 ** 6)  # two-sided sign test, 6 vs 0
