@@ -6,8 +6,8 @@ removed with UMPNet's crop z > 0.005 m (and by segmentation: only object pixels 
 
 The cameras render with the suite's own shader pack (``envs/shaders/depth_segmentation``): one geometry pass that
 writes camera-frame positions and segmentation ids, nothing else. SAPIEN's default pack also shades, lights and
-composites every frame, 86% of a capture's time on the CPU renderer (``eval/bench_env.py --profile``); the positions
-and ids are bit for bit the default pack's (docs/design.md §3.1, "Cameras").
+composites every frame, 79% of a capture's time on the CPU renderer (``eval/bench_env.py --profile``); the
+positions and ids are bit for bit the default pack's (docs/design.md §3.1, "Cameras").
 """
 from __future__ import annotations
 
