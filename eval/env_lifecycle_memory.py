@@ -1,4 +1,4 @@
-"""Resident memory over build/use/close cycles of ``ArticulatedGoal-v0`` or of bare SAPIEN scenes (issue 14, case 11).
+"""Resident memory over build/use/close cycles of ``ArticulatedGoal-v0`` or of bare SAPIEN scenes (README "Bad input").
 
 Each cycle builds the subject, uses it and lets it go: ``env`` makes an env, resets it to the same episode (so asset
 caches fill once), takes one step and closes it (``--no-reset``: make and close only, nothing rendered); ``scene`` is a

@@ -182,7 +182,7 @@ def test_state_mode_observation():
     env.close()
 
 
-# A refused reset used to leave the env on an object loaded before the spec was checked (issue 14: a segfault on the
+# A refused reset used to leave the env on an object loaded before the spec was checked (a segfault on the
 # next step), so this runs in its own process: a crash shows as a signal, not as a dead test session.
 REFUSED_RESET_SCRIPT = r"""
 import gymnasium as gym, numpy as np, envs
@@ -224,7 +224,7 @@ def test_refused_reset_leaves_the_env_usable_in_a_subprocess():
 
 
 def test_close_lets_go_of_every_sapien_object_and_the_render_engine_stays_for_the_next_env():
-    """Issue 14, case 11: what a closed env leaves behind. Its scene, cameras, gripper and object must be free (no
+    """What a closed env leaves behind. Its scene, cameras, gripper and object must be free (no
     reference of the project keeps them); SAPIEN's render engine must stay (envs/scene.py): without it every new env
     compiles the camera shaders again and SAPIEN/Mesa keep memory of each (README, "Bad input")."""
     import gc
