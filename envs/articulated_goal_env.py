@@ -381,8 +381,8 @@ class ArticulatedGoalEnv(gym.Env):
 
     # ------------------------------------------------------------------ rendering
     def render(self):
-        """Camera 0's colour image of the last observation (``render_mode="rgb_array"``); ``RuntimeError`` before
-        the first ``reset``, when there is none."""
+        """A lit colour image of the scene as it is now, from camera 0's eye (``render_mode="rgb_array"``);
+        ``RuntimeError`` before the first ``reset``, when there is no episode to show."""
         self._check_open()
         if self.render_mode != "rgb_array":
             return None

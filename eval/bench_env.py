@@ -34,27 +34,38 @@ from eval.checkouts import THIS_CHECKOUT, commit_of, use_code  # noqa: E402
 CAPTURES_PER_EPISODE = 3  # timed captures of each episode's start state
 
 
-def bench_suite(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
-    """Median capture/reset/step time over ``episodes`` episodes cycling through every category.
-
-    Imports the project here, not at the top: under ``--code`` this runs in a process importing another checkout.
-    """
+def _benchmark_envs(resolution: tuple[int, int], seed: int, **kwargs) -> dict:
+    """One env per test split, reset once (its first render compiles the shaders: not timed). Imports the project
+    here, not at the top: under ``--code`` this runs in a process importing another checkout."""
     import gymnasium as gym
 
     import envs  # noqa: F401  (registers ArticulatedGoal-v0)
+
+    handles = {}
+    for split in ("test_seen", "test_unseen"):
+        handles[split] = gym.make("ArticulatedGoal-v0", split=split, camera_resolution=resolution, **kwargs)
+        handles[split].reset(seed=seed)
+    return handles
+
+
+def _episode(handles: dict, k: int, seed: int) -> tuple:
+    """(env, its split, the spec) of the ``k``-th timed episode: the categories in turn, each from its split."""
     from envs.categories import ALL_CATEGORIES, TRAIN_CATEGORIES
+
+    cat = ALL_CATEGORIES[k % len(ALL_CATEGORIES)]
+    split = "test_seen" if cat in TRAIN_CATEGORIES else "test_unseen"
+    env = handles[split]
+    return env, split, env.unwrapped.benchmark_episodes(cat, 1, base_seed=seed + k)[0]
+
+
+def bench_suite(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
+    """Median capture/reset/step time over ``episodes`` episodes cycling through every category."""
     from policies.oracle import OraclePolicy
 
     captures, resets, steps, full_points = [], [], [], []
-    handles = {}
-    for split in ("test_seen", "test_unseen"):
-        env = gym.make("ArticulatedGoal-v0", split=split, privileged=True, camera_resolution=resolution)
-        env.reset(seed=seed)  # first render compiles shaders; not counted
-        handles[split] = env
+    handles = _benchmark_envs(resolution, seed, privileged=True)
     for k in tqdm(range(episodes), desc=f"ArticulatedGoal {resolution[0]}x{resolution[1]}", leave=False):
-        cat = ALL_CATEGORIES[k % len(ALL_CATEGORIES)]
-        env = handles["test_seen" if cat in TRAIN_CATEGORIES else "test_unseen"]
-        spec = env.unwrapped.benchmark_episodes(cat, 1, base_seed=seed + k)[0]
+        env, _, spec = _episode(handles, k, seed)
         t = time.perf_counter()
         obs, info = env.reset(options={"episode": spec})
         resets.append(time.perf_counter() - t)
@@ -82,17 +93,11 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
 def profile_capture(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
     """Seconds per capture in each stage (median over ``episodes`` start states, ``CAPTURES_PER_EPISODE`` each), for
     the suite's shader pack and SAPIEN's default pack; sampling is the env's draw of its N observation points."""
-    import gymnasium as gym
-
-    import envs  # noqa: F401
     from envs.cameras import DepthCameraRig, sample_points
-    from envs.categories import ALL_CATEGORIES, TRAIN_CATEGORIES
 
-    handles = {split: gym.make("ArticulatedGoal-v0", split=split, camera_resolution=resolution)
-               for split in ("test_seen", "test_unseen")}
+    handles = _benchmark_envs(resolution, seed)
     rigs = {}
     for split, env in handles.items():
-        env.reset(seed=seed)
         u = env.unwrapped
         rigs[split] = {"suite": u.cameras, "default": DepthCameraRig(u.world.scene, resolution, shader_dir="default")}
         for rig in rigs[split].values():  # compile both packs' shaders before timing
@@ -100,10 +105,8 @@ def profile_capture(resolution: tuple[int, int], episodes: int, seed: int) -> di
     rows: dict[str, list[dict[str, float]]] = {"suite": [], "default": []}
     rng = np.random.default_rng(seed)
     for k in tqdm(range(episodes), desc=f"profile {resolution[0]}x{resolution[1]}", leave=False):
-        cat = ALL_CATEGORIES[k % len(ALL_CATEGORIES)]
-        split = "test_seen" if cat in TRAIN_CATEGORIES else "test_unseen"
-        env = handles[split]
-        env.reset(options={"episode": env.unwrapped.benchmark_episodes(cat, 1, base_seed=seed + k)[0]})
+        env, split, spec = _episode(handles, k, seed)
+        env.reset(options={"episode": spec})
         links = env.unwrapped.episode.object.link_index_of_entity
         for pack, rig in rigs[split].items():
             for _ in range(CAPTURES_PER_EPISODE):

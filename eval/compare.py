@@ -9,22 +9,16 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from envs.categories import TEST_CATEGORIES, TRAIN_CATEGORIES  # noqa: E402
-from eval.summary import read_episodes, summarize  # noqa: E402
+from eval.summary import read_episodes, run_policy, summarize  # noqa: E402
 
 METRICS = (("success_rate", "Success rate ↑"), ("normalized_distance", "Normalized distance ↓"),
            ("normalized_distance_paper", "Normalized distance, paper rule ↓"))
-
-
-def _policy_name(folder: Path) -> str:
-    config = folder / "config.json"
-    return json.loads(config.read_text())["policy"] if config.exists() else folder.name
 
 
 def compare(folders: list[str], out: str) -> Path:
@@ -33,7 +27,7 @@ def compare(folders: list[str], out: str) -> Path:
         rows = summarize(read_episodes(folder))
         if not rows:
             raise SystemExit(f"{folder}: no episodes.jsonl records")
-        runs[_policy_name(Path(folder))] = {r["category"]: r for r in rows}
+        runs[run_policy(folder)] = {r["category"]: r for r in rows}
     present = set().union(*(set(v) for v in runs.values()))
     columns = ([c for c in TRAIN_CATEGORIES if c in present] + (["Mean train"] if "Mean train" in present else [])
                + [c for c in TEST_CATEGORIES if c in present] + (["Mean test"] if "Mean test" in present else []))

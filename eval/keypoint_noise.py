@@ -28,20 +28,17 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
 from baselines.detectors.corrupted import Corruption  # noqa: E402
-from envs.categories import TRAIN_CATEGORIES  # noqa: E402
 from envs.cli import parse_list, parse_resolution, positive_int  # noqa: E402
 from eval.failures import DIAGNOSTIC_COLUMNS, diagnostics_table  # noqa: E402
 from eval.registry import CORRUPTIBLE  # noqa: E402
-from eval.resolution_study import RATES, split_rates  # noqa: E402
 from eval.run_benchmark import SPLITS, benchmark_splits, episode_tasks, run_benchmark, task_key  # noqa: E402
-from eval.summary import read_episodes  # noqa: E402
+from eval.summary import GROUPS, SUCCESS_RULES, category_group, read_episodes, run_policy, split_rates  # noqa: E402
 
 DEFAULT_POLICIES = CORRUPTIBLE  # the paper's rules and keypoint+, on ground-truth keypoints
 DEFAULT_SIGMAS = (0.0, 0.01, 0.02, 0.03, 0.05, 0.08)  # m; ACKD ≈ 4σ/√π: 0 to 0.18, the Transporter's pair ACKD 0.11
 DEFAULT_SWAPS = (0.33, 0.67)  # of m = 6 keypoints: one and two pairs on average
 DEFAULT_DROPS = (0.33, 0.67)
 PAPER_SUCCESS = {"train": 0.87, "test": 0.83}  # the paper's manipulation success (docs/paper_notes.md §7)
-GROUPS = ("train", "test")
 
 
 def parse_values(text: str) -> list[float]:
@@ -72,12 +69,12 @@ def sweep_levels(sigmas: list[float], swaps: list[float], drops: list[float]) ->
 def run_row(records: list[dict], policy: str, kind: str, label: str) -> dict:
     """One point of the curve per group of categories (train, test): the episodes' keypoint errors (the row of all
     episodes of ``eval.failures.diagnostics_table``, None for a group without episodes) and success rates with
-    their 95% intervals (``eval.resolution_study.split_rates``)."""
+    their 95% intervals (``eval.summary.split_rates``)."""
     if not any(r.get("keypoint_diagnostics") for r in records):
         raise ValueError(f"{policy} {label}: no episode has keypoint diagnostics (run with --keypoint-diagnostics)")
     groups = split_rates(records)
     for group, row in groups.items():
-        members = [r for r in records if (r["category"] in TRAIN_CATEGORIES) == (group == "train")]
+        members = [r for r in records if category_group(r["category"]) == group]
         summary = [d for d in diagnostics_table(members) if d["by"] == "all"]
         row.update({field: summary[0][field] if summary else None for _, field in DIAGNOSTIC_COLUMNS})
     return {"policy": policy, "kind": kind, "corruption": label, "episodes": len(records), "groups": groups}
@@ -96,9 +93,7 @@ def mark_row(run_dir: str, asked: set[str]) -> dict:
         raise ValueError(f"{run_dir}: none of the sweep's {len(asked)} episodes (same --seed, splits, categories?)")
     if len(records) < len(asked):
         print(f"note: {run_dir} holds {len(records)} of the sweep's {len(asked)} episodes; marked on those")
-    config = folder / "config.json"
-    policy = json.loads(config.read_text())["policy"] if config.is_file() else folder.name
-    return run_row(records, policy, "mark", folder.name)
+    return run_row(records, run_policy(folder), "mark", folder.name)
 
 
 def _cell(value: float | None, digits: int = 3) -> str:
@@ -108,7 +103,7 @@ def _cell(value: float | None, digits: int = 3) -> str:
 def sweep_table(rows: list[dict]) -> str:
     """Markdown: per point and group of categories, the in-episode errors and the success rates."""
     header = ["policy", "corruption", "categories", "episodes", *(name for name, _ in DIAGNOSTIC_COLUMNS),
-              *(f"{title} success" for _, title in RATES)]
+              *(f"{title} success" for _, title in SUCCESS_RULES)]
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
     for r in rows:
         corruption = r["corruption"] if r["kind"] != "mark" else f"**{r['corruption']}** (marked)"
@@ -117,7 +112,7 @@ def sweep_table(rows: list[dict]) -> str:
             if not g["episodes"]:
                 continue
             errors = [_cell(g[f], 1 if f.endswith("_deg") else 3) for _, f in DIAGNOSTIC_COLUMNS]
-            rates = [f"{g[key][0]:.2f} [{g[key][1][0]:.2f}, {g[key][1][1]:.2f}]" for key, _ in RATES]
+            rates = [f"{g[key][0]:.2f} [{g[key][1][0]:.2f}, {g[key][1][1]:.2f}]" for key, _ in SUCCESS_RULES]
             lines.append(f"| {r['policy']} | {corruption} | {group} | {g['episodes']} | "
                          + " | ".join(errors + rates) + " |")
     return "\n".join(lines) + "\n"
@@ -133,12 +128,12 @@ def plot_curve(rows: list[dict], path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     groups = [g for g in GROUPS if any(r["groups"][g]["episodes"] for r in rows)]
-    fig, axes = plt.subplots(len(RATES), len(groups), figsize=(5.2 * len(groups), 7.5), squeeze=False,
+    fig, axes = plt.subplots(len(SUCCESS_RULES), len(groups), figsize=(5.2 * len(groups), 7.5), squeeze=False,
                              sharex=True, sharey=True)
     policies = list(dict.fromkeys(r["policy"] for r in rows if r["kind"] != "mark"))
     colours = dict(zip(policies, ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown")))
     styles = {"noise": ("-", "o"), "swap": ("--", "s"), "drop": (":", "^")}
-    for i, (key, title) in enumerate(RATES):
+    for i, (key, title) in enumerate(SUCCESS_RULES):
         for j, group in enumerate(groups):
             ax = axes[i][j]
             for policy in policies:
@@ -163,7 +158,7 @@ def plot_curve(rows: list[dict], path: str | Path) -> Path:
             ax.set_title(f"{title} success, {group} categories", fontsize=10)
             ax.set_ylim(-0.02, 1.02)
             ax.grid(alpha=0.3)
-            if i == len(RATES) - 1:
+            if i == len(SUCCESS_RULES) - 1:
                 ax.set_xlabel("in-episode ACKD (m)")
             if j == 0:
                 ax.set_ylabel("success rate")

@@ -30,32 +30,16 @@ from scipy.stats import binomtest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script from a checkout
 
-from envs.categories import TRAIN_CATEGORIES  # noqa: E402
 from envs.cli import parse_list, parse_resolution, positive_int  # noqa: E402
 from eval.run_benchmark import run_benchmark  # noqa: E402
 from common.jobs import read_jsonl  # noqa: E402
-from eval.summary import bootstrap_interval, read_episodes, wilson_interval  # noqa: E402
+from eval.summary import (GROUPS, SUCCESS_RULES, bootstrap_interval, category_group, read_episodes,  # noqa: E402
+                          split_rates)
 
 DEFAULT_POLICIES = ("oracle", "keypoint", "keypoint+", "inverse")
 DEFAULT_RESOLUTIONS = ("640x480", "480x360", "320x240", "240x180")
-RATES = (("success", "strict"), ("success_paper", "paper rule"))
 PERCEPTION_SPLITS = ("test_seen", "test_unseen")
 PERCEPTION_METRICS = ("ackd", "add")
-
-
-def split_rates(records: list[dict]) -> dict:
-    """Per split group (train / test categories): episodes, each success rate with its Wilson interval, wall s
-    (NaNs for a group without episodes)."""
-    out = {}
-    for group in ("train", "test"):
-        eps = [r for r in records if (r["category"] in TRAIN_CATEGORIES) == (group == "train")]
-        row = {"episodes": len(eps),
-               "wall_s_per_episode": float(np.mean([r["wall_s"] for r in eps])) if eps else float("nan")}
-        for key, _ in RATES:
-            k = sum(bool(r[key]) for r in eps)
-            row[key] = (k / len(eps) if eps else float("nan"), wilson_interval(k, len(eps)))
-        out[group] = row
-    return out
 
 
 def paired_p(records: list[dict], reference: list[dict]) -> float:
@@ -64,10 +48,9 @@ def paired_p(records: list[dict], reference: list[dict]) -> float:
     paired, it sees a shift that the two rates' intervals, each as wide as 20 episodes per category allow, hide."""
     ref = {r["key"]: r for r in reference}
     pvalues = []
-    for group in ("train", "test"):
-        both = [(ref[r["key"]], r) for r in records
-                if r["key"] in ref and (r["category"] in TRAIN_CATEGORIES) == (group == "train")]
-        for key, _ in RATES:
+    for group in GROUPS:
+        both = [(ref[r["key"]], r) for r in records if r["key"] in ref and category_group(r["category"]) == group]
+        for key, _ in SUCCESS_RULES:
             lost = sum(bool(a[key]) and not b[key] for a, b in both)
             gained = sum(bool(b[key]) and not a[key] for a, b in both)
             pvalues.append(binomtest(lost, lost + gained).pvalue if lost + gained else 1.0)
@@ -77,7 +60,7 @@ def paired_p(records: list[dict], reference: list[dict]) -> float:
 def agrees(row: dict, reference: dict) -> bool:
     """Every rate of ``row`` inside the reference's 95% interval, on both groups."""
     return all(reference[g][key][1][0] <= row[g][key][0] <= reference[g][key][1][1]
-               for g in ("train", "test") for key, _ in RATES)
+               for g in GROUPS for key, _ in SUCCESS_RULES)
 
 
 def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], policies: list[str]) -> str:
@@ -90,8 +73,8 @@ def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], pol
             if row is None:
                 continue
             cells = [f"{row[g][key][0]:.2f} [{row[g][key][1][0]:.2f}, {row[g][key][1][1]:.2f}]"
-                     for key, _ in RATES for g in ("train", "test")]
-            wall = np.mean([row[g]["wall_s_per_episode"] for g in ("train", "test")])
+                     for key, _ in SUCCESS_RULES for g in GROUPS]
+            wall = np.mean([row[g]["wall_s_per_episode"] for g in GROUPS])
             verdict = "—" if res == ref or policy not in results[ref] else ("yes" if agrees(row, results[ref][policy])
                                                                             else "**no**")
             paired = f"{row['paired_p']:.2f}" if "paired_p" in row else "—"
@@ -144,15 +127,18 @@ def main(argv: list[str] | None = None) -> None:
     sizes = {r: parse_resolution(r) for r in args.resolutions}
     out = Path(args.out)
     results: dict[str, dict[str, dict]] = {r: {} for r in args.resolutions}
+    reference: dict[str, list[dict]] = {}  # each policy's records at the reference resolution (run first)
     for res, size in sizes.items():
         for policy in args.policies:
             folder = out / res / policy
             run_benchmark(policy, episodes_per_category=args.episodes_per_category, seed=args.seed,
                           workers=args.workers, out=folder, camera_resolution=size)
-            results[res][policy] = split_rates(read_episodes(folder))
-            if res != args.resolutions[0]:
-                results[res][policy]["paired_p"] = paired_p(read_episodes(folder),
-                                                            read_episodes(out / args.resolutions[0] / policy))
+            records = read_episodes(folder)
+            results[res][policy] = split_rates(records)
+            if policy in reference:
+                results[res][policy]["paired_p"] = paired_p(records, reference[policy])
+            else:
+                reference[policy] = records
     table = study_table(results, list(args.resolutions), list(args.policies))
     perception = perception_table(Path(args.perception or out / "perception"), list(args.resolutions))
     if perception:

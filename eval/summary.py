@@ -14,10 +14,12 @@ from typing import Callable, Hashable, Iterable
 import numpy as np
 from scipy import stats
 
-from common.jobs import read_jsonl
+from common.jobs import read_config, read_jsonl
 from envs.categories import ALL_CATEGORIES, TEST_CATEGORIES, TRAIN_CATEGORIES
 
 CONFIDENCE = 0.95
+GROUPS = ("train", "test")  # categories the models trained on (test_seen episodes), and the others
+SUCCESS_RULES = (("success", "strict"), ("success_paper", "paper rule"))  # record field, name in tables
 BOOTSTRAP_SAMPLES = 2000
 
 
@@ -37,6 +39,32 @@ def bootstrap_interval(values: list[float], seed: int = 0) -> tuple[float, float
     res = stats.bootstrap((np.asarray(values, dtype=float),), np.mean, n_resamples=BOOTSTRAP_SAMPLES,
                           confidence_level=CONFIDENCE, method="percentile", rng=np.random.default_rng(seed))
     return (float(res.confidence_interval.low), float(res.confidence_interval.high))
+
+
+def category_group(category: str) -> str:
+    """``"train"`` for a train category, ``"test"`` for any other."""
+    return "train" if category in TRAIN_CATEGORIES else "test"
+
+
+def split_rates(records: list[dict]) -> dict:
+    """Per group of categories (:data:`GROUPS`): episodes, each success rate with its Wilson interval, and the mean
+    wall time per episode (NaNs for a group without episodes)."""
+    out = {}
+    for group in GROUPS:
+        eps = [r for r in records if category_group(r["category"]) == group]
+        row = {"episodes": len(eps),
+               "wall_s_per_episode": float(np.mean([r["wall_s"] for r in eps])) if eps else float("nan")}
+        for key, _ in SUCCESS_RULES:
+            k = sum(bool(r[key]) for r in eps)
+            row[key] = (k / len(eps) if eps else float("nan"), wilson_interval(k, len(eps)))
+        out[group] = row
+    return out
+
+
+def run_policy(folder: str | Path) -> str:
+    """The policy a benchmark run folder holds (its ``config.json``), else the folder's name."""
+    config = Path(folder) / "config.json"
+    return read_config(config)["policy"] if config.is_file() else Path(folder).name
 
 
 def read_episodes(path: str | Path) -> list[dict]:
@@ -83,7 +111,7 @@ def summarize(records: list[dict]) -> list[dict]:
         nd = [float(r["normalized_distance"]) for r in eps]
         ndp = [float(r["normalized_distance_paper"]) for r in eps]
         rows.append({
-            "category": cat, "group": "train" if cat in TRAIN_CATEGORIES else "test", "episodes": len(eps),
+            "category": cat, "group": category_group(cat), "episodes": len(eps),
             "success_rate": float(np.mean(succ)), "success_ci": wilson_interval(sum(succ), len(succ)),
             "success_rate_paper": float(np.mean([bool(r["success_paper"]) for r in eps])),
             "normalized_distance": float(np.mean(nd)), "normalized_distance_ci": bootstrap_interval(nd),
