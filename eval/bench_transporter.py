@@ -2,7 +2,7 @@
 
 Each measurement runs in a fresh process, so its peak memory (resident set on the CPU, allocated memory on CUDA) is
 its own. Inference is ``TransporterDetector.detect`` on two 4096-point world clouds (the perception data's size),
-including resampling and normalization. Training is full optimizer steps (forward, loss, backward, Adam) on
+including resampling and normalization, with the detector's default test-time yaw views and with one view. Training is full optimizer steps (forward, loss, backward, Adam) on
 synthetic batches of the preset's sizes. Besides wall time, each step's process CPU time is recorded: on a shared
 machine, CPU seconds per sample at one thread measure the work itself, where wall time also measures the neighbours.
 
@@ -55,16 +55,26 @@ def bench_inference(preset: str, threads: int, device: str, pairs: int) -> dict:
     rng = np.random.default_rng(0)
     pc_a = rng.uniform(-0.5, 0.5, (PAIR_POINTS, 3)) * [1.0, 0.6, 0.9]
     pc_b = pc_a + [0.05, 0.0, 0.0]
-    detector.detect(pc_a, pc_b)  # warm-up (allocations, kernels)
-    times = []
-    for _ in range(pairs):
-        t = time.perf_counter()
-        detector.detect(pc_a, pc_b)
-        if device == "cuda":
-            torch.cuda.synchronize()
-        times.append(time.perf_counter() - t)
-    return {"preset": preset, "mode": "inference", "s_per_pair_median": float(np.median(times)),
-            "s_per_pair_min": float(np.min(times)), "pairs": pairs, "peak_mb": _peak_memory_mb(device)}
+
+    def seconds_per_pair() -> list[float]:
+        detector.detect(pc_a, pc_b)  # warm-up (allocations, kernels)
+        times = []
+        for _ in range(pairs):
+            t = time.perf_counter()
+            detector.detect(pc_a, pc_b)
+            if device == "cuda":
+                torch.cuda.synchronize()
+            times.append(time.perf_counter() - t)
+        return times
+
+    times = seconds_per_pair()
+    result = {"preset": preset, "mode": "inference", "s_per_pair_median": float(np.median(times)),
+              "s_per_pair_min": float(np.min(times)), "pairs": pairs, "peak_mb": _peak_memory_mb(device)}
+    if hasattr(detector, "yaw_views"):  # older code has one view only
+        result["yaw_views"] = list(detector.yaw_views)
+        detector.yaw_views = (0.0,)
+        result["s_per_pair_one_view_median"] = float(np.median(seconds_per_pair()))
+    return result
 
 
 def bench_training(preset: str, threads: int, device: str, steps: int, batch: int | None,
@@ -186,15 +196,18 @@ def main(argv: list[str] | None = None) -> None:
     where = f"{torch.cuda.get_device_name()}" if device == "cuda" else f"{args.threads} thread(s), " \
             f"{os.cpu_count()} CPU cores, load {os.getloadavg()[0]:.1f}"
     print(f"\n3D Implicit Transporter on {where}; medians over {args.rounds} round(s)")
-    print("| code | preset | inference s/pair | peak MB | train batch | precision | s/step | samples/s | "
+    print("| code | preset | inference s/pair | one view | peak MB | train batch | precision | s/step | samples/s | "
           "samples per CPU-s | peak MB |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for code in args.code:
         for preset in presets:
             inf = [r for r in results if (r["code"], r["preset"], r["mode"]) == (code, preset, "inference")]
             tr = [r for r in results if (r["code"], r["preset"], r["mode"]) == (code, preset, "training")]
             med = lambda rows, key: float(np.median([row[key] for row in rows]))  # noqa: E731
-            print(f"| {tr[0]['commit']} | {preset} | {med(inf, 's_per_pair_median'):.3f} | {med(inf, 'peak_mb'):.0f} | "
+            one = [row["s_per_pair_one_view_median"] for row in inf if "s_per_pair_one_view_median" in row]
+            one = f"{np.median(one):.3f}" if one else "—"
+            print(f"| {tr[0]['commit']} | {preset} | {med(inf, 's_per_pair_median'):.3f} | {one} | "
+                  f"{med(inf, 'peak_mb'):.0f} | "
                   f"{tr[0]['batch']} | {tr[0]['precision']} | {med(tr, 's_per_step_median'):.2f} | "
                   f"{med(tr, 'samples_per_s'):.2f} | {med(tr, 'samples_per_cpu_s'):.2f} | {med(tr, 'peak_mb'):.0f} |")
     for r in results:

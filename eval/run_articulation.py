@@ -33,12 +33,12 @@ from articulated_goal.envs.cli import command_parser
 from articulated_goal.eval.articulation import joint_errors, keypoint_sources, true_joint
 from articulated_goal.eval.perception_pairs import EvalPair, evaluation_pairs
 from articulated_goal.eval.run_perception import (
-    SPLITS, _sequence, add_pair_arguments, check_data, evaluate_pair, split_selection)
+    SPLITS, _sequence, add_pair_arguments, check_data, detector_views, evaluate_pair, split_selection)
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.policies.joint_estimation import estimate_joint, estimate_joint_ransac
 
 DEFAULT_PAIRS_PER_CATEGORY = 20
-GUARDED = ("detector", "checkpoint", "split", "num_keypoints", "seed", "pair_seed", "data", "estimators")
+GUARDED = ("detector", "checkpoint", "yaw_views", "split", "num_keypoints", "seed", "pair_seed", "data", "estimators")
 KEYPOINT_ESTIMATORS = {"keypoints": estimate_joint, "keypoints_ransac": estimate_joint_ransac,
                        "keypoints_upright": partial(estimate_joint, upright=True)}
 ESTIMATORS = (*KEYPOINT_ESTIMATORS, "goal_difference")  # then the baseline on the raw points
@@ -168,9 +168,10 @@ def run(args: argparse.Namespace) -> Path:
     root, out = Path(args.data), Path(args.out)
     data_split, categories = split_selection(None, args.split, args.categories)
     check_data(root, data_split, None)
-    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint)
+    views = detector_views(args)
+    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint, views)
     pairs = evaluation_pairs(root, categories, args.pairs_per_category, args.pair_seed)
-    config = {"detector": args.detector, "checkpoint": args.checkpoint, "split": args.split,
+    config = {"detector": args.detector, "checkpoint": args.checkpoint, "yaw_views": views, "split": args.split,
               "num_keypoints": args.num_keypoints, "seed": args.seed, "pair_seed": args.pair_seed,
               "data": str(root), "estimators": list(ESTIMATORS), "categories": categories,
               "pairs_per_category": args.pairs_per_category}

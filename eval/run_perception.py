@@ -41,12 +41,13 @@ from articulated_goal.eval.perception import RR_THRESHOLDS, pair_metrics, relati
 from articulated_goal.eval.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.transporter.sequences import load_sequence
+from articulated_goal.transporter.views import DEFAULT_YAW_VIEWS, check_yaw_views
 
 SPLITS = ("test_seen", "test_unseen", "holdout")
 # The leave-categories-out selection split: the val-split sequences of envs.categories.HOLDOUT_CATEGORIES (made by
 # `make_dataset --split val`), to rank training runs that held those categories out without a test category.
 HOLDOUT_SPLIT, HOLDOUT_DATA_SPLIT = "holdout", "val"
-GUARDED = ("detector", "checkpoint", "split", "mask", "num_keypoints", "seed", "pair_seed", "data", "assets")
+GUARDED = ("detector", "checkpoint", "yaw_views", "split", "mask", "num_keypoints", "seed", "pair_seed", "data", "assets")
 METRICS = ("ackd", *(f"rr@{r:g}" for r in RR_THRESHOLDS), "add")
 FIGURE_PAIRS = 4
 FIGURE_POINTS = 1500  # per cloud, so the keypoints stay visible
@@ -216,13 +217,15 @@ def run(args: argparse.Namespace) -> Path:
     root, out = Path(args.data), Path(args.out)
     data_split, categories = split_selection(args.asset_root, args.split, args.categories)
     check_data(root, data_split, args.asset_root)
-    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint)
+    views = detector_views(args)
+    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint, views)
     pairs = evaluation_pairs(root, categories, args.pairs_per_category, args.pair_seed)
     short = {c: sum(p.category == c for p in pairs) for c in categories}
     for c, n in short.items():
         if n < args.pairs_per_category:
             print(f"warning: {c} has only {n} evaluation pairs in {root}", file=sys.stderr)
-    config = {"detector": args.detector, "checkpoint": args.checkpoint, "split": args.split, "mask": args.mask,
+    config = {"detector": args.detector, "checkpoint": args.checkpoint, "yaw_views": views, "split": args.split,
+              "mask": args.mask,
               "num_keypoints": args.num_keypoints, "seed": args.seed, "pair_seed": args.pair_seed,
               "data": str(root), "categories": categories, "pairs_per_category": args.pairs_per_category,
               "asset_root": _resolved(args.asset_root),
@@ -258,6 +261,10 @@ def add_pair_arguments(p: argparse.ArgumentParser, pairs_per_category: int,
     the perception pairs (this one and ``eval/run_articulation.py``, which also takes ``val`` to tune on)."""
     p.add_argument("--detector", required=True, choices=DETECTORS, help="keypoint detector to evaluate")
     p.add_argument("--checkpoint", help="model checkpoint for the transporter detector")
+    p.add_argument("--yaw-views", type=parse_yaw_views, metavar="DEG[,DEG...]",
+                   help="the transporter detector's test-time views: yaw angles about the vertical whose keypoints "
+                        "are averaged (default: " + ",".join(f"{v:g}" for v in DEFAULT_YAW_VIEWS) + ", the network "
+                        "alone; --yaw-views=-45,0,45 is the best set measured, docs/results.md)")
     p.add_argument("--split", required=True, choices=splits,
                    help="test split, or holdout: the val sequences of the held-out train categories "
                         f"({', '.join(HOLDOUT_CATEGORIES)}), for model selection")
@@ -269,6 +276,22 @@ def add_pair_arguments(p: argparse.ArgumentParser, pairs_per_category: int,
     p.add_argument("--data", help="sequence folder (default: data/perception/<split>)")
     p.add_argument("--seed", type=int, default=0, help="seed of the detector's random draws (default: 0)")
     p.add_argument("--pair-seed", type=int, default=0, help="seed that selects the evaluation pairs (default: 0)")
+
+
+def parse_yaw_views(text: str) -> tuple[float, ...]:
+    try:
+        return check_yaw_views(float(v) for v in parse_list(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
+
+
+def detector_views(args: argparse.Namespace) -> list[float] | None:
+    """The yaw views the run's detector uses, for its config (None for a detector without views)."""
+    if args.detector != "transporter":
+        if args.yaw_views is not None:
+            raise SystemExit(f"--yaw-views applies to --detector transporter, not {args.detector}")
+        return None
+    return list(args.yaw_views or DEFAULT_YAW_VIEWS)
 
 
 def build_parser() -> argparse.ArgumentParser:

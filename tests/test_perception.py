@@ -232,6 +232,8 @@ def test_detector_registry_errors(tmp_path):
         make_detector("transporter", checkpoint=str(tmp_path / "missing.pt"))
     with pytest.raises(ValueError, match="valid detectors"):
         make_detector("sift")
+    with pytest.raises(ValueError, match="takes none"):
+        make_detector("iss", yaw_views=(0.0, 45.0))
 
 
 def test_run_perception_end_to_end_and_resume(tiny_root, tmp_path, capsys):
@@ -251,6 +253,22 @@ def test_run_perception_end_to_end_and_resume(tiny_root, tmp_path, capsys):
     with pytest.raises(SystemExit, match="does not exist"):
         run_perception.main(["--detector", "transporter", "--checkpoint", str(tmp_path / "missing.pt"),
                              "--split", "test_seen", "--data", str(tiny_root), "--out", str(tmp_path / "t")])
+    with pytest.raises(SystemExit, match="--yaw-views applies to --detector transporter"):
+        run_perception.main([*argv, "--yaw-views=0,45"])
+    for bad in ["0,nan", "", "0,x"]:
+        with pytest.raises(SystemExit):  # argparse's usage error, naming --yaw-views
+            run_perception.main([*argv, f"--yaw-views={bad}"])
+    assert "--yaw-views" in capsys.readouterr().err
+
+
+def test_run_perception_pins_the_transporter_views(tiny_root, tmp_path, capsys):
+    out = tmp_path / "transporter"
+    argv = ["--detector", "transporter", "--split", "test_seen", "--categories", CATEGORIES[0],
+            "--pairs-per-category", "1", "--data", str(tiny_root), "--out", str(out)]
+    run_perception.main([*argv, "--yaw-views=-45,0,45"])
+    assert json.loads((out / "config.json").read_text())["yaw_views"] == [-45.0, 0.0, 45.0]
+    with pytest.raises(SystemExit, match="different configuration"):
+        run_perception.main(argv)  # the default, one view: not the results in the folder
 
 
 def test_run_perception_refuses_sequences_of_another_split(tiny_root, tmp_path):

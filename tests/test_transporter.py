@@ -24,6 +24,7 @@ from articulated_goal.transporter.config import PRESETS, TransporterConfig, get_
 from articulated_goal.transporter.dataset import SampleStream, TripletDataset, make_sample, ordered_triplets
 from articulated_goal.transporter.keypoints import expected_keypoints, gaussian_heatmaps, transport
 from articulated_goal.transporter.losses import axis_loss, correspondence_loss, transporter_loss
+from articulated_goal.transporter.normalize import resample_indices
 from articulated_goal.transporter.model import Transporter
 from articulated_goal.transporter.pointnet2 import ball_query, farthest_point_sample
 from articulated_goal.transporter.sequences import save_sequence, sequence_path
@@ -344,6 +345,45 @@ def test_detect_is_world_frame_and_equivariant_to_translation_and_scale(tmp_path
     assert (on_part >= part.min(0) - 1e-6).all() and (on_part <= part.max(0) + 1e-6).all()
     with pytest.raises(ValueError, match="pc_b"):
         detector.detect(pc_a, pc_b[:, :2])
+
+
+def test_yaw_views_turn_each_views_keypoints_back_to_the_same_world_points(tmp_path):
+    # A stand-in network that puts every keypoint on the first input point of each cloud: whatever the views, the
+    # turned-back keypoints are that point in the world, so the average is too.
+    torch.manual_seed(0)
+    save_checkpoint(tmp_path / "tiny.pt", Transporter(TINY.model), TINY, {})
+    seq = door_sequence(np.random.default_rng(4), points=600)
+    pc_a, pc_b = seq["points"][2] + [0.4, -0.2, 0.1], seq["points"][9]
+    m = TINY.model.num_keypoints
+    found = {}
+    for views in [(0.0,), (-45.0, 0.0, 45.0), (30.0, 170.0)]:
+        detector = TransporterDetector.from_checkpoint(tmp_path / "tiny.pt", device="cpu", yaw_views=views)
+        detector.model.keypoints = lambda p, q: (2 * p[:, :1].repeat(1, m, 1), 2 * q[:, :1].repeat(1, m, 1))
+        found[views] = detector.detect(pc_a, pc_b)
+    rng = np.random.default_rng(0)  # the detector's resampling seed: its first picked point of each cloud
+    first_a = pc_a[resample_indices(len(pc_a), TINY.data.num_points, rng)][0]
+    first_b = pc_b[resample_indices(len(pc_b), TINY.data.num_points, rng)][0]
+    for kp_a, kp_b in found.values():
+        np.testing.assert_allclose(kp_a, np.tile(first_a, (m, 1)), atol=1e-5)
+        np.testing.assert_allclose(kp_b, np.tile(first_b, (m, 1)), atol=1e-5)
+
+
+def test_yaw_views_average_the_single_view_detections(tmp_path):
+    torch.manual_seed(0)
+    save_checkpoint(tmp_path / "tiny.pt", Transporter(TINY.model), TINY, {})
+    seq = door_sequence(np.random.default_rng(5), points=600)
+    pc_a, pc_b = seq["points"][0], seq["points"][7]
+    views = (-45.0, 0.0, 45.0)
+    joint = TransporterDetector.from_checkpoint(tmp_path / "tiny.pt", device="cpu", yaw_views=views)
+    singles = [TransporterDetector.from_checkpoint(tmp_path / "tiny.pt", device="cpu", yaw_views=(v,)).detect(
+        pc_a, pc_b) for v in views]
+    kp_a, kp_b = joint.detect(pc_a, pc_b)
+    np.testing.assert_allclose(kp_a, np.mean([s[0] for s in singles], axis=0), atol=1e-5)
+    np.testing.assert_allclose(kp_b, np.mean([s[1] for s in singles], axis=0), atol=1e-5)
+    assert not np.allclose(singles[0][0], singles[2][0], atol=1e-3)  # the views do differ
+    for bad in [(), (float("nan"),), tuple(range(17))]:
+        with pytest.raises(ValueError, match="yaw views"):
+            TransporterDetector.from_checkpoint(tmp_path / "tiny.pt", device="cpu", yaw_views=bad)
 
 
 # ------------------------------------------------------------------------------------------------ training CLI

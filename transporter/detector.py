@@ -6,6 +6,9 @@ is a pure
 function of its inputs: the same pair always gives the same keypoints, and translating or scaling both clouds
 translates or scales the keypoints (up to float rounding). With ground-truth part masks (the paper's "w/ mask"
 setting for its baselines), only the masked points are given to the network, so every keypoint lies on the part.
+
+Test-time views (``yaw_views``, ``transporter.views``): the pair is also shown turned about the vertical through its
+centre, in one batched pass; each view's keypoints are turned back and the views averaged row by row.
 """
 from __future__ import annotations
 
@@ -19,6 +22,8 @@ from articulated_goal.transporter.checkpoint import load_model
 from articulated_goal.transporter.config import TransporterConfig
 from articulated_goal.transporter.model import Transporter
 from articulated_goal.transporter.normalize import keypoints_to_world, resample_indices, shared_frame, to_normalized
+from articulated_goal.transporter.views import (DEFAULT_YAW_VIEWS, average_views, check_yaw_views, turn, turn_back,
+                                                yaw_turn)
 
 SHIPPED_CHECKPOINT = "transporter_cpu.pt"  # in the package data (common.resources)
 
@@ -32,8 +37,10 @@ class TransporterDetector:
     needs_ground_truth = False
 
     def __init__(self, model: Transporter, config: TransporterConfig, num_points: int | None = None,
-                 device: str | torch.device = "cpu", seed: int = 0, meta: dict | None = None):
+                 device: str | torch.device = "cpu", seed: int = 0, meta: dict | None = None,
+                 yaw_views: tuple[float, ...] = DEFAULT_YAW_VIEWS):
         self.model = model.to(device).eval()
+        self.yaw_views = check_yaw_views(yaw_views)
         self.config = config
         self.num_points = num_points or config.data.num_points
         self.device = torch.device(device)
@@ -42,7 +49,8 @@ class TransporterDetector:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path | None = None, device: str | torch.device | None = None,
-                        num_points: int | None = None, seed: int = 0) -> "TransporterDetector":
+                        num_points: int | None = None, seed: int = 0,
+                        yaw_views: tuple[float, ...] = DEFAULT_YAW_VIEWS) -> "TransporterDetector":
         """Load a checkpoint written by ``transporter.train`` (default: the shipped one); ``FileNotFoundError`` if
         there is none, ``CheckpointError`` if it is unusable."""
         path = Path(path) if path else shipped_checkpoint(SHIPPED_CHECKPOINT)
@@ -51,7 +59,7 @@ class TransporterDetector:
                                     f"`articulated-goal-train-transporter`, or pass --checkpoint)")
         model, config, meta = load_model(path)
         device = device or ("cuda" if torch.cuda.is_available() else "cpu")
-        return cls(model, config, num_points=num_points, device=device, seed=seed, meta=meta)
+        return cls(model, config, num_points=num_points, device=device, seed=seed, meta=meta, yaw_views=yaw_views)
 
     @property
     def num_keypoints(self) -> int:
@@ -79,9 +87,17 @@ class TransporterDetector:
             clouds.append(pc)
         rng = np.random.default_rng(self.resample_seed)
         picked = [pc[resample_indices(len(pc), self.num_points, rng)] for pc in clouds]
-        center, scale = shared_frame(picked)
-        batch = [torch.from_numpy(to_normalized(pc, center, scale)).unsqueeze(0).to(self.device) for pc in picked]
+        pivot, _ = shared_frame(picked)
+        views, frames = ([], []), []
+        for yaw in self.yaw_views:
+            rotation = yaw_turn(yaw)
+            shown = [turn(pc, rotation, pivot) for pc in picked]
+            center, scale = shared_frame(shown)
+            for batch, pc in zip(views, shown):
+                batch.append(to_normalized(pc, center, scale))
+            frames.append((rotation, center, scale))
+        batch = [torch.from_numpy(np.stack(v)).to(self.device) for v in views]
         with torch.inference_mode():
-            kp_a, kp_b = self.model.keypoints(*batch)
-        return (keypoints_to_world(kp_a[0].cpu().numpy(), center, scale),
-                keypoints_to_world(kp_b[0].cpu().numpy(), center, scale))
+            kp_a, kp_b = (kp.cpu().numpy() for kp in self.model.keypoints(*batch))
+        return tuple(average_views([turn_back(keypoints_to_world(kp[v], center, scale), rotation, pivot)
+                                    for v, (rotation, center, scale) in enumerate(frames)]) for kp in (kp_a, kp_b))

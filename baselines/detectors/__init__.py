@@ -8,10 +8,13 @@ DETECTORS = ("random", "iss", "oracle", "transporter")
 
 
 def make_detector(name: str, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, seed: int = 0,
-                  checkpoint: str | None = None) -> KeypointDetector:
+                  checkpoint: str | None = None, yaw_views: tuple[float, ...] | None = None) -> KeypointDetector:
     """A detector by name. ``seed`` seeds the random and oracle draws and the Transporter's input resampling (ISS
     is deterministic); ``checkpoint`` is the learned Transporter's (default: the shipped
-    ``transporter_cpu.pt``, ``common.resources``)."""
+    ``transporter_cpu.pt``, ``common.resources``), ``yaw_views`` its test-time views (default:
+    ``transporter.detector.DEFAULT_YAW_VIEWS``)."""
+    if yaw_views is not None and name != "transporter":
+        raise ValueError(f"yaw views are the transporter detector's test-time views; detector {name!r} takes none")
     if name == "random":
         from articulated_goal.baselines.detectors.random_points import RandomDetector
         return RandomDetector(num_keypoints, seed)
@@ -23,7 +26,8 @@ def make_detector(name: str, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, seed: i
         return OracleDetector(num_keypoints, seed)
     if name == "transporter":
         from articulated_goal.transporter.detector import TransporterDetector
-        detector = TransporterDetector.from_checkpoint(checkpoint, seed=seed)
+        detector = TransporterDetector.from_checkpoint(checkpoint, seed=seed, **(
+            {} if yaw_views is None else {"yaw_views": yaw_views}))
         if detector.num_keypoints != num_keypoints:
             raise ValueError(f"the checkpoint's model detects {detector.num_keypoints} keypoints, "
                              f"not {num_keypoints}")
