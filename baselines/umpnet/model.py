@@ -7,8 +7,9 @@ motion; a direction's score is sign × relu(magnitude). UMPNet's reference is th
 which in manipulation mode is the goal, so its labels need no goal supervision: every state the episode passed through
 is a reference. Here both networks share :class:`baselines.pair_encoder.PairModel` (the Where2Act-style model's
 encoder); the direction head also takes the drag length, the magnitude is the progress toward the reference (so the
-length choice can stop at it), and the reference is the episode's goal or another state of the same random episode
-(``make_batch``), which gives every interaction labels of both signs. docs/paper_notes.md §11 lists every difference.
+length choice can stop at it), and the reference is the episode's goal (``make_batch``; ``goal_fraction`` < 1 also
+draws other states of the same random episode, which measured far worse: docs/results.md, "umpnet").
+docs/paper_notes.md §11 lists every difference.
 """
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ class UMPNetConfig:
     hidden: int = 128
     magnitude_weight: float = 10.0  # progress is O(0.1-0.5) of the range: MSE × 10 keeps it beside the CEs (UMPNet: 100)
     static_progress: float = 0.02  # |progress| below this fraction of the joint ranges is the static class
-    goal_fraction: float = 0.5  # share of examples whose reference is the episode's goal, the rest another state
+    goal_fraction: float = 1.0  # share of examples referenced to the episode's goal, the rest to another state
     lengths: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2, 0.3)  # m, drag lengths the policy scores (where2act's)
 
 
