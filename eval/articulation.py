@@ -19,7 +19,7 @@ import numpy as np
 
 from scipy.spatial import cKDTree
 
-from articulated_goal.eval.perception import relative_motion
+from articulated_goal.eval.perception import FOLLOWING_DISTANCE, following, relative_motion
 from articulated_goal.policies.joint_estimation import JointEstimate, joint_from_motion
 
 
@@ -31,23 +31,22 @@ def true_joint(seq: dict, source: int, target: int) -> JointEstimate:
     return joint_from_motion(T[:3, :3], T[:3, 3], near, joint_type=seq["joint_type"])
 
 
-SOURCE_DISTANCE = 0.03  # m: a keypoint within this of where the true motion takes it follows the part, one that
-# moved less is still (policies.keypoint's CHANGE_DISTANCE, the clouds' resampling noise)
 
 
 def keypoint_sources(seq: dict, source: int, target: int, kp_a: np.ndarray, kp_b: np.ndarray) -> dict:
     """Where keypoints ``kp_a`` → ``kp_b`` of a pair stand against its true motion, JSON-able: ``on_part`` (the
-    source cloud's point nearest the keypoint is on the moving link), ``following`` (within ``SOURCE_DISTANCE``
-    of the truly moved keypoint, and moved more than that), ``still`` (moved less than that), ``wrong`` (the
-    rest), and the medians over keypoints of the correspondence error and of the true displacement (m)."""
+    source cloud's point nearest the keypoint is on the moving link), ``following`` (``eval.perception.following``),
+    ``still`` (moved less than ``FOLLOWING_DISTANCE``), ``wrong`` (the rest), and the medians over keypoints of the
+    correspondence error and of the true displacement (m)."""
     T = relative_motion(seq["moving_link_pose"][source], seq["moving_link_pose"][target])
     moved = kp_a @ T[:3, :3].T + T[:3, 3]
     error = np.linalg.norm(moved - kp_b, axis=1)
     shift = np.linalg.norm(kp_b - kp_a, axis=1)
     nearest = cKDTree(seq["points"][source]).query(kp_a)[1]
-    following, still = (error < SOURCE_DISTANCE) & (shift >= SOURCE_DISTANCE), shift < SOURCE_DISTANCE
+    still = shift < FOLLOWING_DISTANCE
+    follow = following(kp_a, kp_b, T)
     return {"on_part": int(np.sum(seq["link_index"][source][nearest] == seq["moving_link"])),
-            "following": int(following.sum()), "still": int(still.sum()), "wrong": int(np.sum(~following & ~still)),
+            "following": int(follow.sum()), "still": int(still.sum()), "wrong": int(np.sum(~follow & ~still)),
             "correspondence_error_m": float(np.median(error)),
             "true_displacement_m": float(np.median(np.linalg.norm(moved - kp_a, axis=1)))}
 

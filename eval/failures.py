@@ -114,8 +114,10 @@ def table_markdown(rows: list[dict]) -> str:
 
 
 # (column, episode field of ``keypoint_diagnostics``): episodes' means averaged, their median ratios' median taken
-DIAGNOSTIC_COLUMNS = (("ACKD", "ackd"), ("ADD", "add"), ("chosen error", "chosen_error"),
-                      ("direction error °", "flow_direction_error_deg"), ("length ratio", "flow_length_ratio"),
+DIAGNOSTIC_COLUMNS = (("ACKD", "ackd"), ("ADD", "add"), ("following", "following"),
+                      ("chosen error", "chosen_error"),
+                      ("direction error °", "flow_direction_error_deg"), ("flow away", "flow_away"),
+                      ("length ratio", "flow_length_ratio"),
                       ("drag length ratio", "drag_length_ratio"))
 
 

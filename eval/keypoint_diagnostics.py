@@ -12,10 +12,13 @@ point and the drag):
 - ``ackd``, ``add``, ``rr@0.1``, ``rr@0.05``, ``n_keypoints``: the perception metrics of the live (current, goal)
   keypoint pair (``eval.perception.pair_metrics``, T and the target part's points of the current cloud), so they
   compare with the perception benchmark's pair ACKD / ADD;
+- ``following``: the fraction of the pair's keypoints that follow the target part (``eval.perception.following``:
+  moved, and within 3 cm of where the true motion takes them), the error the noise curve singles out;
 - ``chosen``, ``chosen_error`` (its CKD, m), ``chosen_on_part``: the keypoint that decided suction and drag;
 - ``suction_on_part``, ``true_displacement``: where the ground truth takes the suction point (zero off the part);
 - ``flow`` and ``flow_direction_error_deg``, ``flow_length_ratio``: the chosen keypoint's flow k_goal − k_cur, the
-  displacement the detector predicts for the suction point, against its true displacement;
+  displacement the detector predicts for the suction point, against its true displacement; ``flow_away``: that
+  flow points away from the true displacement (more than 90° off), a step that moves the part the wrong way;
 - ``drag``, ``drag_direction_error_deg``, ``drag_length_ratio``: the same for the commanded drag (after the
   rotation tangent, the gain and the clip: what the policy did with the prediction).
 
@@ -31,13 +34,14 @@ from typing import Any, Callable
 
 import numpy as np
 
-from articulated_goal.eval.perception import ackd, apply, keypoint_errors, pair_metrics, repeatability, RR_THRESHOLDS
+from articulated_goal.eval.perception import (
+    RR_THRESHOLDS, ackd, apply, following, keypoint_errors, pair_metrics, repeatability)
 
 MIN_DISPLACEMENT = 1e-4  # m: a shorter true displacement has no direction to compare with
 # Episode means of these per-step fields; the length ratios get medians (a ratio to a small true displacement is
 # unbounded, one such step would decide a mean).
-MEAN_FIELDS = ("ackd", "add", "rr@0.1", "chosen_error", "chosen_on_part", "suction_on_part",
-               "flow_direction_error_deg", "drag_direction_error_deg")
+MEAN_FIELDS = ("ackd", "add", "rr@0.1", "following", "chosen_error", "chosen_on_part", "suction_on_part",
+               "flow_direction_error_deg", "flow_away", "drag_direction_error_deg")
 MEDIAN_FIELDS = ("flow_length_ratio", "drag_length_ratio")
 
 
@@ -112,10 +116,13 @@ def step_diagnostics(truth: GroundTruth, decision: dict | None, cloud: np.ndarra
     else:  # no point of the part in view: ADD has nothing to average over
         out.update(ackd=ackd(kp_cur, kp_goal, truth.motion), add=None, n_keypoints=len(kp_cur),
                    **{f"rr@{r:g}": repeatability(kp_cur, kp_goal, truth.motion, r) for r in RR_THRESHOLDS})
+    out["following"] = float(following(kp_cur, kp_goal, truth.motion).mean()) if len(kp_cur) else 0.0
     flow = kp_goal[s] - kp_cur[s]
     chosen_error = keypoint_errors(kp_cur[s:s + 1], kp_goal[s:s + 1], truth.motion)[0]
+    angle = direction_error_deg(flow, true)
     out.update(chosen=int(s), chosen_error=float(chosen_error), chosen_on_part=bool(on_kp[s]), flow=_vector(flow),
-               flow_direction_error_deg=direction_error_deg(flow, true), flow_length_ratio=length_ratio(flow, true))
+               flow_direction_error_deg=angle, flow_away=None if angle is None else angle > 90.0,
+               flow_length_ratio=length_ratio(flow, true))
     return out
 
 

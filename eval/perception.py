@@ -19,6 +19,8 @@ from articulated_goal.common.geometry import as_points, kabsch, to_matrix
 
 RR_THRESHOLDS = (0.1, 0.05)  # metres; 0.1 is the paper's (tools/eval_repeat.py --inlier_radius default)
 EMPTY_PENALTY = 0.5  # metres, ACKD and ADD of a pair without keypoints (tools/eval_repeat.py)
+FOLLOWING_DISTANCE = 0.03  # m: a keypoint within this of where the true motion takes it follows the part, one that
+# moved less is still (policies.keypoint's CHANGE_DISTANCE, the clouds' resampling noise)
 
 
 def _transform(T, name: str = "T") -> np.ndarray:
@@ -49,6 +51,13 @@ def keypoint_errors(kp_src, kp_tgt, T_gt) -> np.ndarray:
 def ackd(kp_src, kp_tgt, T_gt) -> float:
     e = keypoint_errors(kp_src, kp_tgt, T_gt)
     return float(e.mean()) if len(e) else EMPTY_PENALTY
+
+
+def following(kp_src, kp_tgt, T_gt) -> np.ndarray:
+    """Per keypoint: it moved by at least ``FOLLOWING_DISTANCE`` and landed within that of where T_gt takes it,
+    i.e. it follows the moving part (a still keypoint on the base does not count)."""
+    shift = np.linalg.norm(np.asarray(kp_tgt, float).reshape(-1, 3) - np.asarray(kp_src, float).reshape(-1, 3), axis=1)
+    return (keypoint_errors(kp_src, kp_tgt, T_gt) < FOLLOWING_DISTANCE) & (shift >= FOLLOWING_DISTANCE)
 
 
 def repeatability(kp_src, kp_tgt, T_gt, threshold: float = RR_THRESHOLDS[0]) -> float:

@@ -83,8 +83,10 @@ def _diagnosed(record, ackd, ratio, category="Microwave", policy="keypoint"):
     """``record`` with the episode means that --keypoint-diagnostics writes."""
     return {**record, "category": category, "policy": policy,
             "keypoint_diagnostics": {"steps": 3, "keypoint_steps": 3, "ackd": ackd, "add": ackd / 2,
-                                     "chosen_error": 2 * ackd, "flow_direction_error_deg": 100 * ackd,
-                                     "flow_length_ratio": ratio, "drag_length_ratio": None}}
+                                     "following": 1 - 2 * ackd, "chosen_error": 2 * ackd,
+                                     "flow_direction_error_deg": 100 * ackd, "flow_away": ackd > 0.25,
+                                     "flow_length_ratio": ratio,
+                                     "drag_length_ratio": None}}
 
 
 def test_diagnostic_columns_per_category_and_class_skip_records_without_them(tmp_path):
@@ -109,8 +111,12 @@ def test_diagnostic_columns_per_category_and_class_skip_records_without_them(tmp
     assert rows[("all", "all")]["flow_length_ratio"] == pytest.approx(2.25)  # the median of the episodes' medians
     assert rows[("all", "all")]["drag_length_ratio"] is None
     table = (out / "diagnostics.md").read_text()
-    assert table.startswith("| policy | by | group | episodes | ACKD | ADD | chosen error | direction error °")
-    assert "| keypoint | class | overshoot | 2 | 0.300 | 0.150 | 0.600 | 30.0 | 2.250 | — |" in table
+    assert table.startswith("| policy | by | group | episodes | ACKD | ADD | following | chosen error | "
+                            "direction error °")
+    assert "| keypoint | class | overshoot | 2 | 0.300 | 0.150 | 0.400 | 0.600 | 30.0 | 0.500 | 2.250 | — |" in table
+    old = {**records[0], "keypoint_diagnostics": {k: v for k, v in records[0]["keypoint_diagnostics"].items()
+                                                  if k != "following"}}  # written before the field existed
+    assert failures.diagnostics_table([old])[-1]["following"] is None
     assert (out / "diagnostics.csv").read_text().splitlines()[0].startswith("policy,by,group,episodes,ackd,add")
 
 

@@ -98,7 +98,9 @@ def test_step_errors_of_a_known_decision():
     assert step["ackd"] == pytest.approx(0, abs=1e-12) and step["add"] == pytest.approx(0, abs=1e-9)
     assert step["chosen"] == 2 and step["chosen_error"] == pytest.approx(0, abs=1e-12)
     assert step["chosen_on_part"] and step["suction_on_part"]
-    assert step["flow_direction_error_deg"] == pytest.approx(0, abs=1e-5)
+    moved = np.linalg.norm(kp_goal - kp_cur, axis=1) >= 0.03  # exact keypoints follow the part where it moves them
+    assert moved.any() and step["following"] == pytest.approx(moved.mean())
+    assert step["flow_direction_error_deg"] == pytest.approx(0, abs=1e-5) and step["flow_away"] is False
     assert step["flow_length_ratio"] == pytest.approx(1) and step["drag_length_ratio"] == pytest.approx(1)
     # the chosen keypoint's goal 5 cm off along z, the drag turned 90° about z and twice as long
     wrong_goal = kp_goal.copy()
@@ -107,6 +109,7 @@ def test_step_errors_of_a_known_decision():
     turned = 2 * rotation_matrix(np.array([0.0, 0.0, 1.0]), np.pi / 2) @ true
     step = step_diagnostics(truth, {**exact, "goal_keypoints": wrong_goal, "displacement": turned}, cloud)
     assert step["chosen_error"] == pytest.approx(0.05) and step["ackd"] == pytest.approx(0.05 / 6)
+    assert step["following"] == pytest.approx((moved.sum() - moved[2]) / 6)  # 5 cm off: the chosen one no longer
     assert step["flow_direction_error_deg"] == pytest.approx(np.degrees(np.arctan2(0.05, np.linalg.norm(true))))
     assert step["drag_direction_error_deg"] == pytest.approx(90) and step["drag_length_ratio"] == pytest.approx(2)
     # suction on a point off the part: its true displacement is zero, no direction to compare with
@@ -114,6 +117,10 @@ def test_step_errors_of_a_known_decision():
     step = step_diagnostics(truth, off, cloud)
     assert not step["suction_on_part"] and step["true_displacement"] == [0.0, 0.0, 0.0]
     assert step["flow_direction_error_deg"] is None and step["drag_length_ratio"] is None
+    assert step["flow_away"] is None
+    reversed_goal = kp_goal.copy()
+    reversed_goal[2] = 2 * kp_cur[2] - kp_goal[2]  # the chosen keypoint's flow turned around
+    assert step_diagnostics(truth, {**exact, "goal_keypoints": reversed_goal}, cloud)["flow_away"] is True
     # a decision without keypoints (keypoint+'s undo step): the drag only; no decision at all: None
     undo = step_diagnostics(truth, {"point": kp_cur[2], "displacement": -true}, cloud)
     assert "ackd" not in undo and undo["drag_direction_error_deg"] == pytest.approx(180)
