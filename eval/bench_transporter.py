@@ -2,7 +2,8 @@
 
 Each measurement runs in a fresh process, so its peak memory (resident set on the CPU, allocated memory on CUDA) is
 its own. Inference is ``TransporterDetector.detect`` on two 4096-point world clouds (the perception data's size),
-including resampling and normalization, with the detector's default test-time yaw views and with one view. Training is full optimizer steps (forward, loss, backward, Adam) on
+including resampling and normalization, with the detector's default test-time yaw views and, with ``--yaw-views``,
+those views too. Training is full optimizer steps (forward, loss, backward, Adam) on
 synthetic batches of the preset's sizes. Besides wall time, each step's process CPU time is recorded: on a shared
 machine, CPU seconds per sample at one thread measure the work itself, where wall time also measures the neighbours.
 
@@ -30,6 +31,7 @@ from tqdm import tqdm
 from articulated_goal.eval.checkouts import THIS_CHECKOUT, commit_of, use_code
 
 from articulated_goal.envs.cli import command_parser, count, old_spelling, positive_int
+from articulated_goal.transporter.views import parse_yaw_views
 
 PAIR_POINTS = 4096  # points per cloud in the perception sequences (transporter.make_dataset)
 PAPER_CPU_BATCH = 1  # the paper preset needs ≈ 6.4 GB of activations per training sample (docs/paper_notes.md §6.1)
@@ -42,7 +44,8 @@ def _peak_memory_mb(device: str) -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
 
 
-def bench_inference(preset: str, threads: int, device: str, pairs: int) -> dict:
+def bench_inference(preset: str, threads: int, device: str, pairs: int,
+                    yaw_views: tuple[float, ...] | None = None) -> dict:
     import torch
     from articulated_goal.transporter.config import get_preset
     from articulated_goal.transporter import detector as detectors
@@ -70,10 +73,9 @@ def bench_inference(preset: str, threads: int, device: str, pairs: int) -> dict:
     times = seconds_per_pair()
     result = {"preset": preset, "mode": "inference", "s_per_pair_median": float(np.median(times)),
               "s_per_pair_min": float(np.min(times)), "pairs": pairs, "peak_mb": _peak_memory_mb(device)}
-    if hasattr(detector, "yaw_views"):  # older code has one view only
-        result["yaw_views"] = list(detector.yaw_views)
-        detector.yaw_views = (0.0,)
-        result["s_per_pair_one_view_median"] = float(np.median(seconds_per_pair()))
+    if yaw_views and hasattr(detector, "yaw_views"):  # older code has one view only
+        detector.yaw_views = yaw_views
+        result.update(yaw_views=list(yaw_views), s_per_pair_views_median=float(np.median(seconds_per_pair())))
     return result
 
 
@@ -163,6 +165,8 @@ def main(argv: list[str] | None = None) -> None:
     old_spelling(p, "--preset", "--presets")
     p.add_argument("--threads", type=positive_int, default=2, help="torch CPU threads (default: %(default)s)")
     p.add_argument("--device", default=None, help="cpu or cuda (default: cuda if available)")
+    p.add_argument("--yaw-views", type=parse_yaw_views, metavar="DEG[,DEG...]",
+                   help="also time inference with these test-time views (transporter.views), e.g. --yaw-views=-45,0,45")
     p.add_argument("--pairs", type=positive_int, default=10, help="timed inference pairs per preset (default: %(default)s)")
     p.add_argument("--steps", dest="train_steps", metavar="N", type=positive_int, default=5, help="timed training steps (default: %(default)s; "
                                                                "the paper preset on a CPU always takes 1)")
@@ -184,7 +188,8 @@ def main(argv: list[str] | None = None) -> None:
     jobs = []
     for preset in presets:
         slow = preset == "paper" and device == "cpu"
-        jobs.append(("inference", preset, args.threads, device, min(args.pairs, 3) if slow else args.pairs))
+        jobs.append(("inference", preset, args.threads, device, min(args.pairs, 3) if slow else args.pairs,
+                     args.yaw_views))
         jobs.append(("training", preset, args.threads, device, 1 if slow else args.train_steps, args.batch,
                      args.precision, args.profile))
     results = []
@@ -196,7 +201,7 @@ def main(argv: list[str] | None = None) -> None:
     where = f"{torch.cuda.get_device_name()}" if device == "cuda" else f"{args.threads} thread(s), " \
             f"{os.cpu_count()} CPU cores, load {os.getloadavg()[0]:.1f}"
     print(f"\n3D Implicit Transporter on {where}; medians over {args.rounds} round(s)")
-    print("| code | preset | inference s/pair | one view | peak MB | train batch | precision | s/step | samples/s | "
+    print("| code | preset | inference s/pair | with --yaw-views | peak MB | train batch | precision | s/step | samples/s | "
           "samples per CPU-s | peak MB |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for code in args.code:
@@ -204,9 +209,9 @@ def main(argv: list[str] | None = None) -> None:
             inf = [r for r in results if (r["code"], r["preset"], r["mode"]) == (code, preset, "inference")]
             tr = [r for r in results if (r["code"], r["preset"], r["mode"]) == (code, preset, "training")]
             med = lambda rows, key: float(np.median([row[key] for row in rows]))  # noqa: E731
-            one = [row["s_per_pair_one_view_median"] for row in inf if "s_per_pair_one_view_median" in row]
-            one = f"{np.median(one):.3f}" if one else "—"
-            print(f"| {tr[0]['commit']} | {preset} | {med(inf, 's_per_pair_median'):.3f} | {one} | "
+            views = [row["s_per_pair_views_median"] for row in inf if "s_per_pair_views_median" in row]
+            views = f"{np.median(views):.3f}" if views else "—"
+            print(f"| {tr[0]['commit']} | {preset} | {med(inf, 's_per_pair_median'):.3f} | {views} | "
                   f"{med(inf, 'peak_mb'):.0f} | "
                   f"{tr[0]['batch']} | {tr[0]['precision']} | {med(tr, 's_per_step_median'):.2f} | "
                   f"{med(tr, 'samples_per_s'):.2f} | {med(tr, 'samples_per_cpu_s'):.2f} | {med(tr, 'peak_mb'):.0f} |")

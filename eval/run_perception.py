@@ -41,7 +41,7 @@ from articulated_goal.eval.perception import RR_THRESHOLDS, pair_metrics, relati
 from articulated_goal.eval.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.transporter.sequences import load_sequence
-from articulated_goal.transporter.views import DEFAULT_YAW_VIEWS, check_yaw_views
+from articulated_goal.transporter.views import DEFAULT_YAW_VIEWS, parse_yaw_views
 
 SPLITS = ("test_seen", "test_unseen", "holdout")
 # The leave-categories-out selection split: the val-split sequences of envs.categories.HOLDOUT_CATEGORIES (made by
@@ -276,13 +276,6 @@ def add_pair_arguments(p: argparse.ArgumentParser, pairs_per_category: int,
     p.add_argument("--data", help="sequence folder (default: data/perception/<split>)")
     p.add_argument("--seed", type=int, default=0, help="seed of the detector's random draws (default: 0)")
     p.add_argument("--pair-seed", type=int, default=0, help="seed that selects the evaluation pairs (default: 0)")
-
-
-def parse_yaw_views(text: str) -> tuple[float, ...]:
-    try:
-        return check_yaw_views(float(v) for v in parse_list(text))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
 
 
 def detector_views(args: argparse.Namespace) -> list[float] | None:

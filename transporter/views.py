@@ -8,6 +8,7 @@ val and held-out sequences, but no policy succeeds more often with them, so the 
 """
 from __future__ import annotations
 
+import argparse
 from collections.abc import Iterable, Sequence
 
 import numpy as np
@@ -25,6 +26,14 @@ def check_yaw_views(yaw_views: Iterable[float]) -> tuple[float, ...]:
     if not 1 <= len(views) <= MAX_YAW_VIEWS or not np.isfinite(views).all():
         raise ValueError(f"yaw views must be 1 to {MAX_YAW_VIEWS} finite angles in degrees, got {list(views)}")
     return views
+
+
+def parse_yaw_views(text: str) -> tuple[float, ...]:
+    """``--yaw-views`` as argparse reads it: comma-separated degrees (write negative ones as ``--yaw-views=-45,0,45``)."""
+    try:
+        return check_yaw_views(float(v) for v in text.split(",") if v.strip())
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
 
 
 def yaw_turn(degrees: float) -> np.ndarray | None:
