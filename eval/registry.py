@@ -99,10 +99,9 @@ def _transporter_keypoints(gain: float, env, checkpoint, seed):
     return KeypointPolicy(_load_transporter(checkpoint), gain=gain)
 
 
-def _keypoint_plus(without: str | None, env, checkpoint, seed):
-    """``keypoint+`` on the Transporter; ``without`` names the element switched off (ablation)."""
+def _keypoint_plus(options: Options, env, checkpoint, seed):
+    """``keypoint+`` on the Transporter with its elements ``options`` (the ablation's rows switch one off)."""
     from articulated_goal.policies.keypoint_plus import KeypointPlusPolicy
-    options = Options.without(without) if without else Options()
     return KeypointPlusPolicy(_load_transporter(checkpoint), options, seed=seed)
 
 
@@ -153,9 +152,12 @@ POLICIES: dict[str, PolicyEntry] = {
                             "the paper's policy on 3D Implicit Transporter keypoints", _load_transporter),
     "keypoint-paper-gain": PolicyEntry(partial(_transporter_keypoints, PAPER_GAIN), {},
                                        "the same with the paper's gain λ = 8", _load_transporter),
-    "keypoint+": PolicyEntry(partial(_keypoint_plus, None), {},
+    "keypoint+": PolicyEntry(partial(_keypoint_plus, Options()), {},
                              "the keypoint policy that does not give up, on the same detector", _load_transporter),
-    **{f"keypoint+-no-{name}": PolicyEntry(partial(_keypoint_plus, name), {},
+    "keypoint-orient": PolicyEntry(partial(_keypoint_plus, Options.only("orient")), {},
+                                   "the paper's policy with keypoint+'s orient alone: a drag that opposes the "
+                                   "goal-difference shift is turned around", _load_transporter),
+    **{f"keypoint+-no-{name}": PolicyEntry(partial(_keypoint_plus, Options.without(name)), {},
                                            f"keypoint+ without its {name} element", _load_transporter)
        for name in Options.names()},
     "oracle": PolicyEntry(_oracle, {"privileged": True}, "ground-truth articulation (upper bound)"),

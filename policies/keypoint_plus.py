@@ -99,6 +99,13 @@ class Options:
             raise ValueError(f"unknown keypoint+ element {name!r}; valid: {', '.join(cls.names())}")
         return cls(**{name: False})
 
+    @classmethod
+    def only(cls, name: str) -> "Options":
+        """The paper's policy with the one element ``name`` (what that element does alone)."""
+        if name not in cls.names():
+            raise ValueError(f"unknown keypoint+ element {name!r}; valid: {', '.join(cls.names())}")
+        return cls(**{n: n == name for n in cls.names()})
+
     @staticmethod
     def names() -> tuple[str, ...]:
         return tuple(f.name for f in fields(Options))

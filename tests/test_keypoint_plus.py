@@ -151,6 +151,11 @@ def test_ablation_entries_switch_one_element_off():
     assert Options.without("mask") == Options(mask=False)
     with pytest.raises(ValueError, match="valid"):
         Options.without("wings")
+    only = Options.only("orient")  # the paper's policy with one element: keypoint-orient
+    assert only.orient and not any(getattr(only, n) for n in Options.names() if n != "orient")
+    assert "keypoint-orient" in POLICIES
+    with pytest.raises(ValueError, match="valid"):
+        Options.only("wings")
 
 
 def test_difference_regions_orient_the_drag():
@@ -167,6 +172,9 @@ def test_difference_regions_orient_the_drag():
     raw = KeypointPlusPolicy(ScriptedDetector([wrong]), Options.without("orient"))
     raw.reset(obs, {})
     np.testing.assert_allclose(raw.act(obs)[3:], -move, atol=1e-6)
+    alone = KeypointPlusPolicy(ScriptedDetector([wrong]), Options.only("orient"))  # keypoint-orient turns it too
+    alone.reset(obs, {})
+    np.testing.assert_allclose(alone.act(obs)[3:], move, atol=1e-6)
 
 
 def _front(x):
