@@ -95,16 +95,18 @@ class Options:
     @classmethod
     def without(cls, name: str) -> "Options":
         """All elements on but ``name`` (the ablation's rows)."""
-        if name not in cls.names():
-            raise ValueError(f"unknown keypoint+ element {name!r}; valid: {', '.join(cls.names())}")
-        return cls(**{name: False})
+        return cls(**{cls._known(name): False})
 
     @classmethod
     def only(cls, name: str) -> "Options":
         """The paper's policy with the one element ``name`` (what that element does alone)."""
+        return cls(**{n: n == cls._known(name) for n in cls.names()})
+
+    @classmethod
+    def _known(cls, name: str) -> str:
         if name not in cls.names():
             raise ValueError(f"unknown keypoint+ element {name!r}; valid: {', '.join(cls.names())}")
-        return cls(**{n: n == name for n in cls.names()})
+        return name
 
     @staticmethod
     def names() -> tuple[str, ...]:
