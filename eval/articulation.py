@@ -31,8 +31,6 @@ def true_joint(seq: dict, source: int, target: int) -> JointEstimate:
     return joint_from_motion(T[:3, :3], T[:3, 3], near, joint_type=seq["joint_type"])
 
 
-
-
 def keypoint_sources(seq: dict, source: int, target: int, kp_a: np.ndarray, kp_b: np.ndarray) -> dict:
     """Where keypoints ``kp_a`` → ``kp_b`` of a pair stand against its true motion, JSON-able: ``on_part`` (the
     source cloud's point nearest the keypoint is on the moving link), ``following`` (``eval.perception.following``),

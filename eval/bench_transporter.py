@@ -166,7 +166,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--threads", type=positive_int, default=2, help="torch CPU threads (default: %(default)s)")
     p.add_argument("--device", default=None, help="cpu or cuda (default: cuda if available)")
     p.add_argument("--yaw-views", type=parse_yaw_views, metavar="DEG[,DEG...]",
-                   help="also time inference with these test-time views (transporter.views), e.g. --yaw-views=-45,0,45")
+                   help="also time inference with these test-time views (transporter.views), "
+                        "e.g. --yaw-views=-45,0,45")
     p.add_argument("--pairs", type=positive_int, default=10, help="timed inference pairs per preset (default: %(default)s)")
     p.add_argument("--steps", dest="train_steps", metavar="N", type=positive_int, default=5, help="timed training steps (default: %(default)s; "
                                                                "the paper preset on a CPU always takes 1)")
@@ -201,16 +202,16 @@ def main(argv: list[str] | None = None) -> None:
     where = f"{torch.cuda.get_device_name()}" if device == "cuda" else f"{args.threads} thread(s), " \
             f"{os.cpu_count()} CPU cores, load {os.getloadavg()[0]:.1f}"
     print(f"\n3D Implicit Transporter on {where}; medians over {args.rounds} round(s)")
-    print("| code | preset | inference s/pair | with --yaw-views | peak MB | train batch | precision | s/step | samples/s | "
-          "samples per CPU-s | peak MB |")
+    print("| code | preset | inference s/pair | with --yaw-views | peak MB | train batch | precision | s/step | "
+          "samples/s | samples per CPU-s | peak MB |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for code in args.code:
         for preset in presets:
             inf = [r for r in results if (r["code"], r["preset"], r["mode"]) == (code, preset, "inference")]
             tr = [r for r in results if (r["code"], r["preset"], r["mode"]) == (code, preset, "training")]
             med = lambda rows, key: float(np.median([row[key] for row in rows]))  # noqa: E731
-            views = [row["s_per_pair_views_median"] for row in inf if "s_per_pair_views_median" in row]
-            views = f"{np.median(views):.3f}" if views else "—"
+            timed = [row["s_per_pair_views_median"] for row in inf if "s_per_pair_views_median" in row]
+            views = f"{np.median(timed):.3f}" if timed else "—"
             print(f"| {tr[0]['commit']} | {preset} | {med(inf, 's_per_pair_median'):.3f} | {views} | "
                   f"{med(inf, 'peak_mb'):.0f} | "
                   f"{tr[0]['batch']} | {tr[0]['precision']} | {med(tr, 's_per_step_median'):.2f} | "

@@ -116,7 +116,7 @@ def step_diagnostics(truth: GroundTruth, decision: dict | None, cloud: np.ndarra
     else:  # no point of the part in view: ADD has nothing to average over
         out.update(ackd=ackd(kp_cur, kp_goal, truth.motion), add=None, n_keypoints=len(kp_cur),
                    **{f"rr@{r:g}": repeatability(kp_cur, kp_goal, truth.motion, r) for r in RR_THRESHOLDS})
-    out["following"] = float(following(kp_cur, kp_goal, truth.motion).mean()) if len(kp_cur) else 0.0
+    out["following"] = float(following(kp_cur, kp_goal, truth.motion).mean())
     flow = kp_goal[s] - kp_cur[s]
     chosen_error = keypoint_errors(kp_cur[s:s + 1], kp_goal[s:s + 1], truth.motion)[0]
     angle = direction_error_deg(flow, true)

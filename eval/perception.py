@@ -56,7 +56,7 @@ def ackd(kp_src, kp_tgt, T_gt) -> float:
 def following(kp_src, kp_tgt, T_gt) -> np.ndarray:
     """Per keypoint: it moved by at least ``FOLLOWING_DISTANCE`` and landed within that of where T_gt takes it,
     i.e. it follows the moving part (a still keypoint on the base does not count)."""
-    shift = np.linalg.norm(np.asarray(kp_tgt, float).reshape(-1, 3) - np.asarray(kp_src, float).reshape(-1, 3), axis=1)
+    shift = np.linalg.norm(as_points(kp_tgt, "kp_tgt") - as_points(kp_src, "kp_src"), axis=1)
     return (keypoint_errors(kp_src, kp_tgt, T_gt) < FOLLOWING_DISTANCE) & (shift >= FOLLOWING_DISTANCE)
 
 

@@ -47,7 +47,8 @@ SPLITS = ("test_seen", "test_unseen", "holdout")
 # The leave-categories-out selection split: the val-split sequences of envs.categories.HOLDOUT_CATEGORIES (made by
 # `make_dataset --split val`), to rank training runs that held those categories out without a test category.
 HOLDOUT_SPLIT, HOLDOUT_DATA_SPLIT = "holdout", "val"
-GUARDED = ("detector", "checkpoint", "yaw_views", "split", "mask", "num_keypoints", "seed", "pair_seed", "data", "assets")
+GUARDED = ("detector", "checkpoint", "yaw_views", "split", "mask", "num_keypoints", "seed", "pair_seed", "data",
+           "assets")
 METRICS = ("ackd", *(f"rr@{r:g}" for r in RR_THRESHOLDS), "add")
 FIGURE_PAIRS = 4
 FIGURE_POINTS = 1500  # per cloud, so the keypoints stay visible

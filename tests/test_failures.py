@@ -85,8 +85,7 @@ def _diagnosed(record, ackd, ratio, category="Microwave", policy="keypoint"):
             "keypoint_diagnostics": {"steps": 3, "keypoint_steps": 3, "ackd": ackd, "add": ackd / 2,
                                      "following": 1 - 2 * ackd, "chosen_error": 2 * ackd,
                                      "flow_direction_error_deg": 100 * ackd, "flow_away": ackd > 0.25,
-                                     "flow_length_ratio": ratio,
-                                     "drag_length_ratio": None}}
+                                     "flow_length_ratio": ratio, "drag_length_ratio": None}}
 
 
 def test_diagnostic_columns_per_category_and_class_skip_records_without_them(tmp_path):

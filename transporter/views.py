@@ -2,8 +2,8 @@
 
 The Transporter was trained under random yaw about world z (``transporter.dataset``), so the keypoints it finds on
 a turned pair are those of the pair, turned, up to an error that differs from view to view. Averaging the views'
-keypoints row by row keeps what they agree on. Three views 45° apart cut the pair ACKD by a fifth, chosen on the
-val and held-out sequences, but no policy succeeds more often with them, so the default is the network alone
+keypoints row by row keeps what they agree on. Three views 45° apart, chosen on the val and held-out sequences, cut
+the pair ACKD by 14–20%, but no policy succeeds more often with them, so the default is the network alone
 (docs/results.md, "Test-time yaw views").
 """
 from __future__ import annotations
@@ -29,7 +29,7 @@ def check_yaw_views(yaw_views: Iterable[float]) -> tuple[float, ...]:
 
 
 def parse_yaw_views(text: str) -> tuple[float, ...]:
-    """``--yaw-views`` as argparse reads it: comma-separated degrees (write negative ones as ``--yaw-views=-45,0,45``)."""
+    """``--yaw-views`` as argparse reads it: comma-separated degrees (negative ones as ``--yaw-views=-45,0,45``)."""
     try:
         return check_yaw_views(float(v) for v in text.split(",") if v.strip())
     except ValueError as exc:

@@ -12,7 +12,7 @@ def make_detector(name: str, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, seed: i
     """A detector by name. ``seed`` seeds the random and oracle draws and the Transporter's input resampling (ISS
     is deterministic); ``checkpoint`` is the learned Transporter's (default: the shipped
     ``transporter_cpu.pt``, ``common.resources``), ``yaw_views`` its test-time views (default:
-    ``transporter.detector.DEFAULT_YAW_VIEWS``)."""
+    ``transporter.views.DEFAULT_YAW_VIEWS``)."""
     if yaw_views is not None and name != "transporter":
         raise ValueError(f"yaw views are the transporter detector's test-time views; detector {name!r} takes none")
     if name == "random":
@@ -26,8 +26,9 @@ def make_detector(name: str, num_keypoints: int = DEFAULT_NUM_KEYPOINTS, seed: i
         return OracleDetector(num_keypoints, seed)
     if name == "transporter":
         from articulated_goal.transporter.detector import TransporterDetector
-        detector = TransporterDetector.from_checkpoint(checkpoint, seed=seed, **(
-            {} if yaw_views is None else {"yaw_views": yaw_views}))
+        from articulated_goal.transporter.views import DEFAULT_YAW_VIEWS
+        detector = TransporterDetector.from_checkpoint(
+            checkpoint, seed=seed, yaw_views=DEFAULT_YAW_VIEWS if yaw_views is None else yaw_views)
         if detector.num_keypoints != num_keypoints:
             raise ValueError(f"the checkpoint's model detects {detector.num_keypoints} keypoints, "
                              f"not {num_keypoints}")

@@ -4,7 +4,8 @@
     articulated-goal-train-umpnet --data data/interactions data/interactions_real --out runs/umpnet --resume
 
 All interactions are examples: the position head learns from whether each moved a part, the direction heads from
-its arrow of time and progress toward the episode's goal (``baselines.umpnet.model.make_batch``). ``OUT/best.pt`` is the checkpoint ``--policy umpnet`` loads.
+its arrow of time and progress toward the episode's goal (``baselines.umpnet.model.make_batch``). ``OUT/best.pt``
+is the checkpoint ``--policy umpnet`` loads.
 """
 from __future__ import annotations
 
