@@ -6,15 +6,17 @@ on the perception benchmark's pairs and scored against the simulator's joints.
     articulated-goal-articulation --detector transporter --split val   # the split to tune an estimator on
 
 Each pair of ``eval.perception_pairs`` (sequences of ``--data``, default ``data/perception/<split>``, written by
-``articulated-goal-make-dataset``) gets the detector's keypoints on both clouds (as ``eval/run_perception.py``
-finds them) and the joints ``policies.joint_estimation`` reads from them (``ESTIMATORS``: the Kabsch fit of all
-keypoints, the consensus fit, the upright prior), and, beside them, the joint the ``baselines.joint_from_points``
-baseline fits to the raw goal-difference points without keypoints; all are scored by ``eval.articulation``, and
-where the keypoints stand against the true motion (``eval.articulation.keypoint_sources``) is recorded. Pairs are
-appended to ``OUT/pairs.jsonl`` as they finish (an interrupted run resumes); ``OUT/summary.md`` holds per category
-and per split: type accuracy, median axis error (degrees) and median axis position error (cm, revolute pairs
-estimated revolute), pooled over the split's pairs in the mean row; then the keypoints' error sources per category,
-and the axis error against the correspondence error over the motion.
+``articulated-goal-make-dataset``) gets the detector's keypoints on both clouds (as ``eval/run_perception.py`` finds
+them) and the joints ``policies.joint_estimation`` reads from them (``ESTIMATORS``: the Kabsch fit of all keypoints,
+the consensus fit, the upright prior), the keypoints' type with the motion fitted to the clouds' differing points
+(``baselines.joint_from_points.estimate_joint_with_difference``), and, beside them, the joint that baseline fits to
+the raw goal-difference points without keypoints, with and without the upright prior; all are scored by
+``eval.articulation``, and where the keypoints stand against the true motion
+(``eval.articulation.keypoint_sources``) is recorded. Pairs are appended to ``OUT/pairs.jsonl`` as they finish (an
+interrupted run resumes); ``OUT/summary.md`` holds per category and per split: type accuracy, median axis error
+(degrees) and median axis position error (cm, revolute pairs estimated revolute), pooled over the split's pairs in
+the mean row; then the keypoints' error sources per category, and the axis error against the correspondence error
+over the motion.
 """
 from __future__ import annotations
 
@@ -27,7 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from articulated_goal.baselines.detectors import make_detector
-from articulated_goal.baselines.joint_from_points import estimate_joint_from_difference
+from articulated_goal.baselines.joint_from_points import (
+    estimate_joint_from_difference, estimate_joint_with_difference)
 from articulated_goal.common.jobs import JsonlLog, Worker, config_digest, prepare_folder, run_tasks
 from articulated_goal.envs.cli import command_parser
 from articulated_goal.eval.articulation import joint_errors, keypoint_sources, true_joint
@@ -41,9 +44,12 @@ DEFAULT_PAIRS_PER_CATEGORY = 20
 GUARDED = ("detector", "checkpoint", "yaw_views", "split", "num_keypoints", "seed", "pair_seed", "data", "estimators")
 KEYPOINT_ESTIMATORS = {"keypoints": estimate_joint, "keypoints_ransac": estimate_joint_ransac,
                        "keypoints_upright": partial(estimate_joint, upright=True)}
-ESTIMATORS = (*KEYPOINT_ESTIMATORS, "goal_difference")  # then the baseline on the raw points
+CLOUD_ESTIMATORS = {"keypoints_difference": estimate_joint_with_difference}  # keypoints and clouds
+BASELINES = ("goal_difference", "goal_difference_upright")  # the raw points, no keypoints
+ESTIMATORS = (*KEYPOINT_ESTIMATORS, *CLOUD_ESTIMATORS, *BASELINES)
 LABELS = {"keypoints": "keypoints", "keypoints_ransac": "consensus", "keypoints_upright": "upright prior",
-          "goal_difference": "goal diff."}
+          "keypoints_difference": "keypoint type + goal diff.", "goal_difference": "goal diff.",
+          "goal_difference_upright": "goal diff. + upright"}
 NOISE_BINS = (0.0, 0.5, 1.0, np.inf)  # correspondence error over true displacement (the keypoints' medians)
 SPLIT_CHOICES = ("val", *SPLITS)  # val: the split to tune an estimator on (never a test split)
 
@@ -65,13 +71,17 @@ class ArticulationWorker(Worker):
                                              "ackd")}
         record["true_amount"] = truth.amount
         enough = len(kp_a) >= 3
+        pc_a, pc_b = seq["points"][pair.source], seq["points"][pair.target]
         for name, estimator in KEYPOINT_ESTIMATORS.items():
             record[name] = joint_errors(estimator(kp_a, kp_b), truth) if enough else None
+        for name, estimator in CLOUD_ESTIMATORS.items():
+            record[name] = joint_errors(estimator(kp_a, kp_b, pc_a, pc_b), truth) if enough else None
         record["sources"] = keypoint_sources(seq, pair.source, pair.target, kp_a, kp_b) if len(kp_a) else None
         t0 = time.perf_counter()
-        record["goal_difference"] = joint_errors(
-            estimate_joint_from_difference(seq["points"][pair.source], seq["points"][pair.target]), truth)
+        record["goal_difference"] = joint_errors(estimate_joint_from_difference(pc_a, pc_b), truth)
         record["goal_difference_s"] = time.perf_counter() - t0
+        record["goal_difference_upright"] = joint_errors(estimate_joint_from_difference(pc_a, pc_b, upright=True),
+                                                         truth)
         return record
 
 
@@ -134,7 +144,9 @@ def summary_markdown(rows: list[dict], title: str, sources: list[dict] | None = 
     lines = [f"# {title}", "", "Type accuracy ↑, median axis error ↓ (degrees), median axis position error ↓ (cm, "
              "revolute pairs estimated revolute); keypoints = the Kabsch fit of this detector's keypoints, "
              "consensus = the same on the keypoints one rigid motion agrees with, upright prior = axes snapped "
-             "to vertical or horizontal; goal diff. = ICP on the raw differing points (no keypoints).", "",
+             "to vertical or horizontal; keypoint type + goal diff. = the upright keypoints' type, the motion of that type "
+             "fitted to the differing points; goal diff. = ICP on the raw differing points (no keypoints), + upright "
+             "= with the same prior.", "",
              "| category | pairs | " + " | ".join(f"type acc. ({LABELS[e]}) | axis ° ({LABELS[e]}) | axis cm "
                                                   f"({LABELS[e]})" for e in ESTIMATORS) + " |",
              "|---|---|" + "---|---|---|" * len(ESTIMATORS)]

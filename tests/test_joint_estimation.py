@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from articulated_goal.baselines.joint_from_points import estimate_joint_from_difference
+from articulated_goal.baselines.joint_from_points import (
+    estimate_joint_from_difference, estimate_joint_with_difference)
 from articulated_goal.common.geometry import rotation_matrix
 from articulated_goal.eval.articulation import axis_error_deg, axis_position_error, joint_errors, keypoint_sources
 from articulated_goal.eval.run_articulation import ESTIMATORS, noise_rows, source_rows, summary_markdown, summary_rows
@@ -97,6 +98,50 @@ def test_the_goal_difference_baseline_recovers_a_slid_part():
     assert est.amount == pytest.approx(0.25, abs=0.03)
     nothing = estimate_joint_from_difference(base, base)
     assert nothing.amount == 0.0 and nothing.confidence == 0.0
+
+
+def _slab_and_door(angle: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A static slab and a door plate on a vertical hinge at x = 0.3, y = 0.2, closed and turned by ``angle``."""
+    rng = np.random.default_rng(1)
+    base = rng.uniform([-0.5, -0.5, 0.0], [0.5, 0.5, 0.02], (3000, 3))
+    door = np.column_stack([rng.uniform(0.3, 0.7, 800), np.full(800, 0.2) + rng.normal(0, 0.002, 800),
+                            rng.uniform(0.1, 0.6, 800)])
+    hinge = np.array([0.3, 0.2, 0.0])
+    turned = (door - hinge) @ rotation_matrix(np.array([0.0, 0.0, 1.0]), angle).T + hinge
+    return base, door, turned
+
+
+def test_the_goal_difference_fit_of_a_given_type_and_its_upright_prior():
+    base, door, turned = _slab_and_door(0.6)
+    pc_a, pc_b = np.vstack([base, door]), np.vstack([base, turned])
+    est = estimate_joint_from_difference(pc_a, pc_b, upright=True)
+    assert est.joint_type == "revolute" and abs(est.axis @ [0.0, 0.0, 1.0]) == pytest.approx(1.0)
+    assert est.amount == pytest.approx(0.6, abs=0.05)
+    assert _on_line(np.array([0.3, 0.2, 0.3]), est.axis, est.origin) < 0.03
+    forced = estimate_joint_from_difference(pc_a, pc_b, joint_type="prismatic")
+    assert forced.joint_type == "prismatic" and forced.origin is None
+    with pytest.raises(ValueError, match="joint_type"):
+        estimate_joint_from_difference(pc_a, pc_b, joint_type="screw")
+
+
+def test_keypoint_type_with_the_motion_of_the_differing_points():
+    base, door, turned = _slab_and_door(0.6)
+    pc_a, pc_b = np.vstack([base, door]), np.vstack([base, turned])
+    picks = np.random.default_rng(2).choice(len(door), 6, replace=False)
+    kp_a, kp_b = door[picks], turned[picks]
+    noisy_b = kp_b + np.random.default_rng(3).normal(0.0, 0.04, kp_b.shape)  # a detector's error, 4 cm
+    est = estimate_joint_with_difference(kp_a, noisy_b, pc_a, pc_b)
+    truth = joint_from_motion(rotation_matrix(np.array([0.0, 0.0, 1.0]), 0.6),
+                              np.array([0.3, 0.2, 0.0]) - rotation_matrix(np.array([0.0, 0.0, 1.0]), 0.6)
+                              @ np.array([0.3, 0.2, 0.0]), door.mean(axis=0), joint_type="revolute")
+    assert est.joint_type == "revolute" and axis_error_deg(est, truth) < 1.0
+    assert axis_error_deg(estimate_joint(kp_a, noisy_b), truth) > 2.0  # the keypoints alone are further off
+    # the keypoints say "slide" when they move in parallel: the clouds then give the slide of that type
+    slide = np.array([0.0, 0.25, 0.0])
+    drawer = np.vstack([base, door + slide])
+    est = estimate_joint_with_difference(kp_a, kp_a + slide, pc_a, drawer)
+    assert est.joint_type == "prismatic" and abs(est.axis @ [0.0, 1.0, 0.0]) == pytest.approx(1.0)
+    assert est.amount == pytest.approx(0.25, abs=0.03)
 
 
 def test_summary_pools_the_split_and_counts_missing_keypoints_as_wrong():
