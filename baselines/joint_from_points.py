@@ -8,8 +8,8 @@ rotation of a partly seen part is noise that tilts the slide's direction. Confid
 that lands within the mask's distance of the second.
 
 :func:`estimate_joint_with_difference` joins the two readings where each measured better on the tuning split
-(docs/results.md, "Joint estimation from keypoints"): the type from the keypoints (upright prior), the motion of
-that type from the differing points.
+(docs/results.md, "Joint estimation from keypoints"): the type from the turn of the keypoints and of the differing
+points started from the keypoints' motion, the motion of that type from the differing points alone.
 """
 from __future__ import annotations
 
@@ -24,13 +24,16 @@ from articulated_goal.policies.joint_estimation import (
 ICP_ITERATIONS = 50
 ICP_TOLERANCE = 1e-7  # m, change of the mean residual that ends the iterations
 MIN_POINTS = 3
+TYPE_THRESHOLD = 0.15  # rad, of the mean turn of keypoints and differing points: chosen on the val split
 
 
-def icp(src: np.ndarray, dst: np.ndarray, rigid: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(R, t, residuals): the motion carrying ``src`` onto ``dst`` by ICP from the centroid shift, a rigid motion
-    or (``rigid=False``) a translation; residuals are each moved source point's distance to ``dst``."""
+def icp(src: np.ndarray, dst: np.ndarray, rigid: bool = True,
+        start: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(R, t, residuals): the motion carrying ``src`` onto ``dst`` by ICP from ``start`` (default: the centroid
+    shift), a rigid motion or (``rigid=False``) a translation; residuals: each moved source point's distance to
+    ``dst``."""
     tree = cKDTree(dst)
-    R, t = np.eye(3), dst.mean(axis=0) - src.mean(axis=0)
+    R, t = start if start is not None else (np.eye(3), dst.mean(axis=0) - src.mean(axis=0))
     previous = np.inf
     for _ in range(ICP_ITERATIONS):
         dist, idx = tree.query(src @ R.T + t)
@@ -50,12 +53,23 @@ def estimate_joint_from_difference(pc_a, pc_b, joint_type: str | None = None, up
     ``joint_type`` given, the motion of that type, else revolute when the rigid fit turns more than
     ``theta_threshold``; ``upright``: the axis snapped as ``policies.joint_estimation.snap_upright`` does. With fewer
     than three differing points on either side, no motion (prismatic, amount 0, confidence 0)."""
-    pc_a, pc_b = as_points(pc_a, "pc_a"), as_points(pc_b, "pc_b")
     if joint_type is not None and joint_type not in JOINT_TYPES:
         raise ValueError(f"joint_type must be one of {JOINT_TYPES} or None, got {joint_type!r}")
-    src, dst = pc_a[differs(pc_a, pc_b)], pc_b[differs(pc_b, pc_a)]
+    src, dst = differing_points(pc_a, pc_b)
     if len(src) < MIN_POINTS or len(dst) < MIN_POINTS:
         return JointEstimate("prismatic", np.array([0.0, 0.0, 1.0]), None, 0.0, 0.0)
+    return fit_joint(src, dst, joint_type, upright, theta_threshold)
+
+
+def differing_points(pc_a, pc_b) -> tuple[np.ndarray, np.ndarray]:
+    """The points of cloud ``pc_a`` with no point of ``pc_b`` nearby, and those of ``pc_b`` with none of ``pc_a``."""
+    pc_a, pc_b = as_points(pc_a, "pc_a"), as_points(pc_b, "pc_b")
+    return pc_a[differs(pc_a, pc_b)], pc_b[differs(pc_b, pc_a)]
+
+
+def fit_joint(src: np.ndarray, dst: np.ndarray, joint_type: str | None = None, upright: bool = False,
+              theta_threshold: float = ROTATION_THRESHOLD) -> JointEstimate:
+    """The joint of the motion carrying points ``src`` onto ``dst`` (``estimate_joint_from_difference``)."""
     revolute = joint_type == "revolute"
     if joint_type != "prismatic":
         R, t, dist = icp(src, dst)
@@ -68,7 +82,16 @@ def estimate_joint_from_difference(pc_a, pc_b, joint_type: str | None = None, up
 
 
 def estimate_joint_with_difference(kp_a, kp_b, pc_a, pc_b) -> JointEstimate:
-    """The type that keypoints ``kp_a`` → ``kp_b`` give under the upright prior, the motion of that type that the
-    differing points of clouds ``pc_a`` → ``pc_b`` give under the same prior."""
-    joint_type = estimate_joint(kp_a, kp_b, upright=True).joint_type
-    return estimate_joint_from_difference(pc_a, pc_b, joint_type=joint_type, upright=True)
+    """The joint from keypoints ``kp_a`` → ``kp_b`` and the differing points of clouds ``pc_a`` → ``pc_b``: revolute
+    when the mean of two turn angles exceeds ``TYPE_THRESHOLD``, the keypoints' (upright prior) and the differing
+    points' by ICP from the keypoints' motion; then the motion of that type fitted to the differing points as
+    :func:`estimate_joint_from_difference` fits it, upright. Without three differing points on either side, the
+    keypoints' estimate."""
+    kp_a, kp_b = as_points(kp_a, "kp_a"), as_points(kp_b, "kp_b")
+    keypoints = estimate_joint(kp_a, kp_b, theta_threshold=0.0, upright=True)
+    src, dst = differing_points(pc_a, pc_b)
+    if len(src) < MIN_POINTS or len(dst) < MIN_POINTS:
+        return estimate_joint(kp_a, kp_b, upright=True)
+    R = icp(src, dst, start=kabsch(kp_a, kp_b))[0]
+    turn = 0.5 * (keypoints.amount + rotation_angle_axis(R)[0]) if keypoints.joint_type == "revolute" else 0.0
+    return fit_joint(src, dst, "revolute" if turn > TYPE_THRESHOLD else "prismatic", upright=True)

@@ -8,7 +8,7 @@ on the perception benchmark's pairs and scored against the simulator's joints.
 Each pair of ``eval.perception_pairs`` (sequences of ``--data``, default ``data/perception/<split>``, written by
 ``articulated-goal-make-dataset``) gets the detector's keypoints on both clouds (as ``eval/run_perception.py`` finds
 them) and the joints ``policies.joint_estimation`` reads from them (``ESTIMATORS``: the Kabsch fit of all keypoints,
-the consensus fit, the upright prior), the keypoints' type with the motion fitted to the clouds' differing points
+the consensus fit, the upright prior), the joint read off the keypoints and the clouds' differing points together
 (``baselines.joint_from_points.estimate_joint_with_difference``), and, beside them, the joint that baseline fits to
 the raw goal-difference points without keypoints, with and without the upright prior; all are scored by
 ``eval.articulation``, and where the keypoints stand against the true motion
@@ -48,7 +48,7 @@ CLOUD_ESTIMATORS = {"keypoints_difference": estimate_joint_with_difference}  # k
 BASELINES = ("goal_difference", "goal_difference_upright")  # the raw points, no keypoints
 ESTIMATORS = (*KEYPOINT_ESTIMATORS, *CLOUD_ESTIMATORS, *BASELINES)
 LABELS = {"keypoints": "keypoints", "keypoints_ransac": "consensus", "keypoints_upright": "upright prior",
-          "keypoints_difference": "keypoint type + goal diff.", "goal_difference": "goal diff.",
+          "keypoints_difference": "keypoints + goal diff.", "goal_difference": "goal diff.",
           "goal_difference_upright": "goal diff. + upright"}
 NOISE_BINS = (0.0, 0.5, 1.0, np.inf)  # correspondence error over true displacement (the keypoints' medians)
 SPLIT_CHOICES = ("val", *SPLITS)  # val: the split to tune an estimator on (never a test split)
@@ -144,9 +144,9 @@ def summary_markdown(rows: list[dict], title: str, sources: list[dict] | None = 
     lines = [f"# {title}", "", "Type accuracy ↑, median axis error ↓ (degrees), median axis position error ↓ (cm, "
              "revolute pairs estimated revolute); keypoints = the Kabsch fit of this detector's keypoints, "
              "consensus = the same on the keypoints one rigid motion agrees with, upright prior = axes snapped "
-             "to vertical or horizontal; keypoint type + goal diff. = the upright keypoints' type, the motion of that type "
-             "fitted to the differing points; goal diff. = ICP on the raw differing points (no keypoints), + upright "
-             "= with the same prior.", "",
+             "to vertical or horizontal; keypoints + goal diff. = the type from the turn of the keypoints and "
+             "of the differing points, the motion of that type fitted to the differing points; goal diff. = ICP "
+             "on the raw differing points (no keypoints), + upright = with the same prior.", "",
              "| category | pairs | " + " | ".join(f"type acc. ({LABELS[e]}) | axis ° ({LABELS[e]}) | axis cm "
                                                   f"({LABELS[e]})" for e in ESTIMATORS) + " |",
              "|---|---|" + "---|---|---|" * len(ESTIMATORS)]
