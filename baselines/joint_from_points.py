@@ -1,4 +1,4 @@
-"""Joint estimation from the raw points where two clouds differ, alone or with a keypoint detector's joint type.
+"""Joint estimation from the raw points where two clouds differ, alone or together with a detector's keypoints.
 
 The baseline beside ``policies.joint_estimation``: UMPNet's goal-difference mask (``policies.goal_mask``) keeps the
 points of each cloud with no point of the other nearby, which is mostly the moving part in its two poses; ICP
