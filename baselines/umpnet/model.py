@@ -30,7 +30,9 @@ AWAY, STATIC, TOWARD = 0, 1, 2  # arrow-of-time classes, UMPNet's (its sign −1
 class UMPNetConfig:
     num_points: int = 512
     hidden: int = 128
-    magnitude_weight: float = 10.0  # progress is O(0.1-0.5) of the range: MSE × 10 keeps it beside the CEs (UMPNet: 100)
+    # progress is O(0.1-0.5) of the range, so its MSE is small beside the CEs (UMPNet weighs it 100); 30 measured
+    # above 10 on a development episode set (docs/results.md, "umpnet")
+    magnitude_weight: float = 30.0
     static_progress: float = 0.02  # |progress| below this fraction of the joint ranges is the static class
     goal_fraction: float = 1.0  # share of examples referenced to the episode's goal, the rest to another state
     lengths: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2, 0.3)  # m, drag lengths the policy scores (where2act's)
