@@ -31,7 +31,7 @@ class UMPNetConfig:
     num_points: int = 512
     hidden: int = 128
     # progress is O(0.1-0.5) of the range, so its MSE is small beside the CEs (UMPNet weighs it 100); 30 measured
-    # above 10 on a development episode set (docs/results.md, "umpnet")
+    # above 10 and 100 on a development episode set (docs/results.md, "umpnet")
     magnitude_weight: float = 30.0
     static_progress: float = 0.02  # |progress| below this fraction of the joint ranges is the static class
     goal_fraction: float = 1.0  # share of examples referenced to the episode's goal, the rest to another state
