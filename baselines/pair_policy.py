@@ -31,13 +31,15 @@ class FailedPoints:
 
     def reset(self) -> None:
         self.banned: list[np.ndarray] = []
+        self.moved = False  # the last step changed the scene near its suction point
         self._prev_cloud: np.ndarray | None = None
         self._prev_point: np.ndarray | None = None
 
     def observe(self, cloud: np.ndarray) -> None:
         """Call with each new observation before choosing: bans the last point if nothing changed around it."""
         if self._prev_cloud is not None:
-            if changed(self._prev_cloud, cloud, self._prev_point):
+            self.moved = changed(self._prev_cloud, cloud, self._prev_point)
+            if self.moved:
                 self.banned.clear()
             else:
                 self.banned.append(self._prev_point)

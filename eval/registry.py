@@ -105,7 +105,8 @@ def _keypoint_plus(options: Options, env, checkpoint, seed):
     return KeypointPlusPolicy(_load_transporter(checkpoint), options, seed=seed)
 
 
-def _learned(kind: str, default: str, env, checkpoint, seed, goal_mask: bool = True, trust: bool = False):
+def _learned(kind: str, default: str, env, checkpoint, seed, goal_mask: bool = True, trust: bool = False,
+             damping: bool = True):
     """A learned baseline, on ``checkpoint`` or its shipped checkpoint ``default`` (``common.resources``)."""
     path = Path(checkpoint) if checkpoint else shipped_checkpoint(default)
     if kind == "inverse":
@@ -116,7 +117,7 @@ def _learned(kind: str, default: str, env, checkpoint, seed, goal_mask: bool = T
         return Where2ActPolicy(path, seed, goal_mask)
     if kind == "umpnet":
         from articulated_goal.baselines.umpnet.policy import UMPNetPolicy
-        return UMPNetPolicy(path, seed, goal_mask)
+        return UMPNetPolicy(path, seed, goal_mask, damping)
     from articulated_goal.baselines.sb3_agent.policy import SB3Policy
     return SB3Policy(env, path, seed=seed, trust=trust)
 
@@ -178,6 +179,9 @@ POLICIES: dict[str, PolicyEntry] = {
     "umpnet": PolicyEntry(partial(_learned, "umpnet", "umpnet.pt"), {},
                           "UMPNet-style position affordance + arrow-of-time direction scores with CEM",
                           partial(_learned_checkpoint, "umpnet", "umpnet.pt")),
+    "umpnet-undamped": PolicyEntry(partial(_learned, "umpnet", "umpnet.pt", damping=False), {},
+                                   "umpnet without its damping of reversed drags (ablation)",
+                                   partial(_learned_checkpoint, "umpnet", "umpnet.pt")),
     "sb3": PolicyEntry(partial(_learned, "sb3", "sb3_ppo.zip"), _sb3_env_kwargs("pointcloud"),
                        "stable-baselines3 PPO on point clouds (PointNet extractor)",
                        partial(_learned_checkpoint, "sb3", "sb3_ppo.zip"), pickled_checkpoint=True),

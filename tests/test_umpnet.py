@@ -131,3 +131,32 @@ def test_the_registry_policy_acts_in_the_env():
         assert info["step"] == 1
     finally:
         env.close()
+
+
+def _damping_run(tmp_path, monkeypatch, damping: bool) -> list[np.ndarray]:
+    """Three steps of UMPNetPolicy with scripted drags (+x, -x, +x) on scripted observations: the second step's
+    scene moved and lies farther from the goal than the first's, the third's moved and lies nearer."""
+    from articulated_goal.baselines.pair_policy import DragSearchPolicy
+    from articulated_goal.baselines.umpnet.policy import UMPNetPolicy
+    path = tmp_path / "umpnet.pt"
+    save_model_checkpoint(path, umpnet.FORMAT, umpnet.UMPNetModel(CFG), asdict(CFG), {})
+    drags = iter([np.array([0.2, 0.0, 0.0]), np.array([-0.2, 0.0, 0.0]), np.array([0.2, 0.0, 0.0])])
+    monkeypatch.setattr(DragSearchPolicy, "choose", lambda self, inputs, weight: (0, next(drags), {}))
+    rng = np.random.default_rng(0)
+    goal = rng.uniform(0, 1, size=(400, 3))
+    clouds = [goal + [0.0, 0.0, 0.05], goal + [0.0, 0.0, 0.3], goal + [0.0, 0.0, 0.02]]  # gap: small, grown, small
+    policy = UMPNetPolicy(path, seed=0, damping=damping)
+    policy.reset({"pointcloud": clouds[0], "goal_pointcloud": goal}, {})
+    return [policy.act({"pointcloud": c, "goal_pointcloud": goal})[3:] for c in clouds]
+
+
+def test_damping_halves_a_drag_that_reverses_one_which_took_the_scene_away_from_the_goal(tmp_path, monkeypatch):
+    damped = _damping_run(tmp_path, monkeypatch, damping=True)
+    np.testing.assert_allclose(damped, [[0.2, 0, 0], [-0.1, 0, 0], [0.1, 0, 0]], atol=1e-6)
+    # the third drag reverses too, but after a step that brought the scene nearer: no further halving
+    undamped = _damping_run(tmp_path, monkeypatch, damping=False)
+    np.testing.assert_allclose(undamped, [[0.2, 0, 0], [-0.2, 0, 0], [0.2, 0, 0]], atol=1e-6)
+
+
+def test_the_undamped_ablation_is_registered():
+    assert registry.policy_entry("umpnet-undamped").description.startswith("umpnet without")
