@@ -152,8 +152,8 @@ def _damping_run(tmp_path, monkeypatch, damping: bool) -> list[np.ndarray]:
 
 def test_damping_halves_a_drag_that_reverses_one_which_took_the_scene_away_from_the_goal(tmp_path, monkeypatch):
     damped = _damping_run(tmp_path, monkeypatch, damping=True)
-    np.testing.assert_allclose(damped, [[0.2, 0, 0], [-0.1, 0, 0], [0.1, 0, 0]], atol=1e-6)
     # the third drag reverses too, but after a step that brought the scene nearer: no further halving
+    np.testing.assert_allclose(damped, [[0.2, 0, 0], [-0.1, 0, 0], [0.1, 0, 0]], atol=1e-6)
     undamped = _damping_run(tmp_path, monkeypatch, damping=False)
     np.testing.assert_allclose(undamped, [[0.2, 0, 0], [-0.2, 0, 0], [0.2, 0, 0]], atol=1e-6)
 

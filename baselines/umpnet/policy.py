@@ -21,11 +21,8 @@ import torch
 
 from articulated_goal.baselines.pair_policy import DragSearchPolicy
 from articulated_goal.baselines.umpnet.model import UMPNetModel
-from articulated_goal.policies.keypoint_plus import GAP_RISE, goal_gap
-
-# The factors of keypoint+'s overshoot element (policies.keypoint_plus), not tuned for this policy:
-REVERSAL_SCALE = 0.5  # drag length factor after each damped reversal
-MIN_SCALE = 0.25  # the factor shrinks no further
+# keypoint+'s overshoot factors (halve, down to a quarter) and gap test, not tuned for this policy
+from articulated_goal.policies.keypoint_plus import GAP_RISE, MIN_SCALE, OVERSHOOT_SCALE, goal_gap
 
 
 class UMPNetPolicy(DragSearchPolicy):
@@ -56,7 +53,7 @@ class UMPNetPolicy(DragSearchPolicy):
             return row, displacement, extra
         reversed_ = self._previous is not None and float(displacement @ self._previous) < 0
         if self.failed.moved and self._gap_grew and reversed_:
-            self.scale = max(MIN_SCALE, self.scale * REVERSAL_SCALE)
+            self.scale = max(MIN_SCALE, self.scale * OVERSHOOT_SCALE)
         displacement = displacement * self.scale
         self._previous = displacement
         return row, displacement, {**extra, "scale": self.scale}
