@@ -2,7 +2,7 @@
 
 The baseline beside ``policies.joint_estimation``: UMPNet's goal-difference mask (``policies.goal_mask``) keeps the
 points of each cloud with no point of the other nearby, which is mostly the moving part in its two poses; ICP
-(nearest neighbours, then ``common.geometry.kabsch``, from the centroid shift) aligns the first set onto the second,
+(``common.geometry.icp``, from the centroid shift) aligns the first set onto the second,
 and the motion found gives the joint as for keypoints. A slide is refitted by ICP without rotation: the fitted
 rotation of a partly seen part is noise that tilts the slide's direction. Confidence is the share of the first set
 that lands within the mask's distance of the second.
@@ -14,37 +14,14 @@ points started from the keypoints' motion, the motion of that type from the diff
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from articulated_goal.common.geometry import as_points, kabsch, rotation_angle_axis
+from articulated_goal.common.geometry import as_points, icp, kabsch, rotation_angle_axis
 from articulated_goal.policies.goal_mask import DIFF_DISTANCE, differs
 from articulated_goal.policies.joint_estimation import (
     JOINT_TYPES, ROTATION_THRESHOLD, JointEstimate, estimate_joint, joint_from_motion, snap_upright)
 
-ICP_ITERATIONS = 50
-ICP_TOLERANCE = 1e-7  # m, change of the mean residual that ends the iterations
 MIN_POINTS = 3
 TYPE_THRESHOLD = 0.15  # rad, of the mean turn of keypoints and differing points: chosen on the val split
-
-
-def icp(src: np.ndarray, dst: np.ndarray, rigid: bool = True,
-        start: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(R, t, residuals): the motion carrying ``src`` onto ``dst`` by ICP from ``start`` (default: the centroid
-    shift), a rigid motion or (``rigid=False``) a translation; residuals: each moved source point's distance to
-    ``dst``."""
-    tree = cKDTree(dst)
-    R, t = start if start is not None else (np.eye(3), dst.mean(axis=0) - src.mean(axis=0))
-    previous = np.inf
-    for _ in range(ICP_ITERATIONS):
-        dist, idx = tree.query(src @ R.T + t)
-        if rigid:
-            R, t = kabsch(src, dst[idx])
-        else:
-            t = np.mean(dst[idx] - src, axis=0)
-        if previous - dist.mean() < ICP_TOLERANCE:
-            break
-        previous = dist.mean()
-    return R, t, tree.query(src @ R.T + t)[0]
 
 
 def estimate_joint_from_difference(pc_a, pc_b, joint_type: str | None = None, upright: bool = False,

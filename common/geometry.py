@@ -1,5 +1,5 @@
-"""Rigid-motion geometry, one implementation for every caller: Kabsch fits (numpy and torch), rotations, and the
-point of a part farthest from its joint axis.
+"""Rigid-motion geometry, one implementation for every caller: Kabsch fits (numpy and torch), ICP, rotations, and
+the point of a part farthest from its joint axis.
 
 The numpy half is what the perception metrics, the keypoint policy, the oracle and the env use; the torch half
 (batched, differentiable) is the Transporter's correspondence and axis losses. torch is imported on first use of the
@@ -15,6 +15,8 @@ import numpy as np
 if TYPE_CHECKING:
     import torch
 
+ICP_ITERATIONS = 50
+ICP_TOLERANCE = 1e-7  # m, change of the mean residual that ends the iterations
 POLAR_EPS = 1e-6  # regularizes 1/(σ_i + σ_j) in the Kabsch rotation's derivative; only matters for degenerate sets
 
 
@@ -50,6 +52,28 @@ def kabsch(src, dst, weights=None) -> tuple[np.ndarray, np.ndarray]:
     d = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0  # reflection correction; det 0 (rank-deficient) -> keep
     R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
     return R, c_dst - R @ c_src
+
+
+def icp(src: np.ndarray, dst: np.ndarray, rigid: bool = True,
+        start: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(R, t, residuals): the motion carrying ``src`` onto ``dst`` by ICP (nearest neighbours, then :func:`kabsch`)
+    from ``start`` (default: the centroid shift), a rigid motion or (``rigid=False``) a translation; residuals: each
+    moved source point's distance to ``dst``."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(dst)
+    R, t = start if start is not None else (np.eye(3), dst.mean(axis=0) - src.mean(axis=0))
+    previous = np.inf
+    for _ in range(ICP_ITERATIONS):
+        dist, idx = tree.query(src @ R.T + t)
+        if rigid:
+            R, t = kabsch(src, dst[idx])
+        else:
+            t = np.mean(dst[idx] - src, axis=0)
+        if previous - dist.mean() < ICP_TOLERANCE:
+            break
+        previous = dist.mean()
+    return R, t, tree.query(src @ R.T + t)[0]
 
 
 def to_matrix(R: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -33,6 +33,13 @@ failure table of ``eval/failures.py`` pointed at, each switchable for the ablati
 - ``shift_bound`` — a drag whose keypoints fit no rotation is no longer than the shift between the part's regions
   in the two clouds (:func:`region_shift`): for a part that translates out of its own footprint (a lid lifted
   straight up), its remaining displacement, where the detector's flow overshoots into the joint limit.
+- ``region_drag`` — the held point goes where the rigid motion that carries the part's region in the current cloud
+  onto its region in the goal cloud takes it (:func:`region_motion`), no farther than the keypoints' step: the
+  keypoints choose where to hold and bound how far, the regions say where to. On the development episodes the
+  keypoints' flow was 30–43° off the held point's true displacement, the regions' motion 1–20° on hinges
+  (docs/results.md, "keypoint+").
+- ``land_bound`` — a drag is no longer than the slide along it that lands the part on its goal pose
+  (:func:`landing`): a sash or drawer dragged the detector's length passed a goal near its limit and pressed into it.
 - ``settle`` — goals 10% of the range from a joint limit (UMPNet's protocol) are passed and the part is pressed
   against the limit, within ``MASK_DISTANCE`` of its goal pose, so nothing differs enough for the masks or the
   detector to point at it again; then, after a drag that moved the scene, the policy searches along that drag
@@ -59,6 +66,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from articulated_goal.common.geometry import icp
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.policies.goal_mask import differs
@@ -78,6 +86,10 @@ GAP_RISE = 0.1  # the gap grew: more than 10% above the previous step's (resampl
 CUT_SHORT = 0.8  # the held point travelled less than this fraction of its drag: a joint limit stopped it
 SETTLE_FRACTION = 0.2  # first settling step: this fraction of the last drag's travel
 SETTLE_MIN = 0.01  # m: settling steps drag at least this far
+LAND_STEP = 0.005  # m between the shifts the landing search tries
+LAND_NEAR = 0.02  # m: a shifted point this near the other cloud has landed (two samples of a surface: within 2 cm)
+LAND_SHARE = 0.9  # the search stops at the first shift that lands this fraction of the best shift's share
+LAND_MIN = 0.5  # no shift lands this share of the points: the drag is no slide of the part, nothing bounds it
 
 
 @dataclass(frozen=True)
@@ -91,6 +103,8 @@ class Options:
     orient: bool = True
     shift_bound: bool = True
     settle: bool = True
+    region_drag: bool = True
+    land_bound: bool = True
 
     @classmethod
     def without(cls, name: str) -> "Options":
@@ -168,6 +182,37 @@ def region_shift(current: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
     if min(len(current), len(goal)) < MIN_MASK_POINTS:
         return None
     return goal.mean(axis=0) - current.mean(axis=0)
+
+
+def region_motion(current: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rigid motion (R, t) that carries the part's region in the current cloud onto its region in the goal cloud
+    (the points :func:`moving_points` selects of each): ICP from the centroid shift (``common.geometry.icp``)."""
+    R, t, _ = icp(current, goal)
+    return R, t
+
+
+def landing(current: np.ndarray, goal: np.ndarray, cloud: np.ndarray, goal_cloud: np.ndarray,
+            direction: np.ndarray, longest: float) -> float | None:
+    """How far the part must slide along unit ``direction`` to land on its goal pose, or None: the first shift (every
+    ``LAND_STEP`` up to ``longest``) whose share of landed points reaches ``LAND_SHARE`` of the best shift's share, if
+    that reaches ``LAND_MIN``. The share is the smaller of two: the part's region in the current cloud (``current``)
+    shifted within ``LAND_NEAR`` of the goal cloud, its region in the goal cloud (``goal``) shifted back within it of
+    the current cloud; one way alone, a lid shifted onto the seat below it would count as landed. A sash sliding in
+    its own plane differs only in two strips at its ends, whose centroids lie a sash's length apart, but its trailing
+    strip lands on the goal's sash after exactly the slide."""
+    shifts = np.arange(1, int(longest / LAND_STEP) + 1) * LAND_STEP
+    if len(shifts) == 0 or len(current) == 0 or len(goal) == 0:
+        return None
+    steps = shifts[:, None, None] * direction
+
+    def landed(points: np.ndarray, other: np.ndarray, sign: float) -> np.ndarray:
+        distance = cKDTree(other).query((points + sign * steps).reshape(-1, 3), distance_upper_bound=LAND_NEAR)[0]
+        return np.mean(distance.reshape(len(shifts), -1) < LAND_NEAR, axis=1)
+
+    share = np.minimum(landed(current, goal_cloud, 1.0), landed(goal, cloud, -1.0))
+    if share.max() < LAND_MIN:
+        return None
+    return float(shifts[np.argmax(share >= LAND_SHARE * share.max())])
 
 
 @dataclass(frozen=True)
@@ -257,6 +302,17 @@ class KeypointPlusPolicy:
             if shift is not None:
                 length = min(length, float(np.linalg.norm(shift)))
         point = suction_point(cloud, kp_cur[s], moving, self.rng if retry_round else None)
+        if self.options.region_drag and diff.reliable:
+            R, t = region_motion(cloud[diff.moving_current], goal[diff.moving_goal])
+            way = R @ point + t - point
+            reach = float(np.linalg.norm(way))
+            if reach > 1e-6:
+                direction, length = way / reach, min(length, self.scale * reach)
+        if self.options.land_bound and diff.reliable:
+            bound = landing(cloud[diff.moving_current], goal[diff.moving_goal], cloud, goal, direction,
+                            self.max_displacement)
+            if bound is not None:
+                length = min(length, bound)
         goal_region = goal[diff.moving_goal] if self.options.settle and diff.moving_goal.any() else None
         self._remember(cloud, point, direction * length, gap, s, flow[s], goal_region=goal_region)
         self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,

@@ -4,12 +4,14 @@ import pytest
 
 from articulated_goal.eval.registry import POLICIES
 from articulated_goal.policies.keypoint import NO_OP_ACTION, KeypointPolicy
-from articulated_goal.policies.keypoint_plus import (OVERSHOOT_SCALE, RETRY_LENGTH_FACTORS, RETRY_MIN_LENGTH,
-                                    SETTLE_FRACTION, SUCTION_RADIUS, KeypointPlusPolicy, Options, goal_gap,
-                                    moving_points, region_shift, suction_point)
-from tests.test_keypoint_policy import DOOR, FixedDetector, _obs, _rotated
+from articulated_goal.policies.keypoint_plus import (LAND_NEAR, OVERSHOOT_SCALE, RETRY_LENGTH_FACTORS,
+                                                     RETRY_MIN_LENGTH, SETTLE_FRACTION, SUCTION_RADIUS,
+                                                     KeypointPlusPolicy, Options, goal_gap, landing, moving_points,
+                                                     region_shift, suction_point)
+from tests.test_keypoint_policy import DOOR, HINGE, FixedDetector, _obs, _rotated
 
 RNG = np.random.default_rng(3)
+REGIONS_OFF = {"region_drag": False, "land_bound": False}  # the elements that read the regions' motion
 # the keypoints, points around each (candidates for a perturbed suction point), and clutter
 CLOUD = np.concatenate([DOOR, (DOOR[:, None] + RNG.normal(0, 0.02, (len(DOOR), 10, 3))).reshape(-1, 3),
                         RNG.uniform(-0.6, 0.6, (500, 3))])
@@ -129,19 +131,21 @@ def test_a_translating_drag_is_bounded_by_the_moving_region_shift():
     keypoints = lid_up[:6]
     too_far = (keypoints, keypoints + [0.0, 0.0, -0.29])  # the detector overestimates the remaining drop
     obs = {"pointcloud": cloud, "goal_pointcloud": goal}
-    policy = KeypointPlusPolicy(ScriptedDetector([too_far]))
+    alone = Options(**REGIONS_OFF)
+    policy = KeypointPlusPolicy(ScriptedDetector([too_far]), alone)
     policy.reset(obs, {})
     drag = policy.act(obs)[3:]
     shift = region_shift(cloud[moving_points(cloud, goal)], goal[moving_points(goal, cloud)])
     assert np.linalg.norm(drag) == pytest.approx(np.linalg.norm(shift))
     assert np.linalg.norm(drag) == pytest.approx(0.2, abs=0.02)
-    free = KeypointPlusPolicy(ScriptedDetector([too_far]), Options.without("shift_bound"))
+    free = KeypointPlusPolicy(ScriptedDetector([too_far]), Options(shift_bound=False, **REGIONS_OFF))
     free.reset(obs, {})
     np.testing.assert_allclose(free.act(obs)[3:], [0.0, 0.0, -0.29], atol=1e-6)
-    turning = KeypointPlusPolicy(ScriptedDetector([(DOOR, _rotated(DOOR, -0.6))]))  # a rotation: not bounded
+    turning = KeypointPlusPolicy(ScriptedDetector([(DOOR, _rotated(DOOR, -0.6))]), alone)  # a turn: not bounded
     door_obs = {"pointcloud": cloud + [0.0, 0.0, 0.3], "goal_pointcloud": goal}
     turning.reset(door_obs, {})
-    unbounded = KeypointPlusPolicy(ScriptedDetector([(DOOR, _rotated(DOOR, -0.6))]), Options.without("shift_bound"))
+    unbounded = KeypointPlusPolicy(ScriptedDetector([(DOOR, _rotated(DOOR, -0.6))]),
+                                   Options(shift_bound=False, **REGIONS_OFF))
     unbounded.reset(door_obs, {})
     np.testing.assert_allclose(turning.act(door_obs)[3:], unbounded.act(door_obs)[3:])
 
@@ -166,10 +170,10 @@ def test_difference_regions_orient_the_drag():
     keypoints = part[:6]
     wrong = (keypoints, keypoints - [0.0, 0.12, 0.0])  # the detector's flow: the wrong way
     obs = {"pointcloud": cloud, "goal_pointcloud": goal}
-    policy = KeypointPlusPolicy(ScriptedDetector([wrong]))
+    policy = KeypointPlusPolicy(ScriptedDetector([wrong]), Options(**REGIONS_OFF))  # (they would orient, bound it)
     policy.reset(obs, {})
     np.testing.assert_allclose(policy.act(obs)[3:], move, atol=1e-6)
-    raw = KeypointPlusPolicy(ScriptedDetector([wrong]), Options.without("orient"))
+    raw = KeypointPlusPolicy(ScriptedDetector([wrong]), Options(orient=False, **REGIONS_OFF))
     raw.reset(obs, {})
     np.testing.assert_allclose(raw.act(obs)[3:], -move, atol=1e-6)
     alone = KeypointPlusPolicy(ScriptedDetector([wrong]), Options.only("orient"))  # keypoint-orient turns it too
@@ -188,7 +192,7 @@ def test_settle_pulls_back_from_a_limit_the_differences_no_longer_show():
     goal, start = _front(0.0), _front(0.2)
     keypoints = start[:6]
     detector = ScriptedDetector([(keypoints, keypoints - [0.3, 0.0, 0.0])])  # overestimates the drag: 0.3 m
-    policy = KeypointPlusPolicy(detector, Options(shift_bound=False))  # (which would bound it at 0.2)
+    policy = KeypointPlusPolicy(detector, Options(shift_bound=False, **REGIONS_OFF))  # (each bounds it at 0.2)
     policy.reset({"pointcloud": start, "goal_pointcloud": goal}, {})
     first = policy.act({"pointcloud": start, "goal_pointcloud": goal})
     np.testing.assert_allclose(first[3:], [-0.3, 0.0, 0.0], atol=1e-6)
@@ -206,8 +210,67 @@ def test_settle_pulls_back_from_a_limit_the_differences_no_longer_show():
     np.testing.assert_allclose(reverse[3:], -OVERSHOOT_SCALE * back[3:], atol=1e-6)
     plain = KeypointPlusPolicy(ScriptedDetector([(keypoints, keypoints - [0.3, 0.0, 0.0]),
                                                  (pressed[:6], pressed[:6] + [0.3, 0.0, 0.0])]),
-                               Options(shift_bound=False, settle=False))
+                               Options(shift_bound=False, settle=False, **REGIONS_OFF))
     plain.reset({"pointcloud": start, "goal_pointcloud": goal}, {})
     plain.act({"pointcloud": start, "goal_pointcloud": goal})
     plain.act({"pointcloud": pressed, "goal_pointcloud": goal})
     assert "settle" not in plain.last  # without it the detector decides, whatever it says
+
+
+def _angle_deg(a, b):
+    return float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1.0, 1.0))))
+
+
+def test_the_drag_goes_where_the_regions_motion_takes_the_held_point():
+    uz = np.random.default_rng(7).uniform([0.0, 0.0], [0.5, 0.9], (2000, 2))
+    door = HINGE + np.column_stack([-uz[:, 0], np.zeros(len(uz)), uz[:, 1]])  # a door on the keypoints' hinge
+    floor = np.random.default_rng(8).uniform(-0.6, 0.6, (800, 3)) * [1.0, 1.0, 0.0] + [0.0, 1.5, 0.0]
+    cloud, goal = np.concatenate([door, floor]), np.concatenate([_rotated(door, -0.3), floor])
+    wrong = (DOOR, DOOR + [0.2, 0.0, 0.1])  # the detector's correspondences: a slide, the wrong way and too far
+    obs = {"pointcloud": cloud, "goal_pointcloud": goal}
+    policy, flow_only = (KeypointPlusPolicy(ScriptedDetector([wrong]), Options(shift_bound=False, land_bound=False,
+                                                                              region_drag=r))
+                         for r in (True, False))  # (shift_bound off: the keypoints' step is their flow's length)
+    for p in (policy, flow_only):
+        p.reset(obs, {})
+    drag, off = policy.act(obs), flow_only.act(obs)
+    point = drag[:3].astype(float)
+    np.testing.assert_allclose(point, off[:3])  # the keypoints still choose where to hold
+    truth = _rotated(point[None], -0.3)[0] - point  # where the held point must go
+    assert _angle_deg(drag[3:], truth) < 3.0
+    assert _angle_deg(off[3:], truth) > 10.0
+    assert np.linalg.norm(drag[3:]) == pytest.approx(np.linalg.norm(truth), rel=0.05)  # the keypoints' is longer
+    assert np.linalg.norm(off[3:]) > 1.2 * np.linalg.norm(truth)
+
+
+def _sash(x0, n=1500):
+    """A window sash (a vertical 0.5 × 0.6 m plate in the x-z plane from ``x0``) before a static frame."""
+    xz = np.random.default_rng(int(x0 * 1000) + 9).uniform([0.0, 0.0], [0.5, 0.6], (n, 2))
+    frame = np.random.default_rng(10).uniform([-0.3, 0.2, -0.3], [1.2, 0.25, 0.9], (1500, 3))
+    return np.concatenate([np.column_stack([x0 + xz[:, 0], np.zeros(n), xz[:, 1]]), frame])
+
+
+def test_a_slide_is_bounded_where_the_part_lands_on_its_goal_pose():
+    cloud, goal = _sash(0.0), _sash(0.15)  # slid 15 cm in its own plane: it differs in two strips 0.5 m apart
+    keypoints = cloud[:6]
+    too_far = (keypoints, keypoints + [0.3, 0.0, 0.0])  # the detector's flow: twice the slide
+    obs = {"pointcloud": cloud, "goal_pointcloud": goal}
+    bounded, free = (KeypointPlusPolicy(ScriptedDetector([too_far]), Options(land_bound=b)) for b in (True, False))
+    for p in (bounded, free):
+        p.reset(obs, {})
+    drag, unbounded = bounded.act(obs)[3:], free.act(obs)[3:]
+    assert 0.15 - LAND_NEAR <= np.linalg.norm(drag) <= 0.15  # stops where the trailing strip lands
+    assert _angle_deg(drag, [1.0, 0.0, 0.0]) < 3.0
+    assert np.linalg.norm(unbounded) == pytest.approx(0.3, abs=1e-6)  # the strips' shift, 0.5 m, bounds nothing
+
+
+def test_landing_counts_both_ways_not_a_part_shifted_onto_a_surface_below_it():
+    rng = np.random.default_rng(11)
+    seat = np.column_stack([rng.uniform(-0.2, 0.2, (800, 2)), np.zeros(800)])  # static, in both clouds
+    lid = np.column_stack([rng.uniform(-0.2, 0.2, (800, 2)), np.full(800, 0.1)])  # lying 10 cm above the seat
+    raised = np.column_stack([rng.uniform(-0.2, 0.2, 800), np.full(800, 0.2), rng.uniform(0.1, 0.5, 800)])
+    cloud, goal = np.concatenate([seat, lid]), np.concatenate([seat, raised])  # the goal: the lid turned up
+    down = np.array([0.0, 0.0, -1.0])
+    assert landing(lid, raised, cloud, goal, down, 0.3) is None  # it lands on the seat, the raised lid on nothing
+    lowered = np.concatenate([seat, lid - [0.0, 0.0, 0.06]])  # a real slide down by 6 cm
+    assert 0.06 - LAND_NEAR <= landing(lid, lid - [0.0, 0.0, 0.06], cloud, lowered, down, 0.3) <= 0.06
