@@ -15,26 +15,34 @@ from __future__ import annotations
 
 import numpy as np
 
-from articulated_goal.common.geometry import as_points, icp, kabsch, rotation_angle_axis
+from articulated_goal.common.geometry import as_points, icp, kabsch, rotation_angle_axis, slide_landing
 from articulated_goal.policies.goal_mask import DIFF_DISTANCE, differs
 from articulated_goal.policies.joint_estimation import (
     JOINT_TYPES, ROTATION_THRESHOLD, JointEstimate, estimate_joint, joint_from_motion, snap_upright)
 
 MIN_POINTS = 3
 TYPE_THRESHOLD = 0.15  # rad, of the mean turn of keypoints and differing points: chosen on the val split
+SLIDE_LANDED = 0.7  # a slide along the differing points' shift lands this share of them: prismatic (val split)
+TURN_LANDED = 0.6  # no slide lands this share: revolute (val split); in between the turn decides
+LANDING_LONGEST = 0.4  # m, the longest slide tried (the benchmark's drawers and lids move less)
 
 
 def estimate_joint_from_difference(pc_a, pc_b, joint_type: str | None = None, upright: bool = False,
-                                   theta_threshold: float = ROTATION_THRESHOLD) -> JointEstimate:
+                                   theta_threshold: float = ROTATION_THRESHOLD, landing: bool = False) -> JointEstimate:
     """The joint of the part that moved between clouds ``pc_a`` and ``pc_b`` (n, 3), from their differing points;
     ``joint_type`` given, the motion of that type, else revolute when the rigid fit turns more than
-    ``theta_threshold``; ``upright``: the axis snapped as ``policies.joint_estimation.snap_upright`` does. With fewer
-    than three differing points on either side, no motion (prismatic, amount 0, confidence 0)."""
+    ``theta_threshold`` (``landing``: where :func:`slide_share` does not decide, as in
+    :func:`estimate_joint_with_difference`); ``upright``: the axis snapped as ``policies.joint_estimation.snap_upright``
+    does. With fewer than three differing points on either side, no motion (prismatic, amount 0, confidence 0)."""
     if joint_type is not None and joint_type not in JOINT_TYPES:
         raise ValueError(f"joint_type must be one of {JOINT_TYPES} or None, got {joint_type!r}")
+    pc_a, pc_b = as_points(pc_a, "pc_a"), as_points(pc_b, "pc_b")
     src, dst = differing_points(pc_a, pc_b)
     if len(src) < MIN_POINTS or len(dst) < MIN_POINTS:
         return JointEstimate("prismatic", np.array([0.0, 0.0, 1.0]), None, 0.0, 0.0)
+    if joint_type is None and landing:
+        share = slide_share(pc_a, pc_b, src, dst)
+        joint_type = "prismatic" if share >= SLIDE_LANDED else "revolute" if share < TURN_LANDED else None
     return fit_joint(src, dst, joint_type, upright, theta_threshold)
 
 
@@ -58,17 +66,33 @@ def fit_joint(src: np.ndarray, dst: np.ndarray, joint_type: str | None = None, u
     return snap_upright(estimate, src, src @ R.T + t) if upright else estimate
 
 
+def slide_share(pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.ndarray) -> float:
+    """How well one slide carries the differing points ``src`` of cloud ``pc_a`` onto their pose ``dst`` in ``pc_b``:
+    the best share of ``common.geometry.slide_landing`` along the shift between their centroids. A drawer or a lid
+    lifted straight up lands whole after its slide; a turned door lands on no slide."""
+    shift = dst.mean(axis=0) - src.mean(axis=0)
+    length = float(np.linalg.norm(shift))
+    if length < 1e-9:
+        return 0.0
+    return float(slide_landing(src, dst, pc_a, pc_b, shift / length, LANDING_LONGEST)[1].max())
+
+
 def estimate_joint_with_difference(kp_a, kp_b, pc_a, pc_b) -> JointEstimate:
-    """The joint from keypoints ``kp_a`` → ``kp_b`` and the differing points of clouds ``pc_a`` → ``pc_b``: revolute
-    when the mean of two turn angles exceeds ``TYPE_THRESHOLD``, the keypoints' (upright prior) and the differing
-    points' by ICP from the keypoints' motion; then the motion of that type fitted to the differing points as
-    :func:`estimate_joint_from_difference` fits it, upright. Without three differing points on either side, the
-    keypoints' estimate."""
+    """The joint from keypoints ``kp_a`` → ``kp_b`` and the differing points of clouds ``pc_a`` → ``pc_b``: prismatic
+    when a slide along the differing points' shift lands ``SLIDE_LANDED`` of them (:func:`slide_share`), revolute when
+    none lands ``TURN_LANDED``; in between revolute when the mean of two turn angles exceeds ``TYPE_THRESHOLD``, the
+    keypoints' (upright prior) and the differing points' by ICP from the keypoints' motion. Then the motion of that
+    type fitted to the differing points as :func:`estimate_joint_from_difference` fits it, upright. Without three
+    differing points on either side, the keypoints' estimate."""
     kp_a, kp_b = as_points(kp_a, "kp_a"), as_points(kp_b, "kp_b")
-    keypoints = estimate_joint(kp_a, kp_b, theta_threshold=0.0, upright=True)
+    pc_a, pc_b = as_points(pc_a, "pc_a"), as_points(pc_b, "pc_b")
     src, dst = differing_points(pc_a, pc_b)
     if len(src) < MIN_POINTS or len(dst) < MIN_POINTS:
         return estimate_joint(kp_a, kp_b, upright=True)
+    share = slide_share(pc_a, pc_b, src, dst)
+    if share >= SLIDE_LANDED or share < TURN_LANDED:
+        return fit_joint(src, dst, "prismatic" if share >= SLIDE_LANDED else "revolute", upright=True)
+    keypoints = estimate_joint(kp_a, kp_b, theta_threshold=0.0, upright=True)
     R = icp(src, dst, start=kabsch(kp_a, kp_b))[0]
     turn = 0.5 * (keypoints.amount + rotation_angle_axis(R)[0]) if keypoints.joint_type == "revolute" else 0.0
     return fit_joint(src, dst, "revolute" if turn > TYPE_THRESHOLD else "prismatic", upright=True)

@@ -1,5 +1,5 @@
-"""Rigid-motion geometry, one implementation for every caller: Kabsch fits (numpy and torch), ICP, rotations, and
-the point of a part farthest from its joint axis.
+"""Rigid-motion geometry, one implementation for every caller: Kabsch fits (numpy and torch), ICP, slide landing,
+rotations, and the point of a part farthest from its joint axis.
 
 The numpy half is what the perception metrics, the keypoint policy, the oracle and the env use; the torch half
 (batched, differentiable) is the Transporter's correspondence and axis losses. torch is imported on first use of the
@@ -15,6 +15,8 @@ import numpy as np
 if TYPE_CHECKING:
     import torch
 
+LANDING_NEAR = 0.02  # m: a shifted point this near the other cloud has landed (two samples of a surface: within 2 cm)
+LANDING_STEP = 0.005  # m between the shifts a landing search tries
 ICP_ITERATIONS = 50
 ICP_TOLERANCE = 1e-7  # m, change of the mean residual that ends the iterations
 POLAR_EPS = 1e-6  # regularizes 1/(σ_i + σ_j) in the Kabsch rotation's derivative; only matters for degenerate sets
@@ -74,6 +76,27 @@ def icp(src: np.ndarray, dst: np.ndarray, rigid: bool = True,
             break
         previous = dist.mean()
     return R, t, tree.query(src @ R.T + t)[0]
+
+
+def slide_landing(current: np.ndarray, goal: np.ndarray, cloud: np.ndarray, goal_cloud: np.ndarray,
+                  direction: np.ndarray, longest: float) -> tuple[np.ndarray, np.ndarray]:
+    """(shifts, shares): for each shift s along unit ``direction`` (every ``LANDING_STEP`` up to ``longest``), how much
+    of a part lands on its other pose when slid by s: the smaller of two shares, of the part's points in one cloud
+    (``current``) shifted within ``LANDING_NEAR`` of the other cloud (``goal_cloud``), and of its points there
+    (``goal``) shifted back within it of the first cloud (``cloud``). One way alone, a lid shifted onto the seat
+    below it would count as landed."""
+    from scipy.spatial import cKDTree
+
+    shifts = np.arange(1, int(longest / LANDING_STEP) + 1) * LANDING_STEP
+    if len(shifts) == 0 or len(current) == 0 or len(goal) == 0:
+        return shifts, np.zeros(len(shifts))
+    steps = shifts[:, None, None] * np.asarray(direction, float)
+
+    def landed(points: np.ndarray, other: np.ndarray, sign: float) -> np.ndarray:
+        distance = cKDTree(other).query((points + sign * steps).reshape(-1, 3), distance_upper_bound=LANDING_NEAR)[0]
+        return np.mean(distance.reshape(len(shifts), -1) < LANDING_NEAR, axis=1)
+
+    return shifts, np.minimum(landed(current, goal_cloud, 1.0), landed(goal, cloud, -1.0))
 
 
 def to_matrix(R: np.ndarray, t: np.ndarray) -> np.ndarray:

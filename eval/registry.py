@@ -160,7 +160,10 @@ POLICIES: dict[str, PolicyEntry] = {
                                    "goal-difference shift is turned around", _load_transporter),
     **{f"keypoint+-no-{name}": PolicyEntry(partial(_keypoint_plus, Options.without(name)), {},
                                            f"keypoint+ without its {name} element", _load_transporter)
-       for name in Options.names()},
+       for name in Options.default_on()},
+    **{f"keypoint+-with-{name}": PolicyEntry(partial(_keypoint_plus, Options.with_(name)), {},
+                                             f"keypoint+ with its {name} element (off by default)", _load_transporter)
+       for name in Options.names() if name not in Options.default_on()},
     "oracle": PolicyEntry(_oracle, {"privileged": True}, "ground-truth articulation (upper bound)"),
     "oracle-kp": PolicyEntry(partial(_oracle_keypoints, False, None), {},
                              "the keypoint policy on ground-truth keypoints"),

@@ -10,8 +10,8 @@ Each pair of ``eval.perception_pairs`` (sequences of ``--data``, default ``data/
 them) and the joints ``policies.joint_estimation`` reads from them (``ESTIMATORS``: the Kabsch fit of all keypoints,
 the consensus fit, the upright prior), the joint read off the keypoints and the clouds' differing points together
 (``baselines.joint_from_points.estimate_joint_with_difference``), and, beside them, the joint that baseline fits to
-the raw goal-difference points without keypoints, with and without the upright prior; all are scored by
-``eval.articulation``, and where the keypoints stand against the true motion
+the raw goal-difference points without keypoints, with and without the upright prior, and with it and the slide test;
+all are scored by ``eval.articulation``, and where the keypoints stand against the true motion
 (``eval.articulation.keypoint_sources``) is recorded. Pairs are appended to ``OUT/pairs.jsonl`` as they finish (an
 interrupted run resumes); ``OUT/summary.md`` holds per category and per split: type accuracy, median axis error
 (degrees) and median axis position error (cm, revolute pairs estimated revolute), pooled over the split's pairs in
@@ -45,11 +45,11 @@ GUARDED = ("detector", "checkpoint", "yaw_views", "split", "num_keypoints", "see
 KEYPOINT_ESTIMATORS = {"keypoints": estimate_joint, "keypoints_ransac": estimate_joint_ransac,
                        "keypoints_upright": partial(estimate_joint, upright=True)}
 CLOUD_ESTIMATORS = {"keypoints_difference": estimate_joint_with_difference}  # keypoints and clouds
-BASELINES = ("goal_difference", "goal_difference_upright")  # the raw points, no keypoints
+BASELINES = ("goal_difference", "goal_difference_upright", "goal_difference_landing")  # the raw points, no keypoints
 ESTIMATORS = (*KEYPOINT_ESTIMATORS, *CLOUD_ESTIMATORS, *BASELINES)
 LABELS = {"keypoints": "keypoints", "keypoints_ransac": "consensus", "keypoints_upright": "upright prior",
           "keypoints_difference": "keypoints + goal diff.", "goal_difference": "goal diff.",
-          "goal_difference_upright": "goal diff. + upright"}
+          "goal_difference_upright": "goal diff. + upright", "goal_difference_landing": "goal diff. + landing"}
 NOISE_BINS = (0.0, 0.5, 1.0, np.inf)  # correspondence error over true displacement (the keypoints' medians)
 SPLIT_CHOICES = ("val", *SPLITS)  # val: the split to tune an estimator on (never a test split)
 
@@ -82,6 +82,8 @@ class ArticulationWorker(Worker):
         record["goal_difference_s"] = time.perf_counter() - t0
         record["goal_difference_upright"] = joint_errors(estimate_joint_from_difference(pc_a, pc_b, upright=True),
                                                          truth)
+        record["goal_difference_landing"] = joint_errors(
+            estimate_joint_from_difference(pc_a, pc_b, upright=True, landing=True), truth)
         return record
 
 
@@ -144,9 +146,11 @@ def summary_markdown(rows: list[dict], title: str, sources: list[dict] | None = 
     lines = [f"# {title}", "", "Type accuracy ↑, median axis error ↓ (degrees), median axis position error ↓ (cm, "
              "revolute pairs estimated revolute); keypoints = the Kabsch fit of this detector's keypoints, "
              "consensus = the same on the keypoints one rigid motion agrees with, upright prior = axes snapped "
-             "to vertical or horizontal; keypoints + goal diff. = the type from the turn of the keypoints and "
-             "of the differing points, the motion of that type fitted to the differing points; goal diff. = ICP "
-             "on the raw differing points (no keypoints), + upright = with the same prior.", "",
+             "to vertical or horizontal; keypoints + goal diff. = prismatic if a slide lands the differing points "
+             "on their goal pose, revolute if none comes near, else the type from the turn of the keypoints and "
+             "of the differing points, then the motion of that type fitted to the differing points; goal diff. = "
+             "ICP on the raw differing points (no keypoints), + upright = with the same prior, + landing = "
+             "upright and typed by the slide first, as keypoints + goal diff. is.", "",
              "| category | pairs | " + " | ".join(f"type acc. ({LABELS[e]}) | axis ° ({LABELS[e]}) | axis cm "
                                                   f"({LABELS[e]})" for e in ESTIMATORS) + " |",
              "|---|---|" + "---|---|---|" * len(ESTIMATORS)]

@@ -15,7 +15,9 @@ failure table of ``eval/failures.py`` pointed at, each switchable for the ablati
   turned-around flow too measured no better: 44 against 46 of the 57 development episodes. Nor did following
   through — after a drag that shrank the gap, the same drag again from where the held point went, a secant step on
   the gap: 24 against 27 of 32 development episodes; nor capping drags at the remaining gap over its decrease per
-  metre of the last drag: 25 of 32; docs/results.md "keypoint+".)
+  metre of the last drag: 25 of 32; docs/results.md "keypoint+".) Off by default since ``region_drag``: its undo
+  turned back drags that were right (development sets +2 / −0 and +1 / −0 episodes without it; docs/results.md,
+  "Where the regions say the part goes"); ``keypoint+-with-overshoot`` keeps it.
 - ``mask`` — suction on the part that must move: among the observed points within ``SUCTION_RADIUS`` of the
   keypoint, the nearest of the part's region (:func:`moving_points`: the largest connected region of the points
   where the current and goal clouds differ, UMPNet's goal-difference mask, ``policies/goal_mask.py``, without the
@@ -36,8 +38,8 @@ failure table of ``eval/failures.py`` pointed at, each switchable for the ablati
 - ``region_drag`` — the held point goes where the rigid motion that carries the part's region in the current cloud
   onto its region in the goal cloud takes it (:func:`region_motion`), no farther than the keypoints' step: the
   keypoints choose where to hold and bound how far, the regions say where to. On the development episodes the
-  keypoints' flow was 30–43° off the held point's true displacement, the regions' motion 1–20° on hinges
-  (docs/results.md, "keypoint+").
+  drags along the keypoints were 30–43° off the held point's true displacement, those along the regions' motion 1–20°
+  on hinges (docs/results.md, "Where the regions say the part goes").
 - ``land_bound`` — a drag is no longer than the slide along it that lands the part on its goal pose
   (:func:`landing`): a sash or drawer dragged the detector's length passed a goal near its limit and pressed into it.
 - ``settle`` — goals 10% of the range from a joint limit (UMPNet's protocol) are passed and the part is pressed
@@ -66,7 +68,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from articulated_goal.common.geometry import icp
+from articulated_goal.common.geometry import icp, slide_landing
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.policies.goal_mask import differs
@@ -86,18 +88,17 @@ GAP_RISE = 0.1  # the gap grew: more than 10% above the previous step's (resampl
 CUT_SHORT = 0.8  # the held point travelled less than this fraction of its drag: a joint limit stopped it
 SETTLE_FRACTION = 0.2  # first settling step: this fraction of the last drag's travel
 SETTLE_MIN = 0.01  # m: settling steps drag at least this far
-LAND_STEP = 0.005  # m between the shifts the landing search tries
-LAND_NEAR = 0.02  # m: a shifted point this near the other cloud has landed (two samples of a surface: within 2 cm)
 LAND_SHARE = 0.9  # the search stops at the first shift that lands this fraction of the best shift's share
 LAND_MIN = 0.5  # no shift lands this share of the points: the drag is no slide of the part, nothing bounds it
 
 
 @dataclass(frozen=True)
 class Options:
-    """The elements of ``keypoint+``, each on by default; all off, it acts as the paper's policy (``keypoint``)."""
+    """The elements of ``keypoint+``, each on by default but ``overshoot``; all off, it acts as the paper's policy
+    (``keypoint``)."""
 
     retry: bool = True
-    overshoot: bool = True
+    overshoot: bool = False
     mask: bool = True
     mask_detect: bool = True
     orient: bool = True
@@ -108,8 +109,13 @@ class Options:
 
     @classmethod
     def without(cls, name: str) -> "Options":
-        """All elements on but ``name`` (the ablation's rows)."""
+        """The defaults with ``name`` off (the ablation's rows)."""
         return cls(**{cls._known(name): False})
+
+    @classmethod
+    def with_(cls, name: str) -> "Options":
+        """The defaults with ``name`` on (the ablation's row of an element that is off by default)."""
+        return cls(**{cls._known(name): True})
 
     @classmethod
     def only(cls, name: str) -> "Options":
@@ -125,6 +131,11 @@ class Options:
     @staticmethod
     def names() -> tuple[str, ...]:
         return tuple(f.name for f in fields(Options))
+
+    @staticmethod
+    def default_on() -> tuple[str, ...]:
+        """The elements on by default."""
+        return tuple(n for n in Options.names() if getattr(Options(), n))
 
 
 def goal_gap(cloud: np.ndarray, goal: np.ndarray) -> float:
@@ -193,24 +204,14 @@ def region_motion(current: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np
 
 def landing(current: np.ndarray, goal: np.ndarray, cloud: np.ndarray, goal_cloud: np.ndarray,
             direction: np.ndarray, longest: float) -> float | None:
-    """How far the part must slide along unit ``direction`` to land on its goal pose, or None: the first shift (every
-    ``LAND_STEP`` up to ``longest``) whose share of landed points reaches ``LAND_SHARE`` of the best shift's share, if
-    that reaches ``LAND_MIN``. The share is the smaller of two: the part's region in the current cloud (``current``)
-    shifted within ``LAND_NEAR`` of the goal cloud, its region in the goal cloud (``goal``) shifted back within it of
-    the current cloud; one way alone, a lid shifted onto the seat below it would count as landed. A sash sliding in
+    """How far the part must slide along unit ``direction`` to land on its goal pose, or None: the first shift (up to
+    ``longest``) whose share of landed points (``common.geometry.slide_landing``: the part's region in the current
+    cloud, ``current``, slid onto the goal cloud and its region in the goal cloud, ``goal``, slid back onto the
+    current cloud) reaches ``LAND_SHARE`` of the best shift's share, if that reaches ``LAND_MIN``. A sash sliding in
     its own plane differs only in two strips at its ends, whose centroids lie a sash's length apart, but its trailing
     strip lands on the goal's sash after exactly the slide."""
-    shifts = np.arange(1, int(longest / LAND_STEP) + 1) * LAND_STEP
-    if len(shifts) == 0 or len(current) == 0 or len(goal) == 0:
-        return None
-    steps = shifts[:, None, None] * direction
-
-    def landed(points: np.ndarray, other: np.ndarray, sign: float) -> np.ndarray:
-        distance = cKDTree(other).query((points + sign * steps).reshape(-1, 3), distance_upper_bound=LAND_NEAR)[0]
-        return np.mean(distance.reshape(len(shifts), -1) < LAND_NEAR, axis=1)
-
-    share = np.minimum(landed(current, goal_cloud, 1.0), landed(goal, cloud, -1.0))
-    if share.max() < LAND_MIN:
+    shifts, share = slide_landing(current, goal, cloud, goal_cloud, direction, longest)
+    if len(shifts) == 0 or share.max() < LAND_MIN:
         return None
     return float(shifts[np.argmax(share >= LAND_SHARE * share.max())])
 

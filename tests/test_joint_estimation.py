@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from articulated_goal.baselines.joint_from_points import (
-    estimate_joint_from_difference, estimate_joint_with_difference)
+    SLIDE_LANDED, TURN_LANDED, differing_points, estimate_joint_from_difference, estimate_joint_with_difference,
+    slide_share)
 from articulated_goal.common.geometry import rotation_matrix
 from articulated_goal.eval.articulation import axis_error_deg, axis_position_error, joint_errors, keypoint_sources
 from articulated_goal.eval.run_articulation import ESTIMATORS, noise_rows, source_rows, summary_markdown, summary_rows
@@ -142,6 +143,27 @@ def test_keypoint_type_with_the_motion_of_the_differing_points():
     est = estimate_joint_with_difference(kp_a, kp_a + slide, pc_a, drawer)
     assert est.joint_type == "prismatic" and abs(est.axis @ [0.0, 1.0, 0.0]) == pytest.approx(1.0)
     assert est.amount == pytest.approx(0.25, abs=0.03)
+
+
+
+def test_a_slide_that_lands_the_part_decides_the_type_before_the_keypoints():
+    base, door, turned = _slab_and_door(0.6)
+    lid = np.random.default_rng(4).uniform([-0.15, -0.15, 0.1], [0.15, 0.15, 0.1], (800, 3))
+    lifted = lid + [0.0, 0.0, 0.07]  # a pot lid lifted straight up (KitchenPot: 7 cm)
+    pc_a, pc_b = np.vstack([base, lid]), np.vstack([base, lifted])
+    share = slide_share(pc_a, pc_b, *differing_points(pc_a, pc_b))
+    assert share >= SLIDE_LANDED
+    kp_a = lid[:6]
+    turning = (kp_a - kp_a.mean(axis=0)) @ rotation_matrix(np.array([0.0, 0.0, 1.0]), 0.8).T + kp_a.mean(axis=0)
+    est = estimate_joint_with_difference(kp_a, turning + [0.0, 0.0, 0.07], pc_a, pc_b)  # keypoints spun with it
+    assert est.joint_type == "prismatic" and abs(est.axis @ [0.0, 0.0, 1.0]) == pytest.approx(1.0)
+    assert est.amount == pytest.approx(0.07, abs=0.01)
+    assert estimate_joint_from_difference(pc_a, pc_b, upright=True, landing=True).joint_type == "prismatic"
+    door_a, door_b = np.vstack([base, door]), np.vstack([base, turned])
+    assert slide_share(door_a, door_b, *differing_points(door_a, door_b)) < TURN_LANDED  # no slide lands a turn
+    picks = np.random.default_rng(2).choice(len(door), 6, replace=False)
+    parallel = estimate_joint_with_difference(door[picks], door[picks] + [0.0, 0.2, 0.0], door_a, door_b)
+    assert parallel.joint_type == "revolute"  # the keypoints say "slide", the clouds say no slide carries it
 
 
 def test_summary_pools_the_split_and_counts_missing_keypoints_as_wrong():

@@ -4,10 +4,10 @@ import pytest
 
 from articulated_goal.eval.registry import POLICIES
 from articulated_goal.policies.keypoint import NO_OP_ACTION, KeypointPolicy
-from articulated_goal.policies.keypoint_plus import (LAND_NEAR, OVERSHOOT_SCALE, RETRY_LENGTH_FACTORS,
-                                                     RETRY_MIN_LENGTH, SETTLE_FRACTION, SUCTION_RADIUS,
-                                                     KeypointPlusPolicy, Options, goal_gap, landing, moving_points,
-                                                     region_shift, suction_point)
+from articulated_goal.common.geometry import LANDING_NEAR
+from articulated_goal.policies.keypoint_plus import (OVERSHOOT_SCALE, RETRY_LENGTH_FACTORS, RETRY_MIN_LENGTH,
+                                                     SETTLE_FRACTION, SUCTION_RADIUS, KeypointPlusPolicy, Options,
+                                                     goal_gap, landing, moving_points, region_shift, suction_point)
 from tests.test_keypoint_policy import DOOR, HINGE, FixedDetector, _obs, _rotated
 
 RNG = np.random.default_rng(3)
@@ -65,7 +65,7 @@ def test_flow_that_turned_around_shrinks_the_step_and_reverses_it():
     past = np.array([-0.05, 0.0, 0.0])  # after the first step the goal lies behind the keypoints
     # (the clouds below show no difference, where ``settle`` would take over: test_settle_... has that case)
     policy = KeypointPlusPolicy(ScriptedDetector([(DOOR, DOOR + shift), (DOOR, DOOR + past)]),
-                                Options.without("settle"))
+                                Options(overshoot=True, settle=False))
     policy.reset(_obs(CLOUD), {})
     first = policy.act(_obs(CLOUD))
     np.testing.assert_allclose(first[3:], shift, atol=1e-6)
@@ -77,7 +77,7 @@ def test_flow_that_turned_around_shrinks_the_step_and_reverses_it():
 
 def test_a_step_that_moved_away_from_the_goal_is_undone_shorter():
     goal = CLOUD.copy()
-    policy = KeypointPlusPolicy(ScriptedDetector([(DOOR, DOOR + [0.1, 0.0, 0.0])]))
+    policy = KeypointPlusPolicy(ScriptedDetector([(DOOR, DOOR + [0.1, 0.0, 0.0])]), Options.with_("overshoot"))
     near = _moved(CLOUD, [0.01, 0.0, 0.0])
     policy.reset({"pointcloud": near, "goal_pointcloud": goal}, {})
     first = policy.act({"pointcloud": near, "goal_pointcloud": goal})
@@ -151,8 +151,11 @@ def test_a_translating_drag_is_bounded_by_the_moving_region_shift():
 
 
 def test_ablation_entries_switch_one_element_off():
-    assert {f"keypoint+-no-{name}" for name in Options.names()} <= set(POLICIES)
+    assert {f"keypoint+-no-{name}" for name in Options.default_on()} <= set(POLICIES)
+    assert {f"keypoint+-with-{name}" for name in set(Options.names()) - set(Options.default_on())} <= set(POLICIES)
+    assert "overshoot" not in Options.default_on() and "keypoint+-no-overshoot" not in POLICIES
     assert Options.without("mask") == Options(mask=False)
+    assert Options.with_("overshoot") == Options(overshoot=True)
     with pytest.raises(ValueError, match="valid"):
         Options.without("wings")
     only = Options.only("orient")  # the paper's policy with one element: keypoint-orient
@@ -259,7 +262,7 @@ def test_a_slide_is_bounded_where_the_part_lands_on_its_goal_pose():
     for p in (bounded, free):
         p.reset(obs, {})
     drag, unbounded = bounded.act(obs)[3:], free.act(obs)[3:]
-    assert 0.15 - LAND_NEAR <= np.linalg.norm(drag) <= 0.15  # stops where the trailing strip lands
+    assert 0.15 - LANDING_NEAR <= np.linalg.norm(drag) <= 0.15  # stops where the trailing strip lands
     assert _angle_deg(drag, [1.0, 0.0, 0.0]) < 3.0
     assert np.linalg.norm(unbounded) == pytest.approx(0.3, abs=1e-6)  # the strips' shift, 0.5 m, bounds nothing
 
@@ -273,4 +276,4 @@ def test_landing_counts_both_ways_not_a_part_shifted_onto_a_surface_below_it():
     down = np.array([0.0, 0.0, -1.0])
     assert landing(lid, raised, cloud, goal, down, 0.3) is None  # it lands on the seat, the raised lid on nothing
     lowered = np.concatenate([seat, lid - [0.0, 0.0, 0.06]])  # a real slide down by 6 cm
-    assert 0.06 - LAND_NEAR <= landing(lid, lid - [0.0, 0.0, 0.06], cloud, lowered, down, 0.3) <= 0.06
+    assert 0.06 - LANDING_NEAR <= landing(lid, lid - [0.0, 0.0, 0.06], cloud, lowered, down, 0.3) <= 0.06
