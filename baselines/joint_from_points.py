@@ -2,10 +2,10 @@
 
 The baseline beside ``policies.joint_estimation``: UMPNet's goal-difference mask (``policies.goal_mask``) keeps the
 points of each cloud with no point of the other nearby, which is mostly the moving part in its two poses; ICP
-(``common.geometry.icp``, from the centroid shift) aligns the first set onto the second,
-and the motion found gives the joint as for keypoints. A slide is refitted by ICP without rotation: the fitted
-rotation of a partly seen part is noise that tilts the slide's direction. Confidence is the share of the first set
-that lands within the mask's distance of the second.
+(``common.geometry.icp``, from the centroid shift) aligns the first set onto the second, and the motion found gives
+the joint as for keypoints. A slide is refitted by ICP without rotation: the fitted rotation of a partly seen part is
+noise that tilts the slide's direction. Confidence is the share of the first set that lands within the mask's
+distance of the second.
 
 :func:`estimate_joint_with_difference` joins the two readings where each measured better on the tuning split
 (docs/results.md, "Joint estimation from keypoints"): the type from the turn of the keypoints and of the differing
@@ -41,8 +41,7 @@ def estimate_joint_from_difference(pc_a, pc_b, joint_type: str | None = None, up
     if len(src) < MIN_POINTS or len(dst) < MIN_POINTS:
         return JointEstimate("prismatic", np.array([0.0, 0.0, 1.0]), None, 0.0, 0.0)
     if joint_type is None and landing:
-        share = slide_share(pc_a, pc_b, src, dst)
-        joint_type = "prismatic" if share >= SLIDE_LANDED else "revolute" if share < TURN_LANDED else None
+        joint_type = slide_type(pc_a, pc_b, src, dst)
     return fit_joint(src, dst, joint_type, upright, theta_threshold)
 
 
@@ -77,6 +76,13 @@ def slide_share(pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.nda
     return float(slide_landing(src, dst, pc_a, pc_b, shift / length, LANDING_LONGEST)[1].max())
 
 
+def slide_type(pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.ndarray) -> str | None:
+    """The type the slide test decides (:func:`slide_share`): prismatic when a slide lands ``SLIDE_LANDED`` of the
+    differing points, revolute when none lands ``TURN_LANDED``, None in between."""
+    share = slide_share(pc_a, pc_b, src, dst)
+    return "prismatic" if share >= SLIDE_LANDED else "revolute" if share < TURN_LANDED else None
+
+
 def estimate_joint_with_difference(kp_a, kp_b, pc_a, pc_b) -> JointEstimate:
     """The joint from keypoints ``kp_a`` → ``kp_b`` and the differing points of clouds ``pc_a`` → ``pc_b``: prismatic
     when a slide along the differing points' shift lands ``SLIDE_LANDED`` of them (:func:`slide_share`), revolute when
@@ -89,9 +95,9 @@ def estimate_joint_with_difference(kp_a, kp_b, pc_a, pc_b) -> JointEstimate:
     src, dst = differing_points(pc_a, pc_b)
     if len(src) < MIN_POINTS or len(dst) < MIN_POINTS:
         return estimate_joint(kp_a, kp_b, upright=True)
-    share = slide_share(pc_a, pc_b, src, dst)
-    if share >= SLIDE_LANDED or share < TURN_LANDED:
-        return fit_joint(src, dst, "prismatic" if share >= SLIDE_LANDED else "revolute", upright=True)
+    decided = slide_type(pc_a, pc_b, src, dst)
+    if decided is not None:
+        return fit_joint(src, dst, decided, upright=True)
     keypoints = estimate_joint(kp_a, kp_b, theta_threshold=0.0, upright=True)
     R = icp(src, dst, start=kabsch(kp_a, kp_b))[0]
     turn = 0.5 * (keypoints.amount + rotation_angle_axis(R)[0]) if keypoints.joint_type == "revolute" else 0.0

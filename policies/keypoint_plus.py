@@ -298,23 +298,23 @@ class KeypointPlusPolicy:
         factor = RETRY_LENGTH_FACTORS[(retry_round - 1) % len(RETRY_LENGTH_FACTORS)] if retry_round else 1.0
         length = self.gain * self.scale * factor * float(np.linalg.norm(flow[s]))
         length = min(max(length, RETRY_MIN_LENGTH) if retry_round else length, self.max_displacement)
+        part, goal_part = cloud[diff.moving_current], goal[diff.moving_goal]  # the part's regions in both clouds
         if self.options.shift_bound and not rotating(kp_cur, kp_goal, self.theta_threshold):
-            shift = region_shift(cloud[diff.moving_current], goal[diff.moving_goal])
+            shift = region_shift(part, goal_part)
             if shift is not None:
                 length = min(length, float(np.linalg.norm(shift)))
         point = suction_point(cloud, kp_cur[s], moving, self.rng if retry_round else None)
         if self.options.region_drag and diff.reliable:
-            R, t = region_motion(cloud[diff.moving_current], goal[diff.moving_goal])
+            R, t = region_motion(part, goal_part)
             way = R @ point + t - point
             reach = float(np.linalg.norm(way))
             if reach > 1e-6:
                 direction, length = way / reach, min(length, self.scale * reach)
         if self.options.land_bound and diff.reliable:
-            bound = landing(cloud[diff.moving_current], goal[diff.moving_goal], cloud, goal, direction,
-                            self.max_displacement)
+            bound = landing(part, goal_part, cloud, goal, direction, self.max_displacement)
             if bound is not None:
                 length = min(length, bound)
-        goal_region = goal[diff.moving_goal] if self.options.settle and diff.moving_goal.any() else None
+        goal_region = goal_part if self.options.settle and diff.moving_goal.any() else None
         self._remember(cloud, point, direction * length, gap, s, flow[s], goal_region=goal_region)
         self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,
                      "displacement": direction * length, "retry_round": retry_round, "scale": self.scale}

@@ -145,7 +145,6 @@ def test_keypoint_type_with_the_motion_of_the_differing_points():
     assert est.amount == pytest.approx(0.25, abs=0.03)
 
 
-
 def test_a_slide_that_lands_the_part_decides_the_type_before_the_keypoints():
     base, door, turned = _slab_and_door(0.6)
     lid = np.random.default_rng(4).uniform([-0.15, -0.15, 0.1], [0.15, 0.15, 0.1], (800, 3))
