@@ -7,15 +7,17 @@ the joint as for keypoints. A slide is refitted by ICP without rotation: the fit
 noise that tilts the slide's direction. Confidence is the share of the first set that lands within the mask's
 distance of the second.
 
-:func:`estimate_joint_with_difference` joins the two readings where each measured better on the tuning split
-(docs/results.md, "Joint estimation from keypoints"): the type from the turn of the keypoints and of the differing
-points started from the keypoints' motion, the motion of that type from the differing points alone.
+:func:`estimate_joint_with_difference` joins the two readings where each measured better on the tuning splits
+(docs/results.md, "Joint estimation from keypoints"): the type from the slide test (:func:`slide_type`), else from
+the turn of the keypoints and of the differing points started from the keypoints' motion; the motion of that type
+from the differing points alone.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from articulated_goal.common.geometry import as_points, icp, kabsch, rotation_angle_axis, slide_landing
+from articulated_goal.common.geometry import as_points, hidden_from, icp, kabsch, rotation_angle_axis, slide_landing
+from articulated_goal.envs.cameras import CAMERA_EYES
 from articulated_goal.policies.goal_mask import DIFF_DISTANCE, differs
 from articulated_goal.policies.joint_estimation import (
     JOINT_TYPES, ROTATION_THRESHOLD, JointEstimate, estimate_joint, joint_from_motion, snap_upright)
@@ -25,6 +27,10 @@ TYPE_THRESHOLD = 0.15  # rad, of the mean turn of keypoints and differing points
 SLIDE_LANDED = 0.7  # a slide along the differing points' shift lands this share of them: prismatic (val split)
 TURN_LANDED = 0.6  # no slide lands this share: revolute (val split); in between the turn decides
 LANDING_LONGEST = 0.4  # m, the longest slide tried (the benchmark's drawers and lids move less)
+SEEN_SLIDE_LANDED = 0.75  # a level slide lands this share of what the cameras could see: prismatic (tuning splits)
+LEVEL_DIRECTIONS = 72  # level directions tried, every 5° (the objects stand upright, drawers slide level)
+SLIDE_SAMPLE = 400  # differing points per side the level search slides (every k-th point)
+TRIM = 0.03  # m: the pairs that enter the ICP that checks a level slide for a turn
 
 
 def estimate_joint_from_difference(pc_a, pc_b, joint_type: str | None = None, upright: bool = False,
@@ -76,11 +82,38 @@ def slide_share(pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.nda
     return float(slide_landing(src, dst, pc_a, pc_b, shift / length, LANDING_LONGEST)[1].max())
 
 
-def slide_type(pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.ndarray) -> str | None:
-    """The type the slide test decides (:func:`slide_share`): prismatic when a slide lands ``SLIDE_LANDED`` of the
-    differing points, revolute when none lands ``TURN_LANDED``, None in between."""
+def level_slide(pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.ndarray,
+                eyes=CAMERA_EYES) -> tuple[float, np.ndarray]:
+    """(share, shift): the level slide that best carries the differing points ``src`` of cloud ``pc_a`` onto ``dst``
+    in ``pc_b`` and back, counting only the points the other cloud's cameras at ``eyes`` could have seen
+    (``common.geometry.hidden_from``) unless they land, over ``LEVEL_DIRECTIONS`` directions. An opened drawer hides
+    the front below it and shows its sides and inside: counted whole, only a third of its differing points land on
+    any slide (docs/results.md, "Joint estimation from keypoints")."""
+    src, dst = src[::-(-len(src) // SLIDE_SAMPLE)], dst[::-(-len(dst) // SLIDE_SAMPLE)]
+    hidden = hidden_from(src, pc_b, eyes), hidden_from(dst, pc_a, eyes)
+    best, shift = 0.0, np.zeros(3)
+    for angle in np.arange(LEVEL_DIRECTIONS) * 2 * np.pi / LEVEL_DIRECTIONS:
+        direction = np.array([np.cos(angle), np.sin(angle), 0.0])
+        shifts, shares = slide_landing(src, dst, pc_a, pc_b, direction, LANDING_LONGEST, hidden)
+        i = int(shares.argmax())
+        if shares[i] > best:
+            best, shift = float(shares[i]), shifts[i] * direction
+    return best, shift
+
+
+def slide_type(pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.ndarray, eyes=CAMERA_EYES) -> str | None:
+    """The type the slide test decides: prismatic when a slide along the differing points' shift lands
+    ``SLIDE_LANDED`` of them (:func:`slide_share`), or a level slide lands ``SEEN_SLIDE_LANDED`` of what the cameras
+    could see (:func:`level_slide`) and ICP from it, on the pairs nearer than ``TRIM``, turns less than θ_thr;
+    revolute when neither holds and no slide along the shift lands ``TURN_LANDED``; None in between."""
     share = slide_share(pc_a, pc_b, src, dst)
-    return "prismatic" if share >= SLIDE_LANDED else "revolute" if share < TURN_LANDED else None
+    if share >= SLIDE_LANDED:
+        return "prismatic"
+    seen, shift = level_slide(pc_a, pc_b, src, dst, eyes)
+    if seen >= SEEN_SLIDE_LANDED and rotation_angle_axis(icp(src, dst, start=(np.eye(3), shift),
+                                                             trim=TRIM)[0])[0] < ROTATION_THRESHOLD:
+        return "prismatic"
+    return "revolute" if share < TURN_LANDED else None
 
 
 def estimate_joint_with_difference(kp_a, kp_b, pc_a, pc_b) -> JointEstimate:

@@ -1,5 +1,5 @@
 """Rigid-motion geometry, one implementation for every caller: Kabsch fits (numpy and torch), ICP, slide landing,
-rotations, and the point of a part farthest from its joint axis.
+what a cloud hides from its cameras, rotations, and the point of a part farthest from its joint axis.
 
 The numpy half is what the perception metrics, the keypoint policy, the oracle and the env use; the torch half
 (batched, differentiable) is the Transporter's correspondence and axis losses. torch is imported on first use of the
@@ -19,6 +19,8 @@ LANDING_NEAR = 0.02  # m: a shifted point this near the other cloud has landed (
 LANDING_STEP = 0.005  # m between the shifts a landing search tries
 ICP_ITERATIONS = 50
 ICP_TOLERANCE = 1e-7  # m, change of the mean residual that ends the iterations
+HIDDEN_CONE = 0.03  # rad about a sight line: wider than a fused cloud's gaps between samples (docs/results.md)
+HIDDEN_MARGIN = 0.03  # m: a point this much nearer the eye on the sight line hides what lies behind it
 POLAR_EPS = 1e-6  # regularizes 1/(σ_i + σ_j) in the Kabsch rotation's derivative; only matters for degenerate sets
 
 
@@ -56,11 +58,12 @@ def kabsch(src, dst, weights=None) -> tuple[np.ndarray, np.ndarray]:
     return R, c_dst - R @ c_src
 
 
-def icp(src: np.ndarray, dst: np.ndarray, rigid: bool = True,
-        start: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def icp(src: np.ndarray, dst: np.ndarray, rigid: bool = True, start: tuple[np.ndarray, np.ndarray] | None = None,
+        trim: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(R, t, residuals): the motion carrying ``src`` onto ``dst`` by ICP (nearest neighbours, then :func:`kabsch`)
-    from ``start`` (default: the centroid shift), a rigid motion or (``rigid=False``) a translation; residuals: each
-    moved source point's distance to ``dst``."""
+    from ``start`` (default: the centroid shift), a rigid motion or (``rigid=False``) a translation; ``trim``: only
+    pairs nearer than it enter a fit (points with no counterpart do not pull the motion; it stops where fewer than
+    three are left); residuals: each moved source point's distance to ``dst``."""
     from scipy.spatial import cKDTree
 
     tree = cKDTree(dst)
@@ -68,10 +71,13 @@ def icp(src: np.ndarray, dst: np.ndarray, rigid: bool = True,
     previous = np.inf
     for _ in range(ICP_ITERATIONS):
         dist, idx = tree.query(src @ R.T + t)
+        used = dist < trim if trim is not None else slice(None)
+        if trim is not None and used.sum() < 3:
+            break
         if rigid:
-            R, t = kabsch(src, dst[idx])
+            R, t = kabsch(src[used], dst[idx[used]])
         else:
-            t = np.mean(dst[idx] - src, axis=0)
+            t = np.mean(dst[idx[used]] - src[used], axis=0)
         if previous - dist.mean() < ICP_TOLERANCE:
             break
         previous = dist.mean()
@@ -79,24 +85,55 @@ def icp(src: np.ndarray, dst: np.ndarray, rigid: bool = True,
 
 
 def slide_landing(current: np.ndarray, goal: np.ndarray, cloud: np.ndarray, goal_cloud: np.ndarray,
-                  direction: np.ndarray, longest: float) -> tuple[np.ndarray, np.ndarray]:
+                  direction: np.ndarray, longest: float,
+                  hidden: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(shifts, shares): for each shift s along unit ``direction`` (every ``LANDING_STEP`` up to ``longest``), how much
     of a part lands on its other pose when slid by s: the smaller of two shares, of the part's points in one cloud
     (``current``) shifted within ``LANDING_NEAR`` of the other cloud (``goal_cloud``), and of its points there
     (``goal``) shifted back within it of the first cloud (``cloud``). One way alone, a lid shifted onto the seat
-    below it would count as landed."""
+    below it would count as landed. ``hidden``: masks of ``current`` and ``goal`` (:func:`hidden_from` the other
+    cloud); a hidden point counts only where it lands, since the other cloud's cameras could not have seen it."""
     from scipy.spatial import cKDTree
 
     shifts = np.arange(1, int(longest / LANDING_STEP) + 1) * LANDING_STEP
     if len(shifts) == 0 or len(current) == 0 or len(goal) == 0:
         return shifts, np.zeros(len(shifts))
     steps = shifts[:, None, None] * np.asarray(direction, float)
+    if hidden is None:
+        hidden = (np.zeros(len(current), bool), np.zeros(len(goal), bool))
 
-    def landed(points: np.ndarray, other: np.ndarray, sign: float) -> np.ndarray:
+    def landed(points: np.ndarray, other: np.ndarray, sign: float, unseen: np.ndarray) -> np.ndarray:
         distance = cKDTree(other).query((points + sign * steps).reshape(-1, 3), distance_upper_bound=LANDING_NEAR)[0]
-        return np.mean(distance.reshape(len(shifts), -1) < LANDING_NEAR, axis=1)
+        hits = distance.reshape(len(shifts), -1) < LANDING_NEAR
+        return hits.sum(axis=1) / np.maximum((hits | ~unseen).sum(axis=1), 1)
 
-    return shifts, np.minimum(landed(current, goal_cloud, 1.0), landed(goal, cloud, -1.0))
+    return shifts, np.minimum(landed(current, goal_cloud, 1.0, hidden[0]), landed(goal, cloud, -1.0, hidden[1]))
+
+
+def hidden_from(points: np.ndarray, cloud: np.ndarray, eyes: np.ndarray, cone: float = HIDDEN_CONE,
+                margin: float = HIDDEN_MARGIN) -> np.ndarray:
+    """Which of ``points`` (n, 3) ``cloud`` hides from every eye in ``eyes`` (k, 3): from each eye some point of the
+    cloud lies within the angle ``cone`` of the sight line and more than ``margin`` nearer. Where two clouds of an
+    object differ, such a point says nothing about the motion: the other cloud's cameras could not have seen it
+    (an opened drawer hides the front below it and shows its own sides)."""
+    from scipy.spatial import cKDTree
+
+    points, cloud = np.asarray(points, float), np.asarray(cloud, float)
+    hidden = np.ones(len(points), bool)
+    chord = 2.0 * np.sin(cone / 2.0)  # the angle as a distance between unit vectors
+    for eye in np.asarray(eyes, float):
+        sight, reach = _sight_lines(cloud, eye)
+        rays, ranges = _sight_lines(points, eye)
+        for i, near in enumerate(cKDTree(sight).query_ball_point(rays, chord)):
+            hidden[i] &= bool(near) and reach[near].min() < ranges[i] - margin
+    return hidden
+
+
+def _sight_lines(points: np.ndarray, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit directions from ``eye`` to ``points`` and their distances."""
+    rel = points - eye
+    reach = np.linalg.norm(rel, axis=1)
+    return rel / np.maximum(reach, 1e-12)[:, None], reach
 
 
 def to_matrix(R: np.ndarray, t: np.ndarray) -> np.ndarray:

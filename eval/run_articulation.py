@@ -4,6 +4,7 @@ on the perception benchmark's pairs and scored against the simulator's joints.
     articulated-goal-articulation --detector transporter --split test_seen --pairs-per-category 20
     articulated-goal-articulation --detector oracle --split test_unseen --out results/articulation/x
     articulated-goal-articulation --detector transporter --split val   # the split to tune an estimator on
+    articulated-goal-articulation --detector iss --split test_unseen --workers 2
 
 Each pair of ``eval.perception_pairs`` (sequences of ``--data``, default ``data/perception/<split>``, written by
 ``articulated-goal-make-dataset``) gets the detector's keypoints on both clouds (as ``eval/run_perception.py`` finds
@@ -32,7 +33,7 @@ from articulated_goal.baselines.detectors import make_detector
 from articulated_goal.baselines.joint_from_points import (
     estimate_joint_from_difference, estimate_joint_with_difference)
 from articulated_goal.common.jobs import JsonlLog, Worker, config_digest, prepare_folder, run_tasks
-from articulated_goal.envs.cli import command_parser
+from articulated_goal.envs.cli import command_parser, positive_int
 from articulated_goal.eval.articulation import joint_errors, keypoint_sources, true_joint
 from articulated_goal.eval.perception_pairs import EvalPair, evaluation_pairs
 from articulated_goal.eval.run_perception import (
@@ -147,7 +148,8 @@ def summary_markdown(rows: list[dict], title: str, sources: list[dict] | None = 
              "revolute pairs estimated revolute); keypoints = the Kabsch fit of this detector's keypoints, "
              "consensus = the same on the keypoints one rigid motion agrees with, upright prior = axes snapped "
              "to vertical or horizontal; keypoints + goal diff. = prismatic if a slide lands the differing points "
-             "on their goal pose, revolute if none comes near, else the type from the turn of the keypoints and "
+             "on their goal pose (or a level slide what the cameras could see of them, with no turn), revolute if "
+             "none comes near, else the type from the turn of the keypoints and "
              "of the differing points, then the motion of that type fitted to the differing points; goal diff. = "
              "ICP on the raw differing points (no keypoints), + upright = with the same prior, + landing = "
              "upright and typed by the slide first, as keypoints + goal diff. is.", "",
@@ -197,8 +199,8 @@ def run(args: argparse.Namespace) -> Path:
     print(f"joint estimation, {args.detector} keypoints on {args.split}: {len(pairs)} pairs, "
           f"{len(pairs) - len(todo)} already done -> {out}")
     with log:
-        for record in run_tasks(ArticulationWorker(detector, root, args.seed), todo, unit="pair",
-                                postfix=lambda r: {"category": r["category"]}):
+        for record in run_tasks(ArticulationWorker(detector, root.resolve(), args.seed), todo, args.workers, "pair",
+                                lambda r: {"category": r["category"]}):
             log.append(record)
     keys = {p.key for p in pairs}
     records = [r for r in log.records() if r["key"] in keys]
@@ -213,6 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = command_parser(__doc__, "articulated-goal-articulation")
     add_pair_arguments(p, DEFAULT_PAIRS_PER_CATEGORY, SPLIT_CHOICES)
     p.add_argument("--out", help="results folder (default: results/articulation/<split>/<detector>)")
+    p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
     return p
 
 

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from articulated_goal.baselines.joint_from_points import (
-    SLIDE_LANDED, TURN_LANDED, differing_points, estimate_joint_from_difference, estimate_joint_with_difference,
-    slide_share)
-from articulated_goal.common.geometry import rotation_matrix
+    SEEN_SLIDE_LANDED, SLIDE_LANDED, TURN_LANDED, differing_points, estimate_joint_from_difference,
+    estimate_joint_with_difference, level_slide, slide_share, slide_type)
+from articulated_goal.common.geometry import hidden_from, icp, rotation_matrix, slide_landing
 from articulated_goal.eval.articulation import axis_error_deg, axis_position_error, joint_errors, keypoint_sources
 from articulated_goal.eval.run_articulation import ESTIMATORS, noise_rows, source_rows, summary_markdown, summary_rows
 from articulated_goal.policies.joint_estimation import (JointEstimate, consensus, estimate_joint, estimate_joint_ransac,
@@ -263,3 +263,65 @@ def test_summary_tables_of_the_estimators_and_error_sources():
     assert noise[0]["keypoints_upright_axis_deg"] == 4.0 and noise[2]["keypoints_type_acc"] == 0.0
     text = summary_markdown(rows, "t", src, noise)
     assert "upright prior" in text and "| ≥ 1 | 1 |" in text
+
+
+def test_a_cloud_hides_what_lies_behind_it_from_every_eye():
+    rng = np.random.default_rng(5)
+    wall = np.column_stack([rng.uniform(-0.3, 0.3, 3000), np.zeros(3000), rng.uniform(0.2, 0.8, 3000)])
+    eye = np.array([[0.0, -2.0, 0.5]])
+    behind, before, aside = [0.0, 0.3, 0.5], [0.0, -0.3, 0.5], [1.5, 0.3, 0.5]
+    assert hidden_from(np.array([behind, before, aside]), wall, eye).tolist() == [True, False, False]
+    # a second eye that sees past the wall: hidden from one eye is not hidden
+    assert not hidden_from(np.array([behind]), wall, np.vstack([eye, [[3.0, 2.0, 0.5]]]))[0]
+
+
+def test_trimmed_icp_is_not_pulled_by_points_without_a_counterpart():
+    rng = np.random.default_rng(6)
+    part = rng.uniform([-0.2, -0.02, 0.0], [0.2, 0.02, 0.3], (600, 3))
+    stray = rng.uniform([-0.2, 0.3, 0.0], [0.2, 0.5, 0.3], (400, 3))  # seen in one cloud only
+    slide = np.array([0.0, -0.12, 0.0])
+    src, dst = np.vstack([part, stray]), part + slide
+    start = (np.eye(3), slide + [0.0, 0.01, 0.0])
+    t_trimmed = icp(src, dst, rigid=False, start=start, trim=0.03)[1]
+    t_plain = icp(src, dst, rigid=False, start=start)[1]
+    assert np.linalg.norm(t_trimmed - slide) < 0.005 < np.linalg.norm(t_plain - slide)
+
+
+def test_a_hidden_point_counts_in_a_landing_only_where_it_lands():
+    rng = np.random.default_rng(7)
+    front = rng.uniform([-0.2, 0.0, 0.3], [0.2, 0.005, 0.5], (400, 3))
+    sides = rng.uniform([-0.2, 0.03, 0.3], [0.2, 0.3, 0.31], (400, 3))  # seen when out, inside the body when in
+    out = np.array([0.0, -0.2, 0.0])
+    current, goal = front, np.vstack([front + out, sides + out])
+    direction = out / np.linalg.norm(out)
+    share = slide_landing(current, goal, current, goal, direction, 0.3)[1].max()
+    seen = slide_landing(current, goal, current, goal, direction, 0.3,
+                         (np.zeros(len(current), bool), np.arange(len(goal)) >= len(front)))[1].max()
+    assert share == pytest.approx(0.5, abs=0.02) and seen == pytest.approx(1.0)
+
+
+def _rendered_pair(instance: str, k: int, a: int, b: int) -> tuple[str, np.ndarray, np.ndarray]:
+    """Frames ``a`` and ``b`` of sequence ``k`` of a bundled StorageFurniture train instance, rendered as
+    ``articulated-goal-make-dataset --split train`` renders it: (joint type, cloud a, cloud b)."""
+    from articulated_goal.transporter import make_dataset
+
+    task = next(t for t in make_dataset.make_tasks("train", ["StorageFurniture"], k + 1)
+                if t.instance.instance == instance and t.k == k)
+    worker = make_dataset.SequenceWorker("train", 0, make_dataset.DEFAULT_FRAMES, make_dataset.DEFAULT_POINTS,
+                                         make_dataset.DEFAULT_CAMERA_RESOLUTION)
+    worker.setup()
+    seq = worker(task)[1]
+    return seq["joint_type"], seq["points"][a], seq["points"][b]
+
+
+def test_a_rendered_drawer_slides_level_where_what_its_cameras_saw_lands():
+    kind, pc_a, pc_b = _rendered_pair("5", 3, 10, 7)  # a drawer pushed back in by a quarter of its range
+    src, dst = differing_points(pc_a, pc_b)
+    assert kind == "prismatic"
+    assert slide_share(pc_a, pc_b, src, dst) < TURN_LANDED  # counted whole, it lands on no slide along the shift
+    share, shift = level_slide(pc_a, pc_b, src, dst)
+    assert share >= SEEN_SLIDE_LANDED and shift[2] == 0.0
+    assert slide_type(pc_a, pc_b, src, dst) == "prismatic"
+    assert estimate_joint_from_difference(pc_a, pc_b, upright=True, landing=True).joint_type == "prismatic"
+    kind, door_a, door_b = _rendered_pair("10", 0, 10, 1)  # a door swung most of the way shut
+    assert kind == "revolute" and slide_type(door_a, door_b, *differing_points(door_a, door_b)) == "revolute"
