@@ -14,6 +14,8 @@ from the differing points alone.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from articulated_goal.common.geometry import as_points, hidden_from, icp, kabsch, rotation_angle_axis, slide_landing
@@ -89,7 +91,7 @@ def level_slide(pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.nda
     (``common.geometry.hidden_from``) unless they land, over ``LEVEL_DIRECTIONS`` directions. An opened drawer hides
     the front below it and shows its sides and inside: counted whole, only a third of its differing points land on
     any slide (docs/results.md, "Joint estimation from keypoints")."""
-    src, dst = src[::-(-len(src) // SLIDE_SAMPLE)], dst[::-(-len(dst) // SLIDE_SAMPLE)]
+    src, dst = (points[::math.ceil(len(points) / SLIDE_SAMPLE)] for points in (src, dst))
     hidden = hidden_from(src, pc_b, eyes), hidden_from(dst, pc_a, eyes)
     best, shift = 0.0, np.zeros(3)
     for angle in np.arange(LEVEL_DIRECTIONS) * 2 * np.pi / LEVEL_DIRECTIONS:
