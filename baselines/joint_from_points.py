@@ -89,8 +89,8 @@ def level_slide(pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.nda
     """(share, shift): the level slide that best carries the differing points ``src`` of cloud ``pc_a`` onto ``dst``
     in ``pc_b`` and back, counting only the points the other cloud's cameras at ``eyes`` could have seen
     (``common.geometry.hidden_from``) unless they land, over ``LEVEL_DIRECTIONS`` directions. An opened drawer hides
-    the front below it and shows its sides and inside: counted whole, only a third of its differing points land on
-    any slide (docs/results.md, "Joint estimation from keypoints")."""
+    the front below it and shows its sides and inside: counted whole, about a third of its differing points land on
+    its true slide (docs/results.md, "Joint estimation from keypoints")."""
     src, dst = (points[::math.ceil(len(points) / SLIDE_SAMPLE)] for points in (src, dst))
     hidden = hidden_from(src, pc_b, eyes), hidden_from(dst, pc_a, eyes)
     best, shift = 0.0, np.zeros(3)

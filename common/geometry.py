@@ -19,7 +19,7 @@ LANDING_NEAR = 0.02  # m: a shifted point this near the other cloud has landed (
 LANDING_STEP = 0.005  # m between the shifts a landing search tries
 ICP_ITERATIONS = 50
 ICP_TOLERANCE = 1e-7  # m, change of the mean residual that ends the iterations
-HIDDEN_CONE = 0.03  # rad about a sight line: wider than a fused cloud's gaps between samples (docs/results.md)
+HIDDEN_CONE = 0.03  # rad about a sight line (chosen with the level slide test: docs/results.md)
 HIDDEN_MARGIN = 0.03  # m: a point this much nearer the eye on the sight line hides what lies behind it
 POLAR_EPS = 1e-6  # regularizes 1/(σ_i + σ_j) in the Kabsch rotation's derivative; only matters for degenerate sets
 
