@@ -72,6 +72,10 @@ class RecordEpisode(gym.Wrapper):
         """Run the next episode without recording it (it still counts in the file numbers)."""
         self._skip = True
 
+    def discard(self) -> None:
+        """Drop the episode in progress without writing it (one the benchmark protocol set aside)."""
+        self._episode = None
+
     def mark_keypoints(self, keypoints, goal_keypoints) -> None:
         """Draw these corresponding keypoints (world, (m, 3) each: a keypoint policy's decision) on the frame of the
         next step: dots, and rings of the same colour at their goal positions."""

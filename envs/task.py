@@ -23,6 +23,7 @@ from articulated_goal.envs.categories import step_budget
 from articulated_goal.envs.episodes import (
     EpisodeSpec, benchmark_seed, check_spec_joints, sample_joint_values, sample_yaw)
 from articulated_goal.envs.metrics import EpisodeProgress
+from articulated_goal.envs.observability import GoalDifference, goal_difference
 from articulated_goal.envs.scene import ArticulatedScene, LoadedObject
 from articulated_goal.envs.suction import ATTACH_RADIUS, MAX_DISPLACEMENT, SuctionGripper, clip_displacement
 
@@ -57,6 +58,8 @@ class EpisodeState:
     goal_link_pose: np.ndarray  # 4x4 world pose of the target part in the goal state
     cloud: FusedCloud  # the current full-resolution render the gripper attaches to
     grasp_local: np.ndarray  # the state vector's target-part point, in the part's frame
+    goal_render: np.ndarray  # the goal state's full-resolution points (K, 3), for the observability measure
+    start_render: np.ndarray  # the start state's full-resolution points
     steps: int = 0
     done: bool = False
 
@@ -196,7 +199,14 @@ class ArticulatedGoalTask:
         cloud = self.cameras.capture(obj.link_index_of_entity)
         grasp_local = _far_point_on_part(obj, cloud, target_link, joint_type, _joint_frame(obj, j))
         return EpisodeState(spec, obj, joint_type, target_link, progress, step_budget(spec.category), obs_rng,
-                            goal_obs, goal_cloud.link_index[idx], goal_link_pose, cloud, grasp_local)
+                            goal_obs, goal_cloud.link_index[idx], goal_link_pose, cloud, grasp_local,
+                            goal_cloud.points, cloud.points)
+
+    def goal_difference(self) -> GoalDifference:
+        """How far this episode's goal render differs from its start render (``envs.observability``): whether a
+        point-cloud policy can see what the goal asks."""
+        ep = self._current()
+        return goal_difference(ep.goal_render, ep.start_render)
 
     # ------------------------------------------------------------------ stepping
     def validate_action(self, action) -> np.ndarray:

@@ -48,10 +48,10 @@ def _benchmark_envs(resolution: tuple[int, int], seed: int, **kwargs) -> dict:
 
 def _episode(handles: dict, k: int, seed: int) -> tuple:
     """(env, its split, the spec) of the ``k``-th timed episode: the categories in turn, each from its split."""
-    from articulated_goal.envs.categories import ALL_CATEGORIES, TRAIN_CATEGORIES
+    from articulated_goal.envs.categories import PAPER_CATEGORIES, evaluation_split
 
-    cat = ALL_CATEGORIES[k % len(ALL_CATEGORIES)]
-    split = "test_seen" if cat in TRAIN_CATEGORIES else "test_unseen"
+    cat = PAPER_CATEGORIES[k % len(PAPER_CATEGORIES)]  # the paper's 19, as every speed figure before
+    split = evaluation_split(cat)
     env = handles[split]
     return env, split, env.unwrapped.benchmark_episodes(cat, 1, base_seed=seed + k)[0]
 

@@ -22,10 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from articulated_goal.common.jobs import read_jsonl
-from articulated_goal.envs.categories import TRAIN_CATEGORIES
 from articulated_goal.envs.cli import command_parser, count, parse_list, positive_int
 from articulated_goal.eval.run_benchmark import benchmark_splits
-from articulated_goal.eval.summary import bootstrap_interval, read_episodes, wilson_interval
+from articulated_goal.eval.summary import GROUPS, bootstrap_interval, category_group, read_episodes, wilson_interval
 
 POLICIES = ("oracle", "oracle-kp", "keypoint", "keypoint+", "inverse", "where2act", "umpnet", "sb3", "random-kp",
             "random-action")
@@ -59,8 +58,7 @@ def manipulation_table(out: Path, policies: list[str], per_category: int) -> lis
                                            "intervals"),
                           ("normalized_distance", "Normalized distance (strict) ↓; means with 95% bootstrap "
                                                   "intervals")):
-        groups = [("Mean train", [c for c in cats if c in TRAIN_CATEGORIES]),
-                  ("Mean test", [c for c in cats if c not in TRAIN_CATEGORIES])]
+        groups = [(f"Mean {group}", [c for c in cats if category_group(c) == group]) for group in GROUPS]
         groups = [(name, members) for name, members in groups if members]
         header = [c for name, members in groups for c in (*members, name)]
         lines += [f"**{title}**", "", "| policy | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]

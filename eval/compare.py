@@ -2,7 +2,8 @@
 
     articulated-goal-compare results/benchmark/oracle results/benchmark/keypoint --out results/comparison
 
-Rows are policies, columns categories (train categories, their mean, test categories, their mean); one block for
+Rows are policies, columns categories (train categories, their mean, test categories, their mean, novel categories,
+their mean); one block for
 strict success rate, one for strict normalized distance, one for the paper-rule normalized distance.
 """
 from __future__ import annotations
@@ -10,9 +11,8 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from articulated_goal.envs.categories import TEST_CATEGORIES, TRAIN_CATEGORIES
 from articulated_goal.envs.cli import command_parser
-from articulated_goal.eval.summary import read_episodes, run_policy, summarize
+from articulated_goal.eval.summary import GROUPS, read_episodes, run_policy, summarize
 
 METRICS = (("success_rate", "Success rate ↑"), ("normalized_distance", "Normalized distance ↓"),
            ("normalized_distance_paper", "Normalized distance, paper rule ↓"))
@@ -26,8 +26,9 @@ def compare(folders: list[str], out: str) -> Path:
             raise SystemExit(f"{folder}: no episodes.jsonl records")
         runs[run_policy(folder)] = {r["category"]: r for r in rows}
     present = set().union(*(set(v) for v in runs.values()))
-    columns = ([c for c in TRAIN_CATEGORIES if c in present] + (["Mean train"] if "Mean train" in present else [])
-               + [c for c in TEST_CATEGORIES if c in present] + (["Mean test"] if "Mean test" in present else []))
+    groups = {c: row["group"] for rows in runs.values() for c, row in rows.items()}
+    columns = [c for group in GROUPS
+               for c in [c for c in groups if groups[c] == group] + [f"Mean {group}"] if c in present]
     dest = Path(out)
     dest.mkdir(parents=True, exist_ok=True)
     lines, csv_rows = [], []

@@ -52,22 +52,24 @@ from articulated_goal.envs.cli import (
     add_executor_arguments, check_executor_arguments, command_parser, count, old_spelling, parse_list,
     parse_resolution, parse_shard, positive_int)
 from articulated_goal.envs.episodes import benchmark_seed
+from articulated_goal.envs.observability import reset_observable
 from articulated_goal.eval.keypoint_diagnostics import EpisodeDiagnostics
 from articulated_goal.eval.registry import (
     CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry)
 from articulated_goal.eval.summary import write_summary
 
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
-SPLITS = ("test_seen", "test_unseen")
+SPLITS = ("test_seen", "test_unseen", "test_novel")  # what --split all runs
+TUNING_SPLITS = ("val_novel",)  # run only when named: the novel categories to choose and tune on (docs/design.md §3.11)
 GUARDED = ("policy", "checkpoint", "seed", "env_kwargs", "assets")  # what a resumed run folder must agree on
 LOG = "episodes.jsonl"
 
 
 def benchmark_splits(split: str, asset_root: str | Path | None) -> dict[str, tuple[str, ...]]:
-    """The splits ``split`` names (``all``: both test splits) with their categories under ``asset_root``; ``all``
-    leaves out a split the tree has no instance of. Raises ``ValueError`` when nothing is left."""
-    if split not in (*SPLITS, "all"):
-        raise ValueError(f"unknown split {split!r}; valid: {', '.join(SPLITS)}, all")
+    """The splits ``split`` names (``all``: the three test splits) with their categories under ``asset_root``;
+    ``all`` leaves out a split the tree has no instance of. Raises ``ValueError`` when nothing is left."""
+    if split not in (*SPLITS, *TUNING_SPLITS, "all"):
+        raise ValueError(f"unknown split {split!r}; valid: {', '.join((*SPLITS, *TUNING_SPLITS))}, all")
     names = list(SPLITS) if split == "all" else [split]
     found = {s: split_categories(asset_root, s) for s in names}
     kept = {s: cats for s, cats in found.items() if cats}
@@ -139,16 +141,23 @@ class EpisodeWorker(Worker):
         env, policy = self._env_for(split)
         seed = benchmark_seed(split, category, index, self.seed)
         t0 = time.perf_counter()
-        spec = env.unwrapped.sample_episode_spec(np.random.default_rng(seed), category)
         np.random.seed(seed % 2**32)  # the authors reseed before every episode; here with the episode's own seed
         torch.manual_seed(seed)
         policy.seed(seed)
         recording = self.record_dir is not None and (self.record_episodes is None or index < self.record_episodes)
-        if recording:
-            env.set_name(f"{split}_{category}_{index}")
-        elif self.record_dir is not None:
-            env.skip_next()
-        obs, info = env.reset(seed=seed, options={"episode": spec})
+
+        def before_reset(draw: int) -> None:
+            if self.record_dir is None:
+                return
+            if draw:
+                env.discard()  # a draw whose goal was not observable: no files for it
+            if recording:
+                env.set_name(f"{split}_{category}_{index}")
+            else:
+                env.skip_next()
+
+        # Episodes whose goal the clouds cannot show are dropped and the next draw taken (envs/observability.py)
+        obs, info, spec, dropped = reset_observable(env, np.random.default_rng(seed), category, seed, before_reset)
         policy.reset(obs, info)
         diagnostics = EpisodeDiagnostics(env, policy) if self.keypoint_diagnostics else None
         trajectory = [info["normalized_distance"]]
@@ -177,7 +186,7 @@ class EpisodeWorker(Worker):
                 "d0": info["d0"], "distance": info["distance"], "steps": info["step"],
                 "max_steps": info["max_steps"], "attached_steps": attached, "on_target_steps": on_target,
                 "trajectory": trajectory, "per_step": per_step, "wall_s": time.perf_counter() - t0,
-                "spec": spec.to_dict()}
+                "spec": spec.to_dict(), "unobservable_draws": dropped}
         if diagnostics is not None:
             record["keypoint_diagnostics"] = diagnostics.summary()
         return record
@@ -193,7 +202,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     """Run ``policy`` (a name of ``eval.registry``, built-in or registered) on the benchmark episodes; returns the
     summary rows (per category, then the train/test/all means) that ``OUT/summary.md`` tabulates.
 
-    ``split``: ``test_seen``, ``test_unseen`` or ``all`` (both); ``episodes_per_category`` overrides ``protocol``
+    ``split``: ``test_seen``, ``test_unseen``, ``test_novel``, ``val_novel`` or ``all`` (the three test splits);
+    ``episodes_per_category`` overrides ``protocol``
     (quick = 10, full = 100); ``out`` defaults to ``results/benchmark/<policy>`` and resumes an interrupted run of
     the same configuration; ``asset_root`` is the env's (a PartNet-Mobility folder, None for the bundled assets);
     ``record`` is a folder for the ``envs.recording`` files (episode arrays and GIF) of every episode, or of the
@@ -313,8 +323,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trust-checkpoint", action="store_true",
                    help="read the pickled objects of an SB3 checkpoint (they can run code: only for a file you "
                         "trust); without it the weights are read as data and a checkpoint that needs more is refused")
-    p.add_argument("--split", default="all", choices=[*SPLITS, "all"],
-                   help="episode split (default: %(default)s = both test splits)")
+    p.add_argument("--split", default="all", choices=[*SPLITS, *TUNING_SPLITS, "all"],
+                   help="episode split (default: %(default)s = the three test splits; val_novel: the novel "
+                        "categories to tune on)")
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
     p.add_argument("--episodes-per-category", type=count(high=10**4), help="episodes per category (overrides --protocol)")
     p.add_argument("--protocol", default="quick", choices=sorted(PROTOCOL_EPISODES),

@@ -43,7 +43,7 @@ from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.transporter.sequences import load_sequence
 from articulated_goal.transporter.views import DEFAULT_YAW_VIEWS, parse_yaw_views
 
-SPLITS = ("test_seen", "test_unseen", "holdout")
+SPLITS = ("test_seen", "test_unseen", "val_novel", "test_novel", "holdout")
 # The leave-categories-out selection split: the val-split sequences of envs.categories.HOLDOUT_CATEGORIES (made by
 # `make_dataset --split val`), to rank training runs that held those categories out without a test category.
 HOLDOUT_SPLIT, HOLDOUT_DATA_SPLIT = "holdout", "val"
@@ -267,7 +267,8 @@ def add_pair_arguments(p: argparse.ArgumentParser, pairs_per_category: int,
                         "are averaged (default: " + ",".join(f"{v:g}" for v in DEFAULT_YAW_VIEWS) + ", the network "
                         "alone; --yaw-views=-45,0,45 is the best set measured, docs/results.md)")
     p.add_argument("--split", required=True, choices=splits,
-                   help="test split, or holdout: the val sequences of the held-out train categories "
+                   help="test split, val_novel (the novel categories to tune on), or holdout: the val sequences of "
+                        "the held-out train categories "
                         f"({', '.join(HOLDOUT_CATEGORIES)}), for model selection")
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
     p.add_argument("--pairs-per-category", type=count(high=10**4), default=pairs_per_category,

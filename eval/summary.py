@@ -18,7 +18,9 @@ from articulated_goal.common.jobs import read_config, read_jsonl
 from articulated_goal.envs.categories import ALL_CATEGORIES, TEST_CATEGORIES, TRAIN_CATEGORIES
 
 CONFIDENCE = 0.95
-GROUPS = ("train", "test")  # categories the models trained on (test_seen episodes), and the others
+# Categories the models trained on (test_seen episodes), the paper's test categories, and the novel ones with any
+# category outside every group (docs/design.md §3.11).
+GROUPS = ("train", "test", "novel")
 SUCCESS_RULES = (("success", "strict"), ("success_paper", "paper rule"))  # record field, name in tables
 BOOTSTRAP_SAMPLES = 2000
 
@@ -42,8 +44,8 @@ def bootstrap_interval(values: list[float], seed: int = 0) -> tuple[float, float
 
 
 def category_group(category: str) -> str:
-    """``"train"`` for a train category, ``"test"`` for any other."""
-    return "train" if category in TRAIN_CATEGORIES else "test"
+    """``"train"`` for a train category, ``"test"`` for a paper test category, ``"novel"`` for any other."""
+    return "train" if category in TRAIN_CATEGORIES else "test" if category in TEST_CATEGORIES else "novel"
 
 
 def split_rates(records: list[dict]) -> dict:
@@ -97,7 +99,7 @@ def unique_episodes(records: Iterable[dict], key: Callable[[dict], Hashable] = e
 
 
 def summarize(records: list[dict]) -> list[dict]:
-    """One row per category (benchmark order), then mean rows over train, test and all categories; an episode that
+    """One row per category (benchmark order), then mean rows over train, test, novel and all categories; an episode that
     appears twice is refused (:func:`unique_episodes`)."""
     records = unique_episodes(records)
     by_cat: dict[str, list[dict]] = defaultdict(list)
@@ -117,17 +119,19 @@ def summarize(records: list[dict]) -> list[dict]:
             "normalized_distance": float(np.mean(nd)), "normalized_distance_ci": bootstrap_interval(nd),
             "normalized_distance_paper": float(np.mean(ndp)), "normalized_distance_paper_ci": bootstrap_interval(ndp),
             "steps": float(np.mean([r["steps"] for r in eps])), "wall_s": float(np.sum([r["wall_s"] for r in eps])),
+            "unobservable_draws": int(sum(r.get("unobservable_draws", 0) for r in eps)),
         })
     per_category = list(rows)
-    for name, members in (("Mean train", TRAIN_CATEGORIES), ("Mean test", TEST_CATEGORIES), ("Mean all", None)):
-        sel = [r for r in per_category if members is None or r["category"] in members]
+    for name, group in (("Mean train", "train"), ("Mean test", "test"), ("Mean novel", "novel"), ("Mean all", None)):
+        sel = [r for r in per_category if group is None or r["group"] == group]
         if not sel:
             continue
         rows.append({"category": name, "group": "mean", "episodes": sum(r["episodes"] for r in sel),
                      **{k: float(np.mean([r[k] for r in sel])) for k in
                         ("success_rate", "success_rate_paper", "normalized_distance", "normalized_distance_paper",
                          "steps")},
-                     "wall_s": float(np.sum([r["wall_s"] for r in sel]))})
+                     "wall_s": float(np.sum([r["wall_s"] for r in sel])),
+                     "unobservable_draws": int(sum(r["unobservable_draws"] for r in sel))})
     return rows
 
 
@@ -147,6 +151,11 @@ def summary_markdown(rows: list[dict], title: str) -> str:
                      f"{r['success_rate_paper']:.2f} | {r['normalized_distance']:.3f}"
                      f"{_ci(r, 'normalized_distance_ci')} | {r['normalized_distance_paper']:.3f} | "
                      f"{r['steps']:.1f} | {r['wall_s']:.0f} |")
+    dropped = [f"{r['category']} {r['unobservable_draws']}" for r in rows
+               if r["group"] != "mean" and r["unobservable_draws"]]
+    if dropped:
+        lines += ["", "Draws dropped because their goal was not observable, each replaced by the next draw "
+                      "(docs/design.md §3.11): " + ", ".join(dropped) + "."]
     return "\n".join(lines) + "\n"
 
 
@@ -158,7 +167,8 @@ def write_summary(run_dir: str | Path, title: str, keys: set[str] | None = None)
     rows = summarize(records if keys is None else [r for r in records if r["key"] in keys])
     (run_dir / "summary.md").write_text(summary_markdown(rows, title))
     fields = ["category", "group", "episodes", "success_rate", "success_lo", "success_hi", "success_rate_paper",
-              "normalized_distance", "nd_lo", "nd_hi", "normalized_distance_paper", "steps", "wall_s"]
+              "normalized_distance", "nd_lo", "nd_hi", "normalized_distance_paper", "steps", "wall_s",
+              "unobservable_draws"]
     with open(run_dir / "summary.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()

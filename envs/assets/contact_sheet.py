@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from articulated_goal.envs.assets.loader import AssetInstance, list_instances
 from articulated_goal.envs.cameras import look_at_pose
-from articulated_goal.envs.categories import ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES
+from articulated_goal.envs.categories import ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, evaluation_split
 from articulated_goal.envs.cli import command_parser, positive_int
 from articulated_goal.envs.scene import ArticulatedScene
 
@@ -28,14 +28,9 @@ VIEW_DIRECTION = np.array([1.2, -1.8, 1.05])  # eye minus target of the default 
 FOVY_DEG = 40.0
 
 
-def default_split(category: str) -> str:
-    """The split a benchmark draws this category's instances from."""
-    return "test_seen" if category in TRAIN_CATEGORIES else "test_unseen"
-
-
 def pick_instances(asset_root: str | None, category: str, split: str, k: int) -> list[AssetInstance]:
-    splits = ("train", "val", "test_seen") if category in TRAIN_CATEGORIES else ("test_unseen",)
-    chosen = [default_split(category)] if split == "default" else list(splits) if split == "all" else [split]
+    splits = ("train", "val", "test_seen") if category in TRAIN_CATEGORIES else (evaluation_split(category),)
+    chosen = [evaluation_split(category)] if split == "default" else list(splits) if split == "all" else [split]
     out: list[AssetInstance] = []
     for s in chosen:
         out += list_instances(asset_root, s, [category])
@@ -87,11 +82,11 @@ def _label(tile: Image.Image, text: str, colour: tuple[int, int, int] = (0, 0, 0
 def main(argv: list[str] | None = None) -> None:
     parser = command_parser(__doc__, "articulated-goal-contact-sheet")
     parser.add_argument("--asset-root", default=None, help="PartNet-Mobility root (default: the bundled assets)")
-    parser.add_argument("--categories", default=None, help="comma-separated categories (default: all 19)")
+    parser.add_argument("--categories", default=None, help="comma-separated categories (default: all)")
     parser.add_argument("--per-category", type=positive_int, default=3, help="instances (columns) per category")
     parser.add_argument("--split", default="default", choices=("default", "all") + SPLITS,
-                        help="instances to show; default: test_seen for train categories and test_unseen for test "
-                        "categories (the instances a benchmark uses); all: spread over every split")
+                        help="instances to show; default: the split a benchmark draws each category from (test_seen "
+                        "for train categories, test_unseen for test categories, val_novel / test_novel for novel ones); all: spread over every split")
     parser.add_argument("--resolution", default=(320, 240), type=_resolution, help="tile size WxH (default 320x240)")
     parser.add_argument("--out", default="results/contact_sheet.png", help="output PNG")
     parser.add_argument("--readme-out", default=None, help="also write a small copy (e.g. docs/contact_sheet.png): "

@@ -27,8 +27,8 @@ from typing import Iterable
 import numpy as np
 
 from articulated_goal.common.paths import inside, plain_name
-from articulated_goal.envs.categories import (ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, categories_for_split, check_categories,
-                             procedural_instance_ids)
+from articulated_goal.envs.categories import (ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, categories_for_split,
+                                              check_categories, evaluation_split, procedural_instance_ids)
 
 PARTNET_SCALE = 0.55  # UMPNet sim.py: every PartNet-Mobility test instance is loaded at 0.55
 # PartNet-Mobility fronts face -x once z-up (ManiSkill places robots on -x of its cabinets); a quarter turn makes
@@ -348,15 +348,18 @@ def scan_root(asset_root: str | Path) -> dict[str, list[AssetInstance]]:
 
 
 def split_of_user_category(category: str, split: str) -> bool:
-    """Train categories serve train/val/test_seen; every other category (test or unknown) serves test_unseen."""
-    return (split != "test_unseen") == (category in TRAIN_CATEGORIES)
+    """Train categories serve train/val/test_seen; every other category serves its evaluation split: test_unseen for
+    the paper's test categories, val_novel or test_novel for a novel one (a category of no group is test_novel)."""
+    if category in TRAIN_CATEGORIES:
+        return split in ("train", "val", "test_seen")
+    return split == evaluation_split(category)
 
 
 def user_split(instances: list[AssetInstance], category: str, split: str) -> list[AssetInstance]:
     """Deterministic instance split for a user root: train categories give 1 in 5 instances to test_seen and
-    1 in 10 to val (by sorted id), the rest to train; other categories are all test_unseen."""
+    1 in 10 to val (by sorted id), the rest to train; other categories are all in their evaluation split."""
     if category not in TRAIN_CATEGORIES:
-        return list(instances) if split == "test_unseen" else []
+        return list(instances) if split_of_user_category(category, split) else []
     buckets = {"test_seen": [], "val": [], "train": []}
     for k, inst in enumerate(sorted(instances, key=lambda i: i.instance)):
         buckets["test_seen" if k % 5 == 4 else "val" if k % 10 == 8 else "train"].append(inst)

@@ -33,6 +33,9 @@ _MODULES = {
     "StorageFurniture": "storage_furniture", "Kettle": "kettle", "Box": "box", "Phone": "phone",
     "Dishwasher": "dishwasher", "Safe": "safe", "Oven": "oven", "WashingMachine": "washing_machine",
     "Table": "table", "KitchenPot": "kitchen_pot", "Door": "door",
+    "Bottle": "bottle", "Remote": "remote", "Suitcase": "suitcase", "Printer": "printer", "Eyeglasses": "eyeglasses",
+    "Switch": "switch", "Bucket": "bucket", "Faucet": "faucet", "Toaster": "toaster", "Lighter": "lighter",
+    "USB": "usb", "Pen": "pen", "CoffeeMachine": "coffee_machine", "Dispenser": "dispenser", "Display": "display",
 }
 assert set(_MODULES) == set(ALL_CATEGORIES)
 
