@@ -13,6 +13,8 @@ from articulated_goal.common.geometry import farthest_from_axis, rotation_matrix
 from articulated_goal.envs.articulated_goal_env import ArticulatedGoalEnv
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
 
+MAX_TURN = np.pi / 2  # rad: the largest turn one drag asks of a revolute part
+
 
 class OraclePolicy:
     """Ground-truth articulation policy; needs an env created with ``privileged=True``."""
@@ -41,8 +43,10 @@ class OraclePolicy:
         dq = q_goal - q
         if env.object.joint_types[j] == "revolute":
             k, radius = farthest_from_axis(points, axis, origin)
-            # Largest rotation whose chord fits the drag limit, so the target lies on the point's arc.
-            max_angle = 2 * np.arcsin(min(1.0, self.max_displacement / (2 * max(radius, 1e-6))))
+            # Largest rotation whose chord fits the drag limit, so the target lies on the point's arc; at most a
+            # quarter turn, since the chord of a half turn runs through the axis and turns nothing (a cap of 4 cm
+            # radius fits a half turn into the drag limit).
+            max_angle = min(MAX_TURN, 2 * np.arcsin(min(1.0, self.max_displacement / (2 * max(radius, 1e-6)))))
             angle = float(np.clip(dq, -max_angle, max_angle))
             rel = points[k] - origin
             u = rotation_matrix(axis, angle) @ rel - rel
