@@ -1,5 +1,6 @@
 """Rigid-motion geometry, one implementation for every caller: Kabsch fits (numpy and torch), ICP, slide landing,
-what a cloud hides from its cameras, rotations, and the point of a part farthest from its joint axis.
+what a cloud hides from its cameras, a point's distance to another cloud's surface, rotations, and the point of a
+part farthest from its joint axis.
 
 The numpy half is what the perception metrics, the keypoint policy, the oracle and the env use; the torch half
 (batched, differentiable) is the Transporter's correspondence and axis losses. torch is imported on first use of the
@@ -21,6 +22,7 @@ ICP_ITERATIONS = 50
 ICP_TOLERANCE = 1e-7  # m, change of the mean residual that ends the iterations
 HIDDEN_CONE = 0.03  # rad about a sight line (chosen with the level slide test: docs/results.md)
 HIDDEN_MARGIN = 0.03  # m: a point this much nearer the eye on the sight line hides what lies behind it
+SURFACE_NEIGHBOURS = 8  # points of the other cloud a local plane is fitted to (surface_distance)
 POLAR_EPS = 1e-6  # regularizes 1/(σ_i + σ_j) in the Kabsch rotation's derivative; only matters for degenerate sets
 
 
@@ -127,6 +129,25 @@ def hidden_from(points: np.ndarray, cloud: np.ndarray, eyes: np.ndarray, cone: f
         for i, near in enumerate(cKDTree(sight).query_ball_point(rays, chord)):
             hidden[i] &= bool(near) and reach[near].min() < ranges[i] - margin
     return hidden
+
+
+def surface_distance(points: np.ndarray, reference: np.ndarray, k: int = SURFACE_NEIGHBOURS
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Per point of ``points`` (n, 3): its distance to the plane fitted to its ``k`` nearest points of
+    ``reference`` (m, 3), and to the nearest of them. Two samples of one surface lie apart by the sampling's spacing
+    point to point but on one plane: the plane distance sees a button pressed 1 cm where the point distance sees the
+    gaps between samples."""
+    from scipy.spatial import cKDTree
+
+    points, reference = np.asarray(points, float), np.asarray(reference, float)
+    k = min(k, len(reference))
+    nearest, idx = cKDTree(reference).query(points, k=k)
+    nearest, idx = nearest.reshape(len(points), k), idx.reshape(len(points), k)
+    neighbours = reference[idx]
+    centre = neighbours.mean(axis=1)
+    spread = neighbours - centre[:, None]
+    normal = np.linalg.eigh(np.einsum("nki,nkj->nij", spread, spread))[1][:, :, 0]  # the least-spread direction
+    return np.abs(np.einsum("ni,ni->n", points - centre, normal)), nearest[:, 0]
 
 
 def _sight_lines(points: np.ndarray, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -68,7 +68,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from articulated_goal.common.geometry import icp, slide_landing
+from articulated_goal.common.geometry import icp, slide_landing, surface_distance
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.policies.goal_mask import differs
@@ -77,6 +77,13 @@ from articulated_goal.policies.keypoint import (
 
 MASK_DISTANCE = 0.04  # m (module docstring)
 MIN_MASK_POINTS = 50  # fewer differing points than this: nothing reliable differs, detect on the full clouds
+# Finer distances for a task whose part moves less than MASK_DISTANCE (``scale``), coarsest first, measured to the
+# other cloud's local surface (``common.geometry.surface_distance``), and the region each cloud's differing points
+# must form there: two samples of one state differ by more than 1 cm from each other's surface in up to 87-784
+# points, in connected regions of at most 12-22 (docs/results.md, "Small parts").
+FINE_DISTANCES = (0.03, 0.02, 0.015, 0.01)  # m
+MIN_REGION_POINTS = 25
+COUNTERPART_NEIGHBOURS = 2  # points of a cloud that stand for each point of the other cloud's region (_counterpart)
 SUCTION_RADIUS = 0.08  # m around the keypoint in which a point on the differing part is preferred to the nearest
 COMPONENT_RADIUS = 0.03  # m: differing points this close belong to one region (moving_points)
 RETRY_LENGTH_FACTORS = (2.0, 0.5)  # drag length factors of successive retry rounds (longer, then shorter)
@@ -106,6 +113,7 @@ class Options:
     settle: bool = True
     region_drag: bool = True
     land_bound: bool = True
+    scale: bool = True
 
     @classmethod
     def without(cls, name: str) -> "Options":
@@ -220,20 +228,64 @@ def landing(current: np.ndarray, goal: np.ndarray, cloud: np.ndarray, goal_cloud
 class Differences:
     """What differs between the current and goal clouds, found once per step for every element that reads it."""
 
-    current: np.ndarray  # per current point: no goal point within MASK_DISTANCE
-    goal: np.ndarray  # per goal point: no current point within MASK_DISTANCE
+    current: np.ndarray  # per current point: no goal point within the distance
+    goal: np.ndarray  # per goal point: no current point within the distance
     moving_current: np.ndarray  # the largest connected region of ``current``: the part that must move
     moving_goal: np.ndarray  # the same in the goal cloud
+    distance: float = MASK_DISTANCE
 
     @classmethod
-    def of(cls, cloud: np.ndarray, goal: np.ndarray) -> "Differences":
-        current, in_goal = differs(cloud, goal, MASK_DISTANCE), differs(goal, cloud, MASK_DISTANCE)
-        return cls(current, in_goal, largest_region(cloud, current), largest_region(goal, in_goal))
+    def of(cls, cloud: np.ndarray, goal: np.ndarray, distance: float = MASK_DISTANCE) -> "Differences":
+        """At ``MASK_DISTANCE`` the points with no point of the other cloud that near; at a finer distance
+        (``scale``) those or the points that far from its surface, and of them only the largest regions, since
+        sampling alone makes scattered points differ there."""
+        if distance >= MASK_DISTANCE:
+            current, in_goal = differs(cloud, goal, distance), differs(goal, cloud, distance)
+        else:
+            current, in_goal = _off_surface(cloud, goal, distance), _off_surface(goal, cloud, distance)
+        moving_current, moving_goal = largest_region(cloud, current), largest_region(goal, in_goal)
+        if distance < MASK_DISTANCE:
+            moving_current = _counterpart(cloud, moving_current, goal[moving_goal])
+            moving_goal = _counterpart(goal, moving_goal, cloud[moving_current])
+            current, in_goal = moving_current, moving_goal
+        return cls(current, in_goal, moving_current, moving_goal, distance)
 
     @property
     def reliable(self) -> bool:
-        """Both clouds have at least ``MIN_MASK_POINTS`` differing points: enough to detect on and orient by."""
-        return min(self.current.sum(), self.goal.sum()) >= MIN_MASK_POINTS
+        """Enough differs to detect on and orient by: ``MIN_MASK_POINTS`` differing points in both clouds at
+        ``MASK_DISTANCE``, regions of ``MIN_REGION_POINTS`` at a finer distance."""
+        least = MIN_MASK_POINTS if self.distance >= MASK_DISTANCE else MIN_REGION_POINTS
+        return min(self.current.sum(), self.goal.sum()) >= least
+
+
+def _counterpart(points: np.ndarray, region: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """``region`` of ``points``, or, when it is smaller than ``MIN_REGION_POINTS`` and the other cloud's region
+    ``other`` is not, the points nearest to ``other``'s (each one's ``COUNTERPART_NEIGHBOURS`` nearest): a part moved
+    along its own surface's normal differs in one cloud only (a raised button's top has no counterpart in the
+    pressed state, whose top lies against the raised one's sides), and this is where its surface lies in the cloud
+    that shows no difference."""
+    if region.sum() >= MIN_REGION_POINTS or len(other) < MIN_REGION_POINTS:
+        return region
+    counterpart = np.zeros(len(points), bool)
+    counterpart[cKDTree(points).query(other, k=COUNTERPART_NEIGHBOURS)[1].ravel()] = True
+    return counterpart
+
+
+def _off_surface(points: np.ndarray, reference: np.ndarray, distance: float) -> np.ndarray:
+    """Per point: farther than ``distance`` from ``reference``'s local surface, or than ``MASK_DISTANCE`` from its
+    nearest point."""
+    to_plane, to_point = surface_distance(points, reference)
+    return (to_plane > distance) | (to_point > MASK_DISTANCE)
+
+
+def scale(cloud: np.ndarray, goal: np.ndarray) -> float:
+    """The difference distance of an episode, from its first observation: ``MASK_DISTANCE`` when the clouds differ
+    reliably there, else the coarsest of ``FINE_DISTANCES`` at which they do (a button pressed 2.5 cm, a cap pulled
+    3 cm), else ``MASK_DISTANCE``: the distance is relative to how far the part must move, not absolute."""
+    for distance in (MASK_DISTANCE, *FINE_DISTANCES):
+        if Differences.of(cloud, goal, distance).reliable:
+            return distance
+    return MASK_DISTANCE
 
 
 class KeypointPlusPolicy:
@@ -259,17 +311,24 @@ class KeypointPlusPolicy:
         self.failures = 0  # consecutive steps that changed nothing
         self.scale = 1.0  # step length factor, shrunk by each overshoot
         self._prev: dict | None = None  # cloud, point, displacement, gap, suction keypoint and its flow
+        self.distance: float | None = None  # the episode's difference distance (:func:`scale`), at the first act
+        self.reliable = False  # whether the last act's differences were reliable
         self.last = None
 
     def act(self, obs: dict) -> np.ndarray:
         cloud = np.asarray(obs["pointcloud"], dtype=np.float64)
         goal = np.asarray(obs["goal_pointcloud"], dtype=np.float64)
         gap = goal_gap(cloud, goal) if self.options.overshoot or self.options.settle else 0.0
+        if self.distance is None:
+            self.distance = scale(cloud, goal) if self.options.scale else MASK_DISTANCE
+        fine = self.distance < MASK_DISTANCE
+        diff = Differences.of(cloud, goal, self.distance)
         prev, moved = self._prev, False
         if prev is not None:
-            moved = changed(prev["cloud"], cloud, prev["point"])
+            # A part that moves less than ``changed`` sees has moved when what differed reliably no longer does.
+            moved = changed(prev["cloud"], cloud, prev["point"]) or (fine and self.reliable and not diff.reliable)
             self.failures = 0 if moved else self.failures + 1
-        diff = Differences.of(cloud, goal)
+        self.reliable = diff.reliable
         moving = diff.moving_current if self.options.mask else None
         if self.options.overshoot and moved and gap > prev["gap"] * (1 + GAP_RISE):
             return self._undo(cloud, moving, gap)
@@ -310,7 +369,7 @@ class KeypointPlusPolicy:
             reach = float(np.linalg.norm(way))
             if reach > 1e-6:
                 direction, length = way / reach, min(length, self.scale * reach)
-        if self.options.land_bound and diff.reliable:
+        if self.options.land_bound and diff.reliable and not fine:  # landing's tolerance is the size of a fine task
             bound = landing(part, goal_part, cloud, goal, direction, self.max_displacement)
             if bound is not None:
                 length = min(length, bound)
@@ -351,7 +410,7 @@ class KeypointPlusPolicy:
             travel = float(np.linalg.norm(target - prev["point"]))
             way = -way if travel < CUT_SHORT * length else way
             length = SETTLE_FRACTION * travel
-        displacement = way * max(length, SETTLE_MIN)
+        displacement = way * max(length, SETTLE_MIN * self.distance / MASK_DISTANCE)
         point = suction_point(cloud, target, moving, anywhere=False)
         self._remember(cloud, point, displacement, gap, settle=True)
         self.last = {"point": point, "displacement": displacement, "settle": True, "scale": self.scale}
