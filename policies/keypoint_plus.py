@@ -82,6 +82,7 @@ MIN_MASK_POINTS = 50  # fewer differing points than this: nothing reliable diffe
 # must form there: two samples of one state differ by more than 1 cm from each other's surface in up to 87-784
 # points, in connected regions of at most 12-22 (docs/results.md, "Small parts").
 FINE_DISTANCES = (0.03, 0.02, 0.015, 0.01)  # m
+DISTANCES = (MASK_DISTANCE, *FINE_DISTANCES)
 MIN_REGION_POINTS = 25
 COUNTERPART_NEIGHBOURS = 2  # points of a cloud that stand for each point of the other cloud's region (_counterpart)
 SUCTION_RADIUS = 0.08  # m around the keypoint in which a point on the differing part is preferred to the nearest
@@ -278,14 +279,19 @@ def _off_surface(points: np.ndarray, reference: np.ndarray, distance: float) -> 
     return (to_plane > distance) | (to_point > MASK_DISTANCE)
 
 
-def scale(cloud: np.ndarray, goal: np.ndarray) -> float:
-    """The difference distance of an episode, from its first observation: ``MASK_DISTANCE`` when the clouds differ
-    reliably there, else the coarsest of ``FINE_DISTANCES`` at which they do (a button pressed 2.5 cm, a cap pulled
-    3 cm), else ``MASK_DISTANCE``: the distance is relative to how far the part must move, not absolute."""
-    for distance in (MASK_DISTANCE, *FINE_DISTANCES):
-        if Differences.of(cloud, goal, distance).reliable:
-            return distance
-    return MASK_DISTANCE
+def at_scale(cloud: np.ndarray, goal: np.ndarray, coarsest: float, levels: tuple[float, ...] = DISTANCES
+             ) -> Differences:
+    """The clouds' :class:`Differences` at the coarsest of ``levels`` not above ``coarsest`` at which they are
+    reliable, else at ``coarsest``: the distance follows how far the part still has to move (a button pressed
+    2.5 cm differs at 2 cm, a flap near its goal at 1.5 cm), not a fixed size."""
+    for distance in levels:
+        if distance <= coarsest:
+            diff = Differences.of(cloud, goal, distance)
+            if diff.reliable:
+                return diff
+            if distance == coarsest:
+                unreliable = diff
+    return unreliable
 
 
 class KeypointPlusPolicy:
@@ -311,7 +317,7 @@ class KeypointPlusPolicy:
         self.failures = 0  # consecutive steps that changed nothing
         self.scale = 1.0  # step length factor, shrunk by each overshoot
         self._prev: dict | None = None  # cloud, point, displacement, gap, suction keypoint and its flow
-        self.distance: float | None = None  # the episode's difference distance (:func:`scale`), at the first act
+        self.distance = MASK_DISTANCE  # the difference distance (:func:`at_scale`), finer as the part nears its goal
         self.reliable = False  # whether the last act's differences were reliable
         self.last = None
 
@@ -319,10 +325,9 @@ class KeypointPlusPolicy:
         cloud = np.asarray(obs["pointcloud"], dtype=np.float64)
         goal = np.asarray(obs["goal_pointcloud"], dtype=np.float64)
         gap = goal_gap(cloud, goal) if self.options.overshoot or self.options.settle else 0.0
-        if self.distance is None:
-            self.distance = scale(cloud, goal) if self.options.scale else MASK_DISTANCE
+        diff = at_scale(cloud, goal, self.distance, DISTANCES if self.options.scale else (MASK_DISTANCE,))
+        self.distance = diff.distance
         fine = self.distance < MASK_DISTANCE
-        diff = Differences.of(cloud, goal, self.distance)
         prev, moved = self._prev, False
         if prev is not None:
             # A part that moves less than ``changed`` sees has moved when what differed reliably no longer does.

@@ -1,7 +1,8 @@
 """Bottle (scaled up): a round (tube and bottom) or square body, a stepped shoulder and a round neck, closed by a cap.
 
-Styles, after PartNet-Mobility's bottles: a screw cap turning about the neck's own vertical axis (0 to 2-4 pi; in
-about half the instances the cap is a plain round cylinder, so its turn cannot be seen, in the rest it carries a
+Styles, after PartNet-Mobility's bottles: a screw cap turning about the neck's own vertical axis (0 to 1.5-1.9 pi:
+PartNet-Mobility's caps turn without a limit, but a range past a full turn would give one look to two joint values,
+and a goal no cloud could tell from another; in about half the instances the cap is a plain round cylinder, so its turn cannot be seen, in the rest it carries a
 flip spout, a side tab or a carry loop); a pull-off cap or the spout of a push-pull sport cap sliding up along z
 (2-5 cm); a flip-top cap, a fixed cap ring with a small lid hinged at its back rim edge (0 to 1.7-2.2 rad).
 """
@@ -43,7 +44,7 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     zc = top - hc * 0.6  # the cap's skirt covers the neck's top
     if style == "screw":
         spec.add_link("link_0", "base", "revolute", (0, 0, zc), axis=(0, 0, 1),
-                      limits=(0.0, rng.uniform(2.0, 4.0) * np.pi), semantic="lid")
+                      limits=(0.0, rng.uniform(1.5, 1.9) * np.pi), semantic="lid")
         spec.add_cylinder("link_0", rc, hc, (0, 0, zc + hc / 2), sections=32)
         _cap_feature(spec, rng, rc, zc + hc)
     elif style == "pull":

@@ -1,7 +1,7 @@
 """Suitcase: an upright hard-shell trolley case with a telescoping handle at the top back and a folding carry handle.
 
-The trolley handle (two rods and a grip) slides up along z, 0.15-0.45 m; in some instances it has two nested stages
-as a chain (the inner stage a child of the outer one, each sliding 0.12-0.25 m). The carry handle on top is a bail:
+The trolley handle (two rods and a grip) slides up along z, 0.15-0.45 m, in one stage (PartNet-Mobility also has
+two nested stages, which look alike however their travel is split). The carry handle on top is a bail:
 a thin grip on two short arms, lying flat toward the front at q = 0 and swinging up about a horizontal axis through
 its two end pivots (0 to 1.3-1.5 rad). Some instances also have a side carry handle hanging against the +x or -x side,
 swinging out about its own pivot axis. Decorative wheels (two or four) under the base, after PartNet-Mobility's
@@ -36,18 +36,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     y_t, span = d / 2 - rng.uniform(0.03, 0.05), w * rng.uniform(0.5, 0.7)
     rod, grip = rng.uniform(0.015, 0.022), rng.uniform(0.025, 0.035)
     spec.add_box("base", (span + 2 * rod + 0.03, 0.05, 0.015), (0, y_t, top + 0.0075))  # housing plate
-    if rng.random() < 0.4:  # two nested stages; the outer one shows collars on the housing
-        t1, t2 = rng.uniform(0.12, 0.22), rng.uniform(0.12, 0.25)
-        z1 = top + 0.015 + gap
-        spec.add_link("link_0", "base", "prismatic", (0, y_t, z1), axis=(0, 0, 1), limits=(0.0, t1),
-                      semantic="handle")
-        for s in (-1, 1):
-            spec.add_box("link_0", (rod + 0.01, rod + 0.01, t1 + 0.05),
-                         (s * span / 2, y_t, z1 + 0.02 - (t1 + 0.05) / 2), role="handle")
-            spec.add_box("link_0", (rod + 0.02, rod + 0.02, 0.02), (s * span / 2, y_t, z1 + 0.01), role="handle")
-        z2, parent, travel = z1 + 0.02 + gap, "link_0", t2
-    else:
-        z2, parent, travel = top + 0.015 + gap, "base", rng.uniform(0.15, 0.45)
+    # One stage: two nested stages in a chain look alike however their travel is split, so a goal of one of them
+    # would be a goal no cloud could tell apart.
+    z2, parent, travel = top + 0.015 + gap, "base", rng.uniform(0.15, 0.45)
     inner = _next(spec)
     spec.add_link(inner, parent, "prismatic", (0, y_t, z2), axis=(0, 0, 1), limits=(0.0, travel), semantic="handle")
     for s in (-1, 1):  # rods reaching down into the body so they stay engaged at full extension
