@@ -84,6 +84,18 @@ MIN_MASK_POINTS = 50  # fewer differing points than this: nothing reliable diffe
 FINE_DISTANCES = (0.03, 0.02, 0.015, 0.01)  # m
 DISTANCES = (MASK_DISTANCE, *FINE_DISTANCES)
 MIN_REGION_POINTS = 25
+# A part so small that no distance finds MIN_REGION_POINTS of it in the first observation (a printer's key: 15-30
+# points in all) is held to the noise floor instead: regions of sampling noise shrink with the square of the distance
+# (at most 12-22 points at 1 cm, 6-8 at 1.5 cm), so MIN_REGION_POINTS at the finest distance, falling as that
+# square to no fewer than SMALL_PART_POINTS.
+SMALL_PART_POINTS = 12
+
+
+def min_region_points(distance: float, small: bool) -> int:
+    """The points a differing region needs at a fine ``distance``, for a ``small`` part or not."""
+    if not small:
+        return MIN_REGION_POINTS
+    return max(SMALL_PART_POINTS, int(np.ceil(MIN_REGION_POINTS * (min(FINE_DISTANCES) / distance) ** 2)))
 COUNTERPART_NEIGHBOURS = 2  # points of a cloud that stand for each point of the other cloud's region (_counterpart)
 SUCTION_RADIUS = 0.08  # m around the keypoint in which a point on the differing part is preferred to the nearest
 COMPONENT_RADIUS = 0.03  # m: differing points this close belong to one region (moving_points)
@@ -234,9 +246,11 @@ class Differences:
     moving_current: np.ndarray  # the largest connected region of ``current``: the part that must move
     moving_goal: np.ndarray  # the same in the goal cloud
     distance: float = MASK_DISTANCE
+    least: int = MIN_MASK_POINTS  # differing points each cloud needs for the differences to be reliable
 
     @classmethod
-    def of(cls, cloud: np.ndarray, goal: np.ndarray, distance: float = MASK_DISTANCE) -> "Differences":
+    def of(cls, cloud: np.ndarray, goal: np.ndarray, distance: float = MASK_DISTANCE,
+           small: bool = False) -> "Differences":
         """At ``MASK_DISTANCE`` the points with no point of the other cloud that near; at a finer distance
         (``scale``) those or the points that far from its surface, and of them only the largest regions, since
         sampling alone makes scattered points differ there."""
@@ -245,27 +259,27 @@ class Differences:
         else:
             current, in_goal = _off_surface(cloud, goal, distance), _off_surface(goal, cloud, distance)
         moving_current, moving_goal = largest_region(cloud, current), largest_region(goal, in_goal)
-        if distance < MASK_DISTANCE:
-            moving_current = _counterpart(cloud, moving_current, goal[moving_goal])
-            moving_goal = _counterpart(goal, moving_goal, cloud[moving_current])
-            current, in_goal = moving_current, moving_goal
-        return cls(current, in_goal, moving_current, moving_goal, distance)
+        if distance >= MASK_DISTANCE:
+            return cls(current, in_goal, moving_current, moving_goal, distance, MIN_MASK_POINTS)
+        least = min_region_points(distance, small)
+        moving_current = _counterpart(cloud, moving_current, goal[moving_goal], least)
+        moving_goal = _counterpart(goal, moving_goal, cloud[moving_current], least)
+        return cls(moving_current, moving_goal, moving_current, moving_goal, distance, least)
 
     @property
     def reliable(self) -> bool:
         """Enough differs to detect on and orient by: ``MIN_MASK_POINTS`` differing points in both clouds at
-        ``MASK_DISTANCE``, regions of ``MIN_REGION_POINTS`` at a finer distance."""
-        least = MIN_MASK_POINTS if self.distance >= MASK_DISTANCE else MIN_REGION_POINTS
-        return min(self.current.sum(), self.goal.sum()) >= least
+        ``MASK_DISTANCE``, regions of :func:`min_region_points` at a finer distance."""
+        return min(self.current.sum(), self.goal.sum()) >= self.least
 
 
-def _counterpart(points: np.ndarray, region: np.ndarray, other: np.ndarray) -> np.ndarray:
-    """``region`` of ``points``, or, when it is smaller than ``MIN_REGION_POINTS`` and the other cloud's region
-    ``other`` is not, the points nearest to ``other``'s (each one's ``COUNTERPART_NEIGHBOURS`` nearest): a part moved
+def _counterpart(points: np.ndarray, region: np.ndarray, other: np.ndarray, least: int) -> np.ndarray:
+    """``region`` of ``points``, or, when it has fewer than ``least`` points and the other cloud's region ``other``
+    has not, the points nearest to ``other``'s (each one's ``COUNTERPART_NEIGHBOURS`` nearest): a part moved
     along its own surface's normal differs in one cloud only (a raised button's top has no counterpart in the
     pressed state, whose top lies against the raised one's sides), and this is where its surface lies in the cloud
     that shows no difference."""
-    if region.sum() >= MIN_REGION_POINTS or len(other) < MIN_REGION_POINTS:
+    if region.sum() >= least or len(other) < least:
         return region
     counterpart = np.zeros(len(points), bool)
     counterpart[cKDTree(points).query(other, k=COUNTERPART_NEIGHBOURS)[1].ravel()] = True
@@ -279,14 +293,14 @@ def _off_surface(points: np.ndarray, reference: np.ndarray, distance: float) -> 
     return (to_plane > distance) | (to_point > MASK_DISTANCE)
 
 
-def at_scale(cloud: np.ndarray, goal: np.ndarray, coarsest: float, levels: tuple[float, ...] = DISTANCES
-             ) -> Differences:
+def at_scale(cloud: np.ndarray, goal: np.ndarray, coarsest: float, levels: tuple[float, ...] = DISTANCES,
+             small: bool = False) -> Differences:
     """The clouds' :class:`Differences` at the coarsest of ``levels`` not above ``coarsest`` at which they are
     reliable, else at ``coarsest``: the distance follows how far the part still has to move (a button pressed
     2.5 cm differs at 2 cm, a flap near its goal at 1.5 cm), not a fixed size."""
     for distance in levels:
         if distance <= coarsest:
-            diff = Differences.of(cloud, goal, distance)
+            diff = Differences.of(cloud, goal, distance, small)
             if diff.reliable:
                 return diff
             if distance == coarsest:
@@ -319,13 +333,19 @@ class KeypointPlusPolicy:
         self._prev: dict | None = None  # cloud, point, displacement, gap, suction keypoint and its flow
         self.distance = MASK_DISTANCE  # the difference distance (:func:`at_scale`), finer as the part nears its goal
         self.reliable = False  # whether the last act's differences were reliable
+        self.small = False  # a part too small for MIN_REGION_POINTS in the first observation (min_region_points)
         self.last = None
 
     def act(self, obs: dict) -> np.ndarray:
         cloud = np.asarray(obs["pointcloud"], dtype=np.float64)
         goal = np.asarray(obs["goal_pointcloud"], dtype=np.float64)
         gap = goal_gap(cloud, goal) if self.options.overshoot or self.options.settle else 0.0
-        diff = at_scale(cloud, goal, self.distance, DISTANCES if self.options.scale else (MASK_DISTANCE,))
+        levels = DISTANCES if self.options.scale else (MASK_DISTANCE,)
+        diff = at_scale(cloud, goal, self.distance, levels, self.small)
+        if self._prev is None and not diff.reliable and self.options.scale:  # the first look finds no part
+            small = at_scale(cloud, goal, self.distance, levels, small=True)
+            self.small = small.reliable
+            diff = small if self.small else diff
         self.distance = diff.distance
         fine = self.distance < MASK_DISTANCE
         prev, moved = self._prev, False
