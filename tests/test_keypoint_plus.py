@@ -195,11 +195,12 @@ def test_settle_pulls_back_from_a_limit_the_differences_no_longer_show():
     goal, start = _front(0.0), _front(0.2)
     keypoints = start[:6]
     detector = ScriptedDetector([(keypoints, keypoints - [0.3, 0.0, 0.0])])  # overestimates the drag: 0.3 m
-    policy = KeypointPlusPolicy(detector, Options(shift_bound=False, **REGIONS_OFF))  # (each bounds it at 0.2)
+    # (each region element bounds the drag at 0.2; at a finer distance, scale's, the 3 cm below would still show)
+    policy = KeypointPlusPolicy(detector, Options(shift_bound=False, scale=False, **REGIONS_OFF))
     policy.reset({"pointcloud": start, "goal_pointcloud": goal}, {})
     first = policy.act({"pointcloud": start, "goal_pointcloud": goal})
     np.testing.assert_allclose(first[3:], [-0.3, 0.0, 0.0], atol=1e-6)
-    pressed = _front(-0.03)  # a limit stopped the front 3 cm past the goal: closer than the masks can tell
+    pressed = _front(-0.03)  # a limit stopped the front 3 cm past the goal: closer than the 4 cm masks can tell
     back = policy.act({"pointcloud": pressed, "goal_pointcloud": goal})
     assert policy.last["settle"] and not detector.pairs  # no detection: the line search along the last drag
     assert back[0] == pytest.approx(-0.03) and abs(back[1] - first[1]) < 0.03  # holds the front where it went
@@ -213,7 +214,7 @@ def test_settle_pulls_back_from_a_limit_the_differences_no_longer_show():
     np.testing.assert_allclose(reverse[3:], -OVERSHOOT_SCALE * back[3:], atol=1e-6)
     plain = KeypointPlusPolicy(ScriptedDetector([(keypoints, keypoints - [0.3, 0.0, 0.0]),
                                                  (pressed[:6], pressed[:6] + [0.3, 0.0, 0.0])]),
-                               Options(shift_bound=False, settle=False, **REGIONS_OFF))
+                               Options(shift_bound=False, settle=False, scale=False, **REGIONS_OFF))
     plain.reset({"pointcloud": start, "goal_pointcloud": goal}, {})
     plain.act({"pointcloud": start, "goal_pointcloud": goal})
     plain.act({"pointcloud": pressed, "goal_pointcloud": goal})
@@ -277,3 +278,64 @@ def test_landing_counts_both_ways_not_a_part_shifted_onto_a_surface_below_it():
     assert landing(lid, raised, cloud, goal, down, 0.3) is None  # it lands on the seat, the raised lid on nothing
     lowered = np.concatenate([seat, lid - [0.0, 0.0, 0.06]])  # a real slide down by 6 cm
     assert 0.06 - LANDING_NEAR <= landing(lid, lid - [0.0, 0.0, 0.06], cloud, lowered, down, 0.3) <= 0.06
+
+
+# ------------------------------------------------------------------------------------ small parts (scale)
+def _button_plate(z_button: float, seed: int, button: float = 0.05, n: int = 4000):
+    """A 0.5 m square plate at z = 0 sampled with ``n`` points and a square button of side ``button`` on it, its top
+    at ``z_button`` and its four sides down to the plate, sampled at the plate's density; (points, on-button)."""
+    rng = np.random.default_rng(seed)
+    plate = np.column_stack([rng.uniform(-0.25, 0.25, (n, 2)), np.zeros(n)])
+    plate = plate[np.abs(plate[:, :2]).max(axis=1) > button / 2]
+    k = int(n * button ** 2 / 0.25)
+    top = np.column_stack([rng.uniform(-button / 2, button / 2, (k, 2)), np.full(k, z_button)])
+    along, height = rng.uniform(-button / 2, button / 2, 4 * k), rng.uniform(0, z_button, 4 * k)
+    edge = np.repeat(np.arange(4), k)  # the sides at x = -b/2, x = +b/2, y = -b/2, y = +b/2
+    offset = np.where(edge % 2, button / 2, -button / 2)
+    side = np.column_stack([np.where(edge < 2, offset, along), np.where(edge < 2, along, offset), height])
+    side = side[rng.random(len(side)) < z_button / button]  # as dense as the top
+    points = np.concatenate([plate, top, side])
+    return points, np.arange(len(points)) >= len(plate)
+
+
+def test_surface_distance_sees_a_small_press_that_point_distances_do_not():
+    from articulated_goal.common.geometry import surface_distance
+    a, on = _button_plate(0.03, 0)
+    b, _ = _button_plate(0.03, 1)  # the same state, sampled again
+    to_plane, to_point = surface_distance(a, b)
+    assert np.median(to_point) > 0.003  # the samples lie apart...
+    assert np.percentile(to_plane, 95) < 0.004  # ...but on one surface
+    pressed, _ = _button_plate(0.015, 2)
+    to_plane, to_point = surface_distance(a, pressed)
+    top = on & (a[:, 2] > 0.029)
+    assert np.median(to_plane[top]) == pytest.approx(0.015, abs=0.003)  # the raised top, 1.5 cm above the pressed
+    assert to_point[top].max() < 0.04  # point to point, no 4 cm mask sees it
+
+
+def test_scale_finds_a_pressed_button_and_only_the_button():
+    from articulated_goal.policies.keypoint_plus import DISTANCES, Differences, at_scale
+    raised, on = _button_plate(0.04, 3)
+    pressed, on_goal = _button_plate(0.02, 4)  # pressed 2 cm: nothing differs by the 4 cm of the large parts
+    assert not Differences.of(raised, pressed).reliable
+    diff = at_scale(raised, pressed, DISTANCES[0])
+    assert diff.reliable and diff.distance < DISTANCES[0]
+    assert diff.current[~on].sum() == 0 and diff.current[on].sum() > 0  # the raised button's top and no more
+    assert diff.goal[~on_goal].sum() <= 0.2 * diff.goal.sum()  # its counterpart in the pressed state
+    same, _ = _button_plate(0.04, 5)
+    assert not at_scale(raised, same, DISTANCES[0]).reliable  # a second sample of one state: nothing differs
+    assert not at_scale(raised, same, DISTANCES[0], small=True).reliable
+
+
+def test_the_drag_presses_a_small_button_by_its_travel():
+    raised, _ = _button_plate(0.04, 3)
+    pressed, _ = _button_plate(0.02, 4)
+    detector = ScriptedDetector([(raised[:6], raised[:6] + [0.2, 0.0, 0.0])])  # keypoints off the button
+    policy = KeypointPlusPolicy(detector, seed=0)
+    obs = {"pointcloud": raised, "goal_pointcloud": pressed}
+    policy.reset(obs, {})
+    action = policy.act(obs)
+    assert np.abs(action[:2]).max() < 0.03  # holds the button (a 5 cm square at the centre)...
+    assert action[5] == pytest.approx(-0.02, abs=0.008) and np.linalg.norm(action[3:5]) < 0.01  # ...presses 2 cm
+    off = KeypointPlusPolicy(ScriptedDetector([(raised[:6], raised[:6] + [0.2, 0.0, 0.0])]), Options.without("scale"))
+    off.reset(obs, {})
+    assert np.abs(off.act(obs)[:2]).max() > 0.03  # at 4 cm alone nothing differs: the keypoints decide
