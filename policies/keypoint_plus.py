@@ -47,6 +47,17 @@ failure table of ``eval/failures.py`` pointed at, each switchable for the ablati
   detector to point at it again; then, after a drag that moved the scene, the policy searches along that drag
   (:meth:`KeypointPlusPolicy._settle`) instead of detecting.
 
+- ``scale`` — the masks' distance follows how far the part still has to move (:func:`at_scale`): 4 cm while the
+  clouds differ reliably there, else the coarsest of 3, 2, 1.5 and 1 cm at which they do, measured to the other
+  cloud's local surface (``common.geometry.surface_distance``: two samples of one surface lie a centimetre apart
+  point to point but on one plane), keeping only the largest connected regions; a part that moved along its own
+  surface's normal (a pressed button) differs in one cloud only, and the other cloud's points nearest to that
+  region stand for it there. At a distance below 4 cm the landing bound is off (its 2 cm tolerance is the size of
+  the task), the settling steps shrink with the distance, and a difference that vanished after a drag counts as a
+  move. A part too small for 25 points at any distance in the first look is held to the noise floor of each
+  distance (:func:`min_region_points`). On the novel categories' ``val_novel`` (docs/results.md, "Novel
+  categories") the 4 cm masks found nothing on buttons pressed 1-3 cm and caps pulled 2-5 cm.
+
 Both masks use ``MASK_DISTANCE`` = 4 cm, not the baselines' 2 cm: two independent 5000-point samples of one surface
 are often 2 cm apart, and at 2 cm 30–70% of the differing points lay off the target part in 5 of 8 test_seen
 episodes looked at (Refrigerator, Toilet, Microwave, StorageFurniture), at 4–5 cm under 30% in 7 of 8.

@@ -45,7 +45,8 @@ DEFAULT_CAMERA_RESOLUTION = (640, 480)  # the env's default (envs.articulated_go
 SWEEP_FRACTIONS = (0.1, 1.0)  # authors: np.arange(0.1, 1.0, 0.03) -> 0.10..1.00 (docs/paper_notes.md §3.1)
 # Enough test sequences for 100 evaluation pairs per category from 6 (seen) or 8 (unseen) instances with distinct
 # objects and poses; training gets two sweeps per instance (different joint, yaw and other joints).
-DEFAULT_SEQUENCES_PER_INSTANCE = {"train": 2, "val": 2, "test_seen": 4, "test_unseen": 3}
+DEFAULT_SEQUENCES_PER_INSTANCE = {"train": 2, "val": 2, "test_seen": 4, "test_unseen": 3,
+                                  "val_novel": 3, "test_novel": 3}  # novel splits: 8 instances each, as test_unseen
 
 
 @dataclass(frozen=True)
