@@ -29,12 +29,12 @@ from scipy.stats import binomtest
 from articulated_goal.envs.cli import command_parser, old_spelling, parse_list, parse_resolution, positive_int
 from articulated_goal.eval.run_benchmark import run_benchmark
 from articulated_goal.common.jobs import read_jsonl
-from articulated_goal.eval.summary import (GROUPS, SUCCESS_RULES, bootstrap_interval, category_group, read_episodes,
-                          split_rates)
+from articulated_goal.eval.summary import SUCCESS_RULES, bootstrap_interval, category_group, read_episodes, split_rates
 
 DEFAULT_POLICIES = ("oracle", "keypoint", "keypoint+", "inverse")
 DEFAULT_RESOLUTIONS = ("640x480", "480x360", "320x240", "240x180")
 PERCEPTION_SPLITS = ("test_seen", "test_unseen")
+GROUPS = ("train", "test")  # the study's episodes: the paper's categories (test_seen, test_unseen)
 PERCEPTION_METRICS = ("ackd", "add")
 
 

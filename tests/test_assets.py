@@ -158,8 +158,10 @@ def test_fixture_raw_layout():
     assert list(by_cat) == ["Remote"]
     assert [i.instance for i in by_cat["Remote"]] == [FIXTURE_ID]
     assert by_cat["Remote"][0] == inst
-    # Not a train category, so a user root serves it as test_unseen only.
-    assert [i.instance for i in list_instances(FIXTURE_ROOT, "test_unseen")] == [FIXTURE_ID]
+    # A novel category of the tuning group, so a user root serves it as val_novel only.
+    assert [i.instance for i in list_instances(FIXTURE_ROOT, "val_novel")] == [FIXTURE_ID]
+    with pytest.raises(ValueError, match="no instances for split 'test_unseen'"):
+        list_instances(FIXTURE_ROOT, "test_unseen")
     with pytest.raises(ValueError, match="no instances for split 'train'"):
         list_instances(FIXTURE_ROOT, "train")
 
@@ -220,7 +222,7 @@ def test_fixture_moveable_link_meta_restricts_targets(tmp_path, scene):
 @needs_fixture
 def test_fixture_in_gym_env():
     import gymnasium as gym
-    env = gym.make("ArticulatedGoal-v0", asset_root=str(FIXTURE_ROOT), split="test_unseen",
+    env = gym.make("ArticulatedGoal-v0", asset_root=str(FIXTURE_ROOT), split="val_novel",
                    camera_resolution=(96, 72), num_points=256)
     try:
         obs, info = env.reset(seed=0)
