@@ -28,7 +28,8 @@ from articulated_goal.baselines.detectors.corrupted import Corruption
 from articulated_goal.envs.cli import command_parser, old_spelling, parse_list, parse_resolution, positive_int
 from articulated_goal.eval.failures import DIAGNOSTIC_COLUMNS, diagnostics_table
 from articulated_goal.eval.registry import CORRUPTIBLE
-from articulated_goal.eval.run_benchmark import SPLITS, benchmark_splits, episode_tasks, run_benchmark, task_key
+from articulated_goal.eval.run_benchmark import (
+    SPLIT_GROUPS, SPLITS, benchmark_splits, episode_tasks, run_benchmark, task_key)
 from articulated_goal.eval.summary import GROUPS, SUCCESS_RULES, category_group, read_episodes, run_policy, split_rates
 
 DEFAULT_POLICIES = CORRUPTIBLE  # the paper's rules and keypoint+, on ground-truth keypoints
@@ -166,7 +167,7 @@ def plot_curve(rows: list[dict], path: str | Path) -> Path:
     return path
 
 
-def sweep(policies: list[str], levels: list[tuple[str, Corruption]], *, split: str = "all",
+def sweep(policies: list[str], levels: list[tuple[str, Corruption]], *, split: str = "paper",
           categories: list[str] | None = None, episodes_per_category: int = 20, seed: int = 0, workers: int = 1,
           out: str | Path = "results/keypoint_noise", camera_resolution: tuple[int, int] | None = None,
           asset_root: str | None = None) -> tuple[list[dict], set[str]]:
@@ -196,7 +197,8 @@ def main(argv: list[str] | None = None) -> None:
                    help="fractions of keypoints replaced by random surface points (default: %(default)s)")
     p.add_argument("--policies", type=parse_list, default=list(DEFAULT_POLICIES),
                    help="ground-truth keypoint policies to corrupt (default: %(default)s)")
-    p.add_argument("--split", default="all", choices=[*SPLITS, "all"], help="episode split (default: %(default)s)")
+    p.add_argument("--split", default="paper", choices=[*SPLITS, *SPLIT_GROUPS],
+                   help="episode split (default: %(default)s = test_seen and test_unseen; all adds test_novel)")
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
     p.add_argument("--episodes-per-category", type=positive_int, default=20,
                    help="episodes per category, the same for every level (default: %(default)s)")

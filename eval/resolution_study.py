@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> None:
     for res, size in sizes.items():
         for policy in args.policies:
             folder = out / res / policy
-            run_benchmark(policy, episodes_per_category=args.episodes_per_category, seed=args.seed,
+            run_benchmark(policy, split="paper", episodes_per_category=args.episodes_per_category, seed=args.seed,
                           workers=args.workers, out=folder, camera_resolution=size)
             records = read_episodes(folder)
             results[res][policy] = split_rates(records)

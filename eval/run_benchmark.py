@@ -61,16 +61,18 @@ from articulated_goal.eval.summary import write_summary
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
 SPLITS = ("test_seen", "test_unseen", "test_novel")  # what --split all runs
 TUNING_SPLITS = ("val_novel",)  # run only when named: the novel categories to choose and tune on (docs/design.md §3.11)
+SPLIT_GROUPS = {"all": SPLITS, "paper": ("test_seen", "test_unseen")}  # paper: the 19 categories the paper has
 GUARDED = ("policy", "checkpoint", "seed", "env_kwargs", "assets")  # what a resumed run folder must agree on
 LOG = "episodes.jsonl"
 
 
 def benchmark_splits(split: str, asset_root: str | Path | None) -> dict[str, tuple[str, ...]]:
-    """The splits ``split`` names (``all``: the three test splits) with their categories under ``asset_root``;
-    ``all`` leaves out a split the tree has no instance of. Raises ``ValueError`` when nothing is left."""
-    if split not in (*SPLITS, *TUNING_SPLITS, "all"):
-        raise ValueError(f"unknown split {split!r}; valid: {', '.join((*SPLITS, *TUNING_SPLITS))}, all")
-    names = list(SPLITS) if split == "all" else [split]
+    """The splits ``split`` names (``all``: the three test splits, ``paper``: test_seen and test_unseen) with their
+    categories under ``asset_root``; a group leaves out a split the tree has no instance of. Raises ``ValueError``
+    when nothing is left."""
+    if split not in (*SPLITS, *TUNING_SPLITS, *SPLIT_GROUPS):
+        raise ValueError(f"unknown split {split!r}; valid: {', '.join((*SPLITS, *TUNING_SPLITS, *SPLIT_GROUPS))}")
+    names = list(SPLIT_GROUPS.get(split, (split,)))
     found = {s: split_categories(asset_root, s) for s in names}
     kept = {s: cats for s, cats in found.items() if cats}
     if not kept:
@@ -202,7 +204,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     """Run ``policy`` (a name of ``eval.registry``, built-in or registered) on the benchmark episodes; returns the
     summary rows (per category, then the train/test/all means) that ``OUT/summary.md`` tabulates.
 
-    ``split``: ``test_seen``, ``test_unseen``, ``test_novel``, ``val_novel`` or ``all`` (the three test splits);
+    ``split``: ``test_seen``, ``test_unseen``, ``test_novel``, ``val_novel``, ``all`` (the three test splits) or
+    ``paper`` (test_seen and test_unseen);
     ``episodes_per_category`` overrides ``protocol``
     (quick = 10, full = 100); ``out`` defaults to ``results/benchmark/<policy>`` and resumes an interrupted run of
     the same configuration; ``asset_root`` is the env's (a PartNet-Mobility folder, None for the bundled assets);
@@ -323,9 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trust-checkpoint", action="store_true",
                    help="read the pickled objects of an SB3 checkpoint (they can run code: only for a file you "
                         "trust); without it the weights are read as data and a checkpoint that needs more is refused")
-    p.add_argument("--split", default="all", choices=[*SPLITS, *TUNING_SPLITS, "all"],
-                   help="episode split (default: %(default)s = the three test splits; val_novel: the novel "
-                        "categories to tune on)")
+    p.add_argument("--split", default="all", choices=[*SPLITS, *TUNING_SPLITS, *SPLIT_GROUPS],
+                   help="episode split (default: %(default)s = the three test splits; paper: test_seen and "
+                        "test_unseen, the paper's 19 categories; val_novel: the novel categories to tune on)")
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
     p.add_argument("--episodes-per-category", type=count(high=10**4), help="episodes per category (overrides --protocol)")
     p.add_argument("--protocol", default="quick", choices=sorted(PROTOCOL_EPISODES),

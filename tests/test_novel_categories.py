@@ -60,6 +60,7 @@ def test_user_trees_route_novel_categories():
 def test_benchmark_runs_test_novel_with_all_and_val_novel_only_when_named():
     assert list(benchmark_splits("all", None)) == ["test_seen", "test_unseen", "test_novel"]
     assert benchmark_splits("val_novel", None) == {"val_novel": VAL_NOVEL_CATEGORIES}
+    assert benchmark_splits("paper", None) == {"test_seen": TRAIN_CATEGORIES, "test_unseen": TEST_CATEGORIES}
     with pytest.raises(ValueError, match="valid: .*val_novel"):
         benchmark_splits("novel", None)
 

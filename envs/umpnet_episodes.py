@@ -1,0 +1,242 @@
+"""UMPNet's official manipulation test episodes, read safely from its pickles and kept as plain JSON records.
+
+UMPNet (real-stanford/umpnet, MIT licence) fixes 100 manipulation episodes for each of its 22 categories in
+``test_data/manipulation/<Category>/test/<i>.pkl``, each its simulator's ``get_scene_state()``: the category, the
+PartNet-Mobility instance id, the base orientation (x, y, z, w, as PyBullet writes it) and position, the object's
+scaling, the selected joint (a PyBullet joint index) and, per joint, ``min_val``, ``max_val``, ``init_val`` and
+``cur_val``. Its ``reset(scene_state=...)`` sets every movable joint to ``init_val`` and observes the goal there, then
+sets the selected joint to ``cur_val``, the start: goal = ``init_val``, start = ``cur_val`` of the selected joint, the
+other joints at their ``init_val`` in both (docs/paper_notes.md §8.2).
+
+The pickles are untrusted input: :class:`EpisodeUnpickler` admits numpy's array, scalar and dtype reconstructors
+alone and refuses every other global by name, so a crafted file runs nothing. ``articulated-goal-import-umpnet``
+converts the 2,200 of them once into ``articulated_goal_data/umpnet_manipulation_test.jsonl`` (one record per
+episode, its source commit and licence in :data:`UMPNET_SOURCE`), which ships with the package.
+
+    articulated-goal-import-umpnet umpnet/test_data --out articulated_goal_data/umpnet_manipulation_test.jsonl
+"""
+from __future__ import annotations
+
+import io
+import json
+import math
+import pickle
+import re
+import xml.etree.ElementTree as ET
+from importlib import resources
+from pathlib import Path
+
+from articulated_goal.common.jobs import write_atomic
+from articulated_goal.envs.cli import command_parser
+
+# The repository and commit the shipped records were converted from, and its licence line.
+UMPNET_SOURCE = {
+    "repository": "https://github.com/real-stanford/umpnet",
+    "commit": "dbfb831ff3b268cfa739a107c75a67f90e8e6619",
+    "path": "test_data/manipulation/<Category>/test/<i>.pkl",
+    "license": "MIT License, Copyright (c) 2022 Columbia Artificial Intelligence and Robotics Lab",
+}
+SHIPPED_RECORDS = "umpnet_manipulation_test.jsonl"  # package data of articulated_goal_data
+MAX_PICKLE_BYTES = 1 << 20  # an episode pickle is under 1 KB; a larger file is not one
+LIMIT_TOLERANCE = 1e-4  # rad or m: a recorded joint limit and the URDF's agree this closely (they print 1e-16 apart)
+RECORD_FIELDS = ("category", "index", "instance", "joint", "min", "max", "start", "goal", "joints",
+                 "base_orientation", "base_position", "scale")
+# What numpy pickles an array, a scalar and a dtype with (numpy 1 wrote numpy.core, numpy 2 writes numpy._core).
+_ALLOWED = {
+    ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
+    ("numpy", "ndarray"), ("numpy", "dtype"),
+}
+
+
+class EpisodeUnpickler(pickle.Unpickler):
+    """An unpickler that resolves numpy's array, scalar and dtype reconstructors and refuses every other global."""
+
+    def __init__(self, file, where: str):
+        super().__init__(file)
+        self.where = where
+
+    def find_class(self, module: str, name: str):
+        if (module, name) not in _ALLOWED:
+            raise pickle.UnpicklingError(f"{self.where}: refuses the global {module}.{name}; an UMPNet episode "
+                                         f"holds numpy arrays, scalars and dtypes only")
+        import numpy as np
+        try:
+            from numpy._core import multiarray  # numpy 2
+        except ImportError:
+            from numpy.core import multiarray
+        return {"_reconstruct": multiarray._reconstruct, "scalar": multiarray.scalar, "ndarray": np.ndarray,
+                "dtype": np.dtype}[name]
+
+
+def read_scene_state(path: str | Path) -> dict:
+    """One UMPNet episode pickle as a dict; ``ValueError`` naming the file for anything that is not one (too large,
+    not a pickle, a global other than numpy's, a missing field)."""
+    path = Path(path)
+    size = path.stat().st_size
+    if size > MAX_PICKLE_BYTES:
+        raise ValueError(f"{path}: {size} bytes, more than an UMPNet episode ({MAX_PICKLE_BYTES} at most)")
+    try:
+        state = EpisodeUnpickler(io.BytesIO(path.read_bytes()), str(path)).load()
+    except pickle.UnpicklingError as exc:
+        raise ValueError(str(exc) if str(exc).startswith(str(path)) else f"{path}: not an UMPNet pickle ({exc})") \
+            from None
+    except Exception as exc:  # a truncated or garbled file raises EOFError, IndexError, ...
+        raise ValueError(f"{path}: not an UMPNet pickle ({type(exc).__name__}: {exc})") from None
+    missing = [k for k in ("category_name", "instance_id", "base_orientation", "base_position", "scaling",
+                           "selected_joint", "joint_states") if not isinstance(state, dict) or k not in state]
+    if missing:
+        raise ValueError(f"{path}: not an UMPNet episode (missing {missing})")
+    return state
+
+
+def _number(value, what: str) -> float:
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"{what} is not finite ({value!r})")
+    return number
+
+
+def episode_record(state: dict, index: int, where: str) -> dict:
+    """The plain JSON record of one episode (:data:`RECORD_FIELDS`); ``ValueError`` naming ``where`` for a value
+    of the wrong kind."""
+    try:
+        joints = {int(j): {k: _number(v[k], f"joint {j} {k}") for k in ("min_val", "max_val", "init_val", "cur_val")}
+                  for j, v in state["joint_states"].items()}
+        joint = int(state["selected_joint"])
+        if joint not in joints:
+            raise ValueError(f"the selected joint {joint} has no joint state")
+        quat = [_number(x, "base_orientation") for x in state["base_orientation"]]
+        position = [_number(x, "base_position") for x in state["base_position"]]
+        if len(quat) != 4 or len(position) != 3:
+            raise ValueError(f"base_orientation has {len(quat)} values, base_position {len(position)}")
+        scale = _number(state["scaling"], "scaling")
+    except (TypeError, KeyError, AttributeError, ValueError) as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    target = joints[joint]
+    return {"category": str(state["category_name"]), "index": int(index), "instance": str(state["instance_id"]),
+            "joint": joint, "min": target["min_val"], "max": target["max_val"], "start": target["cur_val"],
+            "goal": target["init_val"],
+            "joints": {str(j): {"min": v["min_val"], "max": v["max_val"], "value": v["init_val"]}
+                       for j, v in sorted(joints.items())},
+            "base_orientation": quat, "base_position": position, "scale": scale}
+
+
+def episode_files(test_data: str | Path) -> list[tuple[str, int, Path]]:
+    """(category, index, path) of every manipulation episode under ``test_data`` (UMPNet's ``test_data``, its
+    ``manipulation`` folder, or a folder of ``<Category>/test/<i>.pkl``), by category and index."""
+    root = Path(test_data).expanduser()
+    if (root / "manipulation").is_dir():
+        root = root / "manipulation"
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: no such directory (UMPNet's test_data or test_data/manipulation)")
+    found = []
+    for path in root.glob("*/test/*.pkl"):
+        if re.fullmatch(r"\d+", path.stem):
+            found.append((path.parent.parent.name, int(path.stem), path))
+    if not found:
+        raise FileNotFoundError(f"{root}: no <Category>/test/<i>.pkl episode files")
+    return sorted(found)
+
+
+def convert(test_data: str | Path, out: str | Path) -> list[dict]:
+    """Convert every episode pickle under ``test_data`` into ``out`` (JSON lines, written at once); returns the
+    records. A file that is not an episode raises ``ValueError`` naming it, and nothing is written."""
+    records = []
+    for category, index, path in episode_files(test_data):
+        record = episode_record(read_scene_state(path), index, str(path))
+        if record["category"] != category:
+            raise ValueError(f"{path}: its category_name is {record['category']!r}, its folder {category!r}")
+        records.append(record)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(out, "".join(json.dumps(r, sort_keys=True) + "\n" for r in records).encode())
+    return records
+
+
+def pybullet_joint_order(urdf: str | Path) -> list[dict]:
+    """The joints of ``urdf`` in PyBullet's index order (``getJointInfo(body, i)``, what UMPNet's ``selected_joint``
+    and joint ids count): a depth-first walk of the link tree from its root, each link's child joints in the order
+    of the file, fixed joints included. Each joint as ``{name, type, lower, upper}`` with its URDF limits.
+
+    Established on the shared objects (docs/results.md, "UMPNet's test episodes"): of the 283 official episodes
+    whose instance the tree holds, this order gives the selected joint its recorded limits in 253 and every
+    recorded joint its limits in 243 (prismatic ones times the episode's scaling); the file's own joint order does
+    so in 81. The others are of objects whose URDF differs from UMPNet's copy (a joint fixed, another range)."""
+    root = ET.parse(urdf).getroot()
+    joints = root.findall("joint")
+    children: dict[str, list] = {}
+    for joint in joints:
+        children.setdefault(joint.find("parent").get("link"), []).append(joint)
+    child_links = {j.find("child").get("link") for j in joints}
+    roots = [link.get("name") for link in root.findall("link") if link.get("name") not in child_links]
+    order: list[dict] = []
+
+    def visit(link: str) -> None:
+        for joint in children.get(link, []):
+            limit = joint.find("limit")
+            order.append({"name": joint.get("name"), "type": joint.get("type"),
+                          "lower": float(limit.get("lower", 0)) if limit is not None else 0.0,
+                          "upper": float(limit.get("upper", 0)) if limit is not None else 0.0})
+            visit(joint.find("child").get("link"))
+
+    for link in roots:
+        visit(link)
+    return order
+
+
+def recorded_joint(record: dict, urdf: str | Path) -> str:
+    """The name of the URDF joint an episode record's ``joint`` is, by PyBullet's order; ``ValueError`` naming the
+    episode when that joint is not movable or its limits (prismatic ones times the record's scale) differ from the
+    record's by more than ``LIMIT_TOLERANCE``: another copy of the object, an episode that cannot be replayed."""
+    where = f"UMPNet episode {record['category']}/{record['index']} (instance {record['instance']})"
+    order = pybullet_joint_order(urdf)
+    index = int(record["joint"])
+    if index >= len(order):
+        raise ValueError(f"{where}: joint {index} does not exist in {urdf} ({len(order)} joints)")
+    joint = order[index]
+    if joint["type"] not in ("revolute", "prismatic"):
+        raise ValueError(f"{where}: joint {index} ({joint['name']}) is {joint['type']} in {urdf}, movable in "
+                         f"UMPNet's copy")
+    scale = record["scale"] if joint["type"] == "prismatic" else 1.0
+    lower, upper = joint["lower"] * scale, joint["upper"] * scale
+    if abs(lower - record["min"]) > LIMIT_TOLERANCE or abs(upper - record["max"]) > LIMIT_TOLERANCE:
+        raise ValueError(f"{where}: joint {index} ({joint['name']}) has limits [{lower:.4g}, {upper:.4g}] in {urdf}, "
+                         f"[{record['min']:.4g}, {record['max']:.4g}] in the episode")
+    return joint["name"]
+
+
+def coverage(records: list[dict], asset_root: str | Path) -> dict[str, tuple[int, int]]:
+    """Per category of ``records``: (episodes whose instance ``asset_root`` holds as ``<Category>/<id>/``, episodes)."""
+    root = Path(asset_root).expanduser()
+    out: dict[str, tuple[int, int]] = {}
+    for r in records:
+        held, total = out.get(r["category"], (0, 0))
+        out[r["category"]] = (held + (root / r["category"] / r["instance"] / "mobility.urdf").is_file(), total + 1)
+    return out
+
+
+def shipped_episodes() -> list[dict]:
+    """The shipped records of UMPNet's 2,200 manipulation test episodes (:data:`SHIPPED_RECORDS`)."""
+    text = (resources.files("articulated_goal_data") / SHIPPED_RECORDS).read_text()
+    return [json.loads(line) for line in text.splitlines() if line.strip()]
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = command_parser(__doc__, "articulated-goal-import-umpnet")
+    parser.add_argument("test_data", help="UMPNet's test_data folder (or its manipulation folder)")
+    parser.add_argument("--out", required=True, help="the JSON-lines file to write")
+    args = parser.parse_args(argv)
+    try:
+        records = convert(args.test_data, args.out)
+    except (ValueError, FileNotFoundError) as exc:
+        raise SystemExit(f"error: {exc}") from None
+    counts: dict[str, int] = {}
+    for r in records:
+        counts[r["category"]] = counts.get(r["category"], 0) + 1
+    print(f"wrote {len(records)} episodes of {len(counts)} categories to {args.out} "
+          f"({', '.join(f'{c} {n}' for c, n in sorted(counts.items()))})")
+
+
+if __name__ == "__main__":
+    main()

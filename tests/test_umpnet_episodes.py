@@ -1,0 +1,141 @@
+"""UMPNet's official test episodes: the safe reader, the converter, the shipped records, PyBullet's joint order and
+the coverage of a tree (envs/umpnet_episodes.py). tests/data holds two of UMPNet's pickles (MIT licence,
+real-stanford/umpnet at the commit of ``UMPNET_SOURCE``)."""
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import shutil
+from pathlib import Path
+
+import pytest
+
+from articulated_goal.envs import umpnet_episodes as U
+
+DATA = Path(__file__).parent / "data"
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "partnet_mobility"
+needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason="needs ../shared/partnet_mobility")
+
+
+def test_a_real_pickle_reads_into_the_shipped_record():
+    state = U.read_scene_state(DATA / "umpnet_Box_0.pkl")
+    assert state["category_name"] == "Box" and str(state["instance_id"]) == "102456"
+    record = U.episode_record(state, 0, "Box/0")
+    shipped = [r for r in U.shipped_episodes() if (r["category"], r["index"]) == ("Box", 0)]
+    assert shipped == [record]
+    # goal = init_val, start = cur_val of the selected joint (UMPNet's reset(scene_state=...))
+    joint = state["joint_states"][int(state["selected_joint"])]
+    assert (record["goal"], record["start"]) == (joint["init_val"], joint["cur_val"])
+
+
+class _Payload:
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (os.system, (f"touch {self.marker}",))
+
+
+def test_a_crafted_pickle_is_refused_by_name_and_runs_nothing(tmp_path):
+    marker = tmp_path / "ran"
+    evil = tmp_path / "manipulation" / "Box" / "test" / "0.pkl"
+    evil.parent.mkdir(parents=True)
+    evil.write_bytes(pickle.dumps({"category_name": "Box", "joint_states": _Payload(marker)}))
+    with pytest.raises(ValueError, match=r"0\.pkl: refuses the global (posix|os|nt)\.system"):
+        U.read_scene_state(evil)
+    with pytest.raises(SystemExit, match=r"^error: .*refuses the global") as exc:
+        U.main([str(tmp_path), "--out", str(tmp_path / "out.jsonl")])
+    assert "\n" not in str(exc.value)
+    assert not marker.exists() and not (tmp_path / "out.jsonl").exists()
+
+
+def test_files_that_are_not_episodes_are_refused_by_name(tmp_path):
+    garbled = tmp_path / "1.pkl"
+    garbled.write_bytes((DATA / "umpnet_Box_0.pkl").read_bytes()[:100])
+    with pytest.raises(ValueError, match=r"1\.pkl: not an UMPNet pickle"):
+        U.read_scene_state(garbled)
+    other = tmp_path / "2.pkl"
+    other.write_bytes(pickle.dumps({"category_name": "Box"}))
+    with pytest.raises(ValueError, match=r"2\.pkl: not an UMPNet episode \(missing"):
+        U.read_scene_state(other)
+    large = tmp_path / "3.pkl"
+    large.write_bytes(b"\0" * (U.MAX_PICKLE_BYTES + 1))
+    with pytest.raises(ValueError, match=r"3\.pkl: .* bytes, more than an UMPNet episode"):
+        U.read_scene_state(large)
+
+
+def test_the_converter_writes_one_record_per_episode(tmp_path, capsys):
+    for category, index in (("Box", 0), ("Window", 3)):
+        dest = tmp_path / "test_data" / "manipulation" / category / "test" / f"{index}.pkl"
+        dest.parent.mkdir(parents=True)
+        shutil.copy(DATA / f"umpnet_{category}_{index}.pkl", dest)
+    out = tmp_path / "episodes.jsonl"
+    U.main([str(tmp_path / "test_data"), "--out", str(out)])
+    assert "wrote 2 episodes of 2 categories" in capsys.readouterr().out
+    records = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [(r["category"], r["index"]) for r in records] == [("Box", 0), ("Window", 3)]
+    window = records[1]
+    assert set(window) == set(U.RECORD_FIELDS)
+    assert window["joint"] == 1 and sorted(window["joints"]) == ["1", "2", "3"]
+    assert window["joints"]["2"]["value"] == 0.2992  # the other joints: their init_val, in start and goal alike
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SystemExit, match="no <Category>/test/<i>.pkl"):
+        U.main([str(tmp_path / "empty"), "--out", str(out)])
+
+
+def test_the_shipped_records_are_all_2200_official_episodes():
+    records = U.shipped_episodes()
+    assert len(records) == 2200
+    by_category: dict[str, list[int]] = {}
+    for r in records:
+        by_category.setdefault(r["category"], []).append(r["index"])
+        assert r["min"] <= min(r["start"], r["goal"]) and max(r["start"], r["goal"]) <= r["max"]
+        assert str(r["joint"]) in r["joints"]
+    assert len(by_category) == 22 and {"Bucket", "Switch", "Toy"} <= set(by_category)
+    assert all(sorted(v) == list(range(100)) for v in by_category.values())
+    assert U.UMPNET_SOURCE["commit"] and "MIT" in U.UMPNET_SOURCE["license"]
+
+
+def test_pybullet_numbers_joints_depth_first_in_file_order(tmp_path):
+    urdf = tmp_path / "mobility.urdf"
+    joint = ('<joint name="{n}" type="{t}"><parent link="{p}"/><child link="{c}"/>'
+             '<limit lower="0" upper="{u}"/></joint>')
+    urdf.write_text('<robot name="x">' + "".join(f'<link name="{n}"/>' for n in ("base", "a", "b", "c"))
+                    + joint.format(n="j_a", t="fixed", p="base", c="a", u=0)
+                    + joint.format(n="j_b", t="revolute", p="base", c="b", u=1)
+                    + joint.format(n="j_c", t="prismatic", p="a", c="c", u=2) + "</robot>")
+    assert [j["name"] for j in U.pybullet_joint_order(urdf)] == ["j_a", "j_c", "j_b"]  # not the file's j_a, j_b, j_c
+    record = {"category": "Box", "index": 0, "instance": "x", "joint": 1, "min": 0.0, "max": 1.1, "scale": 0.55}
+    assert U.recorded_joint(record, urdf) == "j_c"  # prismatic: its limits times the scale
+    assert U.recorded_joint({**record, "joint": 2, "max": 1.0}, urdf) == "j_b"
+    with pytest.raises(ValueError, match="Box/0 .*joint 0 \\(j_a\\) is fixed"):
+        U.recorded_joint({**record, "joint": 0}, urdf)
+    with pytest.raises(ValueError, match="joint 2 \\(j_b\\) has limits \\[0, 1\\] .*\\[0, 2\\] in the episode"):
+        U.recorded_joint({**record, "joint": 2, "max": 2.0}, urdf)
+
+
+@needs_shared
+def test_shared_objects_map_by_limits_and_a_mismatch_is_refused():
+    records = U.shipped_episodes()
+    counts = U.coverage(records, SHARED)
+    held = {c: h for c, (h, _) in counts.items() if h}
+    assert sum(held.values()) == 283
+    assert held == {"Box": 55, "Microwave": 100, "Laptop": 31, "Safe": 26, "WashingMachine": 13, "Table": 12,
+                    "Window": 12, "Dishwasher": 10, "Refrigerator": 10, "Oven": 6, "KitchenPot": 5, "Door": 3}
+
+    def urdf(r):
+        return SHARED / r["category"] / r["instance"] / "mobility.urdf"
+
+    covered = [r for r in records if urdf(r).is_file()]
+    kinds = {}
+    for r in covered:
+        try:
+            name = U.recorded_joint(r, urdf(r))
+        except ValueError:
+            continue
+        kinds.setdefault(next(j["type"] for j in U.pybullet_joint_order(urdf(r)) if j["name"] == name), r)
+    assert set(kinds) == {"revolute", "prismatic"}  # both kinds map, each by its limits
+    pot = next(r for r in covered if r["category"] == "KitchenPot")
+    with pytest.raises(ValueError, match=f"KitchenPot/{pot['index']} \\(instance {pot['instance']}\\)"):
+        U.recorded_joint(pot, urdf(pot))  # this copy's lid slides another range than UMPNet's
