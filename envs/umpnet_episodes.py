@@ -26,8 +26,11 @@ import xml.etree.ElementTree as ET
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
 from articulated_goal.common.jobs import write_atomic
 from articulated_goal.envs.cli import command_parser
+from articulated_goal.envs.episodes import EpisodeSpec
 
 # The repository and commit the shipped records were converted from, and its licence line.
 UMPNET_SOURCE = {
@@ -38,6 +41,8 @@ UMPNET_SOURCE = {
 }
 SHIPPED_RECORDS = "umpnet_manipulation_test.jsonl"  # package data of articulated_goal_data
 MAX_PICKLE_BYTES = 1 << 20  # an episode pickle is under 1 KB; a larger file is not one
+YAW_RANGE = np.deg2rad(45.0)  # UMPNet's yaw: uniform in ±45° about z (sim.py)
+YAW_TOLERANCE = np.deg2rad(0.1)  # rad: what float32 quaternions leave of a yaw outside it, or of a tilt
 LIMIT_TOLERANCE = 1e-4  # rad or m: a recorded joint limit and the URDF's agree this closely (they print 1e-16 apart)
 RECORD_FIELDS = ("category", "index", "instance", "joint", "min", "max", "start", "goal", "joints",
                  "base_orientation", "base_position", "scale")
@@ -60,7 +65,6 @@ class EpisodeUnpickler(pickle.Unpickler):
         if (module, name) not in _ALLOWED:
             raise pickle.UnpicklingError(f"{self.where}: refuses the global {module}.{name}; an UMPNet episode "
                                          f"holds numpy arrays, scalars and dtypes only")
-        import numpy as np
         try:
             from numpy._core import multiarray  # numpy 2
         except ImportError:
@@ -214,6 +218,82 @@ def coverage(records: list[dict], asset_root: str | Path) -> dict[str, tuple[int
         held, total = out.get(r["category"], (0, 0))
         out[r["category"]] = (held + (root / r["category"] / r["instance"] / "mobility.urdf").is_file(), total + 1)
     return out
+
+
+def record_yaw(record: dict, orientation: tuple[float, float, float, float], where: str) -> float:
+    """The yaw (rad) UMPNet drew for an episode: its base orientation with the instance's canonical ``orientation``
+    (w, x, y, z, this tree's: ``object_meta_info.json`` or the loader's default) taken out, q_yaw = q_base q_c⁻¹.
+    UMPNet composes a uniform ±45° yaw with that canonical orientation (``sim.py``); ``ValueError`` naming ``where``
+    when what is left is no such yaw, as when UMPNet's canonical orientation of the instance is another."""
+    from scipy.spatial.transform import Rotation
+
+    w, x, y, z = orientation
+    rest = (Rotation.from_quat(record["base_orientation"]) * Rotation.from_quat([x, y, z, w]).inv()).as_rotvec()
+    tilt, yaw = float(np.linalg.norm(rest[:2])), float(rest[2])
+    if tilt > YAW_TOLERANCE or abs(yaw) > YAW_RANGE + YAW_TOLERANCE:
+        raise ValueError(f"{where}: its base orientation is this tree's canonical one turned by "
+                         f"{np.degrees(yaw):.1f}° about z and {np.degrees(tilt):.1f}° about a level axis, not a yaw "
+                         f"within ±45°: UMPNet's canonical orientation of the instance is another")
+    return float(np.clip(yaw, -YAW_RANGE, YAW_RANGE))
+
+
+def episode_spec(record: dict, instance, names: list[str], limits: np.ndarray, movable: list[int]) -> EpisodeSpec:
+    """The :class:`EpisodeSpec` of an official episode on ``instance`` (an ``AssetInstance`` of its category and
+    id) whose active joints are ``names`` with ``limits`` (J, 2; prismatic ones at the instance's scale, as UMPNet's
+    are) and ``movable`` targets. Every joint the record lists is found by PyBullet's order and checked by its
+    limits; the target starts at ``cur_val`` and ends at ``init_val``, the others stay at ``init_val``, and a joint
+    UMPNet does not list stays where PyBullet leaves it, at 0 (within its limits). ``ValueError`` naming the
+    episode for anything that does not fit: the target refused, limits that differ, a yaw out of range."""
+    where = f"UMPNet episode {record['category']}/{record['index']} (instance {record['instance']})"
+    target = recorded_joint(record, instance.urdf)
+    values = {}
+    for key, joint in record["joints"].items():
+        other = recorded_joint({**record, "joint": int(key), "min": joint["min"], "max": joint["max"]},
+                               instance.urdf) if int(key) != record["joint"] else target
+        values[other] = joint["value"]
+    if target not in names or names.index(target) not in movable:
+        raise ValueError(f"{where}: joint {target} is no movable joint of {instance.urdf} here")
+    qpos = np.clip(np.zeros(len(names)), limits[:, 0], limits[:, 1])
+    for name, value in values.items():
+        if name in names:
+            qpos[names.index(name)] = value
+    start, goal = qpos.copy(), qpos.copy()
+    j = names.index(target)
+    start[j], goal[j] = record["start"], record["goal"]
+    return EpisodeSpec(record["category"], str(instance.instance), record_yaw(record, instance.orientation, where),
+                       j, tuple(float(v) for v in start), tuple(float(v) for v in goal))
+
+
+def replay_episodes(asset_root: str | Path, categories: list[str] | None = None
+                    ) -> tuple[list[tuple[str, EpisodeSpec, dict]], list[tuple[dict, str]], dict[str, tuple[int, int]]]:
+    """The shipped official episodes on the objects under ``asset_root`` (of ``categories``, None: all): the
+    (split, spec, record) of each that fits its object, the split being the one of the tree that holds its instance;
+    the (record, reason) of each refused; and :func:`coverage` per category."""
+    from articulated_goal.envs.assets.loader import list_instances, split_categories
+    from articulated_goal.envs.categories import SPLITS
+    from articulated_goal.envs.scene import ArticulatedScene
+
+    records = [r for r in shipped_episodes() if categories is None or r["category"] in categories]
+    held_by = {}
+    for split in SPLITS:
+        if split_categories(asset_root, split):
+            for inst in list_instances(asset_root, split):
+                held_by[(inst.category, str(inst.instance))] = (split, inst)
+    scene, joints, fits, refused = ArticulatedScene(lights=False), {}, [], []
+    for record in records:
+        split, inst = held_by.get((record["category"], record["instance"]), (None, None))
+        if inst is None:
+            continue
+        if inst.folder not in joints:
+            obj = scene.load(inst, 0.0)
+            joints[inst.folder] = ([j.name for j in obj.articulation.get_active_joints()], obj.limits.copy(),
+                                   list(obj.movable_joints))
+            scene.unload()
+        try:
+            fits.append((split, episode_spec(record, inst, *joints[inst.folder]), record))
+        except ValueError as exc:
+            refused.append((record, str(exc)))
+    return fits, refused, coverage(records, asset_root)
 
 
 def shipped_episodes() -> list[dict]:

@@ -51,14 +51,20 @@ from articulated_goal.envs.categories import check_categories
 from articulated_goal.envs.cli import (
     add_executor_arguments, check_executor_arguments, command_parser, count, old_spelling, parse_list,
     parse_resolution, parse_shard, positive_int)
-from articulated_goal.envs.episodes import benchmark_seed
+from articulated_goal.envs.episodes import EpisodeSpec, benchmark_seed
 from articulated_goal.envs.observability import reset_observable
+from articulated_goal.envs.umpnet_episodes import replay_episodes, shipped_episodes
 from articulated_goal.eval.keypoint_diagnostics import EpisodeDiagnostics
 from articulated_goal.eval.registry import (
     CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry)
 from articulated_goal.eval.summary import write_summary
 
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
+UMPNET = "umpnet"  # the protocol of UMPNet's official test episodes, and the split its records carry
+PROTOCOLS = (*PROTOCOL_EPISODES, UMPNET)
+UMPNET_NEEDS_OBJECTS = ("the umpnet protocol replays UMPNet's official episodes on PartNet-Mobility objects: pass "
+                        "--asset-root DIR, a PartNet-Mobility tree (https://sapien.ucsd.edu/downloads; README, "
+                        "'use real PartNet-Mobility objects')")
 SPLITS = ("test_seen", "test_unseen", "test_novel")  # what --split all runs
 TUNING_SPLITS = ("val_novel",)  # run only when named: the novel categories to choose and tune on (docs/design.md §3.11)
 SPLIT_GROUPS = {"all": SPLITS, "paper": ("test_seen", "test_unseen")}  # paper: the 19 categories the paper has
@@ -116,6 +122,7 @@ class EpisodeWorker(Worker):
     record_dir: str | None = None
     record_episodes: int | None = None  # record the first N episodes of each category (None: all)
     keypoint_diagnostics: bool = False
+    replays: dict = field(default_factory=dict)  # task key -> (env split, spec dict): episodes given, not drawn
     envs: dict = field(default_factory=dict, repr=False)
 
     def setup(self) -> None:
@@ -140,7 +147,8 @@ class EpisodeWorker(Worker):
         """Run one benchmark episode; returns its JSON record."""
         import torch
         split, category, index = task
-        env, policy = self._env_for(split)
+        replay = self.replays.get(task_key(*task))
+        env, policy = self._env_for(split if replay is None else replay[0])
         seed = benchmark_seed(split, category, index, self.seed)
         t0 = time.perf_counter()
         np.random.seed(seed % 2**32)  # the authors reseed before every episode; here with the episode's own seed
@@ -158,8 +166,12 @@ class EpisodeWorker(Worker):
             else:
                 env.skip_next()
 
-        # Episodes whose goal the clouds cannot show are dropped and the next draw taken (envs/observability.py)
-        obs, info, spec, dropped = reset_observable(env, np.random.default_rng(seed), category, seed, before_reset)
+        if replay is not None:  # an official episode, as it is
+            before_reset(0)
+            spec, dropped = EpisodeSpec.from_dict(replay[1]), 0
+            obs, info = env.reset(seed=seed, options={"episode": spec})
+        else:  # episodes whose goal the clouds cannot show are dropped, the next draw taken (envs/observability.py)
+            obs, info, spec, dropped = reset_observable(env, np.random.default_rng(seed), category, seed, before_reset)
         policy.reset(obs, info)
         diagnostics = EpisodeDiagnostics(env, policy) if self.keypoint_diagnostics else None
         trajectory = [info["normalized_distance"]]
@@ -223,39 +235,53 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     entry = policy_entry(policy)
     if trust_checkpoint:
         entry = entry.trusting(policy)
-    if protocol not in PROTOCOL_EPISODES:
-        raise ValueError(f"unknown protocol {protocol!r}; valid: {', '.join(sorted(PROTOCOL_EPISODES))}")
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"unknown protocol {protocol!r}; valid: {', '.join(PROTOCOLS)}")
+    if protocol == UMPNET and asset_root is None:
+        raise ValueError(UMPNET_NEEDS_OBJECTS)
     asset_root = None if asset_root is None else str(Path(asset_root).expanduser().resolve())
     split_cats = benchmark_splits(split, asset_root)
     splits = list(split_cats)
     if categories is not None:
-        check_categories(categories, tuple(c for cats in split_cats.values() for c in cats), f"split {split}")
-    per_cat = PROTOCOL_EPISODES[protocol] if episodes_per_category is None else episodes_per_category
+        valid = tuple(sorted({r["category"] for r in shipped_episodes()})) if protocol == UMPNET else \
+            tuple(c for cats in split_cats.values() for c in cats)
+        check_categories(categories, valid, "the umpnet protocol" if protocol == UMPNET else f"split {split}")
+    per_cat = PROTOCOL_EPISODES.get(protocol, 1) if episodes_per_category is None else episodes_per_category
     if per_cat < 1 or workers < 1:
         raise ValueError(f"episodes_per_category and workers must be positive, got {per_cat} and {workers}")
     check_executor(executor, address)
     if workers > 1 or executor == "ray":
         check_picklable(policy)
-    out = Path(out or f"results/benchmark/{policy.replace(':', '-')}")  # a plugin's MODULE:FACTORY
+    suffix = "-umpnet" if protocol == UMPNET else ""
+    out = Path(out or f"results/benchmark/{policy.replace(':', '-')}{suffix}")  # a plugin's MODULE:FACTORY
     record, record_episodes = recording_request(out, video, record, record_episodes)
     env_kwargs = {"camera_resolution": list(camera_resolution)} if camera_resolution else {}
-    tasks = shard_tasks(episode_tasks(split_cats, categories, per_cat), shard)
     entry.check_checkpoint(policy, checkpoint)  # before the folder is touched or an env built: no config left
+    replays: dict = {}
+    if protocol == UMPNET:
+        fits, refused, held = replay_episodes(asset_root, categories)
+        replays = {task_key(UMPNET, spec.category, r["index"]): (env_split, spec.to_dict()) for env_split, spec, r in fits}
+        tasks = shard_tasks([(UMPNET, spec.category, r["index"]) for _, spec, r in fits], shard)
+        splits, per_cat = sorted({env_split for env_split, _, _ in fits}), None
+        print(umpnet_coverage(fits, refused, held))
+    else:
+        tasks = shard_tasks(episode_tasks(split_cats, categories, per_cat), shard)
     config = {"policy": policy, "checkpoint": checkpoint, "splits": splits, "categories": categories,
               "episodes_per_category": per_cat, "seed": seed, "shard": shard, "env_kwargs": env_kwargs,
               "asset_root": asset_root, "assets": assets_digest(asset_root, splits),
-              "keypoint_diagnostics": bool(keypoint_diagnostics)}
+              "keypoint_diagnostics": bool(keypoint_diagnostics), "protocol": protocol}
     prepare_folder(out, config, GUARDED, shard=shard, log=LOG)
     log = JsonlLog(out / LOG, config_digest(config, GUARDED))  # each record pins the configuration
     done = log.keys()
     todo = [t for t in tasks if task_key(*t) not in done]
     where = " on Ray" if executor == "ray" else ""
-    print(f"{policy}: {len(tasks)} episodes ({per_cat} per category, {', '.join(splits)}), "
+    what = "UMPNet's official episodes" if protocol == UMPNET else f"{per_cat} per category, {', '.join(splits)}"
+    print(f"{policy}: {len(tasks)} episodes ({what}), "
           f"{len(tasks) - len(todo)} already done, {len(todo)} to run, {workers} worker(s){where} -> {out}")
     # absolute paths: a Ray worker need not share this process's working directory
     worker = EpisodeWorker(policy, entry, checkpoint, seed, {**env_kwargs, "asset_root": asset_root},
                            None if record is None else str(Path(record).resolve()), record_episodes,
-                           keypoint_diagnostics)
+                           keypoint_diagnostics, replays)
     t0 = time.perf_counter()
     with log:
         for result in run_tasks(worker, todo, workers, "ep",
@@ -268,9 +294,25 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     others = len(log.keys() - asked)
     if others:
         print(f"{out} also holds {others} episodes outside this command's request; the summary leaves them out")
-    rows = write_summary(out, f"{policy} ({', '.join(splits)})", asked)
+    rows = write_summary(out, f"{policy} ({what if protocol == UMPNET else ', '.join(splits)})", asked)
     print((out / "summary.md").read_text())
     return rows
+
+
+def umpnet_coverage(fits: list, refused: list, held: dict[str, tuple[int, int]]) -> str:
+    """One line: how many of UMPNet's official episodes run here, per category, and how many are skipped and why."""
+    total = sum(t for _, t in held.values())
+    runs: dict[str, int] = {}
+    for _, spec, _ in fits:
+        runs[spec.category] = runs.get(spec.category, 0) + 1
+    reasons: dict[str, int] = {}
+    for record, _ in refused:
+        reasons[record["category"]] = reasons.get(record["category"], 0) + 1
+    absent = total - sum(h for h, _ in held.values())
+    return (f"umpnet protocol: {len(fits)} of {total} official episodes run here ("
+            + ", ".join(f"{c} {n}/{held[c][1]}" for c, n in sorted(runs.items(), key=lambda x: -x[1]))
+            + f"); skipped: {absent} whose object the tree lacks, {len(refused)} whose object differs from UMPNet's "
+            + "copy (" + ", ".join(f"{c} {n}" for c, n in sorted(reasons.items())) + ")")
 
 
 def recording_request(out: Path, video: int, record: str | Path | None,
@@ -331,8 +373,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "test_unseen, the paper's 19 categories; val_novel: the novel categories to tune on)")
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
     p.add_argument("--episodes-per-category", type=count(high=10**4), help="episodes per category (overrides --protocol)")
-    p.add_argument("--protocol", default="quick", choices=sorted(PROTOCOL_EPISODES),
-                   help="quick = 10 episodes per category, full = the paper's 100 (default: %(default)s)")
+    p.add_argument("--protocol", default="quick", choices=PROTOCOLS,
+                   help="quick = 10 episodes per category, full = the paper's 100, umpnet = UMPNet's 2,200 official "
+                        "test episodes on the objects of --asset-root (default: %(default)s)")
     p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
     add_executor_arguments(p)
     p.add_argument("--shard", type=parse_shard, help="run only shard i of n (i/n), for job arrays")

@@ -9,6 +9,7 @@ import pickle
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from articulated_goal.envs import umpnet_episodes as U
@@ -139,3 +140,60 @@ def test_shared_objects_map_by_limits_and_a_mismatch_is_refused():
     pot = next(r for r in covered if r["category"] == "KitchenPot")
     with pytest.raises(ValueError, match=f"KitchenPot/{pot['index']} \\(instance {pot['instance']}\\)"):
         U.recorded_joint(pot, urdf(pot))  # this copy's lid slides another range than UMPNet's
+
+
+def test_the_yaw_is_recovered_from_the_base_orientation():
+    from scipy.spatial.transform import Rotation
+
+    canonical = (np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4))  # w, x, y, z: the loader's default
+    for yaw in (-0.7, 0.0, 0.3, 0.785):
+        quat = (Rotation.from_euler("z", yaw) * Rotation.from_quat([0, 0, canonical[3], canonical[0]])).as_quat()
+        assert U.record_yaw({"base_orientation": list(quat)}, canonical, "x") == pytest.approx(yaw, abs=1e-6)
+    outside = (Rotation.from_euler("z", 1.2) * Rotation.from_quat([0, 0, canonical[3], canonical[0]])).as_quat()
+    with pytest.raises(ValueError, match="Box/1: .*turned by 68.8° about z .*UMPNet's canonical orientation"):
+        U.record_yaw({"base_orientation": list(outside)}, canonical, "Box/1")
+    tilted = (Rotation.from_euler("x", 0.5) * Rotation.from_quat([0, 0, canonical[3], canonical[0]])).as_quat()
+    with pytest.raises(ValueError, match="28.6° about a level axis"):
+        U.record_yaw({"base_orientation": list(tilted)}, canonical, "Box/2")
+
+
+def test_coverage_counts_the_instances_a_tree_holds(tmp_path):
+    (tmp_path / "Box" / "102456").mkdir(parents=True)
+    (tmp_path / "Box" / "102456" / "mobility.urdf").write_text("<robot/>")
+    counts = U.coverage(U.shipped_episodes(), tmp_path)
+    assert counts["Box"] == (sum(r["instance"] == "102456" for r in U.shipped_episodes() if r["category"] == "Box"),
+                             100)
+    assert counts["Microwave"] == (0, 100) and sum(t for _, t in counts.values()) == 2200
+
+
+def test_the_protocol_needs_objects_and_says_where_to_get_them():
+    from articulated_goal.eval.run_benchmark import run_benchmark
+    with pytest.raises(ValueError, match="^the umpnet protocol .*--asset-root DIR.*sapien.ucsd.edu"):
+        run_benchmark("oracle", protocol="umpnet")
+
+
+@pytest.mark.slow
+@needs_shared
+def test_an_official_episode_replays_its_joint_values_in_the_env(tmp_path):
+    import gymnasium as gym
+
+    import articulated_goal.envs  # noqa: F401
+    from articulated_goal.eval.run_benchmark import run_benchmark
+
+    fits, refused, held = U.replay_episodes(SHARED, ["Window"])
+    assert held["Window"] == (12, 100) and len(fits) + len(refused) == 12
+    split, spec, record = fits[0]
+    env = gym.make("ArticulatedGoal-v0", split=split, asset_root=str(SHARED), privileged=True,
+                   camera_resolution=(160, 120), num_points=512)
+    try:
+        obs, _ = env.reset(seed=0, options={"episode": spec})
+        j = int(obs["target_joint"])
+        assert obs["qpos"][j] == pytest.approx(record["start"], abs=1e-4)  # cur_val
+        assert obs["goal_qpos"][j] == pytest.approx(record["goal"], abs=1e-4)  # init_val
+    finally:
+        env.close()
+    rows = run_benchmark("oracle", protocol="umpnet", asset_root=str(SHARED), categories=["Window"],
+                         out=tmp_path / "run")
+    keys = [json.loads(line)["key"] for line in (tmp_path / "run" / "episodes.jsonl").read_text().splitlines()]
+    assert sorted(keys) == sorted(f"umpnet/Window/{r['index']}" for _, _, r in fits)
+    assert rows[0]["category"] == "Window" and rows[0]["episodes"] == len(fits)
