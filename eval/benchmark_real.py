@@ -3,6 +3,7 @@ benchmark-real``), with their tables.
 
     articulated-goal-benchmark-real --asset-root DIR                          # every policy and detector, both splits
     articulated-goal-benchmark-real --asset-root DIR --episodes-per-category 3 --policies oracle,keypoint
+    articulated-goal-benchmark-real --asset-root DIR --umpnet            # also UMPNet's official test episodes
 
 The tree is the env's ``asset_root`` (README, "How do I… use real PartNet-Mobility objects?"); a missing tree is skipped with a
 message, not an error, so the target runs anywhere. Each step is one of the suite's own commands, run as a
@@ -45,11 +46,11 @@ def perception_folder(out: Path, split: str, detector: str) -> Path:
     return out / "perception" / split / (detector if detector == "oracle" else f"{detector}-nomask")
 
 
-def manipulation_table(out: Path, policies: list[str], per_category: int) -> list[str]:
+def manipulation_table(out: Path, policies: list[str], per_category: int | None) -> list[str]:
     """Success (successes/episodes per category) and normalized distance per category, policies as rows, of
-    episodes ``0..per_category-1`` (a folder may hold more)."""
-    runs = {p: [r for r in read_episodes(out / p) if r["index"] < per_category] for p in policies
-            if (out / p / "episodes.jsonl").exists()}
+    episodes ``0..per_category-1`` (a folder may hold more; None: all of them)."""
+    runs = {p: [r for r in read_episodes(out / p) if per_category is None or r["index"] < per_category]
+            for p in policies if (out / p / "episodes.jsonl").exists()}
     if not runs:
         return []
     cats = list(dict.fromkeys(r["category"] for rows in runs.values() for r in rows))
@@ -116,6 +117,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=positive_int, default=2, help="worker processes per step (default: 2)")
     p.add_argument("--policies", type=parse_list, default=list(POLICIES), help="comma-separated (default: all)")
     p.add_argument("--detectors", type=parse_list, default=list(DETECTORS), help="comma-separated (default: all)")
+    p.add_argument("--umpnet", action="store_true",
+                   help="also run every policy on UMPNet's official test episodes whose objects the tree holds "
+                        "(the benchmark's --protocol umpnet), into OUT/umpnet")
     p.add_argument("--data", default="data/perception/real", help="sequence folders, DATA/<split> (default: "
                                                                    "%(default)s)")
     p.add_argument("--out", default="results/benchmark-real", help="results folder (default: %(default)s)")
@@ -139,8 +143,14 @@ def main(argv: list[str] | None = None) -> int:
         run([str(EVAL / "run_benchmark.py"), "--policy", policy, "--asset-root", args.asset_root,
              "--episodes-per-category", str(args.episodes_per_category), "--workers", workers,
              "--out", str(out / policy)])
+        if args.umpnet:
+            run([str(EVAL / "run_benchmark.py"), "--policy", policy, "--asset-root", args.asset_root,
+                 "--protocol", "umpnet", "--workers", workers, "--out", str(out / "umpnet" / policy)])
     lines = ["# Real PartNet-Mobility objects", "", f"Assets: {args.asset_root}", "", "## Manipulation", "",
-             *manipulation_table(out, args.policies, args.episodes_per_category), "## Perception (no mask)", "",
+             *manipulation_table(out, args.policies, args.episodes_per_category),
+             *(["## Manipulation, UMPNet's official test episodes", "",
+                *manipulation_table(out / "umpnet", args.policies, None)] if args.umpnet else []),
+             "## Perception (no mask)", "",
              *(line for split in splits for line in perception_table(out, split, args.detectors))]
     (out / "tables.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -100,13 +100,6 @@ MIN_REGION_POINTS = 25
 # (at most 12-22 points at 1 cm, 6-8 at 1.5 cm), so MIN_REGION_POINTS at the finest distance, falling as that
 # square to no fewer than SMALL_PART_POINTS.
 SMALL_PART_POINTS = 12
-
-
-def min_region_points(distance: float, small: bool) -> int:
-    """The points a differing region needs at a fine ``distance``, for a ``small`` part or not."""
-    if not small:
-        return MIN_REGION_POINTS
-    return max(SMALL_PART_POINTS, int(np.ceil(MIN_REGION_POINTS * (min(FINE_DISTANCES) / distance) ** 2)))
 COUNTERPART_NEIGHBOURS = 2  # points of a cloud that stand for each point of the other cloud's region (_counterpart)
 SUCTION_RADIUS = 0.08  # m around the keypoint in which a point on the differing part is preferred to the nearest
 COMPONENT_RADIUS = 0.03  # m: differing points this close belong to one region (moving_points)
@@ -284,6 +277,13 @@ class Differences:
         return min(self.current.sum(), self.goal.sum()) >= self.least
 
 
+def min_region_points(distance: float, small: bool) -> int:
+    """The points a differing region needs at a fine ``distance``, for a ``small`` part or not."""
+    if not small:
+        return MIN_REGION_POINTS
+    return max(SMALL_PART_POINTS, int(np.ceil(MIN_REGION_POINTS * (min(FINE_DISTANCES) / distance) ** 2)))
+
+
 def _counterpart(points: np.ndarray, region: np.ndarray, other: np.ndarray, least: int) -> np.ndarray:
     """``region`` of ``points``, or, when it has fewer than ``least`` points and the other cloud's region ``other``
     has not, the points nearest to ``other``'s (each one's ``COUNTERPART_NEIGHBOURS`` nearest): a part moved
@@ -309,14 +309,12 @@ def at_scale(cloud: np.ndarray, goal: np.ndarray, coarsest: float, levels: tuple
     """The clouds' :class:`Differences` at the coarsest of ``levels`` not above ``coarsest`` at which they are
     reliable, else at ``coarsest``: the distance follows how far the part still has to move (a button pressed
     2.5 cm differs at 2 cm, a flap near its goal at 1.5 cm), not a fixed size."""
-    for distance in levels:
-        if distance <= coarsest:
-            diff = Differences.of(cloud, goal, distance, small)
-            if diff.reliable:
-                return diff
-            if distance == coarsest:
-                unreliable = diff
-    return unreliable
+    tried = []
+    for distance in (d for d in levels if d <= coarsest):
+        tried.append(Differences.of(cloud, goal, distance, small))
+        if tried[-1].reliable:
+            return tried[-1]
+    return tried[0] if tried else Differences.of(cloud, goal, coarsest, small)
 
 
 class KeypointPlusPolicy:
