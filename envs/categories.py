@@ -40,7 +40,7 @@ UMPNET_STEP_BUDGET: dict[str, int] = {
     "Toilet": 7, "Window": 6, "StorageFurniture": 9, "Kettle": 3,
     "Box": 10, "Phone": 12, "Dishwasher": 10, "Safe": 10, "Oven": 9, "WashingMachine": 9, "Table": 7,
     "KitchenPot": 3, "Door": 10,
-    "Switch": 7, "Bucket": 13,
+    "Switch": 7, "Bucket": 13, "Toy": 10,
 }
 # Categories UMPNet has no budget for (every novel one but Switch and Bucket) get UMPNet's median budget, 9 direction
 # steps (the median of the 21 budgets above).

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from articulated_goal.common.jobs import write_atomic
+from articulated_goal.envs.categories import TRAIN_CATEGORIES
 from articulated_goal.envs.cli import command_parser
 from articulated_goal.envs.episodes import EpisodeSpec
 
@@ -37,9 +38,12 @@ UMPNET_SOURCE = {
     "repository": "https://github.com/real-stanford/umpnet",
     "commit": "dbfb831ff3b268cfa739a107c75a67f90e8e6619",
     "path": "test_data/manipulation/<Category>/test/<i>.pkl",
-    "license": "MIT License, Copyright (c) 2022 Columbia Artificial Intelligence and Robotics Lab",
+    "license": "MIT License, Copyright (c) 2022 Columbia Artificial Intelligence and Robotics Lab "
+               "(articulated_goal_data/UMPNET_LICENSE, the whole text)",
 }
-SHIPPED_RECORDS = "umpnet_manipulation_test.jsonl"  # package data of articulated_goal_data
+SHIPPED_RECORDS = "umpnet_manipulation_test.jsonl"  # package data of articulated_goal_data, beside UMPNET_LICENSE
+# UMPNet's train categories (its split-full.json): the paper's ten and Switch and Toy; the other ten are its test ones.
+UMPNET_TRAIN_CATEGORIES = (*TRAIN_CATEGORIES, "Switch", "Toy")
 MAX_PICKLE_BYTES = 1 << 20  # an episode pickle is under 1 KB; a larger file is not one
 YAW_RANGE = np.deg2rad(45.0)  # UMPNet's yaw: uniform in ±45° about z (sim.py)
 YAW_TOLERANCE = np.deg2rad(0.1)  # rad: what float32 quaternions leave of a yaw outside it, or of a tilt
@@ -71,6 +75,11 @@ class EpisodeUnpickler(pickle.Unpickler):
             from numpy.core import multiarray
         return {"_reconstruct": multiarray._reconstruct, "scalar": multiarray.scalar, "ndarray": np.ndarray,
                 "dtype": np.dtype}[name]
+
+
+def umpnet_group(category: str) -> str:
+    """``"train"`` or ``"test"``: the group UMPNet's split puts ``category`` in (its tables' two columns)."""
+    return "train" if category in UMPNET_TRAIN_CATEGORIES else "test"
 
 
 def read_scene_state(path: str | Path) -> dict:

@@ -53,7 +53,7 @@ from articulated_goal.envs.cli import (
     parse_resolution, parse_shard, positive_int)
 from articulated_goal.envs.episodes import EpisodeSpec, benchmark_seed
 from articulated_goal.envs.observability import reset_observable
-from articulated_goal.envs.umpnet_episodes import replay_episodes, shipped_episodes
+from articulated_goal.envs.umpnet_episodes import replay_episodes, shipped_episodes, umpnet_group
 from articulated_goal.eval.keypoint_diagnostics import EpisodeDiagnostics
 from articulated_goal.eval.registry import (
     CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry)
@@ -201,6 +201,8 @@ class EpisodeWorker(Worker):
                 "max_steps": info["max_steps"], "attached_steps": attached, "on_target_steps": on_target,
                 "trajectory": trajectory, "per_step": per_step, "wall_s": time.perf_counter() - t0,
                 "spec": spec.to_dict(), "unobservable_draws": dropped}
+        if replay is not None:
+            record["group"] = umpnet_group(category)  # UMPNet's split decides the train / test columns
         if diagnostics is not None:
             record["keypoint_diagnostics"] = diagnostics.summary()
         return record

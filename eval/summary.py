@@ -113,7 +113,7 @@ def summarize(records: list[dict]) -> list[dict]:
         nd = [float(r["normalized_distance"]) for r in eps]
         ndp = [float(r["normalized_distance_paper"]) for r in eps]
         rows.append({
-            "category": cat, "group": category_group(cat), "episodes": len(eps),
+            "category": cat, "group": eps[0].get("group", category_group(cat)), "episodes": len(eps),
             "success_rate": float(np.mean(succ)), "success_ci": wilson_interval(sum(succ), len(succ)),
             "success_rate_paper": float(np.mean([bool(r["success_paper"]) for r in eps])),
             "normalized_distance": float(np.mean(nd)), "normalized_distance_ci": bootstrap_interval(nd),

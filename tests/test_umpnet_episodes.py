@@ -1,6 +1,6 @@
 """UMPNet's official test episodes: the safe reader, the converter, the shipped records, PyBullet's joint order and
-the coverage of a tree (envs/umpnet_episodes.py). tests/data holds two of UMPNet's pickles (MIT licence,
-real-stanford/umpnet at the commit of ``UMPNET_SOURCE``)."""
+the coverage of a tree (envs/umpnet_episodes.py). tests/data holds two of UMPNet's pickles (real-stanford/umpnet at
+the commit of ``UMPNET_SOURCE``; MIT licence, tests/data/UMPNET_LICENSE)."""
 from __future__ import annotations
 
 import json
@@ -96,6 +96,12 @@ def test_the_shipped_records_are_all_2200_official_episodes():
     assert len(by_category) == 22 and {"Bucket", "Switch", "Toy"} <= set(by_category)
     assert all(sorted(v) == list(range(100)) for v in by_category.values())
     assert U.UMPNET_SOURCE["commit"] and "MIT" in U.UMPNET_SOURCE["license"]
+    from importlib import resources
+    licence = (resources.files("articulated_goal_data") / "UMPNET_LICENSE").read_text()
+    assert licence.startswith("MIT License") and "Columbia Artificial Intelligence and Robotics Lab" in licence
+    # UMPNet's split: Switch and Toy are train categories there, Bucket a test one
+    assert [U.umpnet_group(c) for c in ("Microwave", "Switch", "Toy", "Bucket", "Box")] == \
+        ["train", "train", "train", "test", "test"]
 
 
 def test_pybullet_numbers_joints_depth_first_in_file_order(tmp_path):
