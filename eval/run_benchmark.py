@@ -260,11 +260,15 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     env_kwargs = {"camera_resolution": list(camera_resolution)} if camera_resolution else {}
     entry.check_checkpoint(policy, checkpoint)  # before the folder is touched or an env built: no config left
     replays: dict = {}
+    coverage = None  # the umpnet protocol's: recorded in config.json
     if protocol == UMPNET:
         fits, refused, held = replay_episodes(asset_root, categories)
         replays = {task_key(UMPNET, spec.category, r["index"]): (env_split, spec.to_dict()) for env_split, spec, r in fits}
         tasks = shard_tasks([(UMPNET, spec.category, r["index"]) for _, spec, r in fits], shard)
         splits, per_cat = sorted({env_split for env_split, _, _ in fits}), None
+        coverage = {"run": len(fits), "official": sum(t for _, t in held.values()),
+                    "held": {c: h for c, (h, _) in held.items() if h},
+                    "refused": {task_key(UMPNET, r["category"], r["index"]): why for r, why in refused}}
         print(umpnet_coverage(fits, refused, held))
     else:
         tasks = shard_tasks(episode_tasks(split_cats, categories, per_cat), shard)
@@ -272,6 +276,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
               "episodes_per_category": per_cat, "seed": seed, "shard": shard, "env_kwargs": env_kwargs,
               "asset_root": asset_root, "assets": assets_digest(asset_root, splits),
               "keypoint_diagnostics": bool(keypoint_diagnostics), "protocol": protocol}
+    if coverage is not None:
+        config["umpnet_coverage"] = coverage
     prepare_folder(out, config, GUARDED, shard=shard, log=LOG)
     log = JsonlLog(out / LOG, config_digest(config, GUARDED))  # each record pins the configuration
     done = log.keys()

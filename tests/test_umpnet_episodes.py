@@ -203,3 +203,6 @@ def test_an_official_episode_replays_its_joint_values_in_the_env(tmp_path):
     keys = [json.loads(line)["key"] for line in (tmp_path / "run" / "episodes.jsonl").read_text().splitlines()]
     assert sorted(keys) == sorted(f"umpnet/Window/{r['index']}" for _, _, r in fits)
     assert rows[0]["category"] == "Window" and rows[0]["episodes"] == len(fits)
+    coverage = json.loads((tmp_path / "run" / "config.json").read_text())["umpnet_coverage"]
+    assert coverage["run"] == len(fits) and coverage["official"] == 100 and coverage["held"] == {"Window": 12}
+    assert len(coverage["refused"]) == len(refused)
