@@ -1,6 +1,6 @@
 """UMPNet's official test episodes: the safe reader, the converter, the shipped records, PyBullet's joint order and
-the coverage of a tree (envs/umpnet_episodes.py). tests/data holds two of UMPNet's pickles (real-stanford/umpnet at
-the commit of ``UMPNET_SOURCE``; MIT licence, tests/data/UMPNET_LICENSE)."""
+the coverage of a tree (envs/umpnet_episodes.py). tests/umpnet_pickles holds two of UMPNet's pickles
+(real-stanford/umpnet at the commit of ``UMPNET_SOURCE``; MIT licence, tests/umpnet_pickles/UMPNET_LICENSE)."""
 from __future__ import annotations
 
 import json
@@ -14,7 +14,7 @@ import pytest
 
 from articulated_goal.envs import umpnet_episodes as U
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parent / "umpnet_pickles"
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "partnet_mobility"
 needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason="needs ../shared/partnet_mobility")
 
