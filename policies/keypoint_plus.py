@@ -100,6 +100,7 @@ MIN_REGION_POINTS = 25
 # (at most 12-22 points at 1 cm, 6-8 at 1.5 cm), so MIN_REGION_POINTS at the finest distance, falling as that
 # square to no fewer than SMALL_PART_POINTS.
 SMALL_PART_POINTS = 12
+SMALL_FINEST_POINTS = 15  # a small part's floor at the finest distance, within its noise regions' 12-22
 COUNTERPART_NEIGHBOURS = 2  # points of a cloud that stand for each point of the other cloud's region (_counterpart)
 SUCTION_RADIUS = 0.08  # m around the keypoint in which a point on the differing part is preferred to the nearest
 COMPONENT_RADIUS = 0.03  # m: differing points this close belong to one region (moving_points)
@@ -281,7 +282,7 @@ def min_region_points(distance: float, small: bool) -> int:
     """The points a differing region needs at a fine ``distance``, for a ``small`` part or not."""
     if not small:
         return MIN_REGION_POINTS
-    return max(SMALL_PART_POINTS, int(np.ceil(MIN_REGION_POINTS * (min(FINE_DISTANCES) / distance) ** 2)))
+    return max(SMALL_PART_POINTS, int(np.ceil(SMALL_FINEST_POINTS * (min(FINE_DISTANCES) / distance) ** 2)))
 
 
 def _counterpart(points: np.ndarray, region: np.ndarray, other: np.ndarray, least: int) -> np.ndarray:
