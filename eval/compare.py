@@ -2,29 +2,73 @@
 
     articulated-goal-compare results/benchmark/oracle results/benchmark/keypoint --out results/comparison
 
-Rows are policies, columns categories (train categories, their mean, test categories, their mean, novel categories,
-their mean); one block for
-strict success rate, one for strict normalized distance, one for the paper-rule normalized distance.
+Rows are runs, one per folder (labelled by the folder's name, or ``--label``, with the policy beside it when they
+differ), columns categories (train categories, their mean, test categories, their mean, novel categories, their
+mean); one block for strict success rate, one for strict normalized distance, one for the paper-rule normalized
+distance. Runs of different episode sets, asset trees or env settings are compared all the same, with a warning
+that names what differs.
 """
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
-from articulated_goal.envs.cli import command_parser
-from articulated_goal.eval.summary import GROUPS, read_episodes, run_policy, summarize
+from articulated_goal.common.jobs import read_config
+from articulated_goal.envs.cli import command_parser, parse_list
+from articulated_goal.eval.summary import GROUPS, episode_key, read_episodes, run_policy, summarize
 
 METRICS = (("success_rate", "Success rate ↑"), ("normalized_distance", "Normalized distance ↓"),
            ("normalized_distance_paper", "Normalized distance, paper rule ↓"))
 
 
-def compare(folders: list[str], out: str) -> Path:
+def run_labels(folders: list[str], labels: list[str] | None = None) -> list[str]:
+    """One row label per run folder: ``labels`` if given (one each), else the folder's name, with its parent's
+    name before it where two folders share a name; ``SystemExit`` for a label given twice or a wrong count."""
+    if labels is not None:
+        if len(labels) != len(folders) or len(set(labels)) != len(labels):
+            raise SystemExit(f"error: --label needs one distinct label per run folder ({len(folders)}), got {labels}")
+        bases = names = list(labels)
+    else:
+        paths = [Path(f).resolve() for f in folders]
+        bases = [p.name for p in paths]
+        names = [f"{p.parent.name}/{p.name}" if bases.count(p.name) > 1 else p.name for p in paths]
+    policies = [run_policy(folder) for folder in folders]
+    return [name if policy == base else f"{name} ({policy})" for name, base, policy in zip(names, bases, policies)]
+
+
+def differences(folders: list[str], labels: list[str]) -> list[str]:
+    """Warnings, one per way the runs differ that makes their rows unlike: the episodes they hold, the asset tree,
+    the env settings (camera resolution) of their ``config.json``."""
+    configs = {}
+    for folder, label in zip(folders, labels):
+        path = Path(folder) / "config.json"
+        configs[label] = read_config(path) if path.is_file() else {}
+    warnings = []
+    for key, what in (("asset_root", "asset trees"), ("env_kwargs", "env settings"), ("protocol", "protocols")):
+        seen = {label: c.get(key) for label, c in configs.items()}
+        if len({json.dumps(v, sort_keys=True) for v in seen.values()}) > 1:
+            warnings.append(f"warning: the runs differ in {what}: "
+                            + "; ".join(f"{label}: {value}" for label, value in seen.items()))
+    keys = {label: {episode_key(r) for r in read_episodes(folder)} for folder, label in zip(folders, labels)}
+    common = set.intersection(*keys.values())
+    if any(k != common for k in keys.values()):
+        warnings.append("warning: the runs hold different episodes (" + ", ".join(
+            f"{label} {len(k)}" for label, k in keys.items()) + f", {len(common)} in all of them): their rows are "
+            "of unlike episode sets")
+    return warnings
+
+
+def compare(folders: list[str], out: str, labels: list[str] | None = None) -> Path:
+    labels = run_labels(folders, labels)
     runs = {}
-    for folder in folders:
+    for folder, label in zip(folders, labels):
         rows = summarize(read_episodes(folder))
         if not rows:
             raise SystemExit(f"{folder}: no episodes.jsonl records")
-        runs[run_policy(folder)] = {r["category"]: r for r in rows}
+        runs[label] = {r["category"]: r for r in rows}
+    for warning in differences(folders, labels):
+        print(warning)
     present = set().union(*(set(v) for v in runs.values()))
     groups = {c: row["group"] for rows in runs.values() for c, row in rows.items()}
     columns = [c for group in GROUPS
@@ -33,18 +77,18 @@ def compare(folders: list[str], out: str) -> Path:
     dest.mkdir(parents=True, exist_ok=True)
     lines, csv_rows = [], []
     for key, title in METRICS:
-        lines += [f"### {title}", "", "| policy | " + " | ".join(columns) + " |",
+        lines += [f"### {title}", "", "| run | " + " | ".join(columns) + " |",
                   "|---" * (len(columns) + 1) + "|"]
         for policy, rows in runs.items():
             values = [rows[c][key] if c in rows else None for c in columns]
             lines.append(f"| {policy} | " + " | ".join("–" if v is None else f"{v:.2f}" for v in values) + " |")
-            csv_rows.append({"metric": key, "policy": policy, **{c: v for c, v in zip(columns, values)}})
+            csv_rows.append({"metric": key, "run": policy, **{c: v for c, v in zip(columns, values)}})
         lines.append("")
     episodes = {p: rows.get("Mean all", {}).get("episodes") for p, rows in runs.items()}
-    lines.append("Episodes per policy: " + ", ".join(f"{p} {n}" for p, n in episodes.items()) + ".")
+    lines.append("Episodes per run: " + ", ".join(f"{p} {n}" for p, n in episodes.items()) + ".")
     (dest / "comparison.md").write_text("\n".join(lines) + "\n")
     with open(dest / "comparison.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=["metric", "policy", *columns])
+        writer = csv.DictWriter(f, fieldnames=["metric", "run", *columns])
         writer.writeheader()
         writer.writerows(csv_rows)
     _bar_chart(runs, columns, dest / "comparison.png")
@@ -84,8 +128,10 @@ def main(argv: list[str] | None = None) -> None:
     parser = command_parser(__doc__, "articulated-goal-compare")
     parser.add_argument("runs", nargs="+", help="run folders written by eval/run_benchmark.py")
     parser.add_argument("--out", default="results/comparison", help="output folder (default: %(default)s)")
+    parser.add_argument("--label", type=parse_list, help="comma-separated row labels, one per run folder (default: "
+                                                         "the folders' names)")
     args = parser.parse_args(argv)
-    compare(args.runs, args.out)
+    compare(args.runs, args.out, args.label)
 
 
 if __name__ == "__main__":
