@@ -8,9 +8,16 @@ neither torch nor the policies.
 """
 from __future__ import annotations
 
+from importlib import metadata
+
 from articulated_goal.envs import ENV_ID  # registers the env
 
-__all__ = ["ENV_ID", "RecordEpisode", "register_policy", "run_benchmark"]
+try:
+    __version__ = metadata.version("articulated-goal")
+except metadata.PackageNotFoundError:  # imported from a checkout that was never installed
+    __version__ = "0+unknown"
+
+__all__ = ["ENV_ID", "RecordEpisode", "__version__", "register_policy", "run_benchmark"]
 _API = {"run_benchmark": "articulated_goal.eval.run_benchmark", "register_policy": "articulated_goal.eval.registry",
         "RecordEpisode": "articulated_goal.envs.recording"}
 
@@ -20,3 +27,8 @@ def __getattr__(name: str):
         import importlib
         return getattr(importlib.import_module(_API[name]), name)
     raise AttributeError(f"module 'articulated_goal' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    """The public API (the lazily loaded names too) beside the module's own names."""
+    return sorted(set(globals()) | set(__all__))

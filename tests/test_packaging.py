@@ -79,6 +79,19 @@ def test_the_wheel_adds_only_the_namespace(tmp_path):
     assert tops == TOP_LEVEL, tops
     assert any(n.endswith("articulated_goal/envs/shaders/depth_segmentation/gbuffer.frag") for n in names)
     assert any(n.endswith("articulated_goal_data/checkpoints/transporter_cpu.pt") for n in names)
+    assert any(n.endswith("articulated_goal_data/umpnet_manipulation_test.jsonl") for n in names)
+    assert any(n.endswith(".dist-info/licenses/LICENSE") or n.endswith(".dist-info/LICENSE") for n in names)
+
+
+def test_the_version_and_the_public_api_are_visible():
+    import configparser
+
+    import articulated_goal
+    version = configparser.ConfigParser()
+    version.read(ROOT / "setup.cfg")
+    assert articulated_goal.__version__ == version["metadata"]["version"]
+    assert {"run_benchmark", "register_policy", "RecordEpisode", "__version__"} <= set(dir(articulated_goal))
+    assert (ROOT / "LICENSE").read_text().startswith("MIT License")
 
 
 @pytest.mark.slow
