@@ -9,8 +9,8 @@ observable, and draws the next one (:func:`reset_observable`).
 The measure is taken on the full-resolution fused renders of the goal and start states (the clouds the observations
 are sampled from, so sampling plays no part): both are thinned to one point per ``VOXEL`` cube, and a point of one
 render *differs* when the other render has no point within ``TOLERANCE``. Rendering is deterministic and noise-free,
-so identical geometry differs nowhere; a faceted round part turned about its axis moves its surface by less than a
-millimetre per facet, far inside the tolerance. The differing area is the number of differing voxels of both renders
+so identical geometry differs nowhere; a faceted round part of radius r and n sides turned about its axis moves its
+surface by at most r(1 − cos(π/n)), under a millimetre for 24 sides and 10 cm, far inside the tolerance. The differing area is the number of differing voxels of both renders
 times a voxel's face; a goal is observable when it reaches ``MIN_DIFFERING_AREA``.
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import cKDTree
 
-VOXEL = 0.005  # m: one point per 5 mm cube of each render (a 640x480 render's points lie 1-3 mm apart at 1 m)
+VOXEL = 0.005  # m: one point per 5 mm cube of each render, so the count measures area, not pixel density
 TOLERANCE = 0.01  # m: a point differs when the other render has none this close (2 voxels)
 MIN_DIFFERING_AREA = 5e-4  # m²: 20 voxels of 5 mm, a 2.2 cm square seen changed in the two renders together
 MAX_DRAWS = 50  # episode draws before a category is declared to have no observable goal

@@ -217,6 +217,16 @@ class ArticulatedScene:
             self.scene.step()
 
 
+def read_joints(instance: AssetInstance) -> tuple[np.ndarray, list[int], list[str]]:
+    """An instance's joint limits (J, 2), movable joints and active joints' names, read by loading it into a scratch
+    scene (at the instance's scale: prismatic limits scaled as its geometry is)."""
+    scratch = ArticulatedScene(lights=False)
+    obj = scratch.load(instance, 0.0)
+    joints = (obj.limits.copy(), list(obj.movable_joints), [j.name for j in obj.articulation.get_active_joints()])
+    scratch.unload()
+    return joints
+
+
 def _drop_textures(builder, meshes: tuple[Path, ...]) -> None:
     """Load the visual meshes in ``meshes`` untextured, in a plain colour: SAPIEN reads a mesh's textures when it
     first renders it and raises inside ``take_picture`` for one that does not exist."""

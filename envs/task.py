@@ -24,7 +24,7 @@ from articulated_goal.envs.episodes import (
     EpisodeSpec, benchmark_seed, check_spec_joints, sample_joint_values, sample_yaw)
 from articulated_goal.envs.metrics import EpisodeProgress
 from articulated_goal.envs.observability import GoalDifference, goal_difference
-from articulated_goal.envs.scene import ArticulatedScene, LoadedObject
+from articulated_goal.envs.scene import ArticulatedScene, LoadedObject, read_joints
 from articulated_goal.envs.suction import ATTACH_RADIUS, MAX_DISPLACEMENT, SuctionGripper, clip_displacement
 
 MAX_JOINTS = 64  # privileged qpos vectors are zero-padded to this length
@@ -100,7 +100,7 @@ class ArticulatedGoalTask:
         self.gripper = SuctionGripper(self.world.scene)
 
         self.episode: EpisodeState | None = None
-        self._joint_cache: dict[tuple[str, str], tuple[np.ndarray, list[int], list[str]]] = {}
+        self._joint_cache: dict[tuple[str, str], tuple[np.ndarray, list[int]]] = {}
 
     # ------------------------------------------------------------------ episodes
     def sample_episode_spec(self, rng: np.random.Generator, category: str | None = None) -> EpisodeSpec:
@@ -116,23 +116,10 @@ class ArticulatedGoalTask:
 
     def _joint_info(self, instance: AssetInstance) -> tuple[np.ndarray, list[int]]:
         """Joint limits and movable joints of an instance (loaded once into a scratch scene, then cached)."""
-        return self.joint_info(instance)[:2]
-
-    def joint_info(self, instance: AssetInstance) -> tuple[np.ndarray, list[int], list[str]]:
-        """Joint limits (J, 2), movable joints and the active joints' names of an instance (loaded once into a
-        scratch scene, then cached)."""
         key = (instance.category, instance.instance)
         if key not in self._joint_cache:
-            scratch = ArticulatedScene(lights=False)
-            obj = scratch.load(instance, 0.0)
-            self._joint_cache[key] = (obj.limits.copy(), list(obj.movable_joints),
-                                      [j.name for j in obj.articulation.get_active_joints()])
-            scratch.unload()
+            self._joint_cache[key] = read_joints(instance)[:2]
         return self._joint_cache[key]
-
-    def instance(self, category: str, instance_id: str) -> AssetInstance | None:
-        """This env's instance (category, id), or None."""
-        return self._instances_by_key.get((category, str(instance_id)))
 
     def benchmark_episodes(self, category: str, count: int, base_seed: int = 0) -> list[EpisodeSpec]:
         """The fixed benchmark episodes 0..count-1 of (this split, ``category``)."""

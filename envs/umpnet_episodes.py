@@ -23,8 +23,10 @@ import math
 import pickle
 import re
 import xml.etree.ElementTree as ET
+from collections import Counter
 from importlib import resources
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 
@@ -198,12 +200,13 @@ def pybullet_joint_order(urdf: str | Path) -> list[dict]:
     return order
 
 
-def recorded_joint(record: dict, urdf: str | Path) -> str:
-    """The name of the URDF joint an episode record's ``joint`` is, by PyBullet's order; ``ValueError`` naming the
-    episode when that joint is not movable or its limits (prismatic ones times the record's scale) differ from the
-    record's by more than ``LIMIT_TOLERANCE``: another copy of the object, an episode that cannot be replayed."""
+def recorded_joint(record: dict, urdf: str | Path, order: list[dict] | None = None) -> str:
+    """The name of the URDF joint an episode record's ``joint`` is, by PyBullet's order (``order``, the
+    :func:`pybullet_joint_order` of ``urdf``, when it was read already); ``ValueError`` naming the episode when that
+    joint is not movable or its limits (prismatic ones times the record's scale) differ from the record's by more
+    than ``LIMIT_TOLERANCE``: another copy of the object, an episode that cannot be replayed."""
     where = f"UMPNet episode {record['category']}/{record['index']} (instance {record['instance']})"
-    order = pybullet_joint_order(urdf)
+    order = pybullet_joint_order(urdf) if order is None else order
     index = int(record["joint"])
     if index >= len(order):
         raise ValueError(f"{where}: joint {index} does not exist in {urdf} ({len(order)} joints)")
@@ -219,13 +222,27 @@ def recorded_joint(record: dict, urdf: str | Path) -> str:
     return joint["name"]
 
 
-def coverage(records: list[dict], asset_root: str | Path) -> dict[str, tuple[int, int]]:
-    """Per category of ``records``: (episodes whose instance ``asset_root`` holds as ``<Category>/<id>/``, episodes)."""
-    root = Path(asset_root).expanduser()
+def held_instances(asset_root: str | Path) -> dict[tuple[str, str], tuple[str, object]]:
+    """(category, id) -> (split, ``AssetInstance``) of every instance under ``asset_root``, in either layout, with the
+    split of the tree that holds it."""
+    from articulated_goal.envs.assets.loader import list_instances, split_categories
+    from articulated_goal.envs.categories import SPLITS
+
+    held = {}
+    for split in SPLITS:
+        if split_categories(asset_root, split):
+            for inst in list_instances(asset_root, split):
+                held[(inst.category, str(inst.instance))] = (split, inst)
+    return held
+
+
+def coverage(records: list[dict], held: Iterable[tuple[str, str]]) -> dict[str, tuple[int, int]]:
+    """Per category of ``records``: (episodes whose (category, instance) is in ``held``, episodes)."""
+    held = set(held)
     out: dict[str, tuple[int, int]] = {}
     for r in records:
-        held, total = out.get(r["category"], (0, 0))
-        out[r["category"]] = (held + (root / r["category"] / r["instance"] / "mobility.urdf").is_file(), total + 1)
+        count, total = out.get(r["category"], (0, 0))
+        out[r["category"]] = (count + ((r["category"], r["instance"]) in held), total + 1)
     return out
 
 
@@ -246,19 +263,20 @@ def record_yaw(record: dict, orientation: tuple[float, float, float, float], whe
     return float(np.clip(yaw, -YAW_RANGE, YAW_RANGE))
 
 
-def episode_spec(record: dict, instance, names: list[str], limits: np.ndarray, movable: list[int]) -> EpisodeSpec:
+def episode_spec(record: dict, instance, limits: np.ndarray, movable: list[int], names: list[str]) -> EpisodeSpec:
     """The :class:`EpisodeSpec` of an official episode on ``instance`` (an ``AssetInstance`` of its category and
-    id) whose active joints are ``names`` with ``limits`` (J, 2; prismatic ones at the instance's scale, as UMPNet's
-    are) and ``movable`` targets. Every joint the record lists is found by PyBullet's order and checked by its
-    limits; the target starts at ``cur_val`` and ends at ``init_val``, the others stay at ``init_val``, and a joint
+    id) whose active joints have ``limits`` (J, 2; prismatic ones at the instance's scale, as UMPNet's are),
+    ``movable`` targets and ``names`` (``envs.scene.read_joints``). Every joint the record lists is found by
+    PyBullet's order and checked by its limits; the target starts at ``cur_val`` and ends at ``init_val``, the others stay at ``init_val``, and a joint
     UMPNet does not list stays where PyBullet leaves it, at 0 (within its limits). ``ValueError`` naming the
     episode for anything that does not fit: the target refused, limits that differ, a yaw out of range."""
     where = f"UMPNet episode {record['category']}/{record['index']} (instance {record['instance']})"
-    target = recorded_joint(record, instance.urdf)
+    order = pybullet_joint_order(instance.urdf)
+    target = recorded_joint(record, instance.urdf, order)
     values = {}
     for key, joint in record["joints"].items():
         other = recorded_joint({**record, "joint": int(key), "min": joint["min"], "max": joint["max"]},
-                               instance.urdf) if int(key) != record["joint"] else target
+                               instance.urdf, order) if int(key) != record["joint"] else target
         values[other] = joint["value"]
     if target not in names or names.index(target) not in movable:
         raise ValueError(f"{where}: joint {target} is no movable joint of {instance.urdf} here")
@@ -278,31 +296,22 @@ def replay_episodes(asset_root: str | Path, categories: list[str] | None = None
     """The shipped official episodes on the objects under ``asset_root`` (of ``categories``, None: all): the
     (split, spec, record) of each that fits its object, the split being the one of the tree that holds its instance;
     the (record, reason) of each refused; and :func:`coverage` per category."""
-    from articulated_goal.envs.assets.loader import list_instances, split_categories
-    from articulated_goal.envs.categories import SPLITS
-    from articulated_goal.envs.scene import ArticulatedScene
+    from articulated_goal.envs.scene import read_joints
 
     records = [r for r in shipped_episodes() if categories is None or r["category"] in categories]
-    held_by = {}
-    for split in SPLITS:
-        if split_categories(asset_root, split):
-            for inst in list_instances(asset_root, split):
-                held_by[(inst.category, str(inst.instance))] = (split, inst)
-    scene, joints, fits, refused = ArticulatedScene(lights=False), {}, [], []
+    held = held_instances(asset_root)
+    joints, fits, refused = {}, [], []
     for record in records:
-        split, inst = held_by.get((record["category"], record["instance"]), (None, None))
+        split, inst = held.get((record["category"], record["instance"]), (None, None))
         if inst is None:
             continue
         if inst.folder not in joints:
-            obj = scene.load(inst, 0.0)
-            joints[inst.folder] = ([j.name for j in obj.articulation.get_active_joints()], obj.limits.copy(),
-                                   list(obj.movable_joints))
-            scene.unload()
+            joints[inst.folder] = read_joints(inst)
         try:
             fits.append((split, episode_spec(record, inst, *joints[inst.folder]), record))
         except ValueError as exc:
             refused.append((record, str(exc)))
-    return fits, refused, coverage(records, asset_root)
+    return fits, refused, coverage(records, held)
 
 
 def shipped_episodes() -> list[dict]:
@@ -320,9 +329,7 @@ def main(argv: list[str] | None = None) -> None:
         records = convert(args.test_data, args.out)
     except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"error: {exc}") from None
-    counts: dict[str, int] = {}
-    for r in records:
-        counts[r["category"]] = counts.get(r["category"], 0) + 1
+    counts = Counter(r["category"] for r in records)
     print(f"wrote {len(records)} episodes of {len(counts)} categories to {args.out} "
           f"({', '.join(f'{c} {n}' for c, n in sorted(counts.items()))})")
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -219,9 +220,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     summary rows (per category, then the train/test/all means) that ``OUT/summary.md`` tabulates.
 
     ``split``: ``test_seen``, ``test_unseen``, ``test_novel``, ``val_novel``, ``all`` (the three test splits) or
-    ``paper`` (test_seen and test_unseen);
-    ``episodes_per_category`` overrides ``protocol``
-    (quick = 10, full = 100); ``out`` defaults to ``results/benchmark/<policy>`` and resumes an interrupted run of
+    ``paper`` (test_seen and test_unseen); ``episodes_per_category`` overrides ``protocol`` (quick = 10, full =
+    100; umpnet replays UMPNet's official episodes on the objects of ``asset_root``, docs/design.md §3.12); ``out`` defaults to ``results/benchmark/<policy>`` and resumes an interrupted run of
     the same configuration; ``asset_root`` is the env's (a PartNet-Mobility folder, None for the bundled assets);
     ``record`` is a folder for the ``envs.recording`` files (episode arrays and GIF) of every episode, or of the
     first ``record_episodes`` of each category; ``video=N`` is ``record=OUT/videos, record_episodes=N``;
@@ -263,7 +263,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     coverage = None  # the umpnet protocol's: recorded in config.json
     if protocol == UMPNET:
         fits, refused, held = replay_episodes(asset_root, categories)
-        replays = {task_key(UMPNET, spec.category, r["index"]): (env_split, spec.to_dict()) for env_split, spec, r in fits}
+        replays = {task_key(UMPNET, spec.category, r["index"]): (env_split, spec.to_dict())
+                   for env_split, spec, r in fits}
         tasks = shard_tasks([(UMPNET, spec.category, r["index"]) for _, spec, r in fits], shard)
         splits, per_cat = sorted({env_split for env_split, _, _ in fits}), None
         coverage = {"run": len(fits), "official": sum(t for _, t in held.values()),
@@ -310,15 +311,11 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
 def umpnet_coverage(fits: list, refused: list, held: dict[str, tuple[int, int]]) -> str:
     """One line: how many of UMPNet's official episodes run here, per category, and how many are skipped and why."""
     total = sum(t for _, t in held.values())
-    runs: dict[str, int] = {}
-    for _, spec, _ in fits:
-        runs[spec.category] = runs.get(spec.category, 0) + 1
-    reasons: dict[str, int] = {}
-    for record, _ in refused:
-        reasons[record["category"]] = reasons.get(record["category"], 0) + 1
+    runs = Counter(spec.category for _, spec, _ in fits)
+    reasons = Counter(record["category"] for record, _ in refused)
     absent = total - sum(h for h, _ in held.values())
     return (f"umpnet protocol: {len(fits)} of {total} official episodes run here ("
-            + ", ".join(f"{c} {n}/{held[c][1]}" for c, n in sorted(runs.items(), key=lambda x: -x[1]))
+            + ", ".join(f"{c} {n}/{held[c][1]}" for c, n in runs.most_common())
             + f"); skipped: {absent} whose object the tree lacks, {len(refused)} whose object differs from UMPNet's "
             + "copy (" + ", ".join(f"{c} {n}" for c, n in sorted(reasons.items())) + ")")
 

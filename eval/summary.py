@@ -99,8 +99,9 @@ def unique_episodes(records: Iterable[dict], key: Callable[[dict], Hashable] = e
 
 
 def summarize(records: list[dict]) -> list[dict]:
-    """One row per category (benchmark order), then mean rows over train, test, novel and all categories; an episode that
-    appears twice is refused (:func:`unique_episodes`)."""
+    """One row per category (benchmark order), then mean rows over train, test, novel and all categories (a record's
+    ``group`` decides where it has one: UMPNet's split for its official episodes); an episode that appears twice is
+    refused (:func:`unique_episodes`)."""
     records = unique_episodes(records)
     by_cat: dict[str, list[dict]] = defaultdict(list)
     for r in records:

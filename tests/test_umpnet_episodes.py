@@ -125,7 +125,7 @@ def test_pybullet_numbers_joints_depth_first_in_file_order(tmp_path):
 @needs_shared
 def test_shared_objects_map_by_limits_and_a_mismatch_is_refused():
     records = U.shipped_episodes()
-    counts = U.coverage(records, SHARED)
+    counts = U.coverage(records, U.held_instances(SHARED))
     held = {c: h for c, (h, _) in counts.items() if h}
     assert sum(held.values()) == 283
     assert held == {"Box": 55, "Microwave": 100, "Laptop": 31, "Safe": 26, "WashingMachine": 13, "Table": 12,
@@ -163,10 +163,8 @@ def test_the_yaw_is_recovered_from_the_base_orientation():
         U.record_yaw({"base_orientation": list(tilted)}, canonical, "Box/2")
 
 
-def test_coverage_counts_the_instances_a_tree_holds(tmp_path):
-    (tmp_path / "Box" / "102456").mkdir(parents=True)
-    (tmp_path / "Box" / "102456" / "mobility.urdf").write_text("<robot/>")
-    counts = U.coverage(U.shipped_episodes(), tmp_path)
+def test_coverage_counts_the_instances_a_tree_holds():
+    counts = U.coverage(U.shipped_episodes(), {("Box", "102456")})
     assert counts["Box"] == (sum(r["instance"] == "102456" for r in U.shipped_episodes() if r["category"] == "Box"),
                              100)
     assert counts["Microwave"] == (0, 100) and sum(t for _, t in counts.values()) == 2200

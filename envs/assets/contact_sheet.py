@@ -86,7 +86,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--per-category", type=positive_int, default=3, help="instances (columns) per category")
     parser.add_argument("--split", default="default", choices=("default", "all") + SPLITS,
                         help="instances to show; default: the split a benchmark draws each category from (test_seen "
-                        "for train categories, test_unseen for test categories, val_novel / test_novel for novel ones); all: spread over every split")
+                        "for train categories, test_unseen for test categories, val_novel / test_novel for novel "
+                        "ones); all: spread over every split")
     parser.add_argument("--resolution", default=(320, 240), type=_resolution, help="tile size WxH (default 320x240)")
     parser.add_argument("--out", default="results/contact_sheet.png", help="output PNG")
     parser.add_argument("--readme-out", default=None, help="also write a small copy (e.g. docs/contact_sheet.png): "
