@@ -7,7 +7,7 @@
         --address HOST:6379                                                       # on a Ray cluster
 
 Each collected episode resets the env on a protocol episode of the split (docs/paper_notes.md §8.2) and takes
-``--steps`` random interactions: a suction point drawn on the observed cloud (with probability ``MOVABLE_POINT_PROB``
+``--interactions-per-episode`` random interactions: a suction point drawn on the observed cloud (with probability ``MOVABLE_POINT_PROB``
 among the points of movable parts, as Where2Act samples "a random movable pixel", docs/paper_notes.md §9.1, else
 anywhere), a drag direction drawn from the 64 Fibonacci directions (UMPNet's candidates) and a drag length uniform in
 ``LENGTH_RANGE``. A file per episode, ``OUT/ep_<index>.npz``, holds the clouds before and after every step, the goal
@@ -21,6 +21,7 @@ instances, so a rerun on other assets is refused.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import time
 import zipfile
@@ -38,6 +39,8 @@ from articulated_goal.envs.categories import SPLITS, check_training_split
 from articulated_goal.envs.cli import (
     add_executor_arguments, check_executor_arguments, command_parser, old_spelling, parse_resolution, parse_shard,
     positive_int)
+
+logger = logging.getLogger(__name__)
 
 MOVABLE_POINT_PROB = 0.8
 LENGTH_RANGE = (0.05, 0.3)  # m; up to the env's drag limit
@@ -180,7 +183,7 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
     prepare_folder(out, config, guarded, name="collect_config.json", shard=shard)
     indices = shard_tasks(range(episodes), shard)
     todo = [i for i in indices if not finished_file(episode_path(out, i), read_episode)]
-    print(f"collecting {len(todo)} episodes ({len(indices) - len(todo)} already in {out})")
+    logger.info(f"collecting {len(todo)} episodes ({len(indices) - len(todo)} already in {out})")
     worker = CollectWorker(split, num_points, tuple(resolution), seed, steps, asset_root)
     t0 = time.perf_counter()
     held = 0
@@ -188,7 +191,7 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
         save_atomic(episode_path(out, index), arrays)
         held += int(arrays["on_target"].sum())
     if todo:
-        print(f"{len(todo)} episodes in {time.perf_counter() - t0:.0f} s; {held} interactions held the target part")
+        logger.info(f"{len(todo)} episodes in {time.perf_counter() - t0:.0f} s; {held} interactions held the target part")
     return out
 
 
@@ -198,7 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="env split to interact with; test splits are refused (default: %(default)s)")
     p.add_argument("--out", required=True, help="output folder (one .npz per episode)")
     p.add_argument("--episodes", type=positive_int, required=True, help="number of episodes (indices 0..N-1)")
-    p.add_argument("--steps", type=positive_int, default=4, help="random interactions per episode (default: %(default)s)")
+    p.add_argument("--interactions-per-episode", dest="steps", metavar="N", type=positive_int, default=4,
+                   help="random interactions per episode (default: %(default)s)")
+    old_spelling(p, "--interactions-per-episode", "--steps")
     p.add_argument("--seed", type=int, default=0, help="base seed (default: %(default)s)")
     p.add_argument("--num-points", type=positive_int, default=DEFAULT_NUM_POINTS, help="points per cloud (default: %(default)s)")
     p.add_argument("--resolution", dest="camera_resolution", metavar="WxH", type=parse_resolution, default=DEFAULT_RESOLUTION,

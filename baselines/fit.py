@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import logging
 from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
@@ -27,7 +28,9 @@ from articulated_goal.common.distributed import Distributed
 from articulated_goal.common.precision import PRECISIONS
 from articulated_goal.common.training import Schedule, TrainingJob, previous_run, train
 from articulated_goal.envs.categories import check_training_split
-from articulated_goal.envs.cli import STEPS, command_parser, positive_int
+from articulated_goal.envs.cli import STEPS, add_device_argument, command_parser, positive_int
+
+logger = logging.getLogger(__name__)
 
 VAL_EVERY_NTH_EPISODE = 20  # episodes e with e % 20 == 0 are held out for validation
 
@@ -44,6 +47,7 @@ class FitConfig:
     val_batches: int = 8
     seed: int = 0
     threads: int = 2
+    device: str | None = None  # None: the GPU if there is one (common.distributed)
     time_limit: float | None = None  # minutes
     precision: str = "fp32"  # not "auto": the baselines' results were trained in fp32
     keep_every: int | None = None
@@ -78,6 +82,7 @@ def fit_parser(doc: str, command: str, num_points: int) -> argparse.ArgumentPars
     p.add_argument("--num-points", type=positive_int, default=num_points, help="points per cloud (default: %(default)s)")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--threads", type=positive_int, default=d.threads, help="torch CPU threads (default: %(default)s)")
+    add_device_argument(p)
     p.add_argument("--resume", action="store_true", help="continue OUT/last.pt")
     p.add_argument("--time-limit", type=float, help="stop cleanly (validate, save) after this many minutes")
     p.add_argument("--precision", default=d.precision, choices=PRECISIONS,
@@ -88,7 +93,7 @@ def fit_parser(doc: str, command: str, num_points: int) -> argparse.ArgumentPars
 
 def fit_config(args: argparse.Namespace) -> FitConfig:
     return FitConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, val_every=args.val_every,
-                     seed=args.seed, threads=args.threads, time_limit=args.time_limit, precision=args.precision,
+                     seed=args.seed, threads=args.threads, device=args.device, time_limit=args.time_limit, precision=args.precision,
                      keep_every=args.keep_every)
 
 
@@ -124,7 +129,7 @@ def fit(make_model: Callable[[], nn.Module], fmt: str, model_config: dict,
         raise ValueError(f"need training and validation examples, got {len(train_idx)} and {len(val_idx)} "
                          f"(collect more interaction episodes)")
     out = Path(out)
-    dist = Distributed(cfg.threads)
+    dist = Distributed(cfg.threads, cfg.device)
     torch.manual_seed(cfg.seed)
     model = make_model()
     payload = previous_run(out, resume, partial(read_model_checkpoint, fmt=fmt), required=False)
@@ -163,9 +168,9 @@ def fit_main(baseline: Baseline, doc: str, command: str, argv: list[str] | None 
             raise SystemExit(str(exc)) from None
     data = load_interactions(args.data)
     train_idx, val_idx = split_by_episode(data, baseline.examples(data))
-    print(f"{baseline.describe(data)}: {len(train_idx)} train, {len(val_idx)} val examples")
+    logger.info(f"{baseline.describe(data)}: {len(train_idx)} train, {len(val_idx)} val examples")
     cfg = baseline.model.Config(num_points=args.num_points)
     best = fit(partial(baseline.model, cfg), baseline.model.FORMAT, asdict(cfg), partial(baseline.make_batch, data, cfg=cfg),
                baseline.loss, train_idx, val_idx, fit_config(args), args.out, args.resume,
                {"data": args.data, "data_mix": mix})
-    print(f"best checkpoint: {best}")
+    logger.info(f"best checkpoint: {best}")

@@ -15,12 +15,15 @@ import torch.distributed as dist
 class Distributed:
     """Process group, device and cross-rank reductions of one training run (single process or one rank)."""
 
-    def __init__(self, threads: int):
+    def __init__(self, threads: int, device: str | None = None):
+        """``device``: ``cpu``, ``cuda`` (this rank's GPU), ``cuda:N`` or None (this rank's GPU if there is one)."""
         self.world = int(os.environ.get("WORLD_SIZE", "1"))
         self.rank = int(os.environ.get("RANK", "0"))
         local = int(os.environ.get("LOCAL_RANK", "0"))
-        if torch.cuda.is_available():
-            self.device = torch.device("cuda", local)
+        if device is None:
+            device = "cuda" if torch.cuda.is_available() else "cpu"
+        if device.startswith("cuda"):
+            self.device = torch.device("cuda", local) if device == "cuda" else torch.device(device)
             torch.cuda.set_device(self.device)
         else:
             self.device = torch.device("cpu")

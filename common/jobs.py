@@ -20,15 +20,17 @@ from __future__ import annotations
 import fcntl
 import hashlib
 import json
+import logging
 import multiprocessing as mp
 import os
-import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Callable, Generic, Iterable, Iterator, Sequence, TypeVar
 
-from tqdm import tqdm
+from articulated_goal.common.progress import progress
+
+logger = logging.getLogger(__name__)
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -115,6 +117,7 @@ def prepare_folder(folder: str | Path, config: dict, keys: Sequence[str] | None 
     folder = lock_folder(folder, shard)
     check_config(folder, config, keys, name, log)
     write_atomic(folder / name, json.dumps(config, indent=1).encode())
+    logger.debug(f"{folder / name}: {json.dumps(config, sort_keys=True)}")
     return folder
 
 
@@ -204,7 +207,7 @@ def finished_file(path: Path, read: Callable[[Path], Any]) -> bool:
     try:
         read(path)
     except ValueError as exc:
-        print(f"regenerating {path}: {exc}", file=sys.stderr)
+        logger.warning(f"regenerating {path}: {exc}")
         return False
     return True
 
@@ -300,8 +303,8 @@ class JsonlLog:
             os.fsync(side.fileno())
         write_atomic(self.path, b"".join(line + b"\n" for _, line, record in lines if record is not None))
         numbers = ", ".join(str(k) for k, _ in bad)
-        print(f"warning: {self.path}: moved {len(bad)} torn or corrupt line(s) (line {numbers}) to "
-              f"{self.quarantine_path}", file=sys.stderr)
+        logger.warning(f"{self.path}: moved {len(bad)} torn or corrupt line(s) (line {numbers}) to "
+                       f"{self.quarantine_path}")
 
 
 def merge_logs(sources: Iterable[str | Path], dest: str | Path, sort_key: Callable[[dict], Any]) -> list[dict]:
@@ -386,7 +389,8 @@ def run_tasks(worker: Worker[T, R], tasks: Sequence[T], workers: int = 1, unit: 
     lost with its worker runs again (``common/ray_executor.py``).
     """
     check_executor(executor, address)
-    with tqdm(total=len(tasks), unit=unit) as bar:
+    logger.debug(f"{len(tasks)} {unit} task(s) of {type(worker).__name__} on {workers} {executor} worker(s)")
+    with progress(total=len(tasks), unit=unit) as bar:
         if executor == "ray":
             from articulated_goal.common.ray_executor import ray_results
             yield from _progress(ray_results(worker, tasks, workers, unit, address), bar, postfix)
@@ -427,7 +431,7 @@ def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: 
                          f"resumes the other {lost}")
 
 
-def _progress(results: Iterable[R], bar: tqdm, postfix: Callable[[R], dict] | None) -> Iterator[R]:
+def _progress(results: Iterable[R], bar: progress, postfix: Callable[[R], dict] | None) -> Iterator[R]:
     for result in results:
         yield result
         bar.update(1)

@@ -19,6 +19,7 @@ and the baselines' kept ``wall_s`` in the metadata only.
 """
 from __future__ import annotations
 
+import logging
 import math
 import signal
 import threading
@@ -29,12 +30,14 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 import torch
-from tqdm import tqdm
+from articulated_goal.common.progress import progress
 
 from articulated_goal.common.checkpoint import CheckpointError, git_commit, save_model_checkpoint
 from articulated_goal.common.distributed import Distributed
 from articulated_goal.common.precision import autocast_context, optimizer_step, resolve_precision
 from articulated_goal.common.train_log import TrainLog
+
+logger = logging.getLogger(__name__)
 
 Batch = dict[str, torch.Tensor]
 LossFn = Callable[[torch.nn.Module, Batch], tuple[torch.Tensor, dict[str, float]]]
@@ -144,9 +147,9 @@ class _Training:
         if dist.main:
             out.mkdir(parents=True, exist_ok=True)
             if resume:
-                print(f"resuming {out / 'last.pt'} at step {self.step}")
+                logger.info(f"resuming {out / 'last.pt'} at step {self.step}")
         self.log = TrainLog(out / "log.csv", append=resume is not None) if dist.main else None
-        self.bar = tqdm(total=schedule.max_steps, initial=self.step, unit="step", disable=not dist.main,
+        self.bar = progress(total=schedule.max_steps, initial=self.step, unit="step", disable=not dist.main,
                         dynamic_ncols=True)
 
     def train(self) -> Path:
@@ -196,8 +199,8 @@ class _Training:
             if self.log:
                 self.log.close()
         if self.dist.main:
-            print(f"stopped ({stop}) at step {self.step} after {self.wall() / 60:.1f} min; best val loss "
-                  f"{self.best_val:.4f} -> {self.out / 'best.pt'}")
+            logger.info(f"stopped ({stop}) at step {self.step} after {self.wall() / 60:.1f} min; best val loss "
+                        f"{self.best_val:.4f} -> {self.out / 'best.pt'}")
         self.dist.close()
         return self.out / "best.pt"
 

@@ -1,10 +1,15 @@
-"""argparse value types shared by the suite's command-line tools."""
+"""What the suite's command-line tools share: argparse value types, the parser of a console script (with
+``--quiet`` and ``--verbose``), the logging it sets up, and hidden former spellings of flags."""
 from __future__ import annotations
 
 import argparse
+import logging
+import re
+import sys
 from typing import Callable
 
 from articulated_goal.common.jobs import EXECUTORS, check_executor
+from articulated_goal.common.progress import LOGGER
 
 
 def parse_shard(text: str) -> tuple[int, int]:
@@ -47,6 +52,29 @@ def count(low: int = 1, high: int = MAX_COUNT) -> Callable[[str], int]:
     return parse
 
 
+def parse_device(text: str) -> str:
+    """``cpu``, ``cuda`` or ``cuda:N``: a torch device this machine has, else one line naming what it has."""
+    if not re.fullmatch(r"cpu|cuda(:\d+)?", text):
+        raise argparse.ArgumentTypeError(f"a device is cpu, cuda or cuda:N, got {text!r}")
+    if text.startswith("cuda"):
+        import torch
+        have = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if have == 0:
+            raise argparse.ArgumentTypeError(f"{text!r}: no CUDA device on this machine (torch "
+                                             f"{torch.__version__}); use cpu")
+        if ":" in text and int(text.split(":")[1]) >= have:
+            raise argparse.ArgumentTypeError(f"{text!r}: this machine has {have} CUDA device(s), cuda:0 to "
+                                             f"cuda:{have - 1}")
+    return text
+
+
+def add_device_argument(p: argparse.ArgumentParser) -> None:
+    """``--device`` of a trainer: where the model trains (``args.device``; None: the first GPU if any, else cpu)."""
+    p.add_argument("--device", type=parse_device, metavar="cpu|cuda|cuda:N",
+                   help="where to train (default: cuda if this machine has a GPU, else cpu; under torchrun each "
+                        "process its LOCAL_RANK's GPU)")
+
+
 positive_int = count()  # the usual count (episodes per category, workers, points, ...)
 STEPS = count(high=10**9)  # optimizer or env steps: long runs count further
 
@@ -59,12 +87,58 @@ def parse_list(text: str) -> list[str]:
     return names
 
 
+class _ConsoleHandler(logging.Handler):
+    """Information to stdout (where ``print`` put it), warnings and errors to stderr as ``warning: ...``, debug lines
+    as ``debug: <module>: ...``; the streams are looked up at each record, so a redirected ``sys.stdout`` is used."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            text = record.getMessage()
+            if record.levelno >= logging.WARNING:
+                stream, text = sys.stderr, f"{record.levelname.lower()}: {text}"
+            elif record.levelno < logging.INFO:
+                stream, text = sys.stderr, f"debug: {record.name}: {text}"
+            else:
+                stream = sys.stdout
+            stream.write(text + "\n")
+            stream.flush()
+        except Exception:  # noqa: BLE001 (logging's contract: a failing handler reports, never raises)
+            self.handleError(record)
+
+
+def setup_logging(level: int = logging.INFO) -> None:
+    """Route the suite's loggers to the console at ``level`` (once per process; a second call sets the level). The
+    progress bars (``common.progress``) follow it: off below INFO."""
+    for name in (LOGGER, "__main__"):  # "__main__": a tool run as ``python eval/<tool>.py`` in a checkout
+        logger = logging.getLogger(name)
+        if not any(isinstance(h, _ConsoleHandler) for h in logger.handlers):
+            logger.addHandler(_ConsoleHandler())
+            logger.propagate = False
+        logger.setLevel(level)
+
+
+class CommandParser(argparse.ArgumentParser):
+    """The parser of a console script: parsing sets up logging from ``--quiet`` / ``--verbose``."""
+
+    def parse_known_args(self, args=None, namespace=None):
+        parsed, rest = super().parse_known_args(args, namespace)
+        setup_logging({-1: logging.WARNING, 0: logging.INFO, 1: logging.DEBUG}[getattr(parsed, "verbosity", 0)])
+        return parsed, rest
+
+
 def command_parser(doc: str, command: str) -> argparse.ArgumentParser:
     """The parser of the console script ``command`` (setup.cfg): its name in the usage line, the docstring's first
-    paragraph before the options and the rest of it (examples, notes) after them, each once."""
+    paragraph before the options and the rest of it (examples, notes) after them, each once; ``--quiet`` (warnings
+    and errors only: no progress bars, no status lines, no result tables on stdout; the files are written as
+    always) and ``--verbose`` (debug lines too)."""
     head, _, rest = doc.strip().partition("\n\n")
-    return argparse.ArgumentParser(prog=command, description=head, epilog=rest or None,
-                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = CommandParser(prog=command, description=head, epilog=rest or None,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    loud = parser.add_mutually_exclusive_group()
+    loud.add_argument("--quiet", dest="verbosity", action="store_const", const=-1, default=0,
+                      help="print only warnings and errors (no progress bars, no tables; files are written as always)")
+    loud.add_argument("--verbose", dest="verbosity", action="store_const", const=1, help="also print debug lines")
+    return parser
 
 
 def old_spelling(parser: argparse.ArgumentParser, option: str, *spellings: str) -> None:

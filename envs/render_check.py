@@ -5,9 +5,12 @@ fail with ``ErrorFeatureNotPresent``). ``make setup`` runs this check and instal
 """
 from __future__ import annotations
 
+import logging
 import sys
 
 from articulated_goal.envs.cli import command_parser
+
+logger = logging.getLogger(__name__)
 
 
 def check() -> str:
@@ -34,9 +37,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         device = check()
     except Exception as exc:  # any failure means: no usable Vulkan device
-        print(f"render check FAILED: {type(exc).__name__}: {exc}", file=sys.stderr)
+        logger.error(f"render check FAILED: {type(exc).__name__}: {exc}")
         return 1
-    print(f"render check ok: {device}")
+    logger.info(f"render check ok: {device}")
     return 0
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import io
 import json
+import logging
 import math
 import pickle
 import re
@@ -34,6 +35,8 @@ from articulated_goal.common.jobs import write_atomic
 from articulated_goal.envs.categories import TRAIN_CATEGORIES
 from articulated_goal.envs.cli import command_parser
 from articulated_goal.envs.episodes import EpisodeSpec
+
+logger = logging.getLogger(__name__)
 
 # The repository and commit the shipped records were converted from, and its licence line.
 UMPNET_SOURCE = {
@@ -330,8 +333,8 @@ def main(argv: list[str] | None = None) -> None:
     except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"error: {exc}") from None
     counts = Counter(r["category"] for r in records)
-    print(f"wrote {len(records)} episodes of {len(counts)} categories to {args.out} "
-          f"({', '.join(f'{c} {n}' for c, n in sorted(counts.items()))})")
+    logger.info(f"wrote {len(records)} episodes of {len(counts)} categories to {args.out} "
+                f"({', '.join(f'{c} {n}' for c, n in sorted(counts.items()))})")
 
 
 if __name__ == "__main__":

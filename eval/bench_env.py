@@ -10,13 +10,14 @@ for the suite's shader pack and for SAPIEN's default pack on the same scenes. ``
 checkouts of the project (e.g. a ``git worktree`` of an older commit) with this same script, each round in fresh
 processes interleaved over ``--rounds``, and prints each one's ratio to the first.
 
-    articulated-goal-bench-env --resolution 320x240,640x480 --episodes 20 --endurance 500
+    articulated-goal-bench-env --resolution 320x240,640x480 --episodes-per-resolution 20 --endurance 500
     articulated-goal-bench-env --profile --no-maniskill
     git worktree add /tmp/old <commit> && articulated-goal-bench-env --code /tmp/old . --rounds 3 --no-maniskill
 """
 from __future__ import annotations
 
 import json
+import logging
 import multiprocessing as mp
 import os
 import time
@@ -24,10 +25,12 @@ from pathlib import Path
 
 import numpy as np
 import psutil
-from tqdm import tqdm
+from articulated_goal.common.progress import progress
 
 from articulated_goal.envs.cli import command_parser, old_spelling
 from articulated_goal.eval.checkouts import THIS_CHECKOUT, commit_of, use_code
+
+logger = logging.getLogger(__name__)
 
 CAPTURES_PER_EPISODE = 3  # timed captures of each episode's start state
 
@@ -62,7 +65,7 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
 
     captures, resets, steps, full_points = [], [], [], []
     handles = _benchmark_envs(resolution, seed, privileged=True)
-    for k in tqdm(range(episodes), desc=f"ArticulatedGoal {resolution[0]}x{resolution[1]}", leave=False):
+    for k in progress(range(episodes), desc=f"ArticulatedGoal {resolution[0]}x{resolution[1]}", leave=False):
         env, _, spec = _episode(handles, k, seed)
         t = time.perf_counter()
         obs, info = env.reset(options={"episode": spec})
@@ -102,7 +105,7 @@ def profile_capture(resolution: tuple[int, int], episodes: int, seed: int) -> di
             rig.capture(u.episode.object.link_index_of_entity)
     rows: dict[str, list[dict[str, float]]] = {"suite": [], "default": []}
     rng = np.random.default_rng(seed)
-    for k in tqdm(range(episodes), desc=f"profile {resolution[0]}x{resolution[1]}", leave=False):
+    for k in progress(range(episodes), desc=f"profile {resolution[0]}x{resolution[1]}", leave=False):
         env, split, spec = _episode(handles, k, seed)
         env.reset(options={"episode": spec})
         links = env.unwrapped.episode.object.link_index_of_entity
@@ -131,7 +134,7 @@ def bench_push_cube(resolution: tuple[int, int], episodes: int, seed: int) -> di
                    sensor_configs=dict(width=resolution[0], height=resolution[1]))
     env.reset(seed=seed)
     resets, steps = [], []
-    for k in tqdm(range(episodes), desc=f"PushCube-v1 {resolution[0]}x{resolution[1]}", leave=False):
+    for k in progress(range(episodes), desc=f"PushCube-v1 {resolution[0]}x{resolution[1]}", leave=False):
         t = time.perf_counter()
         env.reset(seed=seed + k)
         resets.append(time.perf_counter() - t)
@@ -156,7 +159,7 @@ def bench_endurance(cycles: int, resolution: tuple[int, int], seed: int) -> dict
     obs, _ = env.reset(seed=seed)
     env.step(policy.act(obs))
     rss0 = proc.memory_info().rss
-    for k in tqdm(range(cycles), desc="endurance"):
+    for k in progress(range(cycles), desc="endurance"):
         obs, _ = env.reset(seed=seed + k)
         env.step(policy.act(obs))
     rss1 = proc.memory_info().rss
@@ -168,14 +171,14 @@ def bench_endurance(cycles: int, resolution: tuple[int, int], seed: int) -> dict
 def _print_profile(profiles: dict[str, dict]) -> None:
     for res, packs in profiles.items():
         suite, default = packs["suite"], packs["default"]
-        print(f"\nCapture profile at {res} (ms per capture, 3 cameras; median; % of the total)")
-        print("| stage | suite's pack | SAPIEN default pack |")
-        print("|---|---|---|")
+        logger.info(f"\nCapture profile at {res} (ms per capture, 3 cameras; median; % of the total)")
+        logger.info("| stage | suite's pack | SAPIEN default pack |")
+        logger.info("|---|---|---|")
         for name in suite:
             cells = [f"{p[name] * 1e3:.2f} ({100 * p[name] / p['total capture']:.0f}%)"
                      if name != "total capture" else f"**{p[name] * 1e3:.1f}**" for p in (suite, default)]
-            print(f"| {name} | {cells[0]} | {cells[1]} |")
-        print(f"default / suite capture: {default['total capture'] / suite['total capture']:.1f}x")
+            logger.info(f"| {name} | {cells[0]} | {cells[1]} |")
+        logger.info(f"default / suite capture: {default['total capture'] / suite['total capture']:.1f}x")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -185,8 +188,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--resolution", dest="resolutions", default="320x240,640x480",
                         help="comma-separated camera resolutions WxH to time (default: %(default)s)")
     old_spelling(parser, "--resolution", "--resolutions")
-    parser.add_argument("--episodes", type=positive_int, default=19,
+    parser.add_argument("--episodes-per-resolution", dest="episodes", metavar="N", type=positive_int, default=19,
                         help="episodes per resolution (default: %(default)s)")
+    old_spelling(parser, "--episodes-per-resolution", "--episodes")
     parser.add_argument("--endurance", type=count(low=0), default=0,
                         help="also run this many reset+step cycles and report memory growth (default: off)")
     parser.add_argument("--profile", action="store_true", help="also print the capture's time per stage")
@@ -203,7 +207,7 @@ def main(argv: list[str] | None = None) -> None:
     ctx = mp.get_context("spawn")
     results = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {}}
     runs = [(r, res, code) for r in range(args.rounds) for res in resolutions for code in args.code]
-    for r, res, code in tqdm(runs, desc="bench_env", unit="run"):
+    for r, res, code in progress(runs, desc="bench_env", unit="run"):
         with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:  # fresh process per checkout and round
             row = pool.apply(bench_suite, (res, args.episodes, args.seed))
         results["suite"].append({**row, "code": code, "commit": commit_of(code), "round": r})
@@ -218,11 +222,11 @@ def main(argv: list[str] | None = None) -> None:
         results["endurance"] = bench_endurance(args.endurance, resolutions[0], args.seed)
 
     push = {ms["resolution"]: ms for ms in results["push_cube"]}
-    print(f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions), "
-          f"medians over {args.rounds} round(s), load {os.getloadavg()[0]:.1f}")
-    print("| code | resolution | capture (s) | reset (s) | step (s) | fused points | obs points | capture / first "
-          "code | step / first code | step / PushCube |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    logger.info(f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions), "
+                f"medians over {args.rounds} round(s), load {os.getloadavg()[0]:.1f}")
+    logger.info("| code | resolution | capture (s) | reset (s) | step (s) | fused points | obs points | capture / first "
+                "code | step / first code | step / PushCube |")
+    logger.info("|---|---|---|---|---|---|---|---|---|---|")
     for code in args.code:
         for res in resolutions:
             name = f"{res[0]}x{res[1]}"
@@ -232,23 +236,23 @@ def main(argv: list[str] | None = None) -> None:
                    for key in ("capture_median_s", "reset_median_s", "step_median_s")}
             base_med = {key: float(np.median([row[key] for row in base])) for key in med}
             ms = push.get(name)
-            print(f"| {rows[0]['commit']} | {name} | {med['capture_median_s']:.4f} | {med['reset_median_s']:.3f} | "
-                  f"{med['step_median_s']:.4f} | {rows[0]['fused_points_median']} | "
-                  f"{rows[0]['points_per_observation']} | "
-                  f"{med['capture_median_s'] / base_med['capture_median_s']:.3f} | "
-                  f"{med['step_median_s'] / base_med['step_median_s']:.3f} | "
-                  f"{med['step_median_s'] / ms['step_median_s'] if ms else float('nan'):.1f} |")
+            logger.info(f"| {rows[0]['commit']} | {name} | {med['capture_median_s']:.4f} | {med['reset_median_s']:.3f} | "
+                        f"{med['step_median_s']:.4f} | {rows[0]['fused_points_median']} | "
+                        f"{rows[0]['points_per_observation']} | "
+                        f"{med['capture_median_s'] / base_med['capture_median_s']:.3f} | "
+                        f"{med['step_median_s'] / base_med['step_median_s']:.3f} | "
+                        f"{med['step_median_s'] / ms['step_median_s'] if ms else float('nan'):.1f} |")
     for ms in results["push_cube"]:
-        print(f"PushCube-v1 {ms['resolution']} (1 camera): reset {ms['reset_median_s']:.3f} s, "
-              f"step {ms['step_median_s']:.3f} s")
+        logger.info(f"PushCube-v1 {ms['resolution']} (1 camera): reset {ms['reset_median_s']:.3f} s, "
+                    f"step {ms['step_median_s']:.3f} s")
     _print_profile(results["profile"])
     if "endurance" in results:
         e = results["endurance"]
-        print(f"endurance: {e['cycles']} reset+step cycles, RSS {e['rss_start_mb']:.0f} -> {e['rss_end_mb']:.0f} MB "
-              f"(growth {e['rss_growth_mb']:.1f} MB)")
+        logger.info(f"endurance: {e['cycles']} reset+step cycles, RSS {e['rss_start_mb']:.0f} -> {e['rss_end_mb']:.0f} MB "
+                    f"(growth {e['rss_growth_mb']:.1f} MB)")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(results, indent=1))
-    print(f"wrote {args.out}")
+    logger.info(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -20,11 +20,12 @@ Each count's record lands in ``--out``'s ``results.jsonl`` (a rerun skips the co
 """
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
+from articulated_goal.common.progress import progress
 
 import gymnasium as gym  # noqa: E402
 
@@ -32,6 +33,8 @@ import articulated_goal.envs  # noqa: E402,F401  (registers ArticulatedGoal-v0)
 from articulated_goal.common.jobs import JsonlLog, config_digest, prepare_folder, write_atomic
 from articulated_goal.envs.cli import command_parser, parse_resolution, positive_int
 from articulated_goal.policies.oracle import OraclePolicy
+
+logger = logging.getLogger(__name__)
 
 KEYS = ("split", "episodes", "rounds", "camera_resolution", "num_points")  # what a results folder is pinned to
 
@@ -50,7 +53,7 @@ def v0_reference(env_kwargs: dict, episodes: int) -> list[dict]:
     env = gym.make("ArticulatedGoal-v0", **env_kwargs)
     policy = OraclePolicy(env)
     out = []
-    for seed in tqdm(range(episodes), desc="v0 oracle", unit="episode"):
+    for seed in progress(range(episodes), desc="v0 oracle", unit="episode"):
         obs, info = env.reset(seed=seed)
         policy.reset(obs, info)
         actions, done = [], False
@@ -86,7 +89,7 @@ def replay_single(env_kwargs: dict, reference: list[dict], rounds: int) -> dict:
     start = time.perf_counter()
     env = gym.make("ArticulatedGoal-v1", **env_kwargs)
     startup = time.perf_counter() - start
-    runs = [_replay_single_round(env, reference) for _ in tqdm(range(rounds), desc="v1 num_envs=1", unit="round")]
+    runs = [_replay_single_round(env, reference) for _ in progress(range(rounds), desc="v1 num_envs=1", unit="round")]
     env.close()
     return {"startup_s": startup, "walls_s": [w for w, _ in runs], "outcomes": [o for _, o in runs]}
 
@@ -114,7 +117,7 @@ def replay_vector(env_kwargs: dict, reference: list[dict], num_envs: int, rounds
     startup = time.perf_counter() - start
     try:
         runs = [_replay_vector_round(venv, reference, num_envs)
-                for _ in tqdm(range(rounds), desc=f"v1 num_envs={num_envs}", unit="round")]
+                for _ in progress(range(rounds), desc=f"v1 num_envs={num_envs}", unit="round")]
     finally:
         venv.close()
     return {"startup_s": startup, "walls_s": [w for w, _ in runs], "outcomes": [o for _, o in runs]}
@@ -173,7 +176,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", default="results/bench_maniskill", help="results folder")
     args = parser.parse_args(argv)
 
-    print(device_line())
+    logger.info(device_line())
     config = {"split": args.split, "episodes": args.episodes, "rounds": args.rounds,
               "camera_resolution": list(args.camera_resolution),
               "num_points": args.num_points}
@@ -201,7 +204,7 @@ def main(argv: list[str] | None = None) -> None:
     records = sorted((r for r in log.records() if r["key"] in wanted), key=lambda r: (r["form"], r["num_envs"]))
     table = summary_table(records)
     write_atomic(folder / "summary.md", table.encode())
-    print(table)
+    logger.info(table)
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ mixed precision (``common.precision``, before that ``transporter.precision``) tr
 from __future__ import annotations
 
 import json
+import logging
 import multiprocessing as mp
 import os
 import resource
@@ -26,12 +27,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
+from articulated_goal.common.progress import progress
 
 from articulated_goal.eval.checkouts import THIS_CHECKOUT, commit_of, use_code
 
 from articulated_goal.envs.cli import command_parser, count, old_spelling, positive_int
 from articulated_goal.transporter.views import parse_yaw_views
+
+logger = logging.getLogger(__name__)
 
 PAIR_POINTS = 4096  # points per cloud in the perception sequences (transporter.make_dataset)
 PAPER_CPU_BATCH = 1  # the paper preset needs ≈ 6.4 GB of activations per training sample (docs/paper_notes.md §6.1)
@@ -168,7 +171,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--yaw-views", type=parse_yaw_views, metavar="DEG[,DEG...]",
                    help="also time inference with these test-time views (transporter.views), "
                         "e.g. --yaw-views=-45,0,45")
-    p.add_argument("--pairs", type=positive_int, default=10, help="timed inference pairs per preset (default: %(default)s)")
+    p.add_argument("--pairs-per-preset", dest="pairs", metavar="N", type=positive_int, default=10,
+                   help="timed inference pairs per preset (default: %(default)s)")
+    old_spelling(p, "--pairs-per-preset", "--pairs")
     p.add_argument("--steps", dest="train_steps", metavar="N", type=positive_int, default=5, help="timed training steps (default: %(default)s; "
                                                                "the paper preset on a CPU always takes 1)")
     old_spelling(p, "--steps", "--train-steps")
@@ -196,15 +201,15 @@ def main(argv: list[str] | None = None) -> None:
     results = []
     ctx = mp.get_context("spawn")
     runs = [(r, code, job) for r in range(args.rounds) for job in jobs for code in args.code]
-    for r, code, job in tqdm(runs, desc="bench_transporter", unit="job"):
+    for r, code, job in progress(runs, desc="bench_transporter", unit="job"):
         with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:  # fresh process: its own peak memory
             results.append({**pool.apply(_run, (job,)), "code": code, "commit": commit_of(code), "round": r})
     where = f"{torch.cuda.get_device_name()}" if device == "cuda" else f"{args.threads} thread(s), " \
             f"{os.cpu_count()} CPU cores, load {os.getloadavg()[0]:.1f}"
-    print(f"\n3D Implicit Transporter on {where}; medians over {args.rounds} round(s)")
-    print("| code | preset | inference s/pair | with --yaw-views | peak MB | train batch | precision | s/step | "
-          "samples/s | samples per CPU-s | peak MB |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    logger.info(f"\n3D Implicit Transporter on {where}; medians over {args.rounds} round(s)")
+    logger.info("| code | preset | inference s/pair | with --yaw-views | peak MB | train batch | precision | s/step | "
+                "samples/s | samples per CPU-s | peak MB |")
+    logger.info("|---|---|---|---|---|---|---|---|---|---|---|")
     for code in args.code:
         for preset in presets:
             inf = [r for r in results if (r["code"], r["preset"], r["mode"]) == (code, preset, "inference")]
@@ -212,17 +217,17 @@ def main(argv: list[str] | None = None) -> None:
             med = lambda rows, key: float(np.median([row[key] for row in rows]))  # noqa: E731
             timed = [row["s_per_pair_views_median"] for row in inf if "s_per_pair_views_median" in row]
             views = f"{np.median(timed):.3f}" if timed else "—"
-            print(f"| {tr[0]['commit']} | {preset} | {med(inf, 's_per_pair_median'):.3f} | {views} | "
-                  f"{med(inf, 'peak_mb'):.0f} | "
-                  f"{tr[0]['batch']} | {tr[0]['precision']} | {med(tr, 's_per_step_median'):.2f} | "
-                  f"{med(tr, 'samples_per_s'):.2f} | {med(tr, 'samples_per_cpu_s'):.2f} | {med(tr, 'peak_mb'):.0f} |")
+            logger.info(f"| {tr[0]['commit']} | {preset} | {med(inf, 's_per_pair_median'):.3f} | {views} | "
+                        f"{med(inf, 'peak_mb'):.0f} | "
+                        f"{tr[0]['batch']} | {tr[0]['precision']} | {med(tr, 's_per_step_median'):.2f} | "
+                        f"{med(tr, 'samples_per_s'):.2f} | {med(tr, 'samples_per_cpu_s'):.2f} | {med(tr, 'peak_mb'):.0f} |")
     for r in results:
         if r.get("profile") and r["round"] == 0:
-            print(f"\nprofile of two training steps, {r['commit']} {r['preset']}:\n{r['profile']}")
+            logger.info(f"\nprofile of two training steps, {r['commit']} {r['preset']}:\n{r['profile']}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"device": device, "where": where, "results": results}, indent=1))
-    print(f"wrote {out}")
+    logger.info(f"wrote {out}")
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ intervals on the means) and normalized distance (bootstrap intervals), perceptio
 """
 from __future__ import annotations
 
+import logging
 import subprocess
 import sys
 from pathlib import Path
@@ -27,6 +28,8 @@ from articulated_goal.envs.cli import command_parser, count, parse_list, positiv
 from articulated_goal.eval.run_benchmark import benchmark_splits
 from articulated_goal.eval.summary import GROUPS, bootstrap_interval, category_group, read_episodes, wilson_interval
 
+logger = logging.getLogger(__name__)
+
 POLICIES = ("oracle", "oracle-kp", "keypoint", "keypoint+", "inverse", "where2act", "umpnet", "sb3", "random-kp",
             "random-action")
 DETECTORS = ("transporter", "iss", "random", "oracle")  # with no mask; the oracle is the ground truth
@@ -37,7 +40,7 @@ EVAL = Path(__file__).resolve().parent
 
 def run(command: list[str]) -> None:
     """Run one of the suite's commands; stop (``SystemExit``) if it fails."""
-    print("+", " ".join(command), flush=True)
+    logger.info("+ " + " ".join(command))
     if subprocess.run([sys.executable, *command]).returncode:
         raise SystemExit(f"failed: {' '.join(command)}")
 
@@ -127,8 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes_per_category > MAX_EPISODES:
         p.error(f"--episodes-per-category is at most {MAX_EPISODES}, got {args.episodes_per_category}")
     if not Path(args.asset_root).expanduser().is_dir():
-        print(f"skipping the real-object benchmarks: no PartNet-Mobility tree at {args.asset_root} (the README's "
-              f"'use real PartNet-Mobility objects' says where to get one; pass ASSETS=DIR to make)")
+        logger.info(f"skipping the real-object benchmarks: no PartNet-Mobility tree at {args.asset_root} (the README's "
+                    f"'use real PartNet-Mobility objects' says where to get one; pass ASSETS=DIR to make)")
         return 0
     splits = list(benchmark_splits("all", args.asset_root))
     out, data, workers = Path(args.out), Path(args.data), str(args.workers)
@@ -153,8 +156,8 @@ def main(argv: list[str] | None = None) -> int:
              "## Perception (no mask)", "",
              *(line for split in splits for line in perception_table(out, split, args.detectors))]
     (out / "tables.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
-    print(f"wrote {out / 'tables.md'}")
+    logger.info("\n".join(lines))
+    logger.info(f"wrote {out / 'tables.md'}")
     return 0
 
 

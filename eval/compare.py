@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 from pathlib import Path
 
 from articulated_goal.common.jobs import read_config
 from articulated_goal.envs.cli import command_parser, parse_list
 from articulated_goal.eval.summary import GROUPS, episode_key, read_episodes, run_policy, summarize
+
+logger = logging.getLogger(__name__)
 
 METRICS = (("success_rate", "Success rate ↑"), ("normalized_distance", "Normalized distance ↓"),
            ("normalized_distance_paper", "Normalized distance, paper rule ↓"))
@@ -48,12 +51,12 @@ def differences(folders: list[str], labels: list[str]) -> list[str]:
     for key, what in (("asset_root", "asset trees"), ("env_kwargs", "env settings"), ("protocol", "protocols")):
         seen = {label: c.get(key) for label, c in configs.items()}
         if len({json.dumps(v, sort_keys=True) for v in seen.values()}) > 1:
-            warnings.append(f"warning: the runs differ in {what}: "
+            warnings.append(f"the runs differ in {what}: "
                             + "; ".join(f"{label}: {value}" for label, value in seen.items()))
     keys = {label: {episode_key(r) for r in read_episodes(folder)} for folder, label in zip(folders, labels)}
     common = set.intersection(*keys.values())
     if any(k != common for k in keys.values()):
-        warnings.append("warning: the runs hold different episodes (" + ", ".join(
+        warnings.append("the runs hold different episodes (" + ", ".join(
             f"{label} {len(k)}" for label, k in keys.items()) + f", {len(common)} in all of them): their rows are "
             "of unlike episode sets")
     return warnings
@@ -63,12 +66,14 @@ def compare(folders: list[str], out: str, labels: list[str] | None = None) -> Pa
     labels = run_labels(folders, labels)
     runs = {}
     for folder, label in zip(folders, labels):
-        rows = summarize(read_episodes(folder))
+        records = read_episodes(folder)
+        rows = summarize(records)
+        logger.debug(f"{folder}: {len(records)} episodes in {len(rows)} rows")
         if not rows:
             raise SystemExit(f"{folder}: no episodes.jsonl records")
         runs[label] = {r["category"]: r for r in rows}
     for warning in differences(folders, labels):
-        print(warning)
+        logger.warning(warning)
     present = set().union(*(set(v) for v in runs.values()))
     groups = {c: row["group"] for rows in runs.values() for c, row in rows.items()}
     columns = [c for group in GROUPS
@@ -92,8 +97,8 @@ def compare(folders: list[str], out: str, labels: list[str] | None = None) -> Pa
         writer.writeheader()
         writer.writerows(csv_rows)
     _bar_chart(runs, columns, dest / "comparison.png")
-    print("\n".join(lines))
-    print(f"wrote {dest / 'comparison.md'}, {dest / 'comparison.csv'}, {dest / 'comparison.png'}")
+    logger.info("\n".join(lines))
+    logger.info(f"wrote {dest / 'comparison.md'}, {dest / 'comparison.csv'}, {dest / 'comparison.png'}")
     return dest
 
 
@@ -126,7 +131,7 @@ def _bar_chart(runs: dict, columns: list[str], path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = command_parser(__doc__, "articulated-goal-compare")
-    parser.add_argument("runs", nargs="+", help="run folders written by eval/run_benchmark.py")
+    parser.add_argument("runs", nargs="+", help="run folders written by articulated-goal-benchmark")
     parser.add_argument("--out", default="results/comparison", help="output folder (default: %(default)s)")
     parser.add_argument("--label", type=parse_list, help="comma-separated row labels, one per run folder (default: "
                                                          "the folders' names)")

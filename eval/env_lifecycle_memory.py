@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import ctypes
 import gc
+import logging
 import os
 import tracemalloc
 from pathlib import Path
@@ -28,6 +29,8 @@ from typing import Callable
 import numpy as np
 
 from articulated_goal.envs.cli import command_parser, old_spelling
+
+logger = logging.getLogger(__name__)
 
 SUBJECTS = ("env", "scene", "camera")
 
@@ -93,14 +96,14 @@ def measure(cycle: Callable[[], None], cycles: int, warmup: int, release_engine:
         if release_engine:
             release_render_engine()
         rss.append(held_rss(process))
-        print(f"cycle {k + 1:3d}: RSS {rss[-1]:8.2f} MiB", flush=True)
+        logger.info(f"cycle {k + 1:3d}: RSS {rss[-1]:8.2f} MiB")
         if trace and k + 1 == warmup:
             start = tracemalloc.take_snapshot()
     if trace:
         diff = tracemalloc.take_snapshot().compare_to(start, "lineno")
-        print(f"Python-side growth after warm-up: {sum(d.size_diff for d in diff) / 1024:+.1f} KiB; largest:")
+        logger.info(f"Python-side growth after warm-up: {sum(d.size_diff for d in diff) / 1024:+.1f} KiB; largest:")
         for d in diff[:5]:
-            print(f"  {d}")
+            logger.info(f"  {d}")
     return rss
 
 
@@ -128,8 +131,8 @@ def main(argv: list[str] | None = None) -> None:
     rss = measure(cycle, args.cycles, args.warmup, args.release_render_engine, args.tracemalloc)
     after = rss[args.warmup:]
     per_cycle = np.polyfit(np.arange(len(after)), after, 1)[0]
-    print(f"{args.subject}: {args.cycles} cycles: RSS {rss[0]:.1f} -> {rss[-1]:.1f} MiB; after {args.warmup} warm-up "
-          f"cycles {per_cycle:+.3f} MiB per cycle")
+    logger.info(f"{args.subject}: {args.cycles} cycles: RSS {rss[0]:.1f} -> {rss[-1]:.1f} MiB; after {args.warmup} warm-up "
+                f"cycles {per_cycle:+.3f} MiB per cycle")
 
 
 if __name__ == "__main__":

@@ -23,17 +23,20 @@ the in-episode keypoint errors (``eval/keypoint_diagnostics.py``) averaged over 
 from __future__ import annotations
 
 import csv
+import logging
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
+from articulated_goal.common.progress import progress
 
 from articulated_goal.envs.categories import ALL_CATEGORIES
 from articulated_goal.envs.cli import command_parser
 from articulated_goal.envs.metrics import SUCCESS_THRESHOLD
 from articulated_goal.eval.keypoint_diagnostics import MEDIAN_FIELDS
 from articulated_goal.eval.summary import episode_key, read_episodes, unique_episodes
+
+logger = logging.getLogger(__name__)
 
 CLASSES = ("success", "never_held", "overshoot", "gave_up", "out_of_steps", "other", "unknown")
 STALL_STEPS = 4  # how far back "the last steps changed nothing" looks
@@ -85,7 +88,7 @@ def failure_table(records: list[dict]) -> list[dict]:
     episode raise ``ValueError`` (:func:`eval.summary.unique_episodes`)."""
     records = policy_episodes_once(records)
     counts: dict[tuple[str, str], Counter] = {}
-    for r in tqdm(records, unit="ep", desc="classifying", disable=len(records) < 1000):
+    for r in progress(records, unit="ep", desc="classifying", disable=len(records) < 1000):
         cls, stalled = classify(r)
         for joint in (r.get("joint_type", "unknown"), "all"):
             c = counts.setdefault((r.get("policy", "?"), joint), Counter())
@@ -203,12 +206,12 @@ def main(argv: list[str] | None = None) -> None:
         rows = write_failures(args.runs, args.out)
     except ValueError as exc:  # one line, no traceback
         raise SystemExit(f"error: {exc}") from None
-    print(table_markdown(rows))
-    print(f"wrote {Path(args.out) / 'failures.md'}, {Path(args.out) / 'failures.csv'}")
+    logger.info(table_markdown(rows))
+    logger.info(f"wrote {Path(args.out) / 'failures.md'}, {Path(args.out) / 'failures.csv'}")
     diagnostics = Path(args.out) / "diagnostics.md"
     if diagnostics.is_file():
-        print(diagnostics.read_text())
-        print(f"wrote {diagnostics}, {diagnostics.with_suffix('.csv')}")
+        logger.info(diagnostics.read_text())
+        logger.info(f"wrote {diagnostics}, {diagnostics.with_suffix('.csv')}")
 
 
 if __name__ == "__main__":

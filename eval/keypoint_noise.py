@@ -16,12 +16,13 @@ run of any keypoint policy recorded with ``--keypoint-diagnostics`` (the shipped
         --categories Door,Box --episodes-per-category 1 --resolution 320x240 --out /tmp/kn --plot /tmp/kn.png
 
 Writes ``OUT/sweep.md`` (the markdown table it prints), ``OUT/sweep.json`` and the plot (``--plot``, default
-``docs/keypoint_noise.png``).
+``OUT/keypoint_noise.png``; the README's figure is ``--plot docs/keypoint_noise.png``).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 from pathlib import Path
 
 from articulated_goal.baselines.detectors.corrupted import Corruption
@@ -31,6 +32,8 @@ from articulated_goal.eval.registry import CORRUPTIBLE
 from articulated_goal.eval.run_benchmark import (
     SPLIT_GROUPS, SPLITS, benchmark_splits, episode_tasks, run_benchmark, task_key)
 from articulated_goal.eval.summary import GROUPS, SUCCESS_RULES, category_group, read_episodes, run_policy, split_rates
+
+logger = logging.getLogger(__name__)
 
 DEFAULT_POLICIES = CORRUPTIBLE  # the paper's rules and keypoint+, on ground-truth keypoints
 DEFAULT_SIGMAS = (0.0, 0.01, 0.02, 0.03, 0.05, 0.08)  # m; ACKD ≈ 4σ/√π: 0 to 0.18, the Transporter's pair ACKD 0.11
@@ -90,7 +93,7 @@ def mark_row(run_dir: str, asked: set[str]) -> dict:
     if not records:
         raise ValueError(f"{run_dir}: none of the sweep's {len(asked)} episodes (same --seed, splits, categories?)")
     if len(records) < len(asked):
-        print(f"note: {run_dir} holds {len(records)} of the sweep's {len(asked)} episodes; marked on those")
+        logger.info(f"note: {run_dir} holds {len(records)} of the sweep's {len(asked)} episodes; marked on those")
     return run_row(records, run_policy(folder), "mark", folder.name)
 
 
@@ -210,7 +213,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--mark", action="append", default=[], metavar="RUN_DIR",
                    help="a benchmark run folder with --keypoint-diagnostics to place on the curve (repeatable)")
     p.add_argument("--out", default="results/keypoint_noise", help="results folder (default: %(default)s)")
-    p.add_argument("--plot", default="docs/keypoint_noise.png", help="the figure (default: %(default)s)")
+    p.add_argument("--plot", help="the figure (default: OUT/keypoint_noise.png)")
     args = p.parse_args(argv)
     for policy in args.policies:
         if policy not in CORRUPTIBLE:
@@ -230,9 +233,9 @@ def main(argv: list[str] | None = None) -> None:
     table = sweep_table(rows)
     (out / "sweep.md").write_text(table)
     (out / "sweep.json").write_text(json.dumps(rows, indent=1))
-    figure = plot_curve(rows, args.plot)
-    print(table)
-    print(f"wrote {out / 'sweep.md'}, {out / 'sweep.json'}, {figure}")
+    figure = plot_curve(rows, args.plot or out / "keypoint_noise.png")
+    logger.info(table)
+    logger.info(f"wrote {out / 'sweep.md'}, {out / 'sweep.json'}, {figure}")
 
 
 if __name__ == "__main__":

@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
+from articulated_goal.common.progress import progress
 
 from articulated_goal.envs.cli import command_parser, count
 from articulated_goal.eval.perception_pairs import evaluation_pairs
@@ -23,6 +24,8 @@ from articulated_goal.eval.run_perception import evaluate_pair
 from articulated_goal.transporter.checkpoint import read_checkpoint
 from articulated_goal.transporter.detector import TransporterDetector
 from articulated_goal.transporter.sequences import list_sequences
+
+logger = logging.getLogger(__name__)
 
 
 def read_log(run: Path) -> dict[str, list[dict]]:
@@ -79,14 +82,15 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--snapshots", type=Path, help="folder of checkpoints saved during the run (default: none)")
     p.add_argument("--val-data", type=Path, nargs="+", required=True, help="validation sequence folders")
     p.add_argument("--pairs-per-category", type=count(high=10**4), default=20, help="validation pairs per category (default: 20)")
-    p.add_argument("--out", type=Path, default=Path("docs/transporter_training.png"), help="figure path")
+    p.add_argument("--out", type=Path, default=Path("results/transporter_training.png"),
+                   help="figure path (default: %(default)s)")
     args = p.parse_args(argv)
     checkpoints = sorted(args.snapshots.glob("*.pt")) if args.snapshots else []
     if (args.run / "last.pt").is_file():
         checkpoints.append(args.run / "last.pt")
     cache_path = Path("results/plot_training") / f"{args.out.stem}.json"
     cache = json.loads(cache_path.read_text()) if cache_path.is_file() else {}
-    for path in tqdm(checkpoints, desc="validation ACKD", unit="checkpoint"):
+    for path in progress(checkpoints, desc="validation ACKD", unit="checkpoint"):
         key = f"{path.resolve()}:{path.stat().st_mtime_ns}"
         if key not in cache:
             cache[key] = snapshot_ackd(path, args.val_data, args.pairs_per_category)
@@ -95,7 +99,7 @@ def main(argv: list[str] | None = None) -> None:
     scores = list({s["step"]: s for s in cache.values()}.values())
     plot(read_log(args.run), scores, args.out, f"Transporter training ({args.run.name})")
     best = min(scores, key=lambda s: s["ackd"]) if scores else None
-    print(f"wrote {args.out}" + (f"; best validation ACKD {best['ackd']:.3f} at step {best['step']}" if best else ""))
+    logger.info(f"wrote {args.out}" + (f"; best validation ACKD {best['ackd']:.3f} at step {best['step']}" if best else ""))
 
 
 if __name__ == "__main__":

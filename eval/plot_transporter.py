@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import logging
 import numpy as np
 import torch
 
@@ -19,6 +20,8 @@ from articulated_goal.transporter.detector import TransporterDetector
 from articulated_goal.transporter.keypoints import gaussian_heatmaps, transport
 from articulated_goal.transporter.normalize import keypoints_to_world, resample_indices, shared_frame, to_normalized
 from articulated_goal.transporter.sequences import list_sequences, load_sequence
+
+logger = logging.getLogger(__name__)
 
 GRID_QUERIES = 48  # per axis of the decoded occupancy grid in the normalized cube [-0.5, 0.5]³
 
@@ -48,7 +51,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--data", default="data/perception/test_unseen", help="sequence folder to draw pairs from")
     parser.add_argument("--categories", default="Door,Oven,Dishwasher,Table",
                         help="comma-separated categories, one pair each (default: %(default)s)")
-    parser.add_argument("--out", default="docs/transporter_keypoints.png", help="output PNG")
+    parser.add_argument("--out", default="results/transporter_keypoints.png", help="output PNG (default: %(default)s)")
     args = parser.parse_args(argv)
 
     import matplotlib
@@ -86,7 +89,7 @@ def main(argv: list[str] | None = None) -> None:
     fig.tight_layout()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=90)
-    print(f"wrote {args.out}")
+    logger.info(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

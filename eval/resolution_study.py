@@ -21,6 +21,7 @@ ACKD and ADD with 95% bootstrap intervals; a resolution agrees when both means l
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +31,8 @@ from articulated_goal.envs.cli import command_parser, old_spelling, parse_list, 
 from articulated_goal.eval.run_benchmark import run_benchmark
 from articulated_goal.common.jobs import read_jsonl
 from articulated_goal.eval.summary import SUCCESS_RULES, bootstrap_interval, category_group, read_episodes, split_rates
+
+logger = logging.getLogger(__name__)
 
 DEFAULT_POLICIES = ("oracle", "keypoint", "keypoint+", "inverse")
 DEFAULT_RESOLUTIONS = ("640x480", "480x360", "320x240", "240x180")
@@ -141,8 +144,8 @@ def main(argv: list[str] | None = None) -> None:
         table += "\n" + perception
     (out / "study.md").write_text(table)
     (out / "study.json").write_text(json.dumps(results, indent=1))
-    print(table)
-    print(f"wrote {out / 'study.md'}")
+    logger.info(table)
+    logger.info(f"wrote {out / 'study.md'}")
 
 
 if __name__ == "__main__":

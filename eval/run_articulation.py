@@ -22,6 +22,7 @@ over the motion.
 from __future__ import annotations
 
 import argparse
+import logging
 import time
 from dataclasses import dataclass
 from functools import partial
@@ -40,6 +41,8 @@ from articulated_goal.eval.run_perception import (
     SPLITS, _sequence, add_pair_arguments, check_data, detector_views, evaluate_pair, split_selection)
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.policies.joint_estimation import estimate_joint, estimate_joint_ransac
+
+logger = logging.getLogger(__name__)
 
 DEFAULT_PAIRS_PER_CATEGORY = 20
 GUARDED = ("detector", "checkpoint", "yaw_views", "split", "num_keypoints", "seed", "pair_seed", "data", "estimators")
@@ -196,8 +199,8 @@ def run(args: argparse.Namespace) -> Path:
     prepare_folder(out, config, GUARDED, log="pairs.jsonl")
     log = JsonlLog(out / "pairs.jsonl", config_digest(config, GUARDED))  # each record pins the configuration
     todo = [p for p in pairs if p.key not in log.keys()]
-    print(f"joint estimation, {args.detector} keypoints on {args.split}: {len(pairs)} pairs, "
-          f"{len(pairs) - len(todo)} already done -> {out}")
+    logger.info(f"joint estimation, {args.detector} keypoints on {args.split}: {len(pairs)} pairs, "
+                f"{len(pairs) - len(todo)} already done -> {out}")
     with log:
         for record in run_tasks(ArticulationWorker(detector, root.resolve(), args.seed), todo, args.workers, "pair",
                                 lambda r: {"category": r["category"]}):
@@ -207,7 +210,7 @@ def run(args: argparse.Namespace) -> Path:
     (out / "summary.md").write_text(summary_markdown(
         summary_rows(records, categories), f"Joint estimation: {args.detector} keypoints, {args.split}",
         source_rows(records, categories), noise_rows(records)))
-    print((out / "summary.md").read_text())
+    logger.info((out / "summary.md").read_text())
     return out
 
 

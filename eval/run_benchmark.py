@@ -1,15 +1,15 @@
 """The manipulation benchmark: run a policy on the fixed episode sets of ``ArticulatedGoal-v0``.
 
-    python eval/run_benchmark.py --policy keypoint                      # quick protocol, both test splits
-    python eval/run_benchmark.py --policy oracle --protocol full --workers 2
-    python eval/run_benchmark.py --policy oracle --asset-root DIR       # a PartNet-Mobility tree: its categories
-    python eval/run_benchmark.py --policy oracle --shard 0/4 --out results/oracle-s0   # one job of an array
-    python eval/run_benchmark.py --merge results/oracle-s0 results/oracle-s1 ... --out results/oracle
-    python eval/run_benchmark.py --compare results/oracle results/keypoint --out results/comparison
-    python eval/run_benchmark.py --policy keypoint --keypoint-diagnostics --out results/benchmark/keypoint-diag
-    python eval/run_benchmark.py --policy oracle-kp@sigma=0.02 --keypoint-diagnostics   # noisy ground truth
-    python eval/run_benchmark.py --policy keypoint --video 2            # 2 episodes per category -> OUT/videos
-    python eval/run_benchmark.py --policy oracle --workers 32 --executor ray --address HOST:6379   # a Ray cluster
+    articulated-goal-benchmark --policy keypoint                      # quick protocol, both test splits
+    articulated-goal-benchmark --policy oracle --protocol full --workers 2
+    articulated-goal-benchmark --policy oracle --asset-root DIR       # a PartNet-Mobility tree: its categories
+    articulated-goal-benchmark --policy oracle --shard 0/4 --out results/oracle-s0   # one job of an array
+    articulated-goal-benchmark --merge results/oracle-s0 results/oracle-s1 ... --out results/oracle
+    articulated-goal-benchmark --compare results/oracle results/keypoint --out results/comparison
+    articulated-goal-benchmark --policy keypoint --keypoint-diagnostics --out results/benchmark/keypoint-diag
+    articulated-goal-benchmark --policy oracle-kp@sigma=0.02 --keypoint-diagnostics   # noisy ground truth
+    articulated-goal-benchmark --policy keypoint --video 2            # 2 episodes per category -> OUT/videos
+    articulated-goal-benchmark --policy oracle --workers 32 --executor ray --address HOST:6379   # a Ray cluster
 
 Episodes are the same for every policy: episode i of (split, category) is drawn from a seed fixed by
 (--seed, split, category, i) among the category's instances (of an asset tree: those whose digest the folder's
@@ -25,7 +25,7 @@ the goal cloud, the suction point and drag of each step, the final state and a c
 keypoint policy's records the error of the keypoints it acted on against the simulator's ground truth, and their
 episode means (``eval/keypoint_diagnostics.py``); it only observes, so the episodes stay the same.
 
-Ground-truth keypoints with controlled errors (the error-to-success curve, ``eval/keypoint_noise.py``): the policy
+Ground-truth keypoints with controlled errors (the error-to-success curve, ``articulated-goal-keypoint-noise``): the policy
 names ``oracle-kp@CORRUPTION`` (the paper's rules) and ``oracle-kp+@CORRUPTION`` (``keypoint+``), CORRUPTION a
 comma-separated list of ``sigma=M`` (isotropic Gaussian noise, metres per coordinate, on both clouds' keypoints),
 ``swap=F`` (a fraction of the keypoints exchange their goal positions in pairs) and ``drop=F`` (a fraction replaced
@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -59,6 +60,8 @@ from articulated_goal.eval.keypoint_diagnostics import EpisodeDiagnostics
 from articulated_goal.eval.registry import (
     CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry)
 from articulated_goal.eval.summary import write_summary
+
+logger = logging.getLogger(__name__)
 
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
 UMPNET = "umpnet"  # the protocol of UMPNet's official test episodes, and the split its records carry
@@ -270,7 +273,7 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
         coverage = {"run": len(fits), "official": sum(t for _, t in held.values()),
                     "held": {c: h for c, (h, _) in held.items() if h},
                     "refused": {task_key(UMPNET, r["category"], r["index"]): why for r, why in refused}}
-        print(umpnet_coverage(fits, refused, held))
+        logger.info(umpnet_coverage(fits, refused, held))
     else:
         tasks = shard_tasks(episode_tasks(split_cats, categories, per_cat), shard)
     config = {"policy": policy, "checkpoint": checkpoint, "splits": splits, "categories": categories,
@@ -285,8 +288,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     todo = [t for t in tasks if task_key(*t) not in done]
     where = " on Ray" if executor == "ray" else ""
     what = "UMPNet's official episodes" if protocol == UMPNET else f"{per_cat} per category, {', '.join(splits)}"
-    print(f"{policy}: {len(tasks)} episodes ({what}), "
-          f"{len(tasks) - len(todo)} already done, {len(todo)} to run, {workers} worker(s){where} -> {out}")
+    logger.info(f"{policy}: {len(tasks)} episodes ({what}), "
+                f"{len(tasks) - len(todo)} already done, {len(todo)} to run, {workers} worker(s){where} -> {out}")
     # absolute paths: a Ray worker need not share this process's working directory
     worker = EpisodeWorker(policy, entry, checkpoint, seed, {**env_kwargs, "asset_root": asset_root},
                            None if record is None else str(Path(record).resolve()), record_episodes,
@@ -298,13 +301,13 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
             log.append(result)
     elapsed = time.perf_counter() - t0
     if todo:
-        print(f"ran {len(todo)} episodes in {elapsed:.0f} s ({60 * len(todo) / elapsed:.1f} episodes/min)")
+        logger.info(f"ran {len(todo)} episodes in {elapsed:.0f} s ({60 * len(todo) / elapsed:.1f} episodes/min)")
     asked = {task_key(*t) for t in tasks}
     others = len(log.keys() - asked)
     if others:
-        print(f"{out} also holds {others} episodes outside this command's request; the summary leaves them out")
+        logger.info(f"{out} also holds {others} episodes outside this command's request; the summary leaves them out")
     rows = write_summary(out, f"{policy} ({what if protocol == UMPNET else ', '.join(splits)})", asked)
-    print((out / "summary.md").read_text())
+    logger.info((out / "summary.md").read_text())
     return rows
 
 
@@ -360,8 +363,8 @@ def merge(folders: list[str], out: str) -> None:
         raise SystemExit(f"cannot merge into {dest}: {exc}") from None
     prepare_folder(dest, config, GUARDED, log=LOG)
     write_summary(dest, f"{configs[0]['policy']} (merged)")
-    print(f"merged {len(ordered)} episodes from {len(folders)} folders -> {dest}")
-    print((dest / "summary.md").read_text())
+    logger.info(f"merged {len(ordered)} episodes from {len(folders)} folders -> {dest}")
+    logger.info((dest / "summary.md").read_text())
 
 
 def build_parser() -> argparse.ArgumentParser:

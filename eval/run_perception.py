@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import argparse
 import csv
-import sys
+import logging
 import time
 import zlib
 from dataclasses import dataclass
@@ -42,6 +42,8 @@ from articulated_goal.eval.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, E
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.transporter.sequences import load_sequence
 from articulated_goal.transporter.views import DEFAULT_YAW_VIEWS, parse_yaw_views
+
+logger = logging.getLogger(__name__)
 
 SPLITS = ("test_seen", "test_unseen", "val_novel", "test_novel", "holdout")
 # The leave-categories-out selection split: the val-split sequences of envs.categories.HOLDOUT_CATEGORIES (made by
@@ -224,7 +226,7 @@ def run(args: argparse.Namespace) -> Path:
     short = {c: sum(p.category == c for p in pairs) for c in categories}
     for c, n in short.items():
         if n < args.pairs_per_category:
-            print(f"warning: {c} has only {n} evaluation pairs in {root}", file=sys.stderr)
+            logger.warning(f"{c} has only {n} evaluation pairs in {root}")
     config = {"detector": args.detector, "checkpoint": args.checkpoint, "yaw_views": views, "split": args.split,
               "mask": args.mask,
               "num_keypoints": args.num_keypoints, "seed": args.seed, "pair_seed": args.pair_seed,
@@ -236,8 +238,8 @@ def run(args: argparse.Namespace) -> Path:
     done = log.keys()
     todo = [p for p in pairs if p.key not in done]
     setting = "w/ mask" if args.mask else "w/o mask"
-    print(f"{args.detector} ({setting}) on {args.split}: {len(pairs)} pairs, {len(pairs) - len(todo)} already "
-          f"done, {len(todo)} to run -> {out}")
+    logger.info(f"{args.detector} ({setting}) on {args.split}: {len(pairs)} pairs, {len(pairs) - len(todo)} already "
+                f"done, {len(todo)} to run -> {out}")
     t0 = time.perf_counter()
     with log:
         # the data folder as an absolute path: a Ray worker need not share this process's working directory
@@ -246,13 +248,13 @@ def run(args: argparse.Namespace) -> Path:
                                 args.executor, args.address):
             log.append(record)
     if todo:
-        print(f"ran {len(todo)} pairs in {time.perf_counter() - t0:.0f} s")
+        logger.info(f"ran {len(todo)} pairs in {time.perf_counter() - t0:.0f} s")
     keys = {p.key for p in pairs}
     records = [r for r in log.records() if r["key"] in keys]
     title = f"{args.detector} ({setting}), {args.split}, m = {args.num_keypoints}"
     write_summary(out, title, category_table(records, categories))
     write_figure(out, root, records, title)
-    print((out / "summary.md").read_text())
+    logger.info((out / "summary.md").read_text())
     return out
 
 

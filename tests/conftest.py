@@ -11,6 +11,14 @@ import gymnasium as gym
 import pytest
 
 import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
+from articulated_goal.envs.cli import setup_logging
+
+
+@pytest.fixture(autouse=True)
+def console_logging():
+    """The library's log lines on the console at INFO, as a console script sets them up, before every test (a test
+    of ``--quiet`` leaves no quieter level behind)."""
+    setup_logging()
 
 
 @pytest.fixture(scope="session")

@@ -412,3 +412,19 @@ def test_sb3_monitor_segments_are_read_in_time_order(tmp_path):
         read_monitor(tmp_path)
     with pytest.raises(FileNotFoundError, match="no monitor"):
         read_monitor(tmp_path / "missing")
+
+
+@pytest.mark.parametrize("steps", [64, 160])  # under one rollout of 128; one rollout and a short one
+def test_sb3_training_trains_exactly_the_steps_asked_with_a_progress_bar(steps, tmp_path, capsys):
+    from articulated_goal.baselines.sb3_agent.agent import read_meta
+    from articulated_goal.baselines.sb3_agent.train import train
+    model = train(tmp_path / "run", "state", timesteps=steps, envs=1, save_every=10**6, resolution=(80, 60))
+    assert read_meta(model)["timesteps"] == steps
+    err = capsys.readouterr().err
+    assert f"{steps}/{steps}" in err  # the tqdm bar, with or without rich installed
+
+
+def test_sb3_training_refuses_a_step_count_the_envs_cannot_reach(tmp_path, capsys):
+    from articulated_goal.baselines.sb3_agent.train import main
+    with pytest.raises(SystemExit, match=r"--steps 63 is not a multiple of --workers 2 .*take 62 or 64"):
+        main(["--steps", "63", "--workers", "2", "--out", str(tmp_path)])

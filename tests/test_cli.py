@@ -35,6 +35,8 @@ def test_help_names_the_command_and_says_each_thing_once(script, capsys):
     paragraphs = [p.strip() for p in text.split("\n\n") if len(p.strip()) > 40]
     assert len(paragraphs) == len(set(paragraphs)), "a help paragraph is printed twice"
     assert "python -m" not in text and not re.search(r"\bissue \d+", text, re.I)
+    assert not re.search(r"python \S+\.py", text), "a pip user has console scripts, not the checkout's files"
+    assert not re.search(r"default:? \S*docs/", text), "a default writes into the docs/ folder of the cwd"
 
 
 class Parsed(Exception):
@@ -64,6 +66,12 @@ ALIASES = [  # (script, former spelling and value, the same in today's vocabular
     ("articulated-goal-make-dataset", ["--camera-resolution", "80x60"], ["--resolution", "80x60"],
      ["--split", "train", "--out", "o"]),
     ("articulated-goal-collect", ["--camera-resolution", "80x60"], ["--resolution", "80x60"], ["--out", "o", "--episodes", "1"]),
+    ("articulated-goal-collect", ["--steps", "2"], ["--interactions-per-episode", "2"], ["--out", "o", "--episodes", "1"]),
+    ("articulated-goal-contact-sheet", ["--per-category", "2"], ["--instances-per-category", "2"], []),
+    ("articulated-goal-variety", ["--per-category", "2"], ["--instances-per-category", "2"], ["--out", "o"]),
+    ("articulated-goal-make-dataset", ["--frames", "3"], ["--frames-per-sequence", "3"], ["--split", "train", "--out", "o"]),
+    ("articulated-goal-bench-env", ["--episodes", "3"], ["--episodes-per-resolution", "3"], []),
+    ("articulated-goal-bench-transporter", ["--pairs", "3"], ["--pairs-per-preset", "3"], []),
     ("articulated-goal-train-sb3", ["--timesteps", "64"], ["--steps", "64"], ["--out", "o"]),
     ("articulated-goal-train-sb3", ["--envs", "1"], ["--workers", "1"], ["--out", "o"]),
     ("articulated-goal-benchmark", ["--camera-resolution", "80x60"], ["--resolution", "80x60"], ["--policy", "oracle"]),
@@ -137,3 +145,67 @@ def test_a_policy_entry_point_is_found_by_its_name(plugin):
 def test_a_bad_plugin_name_says_what_is_wrong(plugin, name, message):
     with pytest.raises(ValueError, match=re.escape(message)):
         registry.policy_entry(name)
+
+
+# ------------------------------------------------------------------------------------------------ logging
+@pytest.mark.parametrize("script", sorted(set(SCRIPTS) - set(FORMER_NAMES)))
+def test_every_script_takes_quiet_and_verbose(script, capsys):
+    with pytest.raises(SystemExit):
+        _main(SCRIPTS[script])(["--help"])
+    assert {"--quiet", "--verbose"} <= set(re.findall(r"--[a-z0-9-]+", capsys.readouterr().out))
+
+
+def test_quiet_silences_compare_and_verbose_adds_its_debug_lines(tmp_path, capsys):
+    from test_compare import _run
+    compare_main = _main(SCRIPTS["articulated-goal-compare"])
+    runs = [_run(tmp_path / "a", "oracle", None, [True]), _run(tmp_path / "b", "oracle", "/data", [True, False])]
+    compare_main([*runs, "--out", str(tmp_path / "out"), "--quiet"])
+    quiet = capsys.readouterr()
+    assert quiet.out == "" and "warning: the runs differ in asset trees" in quiet.err  # warnings stay
+    assert (tmp_path / "out" / "comparison.md").is_file()  # the files are written all the same
+    compare_main([*runs, "--out", str(tmp_path / "out")])
+    normal = capsys.readouterr()
+    assert "| a (oracle) |" in normal.out and "debug:" not in normal.err
+    compare_main([*runs, "--out", str(tmp_path / "out"), "--verbose"])
+    verbose = capsys.readouterr()
+    assert verbose.out == normal.out and f"debug: articulated_goal.eval.compare: {runs[1]}: 2 episodes" in verbose.err
+
+
+def test_quiet_silences_collect_and_its_progress_bar_and_verbose_adds_debug_lines(tmp_path, capsys):
+    collect_main = _main(SCRIPTS["articulated-goal-collect"])
+    args = ["--out", str(tmp_path), "--episodes", "1", "--interactions-per-episode", "1", "--num-points", "64",
+            "--resolution", "80x60"]
+    collect_main([*args, "--quiet"])
+    quiet = capsys.readouterr()
+    assert quiet.out == "" and quiet.err == "" and (tmp_path / "ep_000000.npz").is_file()
+    collect_main([*args, "--verbose"])
+    verbose = capsys.readouterr()
+    assert "collecting 0 episodes (1 already in" in verbose.out
+    assert "debug: articulated_goal.common.jobs: " in verbose.err and "collect_config.json" in verbose.err
+
+
+# ------------------------------------------------------------------------------------------------ --device
+TRAINERS = ["articulated-goal-train-transporter", "articulated-goal-train-inverse", "articulated-goal-train-where2act",
+            "articulated-goal-train-umpnet", "articulated-goal-train-sb3"]
+TRAINER_ARGS = {"articulated-goal-train-transporter": ["--preset", "cpu", *TRAIN_ARGS],
+                "articulated-goal-train-sb3": ["--out", "o"]}
+
+
+@pytest.mark.parametrize("script", TRAINERS)
+def test_every_trainer_takes_a_device_and_refuses_one_it_lacks_by_name(script, monkeypatch, capsys):
+    import torch
+    main = _main(SCRIPTS[script])
+    rest = TRAINER_ARGS.get(script, ["--data", "d", "--out", "o"])
+    assert _parsed(monkeypatch, main, [*rest, "--device", "cpu"])["device"] == "cpu"
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(SystemExit):
+        main([*rest, "--device", "cuda"])
+    assert "--device: 'cuda': no CUDA device on this machine" in capsys.readouterr().err
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    assert _parsed(monkeypatch, main, [*rest, "--device", "cuda:1"])["device"] == "cuda:1"
+    for bad, message in (("cuda:2", "this machine has 2 CUDA device(s), cuda:0 to cuda:1"),
+                         ("gpu", "a device is cpu, cuda or cuda:N, got 'gpu'")):
+        with pytest.raises(SystemExit):
+            main([*rest, "--device", bad])
+        assert message in capsys.readouterr().err

@@ -23,9 +23,9 @@ def test_two_runs_of_one_policy_are_two_rows(tmp_path, capsys):
     a = _run(tmp_path / "a" / "keypoint+", "keypoint+", None, [True, True])
     b = _run(tmp_path / "b" / "keypoint+", "keypoint+", None, [True, False])
     compare([a, b], str(tmp_path / "out"))
-    out = capsys.readouterr().out
-    assert "| a/keypoint+ | 1.00 |" in out and "| b/keypoint+ | 0.50 |" in out
-    assert "warning" not in out  # the same episodes, trees and settings
+    printed = capsys.readouterr()
+    assert "| a/keypoint+ | 1.00 |" in printed.out and "| b/keypoint+ | 0.50 |" in printed.out
+    assert "warning" not in printed.out + printed.err  # the same episodes, trees and settings
     main([a, b, "--out", str(tmp_path / "out2"), "--label", "first,second"])
     out = capsys.readouterr().out
     assert "| first (keypoint+) | 1.00 |" in out and "| second (keypoint+) | 0.50 |" in out
@@ -37,6 +37,6 @@ def test_mixed_asset_trees_and_episode_sets_are_named(tmp_path, capsys):
     real = _run(tmp_path / "real", "oracle", "/data/partnet", [True, True, True])
     bundled = _run(tmp_path / "bundled", "oracle", None, [True, True])
     compare([real, bundled], str(tmp_path / "out"))
-    out = capsys.readouterr().out
+    out = capsys.readouterr().err
     assert "warning: the runs differ in asset trees: real (oracle): /data/partnet; bundled (oracle): None" in out
     assert "warning: the runs hold different episodes (real (oracle) 3, bundled (oracle) 2, 2 in all of them)" in out

@@ -13,7 +13,7 @@ TINY = ["--policies", "oracle-kp", "--sigmas", "0", "--swaps", "0.5", "--drops",
         "--categories", "Box", "--episodes-per-category", "1", "--camera-resolution", "160x120"]
 
 
-def test_tiny_sweep_runs_resumes_and_marks_a_run(tmp_path, capsys):
+def test_tiny_sweep_runs_resumes_and_marks_a_run(tmp_path, capsys, monkeypatch):
     out, plot = tmp_path / "sweep", tmp_path / "curve.png"
     keypoint_noise.main([*TINY, "--out", str(out), "--plot", str(plot)])
     folders = sorted(p.name for p in out.iterdir() if p.is_dir())
@@ -31,6 +31,9 @@ def test_tiny_sweep_runs_resumes_and_marks_a_run(tmp_path, capsys):
     keypoint_noise.main([*TINY, "--out", str(out), "--plot", str(plot), "--mark", str(out / folders[1])])
     printed = capsys.readouterr().out
     assert printed.count("0 to run") == 2 and "(marked)" in printed
+    monkeypatch.chdir(tmp_path)  # without --plot the figure goes under --out, never into ./docs
+    keypoint_noise.main([*TINY, "--out", str(out)])
+    assert (out / "keypoint_noise.png").stat().st_size > 10_000 and not (tmp_path / "docs").exists()
 
 
 def test_bad_levels_policies_and_marks_are_refused(tmp_path, capsys):

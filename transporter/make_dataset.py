@@ -19,6 +19,7 @@ Format: ``transporter.sequences``.
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import time
 import zlib
@@ -38,6 +39,8 @@ from articulated_goal.envs.cli import (
 from articulated_goal.envs.episodes import sample_initial_qpos, sample_yaw
 from articulated_goal.envs.scene import ArticulatedScene
 from articulated_goal.transporter.sequences import load_sequence, save_sequence, sequence_path
+
+logger = logging.getLogger(__name__)
 
 DEFAULT_FRAMES = 11  # 0.1..1.0 in steps of 0.09 of the range: the authors' 31 states cost too much on 2 cores
 DEFAULT_POINTS = 4096
@@ -153,17 +156,17 @@ def generate(args: argparse.Namespace) -> None:
     prepare_folder(out, config, shard=args.shard)
     tasks = shard_tasks(tasks, args.shard)
     todo = [t for t in tasks if not finished_file(t.path(out), load_sequence)]
-    print(f"{args.split}: {len(tasks)} sequences ({per_instance} per instance, {args.frames} frames, "
-          f"{args.points} points), {len(tasks) - len(todo)} already done, {len(todo)} to generate -> {out}")
+    logger.info(f"{args.split}: {len(tasks)} sequences ({per_instance} per instance, {args.frames} frames, "
+                f"{args.points} points), {len(tasks) - len(todo)} already done, {len(todo)} to generate -> {out}")
     worker = SequenceWorker(args.split, args.seed, args.frames, args.points, tuple(args.camera_resolution))
     t0 = time.perf_counter()
     for task, seq in run_tasks(worker, todo, args.workers, "seq", executor=args.executor, address=args.address):
         save_sequence(task.path(out), seq)
     elapsed = time.perf_counter() - t0
     size = sum(t.path(out).stat().st_size for t in tasks if t.path(out).exists())
-    print(f"generated {len(todo)} sequences in {elapsed:.0f} s"
-          + (f" ({elapsed / len(todo):.1f} s each)" if todo else "")
-          + f"; {len(tasks)} sequences of this run take {size / 2**20:.1f} MiB on disk")
+    logger.info(f"generated {len(todo)} sequences in {elapsed:.0f} s"
+                + (f" ({elapsed / len(todo):.1f} s each)" if todo else "")
+                + f"; {len(tasks)} sequences of this run take {size / 2**20:.1f} MiB on disk")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -174,7 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--asset-root", help="PartNet-Mobility folder (default: the bundled procedural assets)")
     p.add_argument("--sequences-per-instance", type=positive_int,
                    help=f"sequences per instance (default per split: {DEFAULT_SEQUENCES_PER_INSTANCE})")
-    p.add_argument("--frames", type=count(low=2), default=DEFAULT_FRAMES, help="states per sequence (default: %(default)s)")
+    p.add_argument("--frames-per-sequence", dest="frames", metavar="N", type=count(low=2), default=DEFAULT_FRAMES,
+                   help="states per sequence (default: %(default)s)")
+    old_spelling(p, "--frames-per-sequence", "--frames")
     p.add_argument("--num-points", dest="points", metavar="N", type=positive_int, default=DEFAULT_POINTS, help="points per frame (default: %(default)s)")
     old_spelling(p, "--num-points", "--points")
     p.add_argument("--resolution", dest="camera_resolution", metavar="WxH", type=parse_resolution, default=DEFAULT_CAMERA_RESOLUTION,

@@ -38,7 +38,7 @@ from articulated_goal.common.distributed import Distributed
 from articulated_goal.common.precision import PRECISIONS, without_autocast
 from articulated_goal.common.training import Schedule, TrainingJob, previous_run, train as run_training
 from articulated_goal.envs.categories import HOLDOUT_CATEGORIES
-from articulated_goal.envs.cli import STEPS, command_parser, count, old_spelling, positive_int
+from articulated_goal.envs.cli import STEPS, add_device_argument, command_parser, count, old_spelling, positive_int
 from articulated_goal.transporter.augment import Augmentation
 from articulated_goal.transporter.checkpoint import FORMAT, build_model, read_checkpoint
 from articulated_goal.transporter.config import PRESETS, TransporterConfig, get_preset
@@ -182,7 +182,7 @@ def transporter_job(cfg: TransporterConfig, model: Transporter, data: list[str],
 def train(args: argparse.Namespace) -> Path:
     """Run the command line ``args`` (see :func:`build_parser`); returns the run folder."""
     out = Path(args.out)
-    dist = Distributed(args.threads)
+    dist = Distributed(args.threads, args.device)
     cfg, payload = resolve_config(args, out)
     tc = cfg.train
     torch.manual_seed(tc.seed)
@@ -245,6 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loader-workers", dest="workers", metavar="N", type=count(low=0), default=0, help="data-loader worker processes (default: %(default)s)")
     old_spelling(p, "--loader-workers", "--workers")
     p.add_argument("--threads", type=positive_int, default=2, help="torch CPU threads (default: %(default)s)")
+    add_device_argument(p)
     p.add_argument("--precision", default="auto", choices=PRECISIONS,
                    help="autocast: auto = bf16 where the GPU or CPU computes it natively, else fp32 (fp16 on older "
                         "GPUs); default: %(default)s")

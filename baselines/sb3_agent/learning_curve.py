@@ -7,11 +7,14 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
 
 from articulated_goal.envs.cli import command_parser
+
+logger = logging.getLogger(__name__)
 
 WINDOW = 100  # episodes in the rolling mean
 
@@ -79,7 +82,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--labels", nargs="+", help="legend labels, one per run (default: the folder names)")
     p.add_argument("--out", default="results/sb3_learning_curve.png", help="PNG path (default: %(default)s)")
     args = p.parse_args(argv)
-    print(plot(args.runs, args.out, args.labels))
+    logger.info(plot(args.runs, args.out, args.labels))
 
 
 if __name__ == "__main__":

@@ -9,9 +9,13 @@ a replay of point-cloud pairs would cost more than the env itself; PPO's few epo
 runs the envs in parallel processes (``SubprocVecEnv``). Actions go through the normalized adapter
 (``envs.wrappers.NormalizedSuctionActions``), point-cloud observations through :class:`PointCloudPairExtractor`.
 
+``--steps`` is the number of env steps trained, exactly: PPO trains on rollouts of 128 steps per env, and when
+``--steps`` is not a whole number of rollouts the last one is shorter; a count that is not a multiple of
+``--workers`` (every env steps at once) is refused with the nearest two that are.
+
 SB3's own tools do the bookkeeping: ``CheckpointCallback`` saves ``OUT/checkpoints/ppo_<steps>_steps.zip`` every
 ``--save-every`` steps (and once more when training stops, however it stops), ``--resume`` continues the newest;
-SB3's progress bar shows progress where ``rich`` is installed (it is not a dependency); ``VecMonitor`` writes episode returns and success to
+a tqdm bar shows the steps (``--quiet`` hides it); ``VecMonitor`` writes episode returns and success to
 ``OUT/monitor-<segment>.monitor.csv``; with TensorBoard installed (the ``tensorboard`` extra) the SB3 logs,
 ``rollout/success_rate`` included (``info["is_success"]``), go to ``OUT/tb`` (as the other trainers'). The end writes
 ``OUT/model.zip`` (with our metadata, ``agent.save_agent``) and ``OUT/learning_curve.png``.
@@ -19,13 +23,14 @@ SB3's progress bar shows progress where ``rich`` is installed (it is not a depen
 from __future__ import annotations
 
 import importlib.util
+import logging
 import re
 from datetime import datetime, timezone
 from pathlib import Path
 
 import torch
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
 from articulated_goal.baselines.sb3_agent.agent import (ALGORITHM, TRAIN_RESOLUTION, env_kwargs, make_train_env, policy_spec,
@@ -33,7 +38,10 @@ from articulated_goal.baselines.sb3_agent.agent import (ALGORITHM, TRAIN_RESOLUT
 from articulated_goal.baselines.sb3_agent.learning_curve import plot, read_monitor
 from articulated_goal.common.checkpoint import git_commit
 from articulated_goal.common.jobs import prepare_folder
-from articulated_goal.envs.cli import STEPS, command_parser, old_spelling, positive_int
+from articulated_goal.common.progress import progress
+from articulated_goal.envs.cli import STEPS, add_device_argument, command_parser, old_spelling, positive_int
+
+logger = logging.getLogger(__name__)
 
 # PPO settings for short (4-16 step) episodes on a CPU: small rollouts, a few epochs, a moderate initial std.
 PPO_KWARGS = dict(n_steps=128, batch_size=64, n_epochs=5, learning_rate=3e-4, gamma=0.95, gae_lambda=0.95,
@@ -53,10 +61,58 @@ def make_vec_env(obs_mode: str, n: int, seed: int, monitor: Path | None, resolut
     return VecMonitor(venv, str(monitor) if monitor else None, info_keywords=("success",))
 
 
-def build_model(obs_mode: str, venv, seed: int, tensorboard_log: str | Path | None = None) -> PPO:
+def build_model(obs_mode: str, venv, seed: int, tensorboard_log: str | Path | None = None,
+                device: str = "cpu") -> PPO:
     policy, kwargs = policy_spec(obs_mode)
-    return PPO(policy, venv, seed=seed, device="cpu", policy_kwargs=kwargs, verbose=0,
+    return PPO(policy, venv, seed=seed, device=device, policy_kwargs=kwargs, verbose=0,
                tensorboard_log=None if tensorboard_log is None else str(tensorboard_log), **PPO_KWARGS)
+
+
+class StepBar(BaseCallback):
+    """A tqdm bar of the env steps trained (SB3's own bar needs ``rich``, which is not a dependency)."""
+
+    def __init__(self, bar: progress):
+        super().__init__()
+        self.bar = bar
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.training_env.num_envs)
+        return True
+
+
+def check_steps(timesteps: int, envs: int) -> None:
+    """Refuse (``ValueError``, naming the nearest valid counts) a step count that ``envs`` envs stepping together
+    cannot reach exactly."""
+    if timesteps % envs:
+        below = timesteps - timesteps % envs
+        nearest = f"{below:,} or {below + envs:,}" if below else f"{envs:,}"
+        raise ValueError(f"--steps {timesteps:,} is not a multiple of --workers {envs} (the envs step together); "
+                         f"take {nearest}")
+
+
+def set_rollout(model: PPO, n_steps: int) -> None:
+    """Make ``model`` collect rollouts of ``n_steps`` steps per env (a new, empty rollout buffer)."""
+    if model.n_steps == n_steps:
+        return
+    model.n_steps = n_steps
+    model.rollout_buffer = model.rollout_buffer_class(
+        n_steps, model.observation_space, model.action_space, device=model.device, gamma=model.gamma,
+        gae_lambda=model.gae_lambda, n_envs=model.n_envs, **model.rollout_buffer_kwargs)
+
+
+def learn_exactly(model: PPO, timesteps: int, callbacks: list[BaseCallback]) -> None:
+    """Train ``model`` until it has taken ``timesteps`` env steps, not one more: whole rollouts of
+    ``PPO_KWARGS["n_steps"]`` per env, then one shorter rollout for what is left (SB3 itself finishes a rollout past
+    the count)."""
+    set_rollout(model, PPO_KWARGS["n_steps"])
+    rollout = PPO_KWARGS["n_steps"] * model.n_envs
+    left = max(timesteps - model.num_timesteps, 0)
+    whole = left - left % rollout
+    if whole:
+        model.learn(whole, callback=callbacks, reset_num_timesteps=False)
+    if left % rollout:
+        set_rollout(model, (left % rollout) // model.n_envs)
+        model.learn(left % rollout, callback=callbacks, reset_num_timesteps=False)
 
 
 CHECKPOINT_PREFIX = "ppo"
@@ -70,7 +126,10 @@ def latest_checkpoint(folder: Path) -> Path | None:
 
 
 def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_000, envs: int = 2, seed: int = 0,
-          save_every: int = 1024, resume: bool = False, resolution: tuple[int, int] = TRAIN_RESOLUTION) -> Path:
+          save_every: int = 1024, resume: bool = False, resolution: tuple[int, int] = TRAIN_RESOLUTION,
+          device: str = "cpu") -> Path:
+    """Train (or with ``resume`` continue) a PPO agent in ``out`` until it has taken ``timesteps`` env steps."""
+    check_steps(timesteps, envs)
     out = Path(out)
     checkpoints = out / "checkpoints"
     latest = latest_checkpoint(checkpoints)
@@ -85,14 +144,16 @@ def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_000
     venv = make_vec_env(obs_mode, envs, seed + segment, out / f"monitor-{segment:02d}", resolution)
     tensorboard = out / "tb" if importlib.util.find_spec("tensorboard") else None
     if latest is not None:
-        model = PPO.load(latest, env=venv, device="cpu", tensorboard_log=tensorboard)
-        print(f"resuming {latest} at {model.num_timesteps} steps")
+        model = PPO.load(latest, env=venv, device=device, tensorboard_log=tensorboard)
+        logger.info(f"resuming {latest} at {model.num_timesteps} steps")
     else:
-        model = build_model(obs_mode, venv, seed, tensorboard)
+        model = build_model(obs_mode, venv, seed, tensorboard, device)
+    logger.debug(f"PPO {PPO_KWARGS} on {model.device}, {envs} env(s), to {timesteps} steps")
     saver = CheckpointCallback(max(save_every // envs, 1), str(checkpoints), name_prefix=CHECKPOINT_PREFIX)
     try:
-        model.learn(max(timesteps - model.num_timesteps, 0), callback=saver, reset_num_timesteps=False,
-                    progress_bar=importlib.util.find_spec("rich") is not None)
+        with progress(total=timesteps, initial=min(model.num_timesteps, timesteps), unit="step",
+                      dynamic_ncols=True) as bar:
+            learn_exactly(model, timesteps, [saver, StepBar(bar)])
     finally:
         model.save(checkpoints / f"{CHECKPOINT_PREFIX}_{model.num_timesteps}_steps.zip")
         venv.close()
@@ -101,7 +162,7 @@ def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_000
                                           "wall_s": round(float(elapsed[-1]), 1) if len(elapsed) else 0.0,
                                           "saved": datetime.now(timezone.utc).isoformat(timespec="seconds")})
     curve = plot([str(out)], out / "learning_curve.png", [f"PPO ({obs_mode})"])
-    print(f"{model.num_timesteps} steps; model -> {out / 'model.zip'}; curve -> {curve}")
+    logger.info(f"{model.num_timesteps} steps; model -> {out / 'model.zip'}; curve -> {curve}")
     return out / "model.zip"
 
 
@@ -109,7 +170,8 @@ def main(argv: list[str] | None = None) -> None:
     p = command_parser(__doc__, "articulated-goal-train-sb3")
     p.add_argument("--obs-mode", default="pointcloud", choices=["pointcloud", "state"], help="observation mode")
     p.add_argument("--steps", dest="timesteps", metavar="N", type=STEPS, default=24_000,
-                   help="env steps in all (default: %(default)s, about an hour on 2 cores for pointcloud)")
+                   help="env steps trained, exactly; a multiple of --workers (default: %(default)s, about an hour on 2 "
+                        "cores for pointcloud)")
     old_spelling(p, "--steps", "--timesteps")
     p.add_argument("--workers", dest="envs", metavar="N", type=positive_int, default=2, help="parallel env processes (default: %(default)s)")
     old_spelling(p, "--workers", "--envs")
@@ -117,8 +179,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--save-every", type=STEPS, default=1024, help="steps between checkpoints in OUT/checkpoints")
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument("--resume", action="store_true", help="continue the newest checkpoint of OUT/checkpoints")
+    add_device_argument(p)
     args = p.parse_args(argv)
-    train(args.out, args.obs_mode, args.timesteps, args.envs, args.seed, args.save_every, args.resume)
+    try:
+        train(args.out, args.obs_mode, args.timesteps, args.envs, args.seed, args.save_every, args.resume,
+              device=args.device or ("cuda" if torch.cuda.is_available() else "cpu"))
+    except ValueError as exc:
+        raise SystemExit(f"articulated-goal-train-sb3: {exc}") from None
 
 
 if __name__ == "__main__":

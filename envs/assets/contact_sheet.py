@@ -9,19 +9,22 @@ Set ``ARTICULATED_GOAL_ASSETS`` to an empty folder to regenerate the bundled ass
 from __future__ import annotations
 
 import argparse
+import logging
 import time
 from pathlib import Path
 
 import numpy as np
 import sapien
 from PIL import Image, ImageDraw, ImageFont
-from tqdm import tqdm
+from articulated_goal.common.progress import progress
 
 from articulated_goal.envs.assets.loader import AssetInstance, list_instances
 from articulated_goal.envs.cameras import look_at_pose
 from articulated_goal.envs.categories import ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, evaluation_split
-from articulated_goal.envs.cli import command_parser, positive_int
+from articulated_goal.envs.cli import command_parser, old_spelling, positive_int
 from articulated_goal.envs.scene import ArticulatedScene
+
+logger = logging.getLogger(__name__)
 
 OPEN_FRACTION = 0.75
 VIEW_DIRECTION = np.array([1.2, -1.8, 1.05])  # eye minus target of the default 3/4 front view
@@ -83,7 +86,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = command_parser(__doc__, "articulated-goal-contact-sheet")
     parser.add_argument("--asset-root", default=None, help="PartNet-Mobility root (default: the bundled assets)")
     parser.add_argument("--categories", default=None, help="comma-separated categories (default: all)")
-    parser.add_argument("--per-category", type=positive_int, default=3, help="instances (columns) per category")
+    parser.add_argument("--instances-per-category", dest="per_category", metavar="N", type=positive_int, default=3,
+                        help="instances (columns) per category (default: %(default)s)")
+    old_spelling(parser, "--instances-per-category", "--per-category")
     parser.add_argument("--split", default="default", choices=("default", "all") + SPLITS,
                         help="instances to show; default: the split a benchmark draws each category from (test_seen "
                         "for train categories, test_unseen for test categories, val_novel / test_novel for novel "
@@ -102,7 +107,7 @@ def main(argv: list[str] | None = None) -> None:
     scene = ArticulatedScene()
     camera = scene.scene.add_camera("contact_sheet", w, h, float(np.deg2rad(FOVY_DEG)), 0.01, 50.0)
     sheet = Image.new("RGB", (w * k, h * len(cats)), (255, 255, 255))
-    with tqdm(total=len(cats) * k, desc="contact sheet", unit="tile") as bar:
+    with progress(total=len(cats) * k, desc="contact sheet", unit="tile") as bar:
         for row, cat in enumerate(cats):
             error = "no instance"
             try:
@@ -123,10 +128,10 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     sheet.save(out)
-    print(f"wrote {out} ({sheet.width}x{sheet.height})")
+    logger.info(f"wrote {out} ({sheet.width}x{sheet.height})")
     if args.readme_out:
-        print(f"wrote {save_small(sheet, len(cats), h, Path(args.readme_out))}")
-    print(f"done in {time.time() - start:.1f} s")
+        logger.info(f"wrote {save_small(sheet, len(cats), h, Path(args.readme_out))}")
+    logger.info(f"done in {time.time() - start:.1f} s")
 
 
 def save_small(sheet: Image.Image, rows: int, tile_h: int, path: Path, max_width: int = 1400) -> Path:

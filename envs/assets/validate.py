@@ -23,6 +23,7 @@ CLI::
 from __future__ import annotations
 
 import json
+import logging
 import math
 import sys
 import time
@@ -39,6 +40,8 @@ from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION, DepthCamera
 from articulated_goal.envs.cli import command_parser, positive_int
 from articulated_goal.envs.scene import (JOINT_DAMPING_PRISMATIC, JOINT_DAMPING_REVOLUTE, SIM_TIMESTEP, ArticulatedScene,
                         LoadedObject)
+
+logger = logging.getLogger(__name__)
 
 REST_DRIFT_TOLERANCE = 0.01  # fraction of a joint's range it may drift at rest
 REACH_TOLERANCE = 0.02  # fraction of a joint's range within which a driven joint must reach each limit
@@ -347,18 +350,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         todo, reports = _collect(args.asset_root, args.split, categories, args.limit_per_category)
     except (ValueError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        logger.error(str(exc))
         return 2
     if not todo and not reports:
-        print("error: nothing to validate for these splits/categories", file=sys.stderr)
+        logger.error("nothing to validate for these splits/categories")
         return 2
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    from tqdm import tqdm
+    from articulated_goal.common.progress import progress
     with out.open("w") as fh:
         for r in reports:  # folders that could not be read at all
             fh.write(json.dumps({"split": None, **json.loads(r.to_json())}) + "\n")
-        bar = tqdm(total=len(todo), unit="inst", disable=args.no_progress, dynamic_ncols=True)
+        bar = progress(total=len(todo), unit="inst", disable=args.no_progress, dynamic_ncols=True)
         scene = ArticulatedScene(lights=False)
         for split, inst in todo:
             bar.set_postfix_str(f"{inst.category}/{inst.instance}", refresh=False)
@@ -381,26 +384,26 @@ def _print_summary(reports: list[ValidationReport], seconds: float, out: Path) -
     for r in reports:
         cats.setdefault(r.category, []).append(r)
     failed = [r for r in reports if not r.ok]
-    print(f"validated {len(reports)} instances in {seconds:.1f} s: {len(reports) - len(failed)} ok, "
-          f"{len(failed)} failed  (report: {out})")
+    logger.info(f"validated {len(reports)} instances in {seconds:.1f} s: {len(reports) - len(failed)} ok, "
+                f"{len(failed)} failed  (report: {out})")
     width = max((len(c) for c in cats), default=8)
-    print(f"  {'category':<{width}}  instances  failed  max rest drift  min reach")
+    logger.info(f"  {'category':<{width}}  instances  failed  max rest drift  min reach")
     for c in sorted(cats):
         rs = cats[c]
         ok = [r for r in rs if r.rest_drift]
         drift = max((r.max_rest_drift for r in ok), default=float("nan"))
         reach = min((r.min_reach for r in rs if r.reach), default=float("nan"))
-        print(f"  {c:<{width}}  {len(rs):>9}  {sum(not r.ok for r in rs):>6}  {drift:>14.2e}  {reach:>9.4f}")
+        logger.info(f"  {c:<{width}}  {len(rs):>9}  {sum(not r.ok for r in rs):>6}  {drift:>14.2e}  {reach:>9.4f}")
     measured = [r for r in reports if r.rest_drift]
     if measured:
         worst = max(measured, key=lambda r: r.max_rest_drift)
-        print(f"worst rest drift: {worst.max_rest_drift:.2e} of range ({worst.category}/{worst.instance})")
+        logger.info(f"worst rest drift: {worst.max_rest_drift:.2e} of range ({worst.category}/{worst.instance})")
     reached = [r for r in reports if r.reach]
     if reached:
         worst = min(reached, key=lambda r: r.min_reach)
-        print(f"worst reach: {worst.min_reach:.4f} of range ({worst.category}/{worst.instance})")
+        logger.info(f"worst reach: {worst.min_reach:.4f} of range ({worst.category}/{worst.instance})")
     for r in failed:
-        print(f"FAILED {r.category}/{r.instance} ({r.path}): {'; '.join(r.problems)}")
+        logger.info(f"FAILED {r.category}/{r.instance} ({r.path}): {'; '.join(r.problems)}")
 
 
 if __name__ == "__main__":

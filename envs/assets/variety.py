@@ -16,11 +16,12 @@ The CLI writes them in UMPNet's layout ``OUT/<Category>/v<k>/``, checks every on
 (a failing one is removed and listed), and ``transporter.make_dataset --asset-root OUT`` renders them (its
 user-tree split gives the ``train`` split 7 in 10 of them)::
 
-    articulated-goal-variety --out data/assets/variety --per-category 30
+    articulated-goal-variety --out data/assets/variety --instances-per-category 30
 """
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 import sys
 import time
@@ -29,15 +30,17 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
-from tqdm import tqdm
+from articulated_goal.common.progress import progress
 
 from articulated_goal.envs.assets.loader import read_instance
 from articulated_goal.envs.assets.procedural import ASSET_VERSION, build_spec
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 from articulated_goal.envs.assets.validate import validate_instance
 from articulated_goal.envs.categories import TRAIN_CATEGORIES, check_categories
-from articulated_goal.envs.cli import command_parser, parse_list, positive_int
+from articulated_goal.envs.cli import command_parser, old_spelling, parse_list, positive_int
 from articulated_goal.envs.scene import ArticulatedScene
+
+logger = logging.getLogger(__name__)
 
 VARIETY_FIRST_ID = 10_000  # bundled ids are < 100 (envs.categories); these never coincide with them
 PROPORTION_RANGE = (0.75, 1.3)
@@ -116,7 +119,9 @@ def write_varied(category: str, k: int, out: str | Path) -> Path:
 def main(argv: list[str] | None = None) -> int:
     p = command_parser(__doc__, "articulated-goal-variety")
     p.add_argument("--out", required=True, help="asset tree to write (OUT/<Category>/v<k>/)")
-    p.add_argument("--per-category", type=positive_int, default=30, help="instances per category (default: 30)")
+    p.add_argument("--instances-per-category", dest="per_category", metavar="N", type=positive_int, default=30,
+                   help="instances per category (default: %(default)s)")
+    old_spelling(p, "--instances-per-category", "--per-category")
     p.add_argument("--categories", type=parse_list, help="comma-separated train categories (default: all ten)")
     args = p.parse_args(argv)
     try:
@@ -131,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     with reports.open("a") as log:
         for category in categories:
-            for k in tqdm(range(args.per_category), desc=category, unit="inst", dynamic_ncols=True):
+            for k in progress(range(args.per_category), desc=category, unit="inst", dynamic_ncols=True):
                 folder = write_varied(category, k, out)
                 if (folder / ".valid").exists():
                     continue
@@ -143,11 +148,11 @@ def main(argv: list[str] | None = None) -> int:
                 else:
                     failed.append(f"{category}/v{k}: {'; '.join(report.problems)}")
                     shutil.rmtree(folder)
-    print(f"{checked} instances validated in {time.perf_counter() - t0:.0f} s; {len(failed)} failed and were "
-          f"removed{':' if failed else ''}")
+    logger.info(f"{checked} instances validated in {time.perf_counter() - t0:.0f} s; {len(failed)} failed and were "
+                f"removed{':' if failed else ''}")
     for line in failed:
-        print(f"  {line}")
-    print(json.dumps({"out": str(out), "categories": categories, "per_category": args.per_category}))
+        logger.info(f"  {line}")
+    logger.info(json.dumps({"out": str(out), "categories": categories, "per_category": args.per_category}))
     return 0
 
 
