@@ -5,6 +5,7 @@ import configparser
 import os
 import subprocess
 import sys
+import tarfile
 import time
 import zipfile
 from pathlib import Path
@@ -66,21 +67,53 @@ def test_import_from_a_folder_with_its_own_envs_and_eval(tmp_path):
     assert out.stdout.split() == ["articulated_goal.envs.articulated_goal_env", "(5000,", "3)"]
 
 
-def _wheel(tmp_path: Path) -> Path:
+def _wheel(tmp_path: Path, source: Path = ROOT) -> Path:
+    """The wheel pip builds of ``source`` (the checkout, or an sdist), offline: no build isolation, no dependencies."""
     subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w",
-                    str(tmp_path / "dist"), str(ROOT)], check=True)
+                    str(tmp_path / "dist"), str(source)], check=True)
     return next((tmp_path / "dist").glob("articulated_goal-*.whl"))
+
+
+def _sdist(tmp_path: Path) -> Path:
+    """The sdist setuptools builds of the checkout (its egg-info kept out of the checkout)."""
+    subprocess.run([sys.executable, "-c", "from setuptools import setup; setup()", "-q", "egg_info", "--egg-base",
+                    str(tmp_path), "sdist", "-d", str(tmp_path / "sdist")], cwd=ROOT, check=True)
+    return next((tmp_path / "sdist").glob("articulated[-_]goal-*.tar.gz"))
+
+
+WHEEL_DATA = ("articulated_goal/envs/shaders/depth_segmentation/gbuffer.frag",
+              "articulated_goal/envs/shaders/depth_segmentation/gbuffer.vert",
+              "articulated_goal_data/checkpoints/transporter_cpu.pt", "articulated_goal_data/checkpoints/sb3_ppo.zip",
+              "articulated_goal_data/umpnet_manipulation_test.jsonl", "articulated_goal_data/UMPNET_LICENSE")
+
+
+def _check_wheel(wheel: Path) -> None:
+    names = zipfile.ZipFile(wheel).namelist()
+    tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
+    assert tops == TOP_LEVEL, tops
+    assert [d for d in WHEEL_DATA if d not in names] == []
+    assert any(n.endswith(".dist-info/licenses/LICENSE") or n.endswith(".dist-info/LICENSE") for n in names)
 
 
 @pytest.mark.slow
 def test_the_wheel_adds_only_the_namespace(tmp_path):
-    names = zipfile.ZipFile(_wheel(tmp_path)).namelist()
-    tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
-    assert tops == TOP_LEVEL, tops
-    assert any(n.endswith("articulated_goal/envs/shaders/depth_segmentation/gbuffer.frag") for n in names)
-    assert any(n.endswith("articulated_goal_data/checkpoints/transporter_cpu.pt") for n in names)
-    assert any(n.endswith("articulated_goal_data/umpnet_manipulation_test.jsonl") for n in names)
-    assert any(n.endswith(".dist-info/licenses/LICENSE") or n.endswith(".dist-info/LICENSE") for n in names)
+    _check_wheel(_wheel(tmp_path))
+
+
+@pytest.mark.slow
+def test_the_sdist_holds_the_docs_tests_and_data_and_builds_the_same_wheel(tmp_path):
+    """``pip install`` of the sdist: it unpacks into a tree pip builds the wheel of, with every data file."""
+    sdist = _sdist(tmp_path)
+    with tarfile.open(sdist) as tar:
+        names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
+    shipped = {"LICENSE", "README.md", "Makefile", "setup.cfg", "pyproject.toml", "MANIFEST.in", "docs/design.md",
+               "docs/results.md", "docs/keypoint_noise.png", "tests/conftest.py", "tests/test_packaging.py",
+               "tests/umpnet_pickles/umpnet_Box_0.pkl", "scripts/install_vulkan_driver.sh",
+               "envs/shaders/depth_segmentation/gbuffer.frag", "articulated_goal_data/checkpoints/transporter_cpu.pt",
+               "articulated_goal_data/umpnet_manipulation_test.jsonl", "eval/run_benchmark.py"}
+    assert sorted(shipped - names) == []
+    assert not [n for n in names if n.startswith((".venv", "results/", "runs/", "data/"))]
+    _check_wheel(_wheel(tmp_path, sdist))
 
 
 def test_the_version_and_the_public_api_are_visible():
