@@ -17,7 +17,6 @@ A driver (``eval/run_benchmark.py``, ``eval/run_perception.py``, ``baselines/col
 """
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import json
 import logging
@@ -27,6 +26,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Callable, Generic, Iterable, Iterator, Sequence, TypeVar
+
+from filelock import FileLock, Timeout
 
 from articulated_goal.common.progress import progress
 
@@ -38,9 +39,9 @@ R = TypeVar("R")
 
 LOCK_NAME = ".lock"
 
-# Locks this process holds ((folder, lock file name) -> [open file, exclusive?]): flock locks belong to an open file,
-# so they live as long as the process (a kill releases them), and taking one again here reuses (or upgrades) it.
-_held_locks: dict[tuple[Path, str], list] = {}
+# Locks this process holds ((folder, lock file name) -> FileLock): an OS lock belongs to an open file, so it lives
+# as long as the process (a kill releases it), and taking one again here reuses it.
+_held_locks: dict[tuple[Path, str], FileLock] = {}
 
 
 def lock_folder(folder: str | Path, shard: tuple[int, int] | None = None) -> Path:
@@ -48,66 +49,77 @@ def lock_folder(folder: str | Path, shard: tuple[int, int] | None = None) -> Pat
     path that cannot be a run folder (a file, a read-only place).
 
     A run folder takes one run at a time (docs/design.md §3.6): two runs appending to one log write every task
-    twice. The shards of a job array may share a folder (their tasks are disjoint): a shard holds the folder's lock
-    shared, the lock of its shard count shared and its own shard's lock exclusively, an unsharded run holds the
-    folder's lock exclusively. Shards of another count are refused (``0/2`` and ``0/4`` share tasks 0, 4, 8, …). The
-    locks are ``flock`` on hidden files in the folder, so a killed run never leaves a stale lock behind; a guard lock
-    makes taking them one step, so that two runs starting at once cannot both pass the checks.
+    twice. The shards of a job array may share a folder (their tasks are disjoint): shard i of n holds the lock of
+    its shard, an unsharded run the folder's lock, and each refuses the folder while a lock it would conflict with
+    is held: an unsharded run any shard's, a shard the folder's or one of a shard of another count (``0/2`` and
+    ``0/4`` share tasks 0, 4, 8, …). The locks are ``filelock`` locks (``flock`` on POSIX, Windows' own file
+    lock there) on hidden files in the folder, so a killed run never leaves a stale lock behind; a guard lock makes
+    checking and taking them one step, so that two runs starting at once cannot both pass the checks.
     """
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise SystemExit(f"error: {folder} is a file, not a folder; use another --out")
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        guard = open(folder / f"{LOCK_NAME}-guard", "a")
+        guard = FileLock(folder / f"{LOCK_NAME}-guard")
+        guard.acquire()  # held for the moment it takes to check and take the locks below
     except OSError as exc:
         raise SystemExit(f"error: cannot write the run folder {folder} ({exc.strerror}); use another --out") from None
-    with guard:
-        fcntl.flock(guard, fcntl.LOCK_EX)  # held for the moment it takes to check and take the locks below
-        _flock(folder, LOCK_NAME, exclusive=shard is None)
-        if shard is not None:
-            _refuse_other_shard_counts(folder, shard[1])
-            _flock(folder, f"{LOCK_NAME}-shards-of-{shard[1]}", exclusive=False)
-            _flock(folder, f"{LOCK_NAME}-shard-{shard[0]}-of-{shard[1]}", exclusive=True)
+    try:
+        if shard is None:
+            for path in folder.glob(f"{LOCK_NAME}-shard-*-of-*"):
+                if path.suffix != ".holder" and _held_elsewhere(folder, path.name):
+                    raise SystemExit(f"error: {folder} is in use by another run (the shards of a job array); wait "
+                                     f"for it to finish or use another --out")
+            _take(folder, LOCK_NAME)
+        else:
+            if _held_elsewhere(folder, LOCK_NAME):
+                _refuse(folder, LOCK_NAME)
+            prefix = f"{LOCK_NAME}-shard-"
+            for path in folder.glob(f"{prefix}*-of-*"):
+                other = path.name.rsplit("-of-", 1)[1]
+                if path.suffix != ".holder" and other != str(shard[1]) and _held_elsewhere(folder, path.name):
+                    raise SystemExit(f"error: {folder} is in use by the shards of a job of {other} shards; shards of "
+                                     f"{shard[1]} would run some of the same tasks; use another --out")
+            _take(folder, f"{prefix}{shard[0]}-of-{shard[1]}")
+    finally:
+        guard.release()
     return folder
 
 
-def _refuse_other_shard_counts(folder: Path, count: int) -> None:
-    """Refuse (``SystemExit``) ``folder`` while shards of a job array of another shard count than ``count`` run in
-    it (they hold the lock of their count)."""
-    prefix = f"{LOCK_NAME}-shards-of-"
-    for path in folder.glob(f"{prefix}*"):
-        other = path.name[len(prefix):]
-        if other == str(count):
-            continue
-        with open(path) as probe:
-            try:
-                fcntl.flock(probe, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                raise SystemExit(f"error: {folder} is in use by the shards of a job of {other} shards; shards of "
-                                 f"{count} would run some of the same tasks; use another --out") from None
-
-
-def _flock(folder: Path, name: str, exclusive: bool) -> None:
-    key = (folder.resolve(), name)
-    held = _held_locks.get(key)
-    if held is not None and (held[1] or not exclusive):
-        return
-    handle = held[0] if held is not None else open(folder / name, "a+")
+def _held_elsewhere(folder: Path, name: str) -> bool:
+    """Whether another process holds the lock ``name`` of ``folder`` (a probe: taken and at once released)."""
+    if (folder.resolve(), name) in _held_locks:
+        return False
+    probe = FileLock(folder / name)
     try:
-        fcntl.flock(handle, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
-    except BlockingIOError:
-        handle.seek(0)
-        holder = handle.read().strip() or "another process"
-        if held is None:
-            handle.close()
-        raise SystemExit(f"error: {folder} is in use by another run ({holder}); wait for it to finish or use "
-                         f"another --out")
-    handle.seek(0)
-    handle.truncate()  # what a refused run names as the holder
-    handle.write(f"pid {os.getpid()}\n" if exclusive else "the shards of a job array\n")
-    handle.flush()
-    _held_locks[key] = [handle, exclusive]
+        probe.acquire(timeout=0)
+    except Timeout:
+        return True
+    probe.release()
+    return False
+
+
+def _refuse(folder: Path, name: str) -> None:
+    """Refuse (``SystemExit``) ``folder``, naming the process that holds its lock ``name``."""
+    holder = folder / f"{name}.holder"
+    named = holder.read_text().strip() if holder.exists() else ""
+    raise SystemExit(f"error: {folder} is in use by another run ({named or 'another process'}); wait for it to "
+                     f"finish or use another --out")
+
+
+def _take(folder: Path, name: str) -> None:
+    """Hold the lock ``name`` of ``folder`` until this process ends (refused, naming its holder, if another does)."""
+    key = (folder.resolve(), name)
+    if key in _held_locks:
+        return
+    lock = FileLock(folder / name)
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        _refuse(folder, name)
+    write_atomic(folder / f"{name}.holder", f"pid {os.getpid()}\n".encode())  # what a refused run names
+    _held_locks[key] = lock
 
 
 def prepare_folder(folder: str | Path, config: dict, keys: Sequence[str] | None = None,

@@ -179,6 +179,26 @@ def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path):
     prepare_folder(tmp_path / "run", {"policy": "a"})  # and this process may prepare it again
 
 
+def test_a_killed_holder_leaves_no_stale_lock(tmp_path):
+    for run, shard in ((tmp_path / "run", None), (tmp_path / "shards", (0, 2))):
+        holder = _hold(run, shard)
+        with pytest.raises(SystemExit, match=rf"in use by another run \(pid {holder.pid}\)"):
+            prepare_folder(run, {"policy": "a"}, shard=shard)
+        holder.kill()  # kill -9: no cleanup runs
+        holder.communicate(timeout=60)
+        prepare_folder(run, {"policy": "a"}, shard=shard)
+
+
+def test_the_folder_lock_needs_no_posix_only_module(tmp_path):
+    """Windows has no ``fcntl``: the locks come from ``filelock``, which picks the platform's own."""
+    code = ("import sys; sys.modules['fcntl'] = None  # as on Windows: importing it fails\n"
+            "from articulated_goal.common.jobs import prepare_folder\n"
+            "prepare_folder(sys.argv[1], {'policy': 'a'}); print('locked')\n")
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "run")], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "locked", out.stderr[-2000:]
+
+
 def test_shards_of_one_job_share_a_folder_but_not_a_shard(tmp_path):
     holder = _hold(tmp_path / "run", (0, 2))
     try:
