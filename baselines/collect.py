@@ -7,13 +7,13 @@
         --address HOST:6379                                                       # on a Ray cluster
 
 Each collected episode resets the env on a protocol episode of the split (docs/paper_notes.md §8.2) and takes
-``--interactions-per-episode`` random interactions: a suction point drawn on the observed cloud (with probability ``MOVABLE_POINT_PROB``
-among the points of movable parts, as Where2Act samples "a random movable pixel", docs/paper_notes.md §9.1, else
-anywhere), a drag direction drawn from the 64 Fibonacci directions (UMPNet's candidates) and a drag length uniform in
-``LENGTH_RANGE``. A file per episode, ``OUT/ep_<index>.npz``, holds the clouds before and after every step, the goal
-cloud, the action, whether the gripper held the target part, the reward toward the episode's goal and every joint value,
-so learners can relabel goals in hindsight (the state reached becomes the goal). The workers (processes, or Ray
-actors elsewhere: docs/ray.md) send the episodes back and this process writes each file atomically;
+``--interactions-per-episode`` random interactions: a suction point drawn on the observed cloud (with probability
+``MOVABLE_POINT_PROB`` among the points of movable parts, as Where2Act samples "a random movable pixel",
+docs/paper_notes.md §9.1, else anywhere), a drag direction drawn from the 64 Fibonacci directions (UMPNet's candidates)
+and a drag length uniform in ``LENGTH_RANGE``. A file per episode, ``OUT/ep_<index>.npz``, holds the clouds before and
+after every step, the goal cloud, the action, whether the gripper held the target part, the reward toward the episode's
+goal and every joint value, so learners can relabel goals in hindsight (the state reached becomes the goal). The workers
+(processes, or Ray actors elsewhere: docs/ray.md) send the episodes back and this process writes each file atomically;
 existing ones are read back and skipped (a truncated or garbled one is collected again), so an interrupted run resumes.
 ``--asset-root`` is the env's (a PartNet-Mobility tree); the folder's config records it with a digest of the split's
 instances, so a rerun on other assets is refused.
@@ -191,7 +191,8 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
         save_atomic(episode_path(out, index), arrays)
         held += int(arrays["on_target"].sum())
     if todo:
-        logger.info(f"{len(todo)} episodes in {time.perf_counter() - t0:.0f} s; {held} interactions held the target part")
+        logger.info(f"{len(todo)} episodes in {time.perf_counter() - t0:.0f} s; {held} interactions held the target "
+                    f"part")
     return out
 
 

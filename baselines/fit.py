@@ -93,7 +93,8 @@ def fit_parser(doc: str, command: str, num_points: int) -> argparse.ArgumentPars
 
 def fit_config(args: argparse.Namespace) -> FitConfig:
     return FitConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, val_every=args.val_every,
-                     seed=args.seed, threads=args.threads, device=args.device, time_limit=args.time_limit, precision=args.precision,
+                     seed=args.seed, threads=args.threads, device=args.device, time_limit=args.time_limit,
+                     precision=args.precision,
                      keep_every=args.keep_every)
 
 

@@ -224,8 +224,8 @@ def main(argv: list[str] | None = None) -> None:
     push = {ms["resolution"]: ms for ms in results["push_cube"]}
     logger.info(f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions), "
                 f"medians over {args.rounds} round(s), load {os.getloadavg()[0]:.1f}")
-    logger.info("| code | resolution | capture (s) | reset (s) | step (s) | fused points | obs points | capture / first "
-                "code | step / first code | step / PushCube |")
+    logger.info("| code | resolution | capture (s) | reset (s) | step (s) | fused points | obs points | "
+                "capture / first code | step / first code | step / PushCube |")
     logger.info("|---|---|---|---|---|---|---|---|---|---|")
     for code in args.code:
         for res in resolutions:
@@ -236,8 +236,9 @@ def main(argv: list[str] | None = None) -> None:
                    for key in ("capture_median_s", "reset_median_s", "step_median_s")}
             base_med = {key: float(np.median([row[key] for row in base])) for key in med}
             ms = push.get(name)
-            logger.info(f"| {rows[0]['commit']} | {name} | {med['capture_median_s']:.4f} | {med['reset_median_s']:.3f} | "
-                        f"{med['step_median_s']:.4f} | {rows[0]['fused_points_median']} | "
+            logger.info(f"| {rows[0]['commit']} | {name} | {med['capture_median_s']:.4f} | "
+                        f"{med['reset_median_s']:.3f} | {med['step_median_s']:.4f} | "
+                        f"{rows[0]['fused_points_median']} | "
                         f"{rows[0]['points_per_observation']} | "
                         f"{med['capture_median_s'] / base_med['capture_median_s']:.3f} | "
                         f"{med['step_median_s'] / base_med['step_median_s']:.3f} | "
@@ -248,8 +249,8 @@ def main(argv: list[str] | None = None) -> None:
     _print_profile(results["profile"])
     if "endurance" in results:
         e = results["endurance"]
-        logger.info(f"endurance: {e['cycles']} reset+step cycles, RSS {e['rss_start_mb']:.0f} -> {e['rss_end_mb']:.0f} MB "
-                    f"(growth {e['rss_growth_mb']:.1f} MB)")
+        logger.info(f"endurance: {e['cycles']} reset+step cycles, RSS {e['rss_start_mb']:.0f} -> "
+                    f"{e['rss_end_mb']:.0f} MB (growth {e['rss_growth_mb']:.1f} MB)")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(results, indent=1))
     logger.info(f"wrote {args.out}")

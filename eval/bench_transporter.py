@@ -220,7 +220,8 @@ def main(argv: list[str] | None = None) -> None:
             logger.info(f"| {tr[0]['commit']} | {preset} | {med(inf, 's_per_pair_median'):.3f} | {views} | "
                         f"{med(inf, 'peak_mb'):.0f} | "
                         f"{tr[0]['batch']} | {tr[0]['precision']} | {med(tr, 's_per_step_median'):.2f} | "
-                        f"{med(tr, 'samples_per_s'):.2f} | {med(tr, 'samples_per_cpu_s'):.2f} | {med(tr, 'peak_mb'):.0f} |")
+                        f"{med(tr, 'samples_per_s'):.2f} | {med(tr, 'samples_per_cpu_s'):.2f} | "
+                        f"{med(tr, 'peak_mb'):.0f} |")
     for r in results:
         if r.get("profile") and r["round"] == 0:
             logger.info(f"\nprofile of two training steps, {r['commit']} {r['preset']}:\n{r['profile']}")

@@ -131,8 +131,8 @@ def main(argv: list[str] | None = None) -> None:
     rss = measure(cycle, args.cycles, args.warmup, args.release_render_engine, args.tracemalloc)
     after = rss[args.warmup:]
     per_cycle = np.polyfit(np.arange(len(after)), after, 1)[0]
-    logger.info(f"{args.subject}: {args.cycles} cycles: RSS {rss[0]:.1f} -> {rss[-1]:.1f} MiB; after {args.warmup} warm-up "
-                f"cycles {per_cycle:+.3f} MiB per cycle")
+    logger.info(f"{args.subject}: {args.cycles} cycles: RSS {rss[0]:.1f} -> {rss[-1]:.1f} MiB; after {args.warmup} "
+                f"warm-up cycles {per_cycle:+.3f} MiB per cycle")
 
 
 if __name__ == "__main__":

@@ -99,7 +99,8 @@ def main(argv: list[str] | None = None) -> None:
     scores = list({s["step"]: s for s in cache.values()}.values())
     plot(read_log(args.run), scores, args.out, f"Transporter training ({args.run.name})")
     best = min(scores, key=lambda s: s["ackd"]) if scores else None
-    logger.info(f"wrote {args.out}" + (f"; best validation ACKD {best['ackd']:.3f} at step {best['step']}" if best else ""))
+    logger.info(f"wrote {args.out}"
+                + (f"; best validation ACKD {best['ackd']:.3f} at step {best['step']}" if best else ""))
 
 
 if __name__ == "__main__":

@@ -25,11 +25,11 @@ the goal cloud, the suction point and drag of each step, the final state and a c
 keypoint policy's records the error of the keypoints it acted on against the simulator's ground truth, and their
 episode means (``eval/keypoint_diagnostics.py``); it only observes, so the episodes stay the same.
 
-Ground-truth keypoints with controlled errors (the error-to-success curve, ``articulated-goal-keypoint-noise``): the policy
-names ``oracle-kp@CORRUPTION`` (the paper's rules) and ``oracle-kp+@CORRUPTION`` (``keypoint+``), CORRUPTION a
+Ground-truth keypoints with controlled errors (the error-to-success curve, ``articulated-goal-keypoint-noise``): the
+policy names ``oracle-kp@CORRUPTION`` (the paper's rules) and ``oracle-kp+@CORRUPTION`` (``keypoint+``), CORRUPTION a
 comma-separated list of ``sigma=M`` (isotropic Gaussian noise, metres per coordinate, on both clouds' keypoints),
-``swap=F`` (a fraction of the keypoints exchange their goal positions in pairs) and ``drop=F`` (a fraction replaced
-by random points of each cloud), e.g. ``oracle-kp@sigma=0.02``, ``oracle-kp+@swap=0.33,sigma=0.01``
+``swap=F`` (a fraction of the keypoints exchange their goal positions in pairs) and ``drop=F`` (a fraction replaced by
+random points of each cloud), e.g. ``oracle-kp@sigma=0.02``, ``oracle-kp+@swap=0.33,sigma=0.01``
 (``baselines/detectors/corrupted.py``). From Python: :func:`run_benchmark`, with policies of your own added by
 ``eval.registry.register_policy`` (README, "How do I… add my own policy?").
 """

@@ -1,7 +1,7 @@
 """Train the SB3 agent: PPO on ``ArticulatedGoal-v0`` (train split) with the dense reward.
 
-    articulated-goal-train-sb3 --obs-mode pointcloud --steps 24000 --out runs/sb3_ppo
-    articulated-goal-train-sb3 --obs-mode state --steps 24000 --out runs/sb3_ppo_state
+    articulated-goal-train-sb3 --obs-mode pointcloud --steps 24064 --out runs/sb3_ppo
+    articulated-goal-train-sb3 --obs-mode state --steps 24064 --out runs/sb3_ppo_state
     articulated-goal-train-sb3 ... --resume          # continue an interrupted run from OUT/checkpoints
 
 PPO, not SAC: on two CPU cores the rendering env is the bottleneck and SAC's one gradient step per env step over
@@ -11,7 +11,8 @@ runs the envs in parallel processes (``SubprocVecEnv``). Actions go through the 
 
 ``--steps`` is the number of env steps trained, exactly: PPO trains on rollouts of 128 steps per env, and when
 ``--steps`` is not a whole number of rollouts the last one is shorter; a count that is not a multiple of
-``--workers`` (every env steps at once) is refused with the nearest two that are.
+``--workers`` (every env steps at once) is refused with the nearest two that are. The default, 24,064, is the
+shipped agents' 94 rollouts of 2 envs × 128 steps (SB3 rounded their ``--steps 24000`` up to that).
 
 SB3's own tools do the bookkeeping: ``CheckpointCallback`` saves ``OUT/checkpoints/ppo_<steps>_steps.zip`` every
 ``--save-every`` steps (and once more when training stops, however it stops), ``--resume`` continues the newest;
@@ -125,7 +126,7 @@ def latest_checkpoint(folder: Path) -> Path | None:
     return max(found)[1] if found else None
 
 
-def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_000, envs: int = 2, seed: int = 0,
+def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_064, envs: int = 2, seed: int = 0,
           save_every: int = 1024, resume: bool = False, resolution: tuple[int, int] = TRAIN_RESOLUTION,
           device: str = "cpu") -> Path:
     """Train (or with ``resume`` continue) a PPO agent in ``out`` until it has taken ``timesteps`` env steps."""
@@ -169,7 +170,7 @@ def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_000
 def main(argv: list[str] | None = None) -> None:
     p = command_parser(__doc__, "articulated-goal-train-sb3")
     p.add_argument("--obs-mode", default="pointcloud", choices=["pointcloud", "state"], help="observation mode")
-    p.add_argument("--steps", dest="timesteps", metavar="N", type=STEPS, default=24_000,
+    p.add_argument("--steps", dest="timesteps", metavar="N", type=STEPS, default=24_064,
                    help="env steps trained, exactly; a multiple of --workers (default: %(default)s, about an hour on 2 "
                         "cores for pointcloud)")
     old_spelling(p, "--steps", "--timesteps")
