@@ -97,6 +97,21 @@ def test_a_former_spelling_parses_as_today_s_and_is_hidden(script, former, today
     assert today[0] in text and former[0] not in re.findall(r"--[a-z0-9-]+", text)
 
 
+COUNTED = ("episodes", "pairs", "interactions", "instances", "sequences", "frames", "limit")  # --<what>[-per-<unit>]
+
+
+def test_count_flags_are_named_alike_in_every_script(capsys):
+    """A count is ``--<what>`` in all or ``--<what>-per-<unit>``, and ``--steps`` the steps of a whole run."""
+    for script in sorted(set(SCRIPTS) - set(FORMER_NAMES)):
+        with pytest.raises(SystemExit):
+            _main(SCRIPTS[script])(["--help"])
+        text = capsys.readouterr().out
+        for flag in set(re.findall(r"--[a-z0-9-]*per-[a-z-]+", text)):
+            assert re.fullmatch(rf"--({'|'.join(COUNTED)})-per-[a-z]+", flag), (script, flag)
+        steps = re.search(r"\n  --steps \S+\s+(.*?)(?=\n  -)", text, re.S)
+        assert steps is None or "per episode" not in steps.group(1), (script, steps.group(1))
+
+
 def test_the_former_name_of_the_transporter_trainer_still_runs_it():
     for former, today in FORMER_NAMES.items():
         assert SCRIPTS[former] == SCRIPTS[today]
