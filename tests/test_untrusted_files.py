@@ -208,7 +208,7 @@ def _mains():
 @pytest.mark.parametrize("tool, flag, value", [
     ("transporter.train", "--steps", "-1"), ("transporter.train", "--steps", "0"),
     ("transporter.train", "--batch-size", "0"), ("transporter.train", "--loader-workers", "-1"),
-    ("make_dataset", "--workers", "0"), ("make_dataset", "--frames", "1"), ("collect", "--workers", "-1"),
+    ("make_dataset", "--workers", "0"), ("make_dataset", "--frames-per-sequence", "1"), ("collect", "--workers", "-1"),
     ("collect", "--episodes", "0"), ("inverse.train", "--steps", "0"), ("run_benchmark", "--workers", "0"),
     ("run_benchmark", "--episodes-per-category", "1000000000000"), ("run_perception", "--pairs-per-category", "0"),
 ])
