@@ -68,11 +68,10 @@ def parse_device(text: str) -> str:
     return text
 
 
-def add_device_argument(p: argparse.ArgumentParser) -> None:
-    """``--device`` of a trainer: where the model trains (``args.device``; None: the first GPU if any, else cpu)."""
-    p.add_argument("--device", type=parse_device, metavar="cpu|cuda|cuda:N",
-                   help="where to train (default: cuda if this machine has a GPU, else cpu; under torchrun each "
-                        "process its LOCAL_RANK's GPU)")
+def add_device_argument(p: argparse.ArgumentParser, default: str = "cuda if this machine has a GPU, else cpu; under "
+                        "torchrun each process its LOCAL_RANK's GPU") -> None:
+    """``--device`` of a trainer: where the model trains (``args.device``; None: the trainer's ``default``)."""
+    p.add_argument("--device", type=parse_device, metavar="cpu|cuda|cuda:N", help=f"where to train (default: {default})")
 
 
 positive_int = count()  # the usual count (episodes per category, workers, points, ...)

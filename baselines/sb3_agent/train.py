@@ -180,11 +180,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--save-every", type=STEPS, default=1024, help="steps between checkpoints in OUT/checkpoints")
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument("--resume", action="store_true", help="continue the newest checkpoint of OUT/checkpoints")
-    add_device_argument(p)
+    add_device_argument(p, default="cpu, where SB3 runs PPO with an MLP policy fastest")
     args = p.parse_args(argv)
     try:
         train(args.out, args.obs_mode, args.timesteps, args.envs, args.seed, args.save_every, args.resume,
-              device=args.device or ("cuda" if torch.cuda.is_available() else "cpu"))
+              device=args.device or "cpu")
     except ValueError as exc:
         raise SystemExit(f"articulated-goal-train-sb3: {exc}") from None
 
