@@ -22,6 +22,7 @@ import torch
 import torch.nn as nn
 
 from articulated_goal.common.checkpoint import load_model_checkpoint
+from articulated_goal.common.limits import MAX_POINTS, MAX_WIDTH, check_count
 from articulated_goal.transporter.config import CPU_MODEL, ModelConfig, dataclass_from_dict
 from articulated_goal.transporter.normalize import resample_indices, shared_frame, to_normalized
 from articulated_goal.transporter.pointnet2 import PointNet2Cross
@@ -104,8 +105,12 @@ class PairModel(nn.Module):
     @classmethod
     def load(cls, path: str | Path) -> "PairModel":
         """The model of a checkpoint written by the baselines' trainer (``CheckpointError`` if it is not one)."""
-        model, _ = load_model_checkpoint(
-            path, cls.FORMAT, lambda c: cls(dataclass_from_dict(cls.Config, c, f"{cls.FORMAT} config")))
+        def build(config: dict) -> "PairModel":
+            cfg = dataclass_from_dict(cls.Config, config, f"{cls.FORMAT} config")
+            check_count(cfg.num_points, MAX_POINTS, "config 'num_points'")  # before anything is allocated
+            check_count(cfg.hidden, MAX_WIDTH, "config 'hidden'")
+            return cls(cfg)
+        model, _ = load_model_checkpoint(path, cls.FORMAT, build)
         return model
 
 

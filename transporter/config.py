@@ -11,6 +11,8 @@ import math
 from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
 from typing import Any, get_origin, get_type_hints
 
+from articulated_goal.common.limits import MAX_DEPTH, MAX_GRID, MAX_KEYPOINTS, MAX_POINTS, MAX_WIDTH, check_count
+
 
 @dataclass(frozen=True)
 class SetAbstractionConfig:
@@ -81,8 +83,33 @@ class TransporterConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TransporterConfig":
-        """Inverse of ``to_dict``; unknown or missing keys raise ``ValueError`` (an incompatible checkpoint)."""
-        return dataclass_from_dict(cls, d, "config")
+        """Inverse of ``to_dict``; unknown or missing keys, and sizes past their bounds (:func:`check_sizes`), raise
+        ``ValueError`` (an incompatible checkpoint)."""
+        config = dataclass_from_dict(cls, d, "config")
+        check_sizes(config)
+        return config
+
+
+def check_sizes(config: TransporterConfig) -> None:
+    """``ValueError`` naming the key of a size past its bound (``common/limits.py``): a config read from a
+    checkpoint is checked before a model of its sizes is built or a cloud of its point counts sampled."""
+    m, d = config.model, config.data
+    for key, bound in (("grid", MAX_GRID), ("num_keypoints", MAX_KEYPOINTS), ("feat_dim", MAX_WIDTH),
+                       ("hidden_dim", MAX_WIDTH), ("unet_f_maps", MAX_WIDTH), ("unet_groups", MAX_WIDTH),
+                       ("point_blocks", MAX_DEPTH), ("unet_levels", MAX_DEPTH), ("decoder_blocks", MAX_DEPTH)):
+        check_count(getattr(m, key), bound, f"config 'model.{key}'")
+    check_count(m.unet_f_maps * 2 ** (m.unet_levels - 1), MAX_WIDTH, "config 'model.unet_f_maps' x 2^(unet_levels - 1) "
+                "(the UNet's widest level)")
+    for name in ("sa1", "sa2"):
+        sa = getattr(m, name)
+        check_count(sa.centres, MAX_POINTS, f"config 'model.{name}.centres'")
+        check_count(sa.neighbours, MAX_POINTS, f"config 'model.{name}.neighbours'")
+    for name, layers in (("sa1.mlp", m.sa1.mlp), ("sa2.mlp", m.sa2.mlp), ("fp2", m.fp2), ("fp1", m.fp1)):
+        check_count(len(layers), MAX_DEPTH, f"config 'model.{name}' (its number of layers)")
+        for width in layers:
+            check_count(width, MAX_WIDTH, f"config 'model.{name}' (a layer's width)")
+    for key in ("num_points", "on_queries", "off_queries"):
+        check_count(getattr(d, key), MAX_POINTS, f"config 'data.{key}'")
 
 
 def dataclass_from_dict(kind: type, d: Any, where: str) -> Any:

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import gymnasium as gym
 
-from articulated_goal.common.checkpoint import CheckpointError
+from articulated_goal.common.checkpoint import CheckpointError, check_archive, check_finite, check_members
+from articulated_goal.common.limits import MAX_POINTS, check_count
 from articulated_goal.envs.articulated_goal_env import observation_space as env_observation_space
 from articulated_goal.envs.wrappers import NormalizedSuctionActions, normalized_action_space
 
@@ -85,15 +86,25 @@ def save_agent(model, path: str | Path, meta: dict) -> None:
 
 
 def read_meta(path: str | Path) -> dict:
+    """Our metadata of an SB3 checkpoint, after the sizes its zip archive and the ``.pth`` archives inside it declare
+    are checked (``common.checkpoint.check_archive``): nothing is inflated past ``common/limits.py``, by this
+    reader, the weights-only one or SB3's."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"SB3 checkpoint {path} does not exist (train one with "
                                 f"`articulated-goal-train-sb3`, or pass --checkpoint)")
     try:
         with zipfile.ZipFile(path) as archive:
-            return json.loads(archive.read("articulated_goal.json"))
-    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, OSError) as exc:
+            check_members(archive.infolist(), path)
+            for name in archive.namelist():
+                if name.endswith(".pth"):  # torch archives in the archive: checked before torch inflates them
+                    check_archive(io.BytesIO(archive.read(name)), f"{path}: {name}")
+            meta = json.loads(archive.read("articulated_goal.json"))
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError) as exc:  # ValueError: bad JSON, not UTF-8
         raise CheckpointError(f"{path}: not an articulated-goal SB3 checkpoint ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{path}: articulated_goal.json holds a JSON {type(meta).__name__}, not an object")
+    return meta
 
 
 def load_agent(path: str | Path, observation_space: gym.Space | None = None, trust: bool = False):
@@ -127,19 +138,30 @@ def _load_policy_weights(path: Path, meta: dict):
     obs_mode = meta.get("obs_mode")
     if obs_mode not in ("pointcloud", "state"):
         raise CheckpointError(f"{path}: its metadata names obs_mode {obs_mode!r}; valid: pointcloud, state")
-    settings = {**env_kwargs(obs_mode), **meta.get("env_kwargs", {})}
+    stored = meta.get("env_kwargs", {})
+    if not isinstance(stored, dict):
+        raise CheckpointError(f"{path}: articulated_goal.json 'env_kwargs' must be an object, got {stored!r:.80}")
+    settings = {**env_kwargs(obs_mode), **stored}
+    try:  # the observation space is allocated at this size
+        num_points = check_count(settings.get("num_points", NUM_POINTS), MAX_POINTS,
+                                 f"{path}: articulated_goal.json 'env_kwargs.num_points'")
+    except ValueError as exc:
+        raise CheckpointError(str(exc)) from None
     name, kwargs = policy_spec(obs_mode)
     expected = {"policy_class": PPO.policy_aliases[name], "policy_kwargs": kwargs,
-                "observation_space": env_observation_space(obs_mode, settings.get("num_points", NUM_POINTS)),
+                "observation_space": env_observation_space(obs_mode, num_points),
                 "action_space": normalized_action_space(), "use_sde": False}
     try:
         with zipfile.ZipFile(path) as archive:
             data = json.loads(archive.read("data"))
             weights = torch.load(io.BytesIO(archive.read("policy.pth")), map_location="cpu", weights_only=True)
-    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, OSError) as exc:
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError, OSError) as exc:
         raise CheckpointError(f"{path}: not an SB3 checkpoint ({type(exc).__name__}: {exc})") from exc
     except Exception as exc:  # torch's weights-only unpickler refuses anything but tensors and plain containers
         raise CheckpointError(f"{path}: policy.pth holds more than weights ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(weights, dict):
+        raise CheckpointError(f"{path}: policy.pth holds a {type(weights).__name__}, not a state_dict")
+    check_finite(f"{path}: policy.pth", weights)
     _check_data(path, data, expected)
     policy = expected["policy_class"](expected["observation_space"], expected["action_space"], ConstantSchedule(0.0),
                                       use_sde=False, **kwargs)
