@@ -6,9 +6,10 @@ A driver (``eval/run_benchmark.py``, ``eval/run_perception.py``, ``baselines/col
 - :func:`prepare_folder`: a run folder belongs to one configuration (resuming it with another would mix results) and
   to one run at a time (it holds a lock on the folder: two runs appending to one log would duplicate tasks);
 - :func:`shard_tasks`: every n-th task from i, so the shards of a job array partition the tasks;
-- :class:`JsonlLog`: finished tasks as fsynced JSON lines with a ``key``, torn or corrupt lines (a kill mid-write,
-  a damaged disk) moved to a side file, so a rerun skips what is done and reruns the rest; :func:`merge_logs` joins
-  the logs of shard folders, refusing a key with two different records;
+- :class:`JsonlLog`: finished tasks as fsynced JSON lines with a ``key``, each checked against its kind's
+  :class:`RecordSchema`; torn, corrupt or malformed lines (a kill mid-write, a damaged disk, a record of the wrong
+  shape) moved to a side file, so a rerun skips what is done and reruns the rest; :func:`merge_logs` joins the logs
+  of shard folders, refusing a key with two different records;
 - :func:`finished_file`: whether a task's output file is done, read back so that a truncated one is redone;
 - :class:`Worker` and :func:`run_tasks`: per-process state built once (an env, a detector, a renderer) and one
   call per task, in this process, in spawned worker processes or on the actors of a Ray cluster
@@ -25,8 +26,9 @@ import os
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Generic, Iterable, Iterator, Sequence, TypeVar
+from typing import Any, Callable, Generic, Iterable, Iterator, Mapping, Sequence, TypeVar
 
 from tqdm import tqdm
 
@@ -108,12 +110,66 @@ def _flock(folder: Path, name: str, exclusive: bool) -> None:
     _held_locks[key] = [handle, exclusive]
 
 
+# A field's kind in a RecordSchema: a JSON type (bool is not an int, a float is any number but a bool), or a tuple
+# of them (``(float, None)``: a number or null).
+Kind = type | None | tuple
+
+
+def _has_kind(value: Any, kind: Kind) -> bool:
+    if isinstance(kind, tuple):
+        return any(_has_kind(value, k) for k in kind)
+    if kind is None:
+        return value is None
+    if kind is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, kind)
+
+
+def _kind_name(kind: Kind) -> str:
+    if isinstance(kind, tuple):
+        return " or ".join(_kind_name(k) for k in kind)
+    return {None: "null", bool: "true/false", int: "an integer", float: "a number", str: "a string",
+            list: "a list", dict: "an object"}[kind]
+
+
+@dataclass(frozen=True)
+class RecordSchema:
+    """What each record of one kind of log holds: the ``required`` fields and the kinds of the ``optional`` ones that
+    are present (other fields are free). Every record has a string ``key`` and, when present (records written before
+    it was added have none), the string ``config_digest`` that :class:`JsonlLog` adds. A line of a log that does not
+    fit is not a record of it: it is set aside like a torn line, and never counted."""
+
+    kind: str  # what a record is, in messages: "episode record"
+    required: Mapping[str, Kind] = field(default_factory=dict)
+    optional: Mapping[str, Kind] = field(default_factory=dict)
+
+    def problem(self, record: Any) -> str | None:
+        """Why ``record`` (a parsed JSON line) is not one of these records, or None."""
+        if not isinstance(record, dict):
+            return f"a JSON {type(record).__name__}, not an object"
+        for name, kind in {"key": str, **self.required}.items():
+            if name not in record:
+                return f"no {name!r} field"
+            if not _has_kind(record[name], kind):
+                return f"{name!r} is {record[name]!r:.40}, not {_kind_name(kind)}"
+        for name, kind in {"config_digest": str, **self.optional}.items():
+            if name in record and not _has_kind(record[name], kind):
+                return f"{name!r} is {record[name]!r:.40}, not {_kind_name(kind)}"
+        return None
+
+
+RECORD = RecordSchema("record")  # any log's records: a string key (and config digest)
+
+
 def prepare_folder(folder: str | Path, config: dict, keys: Sequence[str] | None = None,
-                   name: str = "config.json", shard: tuple[int, int] | None = None, log: str | None = None) -> Path:
+                   name: str = "config.json", shard: tuple[int, int] | None = None, log: str | None = None,
+                   schema: RecordSchema = RECORD) -> Path:
     """Lock ``folder`` for this run or ``shard`` (:func:`lock_folder`) and record ``config`` in it; refuse
     (``SystemExit``) a folder that holds results of another configuration (:func:`check_config`)."""
     folder = lock_folder(folder, shard)
-    check_config(folder, config, keys, name, log)
+    check_config(folder, config, keys, name, log, schema)
     write_atomic(folder / name, json.dumps(config, indent=1).encode())
     return folder
 
@@ -137,7 +193,7 @@ def read_config(path: Path) -> dict:
 
 
 def check_config(folder: Path, config: dict, keys: Sequence[str] | None = None, name: str = "config.json",
-                 log: str | None = None) -> None:
+                 log: str | None = None, schema: RecordSchema = RECORD) -> None:
     """Refuse (``SystemExit``) ``folder`` if it holds results of a configuration other than ``config``.
 
     ``keys``: the entries that must agree with the recorded ones (None: all of them); the others (which categories,
@@ -145,7 +201,7 @@ def check_config(folder: Path, config: dict, keys: Sequence[str] | None = None, 
     (nothing but its config, empty files and hidden files: a run that failed before its first task) takes a new
     configuration, so correcting a bad command needs no new folder. ``log``: the folder's :class:`JsonlLog`, whose
     records carry the :func:`config_digest` of ``keys`` (records written before they did are not checked), so a
-    folder whose config file was deleted still refuses another configuration.
+    folder whose config file was deleted still refuses another configuration; ``schema``: its records'.
     """
     path = folder / name
     if path.exists() and _holds_results(folder, name):
@@ -160,7 +216,7 @@ def check_config(folder: Path, config: dict, keys: Sequence[str] | None = None, 
                              f"--out")
     if log is not None:
         digest = config_digest(config, keys)
-        other = next((r for r in JsonlLog(folder / log).records() if r.get("config_digest", digest) != digest), None)
+        other = next((r for r in JsonlLog(folder / log, schema=schema).records() if r.get("config_digest", digest) != digest), None)
         if other is not None:
             raise SystemExit(f"error: {folder / log} holds records of another configuration ({other['key']!r} has "
                              f"config digest {other['config_digest']}, this run {digest}); use another --out")
@@ -209,8 +265,9 @@ def finished_file(path: Path, read: Callable[[Path], Any]) -> bool:
     return True
 
 
-def _jsonl_lines(data: bytes) -> list[tuple[int, bytes, dict | None]]:
-    """(line number, bytes, record) of each non-blank line; the record is None unless the line is a JSON object."""
+def _jsonl_lines(data: bytes, schema: RecordSchema) -> list[tuple[int, bytes, dict | None, str | None]]:
+    """(line number, bytes, record, problem) of each non-blank line; the record is None, and the problem says why,
+    unless the line is a JSON object that fits ``schema``."""
     lines = []
     for k, line in enumerate(data.split(b"\n"), 1):
         if not line.strip():
@@ -218,45 +275,53 @@ def _jsonl_lines(data: bytes) -> list[tuple[int, bytes, dict | None]]:
         try:
             record = json.loads(line)
         except ValueError:  # JSONDecodeError, UnicodeDecodeError
-            record = None
-        lines.append((k, line, record if isinstance(record, dict) else None))
+            lines.append((k, line, None, "not JSON"))
+            continue
+        problem = schema.problem(record)
+        lines.append((k, line, None if problem else record, problem))
     return lines
 
 
-def read_jsonl(path: str | Path) -> list[dict]:
-    """The records of a JSON-lines file (none if it does not exist). A torn or corrupt last line (a kill mid-write)
-    is ignored; a corrupt line before it raises ``ValueError``. :class:`JsonlLog` quarantines either kind before the
-    next append."""
+def read_jsonl(path: str | Path, schema: RecordSchema = RECORD) -> list[dict]:
+    """The records of a JSON-lines file (none if it does not exist), each checked against ``schema``. A torn, corrupt
+    or malformed last line (a kill mid-write) is ignored; such a line before it raises ``ValueError`` naming it.
+    :class:`JsonlLog` quarantines either kind before the next append."""
     path = Path(path)
     if not path.exists():
         return []
-    lines = _jsonl_lines(path.read_bytes())
-    bad = [k for k, _, record in lines[:-1] if record is None]
+    lines = _jsonl_lines(path.read_bytes(), schema)
+    bad = [(k, problem) for k, _, record, problem in lines[:-1] if record is None]
     if bad:
-        raise ValueError(f"{path}: line {bad[0]} is not a JSON record (the next run into this folder moves such "
-                         f"lines to {path.name}.corrupt)")
-    return [record for _, _, record in lines if record is not None]
+        raise ValueError(f"{path}: line {bad[0][0]} is not {_article(schema.kind)} ({bad[0][1]}; the next run into "
+                         f"this folder moves such lines to {path.name}.corrupt)")
+    return [record for _, _, record, _ in lines if record is not None]
+
+
+def _article(kind: str) -> str:
+    return ("an " if kind[:1] in "aeiou" else "a ") + kind
 
 
 class JsonlLog:
     """The log of finished tasks of a run folder: one JSON record per line, each with a unique ``key``.
 
-    ``records`` and ``keys`` skip lines that are not JSON records (a torn line of a killed run, a corrupt one
-    anywhere in the file), so their tasks run again. ``with JsonlLog(path) as log: log.append(record)`` first moves
-    such lines to ``<path>.corrupt`` (the bytes are kept; every good line stays, in order), so appended records start
-    on a fresh line after valid ones, and makes every record durable (flush + fsync) before the next task starts.
-    With ``config_digest`` (:func:`config_digest`), every appended record carries it, as ``config_digest``.
+    ``records`` and ``keys`` skip lines that are not records of ``schema`` (a torn line of a killed run, a corrupt
+    one anywhere in the file, a JSON object of another shape), so their tasks run again. ``with JsonlLog(path) as
+    log: log.append(record)`` first moves such lines to ``<path>.corrupt`` (the bytes are kept; every good line stays,
+    in order), so appended records start on a fresh line after valid ones, and makes every record durable (flush +
+    fsync) before the next task starts; a record that does not fit ``schema`` is a ``ValueError`` before it is
+    written. With ``config_digest`` (:func:`config_digest`), every appended record carries it, as ``config_digest``.
     """
 
-    def __init__(self, path: str | Path, config_digest: str | None = None) -> None:
+    def __init__(self, path: str | Path, config_digest: str | None = None, schema: RecordSchema = RECORD) -> None:
         self.path = Path(path)
         self.config_digest = config_digest
+        self.schema = schema
         self._file = None
 
     def records(self) -> list[dict]:
         if not self.path.exists():
             return []
-        return [record for _, _, record in _jsonl_lines(self.path.read_bytes()) if record is not None]
+        return [record for _, _, record, _ in _jsonl_lines(self.path.read_bytes(), self.schema) if record is not None]
 
     def keys(self) -> set[str]:
         """Keys of the finished tasks."""
@@ -274,6 +339,10 @@ class JsonlLog:
     def append(self, record: dict) -> None:
         if self.config_digest is not None:
             record = {**record, "config_digest": self.config_digest}
+        problem = self.schema.problem(record)
+        if problem:
+            raise ValueError(f"{self.path}: refusing to write {_article(self.schema.kind)} that does not fit its "
+                             f"schema ({problem})")
         self._file.write(json.dumps(record) + "\n")
         self._file.flush()
         os.fsync(self._file.fileno())
@@ -287,8 +356,8 @@ class JsonlLog:
         if not self.path.exists():
             return
         data = self.path.read_bytes()
-        lines = _jsonl_lines(data)
-        bad = [(k, line) for k, line, record in lines if record is None]
+        lines = _jsonl_lines(data, self.schema)
+        bad = [(k, line) for k, line, record, _ in lines if record is None]
         if not bad:
             if data and not data.endswith(b"\n"):  # a good last record: keep it, on a line of its own
                 with open(self.path, "ab") as f:
@@ -298,15 +367,18 @@ class JsonlLog:
             side.write(b"".join(line + b"\n" for _, line in bad))
             side.flush()
             os.fsync(side.fileno())
-        write_atomic(self.path, b"".join(line + b"\n" for _, line, record in lines if record is not None))
+        write_atomic(self.path, b"".join(line + b"\n" for _, line, record, _ in lines if record is not None))
         numbers = ", ".join(str(k) for k, _ in bad)
-        print(f"warning: {self.path}: moved {len(bad)} torn or corrupt line(s) (line {numbers}) to "
+        print(f"warning: {self.path}: moved {len(bad)} torn, corrupt or malformed line(s) (line {numbers}) to "
               f"{self.quarantine_path}", file=sys.stderr)
 
 
-def merge_logs(sources: Iterable[str | Path], dest: str | Path, sort_key: Callable[[dict], Any]) -> list[dict]:
+def merge_logs(sources: Iterable[str | Path], dest: str | Path, sort_key: Callable[[dict], Any],
+               schema: RecordSchema = RECORD, check: Callable[[list[dict]], None] | None = None) -> list[dict]:
     """Write the records of several logs (the shards of one job) and those already in ``dest`` to ``dest``, each
-    key once, sorted; returns them.
+    key once, sorted; returns them. A line that is not a record of ``schema`` before a log's last is a
+    ``ValueError`` naming it (:func:`read_jsonl`); ``check(records)`` may refuse the merged records (raising) before
+    ``dest`` is written.
 
     A key may come more than once only with the same record (a merge repeated, a log named twice); two different
     records of one key (runs that overlap, or two runs into one folder) raise ``ValueError`` naming both logs, before
@@ -315,12 +387,14 @@ def merge_logs(sources: Iterable[str | Path], dest: str | Path, sort_key: Callab
     dest = Path(dest)
     records: dict[str, tuple[dict, Path]] = {}
     for source in [*map(Path, sources), dest]:
-        for r in read_jsonl(source):
+        for r in read_jsonl(source, schema):
             first = records.setdefault(r["key"], (r, source))
             if first[0] != r:
                 raise ValueError(f"{r['key']!r} has two different records, in {first[1]} and {source}: these are "
                                  f"not the disjoint shards of one job")
     ordered = sorted((r for r, _ in records.values()), key=sort_key)
+    if check is not None:
+        check(ordered)
     write_atomic(dest, "".join(json.dumps(r) + "\n" for r in ordered).encode())
     return ordered
 

@@ -29,11 +29,16 @@ from tqdm import tqdm
 import gymnasium as gym  # noqa: E402
 
 import articulated_goal.envs  # noqa: E402,F401  (registers ArticulatedGoal-v0)
-from articulated_goal.common.jobs import JsonlLog, config_digest, prepare_folder, write_atomic
+from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, prepare_folder, write_atomic
 from articulated_goal.envs.cli import command_parser, parse_resolution, positive_int
 from articulated_goal.policies.oracle import OraclePolicy
 
 KEYS = ("split", "episodes", "rounds", "camera_resolution", "num_points")  # what a results folder is pinned to
+# The record of one form and env count in results.jsonl, as summary_table reads it.
+RESULT_RECORD = RecordSchema(
+    "timing record",
+    required={"form": str, "num_envs": int, "episodes": int, "steps": int, "startup_s": (float, None),
+              "walls_s": list, "wall_s": float, "agree": (int, None)})
 
 
 def device_line() -> str:
@@ -177,8 +182,8 @@ def main(argv: list[str] | None = None) -> None:
     config = {"split": args.split, "episodes": args.episodes, "rounds": args.rounds,
               "camera_resolution": list(args.camera_resolution),
               "num_points": args.num_points}
-    folder = prepare_folder(args.out, config, KEYS, log="results.jsonl")
-    log = JsonlLog(folder / "results.jsonl", config_digest(config, KEYS))
+    folder = prepare_folder(args.out, config, KEYS, log="results.jsonl", schema=RESULT_RECORD)
+    log = JsonlLog(folder / "results.jsonl", config_digest(config, KEYS), RESULT_RECORD)
     env_kwargs = dict(split=args.split, privileged=True, camera_resolution=tuple(args.camera_resolution),
                       num_points=args.num_points)
     todo = [n for n in args.num_envs if f"v1 n={n}" not in log.keys()]

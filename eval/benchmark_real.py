@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from articulated_goal.common.jobs import read_jsonl
+from articulated_goal.eval.run_perception import PAIR_RECORD
 from articulated_goal.envs.cli import command_parser, count, parse_list, positive_int
 from articulated_goal.eval.run_benchmark import benchmark_splits
 from articulated_goal.eval.summary import GROUPS, bootstrap_interval, category_group, read_episodes, wilson_interval
@@ -93,7 +94,7 @@ def _cell(metric: str, episodes: list[dict], per_category: bool) -> str:
 
 def perception_table(out: Path, split: str, detectors: list[str]) -> list[str]:
     """ACKD, ADD and RR@0.1 per category of every detector's run on ``split``; means with bootstrap intervals."""
-    records = {d: read_jsonl(perception_folder(out, split, d) / "pairs.jsonl") for d in detectors}
+    records = {d: read_jsonl(perception_folder(out, split, d) / "pairs.jsonl", PAIR_RECORD) for d in detectors}
     records = {d: rs for d, rs in records.items() if rs}
     if not records:
         return []

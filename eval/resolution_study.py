@@ -29,6 +29,7 @@ from scipy.stats import binomtest
 from articulated_goal.envs.cli import command_parser, old_spelling, parse_list, parse_resolution, positive_int
 from articulated_goal.eval.run_benchmark import run_benchmark
 from articulated_goal.common.jobs import read_jsonl
+from articulated_goal.eval.run_perception import PAIR_RECORD
 from articulated_goal.eval.summary import SUCCESS_RULES, bootstrap_interval, category_group, read_episodes, split_rates
 
 DEFAULT_POLICIES = ("oracle", "keypoint", "keypoint+", "inverse")
@@ -86,7 +87,7 @@ def perception_table(root: Path, resolutions: list[str]) -> str | None:
         for split in PERCEPTION_SPLITS:
             path = root / res / split / "pairs.jsonl"
             if path.is_file():
-                records = read_jsonl(path)
+                records = read_jsonl(path, PAIR_RECORD)
                 stats[res, split] = {m: (float(np.mean([r[m] for r in records])),
                                          bootstrap_interval([r[m] for r in records])) for m in PERCEPTION_METRICS}
                 stats[res, split]["pairs"] = len(records)

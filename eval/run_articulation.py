@@ -32,7 +32,7 @@ import numpy as np
 from articulated_goal.baselines.detectors import make_detector
 from articulated_goal.baselines.joint_from_points import (
     estimate_joint_from_difference, estimate_joint_with_difference)
-from articulated_goal.common.jobs import JsonlLog, Worker, config_digest, prepare_folder, run_tasks
+from articulated_goal.common.jobs import JsonlLog, RecordSchema, Worker, config_digest, prepare_folder, run_tasks
 from articulated_goal.envs.cli import command_parser, positive_int
 from articulated_goal.eval.articulation import joint_errors, keypoint_sources, true_joint
 from articulated_goal.eval.perception_pairs import EvalPair, evaluation_pairs
@@ -53,6 +53,13 @@ LABELS = {"keypoints": "keypoints", "keypoints_ransac": "consensus", "keypoints_
           "goal_difference_upright": "goal diff. + upright", "goal_difference_landing": "goal diff. + landing"}
 NOISE_BINS = (0.0, 0.5, 1.0, np.inf)  # correspondence error over true displacement (the keypoints' medians)
 SPLIT_CHOICES = ("val", *SPLITS)  # val: the split to tune an estimator on (never a test split)
+# The record of one pair in this driver's pairs.jsonl (PairJointWorker): each estimator's errors, or null for a pair
+# with too few keypoints to estimate from.
+ARTICULATION_RECORD = RecordSchema(
+    "articulation pair record",
+    required={"category": str, "true_amount": float, **{name: (dict, None) for name in ESTIMATORS}},
+    optional={"joint_type": str, "fraction_change": float, "ackd": float, "sources": (dict, None),
+              "goal_difference_s": float})
 
 
 @dataclass
@@ -193,8 +200,8 @@ def run(args: argparse.Namespace) -> Path:
               "num_keypoints": args.num_keypoints, "seed": args.seed, "pair_seed": args.pair_seed,
               "data": str(root), "estimators": list(ESTIMATORS), "categories": categories,
               "pairs_per_category": args.pairs_per_category}
-    prepare_folder(out, config, GUARDED, log="pairs.jsonl")
-    log = JsonlLog(out / "pairs.jsonl", config_digest(config, GUARDED))  # each record pins the configuration
+    prepare_folder(out, config, GUARDED, log="pairs.jsonl", schema=ARTICULATION_RECORD)
+    log = JsonlLog(out / "pairs.jsonl", config_digest(config, GUARDED), ARTICULATION_RECORD)  # pins the config
     todo = [p for p in pairs if p.key not in log.keys()]
     print(f"joint estimation, {args.detector} keypoints on {args.split}: {len(pairs)} pairs, "
           f"{len(pairs) - len(todo)} already done -> {out}")

@@ -58,7 +58,7 @@ from articulated_goal.envs.umpnet_episodes import replay_episodes, shipped_episo
 from articulated_goal.eval.keypoint_diagnostics import EpisodeDiagnostics
 from articulated_goal.eval.registry import (
     CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry)
-from articulated_goal.eval.summary import write_summary
+from articulated_goal.eval.summary import EPISODE_RECORD, write_summary
 
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
 UMPNET = "umpnet"  # the protocol of UMPNet's official test episodes, and the split its records carry
@@ -279,8 +279,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
               "keypoint_diagnostics": bool(keypoint_diagnostics), "protocol": protocol}
     if coverage is not None:
         config["umpnet_coverage"] = coverage
-    prepare_folder(out, config, GUARDED, shard=shard, log=LOG)
-    log = JsonlLog(out / LOG, config_digest(config, GUARDED))  # each record pins the configuration
+    prepare_folder(out, config, GUARDED, shard=shard, log=LOG, schema=EPISODE_RECORD)
+    log = JsonlLog(out / LOG, config_digest(config, GUARDED), EPISODE_RECORD)  # each record pins the configuration
     done = log.keys()
     todo = [t for t in tasks if task_key(*t) not in done]
     where = " on Ray" if executor == "ray" else ""
@@ -335,31 +335,90 @@ def recording_request(out: Path, video: int, record: str | Path | None,
     return None if record is None else Path(record), record_episodes
 
 
-def merge(folders: list[str], out: str) -> None:
+# What fixes a run's episode list: shards of one job agree on it, and --merge checks that they hold all of it.
+TASK_LIST = ("splits", "categories", "episodes_per_category", "protocol")
+LISTED_MISSING = 6  # missing episodes a refused merge names before it counts the rest
+
+
+def expected_tasks(config: dict) -> list[tuple[str, str, int]]:
+    """Every episode (split, category, index) of the unsharded run that ``config`` (a run folder's) describes."""
+    asset_root, categories = config.get("asset_root"), config.get("categories")
+    if config.get("protocol") == UMPNET:
+        fits, _, _ = replay_episodes(asset_root, categories)
+        return [(UMPNET, spec.category, r["index"]) for _, spec, r in fits]
+    split_cats = {s: split_categories(asset_root, s) for s in config["splits"]}
+    return episode_tasks(split_cats, categories, config["episodes_per_category"])
+
+
+def shard_set_problem(configs: dict[str, dict], records: list[dict]) -> str | None:
+    """Why the run folders ``configs`` (folder -> its config) with their merged ``records`` are not one whole run:
+    folders of different episode lists, shards of different counts, or missing shards and episodes; None when the
+    records hold every episode the configs promise."""
+    for key in TASK_LIST:
+        seen = {json.dumps(c.get(key, "quick" if key == "protocol" else None)) for c in configs.values()}
+        if len(seen) > 1:
+            return (f"the folders list different episodes ({key}: "
+                    + "; ".join(f"{f} {c.get(key)!r}" for f, c in configs.items()) + ")")
+    shards = {f: c.get("shard") for f, c in configs.items()}
+    counts = {s[1] for s in shards.values() if s is not None}
+    if len(counts) > 1:
+        return "the folders are shards of different counts (" + ", ".join(
+            f"{f} {'unsharded' if s is None else f'{s[0]}/{s[1]}'}" for f, s in shards.items()) + ")"
+    expected = [task_key(*t) for t in expected_tasks(next(iter(configs.values())))]
+    missing = [k for k in expected if k not in {r["key"] for r in records}]
+    if not missing:
+        return None
+    parts = [f"they hold {len(expected) - len(missing)} of the {len(expected)} episodes their config promises"]
+    if counts and None not in shards.values():
+        n = counts.pop()
+        absent = sorted(set(range(n)) - {s[0] for s in shards.values()})
+        if absent:
+            parts.append("missing shards " + ", ".join(f"{i}/{n}" for i in absent))
+    listed = ", ".join(missing[:LISTED_MISSING])
+    more = f" and {len(missing) - LISTED_MISSING} more" if len(missing) > LISTED_MISSING else ""
+    return "; ".join(parts) + f"; missing episodes {listed}{more}"
+
+
+def merge(folders: list[str], out: str, allow_partial: bool = False) -> None:
     """Merge shard folders into one run folder (each episode once). Refused (``SystemExit``): folders of different
-    runs, an ``out`` that holds a run of another configuration, and an episode with two different records (among
-    the folders or with those ``out`` already holds); a repeated merge changes nothing."""
-    configs = []
+    runs, an ``out`` that holds a run of another configuration, an episode with two different records (among
+    the folders or with those ``out`` already holds), and a shard set that is not one whole run (missing shards or
+    episodes, shards of different counts or episode lists: :func:`shard_set_problem`) unless ``allow_partial``,
+    which merges what there is and says so in the summary; a repeated merge changes nothing."""
+    configs = {}
     for folder in folders:
         path = Path(folder) / "config.json"
         if not path.is_file():
             raise SystemExit(f"{folder} is not a benchmark run folder (no config.json)")
         try:
-            configs.append(read_config(path))
+            configs[folder] = read_config(path)
         except ValueError as exc:
             raise SystemExit(f"error: cannot merge {folder}: {exc}") from None
-    if len({json.dumps([c.get(k) for k in GUARDED]) for c in configs}) > 1:
+    if len({json.dumps([c.get(k) for k in GUARDED]) for c in configs.values()}) > 1:
         raise SystemExit(f"cannot merge runs that differ in {', '.join(GUARDED)}")
-    config = {**configs[0], "shard": None, "merged_from": folders}
+    first = configs[folders[0]]
+    config = {**first, "shard": None, "merged_from": folders}
     dest = lock_folder(out)
-    check_config(dest, config, GUARDED, log=LOG)
+    check_config(dest, config, GUARDED, log=LOG, schema=EPISODE_RECORD)
+    partial = []
+
+    def whole_run(records: list[dict]) -> None:
+        problem = shard_set_problem(configs, records)
+        if problem and not allow_partial:
+            raise ValueError(f"an incomplete or inconsistent shard set: {problem} (pass --allow-partial to merge "
+                             f"what is there)")
+        partial.extend([problem] if problem else [])
+
     try:
         ordered = merge_logs([Path(f) / LOG for f in folders], dest / LOG,
-                             lambda r: (r["split"], r["category"], r["index"]))
-    except ValueError as exc:
+                             lambda r: (r["split"], r["category"], r["index"]), EPISODE_RECORD, whole_run)
+    except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"cannot merge into {dest}: {exc}") from None
-    prepare_folder(dest, config, GUARDED, log=LOG)
-    write_summary(dest, f"{configs[0]['policy']} (merged)")
+    if partial:
+        config["partial_merge"] = partial[0]
+    prepare_folder(dest, config, GUARDED, log=LOG, schema=EPISODE_RECORD)
+    note = f"A partial merge (--allow-partial): {partial[0]}." if partial else None
+    write_summary(dest, f"{first['policy']} (merged)", note=note)
     print(f"merged {len(ordered)} episodes from {len(folders)} folders -> {dest}")
     print((dest / "summary.md").read_text())
 
@@ -403,7 +462,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record per step the error of the keypoints a keypoint policy acted on against the ground "
                         "truth (ACKD, ADD, chosen keypoint, suction displacement), and episode means")
     p.add_argument("--out", help="results folder (default: results/benchmark/<policy>)")
-    p.add_argument("--merge", nargs="+", metavar="DIR", help="merge these shard folders into --out and exit")
+    p.add_argument("--merge", nargs="+", metavar="DIR", help="merge these shard folders into --out and exit; "
+                                                              "refused unless they hold every episode of the run")
+    p.add_argument("--allow-partial", action="store_true",
+                   help="with --merge: merge the episodes the folders hold even when shards or episodes are missing "
+                        "(the summary says which)")
     p.add_argument("--compare", nargs="+", metavar="DIR", help="write a comparison table of these runs and exit")
     return p
 
@@ -418,8 +481,10 @@ def main(argv: list[str] | None = None) -> None:
     if args.merge:
         if not args.out:
             parser.error("--merge needs --out")
-        merge(args.merge, args.out)
+        merge(args.merge, args.out, args.allow_partial)
         return
+    if args.allow_partial:
+        parser.error("--allow-partial goes with --merge")
     if not args.policy:
         parser.error(f"--policy is required; valid policies: {', '.join(POLICIES)}")
     check_executor_arguments(parser, args)

@@ -32,7 +32,7 @@ import numpy as np
 
 from articulated_goal.baselines.detectors import DETECTORS, DEFAULT_NUM_KEYPOINTS, make_detector
 from articulated_goal.common.jobs import (
-    JsonlLog, Worker, WorkerDied, config_digest, prepare_folder, read_config, run_tasks)
+    JsonlLog, RecordSchema, Worker, WorkerDied, config_digest, prepare_folder, read_config, run_tasks)
 from articulated_goal.envs.assets.loader import instances_digest, split_categories
 from articulated_goal.envs.categories import HOLDOUT_CATEGORIES, check_categories
 from articulated_goal.envs.cli import (
@@ -57,6 +57,16 @@ FIGURE_POINTS = 1500  # per cloud, so the keypoints stay visible
 @lru_cache(maxsize=64)
 def _sequence(path: str) -> dict:
     return load_sequence(path)
+
+
+# The record of one scored pair in pairs.jsonl (evaluate_pair), as the tables here, eval/benchmark_real.py and
+# eval/resolution_study.py read it.
+PAIR_RECORD = RecordSchema(
+    "pair record",
+    required={"category": str, "ackd": float, "add": float, "n_keypoints": int,
+              **{f"rr@{r:g}": float for r in RR_THRESHOLDS}},
+    optional={"sequence": str, "source": int, "target": int, "joint_type": str, "fraction_change": float,
+              "kp_source": list, "kp_target": list, "detect_s": float})
 
 
 def evaluate_pair(detector: KeypointDetector, root: Path, pair: EvalPair, use_mask: bool, seed: int) -> dict:
@@ -231,8 +241,8 @@ def run(args: argparse.Namespace) -> Path:
               "data": str(root), "categories": categories, "pairs_per_category": args.pairs_per_category,
               "asset_root": _resolved(args.asset_root),
               "assets": None if args.asset_root is None else instances_digest({p.sequence for p in pairs})}
-    prepare_folder(out, config, GUARDED, log="pairs.jsonl")
-    log = JsonlLog(out / "pairs.jsonl", config_digest(config, GUARDED))  # each record pins the configuration
+    prepare_folder(out, config, GUARDED, log="pairs.jsonl", schema=PAIR_RECORD)
+    log = JsonlLog(out / "pairs.jsonl", config_digest(config, GUARDED), PAIR_RECORD)  # each record pins the config
     done = log.keys()
     todo = [p for p in pairs if p.key not in done]
     setting = "w/ mask" if args.mask else "w/o mask"

@@ -14,7 +14,7 @@ from typing import Callable, Hashable, Iterable
 import numpy as np
 from scipy import stats
 
-from articulated_goal.common.jobs import read_config, read_jsonl
+from articulated_goal.common.jobs import RecordSchema, read_config, read_jsonl
 from articulated_goal.envs.categories import ALL_CATEGORIES, TEST_CATEGORIES, TRAIN_CATEGORIES
 
 CONFIDENCE = 0.95
@@ -23,6 +23,17 @@ CONFIDENCE = 0.95
 GROUPS = ("train", "test", "novel")
 SUCCESS_RULES = (("success", "strict"), ("success_paper", "paper rule"))  # record field, name in tables
 BOOTSTRAP_SAMPLES = 2000
+# The record of one benchmark episode, as eval/run_benchmark.py writes it to episodes.jsonl, and as every reader of
+# episodes (the summaries, failures, compare, --merge) takes it through read_episodes: here, below both. Records of
+# before a field was logged lack it (per_step, group, unobservable_draws), so only what each reader needs is required;
+# every field a reader counts has its kind checked ("success": "no" is not a success).
+EPISODE_RECORD = RecordSchema(
+    "episode record",
+    required={"split": str, "category": str, "index": int, "success": bool},
+    optional={"normalized_distance": float, "success_paper": bool, "normalized_distance_paper": float, "steps": int, "max_steps": int,
+              "wall_s": float, "policy": str, "joint_type": str, "group": str, "unobservable_draws": int,
+              "attached_steps": int, "on_target_steps": int, "trajectory": list, "per_step": list, "spec": dict,
+              "d0": float, "distance": float, "keypoint_diagnostics": dict})
 
 
 def wilson_interval(successes: int, n: int) -> tuple[float, float]:
@@ -70,9 +81,10 @@ def run_policy(folder: str | Path) -> str:
 
 
 def read_episodes(path: str | Path) -> list[dict]:
-    """Episode records of a run folder's ``episodes.jsonl`` (a torn last line from a kill is ignored)."""
+    """Episode records of a run folder's ``episodes.jsonl``, each an :data:`EPISODE_RECORD` (a torn or malformed
+    last line from a kill is ignored; such a line before it is a ``ValueError`` naming it)."""
     path = Path(path)
-    return read_jsonl(path / "episodes.jsonl" if path.is_dir() else path)
+    return read_jsonl(path / "episodes.jsonl" if path.is_dir() else path, EPISODE_RECORD)
 
 
 def episode_key(record: dict) -> str:
@@ -160,13 +172,13 @@ def summary_markdown(rows: list[dict], title: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_summary(run_dir: str | Path, title: str, keys: set[str] | None = None) -> list[dict]:
-    """Write ``summary.md`` and ``summary.csv`` of a run folder (only the episodes of ``keys`` when given: what the
-    command asked for); return the rows."""
+def write_summary(run_dir: str | Path, title: str, keys: set[str] | None = None, note: str | None = None) -> list[dict]:
+    """Write ``summary.md`` (with ``note`` below the table) and ``summary.csv`` of a run folder (only the episodes of
+    ``keys`` when given: what the command asked for); return the rows."""
     run_dir = Path(run_dir)
     records = read_episodes(run_dir)
     rows = summarize(records if keys is None else [r for r in records if r["key"] in keys])
-    (run_dir / "summary.md").write_text(summary_markdown(rows, title))
+    (run_dir / "summary.md").write_text(summary_markdown(rows, title) + ("" if note is None else f"\n{note}\n"))
     fields = ["category", "group", "episodes", "success_rate", "success_lo", "success_hi", "success_rate_paper",
               "normalized_distance", "nd_lo", "nd_hi", "normalized_distance_paper", "steps", "wall_s",
               "unobservable_draws"]

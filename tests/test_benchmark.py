@@ -89,11 +89,17 @@ def _fake_run(folder, config, records):
     return str(folder)
 
 
-def test_merge_checks_its_destination_and_refuses_duplicate_episodes(full_run, tmp_path):
+def _fake_shards(full_run, folder: Path, count: int) -> tuple[dict, list[dict], list[str]]:
+    """(config, episode records in key order, shard folders): the full run split as ``count`` shards would run it."""
     out, records = full_run
     config = json.loads((out / "config.json").read_text())
     ordered = [records[k] for k in sorted(records)]
-    shards = [_fake_run(tmp_path / f"s{i}", {**config, "shard": [i, 2]}, ordered[i::2]) for i in range(2)]
+    return config, ordered, [_fake_run(folder / f"s{i}", {**config, "shard": [i, count]}, ordered[i::count])
+                             for i in range(count)]
+
+
+def test_merge_checks_its_destination_and_refuses_duplicate_episodes(full_run, tmp_path):
+    config, ordered, shards = _fake_shards(full_run, tmp_path, 2)
     other = tmp_path / "other"
     _fake_run(other, {**config, "policy": "oracle"}, ordered[:1])
     with pytest.raises(SystemExit, match="holds a run with a different configuration"):
@@ -204,6 +210,68 @@ def test_summary_refuses_an_episode_counted_twice(full_run):
     doubled = [*records.values(), next(iter(records.values()))]
     with pytest.raises(ValueError, match="appears more than once"):
         summarize(doubled)
+
+
+def test_a_record_that_parses_but_is_not_a_record_is_set_aside_by_the_next_run(full_run, tmp_path, capsys):
+    out, records = full_run
+    folder = tmp_path / "foo"
+    shutil.copytree(out, folder)
+    lines = (folder / "episodes.jsonl").read_text().splitlines(keepends=True)
+    (folder / "episodes.jsonl").write_text("".join([lines[0], '{"foo": 1}\n', *lines[1:]]))
+    with pytest.raises(SystemExit, match=r"episodes.jsonl: line 2 is not an episode record \(no 'key' field"):
+        run_benchmark.main(["--merge", str(folder), "--out", str(tmp_path / "merged")])  # readers refuse it
+    assert _metrics(_run(folder)) == _metrics(records)  # the rerun sets it aside and has every episode
+    assert (folder / "episodes.jsonl.corrupt").read_text() == '{"foo": 1}\n'
+    assert "moved 1 torn, corrupt or malformed line(s) (line 2)" in capsys.readouterr().err
+
+
+def test_a_success_that_is_not_true_or_false_is_never_counted(full_run, tmp_path):
+    from articulated_goal.eval import failures
+    out, records = full_run
+    ordered = [records[k] for k in sorted(records)]
+    truth = [True, False, False, False]  # a success rate of 0.25
+    fixed = [{**r, "success": ok} for r, ok in zip(ordered, truth)]
+    folder = _fake_run(tmp_path / "no", json.loads((out / "config.json").read_text()),
+                       [fixed[0], {**fixed[1], "success": "no"}, *fixed[2:]])
+    for read in (read_episodes, lambda f: failures.write_failures([f], tmp_path / "failures")):
+        with pytest.raises(ValueError, match=r"line 2 is not an episode record \('success' is 'no', not "
+                                             r"true/false"):
+            read(folder)
+    with pytest.raises(SystemExit, match=r"error: .*line 2 is not an episode record") as exc:
+        failures.main([folder, "--out", str(tmp_path / "failures")])
+    assert "\n" not in str(exc.value.code)
+    _run(Path(folder))  # the rerun sets it aside and runs that episode again
+    rows = {r["category"]: r for r in summarize([r for r in read_episodes(folder)])}
+    assert all(isinstance(r["success"], bool) for r in read_episodes(folder)) and rows["Mean all"]["episodes"] == 4
+
+
+def test_merge_refuses_an_incomplete_shard_set_by_name_unless_allowed(full_run, tmp_path):
+    _, ordered, shards = _fake_shards(full_run, tmp_path, 4)
+    merged = tmp_path / "merged"
+    with pytest.raises(SystemExit, match=r"incomplete or inconsistent shard set: they hold 2 of the 4 episodes their "
+                                         r"config promises; missing shards 1/4, 3/4; missing episodes "
+                                         rf"{ordered[1]['key']}, {ordered[3]['key']} \(pass --allow-partial"):
+        run_benchmark.main(["--merge", shards[0], shards[2], "--out", str(merged)])
+    assert not (merged / "episodes.jsonl").exists()
+    with pytest.raises(SystemExit, match=r"they hold 3 of the 4 episodes.*missing shards 3/4"):
+        run_benchmark.main(["--merge", *shards[:3], "--out", str(merged)])
+    (Path(shards[1]) / "episodes.jsonl").write_text("")  # a shard that ran nothing
+    with pytest.raises(SystemExit, match=rf"they hold 3 of the 4 episodes.*; missing episodes {ordered[1]['key']} "):
+        run_benchmark.main(["--merge", *shards, "--out", str(merged)])
+    run_benchmark.main(["--merge", shards[0], shards[2], "--out", str(merged), "--allow-partial"])
+    assert len(read_episodes(merged)) == 2
+    assert "A partial merge (--allow-partial): they hold 2 of the 4 episodes" in (merged / "summary.md").read_text()
+    assert "missing shards 1/4, 3/4" in json.loads((merged / "config.json").read_text())["partial_merge"]
+
+
+def test_merge_refuses_shards_of_different_counts_or_episode_lists(full_run, tmp_path):
+    config, ordered, (halves, _) = _fake_shards(full_run, tmp_path, 2)
+    quarter = _fake_run(tmp_path / "b", {**config, "shard": [1, 4]}, ordered[1::4])
+    with pytest.raises(SystemExit, match=r"shards of different counts \(.*s0 0/2, .*b 1/4\)"):
+        run_benchmark.main(["--merge", halves, quarter, "--out", str(tmp_path / "m1")])
+    more = _fake_run(tmp_path / "c", {**config, "shard": [1, 2], "episodes_per_category": 3}, ordered[1::2])
+    with pytest.raises(SystemExit, match=r"the folders list different episodes \(episodes_per_category: .*s0 2; .*c 3"):
+        run_benchmark.main(["--merge", halves, more, "--out", str(tmp_path / "m2")])
 
 
 @pytest.mark.slow

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from articulated_goal.common.jobs import (JsonlLog, Worker, config_digest, merge_logs, prepare_folder, read_jsonl, run_tasks,
-                         shard_tasks)
+from articulated_goal.common.jobs import (JsonlLog, RecordSchema, Worker, config_digest, merge_logs, prepare_folder,
+                                         read_jsonl, run_tasks, shard_tasks)
 
 
 def test_a_folder_keeps_its_configuration(tmp_path):
@@ -258,6 +258,34 @@ def test_a_torn_or_corrupt_last_line_is_quarantined(tmp_path, tail):
         log.append({"key": "d"})
     assert [r["key"] for r in read_jsonl(path)] == ["a", "c", "d"]
     assert (tmp_path / "log.jsonl.corrupt").read_text().rstrip("\n") == tail.rstrip("\n")
+
+
+SCORE = RecordSchema("score record", required={"score": float, "passed": bool}, optional={"n": int, "note": (str, None)})
+
+
+@pytest.mark.parametrize("line, problem", [
+    ('{"foo": 1}', "no 'key' field"), ('{"key": 3, "score": 1, "passed": true}', "'key' is 3, not a string"),
+    ('{"key": "x", "score": 1, "passed": "no"}', "'passed' is 'no', not true/false"),
+    ('{"key": "x", "score": true, "passed": true}', "'score' is True, not a number"),
+    ('{"key": "x", "score": 1, "passed": true, "n": 1.5}', "'n' is 1.5, not an integer"),
+    ('{"key": "x", "score": 1, "passed": true, "note": 7}', "'note' is 7, not a string or null"),
+    ('{"key": "x", "score": 1, "passed": true, "config_digest": 5}', "'config_digest' is 5, not a string"),
+    ('[1, 2]', "a JSON list, not an object")])
+def test_records_that_do_not_fit_their_schema_are_set_aside_like_torn_lines(tmp_path, line, problem):
+    path = tmp_path / "log.jsonl"
+    good = ['{"key": "a", "score": 0.5, "passed": false, "note": null}', '{"key": "b", "score": 2, "passed": true}']
+    path.write_text("\n".join([good[0], line, good[1]]) + "\n")
+    with pytest.raises(ValueError, match=re.escape(f"log.jsonl: line 2 is not a score record ({problem};")):
+        read_jsonl(path, SCORE)  # a reader never counts it
+    with pytest.raises(ValueError, match="line 2 is not a score record"):
+        merge_logs([path], tmp_path / "merged.jsonl", lambda r: r["key"], SCORE)
+    assert JsonlLog(path, schema=SCORE).keys() == {"a", "b"}  # its task runs again
+    with JsonlLog(path, schema=SCORE) as log:
+        log.append({"key": "c", "score": 1.0, "passed": True})
+        with pytest.raises(ValueError, match=r"refusing to write a score record .*\('passed' is 1, not true/false"):
+            log.append({"key": "d", "score": 1.0, "passed": 1})
+    assert [r["key"] for r in read_jsonl(path, SCORE)] == ["a", "b", "c"]
+    assert (tmp_path / "log.jsonl.corrupt").read_text() == line + "\n"
 
 
 def test_a_good_last_line_without_newline_is_kept(tmp_path):

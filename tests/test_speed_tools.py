@@ -50,7 +50,8 @@ def test_perception_agreement_uses_the_references_bootstrap_intervals(tmp_path):
     for res, shift in (("640x480", 0.0), ("320x240", 0.002), ("240x180", 0.08)):
         folder = tmp_path / res / "test_seen"
         folder.mkdir(parents=True)
-        rows = [{"ackd": float(a) + shift, "add": float(a) + shift} for a in rng.uniform(0.05, 0.15, 50)]
+        rows = [{"key": f"Laptop/{k}", "category": "Laptop", "ackd": float(a) + shift, "add": float(a) + shift,
+                 "rr@0.1": 1.0, "rr@0.05": 1.0, "n_keypoints": 6} for k, a in enumerate(rng.uniform(0.05, 0.15, 50))]
         (folder / "pairs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     table = resolution_study.perception_table(tmp_path, ["640x480", "320x240", "240x180"])
     lines = {line.split(" | ")[0].strip("| "): line for line in table.splitlines()[2:]}
