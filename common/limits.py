@@ -27,9 +27,11 @@ MAX_WIDTH = 4096  # channels of any layer: 6x the paper model's widest tensor di
 MAX_DEPTH = 32  # blocks or levels of a network: 6x the paper's deepest stack (5 blocks)
 
 # Assets. The real objects in /work/shared/partnet_mobility (59 instances, 2,916 OBJ files): largest mesh 0.43 MiB and
-# 9,400 faces, revolute limits within [-3.11, 4.42] rad, prismatic within [-0.264, 1.0] units, joint origins within
-# 0.82 units of their parent; object_meta_info.json scales 0.55 (UMPNet), the procedural assets 1.0.
-MAX_MESH_BYTES = 64 * MiB  # 148x the largest real mesh; read before the file is
+# 9,400 faces, largest URDF 64 KiB, .mtl 3 KiB and JSON file 7 KiB; revolute limits within [-3.11, 4.42] rad, prismatic
+# within [-0.264, 1.0] units, joint origins within 0.82 units of their parent; object_meta_info.json scales 0.55
+# (UMPNet), the procedural assets 1.0.
+MAX_ASSET_FILE_BYTES = 64 * MiB  # any file of an instance (URDF, mesh, .mtl, JSON), from its size before it is read:
+# 148x the largest real mesh
 MAX_MESH_FACES = 1_000_000  # 106x the most faces of a real mesh
 MAX_REVOLUTE_LIMIT = 4 * math.pi  # rad, |lower| and |upper|: 2.8x the widest real limit (two full turns each way)
 MAX_PRISMATIC_LIMIT = 10.0  # URDF units (PartNet-Mobility objects are normalized to about two): 10x the widest

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
+from articulated_goal.common.limits import MAX_ASSET_FILE_BYTES, MAX_MESH_FACES, MiB
 from articulated_goal.envs.assets import validate as V
 from articulated_goal.envs.assets.loader import (MIN_RANGE, PARTNET_FRONT_QUAT, PARTNET_SCALE, list_instances, read_instance,
                                 scan_root)
@@ -252,6 +253,8 @@ def test_broken_xml_names_file(gen_root, tmp_path):
     ({"scale": "big"}, "'scale' must hold finite numbers, got 'big'"),
     ({"scale": [0.5]}, "'scale' must hold finite numbers"),
     ({"scale": 0}, "'scale' must be positive"),
+    ({"scale": 1e30}, r"'scale' must lie in \[0.01, 100.0\] \(common/limits.py\), got 1e\+30"),
+    ({"orientation": [0, 0, 0, 0]}, r"'orientation' \[0, 0, 0, 0\] is not a rotation"),
     ({"orientation": [0, 0, 1]}, r"'orientation' must be a quaternion \[x, y, z, w\], got \[0, 0, 1\]"),
     ({"orientation": 1.0}, "'orientation' must be a quaternion"),
     ({"orientation": [0, 0, "z", 1]}, "'orientation' must hold finite numbers, got 'z'"),
@@ -285,6 +288,69 @@ def test_missing_mesh_names_file_and_mesh(gen_root, tmp_path):
     with pytest.raises(FileNotFoundError, match=r"textured_objs/original-1\.obj does not exist") as exc:
         read_instance(folder)
     assert str(folder / "mobility.urdf") in str(exc.value)
+
+
+JOINT = r'(<joint name="joint_0"[^>]*>\s*)'  # the Laptop's lid joint, then its origin, axis and limit
+
+
+@pytest.mark.parametrize("pattern, new, message", [
+    (JOINT + r'<origin xyz="[^"]*"/>', r'\1<origin xyz="nan 0.22 0.04"/>',
+     r"joint 'joint_0' origin xyz 'nan 0.22 0.04': not three finite numbers"),
+    (JOINT + r'<origin xyz="[^"]*"/>', r'\1<origin xyz="0 0.22 0.04" rpy="0 inf 0"/>',
+     r"joint 'joint_0' origin rpy '0 inf 0': not three finite numbers"),
+    (r'<axis xyz="[^"]*"/>', '<axis xyz="0 0 0"/>', r"joint 'joint_0' axis 0.0 0.0 0.0 has no direction"),
+    (r'<axis xyz="[^"]*"/>', '<axis xyz="1 0"/>', r"joint 'joint_0' axis '1 0': not three finite numbers"),
+    (r'upper="[^"]*"', 'upper="1e6"', r"joint 'joint_0' limits 0.0..1000000.0 reach past ±12.5664 \(rad"),
+    (r'<origin xyz="0 0 0"/>', '<origin xyz="1e9 0 0"/>', r"link 'base' origin xyz 1e9 0 0 lies past 100 URDF units"),
+])
+def test_urdf_values_past_their_bounds_name_the_file_and_the_joint(gen_root, tmp_path, pattern, new, message):
+    folder = _copy_instance(gen_root, tmp_path / "inst")
+    urdf = folder / "mobility.urdf"
+    text, n = re.subn(pattern, new, urdf.read_text(), count=1)
+    assert n == 1
+    urdf.write_text(text)
+    with pytest.raises(ValueError, match=message) as exc:
+        read_instance(folder)
+    assert str(exc.value).startswith(f"{urdf}: ")
+
+
+def test_meta_json_that_is_not_utf8_or_lists_no_links_names_the_file(gen_root, tmp_path):
+    folder = _copy_instance(gen_root, tmp_path / "inst")
+    meta = folder / "meta.json"
+    text = meta.read_text()
+    meta.write_bytes(text.encode().replace(b'"Laptop"', b'"Lap\xfftop"'))
+    with pytest.raises(ValueError, match=r"meta.json: not valid JSON \(UnicodeDecodeError") as exc:
+        read_instance(folder)
+    assert str(exc.value).startswith(f"{meta}: ")
+    meta.write_text(json.dumps({**json.loads(text), "movable_links": 5}))
+    with pytest.raises(ValueError, match=r"meta.json: 'movable_links' must be a list of link names, got 5"):
+        read_instance(folder)
+
+
+def test_validate_reports_any_bad_instance_and_never_raises(gen_root, tmp_path, capsys):
+    tree = tmp_path / "tree"
+    folder = _copy_instance(gen_root, tree / "1")
+    meta = json.loads((folder / "meta.json").read_text())
+    (folder / "meta.json").write_text(json.dumps({**meta, "movable_links": 5}))
+    out = tmp_path / "validation.jsonl"
+    assert V.main(["--asset-root", str(tree), "--out", str(out), "--no-progress"]) != 0
+    (report,) = [json.loads(line) for line in out.read_text().splitlines()]
+    assert not report["ok"] and "'movable_links' must be a list of link names" in report["problems"][0]
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_a_mesh_past_its_size_or_face_bound_is_refused_before_it_is_read(gen_root, tmp_path):
+    folder = _copy_instance(gen_root, tmp_path / "inst")
+    mesh = folder / "textured_objs" / "original-0.obj"
+    with open(mesh, "r+b") as f:  # sparse: 65 MiB that take no disk and, unread, no memory
+        f.truncate(MAX_ASSET_FILE_BYTES + MiB)
+    with pytest.raises(ValueError, match=r"mobility.urdf: mesh file textured_objs/original-0.obj: 65 MiB, past the "
+                                         r"limit of 64 MiB for a file of an instance"):
+        read_instance(folder)
+    mesh.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n" + "f 1 2 3\n" * (MAX_MESH_FACES + 1))
+    with pytest.raises(ValueError, match=r"original-0.obj is not a usable mesh \(1000001 faces, past the limit of "
+                                         r"1000000"):
+        read_instance(folder)
 
 
 def test_joint_without_limit_names_file_and_joint(gen_root, tmp_path):

@@ -26,6 +26,8 @@ from typing import Iterable
 
 import numpy as np
 
+from articulated_goal.common.limits import (MAX_ASSET_FILE_BYTES, MAX_MESH_FACES, MAX_ORIGIN, MAX_PRISMATIC_LIMIT,
+                                            MAX_REVOLUTE_LIMIT, SCALE_RANGE, MiB)
 from articulated_goal.common.paths import inside, plain_name
 from articulated_goal.envs.categories import (ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, categories_for_split,
                                               check_categories, evaluation_split, procedural_instance_ids)
@@ -85,12 +87,7 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
     meta_path = folder / "meta.json"
     meta: dict = {}
     if meta_path.is_file():
-        try:
-            meta = json.loads(meta_path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{meta_path}: not valid JSON ({exc})") from exc
-        if not isinstance(meta, dict):
-            raise ValueError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
+        meta = _read_json_object(meta_path)
     elif category is None:
         raise FileNotFoundError(f"{meta_path}: missing (needed to know the category of a raw PartNet-Mobility id)")
     info_path = folder / "object_meta_info.json"
@@ -100,8 +97,11 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
         raise ValueError(f"{meta_path}: no 'model_cat' key")
     plain_name(cat, f"{meta_path}: field 'model_cat'")  # it names folders and files of every output
     if meta.get("source") == "procedural":
+        movable = meta.get("movable_links", [])
+        if not isinstance(movable, list) or not all(isinstance(name, str) for name in movable):
+            raise ValueError(f"{meta_path}: 'movable_links' must be a list of link names, got {movable!r:.80}")
         return AssetInstance(cat, folder.name, folder, "procedural", 1.0, (1.0, 0.0, 0.0, 0.0),
-                             tuple(meta.get("movable_links", [])) or None, meta, untextured, files)
+                             tuple(movable) or None, meta, untextured, files)
     scale, quat, movable = PARTNET_SCALE, PARTNET_FRONT_QUAT, None
     if info_path.is_file():
         scale, quat, movable = _meta_info_overrides(info_path, scale, quat)
@@ -113,12 +113,7 @@ def _meta_info_overrides(path: Path, scale: float, quat: tuple) -> tuple[float, 
     """(scale, orientation as w, x, y, z, movable link names or None) from UMPNet's ``object_meta_info.json`` at
     ``path``, each defaulting to the given one; raises ``ValueError`` naming the file and the key of a value of the
     wrong type or shape (a string scale, three orientation numbers, a link name that is not a string)."""
-    try:
-        info = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
-    if not isinstance(info, dict):
-        raise ValueError(f"{path}: expected a JSON object, got {type(info).__name__}")
+    info = _read_json_object(path)
 
     def number(key: str, value) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
@@ -129,12 +124,18 @@ def _meta_info_overrides(path: Path, scale: float, quat: tuple) -> tuple[float, 
         scale = number("scale", info["scale"])
         if scale <= 0:
             raise ValueError(f"{path}: 'scale' must be positive, got {info['scale']!r}")
+        if not SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]:
+            raise ValueError(f"{path}: 'scale' must lie in [{SCALE_RANGE[0]}, {SCALE_RANGE[1]}] (common/limits.py), "
+                             f"got {info['scale']!r}")
     if "orientation" in info:
         value = info["orientation"]
         if not isinstance(value, list) or len(value) != 4:
             raise ValueError(f"{path}: 'orientation' must be a quaternion [x, y, z, w], got {value!r}")
         x, y, z, w = (number("orientation", v) for v in value)
-        quat = (w, x, y, z)
+        norm = float(np.linalg.norm([w, x, y, z]))
+        if not 1e-6 < norm < 1e6:  # the squares of 1e200 overflow to inf
+            raise ValueError(f"{path}: 'orientation' {value!r} is not a rotation (a quaternion of norm {norm:g})")
+        quat = tuple(q / norm for q in (w, x, y, z))
     movable = info.get("moveable_link") or None  # UMPNet: {link name: its joint}; a list of names is taken too
     if movable is not None:
         if not isinstance(movable, (dict, list)) or not all(isinstance(name, str) for name in movable):
@@ -149,7 +150,7 @@ def _check_urdf(urdf: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
     mesh files, and the visual meshes whose material names a missing texture, each with the problem: SAPIEN would
     load them and then crash in the first ``take_picture``, so they are loaded untextured (``envs.scene``)."""
     try:
-        root = ET.parse(urdf).getroot()
+        root = ET.fromstring(read_asset_file(urdf, urdf))
     except ET.ParseError as exc:
         raise ValueError(f"{urdf}: malformed URDF ({exc})") from exc
     if root.tag != "robot":
@@ -165,25 +166,88 @@ def _check_urdf(urdf: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
         if not path.is_file():
             raise FileNotFoundError(f"{urdf}: mesh file {name} does not exist")
         meshes.append(path)
-        data = path.read_bytes()
+        data = read_asset_file(path, f"{urdf}: mesh file {name}")
         problem = _mesh_problem(path, data)
         if problem:
             raise ValueError(f"{urdf}: mesh file {name} is not a usable mesh ({problem})")
         texture_problem = _missing_texture(path, data, urdf.parent)
         if texture_problem and path.resolve() not in {m for m, _ in untextured}:
             untextured.append((path.resolve(), texture_problem))
+    for link in root.findall("link"):
+        for origin in link.iter("origin"):
+            _check_origin(urdf, origin, f"link {link.get('name')!r}")
     for joint in root.findall("joint"):
-        if joint.get("type") in ("revolute", "prismatic"):
-            limit = joint.find("limit")
-            if limit is None:
-                raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} has no <limit>)")
-            try:
-                lo, hi = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
-            except ValueError as exc:
-                raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} limit: {exc})") from exc
-            if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
-                raise ValueError(f"{urdf}: malformed URDF (joint {joint.get('name')!r} limits {lo}..{hi})")
+        _check_joint(urdf, joint)
     return meshes, untextured
+
+
+def _check_joint(urdf: Path, joint: ET.Element) -> None:
+    """A joint's origin, axis and limits: finite, a direction, and within their bounds (``common/limits.py``)."""
+    name, kind = joint.get("name"), joint.get("type")
+    if joint.find("origin") is not None:
+        _check_origin(urdf, joint.find("origin"), f"joint {name!r}")
+    if kind in ("revolute", "prismatic", "continuous") and joint.find("axis") is not None:
+        axis = _vector(urdf, joint.find("axis"), "xyz", f"joint {name!r} axis", default="1 0 0")  # URDF's default
+        if not np.linalg.norm(axis) > 1e-9:  # SAPIEN would take it and move the joint nowhere
+            raise ValueError(f"{urdf}: malformed URDF (joint {name!r} axis {' '.join(map(str, axis))} has no "
+                             f"direction)")
+    if kind not in ("revolute", "prismatic"):
+        return
+    limit = joint.find("limit")
+    if limit is None:
+        raise ValueError(f"{urdf}: malformed URDF (joint {name!r} has no <limit>)")
+    try:
+        lo, hi = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
+    except ValueError as exc:
+        raise ValueError(f"{urdf}: malformed URDF (joint {name!r} limit: {exc})") from exc
+    if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
+        raise ValueError(f"{urdf}: malformed URDF (joint {name!r} limits {lo}..{hi})")
+    bound = MAX_REVOLUTE_LIMIT if kind == "revolute" else MAX_PRISMATIC_LIMIT
+    if max(abs(lo), abs(hi)) > bound:
+        raise ValueError(f"{urdf}: joint {name!r} limits {lo}..{hi} reach past ±{bound:g} "
+                         f"({'rad' if kind == 'revolute' else 'URDF units'}; common/limits.py)")
+
+
+def _check_origin(urdf: Path, origin: ET.Element, owner: str) -> None:
+    xyz = _vector(urdf, origin, "xyz", f"{owner} origin xyz")
+    _vector(urdf, origin, "rpy", f"{owner} origin rpy")
+    if np.abs(xyz).max() > MAX_ORIGIN:
+        raise ValueError(f"{urdf}: {owner} origin xyz {origin.get('xyz')} lies past {MAX_ORIGIN:g} URDF units "
+                         f"(common/limits.py)")
+
+
+def _vector(urdf: Path, element: ET.Element, attribute: str, what: str, default: str = "0 0 0") -> np.ndarray:
+    """The three finite numbers of ``element``'s ``attribute`` (``default`` when absent); ``ValueError`` naming the
+    file."""
+    text = element.get(attribute, default)
+    try:
+        values = np.array([float(v) for v in text.split()])
+    except ValueError:
+        values = np.array([])
+    if values.shape != (3,) or not np.isfinite(values).all():
+        raise ValueError(f"{urdf}: malformed URDF ({what} {text!r}: not three finite numbers)")
+    return values
+
+
+def read_asset_file(path: Path, name: str | Path) -> bytes:
+    """The bytes of a file of an instance, refused (``ValueError`` naming ``name``) past ``MAX_ASSET_FILE_BYTES``
+    from its size, before it is read: an asset tree is someone else's, and a 500 MB "mesh" took 48 s and 1.4 GB."""
+    size = path.stat().st_size
+    if size > MAX_ASSET_FILE_BYTES:
+        raise ValueError(f"{name}: {size / MiB:.0f} MiB, past the limit of {MAX_ASSET_FILE_BYTES // MiB} MiB for a "
+                         f"file of an instance (common/limits.py)")
+    return path.read_bytes()
+
+
+def _read_json_object(path: Path) -> dict:
+    """The JSON object in an instance's metadata file ``path``; ``ValueError`` naming it otherwise."""
+    try:
+        value = json.loads(read_asset_file(path, path))
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError (not UTF-8)
+        raise ValueError(f"{path}: not valid JSON ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(value, dict):
+        raise ValueError(f"{path}: expected a JSON object, got {type(value).__name__}")
+    return value
 
 
 _OBJ_VERTEX = re.compile(rb"^v\s", re.MULTILINE)
@@ -227,7 +291,8 @@ def _missing_texture(path: Path, data: bytes, root: Path) -> str | None:
         mtl = inside(root, path.parent / name, f"{path}: material library {name}")
         if not mtl.is_file():
             return f"{path}: material library {mtl.name} does not exist"
-        for texture in _MTL_MAP.findall(mtl.read_text(errors="replace")):
+        for texture in _MTL_MAP.findall(read_asset_file(mtl, f"{path}: material library {name}").decode(
+                "utf-8", "replace")):
             if not inside(root, mtl.parent / texture, f"{mtl}: texture {texture}").is_file():
                 return f"{mtl}: texture {texture} does not exist"
     return None
@@ -249,13 +314,17 @@ def _mesh_problem(path: Path, data: bytes) -> str | None:
             return f"not UTF-8 text at byte {exc.start}"
         if not (_OBJ_VERTEX.search(data) and _OBJ_FACE.search(data)):
             return "no vertex or face lines"
-        return None
+        faces = len(_OBJ_FACE.findall(data))
+        return f"{faces} faces, past the limit of {MAX_MESH_FACES} (common/limits.py)" if faces > MAX_MESH_FACES else None
     import trimesh
     try:
         mesh = trimesh.load(path, force="mesh")
     except Exception as exc:  # trimesh raises many types for a garbled file
         return f"{type(exc).__name__}: {exc}"
-    return None if len(getattr(mesh, "faces", ())) else "no faces"
+    faces = len(getattr(mesh, "faces", ()))
+    if faces > MAX_MESH_FACES:
+        return f"{faces} faces, past the limit of {MAX_MESH_FACES} (common/limits.py)"
+    return None if faces else "no faces"
 
 
 # ---------------------------------------------------------------------------------------------- collections

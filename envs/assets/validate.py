@@ -297,7 +297,7 @@ def _scan_tolerant(root: Path, unreadable: list[ValidationReport]) -> dict[str, 
     except FileNotFoundError:
         if not root.expanduser().is_dir():
             raise
-    except ValueError:
+    except Exception:  # any bad instance: found again below, and reported
         pass
     root = root.expanduser()
     found: dict[str, list[AssetInstance]] = {}
@@ -314,6 +314,9 @@ def _scan_tolerant(root: Path, unreadable: list[ValidationReport]) -> dict[str, 
             except (ValueError, FileNotFoundError) as exc:
                 unreadable.append(ValidationReport(cat or "?", folder.name, str(folder), "partnet-mobility",
                                                    problems=[f"load: {exc}"]))
+            except Exception as exc:  # a file the loader's checks miss: still a failed instance, never a crash
+                unreadable.append(ValidationReport(cat or "?", folder.name, str(folder), "partnet-mobility",
+                                                   problems=[f"load: {folder}: {type(exc).__name__}: {exc}"]))
     if not found and not unreadable:
         raise FileNotFoundError(f"asset_root {root}: no <id>/mobility.urdf or <Category>/<id>/mobility.urdf found")
     return found
