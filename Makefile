@@ -17,9 +17,10 @@ $(STAMP): setup.cfg pyproject.toml
 	@rm -f $(VENV)/.installed-*
 	@touch $@
 
-# SAPIEN needs a Vulkan device; without one, install Mesa >= 24.3 lavapipe (scripts/install_vulkan_driver.sh).
+# SAPIEN needs a Vulkan device; without one, install Mesa >= 24.3 lavapipe (the package's driver installer,
+# envs/vulkan_driver.py, which pip users run as articulated-goal-install-vulkan-driver).
 .render-ok: $(STAMP)
-	@$(PY) -m articulated_goal.envs.render_check || { bash scripts/install_vulkan_driver.sh && $(PY) -m articulated_goal.envs.render_check; } \
+	@$(PY) -m articulated_goal.envs.render_check || { $(PY) -m articulated_goal.envs.vulkan_driver && $(PY) -m articulated_goal.envs.render_check; } \
 	  || { echo "SAPIEN cannot render on this machine: see the messages above and README 'Rendering'."; exit 1; }
 	@touch $@
 

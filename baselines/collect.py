@@ -92,7 +92,7 @@ def collect_episode(env, index: int, seed: int, steps: int) -> dict[str, np.ndar
             taken[key].append(value)
         if terminated or truncated:
             break
-    spec = base.episode_spec
+    spec = base.episode.spec
     return {
         "clouds": np.stack(states["clouds"]).astype(np.float32),
         "segmentation": np.stack(states["segs"]).astype(np.int16),

@@ -8,6 +8,7 @@ import numpy as np
 from gymnasium import spaces
 
 from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION, world_to_pixel
+from articulated_goal.envs.episodes import reset_seed
 from articulated_goal.envs.task import MAX_JOINTS, STATE_DIM, ArticulatedGoalTask, action_space
 
 OBS_MODES = ("pointcloud", "state")
@@ -67,7 +68,10 @@ class ArticulatedGoalEnv(ArticulatedGoalTask, gym.Env):
     equal in start and goal; object yaw uniform in ±45°. ``reset(seed=s)`` samples an episode deterministically;
     ``reset(options={"episode": spec})`` replays a spec (dict, JSON string or :class:`EpisodeSpec`), checked against
     the env's split and categories and the object's joints before anything changes: a refused spec raises
-    ``ValueError`` and the running episode goes on. ``env.unwrapped.episode_spec`` returns the current one.
+    ``ValueError`` and the running episode goes on. ``env.unwrapped.episode_spec`` returns the current one as a
+    plain dict (``json.dumps`` takes it) that holds the seed its clouds were sampled with, so replaying it alone
+    gives the episode bit for bit; a spec without a seed (written before specs had one) samples under the reset's
+    seed, and a reset seed that contradicts the spec's is refused.
 
     ## Episode End
     Terminated on success (normalized distance < 0.1; under ``scoring="paper"`` the paper's rule, which also counts
@@ -124,6 +128,7 @@ class ArticulatedGoalEnv(ArticulatedGoalTask, gym.Env):
         # A replayed spec is checked in full before anything changes (the RNG, the scene): a refused reset leaves
         # the current episode running.
         spec = self.check_episode_spec(options["episode"]) if "episode" in options else None
+        seed = reset_seed(spec, seed)  # a spec's own seed replays its clouds
         super().reset(seed=seed)
         if spec is None:
             spec = self.sample_episode_spec(self.np_random)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import zlib
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -27,7 +27,12 @@ LIMIT_TOLERANCE = 1e-6  # fraction of a joint's range a spec's value may exceed 
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """Everything that defines an episode; ``reset(options={"episode": spec})`` replays it exactly."""
+    """Everything that defines an episode; ``reset(options={"episode": spec})`` replays it exactly.
+
+    ``seed`` seeds the episode's observation sampling (the seed of the reset that started it): a spec with one
+    replays its clouds too, without a seed given to ``reset``. Specs written before it existed have none (None) and
+    replay their clouds under the reset's seed, as they always did.
+    """
 
     category: str
     instance: str
@@ -36,14 +41,23 @@ class EpisodeSpec:
     qpos_start: tuple[float, ...]
     qpos_goal: tuple[float, ...]
     version: int = SPEC_VERSION
+    seed: int | None = None
 
     def to_dict(self) -> dict:
+        """The spec in plain types (``seed`` only when it has one)."""
         d = asdict(self)
         d["qpos_start"], d["qpos_goal"] = list(self.qpos_start), list(self.qpos_goal)
+        if self.seed is None:
+            del d["seed"]
         return d
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict())
+
+    def sampling_key(self) -> int:
+        """What, with the seed, seeds the observation sampling: the CRC-32 of the spec's JSON without its seed (so
+        a spec's clouds under a seed are those of the specs written before the seed was part of them)."""
+        return zlib.crc32(replace(self, seed=None).to_json().encode())
 
     @classmethod
     def from_dict(cls, d: "dict | str | EpisodeSpec") -> "EpisodeSpec":
@@ -65,9 +79,10 @@ class EpisodeSpec:
         missing = [k for k in SPEC_FIELDS if k not in d]
         if missing:
             raise ValueError(f"episode spec is missing {missing}")
-        unknown = sorted(set(d) - set(SPEC_FIELDS) - {"version"})
+        unknown = sorted(set(d) - set(SPEC_FIELDS) - set(OPTIONAL_FIELDS))
         if unknown:
-            raise ValueError(f"episode spec has unknown keys {unknown}; valid: {', '.join(SPEC_FIELDS)}, version")
+            raise ValueError(f"episode spec has unknown keys {unknown}; valid: {', '.join(SPEC_FIELDS)}, "
+                             f"{', '.join(OPTIONAL_FIELDS)}")
         version = _integer(d.get("version", SPEC_VERSION), "version")
         if version != SPEC_VERSION:
             raise ValueError(f"episode spec version {version} is not supported (expected {SPEC_VERSION})")
@@ -78,11 +93,26 @@ class EpisodeSpec:
         if len(start) != len(goal):
             raise ValueError(f"episode spec: qpos_start has {len(start)} values, qpos_goal {len(goal)}")
         yaw = _numbers([d["yaw"]], "yaw")[0]
+        seed = None if d.get("seed") is None else _integer(d["seed"], "seed")
+        if seed is not None and seed < 0:
+            raise ValueError(f"episode spec seed must be non-negative, got {seed}")
         return cls(str(d["category"]), str(d["instance"]), yaw, _integer(d["target_joint"], "target_joint"),
-                   start, goal)
+                   start, goal, seed=seed)
 
 
 SPEC_FIELDS = ("category", "instance", "yaw", "target_joint", "qpos_start", "qpos_goal")
+OPTIONAL_FIELDS = ("version", "seed")
+
+
+def reset_seed(spec: EpisodeSpec | None, seed: int | None) -> int | None:
+    """The seed a reset with ``seed`` (None: none given) and ``spec`` (None: a drawn episode) runs under: the given
+    one, else the spec's; ``ValueError`` when both name one and they differ."""
+    if spec is None or spec.seed is None:
+        return seed
+    if seed is not None and int(seed) != spec.seed:
+        raise ValueError(f"reset(seed={seed}) contradicts the episode spec's seed {spec.seed} (the seed its clouds "
+                         f"were sampled with): pass one of them, or drop 'seed' from the spec to sample anew")
+    return spec.seed
 
 
 def _integer(value, name: str) -> int:

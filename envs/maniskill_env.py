@@ -1,7 +1,6 @@
 """``ArticulatedGoal-v1``: the task of ``ArticulatedGoal-v0`` as a ManiSkill3 ``BaseEnv`` (docs/design.md §3.10).
 
-    import articulated_goal.envs.maniskill_env  # registers ArticulatedGoal-v1 with ManiSkill's register_env (needs mani_skill)
-    env = gym.make("ArticulatedGoal-v1", split="test_unseen", obs_mode="pointcloud", privileged=True)
+    env = gym.make("articulated_goal:ArticulatedGoal-v1", split="test_unseen", obs_mode="pointcloud", privileged=True)
     obs, info = env.reset(seed=0)                        # the episode v0's reset(seed=0) draws
     obs["pointcloud"]["xyzw"], obs["goal_pointcloud"]["xyzw"]    # (1, N, 4) torch tensors
 
@@ -14,8 +13,9 @@ contact offset, no restitution), at v0's 240 Hz.
 What follows ManiSkill's conventions: batched torch tensors (leading dim ``num_envs`` = 1), ``obs_mode``
 ``"pointcloud"`` (``obs["pointcloud"]`` with ``xyzw`` (1, N, 4) float32, w = 1; ``rgb`` (1, N, 3) uint8, the base
 colour of the point's link material, since v0's depth pass renders no colour; ``segmentation`` (1, N, 1) int16, the
-link entity's per-scene render id), ``obs["goal_pointcloud"]`` in the same layout, ``obs["agent"]`` empty and
-``obs["extra"]`` holding the privileged keys with ``privileged=True``) or ``"state"`` (v0's 14-d vector), reward
+index of the point's link in ``env.unwrapped.object.links``), ``obs["goal_pointcloud"]`` in the same layout and, with ``privileged=True``,
+``obs["extra"]`` holding the privileged keys; no ``obs["agent"]``, as there is no robot) or ``"state"`` (v0's 14-d
+vector); other observation modes are refused with these two named. Reward
 modes ``"dense"`` (v0's reward), ``"sparse"`` and ``"none"``, ``info`` of tensors (v0's numeric keys, plus
 ``fail``), ManiSkill's ``RecordEpisode`` and ``CPUGymWrapper``. Unlike ManiSkill's pointclouds, the clouds are v0's:
 object points only, fused from three cameras, sampled to N.
@@ -46,17 +46,19 @@ require("mani_skill", "ArticulatedGoal-v1 (the ManiSkill3 form)")
 
 from mani_skill.envs.sapien_env import BaseEnv  # noqa: E402
 from mani_skill.utils import common  # noqa: E402
-from mani_skill.utils.registration import register_env  # noqa: E402
+from mani_skill.utils.registration import make, register  # noqa: E402
 from mani_skill.utils.structs.types import DefaultMaterialsConfig, SceneConfig, SimConfig  # noqa: E402
 from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper  # noqa: E402
 
+from articulated_goal.envs import MANISKILL_ENV_ID as ENV_ID
+from articulated_goal.envs import MANISKILL_MAX_EPISODE_STEPS as MAX_EPISODE_STEPS
 from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION
-from articulated_goal.envs.categories import ALL_CATEGORIES, step_budget
+from articulated_goal.envs.episodes import reset_seed
 from articulated_goal.envs.scene import SIM_TIMESTEP, LoadedObject, held_render_engine
 from articulated_goal.envs.task import ArticulatedGoalTask, StepOutcome, action_space
+from articulated_goal.envs.vulkan_driver import is_render_failure, render_failure
 
-ENV_ID = "ArticulatedGoal-v1"
-MAX_EPISODE_STEPS = max(step_budget(c) for c in ALL_CATEGORIES)  # the horizon ManiSkill's TimeLimitWrapper gets
+SEE = "the docstring of articulated_goal.envs.maniskill_env"  # what a pip user has of docs/design.md §3.10
 # SAPIEN 3's defaults, what v0's sapien.Scene() runs with (physx.get_scene_config(), get_body_config(),
 # get_shape_config() and get_default_material() of a fresh process; tests/test_maniskill_form.py checks them).
 SAPIEN_SCENE_CONFIG = dict(solver_position_iterations=10, solver_velocity_iterations=1, contact_offset=0.01,
@@ -68,7 +70,6 @@ INFO_KEYS = ("normalized_distance", "normalized_distance_paper", "success", "suc
              "distance", "attached", "on_target_link", "step", "max_steps")  # v0's info without its strings
 
 
-@register_env(ENV_ID, max_episode_steps=MAX_EPISODE_STEPS)
 class ArticulatedGoalManiSkillEnv(BaseEnv):
     """``ArticulatedGoal-v0``'s task on ManiSkill3's ``BaseEnv`` (the module docstring lists what differs).
 
@@ -80,6 +81,7 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
     oracle runs on this env through :func:`v0_observation`.
     """
 
+    metadata = {"render_modes": ["rgb_array"]}
     SUPPORTED_ROBOTS = ["none"]
     SUPPORTED_OBS_MODES = ("pointcloud", "state")
     SUPPORTED_REWARD_MODES = ("dense", "sparse", "none")
@@ -88,13 +90,19 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
                  asset_root: str | None = None, num_points: int = 5000,
                  camera_resolution: tuple[int, int] = DEFAULT_CAMERA_RESOLUTION, privileged: bool = False,
                  scoring: str = "strict", robot_uids: str = "none", num_envs: int = 1, sim_backend: str = "cpu",
-                 render_mode: str | None = None, **kwargs):
+                 render_mode: str | None = None, obs_mode: str | None = None, reward_mode: str | None = None,
+                 **kwargs):
+        for name, value, served in (("obs_mode", obs_mode, self.SUPPORTED_OBS_MODES),
+                                    ("reward_mode", reward_mode, self.SUPPORTED_REWARD_MODES)):
+            if value is not None and value not in served:  # None: the first (ManiSkill's rule)
+                raise ValueError(f"ArticulatedGoal-v1 serves {name} {', '.join(map(repr, served))}, not {value!r} "
+                                 f"({SEE})")
         if robot_uids != "none":
             raise ValueError(f"ArticulatedGoal-v1 has no robot (robot_uids='none'), got {robot_uids!r}")
         if num_envs != 1 or sim_backend not in ("cpu", "physx_cpu", "auto"):
             raise ValueError(f"ArticulatedGoal-v1 runs on ManiSkill's CPU backend with num_envs=1, got num_envs="
                              f"{num_envs}, sim_backend={sim_backend!r}; for several episodes at once use "
-                             f"articulated_goal.envs.maniskill_env.make_cpu_vector_env (docs/design.md §3.10)")
+                             f"articulated_goal.envs.maniskill_env.make_cpu_vector_env ({SEE})")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array'")
         self.task_kwargs = dict(split=split, categories=categories, asset_root=asset_root, num_points=num_points,
@@ -102,8 +110,8 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         self.task: ArticulatedGoalTask | None = None
         self._outcome: StepOutcome | None = None  # the last step's, None right after a reset
         self._reset_seed: int | None = None
-        super().__init__(*args, robot_uids=robot_uids, num_envs=1, sim_backend="physx_cpu",
-                         render_mode=render_mode, **kwargs)
+        super().__init__(*args, robot_uids=robot_uids, num_envs=1, sim_backend="physx_cpu", render_mode=render_mode,
+                         obs_mode=obs_mode, reward_mode=reward_mode, **kwargs)
         self.single_action_space = action_space()
         self._orig_single_action_space = copy.deepcopy(self.single_action_space)
         self.action_space = batch_space(self.single_action_space, 1)
@@ -126,7 +134,12 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         engine = held_render_engine()
         if engine is not None:
             self._render_device = self.backend.render_device = engine.device
-        super()._reconfigure(options)
+        try:
+            super()._reconfigure(options)
+        except RuntimeError as exc:  # ManiSkill builds the scene: its render failure named as v0's is
+            if is_render_failure(exc):
+                raise render_failure(exc) from None
+            raise
 
     def _load_scene(self, options: dict) -> None:
         self.task = ArticulatedGoalTask(**self.task_kwargs, color=self.render_mode == "rgb_array",
@@ -146,23 +159,24 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         options = dict(options or {})
         if "env_idx" in options:
             raise ValueError("ArticulatedGoal-v1 has one env: reset it whole (no options['env_idx'])")
+        spec = None
         if "episode" in options and self.task is not None:
             # checked before anything changes: a refused spec leaves the running episode as it was
-            options["episode"] = self.task.check_episode_spec(options["episode"])
-        self._reset_seed = None if seed is None else int(seed[0] if np.iterable(seed) else seed)
-        return super().reset(seed=seed, options=options)
+            spec = options["episode"] = self.task.check_episode_spec(options["episode"])
+        given = None if seed is None else int(seed[0] if np.iterable(seed) else seed)
+        self._reset_seed = reset_seed(spec, given)  # a spec's own seed replays its clouds
+        if self._reset_seed is not None:
+            gym.Env.reset(self, seed=self._reset_seed)  # np_random, seeded as v0's: Gymnasium's reset contract
+        return super().reset(seed=self._reset_seed if seed is None else seed, options=options)
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict) -> None:
-        # A seeded reset draws v0's episode and clouds for that seed; an unseeded one a seed of ManiSkill's episode
-        # stream (its main RNG continues there).
-        seed = self._reset_seed
-        if seed is None:
-            seed = int(self._batched_episode_rng[0].randint(2**31))
+        # v0's draw: a seeded reset's episode and clouds are v0's for that seed, unseeded ones continue np_random
         spec = options.get("episode")
         if spec is None:
-            spec = self.task.sample_episode_spec(np.random.default_rng(seed))
+            spec = self.task.sample_episode_spec(self.np_random)
+        seed = self._reset_seed
         self._outcome = None
-        self.task.start_episode(spec, seed)
+        self.task.start_episode(spec, seed if seed is not None else int(self.np_random.integers(2**31)))
 
     # ------------------------------------------------------------------ stepping
     def _step_action(self, action) -> torch.Tensor:
@@ -199,9 +213,12 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         if self.task.privileged:
             extra = {"part_labels": o["segmentation"], "goal_part_labels": o["goal_segmentation"],
                      "qpos": o["qpos"], "goal_qpos": o["goal_qpos"], "target_joint": o["target_joint"]}
-        return {"agent": {}, "extra": _batched(extra),
-                "pointcloud": _batched(_maniskill_cloud(obj, o["pointcloud"], o["link_index"])),
-                "goal_pointcloud": _batched(_maniskill_cloud(obj, o["goal_pointcloud"], o["goal_link_index"]))}
+        # no empty "agent" or "extra" dicts: Gymnasium refuses an empty Dict space (gymnasium.utils.env_checker)
+        obs = {"pointcloud": _batched(_maniskill_cloud(obj, o["pointcloud"], o["link_index"])),
+               "goal_pointcloud": _batched(_maniskill_cloud(obj, o["goal_pointcloud"], o["goal_link_index"]))}
+        if extra:
+            obs["extra"] = _batched(extra)
+        return obs
 
     def _get_obs_agent(self) -> dict:
         return {}
@@ -221,7 +238,8 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
 
     # ------------------------------------------------------------------ v0's episode access and privileged helpers
     @property
-    def episode_spec(self):
+    def episode_spec(self) -> dict | None:
+        """v0's: the current spec in plain types, its observation seed included."""
         return self.task.episode_spec
 
     @property
@@ -246,13 +264,22 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         return self.task.part_labels_of(points)
 
 
+# ManiSkill's registry; Gymnasium's spec of the id is articulated_goal.envs's, whose entry point is make_env
+register(ENV_ID, ArticulatedGoalManiSkillEnv, max_episode_steps=MAX_EPISODE_STEPS)
+
+
+def make_env(**kwargs) -> ArticulatedGoalManiSkillEnv:
+    """A new ``ArticulatedGoal-v1`` (what ``gym.make`` calls before adding ManiSkill's time limit)."""
+    return make(ENV_ID, **kwargs)
+
+
 def _maniskill_cloud(obj: LoadedObject, points: np.ndarray, link_index: np.ndarray) -> dict[str, np.ndarray]:
-    """A sampled cloud in ManiSkill's pointcloud layout: ``xyzw`` (N, 4), ``rgb`` (N, 3), ``segmentation`` (N, 1)."""
-    links = obj.links
-    ids = np.array([link.entity.per_scene_id for link in links], dtype=np.int16)
-    colors = np.array([_base_color(link.entity) for link in links], dtype=np.uint8)
+    """A sampled cloud in ManiSkill's pointcloud layout: ``xyzw`` (N, 4), ``rgb`` (N, 3), ``segmentation`` (N, 1),
+    the point's link index in ``obj.links``. Not the link's per-scene render id, which grows with every object the
+    scene loads: the same episode would be segmented differently after another had run."""
+    colors = np.array([_base_color(link.entity) for link in obj.links], dtype=np.uint8)
     return {"xyzw": np.concatenate([points, np.ones((len(points), 1), np.float32)], axis=1),
-            "rgb": colors[link_index], "segmentation": ids[link_index][:, None]}
+            "rgb": colors[link_index], "segmentation": link_index.astype(np.int16)[:, None]}
 
 
 def _base_color(entity: sapien.Entity) -> np.ndarray:
@@ -274,7 +301,7 @@ def v0_observation(obs: dict) -> dict[str, np.ndarray]:
     for v0 (``policies/``) act on."""
     out = {"pointcloud": common.to_numpy(obs["pointcloud"]["xyzw"])[0, :, :3],
            "goal_pointcloud": common.to_numpy(obs["goal_pointcloud"]["xyzw"])[0, :, :3]}
-    extra = {k: common.to_numpy(v)[0] for k, v in obs["extra"].items()}
+    extra = {k: common.to_numpy(v)[0] for k, v in obs.get("extra", {}).items()}
     if extra:
         out.update(segmentation=extra["part_labels"], goal_segmentation=extra["goal_part_labels"],
                    qpos=extra["qpos"], goal_qpos=extra["goal_qpos"], target_joint=np.int64(extra["target_joint"]))

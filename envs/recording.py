@@ -91,7 +91,7 @@ class RecordEpisode(gym.Wrapper):
         self.episode_count += 1
         if self._skipping:
             return obs, info
-        self._episode = {"name": name, "seed": seed, "spec": self.env.unwrapped.episode_spec.to_json(),
+        self._episode = {"name": name, "seed": seed, "spec": json.dumps(self.env.unwrapped.episode_spec),
                          "obs": [obs], "infos": [info], "actions": [], "rewards": [], "terminated": [],
                          "truncated": [], "frames": []}
         if self.save_video:

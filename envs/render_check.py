@@ -1,20 +1,27 @@
 """Check that SAPIEN can render here: ``articulated-goal-render-check`` exits 0 if a camera frame renders.
 
 SAPIEN 3 needs a Vulkan device. Without a GPU that is Mesa's lavapipe, which works from Mesa 24.3 on (older ones
-fail with ``ErrorFeatureNotPresent``). ``make setup`` runs this check and installs the driver when it fails.
+fail with ``ErrorFeatureNotPresent``). A failure is one line naming the cause and the fix for this machine
+(``envs/vulkan_driver.py``); ``make setup`` runs this check and, when it fails, the driver installer
+``articulated-goal-install-vulkan-driver``.
 """
 from __future__ import annotations
 
 import sys
 
 from articulated_goal.envs.cli import command_parser
+from articulated_goal.envs.vulkan_driver import RenderDeviceError, is_render_failure, render_failure
 
 
 def check() -> str:
-    """Render one small frame; return a one-line description of the device, raise on failure."""
+    """Render one small frame; return a one-line description of the device, ``RenderDeviceError`` (naming the cause
+    and the fix) when SAPIEN finds no usable Vulkan device."""
     import numpy as np
     import sapien
 
+    from articulated_goal.envs.scene import hold_render_engine
+
+    hold_render_engine()  # the device first, as the env finds it
     scene = sapien.Scene()
     builder = scene.create_actor_builder()
     builder.add_box_visual(half_size=[0.1, 0.1, 0.1])
@@ -33,8 +40,12 @@ def main(argv: list[str] | None = None) -> int:
     command_parser(__doc__, "articulated-goal-render-check").parse_args(argv)
     try:
         device = check()
-    except Exception as exc:  # any failure means: no usable Vulkan device
-        print(f"render check FAILED: {type(exc).__name__}: {exc}", file=sys.stderr)
+    except RenderDeviceError as exc:
+        print(f"render check FAILED: {exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # the device was found, but the frame did not render
+        message = render_failure(exc) if is_render_failure(exc) else f"{type(exc).__name__}: {exc}"
+        print(f"render check FAILED: {message}", file=sys.stderr)
         return 1
     print(f"render check ok: {device}")
     return 0

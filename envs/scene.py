@@ -17,6 +17,8 @@ import sapien
 import sapien.physx as physx
 
 from articulated_goal.envs.assets.loader import AssetInstance, untextured_copy
+from articulated_goal.envs.sapien_log import sapien_log_lines, warn_once
+from articulated_goal.envs.vulkan_driver import render_failure
 
 SIM_TIMESTEP = 1.0 / 240.0  # PyBullet's default rate, used by UMPNet
 JOINT_DAMPING_REVOLUTE = 8.0  # N·m·s/rad
@@ -44,10 +46,15 @@ def check_render_process(pid: int | None = None) -> None:
 
 
 def hold_render_engine() -> sapien.render.RenderSystem:
-    """Keep SAPIEN's render engine for the rest of the process (or until :func:`release_render_engine`)."""
+    """Keep SAPIEN's render engine for the rest of the process (or until :func:`release_render_engine`);
+    ``RenderDeviceError`` naming the cause and the fix (``envs/vulkan_driver.py``) when there is no usable Vulkan
+    device."""
     global _render_engine, _engine_pid
     if _render_engine is None:
-        _render_engine = sapien.render.RenderSystem()
+        try:
+            _render_engine = sapien.render.RenderSystem()
+        except RuntimeError as exc:
+            raise render_failure(exc) from None
         _engine_pid = os.getpid()
     return _render_engine
 
@@ -109,8 +116,10 @@ class ArticulatedScene:
     def __init__(self, lights: bool = True, scene: sapien.Scene | None = None) -> None:
         if _live_scenes or _render_engine is not None:
             check_render_process()
-        self.scene = sapien.Scene() if scene is None else scene
+        # the device first: a sapien.Scene() whose render system fails leaves a physics system that may crash the
+        # interpreter at exit
         hold_render_engine()
+        self.scene = sapien.Scene() if scene is None else scene
         _live_scenes.add(self)
         self.scene.set_timestep(SIM_TIMESTEP)
         if lights:
@@ -135,11 +144,13 @@ class ArticulatedScene:
         loader.scale = instance.scale
         loader.set_density(OBJECT_DENSITY)
         try:
-            builder = loader.load_file_as_articulation_builder(str(instance.urdf))
-            _drop_textures(builder, instance.untextured)
-            art = builder.build()
+            with sapien_log_lines() as logged:  # a line per mesh PhysX cannot cook, at every load
+                builder = loader.load_file_as_articulation_builder(str(instance.urdf))
+                _drop_textures(builder, instance.untextured)
+                art = builder.build()
         except Exception as exc:  # SAPIEN raises RuntimeError with little context
             raise ValueError(f"{instance.urdf}: SAPIEN could not load the URDF ({exc})") from exc
+        warn_once(str(instance.urdf), logged)
         if art is None:
             raise ValueError(f"{instance.urdf}: the URDF holds no articulation")
         for link in art.get_links():

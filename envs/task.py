@@ -7,8 +7,7 @@ once, so the two forms cannot drift apart.
 """
 from __future__ import annotations
 
-import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -127,9 +126,10 @@ class ArticulatedGoalTask:
                                          category) for i in range(count)]
 
     @property
-    def episode_spec(self) -> EpisodeSpec | None:
-        """The current episode's spec (JSON-able with ``to_dict``; replay with ``reset(options={"episode": spec})``)."""
-        return None if self.episode is None else self.episode.spec
+    def episode_spec(self) -> dict | None:
+        """The current episode's spec in plain types (``json.dumps`` takes it; ``EpisodeSpec.from_dict`` reads it),
+        its observation seed included: ``reset(options={"episode": spec})`` replays the episode bit for bit."""
+        return None if self.episode is None else self.episode.spec.to_dict()
 
     @property
     def object(self) -> LoadedObject | None:
@@ -170,11 +170,12 @@ class ArticulatedGoalTask:
         return spec
 
     def start_episode(self, spec: EpisodeSpec, seed: int) -> None:
-        """Start the (checked) ``spec``: load its object, render its goal and start states. Point sampling has its
-        own stream, a function of (``seed``, spec): a replayed spec under the same seed sees exactly the clouds of
-        the seeded reset that drew it."""
+        """Start the (checked) ``spec`` under observation seed ``seed``: load its object, render its goal and start
+        states. Point sampling has its own stream, a function of (``seed``, spec), and the episode's spec records
+        the seed: a replayed spec sees exactly the clouds of the reset that drew it."""
         self.episode = None  # should loading fail from here on, the env clearly needs a reset
-        self.episode = self._load_episode(spec, np.random.default_rng([int(seed), zlib.crc32(spec.to_json().encode())]))
+        spec = replace(spec, seed=int(seed))
+        self.episode = self._load_episode(spec, np.random.default_rng([int(seed), spec.sampling_key()]))
 
     def _load_episode(self, spec: EpisodeSpec, obs_rng: np.random.Generator) -> EpisodeState:
         instance = self._instances_by_key[(spec.category, spec.instance)]

@@ -1,4 +1,6 @@
 """ArticulatedGoal-v0: API checkers, determinism, suction physics, bad inputs (docs/design.md §3.1)."""
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -24,9 +26,9 @@ def test_observation_contract(fridge_env):
     assert obs["pointcloud"][:, 2].min() > 0.005  # floor removed
     assert set(np.unique(obs["segmentation"])) >= {-1}
     spec = fridge_env.unwrapped.episode_spec
-    j = spec.target_joint
-    assert obs["qpos"][j] == pytest.approx(spec.qpos_start[j], abs=1e-5)
-    assert obs["goal_qpos"][j] == pytest.approx(spec.qpos_goal[j], abs=1e-5)
+    j = spec["target_joint"]
+    assert obs["qpos"][j] == pytest.approx(spec["qpos_start"][j], abs=1e-5)
+    assert obs["goal_qpos"][j] == pytest.approx(spec["qpos_goal"][j], abs=1e-5)
     for key in ("normalized_distance", "normalized_distance_paper", "success", "d0", "distance", "attached",
                 "on_target_link", "category", "instance", "joint_type", "step"):
         assert key in info
@@ -69,11 +71,31 @@ def test_replay_from_spec_matches_seeded_reset(door_env):
     obs_seeded, _ = door_env.reset(seed=5)
     spec = door_env.unwrapped.episode_spec
     door_env.reset(seed=6)
-    obs_replay, info = door_env.reset(seed=5, options={"episode": spec.to_dict()})
+    obs_replay, info = door_env.reset(seed=5, options={"episode": spec})
     for key in obs_seeded:
         np.testing.assert_array_equal(obs_replay[key], obs_seeded[key])
     assert door_env.unwrapped.episode_spec == spec
-    assert info["category"] == "Door" and info["instance"] == spec.instance
+    assert info["category"] == "Door" and info["instance"] == spec["instance"]
+
+
+def test_the_spec_is_json_and_replays_the_episode_alone(door_env):
+    """``episode_spec`` is plain data holding the seed of its clouds: replayed without a seed, it is the episode."""
+    obs_drawn, _ = door_env.reset()  # unseeded: the seed is drawn, and the spec keeps it
+    spec = json.loads(json.dumps(door_env.unwrapped.episode_spec))
+    assert isinstance(spec["seed"], int)
+    door_env.reset(seed=6)
+    obs_replay, _ = door_env.reset(options={"episode": spec})
+    for key in obs_drawn:
+        np.testing.assert_array_equal(obs_replay[key], obs_drawn[key])
+    assert door_env.unwrapped.episode_spec == spec
+    # a spec written before specs had a seed replays under the reset's seed, with the clouds it always had
+    obs_seeded, _ = door_env.reset(seed=5)
+    old = {k: v for k, v in door_env.unwrapped.episode_spec.items() if k != "seed"}
+    obs_old, _ = door_env.reset(seed=5, options={"episode": old})
+    for key in obs_seeded:
+        np.testing.assert_array_equal(obs_old[key], obs_seeded[key])
+    with pytest.raises(ValueError, match=r"reset\(seed=7\) contradicts the episode spec's seed 5"):
+        door_env.reset(seed=7, options={"episode": {**old, "seed": 5}})
 
 
 def _target_point(env, obs, far=True):
@@ -165,7 +187,7 @@ def test_unknown_split_category_and_kwargs_list_valid_ones():
 
 def test_episode_spec_for_another_object_is_rejected(door_env):
     door_env.reset(seed=1)
-    spec = door_env.unwrapped.episode_spec.to_dict()
+    spec = dict(door_env.unwrapped.episode_spec)
     with pytest.raises(ValueError, match="joint values"):
         door_env.reset(options={"episode": {**spec, "qpos_start": [0.1] * 7, "qpos_goal": [0.1] * 7}})
 
@@ -174,10 +196,10 @@ def test_state_mode_observation():
     env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Oven"], obs_mode="state")
     obs, info = env.reset(seed=0)
     spec = env.unwrapped.episode_spec
-    j = spec.target_joint
+    j = spec["target_joint"]
     assert obs.shape == (14,) and obs.dtype == np.float32
-    assert obs[0] == pytest.approx(spec.qpos_start[j], abs=1e-5)
-    assert obs[1] == pytest.approx(spec.qpos_goal[j], abs=1e-5)
+    assert obs[0] == pytest.approx(spec["qpos_start"][j], abs=1e-5)
+    assert obs[1] == pytest.approx(spec["qpos_goal"][j], abs=1e-5)
     assert np.linalg.norm(obs[5:8]) == pytest.approx(1.0, abs=1e-4)
     env.close()
 
@@ -189,9 +211,9 @@ import gymnasium as gym, numpy as np, envs
 env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=(160, 120))
 env.reset(seed=0)
 spec = env.unwrapped.episode_spec
-for bad in ({"target_joint": 5}, {"qpos_start": list(spec.qpos_start) * 2, "qpos_goal": list(spec.qpos_goal) * 2}):
+for bad in ({"target_joint": 5}, {"qpos_start": spec["qpos_start"] * 2, "qpos_goal": spec["qpos_goal"] * 2}):
     try:
-        env.reset(seed=0, options={"episode": {**spec.to_dict(), **bad}})
+        env.reset(seed=0, options={"episode": {**spec, **bad}})
     except ValueError as exc:
         print("refused:", exc)
     else:
@@ -255,7 +277,7 @@ def test_close_lets_go_of_every_sapien_object_and_the_render_engine_stays_for_th
 
 def _door_spec(env, **change):
     env.reset(seed=3)
-    return {**env.unwrapped.episode_spec.to_dict(), **change}
+    return {**env.unwrapped.episode_spec, **change}
 
 
 @pytest.mark.parametrize("change, message", [

@@ -93,7 +93,7 @@ def test_unseeded_resets_draw_different_episodes(forms):
     specs = set()
     for _ in range(3):
         v1.reset()
-        specs.add(v1.unwrapped.episode_spec.to_json())
+        specs.add(json.dumps(v1.unwrapped.episode_spec))
     assert len(specs) == 3
 
 
@@ -131,12 +131,54 @@ def test_record_episode_writes_trajectory_and_video(tmp_path):
     assert (tmp_path / "0.mp4").stat().st_size > 0
 
 
-@pytest.mark.parametrize("kwargs, match", [(dict(num_envs=2), "num_envs=1"), (dict(sim_backend="gpu"), "CPU"),
-                                           (dict(robot_uids="panda"), "no robot"),
-                                           (dict(render_mode="human"), "render_mode")])
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(num_envs=2), "num_envs=1.*make_cpu_vector_env \\(the docstring of articulated_goal.envs.maniskill_env\\)"),
+    (dict(sim_backend="gpu"), "CPU"), (dict(robot_uids="panda"), "no robot"),
+    (dict(render_mode="human"), "render_mode"),
+    (dict(obs_mode="rgb"), "serves obs_mode 'pointcloud', 'state', not 'rgb' \\(the docstring of"),
+    (dict(obs_mode="sensor_data"), "serves obs_mode 'pointcloud', 'state', not 'sensor_data'"),
+    (dict(reward_mode="normalized_dense"), "serves reward_mode 'dense', 'sparse', 'none', not 'normalized_dense'")])
 def test_refuses_what_it_cannot_run(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gym.make("ArticulatedGoal-v1", split="test_unseen", **kwargs)
+
+
+def test_made_by_its_id_from_the_package_alone(run_script):
+    """``gym.make("articulated_goal:ArticulatedGoal-v1")`` in a process that imported nothing of the suite."""
+    out = run_script("""
+import gymnasium as gym
+env = gym.make("articulated_goal:ArticulatedGoal-v1", split="test_unseen", categories=["Door"], num_points=100,
+               camera_resolution=(80, 60))
+obs, _ = env.reset(seed=0)
+print(type(env.unwrapped).__name__, type(env).__name__, env._max_episode_steps, sorted(obs))
+""", timeout=300)
+    assert "ArticulatedGoalManiSkillEnv TimeLimitWrapper 16 ['goal_pointcloud', 'pointcloud']" in out, out
+
+
+def test_without_mani_skill_the_error_names_the_extra(run_script):
+    out = run_script("""
+import sys
+sys.modules["mani_skill"] = None  # as if it were not installed
+import gymnasium as gym
+try:
+    gym.make("articulated_goal:ArticulatedGoal-v1")
+except ImportError as exc:
+    print(exc)
+""", timeout=120)
+    assert "ArticulatedGoal-v1 (the ManiSkill3 form) needs mani_skill: pip install 'articulated-goal[maniskill]'" in out
+
+
+@pytest.mark.parametrize("kwargs", [dict(), dict(privileged=True), dict(obs_mode="state")])
+def test_gymnasiums_env_checker_passes(kwargs):
+    """Gymnasium's checker on v1 behind ManiSkill's ``CPUGymWrapper`` (numpy, unbatched): its determinism checks
+    compare observations with ``==``, which batched torch tensors do not answer with one bool. The spec
+    recreation of the close check is skipped: ManiSkill's time-limit wrapper records no constructor arguments."""
+    from gymnasium.utils.env_checker import check_env
+    from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
+    env = gym.make("ArticulatedGoal-v1", split="test_unseen", categories=["Door"], camera_resolution=(80, 60),
+                   num_points=100, **kwargs)
+    check_env(CPUGymWrapper(env.unwrapped), skip_render_check=True, skip_close_check=True)
+    env.close()
 
 
 def test_refused_episode_spec_keeps_the_running_episode(forms):
@@ -144,7 +186,7 @@ def test_refused_episode_spec_keeps_the_running_episode(forms):
     v1.reset(seed=4)
     spec = v1.unwrapped.episode_spec
     with pytest.raises(ValueError, match="not in this env"):
-        v1.reset(seed=5, options={"episode": {**spec.to_dict(), "category": "Laptop"}})
+        v1.reset(seed=5, options={"episode": {**spec, "category": "Laptop"}})
     assert v1.unwrapped.episode_spec == spec
 
 
