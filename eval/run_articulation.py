@@ -29,7 +29,6 @@ from pathlib import Path
 
 import numpy as np
 
-from articulated_goal.baselines.detectors import make_detector
 from articulated_goal.baselines.joint_from_points import (
     estimate_joint_from_difference, estimate_joint_with_difference)
 from articulated_goal.common.jobs import JsonlLog, Worker, config_digest, prepare_folder, run_tasks
@@ -37,7 +36,7 @@ from articulated_goal.envs.cli import command_parser, positive_int
 from articulated_goal.eval.articulation import joint_errors, keypoint_sources, true_joint
 from articulated_goal.eval.perception_pairs import EvalPair, evaluation_pairs
 from articulated_goal.eval.run_perception import (
-    SPLITS, _sequence, add_pair_arguments, check_data, detector_views, evaluate_pair, split_selection)
+    SPLITS, _sequence, add_pair_arguments, check_data, detector_views, evaluate_pair, pair_detector, split_selection)
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.policies.joint_estimation import estimate_joint, estimate_joint_ransac
 
@@ -187,7 +186,7 @@ def run(args: argparse.Namespace) -> Path:
     data_split, categories = split_selection(None, args.split, args.categories)
     check_data(root, data_split, None)
     views = detector_views(args)
-    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint, views)
+    detector = pair_detector(args, views)
     pairs = evaluation_pairs(root, categories, args.pairs_per_category, args.pair_seed)
     config = {"detector": args.detector, "checkpoint": args.checkpoint, "yaw_views": views, "split": args.split,
               "num_keypoints": args.num_keypoints, "seed": args.seed, "pair_seed": args.pair_seed,
@@ -225,7 +224,7 @@ def main(argv: list[str] | None = None) -> None:
     args.out = args.out or f"results/articulation/{args.split}/{args.detector}"
     try:
         run(args)
-    except FileNotFoundError as exc:  # no sequences where --data points
+    except (FileNotFoundError, ValueError) as exc:  # no sequences where --data points, a contradicting flag
         raise SystemExit(f"error: {exc}") from None
 
 

@@ -214,12 +214,27 @@ def split_selection(asset_root: str | None, split: str, requested: list[str] | N
         raise SystemExit(str(exc)) from None
 
 
+def pair_detector(args: argparse.Namespace, views: list[float] | None) -> KeypointDetector:
+    """The detector the arguments name (``make_detector``), its keypoint count written back to
+    ``args.num_keypoints`` (a Transporter's: its checkpoint's, which ``--num-keypoints`` may not contradict); what a
+    checkpoint tells about itself is printed, with the resolution of the ``--data`` sequences where it differs."""
+    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint, views)
+    args.num_keypoints = detector.num_keypoints
+    settings = getattr(detector, "settings", None)
+    if settings is not None:
+        made = read_config(Path(args.data) / "config.json").get("camera_resolution")
+        other = made is not None and settings.resolution is not None and tuple(made) != settings.resolution
+        print(f"checkpoint {detector.path}: {settings.describe()}"
+              + ("; the sequences of --data are rendered at {}x{}".format(*made) if other else ""))
+    return detector
+
+
 def run(args: argparse.Namespace) -> Path:
     root, out = Path(args.data), Path(args.out)
     data_split, categories = split_selection(args.asset_root, args.split, args.categories)
     check_data(root, data_split, args.asset_root)
     views = detector_views(args)
-    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint, views)
+    detector = pair_detector(args, views)
     pairs = evaluation_pairs(root, categories, args.pairs_per_category, args.pair_seed)
     short = {c: sum(p.category == c for p in pairs) for c in categories}
     for c, n in short.items():
@@ -273,8 +288,9 @@ def add_pair_arguments(p: argparse.ArgumentParser, pairs_per_category: int,
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
     p.add_argument("--pairs-per-category", type=count(high=10**4), default=pairs_per_category,
                    help="evaluation pairs per category (default: %(default)s)")
-    p.add_argument("--num-keypoints", type=positive_int, default=DEFAULT_NUM_KEYPOINTS,
-                   help="keypoints per cloud, m (default: %(default)s, the paper's)")
+    p.add_argument("--num-keypoints", type=positive_int,
+                   help="keypoints per cloud, m (default: the checkpoint's for the transporter detector, "
+                        f"{DEFAULT_NUM_KEYPOINTS} (the paper's) for the others)")
     p.add_argument("--data", help="sequence folder (default: data/perception/<split>)")
     p.add_argument("--seed", type=int, default=0, help="seed of the detector's random draws (default: 0)")
     p.add_argument("--pair-seed", type=int, default=0, help="seed that selects the evaluation pairs (default: 0)")

@@ -298,3 +298,39 @@ def test_make_dataset_regenerates_a_truncated_file_on_rerun(tiny_root, tmp_path,
     assert "1 already done, 1 to generate" in captured.out and "regenerating" in captured.err
     again, first = load_sequence(truncated), load_sequence(tiny_root / "Laptop" / "26_0.npz")
     np.testing.assert_array_equal(again["points"], first["points"])
+
+
+def test_a_checkpoint_tells_the_tools_its_keypoints_resolution_and_preset(tiny_root, tmp_path, capsys):
+    """The README's smoke run: a tiny-preset Transporter (4 keypoints) scored with no --num-keypoints; a count
+    that contradicts it is refused by name, in both tools that score detections."""
+    from articulated_goal.eval import run_articulation
+    from articulated_goal.transporter import TransporterDetector
+    from articulated_goal.transporter import train as train_cli
+    data = {}
+    for split, shard in (("train", "0/24"), ("val", "0/2")):  # one Laptop instance each
+        data[split] = tmp_path / split
+        make_dataset.main(["--split", split, "--categories", "Laptop", "--sequences-per-instance", "1", "--frames",
+                           "3", "--points", "512", "--resolution", "160x120", "--shard", shard, "--out",
+                           str(data[split])])
+    train_cli.main(["--preset", "tiny", "--data", str(data["train"]), "--val-data", str(data["val"]),
+                    "--out", str(tmp_path / "run"), "--steps", "2", "--threads", "1"])
+    checkpoint = str(tmp_path / "run" / "best.pt")
+    settings = TransporterDetector.from_checkpoint(checkpoint).settings
+    assert (settings.preset, settings.num_keypoints, settings.resolution) == ("tiny", 4, (160, 120))
+    shipped = TransporterDetector.from_checkpoint().settings
+    assert (shipped.preset, shipped.num_keypoints, shipped.resolution) == ("cpu", 6, (640, 480))
+    out = tmp_path / "scored"
+    argv = ["--detector", "transporter", "--checkpoint", checkpoint, "--split", "test_seen", "--categories",
+            "Laptop", "--pairs-per-category", "1", "--data", str(tiny_root), "--out", str(out)]
+    capsys.readouterr()
+    run_perception.main(argv)
+    assert f"checkpoint {checkpoint}: preset tiny, 4 keypoints, trained on clouds rendered at 160x120" \
+        in capsys.readouterr().out
+    assert json.loads((out / "config.json").read_text())["num_keypoints"] == 4
+    assert len(json.loads((out / "pairs.jsonl").read_text().splitlines()[0])["kp_source"]) == 4
+    refused = f"--num-keypoints 6 contradicts the checkpoint {checkpoint}: preset tiny, 4 keypoints"
+    with pytest.raises(SystemExit, match=refused):
+        run_perception.main([*argv, "--num-keypoints", "6", "--out", str(tmp_path / "other")])
+    with pytest.raises(SystemExit, match=refused):
+        run_articulation.main([*argv[:-1], str(tmp_path / "joints"), "--num-keypoints", "6"])
+    assert not (tmp_path / "other").exists() and not (tmp_path / "joints").exists()

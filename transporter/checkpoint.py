@@ -6,6 +6,7 @@ file and the problem.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,26 @@ def build_model(payload: dict[str, Any], path: str | Path = "checkpoint") -> Tra
     except RuntimeError as exc:
         raise CheckpointError(f"{path}: weights do not match the stored config ({exc})") from exc
     return model
+
+
+@dataclass(frozen=True)
+class CheckpointSettings:
+    """What a checkpoint tells the tools that use it: its preset and keypoint count (from its config) and the camera
+    resolution (W, H) of the sequences it was trained on (its metadata; None where a run did not record one)."""
+
+    preset: str
+    num_keypoints: int
+    resolution: tuple[int, int] | None
+
+    def describe(self) -> str:
+        seen = "at an unrecorded resolution" if self.resolution is None else "at {}x{}".format(*self.resolution)
+        return f"preset {self.preset}, {self.num_keypoints} keypoints, trained on clouds rendered {seen}"
+
+
+def checkpoint_settings(config: TransporterConfig, meta: dict) -> CheckpointSettings:
+    resolution = meta.get("resolution")
+    return CheckpointSettings(config.name, config.model.num_keypoints,
+                              None if resolution is None else (int(resolution[0]), int(resolution[1])))
 
 
 def load_model(path: str | Path) -> tuple[Transporter, TransporterConfig, dict]:

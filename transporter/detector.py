@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from articulated_goal.common.resources import shipped_checkpoint
-from articulated_goal.transporter.checkpoint import load_model
+from articulated_goal.transporter.checkpoint import CheckpointSettings, checkpoint_settings, load_model
 from articulated_goal.transporter.config import TransporterConfig
 from articulated_goal.transporter.model import Transporter
 from articulated_goal.transporter.normalize import keypoints_to_world, resample_indices, shared_frame, to_normalized
@@ -46,6 +46,7 @@ class TransporterDetector:
         self.device = torch.device(device)
         self.resample_seed = seed
         self.meta = meta or {}
+        self.path: Path | None = None  # the checkpoint file, when loaded from one
 
     @classmethod
     def from_checkpoint(cls, path: str | Path | None = None, device: str | torch.device | None = None,
@@ -59,11 +60,18 @@ class TransporterDetector:
                                     f"`articulated-goal-train-transporter`, or pass --checkpoint)")
         model, config, meta = load_model(path)
         device = device or ("cuda" if torch.cuda.is_available() else "cpu")
-        return cls(model, config, num_points=num_points, device=device, seed=seed, meta=meta, yaw_views=yaw_views)
+        detector = cls(model, config, num_points=num_points, device=device, seed=seed, meta=meta, yaw_views=yaw_views)
+        detector.path = path
+        return detector
 
     @property
     def num_keypoints(self) -> int:
         return self.config.model.num_keypoints
+
+    @property
+    def settings(self) -> CheckpointSettings:
+        """Preset, keypoint count and training resolution of the checkpoint."""
+        return checkpoint_settings(self.config, self.meta)
 
     def seed(self, seed: int) -> None:
         """Nothing to reseed: the same pair always gives the same keypoints (the resampling seed is fixed)."""

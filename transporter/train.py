@@ -63,8 +63,16 @@ def describe_data(roots: list[str], split: str, categories: tuple[str, ...] | No
         counts = {c: len(list_sequences(root, [c])) for c in sorted(d.name for d in Path(root).iterdir() if d.is_dir())
                   if categories is None or c in categories}
         mix.append({"folder": str(root), "split": split, "asset_root": made.get("asset_root"),
-                    "sequences": sum(counts.values()), "sequences_per_category": counts})
+                    "resolution": made.get("camera_resolution"), "sequences": sum(counts.values()),
+                    "sequences_per_category": counts})
     return mix
+
+
+def training_resolution(mix: list[dict]) -> list[int] | None:
+    """The camera resolution of the training sequences, what every tool reads off the checkpoint
+    (``transporter.checkpoint.checkpoint_settings``); None when the folders differ or one did not record it."""
+    found = {tuple(m["resolution"]) if m["resolution"] else None for m in mix}
+    return list(found.pop()) if len(found) == 1 and None not in found else None
 
 
 def resolve_config(args: argparse.Namespace, out: Path) -> tuple[TransporterConfig, dict | None]:
@@ -169,7 +177,8 @@ def transporter_job(cfg: TransporterConfig, model: Transporter, data: list[str],
         with without_autocast(batch["labels"].device):  # only the forward pass is autocast (common/precision.py)
             return transporter_loss(outputs, batch["labels"], tc)
 
-    meta = {"config_name": cfg.name, "data": [str(d) for d in data], "val_data": [str(d) for d in val_data],
+    meta = {"config_name": cfg.name, "resolution": training_resolution(data_mix["train"]),
+            "data": [str(d) for d in data], "val_data": [str(d) for d in val_data],
             "holdout_data": [str(d) for d in holdout_data or []], "data_mix": data_mix, "recipe": recipe, "train_sequences": len(train_set.paths), "val_sequences": len(val_set.paths),
             "val_samples": len(val_set)}
     return TrainingJob(model=model, fmt=FORMAT, config=cfg.to_dict(), batches=batches,
