@@ -44,16 +44,17 @@ class PolicyEntry:
         return replace(self, factory=partial(self.factory, trust=True),
                        load_checkpoint=partial(self.load_checkpoint, trust=True))
 
-    def check_checkpoint(self, name: str, checkpoint: str | None) -> None:
-        """Refuse (``ValueError``, one line) a checkpoint this policy cannot use, or any for one that takes none."""
+    def check_checkpoint(self, name: str, checkpoint: str | None) -> Any:
+        """The checkpoint the policy would use, loaded (None for a policy without one); ``ValueError`` (one line)
+        for a checkpoint this policy cannot use, or any for one that takes none."""
         if self.load_checkpoint is None:
             if checkpoint is not None:
                 takers = [n for n, e in POLICIES.items() if e.load_checkpoint is not None]
                 raise ValueError(f"policy {name!r} takes no checkpoint (--checkpoint {checkpoint}); policies that "
                                  f"do: {', '.join(takers)}")
-            return
+            return None
         try:
-            self.load_checkpoint(checkpoint)
+            return self.load_checkpoint(checkpoint)
         except (OSError, RuntimeError, ValueError) as exc:  # CheckpointError is a RuntimeError
             lines = str(exc).strip().splitlines() or [type(exc).__name__]
             raise ValueError(f"policy {name!r}: unusable checkpoint: {lines[0]}") from exc

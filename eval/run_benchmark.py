@@ -48,6 +48,7 @@ from articulated_goal.common.jobs import (
     JsonlLog, Worker, WorkerDied, check_config, check_executor, config_digest, lock_folder, merge_logs, prepare_folder,
     read_config, run_tasks, shard_tasks)
 from articulated_goal.envs.assets.loader import assets_digest, split_categories
+from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION
 from articulated_goal.envs.categories import check_categories
 from articulated_goal.envs.cli import (
     add_executor_arguments, check_executor_arguments, command_parser, count, old_spelling, parse_list,
@@ -258,7 +259,12 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     out = Path(out or f"results/benchmark/{policy.replace(':', '-')}{suffix}")  # a plugin's MODULE:FACTORY
     record, record_episodes = recording_request(out, video, record, record_episodes)
     env_kwargs = {"camera_resolution": list(camera_resolution)} if camera_resolution else {}
-    entry.check_checkpoint(policy, checkpoint)  # before the folder is touched or an env built: no config left
+    loaded = entry.check_checkpoint(policy, checkpoint)  # before the folder is touched or an env built
+    settings = getattr(loaded, "settings", None)  # a Transporter's: what its checkpoint tells
+    rendered = tuple(camera_resolution or DEFAULT_CAMERA_RESOLUTION)
+    if settings is not None and settings.resolution not in (None, rendered):
+        print(f"note: {loaded.path}: {settings.describe()}; this run renders at {rendered[0]}x{rendered[1]} "
+              f"(--resolution sets it)")
     replays: dict = {}
     coverage = None  # the umpnet protocol's: recorded in config.json
     if protocol == UMPNET:

@@ -334,3 +334,9 @@ def test_a_checkpoint_tells_the_tools_its_keypoints_resolution_and_preset(tiny_r
     with pytest.raises(SystemExit, match=refused):
         run_articulation.main([*argv[:-1], str(tmp_path / "joints"), "--num-keypoints", "6"])
     assert not (tmp_path / "other").exists() and not (tmp_path / "joints").exists()
+    from articulated_goal.eval.run_benchmark import run_benchmark
+    rows = run_benchmark("keypoint", split="test_unseen", categories=["Door"], episodes_per_category=1,
+                         camera_resolution=(80, 60), checkpoint=checkpoint, out=tmp_path / "benchmark")
+    assert rows[0]["category"] == "Door"
+    assert (f"note: {checkpoint}: preset tiny, 4 keypoints, trained on clouds rendered at 160x120; this run renders "
+            f"at 80x60") in capsys.readouterr().out
