@@ -1,5 +1,7 @@
 """Goal-conditioned articulated-object manipulation environments on SAPIEN 3: ``ArticulatedGoal-v0`` (Gymnasium) and
 ``ArticulatedGoal-v1`` (the same task on ManiSkill3, the ``maniskill`` extra; ``envs/maniskill_env.py``)."""
+import warnings
+
 from gymnasium.envs.registration import WrapperSpec, register, registry
 
 from articulated_goal.envs.categories import ALL_CATEGORIES, step_budget
@@ -7,6 +9,8 @@ from articulated_goal.envs.categories import ALL_CATEGORIES, step_budget
 ENV_ID = "ArticulatedGoal-v0"
 MANISKILL_ENV_ID = "ArticulatedGoal-v1"
 MANISKILL_MAX_EPISODE_STEPS = max(step_budget(c) for c in ALL_CATEGORIES)  # the one horizon of ManiSkill's time limit
+# v1 is another form of the task, not a newer version of v0: Gymnasium's version check would call v0 out of date
+warnings.filterwarnings("ignore", message=f".*The environment {ENV_ID} is out of date", category=DeprecationWarning)
 
 if ENV_ID not in registry:
     # No TimeLimit wrapper: the env truncates itself at its category's step budget.

@@ -388,3 +388,16 @@ def test_a_huge_finite_displacement_is_clipped_like_any_long_one(door_env):
     np.testing.assert_array_equal(moved[0], moved[1])
     obs, _ = door_env.reset(seed=4)
     assert not np.array_equal(moved[0], u.world.qpos())  # the drag moved the door
+
+
+def test_v0_is_not_called_out_of_date_by_v1s_registration(run_script):
+    """ArticulatedGoal-v1 is registered with Gymnasium on import (so its id works without importing mani_skill);
+    Gymnasium's version check would then warn that v0 is out of date on every make."""
+    out = run_script("""
+import warnings
+import gymnasium as gym, articulated_goal
+with warnings.catch_warnings(record=True) as caught:
+    gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=(80, 60)).close()
+print("ArticulatedGoal-v1" in gym.registry, [str(w.message) for w in caught])
+""", timeout=120)
+    assert out.strip().splitlines()[-1] == "True []", out
