@@ -20,7 +20,8 @@ $(STAMP): setup.cfg pyproject.toml
 # SAPIEN needs a Vulkan device; without one, install Mesa >= 24.3 lavapipe (the package's driver installer,
 # envs/vulkan_driver.py, which pip users run as articulated-goal-install-vulkan-driver).
 .render-ok: $(STAMP)
-	@$(PY) -m articulated_goal.envs.render_check || { $(PY) -m articulated_goal.envs.vulkan_driver && $(PY) -m articulated_goal.envs.render_check; } \
+	@$(PY) -m articulated_goal.envs.render_check \
+	  || { $(PY) -m articulated_goal.envs.vulkan_driver && $(PY) -m articulated_goal.envs.render_check; } \
 	  || { echo "SAPIEN cannot render on this machine: see the messages above and README 'Rendering'."; exit 1; }
 	@touch $@
 

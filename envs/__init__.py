@@ -28,7 +28,7 @@ if MANISKILL_ENV_ID not in registry:
     # The spec ManiSkill's register_env gives its envs (mani-skill 3.0.1: its TimeLimitWrapper, no env checker), made
     # here so that gym.make("articulated_goal:ArticulatedGoal-v1") finds it before mani_skill is imported;
     # envs/maniskill_env.py registers the class with ManiSkill's own registry.
-    register(id=MANISKILL_ENV_ID, entry_point="articulated_goal.envs:make_maniskill_env", max_episode_steps=MANISKILL_MAX_EPISODE_STEPS,
-             disable_env_checker=True,
+    register(id=MANISKILL_ENV_ID, entry_point="articulated_goal.envs:make_maniskill_env",
+             max_episode_steps=MANISKILL_MAX_EPISODE_STEPS, disable_env_checker=True,
              additional_wrappers=(WrapperSpec("MSTimeLimit", "mani_skill.utils.registration:TimeLimitWrapper",
                                               {"max_episode_steps": MANISKILL_MAX_EPISODE_STEPS}),))

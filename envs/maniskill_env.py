@@ -13,10 +13,10 @@ contact offset, no restitution), at v0's 240 Hz.
 What follows ManiSkill's conventions: batched torch tensors (leading dim ``num_envs`` = 1), ``obs_mode``
 ``"pointcloud"`` (``obs["pointcloud"]`` with ``xyzw`` (1, N, 4) float32, w = 1; ``rgb`` (1, N, 3) uint8, the base
 colour of the point's link material, since v0's depth pass renders no colour; ``segmentation`` (1, N, 1) int16, the
-index of the point's link in ``env.unwrapped.object.links``), ``obs["goal_pointcloud"]`` in the same layout and, with ``privileged=True``,
-``obs["extra"]`` holding the privileged keys; no ``obs["agent"]``, as there is no robot) or ``"state"`` (v0's 14-d
-vector); other observation modes are refused with these two named. Reward
-modes ``"dense"`` (v0's reward), ``"sparse"`` and ``"none"``, ``info`` of tensors (v0's numeric keys, plus
+index of the point's link in ``env.unwrapped.object.links``), ``obs["goal_pointcloud"]`` in the same layout and,
+with ``privileged=True``, ``obs["extra"]`` holding the privileged keys; no ``obs["agent"]``, as there is no robot)
+or ``"state"`` (v0's 14-d vector); other observation modes are refused with these two named. Reward modes
+``"dense"`` (v0's reward), ``"sparse"`` and ``"none"``, ``info`` of tensors (v0's numeric keys, plus
 ``fail``), ManiSkill's ``RecordEpisode`` and ``CPUGymWrapper``. Unlike ManiSkill's pointclouds, the clouds are v0's:
 object points only, fused from three cameras, sampled to N.
 
@@ -58,7 +58,8 @@ from articulated_goal.envs.scene import SIM_TIMESTEP, LoadedObject, held_render_
 from articulated_goal.envs.task import ArticulatedGoalTask, StepOutcome, action_space
 from articulated_goal.envs.vulkan_driver import is_render_failure, render_failure
 
-SEE = "the docstring of articulated_goal.envs.maniskill_env"  # what a pip user has of docs/design.md §3.10
+# where errors send a user: the full contract, which an installed package has (docs/ is not in the wheel)
+SEE = "the docstring of articulated_goal.envs.maniskill_env"
 # SAPIEN 3's defaults, what v0's sapien.Scene() runs with (physx.get_scene_config(), get_body_config(),
 # get_shape_config() and get_default_material() of a fresh process; tests/test_maniskill_form.py checks them).
 SAPIEN_SCENE_CONFIG = dict(solver_position_iterations=10, solver_velocity_iterations=1, contact_offset=0.01,

@@ -54,10 +54,13 @@ def _release(tmp_path: Path, text: str) -> dict:
     return vulkan_driver.os_release(path)
 
 
+APT_LINE = "`apt-get install mesa-vulkan-drivers libvulkan1`"
+
+
 @pytest.mark.parametrize("text, kind, shown", [
     ('ID=debian\nVERSION_ID="12"\nVERSION_CODENAME=bookworm\n', "debian12", "adds bookworm-backports"),
-    ('ID=debian\nVERSION_ID="13"\nVERSION_CODENAME=trixie\n', "apt", "`apt-get install mesa-vulkan-drivers libvulkan1`"),
-    ('ID=ubuntu\nVERSION_ID="24.10"\n', "apt", "`apt-get install mesa-vulkan-drivers libvulkan1`"),
+    ('ID=debian\nVERSION_ID="13"\nVERSION_CODENAME=trixie\n', "apt", APT_LINE),
+    ('ID=ubuntu\nVERSION_ID="24.10"\n', "apt", APT_LINE),
     ('ID=ubuntu\nVERSION_ID="24.04"\n', "other", "set VK_ICD_FILENAMES to its lvp_icd.*.json"),
     ('ID=fedora\nVERSION_ID=40\n', "other", "set VK_ICD_FILENAMES to its lvp_icd.*.json"),
 ])
