@@ -32,7 +32,8 @@ import numpy as np
 
 from articulated_goal.baselines.directions import NUM_DIRECTIONS, fibonacci_sphere
 from articulated_goal.common.jobs import (
-    Worker, WorkerDied, check_executor, finished_file, prepare_folder, run_tasks, shard_tasks)
+    DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, Interrupted, Worker, WorkerDied, check_executor, finished_file,
+    join_cluster, prepare_folder, run_tasks, shard_tasks)
 from articulated_goal.envs.assets.loader import assets_digest
 from articulated_goal.envs.categories import SPLITS, check_training_split
 from articulated_goal.envs.cli import (
@@ -163,10 +164,11 @@ class CollectWorker(Worker):
 def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: int = 4, seed: int = 0,
             num_points: int = DEFAULT_NUM_POINTS, resolution: tuple[int, int] = DEFAULT_RESOLUTION,
             shard: tuple[int, int] | None = None, workers: int = 1, asset_root: str | Path | None = None,
-            executor: str = "local", address: str | None = None) -> Path:
+            executor: str = "local", address: str | None = None, stall_timeout: float = DEFAULT_STALL_TIMEOUT,
+            connect_timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Path:
     """Collect episodes ``0..episodes-1`` (or one shard of them) into ``out``; skips the files already there.
-    ``asset_root`` is the env's (None: the bundled assets); ``executor``, ``address``: where the ``workers`` run
-    (``common.jobs.run_tasks``). A test split is refused (``ValueError``): the interactions train the learned
+    ``asset_root`` is the env's (None: the bundled assets); ``executor``, ``address``: where the ``workers`` run,
+    ``stall_timeout``, ``connect_timeout``: how long it waits (``common.jobs.run_tasks``). A test split is refused (``ValueError``): the interactions train the learned
     baselines, as ``transporter.train`` refuses test sequences."""
     check_training_split(split, "--split")
     check_executor(executor, address)
@@ -177,6 +179,7 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
     if asset_root is not None:  # bundled collections of before keep their config
         config.update(asset_root=asset_root, assets=assets_digest(asset_root, [split]))
     guarded = sorted(set(config) - {"asset_root"} | {"assets"})  # the digest, not the path the tree is at
+    join_cluster(executor, address, connect_timeout)  # a cluster that does not answer: nothing written
     prepare_folder(out, config, guarded, name="collect_config.json", shard=shard)
     indices = shard_tasks(range(episodes), shard)
     todo = [i for i in indices if not finished_file(episode_path(out, i), read_episode)]
@@ -184,7 +187,8 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
     worker = CollectWorker(split, num_points, tuple(resolution), seed, steps, asset_root)
     t0 = time.perf_counter()
     held = 0
-    for index, arrays in run_tasks(worker, todo, workers, "ep", executor=executor, address=address):
+    for index, arrays in run_tasks(worker, todo, workers, "ep", executor=executor, address=address,
+                                   stall_timeout=stall_timeout, connect_timeout=connect_timeout):
         save_atomic(episode_path(out, index), arrays)
         held += int(arrays["on_target"].sum())
     if todo:
@@ -218,8 +222,9 @@ def main(argv: list[str] | None = None) -> None:
     check_executor_arguments(parser, args)
     try:
         collect(args.out, args.split, args.episodes, args.steps, args.seed, args.num_points, args.camera_resolution,
-                args.shard, args.workers, args.asset_root, args.executor, args.address)
-    except (ValueError, WorkerDied) as exc:  # a test split, bad categories or asset root, a killed worker
+                args.shard, args.workers, args.asset_root, args.executor, args.address, args.stall_timeout,
+                args.connect_timeout)
+    except (ValueError, WorkerDied, Interrupted) as exc:  # a test split, bad categories or asset root, a killed worker
         raise SystemExit(f"collect: {exc}") from None
 
 

@@ -154,14 +154,18 @@ def fit(make_model: Callable[[], nn.Module], fmt: str, model_config: dict,
 
 def fit_main(baseline: Baseline, doc: str, command: str, argv: list[str] | None = None) -> None:
     """A baseline's training script, the console script ``command`` (``doc``: its module docstring, the help)."""
-    args = fit_parser(doc, command, baseline.model.Config.num_points).parse_args(argv)
+    parser = fit_parser(doc, command, baseline.model.Config.num_points)
+    args = parser.parse_args(argv)
     mix = data_mix(args.data)
     for folder in mix:  # interactions collected on a test split (folders of before may carry no config to tell)
         try:
             check_training_split((folder["config"] or {}).get("split"), f"{folder['folder']}/collect_config.json")
         except ValueError as exc:
             raise SystemExit(str(exc)) from None
-    data = load_interactions(args.data)
+    try:
+        data = load_interactions(args.data)
+    except (FileNotFoundError, ValueError) as exc:  # no folder, no episodes in it, a damaged file: one line
+        parser.error(f"--data: {exc}")
     train_idx, val_idx = split_by_episode(data, baseline.examples(data))
     print(f"{baseline.describe(data)}: {len(train_idx)} train, {len(val_idx)} val examples")
     cfg = baseline.model.Config(num_points=args.num_points)

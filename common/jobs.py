@@ -13,18 +13,26 @@ A driver (``eval/run_benchmark.py``, ``eval/run_perception.py``, ``baselines/col
 - :class:`Worker` and :func:`run_tasks`: per-process state built once (an env, a detector, a renderer) and one
   call per task, in this process, in spawned worker processes or on the actors of a Ray cluster
   (``common/ray_executor.py``), with a progress bar; a worker process that dies ends the run with
-  :class:`WorkerDied` instead of leaving it waiting for that worker's task (on Ray, its task runs again first).
+  :class:`WorkerDied` instead of leaving it waiting for that worker's task (on Ray, its task runs again first), one
+  that makes no progress for ``stall_timeout`` seconds (stopped, deadlocked) with :class:`WorkerStalled`, and SIGTERM
+  or SIGINT with :class:`Interrupted`, the workers stopped in each case and the finished tasks kept.
 """
 from __future__ import annotations
 
+import errno
 import fcntl
 import hashlib
 import json
 import multiprocessing as mp
+import multiprocessing.connection
 import os
+import signal
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import threading
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, Generic, Iterable, Iterator, Sequence, TypeVar
 
@@ -114,7 +122,10 @@ def prepare_folder(folder: str | Path, config: dict, keys: Sequence[str] | None 
     (``SystemExit``) a folder that holds results of another configuration (:func:`check_config`)."""
     folder = lock_folder(folder, shard)
     check_config(folder, config, keys, name, log)
-    write_atomic(folder / name, json.dumps(config, indent=1).encode())
+    try:
+        write_atomic(folder / name, json.dumps(config, indent=1).encode())
+    except OSError as exc:
+        raise SystemExit(f"error: {exc}") from None
     return folder
 
 
@@ -167,13 +178,24 @@ def check_config(folder: Path, config: dict, keys: Sequence[str] | None = None, 
 
 
 def write_atomic(path: Path, data: bytes) -> None:
-    """Replace ``path`` by ``data`` at once (a hidden temporary file, fsynced, renamed over it)."""
+    """Replace ``path`` by ``data`` at once (a hidden temporary file, fsynced, renamed over it). On any failure (a
+    full disk, a read-only place, an interrupt) the temporary file is removed and ``path`` is left as it was; an
+    ``OSError`` says which file could not be written and why, in one line."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    tmp.replace(path)
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        tmp.replace(path)
+    except BaseException as exc:
+        tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            reason = exc.strerror or os.strerror(exc.errno or errno.EIO)
+            error = OSError(f"cannot write {path} ({reason})")  # str() without the "[Errno N]" prefix
+            error.errno = exc.errno
+            raise error from None
+        raise
 
 
 def _holds_results(folder: Path, config_name: str) -> bool:
@@ -339,26 +361,55 @@ class Worker(Generic[T, R]):
         raise NotImplementedError
 
 
-# The worker of this process, when it is one of run_tasks' pool processes: a pool initializer has nowhere else to
-# leave it for the tasks that follow.
+# The worker of this process, when it is one of run_tasks' pool processes, and the queue on which it tells the
+# parent what it is busy with: a pool initializer has nowhere else to leave them for the tasks that follow.
 _pool_worker: Worker | None = None
+_pool_heartbeat = None
+
+SETUP = "setup"  # what a pool worker is busy with before its first task
 
 
-def _start_pool_worker(worker: Worker) -> None:
-    global _pool_worker
+def _start_pool_worker(worker: Worker, heartbeat) -> None:
+    global _pool_worker, _pool_heartbeat
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group: the parent stops us
+    _pool_heartbeat = heartbeat
+    heartbeat.put((os.getpid(), SETUP, time.time()))
     worker.setup()
     _pool_worker = worker
 
 
-def _run_pool_task(task):
-    return _pool_worker(task)
+def _run_pool_task(index: int, task):
+    _pool_heartbeat.put((os.getpid(), index, time.time()))
+    try:
+        return _pool_worker(task)
+    finally:
+        _pool_heartbeat.put((os.getpid(), None, time.time()))  # idle until its next task
 
 
 class WorkerDied(RuntimeError):
     """A worker process of :func:`run_tasks` ended while tasks were left (killed, out of memory, a failed setup)."""
 
 
+class WorkerStalled(WorkerDied):
+    """A worker of :func:`run_tasks` made no progress on one task (or its setup) for ``stall_timeout`` seconds: a
+    process stopped (SIGSTOP), deadlocked or swapping; the run ends as for a dead worker, rather than wait forever."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM or SIGINT reached a :func:`run_tasks` run: its workers are stopped and the finished tasks kept. A
+    ``KeyboardInterrupt``, so that no ``except Exception`` of a task swallows it."""
+
+    def __init__(self, signal_name: str, unit: str) -> None:
+        super().__init__(f"stopped by {signal_name}: the finished {unit}s are kept; the same command resumes the "
+                         f"others")
+
+
 EXECUTORS = ("local", "ray")  # where run_tasks runs the tasks: this machine's processes, or a Ray cluster
+# Seconds a worker may spend on one task (its setup included) before the run ends with WorkerStalled: 20 times the
+# slowest category's mean episode on a loaded 2-core machine (90 s, docs/results.md), so only a stuck worker hits it.
+DEFAULT_STALL_TIMEOUT = 1800.0
+DEFAULT_CONNECT_TIMEOUT = 60.0  # seconds to reach a Ray cluster at --address before giving up (docs/ray.md)
+POLL_S = 1.0  # how often a waiting run looks at its workers' progress (and lets a signal in)
 
 
 def check_executor(executor: str, address: str | None = None) -> None:
@@ -373,58 +424,143 @@ def check_executor(executor: str, address: str | None = None) -> None:
         import_ray()
 
 
+def join_cluster(executor: str, address: str | None, timeout: float = DEFAULT_CONNECT_TIMEOUT) -> None:
+    """Join the Ray cluster at ``address`` now, giving up after ``timeout`` seconds (``ValueError``, one line), so
+    that a wrong address fails before a driver writes its run folder; :func:`run_tasks` then uses that connection.
+    Nothing to do for the local executor or a cluster of this machine alone (started by ``run_tasks``)."""
+    if executor == "ray" and address is not None:
+        from articulated_goal.common.ray_executor import connect
+        connect(address, timeout=timeout)
+
+
+@contextmanager
+def _signals_stop_the_run(unit: str) -> Iterator[None]:
+    """While a run goes on, SIGTERM and SIGINT raise :class:`Interrupted` in this thread (the main one), so that the
+    run's ``finally`` stops its workers; further signals are ignored while it does. Elsewhere a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum, frame) -> None:
+        for name in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(name, signal.SIG_IGN)
+        raise Interrupted(signal.Signals(signum).name, unit)
+
+    saved = {name: signal.signal(name, stop) for name in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for name, handler in saved.items():
+            signal.signal(name, handler)
+
+
 def run_tasks(worker: Worker[T, R], tasks: Sequence[T], workers: int = 1, unit: str = "task",
               postfix: Callable[[R], dict] | None = None, executor: str = "local",
-              address: str | None = None) -> Iterator[R]:
+              address: str | None = None, stall_timeout: float = DEFAULT_STALL_TIMEOUT,
+              connect_timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Iterator[R]:
     """Yield ``worker(task)`` for every task as it finishes, under a progress bar (``postfix(result)`` shown).
 
     One worker runs in this process; with ``workers > 1`` (and more than one task) that many spawned processes
     run the tasks, and results come in the order they finish. A worker process that dies raises
-    :class:`WorkerDied` once the results that finished before are yielded (a driver has written them, so the
-    same command resumes); a task's exception is raised as it would be in this process. ``executor="ray"`` runs
-    them on ``workers`` actors of the Ray cluster at ``address`` (None: one of this machine alone), where a task
-    lost with its worker runs again (``common/ray_executor.py``).
+    :class:`WorkerDied`, one busy with the same task for ``stall_timeout`` seconds :class:`WorkerStalled`, and
+    SIGTERM or SIGINT :class:`Interrupted`, each once the results that finished before are yielded (a driver has
+    written them, so the same command resumes) and the workers are stopped; a task's exception is raised as it would
+    be in this process. ``executor="ray"`` runs them on ``workers`` actors of the Ray cluster at ``address`` (None:
+    one of this machine alone; joining gives up after ``connect_timeout`` seconds), where a task lost with its worker
+    runs again (``common/ray_executor.py``).
     """
     check_executor(executor, address)
-    with tqdm(total=len(tasks), unit=unit) as bar:
+    with _signals_stop_the_run(unit), tqdm(total=len(tasks), unit=unit) as bar:
         if executor == "ray":
             from articulated_goal.common.ray_executor import ray_results
-            yield from _progress(ray_results(worker, tasks, workers, unit, address), bar, postfix)
+            yield from _progress(ray_results(worker, tasks, workers, unit, address, stall_timeout, connect_timeout),
+                                 bar, postfix)
         elif workers > 1 and len(tasks) > 1:
-            yield from _progress(_pool_results(worker, tasks, workers, unit), bar, postfix)
+            yield from _progress(_pool_results(worker, tasks, workers, unit, stall_timeout), bar, postfix)
         else:
             worker.setup()
             yield from _progress(map(worker, tasks), bar, postfix)
 
 
-def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: str) -> Iterator[R]:
+def stalled_message(what: str, since: float, stall_timeout: float, unit: str, finished: int, total: int) -> str:
+    """The one line of :class:`WorkerStalled`: which worker and task, since when, and what is kept."""
+    return (f"{what} made no progress since {time.strftime('%Y-%m-%d %H:%M:%S', time.localtime(since))} "
+            f"({time.time() - since:.0f} s, more than the stall timeout of {stall_timeout:g} s) with {finished} of "
+            f"{total} {unit}s finished; it is stopped, the finished ones are kept and the same command resumes the "
+            f"others")
+
+
+def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: str,
+                  stall_timeout: float = DEFAULT_STALL_TIMEOUT) -> Iterator[R]:
     """``worker(task)`` of every task in ``workers`` spawned processes, in the order they finish.
 
     ``ProcessPoolExecutor`` notices a worker process that ends (``multiprocessing.Pool`` replaces it and waits for
-    its task forever); on any early exit (an error, an interrupt, a consumer that stops) the workers are stopped,
-    as ``Pool.terminate`` did, rather than left to finish the tasks queued for them.
+    its task forever); each worker tells this process, on a queue, the task it starts and when, so that one that
+    stays on one task for ``stall_timeout`` seconds is found. On any early exit (an error, a stall, a signal, a
+    consumer that stops) the workers are stopped, as ``Pool.terminate`` did, rather than left to finish the tasks
+    queued for them; one that does not end on SIGTERM within seconds (a stopped process) is killed.
     """
-    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_start_pool_worker,
-                               initargs=(worker,))
+    context = mp.get_context("spawn")
+    heartbeat = context.SimpleQueue()  # written at once: a Queue's feeder thread stops with a stopped process
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_start_pool_worker,
+                               initargs=(worker, heartbeat))
+    busy: dict[int, tuple[int | str | None, float]] = {}  # worker pid -> (task index, SETUP or None: idle; since)
     finished = lost = 0
     try:
-        for future in as_completed([pool.submit(_run_pool_task, task) for task in tasks]):
-            try:
-                result = future.result()
-            except BrokenProcessPool:  # every task not finished by then: the results that were are still yielded
-                lost += 1
-                continue
-            finished += 1
-            yield result
+        pending = {pool.submit(_run_pool_task, index, task) for index, task in enumerate(tasks)}
+        while pending:
+            done, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
+            for future in done:
+                try:
+                    result = future.result()
+                except BrokenProcessPool:  # every task not finished by then: the results that were are still yielded
+                    lost += 1
+                    continue
+                finished += 1
+                yield result
+            _read_heartbeats(heartbeat, busy, pool)
+            now = time.time()
+            for pid, (doing, since) in busy.items():
+                if doing is not None and now - since > stall_timeout:
+                    what = (f"worker process {pid}, on its setup" if doing == SETUP else
+                            f"worker process {pid}, on {unit} {tasks[doing]!r}")
+                    raise WorkerStalled(stalled_message(what, since, stall_timeout, unit, finished, len(tasks)))
     finally:
         if finished < len(tasks):
-            for process in list(pool._processes.values()):  # Python 3.14 names this pool.terminate_workers()
-                process.terminate()
+            _stop_processes(list(pool._processes.values()))  # Python 3.14 names this pool.terminate_workers()
         pool.shutdown(wait=True, cancel_futures=True)
+        heartbeat.close()
     if lost:
         raise WorkerDied(f"a worker process ended abruptly (killed, out of memory, or its setup failed: see above) "
                          f"with {finished} of {len(tasks)} {unit}s finished; they are kept and the same command "
                          f"resumes the other {lost}")
+
+
+def _read_heartbeats(heartbeat, busy: dict, pool: ProcessPoolExecutor) -> None:
+    """Take the workers' news off ``heartbeat`` into ``busy``, keeping the live pool processes only (one that died is
+    the pool's ``BrokenProcessPool``)."""
+    while not heartbeat.empty():
+        pid, doing, since = heartbeat.get()
+        busy[pid] = (doing, since)
+    alive = set(pool._processes or ())
+    for pid in [p for p in busy if p not in alive]:
+        del busy[pid]
+
+
+STOP_GRACE_S = 3.0  # seconds a worker has to end on SIGTERM before it is killed
+
+
+def _stop_processes(processes: list) -> None:
+    """SIGTERM to each process, then SIGKILL to those still there after ``STOP_GRACE_S`` (a stopped or stuck one)."""
+    for process in processes:
+        process.terminate()
+    deadline = time.monotonic() + STOP_GRACE_S
+    left = list(processes)
+    while left and time.monotonic() < deadline:
+        ready = multiprocessing.connection.wait([p.sentinel for p in left], timeout=deadline - time.monotonic())
+        left = [p for p in left if p.sentinel not in ready]
+    for process in left:
+        process.kill()
 
 
 def _progress(results: Iterable[R], bar: tqdm, postfix: Callable[[R], dict] | None) -> Iterator[R]:

@@ -9,16 +9,22 @@ the one attempt that finished, so it is never counted twice. A task's own except
 this process.
 
 Without an address Ray starts a cluster of this machine alone, on the loopback address and without its dashboard,
-and stops it at the end; with one (``HOST:6379``, or ``auto``) it joins that cluster (docs/ray.md).
+and stops it at the end; with one (``HOST:6379``, or ``auto``) it joins that cluster, giving up after a timeout
+(Ray itself retries forever), and a task that runs longer than the stall timeout ends the run (docs/ray.md).
 """
 from __future__ import annotations
 
 import os
+import signal
+import socket
+import threading
+import time
 from collections import deque
 from contextlib import contextmanager
 from typing import Iterator, Sequence, TypeVar
 
-from articulated_goal.common.jobs import Worker, WorkerDied
+from articulated_goal.common.jobs import (
+    DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, POLL_S, Worker, WorkerDied, WorkerStalled, stalled_message)
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -37,20 +43,57 @@ def import_ray():
     return ray
 
 
-def connect(address: str | None = None, workers: int = 1) -> None:
-    """Join the Ray cluster at ``address`` (``ValueError`` when Ray finds none there), or start one of this machine
-    alone (None): loopback address only, no dashboard, no usage report, at least ``workers`` CPUs so that every
-    actor is placed (as the local executor starts ``workers`` processes whatever the core count)."""
+def connect(address: str | None = None, workers: int = 1, timeout: float = DEFAULT_CONNECT_TIMEOUT) -> None:
+    """Join the Ray cluster at ``address`` (``ValueError`` when Ray finds none there within ``timeout`` seconds), or
+    start one of this machine alone (None): loopback address only, no dashboard, no usage report, at least
+    ``workers`` CPUs so that every actor is placed (as the local executor starts ``workers`` processes whatever the
+    core count). Ray's own SIGTERM handler (``sys.exit``) is undone: ``common.jobs.run_tasks`` has its own."""
     ray = import_ray()
+    if ray.is_initialized():
+        return
+    handler = signal.getsignal(signal.SIGTERM)
     if address is not None:
+        _join(ray, address, timeout)
+    else:
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # the local cluster reports nothing to anyone
+        with _single_node():
+            ray.init(num_cpus=max(os.cpu_count() or 1, workers), include_dashboard=False, _node_ip_address=LOOPBACK)
+    if threading.current_thread() is threading.main_thread() and handler is not None:
+        signal.signal(signal.SIGTERM, handler)
+
+
+def _join(ray, address: str, timeout: float) -> None:
+    """``ray.init(address=address)`` with an end: Ray retries an address where no cluster answers forever (a
+    ``--address 127.0.0.1:1`` run had not ended after 300 s), so a ``HOST:PORT`` is first probed until it accepts a
+    connection, and ``ray.init`` then runs in a thread that is abandoned (the command exits) at the deadline."""
+    deadline = time.monotonic() + timeout
+    give_up = f"cannot join the Ray cluster at {address}: no answer within {timeout:g} s (--connect-timeout)"
+    host, colon, port = address.rpartition(":")
+    while colon and port.isdigit():
+        try:
+            socket.create_connection((host, int(port)), timeout=max(0.1, deadline - time.monotonic())).close()
+            break
+        except OSError as exc:
+            if time.monotonic() >= deadline:
+                raise ValueError(f"{give_up}; {host}:{port}: {exc.strerror or exc}") from None
+            time.sleep(min(0.5, max(0.0, deadline - time.monotonic())))
+    failure: list[BaseException] = []
+
+    def init() -> None:
         try:
             ray.init(address=address)
-        except ConnectionError as exc:  # no cluster there: a bad --address is one line, as other bad arguments
-            raise ValueError(f"cannot join the Ray cluster at {address}: {exc}") from None
-        return
-    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # the local cluster reports nothing to anyone
-    with _single_node():
-        ray.init(num_cpus=max(os.cpu_count() or 1, workers), include_dashboard=False, _node_ip_address=LOOPBACK)
+        except BaseException as exc:  # noqa: B036 (handed to the waiting thread)
+            failure.append(exc)
+
+    thread = threading.Thread(target=init, name="ray-connect", daemon=True)
+    thread.start()
+    thread.join(max(0.0, deadline - time.monotonic()))
+    if thread.is_alive():
+        raise ValueError(give_up)
+    if failure:
+        if isinstance(failure[0], ConnectionError):  # no cluster there: one line, as other bad arguments
+            raise ValueError(f"cannot join the Ray cluster at {address}: {failure[0]}") from None
+        raise failure[0]
 
 
 @contextmanager
@@ -95,34 +138,36 @@ class _TaskActor:
 
 
 def ray_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: str = "task",
-                address: str | None = None) -> Iterator[R]:
+                address: str | None = None, stall_timeout: float = DEFAULT_STALL_TIMEOUT,
+                connect_timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Iterator[R]:
     """``worker(task)`` of every task on ``workers`` Ray actors, in the order they finish (module docstring).
 
     Uses the cluster this process has joined (:func:`connect`), else joins ``address`` or starts a local one, and
     leaves it at the end (a local one stops). Tasks lost ``ATTEMPTS`` times raise :class:`~common.jobs.WorkerDied`
-    once the others have finished and been yielded; any early exit kills the actors.
+    once the others have finished and been yielded, a task in flight for ``stall_timeout`` seconds
+    :class:`~common.jobs.WorkerStalled`; any early exit kills the actors.
     """
     if not tasks:
         return
     ray = import_ray()
     started = not ray.is_initialized()
     if started:
-        connect(address, workers)
+        connect(address, workers, connect_timeout)
     try:
-        yield from _schedule(ray, worker, tasks, workers, unit)
+        yield from _schedule(ray, worker, tasks, workers, unit, stall_timeout)
     finally:
         if started:
             ray.shutdown()
 
 
-def _schedule(ray, worker: Worker, tasks: Sequence, workers: int, unit: str) -> Iterator:
+def _schedule(ray, worker: Worker, tasks: Sequence, workers: int, unit: str, stall_timeout: float) -> Iterator:
     from ray.exceptions import ObjectLostError, RayActorError, RayTaskError
 
     actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(_TaskActor)
     shared = ray.put(worker)  # sent once, not once per actor
     queue = deque(range(len(tasks)))
     tries = [0] * len(tasks)
-    running: dict = {}  # the result reference of each task in flight -> (its actor, the task's index)
+    running: dict = {}  # the result reference of each task in flight -> (its actor, the task's index, since when)
     actors: list = []
     lost: list[int] = []
 
@@ -134,14 +179,22 @@ def _schedule(ray, worker: Worker, tasks: Sequence, workers: int, unit: str) -> 
     def give_next_task(actor) -> None:
         index = queue.popleft()
         tries[index] += 1
-        running[actor.run.remote(tasks[index])] = (actor, index)
+        running[actor.run.remote(tasks[index])] = (actor, index, time.time())
 
     try:
         for _ in range(min(workers, len(tasks))):
             start_actor_with_task()
+        finished = 0
         while running:
-            (ref,), _ = ray.wait(list(running), num_returns=1)
-            actor, index = running.pop(ref)
+            ready, _ = ray.wait(list(running), num_returns=1, timeout=POLL_S)  # a timeout: signals get in
+            if not ready:
+                _, index, since = min(running.values(), key=lambda value: value[2])
+                if time.time() - since > stall_timeout:
+                    raise WorkerStalled(stalled_message(f"the Ray worker on {unit} {tasks[index]!r}", since,
+                                                        stall_timeout, unit, finished, len(tasks)))
+                continue
+            ref = ready[0]
+            actor, index, _ = running.pop(ref)
             try:
                 result = ray.get(ref)
             except RayTaskError as exc:  # the task's own error, not a lost worker
@@ -155,6 +208,7 @@ def _schedule(ray, worker: Worker, tasks: Sequence, workers: int, unit: str) -> 
                 if queue:
                     start_actor_with_task()
                 continue
+            finished += 1
             yield result
             if queue:
                 give_next_task(actor)

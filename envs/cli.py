@@ -2,9 +2,11 @@
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Callable
 
-from articulated_goal.common.jobs import EXECUTORS, check_executor
+from articulated_goal.common.jobs import (
+    DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, EXECUTORS, check_executor, join_cluster)
 
 
 def parse_shard(text: str) -> tuple[int, int]:
@@ -18,14 +20,23 @@ def parse_shard(text: str) -> tuple[int, int]:
     return i, n
 
 
+# The largest camera side: 3.2 times the resolution study's largest (640x480, eval/resolution_study.py). The cameras'
+# buffers grow with the pixels (8000x6000 took 7 GB within 14 s; 100000x100000 failed in SAPIEN with "cannot create
+# image" after the run folder was written), so a typo is refused before anything is allocated or written.
+MAX_RESOLUTION_SIDE = 2048
+
+
 def parse_resolution(text: str) -> tuple[int, int]:
-    """``WxH`` → (width, height) of a camera."""
+    """``WxH`` → (width, height) of a camera, each side from 16 to ``MAX_RESOLUTION_SIDE`` pixels."""
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"a camera resolution looks like 640x480, got {text!r}") from exc
     if w < 16 or h < 16:
         raise argparse.ArgumentTypeError(f"a camera resolution must be at least 16x16, got {text!r}")
+    if w > MAX_RESOLUTION_SIDE or h > MAX_RESOLUTION_SIDE:
+        raise argparse.ArgumentTypeError(f"a camera resolution must be at most {MAX_RESOLUTION_SIDE}x"
+                                         f"{MAX_RESOLUTION_SIDE}, got {text!r}")
     return w, h
 
 
@@ -49,6 +60,25 @@ def count(low: int = 1, high: int = MAX_COUNT) -> Callable[[str], int]:
 
 positive_int = count()  # the usual count (episodes per category, workers, points, ...)
 STEPS = count(high=10**9)  # optimizer or env steps: long runs count further
+
+
+def seconds(high: float) -> Callable[[str], float]:
+    """An argparse type for a duration in seconds, above 0 and at most ``high`` (a timeout of 0 or of years is a
+    typo), as one line."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"expected seconds, a number above 0 and at most {high:g}, got "
+                                             f"{text!r}") from exc
+        if not (math.isfinite(value) and 0 < value <= high):
+            raise argparse.ArgumentTypeError(f"must be seconds above 0 and at most {high:g}, got {text}")
+        return value
+    parse.__name__ = f"seconds up to {high:g}"
+    return parse
+
+
+MAX_TIMEOUT_S = 7 * 24 * 3600.0  # a week: longer than any task or any wait for a cluster
 
 
 def parse_list(text: str) -> list[str]:
@@ -87,11 +117,20 @@ def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--address", metavar="HOST:PORT",
                    help="the Ray cluster to join (HOST:6379 of its `ray start --head`, or auto); default: a cluster "
                         "of this machine alone, started for the run")
+    p.add_argument("--connect-timeout", type=seconds(MAX_TIMEOUT_S), default=DEFAULT_CONNECT_TIMEOUT, metavar="S",
+                   help="give up joining the Ray cluster at --address after S seconds, before anything is written "
+                        "(default: %(default)g)")
+    p.add_argument("--stall-timeout", type=seconds(MAX_TIMEOUT_S), default=DEFAULT_STALL_TIMEOUT, metavar="S",
+                   help="end the run when a worker spends S seconds on one task or its setup (a stopped or stuck "
+                        "process), keeping the finished ones (default: %(default)g)")
 
 
 def check_executor_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """Refuse, as one line, ``--address`` without ``--executor ray`` and ``--executor ray`` without Ray installed."""
+    """Refuse, as one line, ``--address`` without ``--executor ray`` and ``--executor ray`` without Ray installed;
+    join the cluster at ``--address`` (``--connect-timeout``), so that one that does not answer is one line before
+    anything is written."""
     try:
         check_executor(args.executor, args.address)
+        join_cluster(args.executor, args.address, args.connect_timeout)
     except ValueError as exc:
         parser.error(str(exc))

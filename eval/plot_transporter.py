@@ -50,6 +50,11 @@ def main(argv: list[str] | None = None) -> None:
                         help="comma-separated categories, one pair each (default: %(default)s)")
     parser.add_argument("--out", default="docs/transporter_keypoints.png", help="output PNG")
     args = parser.parse_args(argv)
+    categories = args.categories.split(",")
+    try:
+        sequences = {cat: list_sequences(args.data, [cat]) for cat in categories}
+    except FileNotFoundError as exc:  # the default folder before articulated-goal-make-dataset made it
+        parser.error(f"--data: {exc} (make it with articulated-goal-make-dataset)")
 
     import matplotlib
     matplotlib.use("Agg")
@@ -57,10 +62,9 @@ def main(argv: list[str] | None = None) -> None:
 
     detector = (TransporterDetector.from_checkpoint(args.checkpoint) if args.checkpoint
                 else TransporterDetector.from_checkpoint())
-    categories = args.categories.split(",")
     fig = plt.figure(figsize=(10.5, 3.2 * len(categories)))
     for row, cat in enumerate(categories):
-        paths = list_sequences(args.data, [cat])
+        paths = sequences[cat]
         if not paths:
             raise SystemExit(f"{args.data}: no sequences of {cat}")
         seq = load_sequence(paths[0])

@@ -45,8 +45,9 @@ from pathlib import Path
 import numpy as np
 
 from articulated_goal.common.jobs import (
-    JsonlLog, Worker, WorkerDied, check_config, check_executor, config_digest, lock_folder, merge_logs, prepare_folder,
-    read_config, run_tasks, shard_tasks)
+    DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, Interrupted, JsonlLog, Worker, WorkerDied, check_config,
+    check_executor, config_digest, join_cluster, lock_folder, merge_logs, prepare_folder, read_config, run_tasks,
+    shard_tasks)
 from articulated_goal.envs.assets.loader import assets_digest, split_categories
 from articulated_goal.envs.categories import check_categories
 from articulated_goal.envs.cli import (
@@ -215,7 +216,9 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
                   shard: tuple[int, int] | None = None, camera_resolution: tuple[int, int] | None = None,
                   asset_root: str | None = None, video: int = 0, record: str | Path | None = None,
                   record_episodes: int | None = None, trust_checkpoint: bool = False,
-                  keypoint_diagnostics: bool = False, executor: str = "local", address: str | None = None) -> list[dict]:
+                  keypoint_diagnostics: bool = False, executor: str = "local", address: str | None = None,
+                  stall_timeout: float = DEFAULT_STALL_TIMEOUT,
+                  connect_timeout: float = DEFAULT_CONNECT_TIMEOUT) -> list[dict]:
     """Run ``policy`` (a name of ``eval.registry``, built-in or registered) on the benchmark episodes; returns the
     summary rows (per category, then the train/test/all means) that ``OUT/summary.md`` tabulates.
 
@@ -231,7 +234,7 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     and per episode (``eval/keypoint_diagnostics.py``; a policy without a decision to measure raises ``ValueError``
     in its first episode); ``executor="ray"`` runs the episodes on ``workers`` actors of the Ray cluster at
     ``address`` (None: one of this machine alone, started for the run; ``common/ray_executor.py``), with the same
-    records. Bad arguments, and a checkpoint the policy cannot use, raise ``ValueError`` before
+    records; ``stall_timeout`` and ``connect_timeout`` bound the waits (``common.jobs.run_tasks``). Bad arguments, and a checkpoint the policy cannot use, raise ``ValueError`` before
     anything is written; a folder that another run holds or is using, ``SystemExit``.
     """
     entry = policy_entry(policy)
@@ -279,6 +282,7 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
               "keypoint_diagnostics": bool(keypoint_diagnostics), "protocol": protocol}
     if coverage is not None:
         config["umpnet_coverage"] = coverage
+    join_cluster(executor, address, connect_timeout)  # a cluster that does not answer: nothing written
     prepare_folder(out, config, GUARDED, shard=shard, log=LOG)
     log = JsonlLog(out / LOG, config_digest(config, GUARDED))  # each record pins the configuration
     done = log.keys()
@@ -294,7 +298,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     t0 = time.perf_counter()
     with log:
         for result in run_tasks(worker, todo, workers, "ep",
-                                lambda r: {"success": r["success"], "category": r["category"]}, executor, address):
+                                lambda r: {"success": r["success"], "category": r["category"]}, executor, address,
+                                stall_timeout, connect_timeout):
             log.append(result)
     elapsed = time.perf_counter() - t0
     if todo:
@@ -441,8 +446,8 @@ def main(argv: list[str] | None = None) -> None:
                       camera_resolution=args.camera_resolution, asset_root=args.asset_root, video=args.video,
                       record=args.record, record_episodes=args.record_episodes, trust_checkpoint=args.trust_checkpoint,
                       keypoint_diagnostics=args.keypoint_diagnostics, executor=args.executor,
-                      address=args.address)
-    except (ValueError, WorkerDied) as exc:  # one line, no traceback
+                      address=args.address, stall_timeout=args.stall_timeout, connect_timeout=args.connect_timeout)
+    except (ValueError, WorkerDied, Interrupted) as exc:  # one line, no traceback
         raise SystemExit(f"error: {exc}") from None
 
 

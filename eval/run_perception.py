@@ -32,7 +32,7 @@ import numpy as np
 
 from articulated_goal.baselines.detectors import DETECTORS, DEFAULT_NUM_KEYPOINTS, make_detector
 from articulated_goal.common.jobs import (
-    JsonlLog, Worker, WorkerDied, config_digest, prepare_folder, read_config, run_tasks)
+    Interrupted, JsonlLog, Worker, WorkerDied, config_digest, prepare_folder, read_config, run_tasks)
 from articulated_goal.envs.assets.loader import instances_digest, split_categories
 from articulated_goal.envs.categories import HOLDOUT_CATEGORIES, check_categories
 from articulated_goal.envs.cli import (
@@ -243,7 +243,7 @@ def run(args: argparse.Namespace) -> Path:
         # the data folder as an absolute path: a Ray worker need not share this process's working directory
         for record in run_tasks(PairWorker(detector, root.resolve(), args.mask, args.seed), todo, args.workers,
                                 "pair", lambda r: {"category": r["category"], "ackd": f"{r['ackd']:.3f}"},
-                                args.executor, args.address):
+                                args.executor, args.address, args.stall_timeout, args.connect_timeout):
             log.append(record)
     if todo:
         print(f"ran {len(todo)} pairs in {time.perf_counter() - t0:.0f} s")
@@ -313,7 +313,7 @@ def main(argv: list[str] | None = None) -> None:
         args.out = f"results/perception/{args.split}/{args.detector}{suffix}"
     try:
         run(args)
-    except (NotImplementedError, FileNotFoundError, WorkerDied) as exc:
+    except (NotImplementedError, FileNotFoundError, WorkerDied, Interrupted) as exc:
         raise SystemExit(str(exc)) from exc
     except ValueError as exc:  # e.g. no Ray cluster at --address: one line, no traceback
         raise SystemExit(f"error: {exc}") from None

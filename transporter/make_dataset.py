@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from articulated_goal.common.jobs import Worker, WorkerDied, finished_file, prepare_folder, run_tasks, shard_tasks
+from articulated_goal.common.jobs import (
+    Interrupted, Worker, WorkerDied, finished_file, prepare_folder, run_tasks, shard_tasks)
 from articulated_goal.envs.assets.loader import AssetInstance, list_instances
 from articulated_goal.envs.cameras import DepthCameraRig, sample_points
 from articulated_goal.envs.categories import SPLITS
@@ -157,7 +158,8 @@ def generate(args: argparse.Namespace) -> None:
           f"{args.points} points), {len(tasks) - len(todo)} already done, {len(todo)} to generate -> {out}")
     worker = SequenceWorker(args.split, args.seed, args.frames, args.points, tuple(args.camera_resolution))
     t0 = time.perf_counter()
-    for task, seq in run_tasks(worker, todo, args.workers, "seq", executor=args.executor, address=args.address):
+    for task, seq in run_tasks(worker, todo, args.workers, "seq", executor=args.executor, address=args.address,
+                               stall_timeout=args.stall_timeout, connect_timeout=args.connect_timeout):
         save_sequence(task.path(out), seq)
     elapsed = time.perf_counter() - t0
     size = sum(t.path(out).stat().st_size for t in tasks if t.path(out).exists())
@@ -193,7 +195,8 @@ def main(argv: list[str] | None = None) -> None:
     check_executor_arguments(parser, args)
     try:
         generate(args)
-    except (ValueError, FileNotFoundError, WorkerDied) as exc:  # bad categories, asset root, a killed worker: one line
+    except (ValueError, FileNotFoundError, WorkerDied, Interrupted) as exc:  # bad categories or asset root, a lost
+        # worker, a signal: one line
         sys.exit(f"make_dataset: {exc}")
 
 

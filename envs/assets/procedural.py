@@ -67,7 +67,13 @@ def ensure_instance(category: str, instance_id: int, root: str | os.PathLike | N
     root = Path(root) if root is not None else default_cache_root()
     folder = root / category / str(int(instance_id))
     if not (folder / "mobility.urdf").exists():
-        build_spec(category, instance_id).write(
-            folder, {"seed": instance_seed(category, instance_id), "instance": str(instance_id),
-                     "asset_version": ASSET_VERSION})
+        try:
+            build_spec(category, instance_id).write(
+                folder, {"seed": instance_seed(category, instance_id), "instance": str(instance_id),
+                         "asset_version": ASSET_VERSION})
+        except OSError as exc:  # a file, a read-only place, a full disk: one line naming what to change
+            where = f"ARTICULATED_GOAL_ASSETS={os.environ['ARTICULATED_GOAL_ASSETS']}" \
+                if root == default_cache_root() and os.environ.get("ARTICULATED_GOAL_ASSETS") else str(root)
+            raise ValueError(f"cannot write the bundled assets under {where} ({exc.strerror}: {exc.filename}); "
+                             f"point ARTICULATED_GOAL_ASSETS at a writable folder") from None
     return folder
