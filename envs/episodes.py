@@ -23,6 +23,7 @@ START_DISTANCE_FRACTION = (0.45, 0.9)
 OTHER_JOINT_RULE = (0.15, 0.15)  # P(lower + 0.1·range), P(upper); otherwise uniform
 SPEC_VERSION = 1
 LIMIT_TOLERANCE = 1e-6  # fraction of a joint's range a spec's value may exceed its limits by (rounding)
+MAX_ABS_YAW = 2 * np.pi  # rad: a full turn either way holds every orientation about z; 1e300 is a corrupt spec
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,7 @@ class EpisodeSpec:
     def from_dict(cls, d: "dict | str | EpisodeSpec") -> "EpisodeSpec":
         """A spec from a dict, a JSON string or a spec; ``ValueError`` naming the field for anything malformed.
 
-        This checks the spec on its own (types, finiteness, lengths); :func:`check_spec_joints` checks it against
+        This checks the spec on its own (types, finiteness, lengths, a yaw within ``MAX_ABS_YAW``); :func:`check_spec_joints` checks it against
         the object, and the env checks its category and instance against its split.
         """
         if isinstance(d, EpisodeSpec):
@@ -78,6 +79,9 @@ class EpisodeSpec:
         if len(start) != len(goal):
             raise ValueError(f"episode spec: qpos_start has {len(start)} values, qpos_goal {len(goal)}")
         yaw = _numbers([d["yaw"]], "yaw")[0]
+        if abs(yaw) > MAX_ABS_YAW:
+            raise ValueError(f"episode spec yaw {yaw:.6g} rad is outside [-2π, 2π] (±{MAX_ABS_YAW:.4f}): every "
+                             f"orientation about z has a yaw inside it")
         return cls(str(d["category"]), str(d["instance"]), yaw, _integer(d["target_joint"], "target_joint"),
                    start, goal)
 

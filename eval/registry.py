@@ -7,6 +7,7 @@ the worker processes of ``--workers N`` (docs/design.md §3.5).
 """
 from __future__ import annotations
 
+import inspect
 import pickle
 from dataclasses import dataclass, field, replace
 from functools import partial
@@ -225,27 +226,49 @@ PLUGIN_NAMES = f"MODULE:FACTORY, the entry points of group {PLUGIN_GROUP!r}"
 
 
 def _plugin_entry(name: str, target: object) -> PolicyEntry:
-    """A plugin's entry: ``target`` is a ``PolicyEntry`` or a factory ``(env, checkpoint, seed) -> Policy``."""
+    """A plugin's entry: ``target`` is a ``PolicyEntry`` or a factory ``(env, checkpoint, seed) -> Policy``; a
+    factory that cannot be called so is refused here, before any env is built (``ValueError``, one line)."""
     if isinstance(target, PolicyEntry):
         return target
     if not callable(target):
         raise ValueError(f"policy {name!r}: {type(target).__name__} is neither a PolicyEntry nor a factory "
                          f"(env, checkpoint, seed) -> Policy")
+    try:
+        inspect.signature(target).bind(None, None, 0)
+    except TypeError as exc:
+        raise ValueError(f"policy {name!r}: the factory {_factory_name(target)}{inspect.signature(target)} cannot "
+                         f"be called as factory(env, checkpoint, seed) ({exc})") from None
+    except ValueError:  # a builtin without a signature: its first call tells
+        pass
     return PolicyEntry(target, {}, f"plugin {name}")
 
 
+def _factory_name(factory: Callable) -> str:
+    """``module.name`` of a factory, for messages (a partial: its function's)."""
+    function = getattr(factory, "func", factory)
+    return f"{getattr(function, '__module__', '?')}.{getattr(function, '__qualname__', type(function).__name__)}"
+
+
 def _load_plugin(name: str) -> PolicyEntry | None:
-    """``MODULE:FACTORY`` imported, or the installed entry point called ``name``; None if neither applies."""
+    """``MODULE:FACTORY`` imported, or the installed entry point called ``name``; None if neither applies. Whatever
+    goes wrong in the plugin's import (a relative module name, an error its code raises) is a ``ValueError`` naming
+    the plugin and the problem, in one line."""
     from importlib import import_module
     from importlib.metadata import entry_points
     module, colon, attribute = name.partition(":")
     if colon:
         if not module or not attribute:
             raise ValueError(f"--policy {name!r}: a plugin is named MODULE:FACTORY, e.g. my_package.policies:make")
+        if module.startswith("."):
+            raise ValueError(f"--policy {name!r}: {module!r} is a relative module name; name the module from its "
+                             f"top-level package (my_package.policies:make)")
         try:
             target = import_module(module)
         except ImportError as exc:
             raise ValueError(f"--policy {name!r}: cannot import {module!r}: {exc}") from exc
+        except Exception as exc:  # the plugin's own code failed: one line saying where, not its traceback
+            raise ValueError(f"--policy {name!r}: importing {module!r} raised {type(exc).__name__}: "
+                             f"{_first_line(exc)}") from exc
         for part in attribute.split("."):
             if not hasattr(target, part):
                 raise ValueError(f"--policy {name!r}: module {module!r} has no {attribute!r}")
@@ -253,8 +276,17 @@ def _load_plugin(name: str) -> PolicyEntry | None:
         return _plugin_entry(name, target)
     found = entry_points(group=PLUGIN_GROUP).select(name=name)
     for point in found:
-        return _plugin_entry(name, point.load())
+        try:
+            target = point.load()
+        except Exception as exc:
+            raise ValueError(f"--policy {name!r}: loading entry point {point.value!r} raised "
+                             f"{type(exc).__name__}: {_first_line(exc)}") from exc
+        return _plugin_entry(name, target)
     return None
+
+
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).strip().splitlines() or [""])[0]
 
 
 def policy_entry(name: str) -> PolicyEntry:
@@ -276,11 +308,13 @@ def policy_entry(name: str) -> PolicyEntry:
 
 
 def build_policy(entry: PolicyEntry, env: gym.Env, checkpoint: str | None = None, seed: int = 0) -> Policy:
-    """The entry's policy for ``env``; ``TypeError`` if the factory returns something that is not a ``Policy``."""
+    """The entry's policy for ``env``; ``ValueError`` (one line, naming the factory) if the factory returns
+    something that is not a ``Policy``."""
     policy = entry.factory(env, checkpoint, seed)
     if not isinstance(policy, Policy):
-        raise TypeError(f"the policy factory {entry.factory!r} returned a {type(policy).__name__}, which lacks "
-                        f"the Policy methods seed(seed), reset(obs, info) and act(obs) (policies/base.py)")
+        raise ValueError(f"the policy factory {_factory_name(entry.factory)} ({entry.description or 'no description'}"
+                         f") returned a {type(policy).__name__}, which lacks the Policy methods seed(seed), "
+                         f"reset(obs, info) and act(obs) (policies/base.py)")
     return policy
 
 

@@ -160,6 +160,10 @@ def test_an_out_that_is_a_file_is_one_line_of_error(tmp_path):
     (["--categories", "Door,Foo"], "unknown category \\['Foo'\\]"),
     (["--split", "test_seen", "--categories", "Door"], "unknown category \\['Door'\\] for split test_seen"),
     (["--categories", "Door,"], "comma-separated list"),
+    (["--resolution", "8000x6000"], "--resolution: a camera resolution must be at most 2048x2048, got '8000x6000'"),
+    (["--resolution", "100000x100000"], "at most 2048x2048, got '100000x100000'"),
+    (["--stall-timeout", "0"], "--stall-timeout: must be seconds above 0 and at most 604800, got 0"),
+    (["--connect-timeout", "nan"], "--connect-timeout: must be seconds above 0"),
 ])
 def test_bad_arguments_are_refused_with_the_valid_values(extra, message, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:

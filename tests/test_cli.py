@@ -102,12 +102,21 @@ def make(env, checkpoint, seed):
 
 
 NOT_A_FACTORY = 3
+
+
+def takes_two(env, checkpoint):
+    return StayPut()
+
+
+def returns_a_string(env, checkpoint, seed):
+    return "not a policy"
 '''
 
 
 @pytest.fixture
 def plugin(tmp_path, monkeypatch):
     (tmp_path / "my_policies.py").write_text(PLUGIN)
+    (tmp_path / "broken_policies.py").write_text("raise RuntimeError('this plugin needs a GPU')\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     yield tmp_path
     sys.modules.pop("my_policies", None)
@@ -137,3 +146,24 @@ def test_a_policy_entry_point_is_found_by_its_name(plugin):
 def test_a_bad_plugin_name_says_what_is_wrong(plugin, name, message):
     with pytest.raises(ValueError, match=re.escape(message)):
         registry.policy_entry(name)
+
+
+@pytest.mark.parametrize("name, message", [
+    (".my_policies:make", "--policy '.my_policies:make': '.my_policies' is a relative module name"),
+    ("broken_policies:make", "--policy 'broken_policies:make': importing 'broken_policies' raised RuntimeError: "
+                             "this plugin needs a GPU"),
+    ("my_policies:takes_two", "policy 'my_policies:takes_two': the factory my_policies.takes_two(env, checkpoint) "
+                              "cannot be called as factory(env, checkpoint, seed)"),
+    ("my_policies:returns_a_string", "the policy factory my_policies.returns_a_string (plugin "
+                                     "my_policies:returns_a_string) returned a str, which lacks the Policy methods"),
+])
+def test_a_broken_plugin_is_one_line_naming_it_and_the_problem(plugin, name, message, tmp_path, capsys):
+    from articulated_goal.eval.run_benchmark import main
+    with pytest.raises(SystemExit) as exc:
+        main(["--policy", name, "--split", "test_unseen", "--categories", "Door", "--episodes-per-category", "1",
+              "--resolution", "64x48", "--out", str(tmp_path / "run")])
+    assert exc.value.code != 0
+    err = capsys.readouterr().err
+    said = str(exc.value.code) if isinstance(exc.value.code, str) else err.strip().splitlines()[-1]
+    assert message in said and "\n" not in said.strip(), said
+    assert "Traceback" not in err

@@ -70,6 +70,14 @@ def test_spec_json_round_trip_and_errors():
         EpisodeSpec.from_dict({**spec.to_dict(), "qpos_goal": [1.0]})
 
 
+@pytest.mark.parametrize("yaw", [1e300, -1e300, 7.0, float("inf")])
+def test_a_yaw_beyond_a_full_turn_is_refused(yaw):
+    spec = EpisodeSpec("Door", "3", 0.25, 0, (0.3, 0.0), (1.2, 0.0)).to_dict()
+    with pytest.raises(ValueError, match=r"episode spec yaw .*(outside \[-2π, 2π\]|non-finite)"):
+        EpisodeSpec.from_dict({**spec, "yaw": yaw})
+    assert EpisodeSpec.from_dict({**spec, "yaw": -6.28}).yaw == -6.28  # within a turn: kept as given
+
+
 def test_benchmark_seeds_are_stable_and_distinct():
     assert benchmark_seed("test_seen", "Laptop", 3) == benchmark_seed("test_seen", "Laptop", 3)
     seeds = {benchmark_seed(s, c, i) for s in ("test_seen", "test_unseen") for c in ("Laptop", "Door")

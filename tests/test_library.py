@@ -107,7 +107,7 @@ def test_register_policy_and_run_benchmark_refuse_bad_input(registered, tmp_path
     finally:
         registry.POLICIES.pop("test-lambda")
     entry = registry.PolicyEntry(lambda env, checkpoint, seed: object())
-    with pytest.raises(TypeError, match="lacks the Policy methods"):
+    with pytest.raises(ValueError, match="lacks the Policy methods"):
         registry.build_policy(entry, None)
 
 

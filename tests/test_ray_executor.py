@@ -6,11 +6,12 @@ import importlib.util
 import os
 import signal
 import sys
+import time
 
 import psutil
 import pytest
 
-from articulated_goal.common.jobs import JsonlLog, Worker, WorkerDied, check_executor, run_tasks
+from articulated_goal.common.jobs import JsonlLog, Worker, WorkerDied, WorkerStalled, check_executor, run_tasks
 from articulated_goal.eval import run_benchmark
 from articulated_goal.eval.registry import POLICIES, policy_entry, register_policy
 from articulated_goal.eval.summary import read_episodes
@@ -72,6 +73,30 @@ except ValueError as exc:
 """
 
 
+NOTHING_LISTENS = """
+import subprocess, sys, time
+t0 = time.monotonic()
+proc = subprocess.run([sys.executable, "eval/run_benchmark.py", "--policy", "random-action", "--executor", "ray",
+                       "--address", "127.0.0.1:1", "--connect-timeout", "3", "--out", sys.argv[1]],
+                      capture_output=True, text=True)
+print(f"rc {proc.returncode} in {time.monotonic() - t0:.0f} s")
+print(proc.stderr.strip().splitlines()[-1])
+print("Traceback" in proc.stderr)
+"""
+
+
+@needs_ray
+def test_an_address_where_nothing_answers_gives_up_after_the_connect_timeout(tmp_path, run_script):
+    """Ray retries such an address forever (the run had not ended after 300 s, its config.json written); the join
+    gives up after --connect-timeout with one line, before the run folder is made."""
+    out = run_script(NOTHING_LISTENS, str(tmp_path / "run"), timeout=90).splitlines()
+    rc, seconds = out[-3].split()[1], int(out[-3].split()[3])
+    assert rc == "2" and 3 <= seconds < 30, out
+    assert out[-2].startswith("articulated-goal-benchmark: error: cannot join the Ray cluster at 127.0.0.1:1: no answer "
+                              "within 3 s (--connect-timeout); 127.0.0.1:1: Connection refused"), out
+    assert out[-1] == "False" and not (tmp_path / "run").exists()
+
+
 @needs_ray
 def test_an_address_without_a_cluster_is_one_line_of_error(tmp_path, run_script):
     out = run_script(NO_CLUSTER, str(tmp_path), timeout=120)
@@ -88,6 +113,23 @@ def cluster():
     connect(workers=2)
     yield ray
     ray.shutdown()
+
+
+JOIN = """
+import sys
+from articulated_goal.common.jobs import join_cluster, run_tasks
+from tests.test_jobs import Square
+join_cluster("ray", sys.argv[1], 60)
+print(sorted(run_tasks(Square(), range(4), workers=2, executor="ray", address=sys.argv[1])))
+"""
+
+
+def test_a_cluster_at_an_address_is_joined_within_the_connect_timeout(cluster, run_script, monkeypatch):
+    """The bounded join (a probe, then ``ray.init`` in a thread) reaches a cluster that is there and runs its tasks;
+    the joiner keeps the loopback address as this module's cluster does (docs/ray.md)."""
+    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    out = run_script(JOIN, cluster.get_runtime_context().gcs_address, timeout=120)
+    assert out.strip().splitlines()[-1] == "[1, 2, 5, 10]", out
 
 
 class Square(Worker):
@@ -123,6 +165,28 @@ def _first_time(marker: str) -> bool:
 class Fails(Worker):
     def __call__(self, task: int) -> int:
         raise ValueError(f"task {task} is bad")
+
+
+class HangsOnTask(Worker):
+    """Returns its task; task ``victim`` never ends (a worker stuck in a deadlock)."""
+
+    def __init__(self, victim: int) -> None:
+        self.victim = victim
+
+    def __call__(self, task: int) -> int:
+        if task == self.victim:
+            time.sleep(3600)
+        return task
+
+
+@needs_ray
+def test_a_task_stuck_on_its_actor_ends_the_run_after_the_stall_timeout(cluster):
+    results = []
+    with pytest.raises(WorkerStalled, match=r"the Ray worker on task 1 made no progress since .* more than the stall "
+                                            r"timeout of 5 s\) with 3 of 4 tasks finished"):
+        for result in run_tasks(HangsOnTask(1), range(4), workers=2, executor="ray", stall_timeout=5):
+            results.append(result)
+    assert sorted(results) == [0, 2, 3]
 
 
 @needs_ray

@@ -193,14 +193,19 @@ _MTL_MAP = re.compile(r"^[ \t]*(?:map_\w+|bump|disp|decal|norm)[ \t].*?(\S+)[ \t
 
 
 _untextured_folder: list[Path] = []  # this process's private folder of untextured copies, made on first use
+UNTEXTURED_PREFIX = "articulated_goal_untextured_"  # + the owner's pid + "_" + mkdtemp's random part
+_OWNED_FOLDER = re.compile(rf"{UNTEXTURED_PREFIX}(\d+)_.+")
 
 
 def untextured_copy(mesh: Path) -> Path:
     """A copy of the OBJ ``mesh`` without its material libraries (SAPIEN reads a mesh's textures even when its
     material is overridden), in a folder of this process's own (``tempfile.mkdtemp``: no other user can guess or
-    plant its files) removed when the process exits; the user's tree is never written."""
+    plant its files) removed when the process exits; the user's tree is never written. The folder's name carries
+    the pid of its owner, so that the first copy of a later process removes those a killed one left
+    (:func:`sweep_untextured_folders`)."""
     if not _untextured_folder:
-        _untextured_folder.append(Path(tempfile.mkdtemp(prefix="articulated_goal_untextured_")))
+        sweep_untextured_folders()
+        _untextured_folder.append(Path(tempfile.mkdtemp(prefix=f"{UNTEXTURED_PREFIX}{os.getpid()}_")))
         atexit.register(_remove_untextured_folder, _untextured_folder[0], os.getpid())
     stat = mesh.stat()
     key = hashlib.sha1(f"{mesh.resolve()}/{stat.st_size}/{stat.st_mtime_ns}".encode()).hexdigest()[:20]
@@ -214,6 +219,33 @@ def _remove_untextured_folder(folder: Path, owner: int) -> None:
     """At exit of the process that made ``folder``; a forked child that exits leaves its parent's copies alone."""
     if os.getpid() == owner:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+def sweep_untextured_folders() -> list[Path]:
+    """Remove this user's untextured-copy folders in the temporary directory whose owner process is gone (a kill -9
+    or a crash skips the exit handler); returns them. A folder whose owner pid is alive is never touched (when a
+    pid is reused, the folder waits for a later sweep)."""
+    removed = []
+    for path in Path(tempfile.gettempdir()).glob(f"{UNTEXTURED_PREFIX}*"):
+        match = _OWNED_FOLDER.fullmatch(path.name)
+        try:
+            mine = path.is_dir() and not path.is_symlink() and path.stat().st_uid == os.getuid()
+        except OSError:  # removed meanwhile
+            continue
+        if match and mine and not _process_alive(int(match.group(1))):
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+    return removed
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
 
 def _missing_texture(path: Path, data: bytes, root: Path) -> str | None:
