@@ -495,10 +495,12 @@ def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: 
     """``worker(task)`` of every task in ``workers`` spawned processes, in the order they finish.
 
     ``ProcessPoolExecutor`` notices a worker process that ends (``multiprocessing.Pool`` replaces it and waits for
-    its task forever); each worker tells this process, on a queue, the task it starts and when, so that one that
-    stays on one task for ``stall_timeout`` seconds is found. On any early exit (an error, a stall, a signal, a
-    consumer that stops) the workers are stopped, as ``Pool.terminate`` did, rather than left to finish the tasks
-    queued for them; one that does not end on SIGTERM within seconds (a stopped process) is killed.
+    its task forever); each worker tells this process, on a queue, the task it starts and ends and when, so that one
+    that stays on one task for ``stall_timeout`` seconds is found, and so is a pool from which nothing (no result,
+    no news) came for that long while tasks are left (a worker stopped between taking a task and announcing it). On
+    any early exit (an error, a stall, a signal, a consumer that stops) the workers are stopped, as
+    ``Pool.terminate`` did, rather than left to finish the tasks queued for them; at any end, a worker still there
+    seconds later (a stopped process ignores SIGTERM and the pool's request to exit) is killed.
     """
     context = mp.get_context("spawn")
     heartbeat = context.SimpleQueue()  # written at once: a Queue's feeder thread stops with a stopped process
@@ -507,10 +509,12 @@ def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: 
     busy: dict[int, tuple[int | str | None, float]] = {}  # worker pid -> (task index, SETUP or None: idle; since)
     finished = lost = 0
     try:
-        pending = {pool.submit(_run_pool_task, index, task) for index, task in enumerate(tasks)}
+        pending = {pool.submit(_run_pool_task, index, task): index for index, task in enumerate(tasks)}
+        news = time.time()  # when a result or a worker's news last came
         while pending:
-            done, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
+            done, _ = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
             for future in done:
+                del pending[future]
                 try:
                     result = future.result()
                 except BrokenProcessPool:  # every task not finished by then: the results that were are still yielded
@@ -518,17 +522,29 @@ def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: 
                     continue
                 finished += 1
                 yield result
-            _read_heartbeats(heartbeat, busy, pool)
             now = time.time()
+            if done or _read_heartbeats(heartbeat, busy, pool):
+                news = now
             for pid, (doing, since) in busy.items():
                 if doing is not None and now - since > stall_timeout:
                     what = (f"worker process {pid}, on its setup" if doing == SETUP else
                             f"worker process {pid}, on {unit} {tasks[doing]!r}")
                     raise WorkerStalled(stalled_message(what, since, stall_timeout, unit, finished, len(tasks)))
+            if pending and now - news > stall_timeout:
+                left = [repr(tasks[k]) for k in sorted(pending.values())]
+                named = ", ".join(left[:3]) + (", …" if len(left) > 3 else "")
+                what = f"no worker, with {len(left)} {unit}(s) left ({named}),"
+                raise WorkerStalled(stalled_message(what, news, stall_timeout, unit, finished, len(tasks)))
     finally:
+        processes = list((pool._processes or {}).values())
+        manager = pool._executor_manager_thread
         if finished < len(tasks):
-            _stop_processes(list(pool._processes.values()))  # Python 3.14 names this pool.terminate_workers()
-        pool.shutdown(wait=True, cancel_futures=True)
+            for process in processes:  # Python 3.14 names this pool.terminate_workers()
+                process.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)  # idle workers are asked to exit
+        _kill_the_left(processes)
+        if manager is not None:
+            manager.join()
         heartbeat.close()
     if lost:
         raise WorkerDied(f"a worker process ended abruptly (killed, out of memory, or its setup failed: see above) "
@@ -536,24 +552,24 @@ def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: 
                          f"resumes the other {lost}")
 
 
-def _read_heartbeats(heartbeat, busy: dict, pool: ProcessPoolExecutor) -> None:
+def _read_heartbeats(heartbeat, busy: dict, pool: ProcessPoolExecutor) -> bool:
     """Take the workers' news off ``heartbeat`` into ``busy``, keeping the live pool processes only (one that died is
-    the pool's ``BrokenProcessPool``)."""
+    the pool's ``BrokenProcessPool``); whether there was any."""
+    news = not heartbeat.empty()
     while not heartbeat.empty():
         pid, doing, since = heartbeat.get()
         busy[pid] = (doing, since)
     alive = set(pool._processes or ())
     for pid in [p for p in busy if p not in alive]:
         del busy[pid]
+    return news
 
 
-STOP_GRACE_S = 3.0  # seconds a worker has to end on SIGTERM before it is killed
+STOP_GRACE_S = 5.0  # seconds a worker has to end (on SIGTERM, or asked by the pool) before it is killed
 
 
-def _stop_processes(processes: list) -> None:
-    """SIGTERM to each process, then SIGKILL to those still there after ``STOP_GRACE_S`` (a stopped or stuck one)."""
-    for process in processes:
-        process.terminate()
+def _kill_the_left(processes: list) -> None:
+    """SIGKILL to the processes still there after ``STOP_GRACE_S`` (a stopped or stuck one)."""
     deadline = time.monotonic() + STOP_GRACE_S
     left = list(processes)
     while left and time.monotonic() < deadline:

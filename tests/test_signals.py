@@ -6,6 +6,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -109,3 +110,58 @@ class StoppedOnTask(Square):
         if task == self.victim:
             os.kill(os.getpid(), signal.SIGSTOP)
         return super().__call__(task)
+
+
+STOPPED_WHILE_IDLE = """
+import psutil
+from articulated_goal.common.jobs import WorkerStalled, run_tasks
+from tests.test_signals import StopsAfterReturning
+try:
+    print(sorted(run_tasks(StopsAfterReturning(), range(2), workers=2, stall_timeout=10)))
+except WorkerStalled as exc:  # the stopped worker also held the other task
+    print(exc)
+print([p.status() for p in psutil.Process().children(recursive=True) if p.status() == psutil.STATUS_STOPPED])
+"""
+
+
+def test_a_worker_stopped_while_idle_is_not_waited_for_at_the_end(run_script):
+    """The pool's end waited for every worker to exit, forever for a stopped one; it is killed after seconds."""
+    out = run_script(STOPPED_WHILE_IDLE, timeout=90).strip().splitlines()
+    assert out[-2] == "[1, 2]" or "made no progress" in out[-2], out
+    assert out[-1] == "[]", out
+
+
+class StopsAfterReturning(Square):
+    """Squares plus one; after task 0 its process stops itself (SIGSTOP) a second later, idle by then or on task 1,
+    which takes 3 s."""
+
+    def __call__(self, task: int) -> int:
+        if task == 0:
+            threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGSTOP)).start()
+        else:
+            time.sleep(3)
+        return super().__call__(task)
+
+
+def _stop_this_process() -> int:
+    os.kill(os.getpid(), signal.SIGSTOP)
+    return 0
+
+
+class StopsItsWorkerWhenReceived:
+    """A task whose unpickling stops the worker process that takes it, before the worker can announce it."""
+
+    def __reduce__(self):
+        return _stop_this_process, ()
+
+    def __repr__(self) -> str:
+        return "the stopper"
+
+
+def test_a_worker_stopped_before_it_announced_its_task_ends_the_run_when_nothing_comes():
+    results = []
+    with pytest.raises(WorkerStalled, match=r"^no worker, with 1 task\(s\) left \(the stopper\), made no progress "
+                                            r"since .* more than the stall timeout of 4 s\) with 3 of 4 tasks"):
+        for result in run_tasks(Square(), [1, 2, StopsItsWorkerWhenReceived(), 3], workers=2, stall_timeout=4):
+            results.append(result)
+    assert sorted(results) == [2, 5, 10]
