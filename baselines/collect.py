@@ -168,8 +168,9 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
             connect_timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Path:
     """Collect episodes ``0..episodes-1`` (or one shard of them) into ``out``; skips the files already there.
     ``asset_root`` is the env's (None: the bundled assets); ``executor``, ``address``: where the ``workers`` run,
-    ``stall_timeout``, ``connect_timeout``: how long it waits (``common.jobs.run_tasks``). A test split is refused (``ValueError``): the interactions train the learned
-    baselines, as ``transporter.train`` refuses test sequences."""
+    ``stall_timeout``, ``connect_timeout``: how long it waits (``common.jobs.run_tasks``). A test split is refused
+    (``ValueError``): the interactions train the learned baselines, as ``transporter.train`` refuses test
+    sequences."""
     check_training_split(split, "--split")
     check_executor(executor, address)
     out = Path(out)

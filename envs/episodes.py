@@ -50,8 +50,9 @@ class EpisodeSpec:
     def from_dict(cls, d: "dict | str | EpisodeSpec") -> "EpisodeSpec":
         """A spec from a dict, a JSON string or a spec; ``ValueError`` naming the field for anything malformed.
 
-        This checks the spec on its own (types, finiteness, lengths, a yaw within ``MAX_ABS_YAW``); :func:`check_spec_joints` checks it against
-        the object, and the env checks its category and instance against its split.
+        This checks the spec on its own (types, finiteness, lengths, a yaw within ``MAX_ABS_YAW``);
+        :func:`check_spec_joints` checks it against the object, and the env checks its category and instance against
+        its split.
         """
         if isinstance(d, EpisodeSpec):
             d = d.to_dict()  # a spec built by hand gets the same checks as a parsed one

@@ -234,8 +234,9 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     and per episode (``eval/keypoint_diagnostics.py``; a policy without a decision to measure raises ``ValueError``
     in its first episode); ``executor="ray"`` runs the episodes on ``workers`` actors of the Ray cluster at
     ``address`` (None: one of this machine alone, started for the run; ``common/ray_executor.py``), with the same
-    records; ``stall_timeout`` and ``connect_timeout`` bound the waits (``common.jobs.run_tasks``). Bad arguments, and a checkpoint the policy cannot use, raise ``ValueError`` before
-    anything is written; a folder that another run holds or is using, ``SystemExit``.
+    records; ``stall_timeout`` and ``connect_timeout`` bound the waits (``common.jobs.run_tasks``). Bad arguments,
+    and a checkpoint the policy cannot use, raise ``ValueError`` before anything is written; a folder that another
+    run holds or is using, ``SystemExit``.
     """
     entry = policy_entry(policy)
     if trust_checkpoint:

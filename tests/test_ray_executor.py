@@ -92,8 +92,8 @@ def test_an_address_where_nothing_answers_gives_up_after_the_connect_timeout(tmp
     out = run_script(NOTHING_LISTENS, str(tmp_path / "run"), timeout=90).splitlines()
     rc, seconds = out[-3].split()[1], int(out[-3].split()[3])
     assert rc == "2" and 3 <= seconds < 30, out
-    assert out[-2].startswith("articulated-goal-benchmark: error: cannot join the Ray cluster at 127.0.0.1:1: no answer "
-                              "within 3 s (--connect-timeout); 127.0.0.1:1: Connection refused"), out
+    assert out[-2].startswith("articulated-goal-benchmark: error: cannot join the Ray cluster at 127.0.0.1:1: no "
+                              "answer within 3 s (--connect-timeout); 127.0.0.1:1: Connection refused"), out
     assert out[-1] == "False" and not (tmp_path / "run").exists()
 
 
@@ -165,28 +165,6 @@ def _first_time(marker: str) -> bool:
 class Fails(Worker):
     def __call__(self, task: int) -> int:
         raise ValueError(f"task {task} is bad")
-
-
-class HangsOnTask(Worker):
-    """Returns its task; task ``victim`` never ends (a worker stuck in a deadlock)."""
-
-    def __init__(self, victim: int) -> None:
-        self.victim = victim
-
-    def __call__(self, task: int) -> int:
-        if task == self.victim:
-            time.sleep(3600)
-        return task
-
-
-@needs_ray
-def test_a_task_stuck_on_its_actor_ends_the_run_after_the_stall_timeout(cluster):
-    results = []
-    with pytest.raises(WorkerStalled, match=r"the Ray worker on task 1 made no progress since .* more than the stall "
-                                            r"timeout of 5 s\) with 3 of 4 tasks finished"):
-        for result in run_tasks(HangsOnTask(1), range(4), workers=2, executor="ray", stall_timeout=5):
-            results.append(result)
-    assert sorted(results) == [0, 2, 3]
 
 
 @needs_ray
@@ -307,3 +285,25 @@ def test_the_file_per_task_tools_on_ray_write_the_files_of_a_local_run(cluster, 
     for a, b in pairs:
         with np.load(a) as x, np.load(b) as y:
             assert sorted(x) == sorted(y) and all(np.array_equal(x[k], y[k]) for k in x)
+
+
+class HangsOnTask(Worker):
+    """Returns its task; task ``victim`` never ends (a worker stuck in a deadlock)."""
+
+    def __init__(self, victim: int) -> None:
+        self.victim = victim
+
+    def __call__(self, task: int) -> int:
+        if task == self.victim:
+            time.sleep(3600)
+        return task
+
+
+@needs_ray
+def test_a_task_stuck_on_its_actor_ends_the_run_after_the_stall_timeout(cluster):
+    results = []
+    with pytest.raises(WorkerStalled, match=r"the Ray worker on task 1 made no progress since .* more than the stall "
+                                            r"timeout of 5 s\) with 3 of 4 tasks finished"):
+        for result in run_tasks(HangsOnTask(1), range(4), workers=2, executor="ray", stall_timeout=5):
+            results.append(result)
+    assert sorted(results) == [0, 2, 3]

@@ -18,13 +18,14 @@ from tests.test_jobs import Square
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCHMARK = ["eval/run_benchmark.py", "--policy", "random-action", "--split", "test_unseen", "--categories", "Box",
-             "--episodes-per-category", "40", "--resolution", "64x48", "--workers", "2"]
+             "--resolution", "64x48", "--workers", "2"]
 
 
-def _start(out: Path, *extra: str) -> subprocess.Popen:
+def _start(out: Path, *extra: str, episodes: int = 40) -> subprocess.Popen:
     """The benchmark in a session of its own (its workers and multiprocessing's resource tracker share its group)."""
-    return subprocess.Popen([sys.executable, *BENCHMARK, "--out", str(out), *extra], cwd=ROOT, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    return subprocess.Popen([sys.executable, *BENCHMARK, "--episodes-per-category", str(episodes), "--out", str(out),
+                             *extra], cwd=ROOT, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
 
 
 def _wait_for_records(log: Path, count: int, proc: subprocess.Popen, timeout: float = 150) -> None:
@@ -80,6 +81,35 @@ def test_sigterm_ends_the_run_and_its_workers_at_once_keeping_the_records(tmp_pa
 @pytest.mark.slow
 def test_ctrl_c_ends_the_run_with_one_line_and_no_traceback(tmp_path):
     _stop_and_check(tmp_path, signal.SIGINT)
+
+
+@pytest.mark.slow
+def test_a_benchmark_worker_stopped_with_sigstop_ends_the_run_keeping_the_records(tmp_path):
+    """A ``--workers 2`` benchmark whose worker is stopped (SIGSTOP) blocked forever with no message. Stopped on an
+    episode, or holding its next one, the run ends after ``--stall-timeout`` with the stall line; stopped while it
+    holds none, the other worker finishes the run. Either way every process ends and the records are kept."""
+    out = tmp_path / "run"
+    proc = _start(out, "--stall-timeout", "5", episodes=12)
+    try:
+        _wait_for_records(out / "episodes.jsonl", 1, proc)
+        workers = [p for p in _group(proc.pid) if "spawn_main" in " ".join(p.cmdline())]
+        assert len(workers) == 2, workers
+        workers[0].suspend()  # SIGSTOP
+        _, err = proc.communicate(timeout=120)
+        assert not _group(proc.pid) or not psutil.wait_procs(_group(proc.pid), timeout=10)[1]
+    finally:
+        if proc.poll() is None or _group(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert "Traceback" not in err, err
+    kept = read_jsonl(out / "episodes.jsonl")
+    if proc.returncode == 0:
+        assert len(kept) == 12
+    else:
+        assert re.fullmatch(r"error: (worker process \d+, on ep \('test_unseen', 'Box', \d+\)|no worker, with \d+ "
+                            r"ep\(s\) left .*,) made no progress since .* more than the stall timeout of 5 s\) with "
+                            r"\d+ of 12 eps finished; it is stopped, the finished ones are kept and the same command "
+                            r"resumes the others", err.strip().splitlines()[-1]), err
+        assert 1 <= len(kept) < 12
 
 
 def test_a_stopped_worker_ends_the_run_naming_its_task():
