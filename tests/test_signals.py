@@ -48,7 +48,9 @@ def _group(pgid: int) -> list[psutil.Process]:
     return found
 
 
-def _stop_and_check(tmp_path: Path, signum: int) -> None:
+def _stop_and_check(tmp_path: Path, signum: int, to_the_group: bool = False) -> None:
+    """Send ``signum`` to the run (``to_the_group``: to its whole process group, as a terminal's Ctrl-C does) once a
+    record is written; check every process ends within seconds, with one line and the records kept."""
     out = tmp_path / "run"
     proc = _start(out)
     try:
@@ -56,7 +58,7 @@ def _stop_and_check(tmp_path: Path, signum: int) -> None:
         workers = [p for p in _group(proc.pid) if p.pid != proc.pid]
         assert len(workers) >= 3, workers  # two workers and the resource tracker
         sent = time.monotonic()
-        os.kill(proc.pid, signum)
+        (os.killpg if to_the_group else os.kill)(proc.pid, signum)
         _, err = proc.communicate(timeout=20)
         gone, alive = psutil.wait_procs(workers, timeout=max(0.1, 10 - (time.monotonic() - sent)))
         assert not alive, f"left behind: {alive}"
@@ -80,7 +82,7 @@ def test_sigterm_ends_the_run_and_its_workers_at_once_keeping_the_records(tmp_pa
 
 @pytest.mark.slow
 def test_ctrl_c_ends_the_run_with_one_line_and_no_traceback(tmp_path):
-    _stop_and_check(tmp_path, signal.SIGINT)
+    _stop_and_check(tmp_path, signal.SIGINT, to_the_group=True)
 
 
 @pytest.mark.slow
