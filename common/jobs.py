@@ -128,7 +128,12 @@ def _take(folder: Path, name: str) -> None:
         lock.acquire(timeout=0)
     except Timeout:
         _refuse(folder, name)
-    write_atomic(folder / f"{name}.holder", f"pid {os.getpid()}\n".encode())  # what a refused run names
+    holder = folder / f"{name}.holder"  # what a refused run names: a note, so written without fsync
+    try:
+        holder.write_text(f"pid {os.getpid()}\n")
+    except OSError as exc:
+        lock.release()
+        raise SystemExit(f"error: cannot write {holder} ({exc.strerror or exc})") from None
     _held_locks[key] = lock
 
 
