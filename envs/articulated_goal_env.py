@@ -91,6 +91,9 @@ class ArticulatedGoalEnv(ArticulatedGoalTask, gym.Env):
     - ``privileged``: add ground-truth keys to point-cloud observations.
     - ``render_mode``: None or ``"rgb_array"`` (a lit colour image from camera 0's eye).
     - ``scoring``: ``"strict"`` or ``"paper"``: which success rule terminates the episode.
+    - ``point_source``: ``"render"`` (default: the cameras' depth images fused) or ``"mesh"`` (each link's visual
+      meshes sampled once per object, moved by the link poses, kept where the three cameras see them; the same
+      number of points, frame and labels at a fraction of the cost: ``envs/mesh_points.py``, docs/design.md §3.13).
 
     ## Privileged helpers
     Ground truth for oracles, the state observation and tools, never for a policy under test: ``joint_axis_world``
@@ -104,13 +107,13 @@ class ArticulatedGoalEnv(ArticulatedGoalTask, gym.Env):
     def __init__(self, split: str = "train", categories: list[str] | None = None, asset_root: str | None = None,
                  num_points: int = 5000, camera_resolution: tuple[int, int] = DEFAULT_CAMERA_RESOLUTION,
                  obs_mode: str = "pointcloud", privileged: bool = False, render_mode: str | None = None,
-                 scoring: str = "strict"):
+                 scoring: str = "strict", point_source: str = "render"):
         if obs_mode not in OBS_MODES:
             raise ValueError(f"unknown obs_mode {obs_mode!r}; valid: {', '.join(OBS_MODES)}")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array'")
         super().__init__(split, categories, asset_root, num_points, camera_resolution, privileged, scoring,
-                         color=render_mode == "rgb_array")
+                         color=render_mode == "rgb_array", point_source=point_source)
         self.obs_mode, self.render_mode = obs_mode, render_mode
 
         self.action_space = action_space()

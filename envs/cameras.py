@@ -51,6 +51,18 @@ def look_at_pose(eye, target=(0.0, 0.0, 0.0)) -> sapien.Pose:
     return sapien.Pose(mat)
 
 
+def vertical_fov(resolution: tuple[int, int]) -> float:
+    """The cameras' vertical field of view (rad) at ``resolution``: UMPNet's horizontal one over its aspect."""
+    width, height = (int(v) for v in resolution)
+    return float(2 * np.arctan(np.tan(np.deg2rad(HORIZONTAL_FOV_DEG) / 2) * height / width))
+
+
+def above_ground(points: np.ndarray) -> np.ndarray:
+    """Which of world ``points`` (n, 3) survive UMPNet's ground crop (z > ``GROUND_CROP_Z``): every observation
+    cloud's, rendered or sampled from the meshes (``envs/mesh_points.py``)."""
+    return points[:, 2] > GROUND_CROP_Z
+
+
 def world_to_pixel(camera: sapien.render.RenderCameraComponent, points) -> tuple[np.ndarray, np.ndarray]:
     """Where world ``points`` (n, 3) fall in ``camera``'s image: pixel coordinates (n, 2) as (x right, y down), pixel
     (row r, column c) covering [c, c + 1) × [r, r + 1), and depths (n,) along the view axis (≤ 0: behind the camera).
@@ -94,7 +106,7 @@ class DepthCameraRig:
             raise ValueError(f"camera_resolution must be at least 16x16, got {resolution}")
         self.scene = scene
         self.pid = os.getpid()  # the process whose render engine the cameras use
-        self.fovy = float(2 * np.arctan(np.tan(np.deg2rad(HORIZONTAL_FOV_DEG) / 2) * height / width))
+        self.fovy = vertical_fov((width, height))
         self.cameras = []
         for k, eye in enumerate(eyes):
             cam = add_camera(scene, f"depth_{k}", (width, height), self.fovy, shader_dir)
@@ -129,7 +141,7 @@ class DepthCameraRig:
             lap("object mask")
             model = cam.get_model_matrix()
             xyz = position.reshape(-1, 4)[pixels, :3] @ model[:3, :3].T + model[:3, 3]
-            keep = xyz[:, 2] > GROUND_CROP_Z
+            keep = above_ground(xyz)
             points.append(xyz[keep])
             labels.append(link.reshape(-1)[pixels][keep])
             lap("transform + ground crop")

@@ -73,8 +73,9 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
     """``ArticulatedGoal-v0``'s task on ManiSkill3's ``BaseEnv`` (the module docstring lists what differs).
 
     Arguments: v0's ``split``, ``categories``, ``asset_root``, ``num_points``, ``camera_resolution``,
-    ``privileged`` and ``scoring``, and ManiSkill's (``obs_mode``, ``reward_mode``, ``render_mode``, ``num_envs``,
-    ``sim_backend``, ...). ``reset(seed=s)`` draws the episode v0's ``reset(seed=s)`` draws;
+    ``privileged``, ``scoring`` and ``point_source``, and ManiSkill's (``obs_mode``, ``reward_mode``,
+    ``render_mode``, ``num_envs``, ``sim_backend``, ...). ``reset(seed=s)`` draws the episode v0's
+    ``reset(seed=s)`` draws;
     ``reset(seed=s, options={"episode": spec})`` replays a spec. The privileged helpers of v0 (``object``,
     ``joint_axis_world``, ``target_motion_to_goal``, ``part_labels_of``, ``surface_points``) are here too, so v0's
     oracle runs on this env through :func:`v0_observation`.
@@ -87,7 +88,8 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
     def __init__(self, *args, split: str = "train", categories: list[str] | None = None,
                  asset_root: str | None = None, num_points: int = 5000,
                  camera_resolution: tuple[int, int] = DEFAULT_CAMERA_RESOLUTION, privileged: bool = False,
-                 scoring: str = "strict", robot_uids: str = "none", num_envs: int = 1, sim_backend: str = "cpu",
+                 scoring: str = "strict", point_source: str = "render", robot_uids: str = "none",
+                 num_envs: int = 1, sim_backend: str = "cpu",
                  render_mode: str | None = None, **kwargs):
         if robot_uids != "none":
             raise ValueError(f"ArticulatedGoal-v1 has no robot (robot_uids='none'), got {robot_uids!r}")
@@ -98,7 +100,8 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array'")
         self.task_kwargs = dict(split=split, categories=categories, asset_root=asset_root, num_points=num_points,
-                                camera_resolution=camera_resolution, privileged=privileged, scoring=scoring)
+                                camera_resolution=camera_resolution, privileged=privileged, scoring=scoring,
+                                point_source=point_source)
         self.task: ArticulatedGoalTask | None = None
         self._outcome: StepOutcome | None = None  # the last step's, None right after a reset
         self._reset_seed: int | None = None

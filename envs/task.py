@@ -22,6 +22,7 @@ from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION, DepthCamera
 from articulated_goal.envs.categories import step_budget
 from articulated_goal.envs.episodes import (
     EpisodeSpec, benchmark_seed, check_spec_joints, sample_joint_values, sample_yaw)
+from articulated_goal.envs.mesh_points import MeshPointSource
 from articulated_goal.envs.metrics import EpisodeProgress
 from articulated_goal.envs.observability import GoalDifference, goal_difference
 from articulated_goal.envs.scene import ArticulatedScene, LoadedObject, read_joints
@@ -32,6 +33,7 @@ STATE_DIM = 14
 WORKSPACE_LOW = np.array([-1.5, -1.5, 0.0], dtype=np.float32)
 WORKSPACE_HIGH = np.array([1.5, 1.5, 2.0], dtype=np.float32)
 SCORINGS = ("strict", "paper")
+POINT_SOURCES = ("render", "mesh")  # the cameras' depth images, or the meshes' samples (envs/mesh_points.py)
 
 
 def action_space() -> spaces.Box:
@@ -84,9 +86,11 @@ class ArticulatedGoalTask:
     def __init__(self, split: str = "train", categories: list[str] | None = None, asset_root: str | None = None,
                  num_points: int = 5000, camera_resolution: tuple[int, int] = DEFAULT_CAMERA_RESOLUTION,
                  privileged: bool = False, scoring: str = "strict", color: bool = False,
-                 scene: sapien.Scene | None = None):
+                 scene: sapien.Scene | None = None, point_source: str = "render"):
         if scoring not in SCORINGS:
             raise ValueError(f"unknown scoring {scoring!r}; valid: {', '.join(SCORINGS)}")
+        if point_source not in POINT_SOURCES:
+            raise ValueError(f"unknown point_source {point_source!r}; valid: {', '.join(POINT_SOURCES)}")
         if int(num_points) < 1:
             raise ValueError(f"num_points must be positive, got {num_points}")
         self.split, self.asset_root = split, asset_root
@@ -97,6 +101,8 @@ class ArticulatedGoalTask:
 
         self.world = ArticulatedScene(scene=scene)
         self.cameras = DepthCameraRig(self.world.scene, camera_resolution, color=color)
+        self.point_source = point_source
+        self.mesh_points = MeshPointSource(camera_resolution) if point_source == "mesh" else None
         self.gripper = SuctionGripper(self.world.scene)
 
         self.episode: EpisodeState | None = None
@@ -187,13 +193,13 @@ class ArticulatedGoalTask:
 
         self.world.set_qpos(np.asarray(spec.qpos_goal))
         goal_link_pose = obj.links[target_link].entity_pose.to_transformation_matrix()
-        goal_cloud = self.cameras.capture(obj.link_index_of_entity)
+        goal_cloud = self.capture()
         idx = sample_points(goal_cloud, self.num_points, obs_rng)
         goal_obs = {"goal_pointcloud": goal_cloud.points[idx],
                     "goal_segmentation": part_labels(obj, goal_cloud.link_index[idx]),
                     "goal_qpos": padded(spec.qpos_goal)}
         self.world.set_qpos(np.asarray(spec.qpos_start))
-        cloud = self.cameras.capture(obj.link_index_of_entity)
+        cloud = self.capture()
         grasp_local = _far_point_on_part(obj, cloud, target_link, joint_type, _joint_frame(obj, j))
         return EpisodeState(spec, obj, joint_type, target_link, progress, step_budget(spec.category), obs_rng,
                             goal_obs, goal_cloud.link_index[idx], goal_link_pose, cloud, grasp_local,
@@ -239,7 +245,7 @@ class ArticulatedGoalTask:
             link = int(ep.cloud.link_index[k])
             on_target = obj.moves_with(link, ep.target_link)
             self.gripper.drag(obj, link, ep.cloud.points[k].astype(np.float64), u)
-            ep.cloud = self.cameras.capture(obj.link_index_of_entity)
+            ep.cloud = self.capture()
         ep.steps += 1
         reward = ep.progress.update(float(self.world.qpos()[ep.spec.target_joint]))
         terminated = self.succeeded(ep.progress)
@@ -248,6 +254,14 @@ class ArticulatedGoalTask:
         return StepOutcome(reward, terminated, truncated, attached, on_target)
 
     # ------------------------------------------------------------------ observations
+    def capture(self) -> FusedCloud:
+        """The full-resolution cloud of the object as it is now, from ``point_source``: the three cameras' fused
+        depth images, or the mesh samples they see (``envs/mesh_points.py``)."""
+        obj = self.world.object
+        if self.mesh_points is not None:
+            return self.mesh_points.capture(obj)
+        return self.cameras.capture(obj.link_index_of_entity)
+
     def observe(self, links: bool = False) -> dict[str, np.ndarray]:
         """The point-cloud observation of ``ArticulatedGoal-v0`` (a new sample of the current render); ``links``
         adds ``link_index`` and ``goal_link_index``, the render link index of each point."""

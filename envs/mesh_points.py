@@ -1,0 +1,165 @@
+"""Observation clouds sampled from the object's visual meshes instead of rendered: ``point_source="mesh"``.
+
+A rendered observation (``envs/cameras.py``) rasterizes three 640×480 depth images and fuses their object pixels;
+most of an env step is that capture. Here each link's visual meshes (the render shapes SAPIEN built from the URDF,
+at the loader's scale) are sampled once per object instance, area-weighted and seeded by (category, instance), and
+cached; each observation moves the samples by the link poses and keeps those that the same three camera eyes see
+(docs/design.md §3.13):
+
+- **Visibility**: per camera, the samples are splatted into a z-buffer of ``ZBUFFER_RESOLUTION`` (320×240 pixels over
+  the cameras' field of view, 1.2 cm per pixel at the rig's 2.8 m), each pixel keeping its nearest sample, and a
+  sample is seen when it lies within ``DEPTH_TOLERANCE`` plus its surface's depth spread across one pixel (its
+  footprint times the slope, the slope capped at ``MAX_SLOPE``) of that nearest depth. At 3 samples per cm² a
+  face-on pixel holds about 4.4 samples, so a hidden surface shows through a hole in front of it in about 1% of
+  such pixels, and a surface within one pixel behind a nearer one's silhouette is hidden. Measured against the
+  rendered 640×480 clouds of the same states (``eval/point_source_study.py``); 160×120 at 2 per cm² cost half as
+  much but let thin panels seen edge-on show their back faces (a Laptop: a third of its points off the render).
+- **Density**: a rendered camera sees a surface element dA in dA·cosθ·f²·r/z³ pixels (θ to the surface normal,
+  r its distance, z its depth along the view axis): near, face-on surfaces seen by two cameras are denser than far,
+  grazing ones. Each sample carries a fixed uniform draw and is kept when that draw is below the sum of this
+  weight over the cameras that see it, over ``DENSITY_WEIGHT``; the cloud then follows the rendered one's density
+  (up to that clip), and no sample appears twice.
+- **Post-processing**: the kept samples make a ``FusedCloud`` (world frame, link index per point) with the ground
+  crop of the rendered one (``envs.cameras.above_ground``), so the task samples N points, labels parts and attaches
+  the gripper exactly as it does for a rendered cloud.
+"""
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+import sapien
+
+from articulated_goal.envs.cameras import CAMERA_EYES, NEAR, FusedCloud, above_ground, look_at_pose, vertical_fov
+from articulated_goal.envs.scene import LoadedObject
+
+SAMPLE_DENSITY = 30_000.0  # mesh samples per m² of visual surface (3 per cm²: module docstring)
+MAX_SAMPLES = 400_000  # per object: bounds the per-observation cost of an object with a huge surface
+ZBUFFER_RESOLUTION = (320, 240)  # pixels of each camera's z-buffer (the cameras' 4:3 field of view)
+DEPTH_TOLERANCE = 0.005  # m: a sample this far behind the nearest one of its pixel is still seen
+MAX_SLOPE = 2.0  # tan of the steepest surface angle whose depth spread across a pixel is tolerated (63°)
+# A sample is kept with probability sum_c cosθ·r/z³ / DENSITY_WEIGHT over the cameras c that see it: 0.09 is one
+# camera's weight of a surface 45° to the view at the rig's distance, 2.83 m.
+DENSITY_WEIGHT = 0.09
+
+
+@dataclass(frozen=True)
+class MeshSamples:
+    """Surface samples of one object in its links' frames, sorted by link: ``points`` and unit ``normals`` (3, S),
+    ``link`` (S,) index into ``LoadedObject.links``, ``draw`` (S,) the fixed uniform draw of the density thinning,
+    and ``slices``, the range of samples of each link."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    link: np.ndarray
+    draw: np.ndarray
+    slices: tuple[slice, ...]
+
+
+def link_triangles(link) -> np.ndarray:
+    """The triangles (T, 3, 3) of a link's visual shapes in the link's frame, at the scale they render."""
+    body = link.entity.find_component_by_type(sapien.render.RenderBodyComponent)
+    out = [np.zeros((0, 3, 3))]
+    for shape in ([] if body is None else body.render_shapes):
+        pose = shape.local_pose.to_transformation_matrix()
+        scale = np.asarray(shape.get_scale(), dtype=np.float64) if hasattr(shape, "get_scale") else np.ones(3)
+        for part in shape.get_parts():
+            vertices = np.asarray(part.vertices, dtype=np.float64) * scale
+            vertices = vertices @ pose[:3, :3].T + pose[:3, 3]
+            out.append(vertices[np.asarray(part.triangles, dtype=np.int64)])
+    return np.concatenate(out)
+
+
+def sample_surface(obj: LoadedObject, density: float = SAMPLE_DENSITY, max_samples: int = MAX_SAMPLES) -> MeshSamples:
+    """Area-weighted samples of the object's visual meshes, a function of (category, instance) alone."""
+    triangles = [link_triangles(link) for link in obj.links]
+    owner = np.concatenate([np.full(len(t), i, dtype=np.int32) for i, t in enumerate(triangles)])
+    tri = np.concatenate(triangles)
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = np.linalg.norm(cross, axis=1) / 2
+    if not len(tri) or area.sum() <= 0:
+        raise ValueError(f"{obj.instance.urdf}: the object has no visual surface to sample")
+    count = int(np.clip(round(area.sum() * density), 1, max_samples))
+    rng = np.random.default_rng(zlib.crc32(f"{obj.instance.category}/{obj.instance.instance}".encode()))
+    picked = np.sort(rng.choice(len(tri), size=count, p=area / area.sum()))  # owners ascending: sorted by link
+    a, b = rng.random((2, count, 1))
+    root = np.sqrt(a)  # uniform on a triangle: (1 - √a) v0 + √a (1 - b) v1 + √a b v2
+    t = tri[picked]
+    points = (1 - root) * t[:, 0] + root * (1 - b) * t[:, 1] + root * b * t[:, 2]
+    normals = cross[picked] / np.maximum(2 * area[picked], 1e-30)[:, None]
+    link = owner[picked]
+    bounds = np.searchsorted(link, np.arange(len(obj.links) + 1))
+    return MeshSamples(np.ascontiguousarray(points.T, np.float32), np.ascontiguousarray(normals.T, np.float32), link,
+                       rng.random(count).astype(np.float32),
+                       tuple(slice(int(bounds[i]), int(bounds[i + 1])) for i in range(len(obj.links))))
+
+
+def linear(matrix: np.ndarray, points: np.ndarray, offset: np.ndarray | None = None) -> np.ndarray:
+    """``matrix @ points + offset`` for (3, S) rows, row by row: a BLAS product of a 3×3 with a long matrix costs
+    up to 20 times more on a busy machine (its threads wait for cores)."""
+    out = np.empty_like(points)
+    for k in range(3):
+        row = matrix[k, 0] * points[0] + matrix[k, 1] * points[1] + matrix[k, 2] * points[2]
+        out[k] = row if offset is None else row + offset[k]
+    return out
+
+
+class MeshPointSource:
+    """Fused clouds of the object from its mesh samples, seen from the depth cameras' eyes (the module docstring);
+    ``capture(obj)`` stands in for ``DepthCameraRig.capture``. Samples are cached per asset instance."""
+
+    def __init__(self, camera_resolution: tuple[int, int], eyes=CAMERA_EYES,
+                 zbuffer_resolution: tuple[int, int] = ZBUFFER_RESOLUTION):
+        self.width, self.height = (int(v) for v in zbuffer_resolution)
+        fovy = vertical_fov(camera_resolution)  # the cameras' own field of view, whatever their pixel count
+        self.focal = self.height / 2 / np.tan(fovy / 2)  # z-buffer pixels per unit of x/z
+        # rows: the view axis, image right, image down (SAPIEN's camera frame is x forward, y left, z up)
+        self.views = [(np.asarray(eye, np.float32),
+                       np.stack([m[:3, 0], -m[:3, 1], -m[:3, 2]]).astype(np.float32))
+                      for eye, m in ((eye, look_at_pose(eye).to_transformation_matrix()) for eye in eyes)]
+        self._samples: dict[tuple, MeshSamples] = {}
+
+    def samples(self, obj: LoadedObject) -> MeshSamples:
+        """The object's samples (computed on its instance's first use)."""
+        key = (obj.instance.category, obj.instance.instance, str(obj.instance.folder), obj.instance.scale)
+        if key not in self._samples:
+            self._samples[key] = sample_surface(obj)
+        return self._samples[key]
+
+    def world_samples(self, obj: LoadedObject) -> tuple[np.ndarray, np.ndarray, MeshSamples]:
+        """Every sample's world position and unit normal, as (3, S) rows, under the links' current poses."""
+        s = self.samples(obj)
+        points, normals = np.empty_like(s.points), np.empty_like(s.normals)
+        for link, part in zip(obj.links, s.slices):
+            pose = link.entity_pose.to_transformation_matrix().astype(np.float32)
+            points[:, part] = linear(pose[:3, :3], s.points[:, part], pose[:3, 3])
+            normals[:, part] = linear(pose[:3, :3], s.normals[:, part])
+        return points, normals, s
+
+    def capture(self, obj: LoadedObject) -> FusedCloud:
+        """The samples the cameras see now, thinned to the rendered density, ground-cropped."""
+        points, normals, s = self.world_samples(obj)
+        weight = np.zeros(points.shape[1], dtype=np.float32)
+        for eye, axes in self.views:
+            weight += self._seen(points, normals, eye, axes)
+        keep = np.flatnonzero((s.draw * DENSITY_WEIGHT < weight) & above_ground(points.T))
+        return FusedCloud(np.ascontiguousarray(points[:, keep].T), s.link[keep].astype(np.int32))
+
+    def _seen(self, points: np.ndarray, normals: np.ndarray, eye: np.ndarray, axes: np.ndarray) -> np.ndarray:
+        """Each sample's density weight in one camera (0 where the camera does not see it), from world ``points``
+        and ``normals`` (3, S) and the camera's ``eye`` and ``axes`` (rows: view axis, right, down)."""
+        cam = linear(axes, points, -(axes @ eye))
+        z = cam[0]
+        inverse = 1 / np.maximum(z, NEAR)
+        col = np.floor(cam[1] * inverse * self.focal + self.width / 2).astype(np.intp)
+        row = np.floor(cam[2] * inverse * self.focal + self.height / 2).astype(np.intp)
+        valid = (z > NEAR) & (col >= 0) & (col < self.width) & (row >= 0) & (row < self.height)
+        pixel = np.where(valid, row * self.width + col, self.width * self.height)  # the rest: one spare pixel
+        zbuffer = np.full(self.width * self.height + 1, np.inf, dtype=np.float32)
+        np.minimum.at(zbuffer, pixel, z)
+        r = np.sqrt(np.einsum("ij,ij->j", cam, cam))
+        cos = np.abs(np.einsum("ij,ij->j", normals, points - eye[:, None])) / np.maximum(r, NEAR)
+        slope = np.minimum(np.sqrt(np.maximum(1 - cos * cos, 0)) / np.maximum(cos, 1e-6), MAX_SLOPE)
+        seen = valid & (z <= zbuffer[pixel] + DEPTH_TOLERANCE + z / self.focal * slope)
+        return np.where(seen, cos * r * inverse**3, 0)
