@@ -7,13 +7,15 @@ cached; each observation moves the samples by the link poses and keeps those tha
 (docs/design.md §3.13):
 
 - **Visibility**: per camera, the samples are splatted into a z-buffer of ``ZBUFFER_RESOLUTION`` (320×240 pixels over
-  the cameras' field of view, 1.2 cm per pixel at the rig's 2.8 m), each pixel keeping its nearest sample, and a
-  sample is seen when it lies within ``DEPTH_TOLERANCE`` plus its surface's depth spread across one pixel (its
-  footprint times the slope, the slope capped at ``MAX_SLOPE``) of that nearest depth. At 3 samples per cm² a
-  face-on pixel holds about 4.4 samples, so a hidden surface shows through a hole in front of it in about 1% of
-  such pixels, and a surface within one pixel behind a nearer one's silhouette is hidden. Measured against the
-  rendered 640×480 clouds of the same states (``eval/point_source_study.py``); 160×120 at 2 per cm² cost half as
-  much but let thin panels seen edge-on show their back faces (a Laptop: a third of its points off the render).
+  the cameras' field of view, 1.2 cm per pixel at the rig's 2.8 m), each pixel keeping its nearest sample; a pixel
+  no sample of a surface fell in, between two nearer pixels, takes their depth (``fill_holes``), and a sample is seen
+  when it lies within ``DEPTH_TOLERANCE`` plus its surface's depth spread across one pixel (its footprint times the
+  slope, the slope capped at ``MAX_SLOPE``) of its pixel's depth. At 3 samples per cm² a face-on pixel holds about
+  4.4 samples; without the filling a hidden surface showed through about 1% of such pixels, and a surface within
+  one pixel behind a nearer one's silhouette is hidden. Against the rendered 640×480 clouds of the same states
+  (``eval/point_source_study.py``) 99% of the points of each lie within 1 cm of the other's; 160×120 at 2 per cm²
+  cost half as much but let thin panels seen edge-on show their back faces (a Laptop: a third of its points off
+  the render).
 - **Density**: a rendered camera sees a surface element dA in dA·cosθ·f²·r/z³ pixels (θ to the surface normal,
   r its distance, z its depth along the view axis): near, face-on surfaces seen by two cameras are denser than far,
   grazing ones. Each sample carries a fixed uniform draw and is kept when that draw is below the sum of this
@@ -105,6 +107,23 @@ def linear(matrix: np.ndarray, points: np.ndarray, offset: np.ndarray | None = N
     return out
 
 
+def fill_holes(image: np.ndarray) -> np.ndarray:
+    """The z-buffer ``image`` (H, W) with its holes filled: a pixel that none of a surface's samples fell in, but
+    whose two opposite neighbours in some direction (across, down, either diagonal) both hold nearer depths, takes
+    the farther of those two, so that what lies behind the surface does not show through it. A pixel beside a
+    silhouette has a neighbour beyond the silhouette in every direction but along it, so nothing erodes there."""
+    padded = np.pad(image, 1, constant_values=np.inf)
+    h, w = image.shape
+
+    def shifted(dy: int, dx: int) -> np.ndarray:
+        return padded[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
+
+    out = image.copy()
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        np.minimum(out, np.maximum(shifted(dy, dx), shifted(-dy, -dx)), out=out)
+    return out
+
+
 class MeshPointSource:
     """Fused clouds of the object from its mesh samples, seen from the depth cameras' eyes (the module docstring);
     ``capture(obj)`` stands in for ``DepthCameraRig.capture``. Samples are cached per asset instance."""
@@ -158,6 +177,7 @@ class MeshPointSource:
         pixel = np.where(valid, row * self.width + col, self.width * self.height)  # the rest: one spare pixel
         zbuffer = np.full(self.width * self.height + 1, np.inf, dtype=np.float32)
         np.minimum.at(zbuffer, pixel, z)
+        zbuffer[:-1] = fill_holes(zbuffer[:-1].reshape(self.height, self.width)).reshape(-1)
         r = np.sqrt(np.einsum("ij,ij->j", cam, cam))
         cos = np.abs(np.einsum("ij,ij->j", normals, points - eye[:, None])) / np.maximum(r, NEAR)
         slope = np.minimum(np.sqrt(np.maximum(1 - cos * cos, 0)) / np.maximum(cos, 1e-6), MAX_SLOPE)
