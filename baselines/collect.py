@@ -36,8 +36,8 @@ from articulated_goal.common.jobs import (
 from articulated_goal.envs.assets.loader import assets_digest
 from articulated_goal.envs.categories import SPLITS, check_training_split
 from articulated_goal.envs.cli import (
-    add_executor_arguments, check_executor_arguments, command_parser, old_spelling, parse_resolution, parse_shard,
-    positive_int)
+    add_executor_arguments, add_point_source_argument, check_executor_arguments, command_parser, old_spelling,
+    parse_resolution, parse_shard, positive_int)
 
 MOVABLE_POINT_PROB = 0.8
 LENGTH_RANGE = (0.05, 0.3)  # m; up to the env's drag limit
@@ -146,6 +146,7 @@ class CollectWorker(Worker):
     seed: int
     steps: int
     asset_root: str | None = None
+    point_source: str = "render"
 
     def setup(self) -> None:
         import gymnasium as gym
@@ -153,7 +154,8 @@ class CollectWorker(Worker):
         import articulated_goal.envs  # noqa: F401
         torch.set_num_threads(1)
         self.env = gym.make("ArticulatedGoal-v0", split=self.split, asset_root=self.asset_root,
-                            num_points=self.num_points, camera_resolution=self.resolution, privileged=True)
+                            num_points=self.num_points, camera_resolution=self.resolution, privileged=True,
+                            point_source=self.point_source)
 
     def __call__(self, index: int) -> tuple[int, dict[str, np.ndarray]]:
         """Collect episode ``index``; returns it with the arrays of its file."""
@@ -163,17 +165,21 @@ class CollectWorker(Worker):
 def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: int = 4, seed: int = 0,
             num_points: int = DEFAULT_NUM_POINTS, resolution: tuple[int, int] = DEFAULT_RESOLUTION,
             shard: tuple[int, int] | None = None, workers: int = 1, asset_root: str | Path | None = None,
-            executor: str = "local", address: str | None = None) -> Path:
+            executor: str = "local", address: str | None = None,
+            point_source: str = "render") -> Path:
     """Collect episodes ``0..episodes-1`` (or one shard of them) into ``out``; skips the files already there.
     ``asset_root`` is the env's (None: the bundled assets); ``executor``, ``address``: where the ``workers`` run
-    (``common.jobs.run_tasks``). A test split is refused (``ValueError``): the interactions train the learned
-    baselines, as ``transporter.train`` refuses test sequences."""
+    (``common.jobs.run_tasks``); ``point_source`` the env's (pinned by the folder's config). A test split is refused
+    (``ValueError``): the interactions train the learned baselines, as ``transporter.train`` refuses test sequences.
+    """
     check_training_split(split, "--split")
     check_executor(executor, address)
     out = Path(out)
     asset_root = None if asset_root is None else str(Path(asset_root).expanduser().resolve())
     config = {"split": split, "steps": steps, "seed": seed, "num_points": num_points, "resolution": list(resolution),
               "version": FORMAT_VERSION}
+    if point_source != "render":  # collections of before, all rendered, keep their config
+        config["point_source"] = point_source
     if asset_root is not None:  # bundled collections of before keep their config
         config.update(asset_root=asset_root, assets=assets_digest(asset_root, [split]))
     guarded = sorted(set(config) - {"asset_root"} | {"assets"})  # the digest, not the path the tree is at
@@ -181,7 +187,7 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
     indices = shard_tasks(range(episodes), shard)
     todo = [i for i in indices if not finished_file(episode_path(out, i), read_episode)]
     print(f"collecting {len(todo)} episodes ({len(indices) - len(todo)} already in {out})")
-    worker = CollectWorker(split, num_points, tuple(resolution), seed, steps, asset_root)
+    worker = CollectWorker(split, num_points, tuple(resolution), seed, steps, asset_root, point_source)
     t0 = time.perf_counter()
     held = 0
     for index, arrays in run_tasks(worker, todo, workers, "ep", executor=executor, address=address):
@@ -207,6 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shard", type=parse_shard, help="collect only episodes i, i+n, ... (i/n), for job arrays")
     p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
     add_executor_arguments(p)
+    add_point_source_argument(p)
     p.add_argument("--asset-root", help="PartNet-Mobility tree for the env, as its asset_root (default: the bundled "
                                         "assets); train only on train-category instances")
     return p
@@ -218,7 +225,7 @@ def main(argv: list[str] | None = None) -> None:
     check_executor_arguments(parser, args)
     try:
         collect(args.out, args.split, args.episodes, args.steps, args.seed, args.num_points, args.camera_resolution,
-                args.shard, args.workers, args.asset_root, args.executor, args.address)
+                args.shard, args.workers, args.asset_root, args.executor, args.address, args.point_source)
     except (ValueError, WorkerDied) as exc:  # a test split, bad categories or asset root, a killed worker
         raise SystemExit(f"collect: {exc}") from None
 

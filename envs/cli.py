@@ -95,3 +95,12 @@ def check_executor_arguments(parser: argparse.ArgumentParser, args: argparse.Nam
         check_executor(args.executor, args.address)
     except ValueError as exc:
         parser.error(str(exc))
+
+
+def add_point_source_argument(p: argparse.ArgumentParser) -> None:
+    """``--point-source``: the env's ``point_source`` (``render``, the default, or ``mesh``; docs/design.md §3.13)."""
+    from articulated_goal.envs.task import POINT_SOURCES  # the env's own list (imports SAPIEN: only where envs run)
+    p.add_argument("--point-source", choices=POINT_SOURCES, default="render",
+                   help="where observation clouds come from: render (the three depth cameras) or mesh (the visual "
+                        "meshes' samples the cameras see, several times cheaper; envs/mesh_points.py) (default: "
+                        "%(default)s)")

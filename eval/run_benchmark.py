@@ -50,10 +50,11 @@ from articulated_goal.common.jobs import (
 from articulated_goal.envs.assets.loader import assets_digest, split_categories
 from articulated_goal.envs.categories import check_categories
 from articulated_goal.envs.cli import (
-    add_executor_arguments, check_executor_arguments, command_parser, count, old_spelling, parse_list,
-    parse_resolution, parse_shard, positive_int)
+    add_executor_arguments, add_point_source_argument, check_executor_arguments, command_parser, count, old_spelling,
+    parse_list, parse_resolution, parse_shard, positive_int)
 from articulated_goal.envs.episodes import EpisodeSpec, benchmark_seed
 from articulated_goal.envs.observability import reset_observable
+from articulated_goal.envs.task import POINT_SOURCES
 from articulated_goal.envs.umpnet_episodes import replay_episodes, shipped_episodes, umpnet_group
 from articulated_goal.eval.keypoint_diagnostics import EpisodeDiagnostics
 from articulated_goal.eval.registry import (
@@ -215,7 +216,8 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
                   shard: tuple[int, int] | None = None, camera_resolution: tuple[int, int] | None = None,
                   asset_root: str | None = None, video: int = 0, record: str | Path | None = None,
                   record_episodes: int | None = None, trust_checkpoint: bool = False,
-                  keypoint_diagnostics: bool = False, executor: str = "local", address: str | None = None) -> list[dict]:
+                  keypoint_diagnostics: bool = False, executor: str = "local", address: str | None = None,
+                  point_source: str = "render") -> list[dict]:
     """Run ``policy`` (a name of ``eval.registry``, built-in or registered) on the benchmark episodes; returns the
     summary rows (per category, then the train/test/all means) that ``OUT/summary.md`` tabulates.
 
@@ -231,8 +233,9 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     and per episode (``eval/keypoint_diagnostics.py``; a policy without a decision to measure raises ``ValueError``
     in its first episode); ``executor="ray"`` runs the episodes on ``workers`` actors of the Ray cluster at
     ``address`` (None: one of this machine alone, started for the run; ``common/ray_executor.py``), with the same
-    records. Bad arguments, and a checkpoint the policy cannot use, raise ``ValueError`` before
-    anything is written; a folder that another run holds or is using, ``SystemExit``.
+    records; ``point_source`` is the env's (``mesh``: clouds from the meshes' samples, recorded in the folder's
+    env settings like ``camera_resolution``). Bad arguments, and a checkpoint the policy cannot use, raise
+    ``ValueError`` before anything is written; a folder that another run holds or is using, ``SystemExit``.
     """
     entry = policy_entry(policy)
     if trust_checkpoint:
@@ -252,12 +255,16 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     if per_cat < 1 or workers < 1:
         raise ValueError(f"episodes_per_category and workers must be positive, got {per_cat} and {workers}")
     check_executor(executor, address)
+    if point_source not in POINT_SOURCES:
+        raise ValueError(f"unknown point_source {point_source!r}; valid: {', '.join(POINT_SOURCES)}")
     if workers > 1 or executor == "ray":
         check_picklable(policy)
     suffix = "-umpnet" if protocol == UMPNET else ""
     out = Path(out or f"results/benchmark/{policy.replace(':', '-')}{suffix}")  # a plugin's MODULE:FACTORY
     record, record_episodes = recording_request(out, video, record, record_episodes)
     env_kwargs = {"camera_resolution": list(camera_resolution)} if camera_resolution else {}
+    if point_source != "render":  # the default stays out of the config: folders of earlier runs resume unchanged
+        env_kwargs["point_source"] = point_source
     entry.check_checkpoint(policy, checkpoint)  # before the folder is touched or an env built: no config left
     replays: dict = {}
     coverage = None  # the umpnet protocol's: recorded in config.json
@@ -388,6 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resolution", dest="camera_resolution", metavar="WxH", type=parse_resolution,
                    help="override the env's camera resolution, WxH")
     old_spelling(p, "--resolution", "--camera-resolution")
+    add_point_source_argument(p)
     p.add_argument("--video", type=count(low=0), default=0, metavar="N",
                    help="record the first N episodes of each category to OUT/videos: short for --record OUT/videos "
                         "--record-episodes N (default: none)")
@@ -441,7 +449,7 @@ def main(argv: list[str] | None = None) -> None:
                       camera_resolution=args.camera_resolution, asset_root=args.asset_root, video=args.video,
                       record=args.record, record_episodes=args.record_episodes, trust_checkpoint=args.trust_checkpoint,
                       keypoint_diagnostics=args.keypoint_diagnostics, executor=args.executor,
-                      address=args.address)
+                      address=args.address, point_source=args.point_source)
     except (ValueError, WorkerDied) as exc:  # one line, no traceback
         raise SystemExit(f"error: {exc}") from None
 

@@ -2,6 +2,8 @@
 see, and are deterministic (docs/design.md §3.13)."""
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -101,3 +103,17 @@ def test_same_seed_same_points(box_env, tmp_path):
 def test_unknown_point_source_is_refused():
     with pytest.raises(ValueError, match="point_source 'lidar'.*render, mesh"):
         gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], point_source="lidar")
+
+
+def test_a_benchmark_folder_pins_its_point_source(tmp_path):
+    from articulated_goal.eval.run_benchmark import run_benchmark
+    out = tmp_path / "oracle"
+    kwargs = dict(split="test_unseen", categories=["Door"], episodes_per_category=1, camera_resolution=(160, 120),
+                  out=out)
+    rows = run_benchmark("oracle", point_source="mesh", **kwargs)
+    assert rows[0]["success_rate"] == 1.0
+    assert json.loads((out / "config.json").read_text())["env_kwargs"]["point_source"] == "mesh"
+    with pytest.raises(SystemExit, match="different configuration"):
+        run_benchmark("oracle", **kwargs)  # the rendered source into the mesh run's folder
+    with pytest.raises(ValueError, match="point_source 'lidar'"):
+        run_benchmark("oracle", point_source="lidar", **{**kwargs, "out": tmp_path / "other"})
