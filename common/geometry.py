@@ -8,6 +8,8 @@ torch half only, so the env and the data tools load without it.
 """
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from functools import cache
 from typing import TYPE_CHECKING
 
@@ -34,6 +36,34 @@ def as_points(x, name: str) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} contains NaN or inf")
     return a
+
+
+class TreeCache:
+    """k-d trees of clouds, kept by content (the ``size`` most recent): a policy queries the same clouds many times —
+    the goal cloud, which never changes within an episode, at every step, and each step's cloud at every mask
+    distance — and a tree of the same points answers every query exactly as a new one would, so decisions do not
+    change. ``size = 0`` builds every tree anew (what the tests compare against)."""
+
+    def __init__(self, size: int = 8) -> None:
+        self.size = size
+        self._trees: OrderedDict = OrderedDict()
+
+    def __call__(self, points):
+        """The ``scipy.spatial.cKDTree`` of ``points`` (n, 3)."""
+        from scipy.spatial import cKDTree
+
+        a = np.ascontiguousarray(points, dtype=np.float64)
+        if self.size == 0:
+            return cKDTree(a)
+        key = (a.shape, hashlib.blake2b(a.tobytes(), digest_size=16).digest())
+        tree = self._trees.pop(key, None)
+        self._trees[key] = tree = cKDTree(a) if tree is None else tree
+        while len(self._trees) > self.size:
+            self._trees.popitem(last=False)
+        return tree
+
+
+kd_tree = TreeCache()  # the process's trees: every numpy caller below and the policies build through it
 
 
 # ------------------------------------------------------------------------------------------------ numpy
@@ -95,8 +125,6 @@ def slide_landing(current: np.ndarray, goal: np.ndarray, cloud: np.ndarray, goal
     (``goal``) shifted back within it of the first cloud (``cloud``). One way alone, a lid shifted onto the seat
     below it would count as landed. ``hidden``: masks of ``current`` and ``goal`` (:func:`hidden_from` the other
     cloud); a hidden point counts only where it lands, since the other cloud's cameras could not have seen it."""
-    from scipy.spatial import cKDTree
-
     shifts = np.arange(1, int(longest / LANDING_STEP) + 1) * LANDING_STEP
     if len(shifts) == 0 or len(current) == 0 or len(goal) == 0:
         return shifts, np.zeros(len(shifts))
@@ -105,7 +133,7 @@ def slide_landing(current: np.ndarray, goal: np.ndarray, cloud: np.ndarray, goal
         hidden = (np.zeros(len(current), bool), np.zeros(len(goal), bool))
 
     def landed(points: np.ndarray, other: np.ndarray, sign: float, unseen: np.ndarray) -> np.ndarray:
-        distance = cKDTree(other).query((points + sign * steps).reshape(-1, 3), distance_upper_bound=LANDING_NEAR)[0]
+        distance = kd_tree(other).query((points + sign * steps).reshape(-1, 3), distance_upper_bound=LANDING_NEAR)[0]
         hits = distance.reshape(len(shifts), -1) < LANDING_NEAR
         return hits.sum(axis=1) / np.maximum((hits | ~unseen).sum(axis=1), 1)
 
@@ -137,11 +165,9 @@ def surface_distance(points: np.ndarray, reference: np.ndarray, k: int = SURFACE
     ``reference`` (m, 3), and to the nearest of them. Two samples of one surface lie apart by the sampling's spacing
     point to point but on one plane: the plane distance sees a button pressed 1 cm where the point distance sees the
     gaps between samples."""
-    from scipy.spatial import cKDTree
-
     points, reference = np.asarray(points, float), np.asarray(reference, float)
     k = min(k, len(reference))
-    nearest, idx = cKDTree(reference).query(points, k=k)
+    nearest, idx = kd_tree(reference).query(points, k=k)
     nearest, idx = nearest.reshape(len(points), k), idx.reshape(len(points), k)
     neighbours = reference[idx]
     centre = neighbours.mean(axis=1)

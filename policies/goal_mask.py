@@ -7,7 +7,7 @@ On clouds: a current point with no goal point within ``DIFF_DISTANCE`` differs.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
+from articulated_goal.common.geometry import kd_tree
 
 DIFF_DISTANCE = 0.02  # m
 OFF_MASK_WEIGHT = 0.05  # weight of points outside the mask: kept as a fallback, not excluded
@@ -15,7 +15,7 @@ OFF_MASK_WEIGHT = 0.05  # weight of points outside the mask: kept as a fallback,
 
 def differs(points: np.ndarray, reference: np.ndarray, distance: float = DIFF_DISTANCE) -> np.ndarray:
     """Boolean per point of ``points`` (n, 3): no point of ``reference`` lies within ``distance``."""
-    return cKDTree(reference).query(points)[0] > distance
+    return kd_tree(reference).query(points)[0] > distance
 
 
 def goal_difference_weight(points: np.ndarray, goal: np.ndarray) -> np.ndarray:

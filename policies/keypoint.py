@@ -18,9 +18,7 @@ in a row the policy gives up (it then returns actions that touch nothing), as th
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
-
-from articulated_goal.common.geometry import kabsch, rotation_angle_axis, rotation_matrix
+from articulated_goal.common.geometry import kabsch, kd_tree, rotation_angle_axis, rotation_matrix
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
 from articulated_goal.policies.base import KeypointDetector
 
@@ -113,5 +111,5 @@ def changed(previous: np.ndarray, current: np.ndarray, point: np.ndarray) -> boo
     local = previous[np.linalg.norm(previous - point, axis=1) < CHANGE_RADIUS]
     if len(local) == 0:
         return True
-    distance, _ = cKDTree(current).query(local)
+    distance, _ = kd_tree(current).query(local)
     return bool(np.mean(distance > CHANGE_DISTANCE) > CHANGE_FRACTION)

@@ -79,7 +79,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from articulated_goal.common.geometry import icp, slide_landing, surface_distance
+from articulated_goal.common.geometry import icp, kd_tree, slide_landing, surface_distance
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.policies.goal_mask import differs
@@ -167,8 +167,8 @@ class Options:
 def goal_gap(cloud: np.ndarray, goal: np.ndarray) -> float:
     """Symmetric mean distance (each point's capped at ``GAP_CAP``) between the current and goal clouds: how far,
     as seen by the cameras, the scene is from the goal."""
-    to_goal = np.minimum(cKDTree(goal).query(cloud)[0], GAP_CAP)
-    to_cloud = np.minimum(cKDTree(cloud).query(goal)[0], GAP_CAP)
+    to_goal = np.minimum(kd_tree(goal).query(cloud)[0], GAP_CAP)
+    to_cloud = np.minimum(kd_tree(cloud).query(goal)[0], GAP_CAP)
     return float((to_goal.mean() + to_cloud.mean()) / 2)
 
 
@@ -294,7 +294,7 @@ def _counterpart(points: np.ndarray, region: np.ndarray, other: np.ndarray, leas
     if region.sum() >= least or len(other) < least:
         return region
     counterpart = np.zeros(len(points), bool)
-    counterpart[cKDTree(points).query(other, k=COUNTERPART_NEIGHBOURS)[1].ravel()] = True
+    counterpart[kd_tree(points).query(other, k=COUNTERPART_NEIGHBOURS)[1].ravel()] = True
     return counterpart
 
 
@@ -345,6 +345,7 @@ class KeypointPlusPolicy:
         self.reliable = False  # whether the last act's differences were reliable
         self.small = False  # a part too small for MIN_REGION_POINTS in the first observation (min_region_points)
         self.last = None
+        kd_tree(obs["goal_pointcloud"])  # the goal side, once per episode: every step's masks query its tree
 
     def act(self, obs: dict) -> np.ndarray:
         cloud = np.asarray(obs["pointcloud"], dtype=np.float64)
