@@ -5,6 +5,12 @@ points per observation; the ratio to PushCube-v1 (pointcloud mode, CPU sim and r
 resolution); with ``--endurance N`` the resident-memory growth over N reset+step cycles in one process. Steps are
 the oracle's actions, so they attach and drag under physics.
 
+``--point-source render,mesh`` times both observation sources in one run (the mesh source's step as a share of the
+rendered one's); ``--decisions`` the median ``act`` time of every policy of the README's table on the mesh source's
+observations (the Transporter policies' goal side cached, and ``keypoint``/``keypoint+`` again with every k-d tree
+built anew); ``--sb3-steps N`` SB3 PPO's training throughput (env steps per second, one env in one process, so per
+core) with each source, at ``--resolution``'s first size.
+
 ``--profile`` prints where a capture's time goes (render, read-back, masking, transform, concatenation, sampling),
 for the suite's shader pack and for SAPIEN's default pack on the same scenes. ``--code DIR ...`` measures other
 checkouts of the project (e.g. a ``git worktree`` of an older commit) with this same script, each round in fresh
@@ -12,6 +18,8 @@ processes interleaved over ``--rounds``, and prints each one's ratio to the firs
 
     articulated-goal-bench-env --resolution 320x240,640x480 --episodes 20 --endurance 500
     articulated-goal-bench-env --profile --no-maniskill
+    articulated-goal-bench-env --resolution 640x480 --point-source render,mesh --decisions --sb3-steps 512 \
+        --no-maniskill
     git worktree add /tmp/old <commit> && articulated-goal-bench-env --code /tmp/old . --rounds 3 --no-maniskill
 """
 from __future__ import annotations
@@ -30,6 +38,10 @@ from articulated_goal.envs.cli import command_parser, old_spelling
 from articulated_goal.eval.checkouts import THIS_CHECKOUT, commit_of, use_code
 
 CAPTURES_PER_EPISODE = 3  # timed captures of each episode's start state
+# The policies of the README's results table, whose decisions --decisions times
+DECISION_POLICIES = ("oracle", "oracle-kp", "keypoint+", "umpnet", "inverse", "where2act", "keypoint-orient",
+                     "keypoint", "sb3", "sb3-state", "random-kp", "random-action", "iss-kp")
+UNCACHED = " (goal side uncached)"  # the row suffix of a policy timed with every k-d tree built anew
 
 
 def _benchmark_envs(resolution: tuple[int, int], seed: int, **kwargs) -> dict:
@@ -56,12 +68,13 @@ def _episode(handles: dict, k: int, seed: int) -> tuple:
     return env, split, env.unwrapped.benchmark_episodes(cat, 1, base_seed=seed + k)[0]
 
 
-def bench_suite(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
+def bench_suite(resolution: tuple[int, int], episodes: int, seed: int, point_source: str = "render") -> dict:
     """Median capture/reset/step time over ``episodes`` episodes cycling through every category."""
     from articulated_goal.policies.oracle import OraclePolicy
 
     captures, resets, steps, full_points = [], [], [], []
-    handles = _benchmark_envs(resolution, seed, privileged=True)
+    handles = _benchmark_envs(resolution, seed, privileged=True,
+                              **({} if point_source == "render" else {"point_source": point_source}))
     for k in tqdm(range(episodes), desc=f"ArticulatedGoal {resolution[0]}x{resolution[1]}", leave=False):
         env, _, spec = _episode(handles, k, seed)
         t = time.perf_counter()
@@ -70,7 +83,7 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
         full_points.append(len(env.unwrapped.surface_points))
         for _ in range(CAPTURES_PER_EPISODE):
             t = time.perf_counter()
-            env.unwrapped.cameras.capture(env.unwrapped.episode.object.link_index_of_entity)
+            env.unwrapped.capture()
             captures.append(time.perf_counter() - t)
         policy = OraclePolicy(env)
         for _ in range(3):
@@ -82,10 +95,76 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
                 break
     for env in handles.values():
         env.close()
-    return {"resolution": f"{resolution[0]}x{resolution[1]}", "capture_median_s": float(np.median(captures)),
+    return {"resolution": f"{resolution[0]}x{resolution[1]}", "point_source": point_source,
+            "capture_median_s": float(np.median(captures)),
             "reset_median_s": float(np.median(resets)), "step_median_s": float(np.median(steps)),
             "fused_points_median": int(np.median(full_points)),
             "points_per_observation": int(obs["pointcloud"].shape[0]), "episodes": episodes, "steps": len(steps)}
+
+
+def bench_decisions(resolution: tuple[int, int], episodes: int, seed: int, policies: tuple[str, ...]) -> dict:
+    """Median seconds of each policy's ``act`` over ``episodes`` episodes (the categories in turn) on the mesh
+    source's observations; ``keypoint`` and ``keypoint+`` also with every k-d tree built anew. A policy that cannot
+    be built here (a missing extra or checkpoint) gets the reason instead."""
+    import gymnasium as gym
+    import torch
+
+    from articulated_goal.common.geometry import kd_tree
+    from articulated_goal.eval.registry import build_policy, policy_entry
+
+    torch.set_num_threads(1)  # as the benchmark's workers
+    runs = [(name, name, kd_tree.size) for name in policies]
+    runs += [(name + UNCACHED, name, 0) for name in ("keypoint", "keypoint+") if name in policies]
+    out: dict[str, float | str] = {}
+    for row, name, tree_cache in tqdm(runs, desc="decisions", leave=False):
+        entry = policy_entry(name)
+        try:
+            handles = _benchmark_envs(resolution, seed, point_source="mesh", **entry.env_kwargs)
+            built = {split: build_policy(entry, env, None, seed) for split, env in handles.items()}
+        except (ImportError, FileNotFoundError, ValueError, RuntimeError) as exc:
+            out[row] = f"not built: {str(exc).splitlines()[0]}"
+            continue
+        size, kd_tree.size, times = kd_tree.size, tree_cache, []
+        try:
+            for k in range(episodes):
+                env, split, spec = _episode(handles, k, seed)
+                obs, info = env.reset(options={"episode": spec})
+                policy = built[split]
+                policy.seed(seed + k)
+                policy.reset(obs, info)
+                done = False
+                while not done:
+                    t = time.perf_counter()
+                    action = policy.act(obs)
+                    times.append(time.perf_counter() - t)
+                    obs, _, terminated, truncated, _ = env.step(action)
+                    done = terminated or truncated
+        finally:
+            kd_tree.size = size
+            for env in handles.values():
+                env.close()
+        out[row] = float(np.median(times))
+    return out
+
+
+def bench_sb3(resolution: tuple[int, int], steps: int, seed: int, point_source: str) -> dict:
+    """SB3 PPO's training throughput on one env (the trainer's settings, ``baselines/sb3_agent/train.py``):
+    env steps per second over ``steps`` steps after a first rollout (not timed)."""
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from articulated_goal.baselines.sb3_agent.agent import make_train_env
+    from articulated_goal.baselines.sb3_agent.train import PPO_KWARGS, build_model
+
+    torch.set_num_threads(1)
+    venv = DummyVecEnv([lambda: make_train_env("pointcloud", resolution=resolution, point_source=point_source)])
+    model = build_model("pointcloud", venv, seed)
+    model.learn(PPO_KWARGS["n_steps"])  # the shaders compile, the first instances are sampled
+    t = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    elapsed = time.perf_counter() - t
+    venv.close()
+    return {"point_source": point_source, "steps": steps, "steps_per_s": steps / elapsed}
 
 
 def profile_capture(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
@@ -179,7 +258,8 @@ def _print_profile(profiles: dict[str, dict]) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from articulated_goal.envs.cli import count, parse_resolution, positive_int
+    from articulated_goal.envs.cli import count, parse_list, parse_resolution, positive_int
+    from articulated_goal.envs.task import POINT_SOURCES
 
     parser = command_parser(__doc__, "articulated-goal-bench-env")
     parser.add_argument("--resolution", dest="resolutions", default="320x240,640x480",
@@ -194,19 +274,37 @@ def main(argv: list[str] | None = None) -> None:
                         help="checkouts of the project to time, the first is the baseline (default: this one)")
     parser.add_argument("--rounds", type=positive_int, default=1,
                         help="interleaved repetitions per checkout (default: %(default)s)")
+    parser.add_argument("--point-source", dest="point_sources", type=parse_list, default=["render"],
+                        help="comma-separated observation sources to time, render and/or mesh (default: render)")
+    parser.add_argument("--decisions", action="store_true",
+                        help="also time every policy's decision (act) on the mesh source's observations")
+    parser.add_argument("--sb3-steps", type=count(low=0), default=0,
+                        help="also time this many SB3 PPO training steps with each --point-source (default: off)")
     parser.add_argument("--no-maniskill", action="store_true", help="skip the PushCube-v1 comparison")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="results/bench_env.json", help="where to write the figures as JSON")
     args = parser.parse_args(argv)
 
     resolutions = [parse_resolution(r) for r in args.resolutions.split(",")]
+    unknown = [s for s in args.point_sources if s not in POINT_SOURCES]
+    if unknown:
+        parser.error(f"--point-source: unknown source {unknown[0]!r}; valid: {', '.join(POINT_SOURCES)}")
     ctx = mp.get_context("spawn")
-    results = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {}}
-    runs = [(r, res, code) for r in range(args.rounds) for res in resolutions for code in args.code]
-    for r, res, code in tqdm(runs, desc="bench_env", unit="run"):
+    results = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {}, "sb3": []}
+    runs = [(r, res, code, source) for r in range(args.rounds) for res in resolutions for code in args.code
+            for source in args.point_sources]
+    for r, res, code, source in tqdm(runs, desc="bench_env", unit="run"):
         with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:  # fresh process per checkout and round
-            row = pool.apply(bench_suite, (res, args.episodes, args.seed))
-        results["suite"].append({**row, "code": code, "commit": commit_of(code), "round": r})
+            extra = () if source == "render" else (source,)  # what older checkouts' bench_suite takes
+            row = pool.apply(bench_suite, (res, args.episodes, args.seed, *extra))
+        results["suite"].append({**row, "point_source": source, "code": code, "commit": commit_of(code), "round": r})
+    if args.decisions:
+        with ctx.Pool(1) as pool:
+            results["decisions"] = pool.apply(bench_decisions, (resolutions[0], args.episodes, args.seed,
+                                                                DECISION_POLICIES))
+    for source in args.point_sources if args.sb3_steps else ():
+        with ctx.Pool(1) as pool:
+            results["sb3"].append(pool.apply(bench_sb3, (resolutions[0], args.sb3_steps, args.seed, source)))
     if not args.no_maniskill:
         for res in resolutions:
             results["push_cube"].append({**bench_push_cube(res, args.episodes, args.seed),
@@ -220,20 +318,24 @@ def main(argv: list[str] | None = None) -> None:
     push = {ms["resolution"]: ms for ms in results["push_cube"]}
     print(f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions), "
           f"medians over {args.rounds} round(s), load {os.getloadavg()[0]:.1f}")
-    print("| code | resolution | capture (s) | reset (s) | step (s) | fused points | obs points | capture / first "
-          "code | step / first code | step / PushCube |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for code in args.code:
+    print("| code | resolution | source | capture (s) | reset (s) | step (s) | steps/s per core | fused points | "
+          "obs points | capture / first | step / first | step / PushCube |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    first = (args.code[0], args.point_sources[0])  # the baseline: the first checkout with the first source
+    for code, source in [(c, src) for c in args.code for src in args.point_sources]:
         for res in resolutions:
             name = f"{res[0]}x{res[1]}"
-            rows = [row for row in results["suite"] if (row["code"], row["resolution"]) == (code, name)]
-            base = [row for row in results["suite"] if (row["code"], row["resolution"]) == (args.code[0], name)]
+            rows = [row for row in results["suite"] if (row["code"], row["resolution"], row["point_source"]) ==
+                    (code, name, source)]
+            base = [row for row in results["suite"] if (row["code"], row["resolution"], row["point_source"]) ==
+                    (*first, name)]
             med = {key: float(np.median([row[key] for row in rows]))
                    for key in ("capture_median_s", "reset_median_s", "step_median_s")}
             base_med = {key: float(np.median([row[key] for row in base])) for key in med}
             ms = push.get(name)
-            print(f"| {rows[0]['commit']} | {name} | {med['capture_median_s']:.4f} | {med['reset_median_s']:.3f} | "
-                  f"{med['step_median_s']:.4f} | {rows[0]['fused_points_median']} | "
+            print(f"| {rows[0]['commit']} | {name} | {source} | {med['capture_median_s']:.4f} | "
+                  f"{med['reset_median_s']:.3f} | {med['step_median_s']:.4f} | {1 / med['step_median_s']:.0f} | "
+                  f"{rows[0]['fused_points_median']} | "
                   f"{rows[0]['points_per_observation']} | "
                   f"{med['capture_median_s'] / base_med['capture_median_s']:.3f} | "
                   f"{med['step_median_s'] / base_med['step_median_s']:.3f} | "
@@ -241,6 +343,11 @@ def main(argv: list[str] | None = None) -> None:
     for ms in results["push_cube"]:
         print(f"PushCube-v1 {ms['resolution']} (1 camera): reset {ms['reset_median_s']:.3f} s, "
               f"step {ms['step_median_s']:.3f} s")
+    for name, t in results.get("decisions", {}).items():
+        print(f"decision {name}: " + (f"{t * 1e3:.1f} ms" if isinstance(t, float) else t))
+    for row in results["sb3"]:
+        print(f"SB3 PPO training, {row['point_source']}: {row['steps_per_s']:.0f} env steps/s on one core "
+              f"({row['steps']} steps)")
     _print_profile(results["profile"])
     if "endurance" in results:
         e = results["endurance"]

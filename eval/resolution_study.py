@@ -59,9 +59,12 @@ def agrees(row: dict, reference: dict) -> bool:
                for g in GROUPS for key, _ in SUCCESS_RULES)
 
 
-def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], policies: list[str]) -> str:
+def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], policies: list[str],
+                setting: str = "resolution") -> str:
+    """Per policy and setting (``resolutions``, or another ``setting`` such as the point source: the reference
+    first), the success rates with their intervals, the wall time, and the verdicts against the reference."""
     ref = resolutions[0]
-    lines = ["| policy | resolution | strict train | strict test | paper rule train | paper rule test | "
+    lines = [f"| policy | {setting} | strict train | strict test | paper rule train | paper rule test | "
              f"s / episode | inside {ref}'s intervals | paired p (min) |", "|---|---|---|---|---|---|---|---|---|"]
     for policy in policies:
         for res in resolutions:

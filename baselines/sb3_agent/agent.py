@@ -67,9 +67,11 @@ def policy_spec(obs_mode: str) -> tuple[str, dict]:
     return ("MultiInputPolicy" if obs_mode == "pointcloud" else "MlpPolicy"), kwargs
 
 
-def make_train_env(obs_mode: str, split: str = "train", resolution: tuple[int, int] = TRAIN_RESOLUTION) -> gym.Env:
+def make_train_env(obs_mode: str, split: str = "train", resolution: tuple[int, int] = TRAIN_RESOLUTION,
+                   point_source: str = "render") -> gym.Env:
     import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
-    env = gym.make("ArticulatedGoal-v0", split=split, camera_resolution=resolution, **env_kwargs(obs_mode))
+    env = gym.make("ArticulatedGoal-v0", split=split, camera_resolution=resolution, point_source=point_source,
+                   **env_kwargs(obs_mode))
     return NormalizedSuctionActions(env)
 
 
