@@ -138,6 +138,7 @@ class MeshPointSource:
                        np.stack([m[:3, 0], -m[:3, 1], -m[:3, 2]]).astype(np.float32))
                       for eye, m in ((eye, look_at_pose(eye).to_transformation_matrix()) for eye in eyes)]
         self._samples: dict[tuple, MeshSamples] = {}
+        self._static_cache: tuple | None = None  # (object and root pose, _StaticSamples) of the latest capture
 
     def samples(self, obj: LoadedObject) -> MeshSamples:
         """The object's samples (computed on its instance's first use)."""
@@ -146,40 +147,87 @@ class MeshPointSource:
             self._samples[key] = sample_surface(obj)
         return self._samples[key]
 
-    def world_samples(self, obj: LoadedObject) -> tuple[np.ndarray, np.ndarray, MeshSamples]:
-        """Every sample's world position and unit normal, as (3, S) rows, under the links' current poses."""
+    def world_samples(self, obj: LoadedObject, links: list[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The world positions and unit normals, as (3, S') rows, of the samples of ``links`` (None: all) under
+        the links' current poses, in sample order."""
         s = self.samples(obj)
-        points, normals = np.empty_like(s.points), np.empty_like(s.normals)
-        for link, part in zip(obj.links, s.slices):
-            pose = link.entity_pose.to_transformation_matrix().astype(np.float32)
-            points[:, part] = linear(pose[:3, :3], s.points[:, part], pose[:3, 3])
-            normals[:, part] = linear(pose[:3, :3], s.normals[:, part])
-        return points, normals, s
+        chosen = range(len(obj.links)) if links is None else links
+        points = [np.zeros((3, 0), np.float32)]
+        normals = [np.zeros((3, 0), np.float32)]
+        for i in chosen:
+            pose = obj.links[i].entity_pose.to_transformation_matrix().astype(np.float32)
+            points.append(linear(pose[:3, :3], s.points[:, s.slices[i]], pose[:3, 3]))
+            normals.append(linear(pose[:3, :3], s.normals[:, s.slices[i]]))
+        return np.concatenate(points, axis=1), np.concatenate(normals, axis=1)
 
     def capture(self, obj: LoadedObject) -> FusedCloud:
-        """The samples the cameras see now, thinned to the rendered density, ground-cropped."""
-        points, normals, s = self.world_samples(obj)
+        """The samples the cameras see now, thinned to the rendered density, ground-cropped. The static links'
+        samples (no moving joint above them) are projected once per object pose and kept (``_static``)."""
+        s = self.samples(obj)
+        static = self._static(obj)
+        moving_links = [i for i, part in enumerate(obj.part_of_link) if part >= 0]
+        points, normals = self.world_samples(obj, moving_links)
+        weight_static = np.zeros(static.points.shape[1], dtype=np.float32)
         weight = np.zeros(points.shape[1], dtype=np.float32)
-        for eye, axes in self.views:
-            weight += self._seen(points, normals, eye, axes)
-        keep = np.flatnonzero((s.draw * DENSITY_WEIGHT < weight) & above_ground(points.T))
-        return FusedCloud(np.ascontiguousarray(points[:, keep].T), s.link[keep].astype(np.int32))
+        for (eye, axes), (pixel_s, test_s, w_s, zbuffer_s) in zip(self.views, static.views):
+            pixel, z, test, w = self._project(points, normals, eye, axes)
+            zbuffer = zbuffer_s.copy()
+            np.minimum.at(zbuffer, pixel, z)
+            zbuffer[:-1] = fill_holes(zbuffer[:-1].reshape(self.height, self.width)).reshape(-1)
+            weight_static += np.where(test_s <= zbuffer[pixel_s], w_s, 0)
+            weight += np.where(test <= zbuffer[pixel], w, 0)
+        points = np.concatenate([static.points, points], axis=1)
+        order = np.concatenate([static.index, np.concatenate([np.arange(s.slices[i].start, s.slices[i].stop)
+                                                              for i in moving_links] or [np.zeros(0, int)])])
+        weight = np.concatenate([weight_static, weight])
+        keep = np.flatnonzero((s.draw[order] * DENSITY_WEIGHT < weight) & above_ground(points.T))
+        keep = keep[np.argsort(order[keep], kind="stable")]  # in sample order, whichever links moved
+        return FusedCloud(np.ascontiguousarray(points[:, keep].T), s.link[order[keep]].astype(np.int32))
 
-    def _seen(self, points: np.ndarray, normals: np.ndarray, eye: np.ndarray, axes: np.ndarray) -> np.ndarray:
-        """Each sample's density weight in one camera (0 where the camera does not see it), from world ``points``
-        and ``normals`` (3, S) and the camera's ``eye`` and ``axes`` (rows: view axis, right, down)."""
+    def _static(self, obj: LoadedObject) -> "_StaticSamples":
+        """The static links' samples in the world and, per camera, their pixels, depth tests, density weights and
+        z-buffer, for the object's current root pose (recomputed when it changes: a new episode)."""
+        s = self.samples(obj)
+        links = [i for i, part in enumerate(obj.part_of_link) if part < 0]
+        key = (id(s), obj.articulation.get_root_pose().to_transformation_matrix().tobytes())
+        if self._static_cache is None or self._static_cache[0] != key:
+            points, normals = self.world_samples(obj, links)
+            views = []
+            for eye, axes in self.views:
+                pixel, z, test, w = self._project(points, normals, eye, axes)
+                zbuffer = np.full(self.width * self.height + 1, np.inf, dtype=np.float32)
+                np.minimum.at(zbuffer, pixel, z)
+                views.append((pixel, test, w, zbuffer))
+            index = np.concatenate([np.arange(s.slices[i].start, s.slices[i].stop) for i in links] or
+                                   [np.zeros(0, int)])
+            self._static_cache = (key, _StaticSamples(points, index, views))
+        return self._static_cache[1]
+
+    def _project(self, points: np.ndarray, normals: np.ndarray, eye: np.ndarray,
+                 axes: np.ndarray) -> tuple[np.ndarray, ...]:
+        """One camera's view of world ``points`` and ``normals`` (3, S), from its ``eye`` and ``axes`` (rows: view
+        axis, right, down): each sample's z-buffer pixel (a spare one past the image where the camera cannot see
+        it), depth, depth less its tolerance (it is seen where that is not behind its pixel's depth), and density
+        weight cosθ·r/z³ (0 out of view)."""
         cam = linear(axes, points, -(axes @ eye))
         z = cam[0]
         inverse = 1 / np.maximum(z, NEAR)
         col = np.floor(cam[1] * inverse * self.focal + self.width / 2).astype(np.intp)
         row = np.floor(cam[2] * inverse * self.focal + self.height / 2).astype(np.intp)
         valid = (z > NEAR) & (col >= 0) & (col < self.width) & (row >= 0) & (row < self.height)
-        pixel = np.where(valid, row * self.width + col, self.width * self.height)  # the rest: one spare pixel
-        zbuffer = np.full(self.width * self.height + 1, np.inf, dtype=np.float32)
-        np.minimum.at(zbuffer, pixel, z)
-        zbuffer[:-1] = fill_holes(zbuffer[:-1].reshape(self.height, self.width)).reshape(-1)
+        pixel = np.where(valid, row * self.width + col, self.width * self.height)
         r = np.sqrt(np.einsum("ij,ij->j", cam, cam))
         cos = np.abs(np.einsum("ij,ij->j", normals, points - eye[:, None])) / np.maximum(r, NEAR)
         slope = np.minimum(np.sqrt(np.maximum(1 - cos * cos, 0)) / np.maximum(cos, 1e-6), MAX_SLOPE)
-        seen = valid & (z <= zbuffer[pixel] + DEPTH_TOLERANCE + z / self.focal * slope)
-        return np.where(seen, cos * r * inverse**3, 0)
+        test = z - (DEPTH_TOLERANCE + z / self.focal * slope)
+        return pixel, z, test, np.where(valid, cos * r * inverse**3, 0).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class _StaticSamples:
+    """The static links' samples under one root pose: world ``points`` (3, S'), their ``index`` among the object's
+    samples, and per camera (pixel, depth test, density weight, z-buffer of these samples alone)."""
+
+    points: np.ndarray
+    index: np.ndarray
+    views: list

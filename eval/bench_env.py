@@ -328,7 +328,7 @@ def main(argv: list[str] | None = None) -> None:
             rows = [row for row in results["suite"] if (row["code"], row["resolution"], row["point_source"]) ==
                     (code, name, source)]
             base = [row for row in results["suite"] if (row["code"], row["resolution"], row["point_source"]) ==
-                    (*first, name)]
+                    (first[0], name, first[1])]
             med = {key: float(np.median([row[key] for row in rows]))
                    for key in ("capture_median_s", "reset_median_s", "step_median_s")}
             base_med = {key: float(np.median([row[key] for row in base])) for key in med}
