@@ -33,21 +33,22 @@ from articulated_goal.baselines.sb3_agent.agent import (ALGORITHM, TRAIN_RESOLUT
 from articulated_goal.baselines.sb3_agent.learning_curve import plot, read_monitor
 from articulated_goal.common.checkpoint import git_commit
 from articulated_goal.common.jobs import prepare_folder
-from articulated_goal.envs.cli import STEPS, command_parser, old_spelling, positive_int
+from articulated_goal.envs.cli import STEPS, add_point_source_argument, command_parser, old_spelling, positive_int
 
 # PPO settings for short (4-16 step) episodes on a CPU: small rollouts, a few epochs, a moderate initial std.
 PPO_KWARGS = dict(n_steps=128, batch_size=64, n_epochs=5, learning_rate=3e-4, gamma=0.95, gae_lambda=0.95,
                   clip_range=0.2, ent_coef=0.0)
 
 
-def _env_factory(obs_mode: str, resolution: tuple[int, int]):
+def _env_factory(obs_mode: str, resolution: tuple[int, int], point_source: str = "render"):
     def make():
-        return make_train_env(obs_mode, resolution=resolution)
+        return make_train_env(obs_mode, resolution=resolution, point_source=point_source)
     return make
 
 
-def make_vec_env(obs_mode: str, n: int, seed: int, monitor: Path | None, resolution=TRAIN_RESOLUTION):
-    factories = [_env_factory(obs_mode, resolution) for _ in range(n)]
+def make_vec_env(obs_mode: str, n: int, seed: int, monitor: Path | None, resolution=TRAIN_RESOLUTION,
+                 point_source: str = "render"):
+    factories = [_env_factory(obs_mode, resolution, point_source) for _ in range(n)]
     venv = SubprocVecEnv(factories, start_method="forkserver") if n > 1 else DummyVecEnv(factories)
     venv.seed(seed)
     return VecMonitor(venv, str(monitor) if monitor else None, info_keywords=("success",))
@@ -70,19 +71,23 @@ def latest_checkpoint(folder: Path) -> Path | None:
 
 
 def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_000, envs: int = 2, seed: int = 0,
-          save_every: int = 1024, resume: bool = False, resolution: tuple[int, int] = TRAIN_RESOLUTION) -> Path:
+          save_every: int = 1024, resume: bool = False, resolution: tuple[int, int] = TRAIN_RESOLUTION,
+          point_source: str = "render") -> Path:
     out = Path(out)
     checkpoints = out / "checkpoints"
     latest = latest_checkpoint(checkpoints)
     if latest is not None and not resume:
         raise SystemExit(f"{out} already holds a run; pass --resume to continue it or use another --out")
-    meta = {"algorithm": ALGORITHM, "obs_mode": obs_mode, "env_kwargs": env_kwargs(obs_mode), "split": "train",
+    settings = env_kwargs(obs_mode)
+    if point_source != "render":  # runs of before, all rendered, resume unchanged
+        settings["point_source"] = point_source
+    meta = {"algorithm": ALGORITHM, "obs_mode": obs_mode, "env_kwargs": settings, "split": "train",
             "train_resolution": list(resolution), "envs": envs, "seed": seed, "commit": git_commit(),
             "ppo": PPO_KWARGS, "timesteps_target": timesteps}
     prepare_folder(out, meta, keys=("algorithm", "obs_mode", "env_kwargs", "seed"))  # a resume must agree
     torch.set_num_threads(1)
     segment = len(list(out.glob("monitor-*.monitor.csv")))
-    venv = make_vec_env(obs_mode, envs, seed + segment, out / f"monitor-{segment:02d}", resolution)
+    venv = make_vec_env(obs_mode, envs, seed + segment, out / f"monitor-{segment:02d}", resolution, point_source)
     tensorboard = out / "tb" if importlib.util.find_spec("tensorboard") else None
     if latest is not None:
         model = PPO.load(latest, env=venv, device="cpu", tensorboard_log=tensorboard)
@@ -117,8 +122,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--save-every", type=STEPS, default=1024, help="steps between checkpoints in OUT/checkpoints")
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument("--resume", action="store_true", help="continue the newest checkpoint of OUT/checkpoints")
+    add_point_source_argument(p)
     args = p.parse_args(argv)
-    train(args.out, args.obs_mode, args.timesteps, args.envs, args.seed, args.save_every, args.resume)
+    train(args.out, args.obs_mode, args.timesteps, args.envs, args.seed, args.save_every, args.resume,
+          point_source=args.point_source)
 
 
 if __name__ == "__main__":
