@@ -161,12 +161,10 @@ class MeshPointSource:
         return np.concatenate(points, axis=1), np.concatenate(normals, axis=1)
 
     def capture(self, obj: LoadedObject) -> FusedCloud:
-        """The samples the cameras see now, thinned to the rendered density, ground-cropped. The static links'
-        samples (no moving joint above them) are projected once per object pose and kept (``_static``)."""
-        s = self.samples(obj)
+        """The samples the cameras see now, thinned to the rendered density, ground-cropped: the static links'
+        (no moving joint above them: projected once per object pose, ``_static``), then the moving links'."""
         static = self._static(obj)
-        moving_links = [i for i, part in enumerate(obj.part_of_link) if part >= 0]
-        points, normals = self.world_samples(obj, moving_links)
+        points, normals = self.world_samples(obj, static.moving_links)
         weight_static = np.zeros(static.points.shape[1], dtype=np.float32)
         weight = np.zeros(points.shape[1], dtype=np.float32)
         for (eye, axes), (pixel_s, test_s, w_s, zbuffer_s) in zip(self.views, static.views):
@@ -176,31 +174,34 @@ class MeshPointSource:
             zbuffer[:-1] = fill_holes(zbuffer[:-1].reshape(self.height, self.width)).reshape(-1)
             weight_static += np.where(test_s <= zbuffer[pixel_s], w_s, 0)
             weight += np.where(test <= zbuffer[pixel], w, 0)
-        points = np.concatenate([static.points, points], axis=1)
-        order = np.concatenate([static.index, np.concatenate([np.arange(s.slices[i].start, s.slices[i].stop)
-                                                              for i in moving_links] or [np.zeros(0, int)])])
-        weight = np.concatenate([weight_static, weight])
-        keep = np.flatnonzero((s.draw[order] * DENSITY_WEIGHT < weight) & above_ground(points.T))
-        keep = keep[np.argsort(order[keep], kind="stable")]  # in sample order, whichever links moved
-        return FusedCloud(np.ascontiguousarray(points[:, keep].T), s.link[order[keep]].astype(np.int32))
+        keep_s = np.flatnonzero(static.draw * DENSITY_WEIGHT < weight_static)  # above the ground: kept in _static
+        keep = np.flatnonzero((static.moving_draw * DENSITY_WEIGHT < weight) & above_ground(points.T))
+        return FusedCloud(np.concatenate([static.points[:, keep_s], points[:, keep]], axis=1).T.copy(),
+                          np.concatenate([static.link[keep_s], static.moving_link[keep]]))
 
     def _static(self, obj: LoadedObject) -> "_StaticSamples":
         """The static links' samples in the world and, per camera, their pixels, depth tests, density weights and
         z-buffer, for the object's current root pose (recomputed when it changes: a new episode)."""
         s = self.samples(obj)
-        links = [i for i, part in enumerate(obj.part_of_link) if part < 0]
         key = (id(s), obj.articulation.get_root_pose().to_transformation_matrix().tobytes())
         if self._static_cache is None or self._static_cache[0] != key:
+            links = [i for i, part in enumerate(obj.part_of_link) if part < 0]
+            moving = [i for i, part in enumerate(obj.part_of_link) if part >= 0]
             points, normals = self.world_samples(obj, links)
             views = []
             for eye, axes in self.views:
                 pixel, z, test, w = self._project(points, normals, eye, axes)
                 zbuffer = np.full(self.width * self.height + 1, np.inf, dtype=np.float32)
                 np.minimum.at(zbuffer, pixel, z)
-                views.append((pixel, test, w, zbuffer))
-            index = np.concatenate([np.arange(s.slices[i].start, s.slices[i].stop) for i in links] or
-                                   [np.zeros(0, int)])
-            self._static_cache = (key, _StaticSamples(points, index, views))
+                views.append((pixel, test, np.where(above_ground(points.T), w, 0), zbuffer))
+
+            def index(of: list[int]) -> np.ndarray:
+                return np.concatenate([np.arange(s.slices[i].start, s.slices[i].stop) for i in of] or
+                                      [np.zeros(0, np.intp)])
+
+            static, movers = index(links), index(moving)
+            self._static_cache = (key, _StaticSamples(points, s.link[static].astype(np.int32), s.draw[static], views,
+                                                      moving, s.link[movers].astype(np.int32), s.draw[movers]))
         return self._static_cache[1]
 
     def _project(self, points: np.ndarray, normals: np.ndarray, eye: np.ndarray,
@@ -225,9 +226,14 @@ class MeshPointSource:
 
 @dataclass(frozen=True)
 class _StaticSamples:
-    """The static links' samples under one root pose: world ``points`` (3, S'), their ``index`` among the object's
-    samples, and per camera (pixel, depth test, density weight, z-buffer of these samples alone)."""
+    """The static links' samples under one root pose: world ``points`` (3, S'), their ``link`` and ``draw``, and per
+    camera (pixel, depth test, density weight, z-buffer of these samples alone); and the moving links, with their
+    samples' ``moving_link`` and ``moving_draw`` in the order ``world_samples`` gives them."""
 
     points: np.ndarray
-    index: np.ndarray
+    link: np.ndarray
+    draw: np.ndarray
     views: list
+    moving_links: list
+    moving_link: np.ndarray
+    moving_draw: np.ndarray
