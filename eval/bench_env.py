@@ -6,7 +6,7 @@ resolution); with ``--endurance N`` the resident-memory growth over N reset+step
 the oracle's actions, so they attach and drag under physics.
 
 ``--point-source render,mesh`` times both observation sources in one run (the mesh source's step as a share of the
-rendered one's); ``--decisions`` the median ``act`` time of every policy of the README's table on the mesh source's
+rendered one's); ``--decisions`` the median ``act`` CPU time of every policy of the README's table on the mesh source's
 observations (the Transporter policies' goal side cached, and ``keypoint``/``keypoint+`` again with every k-d tree
 built anew); ``--sb3-steps N`` SB3 PPO's training throughput (env steps per second, one env in one process, so per
 core) with each source, at ``--resolution``'s first size.
@@ -103,47 +103,50 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int, point_sou
 
 
 def bench_decisions(resolution: tuple[int, int], episodes: int, seed: int, policies: tuple[str, ...]) -> dict:
-    """Median seconds of each policy's ``act`` over ``episodes`` episodes (the categories in turn) on the mesh
-    source's observations; ``keypoint`` and ``keypoint+`` also with every k-d tree built anew. A policy that cannot
-    be built here (a missing extra or checkpoint) gets the reason instead."""
-    import gymnasium as gym
+    """Median CPU seconds of each policy's ``act`` (this process's time, which other processes on a busy machine
+    inflate less than the wall clock's) over ``episodes`` episodes (the categories in turn) on the mesh source's
+    observations; ``keypoint`` and ``keypoint+`` also with every k-d tree built anew, each episode run both
+    ways in turn so that both see the same load. A policy that cannot be built here (a missing extra or checkpoint)
+    gets the reason instead."""
     import torch
 
     from articulated_goal.common.geometry import kd_tree
     from articulated_goal.eval.registry import build_policy, policy_entry
 
     torch.set_num_threads(1)  # as the benchmark's workers
-    runs = [(name, name, kd_tree.size) for name in policies]
-    runs += [(name + UNCACHED, name, 0) for name in ("keypoint", "keypoint+") if name in policies]
     out: dict[str, float | str] = {}
-    for row, name, tree_cache in tqdm(runs, desc="decisions", leave=False):
+    for name in tqdm(policies, desc="decisions", leave=False):
         entry = policy_entry(name)
         try:
             handles = _benchmark_envs(resolution, seed, point_source="mesh", **entry.env_kwargs)
             built = {split: build_policy(entry, env, None, seed) for split, env in handles.items()}
         except (ImportError, FileNotFoundError, ValueError, RuntimeError) as exc:
-            out[row] = f"not built: {str(exc).splitlines()[0]}"
+            out[name] = f"not built: {str(exc).splitlines()[0]}"
             continue
-        size, kd_tree.size, times = kd_tree.size, tree_cache, []
+        ways = {name: kd_tree.size, **({name + UNCACHED: 0} if name in ("keypoint", "keypoint+") else {})}
+        times: dict[str, list[float]] = {row: [] for row in ways}
+        size = kd_tree.size
         try:
             for k in range(episodes):
                 env, split, spec = _episode(handles, k, seed)
-                obs, info = env.reset(options={"episode": spec})
-                policy = built[split]
-                policy.seed(seed + k)
-                policy.reset(obs, info)
-                done = False
-                while not done:
-                    t = time.perf_counter()
-                    action = policy.act(obs)
-                    times.append(time.perf_counter() - t)
-                    obs, _, terminated, truncated, _ = env.step(action)
-                    done = terminated or truncated
+                for row, tree_cache in ways.items():
+                    kd_tree.size = tree_cache
+                    obs, info = env.reset(options={"episode": spec})
+                    policy = built[split]
+                    policy.seed(seed + k)
+                    policy.reset(obs, info)
+                    done = False
+                    while not done:
+                        t = time.process_time()
+                        action = policy.act(obs)
+                        times[row].append(time.process_time() - t)
+                        obs, _, terminated, truncated, _ = env.step(action)
+                        done = terminated or truncated
         finally:
             kd_tree.size = size
             for env in handles.values():
                 env.close()
-        out[row] = float(np.median(times))
+        out.update({row: float(np.median(t)) for row, t in times.items()})
     return out
 
 
@@ -344,7 +347,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"PushCube-v1 {ms['resolution']} (1 camera): reset {ms['reset_median_s']:.3f} s, "
               f"step {ms['step_median_s']:.3f} s")
     for name, t in results.get("decisions", {}).items():
-        print(f"decision {name}: " + (f"{t * 1e3:.1f} ms" if isinstance(t, float) else t))
+        print(f"decision {name}: " + (f"{t * 1e3:.1f} ms CPU" if isinstance(t, float) else t))
     for row in results["sb3"]:
         print(f"SB3 PPO training, {row['point_source']}: {row['steps_per_s']:.0f} env steps/s on one core "
               f"({row['steps']} steps)")
