@@ -24,6 +24,8 @@ cached; each observation moves the samples by the link poses and keeps those tha
 - **Post-processing**: the kept samples make a ``FusedCloud`` (world frame, link index per point) with the ground
   crop of the rendered one (``envs.cameras.above_ground``), so the task samples N points, labels parts and attaches
   the gripper exactly as it does for a rendered cloud.
+- **Cost**: the static links' samples (no moving joint above them: about 70% of an object's surface) are projected
+  once per object pose, with their z-buffer; each observation projects the moving links' samples into a copy of it.
 """
 from __future__ import annotations
 
