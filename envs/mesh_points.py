@@ -30,6 +30,7 @@ cached; each observation moves the samples by the link poses and keeps those tha
 from __future__ import annotations
 
 import zlib
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,7 @@ from articulated_goal.envs.scene import LoadedObject
 
 SAMPLE_DENSITY = 30_000.0  # mesh samples per m² of visual surface (3 per cm²: module docstring)
 MAX_SAMPLES = 400_000  # per object: bounds the per-observation cost of an object with a huge surface
+CACHED_INSTANCES = 16  # instances whose samples a source keeps (32 bytes a sample: 0.5-13 MB each), the latest used
 ZBUFFER_RESOLUTION = (320, 240)  # pixels of each camera's z-buffer (the cameras' 4:3 field of view)
 DEPTH_TOLERANCE = 0.005  # m: a sample this far behind the nearest one of its pixel is still seen
 MAX_SLOPE = 2.0  # tan of the steepest surface angle whose depth spread across a pixel is tolerated (63°)
@@ -139,15 +141,17 @@ class MeshPointSource:
         self.views = [(np.asarray(eye, np.float32),
                        np.stack([m[:3, 0], -m[:3, 1], -m[:3, 2]]).astype(np.float32))
                       for eye, m in ((eye, look_at_pose(eye).to_transformation_matrix()) for eye in eyes)]
-        self._samples: dict[tuple, MeshSamples] = {}
+        self._samples: OrderedDict[tuple, MeshSamples] = OrderedDict()
         self._static_cache: tuple | None = None  # (object and root pose, _StaticSamples) of the latest capture
 
     def samples(self, obj: LoadedObject) -> MeshSamples:
-        """The object's samples (computed on its instance's first use)."""
-        key = (obj.instance.category, obj.instance.instance, str(obj.instance.folder), obj.instance.scale)
-        if key not in self._samples:
-            self._samples[key] = sample_surface(obj)
-        return self._samples[key]
+        """The object's samples (computed on its instance's first use, kept for the ``CACHED_INSTANCES`` latest)."""
+        key = _instance_key(obj)
+        samples = self._samples.pop(key, None)
+        self._samples[key] = samples = sample_surface(obj) if samples is None else samples
+        while len(self._samples) > CACHED_INSTANCES:
+            self._samples.popitem(last=False)
+        return samples
 
     def world_samples(self, obj: LoadedObject, links: list[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The world positions and unit normals, as (3, S') rows, of the samples of ``links`` (None: all) under
@@ -185,7 +189,7 @@ class MeshPointSource:
         """The static links' samples in the world and, per camera, their pixels, depth tests, density weights and
         z-buffer, for the object's current root pose (recomputed when it changes: a new episode)."""
         s = self.samples(obj)
-        key = (id(s), obj.articulation.get_root_pose().to_transformation_matrix().tobytes())
+        key = (_instance_key(obj), obj.articulation.get_root_pose().to_transformation_matrix().tobytes())
         if self._static_cache is None or self._static_cache[0] != key:
             links = [i for i, part in enumerate(obj.part_of_link) if part < 0]
             moving = [i for i, part in enumerate(obj.part_of_link) if part >= 0]
@@ -224,6 +228,10 @@ class MeshPointSource:
         slope = np.minimum(np.sqrt(np.maximum(1 - cos * cos, 0)) / np.maximum(cos, 1e-6), MAX_SLOPE)
         test = z - (DEPTH_TOLERANCE + z / self.focal * slope)
         return pixel, z, test, np.where(valid, cos * r * inverse**3, 0).astype(np.float32)
+
+
+def _instance_key(obj: LoadedObject) -> tuple:
+    return obj.instance.category, obj.instance.instance, str(obj.instance.folder), obj.instance.scale
 
 
 @dataclass(frozen=True)
