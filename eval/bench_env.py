@@ -322,7 +322,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions), "
           f"medians over {args.rounds} round(s), load {os.getloadavg()[0]:.1f}")
     print("| code | resolution | source | capture (s) | reset (s) | step (s) | steps/s per core | fused points | "
-          "obs points | capture / first | step / first | step / PushCube |")
+          "obs points | capture / first code | step / first code | step / PushCube |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     first = (args.code[0], args.point_sources[0])  # the baseline: the first checkout with the first source
     for code, source in [(c, src) for c in args.code for src in args.point_sources]:
