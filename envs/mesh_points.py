@@ -14,7 +14,7 @@ cached; each observation moves the samples by the link poses and keeps those tha
   4.4 samples; without the filling a hidden surface showed through about 1% of such pixels, and a surface within
   one pixel behind a nearer one's silhouette is hidden. Against the rendered 640×480 clouds of the same states
   (the 19 paper categories' first benchmark start states) 99.2% of the rendered points lie within 1 cm of a mesh
-  point and 98.0% the other way (92.5% at worst, a Table: surfaces within a pixel of an edge); 160×120 at 2 per cm²
+  point and 98.0% the other way (92.5% at worst, a Table); 160×120 at 2 per cm²
   cost half as much but let thin panels seen edge-on show their back faces (a Laptop: a third of its points off
   the render).
 - **Density**: a rendered camera sees a surface element dA in dA·cosθ·f²·r/z³ pixels (θ to the surface normal,
