@@ -11,12 +11,12 @@ cached; each observation moves the samples by the link poses and keeps those tha
   no sample of a surface fell in, between two nearer pixels, takes their depth (``fill_holes``), and a sample is seen
   when it lies within ``DEPTH_TOLERANCE`` plus its surface's depth spread across one pixel (its footprint times the
   slope, the slope capped at ``MAX_SLOPE``) of its pixel's depth. At 3 samples per cm² a face-on pixel holds about
-  4.4 samples; without the filling a hidden surface showed through about 1% of such pixels, and a surface within
-  one pixel behind a nearer one's silhouette is hidden. Against the rendered 640×480 clouds of the same states
-  (the 19 paper categories' first benchmark start states) 99.2% of the rendered points lie within 1 cm of a mesh
-  point and 98.0% the other way (92.5% at worst, a Table); 160×120 at 2 per cm²
-  cost half as much but let thin panels seen edge-on show their back faces (a Laptop: a third of its points off
-  the render).
+  4.4 samples, and some pixels none: without the filling, a block inside a closed cabinet showed 7 points through
+  such holes (``tests/test_mesh_points.py``). A surface within one pixel behind a nearer one's silhouette is hidden.
+  Against the rendered 640×480 clouds of the same states (the 19 paper categories' first benchmark start states)
+  99.2% of the rendered points lie within 1 cm of a mesh point and 98.0% the other way (92.5% at worst, a Table);
+  160×120 at 2 per cm² cost half as much but let thin panels seen edge-on show their back faces (a Laptop: a third
+  of its points off the render).
 - **Density**: a rendered camera sees a surface element dA in dA·cosθ·f²·r/z³ pixels (θ to the surface normal,
   r its distance, z its depth along the view axis): near, face-on surfaces seen by two cameras are denser than far,
   grazing ones. Each sample carries a fixed uniform draw and is kept when that draw is below the sum of this
