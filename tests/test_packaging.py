@@ -108,7 +108,7 @@ def test_the_sdist_holds_the_docs_tests_and_data_and_builds_the_same_wheel(tmp_p
         names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
     shipped = {"LICENSE", "README.md", "Makefile", "setup.cfg", "pyproject.toml", "MANIFEST.in", "docs/design.md",
                "docs/results.md", "docs/keypoint_noise.png", "tests/conftest.py", "tests/test_packaging.py",
-               "tests/umpnet_pickles/umpnet_Box_0.pkl", "scripts/install_vulkan_driver.sh",
+               "tests/umpnet_pickles/umpnet_Box_0.pkl", "scripts/install_open3d_libs.sh",
                "envs/shaders/depth_segmentation/gbuffer.frag", "articulated_goal_data/checkpoints/transporter_cpu.pt",
                "articulated_goal_data/umpnet_manipulation_test.jsonl", "eval/run_benchmark.py"}
     assert sorted(shipped - names) == []
