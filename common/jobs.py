@@ -385,9 +385,13 @@ class JsonlLog:
         if problem:
             raise ValueError(f"{self.path}: refusing to write {_article(self.schema.kind)} that does not fit its "
                              f"schema ({problem})")
-        self._file.write(json.dumps(record) + "\n")
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        try:
+            self._file.write(json.dumps(record) + "\n")
+            self._file.flush()
+            os.fsync(self._file.fileno())
+        except OSError as exc:  # a full disk mid-run: a torn line at most, set aside by the next run
+            raise SystemExit(f"error: cannot write {self.path} ({exc.strerror or exc}); the records before it are "
+                             f"kept and the same command resumes once it can be written") from None
 
     @property
     def quarantine_path(self) -> Path:

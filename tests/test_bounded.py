@@ -87,6 +87,30 @@ def test_a_full_disk_is_one_line_naming_the_file_and_writes_nothing(tmp_path, mo
     assert "Traceback" not in capsys.readouterr().err
 
 
+def test_a_disk_that_fills_mid_run_is_one_line_and_the_rerun_resumes(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "run"
+    argv = [*SMALL, "--episodes-per-category", "2", "--out", str(out)]
+    real_fsync, appended = os.fsync, []
+
+    def fsync_of_the_second_record(fd: int) -> None:  # the disk is full once the first record is in
+        if os.readlink(f"/proc/self/fd/{fd}").endswith("episodes.jsonl"):
+            appended.append(fd)
+            if len(appended) > 1:
+                _disk_full()
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync_of_the_second_record)
+    with pytest.raises(SystemExit) as exc:
+        run_benchmark.main(argv)
+    assert exc.value.code.startswith(f"error: cannot write {out / 'episodes.jsonl'} (No space left on device); the "
+                                     f"records before it are kept")
+    assert "Traceback" not in capsys.readouterr().err
+    monkeypatch.setattr(os, "fsync", real_fsync)
+    run_benchmark.main(argv)  # room again: the torn second line set aside, the episode run again
+    records = [line for line in (out / "episodes.jsonl").read_text().splitlines() if line]
+    assert len(records) == 2
+
+
 # ------------------------------------------------------------------------------- folders and caches that are not
 def test_an_asset_cache_variable_naming_a_file_is_one_line_naming_the_variable(tmp_path):
     not_a_folder = tmp_path / "assets"
