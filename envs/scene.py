@@ -136,8 +136,9 @@ class ArticulatedScene:
         self.floor = builder.build_static(name="floor")
 
     # ------------------------------------------------------------------ objects
-    def load(self, instance: AssetInstance, yaw: float) -> LoadedObject:
-        """Replace the current object by ``instance``, rotated by ``yaw`` about z, resting on the floor."""
+    def load(self, instance: AssetInstance, yaw: float, visuals: bool = True) -> LoadedObject:
+        """Replace the current object by ``instance``, rotated by ``yaw`` about z, resting on the floor; without
+        ``visuals`` (a scratch scene that only reads joints) its meshes are neither loaded nor rendered."""
         self.unload()
         loader = self.scene.create_urdf_loader()
         loader.fix_root_link = True
@@ -146,7 +147,11 @@ class ArticulatedScene:
         try:
             with sapien_log_lines() as logged:  # a line per mesh PhysX cannot cook, at every load
                 builder = loader.load_file_as_articulation_builder(str(instance.urdf))
-                _drop_textures(builder, instance.untextured)
+                if visuals:
+                    _drop_textures(builder, instance.untextured)
+                else:
+                    for link in builder.link_builders:
+                        link.visual_records = []
                 art = builder.build()
         except Exception as exc:  # SAPIEN raises RuntimeError with little context
             raise ValueError(f"{instance.urdf}: SAPIEN could not load the URDF ({exc})") from exc
@@ -232,7 +237,7 @@ def read_joints(instance: AssetInstance) -> tuple[np.ndarray, list[int], list[st
     """An instance's joint limits (J, 2), movable joints and active joints' names, read by loading it into a scratch
     scene (at the instance's scale: prismatic limits scaled as its geometry is)."""
     scratch = ArticulatedScene(lights=False)
-    obj = scratch.load(instance, 0.0)
+    obj = scratch.load(instance, 0.0, visuals=False)
     joints = (obj.limits.copy(), list(obj.movable_joints), [j.name for j in obj.articulation.get_active_joints()])
     scratch.unload()
     return joints

@@ -401,3 +401,15 @@ with warnings.catch_warnings(record=True) as caught:
 print("ArticulatedGoal-v1" in gym.registry, [str(w.message) for w in caught])
 """, timeout=120)
     assert out.strip().splitlines()[-1] == "True []", out
+
+
+def test_the_joints_read_without_visuals_are_the_loaded_objects(door_env):
+    """The scratch scene that samples episodes reads joints with no meshes loaded: the same limits and movable
+    joints as the object the episode loads with them."""
+    from articulated_goal.envs.scene import read_joints
+    door_env.reset(seed=3)
+    obj = door_env.unwrapped.world.object
+    limits, movable, names = read_joints(obj.instance)
+    np.testing.assert_array_equal(limits, obj.limits)
+    assert movable == list(obj.movable_joints)
+    assert names == [j.name for j in obj.articulation.get_active_joints()]
