@@ -134,7 +134,7 @@ def bench_decisions(resolution: tuple[int, int], episodes: int, seed: int, polic
                 env, split, spec = _episode(handles, k, seed)
                 for row, tree_cache in ways.items():
                     kd_tree.size = tree_cache
-                    obs, info = env.reset(options={"episode": spec})
+                    obs, info = env.reset(seed=seed + k, options={"episode": spec})  # the same clouds both ways
                     policy = built[split]
                     policy.seed(seed + k)
                     policy.reset(obs, info)
