@@ -91,7 +91,7 @@ def test_a_benchmark_worker_stopped_with_sigstop_ends_the_run_keeping_the_record
     episode, or holding its next one, the run ends after ``--stall-timeout`` with the stall line; stopped while it
     holds none, the other worker finishes the run. Either way every process ends and the records are kept."""
     out = tmp_path / "run"
-    proc = _start(out, "--stall-timeout", "5", episodes=12)
+    proc = _start(out, "--stall-timeout", "30", episodes=12)  # setup compiles shaders: tens of seconds when busy
     try:
         _wait_for_records(out / "episodes.jsonl", 1, proc)
         workers = [p for p in _group(proc.pid) if "spawn_main" in " ".join(p.cmdline())]
@@ -108,7 +108,7 @@ def test_a_benchmark_worker_stopped_with_sigstop_ends_the_run_keeping_the_record
         assert len(kept) == 12
     else:
         assert re.fullmatch(r"error: (worker process \d+, on ep \('test_unseen', 'Box', \d+\)|no worker, with \d+ "
-                            r"ep\(s\) left .*,) made no progress since .* more than the stall timeout of 5 s\) with "
+                            r"ep\(s\) left .*,) made no progress since .* more than the stall timeout of 30 s\) with "
                             r"\d+ of 12 eps finished; it is stopped, the finished ones are kept and the same command "
                             r"resumes the others", err.strip().splitlines()[-1]), err
         assert 1 <= len(kept) < 12
