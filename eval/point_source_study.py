@@ -28,9 +28,8 @@ from articulated_goal.common.jobs import JsonlLog, config_digest, prepare_folder
 from articulated_goal.envs.categories import PAPER_CATEGORIES, check_categories, evaluation_split
 from articulated_goal.envs.cli import command_parser, parse_list, positive_int
 from articulated_goal.eval.perception import pair_metrics
-from articulated_goal.eval.resolution_study import PERCEPTION_METRICS, paired_p, study_table
-from articulated_goal.eval.run_benchmark import run_benchmark
-from articulated_goal.eval.summary import bootstrap_interval, read_episodes, split_rates
+from articulated_goal.eval.resolution_study import PERCEPTION_METRICS, policy_study, study_table
+from articulated_goal.eval.summary import bootstrap_interval
 
 logger = logging.getLogger(__name__)
 
@@ -150,21 +149,10 @@ def main(argv: list[str] | None = None) -> None:
         p.error(str(exc))
     out = Path(args.out)
     records = measure_clouds(out, categories, args.episodes_per_category, args.seed)
-    results: dict[str, dict[str, dict]] = {s: {} for s in SOURCES}
-    reference: dict[str, list[dict]] = {}
     try:
-        for source in SOURCES:
-            for policy in args.policies:
-                folder = out / source / policy
-                run_benchmark(policy, split="paper", categories=categories, seed=args.seed,
-                              episodes_per_category=args.episodes_per_category, workers=args.workers, out=folder,
-                              point_source=source)
-                runs = read_episodes(folder)
-                results[source][policy] = split_rates(runs)
-                if policy in reference:
-                    results[source][policy]["paired_p"] = paired_p(runs, reference[policy])
-                else:
-                    reference[policy] = runs
+        results = policy_study(out, {source: {"point_source": source} for source in SOURCES}, args.policies,
+                               categories=categories, seed=args.seed, episodes_per_category=args.episodes_per_category,
+                               workers=args.workers)
     except ValueError as exc:
         raise SystemExit(f"error: {exc}") from None
     table = (cloud_table(records) + "\n" + perception_table(records) + "\n"

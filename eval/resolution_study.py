@@ -113,6 +113,25 @@ def perception_table(root: Path, resolutions: list[str]) -> str | None:
     return "\n".join(lines) + "\n"
 
 
+def policy_study(out: Path, settings: dict[str, dict], policies: list[str], **benchmark) -> dict[str, dict[str, dict]]:
+    """Every policy under every setting (name -> its ``run_benchmark`` arguments; the first is the reference) on the
+    paper's episodes, in ``out/<setting>/<policy>``: per setting and policy the success rates per group, with the
+    paired p against the reference's records of the same episodes."""
+    results: dict[str, dict[str, dict]] = {name: {} for name in settings}
+    reference: dict[str, list[dict]] = {}  # each policy's records under the reference setting (run first)
+    for name, kwargs in settings.items():
+        for policy in policies:
+            folder = out / name / policy
+            run_benchmark(policy, split="paper", out=folder, **benchmark, **kwargs)
+            records = read_episodes(folder)
+            results[name][policy] = split_rates(records)
+            if policy in reference:
+                results[name][policy]["paired_p"] = paired_p(records, reference[policy])
+            else:
+                reference[policy] = records
+    return results
+
+
 def main(argv: list[str] | None = None) -> None:
     p = command_parser(__doc__, "articulated-goal-resolution-study")
     p.add_argument("--policies", type=parse_list, default=list(DEFAULT_POLICIES),
@@ -129,19 +148,8 @@ def main(argv: list[str] | None = None) -> None:
     args = p.parse_args(argv)
     sizes = {r: parse_resolution(r) for r in args.resolutions}
     out = Path(args.out)
-    results: dict[str, dict[str, dict]] = {r: {} for r in args.resolutions}
-    reference: dict[str, list[dict]] = {}  # each policy's records at the reference resolution (run first)
-    for res, size in sizes.items():
-        for policy in args.policies:
-            folder = out / res / policy
-            run_benchmark(policy, split="paper", episodes_per_category=args.episodes_per_category, seed=args.seed,
-                          workers=args.workers, out=folder, camera_resolution=size)
-            records = read_episodes(folder)
-            results[res][policy] = split_rates(records)
-            if policy in reference:
-                results[res][policy]["paired_p"] = paired_p(records, reference[policy])
-            else:
-                reference[policy] = records
+    results = policy_study(out, {r: {"camera_resolution": size} for r, size in sizes.items()}, args.policies,
+                           episodes_per_category=args.episodes_per_category, seed=args.seed, workers=args.workers)
     table = study_table(results, list(args.resolutions), list(args.policies))
     perception = perception_table(Path(args.perception or out / "perception"), list(args.resolutions))
     if perception:
