@@ -368,7 +368,9 @@ class KeypointPlusPolicy:
         moving = diff.moving_current if self.options.mask else None
         if self.options.overshoot and moved and gap > prev["gap"] * (1 + GAP_RISE):
             return self._undo(cloud, moving, gap)
-        if self.options.settle and not diff.reliable and moved and np.any(prev["displacement"]):
+        # At a fine distance ``changed`` (3 cm) cannot see a settling step's motion: the line search goes on.
+        searching = moved or (fine and prev is not None and prev["settle"])
+        if self.options.settle and not diff.reliable and searching and np.any(prev["displacement"]):
             return self._settle(cloud, moving, gap)
         detect_on_masks = diff.reliable and self.options.mask_detect
         kp_cur, kp_goal = self.detector.detect(*((cloud[diff.current], goal[diff.goal]) if detect_on_masks
