@@ -45,7 +45,10 @@ failure table of ``eval/failures.py`` pointed at, each switchable for the ablati
 - ``settle`` — goals 10% of the range from a joint limit (UMPNet's protocol) are passed and the part is pressed
   against the limit, within ``MASK_DISTANCE`` of its goal pose, so nothing differs enough for the masks or the
   detector to point at it again; then, after a drag that moved the scene, the policy searches along that drag
-  (:meth:`KeypointPlusPolicy._settle`) instead of detecting.
+  (:meth:`KeypointPlusPolicy._settle`) instead of detecting. At a fine distance (``scale``) the search goes on
+  after a step whose motion ``changed`` (3 cm) cannot see: detecting on the full clouds there held other parts
+  (a printer's flap and a suitcase's handle left 1-2 settling steps from their goals, docs/results.md "Small parts
+  in ``keypoint+``").
 
 - ``scale`` — the masks' distance follows how far the part still has to move (:func:`at_scale`): 4 cm while the
   clouds differ reliably there, else the coarsest of 3, 2, 1.5 and 1 cm at which they do, measured to the other
@@ -368,7 +371,6 @@ class KeypointPlusPolicy:
         moving = diff.moving_current if self.options.mask else None
         if self.options.overshoot and moved and gap > prev["gap"] * (1 + GAP_RISE):
             return self._undo(cloud, moving, gap)
-        # At a fine distance ``changed`` (3 cm) cannot see a settling step's motion: the line search goes on.
         searching = moved or (fine and prev is not None and prev["settle"])
         if self.options.settle and not diff.reliable and searching and np.any(prev["displacement"]):
             return self._settle(cloud, moving, gap)

@@ -339,3 +339,19 @@ def test_the_drag_presses_a_small_button_by_its_travel():
     off = KeypointPlusPolicy(ScriptedDetector([(raised[:6], raised[:6] + [0.2, 0.0, 0.0])]), Options.without("scale"))
     off.reset(obs, {})
     assert np.abs(off.act(obs)[:2]).max() > 0.03  # at 4 cm alone nothing differs: the keypoints decide
+
+
+def test_at_a_fine_distance_the_settling_search_goes_on_after_a_step_too_small_to_see():
+    goal = _front(0.0)
+    start = _front(0.025)  # 2.5 cm from its goal along its normal: the 2 cm masks see it, the 4 cm ones do not
+    keypoints = start[:6]
+    pairs = [(keypoints, keypoints - [0.025, 0.0, 0.0]), (goal[:6], goal[:6] + [0.1, 0.0, 0.0])]
+    detector = ScriptedDetector(pairs)
+    policy = KeypointPlusPolicy(detector, Options(shift_bound=False, **REGIONS_OFF))
+    policy.reset({"pointcloud": start, "goal_pointcloud": goal}, {})
+    policy.act({"pointcloud": start, "goal_pointcloud": goal})
+    assert policy.distance < 0.04 and len(detector.pairs) == 1  # the fine masks found the front; one detection
+    policy.act({"pointcloud": _front(0.006), "goal_pointcloud": goal})  # within a centimetre: nothing differs
+    assert policy.last["settle"]
+    policy.act({"pointcloud": _front(0.004), "goal_pointcloud": goal})  # 2 mm: nothing ``changed`` can see
+    assert policy.last["settle"] and len(detector.pairs) == 1  # the search goes on; the detector is not asked
