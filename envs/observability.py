@@ -45,10 +45,16 @@ class GoalDifference:
 
 
 def thin(points: np.ndarray, voxel: float = VOXEL) -> np.ndarray:
-    """One point (the first) per ``voxel`` cube of ``points`` (K, 3)."""
-    keys = np.floor(np.asarray(points, dtype=np.float64) / voxel).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
-    return np.asarray(points)[np.sort(first)]
+    """One point (the first) per ``voxel`` cube of ``points`` (K, 3). The cube's three indices are packed into one
+    integer, since ``np.unique`` over rows sorts them as records, four times slower at a render's 100,000 points."""
+    points = np.asarray(points)
+    if not len(points):
+        return points
+    keys = np.floor(points.astype(np.float64) / voxel).astype(np.int64)
+    keys -= keys.min(axis=0)
+    span = keys.max(axis=0) + 1
+    _, first = np.unique((keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2], return_index=True)
+    return points[np.sort(first)]
 
 
 def goal_difference(goal_points: np.ndarray, start_points: np.ndarray) -> GoalDifference:
@@ -56,8 +62,9 @@ def goal_difference(goal_points: np.ndarray, start_points: np.ndarray) -> GoalDi
     goal, start = thin(goal_points), thin(start_points)
     if not len(goal) or not len(start):
         return GoalDifference(len(goal), len(start))
-    d_goal, _ = cKDTree(start).query(goal, distance_upper_bound=TOLERANCE)
-    d_start, _ = cKDTree(goal).query(start, distance_upper_bound=TOLERANCE)
+    # (unbalanced trees: the same neighbours, built in half the time on thinned renders)
+    d_goal, _ = cKDTree(start, balanced_tree=False).query(goal, distance_upper_bound=TOLERANCE)
+    d_start, _ = cKDTree(goal, balanced_tree=False).query(start, distance_upper_bound=TOLERANCE)
     return GoalDifference(int(np.isinf(d_goal).sum()), int(np.isinf(d_start).sum()))
 
 
