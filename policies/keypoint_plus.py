@@ -104,6 +104,7 @@ MIN_REGION_POINTS = 25
 # square to no fewer than SMALL_PART_POINTS.
 SMALL_PART_POINTS = 12
 SMALL_FINEST_POINTS = 15  # a small part's floor at the finest distance, within its noise regions' 12-22
+FAINT_POINTS = 3  # a faint part's floor (no distance finds SMALL_PART_POINTS of it): the best guess there is
 COUNTERPART_NEIGHBOURS = 2  # points of a cloud that stand for each point of the other cloud's region (_counterpart)
 SUCTION_RADIUS = 0.08  # m around the keypoint in which a point on the differing part is preferred to the nearest
 COMPONENT_RADIUS = 0.03  # m: differing points this close belong to one region (moving_points)
@@ -258,7 +259,7 @@ class Differences:
 
     @classmethod
     def of(cls, cloud: np.ndarray, goal: np.ndarray, distance: float = MASK_DISTANCE,
-           small: bool = False) -> "Differences":
+           small: bool = False, faint: bool = False) -> "Differences":
         """At ``MASK_DISTANCE`` the points with no point of the other cloud that near; at a finer distance
         (``scale``) those or the points that far from its surface, and of them only the largest regions, since
         sampling alone makes scattered points differ there."""
@@ -269,7 +270,7 @@ class Differences:
         moving_current, moving_goal = largest_region(cloud, current), largest_region(goal, in_goal)
         if distance >= MASK_DISTANCE:
             return cls(current, in_goal, moving_current, moving_goal, distance, MIN_MASK_POINTS)
-        least = min_region_points(distance, small)
+        least = FAINT_POINTS if faint else min_region_points(distance, small)
         moving_current = _counterpart(cloud, moving_current, goal[moving_goal], least)
         moving_goal = _counterpart(goal, moving_goal, cloud[moving_current], least)
         return cls(moving_current, moving_goal, moving_current, moving_goal, distance, least)
@@ -309,16 +310,16 @@ def _off_surface(points: np.ndarray, reference: np.ndarray, distance: float) -> 
 
 
 def at_scale(cloud: np.ndarray, goal: np.ndarray, coarsest: float, levels: tuple[float, ...] = DISTANCES,
-             small: bool = False) -> Differences:
+             small: bool = False, faint: bool = False) -> Differences:
     """The clouds' :class:`Differences` at the coarsest of ``levels`` not above ``coarsest`` at which they are
     reliable, else at ``coarsest``: the distance follows how far the part still has to move (a button pressed
     2.5 cm differs at 2 cm, a flap near its goal at 1.5 cm), not a fixed size."""
     tried = []
     for distance in (d for d in levels if d <= coarsest):
-        tried.append(Differences.of(cloud, goal, distance, small))
+        tried.append(Differences.of(cloud, goal, distance, small, faint))
         if tried[-1].reliable:
             return tried[-1]
-    return tried[0] if tried else Differences.of(cloud, goal, coarsest, small)
+    return tried[0] if tried else Differences.of(cloud, goal, coarsest, small, faint)
 
 
 class KeypointPlusPolicy:
@@ -347,6 +348,7 @@ class KeypointPlusPolicy:
         self.distance = MASK_DISTANCE  # the difference distance (:func:`at_scale`), finer as the part nears its goal
         self.reliable = False  # whether the last act's differences were reliable
         self.small = False  # a part too small for MIN_REGION_POINTS in the first observation (min_region_points)
+        self.faint = False  # nor for SMALL_PART_POINTS: the largest region at a fine distance is the best guess
         self.last = None
         kd_tree(obs["goal_pointcloud"])  # the goal side, once per episode: every step's masks query its tree
 
@@ -355,11 +357,18 @@ class KeypointPlusPolicy:
         goal = np.asarray(obs["goal_pointcloud"], dtype=np.float64)
         gap = goal_gap(cloud, goal) if self.options.overshoot or self.options.settle else 0.0
         levels = DISTANCES if self.options.scale else (MASK_DISTANCE,)
-        diff = at_scale(cloud, goal, self.distance, levels, self.small)
+        diff = at_scale(cloud, goal, self.distance, levels, self.small, self.faint)
         if self._prev is None and not diff.reliable and self.options.scale:  # the first look finds no part
             small = at_scale(cloud, goal, self.distance, levels, small=True)
             self.small = small.reliable
             diff = small if self.small else diff
+            if not self.small:
+                faint = at_scale(cloud, goal, self.distance, FINE_DISTANCES, faint=True)
+                self.faint = faint.reliable
+                diff = faint if self.faint else diff
+        if self.faint and diff.reliable:
+            self.distance = diff.distance
+            return self._faint(cloud, goal, diff, gap)
         self.distance = diff.distance
         fine = self.distance < MASK_DISTANCE
         prev, moved = self._prev, False
@@ -418,6 +427,23 @@ class KeypointPlusPolicy:
         self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,
                      "displacement": direction * length, "retry_round": retry_round, "scale": self.scale}
         return np.concatenate([point, direction * length]).astype(np.float32)
+
+    def _faint(self, cloud: np.ndarray, goal: np.ndarray, diff: "Differences", gap: float) -> np.ndarray:
+        """A part so faint that no detector can work on it: hold its region where it is densest and drag it by the
+        shift of the region's centroid to the goal's."""
+        prev = self._prev
+        if prev is not None:
+            self.failures = 0 if changed(prev["cloud"], cloud, prev["point"]) else self.failures + 1
+        part, goal_part = cloud[diff.moving_current], goal[diff.moving_goal]
+        shift = goal_part.mean(axis=0) - part.mean(axis=0)
+        centre = part.mean(axis=0)
+        point = part[int(np.argmin(np.linalg.norm(part - centre, axis=1)))] if not self.failures else \
+            part[int(self.rng.integers(len(part)))]
+        length = float(np.linalg.norm(shift))
+        displacement = shift / max(length, 1e-9) * min(length, self.max_displacement)
+        self._remember(cloud, point, displacement, gap)
+        self.last = {"point": point, "displacement": displacement, "faint": True, "scale": self.scale}
+        return np.concatenate([point, displacement]).astype(np.float32)
 
     def _undo(self, cloud: np.ndarray, moving: np.ndarray | None, gap: float) -> np.ndarray:
         """The last drag moved the scene away from the goal: drag back, shorter, from where the held point went."""
