@@ -58,8 +58,10 @@ failure table of ``eval/failures.py`` pointed at, each switchable for the ablati
   region stand for it there. At a distance below 4 cm the landing bound is off (its 2 cm tolerance is the size of
   the task), the settling steps shrink with the distance, and a difference that vanished after a drag counts as a
   move. A part too small for 25 points at any distance in the first look is held to the noise floor of each
-  distance (:func:`min_region_points`). On the novel categories' ``val_novel`` (docs/results.md, "Novel
-  categories") the 4 cm masks found nothing on buttons pressed 1-3 cm and caps pulled 2-5 cm.
+  distance (:func:`min_region_points`); one too small for that floor too is faint, held by its largest region of
+  a few points and dragged by that region's shift (:meth:`KeypointPlusPolicy._faint`): there the detector on the
+  full clouds held other parts. On the novel categories' ``val_novel`` (docs/results.md, "Novel categories") the
+  4 cm masks found nothing on buttons pressed 1-3 cm and caps pulled 2-5 cm.
 
 Both masks use ``MASK_DISTANCE`` = 4 cm, not the baselines' 2 cm: two independent 5000-point samples of one surface
 are often 2 cm apart, and at 2 cm 30–70% of the differing points lay off the target part in 5 of 8 test_seen
@@ -104,7 +106,9 @@ MIN_REGION_POINTS = 25
 # square to no fewer than SMALL_PART_POINTS.
 SMALL_PART_POINTS = 12
 SMALL_FINEST_POINTS = 15  # a small part's floor at the finest distance, within its noise regions' 12-22
-FAINT_POINTS = 3  # a faint part's floor (no distance finds SMALL_PART_POINTS of it): the best guess there is
+# A part that no distance finds SMALL_PART_POINTS of in the first look (a knob's pointer fin, a key on a front face:
+# 1-7 points at 1-1.5 cm) is faint: the largest region of FAINT_POINTS at a fine distance is the best guess there is.
+FAINT_POINTS = 3
 COUNTERPART_NEIGHBOURS = 2  # points of a cloud that stand for each point of the other cloud's region (_counterpart)
 SUCTION_RADIUS = 0.08  # m around the keypoint in which a point on the differing part is preferred to the nearest
 COMPONENT_RADIUS = 0.03  # m: differing points this close belong to one region (moving_points)
@@ -348,7 +352,7 @@ class KeypointPlusPolicy:
         self.distance = MASK_DISTANCE  # the difference distance (:func:`at_scale`), finer as the part nears its goal
         self.reliable = False  # whether the last act's differences were reliable
         self.small = False  # a part too small for MIN_REGION_POINTS in the first observation (min_region_points)
-        self.faint = False  # nor for SMALL_PART_POINTS: the largest region at a fine distance is the best guess
+        self.faint = False  # nor for SMALL_PART_POINTS (FAINT_POINTS): held by its region alone (_faint)
         self.last = None
         kd_tree(obs["goal_pointcloud"])  # the goal side, once per episode: every step's masks query its tree
 
@@ -362,13 +366,10 @@ class KeypointPlusPolicy:
             small = at_scale(cloud, goal, self.distance, levels, small=True)
             self.small = small.reliable
             diff = small if self.small else diff
-            if not self.small:
+            if not self.small:  # nor for a small part's floor: the best guess
                 faint = at_scale(cloud, goal, self.distance, FINE_DISTANCES, faint=True)
                 self.faint = faint.reliable
                 diff = faint if self.faint else diff
-        if self.faint and diff.reliable:
-            self.distance = diff.distance
-            return self._faint(cloud, goal, diff, gap)
         self.distance = diff.distance
         fine = self.distance < MASK_DISTANCE
         prev, moved = self._prev, False
@@ -376,6 +377,8 @@ class KeypointPlusPolicy:
             # A part that moves less than ``changed`` sees has moved when what differed reliably no longer does.
             moved = changed(prev["cloud"], cloud, prev["point"]) or (fine and self.reliable and not diff.reliable)
             self.failures = 0 if moved else self.failures + 1
+        if self.faint and diff.reliable:
+            return self._faint(cloud, goal, diff, gap)
         self.reliable = diff.reliable
         moving = diff.moving_current if self.options.mask else None
         if self.options.overshoot and moved and gap > prev["gap"] * (1 + GAP_RISE):
@@ -428,17 +431,15 @@ class KeypointPlusPolicy:
                      "displacement": direction * length, "retry_round": retry_round, "scale": self.scale}
         return np.concatenate([point, direction * length]).astype(np.float32)
 
-    def _faint(self, cloud: np.ndarray, goal: np.ndarray, diff: "Differences", gap: float) -> np.ndarray:
-        """A part so faint that no detector can work on it: hold its region where it is densest and drag it by the
-        shift of the region's centroid to the goal's."""
-        prev = self._prev
-        if prev is not None:
-            self.failures = 0 if changed(prev["cloud"], cloud, prev["point"]) else self.failures + 1
+    def _faint(self, cloud: np.ndarray, goal: np.ndarray, diff: Differences, gap: float) -> np.ndarray:
+        """A part of a few points (``faint``): too few for the detector or ICP, so the region's point nearest its
+        centroid is held (a random one of its points after a step that changed nothing) and dragged by the shift
+        from the region's centroid to the goal region's."""
         part, goal_part = cloud[diff.moving_current], goal[diff.moving_goal]
-        shift = goal_part.mean(axis=0) - part.mean(axis=0)
         centre = part.mean(axis=0)
-        point = part[int(np.argmin(np.linalg.norm(part - centre, axis=1)))] if not self.failures else \
-            part[int(self.rng.integers(len(part)))]
+        point = part[int(self.rng.integers(len(part)))] if self.failures else \
+            part[int(np.argmin(np.linalg.norm(part - centre, axis=1)))]
+        shift = goal_part.mean(axis=0) - centre
         length = float(np.linalg.norm(shift))
         displacement = shift / max(length, 1e-9) * min(length, self.max_displacement)
         self._remember(cloud, point, displacement, gap)

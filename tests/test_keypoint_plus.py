@@ -77,7 +77,9 @@ def test_flow_that_turned_around_shrinks_the_step_and_reverses_it():
 
 def test_a_step_that_moved_away_from_the_goal_is_undone_shorter():
     goal = CLOUD.copy()
-    policy = KeypointPlusPolicy(ScriptedDetector([(DOOR, DOOR + [0.1, 0.0, 0.0])]), Options.with_("overshoot"))
+    # (scale off: to it the clutter 1 cm from its goal is a faint part, which the detector is not asked about)
+    policy = KeypointPlusPolicy(ScriptedDetector([(DOOR, DOOR + [0.1, 0.0, 0.0])]),
+                                Options(overshoot=True, scale=False))
     near = _moved(CLOUD, [0.01, 0.0, 0.0])
     policy.reset({"pointcloud": near, "goal_pointcloud": goal}, {})
     first = policy.act({"pointcloud": near, "goal_pointcloud": goal})
@@ -355,3 +357,22 @@ def test_at_a_fine_distance_the_settling_search_goes_on_after_a_step_too_small_t
     assert policy.last["settle"]
     policy.act({"pointcloud": _front(0.004), "goal_pointcloud": goal})  # 2 mm: nothing ``changed`` can see
     assert policy.last["settle"] and len(detector.pairs) == 1  # the search goes on; the detector is not asked
+
+
+def test_a_faint_part_is_held_where_its_region_is_and_dragged_by_the_regions_shift():
+    wall = np.random.default_rng(12).uniform([-0.3, 0.0, 0.0], [0.3, 0.0, 0.4], (1500, 3))  # a front face, y = 0
+    key = np.random.default_rng(13).uniform([-0.015, 0.0, 0.2], [0.015, 0.0, 0.22], (6, 3))  # 6 points of a key
+    raised, pressed = key + [0.0, -0.025, 0.0], key + [0.0, -0.003, 0.0]  # pressed 2.2 cm into the face
+    cloud, goal = np.concatenate([wall, raised]), np.concatenate([wall, pressed])
+    policy = KeypointPlusPolicy(ScriptedDetector([]))  # a detector asked anything fails the test
+    policy.reset({"pointcloud": cloud, "goal_pointcloud": goal}, {})
+    action = policy.act({"pointcloud": cloud, "goal_pointcloud": goal})
+    assert policy.last["faint"] and policy.faint and not policy.small
+    assert np.min(np.linalg.norm(raised - action[:3], axis=1)) < 1e-6  # a point of the key
+    # into the face, about the key's travel (the pressed key lies on the face: its counterpart takes wall points too)
+    assert _angle_deg(action[3:], np.array([0.0, 1.0, 0.0])) < 12.0
+    assert np.linalg.norm(action[3:]) == pytest.approx(0.022, rel=0.2)
+    same = KeypointPlusPolicy(ScriptedDetector([]))  # two samples of one state: no faint part, the detector is asked
+    same.reset({"pointcloud": cloud, "goal_pointcloud": cloud}, {})
+    with pytest.raises(IndexError):
+        same.act({"pointcloud": cloud, "goal_pointcloud": cloud})
