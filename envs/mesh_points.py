@@ -89,13 +89,19 @@ def sample_surface(obj: LoadedObject, density: float = SAMPLE_DENSITY, max_sampl
         raise ValueError(f"{obj.instance.urdf}: the object has no visual surface to sample")
     count = int(np.clip(round(area.sum() * density), 1, max_samples))
     rng = np.random.default_rng(zlib.crc32(f"{obj.instance.category}/{obj.instance.instance}".encode()))
-    picked = np.sort(rng.choice(len(tri), size=count, p=area / area.sum()))  # owners ascending: sorted by link
+    # The triangles of ``rng.choice(len(tri), size=count, p=area / area.sum())``, sorted (owners ascending: sorted
+    # by link), counted per triangle from the same draws: numpy's choice picks for a draw u the number of entries
+    # of the normalized cdf at or below u, so triangle i gets the draws in [cdf[i - 1], cdf[i]). One sort of the
+    # draws costs a fraction of choice's binary search per sample; repeating each triangle's rows, of gathering them.
+    cdf = (area / area.sum()).cumsum()
+    cdf /= cdf[-1]
+    per_triangle = np.diff(np.searchsorted(np.sort(rng.random(count)), cdf, side="left"), prepend=0)
     a, b = rng.random((2, count, 1))
     root = np.sqrt(a)  # uniform on a triangle: (1 - √a) v0 + √a (1 - b) v1 + √a b v2
-    t = tri[picked]
-    points = (1 - root) * t[:, 0] + root * (1 - b) * t[:, 1] + root * b * t[:, 2]
-    normals = cross[picked] / np.maximum(2 * area[picked], 1e-30)[:, None]
-    link = owner[picked]
+    t0, t1, t2 = (np.repeat(tri[:, k], per_triangle, axis=0) for k in range(3))
+    points = (1 - root) * t0 + root * (1 - b) * t1 + root * b * t2
+    normals = np.repeat(cross / np.maximum(2 * area, 1e-30)[:, None], per_triangle, axis=0)
+    link = np.repeat(owner, per_triangle)
     bounds = np.searchsorted(link, np.arange(len(obj.links) + 1))
     return MeshSamples(np.ascontiguousarray(points.T, np.float32), np.ascontiguousarray(normals.T, np.float32), link,
                        rng.random(count).astype(np.float32),
@@ -106,9 +112,14 @@ def linear(matrix: np.ndarray, points: np.ndarray, offset: np.ndarray | None = N
     """``matrix @ points + offset`` for (3, S) rows, row by row: a BLAS product of a 3×3 with a long matrix costs
     up to 20 times more on a busy machine (its threads wait for cores)."""
     out = np.empty_like(points)
+    term = np.empty_like(points[0])
     for k in range(3):
-        row = matrix[k, 0] * points[0] + matrix[k, 1] * points[1] + matrix[k, 2] * points[2]
-        out[k] = row if offset is None else row + offset[k]
+        row = out[k]  # ((m0·p0 + m1·p1) + m2·p2) + offset, in place
+        np.multiply(points[0], matrix[k, 0], out=row)
+        row += np.multiply(points[1], matrix[k, 1], out=term)
+        row += np.multiply(points[2], matrix[k, 2], out=term)
+        if offset is not None:
+            row += offset[k]
     return out
 
 
@@ -172,19 +183,21 @@ class MeshPointSource:
         (no moving joint above them: projected once per object pose, ``_static``), then the moving links'."""
         static = self._static(obj)
         points, normals = self.world_samples(obj, static.moving_links)
-        weight_static = np.zeros(static.points.shape[1], dtype=np.float32)
+        weight_static = np.zeros(len(static.points), dtype=np.float32)
         weight = np.zeros(points.shape[1], dtype=np.float32)
         for (eye, axes), (pixel_s, test_s, w_s, zbuffer_s) in zip(self.views, static.views):
             pixel, z, test, w = self._project(points, normals, eye, axes)
             zbuffer = zbuffer_s.copy()
             np.minimum.at(zbuffer, pixel, z)
             zbuffer[:-1] = fill_holes(zbuffer[:-1].reshape(self.height, self.width)).reshape(-1)
-            weight_static += np.where(test_s <= zbuffer[pixel_s], w_s, 0)
-            weight += np.where(test <= zbuffer[pixel], w, 0)
-        keep_s = np.flatnonzero(static.draw * DENSITY_WEIGHT < weight_static)  # above the ground: kept in _static
+            np.add(weight_static, w_s, out=weight_static, where=test_s <= zbuffer[pixel_s])
+            np.add(weight, w, out=weight, where=test <= zbuffer[pixel])
+        keep_s = np.flatnonzero(static.threshold < weight_static)  # above the ground: kept in _static
         keep = np.flatnonzero((static.moving_draw * DENSITY_WEIGHT < weight) & above_ground(points.T))
-        return FusedCloud(np.concatenate([static.points[:, keep_s], points[:, keep]], axis=1).T.copy(),
-                          np.concatenate([static.link[keep_s], static.moving_link[keep]]))
+        cloud = np.empty((len(keep_s) + len(keep), 3), dtype=np.float32)
+        np.take(static.points, keep_s, axis=0, out=cloud[:len(keep_s)])
+        cloud[len(keep_s):] = points[:, keep].T
+        return FusedCloud(cloud, np.concatenate([static.link[keep_s], static.moving_link[keep]]))
 
     def _static(self, obj: LoadedObject) -> "_StaticSamples":
         """The static links' samples in the world and, per camera, their pixels, depth tests, density weights and
@@ -207,8 +220,9 @@ class MeshPointSource:
                                       [np.zeros(0, np.intp)])
 
             static, movers = index(links), index(moving)
-            self._static_cache = (key, _StaticSamples(points, s.link[static].astype(np.int32), s.draw[static], views,
-                                                      moving, s.link[movers].astype(np.int32), s.draw[movers]))
+            self._static_cache = (key, _StaticSamples(points.T.copy(), s.link[static].astype(np.int32),
+                                                      s.draw[static] * DENSITY_WEIGHT, views, moving,
+                                                      s.link[movers].astype(np.int32), s.draw[movers]))
         return self._static_cache[1]
 
     def _project(self, points: np.ndarray, normals: np.ndarray, eye: np.ndarray,
@@ -217,18 +231,50 @@ class MeshPointSource:
         axis, right, down): each sample's z-buffer pixel (a spare one past the image where the camera cannot see
         it), depth, depth less its tolerance (it is seen where that is not behind its pixel's depth), and density
         weight cosθ·r/z³ (0 out of view)."""
+        # In place, each operation in the order and precision of the plain one-expression form, which
+        # ``tests/test_fast_observations.py`` pins: its temporaries cost a tenth of a capture.
+        w, h = self.width, self.height
         cam = linear(axes, points, -(axes @ eye))
         z = cam[0]
-        inverse = 1 / np.maximum(z, NEAR)
-        col = np.floor(cam[1] * inverse * self.focal + self.width / 2).astype(np.intp)
-        row = np.floor(cam[2] * inverse * self.focal + self.height / 2).astype(np.intp)
-        valid = (z > NEAR) & (col >= 0) & (col < self.width) & (row >= 0) & (row < self.height)
-        pixel = np.where(valid, row * self.width + col, self.width * self.height)
-        r = np.sqrt(np.einsum("ij,ij->j", cam, cam))
-        cos = np.abs(np.einsum("ij,ij->j", normals, points - eye[:, None])) / np.maximum(r, NEAR)
-        slope = np.minimum(np.sqrt(np.maximum(1 - cos * cos, 0)) / np.maximum(cos, 1e-6), MAX_SLOPE)
-        test = z - (DEPTH_TOLERANCE + z / self.focal * slope)
-        return pixel, z, test, np.where(valid, cos * r * inverse**3, 0).astype(np.float32)
+        inverse = np.maximum(z, NEAR)
+        np.divide(1, inverse, out=inverse)
+        col, row = (_pixel_coordinate(cam[k], inverse, self.focal, size) for k, size in ((1, w), (2, h)))
+        valid = z > NEAR
+        valid &= col.view(np.uintp) < w  # 0 <= col < w: a negative one wraps round to a huge unsigned value
+        valid &= row.view(np.uintp) < h
+        pixel = row
+        pixel *= w
+        pixel += col
+        pixel[~valid] = w * h
+        r = np.einsum("ij,ij->j", cam, cam)
+        np.sqrt(r, out=r)
+        cos = np.einsum("ij,ij->j", normals, points - eye[:, None])
+        np.abs(cos, out=cos)
+        cos /= np.maximum(r, NEAR)
+        slope = cos * cos  # then min(sqrt(max(1 - cos², 0)) / max(cos, 1e-6), MAX_SLOPE)
+        np.subtract(1, slope, out=slope)
+        np.maximum(slope, 0, out=slope)
+        np.sqrt(slope, out=slope)
+        slope /= np.maximum(cos, 1e-6)
+        np.minimum(slope, MAX_SLOPE, out=slope)
+        test = z / self.focal  # then z - (DEPTH_TOLERANCE + z / focal * slope), in float64
+        test *= slope
+        test += DEPTH_TOLERANCE
+        np.subtract(z, test, out=test)
+        weight = cos * r  # then cos * r * inverse³, 0 out of view
+        weight *= inverse**3
+        weight[~valid] = 0
+        return pixel, z, test, weight
+
+
+def _pixel_coordinate(coordinate: np.ndarray, inverse: np.ndarray, focal: float, size: int) -> np.ndarray:
+    """``floor(coordinate * inverse * focal + size / 2)`` as integers: a camera-frame coordinate's z-buffer column
+    or row (``inverse`` the reciprocal depth), the product taken in float64 as ``focal`` is."""
+    value = coordinate * inverse
+    value = value * focal
+    value += size / 2
+    np.floor(value, out=value)
+    return value.astype(np.intp)
 
 
 def _instance_key(obj: LoadedObject) -> tuple:
@@ -237,13 +283,14 @@ def _instance_key(obj: LoadedObject) -> tuple:
 
 @dataclass(frozen=True)
 class _StaticSamples:
-    """The static links' samples under one root pose: world ``points`` (3, S'), their ``link`` and ``draw``, and per
-    camera (pixel, depth test, density weight, z-buffer of these samples alone); and the moving links, with their
-    samples' ``moving_link`` and ``moving_draw`` in the order ``world_samples`` gives them."""
+    """The static links' samples under one root pose: world ``points`` (S', 3), their ``link`` and ``threshold``
+    (the density draw times ``DENSITY_WEIGHT``), and per camera (pixel, depth test, density weight, z-buffer of these
+    samples alone); and the moving links, with their samples' ``moving_link`` and ``moving_draw`` in the order
+    ``world_samples`` gives them."""
 
     points: np.ndarray
     link: np.ndarray
-    draw: np.ndarray
+    threshold: np.ndarray
     views: list
     moving_links: list
     moving_link: np.ndarray

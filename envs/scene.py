@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import os
 import weakref
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import sapien
 import sapien.physx as physx
+from sapien.wrapper.articulation_builder import ArticulationBuilder
 
 from articulated_goal.envs.assets.loader import AssetInstance, untextured_copy
 from articulated_goal.envs.sapien_log import sapien_log_lines, warn_once
@@ -25,6 +27,7 @@ JOINT_DAMPING_REVOLUTE = 8.0  # N·m·s/rad
 JOINT_DAMPING_PRISMATIC = 40.0  # N·s/m
 OBJECT_DENSITY = 400.0  # kg/m³ for links without inertial data (wood/plastic-like)
 UNTEXTURED_COLOR = (0.7, 0.7, 0.7, 1.0)  # meshes whose texture is missing (envs/assets/loader.py)
+CACHED_BUILDERS = 64  # parsed URDFs a scene keeps (the latest used): ArticulatedScene._builder
 
 _render_engine: sapien.render.RenderSystem | None = None  # an idle render system: keeps SAPIEN's render engine alive
 _engine_pid: int | None = None  # the process that made the latest render engine held here
@@ -128,6 +131,7 @@ class ArticulatedScene:
             self.scene.add_directional_light([-0.5, -0.4, -1.0], [0.3, 0.3, 0.3])
             self._add_visual_floor()
         self.object: LoadedObject | None = None
+        self._builders: OrderedDict[tuple, ArticulationBuilder] = OrderedDict()
 
     def _add_visual_floor(self) -> None:
         builder = self.scene.create_actor_builder()
@@ -140,19 +144,9 @@ class ArticulatedScene:
         """Replace the current object by ``instance``, rotated by ``yaw`` about z, resting on the floor; without
         ``visuals`` (a scratch scene that only reads joints) its meshes are neither loaded nor rendered."""
         self.unload()
-        loader = self.scene.create_urdf_loader()
-        loader.fix_root_link = True
-        loader.scale = instance.scale
-        loader.set_density(OBJECT_DENSITY)
         try:
             with sapien_log_lines() as logged:  # a line per mesh PhysX cannot cook, at every load
-                builder = loader.load_file_as_articulation_builder(str(instance.urdf))
-                if visuals:
-                    _drop_textures(builder, instance.untextured)
-                else:
-                    for link in builder.link_builders:
-                        link.visual_records = []
-                art = builder.build()
+                art = self._builder(instance, visuals).build()
         except Exception as exc:  # SAPIEN raises RuntimeError with little context
             raise ValueError(f"{instance.urdf}: SAPIEN could not load the URDF ({exc})") from exc
         warn_once(str(instance.urdf), logged)
@@ -183,6 +177,28 @@ class ArticulatedScene:
         self.object = obj
         self._place(obj, yaw)
         return obj
+
+    def _builder(self, instance: AssetInstance, visuals: bool) -> ArticulationBuilder:
+        """The instance's URDF parsed into an articulation builder of this scene, kept for the ``CACHED_BUILDERS``
+        latest used: building one twice makes the same articulation, and the parse (XML, mesh paths: 2-3 ms CPU)
+        costs as much as the build of an object whose meshes SAPIEN holds already."""
+        key = (str(instance.urdf), instance.scale, visuals)
+        builder = self._builders.pop(key, None)
+        if builder is None:
+            loader = self.scene.create_urdf_loader()
+            loader.fix_root_link = True
+            loader.scale = instance.scale
+            loader.set_density(OBJECT_DENSITY)
+            builder = loader.load_file_as_articulation_builder(str(instance.urdf))
+            if visuals:
+                _drop_textures(builder, instance.untextured)
+            else:
+                for link in builder.link_builders:
+                    link.visual_records = []
+        self._builders[key] = builder
+        while len(self._builders) > CACHED_BUILDERS:
+            self._builders.popitem(last=False)
+        return builder
 
     def _place(self, obj: LoadedObject, yaw: float) -> None:
         """Yaw the object about z, then shift it so its q = lower bounding box sits on the floor at the origin."""
