@@ -53,8 +53,18 @@ def clouds() -> torch.Tensor:
     return torch.rand(6, 700, 3) - 0.5
 
 
-def test_farthest_point_sample_matches_reference(clouds):
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_farthest_point_sample_matches_reference(clouds, dtype):
+    clouds = clouds.to(dtype)
     assert torch.equal(farthest_point_sample(clouds, 96), reference_fps(clouds, 96))
+
+
+def test_farthest_point_sample_of_a_cloud_with_equal_distances_takes_the_first():
+    """A grid has many points equally far from the chosen ones: NumPy's loop breaks the ties as PyTorch's does."""
+    axis = torch.linspace(-0.5, 0.5, 9)
+    grid = torch.stack(torch.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(1, -1, 3).repeat(2, 1, 1)
+    grid[1] = grid[1].flip(0)
+    assert torch.equal(farthest_point_sample(grid, 40), reference_fps(grid, 40))
 
 
 @pytest.mark.filterwarnings("ignore:index_reduce")

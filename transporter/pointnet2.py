@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 import torch.nn as nn
 
@@ -33,7 +34,11 @@ def farthest_point_sample(xyz: torch.Tensor, count: int) -> torch.Tensor:
 
     Coordinates are laid out as (B, 3, N) planes and the squared distance is summed per axis, which keeps every
     operation of the sequential loop contiguous (about 2× faster on the CPU than reducing over a last axis of 3).
+    On the CPU the loop runs in NumPy (``_farthest_point_sample_numpy``): its ``count`` iterations of five small
+    operations cost the operations' dispatch more than their arithmetic, and NumPy's is a third of PyTorch's.
     """
+    if xyz.device.type == "cpu" and xyz.dtype in (torch.float32, torch.float64):
+        return torch.from_numpy(_farthest_point_sample_numpy(xyz.detach().numpy(), count))
     b, n, _ = xyz.shape
     planes = xyz.transpose(1, 2).contiguous()
     index = xyz.new_zeros(b, count, dtype=torch.long)
@@ -45,6 +50,25 @@ def farthest_point_sample(xyz: torch.Tensor, count: int) -> torch.Tensor:
         offset.mul_(offset)
         torch.minimum(nearest, offset[:, 0] + offset[:, 1] + offset[:, 2], out=nearest)
         farthest = nearest.argmax(-1, keepdim=True)
+    return index
+
+
+def _farthest_point_sample_numpy(xyz: np.ndarray, count: int) -> np.ndarray:
+    """``farthest_point_sample``'s loop on an array (B, N, 3): the same operations in the same precision and order
+    (squared offsets summed x + y + z, the first of equal maxima), so the same indices."""
+    b, n, _ = xyz.shape
+    planes = np.ascontiguousarray(xyz.transpose(0, 2, 1))
+    index = np.zeros((b, count), dtype=np.int64)
+    nearest = np.full((b, n), np.inf, dtype=xyz.dtype)
+    farthest = np.zeros(b, dtype=np.int64)
+    rows = np.arange(b)
+    offset = np.empty_like(planes)
+    for i in range(count):
+        index[:, i] = farthest
+        np.subtract(planes, planes[rows, :, farthest][:, :, None], out=offset)
+        offset *= offset
+        np.minimum(nearest, offset[:, 0] + offset[:, 1] + offset[:, 2], out=nearest)
+        farthest = nearest.argmax(-1)
     return index
 
 
