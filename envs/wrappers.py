@@ -14,7 +14,6 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from scipy.spatial import cKDTree
 
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
 
@@ -32,7 +31,11 @@ def to_env_action(action: np.ndarray, surface_points: np.ndarray, low: np.ndarra
         raise ValueError(f"normalized action contains NaN or inf: {a.tolist()}")
     a = np.clip(a, -1.0, 1.0)
     target = low + (a[:3] + 1.0) / 2.0 * (high - low)
-    _, k = cKDTree(surface_points).query(target)
+    # The nearest surface point by squared distance, summed x + y + z in float64 as a k-d tree's query sums it: one
+    # pass over the points costs a few percent of building the tree that a single query would use once.
+    offset = np.asarray(surface_points, dtype=np.float64) - target
+    offset *= offset
+    k = int(np.argmin(offset.sum(axis=1)))
     return np.concatenate([surface_points[k], a[3:] * MAX_DISPLACEMENT]).astype(np.float32)
 
 

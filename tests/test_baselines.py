@@ -215,7 +215,7 @@ def test_learned_policies_run_episodes_deterministically(trained, door_env):
 # ------------------------------------------------------------------------------------------------ SB3 agent
 from articulated_goal.baselines.sb3_agent.agent import env_kwargs, load_agent, save_agent
 from articulated_goal.baselines.sb3_agent.features import PointCloudPairExtractor
-from articulated_goal.envs.wrappers import NormalizedSuctionActions, to_env_action
+from articulated_goal.envs.wrappers import REACH_HIGH, REACH_LOW, NormalizedSuctionActions, to_env_action
 
 
 def test_action_adapter_snaps_onto_the_surface_and_checks_input():
@@ -227,6 +227,17 @@ def test_action_adapter_snaps_onto_the_surface_and_checks_input():
         to_env_action(np.zeros(5), surface)
     with pytest.raises(ValueError, match="NaN"):
         to_env_action(np.array([np.nan, 0, 0, 0, 0, 0]), surface)
+
+
+def test_action_adapter_snaps_to_the_point_a_kd_tree_finds():
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        surface = (rng.uniform(-0.6, 0.6, size=(int(rng.integers(10, 5000)), 3)) + [0, -0.2, 0.5]).astype(np.float32)
+        action = rng.uniform(-1.2, 1.2, 6)
+        target = REACH_LOW + (np.clip(action[:3], -1, 1) + 1) / 2 * (REACH_HIGH - REACH_LOW)
+        assert np.array_equal(to_env_action(action, surface)[:3], surface[cKDTree(surface).query(target)[1]])
 
 
 def test_features_extractor_output_and_errors():
