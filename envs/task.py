@@ -258,10 +258,7 @@ class ArticulatedGoalTask:
     def capture(self) -> FusedCloud:
         """The full-resolution cloud of the object as it is now, from ``point_source``: the three cameras' fused
         depth images, or the mesh samples they see (``envs/mesh_points.py``)."""
-        obj = self.world.object
-        if self.mesh_points is not None:
-            return self.mesh_points.capture(obj)
-        return self.cameras.capture(obj.link_index_of_entity)
+        return capture_cloud(self.world.object, self.cameras, self.mesh_points)
 
     def observe(self, links: bool = False) -> dict[str, np.ndarray]:
         """The point-cloud observation of ``ArticulatedGoal-v0`` (a new sample of the current render); ``links``
@@ -339,6 +336,15 @@ class ArticulatedGoalTask:
             world.unload()
         self.world = self.cameras = self.gripper = self.episode = None
         self._joint_cache = {}
+
+
+def capture_cloud(obj: LoadedObject, cameras: DepthCameraRig | None, mesh_points: MeshPointSource | None) -> FusedCloud:
+    """The full-resolution cloud of ``obj`` as it is now: the mesh samples the cameras' eyes see (``mesh_points``,
+    ``point_source="mesh"``) or, without them, the fused depth images of ``cameras``. What the env captures, and
+    what tools that place objects themselves (``transporter/make_dataset.py``) capture with either source."""
+    if mesh_points is not None:
+        return mesh_points.capture(obj)
+    return cameras.capture(obj.link_index_of_entity)
 
 
 def _pose_at(p: np.ndarray) -> sapien.Pose:

@@ -1,7 +1,8 @@
 """Resident memory over build/use/close cycles of ``ArticulatedGoal-v0`` or of bare SAPIEN scenes (docs/robustness.md).
 
 Each cycle builds the subject, uses it and lets it go: ``env`` makes an env, resets it to the same episode (so asset
-caches fill once), takes one step and closes it (``--no-reset``: make and close only, nothing rendered); ``scene`` is a
+caches fill once), takes one step and closes it (``--no-reset``: make and close only, nothing rendered;
+``--point-source mesh``: observations from the mesh samples, ``envs/mesh_points.py``); ``scene`` is a
 bare ``sapien.Scene`` stepped once; ``camera`` a bare scene with one 320x240 camera that takes a picture. Before each
 RSS read the garbage collector runs and glibc's ``malloc_trim(0)`` hands free heap pages back, so what grows is held
 memory, not allocator slack. Prints RSS per cycle and the growth per cycle after ``--warmup`` cycles (a least-squares
@@ -15,6 +16,7 @@ scene creates the engine again and compiles the camera shaders, 7.5 to 8.3 s of 
 to 2.7 (env) MiB per cycle inside SAPIEN/Mesa; an env that renders nothing grows by 0.02 MiB per cycle.
 
     articulated-goal-env-lifecycle-memory --cycles 45 --warmup 5 --resolution 320x240
+    articulated-goal-env-lifecycle-memory --cycles 45 --warmup 5 --point-source mesh
 """
 from __future__ import annotations
 
@@ -45,8 +47,9 @@ def held_rss(process) -> float:
     return process.memory_info().rss / 2**20
 
 
-def cycle_function(subject: str, resolution: tuple[int, int], reset: bool) -> Callable[[], None]:
-    """One build/use/close cycle of ``subject``."""
+def cycle_function(subject: str, resolution: tuple[int, int], reset: bool,
+                   point_source: str = "render") -> Callable[[], None]:
+    """One build/use/close cycle of ``subject`` (an env's observations from ``point_source``)."""
     import sapien
 
     if subject == "scene":
@@ -69,7 +72,8 @@ def cycle_function(subject: str, resolution: tuple[int, int], reset: bool) -> Ca
     action = np.array([0.0, 0.0, 0.5, 0.0, 0.1, 0.0], dtype=np.float32)
 
     def cycle() -> None:
-        env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=resolution)
+        env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=resolution,
+                       point_source=point_source)
         if reset:
             env.reset(seed=0)
             env.step(action)
@@ -109,7 +113,7 @@ def measure(cycle: Callable[[], None], cycles: int, warmup: int, release_engine:
 
 def main(argv: list[str] | None = None) -> None:
     from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION
-    from articulated_goal.envs.cli import count, parse_resolution, positive_int
+    from articulated_goal.envs.cli import add_point_source_argument, count, parse_resolution, positive_int
 
     p = command_parser(__doc__, "articulated-goal-env-lifecycle-memory")
     p.add_argument("--subject", choices=SUBJECTS, default="env", help="what each cycle builds (default: %(default)s)")
@@ -119,6 +123,7 @@ def main(argv: list[str] | None = None) -> None:
                    help="camera WxH (default: 640x480, the env's)")
     old_spelling(p, "--resolution", "--camera-resolution")
     p.add_argument("--no-reset", action="store_true", help="env: make and close only (nothing is rendered)")
+    add_point_source_argument(p)
     p.add_argument("--release-render-engine", action="store_true",
                    help="do not hold SAPIEN's render engine across cycles (release_render_engine after each)")
     p.add_argument("--tracemalloc", action="store_true", help="also report the Python-side growth (slower)")
@@ -127,11 +132,14 @@ def main(argv: list[str] | None = None) -> None:
         p.error(f"--cycles must exceed --warmup + 1 ({args.warmup + 1}), got {args.cycles}")
     if args.no_reset and args.subject != "env":
         p.error("--no-reset applies to --subject env only")
-    cycle = cycle_function(args.subject, args.camera_resolution, reset=not args.no_reset)
+    if args.point_source != "render" and args.subject != "env":
+        p.error("--point-source applies to --subject env only")
+    cycle = cycle_function(args.subject, args.camera_resolution, reset=not args.no_reset, point_source=args.point_source)
     rss = measure(cycle, args.cycles, args.warmup, args.release_render_engine, args.tracemalloc)
     after = rss[args.warmup:]
     per_cycle = np.polyfit(np.arange(len(after)), after, 1)[0]
-    logger.info(f"{args.subject}: {args.cycles} cycles: RSS {rss[0]:.1f} -> {rss[-1]:.1f} MiB; after {args.warmup} "
+    subject = f"env ({args.point_source} source)" if args.subject == "env" else args.subject
+    logger.info(f"{subject}: {args.cycles} cycles: RSS {rss[0]:.1f} -> {rss[-1]:.1f} MiB; after {args.warmup} "
                 f"warm-up cycles {per_cycle:+.3f} MiB per cycle")
 
 

@@ -14,6 +14,7 @@ run of any keypoint policy recorded with ``--keypoint-diagnostics`` (the shipped
     articulated-goal-keypoint-noise --mark results/benchmark/keypoint-diag   # ... with the Transporter marked
     articulated-goal-keypoint-noise --sigmas 0,0.04 --swaps "" --drops "" --split test_unseen \\
         --categories Door,Box --episodes-per-category 1 --resolution 320x240 --out /tmp/kn --plot /tmp/kn.png
+    articulated-goal-keypoint-noise --point-source mesh --out results/keypoint_noise_mesh   # the mesh source
 
 Writes ``OUT/sweep.md`` (the markdown table it prints), ``OUT/sweep.json`` and the plot (``--plot``, default
 ``OUT/keypoint_noise.png``; the README's figure is ``--plot docs/keypoint_noise.png``).
@@ -26,7 +27,8 @@ import logging
 from pathlib import Path
 
 from articulated_goal.baselines.detectors.corrupted import Corruption
-from articulated_goal.envs.cli import command_parser, old_spelling, parse_list, parse_resolution, positive_int
+from articulated_goal.envs.cli import (
+    add_point_source_argument, command_parser, old_spelling, parse_list, parse_resolution, positive_int)
 from articulated_goal.eval.failures import DIAGNOSTIC_COLUMNS, diagnostics_table
 from articulated_goal.eval.registry import CORRUPTIBLE
 from articulated_goal.eval.run_benchmark import (
@@ -173,8 +175,9 @@ def plot_curve(rows: list[dict], path: str | Path) -> Path:
 def sweep(policies: list[str], levels: list[tuple[str, Corruption]], *, split: str = "paper",
           categories: list[str] | None = None, episodes_per_category: int = 20, seed: int = 0, workers: int = 1,
           out: str | Path = "results/keypoint_noise", camera_resolution: tuple[int, int] | None = None,
-          asset_root: str | None = None) -> tuple[list[dict], set[str]]:
-    """Run (or resume) every (policy, level) folder; returns the curve's rows and the keys of its episodes."""
+          asset_root: str | None = None, point_source: str = "render") -> tuple[list[dict], set[str]]:
+    """Run (or resume) every (policy, level) folder, with the env's ``point_source`` (each folder's config.json
+    records it, as ``eval/run_benchmark.py`` does); returns the curve's rows and the keys of its episodes."""
     out = Path(out)
     tasks = episode_tasks(benchmark_splits(split, asset_root), categories, episodes_per_category)
     asked = {task_key(*t) for t in tasks}
@@ -185,7 +188,7 @@ def sweep(policies: list[str], levels: list[tuple[str, Corruption]], *, split: s
             folder = out / name
             run_benchmark(name, split=split, categories=categories, episodes_per_category=episodes_per_category,
                           seed=seed, workers=workers, out=folder, camera_resolution=camera_resolution,
-                          asset_root=asset_root, keypoint_diagnostics=True)
+                          asset_root=asset_root, keypoint_diagnostics=True, point_source=point_source)
             rows.append(run_row(asked_records(folder, asked), policy, kind, corruption.label()))
     return rows, asked
 
@@ -210,6 +213,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--resolution", dest="camera_resolution", metavar="WxH", type=parse_resolution, help="override the env's camera resolution, WxH")
     old_spelling(p, "--resolution", "--camera-resolution")
     p.add_argument("--asset-root", help="PartNet-Mobility tree for the env (default: the bundled assets)")
+    add_point_source_argument(p)
     p.add_argument("--mark", action="append", default=[], metavar="RUN_DIR",
                    help="a benchmark run folder with --keypoint-diagnostics to place on the curve (repeatable)")
     p.add_argument("--out", default="results/keypoint_noise", help="results folder (default: %(default)s)")
@@ -225,7 +229,8 @@ def main(argv: list[str] | None = None) -> None:
         levels = sweep_levels(args.sigmas, args.swaps, args.drops)
         rows, asked = sweep(args.policies, levels, split=args.split, categories=args.categories,
                             episodes_per_category=args.episodes_per_category, seed=args.seed, workers=args.workers,
-                            out=args.out, camera_resolution=args.camera_resolution, asset_root=args.asset_root)
+                            out=args.out, camera_resolution=args.camera_resolution, asset_root=args.asset_root,
+                            point_source=args.point_source)
         rows += [mark_row(run_dir, asked) for run_dir in args.mark]
     except ValueError as exc:
         raise SystemExit(f"error: {exc}") from None

@@ -50,3 +50,12 @@ def test_bad_levels_policies_and_marks_are_refused(tmp_path, capsys):
                              "--mark", str(plain)])
     with pytest.raises(SystemExit, match="no corruption level"):
         keypoint_noise.main([*TINY, "--sigmas", "", "--swaps", "", "--out", str(tmp_path / "d")])
+
+
+def test_the_sweep_runs_on_the_mesh_source_and_pins_it(tmp_path):
+    out = tmp_path / "mesh"
+    keypoint_noise.main([*TINY, "--swaps", "", "--point-source", "mesh", "--out", str(out)])
+    config = json.loads((out / "oracle-kp@sigma=0" / "config.json").read_text())
+    assert config["env_kwargs"]["point_source"] == "mesh"
+    with pytest.raises(SystemExit, match="different configuration"):
+        keypoint_noise.main([*TINY, "--swaps", "", "--out", str(out)])  # the rendered source into the mesh folders

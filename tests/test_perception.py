@@ -340,3 +340,17 @@ def test_a_checkpoint_tells_the_tools_its_keypoints_resolution_and_preset(tiny_r
     assert rows[0]["category"] == "Door"
     assert (f"note: {checkpoint}: preset tiny, 4 keypoints, trained on clouds rendered at 160x120; this run renders "
             f"at 80x60") in capsys.readouterr().out
+
+
+def test_a_dataset_of_the_mesh_source_pins_it(tiny_root, tmp_path):
+    mesh = tmp_path / "mesh"
+    make_dataset.main([*TINY, "--shard", "0/12", "--point-source", "mesh", "--out", str(mesh)])
+    assert json.loads((mesh / "config.json").read_text())["point_source"] == "mesh"
+    seq, rendered = load_sequence(mesh / "Laptop" / "26_0.npz"), load_sequence(tiny_root / "Laptop" / "26_0.npz")
+    assert seq["points"].shape == rendered["points"].shape and seq["joint_index"] == rendered["joint_index"]
+    assert not np.array_equal(seq["points"], rendered["points"])  # other clouds of the same states
+    np.testing.assert_array_equal(seq["qpos"], rendered["qpos"])
+    distance = cKDTree(rendered["points"][0]).query(seq["points"][0])[0]
+    assert np.median(distance) < 0.02  # near the rendered surface (160x120 renders: a coarse reference)
+    with pytest.raises(SystemExit, match="different configuration"):
+        make_dataset.main([*TINY, "--shard", "0/12", "--out", str(mesh)])  # the rendered source into its folder

@@ -66,3 +66,19 @@ def test_the_paired_test_sees_a_shift_the_intervals_hide():
     assert resolution_study.paired_p(same, ref) == 1.0
     worse = [{**r, "success": r["success"] and int(r["key"]) >= 6} for r in ref]  # 6 of 10 successes lost
     assert resolution_study.paired_p(worse, ref) == pytest.approx(2 * 0.5 ** 6)  # two-sided sign test, 6 vs 0
+
+
+def test_env_lifecycle_memory_cycles_an_env_of_the_mesh_source(capsys, monkeypatch):
+    import gymnasium as gym
+
+    from articulated_goal.eval import env_lifecycle_memory
+
+    made = []
+    make = gym.make
+    monkeypatch.setattr(gym, "make", lambda *a, **k: made.append(k["point_source"]) or make(*a, **k))
+    env_lifecycle_memory.main(["--point-source", "mesh", "--cycles", "3", "--warmup", "0", "--resolution", "80x60"])
+    assert made == ["mesh"] * 3
+    assert "env (mesh source): 3 cycles" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        env_lifecycle_memory.main(["--subject", "scene", "--point-source", "mesh", "--cycles", "3", "--warmup", "0"])
+    assert "--point-source applies to --subject env only" in capsys.readouterr().err

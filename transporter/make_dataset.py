@@ -3,6 +3,7 @@ per state.
 
     articulated-goal-make-dataset --split train --out data/perception/train
     articulated-goal-make-dataset --split test_seen --out data/perception/test_seen --shard 0/4
+    articulated-goal-make-dataset --split train --out data/perception/train_mesh --point-source mesh
     articulated-goal-make-dataset --split train --out data/perception/train --workers 32 --executor ray \
         --address HOST:6379                                                       # on a Ray cluster
 
@@ -10,8 +11,9 @@ For each instance and sequence k: a random yaw U(±45°), UMPNet's initial-value
 (``envs.episodes.sample_initial_qpos``), then one movable joint, drawn uniformly (the authors always took the first:
 docs/paper_notes.md §3.1), is set to lower + f·range for T fractions f evenly spaced in [0.1, 1.0] (the authors used
 31 states 0.10…1.00). Each state is rendered by the env's three cameras (``envs.cameras``), fused, and sampled to N
-points. Everything is deterministic in (seed, split, category, instance, k), so shards and reruns give the same
-files. The workers (processes, or Ray actors elsewhere: docs/ray.md) send the sequences back and this
+points; ``--point-source mesh`` takes the env's mesh samples the cameras see instead (``envs/mesh_points.py``, as
+``ArticulatedGoal-v0(point_source="mesh")`` observes: a fast approximation, docs/design.md §3.13). Everything is
+deterministic in (seed, split, category, instance, k), so shards and reruns give the same files. The workers (processes, or Ray actors elsewhere: docs/ray.md) send the sequences back and this
 process writes each file atomically; a rerun skips the files that exist and read back whole (others are
 regenerated); ``--shard i/n`` takes every n-th task.
 Format: ``transporter.sequences``.
@@ -33,12 +35,14 @@ from articulated_goal.common.jobs import (
     Interrupted, Worker, WorkerDied, finished_file, prepare_folder, run_tasks, shard_tasks)
 from articulated_goal.envs.assets.loader import AssetInstance, list_instances
 from articulated_goal.envs.cameras import DepthCameraRig, sample_points
+from articulated_goal.envs.mesh_points import MeshPointSource
 from articulated_goal.envs.categories import SPLITS
 from articulated_goal.envs.cli import (
-    add_executor_arguments, check_executor_arguments, command_parser, count, old_spelling, parse_resolution,
-    parse_shard, positive_int)
+    add_executor_arguments, add_point_source_argument, check_executor_arguments, command_parser, count, old_spelling,
+    parse_resolution, parse_shard, positive_int)
 from articulated_goal.envs.episodes import sample_initial_qpos, sample_yaw
 from articulated_goal.envs.scene import ArticulatedScene
+from articulated_goal.envs.task import capture_cloud
 from articulated_goal.transporter.sequences import load_sequence, save_sequence, sequence_path
 
 logger = logging.getLogger(__name__)
@@ -84,11 +88,12 @@ def make_tasks(split: str, categories: list[str] | None, sequences_per_instance:
 
 
 class SequenceRenderer:
-    """A scene and camera rig reused across sequences (building them is the expensive part)."""
+    """A scene and camera rig (or the mesh source) reused across sequences (building them is the expensive part)."""
 
-    def __init__(self, camera_resolution: tuple[int, int]) -> None:
+    def __init__(self, camera_resolution: tuple[int, int], point_source: str = "render") -> None:
         self.world = ArticulatedScene(lights=False)  # position/segmentation images need no light or floor
-        self.rig = DepthCameraRig(self.world.scene, camera_resolution)
+        self.mesh_points = MeshPointSource(camera_resolution) if point_source == "mesh" else None
+        self.rig = DepthCameraRig(self.world.scene, camera_resolution) if self.mesh_points is None else None
 
     def render(self, instance: AssetInstance, rng: np.random.Generator, frames: int, points: int) -> dict:
         """One sequence of ``instance`` (see the module docstring), as the dict ``save_sequence`` writes."""
@@ -104,7 +109,7 @@ class SequenceRenderer:
         for f in fractions:
             qpos[joint] = lo + f * (hi - lo)
             self.world.set_qpos(qpos)
-            cloud = self.rig.capture(obj.link_index_of_entity)
+            cloud = capture_cloud(obj, self.rig, self.mesh_points)
             if len(cloud.points) == 0:
                 raise RuntimeError(f"{instance.urdf}: the cameras see no point of the object at yaw {yaw:.3f}, "
                                    f"joint {joint} at {f:.2f} of its range")
@@ -121,9 +126,10 @@ class SequenceRenderer:
 
 # ------------------------------------------------------------------------------------------------ workers
 @lru_cache(maxsize=2)
-def _renderer(camera_resolution: tuple[int, int]) -> SequenceRenderer:
-    """One renderer per process and resolution: a new scene's first pictures cost seconds (pipeline set-up)."""
-    return SequenceRenderer(camera_resolution)
+def _renderer(camera_resolution: tuple[int, int], point_source: str = "render") -> SequenceRenderer:
+    """One renderer per process, resolution and point source: a new scene's first pictures cost seconds (pipeline
+    set-up)."""
+    return SequenceRenderer(camera_resolution, point_source)
 
 
 @dataclass
@@ -135,9 +141,10 @@ class SequenceWorker(Worker):
     frames: int
     points: int
     camera_resolution: tuple[int, int]
+    point_source: str = "render"
 
     def setup(self) -> None:
-        self.renderer = _renderer(self.camera_resolution)
+        self.renderer = _renderer(self.camera_resolution, self.point_source)
 
     def __call__(self, task: Task) -> tuple[Task, dict]:
         rng = np.random.default_rng(sequence_seed(self.seed, self.split, task.instance.category,
@@ -154,12 +161,15 @@ def generate(args: argparse.Namespace) -> None:
     config = {"split": args.split, "categories": args.categories, "asset_root": args.asset_root,
               "sequences_per_instance": per_instance, "frames": args.frames, "points": args.points,
               "camera_resolution": list(args.camera_resolution), "seed": args.seed}
+    if args.point_source != "render":  # the default stays out of the config: folders of earlier runs resume unchanged
+        config["point_source"] = args.point_source
     prepare_folder(out, config, shard=args.shard)
     tasks = shard_tasks(tasks, args.shard)
     todo = [t for t in tasks if not finished_file(t.path(out), load_sequence)]
     logger.info(f"{args.split}: {len(tasks)} sequences ({per_instance} per instance, {args.frames} frames, "
                 f"{args.points} points), {len(tasks) - len(todo)} already done, {len(todo)} to generate -> {out}")
-    worker = SequenceWorker(args.split, args.seed, args.frames, args.points, tuple(args.camera_resolution))
+    worker = SequenceWorker(args.split, args.seed, args.frames, args.points, tuple(args.camera_resolution),
+                            args.point_source)
     t0 = time.perf_counter()
     for task, seq in run_tasks(worker, todo, args.workers, "seq", executor=args.executor, address=args.address,
                                stall_timeout=args.stall_timeout, connect_timeout=args.connect_timeout):
@@ -187,6 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resolution", dest="camera_resolution", metavar="WxH", type=parse_resolution, default=DEFAULT_CAMERA_RESOLUTION,
                    help="camera resolution WxH (default: 640x480, the env's)")
     old_spelling(p, "--resolution", "--camera-resolution")
+    add_point_source_argument(p)
     p.add_argument("--shard", type=parse_shard, help="generate only shard i of n (i/n), for job arrays")
     p.add_argument("--seed", type=int, default=0, help="data seed (default: %(default)s)")
     p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
