@@ -1,9 +1,10 @@
 """Speed and endurance of ``ArticulatedGoal-v0``, beside ManiSkill3's ``PushCube-v1`` at the same camera size.
 
-Prints, per camera resolution, the median capture (render and fuse the three cameras), reset and step times and the
-points per observation; the ratio to PushCube-v1 (pointcloud mode, CPU sim and render, one camera of the same
-resolution); with ``--endurance N`` the resident-memory growth over N reset+step cycles in one process. Steps are
-the oracle's actions, so they attach and drag under physics.
+Prints, per camera resolution, the median capture (render and fuse the three cameras), reset (with the episode's
+instance new to the process, and again with it cached: "warm") and step times and the points per observation; the
+ratio to PushCube-v1 (pointcloud mode, CPU sim and render, one camera of the same resolution); with
+``--endurance N`` the resident-memory growth over N reset+step cycles in one process. Steps are the oracle's
+actions, so they attach and drag under physics.
 
 ``--point-source render,mesh`` times both observation sources in one run (the mesh source's step as a share of the
 rendered one's); ``--decisions`` the median ``act`` CPU time of every policy of the README's table on the mesh source's
@@ -72,10 +73,12 @@ def _episode(handles: dict, k: int, seed: int) -> tuple:
 
 
 def bench_suite(resolution: tuple[int, int], episodes: int, seed: int, point_source: str = "render") -> dict:
-    """Median capture/reset/step time over ``episodes`` episodes cycling through every category."""
+    """Median capture/reset/step time over ``episodes`` episodes cycling through every category; each episode is
+    reset twice, first with its instance new to the process (cold: the meshes loaded and sampled), then again
+    (warm: what a run that meets an instance again pays)."""
     from articulated_goal.policies.oracle import OraclePolicy
 
-    captures, resets, steps, full_points = [], [], [], []
+    captures, resets, warm_resets, steps, full_points = [], [], [], [], []
     handles = _benchmark_envs(resolution, seed, privileged=True,
                               **({} if point_source == "render" else {"point_source": point_source}))
     for k in progress(range(episodes), desc=f"ArticulatedGoal {resolution[0]}x{resolution[1]}", leave=False):
@@ -83,6 +86,9 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int, point_sou
         t = time.perf_counter()
         obs, info = env.reset(options={"episode": spec})
         resets.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        obs, info = env.reset(options={"episode": spec})  # the instance again: its assets and samples cached
+        warm_resets.append(time.perf_counter() - t)
         full_points.append(len(env.unwrapped.surface_points))
         for _ in range(CAPTURES_PER_EPISODE):
             t = time.perf_counter()
@@ -100,7 +106,8 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int, point_sou
         env.close()
     return {"resolution": f"{resolution[0]}x{resolution[1]}", "point_source": point_source,
             "capture_median_s": float(np.median(captures)),
-            "reset_median_s": float(np.median(resets)), "step_median_s": float(np.median(steps)),
+            "reset_median_s": float(np.median(resets)), "warm_reset_median_s": float(np.median(warm_resets)),
+            "step_median_s": float(np.median(steps)),
             "fused_points_median": int(np.median(full_points)),
             "points_per_observation": int(obs["pointcloud"].shape[0]), "episodes": episodes, "steps": len(steps)}
 
@@ -155,7 +162,9 @@ def bench_decisions(resolution: tuple[int, int], episodes: int, seed: int, polic
 
 def bench_sb3(resolution: tuple[int, int], steps: int, seed: int, point_source: str) -> dict:
     """SB3 PPO's training throughput on one env (the trainer's settings, ``baselines/sb3_agent/train.py``):
-    env steps per second over ``steps`` steps after a first rollout (not timed)."""
+    env steps per second over ``steps`` steps after a first rollout (not timed), and where a step's time goes: the
+    env (its step, reset and action adapter), the policy in the rollout (the rest of collecting it) and PPO's
+    training epochs, whose share alone bounds the rate however fast the env."""
     import torch
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -166,11 +175,25 @@ def bench_sb3(resolution: tuple[int, int], steps: int, seed: int, point_source: 
     venv = DummyVecEnv([lambda: make_train_env("pointcloud", resolution=resolution, point_source=point_source)])
     model = build_model("pointcloud", venv, seed)
     model.learn(PPO_KWARGS["n_steps"])  # the shaders compile, the first instances are sampled
+    spent = {"env": 0.0, "train": 0.0}
+
+    def timed(part: str, run):
+        def timed_run(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return run(*args, **kwargs)
+            finally:
+                spent[part] += time.perf_counter() - t
+        return timed_run
+
+    venv.step_wait, model.train = timed("env", venv.step_wait), timed("train", model.train)
     t = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
     elapsed = time.perf_counter() - t
     venv.close()
-    return {"point_source": point_source, "steps": steps, "steps_per_s": steps / elapsed}
+    return {"point_source": point_source, "steps": steps, "steps_per_s": steps / elapsed,
+            "env_s_per_step": spent["env"] / steps, "train_s_per_step": spent["train"] / steps,
+            "rollout_policy_s_per_step": (elapsed - spent["env"] - spent["train"]) / steps}
 
 
 def profile_capture(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
@@ -325,9 +348,9 @@ def main(argv: list[str] | None = None) -> None:
     push = {ms["resolution"]: ms for ms in results["push_cube"]}
     logger.info(f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions), "
                 f"medians over {args.rounds} round(s), load {os.getloadavg()[0]:.1f}")
-    logger.info("| code | resolution | source | capture (s) | reset (s) | step (s) | steps/s per core | fused points | "
-                "obs points | capture / first code | step / first code | step / PushCube |")
-    logger.info("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    logger.info("| code | resolution | source | capture (s) | reset (s) | warm reset (s) | step (s) | steps/s per core | "
+                "fused points | obs points | capture / first code | step / first code | step / PushCube |")
+    logger.info("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     first = (args.code[0], args.point_sources[0])  # the baseline: the first checkout with the first source
     for code, source in [(c, src) for c in args.code for src in args.point_sources]:
         for res in resolutions:
@@ -337,11 +360,12 @@ def main(argv: list[str] | None = None) -> None:
             base = [row for row in results["suite"] if (row["code"], row["resolution"], row["point_source"]) ==
                     (first[0], name, first[1])]
             med = {key: float(np.median([row[key] for row in rows]))
-                   for key in ("capture_median_s", "reset_median_s", "step_median_s")}
+                   for key in ("capture_median_s", "reset_median_s", "warm_reset_median_s", "step_median_s")}
             base_med = {key: float(np.median([row[key] for row in base])) for key in med}
             ms = push.get(name)
             logger.info(f"| {rows[0]['commit']} | {name} | {source} | {med['capture_median_s']:.4f} | "
-                        f"{med['reset_median_s']:.3f} | {med['step_median_s']:.4f} | {1 / med['step_median_s']:.0f} | "
+                        f"{med['reset_median_s']:.3f} | {med['warm_reset_median_s']:.3f} | {med['step_median_s']:.4f} | "
+                        f"{1 / med['step_median_s']:.0f} | "
                         f"{rows[0]['fused_points_median']} | "
                         f"{rows[0]['points_per_observation']} | "
                         f"{med['capture_median_s'] / base_med['capture_median_s']:.3f} | "
@@ -354,7 +378,10 @@ def main(argv: list[str] | None = None) -> None:
         logger.info(f"decision {name}: " + (f"{t * 1e3:.1f} ms CPU" if isinstance(t, float) else t))
     for row in results["sb3"]:
         logger.info(f"SB3 PPO training, {row['point_source']}: {row['steps_per_s']:.0f} env steps/s on one core "
-                    f"({row['steps']} steps)")
+                    f"({row['steps']} steps): per step env {row['env_s_per_step'] * 1e3:.1f} ms, policy in the "
+                    f"rollout {row['rollout_policy_s_per_step'] * 1e3:.1f} ms, training epochs "
+                    f"{row['train_s_per_step'] * 1e3:.1f} ms (they alone allow {1 / row['train_s_per_step']:.0f} "
+                    f"steps/s)")
     _print_profile(results["profile"])
     if "endurance" in results:
         e = results["endurance"]

@@ -82,3 +82,11 @@ def test_env_lifecycle_memory_cycles_an_env_of_the_mesh_source(capsys, monkeypat
     with pytest.raises(SystemExit):
         env_lifecycle_memory.main(["--subject", "scene", "--point-source", "mesh", "--cycles", "3", "--warmup", "0"])
     assert "--point-source applies to --subject env only" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_bench_sb3_splits_a_training_step_into_env_rollout_and_epochs():
+    row = bench_env.bench_sb3((64, 48), 32, 0, "mesh")
+    parts = [row[k] for k in ("env_s_per_step", "rollout_policy_s_per_step", "train_s_per_step")]
+    assert all(p > 0 for p in parts)
+    assert sum(parts) == pytest.approx(1 / row["steps_per_s"])
