@@ -27,7 +27,7 @@ JOINT_DAMPING_REVOLUTE = 8.0  # N·m·s/rad
 JOINT_DAMPING_PRISMATIC = 40.0  # N·s/m
 OBJECT_DENSITY = 400.0  # kg/m³ for links without inertial data (wood/plastic-like)
 UNTEXTURED_COLOR = (0.7, 0.7, 0.7, 1.0)  # meshes whose texture is missing (envs/assets/loader.py)
-CACHED_BUILDERS = 64  # parsed URDFs a scene keeps (the latest used): ArticulatedScene._builder
+CACHED_BUILDERS = 256  # parsed URDFs a scene keeps, the latest used (a split: train has 240): ArticulatedScene._builder
 
 _render_engine: sapien.render.RenderSystem | None = None  # an idle render system: keeps SAPIEN's render engine alive
 _engine_pid: int | None = None  # the process that made the latest render engine held here
