@@ -46,19 +46,65 @@ class GoalDifference:
 
 def thin(points: np.ndarray, voxel: float = VOXEL) -> np.ndarray:
     """One point (the first) per ``voxel`` cube of ``points`` (K, 3)."""
-    keys = np.floor(np.asarray(points, dtype=np.float64) / voxel).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
+    keys = voxel_keys(points, voxel)
+    if not len(keys):
+        return np.asarray(points)[:0]
+    lo = keys.min(0)
+    first, _ = _voxels(keys, lo, keys.max(0) - lo + 1)
     return np.asarray(points)[np.sort(first)]
 
 
 def goal_difference(goal_points: np.ndarray, start_points: np.ndarray) -> GoalDifference:
     """The :class:`GoalDifference` of two full-resolution renders (K, 3) of one object."""
-    goal, start = thin(goal_points), thin(start_points)
-    if not len(goal) or not len(start):
-        return GoalDifference(len(goal), len(start))
-    d_goal, _ = cKDTree(start).query(goal, distance_upper_bound=TOLERANCE)
-    d_start, _ = cKDTree(goal).query(start, distance_upper_bound=TOLERANCE)
-    return GoalDifference(int(np.isinf(d_goal).sum()), int(np.isinf(d_start).sum()))
+    goal_keys, start_keys = voxel_keys(goal_points), voxel_keys(start_points)
+    if not len(goal_keys) or not len(start_keys):
+        return GoalDifference(len(thin(goal_points)), len(thin(start_points)))
+    lo = np.minimum(goal_keys.min(0), start_keys.min(0))
+    span = np.maximum(goal_keys.max(0), start_keys.max(0)) - lo + 1
+    (goal_first, goal_voxels), (start_first, start_voxels) = (_voxels(k, lo, span) for k in (goal_keys, start_keys))
+    # thinned as thin() thins, in voxel order (a count does not depend on the order)
+    goal, start = np.asarray(goal_points)[goal_first], np.asarray(start_points)[start_first]
+    return GoalDifference(_unmatched(goal, _members(goal_voxels, start_voxels), start),
+                          _unmatched(start, _members(start_voxels, goal_voxels), goal))
+
+
+def voxel_keys(points: np.ndarray, voxel: float = VOXEL) -> np.ndarray:
+    """The integer coordinates (K, 3) of the ``voxel`` cube holding each of ``points``."""
+    return np.floor(np.asarray(points, dtype=np.float64) / voxel).astype(np.int64).reshape(-1, 3)
+
+
+def _voxels(keys: np.ndarray, lo: np.ndarray, span: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The index of the first point of each voxel of ``keys`` and the voxel's number in the box (``lo``,
+    ``lo + span``), in ascending voxel numbers. Each point's voxel number and index are packed into one integer and
+    sorted: one sort of integers, where the unique rows of the keys (a sort of rows) cost a benchmark episode more
+    than its reset."""
+    count = len(keys)
+    if float(np.prod(span.astype(np.float64))) * count >= 2.0 ** 62:
+        raise ValueError(f"{count} points spanning {span.tolist()} voxels: too many to thin")
+    offset = keys - lo
+    packed = np.sort(((offset[:, 0] * span[1] + offset[:, 1]) * span[2] + offset[:, 2]) * count + np.arange(count))
+    voxel = packed // count
+    first = np.concatenate([[True], voxel[1:] != voxel[:-1]])
+    return packed[first] - voxel[first] * count, voxel[first]
+
+
+def _members(voxels: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """Which of the (ascending, distinct) voxel numbers ``voxels`` are among the (ascending, distinct) ``others``."""
+    at = np.minimum(np.searchsorted(others, voxels), len(others) - 1)
+    return others[at] == voxels
+
+
+def _unmatched(points: np.ndarray, shares_a_voxel: np.ndarray, other: np.ndarray) -> int:
+    """How many of ``points`` have no point of ``other`` within ``TOLERANCE``. One that shares its voxel with a
+    point of ``other`` has one (a voxel's diagonal, 8.7 mm, is inside the tolerance); the others, the changed
+    surface and its rim, are looked up in a k-d tree of ``other`` (built unbalanced: twice as fast, and the points a
+    bounded query finds do not depend on the tree's shape)."""
+    rest = points[~shares_a_voxel]
+    if not len(rest):
+        return 0
+    distance, _ = cKDTree(other, balanced_tree=False, compact_nodes=False).query(
+        rest, distance_upper_bound=TOLERANCE)
+    return int(np.isinf(distance).sum())
 
 
 def reset_observable(env, rng: np.random.Generator, category: str, seed: int,

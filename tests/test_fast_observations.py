@@ -1,8 +1,10 @@
 """The mesh source's faster pieces give the episodes and observations of their plain forms, bit for bit.
 
 The references below are the straightforward forms the fast ones replaced (``rng.choice`` of the triangles and a
-gather per sample; every projection, test and weight as one expression; a fresh URDF parse per load); they live here
-only to pin the results: seeded resets and a step with them patched in must give identical observations.
+gather per sample; every projection, test and weight as one expression; a fresh URDF parse per load; the unique rows
+of the voxel keys and a balanced k-d tree of every point for the observability measure); they live here only to
+pin the results: seeded resets and a step with them patched in must give identical observations, and the measure
+the same counts.
 """
 from __future__ import annotations
 
@@ -11,9 +13,10 @@ import zlib
 import gymnasium as gym
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 import articulated_goal.envs  # noqa: F401
-from articulated_goal.envs import mesh_points
+from articulated_goal.envs import mesh_points, observability
 from articulated_goal.envs.cameras import NEAR, FusedCloud, above_ground
 from articulated_goal.envs.mesh_points import (
     DENSITY_WEIGHT, DEPTH_TOLERANCE, MAX_SAMPLES, MAX_SLOPE, SAMPLE_DENSITY, MeshPointSource, MeshSamples,
@@ -153,3 +156,44 @@ def test_a_scene_parses_each_urdf_once(monkeypatch):
     assert parses == [str(first.urdf), str(second.urdf)]
     assert [o.limits.tolist() for o in objects[::2]] == [objects[0].limits.tolist()] * 2
     world.unload()
+
+
+def reference_thin(points, voxel=observability.VOXEL):
+    keys = np.floor(np.asarray(points, dtype=np.float64) / voxel).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return np.asarray(points)[np.sort(first)]
+
+
+def reference_goal_difference(goal_points, start_points) -> tuple[int, int]:
+    goal, start = reference_thin(goal_points), reference_thin(start_points)
+    if not len(goal) or not len(start):
+        return len(goal), len(start)
+    d_goal, _ = cKDTree(start).query(goal, distance_upper_bound=observability.TOLERANCE)
+    d_start, _ = cKDTree(goal).query(start, distance_upper_bound=observability.TOLERANCE)
+    return int(np.isinf(d_goal).sum()), int(np.isinf(d_start).sum())
+
+
+def test_observability_measure_counts_as_its_plain_form():
+    rng = np.random.default_rng(0)
+    for trial in range(60):  # points on and beside voxel faces, repeated points, moved and unmoved halves
+        n = int(rng.integers(1, 2000))
+        dtype = (np.float32, np.float64)[trial % 2]
+        goal = (rng.integers(-50, 50, (n, 3)) * 0.0025 + rng.choice([0, 1e-9, 0.001], (n, 3))).astype(dtype)
+        start = goal[rng.permutation(n)[:max(1, n // 2)]]
+        start = start + (trial % 3 > 0) * rng.normal(0, 0.006, start.shape).astype(dtype)
+        assert np.array_equal(observability.thin(goal), reference_thin(goal))
+        difference = observability.goal_difference(goal, start)
+        assert (difference.goal_voxels, difference.start_voxels) == reference_goal_difference(goal, start)
+    empty = np.zeros((0, 3))
+    assert observability.goal_difference(empty, goal).start_voxels == len(reference_thin(goal))
+    env = gym.make("ArticulatedGoal-v0", split="test_seen", categories=["Refrigerator", "Microwave"],
+                   point_source="mesh", camera_resolution=(160, 120))
+    try:
+        for seed in range(3):
+            env.reset(seed=seed)
+            ep = env.unwrapped.episode
+            difference = env.unwrapped.goal_difference()
+            assert (difference.goal_voxels, difference.start_voxels) == \
+                reference_goal_difference(ep.goal_render, ep.start_render)
+    finally:
+        env.close()
