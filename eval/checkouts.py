@@ -24,6 +24,11 @@ def use_code(code: str) -> None:
     An older checkout has only the top-level packages, imported by their own names: it goes first on ``sys.path``
     and ``articulated_goal`` becomes a bare package over it, so this checkout's benchmark code runs on either.
     """
+    # The spawned process has imported this checkout's benchmark script (its parent's main module imports it) and
+    # with it part of the project (envs.cli, common.progress, ...), whose packages would resolve every later import
+    # of theirs here: all but the benchmark scripts are forgotten, so the project comes from ``code`` alone.
+    for name in [n for n in sys.modules if n.startswith(NAMESPACE + ".") and not _benchmark_script(n)]:
+        del sys.modules[name]
     root = Path(code).resolve()
     init = root / NAMESPACE / "__init__.py"
     if init.is_file():
@@ -37,6 +42,12 @@ def use_code(code: str) -> None:
         module = types.ModuleType(NAMESPACE)
         module.__path__ = [str(root)]
         sys.modules[NAMESPACE] = module
+
+
+def _benchmark_script(module: str) -> bool:
+    """Whether ``module`` is one of the benchmark scripts (``eval/bench_*.py``, this module): what runs the measurement,
+    from this checkout, importing the project only inside the functions it runs."""
+    return module == __name__ or module.startswith(f"{NAMESPACE}.eval.bench_")
 
 
 def commit_of(code: str) -> str:

@@ -90,3 +90,24 @@ def test_bench_sb3_splits_a_training_step_into_env_rollout_and_epochs():
     parts = [row[k] for k in ("env_s_per_step", "rollout_policy_s_per_step", "train_s_per_step")]
     assert all(p > 0 for p in parts)
     assert sum(parts) == pytest.approx(1 / row["steps_per_s"])
+
+
+def test_use_code_imports_the_project_from_the_other_checkout_only(tmp_path):
+    """A measuring process has this checkout's benchmark script imported, and with it part of the project: the
+    other checkout's modules must still be the ones every later import finds."""
+    import subprocess
+    import sys
+
+    other = tmp_path / "other"
+    (other / "articulated_goal").mkdir(parents=True)
+    (other / "articulated_goal" / "__init__.py").write_text("")
+    (other / "envs").mkdir()
+    (other / "envs" / "__init__.py").write_text("")
+    (other / "envs" / "marker.py").write_text("CHECKOUT = 'other'\n")
+    script = ("import articulated_goal.eval.bench_env, articulated_goal.envs.cli\n"
+              "from articulated_goal.eval.checkouts import use_code\n"
+              f"use_code({str(other)!r})\n"
+              "import sys, articulated_goal.envs.marker as m\n"
+              "print(m.CHECKOUT, sys.modules['articulated_goal.eval.bench_env'].__file__)\n")  # as pickle finds it
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout.split()
+    assert out[0] == "other" and out[1] == bench_env.__file__  # the benchmark script stays this checkout's
