@@ -7,15 +7,17 @@ ratio to PushCube-v1 (pointcloud mode, CPU sim and render, one camera of the sam
 actions, so they attach and drag under physics.
 
 ``--point-source render,mesh`` times both observation sources in one run (the mesh source's step as a share of the
-rendered one's); ``--decisions`` the median ``act`` CPU time of every policy of the README's table on the mesh source's
-observations (the Transporter policies' goal side cached, and ``keypoint``/``keypoint+`` again with every k-d tree
-built anew); ``--sb3-steps N`` SB3 PPO's training throughput (env steps per second, one env in one process, so per
-core) with each source, at ``--resolution``'s first size.
+rendered one's); ``--decisions`` the median ``act`` CPU time of every policy of the README's table
+(``--decision-policies``: some) on the mesh source's observations (the Transporter policies' goal side cached, and
+``keypoint``/``keypoint+`` again with every k-d tree built anew); ``--sb3-steps N`` SB3 PPO's training throughput
+(env steps per second, one env in one process, so per core) with each source, at ``--resolution``'s first size,
+and where its step's time goes.
 
 ``--profile`` prints where a capture's time goes (render, read-back, masking, transform, concatenation, sampling),
 for the suite's shader pack and for SAPIEN's default pack on the same scenes. ``--code DIR ...`` measures other
 checkouts of the project (e.g. a ``git worktree`` of an older commit) with this same script, each round in fresh
-processes interleaved over ``--rounds``, and prints each one's ratio to the first.
+processes interleaved over ``--rounds`` (the decisions and SB3's training too), and prints each one's ratio to the
+first.
 
     articulated-goal-bench-env --resolution 320x240,640x480 --episodes-per-resolution 20 --endurance 500
     articulated-goal-bench-env --profile --no-maniskill
@@ -308,6 +310,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="comma-separated observation sources to time, render and/or mesh (default: render)")
     parser.add_argument("--decisions", action="store_true",
                         help="also time every policy's decision (act) on the mesh source's observations")
+    parser.add_argument("--decision-policies", type=parse_list, default=list(DECISION_POLICIES),
+                        help="the policies --decisions times (default: the README's table)")
     parser.add_argument("--sb3-steps", type=count(low=0), default=0,
                         help="also time this many SB3 PPO training steps with each --point-source (default: off)")
     parser.add_argument("--no-maniskill", action="store_true", help="skip the PushCube-v1 comparison")
@@ -320,7 +324,7 @@ def main(argv: list[str] | None = None) -> None:
     if unknown:
         parser.error(f"--point-source: unknown source {unknown[0]!r}; valid: {', '.join(POINT_SOURCES)}")
     ctx = mp.get_context("spawn")
-    results = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {}, "sb3": []}
+    results = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {}, "decisions": [], "sb3": []}
     runs = [(r, res, code, source) for r in range(args.rounds) for res in resolutions for code in args.code
             for source in args.point_sources]
     for r, res, code, source in progress(runs, desc="bench_env", unit="run"):
@@ -328,13 +332,17 @@ def main(argv: list[str] | None = None) -> None:
             extra = () if source == "render" else (source,)  # what older checkouts' bench_suite takes
             row = pool.apply(bench_suite, (res, args.episodes, args.seed, *extra))
         results["suite"].append({**row, "point_source": source, "code": code, "commit": commit_of(code), "round": r})
-    if args.decisions:
-        with ctx.Pool(1) as pool:
-            results["decisions"] = pool.apply(bench_decisions, (resolutions[0], args.episodes, args.seed,
-                                                                DECISION_POLICIES))
-    for source in args.point_sources if args.sb3_steps else ():
-        with ctx.Pool(1) as pool:
-            results["sb3"].append(pool.apply(bench_sb3, (resolutions[0], args.sb3_steps, args.seed, source)))
+    # decisions and SB3 training for every checkout too, each in a fresh process, interleaved over the rounds
+    for r, code in [(r, code) for r in range(args.rounds) for code in args.code] if args.decisions else ():
+        with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:
+            times = pool.apply(bench_decisions, (resolutions[0], args.episodes, args.seed,
+                                                 tuple(args.decision_policies)))
+        results["decisions"].append({"code": code, "commit": commit_of(code), "round": r, "times": times})
+    for r, code, source in [(r, code, source) for r in range(args.rounds) for code in args.code
+                            for source in args.point_sources] if args.sb3_steps else ():
+        with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:
+            row = pool.apply(bench_sb3, (resolutions[0], args.sb3_steps, args.seed, source))
+        results["sb3"].append({**row, "code": code, "commit": commit_of(code), "round": r})
     if not args.no_maniskill:
         for res in resolutions:
             results["push_cube"].append({**bench_push_cube(res, args.episodes, args.seed),
@@ -348,8 +356,9 @@ def main(argv: list[str] | None = None) -> None:
     push = {ms["resolution"]: ms for ms in results["push_cube"]}
     logger.info(f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions), "
                 f"medians over {args.rounds} round(s), load {os.getloadavg()[0]:.1f}")
-    logger.info("| code | resolution | source | capture (s) | reset (s) | warm reset (s) | step (s) | steps/s per core | "
-                "fused points | obs points | capture / first code | step / first code | step / PushCube |")
+    logger.info("| code | resolution | source | capture (s) | reset (s) | warm reset (s) | step (s) | "
+                "steps/s per core | fused points | obs points | capture / first code | step / first code | "
+                "step / PushCube |")
     logger.info("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     first = (args.code[0], args.point_sources[0])  # the baseline: the first checkout with the first source
     for code, source in [(c, src) for c in args.code for src in args.point_sources]:
@@ -364,7 +373,8 @@ def main(argv: list[str] | None = None) -> None:
             base_med = {key: float(np.median([row[key] for row in base])) for key in med}
             ms = push.get(name)
             logger.info(f"| {rows[0]['commit']} | {name} | {source} | {med['capture_median_s']:.4f} | "
-                        f"{med['reset_median_s']:.3f} | {med['warm_reset_median_s']:.3f} | {med['step_median_s']:.4f} | "
+                        f"{med['reset_median_s']:.3f} | {med['warm_reset_median_s']:.3f} | "
+                        f"{med['step_median_s']:.4f} | "
                         f"{1 / med['step_median_s']:.0f} | "
                         f"{rows[0]['fused_points_median']} | "
                         f"{rows[0]['points_per_observation']} | "
@@ -374,10 +384,13 @@ def main(argv: list[str] | None = None) -> None:
     for ms in results["push_cube"]:
         logger.info(f"PushCube-v1 {ms['resolution']} (1 camera): reset {ms['reset_median_s']:.3f} s, "
                     f"step {ms['step_median_s']:.3f} s")
-    for name, t in results.get("decisions", {}).items():
-        logger.info(f"decision {name}: " + (f"{t * 1e3:.1f} ms CPU" if isinstance(t, float) else t))
+    for row in results["decisions"]:
+        for name, t in row["times"].items():
+            logger.info(f"decision {name} ({row['commit']}, round {row['round']}): "
+                        + (f"{t * 1e3:.1f} ms CPU" if isinstance(t, float) else t))
     for row in results["sb3"]:
-        logger.info(f"SB3 PPO training, {row['point_source']}: {row['steps_per_s']:.0f} env steps/s on one core "
+        logger.info(f"SB3 PPO training ({row['commit']}, round {row['round']}), {row['point_source']}: "
+                    f"{row['steps_per_s']:.0f} env steps/s on one core "
                     f"({row['steps']} steps): per step env {row['env_s_per_step'] * 1e3:.1f} ms, policy in the "
                     f"rollout {row['rollout_policy_s_per_step'] * 1e3:.1f} ms, training epochs "
                     f"{row['train_s_per_step'] * 1e3:.1f} ms (they alone allow {1 / row['train_s_per_step']:.0f} "
