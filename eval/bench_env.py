@@ -1,20 +1,23 @@
 """Speed and endurance of ``ArticulatedGoal-v0``, beside ManiSkill3's ``PushCube-v1`` at the same camera size.
 
-Prints, per camera resolution, the median capture (render and fuse the three cameras), reset and step times and the
-points per observation; the ratio to PushCube-v1 (pointcloud mode, CPU sim and render, one camera of the same
-resolution); with ``--endurance N`` the resident-memory growth over N reset+step cycles in one process. Steps are
-the oracle's actions, so they attach and drag under physics.
+Prints, per camera resolution, the median capture (render and fuse the three cameras), reset (with the episode's
+instance new to the process, and again with it cached: "warm") and step times and the points per observation; the
+ratio to PushCube-v1 (pointcloud mode, CPU sim and render, one camera of the same resolution); with
+``--endurance N`` the resident-memory growth over N reset+step cycles in one process. Steps are the oracle's
+actions, so they attach and drag under physics.
 
 ``--point-source render,mesh`` times both observation sources in one run (the mesh source's step as a share of the
-rendered one's); ``--decisions`` the median ``act`` CPU time of every policy of the README's table on the mesh source's
-observations (the Transporter policies' goal side cached, and ``keypoint``/``keypoint+`` again with every k-d tree
-built anew); ``--sb3-steps N`` SB3 PPO's training throughput (env steps per second, one env in one process, so per
-core) with each source, at ``--resolution``'s first size.
+rendered one's); ``--decisions`` the median ``act`` CPU time of every policy of the README's table
+(``--decision-policies``: some) on the mesh source's observations (the Transporter policies' goal side cached, and
+``keypoint``/``keypoint+`` again with every k-d tree built anew); ``--sb3-steps N`` SB3 PPO's training throughput
+(env steps per second, one env in one process, so per core) with each source, at ``--resolution``'s first size,
+and where its step's time goes.
 
 ``--profile`` prints where a capture's time goes (render, read-back, masking, transform, concatenation, sampling),
 for the suite's shader pack and for SAPIEN's default pack on the same scenes. ``--code DIR ...`` measures other
 checkouts of the project (e.g. a ``git worktree`` of an older commit) with this same script, each round in fresh
-processes interleaved over ``--rounds``, and prints each one's ratio to the first.
+processes interleaved over ``--rounds`` (the decisions and SB3's training too), and prints each one's ratio to the
+first.
 
     articulated-goal-bench-env --resolution 320x240,640x480 --episodes-per-resolution 20 --endurance 500
     articulated-goal-bench-env --profile --no-maniskill
@@ -72,10 +75,12 @@ def _episode(handles: dict, k: int, seed: int) -> tuple:
 
 
 def bench_suite(resolution: tuple[int, int], episodes: int, seed: int, point_source: str = "render") -> dict:
-    """Median capture/reset/step time over ``episodes`` episodes cycling through every category."""
+    """Median capture/reset/step time over ``episodes`` episodes cycling through every category; each episode is
+    reset twice, first with its instance new to the process (cold: the meshes loaded and sampled), then again
+    (warm: what a run that meets an instance again pays)."""
     from articulated_goal.policies.oracle import OraclePolicy
 
-    captures, resets, steps, full_points = [], [], [], []
+    captures, resets, warm_resets, steps, full_points = [], [], [], [], []
     handles = _benchmark_envs(resolution, seed, privileged=True,
                               **({} if point_source == "render" else {"point_source": point_source}))
     for k in progress(range(episodes), desc=f"ArticulatedGoal {resolution[0]}x{resolution[1]}", leave=False):
@@ -83,6 +88,9 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int, point_sou
         t = time.perf_counter()
         obs, info = env.reset(options={"episode": spec})
         resets.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        obs, info = env.reset(options={"episode": spec})  # the instance again: its assets and samples cached
+        warm_resets.append(time.perf_counter() - t)
         full_points.append(len(env.unwrapped.surface_points))
         for _ in range(CAPTURES_PER_EPISODE):
             t = time.perf_counter()
@@ -100,7 +108,8 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int, point_sou
         env.close()
     return {"resolution": f"{resolution[0]}x{resolution[1]}", "point_source": point_source,
             "capture_median_s": float(np.median(captures)),
-            "reset_median_s": float(np.median(resets)), "step_median_s": float(np.median(steps)),
+            "reset_median_s": float(np.median(resets)), "warm_reset_median_s": float(np.median(warm_resets)),
+            "step_median_s": float(np.median(steps)),
             "fused_points_median": int(np.median(full_points)),
             "points_per_observation": int(obs["pointcloud"].shape[0]), "episodes": episodes, "steps": len(steps)}
 
@@ -155,7 +164,9 @@ def bench_decisions(resolution: tuple[int, int], episodes: int, seed: int, polic
 
 def bench_sb3(resolution: tuple[int, int], steps: int, seed: int, point_source: str) -> dict:
     """SB3 PPO's training throughput on one env (the trainer's settings, ``baselines/sb3_agent/train.py``):
-    env steps per second over ``steps`` steps after a first rollout (not timed)."""
+    env steps per second over ``steps`` steps after a first rollout (not timed), and where a step's time goes: the
+    env (its step, reset and action adapter), the policy in the rollout (the rest of collecting it) and PPO's
+    training epochs, whose share alone bounds the rate however fast the env."""
     import torch
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -166,11 +177,25 @@ def bench_sb3(resolution: tuple[int, int], steps: int, seed: int, point_source: 
     venv = DummyVecEnv([lambda: make_train_env("pointcloud", resolution=resolution, point_source=point_source)])
     model = build_model("pointcloud", venv, seed)
     model.learn(PPO_KWARGS["n_steps"])  # the shaders compile, the first instances are sampled
+    spent = {"env": 0.0, "train": 0.0}
+
+    def timed(part: str, run):
+        def timed_run(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return run(*args, **kwargs)
+            finally:
+                spent[part] += time.perf_counter() - t
+        return timed_run
+
+    venv.step_wait, model.train = timed("env", venv.step_wait), timed("train", model.train)
     t = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
     elapsed = time.perf_counter() - t
     venv.close()
-    return {"point_source": point_source, "steps": steps, "steps_per_s": steps / elapsed}
+    return {"point_source": point_source, "steps": steps, "steps_per_s": steps / elapsed,
+            "env_s_per_step": spent["env"] / steps, "train_s_per_step": spent["train"] / steps,
+            "rollout_policy_s_per_step": (elapsed - spent["env"] - spent["train"]) / steps}
 
 
 def profile_capture(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
@@ -285,6 +310,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="comma-separated observation sources to time, render and/or mesh (default: render)")
     parser.add_argument("--decisions", action="store_true",
                         help="also time every policy's decision (act) on the mesh source's observations")
+    parser.add_argument("--decision-policies", type=parse_list, default=list(DECISION_POLICIES),
+                        help="the policies --decisions times (default: the README's table)")
     parser.add_argument("--sb3-steps", type=count(low=0), default=0,
                         help="also time this many SB3 PPO training steps with each --point-source (default: off)")
     parser.add_argument("--no-maniskill", action="store_true", help="skip the PushCube-v1 comparison")
@@ -297,7 +324,7 @@ def main(argv: list[str] | None = None) -> None:
     if unknown:
         parser.error(f"--point-source: unknown source {unknown[0]!r}; valid: {', '.join(POINT_SOURCES)}")
     ctx = mp.get_context("spawn")
-    results = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {}, "sb3": []}
+    results = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {}, "decisions": [], "sb3": []}
     runs = [(r, res, code, source) for r in range(args.rounds) for res in resolutions for code in args.code
             for source in args.point_sources]
     for r, res, code, source in progress(runs, desc="bench_env", unit="run"):
@@ -305,13 +332,17 @@ def main(argv: list[str] | None = None) -> None:
             extra = () if source == "render" else (source,)  # what older checkouts' bench_suite takes
             row = pool.apply(bench_suite, (res, args.episodes, args.seed, *extra))
         results["suite"].append({**row, "point_source": source, "code": code, "commit": commit_of(code), "round": r})
-    if args.decisions:
-        with ctx.Pool(1) as pool:
-            results["decisions"] = pool.apply(bench_decisions, (resolutions[0], args.episodes, args.seed,
-                                                                DECISION_POLICIES))
-    for source in args.point_sources if args.sb3_steps else ():
-        with ctx.Pool(1) as pool:
-            results["sb3"].append(pool.apply(bench_sb3, (resolutions[0], args.sb3_steps, args.seed, source)))
+    # decisions and SB3 training for every checkout too, each in a fresh process, interleaved over the rounds
+    for r, code in [(r, code) for r in range(args.rounds) for code in args.code] if args.decisions else ():
+        with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:
+            times = pool.apply(bench_decisions, (resolutions[0], args.episodes, args.seed,
+                                                 tuple(args.decision_policies)))
+        results["decisions"].append({"code": code, "commit": commit_of(code), "round": r, "times": times})
+    for r, code, source in [(r, code, source) for r in range(args.rounds) for code in args.code
+                            for source in args.point_sources] if args.sb3_steps else ():
+        with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:
+            row = pool.apply(bench_sb3, (resolutions[0], args.sb3_steps, args.seed, source))
+        results["sb3"].append({**row, "code": code, "commit": commit_of(code), "round": r})
     if not args.no_maniskill:
         for res in resolutions:
             results["push_cube"].append({**bench_push_cube(res, args.episodes, args.seed),
@@ -325,9 +356,10 @@ def main(argv: list[str] | None = None) -> None:
     push = {ms["resolution"]: ms for ms in results["push_cube"]}
     logger.info(f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions), "
                 f"medians over {args.rounds} round(s), load {os.getloadavg()[0]:.1f}")
-    logger.info("| code | resolution | source | capture (s) | reset (s) | step (s) | steps/s per core | fused points | "
-                "obs points | capture / first code | step / first code | step / PushCube |")
-    logger.info("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    logger.info("| code | resolution | source | capture (s) | reset (s) | warm reset (s) | step (s) | "
+                "steps/s per core | fused points | obs points | capture / first code | step / first code | "
+                "step / PushCube |")
+    logger.info("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     first = (args.code[0], args.point_sources[0])  # the baseline: the first checkout with the first source
     for code, source in [(c, src) for c in args.code for src in args.point_sources]:
         for res in resolutions:
@@ -337,11 +369,13 @@ def main(argv: list[str] | None = None) -> None:
             base = [row for row in results["suite"] if (row["code"], row["resolution"], row["point_source"]) ==
                     (first[0], name, first[1])]
             med = {key: float(np.median([row[key] for row in rows]))
-                   for key in ("capture_median_s", "reset_median_s", "step_median_s")}
+                   for key in ("capture_median_s", "reset_median_s", "warm_reset_median_s", "step_median_s")}
             base_med = {key: float(np.median([row[key] for row in base])) for key in med}
             ms = push.get(name)
             logger.info(f"| {rows[0]['commit']} | {name} | {source} | {med['capture_median_s']:.4f} | "
-                        f"{med['reset_median_s']:.3f} | {med['step_median_s']:.4f} | {1 / med['step_median_s']:.0f} | "
+                        f"{med['reset_median_s']:.3f} | {med['warm_reset_median_s']:.3f} | "
+                        f"{med['step_median_s']:.4f} | "
+                        f"{1 / med['step_median_s']:.0f} | "
                         f"{rows[0]['fused_points_median']} | "
                         f"{rows[0]['points_per_observation']} | "
                         f"{med['capture_median_s'] / base_med['capture_median_s']:.3f} | "
@@ -350,11 +384,17 @@ def main(argv: list[str] | None = None) -> None:
     for ms in results["push_cube"]:
         logger.info(f"PushCube-v1 {ms['resolution']} (1 camera): reset {ms['reset_median_s']:.3f} s, "
                     f"step {ms['step_median_s']:.3f} s")
-    for name, t in results.get("decisions", {}).items():
-        logger.info(f"decision {name}: " + (f"{t * 1e3:.1f} ms CPU" if isinstance(t, float) else t))
+    for row in results["decisions"]:
+        for name, t in row["times"].items():
+            logger.info(f"decision {name} ({row['commit']}, round {row['round']}): "
+                        + (f"{t * 1e3:.1f} ms CPU" if isinstance(t, float) else t))
     for row in results["sb3"]:
-        logger.info(f"SB3 PPO training, {row['point_source']}: {row['steps_per_s']:.0f} env steps/s on one core "
-                    f"({row['steps']} steps)")
+        logger.info(f"SB3 PPO training ({row['commit']}, round {row['round']}), {row['point_source']}: "
+                    f"{row['steps_per_s']:.0f} env steps/s on one core "
+                    f"({row['steps']} steps): per step env {row['env_s_per_step'] * 1e3:.1f} ms, policy in the "
+                    f"rollout {row['rollout_policy_s_per_step'] * 1e3:.1f} ms, training epochs "
+                    f"{row['train_s_per_step'] * 1e3:.1f} ms (they alone allow {1 / row['train_s_per_step']:.0f} "
+                    f"steps/s)")
     _print_profile(results["profile"])
     if "endurance" in results:
         e = results["endurance"]

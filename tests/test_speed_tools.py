@@ -66,3 +66,48 @@ def test_the_paired_test_sees_a_shift_the_intervals_hide():
     assert resolution_study.paired_p(same, ref) == 1.0
     worse = [{**r, "success": r["success"] and int(r["key"]) >= 6} for r in ref]  # 6 of 10 successes lost
     assert resolution_study.paired_p(worse, ref) == pytest.approx(2 * 0.5 ** 6)  # two-sided sign test, 6 vs 0
+
+
+def test_env_lifecycle_memory_cycles_an_env_of_the_mesh_source(capsys, monkeypatch):
+    import gymnasium as gym
+
+    from articulated_goal.eval import env_lifecycle_memory
+
+    made = []
+    make = gym.make
+    monkeypatch.setattr(gym, "make", lambda *a, **k: made.append(k["point_source"]) or make(*a, **k))
+    env_lifecycle_memory.main(["--point-source", "mesh", "--cycles", "3", "--warmup", "0", "--resolution", "80x60"])
+    assert made == ["mesh"] * 3
+    assert "env (mesh source): 3 cycles" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        env_lifecycle_memory.main(["--subject", "scene", "--point-source", "mesh", "--cycles", "3", "--warmup", "0"])
+    assert "--point-source applies to --subject env only" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_bench_sb3_splits_a_training_step_into_env_rollout_and_epochs():
+    row = bench_env.bench_sb3((64, 48), 32, 0, "mesh")
+    parts = [row[k] for k in ("env_s_per_step", "rollout_policy_s_per_step", "train_s_per_step")]
+    assert all(p > 0 for p in parts)
+    assert sum(parts) == pytest.approx(1 / row["steps_per_s"])
+
+
+def test_use_code_imports_the_project_from_the_other_checkout_only(tmp_path):
+    """A measuring process has this checkout's benchmark script imported, and with it part of the project: the
+    other checkout's modules must still be the ones every later import finds."""
+    import subprocess
+    import sys
+
+    other = tmp_path / "other"
+    (other / "articulated_goal").mkdir(parents=True)
+    (other / "articulated_goal" / "__init__.py").write_text("")
+    (other / "envs").mkdir()
+    (other / "envs" / "__init__.py").write_text("")
+    (other / "envs" / "marker.py").write_text("CHECKOUT = 'other'\n")
+    script = ("import articulated_goal.eval.bench_env, articulated_goal.envs.cli\n"
+              "from articulated_goal.eval.checkouts import use_code\n"
+              f"use_code({str(other)!r})\n"
+              "import sys, articulated_goal.envs.marker as m\n"
+              "print(m.CHECKOUT, sys.modules['articulated_goal.eval.bench_env'].__file__)\n")  # as pickle finds it
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout.split()
+    assert out[0] == "other" and out[1] == bench_env.__file__  # the benchmark script stays this checkout's
