@@ -39,7 +39,7 @@ import psutil
 from articulated_goal.common.progress import progress
 
 from articulated_goal.envs.cli import command_parser, old_spelling
-from articulated_goal.eval.checkouts import THIS_CHECKOUT, commit_of, use_code
+from articulated_goal.eval.checkouts import THIS_CHECKOUT, commit_of, run_in_checkout
 
 logger = logging.getLogger(__name__)
 
@@ -328,20 +328,17 @@ def main(argv: list[str] | None = None) -> None:
     runs = [(r, res, code, source) for r in range(args.rounds) for res in resolutions for code in args.code
             for source in args.point_sources]
     for r, res, code, source in progress(runs, desc="bench_env", unit="run"):
-        with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:  # fresh process per checkout and round
-            extra = () if source == "render" else (source,)  # what older checkouts' bench_suite takes
-            row = pool.apply(bench_suite, (res, args.episodes, args.seed, *extra))
+        extra = () if source == "render" else (source,)  # what older checkouts' bench_suite takes
+        row = run_in_checkout(ctx, code, bench_suite, (res, args.episodes, args.seed, *extra))  # a fresh process
         results["suite"].append({**row, "point_source": source, "code": code, "commit": commit_of(code), "round": r})
     # decisions and SB3 training for every checkout too, each in a fresh process, interleaved over the rounds
     for r, code in [(r, code) for r in range(args.rounds) for code in args.code] if args.decisions else ():
-        with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:
-            times = pool.apply(bench_decisions, (resolutions[0], args.episodes, args.seed,
-                                                 tuple(args.decision_policies)))
+        times = run_in_checkout(ctx, code, bench_decisions, (resolutions[0], args.episodes, args.seed,
+                                                             tuple(args.decision_policies)))
         results["decisions"].append({"code": code, "commit": commit_of(code), "round": r, "times": times})
     for r, code, source in [(r, code, source) for r in range(args.rounds) for code in args.code
                             for source in args.point_sources] if args.sb3_steps else ():
-        with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:
-            row = pool.apply(bench_sb3, (resolutions[0], args.sb3_steps, args.seed, source))
+        row = run_in_checkout(ctx, code, bench_sb3, (resolutions[0], args.sb3_steps, args.seed, source))
         results["sb3"].append({**row, "code": code, "commit": commit_of(code), "round": r})
     if not args.no_maniskill:
         for res in resolutions:

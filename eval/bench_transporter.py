@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from articulated_goal.common.progress import progress
 
-from articulated_goal.eval.checkouts import THIS_CHECKOUT, commit_of, use_code
+from articulated_goal.eval.checkouts import THIS_CHECKOUT, commit_of, run_in_checkout
 
 from articulated_goal.envs.cli import command_parser, count, old_spelling, positive_int
 from articulated_goal.transporter.views import parse_yaw_views
@@ -202,8 +202,8 @@ def main(argv: list[str] | None = None) -> None:
     ctx = mp.get_context("spawn")
     runs = [(r, code, job) for r in range(args.rounds) for job in jobs for code in args.code]
     for r, code, job in progress(runs, desc="bench_transporter", unit="job"):
-        with ctx.Pool(1, initializer=use_code, initargs=(code,)) as pool:  # fresh process: its own peak memory
-            results.append({**pool.apply(_run, (job,)), "code": code, "commit": commit_of(code), "round": r})
+        row = run_in_checkout(ctx, code, _run, (job,))  # a fresh process: its own peak memory
+        results.append({**row, "code": code, "commit": commit_of(code), "round": r})
     where = f"{torch.cuda.get_device_name()}" if device == "cuda" else f"{args.threads} thread(s), " \
             f"{os.cpu_count()} CPU cores, load {os.getloadavg()[0]:.1f}"
     logger.info(f"\n3D Implicit Transporter on {where}; medians over {args.rounds} round(s)")

@@ -10,7 +10,9 @@ import importlib.util
 import subprocess
 import sys
 import types
+from multiprocessing.context import BaseContext
 from pathlib import Path
+from typing import Any, Callable
 
 THIS_CHECKOUT = str(Path(__file__).resolve().parents[1])
 NAMESPACE = "articulated_goal"
@@ -42,6 +44,19 @@ def use_code(code: str) -> None:
         module = types.ModuleType(NAMESPACE)
         module.__path__ = [str(root)]
         sys.modules[NAMESPACE] = module
+
+
+def run_in_checkout(context: BaseContext, code: str, function: Callable, args: tuple = ()) -> Any:
+    """``function(*args)`` in a fresh process of ``context`` that imports the project from the checkout ``code``
+    (:func:`use_code`). The process is let exit by itself: a pool's ``terminate`` (what leaving ``with Pool`` does)
+    can kill it while it exits, holding the semaphores its work made, which the resource tracker then reports as
+    leaked at shutdown."""
+    pool = context.Pool(1, initializer=use_code, initargs=(code,))
+    try:
+        return pool.apply(function, args)
+    finally:
+        pool.close()
+        pool.join()
 
 
 def _benchmark_script(module: str) -> bool:

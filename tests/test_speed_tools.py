@@ -1,4 +1,6 @@
 """The speed and resolution tools run and judge agreement as their docstrings say (their figures are not tested)."""
+from pathlib import Path
+
 import pytest
 
 from articulated_goal.envs.categories import TEST_CATEGORIES, TRAIN_CATEGORIES
@@ -111,3 +113,24 @@ def test_use_code_imports_the_project_from_the_other_checkout_only(tmp_path):
               "print(m.CHECKOUT, sys.modules['articulated_goal.eval.bench_env'].__file__)\n")  # as pickle finds it
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout.split()
     assert out[0] == "other" and out[1] == bench_env.__file__  # the benchmark script stays this checkout's
+
+
+
+def test_a_measuring_process_exits_by_itself(tmp_path):
+    """A benchmark's measuring process must exit by itself, running its finalizers: terminated while exiting (as
+    leaving ``with Pool`` can) it kept the semaphores its work made, which the resource tracker reported as leaked
+    at shutdown (``articulated-goal-bench-env --decisions``: 2 of them)."""
+    import multiprocessing as mp
+
+    from articulated_goal.eval.checkouts import THIS_CHECKOUT, run_in_checkout
+
+    ctx = mp.get_context("spawn")
+    assert run_in_checkout(ctx, THIS_CHECKOUT, _mark_exit, (str(tmp_path / "ran"),)) == 1
+    assert (tmp_path / "ran").read_text() == "exited"  # (a pool's terminate races the exit: it may not)
+
+
+def _mark_exit(path: str) -> int:
+    """Runs in the measuring process: writes ``path`` when the process exits normally (its finalizers run)."""
+    from multiprocessing.util import Finalize
+    Finalize(None, Path(path).write_text, args=("exited",), exitpriority=10)
+    return 1
