@@ -197,6 +197,23 @@ def rotation_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
 
 
+def circle_through(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """(centre, unit normal, radius) of the circle through three points; None when they lie on a line."""
+    ab, ac = np.asarray(b, float) - a, np.asarray(c, float) - a
+    normal = np.cross(ab, ac)
+    nn = float(normal @ normal)
+    if nn < 1e-12:
+        return None
+    centre = a + (np.cross(normal, ab) * (ac @ ac) + np.cross(ac, normal) * (ab @ ab)) / (2 * nn)
+    return centre, normal / np.sqrt(nn), float(np.linalg.norm(a - centre))
+
+
+def signed_angle(u: np.ndarray, v: np.ndarray, axis: np.ndarray) -> float:
+    """The angle (rad, in (-π, π]) that turns ``u`` toward ``v`` about the unit ``axis``, both seen in the plane
+    normal to it."""
+    return float(np.arctan2(axis @ np.cross(u, v), u @ v - (axis @ u) * (axis @ v)))
+
+
 def rotation_angle_axis(rotation: np.ndarray) -> tuple[float, np.ndarray]:
     """Angle (rad, in [0, π]) and unit axis of a rotation matrix; axis is +z for a negligible rotation."""
     cos = np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0)

@@ -84,7 +84,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from articulated_goal.common.geometry import icp, kd_tree, slide_landing, surface_distance
+from articulated_goal.common.geometry import (circle_through, icp, kd_tree, rotation_matrix, signed_angle, slide_landing,
+                                              surface_distance)
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.policies.goal_mask import differs
@@ -123,6 +124,7 @@ SETTLE_FRACTION = 0.2  # first settling step: this fraction of the last drag's t
 SETTLE_MIN = 0.01  # m: settling steps drag at least this far
 LAND_SHARE = 0.9  # the search stops at the first shift that lands this fraction of the best shift's share
 LAND_MIN = 0.5  # no shift lands this share of the points: the drag is no slide of the part, nothing bounds it
+MIN_TURN = np.radians(20.0)  # the part's region turned at least this much before a drag that moved nothing
 
 
 @dataclass(frozen=True)
@@ -251,6 +253,44 @@ def landing(current: np.ndarray, goal: np.ndarray, cloud: np.ndarray, goal_cloud
 
 
 @dataclass(frozen=True)
+class OtherWayRound:
+    """A part that turns about an axis through itself, blocked the short way round: its region's centroid at the
+    first look, after the drags that moved it, and in the goal lie on one circle about that axis (``centre``,
+    ``axis``); the goal lies the long way round, ``sense`` about the axis."""
+
+    centre: np.ndarray
+    axis: np.ndarray
+    sense: float
+
+    @classmethod
+    def of(cls, first: np.ndarray, now: np.ndarray, goal: np.ndarray) -> "OtherWayRound | None":
+        """From the region's centroids at the first look, now and in the goal; None unless they lie on a circle
+        smaller than ``SUCTION_RADIUS`` (an axis through the part, not a door's hinge) along which the part turned at
+        least ``MIN_TURN``."""
+        circle = circle_through(first, now, goal)
+        if circle is None or circle[2] > SUCTION_RADIUS:
+            return None
+        centre, axis, _ = circle
+        if abs(signed_angle(first - centre, now - centre, axis)) < MIN_TURN:
+            return None
+        return cls(centre, axis, -float(np.sign(signed_angle(now - centre, goal - centre, axis))))
+
+    def turned(self, before: np.ndarray, now: np.ndarray) -> bool:
+        """Whether the region's centroid turned at least half ``MIN_TURN`` about the axis from ``before`` to ``now``
+        (``changed`` does not see a small part's turn)."""
+        return abs(signed_angle(before - self.centre, now - self.centre, self.axis)) >= MIN_TURN / 2
+
+    def drag(self, point: np.ndarray, now: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+        """The held point's way a quarter turn (at most what is left) the long way round, or None once the short way
+        from the region's centroid ``now`` to the ``goal``'s turns the same way (the part passed the half turn)."""
+        short = signed_angle(now - self.centre, goal - self.centre, self.axis)
+        if np.sign(short) == self.sense:
+            return None
+        turn = self.sense * min(np.pi / 2, 2 * np.pi - abs(short))
+        return self.centre + rotation_matrix(self.axis, turn) @ (point - self.centre) - point
+
+
+@dataclass(frozen=True)
 class Differences:
     """What differs between the current and goal clouds, found once per step for every element that reads it."""
 
@@ -353,6 +393,10 @@ class KeypointPlusPolicy:
         self.reliable = False  # whether the last act's differences were reliable
         self.small = False  # a part too small for MIN_REGION_POINTS in the first observation (min_region_points)
         self.faint = False  # nor for SMALL_PART_POINTS (FAINT_POINTS): held by its region alone (_faint)
+        self.first_region: np.ndarray | None = None  # the part's region's centroid when first found
+        self.turn: OtherWayRound | None = None  # the long way round, while it lasts
+        self.turned = False  # the long way was tried (once per episode)
+        self.turn_from: np.ndarray | None = None  # the region's centroid at the last region drag
         self.last = None
         kd_tree(obs["goal_pointcloud"])  # the goal side, once per episode: every step's masks query its tree
 
@@ -416,8 +460,10 @@ class KeypointPlusPolicy:
                 length = min(length, float(np.linalg.norm(shift)))
         point = suction_point(cloud, kp_cur[s], moving, self.rng if retry_round else None)
         if self.options.region_drag and diff.reliable:
-            R, t = region_motion(part, goal_part)
-            way = R @ point + t - point
+            way = self._other_way_round(point, part.mean(axis=0), goal_part.mean(axis=0), prev, moved)
+            if way is None:
+                R, t = region_motion(part, goal_part)
+                way = R @ point + t - point
             reach = float(np.linalg.norm(way))
             if reach > 1e-6:
                 direction, length = way / reach, min(length, self.scale * reach)
@@ -430,6 +476,24 @@ class KeypointPlusPolicy:
         self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,
                      "displacement": direction * length, "retry_round": retry_round, "scale": self.scale}
         return np.concatenate([point, direction * length]).astype(np.float32)
+
+    def _other_way_round(self, point: np.ndarray, now: np.ndarray, goal: np.ndarray, prev: dict | None,
+                         moved: bool) -> np.ndarray | None:
+        """The held point's way the long way round (:class:`OtherWayRound`), once a drag of a part that had turned
+        moved nothing while its regions still differ, until the short way agrees or that way is blocked too."""
+        if self.first_region is None:
+            self.first_region = now
+            return None
+        if self.turn is not None and not self.turn.turned(self.turn_from, now):  # blocked the long way too
+            self.turn = None
+        elif self.turn is None and not self.turned and prev is not None and not moved and not prev["settle"]:
+            self.turn = OtherWayRound.of(self.first_region, now, goal)
+            self.turned = self.turn is not None
+        way = self.turn.drag(point, now, goal) if self.turn is not None else None
+        if way is None:
+            self.turn = None
+        self.turn_from = now
+        return way
 
     def _faint(self, cloud: np.ndarray, goal: np.ndarray, diff: Differences, gap: float) -> np.ndarray:
         """A part of a few points (``faint``): too few for the detector or ICP, so the region's point nearest its
