@@ -39,7 +39,11 @@ failure table of ``eval/failures.py`` pointed at, each switchable for the ablati
   onto its region in the goal cloud takes it (:func:`region_motion`), no farther than the keypoints' step: the
   keypoints choose where to hold and bound how far, the regions say where to. On the development episodes the
   drags along the keypoints were 30–43° off the held point's true displacement, those along the regions' motion 1–20°
-  on hinges (docs/results.md, "Where the regions say the part goes").
+  on hinges (docs/results.md, "Where the regions say the part goes"). A part that turns about an axis through
+  itself and whose short way round is blocked by its joint limit (a cap turned 3-4 rad, a quarter turn at a time)
+  goes the long way (:class:`OtherWayRound`): after a drag that moved nothing, the region's centroids at the first
+  look, now and in the goal fix the circle it turns on, and the drags follow it the other way until the short way
+  agrees.
 - ``land_bound`` — a drag is no longer than the slide along it that lands the part on its goal pose
   (:func:`landing`): a sash or drawer dragged the detector's length passed a goal near its limit and pressed into it.
 - ``settle`` — goals 10% of the range from a joint limit (UMPNet's protocol) are passed and the part is pressed

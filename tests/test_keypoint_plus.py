@@ -376,3 +376,25 @@ def test_a_faint_part_is_held_where_its_region_is_and_dragged_by_the_regions_shi
     same.reset({"pointcloud": cloud, "goal_pointcloud": cloud}, {})
     with pytest.raises(IndexError):
         same.act({"pointcloud": cloud, "goal_pointcloud": cloud})
+
+
+def test_a_part_blocked_the_short_way_round_is_turned_the_long_way():
+    from articulated_goal.policies.keypoint_plus import OtherWayRound
+
+    centre = np.array([0.1, -0.2, 0.6])
+
+    def at(angle, radius=0.04):  # a point of a cap turning about +z through ``centre``
+        return centre + radius * np.array([np.cos(angle), np.sin(angle), 0.0])
+
+    first, now, goal = at(1.66), at(0.0), at(5.19)  # turned to its lower limit, 0; the goal lies at 5.19 rad
+    turn = OtherWayRound.of(first, now, goal)
+    np.testing.assert_allclose(turn.centre, centre, atol=1e-9)
+    held = at(0.0, 0.05)
+    end = held + turn.drag(held, now, goal)
+    np.testing.assert_allclose(end, at(np.pi / 2, 0.05), atol=1e-9)  # a quarter turn up, away from the limit
+    assert turn.turned(now, at(0.5)) and not turn.turned(now, at(0.1))
+    assert turn.drag(held, at(2.5), goal) is None  # past the half turn: the short way is the way now
+    hinge = np.array([0.5, 0.0, 0.0])  # a door: its region's centroid circles a hinge 0.4 m away
+    door = [hinge + 0.4 * np.array([np.cos(a), np.sin(a), 0.0]) for a in (1.0, 0.3, 2.0)]
+    assert OtherWayRound.of(*door) is None
+    assert OtherWayRound.of(at(0.05), now, goal) is None  # it had not turned before the blocked drag
