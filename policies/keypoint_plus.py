@@ -40,10 +40,10 @@ failure table of ``eval/failures.py`` pointed at, each switchable for the ablati
   keypoints choose where to hold and bound how far, the regions say where to. On the development episodes the
   drags along the keypoints were 30–43° off the held point's true displacement, those along the regions' motion 1–20°
   on hinges (docs/results.md, "Where the regions say the part goes"). A part that turns about an axis through
-  itself and whose short way round is blocked by its joint limit (a cap turned 3-4 rad, a quarter turn at a time)
-  goes the long way (:class:`OtherWayRound`): after a drag that moved nothing, the region's centroids at the first
-  look, now and in the goal fix the circle it turns on, and the drags follow it the other way until the short way
-  agrees.
+  itself and whose short way round is blocked by its joint limit (a cap 3-3.5 rad from its goal) goes the long way,
+  a quarter turn at a time (:class:`OtherWayRound`): after a drag that moved nothing, the region's centroids at the
+  first look, now and in the goal fix the circle it turns on, and the drags follow it the other way until the
+  short way agrees.
 - ``land_bound`` — a drag is no longer than the slide along it that lands the part on its goal pose
   (:func:`landing`): a sash or drawer dragged the detector's length passed a goal near its limit and pressed into it.
 - ``settle`` — goals 10% of the range from a joint limit (UMPNet's protocol) are passed and the part is pressed
@@ -88,9 +88,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from articulated_goal.common.geometry import (circle_through, icp, kd_tree, rotation_matrix, signed_angle, slide_landing,
-                                              surface_distance)
-from articulated_goal.envs.suction import MAX_DISPLACEMENT
+from articulated_goal.common.geometry import (
+    circle_through, icp, kd_tree, rotation_matrix, signed_angle, slide_landing, surface_distance)
+from articulated_goal.envs.suction import MAX_DISPLACEMENT, clip_displacement
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.policies.goal_mask import differs
 from articulated_goal.policies.keypoint import (
@@ -507,9 +507,7 @@ class KeypointPlusPolicy:
         centre = part.mean(axis=0)
         point = part[int(self.rng.integers(len(part)))] if self.failures else \
             part[int(np.argmin(np.linalg.norm(part - centre, axis=1)))]
-        shift = goal_part.mean(axis=0) - centre
-        length = float(np.linalg.norm(shift))
-        displacement = shift / max(length, 1e-9) * min(length, self.max_displacement)
+        displacement = clip_displacement(goal_part.mean(axis=0) - centre, self.max_displacement)
         self._remember(cloud, point, displacement, gap)
         self.last = {"point": point, "displacement": displacement, "faint": True, "scale": self.scale}
         return np.concatenate([point, displacement]).astype(np.float32)

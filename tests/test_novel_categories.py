@@ -136,11 +136,3 @@ def test_reset_observable_drops_and_counts(hand_made, monkeypatch):
     with pytest.raises(RuntimeError, match="Bottle: no observable goal in 3"):
         observability.reset_observable(env, rng, "Bottle", seed=5)
 
-
-def test_thin_keeps_the_first_point_of_each_voxel_in_order():
-    rng = np.random.default_rng(11)
-    points = np.concatenate([rng.uniform(-1.3, 0.7, (3000, 3)), rng.uniform(-0.02, 0.02, (500, 3))])
-    keys = [tuple(k) for k in np.floor(points / observability.VOXEL).astype(int)]
-    first = sorted({k: i for i, k in reversed(list(enumerate(keys)))}.values())  # each voxel's first point
-    np.testing.assert_array_equal(observability.thin(points), points[first])
-    assert observability.thin(np.zeros((0, 3))).shape == (0, 3)

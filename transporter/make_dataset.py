@@ -13,9 +13,10 @@ docs/paper_notes.md §3.1), is set to lower + f·range for T fractions f evenly 
 31 states 0.10…1.00). Each state is rendered by the env's three cameras (``envs.cameras``), fused, and sampled to N
 points; ``--point-source mesh`` takes the env's mesh samples the cameras see instead (``envs/mesh_points.py``, as
 ``ArticulatedGoal-v0(point_source="mesh")`` observes: a fast approximation, docs/design.md §3.13). Everything is
-deterministic in (seed, split, category, instance, k), so shards and reruns give the same files. The workers (processes, or Ray actors elsewhere: docs/ray.md) send the sequences back and this
-process writes each file atomically; a rerun skips the files that exist and read back whole (others are
-regenerated); ``--shard i/n`` takes every n-th task.
+deterministic in (seed, split, category, instance, k), so shards and reruns give the same files. The workers
+(processes, or Ray actors elsewhere: docs/ray.md) send the sequences back and this process writes each file
+atomically; a rerun skips the files that exist and read back whole (others are regenerated); ``--shard i/n`` takes
+every n-th task.
 Format: ``transporter.sequences``.
 """
 from __future__ import annotations
@@ -35,12 +36,12 @@ from articulated_goal.common.jobs import (
     Interrupted, Worker, WorkerDied, finished_file, prepare_folder, run_tasks, shard_tasks)
 from articulated_goal.envs.assets.loader import AssetInstance, list_instances
 from articulated_goal.envs.cameras import DepthCameraRig, sample_points
-from articulated_goal.envs.mesh_points import MeshPointSource
 from articulated_goal.envs.categories import SPLITS
 from articulated_goal.envs.cli import (
     add_executor_arguments, add_point_source_argument, check_executor_arguments, command_parser, count, old_spelling,
     parse_resolution, parse_shard, positive_int)
 from articulated_goal.envs.episodes import sample_initial_qpos, sample_yaw
+from articulated_goal.envs.mesh_points import MeshPointSource
 from articulated_goal.envs.scene import ArticulatedScene
 from articulated_goal.envs.task import capture_cloud
 from articulated_goal.transporter.sequences import load_sequence, save_sequence, sequence_path
