@@ -52,17 +52,17 @@ EPISODES ?= 5
 WORKERS ?= 2
 benchmark-real:
 	@if [ ! -d "$(ASSETS)" ]; then echo "benchmark-real: no PartNet-Mobility tree at $(ASSETS), skipped (pass ASSETS=DIR; README, 'use real PartNet-Mobility objects')"; \
-	else $(MAKE) --no-print-directory setup && $(PY) eval/benchmark_real.py --asset-root $(ASSETS) \
+	else $(MAKE) --no-print-directory setup && $(PY) eval/benchmark/benchmark_real.py --asset-root $(ASSETS) \
 	  --episodes-per-category $(EPISODES) --workers $(WORKERS); fi
 
 validate: setup
-	$(PY) -m articulated_goal.envs.assets.validate
+	$(PY) -m articulated_goal.envs.asset_tools.validate
 
 contact-sheet: setup
-	$(PY) -m articulated_goal.envs.assets.contact_sheet
+	$(PY) -m articulated_goal.envs.asset_tools.contact_sheet
 
 bench-env: setup
-	$(PY) eval/bench_env.py
+	$(PY) eval/speed/bench_env.py
 
 clean:
 	rm -rf $(VENV) .render-ok .open3d-ok .pytest_cache

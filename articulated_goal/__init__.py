@@ -18,7 +18,7 @@ except metadata.PackageNotFoundError:  # imported from a checkout that was never
     __version__ = "0+unknown"
 
 __all__ = ["ENV_ID", "RecordEpisode", "__version__", "register_policy", "run_benchmark"]
-_API = {"run_benchmark": "articulated_goal.eval.run_benchmark", "register_policy": "articulated_goal.eval.registry",
+_API = {"run_benchmark": "articulated_goal.eval.benchmark.run_benchmark", "register_policy": "articulated_goal.eval.benchmark.registry",
         "RecordEpisode": "articulated_goal.envs.recording"}
 
 

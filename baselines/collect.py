@@ -32,14 +32,14 @@ from pathlib import Path
 import numpy as np
 
 from articulated_goal.baselines.directions import NUM_DIRECTIONS, fibonacci_sphere
-from articulated_goal.common.jobs import (
-    DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, Interrupted, Worker, WorkerDied, check_executor, finished_file,
-    join_cluster, prepare_folder, run_tasks, shard_tasks)
+from articulated_goal.common.executor import DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, Interrupted, Worker, WorkerDied
+from articulated_goal.common.jobs import check_executor, finished_file, join_cluster, prepare_folder, run_tasks, shard_tasks
 from articulated_goal.envs.assets.loader import assets_digest
 from articulated_goal.envs.categories import SPLITS, check_training_split
-from articulated_goal.envs.cli import (
-    add_executor_arguments, add_point_source_argument, check_executor_arguments, command_parser, old_spelling,
+from articulated_goal.common.cli import (
+    add_executor_arguments, check_executor_arguments, command_parser, old_spelling,
     parse_resolution, parse_shard, positive_int)
+from articulated_goal.envs.point_source import add_point_source_argument
 
 logger = logging.getLogger(__name__)
 

@@ -28,7 +28,7 @@ from articulated_goal.common.distributed import Distributed
 from articulated_goal.common.precision import PRECISIONS
 from articulated_goal.common.training import Schedule, TrainingJob, previous_run, train
 from articulated_goal.envs.categories import check_training_split
-from articulated_goal.envs.cli import STEPS, add_device_argument, command_parser, positive_int
+from articulated_goal.common.cli import STEPS, add_device_argument, command_parser, positive_int
 
 logger = logging.getLogger(__name__)
 

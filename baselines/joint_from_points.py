@@ -1,6 +1,6 @@
 """Joint estimation from the raw points where two clouds differ, alone or together with a detector's keypoints.
 
-The baseline beside ``policies.joint_estimation``: UMPNet's goal-difference mask (``policies.goal_mask``) keeps the
+The baseline beside ``baselines.joint_estimation``: UMPNet's goal-difference mask (``common.goal_mask``) keeps the
 points of each cloud with no point of the other nearby, which is mostly the moving part in its two poses; ICP
 (``common.geometry.icp``, from the centroid shift) aligns the first set onto the second, and the motion found gives
 the joint as for keypoints. A slide is refitted by ICP without rotation: the fitted rotation of a partly seen part is
@@ -20,8 +20,8 @@ import numpy as np
 
 from articulated_goal.common.geometry import as_points, hidden_from, icp, kabsch, rotation_angle_axis, slide_landing
 from articulated_goal.envs.cameras import CAMERA_EYES
-from articulated_goal.policies.goal_mask import DIFF_DISTANCE, differs
-from articulated_goal.policies.joint_estimation import (
+from articulated_goal.common.goal_mask import DIFF_DISTANCE, differs
+from articulated_goal.baselines.joint_estimation import (
     JOINT_TYPES, ROTATION_THRESHOLD, JointEstimate, estimate_joint, joint_from_motion, snap_upright)
 
 MIN_POINTS = 3
@@ -40,7 +40,7 @@ def estimate_joint_from_difference(pc_a, pc_b, joint_type: str | None = None, up
     """The joint of the part that moved between clouds ``pc_a`` and ``pc_b`` (n, 3), from their differing points;
     ``joint_type`` given, the motion of that type, else revolute when the rigid fit turns more than
     ``theta_threshold`` (``landing``: where :func:`slide_share` does not decide, as in
-    :func:`estimate_joint_with_difference`); ``upright``: the axis snapped as ``policies.joint_estimation.snap_upright``
+    :func:`estimate_joint_with_difference`); ``upright``: the axis snapped as ``baselines.joint_estimation.snap_upright``
     does. With fewer than three differing points on either side, no motion (prismatic, amount 0, confidence 0)."""
     if joint_type is not None and joint_type not in JOINT_TYPES:
         raise ValueError(f"joint_type must be one of {JOINT_TYPES} or None, got {joint_type!r}")

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from articulated_goal.policies.goal_mask import goal_difference_weight
+from articulated_goal.common.goal_mask import goal_difference_weight
 from articulated_goal.baselines.directions import cem_directions
 from articulated_goal.baselines.pair_encoder import PairModel, prepare_pair
 from articulated_goal.policies.keypoint import changed

@@ -1,6 +1,6 @@
 """Resumable, shardable jobs: what every driver that fills a run folder with finished tasks shares.
 
-A driver (``eval/run_benchmark.py``, ``eval/run_perception.py``, ``baselines/collect.py``,
+A driver (``eval/run_benchmark.py``, ``eval/benchmark/run_perception.py``, ``baselines/collect.py``,
 ``transporter/make_dataset.py``) lists its tasks, and this module does the rest:
 
 - :func:`prepare_folder`: a run folder belongs to one configuration (resuming it with another would mix results) and
@@ -39,6 +39,9 @@ from typing import Any, Callable, Generic, Iterable, Iterator, Mapping, Sequence
 
 from filelock import FileLock, Timeout
 
+from articulated_goal.common.executor import (
+    DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, EXECUTORS, POLL_S, Interrupted, Worker, WorkerDied, WorkerStalled,
+    stalled_message)
 from articulated_goal.common.progress import progress
 
 logger = logging.getLogger(__name__)
@@ -445,20 +448,6 @@ def merge_logs(sources: Iterable[str | Path], dest: str | Path, sort_key: Callab
     return ordered
 
 
-class Worker(Generic[T, R]):
-    """The per-process part of a job: ``setup`` builds what is expensive once, then each call runs one task.
-
-    Subclasses hold their settings as plain (picklable) attributes: the object is sent to every worker process
-    before ``setup`` runs there.
-    """
-
-    def setup(self) -> None:
-        """Build the process's state (envs, models, renderers); runs once per process, before the first task."""
-
-    def __call__(self, task: T) -> R:
-        raise NotImplementedError
-
-
 # The worker of this process, when it is one of run_tasks' pool processes, and the queue on which it tells the
 # parent what it is busy with: a pool initializer has nowhere else to leave them for the tasks that follow.
 _pool_worker: Worker | None = None
@@ -482,32 +471,6 @@ def _run_pool_task(index: int, task):
         return _pool_worker(task)
     finally:
         _pool_heartbeat.put((os.getpid(), None, time.time()))  # idle until its next task
-
-
-class WorkerDied(RuntimeError):
-    """A worker process of :func:`run_tasks` ended while tasks were left (killed, out of memory, a failed setup)."""
-
-
-class WorkerStalled(WorkerDied):
-    """A worker of :func:`run_tasks` made no progress on one task (or its setup) for ``stall_timeout`` seconds: a
-    process stopped (SIGSTOP), deadlocked or swapping; the run ends as for a dead worker, rather than wait forever."""
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGTERM or SIGINT reached a :func:`run_tasks` run: its workers are stopped and the finished tasks kept. A
-    ``KeyboardInterrupt``, so that no ``except Exception`` of a task swallows it."""
-
-    def __init__(self, signal_name: str, unit: str) -> None:
-        super().__init__(f"stopped by {signal_name}: the finished {unit}s are kept; the same command resumes the "
-                         f"others")
-
-
-EXECUTORS = ("local", "ray")  # where run_tasks runs the tasks: this machine's processes, or a Ray cluster
-# Seconds a worker may spend on one task (its setup included) before the run ends with WorkerStalled: 20 times the
-# slowest category's mean episode on a loaded 2-core machine (90 s, docs/results.md), so only a stuck worker hits it.
-DEFAULT_STALL_TIMEOUT = 1800.0
-DEFAULT_CONNECT_TIMEOUT = 60.0  # seconds to reach a Ray cluster at --address before giving up (docs/ray.md)
-POLL_S = 1.0  # how often a waiting run looks at its workers' progress (and lets a signal in)
 
 
 def check_executor(executor: str, address: str | None = None) -> None:
@@ -579,14 +542,6 @@ def run_tasks(worker: Worker[T, R], tasks: Sequence[T], workers: int = 1, unit: 
         else:
             worker.setup()
             yield from _progress(map(worker, tasks), bar, postfix)
-
-
-def stalled_message(what: str, since: float, stall_timeout: float, unit: str, finished: int, total: int) -> str:
-    """The one line of :class:`WorkerStalled`: which worker and task, since when, and what is kept."""
-    return (f"{what} made no progress since {time.strftime('%Y-%m-%d %H:%M:%S', time.localtime(since))} "
-            f"({time.time() - since:.0f} s, more than the stall timeout of {stall_timeout:g} s) with {finished} of "
-            f"{total} {unit}s finished; it is stopped, the finished ones are kept and the same command resumes the "
-            f"others")
 
 
 def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: str,

@@ -1,4 +1,4 @@
-"""The suite's progress bars: tqdm, off where the console logging (``envs.cli.setup_logging``) is quieter than INFO,
+"""The suite's progress bars: tqdm, off where the console logging (``common.cli.setup_logging``) is quieter than INFO,
 so ``--quiet`` silences them as it silences the status lines."""
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """The Ray executor of :func:`common.jobs.run_tasks`: the same tasks on the actors of a Ray cluster.
 
-A job's :class:`~common.jobs.Worker` goes to ``workers`` actors (one CPU each); each actor runs ``setup`` before
+A job's :class:`~common.executor.Worker` goes to ``workers`` actors (one CPU each); each actor runs ``setup`` before
 its first task and then one task at a time, and every result comes back to the driver, which writes it into the run
 folder as with the local executor (the same fsynced log, so resume, dedupe and ``--merge`` work unchanged). An actor
 that is lost with its task (its process killed, out of memory, its node gone) is replaced and the task runs again on
@@ -23,8 +23,7 @@ from collections import deque
 from contextlib import contextmanager
 from typing import Iterator, Sequence, TypeVar
 
-from articulated_goal.common.jobs import (
-    DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, POLL_S, Worker, WorkerDied, WorkerStalled, stalled_message)
+from articulated_goal.common.executor import DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, POLL_S, Worker, WorkerDied, WorkerStalled, stalled_message
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -143,9 +142,9 @@ def ray_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: st
     """``worker(task)`` of every task on ``workers`` Ray actors, in the order they finish (module docstring).
 
     Uses the cluster this process has joined (:func:`connect`), else joins ``address`` or starts a local one, and
-    leaves it at the end (a local one stops). Tasks lost ``ATTEMPTS`` times raise :class:`~common.jobs.WorkerDied`
+    leaves it at the end (a local one stops). Tasks lost ``ATTEMPTS`` times raise :class:`~common.executor.WorkerDied`
     once the others have finished and been yielded, a task in flight for ``stall_timeout`` seconds
-    :class:`~common.jobs.WorkerStalled`; any early exit kills the actors.
+    :class:`~common.executor.WorkerStalled`; any early exit kills the actors.
     """
     if not tasks:
         return

@@ -103,7 +103,7 @@ class ArticulatedGoalEnv(ArticulatedGoalTask, gym.Env):
     Ground truth for oracles, the state observation and tools, never for a policy under test: ``joint_axis_world``
     (the target joint's axis), ``target_motion_to_goal`` (the target part's rigid motion to its goal pose) and
     ``part_labels_of`` (part labels of any points). ``surface_points`` is the full-resolution visible surface the
-    gripper attaches to (what the SB3 action adapter and ``eval/bench_env.py`` read). All need a ``reset`` first.
+    gripper attaches to (what the SB3 action adapter and ``eval/speed/bench_env.py`` read). All need a ``reset`` first.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}

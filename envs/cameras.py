@@ -6,7 +6,7 @@ removed with UMPNet's crop z > 0.005 m (and by segmentation: only object pixels 
 
 The cameras render with the suite's own shader pack (``envs/shaders/depth_segmentation``): one geometry pass that
 writes camera-frame positions and segmentation ids, nothing else. SAPIEN's default pack also shades, lights and
-composites every frame, 79% of a capture's time on the CPU renderer (``eval/bench_env.py --profile``); the
+composites every frame, 79% of a capture's time on the CPU renderer (``eval/speed/bench_env.py --profile``); the
 positions and ids are bit for bit the default pack's (docs/design.md §3.1, "Cameras").
 """
 from __future__ import annotations
@@ -120,7 +120,7 @@ class DepthCameraRig:
     def capture(self, link_index_of_entity: dict[int, int], timings: dict[str, float] | None = None) -> FusedCloud:
         """Render all cameras and fuse the object's pixels into one world-frame cloud.
 
-        With ``timings``, the seconds spent in each stage are added to it (``eval/bench_env.py --profile``).
+        With ``timings``, the seconds spent in each stage are added to it (``eval/speed/bench_env.py --profile``).
         """
         check_render_process(self.pid)
         lap = _Laps(timings)

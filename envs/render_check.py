@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 import sys
 
-from articulated_goal.envs.cli import command_parser
+from articulated_goal.common.cli import command_parser
 from articulated_goal.envs.vulkan_driver import RenderDeviceError, is_render_failure, render_failure
 
 logger = logging.getLogger(__name__)

@@ -23,6 +23,7 @@ from articulated_goal.envs.episodes import (
     EpisodeSpec, benchmark_seed, check_spec_joints, sample_joint_values, sample_yaw)
 from articulated_goal.envs.mesh_points import MeshPointSource
 from articulated_goal.envs.metrics import EpisodeProgress
+from articulated_goal.envs.point_source import POINT_SOURCES
 from articulated_goal.envs.observability import GoalDifference, goal_difference
 from articulated_goal.envs.scene import ArticulatedScene, LoadedObject, read_joints
 from articulated_goal.envs.suction import ATTACH_RADIUS, MAX_DISPLACEMENT, SuctionGripper, clip_displacement
@@ -32,7 +33,6 @@ STATE_DIM = 14
 WORKSPACE_LOW = np.array([-1.5, -1.5, 0.0], dtype=np.float32)
 WORKSPACE_HIGH = np.array([1.5, 1.5, 2.0], dtype=np.float32)
 SCORINGS = ("strict", "paper")
-POINT_SOURCES = ("render", "mesh")  # the cameras' depth images, or the meshes' samples (envs/mesh_points.py)
 
 
 def action_space() -> spaces.Box:

@@ -33,7 +33,7 @@ import numpy as np
 
 from articulated_goal.common.jobs import write_atomic
 from articulated_goal.envs.categories import TRAIN_CATEGORIES
-from articulated_goal.envs.cli import command_parser
+from articulated_goal.common.cli import command_parser
 from articulated_goal.envs.episodes import EpisodeSpec
 
 logger = logging.getLogger(__name__)

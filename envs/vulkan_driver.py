@@ -190,7 +190,7 @@ def install(dry_run: bool = False, release: dict[str, str] | None = None, apt: P
 
 
 def main(argv: list[str] | None = None) -> int:
-    from articulated_goal.envs.cli import command_parser  # the command line only: envs/scene.py imports this module
+    from articulated_goal.common.cli import command_parser  # the command line only: envs/scene.py imports this module
     parser = command_parser(__doc__, INSTALLER)
     parser.add_argument("--dry-run", action="store_true", help="print the source file and commands, run nothing")
     args = parser.parse_args(argv)

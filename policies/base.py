@@ -14,7 +14,7 @@ class Policy(Protocol):
     """``seed`` and ``reset`` at the start of an episode, then ``act`` once per step.
 
     A keypoint policy also exposes what its last ``act`` decided, ``last`` (a dict, None before the first step), for
-    videos and for measuring its keypoints against the ground truth (``eval/keypoint_diagnostics.py``): ``point``
+    videos and for measuring its keypoints against the ground truth (``eval/metrics/keypoint_diagnostics.py``): ``point``
     (the suction point) and ``displacement`` (the drag) of the action, and, when keypoints decided it,
     ``keypoints`` and ``goal_keypoints`` (the (m, 3) pair it used) and ``suction_keypoint`` (the row it chose).
     A step that acted on nothing has neither ``point`` nor ``displacement``.

@@ -1,7 +1,7 @@
 """``keypoint+``: the paper's keypoint policy (``policies/keypoint.py``) made to use every step it has.
 
 The same detector and the same step (largest-flow keypoint, rotation tangent or flow, length λ·‖F‖), with what the
-failure table of ``eval/failures.py`` pointed at, each switchable for the ablation (``Options``):
+failure table of ``eval/metrics/failures.py`` pointed at, each switchable for the ablation (``Options``):
 
 - ``retry`` — never give up while steps remain: the paper's loop walks down its m keypoints after steps that changed
   nothing and then stops; here, after the m keypoints failed, each further round re-detects (every observation is a
@@ -20,7 +20,7 @@ failure table of ``eval/failures.py`` pointed at, each switchable for the ablati
   "Where the regions say the part goes"); ``keypoint+-with-overshoot`` keeps it.
 - ``mask`` — suction on the part that must move: among the observed points within ``SUCTION_RADIUS`` of the
   keypoint, the nearest of the part's region (:func:`moving_points`: the largest connected region of the points
-  where the current and goal clouds differ, UMPNet's goal-difference mask, ``policies/goal_mask.py``, without the
+  where the current and goal clouds differ, UMPNet's goal-difference mask, ``common/goal_mask.py``, without the
   surfaces the part uncovers), else the region's point nearest the keypoint, else the nearest point. (Holding
   the nearest differing point within reach instead, the KitchenPot lid was never held in 8 of its 9 closing
   episodes of the benchmark: the keypoints lay on the pot's uncovered inside.)
@@ -71,7 +71,7 @@ Both masks use ``MASK_DISTANCE`` = 4 cm, not the baselines' 2 cm: two independen
 are often 2 cm apart, and at 2 cm 30–70% of the differing points lay off the target part in 5 of 8 test_seen
 episodes looked at (Refrigerator, Toilet, Microwave, StorageFurniture), at 4–5 cm under 30% in 7 of 8.
 
-(Dragging along the joint read off the keypoints instead — ``policies.joint_estimation`` with its upright prior:
+(Dragging along the joint read off the keypoints instead — ``baselines.joint_estimation`` with its upright prior:
 the tangent at the held point of the circle about the estimated hinge line, or the estimated slide — measured
 worse on the same 20 episodes per category: 0.86 / 0.90 strict success on test_seen / test_unseen against 0.90 /
 0.92; docs/results.md, "Joint estimation from keypoints".)
@@ -92,7 +92,7 @@ from articulated_goal.common.geometry import (
     circle_through, icp, kd_tree, rotation_matrix, signed_angle, slide_landing, surface_distance)
 from articulated_goal.envs.suction import MAX_DISPLACEMENT, clip_displacement
 from articulated_goal.policies.base import KeypointDetector
-from articulated_goal.policies.goal_mask import differs
+from articulated_goal.common.goal_mask import differs
 from articulated_goal.policies.keypoint import (
     DEFAULT_GAIN, NO_OP_ACTION, ROTATION_THRESHOLD, changed, drag_direction, rotating)
 

@@ -11,7 +11,7 @@ import gymnasium as gym
 import pytest
 
 import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
-from articulated_goal.envs.cli import setup_logging
+from articulated_goal.common.cli import setup_logging
 
 
 @pytest.fixture(autouse=True)

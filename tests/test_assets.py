@@ -1,4 +1,4 @@
-"""Assets: deterministic procedural generation, physical validity (envs.assets.validate), splits, the real
+"""Assets: deterministic procedural generation, physical validity (envs.asset_tools.validate), splits, the real
 PartNet-Mobility fixture in both layouts, and errors on malformed inputs that name the file and the problem."""
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import pytest
 
 import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
 from articulated_goal.common.limits import MAX_ASSET_FILE_BYTES, MAX_MESH_FACES, MiB
-from articulated_goal.envs.assets import validate as V
+from articulated_goal.envs.asset_tools import validate as V
 from articulated_goal.envs.assets.loader import (MIN_RANGE, PARTNET_FRONT_QUAT, PARTNET_SCALE, list_instances, read_instance,
                                 scan_root)
 from articulated_goal.envs.assets.procedural import build_spec, default_cache_root, ensure_instance

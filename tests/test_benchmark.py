@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from articulated_goal.eval import run_benchmark
-from articulated_goal.eval.summary import read_episodes, summarize
+from articulated_goal.eval.benchmark import run_benchmark
+from articulated_goal.eval.metrics.summary import read_episodes, summarize
 
 ARGS = ["--split", "test_unseen", "--categories", "Box,KitchenPot", "--episodes-per-category", "2",
         "--camera-resolution", "160x120"]
@@ -230,7 +230,7 @@ def test_a_record_that_parses_but_is_not_a_record_is_set_aside_by_the_next_run(f
 
 
 def test_a_success_that_is_not_true_or_false_is_never_counted(full_run, tmp_path):
-    from articulated_goal.eval import failures
+    from articulated_goal.eval.metrics import failures
     out, records = full_run
     ordered = [records[k] for k in sorted(records)]
     truth = [True, False, False, False]  # a success rate of 0.25

@@ -14,7 +14,7 @@ import pytest
 
 from articulated_goal.common import jobs
 from articulated_goal.envs.assets import loader
-from articulated_goal.eval import run_benchmark
+from articulated_goal.eval.benchmark import run_benchmark
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--policy", "random-action", "--split", "test_unseen", "--categories", "Door", "--episodes-per-category",
@@ -145,7 +145,7 @@ def test_train_inverse_without_its_data_folder_is_one_usage_line(tmp_path):
 
 
 def test_plot_transporter_without_arguments_is_one_usage_line(tmp_path):
-    proc = _one_line_error([sys.executable, "-m", "articulated_goal.eval.plot_transporter"], cwd=tmp_path)
+    proc = _one_line_error([sys.executable, "-m", "articulated_goal.eval.plots.plot_transporter"], cwd=tmp_path)
     assert proc.returncode == 2 and proc.stderr.startswith("usage: articulated-goal-plot-transporter")
     assert proc.stderr.strip().splitlines()[-1] == (
         "articulated-goal-plot-transporter: error: --data: sequence root data/perception/test_unseen: no such "

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from articulated_goal.eval import registry
+from articulated_goal.eval.benchmark import registry
 
 ROOT = Path(__file__).resolve().parents[1]
 SETUP = configparser.ConfigParser()
@@ -148,7 +148,7 @@ def plugin(tmp_path, monkeypatch):
 
 
 def test_policy_module_factory_runs_on_the_benchmark_cli(plugin, tmp_path):
-    from articulated_goal.eval.run_benchmark import main
+    from articulated_goal.eval.benchmark.run_benchmark import main
     main(["--policy", "my_policies:make", "--split", "test_unseen", "--categories", "Door",
           "--episodes-per-category", "1", "--resolution", "160x120", "--out", str(tmp_path / "run")])
     assert "| Door | 1 |" in (tmp_path / "run" / "summary.md").read_text()
@@ -183,7 +183,7 @@ def test_a_bad_plugin_name_says_what_is_wrong(plugin, name, message):
                                      "my_policies:returns_a_string) returned a str, which lacks the Policy methods"),
 ])
 def test_a_broken_plugin_is_one_line_naming_it_and_the_problem(plugin, name, message, tmp_path, capsys):
-    from articulated_goal.eval.run_benchmark import main
+    from articulated_goal.eval.benchmark.run_benchmark import main
     with pytest.raises(SystemExit) as exc:
         main(["--policy", name, "--split", "test_unseen", "--categories", "Door", "--episodes-per-category", "1",
               "--resolution", "64x48", "--out", str(tmp_path / "run")])
@@ -215,7 +215,7 @@ def test_quiet_silences_compare_and_verbose_adds_its_debug_lines(tmp_path, capsy
     assert "| a (oracle) |" in normal.out and "debug:" not in normal.err
     compare_main([*runs, "--out", str(tmp_path / "out"), "--verbose"])
     verbose = capsys.readouterr()
-    assert verbose.out == normal.out and f"debug: articulated_goal.eval.compare: {runs[1]}: 2 episodes" in verbose.err
+    assert verbose.out == normal.out and f"debug: articulated_goal.eval.metrics.compare: {runs[1]}: 2 episodes" in verbose.err
 
 
 def test_quiet_silences_collect_and_its_progress_bar_and_verbose_adds_debug_lines(tmp_path, capsys):

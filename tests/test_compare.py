@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from articulated_goal.eval.compare import compare, main
+from articulated_goal.eval.metrics.compare import compare, main
 
 
 def _run(folder, policy: str, asset_root, successes: list[bool]):

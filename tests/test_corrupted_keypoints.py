@@ -10,8 +10,8 @@ import pytest
 from articulated_goal.baselines.detectors.corrupted import CorruptedDetector, Corruption, corrupt
 from articulated_goal.baselines.detectors.oracle import OracleDetector
 from articulated_goal.common.geometry import rotation_matrix, to_matrix
-from articulated_goal.eval import registry
-from articulated_goal.eval.perception import ackd, keypoint_errors
+from articulated_goal.eval.benchmark import registry
+from articulated_goal.eval.metrics.perception import ackd, keypoint_errors
 from articulated_goal.policies.keypoint import KeypointPolicy
 from articulated_goal.policies.keypoint_plus import KeypointPlusPolicy
 

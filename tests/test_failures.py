@@ -1,10 +1,10 @@
-"""eval/failures.py on a small synthetic run folder: one episode of each class, and an old record without per-step
+"""eval/metrics/failures.py on a small synthetic run folder: one episode of each class, and an old record without per-step
 fields; the keypoint-diagnostics columns per category and class."""
 import json
 
 import pytest
 
-from articulated_goal.eval import failures
+from articulated_goal.eval.metrics import failures
 
 
 def _record(key, progress, on_target, success=False, joint="revolute", policy="keypoint", per_step=True):

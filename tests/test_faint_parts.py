@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
-from articulated_goal.eval import run_benchmark
+from articulated_goal.eval.benchmark import run_benchmark
 
 
 def front_controls(root, n: int = 6, seed: int = 0) -> None:

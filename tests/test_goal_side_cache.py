@@ -8,7 +8,7 @@ import pytest
 
 import articulated_goal.envs  # noqa: F401
 from articulated_goal.common.geometry import TreeCache, kd_tree
-from articulated_goal.eval.registry import build_policy, policy_entry
+from articulated_goal.eval.benchmark.registry import build_policy, policy_entry
 
 
 def _actions(env, policy, seeds) -> list[np.ndarray]:

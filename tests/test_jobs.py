@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from articulated_goal.common.jobs import (JsonlLog, RecordSchema, Worker, config_digest, merge_logs, prepare_folder,
-                                         read_jsonl, run_tasks, shard_tasks)
+from articulated_goal.common.executor import Worker
+from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, merge_logs, prepare_folder, read_jsonl, run_tasks, shard_tasks
 
 
 def test_a_folder_keeps_its_configuration(tmp_path):
@@ -116,7 +116,8 @@ class KilledOnTask(Worker):
 
 KILL_A_WORKER = """
 import sys
-from articulated_goal.common.jobs import JsonlLog, WorkerDied, run_tasks
+from articulated_goal.common.executor import WorkerDied
+from articulated_goal.common.jobs import JsonlLog, run_tasks
 from tests.test_jobs import KilledOnTask
 log = JsonlLog(sys.argv[1])
 for victim in (5, None):  # a worker is killed, then the same command resumes

@@ -1,4 +1,4 @@
-"""Joint estimation from keypoints (policies.joint_estimation), its no-keypoint baseline and its scores."""
+"""Joint estimation from keypoints (baselines.joint_estimation), its no-keypoint baseline and its scores."""
 import numpy as np
 import pytest
 
@@ -6,9 +6,9 @@ from articulated_goal.baselines.joint_from_points import (
     SEEN_SLIDE_LANDED, SLIDE_LANDED, TURN_LANDED, differing_points, estimate_joint_from_difference,
     estimate_joint_with_difference, level_slide, slide_share, slide_type)
 from articulated_goal.common.geometry import hidden_from, icp, rotation_matrix, slide_landing
-from articulated_goal.eval.articulation import axis_error_deg, axis_position_error, joint_errors, keypoint_sources
-from articulated_goal.eval.run_articulation import ESTIMATORS, noise_rows, source_rows, summary_markdown, summary_rows
-from articulated_goal.policies.joint_estimation import (JointEstimate, consensus, estimate_joint, estimate_joint_ransac,
+from articulated_goal.eval.metrics.articulation import axis_error_deg, axis_position_error, joint_errors, keypoint_sources
+from articulated_goal.eval.benchmark.run_articulation import ESTIMATORS, noise_rows, source_rows, summary_markdown, summary_rows
+from articulated_goal.baselines.joint_estimation import (JointEstimate, consensus, estimate_joint, estimate_joint_ransac,
                                        joint_from_motion, rotation_about, upright_axis)
 
 AXIS = np.array([0.0, 0.6, 0.8])

@@ -14,9 +14,9 @@ import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
 from articulated_goal.common.geometry import rotation_matrix, to_matrix
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 from articulated_goal.envs.episodes import EpisodeSpec
-from articulated_goal.eval import run_benchmark
-from articulated_goal.eval.keypoint_diagnostics import GroundTruth, episode_diagnostics, step_diagnostics
-from articulated_goal.eval.summary import read_episodes
+from articulated_goal.eval.benchmark import run_benchmark
+from articulated_goal.eval.metrics.keypoint_diagnostics import GroundTruth, episode_diagnostics, step_diagnostics
+from articulated_goal.eval.metrics.summary import read_episodes
 
 HINGE = (-0.22, -0.2, 0.32)  # the door's hinge, object frame: a vertical axis at the body's front left edge
 DOOR_LIMITS, DRAWER_LIMITS = (0.0, 1.5), (0.0, 0.25)

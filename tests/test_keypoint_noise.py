@@ -1,4 +1,4 @@
-"""eval/keypoint_noise.py end to end on a tiny setting: every level a resumable run folder with diagnostics on the
+"""eval/studies/keypoint_noise.py end to end on a tiny setting: every level a resumable run folder with diagnostics on the
 same episodes, the table, the JSON and the figure; a marked run; bad levels and policies refused."""
 from __future__ import annotations
 
@@ -6,8 +6,9 @@ import json
 
 import pytest
 
-from articulated_goal.eval import keypoint_noise, run_benchmark
-from articulated_goal.eval.summary import read_episodes
+from articulated_goal.eval.benchmark import run_benchmark
+from articulated_goal.eval.studies import keypoint_noise
+from articulated_goal.eval.metrics.summary import read_episodes
 
 TINY = ["--policies", "oracle-kp", "--sigmas", "0", "--swaps", "0.5", "--drops", "", "--split", "test_unseen",
         "--categories", "Box", "--episodes-per-category", "1", "--camera-resolution", "160x120"]

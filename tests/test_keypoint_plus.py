@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from articulated_goal.common.geometry import LANDING_NEAR
-from articulated_goal.eval.registry import POLICIES
+from articulated_goal.eval.benchmark.registry import POLICIES
 from articulated_goal.policies.keypoint import NO_OP_ACTION, KeypointPolicy
 from articulated_goal.policies.keypoint_plus import (OVERSHOOT_SCALE, RETRY_LENGTH_FACTORS, RETRY_MIN_LENGTH,
                                                      SETTLE_FRACTION, SUCTION_RADIUS, KeypointPlusPolicy, Options,

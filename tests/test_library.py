@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from articulated_goal.common.resources import CHECKPOINTS_ENV, checkpoints_dir, shipped_checkpoint
-from articulated_goal.eval import registry, run_benchmark
-from articulated_goal.eval.summary import bootstrap_interval, read_episodes, wilson_interval
+from articulated_goal.eval.benchmark import registry, run_benchmark
+from articulated_goal.eval.metrics.summary import bootstrap_interval, read_episodes, wilson_interval
 from articulated_goal.transporter.checkpoint import CheckpointError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,8 +43,11 @@ def test_every_cli_has_a_console_script_that_points_at_its_main():
     clis = set()
     for package in ("common", "envs", "transporter", "policies", "baselines", "eval"):
         for path in (ROOT / package).rglob("*.py"):
-            if 'if __name__ == "__main__":' in path.read_text():
-                clis.add(".".join(("articulated_goal",) + path.relative_to(ROOT).with_suffix("").parts) + ":main")
+            text = path.read_text()
+            if 'if __name__ == "__main__":' in text:
+                module = ".".join(("articulated_goal",) + path.relative_to(ROOT).with_suffix("").parts)
+                imported = re.search(r"^from (\S+) import main$", text, re.M)  # a script that runs another's main
+                clis.add(f"{imported.group(1) if imported else module}:main")
     assert clis <= targets, f"CLIs without a console script: {sorted(clis - targets)}"
     for target in targets:
         module, func = target.split(":")

@@ -226,7 +226,7 @@ def test_cpu_vector_env_runs_v0_episodes(forms):
 
 
 def test_bench_script_measures_v1_against_v0(tmp_path, capsys):
-    from articulated_goal.eval.bench_maniskill import main
+    from articulated_goal.eval.speed.bench_maniskill import main
     main(["--episodes", "2", "--rounds", "1", "--split", "test_unseen", "--out", str(tmp_path)])
     table = (tmp_path / "summary.md").read_text()
     assert "| v0 | 1 | 2 |" in table and "| v1 | 1 | 2 |" in table and "| 2/2 |" in table

@@ -106,7 +106,7 @@ def test_unknown_point_source_is_refused():
 
 
 def test_a_benchmark_folder_pins_its_point_source(tmp_path):
-    from articulated_goal.eval.run_benchmark import run_benchmark
+    from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
     out = tmp_path / "oracle"
     kwargs = dict(split="test_unseen", categories=["Door"], episodes_per_category=1, camera_resolution=(160, 120),
                   out=out)

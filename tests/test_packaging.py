@@ -145,7 +145,7 @@ def test_pip_install_into_a_fresh_venv_runs_the_benchmark_outside_the_checkout(t
     packages = [line.split("==")[0] for line in installed.split()]
     assert not [p for p in packages if p.startswith(CUDA_PACKAGES)], packages
     assert not [p for p in packages if p.startswith(EXTRAS_ONLY)], packages
-    where = subprocess.check_output([py, "-c", "import articulated_goal.eval.registry as g, "
+    where = subprocess.check_output([py, "-c", "import articulated_goal.eval.benchmark.registry as g, "
                                      "articulated_goal.common.resources as r; "
                                      "print(g.__file__); print(r.checkpoints_dir())"],
                                     cwd=work, env=env, text=True).split()

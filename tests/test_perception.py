@@ -11,11 +11,11 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from articulated_goal.baselines.detectors import make_detector
-from articulated_goal.eval import run_perception
+from articulated_goal.eval.benchmark import run_perception
 from articulated_goal.common.geometry import kabsch, to_matrix
-from articulated_goal.eval.perception import (EMPTY_PENALTY, ackd, add, apply, keypoint_errors, pair_metrics, relative_motion,
+from articulated_goal.eval.metrics.perception import (EMPTY_PENALTY, ackd, add, apply, keypoint_errors, pair_metrics, relative_motion,
                              repeatability)
-from articulated_goal.eval.perception_pairs import MIN_FRAME_GAP, evaluation_pairs
+from articulated_goal.eval.metrics.perception_pairs import MIN_FRAME_GAP, evaluation_pairs
 from articulated_goal.transporter import make_dataset
 from articulated_goal.transporter.sequences import list_sequences, load_sequence, save_sequence
 
@@ -303,7 +303,7 @@ def test_make_dataset_regenerates_a_truncated_file_on_rerun(tiny_root, tmp_path,
 def test_a_checkpoint_tells_the_tools_its_keypoints_resolution_and_preset(tiny_root, tmp_path, capsys):
     """The README's smoke run: a tiny-preset Transporter (4 keypoints) scored with no --num-keypoints; a count
     that contradicts it is refused by name, in both tools that score detections."""
-    from articulated_goal.eval import run_articulation
+    from articulated_goal.eval.benchmark import run_articulation
     from articulated_goal.transporter import TransporterDetector
     from articulated_goal.transporter import train as train_cli
     data = {}
@@ -334,7 +334,7 @@ def test_a_checkpoint_tells_the_tools_its_keypoints_resolution_and_preset(tiny_r
     with pytest.raises(SystemExit, match=refused):
         run_articulation.main([*argv[:-1], str(tmp_path / "joints"), "--num-keypoints", "6"])
     assert not (tmp_path / "other").exists() and not (tmp_path / "joints").exists()
-    from articulated_goal.eval.run_benchmark import run_benchmark
+    from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
     rows = run_benchmark("keypoint", split="test_unseen", categories=["Door"], episodes_per_category=1,
                          camera_resolution=(80, 60), checkpoint=checkpoint, out=tmp_path / "benchmark")
     assert rows[0]["category"] == "Door"

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import torch
 
-from articulated_goal.envs.assets.variety import VARIETY_FIRST_ID, varied_spec, write_varied
+from articulated_goal.envs.asset_tools.variety import VARIETY_FIRST_ID, varied_spec, write_varied
 from articulated_goal.envs.cameras import CAMERA_EYES
 from articulated_goal.envs.categories import HOLDOUT_CATEGORIES, TEST_CATEGORIES, TRAIN_CATEGORIES
 from articulated_goal.envs.episodes import GOAL_LOW_FRACTION, START_DISTANCE_FRACTION
-from articulated_goal.eval.run_perception import split_selection
+from articulated_goal.eval.benchmark.run_perception import split_selection
 from articulated_goal.transporter import train as train_cli
 from articulated_goal.transporter.augment import (Augmentation, anisotropic_scale, augment_frames, depth_noise, drop_view,
                                  patch_dropout, rotation, sparse_indices)
@@ -192,7 +192,7 @@ def test_varied_instances_are_deterministic_new_and_train_only():
 @pytest.mark.parametrize("category", TRAIN_CATEGORIES)
 def test_varied_instances_validate(category, tmp_path):
     from articulated_goal.envs.assets.loader import read_instance
-    from articulated_goal.envs.assets.validate import validate_instance
+    from articulated_goal.envs.asset_tools.validate import validate_instance
     for k in range(2):
         report = validate_instance(read_instance(write_varied(category, k, tmp_path), category))
         assert report.ok, report.problems

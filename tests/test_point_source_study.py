@@ -3,7 +3,8 @@ not tested)."""
 import numpy as np
 import pytest
 
-from articulated_goal.eval import bench_env, point_source_study
+from articulated_goal.eval.speed import bench_env
+from articulated_goal.eval.studies import point_source_study
 
 
 def test_cloud_match_measures_both_ways():

@@ -11,10 +11,11 @@ import time
 import psutil
 import pytest
 
-from articulated_goal.common.jobs import JsonlLog, Worker, WorkerDied, WorkerStalled, check_executor, run_tasks
-from articulated_goal.eval import run_benchmark
-from articulated_goal.eval.registry import POLICIES, policy_entry, register_policy
-from articulated_goal.eval.summary import read_episodes
+from articulated_goal.common.executor import Worker, WorkerDied, WorkerStalled
+from articulated_goal.common.jobs import JsonlLog, check_executor, run_tasks
+from articulated_goal.eval.benchmark import run_benchmark
+from articulated_goal.eval.benchmark.registry import POLICIES, policy_entry, register_policy
+from articulated_goal.eval.metrics.summary import read_episodes
 
 needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
                                reason="Ray is not installed: pip install 'articulated-goal[ray]'")
@@ -40,7 +41,7 @@ TOOLS = {"run_benchmark": ["--policy", "random-action"], "run_perception": ["--d
 @pytest.mark.parametrize("tool", sorted(TOOLS))
 def test_every_job_tool_takes_the_executor_flags(tool, monkeypatch, tmp_path, capsys):
     from articulated_goal.baselines import collect
-    from articulated_goal.eval import run_perception
+    from articulated_goal.eval.benchmark import run_perception
     from articulated_goal.transporter import make_dataset
     main = {"run_benchmark": run_benchmark.main, "run_perception": run_perception.main, "collect": collect.main,
             "make_dataset": make_dataset.main}[tool]

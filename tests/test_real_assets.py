@@ -14,7 +14,7 @@ import pytest
 
 import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
 from articulated_goal.envs.assets.loader import assets_digest, read_instance, split_categories
-from articulated_goal.envs.assets.validate import MIN_VISIBLE_POINTS, validate_instance
+from articulated_goal.envs.asset_tools.validate import MIN_VISIBLE_POINTS, validate_instance
 from articulated_goal.envs.categories import TRAIN_CATEGORIES
 
 # tests/test_real_assets.py -> parents[1] = the repo root, [2] = the folder holding it and shared/
@@ -39,7 +39,7 @@ def _split(category: str) -> str:
 
 
 def _run_oracle(env, seed: int = 0) -> dict:
-    from articulated_goal.eval.registry import build_policy, policy_entry
+    from articulated_goal.eval.benchmark.registry import build_policy, policy_entry
     policy = build_policy(policy_entry("oracle"), env, None, seed)
     policy.seed(seed)
     obs, info = env.reset(seed=seed)
@@ -97,7 +97,7 @@ def test_missing_texture_loads_untextured_with_a_warning(tmp_path):
 
 @needs_real
 def test_benchmark_honours_and_records_asset_root(tmp_path):
-    from articulated_goal.eval.run_benchmark import run_benchmark
+    from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
     root = _tree(tmp_path / "assets", ("Door", "8877"))
     out = tmp_path / "run"
     rows = run_benchmark("random-action", split="all", episodes_per_category=1, camera_resolution=(160, 120),
@@ -127,7 +127,7 @@ def test_split_categories_of_the_tree():
 
 @needs_real
 def test_perception_refuses_sequences_of_other_assets(tmp_path):
-    from articulated_goal.eval.run_perception import check_data
+    from articulated_goal.eval.benchmark.run_perception import check_data
     data = tmp_path / "data"
     data.mkdir()
     (data / "config.json").write_text(json.dumps({"split": "test_unseen", "asset_root": None}))
@@ -162,7 +162,7 @@ def test_collect_on_real_train_instances_and_train_on_two_folders(tmp_path):
 
 # ------------------------------------------------------------------------------------ make benchmark-real's driver
 def test_driver_skips_a_missing_tree(tmp_path, capsys):
-    from articulated_goal.eval import benchmark_real
+    from articulated_goal.eval.benchmark import benchmark_real
     assert benchmark_real.main(["--asset-root", str(tmp_path / "none"), "--out", str(tmp_path / "out")]) == 0
     assert "skipping the real-object benchmarks: no PartNet-Mobility tree at" in capsys.readouterr().out
     assert not (tmp_path / "out").exists()
@@ -171,8 +171,8 @@ def test_driver_skips_a_missing_tree(tmp_path, capsys):
 
 
 def test_driver_tables(tmp_path):
-    from articulated_goal.eval import benchmark_real
-    from articulated_goal.eval.summary import wilson_interval
+    from articulated_goal.eval.benchmark import benchmark_real
+    from articulated_goal.eval.metrics.summary import wilson_interval
     outcomes = {("test_seen", "Laptop"): [True, False, True], ("test_unseen", "Door"): [True, True, False]}
     lines = []
     for (split, cat), successes in outcomes.items():

@@ -12,7 +12,7 @@ from articulated_goal.envs.frames import (
 from articulated_goal.envs.recording import RecordEpisode, ReplayMismatch, load_episode, replay_episode
 from articulated_goal.envs.scene import SIM_TIMESTEP
 from articulated_goal.envs.suction import clip_displacement
-from articulated_goal.eval import run_benchmark
+from articulated_goal.eval.benchmark import run_benchmark
 from articulated_goal.policies.oracle import OraclePolicy
 
 KWARGS = dict(split="test_unseen", categories=["Door"], camera_resolution=(160, 120), privileged=True)

@@ -13,7 +13,8 @@ from pathlib import Path
 import psutil
 import pytest
 
-from articulated_goal.common.jobs import WorkerStalled, read_jsonl, run_tasks
+from articulated_goal.common.executor import WorkerStalled
+from articulated_goal.common.jobs import read_jsonl, run_tasks
 from tests.test_jobs import Square
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -146,7 +147,8 @@ class StoppedOnTask(Square):
 
 STOPPED_WHILE_IDLE = """
 import psutil
-from articulated_goal.common.jobs import WorkerStalled, run_tasks
+from articulated_goal.common.executor import WorkerStalled
+from articulated_goal.common.jobs import run_tasks
 from tests.test_signals import StopsAfterReturning
 try:
     print(sorted(run_tasks(StopsAfterReturning(), range(2), workers=2, stall_timeout=10)))

@@ -4,7 +4,8 @@ from pathlib import Path
 import pytest
 
 from articulated_goal.envs.categories import TEST_CATEGORIES, TRAIN_CATEGORIES
-from articulated_goal.eval import bench_env, resolution_study
+from articulated_goal.eval.speed import bench_env
+from articulated_goal.eval.studies import resolution_study
 
 
 def _records(successes_train: int, successes_test: int, n: int = 20) -> list[dict]:
@@ -73,7 +74,7 @@ def test_the_paired_test_sees_a_shift_the_intervals_hide():
 def test_env_lifecycle_memory_cycles_an_env_of_the_mesh_source(capsys, monkeypatch):
     import gymnasium as gym
 
-    from articulated_goal.eval import env_lifecycle_memory
+    from articulated_goal.eval.speed import env_lifecycle_memory
 
     made = []
     make = gym.make
@@ -106,11 +107,11 @@ def test_use_code_imports_the_project_from_the_other_checkout_only(tmp_path):
     (other / "envs").mkdir()
     (other / "envs" / "__init__.py").write_text("")
     (other / "envs" / "marker.py").write_text("CHECKOUT = 'other'\n")
-    script = ("import articulated_goal.eval.bench_env, articulated_goal.envs.cli\n"
-              "from articulated_goal.eval.checkouts import use_code\n"
+    script = ("import articulated_goal.eval.speed.bench_env, articulated_goal.common.cli\n"
+              "from articulated_goal.eval.speed.checkouts import use_code\n"
               f"use_code({str(other)!r})\n"
               "import sys, articulated_goal.envs.marker as m\n"
-              "print(m.CHECKOUT, sys.modules['articulated_goal.eval.bench_env'].__file__)\n")  # as pickle finds it
+              "print(m.CHECKOUT, sys.modules['articulated_goal.eval.speed.bench_env'].__file__)\n")  # as pickle finds it
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout.split()
     assert out[0] == "other" and out[1] == bench_env.__file__  # the benchmark script stays this checkout's
 
@@ -122,7 +123,7 @@ def test_a_measuring_process_exits_by_itself(tmp_path):
     at shutdown (``articulated-goal-bench-env --decisions``: 2 of them)."""
     import multiprocessing as mp
 
-    from articulated_goal.eval.checkouts import THIS_CHECKOUT, run_in_checkout
+    from articulated_goal.eval.speed.checkouts import THIS_CHECKOUT, run_in_checkout
 
     ctx = mp.get_context("spawn")
     assert run_in_checkout(ctx, THIS_CHECKOUT, _mark_exit, (str(tmp_path / "ran"),)) == 1

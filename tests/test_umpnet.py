@@ -11,7 +11,7 @@ from articulated_goal.baselines.interactions import InteractionData
 from articulated_goal.baselines.umpnet import model as umpnet
 from articulated_goal.baselines.where2act import model as where2act
 from articulated_goal.common.checkpoint import CheckpointError, save_model_checkpoint
-from articulated_goal.eval import registry
+from articulated_goal.eval.benchmark import registry
 
 CFG = umpnet.UMPNetConfig(num_points=128)
 

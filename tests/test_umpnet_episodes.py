@@ -171,7 +171,7 @@ def test_coverage_counts_the_instances_a_tree_holds():
 
 
 def test_the_protocol_needs_objects_and_says_where_to_get_them():
-    from articulated_goal.eval.run_benchmark import run_benchmark
+    from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
     with pytest.raises(ValueError, match="^the umpnet protocol .*--asset-root DIR.*sapien.ucsd.edu"):
         run_benchmark("oracle", protocol="umpnet")
 
@@ -182,7 +182,7 @@ def test_an_official_episode_replays_its_joint_values_in_the_env(tmp_path):
     import gymnasium as gym
 
     import articulated_goal.envs  # noqa: F401
-    from articulated_goal.eval.run_benchmark import run_benchmark
+    from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
 
     fits, refused, held = U.replay_episodes(SHARED, ["Window"])
     assert held["Window"] == (12, 100) and len(fits) + len(refused) == 12

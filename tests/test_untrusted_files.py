@@ -19,9 +19,9 @@ from articulated_goal.common.resources import shipped_checkpoint
 from articulated_goal.envs.articulated_goal_env import observation_space
 from articulated_goal.envs.assets.loader import assets_digest, read_instance, untextured_copy
 from articulated_goal.envs.assets.procedural import ensure_instance
-from articulated_goal.envs.assets.validate import validate_instance
+from articulated_goal.envs.asset_tools.validate import validate_instance
 from articulated_goal.envs.recording import RecordEpisode
-from articulated_goal.eval import run_benchmark
+from articulated_goal.eval.benchmark import run_benchmark
 from articulated_goal.transporter import make_dataset
 from articulated_goal.transporter.sequences import sequence_path
 
@@ -195,7 +195,7 @@ def test_the_asset_digest_pins_file_contents_not_just_instance_ids(laptop, tmp_p
 def _mains():
     from articulated_goal.baselines import collect
     from articulated_goal.baselines.inverse import train as inverse_train
-    from articulated_goal.eval import run_perception
+    from articulated_goal.eval.benchmark import run_perception
     from articulated_goal.transporter import train as transporter_train
     return {"transporter.train": (transporter_train.main, ["--data", "d", "--val-data", "v", "--out", "o"]),
             "make_dataset": (make_dataset.main, ["--split", "train", "--out", "o"]),

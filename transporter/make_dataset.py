@@ -32,14 +32,15 @@ from pathlib import Path
 
 import numpy as np
 
-from articulated_goal.common.jobs import (
-    Interrupted, Worker, WorkerDied, finished_file, prepare_folder, run_tasks, shard_tasks)
+from articulated_goal.common.executor import Interrupted, Worker, WorkerDied
+from articulated_goal.common.jobs import finished_file, prepare_folder, run_tasks, shard_tasks
 from articulated_goal.envs.assets.loader import AssetInstance, list_instances
 from articulated_goal.envs.cameras import DepthCameraRig, sample_points
 from articulated_goal.envs.categories import SPLITS
-from articulated_goal.envs.cli import (
-    add_executor_arguments, add_point_source_argument, check_executor_arguments, command_parser, count, old_spelling,
+from articulated_goal.common.cli import (
+    add_executor_arguments, check_executor_arguments, command_parser, count, old_spelling,
     parse_resolution, parse_shard, positive_int)
+from articulated_goal.envs.point_source import add_point_source_argument
 from articulated_goal.envs.episodes import sample_initial_qpos, sample_yaw
 from articulated_goal.envs.mesh_points import MeshPointSource
 from articulated_goal.envs.scene import ArticulatedScene

@@ -38,7 +38,7 @@ from articulated_goal.common.distributed import Distributed
 from articulated_goal.common.precision import PRECISIONS, without_autocast
 from articulated_goal.common.training import Schedule, TrainingJob, previous_run, train as run_training
 from articulated_goal.envs.categories import HOLDOUT_CATEGORIES
-from articulated_goal.envs.cli import STEPS, add_device_argument, command_parser, count, old_spelling, positive_int
+from articulated_goal.common.cli import STEPS, add_device_argument, command_parser, count, old_spelling, positive_int
 from articulated_goal.transporter.augment import Augmentation
 from articulated_goal.transporter.checkpoint import FORMAT, build_model, read_checkpoint
 from articulated_goal.transporter.config import PRESETS, TransporterConfig, get_preset

@@ -2,7 +2,7 @@
 the target. An upper bound for every detector, and a check of the metric code (ACKD = 0, ADD ≈ 0).
 
 It needs the pair's ground truth: call ``set_pair(T_gt, part_mask_a)`` before ``detect``, with ``T_gt`` the 4x4
-world-frame motion of the moving link from A to B (``eval.perception.relative_motion``) and ``part_mask_a`` the
+world-frame motion of the moving link from A to B (``eval.metrics.perception.relative_motion``) and ``part_mask_a`` the
 boolean moving-part mask of ``pc_a``. Points are chosen by farthest-point sampling from a seeded start, so the
 Kabsch fit of ADD is well conditioned; ``pc_b`` is not used. :class:`GroundTruthKeypoints` feeds it from an env's
 ground truth, so the keypoint policy can run on it.

@@ -2,7 +2,7 @@
 FPFH descriptor like the paper's other baselines (§4.2). A floor for every learned or hand-crafted detector.
 
 All m pairs are kept (no suppression), so the detector always returns m rows. ``seed`` it per pair for
-reproducible draws (``eval/run_perception.py`` does).
+reproducible draws (``eval/benchmark/run_perception.py`` does).
 """
 from __future__ import annotations
 

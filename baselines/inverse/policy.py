@@ -1,6 +1,6 @@
 """The inverse model as a closed-loop benchmark Policy: each step, predict (point, direction, length) toward the goal.
 
-The point is the arg-max of the location head after UMPNet's manipulation-mode mask (``policies.goal_mask``, as the
+The point is the arg-max of the location head after UMPNet's manipulation-mode mask (``common.goal_mask``, as the
 Where2Act-style policy uses it) and after removing points whose drag changed nothing (``baselines.pair_policy``).
 """
 from __future__ import annotations

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from articulated_goal.envs.cli import command_parser
+from articulated_goal.common.cli import command_parser
 
 logger = logging.getLogger(__name__)
 

@@ -40,7 +40,8 @@ from articulated_goal.baselines.sb3_agent.learning_curve import plot, read_monit
 from articulated_goal.common.checkpoint import git_commit
 from articulated_goal.common.jobs import prepare_folder
 from articulated_goal.common.progress import progress
-from articulated_goal.envs.cli import STEPS, add_device_argument, add_point_source_argument, command_parser, old_spelling, positive_int
+from articulated_goal.common.cli import STEPS, add_device_argument, command_parser, old_spelling, positive_int
+from articulated_goal.envs.point_source import add_point_source_argument
 
 logger = logging.getLogger(__name__)
 

@@ -16,8 +16,8 @@ import logging
 from pathlib import Path
 
 from articulated_goal.common.jobs import read_config
-from articulated_goal.envs.cli import command_parser, parse_list
-from articulated_goal.eval.summary import GROUPS, episode_key, read_episodes, run_policy, summarize
+from articulated_goal.common.cli import command_parser, parse_list
+from articulated_goal.eval.metrics.summary import GROUPS, episode_key, read_episodes, run_policy, summarize
 
 logger = logging.getLogger(__name__)
 

@@ -21,7 +21,7 @@ from articulated_goal.common.progress import progress
 from articulated_goal.envs.assets.loader import AssetInstance, list_instances
 from articulated_goal.envs.cameras import look_at_pose
 from articulated_goal.envs.categories import ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, evaluation_split
-from articulated_goal.envs.cli import command_parser, old_spelling, positive_int
+from articulated_goal.common.cli import command_parser, old_spelling, positive_int
 from articulated_goal.envs.scene import ArticulatedScene
 
 logger = logging.getLogger(__name__)

@@ -9,7 +9,7 @@ The tree is the env's ``asset_root`` (README, "How do I… use real PartNet-Mobi
 message, not an error, so the target runs anywhere. Each step is one of the suite's own commands, run as a
 subprocess into its own folder (``common.jobs``: an interrupted run resumes where it stopped): per test split the
 tree has instances of, ``transporter.make_dataset`` renders its sequences into ``DATA/<split>``, then
-``eval/run_perception.py`` scores every detector on them (no mask); ``eval/run_benchmark.py`` runs every policy on
+``eval/benchmark/run_perception.py`` scores every detector on them (no mask); ``eval/run_benchmark.py`` runs every policy on
 both splits. ``OUT/tables.md`` holds both tables: manipulation success (successes/episodes per category, 95% Wilson
 intervals on the means) and normalized distance (bootstrap intervals), perception ACKD, ADD and RR@0.1 per category
 (bootstrap intervals over the pairs on the means).
@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from articulated_goal.common.jobs import read_jsonl
-from articulated_goal.eval.run_perception import PAIR_RECORD
-from articulated_goal.envs.cli import command_parser, count, parse_list, positive_int
-from articulated_goal.eval.run_benchmark import benchmark_splits
-from articulated_goal.eval.summary import GROUPS, bootstrap_interval, category_group, read_episodes, wilson_interval
+from articulated_goal.eval.benchmark.run_perception import PAIR_RECORD
+from articulated_goal.common.cli import command_parser, count, parse_list, positive_int
+from articulated_goal.eval.benchmark.run_benchmark import benchmark_splits
+from articulated_goal.eval.metrics.summary import GROUPS, bootstrap_interval, category_group, read_episodes, wilson_interval
 
 logger = logging.getLogger(__name__)
 

@@ -27,7 +27,7 @@ def use_code(code: str) -> None:
     and ``articulated_goal`` becomes a bare package over it, so this checkout's benchmark code runs on either.
     """
     # The spawned process has imported this checkout's benchmark script (its parent's main module imports it) and
-    # with it part of the project (envs.cli, common.progress, ...), whose packages would resolve every later import
+    # with it part of the project (common.cli, common.progress, ...), whose packages would resolve every later import
     # of theirs here: all but the benchmark scripts are forgotten, so the project comes from ``code`` alone.
     for name in [n for n in sys.modules if n.startswith(NAMESPACE + ".") and not _benchmark_script(n)]:
         del sys.modules[name]
@@ -60,9 +60,9 @@ def run_in_checkout(context: BaseContext, code: str, function: Callable, args: t
 
 
 def _benchmark_script(module: str) -> bool:
-    """Whether ``module`` is one of the benchmark scripts (``eval/bench_*.py``, this module): what runs the measurement,
+    """Whether ``module`` is one of the benchmark scripts (``eval/speed/bench_*.py``, this module): what runs the measurement,
     from this checkout, importing the project only inside the functions it runs."""
-    return module == __name__ or module.startswith(f"{NAMESPACE}.eval.bench_")
+    return module == __name__ or module.startswith(f"{NAMESPACE}.eval.speed.bench_")
 
 
 def commit_of(code: str) -> str:

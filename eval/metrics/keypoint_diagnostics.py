@@ -10,9 +10,9 @@ Per step, from the policy's ``last`` (``policies/base.py``: the keypoints it use
 point and the drag):
 
 - ``ackd``, ``add``, ``rr@0.1``, ``rr@0.05``, ``n_keypoints``: the perception metrics of the live (current, goal)
-  keypoint pair (``eval.perception.pair_metrics``, T and the target part's points of the current cloud), so they
+  keypoint pair (``eval.metrics.perception.pair_metrics``, T and the target part's points of the current cloud), so they
   compare with the perception benchmark's pair ACKD / ADD;
-- ``following``: the fraction of the pair's keypoints that follow the target part (``eval.perception.following``:
+- ``following``: the fraction of the pair's keypoints that follow the target part (``eval.metrics.perception.following``:
   moved, and within 3 cm of where the true motion takes them), the error the noise curve singles out;
 - ``chosen``, ``chosen_error`` (its CKD, m), ``chosen_on_part``: the keypoint that decided suction and drag;
 - ``suction_on_part``, ``true_displacement``: where the ground truth takes the suction point (zero off the part);
@@ -34,7 +34,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from articulated_goal.eval.perception import (
+from articulated_goal.eval.metrics.perception import (
     RR_THRESHOLDS, ackd, apply, following, keypoint_errors, pair_metrics, repeatability)
 
 MIN_DISPLACEMENT = 1e-4  # m: a shorter true displacement has no direction to compare with

@@ -37,7 +37,7 @@ import numpy as np
 
 from articulated_goal.envs.assets.loader import MIN_RANGE, AssetInstance, _check_urdf
 from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION, DepthCameraRig
-from articulated_goal.envs.cli import command_parser, positive_int
+from articulated_goal.common.cli import command_parser, positive_int
 from articulated_goal.envs.scene import (JOINT_DAMPING_PRISMATIC, JOINT_DAMPING_REVOLUTE, SIM_TIMESTEP, ArticulatedScene,
                         LoadedObject)
 

@@ -1,7 +1,7 @@
-"""Scores of a joint estimate against the simulator's joint (``eval/run_articulation.py``).
+"""Scores of a joint estimate against the simulator's joint (``eval/benchmark/run_articulation.py``).
 
-The ground truth of a perception pair is its moving link's true rigid motion (``eval.perception.relative_motion``
-of the recorded link poses) read as a joint of the type the simulator reports (``policies.joint_estimation``):
+The ground truth of a perception pair is its moving link's true rigid motion (``eval.metrics.perception.relative_motion``
+of the recorded link poses) read as a joint of the type the simulator reports (``baselines.joint_estimation``):
 exact, since in a perception sequence only that joint moves.
 - axis error: the angle between the estimated and the true axis lines, in degrees (0–90: an axis has no sign);
 - axis position error (revolute pairs estimated revolute): the distance from the true axis point nearest the part to
@@ -19,8 +19,8 @@ import numpy as np
 
 from scipy.spatial import cKDTree
 
-from articulated_goal.eval.perception import FOLLOWING_DISTANCE, following, relative_motion
-from articulated_goal.policies.joint_estimation import JointEstimate, joint_from_motion
+from articulated_goal.eval.metrics.perception import FOLLOWING_DISTANCE, following, relative_motion
+from articulated_goal.baselines.joint_estimation import JointEstimate, joint_from_motion
 
 
 def true_joint(seq: dict, source: int, target: int) -> JointEstimate:
@@ -33,7 +33,7 @@ def true_joint(seq: dict, source: int, target: int) -> JointEstimate:
 
 def keypoint_sources(seq: dict, source: int, target: int, kp_a: np.ndarray, kp_b: np.ndarray) -> dict:
     """Where keypoints ``kp_a`` → ``kp_b`` of a pair stand against its true motion, JSON-able: ``on_part`` (the
-    source cloud's point nearest the keypoint is on the moving link), ``following`` (``eval.perception.following``),
+    source cloud's point nearest the keypoint is on the moving link), ``following`` (``eval.metrics.perception.following``),
     ``still`` (moved less than ``FOLLOWING_DISTANCE``), ``wrong`` (the rest), and the medians over keypoints of the
     correspondence error and of the true displacement (m)."""
     T = relative_motion(seq["moving_link_pose"][source], seq["moving_link_pose"][target])

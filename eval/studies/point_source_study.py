@@ -6,9 +6,9 @@ Three parts, each on the benchmark episodes of the paper's 19 categories (``--sp
   each, the same spec): the mean distance from each cloud's points to the other's (their sum is the Chamfer
   distance) and the share of each cloud's points with a point of the other within 1 cm, per category.
 - **Perception**: the shipped Transporter on each source's (start, goal) observation pair of the same episodes,
-  scored against the target part's true motion (``eval/perception.py``: ACKD, ADD with 95% bootstrap intervals).
+  scored against the target part's true motion (``eval/metrics/perception.py``: ACKD, ADD with 95% bootstrap intervals).
 - **Policies**: each policy on both sources, each an ``eval/run_benchmark.py`` run folder ``OUT/<source>/<policy>``
-  (resumable), tabulated as the resolution study tabulates resolutions (``eval/resolution_study.py``): Wilson
+  (resumable), tabulated as the resolution study tabulates resolutions (``eval/studies/resolution_study.py``): Wilson
   intervals, whether the mesh rates lie inside the rendered ones', and the paired exact McNemar test of the same
   episodes (``paired_p``, the smallest over both splits and both success rules).
 
@@ -26,10 +26,10 @@ from scipy.spatial import cKDTree
 
 from articulated_goal.common.jobs import JsonlLog, config_digest, prepare_folder
 from articulated_goal.envs.categories import PAPER_CATEGORIES, check_categories, evaluation_split
-from articulated_goal.envs.cli import command_parser, parse_list, positive_int
-from articulated_goal.eval.perception import pair_metrics
-from articulated_goal.eval.resolution_study import PERCEPTION_METRICS, policy_study, study_table
-from articulated_goal.eval.summary import bootstrap_interval
+from articulated_goal.common.cli import command_parser, parse_list, positive_int
+from articulated_goal.eval.metrics.perception import pair_metrics
+from articulated_goal.eval.studies.resolution_study import PERCEPTION_METRICS, policy_study, study_table
+from articulated_goal.eval.metrics.summary import bootstrap_interval
 
 logger = logging.getLogger(__name__)
 

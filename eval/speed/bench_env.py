@@ -38,8 +38,8 @@ import numpy as np
 import psutil
 from articulated_goal.common.progress import progress
 
-from articulated_goal.envs.cli import command_parser, old_spelling
-from articulated_goal.eval.checkouts import THIS_CHECKOUT, commit_of, run_in_checkout
+from articulated_goal.common.cli import command_parser, old_spelling
+from articulated_goal.eval.speed.checkouts import THIS_CHECKOUT, commit_of, run_in_checkout
 
 logger = logging.getLogger(__name__)
 
@@ -123,7 +123,7 @@ def bench_decisions(resolution: tuple[int, int], episodes: int, seed: int, polic
     import torch
 
     from articulated_goal.common.geometry import kd_tree
-    from articulated_goal.eval.registry import build_policy, policy_entry
+    from articulated_goal.eval.benchmark.registry import build_policy, policy_entry
 
     torch.set_num_threads(1)  # as the benchmark's workers
     out: dict[str, float | str] = {}
@@ -289,8 +289,8 @@ def _print_profile(profiles: dict[str, dict]) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from articulated_goal.envs.cli import count, parse_list, parse_resolution, positive_int
-    from articulated_goal.envs.task import POINT_SOURCES
+    from articulated_goal.common.cli import count, parse_list, parse_resolution, positive_int
+    from articulated_goal.envs.point_source import POINT_SOURCES
 
     parser = command_parser(__doc__, "articulated-goal-bench-env")
     parser.add_argument("--resolution", dest="resolutions", default="320x240,640x480",

@@ -12,7 +12,7 @@ doors, lids...), and then changes the result as a whole, which no bundled instan
   thickened: a thicker door would start inside its frame);
 - joint ranges: each revolute range shortened by U(``REVOLUTE_RANGE``).
 
-The CLI writes them in UMPNet's layout ``OUT/<Category>/v<k>/``, checks every one with ``envs.assets.validate``
+The CLI writes them in UMPNet's layout ``OUT/<Category>/v<k>/``, checks every one with ``envs.asset_tools.validate``
 (a failing one is removed and listed), and ``transporter.make_dataset --asset-root OUT`` renders them (its
 user-tree split gives the ``train`` split 7 in 10 of them)::
 
@@ -35,9 +35,9 @@ from articulated_goal.common.progress import progress
 from articulated_goal.envs.assets.loader import read_instance
 from articulated_goal.envs.assets.procedural import ASSET_VERSION, build_spec
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
-from articulated_goal.envs.assets.validate import validate_instance
+from articulated_goal.envs.asset_tools.validate import validate_instance
 from articulated_goal.envs.categories import TRAIN_CATEGORIES, check_categories
-from articulated_goal.envs.cli import command_parser, old_spelling, parse_list, positive_int
+from articulated_goal.common.cli import command_parser, old_spelling, parse_list, positive_int
 from articulated_goal.envs.scene import ArticulatedScene
 
 logger = logging.getLogger(__name__)

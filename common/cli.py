@@ -9,8 +9,8 @@ import re
 import sys
 from typing import Callable
 
-from articulated_goal.common.jobs import (
-    DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, EXECUTORS, check_executor, join_cluster)
+from articulated_goal.common.executor import DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, EXECUTORS
+from articulated_goal.common.jobs import check_executor, join_cluster
 from articulated_goal.common.progress import LOGGER
 
 
@@ -25,7 +25,7 @@ def parse_shard(text: str) -> tuple[int, int]:
     return i, n
 
 
-# The largest camera side: 3.2 times the resolution study's largest (640x480, eval/resolution_study.py). The cameras'
+# The largest camera side: 3.2 times the resolution study's largest (640x480, eval/studies/resolution_study.py). The cameras'
 # buffers grow with the pixels (8000x6000 took 7 GB within 14 s; 100000x100000 failed in SAPIEN with "cannot create
 # image" after the run folder was written), so a typo is refused before anything is allocated or written.
 MAX_RESOLUTION_SIDE = 2048
@@ -207,12 +207,3 @@ def check_executor_arguments(parser: argparse.ArgumentParser, args: argparse.Nam
         join_cluster(args.executor, args.address, args.connect_timeout)
     except ValueError as exc:
         parser.error(str(exc))
-
-
-def add_point_source_argument(p: argparse.ArgumentParser) -> None:
-    """``--point-source``: the env's ``point_source`` (``render``, the default, or ``mesh``; docs/design.md §3.13)."""
-    from articulated_goal.envs.task import POINT_SOURCES  # the env's own list (imports SAPIEN: only where envs run)
-    p.add_argument("--point-source", choices=POINT_SOURCES, default="render",
-                   help="where observation clouds come from: render (the three depth cameras) or mesh (the visual "
-                        "meshes' samples the cameras see, several times cheaper; envs/mesh_points.py) (default: "
-                        "%(default)s)")

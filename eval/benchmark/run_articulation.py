@@ -6,14 +6,14 @@ on the perception benchmark's pairs and scored against the simulator's joints.
     articulated-goal-articulation --detector transporter --split val   # the split to tune an estimator on
     articulated-goal-articulation --detector iss --split test_unseen --workers 2
 
-Each pair of ``eval.perception_pairs`` (sequences of ``--data``, default ``data/perception/<split>``, written by
-``articulated-goal-make-dataset``) gets the detector's keypoints on both clouds (as ``eval/run_perception.py`` finds
-them) and the joints ``policies.joint_estimation`` reads from them (``ESTIMATORS``: the Kabsch fit of all keypoints,
+Each pair of ``eval.metrics.perception_pairs`` (sequences of ``--data``, default ``data/perception/<split>``, written by
+``articulated-goal-make-dataset``) gets the detector's keypoints on both clouds (as ``eval/benchmark/run_perception.py`` finds
+them) and the joints ``baselines.joint_estimation`` reads from them (``ESTIMATORS``: the Kabsch fit of all keypoints,
 the consensus fit, the upright prior), the joint read off the keypoints and the clouds' differing points together
 (``baselines.joint_from_points.estimate_joint_with_difference``), and, beside them, the joint that baseline fits to
 the raw goal-difference points without keypoints, with and without the upright prior, and with it and the slide test;
-all are scored by ``eval.articulation``, and where the keypoints stand against the true motion
-(``eval.articulation.keypoint_sources``) is recorded. Pairs are appended to ``OUT/pairs.jsonl`` as they finish (an
+all are scored by ``eval.metrics.articulation``, and where the keypoints stand against the true motion
+(``eval.metrics.articulation.keypoint_sources``) is recorded. Pairs are appended to ``OUT/pairs.jsonl`` as they finish (an
 interrupted run resumes); ``OUT/summary.md`` holds per category and per split: type accuracy, median axis error
 (degrees) and median axis position error (cm, revolute pairs estimated revolute), pooled over the split's pairs in
 the mean row; then the keypoints' error sources per category, and the axis error against the correspondence error
@@ -32,14 +32,15 @@ import numpy as np
 
 from articulated_goal.baselines.joint_from_points import (
     estimate_joint_from_difference, estimate_joint_with_difference)
-from articulated_goal.common.jobs import JsonlLog, RecordSchema, Worker, config_digest, prepare_folder, run_tasks
-from articulated_goal.envs.cli import command_parser, positive_int
-from articulated_goal.eval.articulation import joint_errors, keypoint_sources, true_joint
-from articulated_goal.eval.perception_pairs import EvalPair, evaluation_pairs
-from articulated_goal.eval.run_perception import (
+from articulated_goal.common.executor import Worker
+from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, prepare_folder, run_tasks
+from articulated_goal.common.cli import command_parser, positive_int
+from articulated_goal.eval.metrics.articulation import joint_errors, keypoint_sources, true_joint
+from articulated_goal.eval.metrics.perception_pairs import EvalPair, evaluation_pairs
+from articulated_goal.eval.benchmark.run_perception import (
     SPLITS, _sequence, add_pair_arguments, check_data, detector_views, evaluate_pair, pair_detector, split_selection)
 from articulated_goal.policies.base import KeypointDetector
-from articulated_goal.policies.joint_estimation import estimate_joint, estimate_joint_ransac
+from articulated_goal.baselines.joint_estimation import estimate_joint, estimate_joint_ransac
 
 logger = logging.getLogger(__name__)
 
@@ -117,7 +118,7 @@ def summary_rows(records: list[dict], categories: list[str]) -> list[dict]:
 
 def source_rows(records: list[dict], categories: list[str]) -> list[dict]:
     """Per category with pairs, then pooled: the mean keypoints on the part, following its motion, still and wrong
-    (``eval.articulation.keypoint_sources``), the medians of the correspondence error and the true displacement (cm)
+    (``eval.metrics.articulation.keypoint_sources``), the medians of the correspondence error and the true displacement (cm)
     and of the true motion (rad or m)."""
     def row(name: str, rs: list[dict]) -> dict:
         ss = [r["sources"] for r in rs if r.get("sources")]

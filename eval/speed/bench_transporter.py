@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 from articulated_goal.common.progress import progress
 
-from articulated_goal.eval.checkouts import THIS_CHECKOUT, commit_of, run_in_checkout
+from articulated_goal.eval.speed.checkouts import THIS_CHECKOUT, commit_of, run_in_checkout
 
-from articulated_goal.envs.cli import command_parser, count, old_spelling, positive_int
+from articulated_goal.common.cli import command_parser, count, old_spelling, positive_int
 from articulated_goal.transporter.views import parse_yaw_views
 
 logger = logging.getLogger(__name__)

@@ -14,7 +14,7 @@ import logging
 import numpy as np
 import torch
 
-from articulated_goal.envs.cli import command_parser
+from articulated_goal.common.cli import command_parser
 from articulated_goal.envs.frames import KEYPOINT_COLOURS
 from articulated_goal.transporter.detector import TransporterDetector
 from articulated_goal.transporter.keypoints import gaussian_heatmaps, transport

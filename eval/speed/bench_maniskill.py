@@ -31,7 +31,7 @@ import gymnasium as gym  # noqa: E402
 
 import articulated_goal.envs  # noqa: E402,F401  (registers ArticulatedGoal-v0)
 from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, prepare_folder, write_atomic
-from articulated_goal.envs.cli import command_parser, parse_resolution, positive_int
+from articulated_goal.common.cli import command_parser, parse_resolution, positive_int
 from articulated_goal.policies.oracle import OraclePolicy
 
 logger = logging.getLogger(__name__)

@@ -4,7 +4,7 @@
         --val-data data/perception/val data/perception/real_val --out docs/transporter_training.png
 
 The losses come from the run's ``log.csv`` (``transporter.train``). ACKD (paper §4.3) is measured on fixed pairs of
-the validation sequences (``eval.perception_pairs``, no mask) for every checkpoint ``*.pt`` under ``--snapshots``
+the validation sequences (``eval.metrics.perception_pairs``, no mask) for every checkpoint ``*.pt`` under ``--snapshots``
 (e.g. ``step_<k>.pt`` files kept during training) plus the run's ``last.pt``; each checkpoint's figures are cached
 in ``results/plot_training/<figure name>.json``, so a rerun only scores new snapshots.
 """
@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from articulated_goal.common.progress import progress
 
-from articulated_goal.envs.cli import command_parser, count
-from articulated_goal.eval.perception_pairs import evaluation_pairs
-from articulated_goal.eval.run_perception import evaluate_pair
+from articulated_goal.common.cli import command_parser, count
+from articulated_goal.eval.metrics.perception_pairs import evaluation_pairs
+from articulated_goal.eval.benchmark.run_perception import evaluate_pair
 from articulated_goal.transporter.checkpoint import read_checkpoint
 from articulated_goal.transporter.detector import TransporterDetector
 from articulated_goal.transporter.sequences import list_sequences

@@ -7,7 +7,7 @@ same results for less rendering. Each (resolution, policy) is one resumable ``ev
 strict and paper-rule success; beside it, the paired test of the same episodes (``paired_p``), which a
 resolution passes with p ≥ 0.05. Wall time per episode is the runs' own (``wall_s`` of each record).
 
-The perception half: ``eval/run_perception.py`` run folders ``PERCEPTION/<W>x<H>/<split>`` on the sequences that
+The perception half: ``eval/benchmark/run_perception.py`` run folders ``PERCEPTION/<W>x<H>/<split>`` on the sequences that
 ``transporter.make_dataset --resolution WxH`` made of the same objects and states (same seed), tabulated as
 ACKD and ADD with 95% bootstrap intervals; a resolution agrees when both means lie inside the reference's intervals.
 
@@ -27,11 +27,11 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import binomtest
 
-from articulated_goal.envs.cli import command_parser, old_spelling, parse_list, parse_resolution, positive_int
-from articulated_goal.eval.run_benchmark import run_benchmark
+from articulated_goal.common.cli import command_parser, old_spelling, parse_list, parse_resolution, positive_int
+from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
 from articulated_goal.common.jobs import read_jsonl
-from articulated_goal.eval.run_perception import PAIR_RECORD
-from articulated_goal.eval.summary import SUCCESS_RULES, bootstrap_interval, category_group, read_episodes, split_rates
+from articulated_goal.eval.benchmark.run_perception import PAIR_RECORD
+from articulated_goal.eval.metrics.summary import SUCCESS_RULES, bootstrap_interval, category_group, read_episodes, split_rates
 
 logger = logging.getLogger(__name__)
 

@@ -17,7 +17,7 @@ Each episode gets one class, tested in this order:
 ``stalled_end`` counts, whatever the class, the failed episodes whose last ``STALL_STEPS`` steps changed nothing.
 
 Runs with ``--keypoint-diagnostics`` also get ``diagnostics.md`` / ``.csv``: per policy, per category and per class,
-the in-episode keypoint errors (``eval/keypoint_diagnostics.py``) averaged over the episodes that recorded them
+the in-episode keypoint errors (``eval/metrics/keypoint_diagnostics.py``) averaged over the episodes that recorded them
 (``DIAGNOSTIC_COLUMNS``); records without them are left out of that table, not of the failure table.
 """
 from __future__ import annotations
@@ -31,10 +31,10 @@ import numpy as np
 from articulated_goal.common.progress import progress
 
 from articulated_goal.envs.categories import ALL_CATEGORIES
-from articulated_goal.envs.cli import command_parser
+from articulated_goal.common.cli import command_parser
 from articulated_goal.envs.metrics import SUCCESS_THRESHOLD
-from articulated_goal.eval.keypoint_diagnostics import MEDIAN_FIELDS
-from articulated_goal.eval.summary import episode_key, read_episodes, unique_episodes
+from articulated_goal.eval.metrics.keypoint_diagnostics import MEDIAN_FIELDS
+from articulated_goal.eval.metrics.summary import episode_key, read_episodes, unique_episodes
 
 logger = logging.getLogger(__name__)
 
@@ -78,14 +78,14 @@ def classify(record: dict) -> tuple[str, bool]:
 
 
 def policy_episodes_once(records: list[dict]) -> list[dict]:
-    """Each episode of each policy once (:func:`eval.summary.unique_episodes`)."""
+    """Each episode of each policy once (:func:`eval.metrics.summary.unique_episodes`)."""
     return unique_episodes(records, lambda r: f"{r.get('policy', '?')} {episode_key(r)}", repeats=True)
 
 
 def failure_table(records: list[dict]) -> list[dict]:
     """Rows (policy, joint type incl. "all") with the episode count per class and ``stalled_end``. Each episode of a
     policy counts once: an identical copy (a record or folder given twice) is dropped, two different records of one
-    episode raise ``ValueError`` (:func:`eval.summary.unique_episodes`)."""
+    episode raise ``ValueError`` (:func:`eval.metrics.summary.unique_episodes`)."""
     records = policy_episodes_once(records)
     counts: dict[tuple[str, str], Counter] = {}
     for r in progress(records, unit="ep", desc="classifying", disable=len(records) < 1000):

@@ -30,7 +30,7 @@ from typing import Callable
 
 import numpy as np
 
-from articulated_goal.envs.cli import command_parser, old_spelling
+from articulated_goal.common.cli import command_parser, old_spelling
 
 logger = logging.getLogger(__name__)
 
@@ -113,7 +113,8 @@ def measure(cycle: Callable[[], None], cycles: int, warmup: int, release_engine:
 
 def main(argv: list[str] | None = None) -> None:
     from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION
-    from articulated_goal.envs.cli import add_point_source_argument, count, parse_resolution, positive_int
+    from articulated_goal.common.cli import count, parse_resolution, positive_int
+    from articulated_goal.envs.point_source import add_point_source_argument
 
     p = command_parser(__doc__, "articulated-goal-env-lifecycle-memory")
     p.add_argument("--subject", choices=SUBJECTS, default="env", help="what each cycle builds (default: %(default)s)")

@@ -7,7 +7,7 @@ both clouds' keypoints (``--sigmas``; σ = 0 is the exact oracle every series st
 errors, a fraction of the keypoints swapped in pairs (``--swaps``) or dropped for random surface points
 (``--drops``). The plot gives strict and paper-rule success of each policy (``oracle-kp``: the paper's rules,
 ``oracle-kp+``: ``keypoint+``) on train and test categories against the in-episode ACKD the level produced (the
-mean over episodes of ``keypoint_diagnostics.ackd``, ``eval/keypoint_diagnostics.py``); ``--mark RUN_DIR`` places a
+mean over episodes of ``keypoint_diagnostics.ackd``, ``eval/metrics/keypoint_diagnostics.py``); ``--mark RUN_DIR`` places a
 run of any keypoint policy recorded with ``--keypoint-diagnostics`` (the shipped Transporter's ``keypoint``) on it.
 
     articulated-goal-keypoint-noise --workers 2                       # the sweep: 20 episodes per category
@@ -27,13 +27,14 @@ import logging
 from pathlib import Path
 
 from articulated_goal.baselines.detectors.corrupted import Corruption
-from articulated_goal.envs.cli import (
-    add_point_source_argument, command_parser, old_spelling, parse_list, parse_resolution, positive_int)
-from articulated_goal.eval.failures import DIAGNOSTIC_COLUMNS, diagnostics_table
-from articulated_goal.eval.registry import CORRUPTIBLE
-from articulated_goal.eval.run_benchmark import (
+from articulated_goal.common.cli import (
+    command_parser, old_spelling, parse_list, parse_resolution, positive_int)
+from articulated_goal.envs.point_source import add_point_source_argument
+from articulated_goal.eval.metrics.failures import DIAGNOSTIC_COLUMNS, diagnostics_table
+from articulated_goal.eval.benchmark.registry import CORRUPTIBLE
+from articulated_goal.eval.benchmark.run_benchmark import (
     SPLIT_GROUPS, SPLITS, benchmark_splits, episode_tasks, run_benchmark, task_key)
-from articulated_goal.eval.summary import GROUPS, SUCCESS_RULES, category_group, read_episodes, run_policy, split_rates
+from articulated_goal.eval.metrics.summary import GROUPS, SUCCESS_RULES, category_group, read_episodes, run_policy, split_rates
 
 logger = logging.getLogger(__name__)
 
@@ -71,8 +72,8 @@ def sweep_levels(sigmas: list[float], swaps: list[float], drops: list[float]) ->
 
 def run_row(records: list[dict], policy: str, kind: str, label: str) -> dict:
     """One point of the curve per group of categories (train, test): the episodes' keypoint errors (the row of all
-    episodes of ``eval.failures.diagnostics_table``, None for a group without episodes) and success rates with
-    their 95% intervals (``eval.summary.split_rates``)."""
+    episodes of ``eval.metrics.failures.diagnostics_table``, None for a group without episodes) and success rates with
+    their 95% intervals (``eval.metrics.summary.split_rates``)."""
     if not any(r.get("keypoint_diagnostics") for r in records):
         raise ValueError(f"{policy} {label}: no episode has keypoint diagnostics (run with --keypoint-diagnostics)")
     groups = split_rates(records)

@@ -7,8 +7,8 @@
     articulated-goal-perception --detector iss --split test_seen --workers 8 --executor ray --address HOST:6379
     articulated-goal-perception --detector transporter --checkpoint runs/x/best.pt --split holdout
 
-Pairs come from ``eval.perception_pairs`` on the sequences of ``--data`` (default ``data/perception/<split>``,
-written by ``articulated-goal-make-dataset``); metrics from ``eval.perception``. ``--mask`` gives the detector
+Pairs come from ``eval.metrics.perception_pairs`` on the sequences of ``--data`` (default ``data/perception/<split>``,
+written by ``articulated-goal-make-dataset``); metrics from ``eval.metrics.perception``. ``--mask`` gives the detector
 the ground-truth moving-part masks (the paper's setting for its baselines in Tab. 1); ``--no-mask`` does not.
 Each finished pair is appended to ``OUT/pairs.jsonl`` at once, so an interrupted run resumes; ``OUT/summary.md`` and
 ``OUT/summary.csv`` hold the per-category table (the split mean is the plain mean over categories), and
@@ -31,14 +31,14 @@ from pathlib import Path
 import numpy as np
 
 from articulated_goal.baselines.detectors import DETECTORS, DEFAULT_NUM_KEYPOINTS, make_detector
-from articulated_goal.common.jobs import (
-    Interrupted, JsonlLog, RecordSchema, Worker, WorkerDied, config_digest, prepare_folder, read_config, run_tasks)
+from articulated_goal.common.executor import Interrupted, Worker, WorkerDied
+from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, prepare_folder, read_config, run_tasks
 from articulated_goal.envs.assets.loader import instances_digest, split_categories
 from articulated_goal.envs.categories import HOLDOUT_CATEGORIES, check_categories
-from articulated_goal.envs.cli import (
+from articulated_goal.common.cli import (
     add_executor_arguments, check_executor_arguments, command_parser, count, parse_list, positive_int)
-from articulated_goal.eval.perception import RR_THRESHOLDS, pair_metrics, relative_motion
-from articulated_goal.eval.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs
+from articulated_goal.eval.metrics.perception import RR_THRESHOLDS, pair_metrics, relative_motion
+from articulated_goal.eval.metrics.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs
 from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.transporter.sequences import load_sequence
 from articulated_goal.transporter.views import DEFAULT_YAW_VIEWS, parse_yaw_views
@@ -61,8 +61,8 @@ def _sequence(path: str) -> dict:
     return load_sequence(path)
 
 
-# The record of one scored pair in pairs.jsonl (evaluate_pair), as the tables here, eval/benchmark_real.py and
-# eval/resolution_study.py read it.
+# The record of one scored pair in pairs.jsonl (evaluate_pair), as the tables here, eval/benchmark/benchmark_real.py and
+# eval/studies/resolution_study.py read it.
 PAIR_RECORD = RecordSchema(
     "pair record",
     required={"category": str, "ackd": float, "add": float, "n_keypoints": int,
@@ -286,7 +286,7 @@ def run(args: argparse.Namespace) -> Path:
 def add_pair_arguments(p: argparse.ArgumentParser, pairs_per_category: int,
                        splits: tuple[str, ...] = SPLITS) -> None:
     """The arguments that pick a detector and the evaluation pairs, shared by the tools that score detections on
-    the perception pairs (this one and ``eval/run_articulation.py``, which also takes ``val`` to tune on)."""
+    the perception pairs (this one and ``eval/benchmark/run_articulation.py``, which also takes ``val`` to tune on)."""
     p.add_argument("--detector", required=True, choices=DETECTORS, help="keypoint detector to evaluate")
     p.add_argument("--checkpoint", help="model checkpoint for the transporter detector")
     p.add_argument("--yaw-views", type=parse_yaw_views, metavar="DEG[,DEG...]",

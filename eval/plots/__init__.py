@@ -1,0 +1,1 @@
+"""Figures of Transporter keypoints and training curves."""

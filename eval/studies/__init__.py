@@ -1,0 +1,1 @@
+"""Studies built on the benchmark: keypoint noise, camera resolution and observation point source."""
