@@ -1,83 +1,33 @@
 """``keypoint+``: the paper's keypoint policy (``policies/keypoint.py``) made to use every step it has.
 
-The same detector and the same step (largest-flow keypoint, rotation tangent or flow, length λ·‖F‖), with what the
-failure table of ``eval/failures.py`` pointed at, each switchable for the ablation (``Options``):
+The same detector and the same step (largest-flow keypoint, rotation tangent or flow, length λ·‖F‖), refined by
+elements, each switched by the ``Options`` field of its name (all off: the paper's policy):
 
-- ``retry`` — never give up while steps remain: the paper's loop walks down its m keypoints after steps that changed
-  nothing and then stops; here, after the m keypoints failed, each further round re-detects (every observation is a
-  fresh sample of the scene, so the keypoints differ), holds a random point near the keypoint instead of the
-  nearest, and drags ``RETRY_LENGTH_FACTORS`` times as far (longer, then shorter, in turn).
-- ``overshoot`` — notice a step that passed the goal or moved away from it, and correct with smaller steps in the
-  other direction. Two signals, both from observations: the suction keypoint's flow to the goal turned around
-  (its dot product with the previous flow is negative), or the clouds' gap to the goal (:func:`goal_gap`) grew.
-  On a grown gap the last drag is undone at ``OVERSHOOT_SCALE`` of its length from where the held point went; either
-  signal makes every later step ``OVERSHOOT_SCALE`` times shorter (down to ``MIN_SCALE``). (Undoing the drag on a
-  turned-around flow too measured no better: 44 against 46 of the 57 development episodes. Nor did following
-  through — after a drag that shrank the gap, the same drag again from where the held point went, a secant step on
-  the gap: 24 against 27 of 32 development episodes; nor capping drags at the remaining gap over its decrease per
-  metre of the last drag: 25 of 32; docs/results.md "keypoint+".) Off by default since ``region_drag``: its undo
-  turned back drags that were right (development sets +2 / −0 and +1 / −0 episodes without it; docs/results.md,
-  "Where the regions say the part goes"); ``keypoint+-with-overshoot`` keeps it.
-- ``mask`` — suction on the part that must move: among the observed points within ``SUCTION_RADIUS`` of the
-  keypoint, the nearest of the part's region (:func:`moving_points`: the largest connected region of the points
-  where the current and goal clouds differ, UMPNet's goal-difference mask, ``policies/goal_mask.py``, without the
-  surfaces the part uncovers), else the region's point nearest the keypoint, else the nearest point. (Holding
-  the nearest differing point within reach instead, the KitchenPot lid was never held in 8 of its 9 closing
-  episodes of the benchmark: the keypoints lay on the pot's uncovered inside.)
-- ``mask_detect`` — the detector sees only the points where the clouds differ (each cloud's points with no point
-  of the other within ``MASK_DISTANCE``), so that its keypoints lie on the part that must move: the paper's "w/ mask"
-  setting, with the goal-difference mask in place of ground truth. Full clouds when a mask has fewer than
-  ``MIN_MASK_POINTS`` points.
-- ``orient`` — a drag that opposes the shift from the current cloud's differing points to the goal's (their
-  centroids) is turned around: the detector's correspondences on a sliding or turning part can flip sign from one
-  observation to the next (a Table drawer of test_unseen was pushed out and pulled in by turns), while the differing
-  regions say which way the part must go.
-- ``shift_bound`` — a drag whose keypoints fit no rotation is no longer than the shift between the part's regions
-  in the two clouds (:func:`region_shift`): for a part that translates out of its own footprint (a lid lifted
-  straight up), its remaining displacement, where the detector's flow overshoots into the joint limit.
-- ``region_drag`` — the held point goes where the rigid motion that carries the part's region in the current cloud
-  onto its region in the goal cloud takes it (:func:`region_motion`), no farther than the keypoints' step: the
-  keypoints choose where to hold and bound how far, the regions say where to. On the development episodes the
-  drags along the keypoints were 30–43° off the held point's true displacement, those along the regions' motion 1–20°
-  on hinges (docs/results.md, "Where the regions say the part goes"). A part that turns about an axis through
-  itself and whose short way round is blocked by its joint limit (a cap 3-3.5 rad from its goal) goes the long way,
-  a quarter turn at a time (:class:`OtherWayRound`): after a drag that moved nothing, the region's centroids at the
-  first look, now and in the goal fix the circle it turns on, and the drags follow it the other way until the
-  short way agrees.
-- ``land_bound`` — a drag is no longer than the slide along it that lands the part on its goal pose
-  (:func:`landing`): a sash or drawer dragged the detector's length passed a goal near its limit and pressed into it.
-- ``settle`` — goals 10% of the range from a joint limit (UMPNet's protocol) are passed and the part is pressed
-  against the limit, within ``MASK_DISTANCE`` of its goal pose, so nothing differs enough for the masks or the
-  detector to point at it again; then, after a drag that moved the scene, the policy searches along that drag
-  (:meth:`KeypointPlusPolicy._settle`) instead of detecting. At a fine distance (``scale``) the search goes on
-  after a step whose motion ``changed`` (3 cm) cannot see: detecting on the full clouds there held other parts
-  (a printer's flap and a suitcase's handle left 1-2 settling steps from their goals, docs/results.md "Small parts
-  in ``keypoint+``").
-
-- ``scale`` — the masks' distance follows how far the part still has to move (:func:`at_scale`): 4 cm while the
-  clouds differ reliably there, else the coarsest of 3, 2, 1.5 and 1 cm at which they do, measured to the other
-  cloud's local surface (``common.geometry.surface_distance``: two samples of one surface lie a centimetre apart
-  point to point but on one plane), keeping only the largest connected regions; a part that moved along its own
-  surface's normal (a pressed button) differs in one cloud only, and the other cloud's points nearest to that
-  region stand for it there. At a distance below 4 cm the landing bound is off (its 2 cm tolerance is the size of
-  the task), the settling steps shrink with the distance, and a difference that vanished after a drag counts as a
-  move. A part too small for 25 points at any distance in the first look is held to the noise floor of each
-  distance (:func:`min_region_points`); one too small for that floor too is faint, held by its largest region of
-  a few points and dragged by that region's shift (:meth:`KeypointPlusPolicy._faint`): there the detector on the
-  full clouds held other parts. On the novel categories' ``val_novel`` (docs/results.md, "Novel categories") the
-  4 cm masks found nothing on buttons pressed 1-3 cm and caps pulled 2-5 cm.
-
-Both masks use ``MASK_DISTANCE`` = 4 cm, not the baselines' 2 cm: two independent 5000-point samples of one surface
-are often 2 cm apart, and at 2 cm 30–70% of the differing points lay off the target part in 5 of 8 test_seen
-episodes looked at (Refrigerator, Toilet, Microwave, StorageFurniture), at 4–5 cm under 30% in 7 of 8.
-
-(Dragging along the joint read off the keypoints instead — ``policies.joint_estimation`` with its upright prior:
-the tangent at the held point of the circle about the estimated hinge line, or the estimated slide — measured
-worse on the same 20 episodes per category: 0.86 / 0.90 strict success on test_seen / test_unseen against 0.90 /
-0.92; docs/results.md, "Joint estimation from keypoints".)
+- ``retry`` — never give up while steps remain: after the m keypoints failed in turn, each round re-detects, holds a
+  random point within ``SUCTION_RADIUS`` of the keypoint and drags ``RETRY_LENGTH_FACTORS`` times as far.
+- ``overshoot`` (off by default) — a turned-around flow or a gap to the goal (:func:`goal_gap`) grown by ``GAP_RISE``
+  makes later steps ``OVERSHOOT_SCALE`` times shorter (to ``MIN_SCALE``); a grown gap undoes the last drag (``_undo``).
+- ``mask`` — suction on the part that must move: the largest connected region of the points where the clouds differ
+  (``policies/goal_mask.py``), within ``SUCTION_RADIUS`` of the keypoint or else nearest it (:func:`suction_point`).
+- ``mask_detect`` — the detector sees only the differing points (the paper's "w/ mask" setting, the goal-difference
+  mask in place of ground truth), while at least ``MIN_MASK_POINTS`` of them make the differences reliable.
+- ``orient`` — a drag that opposes the shift from the current cloud's differing points to the goal's is turned
+  around: the detector's correspondences can flip sign from one observation to the next, the differences do not.
+- ``shift_bound`` — a drag whose keypoints fit no rotation is at most the regions' shift (:func:`region_shift`).
+- ``region_drag`` — the held point goes where the rigid motion of the part's region onto its goal region takes it
+  (:func:`region_motion`), no farther than the keypoints' step; the long way round where a limit blocks the short
+  way (:class:`OtherWayRound`).
+- ``land_bound`` — a drag is no longer than the slide along it that lands the part on its goal pose (:func:`landing`).
+- ``settle`` — once nothing differs reliably (a part pressed against a limit within ``MASK_DISTANCE`` of its goal)
+  but the last drag moved the scene, a line search along that drag instead of detecting (``_settle``).
+- ``scale`` — the masks' distance follows how far the part still has to move (:func:`at_scale`: ``MASK_DISTANCE``,
+  else the coarsest reliable of ``FINE_DISTANCES``), with the points a part's region needs fixed at the first look
+  (:func:`min_region_points`); a faint part is held by its region alone (``_faint``).
 
 It sees what the non-privileged policies see: the two clouds, the detector's keypoints, its own actions and how the
-observation changed after them.
+observation changed after them. Why each element and constant is what it is, with the measurements and the variants
+tried and not kept: docs/results.md, "Failure analysis and `keypoint+`", "`keypoint+`: the choices behind each
+element" and "Small parts in `keypoint+`".
 """
 from __future__ import annotations
 
@@ -96,23 +46,23 @@ from articulated_goal.policies.goal_mask import differs
 from articulated_goal.policies.keypoint import (
     DEFAULT_GAIN, NO_OP_ACTION, ROTATION_THRESHOLD, changed, drag_direction, rotating)
 
-MASK_DISTANCE = 0.04  # m (module docstring)
+# Both masks' distance, not the baselines' 2 cm: two samples of one surface are often 2 cm apart, and at 2 cm the
+# differing points lay off the target part far more often (docs/results.md, "Failure analysis and `keypoint+`")
+MASK_DISTANCE = 0.04  # m
 MIN_MASK_POINTS = 50  # fewer differing points than this: nothing reliable differs, detect on the full clouds
 # Finer distances for a task whose part moves less than MASK_DISTANCE (``scale``), coarsest first, measured to the
 # other cloud's local surface (``common.geometry.surface_distance``), and the region each cloud's differing points
-# must form there: two samples of one state differ by more than 1 cm from each other's surface in up to 87-784
-# points, in connected regions of at most 12-22 (docs/results.md, "Small parts").
+# must form there, above the regions two samples of one state form (docs/results.md, "Small parts in `keypoint+`").
 FINE_DISTANCES = (0.03, 0.02, 0.015, 0.01)  # m
 DISTANCES = (MASK_DISTANCE, *FINE_DISTANCES)
 MIN_REGION_POINTS = 25
-# A part so small that no distance finds MIN_REGION_POINTS of it in the first observation (a printer's key: 15-30
-# points in all) is held to the noise floor instead: regions of sampling noise shrink with the square of the distance
-# (at most 12-22 points at 1 cm, 6-8 at 1.5 cm), so MIN_REGION_POINTS at the finest distance, falling as that
-# square to no fewer than SMALL_PART_POINTS.
+# A part so small that no distance finds MIN_REGION_POINTS of it in the first observation (a printer's key) is held
+# to the noise floor instead: regions of sampling noise shrink with the square of the distance, so
+# SMALL_FINEST_POINTS at the finest distance, falling as that square to no fewer than SMALL_PART_POINTS.
 SMALL_PART_POINTS = 12
-SMALL_FINEST_POINTS = 15  # a small part's floor at the finest distance, within its noise regions' 12-22
-# A part that no distance finds SMALL_PART_POINTS of in the first look (a knob's pointer fin, a key on a front face:
-# 1-7 points at 1-1.5 cm) is faint: the largest region of FAINT_POINTS at a fine distance is the best guess there is.
+SMALL_FINEST_POINTS = 15  # a small part's floor at the finest distance, within its noise regions' 12-22 points
+# A part that no distance finds SMALL_PART_POINTS of in the first look (a knob's pointer fin, a key on a front face)
+# is faint: the largest region of FAINT_POINTS at a fine distance is the best guess there is.
 FAINT_POINTS = 3
 COUNTERPART_NEIGHBOURS = 2  # points of a cloud that stand for each point of the other cloud's region (_counterpart)
 SUCTION_RADIUS = 0.08  # m around the keypoint in which a point on the differing part is preferred to the nearest
@@ -122,7 +72,7 @@ OVERSHOOT_SCALE = 0.5  # step length factor after each detected overshoot
 MIN_SCALE = 0.25  # the step length factor shrinks no further: steps this short still move a part off its limit
 RETRY_MIN_LENGTH = 0.05  # m: a retry drags at least this far (a near-zero flow gives a drag that moves nothing)
 GAP_CAP = 0.1  # m: a point's distance to the other cloud counts at most this much in the gap
-GAP_RISE = 0.1  # the gap grew: more than 10% above the previous step's (resampling noise stays below; measured)
+GAP_RISE = 0.1  # the gap grew: more than 10% above the previous step's (resampling noise stays below)
 CUT_SHORT = 0.8  # the held point travelled less than this fraction of its drag: a joint limit stopped it
 SETTLE_FRACTION = 0.2  # first settling step: this fraction of the last drag's travel
 SETTLE_MIN = 0.01  # m: settling steps drag at least this far
