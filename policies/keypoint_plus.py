@@ -21,8 +21,8 @@ elements, each switched by the ``Options`` field of its name (all off: the paper
 - ``settle`` — once nothing differs reliably (a part pressed against a limit within ``MASK_DISTANCE`` of its goal)
   but the last drag moved the scene, a line search along that drag instead of detecting (``_settle``).
 - ``scale`` — the masks' distance follows how far the part still has to move (:func:`at_scale`: ``MASK_DISTANCE``,
-  else the coarsest reliable of ``FINE_DISTANCES``), with the points a part's region needs fixed at the first look
-  (:func:`min_region_points`); a faint part is held by its region alone (``_faint``).
+  else the coarsest reliable of ``FINE_DISTANCES``), with the points a part's region needs (:data:`Floor`) fixed at
+  the first look; a faint part is held by its region alone (``_faint``).
 
 It sees what the non-privileged policies see: the two clouds, the detector's keypoints, its own actions and how the
 observation changed after them. Why each element and constant is what it is, with the measurements and the variants
@@ -32,6 +32,8 @@ element" and "Small parts in `keypoint+`".
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from functools import cached_property
+from typing import Literal
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -79,6 +81,9 @@ SETTLE_MIN = 0.01  # m: settling steps drag at least this far
 LAND_SHARE = 0.9  # the search stops at the first shift that lands this fraction of the best shift's share
 LAND_MIN = 0.5  # no shift lands this share of the points: the drag is no slide of the part, nothing bounds it
 MIN_TURN = np.radians(20.0)  # the part's region turned at least this much before a drag that moved nothing
+# The points a part's differing region needs at a fine distance: ``regular`` MIN_REGION_POINTS, ``small`` a small
+# part's noise floor, ``faint`` FAINT_POINTS (min_region_points); fixed at an episode's first look (``scale``).
+Floor = Literal["regular", "small", "faint"]
 
 
 @dataclass(frozen=True)
@@ -257,10 +262,11 @@ class Differences:
 
     @classmethod
     def of(cls, cloud: np.ndarray, goal: np.ndarray, distance: float = MASK_DISTANCE,
-           small: bool = False, faint: bool = False) -> "Differences":
+           floor: Floor = "regular") -> "Differences":
         """At ``MASK_DISTANCE`` the points with no point of the other cloud that near; at a finer distance
         (``scale``) those or the points that far from its surface, and of them only the largest regions, since
-        sampling alone makes scattered points differ there."""
+        sampling alone makes scattered points differ there; the ``floor`` says how many points those regions need
+        (:func:`min_region_points`)."""
         if distance >= MASK_DISTANCE:
             current, in_goal = differs(cloud, goal, distance), differs(goal, cloud, distance)
         else:
@@ -268,7 +274,7 @@ class Differences:
         moving_current, moving_goal = largest_region(cloud, current), largest_region(goal, in_goal)
         if distance >= MASK_DISTANCE:
             return cls(current, in_goal, moving_current, moving_goal, distance, MIN_MASK_POINTS)
-        least = FAINT_POINTS if faint else min_region_points(distance, small)
+        least = min_region_points(distance, floor)
         moving_current = _counterpart(cloud, moving_current, goal[moving_goal], least)
         moving_goal = _counterpart(goal, moving_goal, cloud[moving_current], least)
         return cls(moving_current, moving_goal, moving_current, moving_goal, distance, least)
@@ -279,11 +285,20 @@ class Differences:
         ``MASK_DISTANCE``, regions of :func:`min_region_points` at a finer distance."""
         return min(self.current.sum(), self.goal.sum()) >= self.least
 
+    @property
+    def fine(self) -> bool:
+        """Whether these are differences at a distance below ``MASK_DISTANCE`` (``scale``)."""
+        return self.distance < MASK_DISTANCE
 
-def min_region_points(distance: float, small: bool) -> int:
-    """The points a differing region needs at a fine ``distance``, for a ``small`` part or not."""
-    if not small:
+
+def min_region_points(distance: float, floor: Floor = "regular") -> int:
+    """The points a differing region needs at a fine ``distance`` for a part of that ``floor`` (:data:`Floor`)."""
+    if floor == "regular":
         return MIN_REGION_POINTS
+    if floor == "faint":
+        return FAINT_POINTS
+    if floor != "small":
+        raise ValueError(f"unknown floor {floor!r}; valid: regular, small, faint")
     return max(SMALL_PART_POINTS, int(np.ceil(SMALL_FINEST_POINTS * (min(FINE_DISTANCES) / distance) ** 2)))
 
 
@@ -308,16 +323,68 @@ def _off_surface(points: np.ndarray, reference: np.ndarray, distance: float) -> 
 
 
 def at_scale(cloud: np.ndarray, goal: np.ndarray, coarsest: float, levels: tuple[float, ...] = DISTANCES,
-             small: bool = False, faint: bool = False) -> Differences:
+             floor: Floor = "regular") -> Differences:
     """The clouds' :class:`Differences` at the coarsest of ``levels`` not above ``coarsest`` at which they are
     reliable, else at ``coarsest``: the distance follows how far the part still has to move (a button pressed
     2.5 cm differs at 2 cm, a flap near its goal at 1.5 cm), not a fixed size."""
     tried = []
     for distance in (d for d in levels if d <= coarsest):
-        tried.append(Differences.of(cloud, goal, distance, small, faint))
+        tried.append(Differences.of(cloud, goal, distance, floor))
         if tried[-1].reliable:
             return tried[-1]
-    return tried[0] if tried else Differences.of(cloud, goal, coarsest, small, faint)
+    return tried[0] if tried else Differences.of(cloud, goal, coarsest, floor)
+
+
+@dataclass(frozen=True)
+class LastStep:
+    """The step ``keypoint+`` took last, as the next step reads it."""
+
+    cloud: np.ndarray  # the cloud it acted on
+    point: np.ndarray  # the held point
+    displacement: np.ndarray  # the drag
+    gap: float  # the clouds' gap to the goal before it (:func:`goal_gap`; 0 when no element reads it)
+    keypoint: int | None = None  # the suction keypoint of a keypoint step (``overshoot`` watches its flow)
+    flow: np.ndarray | None = None  # that keypoint's flow
+    settle: bool = False  # a step of the settling search
+    goal_region: np.ndarray | None = None  # the goal's differing region the search holds near (``settle``)
+
+
+@dataclass
+class EpisodeState:
+    """What ``keypoint+`` carries from step to step of one episode (new at each ``reset``)."""
+
+    failures: int = 0  # consecutive steps that changed nothing
+    scale: float = 1.0  # step length factor, shrunk by each overshoot
+    distance: float = MASK_DISTANCE  # the difference distance (:func:`at_scale`), finer as the part nears its goal
+    reliable: bool = False  # whether the differences were reliable at the last step that was not a faint part's
+    floor: Floor = "regular"  # the points the part's region needs, fixed at the first look (``scale``)
+    first_region: np.ndarray | None = None  # the part's region's centroid when first found (``region_drag``)
+    turn: OtherWayRound | None = None  # the long way round, while it lasts
+    turned: bool = False  # the long way was tried (once per episode)
+    turn_from: np.ndarray | None = None  # the region's centroid at the last region drag
+    last_step: LastStep | None = None  # None before the episode's first step
+
+
+@dataclass(frozen=True)
+class Look:
+    """One observation as a step reads it."""
+
+    cloud: np.ndarray
+    goal: np.ndarray
+    diff: Differences
+    gap: float  # the clouds' gap to the goal (:func:`goal_gap`; 0 when no element reads it)
+    moved: bool  # the last step moved the scene (False at the first step)
+    moving: np.ndarray | None  # per point of ``cloud``: the part suction prefers (``mask``), None without the mask
+
+    @cached_property
+    def part(self) -> np.ndarray:
+        """The part's region in the current cloud."""
+        return self.cloud[self.diff.moving_current]
+
+    @cached_property
+    def goal_part(self) -> np.ndarray:
+        """The part's region in the goal cloud."""
+        return self.goal[self.diff.moving_goal]
 
 
 class KeypointPlusPolicy:
@@ -332,6 +399,7 @@ class KeypointPlusPolicy:
         self.theta_threshold = theta_threshold
         self.max_displacement = max_displacement
         self.rng = np.random.default_rng(seed)
+        self.episode = EpisodeState()
         self.last: dict | None = None
 
     def seed(self, seed: int) -> None:
@@ -340,167 +408,206 @@ class KeypointPlusPolicy:
         self.detector.seed(seed)
 
     def reset(self, obs: dict, info: dict) -> None:
-        self.failures = 0  # consecutive steps that changed nothing
-        self.scale = 1.0  # step length factor, shrunk by each overshoot
-        self._prev: dict | None = None  # cloud, point, displacement, gap, suction keypoint and its flow
-        self.distance = MASK_DISTANCE  # the difference distance (:func:`at_scale`), finer as the part nears its goal
-        self.reliable = False  # whether the last act's differences were reliable
-        self.small = False  # a part too small for MIN_REGION_POINTS in the first observation (min_region_points)
-        self.faint = False  # nor for SMALL_PART_POINTS (FAINT_POINTS): held by its region alone (_faint)
-        self.first_region: np.ndarray | None = None  # the part's region's centroid when first found
-        self.turn: OtherWayRound | None = None  # the long way round, while it lasts
-        self.turned = False  # the long way was tried (once per episode)
-        self.turn_from: np.ndarray | None = None  # the region's centroid at the last region drag
+        """Start an episode: no step taken, nothing learnt of the part."""
+        self.episode = EpisodeState()
         self.last = None
         kd_tree(obs["goal_pointcloud"])  # the goal side, once per episode: every step's masks query its tree
 
     def act(self, obs: dict) -> np.ndarray:
+        """One step: look, then the first of a faint part's drag, an undo, a settling step or a keypoint step that
+        applies."""
+        look = self._look(obs)
+        episode, last = self.episode, self.episode.last_step
+        if episode.floor == "faint" and look.diff.reliable:
+            return self._faint(look)
+        episode.reliable = look.diff.reliable
+        if self.options.overshoot and look.moved and look.gap > last.gap * (1 + GAP_RISE):
+            return self._undo(look)
+        # at a fine distance the search goes on after a step that moved the part less than ``changed`` sees
+        searching = look.moved or (look.diff.fine and last is not None and last.settle)
+        if self.options.settle and not look.diff.reliable and searching and np.any(last.displacement):
+            return self._settle(look)
+        return self._keypoint_step(look)
+
+    def _look(self, obs: dict) -> Look:
+        """The observation's clouds, their differences, gap to the goal, and whether the last step moved the scene
+        (counting the steps in a row that did not)."""
         cloud = np.asarray(obs["pointcloud"], dtype=np.float64)
         goal = np.asarray(obs["goal_pointcloud"], dtype=np.float64)
         gap = goal_gap(cloud, goal) if self.options.overshoot or self.options.settle else 0.0
-        levels = DISTANCES if self.options.scale else (MASK_DISTANCE,)
-        diff = at_scale(cloud, goal, self.distance, levels, self.small, self.faint)
-        if self._prev is None and not diff.reliable and self.options.scale:  # the first look finds no part
-            small = at_scale(cloud, goal, self.distance, levels, small=True)
-            self.small = small.reliable
-            diff = small if self.small else diff
-            if not self.small:  # nor for a small part's floor: the best guess
-                faint = at_scale(cloud, goal, self.distance, FINE_DISTANCES, faint=True)
-                self.faint = faint.reliable
-                diff = faint if self.faint else diff
-        self.distance = diff.distance
-        fine = self.distance < MASK_DISTANCE
-        prev, moved = self._prev, False
-        if prev is not None:
+        diff = self._differences(cloud, goal)
+        episode, last, moved = self.episode, self.episode.last_step, False
+        if last is not None:
             # A part that moves less than ``changed`` sees has moved when what differed reliably no longer does.
-            moved = changed(prev["cloud"], cloud, prev["point"]) or (fine and self.reliable and not diff.reliable)
-            self.failures = 0 if moved else self.failures + 1
-        if self.faint and diff.reliable:
-            return self._faint(cloud, goal, diff, gap)
-        self.reliable = diff.reliable
-        moving = diff.moving_current if self.options.mask else None
-        if self.options.overshoot and moved and gap > prev["gap"] * (1 + GAP_RISE):
-            return self._undo(cloud, moving, gap)
-        searching = moved or (fine and prev is not None and prev["settle"])
-        if self.options.settle and not diff.reliable and searching and np.any(prev["displacement"]):
-            return self._settle(cloud, moving, gap)
-        detect_on_masks = diff.reliable and self.options.mask_detect
-        kp_cur, kp_goal = self.detector.detect(*((cloud[diff.current], goal[diff.goal]) if detect_on_masks
-                                                 else (cloud, goal)))
-        kp_cur, kp_goal = np.asarray(kp_cur, np.float64), np.asarray(kp_goal, np.float64)
+            moved = changed(last.cloud, cloud, last.point) or (diff.fine and episode.reliable and not diff.reliable)
+            episode.failures = 0 if moved else episode.failures + 1
+        return Look(cloud, goal, diff, gap, moved, diff.moving_current if self.options.mask else None)
+
+    def _differences(self, cloud: np.ndarray, goal: np.ndarray) -> Differences:
+        """The clouds' differences at the distance the part's remaining motion needs (``scale``); at the first look,
+        when they show no part, its floor: a small part's, else a faint part's, if either finds it."""
+        episode = self.episode
+        levels = DISTANCES if self.options.scale else (MASK_DISTANCE,)
+        diff = at_scale(cloud, goal, episode.distance, levels, episode.floor)
+        if episode.last_step is None and not diff.reliable and self.options.scale:  # the first look finds no part
+            for floor, floor_levels in (("small", levels), ("faint", FINE_DISTANCES)):
+                found = at_scale(cloud, goal, episode.distance, floor_levels, floor)
+                if found.reliable:
+                    episode.floor, diff = floor, found
+                    break
+        episode.distance = diff.distance
+        return diff
+
+    def _keypoint_step(self, look: Look) -> np.ndarray:
+        """The paper's step, refined: detect, hold near the keypoint of the largest flow (the next one after each
+        step that changed nothing), drag it the way and as far as the keypoints and the part's regions allow."""
+        kp_cur, kp_goal = self._detect(look)
         m = len(kp_cur)
-        if m == 0 or (self.failures >= m and not self.options.retry):
-            self._remember(cloud, cloud[0], np.zeros(3), gap)
+        if m == 0 or (self.episode.failures >= m and not self.options.retry):
+            self.episode.last_step = LastStep(look.cloud, look.cloud[0], np.zeros(3), look.gap)
             self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "gave_up": m > 0}
             return NO_OP_ACTION.copy()
         flow = kp_goal - kp_cur
-        if (self.options.overshoot and moved and prev.get("keypoint") is not None and prev["keypoint"] < m
-                and flow[prev["keypoint"]] @ prev["flow"] < 0):
-            self.scale = max(MIN_SCALE, self.scale * OVERSHOOT_SCALE)  # the flow turned around: passed the goal
+        if self.options.overshoot and look.moved and self._flow_turned_around(flow):  # passed the goal
+            self.episode.scale = max(MIN_SCALE, self.episode.scale * OVERSHOOT_SCALE)
         order = np.argsort(-np.linalg.norm(flow, axis=1), kind="stable")
-        rank, retry_round = self.failures % m, self.failures // m
+        rank, retry_round = self.episode.failures % m, self.episode.failures // m
         s = int(order[rank])
+        direction = self._keypoint_direction(look, kp_cur, kp_goal, s)
+        length = self._keypoint_length(look, kp_cur, kp_goal, flow[s], retry_round)
+        point = suction_point(look.cloud, kp_cur[s], look.moving, self.rng if retry_round else None)
+        if look.diff.reliable:
+            direction, length = self._along_regions(look, point, direction, length)
+        displacement = direction * length
+        goal_region = look.goal_part if self.options.settle and look.diff.moving_goal.any() else None
+        self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap, s, flow[s],
+                                          goal_region=goal_region)
+        self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,
+                     "displacement": direction * length, "retry_round": retry_round, "scale": self.episode.scale}
+        return np.concatenate([point, displacement]).astype(np.float32)
+
+    def _detect(self, look: Look) -> tuple[np.ndarray, np.ndarray]:
+        """The detector's keypoints on both clouds, on their differing points alone while those are reliable
+        (``mask_detect``)."""
+        diff = look.diff
+        on_masks = diff.reliable and self.options.mask_detect
+        kp_cur, kp_goal = self.detector.detect(*((look.cloud[diff.current], look.goal[diff.goal]) if on_masks
+                                                 else (look.cloud, look.goal)))
+        return np.asarray(kp_cur, np.float64), np.asarray(kp_goal, np.float64)
+
+    def _flow_turned_around(self, flow: np.ndarray) -> bool:
+        """Whether the last keypoint step's suction keypoint now flows against its flow then (``overshoot``)."""
+        last = self.episode.last_step
+        return last.keypoint is not None and last.keypoint < len(flow) and flow[last.keypoint] @ last.flow < 0
+
+    def _keypoint_direction(self, look: Look, kp_cur: np.ndarray, kp_goal: np.ndarray, s: int) -> np.ndarray:
+        """The paper's unit drag direction for keypoint ``s``, turned around where it opposes the shift of the
+        reliable differing points (``orient``)."""
         direction = drag_direction(kp_cur, kp_goal, s, self.theta_threshold)
+        diff = look.diff
         if self.options.orient and diff.reliable:
-            if direction @ (goal[diff.goal].mean(axis=0) - cloud[diff.current].mean(axis=0)) < 0:
+            if direction @ (look.goal[diff.goal].mean(axis=0) - look.cloud[diff.current].mean(axis=0)) < 0:
                 direction = -direction
+        return direction
+
+    def _keypoint_length(self, look: Look, kp_cur: np.ndarray, kp_goal: np.ndarray, flow: np.ndarray,
+                         retry_round: int) -> float:
+        """λ·‖F‖ times the overshoot scale and the retry round's factor (at least ``RETRY_MIN_LENGTH`` on a
+        retry), at most the largest displacement and, for keypoints that fit no rotation, the regions' shift
+        (``shift_bound``)."""
         factor = RETRY_LENGTH_FACTORS[(retry_round - 1) % len(RETRY_LENGTH_FACTORS)] if retry_round else 1.0
-        length = self.gain * self.scale * factor * float(np.linalg.norm(flow[s]))
+        length = self.gain * self.episode.scale * factor * float(np.linalg.norm(flow))
         length = min(max(length, RETRY_MIN_LENGTH) if retry_round else length, self.max_displacement)
-        part, goal_part = cloud[diff.moving_current], goal[diff.moving_goal]  # the part's regions in both clouds
         if self.options.shift_bound and not rotating(kp_cur, kp_goal, self.theta_threshold):
-            shift = region_shift(part, goal_part)
+            shift = region_shift(look.part, look.goal_part)
             if shift is not None:
                 length = min(length, float(np.linalg.norm(shift)))
-        point = suction_point(cloud, kp_cur[s], moving, self.rng if retry_round else None)
-        if self.options.region_drag and diff.reliable:
-            way = self._other_way_round(point, part.mean(axis=0), goal_part.mean(axis=0), prev, moved)
+        return length
+
+    def _along_regions(self, look: Look, point: np.ndarray, direction: np.ndarray,
+                       length: float) -> tuple[np.ndarray, float]:
+        """The keypoints' drag of ``point`` (unit ``direction``, ``length``) where the part's reliable regions say
+        it goes (``region_drag``: no farther than the keypoints' step) and no farther than the slide that lands
+        the part on its goal pose (``land_bound``, off at a fine distance: its tolerance is the size of the task)."""
+        if self.options.region_drag:
+            way = self._other_way_round(point, look.part.mean(axis=0), look.goal_part.mean(axis=0), look.moved)
             if way is None:
-                R, t = region_motion(part, goal_part)
+                R, t = region_motion(look.part, look.goal_part)
                 way = R @ point + t - point
             reach = float(np.linalg.norm(way))
             if reach > 1e-6:
-                direction, length = way / reach, min(length, self.scale * reach)
-        if self.options.land_bound and diff.reliable and not fine:  # landing's tolerance is the size of a fine task
-            bound = landing(part, goal_part, cloud, goal, direction, self.max_displacement)
+                direction, length = way / reach, min(length, self.episode.scale * reach)
+        if self.options.land_bound and not look.diff.fine:
+            bound = landing(look.part, look.goal_part, look.cloud, look.goal, direction, self.max_displacement)
             if bound is not None:
                 length = min(length, bound)
-        goal_region = goal_part if self.options.settle and diff.moving_goal.any() else None
-        self._remember(cloud, point, direction * length, gap, s, flow[s], goal_region=goal_region)
-        self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,
-                     "displacement": direction * length, "retry_round": retry_round, "scale": self.scale}
-        return np.concatenate([point, direction * length]).astype(np.float32)
+        return direction, length
 
-    def _other_way_round(self, point: np.ndarray, now: np.ndarray, goal: np.ndarray, prev: dict | None,
-                         moved: bool) -> np.ndarray | None:
+    def _other_way_round(self, point: np.ndarray, now: np.ndarray, goal: np.ndarray, moved: bool) -> np.ndarray | None:
         """The held point's way the long way round (:class:`OtherWayRound`), once a drag of a part that had turned
         moved nothing while its regions still differ, until the short way agrees or that way is blocked too."""
-        if self.first_region is None:
-            self.first_region = now
+        episode, last = self.episode, self.episode.last_step
+        if episode.first_region is None:
+            episode.first_region = now
             return None
-        if self.turn is not None and not self.turn.turned(self.turn_from, now):  # blocked the long way too
-            self.turn = None
-        elif self.turn is None and not self.turned and prev is not None and not moved and not prev["settle"]:
-            self.turn = OtherWayRound.of(self.first_region, now, goal)
-            self.turned = self.turn is not None
-        way = self.turn.drag(point, now, goal) if self.turn is not None else None
+        if episode.turn is not None and not episode.turn.turned(episode.turn_from, now):  # blocked the long way too
+            episode.turn = None
+        elif episode.turn is None and not episode.turned and last is not None and not moved and not last.settle:
+            episode.turn = OtherWayRound.of(episode.first_region, now, goal)
+            episode.turned = episode.turn is not None
+        way = episode.turn.drag(point, now, goal) if episode.turn is not None else None
         if way is None:
-            self.turn = None
-        self.turn_from = now
+            episode.turn = None
+        episode.turn_from = now
         return way
 
-    def _faint(self, cloud: np.ndarray, goal: np.ndarray, diff: Differences, gap: float) -> np.ndarray:
+    def _faint(self, look: Look) -> np.ndarray:
         """A part of a few points (``faint``): too few for the detector or ICP, so the region's point nearest its
         centroid is held (a random one of its points after a step that changed nothing) and dragged by the shift
         from the region's centroid to the goal region's."""
-        part, goal_part = cloud[diff.moving_current], goal[diff.moving_goal]
+        part, goal_part = look.part, look.goal_part
         centre = part.mean(axis=0)
-        point = part[int(self.rng.integers(len(part)))] if self.failures else \
+        point = part[int(self.rng.integers(len(part)))] if self.episode.failures else \
             part[int(np.argmin(np.linalg.norm(part - centre, axis=1)))]
         displacement = clip_displacement(goal_part.mean(axis=0) - centre, self.max_displacement)
-        self._remember(cloud, point, displacement, gap)
-        self.last = {"point": point, "displacement": displacement, "faint": True, "scale": self.scale}
+        self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap)
+        self.last = {"point": point, "displacement": displacement, "faint": True, "scale": self.episode.scale}
         return np.concatenate([point, displacement]).astype(np.float32)
 
-    def _undo(self, cloud: np.ndarray, moving: np.ndarray | None, gap: float) -> np.ndarray:
+    def _undo(self, look: Look) -> np.ndarray:
         """The last drag moved the scene away from the goal: drag back, shorter, from where the held point went."""
-        prev = self._prev
-        self.scale = max(MIN_SCALE, self.scale * OVERSHOOT_SCALE)
-        point = suction_point(cloud, prev["point"] + prev["displacement"], moving, anywhere=False)
-        displacement = -OVERSHOOT_SCALE * prev["displacement"]
-        self._remember(cloud, point, displacement, gap)
-        self.last = {"point": point, "displacement": displacement, "undo": True, "scale": self.scale}
+        last = self.episode.last_step
+        self.episode.scale = max(MIN_SCALE, self.episode.scale * OVERSHOOT_SCALE)
+        point = suction_point(look.cloud, last.point + last.displacement, look.moving, anywhere=False)
+        displacement = -OVERSHOOT_SCALE * last.displacement
+        self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap)
+        self.last = {"point": point, "displacement": displacement, "undo": True, "scale": self.episode.scale}
         return np.concatenate([point, displacement]).astype(np.float32)
 
-    def _settle(self, cloud: np.ndarray, moving: np.ndarray | None, gap: float) -> np.ndarray:
+    def _settle(self, look: Look) -> np.ndarray:
         """Nothing differs enough to point at the part any more, but the last drag moved the scene: a line search
         along that drag. The part now lies near its goal pose, so it is held where the previous goal region (the
         goal's points that differed) comes nearest the drag's end; the first step reverses the drag if a limit cut
         it short (the held point got less than ``CUT_SHORT`` of the way), else continues it, by ``SETTLE_FRACTION``
         of the way it got; later steps hold where the last one ended and keep their way and length until the gap
-        grows, then reverse at half the length."""
-        prev = self._prev
-        length = float(np.linalg.norm(prev["displacement"]))
-        way = prev["displacement"] / length
-        end = prev["point"] + prev["displacement"]
-        if prev["settle"]:
+        grows, then reverse at half the length. Every step drags at least ``SETTLE_MIN``, less in proportion at a fine
+        distance (``scale``)."""
+        last = self.episode.last_step
+        length = float(np.linalg.norm(last.displacement))
+        way = last.displacement / length
+        end = last.point + last.displacement
+        if last.settle:
             target = end
-            if gap > prev["gap"] * (1 + GAP_RISE):
+            if look.gap > last.gap * (1 + GAP_RISE):
                 way, length = -way, length * OVERSHOOT_SCALE
         else:
-            region = prev["goal_region"]
+            region = last.goal_region
             target = region[np.argmin(np.linalg.norm(region - end, axis=1))] if region is not None else end
-            travel = float(np.linalg.norm(target - prev["point"]))
+            travel = float(np.linalg.norm(target - last.point))
             way = -way if travel < CUT_SHORT * length else way
             length = SETTLE_FRACTION * travel
-        displacement = way * max(length, SETTLE_MIN * self.distance / MASK_DISTANCE)
-        point = suction_point(cloud, target, moving, anywhere=False)
-        self._remember(cloud, point, displacement, gap, settle=True)
-        self.last = {"point": point, "displacement": displacement, "settle": True, "scale": self.scale}
+        displacement = way * max(length, SETTLE_MIN * self.episode.distance / MASK_DISTANCE)
+        point = suction_point(look.cloud, target, look.moving, anywhere=False)
+        self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap, settle=True)
+        self.last = {"point": point, "displacement": displacement, "settle": True, "scale": self.episode.scale}
         return np.concatenate([point, displacement]).astype(np.float32)
-
-    def _remember(self, cloud: np.ndarray, point: np.ndarray, displacement: np.ndarray, gap: float,
-                  keypoint: int | None = None, flow: np.ndarray | None = None, settle: bool = False,
-                  goal_region: np.ndarray | None = None) -> None:
-        self._prev = {"cloud": cloud, "point": point, "displacement": displacement, "gap": gap,
-                      "keypoint": keypoint, "flow": flow, "settle": settle, "goal_region": goal_region}

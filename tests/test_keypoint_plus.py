@@ -71,7 +71,7 @@ def test_flow_that_turned_around_shrinks_the_step_and_reverses_it():
     np.testing.assert_allclose(first[3:], shift, atol=1e-6)
     cloud = _moved(CLOUD, [0.0, 0.0, 0.05])
     second = policy.act({"pointcloud": cloud, "goal_pointcloud": cloud})  # the gap did not grow: no undo
-    assert policy.scale == OVERSHOOT_SCALE
+    assert policy.episode.scale == OVERSHOOT_SCALE
     np.testing.assert_allclose(second[3:], OVERSHOOT_SCALE * past, atol=1e-6)  # the other way, half as far
 
 
@@ -325,7 +325,14 @@ def test_scale_finds_a_pressed_button_and_only_the_button():
     assert diff.goal[~on_goal].sum() <= 0.2 * diff.goal.sum()  # its counterpart in the pressed state
     same, _ = _button_plate(0.04, 5)
     assert not at_scale(raised, same, DISTANCES[0]).reliable  # a second sample of one state: nothing differs
-    assert not at_scale(raised, same, DISTANCES[0], small=True).reliable
+    assert not at_scale(raised, same, DISTANCES[0], floor="small").reliable
+
+
+def test_an_unknown_floor_is_named():
+    from articulated_goal.policies.keypoint_plus import min_region_points
+    assert min_region_points(0.01, "small") == 15 and min_region_points(0.01, "faint") == 3
+    with pytest.raises(ValueError, match="unknown floor 'tiny'"):
+        min_region_points(0.01, "tiny")
 
 
 def test_the_drag_presses_a_small_button_by_its_travel():
@@ -352,7 +359,7 @@ def test_at_a_fine_distance_the_settling_search_goes_on_after_a_step_too_small_t
     policy = KeypointPlusPolicy(detector, Options(shift_bound=False, **REGIONS_OFF))
     policy.reset({"pointcloud": start, "goal_pointcloud": goal}, {})
     policy.act({"pointcloud": start, "goal_pointcloud": goal})
-    assert policy.distance < 0.04 and len(detector.pairs) == 1  # the fine masks found the front; one detection
+    assert policy.episode.distance < 0.04 and len(detector.pairs) == 1  # the fine masks found the front; one detection
     policy.act({"pointcloud": _front(0.006), "goal_pointcloud": goal})  # within a centimetre: nothing differs
     assert policy.last["settle"]
     policy.act({"pointcloud": _front(0.004), "goal_pointcloud": goal})  # 2 mm: nothing ``changed`` can see
@@ -367,7 +374,7 @@ def test_a_faint_part_is_held_where_its_region_is_and_dragged_by_the_regions_shi
     policy = KeypointPlusPolicy(ScriptedDetector([]))  # a detector asked anything fails the test
     policy.reset({"pointcloud": cloud, "goal_pointcloud": goal}, {})
     action = policy.act({"pointcloud": cloud, "goal_pointcloud": goal})
-    assert policy.last["faint"] and policy.faint and not policy.small
+    assert policy.last["faint"] and policy.episode.floor == "faint"
     assert np.min(np.linalg.norm(raised - action[:3], axis=1)) < 1e-6  # a point of the key
     # into the face, about the key's travel (the pressed key lies on the face: its counterpart takes wall points too)
     assert _angle_deg(action[3:], np.array([0.0, 1.0, 0.0])) < 12.0
