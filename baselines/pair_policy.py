@@ -18,6 +18,7 @@ import torch
 from articulated_goal.common.goal_mask import goal_difference_weight
 from articulated_goal.baselines.directions import cem_directions
 from articulated_goal.baselines.pair_encoder import PairModel, prepare_pair
+from articulated_goal.policies.base import Decision
 from articulated_goal.policies.keypoint import changed
 
 BAN_RADIUS = 0.05  # m around a failed suction point
@@ -59,7 +60,8 @@ class FailedPoints:
 class PairPolicy:
     """What the learned baselines' policies share: seeding, the failed-point memory, resampling the (current, goal)
     pair, UMPNet's goal-difference mask (``goal_mask=False`` for the ablation without it), the action. Subclasses
-    choose the point and the drag (``choose``) and name their model (``model_class``), loaded from ``checkpoint``."""
+    choose the point and the drag (``choose``) and name their model (``model_class``), loaded from ``checkpoint``.
+    ``decision`` is what the last ``act`` did (``policies.base.Decision``)."""
 
     model_class: type[PairModel]
 
@@ -68,14 +70,14 @@ class PairPolicy:
         self.goal_mask = goal_mask
         self.failed = FailedPoints()
         self.seed(seed)
-        self.last: dict | None = None
+        self.decision: Decision | None = None
 
     def seed(self, seed: int) -> None:
         self.rng = np.random.default_rng(seed)
 
     def reset(self, obs: dict, info: dict) -> None:
         self.failed.reset()
-        self.last = None
+        self.decision = None
 
     def act(self, obs: dict) -> np.ndarray:
         cloud = np.asarray(obs["pointcloud"], dtype=np.float64)
@@ -88,13 +90,13 @@ class PairPolicy:
             weight *= goal_difference_weight(points, goal)
         inputs = torch.from_numpy(pair.current)[None], torch.from_numpy(pair.goal)[None]
         with torch.no_grad():
-            row, displacement, extra = self.choose(inputs, weight)
-        self.failed.record_choice(cloud, points[row])
-        self.last = {"point": points[row], "displacement": displacement, **extra}
-        return np.concatenate([points[row], displacement]).astype(np.float32)
+            self.decision = self.choose(inputs, weight, points)
+        self.failed.record_choice(cloud, self.decision.point)
+        return np.concatenate([self.decision.point, self.decision.displacement]).astype(np.float32)
 
-    def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray) -> tuple[int, np.ndarray, dict]:
-        """(row of the resampled current cloud to hold, displacement (3,), extra debug info)."""
+    def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray, points: np.ndarray) -> Decision:
+        """The step's decision: which of ``points`` (the resampled current cloud, world frame, a row per input point)
+        to hold, the drag (3,), and what the model said of it."""
         raise NotImplementedError
 
 
@@ -102,7 +104,7 @@ class DragSearchPolicy(PairPolicy):
     """A PairPolicy on a model whose ``forward`` gives per-point logits and joint features and whose
     ``score(features, directions, lengths)`` rates drags (higher: closer to the goal), with ``cfg.lengths``."""
 
-    def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray) -> tuple[int, np.ndarray, dict]:
+    def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray, points: np.ndarray) -> Decision:
         logits, joint = self.model(*inputs)
         lengths = torch.tensor(self.model.cfg.lengths, dtype=torch.float32)
         score = torch.sigmoid(logits[0]).numpy() * weight
@@ -122,4 +124,4 @@ class DragSearchPolicy(PairPolicy):
                 length = float(lengths[int(values(direction[None]).argmax())])
                 best = (value, int(row), direction, length)
         value, row, direction, length = best
-        return row, direction * length, {"predicted_score": value}
+        return Decision(points[row], direction * length, predicted_score=value)

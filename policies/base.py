@@ -4,20 +4,59 @@ Contracts in ``docs/design.md`` (§ Contracts).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+
+
+@dataclass(frozen=True, eq=False)  # eq=False: arrays have no truth value to compare by
+class Decision:
+    """What a policy decided at one step, for videos and for measuring its keypoints against the ground truth
+    (``eval/metrics/keypoint_diagnostics.py``); it only reports, the action is what ``act`` returned.
+
+    ``point`` (the suction point) and ``displacement`` (the drag) of the action, both None for a step that acted on
+    nothing; when keypoints decided it, ``keypoints`` and ``goal_keypoints`` (the (m, 3) pair it used, m may be 0)
+    and ``suction_keypoint`` (the row it chose). The rest says how the step came about: ``gave_up`` (every keypoint
+    failed: the policy stops), ``retry_round`` (how many times all m keypoints had failed before this step),
+    ``scale`` (the step length factor after overshoots), ``undo`` / ``settle`` / ``faint`` (``keypoint+``'s steps
+    that no keypoint decided: undoing an overshoot, the settling line search, a part of a few points), and
+    ``predicted_score`` (a learned baseline's score of its drag).
+    """
+
+    point: np.ndarray | None = None
+    displacement: np.ndarray | None = None
+    keypoints: np.ndarray | None = None
+    goal_keypoints: np.ndarray | None = None
+    suction_keypoint: int | None = None
+    gave_up: bool = False
+    retry_round: int = 0
+    scale: float = 1.0
+    undo: bool = False
+    settle: bool = False
+    faint: bool = False
+    predicted_score: float | None = None
+
+    def __post_init__(self) -> None:
+        if (self.point is None) != (self.displacement is None):
+            raise ValueError("a Decision has both a point and a displacement (an action) or neither")
+        if (self.keypoints is None) != (self.goal_keypoints is None):
+            raise ValueError("a Decision has both keypoints and goal_keypoints (the pair it used) or neither")
+        if self.suction_keypoint is not None and (self.keypoints is None or self.point is None):
+            raise ValueError("a Decision's suction_keypoint needs its keypoints and the action it chose")
+
+    @property
+    def acts(self) -> bool:
+        """Whether the step acted on something (a suction point and a drag)."""
+        return self.point is not None
 
 
 @runtime_checkable
 class Policy(Protocol):
     """``seed`` and ``reset`` at the start of an episode, then ``act`` once per step.
 
-    A keypoint policy also exposes what its last ``act`` decided, ``last`` (a dict, None before the first step), for
-    videos and for measuring its keypoints against the ground truth (``eval/metrics/keypoint_diagnostics.py``): ``point``
-    (the suction point) and ``displacement`` (the drag) of the action, and, when keypoints decided it,
-    ``keypoints`` and ``goal_keypoints`` (the (m, 3) pair it used) and ``suction_keypoint`` (the row it chose).
-    A step that acted on nothing has neither ``point`` nor ``displacement``.
+    A policy that can say what it decided (a :class:`DecidingPolicy`: the keypoint policies and the learned
+    baselines) exposes it too.
     """
 
     def seed(self, seed: int) -> None: ...
@@ -25,6 +64,14 @@ class Policy(Protocol):
     def reset(self, obs: Any, info: dict) -> None: ...
 
     def act(self, obs: Any) -> np.ndarray: ...
+
+
+@runtime_checkable
+class DecidingPolicy(Policy, Protocol):
+    """A :class:`Policy` with ``decision``: what its last ``act`` decided (None after ``reset``, before the first
+    step), read by videos (the keypoints it used) and by the keypoint diagnostics."""
+
+    decision: Decision | None
 
 
 @runtime_checkable

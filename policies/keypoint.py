@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from articulated_goal.common.geometry import kabsch, kd_tree, rotation_angle_axis, rotation_matrix
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
-from articulated_goal.policies.base import KeypointDetector
+from articulated_goal.policies.base import Decision, KeypointDetector
 
 DEFAULT_GAIN = 1.0  # λ for this suite's drive (see the module docstring)
 PAPER_GAIN = 8.0  # λ of the paper; the authors' code ran --action_distance_ratio 10
@@ -65,7 +65,7 @@ class KeypointPolicy:
         self.gain = gain
         self.theta_threshold = theta_threshold
         self.max_displacement = max_displacement
-        self.last: dict | None = None  # what the last step did, for videos and debugging
+        self.decision: Decision | None = None  # what the last step decided (policies/base.py)
 
     def seed(self, seed: int) -> None:
         """Reseed a stochastic detector (random keypoints, FPS starts) for a reproducible episode."""
@@ -76,7 +76,7 @@ class KeypointPolicy:
         self.gave_up = False
         self._prev_cloud: np.ndarray | None = None
         self._prev_point: np.ndarray | None = None
-        self.last = None
+        self.decision = None
 
     def act(self, obs: dict) -> np.ndarray:
         if self.gave_up:
@@ -88,11 +88,11 @@ class KeypointPolicy:
         kp_cur, kp_goal = np.asarray(kp_cur, np.float64), np.asarray(kp_goal, np.float64)
         if len(kp_cur) == 0:  # the detector found nothing this time: touch nothing, count it as a failed step
             self._prev_cloud, self._prev_point = cloud, cloud[0]
-            self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal}
+            self.decision = Decision(keypoints=kp_cur, goal_keypoints=kp_goal)
             return NO_OP_ACTION.copy()
         if self.rank >= len(kp_cur):
             self.gave_up = True
-            self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "gave_up": True}
+            self.decision = Decision(keypoints=kp_cur, goal_keypoints=kp_goal, gave_up=True)
             return NO_OP_ACTION.copy()
         flow = kp_goal - kp_cur
         order = np.argsort(-np.linalg.norm(flow, axis=1), kind="stable")
@@ -101,8 +101,7 @@ class KeypointPolicy:
         length = min(self.gain * float(np.linalg.norm(flow[s])), self.max_displacement)
         point = cloud[int(np.argmin(np.linalg.norm(cloud - kp_cur[s], axis=1)))]
         self._prev_cloud, self._prev_point = cloud, point
-        self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,
-                     "displacement": direction * length}
+        self.decision = Decision(point, direction * length, kp_cur, kp_goal, s)
         return np.concatenate([point, direction * length]).astype(np.float32)
 
 

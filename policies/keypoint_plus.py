@@ -91,7 +91,7 @@ from scipy.spatial import cKDTree
 from articulated_goal.common.geometry import (
     circle_through, icp, kd_tree, rotation_matrix, signed_angle, slide_landing, surface_distance)
 from articulated_goal.envs.suction import MAX_DISPLACEMENT, clip_displacement
-from articulated_goal.policies.base import KeypointDetector
+from articulated_goal.policies.base import Decision, KeypointDetector
 from articulated_goal.common.goal_mask import differs
 from articulated_goal.policies.keypoint import (
     DEFAULT_GAIN, NO_OP_ACTION, ROTATION_THRESHOLD, changed, drag_direction, rotating)
@@ -382,7 +382,7 @@ class KeypointPlusPolicy:
         self.theta_threshold = theta_threshold
         self.max_displacement = max_displacement
         self.rng = np.random.default_rng(seed)
-        self.last: dict | None = None
+        self.decision: Decision | None = None
 
     def seed(self, seed: int) -> None:
         """Seed the retries' random suction points and a stochastic detector's draws."""
@@ -401,7 +401,7 @@ class KeypointPlusPolicy:
         self.turn: OtherWayRound | None = None  # the long way round, while it lasts
         self.turned = False  # the long way was tried (once per episode)
         self.turn_from: np.ndarray | None = None  # the region's centroid at the last region drag
-        self.last = None
+        self.decision = None
         kd_tree(obs["goal_pointcloud"])  # the goal side, once per episode: every step's masks query its tree
 
     def act(self, obs: dict) -> np.ndarray:
@@ -441,7 +441,7 @@ class KeypointPlusPolicy:
         m = len(kp_cur)
         if m == 0 or (self.failures >= m and not self.options.retry):
             self._remember(cloud, cloud[0], np.zeros(3), gap)
-            self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "gave_up": m > 0}
+            self.decision = Decision(keypoints=kp_cur, goal_keypoints=kp_goal, gave_up=m > 0)
             return NO_OP_ACTION.copy()
         flow = kp_goal - kp_cur
         if (self.options.overshoot and moved and prev.get("keypoint") is not None and prev["keypoint"] < m
@@ -477,8 +477,8 @@ class KeypointPlusPolicy:
                 length = min(length, bound)
         goal_region = goal_part if self.options.settle and diff.moving_goal.any() else None
         self._remember(cloud, point, direction * length, gap, s, flow[s], goal_region=goal_region)
-        self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,
-                     "displacement": direction * length, "retry_round": retry_round, "scale": self.scale}
+        self.decision = Decision(point, direction * length, kp_cur, kp_goal, s, retry_round=retry_round,
+                                 scale=self.scale)
         return np.concatenate([point, direction * length]).astype(np.float32)
 
     def _other_way_round(self, point: np.ndarray, now: np.ndarray, goal: np.ndarray, prev: dict | None,
@@ -509,7 +509,7 @@ class KeypointPlusPolicy:
             part[int(np.argmin(np.linalg.norm(part - centre, axis=1)))]
         displacement = clip_displacement(goal_part.mean(axis=0) - centre, self.max_displacement)
         self._remember(cloud, point, displacement, gap)
-        self.last = {"point": point, "displacement": displacement, "faint": True, "scale": self.scale}
+        self.decision = Decision(point, displacement, faint=True, scale=self.scale)
         return np.concatenate([point, displacement]).astype(np.float32)
 
     def _undo(self, cloud: np.ndarray, moving: np.ndarray | None, gap: float) -> np.ndarray:
@@ -519,7 +519,7 @@ class KeypointPlusPolicy:
         point = suction_point(cloud, prev["point"] + prev["displacement"], moving, anywhere=False)
         displacement = -OVERSHOOT_SCALE * prev["displacement"]
         self._remember(cloud, point, displacement, gap)
-        self.last = {"point": point, "displacement": displacement, "undo": True, "scale": self.scale}
+        self.decision = Decision(point, displacement, undo=True, scale=self.scale)
         return np.concatenate([point, displacement]).astype(np.float32)
 
     def _settle(self, cloud: np.ndarray, moving: np.ndarray | None, gap: float) -> np.ndarray:
@@ -546,7 +546,7 @@ class KeypointPlusPolicy:
         displacement = way * max(length, SETTLE_MIN * self.distance / MASK_DISTANCE)
         point = suction_point(cloud, target, moving, anywhere=False)
         self._remember(cloud, point, displacement, gap, settle=True)
-        self.last = {"point": point, "displacement": displacement, "settle": True, "scale": self.scale}
+        self.decision = Decision(point, displacement, settle=True, scale=self.scale)
         return np.concatenate([point, displacement]).astype(np.float32)
 
     def _remember(self, cloud: np.ndarray, point: np.ndarray, displacement: np.ndarray, gap: float,

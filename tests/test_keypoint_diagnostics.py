@@ -4,6 +4,7 @@ decision, and that the benchmark's diagnostics only observe (the episodes stay t
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -17,6 +18,8 @@ from articulated_goal.envs.episodes import EpisodeSpec
 from articulated_goal.eval.benchmark import run_benchmark
 from articulated_goal.eval.metrics.keypoint_diagnostics import GroundTruth, episode_diagnostics, step_diagnostics
 from articulated_goal.eval.metrics.summary import read_episodes
+from articulated_goal.policies.base import Decision
+
 
 HINGE = (-0.22, -0.2, 0.32)  # the door's hinge, object frame: a vertical axis at the body's front left edge
 DOOR_LIMITS, DRAWER_LIMITS = (0.0, 1.5), (0.0, 0.25)
@@ -92,8 +95,7 @@ def test_step_errors_of_a_known_decision():
     cloud = rng.uniform(-1, 1, (500, 3))
     kp_cur = cloud[cloud[:, 0] > 0][:6]
     kp_goal = truth.goal_positions(kp_cur)
-    exact = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": 2, "point": kp_cur[2],
-             "displacement": kp_goal[2] - kp_cur[2]}
+    exact = Decision(kp_cur[2], kp_goal[2] - kp_cur[2], kp_cur, kp_goal, suction_keypoint=2)
     step = step_diagnostics(truth, exact, cloud)
     assert step["ackd"] == pytest.approx(0, abs=1e-12) and step["add"] == pytest.approx(0, abs=1e-9)
     assert step["chosen"] == 2 and step["chosen_error"] == pytest.approx(0, abs=1e-12)
@@ -107,24 +109,24 @@ def test_step_errors_of_a_known_decision():
     wrong_goal[2, 2] += 0.05
     true = kp_goal[2] - kp_cur[2]
     turned = 2 * rotation_matrix(np.array([0.0, 0.0, 1.0]), np.pi / 2) @ true
-    step = step_diagnostics(truth, {**exact, "goal_keypoints": wrong_goal, "displacement": turned}, cloud)
+    step = step_diagnostics(truth, replace(exact, goal_keypoints=wrong_goal, displacement=turned), cloud)
     assert step["chosen_error"] == pytest.approx(0.05) and step["ackd"] == pytest.approx(0.05 / 6)
     assert step["following"] == pytest.approx((moved.sum() - moved[2]) / 6)  # 5 cm off: the chosen one no longer
     assert step["flow_direction_error_deg"] == pytest.approx(np.degrees(np.arctan2(0.05, np.linalg.norm(true))))
     assert step["drag_direction_error_deg"] == pytest.approx(90) and step["drag_length_ratio"] == pytest.approx(2)
     # suction on a point off the part: its true displacement is zero, no direction to compare with
-    off = {**exact, "point": cloud[cloud[:, 0] < 0][0]}
+    off = replace(exact, point=cloud[cloud[:, 0] < 0][0])
     step = step_diagnostics(truth, off, cloud)
     assert not step["suction_on_part"] and step["true_displacement"] == [0.0, 0.0, 0.0]
     assert step["flow_direction_error_deg"] is None and step["drag_length_ratio"] is None
     assert step["flow_away"] is None
     reversed_goal = kp_goal.copy()
     reversed_goal[2] = 2 * kp_cur[2] - kp_goal[2]  # the chosen keypoint's flow turned around
-    assert step_diagnostics(truth, {**exact, "goal_keypoints": reversed_goal}, cloud)["flow_away"] is True
+    assert step_diagnostics(truth, replace(exact, goal_keypoints=reversed_goal), cloud)["flow_away"] is True
     # a decision without keypoints (keypoint+'s undo step): the drag only; no decision at all: None
-    undo = step_diagnostics(truth, {"point": kp_cur[2], "displacement": -true}, cloud)
+    undo = step_diagnostics(truth, Decision(kp_cur[2], -true, undo=True), cloud)
     assert "ackd" not in undo and undo["drag_direction_error_deg"] == pytest.approx(180)
-    assert step_diagnostics(truth, {"keypoints": kp_cur, "goal_keypoints": kp_goal, "gave_up": True}, cloud) is None
+    assert step_diagnostics(truth, Decision(keypoints=kp_cur, goal_keypoints=kp_goal, gave_up=True), cloud) is None
     assert step_diagnostics(truth, None, cloud) is None
 
 

@@ -40,7 +40,7 @@ def test_give_up_is_replaced_by_retries_with_other_points_and_lengths():
     assert np.array_equal(paper.act(_obs(CLOUD)), NO_OP_ACTION)
     retries = [plus.act(_obs(CLOUD)) for _ in range(2 * m)]
     assert not any(np.array_equal(a, NO_OP_ACTION) for a in retries)
-    assert [plus.last["retry_round"]] == [2]
+    assert [plus.decision.retry_round] == [2]
     for k, factor in enumerate(RETRY_LENGTH_FACTORS):
         for rank in range(m):
             base, retry = first[rank], retries[k * m + rank]
@@ -86,7 +86,7 @@ def test_a_step_that_moved_away_from_the_goal_is_undone_shorter():
     away = _moved(CLOUD, [0.05, 0.0, 0.0])
     assert goal_gap(away, goal) > goal_gap(near, goal)
     undo = policy.act({"pointcloud": away, "goal_pointcloud": goal})
-    assert policy.last["undo"]
+    assert policy.decision.undo
     np.testing.assert_allclose(undo[3:], -OVERSHOOT_SCALE * first[3:], atol=1e-6)
     assert np.linalg.norm(undo[:3] - (first[:3] + first[3:])) < SUCTION_RADIUS  # where the held point went
 
@@ -204,7 +204,7 @@ def test_settle_pulls_back_from_a_limit_the_differences_no_longer_show():
     np.testing.assert_allclose(first[3:], [-0.3, 0.0, 0.0], atol=1e-6)
     pressed = _front(-0.03)  # a limit stopped the front 3 cm past the goal: closer than the 4 cm masks can tell
     back = policy.act({"pointcloud": pressed, "goal_pointcloud": goal})
-    assert policy.last["settle"] and not detector.pairs  # no detection: the line search along the last drag
+    assert policy.decision.settle and not detector.pairs  # no detection: the line search along the last drag
     assert back[0] == pytest.approx(-0.03) and abs(back[1] - first[1]) < 0.03  # holds the front where it went
     travel = 0.2  # from the held point to the goal's front, where the drag got (0.23 of 0.3: cut short)
     np.testing.assert_allclose(back[3:], [SETTLE_FRACTION * travel, 0.0, 0.0], atol=0.01)  # back, a fraction
@@ -220,7 +220,7 @@ def test_settle_pulls_back_from_a_limit_the_differences_no_longer_show():
     plain.reset({"pointcloud": start, "goal_pointcloud": goal}, {})
     plain.act({"pointcloud": start, "goal_pointcloud": goal})
     plain.act({"pointcloud": pressed, "goal_pointcloud": goal})
-    assert "settle" not in plain.last  # without it the detector decides, whatever it says
+    assert not plain.decision.settle  # without it the detector decides, whatever it says
 
 
 def _angle_deg(a, b):
@@ -354,9 +354,9 @@ def test_at_a_fine_distance_the_settling_search_goes_on_after_a_step_too_small_t
     policy.act({"pointcloud": start, "goal_pointcloud": goal})
     assert policy.distance < 0.04 and len(detector.pairs) == 1  # the fine masks found the front; one detection
     policy.act({"pointcloud": _front(0.006), "goal_pointcloud": goal})  # within a centimetre: nothing differs
-    assert policy.last["settle"]
+    assert policy.decision.settle
     policy.act({"pointcloud": _front(0.004), "goal_pointcloud": goal})  # 2 mm: nothing ``changed`` can see
-    assert policy.last["settle"] and len(detector.pairs) == 1  # the search goes on; the detector is not asked
+    assert policy.decision.settle and len(detector.pairs) == 1  # the search goes on; the detector is not asked
 
 
 def test_a_faint_part_is_held_where_its_region_is_and_dragged_by_the_regions_shift():
@@ -367,7 +367,7 @@ def test_a_faint_part_is_held_where_its_region_is_and_dragged_by_the_regions_shi
     policy = KeypointPlusPolicy(ScriptedDetector([]))  # a detector asked anything fails the test
     policy.reset({"pointcloud": cloud, "goal_pointcloud": goal}, {})
     action = policy.act({"pointcloud": cloud, "goal_pointcloud": goal})
-    assert policy.last["faint"] and policy.faint and not policy.small
+    assert policy.decision.faint and policy.faint and not policy.small
     assert np.min(np.linalg.norm(raised - action[:3], axis=1)) < 1e-6  # a point of the key
     # into the face, about the key's travel (the pressed key lies on the face: its counterpart takes wall points too)
     assert _angle_deg(action[3:], np.array([0.0, 1.0, 0.0])) < 12.0

@@ -86,7 +86,7 @@ def test_fallback_to_next_keypoints_then_give_up_when_nothing_changes():
     policy.reset(_obs(cloud), {})
     for rank in range(len(DOOR)):
         action = policy.act(_obs(cloud))  # the same cloud every step: nothing moved
-        assert policy.last["suction_keypoint"] == order[rank]
+        assert policy.decision.suction_keypoint == order[rank]
     assert np.array_equal(policy.act(_obs(cloud)), NO_OP_ACTION)
     assert policy.gave_up
     policy.reset(_obs(cloud), {})
@@ -95,4 +95,4 @@ def test_fallback_to_next_keypoints_then_give_up_when_nothing_changes():
     moved[: len(DOOR)] = _rotated(DOOR, -0.3)
     moved[len(DOOR):] += [0.0, -0.1, 0.0]  # the scene around the suction point changed
     policy.act(_obs(moved))
-    assert policy.last["suction_keypoint"] == order[0]  # back to the largest flow
+    assert policy.decision.suction_keypoint == order[0]  # back to the largest flow

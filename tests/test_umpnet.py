@@ -138,10 +138,12 @@ def _damping_run(tmp_path, monkeypatch, damping: bool) -> list[np.ndarray]:
     scene moved and lies farther from the goal than the first's, the third's moved and lies nearer."""
     from articulated_goal.baselines.pair_policy import DragSearchPolicy
     from articulated_goal.baselines.umpnet.policy import UMPNetPolicy
+    from articulated_goal.policies.base import Decision
     path = tmp_path / "umpnet.pt"
     save_model_checkpoint(path, umpnet.FORMAT, umpnet.UMPNetModel(CFG), asdict(CFG), {})
     drags = iter([np.array([0.2, 0.0, 0.0]), np.array([-0.2, 0.0, 0.0]), np.array([0.2, 0.0, 0.0])])
-    monkeypatch.setattr(DragSearchPolicy, "choose", lambda self, inputs, weight: (0, next(drags), {}))
+    monkeypatch.setattr(DragSearchPolicy, "choose",
+                        lambda self, inputs, weight, points: Decision(points[0], next(drags)))
     rng = np.random.default_rng(0)
     goal = rng.uniform(0, 1, size=(400, 3))
     clouds = [goal + [0.0, 0.0, 0.05], goal + [0.0, 0.0, 0.3], goal + [0.0, 0.0, 0.02]]  # gap: small, grown, small

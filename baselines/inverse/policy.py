@@ -11,6 +11,7 @@ import torch
 from articulated_goal.baselines.pair_policy import PairPolicy
 from articulated_goal.baselines.inverse.model import InverseModel
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
+from articulated_goal.policies.base import Decision
 
 MIN_LENGTH = 0.02  # m; a predicted length below this would move nothing measurable
 
@@ -18,10 +19,10 @@ MIN_LENGTH = 0.02  # m; a predicted length below this would move nothing measura
 class InversePolicy(PairPolicy):
     model_class = InverseModel
 
-    def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray) -> tuple[int, np.ndarray, dict]:
+    def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray, points: np.ndarray) -> Decision:
         logits, f, g = self.model(*inputs)
         row = int(np.argmax(torch.softmax(logits[0], dim=0).numpy() * weight))
         vector, length = self.model.action(f[:, row], g)
         direction = vector[0].numpy().astype(np.float64)
         direction /= max(np.linalg.norm(direction), 1e-9)
-        return row, direction * float(np.clip(length.item(), MIN_LENGTH, MAX_DISPLACEMENT)), {}
+        return Decision(points[row], direction * float(np.clip(length.item(), MIN_LENGTH, MAX_DISPLACEMENT)))

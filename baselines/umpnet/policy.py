@@ -14,6 +14,7 @@ limit: pressed into the limit, pulled out by a third of the range or more, press
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,7 @@ import torch
 
 from articulated_goal.baselines.pair_policy import DragSearchPolicy
 from articulated_goal.baselines.umpnet.model import UMPNetModel
+from articulated_goal.policies.base import Decision
 # keypoint+'s overshoot factors (halve, down to a quarter) and gap test, not tuned for this policy
 from articulated_goal.policies.keypoint_plus import GAP_RISE, MIN_SCALE, OVERSHOOT_SCALE, goal_gap
 
@@ -47,13 +49,13 @@ class UMPNetPolicy(DragSearchPolicy):
             self._gap = gap
         return super().act(obs)
 
-    def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray) -> tuple[int, np.ndarray, dict]:
-        row, displacement, extra = super().choose(inputs, weight)
+    def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray, points: np.ndarray) -> Decision:
+        choice = super().choose(inputs, weight, points)
         if not self.damping:
-            return row, displacement, extra
-        reversed_ = self._previous is not None and float(displacement @ self._previous) < 0
+            return choice
+        reversed_ = self._previous is not None and float(choice.displacement @ self._previous) < 0
         if self.failed.moved and self._gap_grew and reversed_:
             self.scale = max(MIN_SCALE, self.scale * OVERSHOOT_SCALE)
-        displacement = displacement * self.scale
+        displacement = choice.displacement * self.scale
         self._previous = displacement
-        return row, displacement, {**extra, "scale": self.scale}
+        return replace(choice, displacement=displacement, scale=self.scale)

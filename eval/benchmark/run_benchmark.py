@@ -62,6 +62,7 @@ from articulated_goal.eval.metrics.keypoint_diagnostics import EpisodeDiagnostic
 from articulated_goal.eval.benchmark.registry import (
     CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry)
 from articulated_goal.eval.metrics.summary import EPISODE_RECORD, write_summary
+from articulated_goal.policies.base import DecidingPolicy
 
 logger = logging.getLogger(__name__)
 
@@ -187,9 +188,9 @@ class EpisodeWorker(Worker):
         while not done:
             action = policy.act(obs)
             measured = diagnostics.observe(obs) if diagnostics is not None else None  # before the step: its state
-            decided = getattr(policy, "last", None) if recording else None  # a keypoint policy's keypoints
-            if decided and "keypoints" in decided:
-                env.mark_keypoints(decided["keypoints"], decided["goal_keypoints"])
+            decided = policy.decision if recording and isinstance(policy, DecidingPolicy) else None
+            if decided is not None and decided.keypoints is not None:  # a keypoint policy's keypoints
+                env.mark_keypoints(decided.keypoints, decided.goal_keypoints)
             obs, _, terminated, truncated, info = env.step(action)
             trajectory.append(info["normalized_distance"])
             per_step.append(step_record(env, info))

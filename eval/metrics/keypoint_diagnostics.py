@@ -6,8 +6,8 @@ lie on that part (``part_labels_of``); every other point stays where it is (the 
 equal in start and goal, docs/design.md §5.1). It is read before the step, for the state the policy observed,
 and only observed: nothing here reaches the policy.
 
-Per step, from the policy's ``last`` (``policies/base.py``: the keypoints it used, the chosen keypoint, the suction
-point and the drag):
+Per step, from the policy's ``decision`` (``policies.base.Decision``: the keypoints it used, the chosen keypoint, the
+suction point and the drag):
 
 - ``ackd``, ``add``, ``rr@0.1``, ``rr@0.05``, ``n_keypoints``: the perception metrics of the live (current, goal)
   keypoint pair (``eval.metrics.perception.pair_metrics``, T and the target part's points of the current cloud), so they
@@ -34,6 +34,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from articulated_goal.policies.base import Decision, DecidingPolicy
 from articulated_goal.eval.metrics.perception import (
     RR_THRESHOLDS, ackd, apply, following, keypoint_errors, pair_metrics, repeatability)
 
@@ -92,14 +93,14 @@ def _vector(v: np.ndarray) -> list[float]:
     return [float(x) for x in v]
 
 
-def step_diagnostics(truth: GroundTruth, decision: dict | None, cloud: np.ndarray) -> dict[str, Any] | None:
-    """The errors of one step's ``decision`` (a policy's ``last``) on the current ``cloud`` (module docstring)."""
-    if not decision or "point" not in decision or "displacement" not in decision:
+def step_diagnostics(truth: GroundTruth, decision: Decision | None, cloud: np.ndarray) -> dict[str, Any] | None:
+    """The errors of one step's ``decision`` on the current ``cloud`` (module docstring)."""
+    if decision is None or not decision.acts:
         return None
-    point = np.asarray(decision["point"], np.float64).reshape(1, 3)
-    drag = np.asarray(decision["displacement"], np.float64)
-    s = decision.get("suction_keypoint")
-    kp_cur = np.asarray(decision["keypoints"], np.float64).reshape(-1, 3) if s is not None else np.zeros((0, 3))
+    point = np.asarray(decision.point, np.float64).reshape(1, 3)
+    drag = np.asarray(decision.displacement, np.float64)
+    s = decision.suction_keypoint
+    kp_cur = np.asarray(decision.keypoints, np.float64).reshape(-1, 3) if s is not None else np.zeros((0, 3))
     cloud = np.asarray(cloud, np.float64).reshape(-1, 3) if s is not None else np.zeros((0, 3))
     on = np.asarray(truth.on_part(np.concatenate([point, kp_cur, cloud])), bool)  # one label look-up
     on_point, on_kp, on_cloud = on[0], on[1:1 + len(kp_cur)], on[1 + len(kp_cur):]
@@ -109,7 +110,7 @@ def step_diagnostics(truth: GroundTruth, decision: dict | None, cloud: np.ndarra
                            "drag_length_ratio": length_ratio(drag, true)}
     if s is None:
         return out
-    kp_goal = np.asarray(decision["goal_keypoints"], np.float64).reshape(-1, 3)
+    kp_goal = np.asarray(decision.goal_keypoints, np.float64).reshape(-1, 3)
     part = cloud[on_cloud]
     if len(part):
         out.update(pair_metrics(kp_cur, kp_goal, truth.motion, part))
@@ -143,15 +144,15 @@ class EpisodeDiagnostics:
     """Collects one episode's diagnostics: call :meth:`observe` after ``policy.act`` and before ``env.step``."""
 
     def __init__(self, env, policy) -> None:
-        if not hasattr(policy, "last"):
-            raise ValueError(f"{type(policy).__name__} exposes no decision (a `last` attribute, policies/base.py); "
-                             f"keypoint diagnostics need a keypoint policy")
+        if not isinstance(policy, DecidingPolicy):
+            raise ValueError(f"{type(policy).__name__} exposes no decision (a `decision` attribute, "
+                             f"policies.base.DecidingPolicy); keypoint diagnostics need a keypoint policy")
         self.env, self.policy = env, policy
         self.steps: list[dict | None] = []
 
     def observe(self, obs: dict) -> dict | None:
         """The diagnostics of the decision the policy just took on ``obs``, recorded and returned."""
-        step = step_diagnostics(GroundTruth.of(self.env), self.policy.last, obs["pointcloud"])
+        step = step_diagnostics(GroundTruth.of(self.env), self.policy.decision, obs["pointcloud"])
         self.steps.append(step)
         return step
 
