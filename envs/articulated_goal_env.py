@@ -80,8 +80,9 @@ class ArticulatedGoalEnv(ArticulatedGoalTask, gym.Env):
     ## Info
     ``normalized_distance`` (strict), ``normalized_distance_paper``, ``success``, ``success_paper``, ``is_success``
     (success under ``scoring``, the key SB3's ``rollout/success_rate`` and ``EvalCallback`` read), ``d0``,
-    ``distance`` (rad or m), ``attached``, ``on_target_link``, ``category``, ``instance``, ``joint_type``, ``step``,
-    ``max_steps``.
+    ``distance`` (rad or m), ``progress`` (the target joint's signed progress (q − q_start) / (q_goal − q_start):
+    1 at the goal, > 1 past it, < 0 moved away), ``attached``, ``on_target_link``, ``category``, ``instance``,
+    ``joint_type``, ``step``, ``max_steps``.
 
     ## Arguments
     - ``split``: ``"train"``, ``"val"``, ``"test_seen"`` (novel instances of train categories) or ``"test_unseen"``

@@ -68,7 +68,7 @@ SAPIEN_SCENE_CONFIG = dict(solver_position_iterations=10, solver_velocity_iterat
                            enable_friction_every_iteration=True)
 SAPIEN_DEFAULT_MATERIAL = dict(static_friction=0.3, dynamic_friction=0.3, restitution=0.1)
 INFO_KEYS = ("normalized_distance", "normalized_distance_paper", "success", "success_paper", "is_success", "d0",
-             "distance", "attached", "on_target_link", "step", "max_steps")  # v0's info without its strings
+             "distance", "progress", "attached", "on_target_link", "step", "max_steps")  # v0's info without its strings
 
 
 class ArticulatedGoalManiSkillEnv(BaseEnv):

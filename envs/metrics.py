@@ -85,6 +85,13 @@ class EpisodeProgress:
         return self.normalized_distance < SUCCESS_THRESHOLD
 
     @property
+    def progress(self) -> float:
+        """Signed progress (q − q_start) / (q_goal − q_start): 1 at the goal, > 1 past it, < 0 moved away from it,
+        which the unsigned distance cannot tell apart (0.0 when start and goal coincide)."""
+        span = self.q_goal - self.q_start
+        return float((self.q_now - self.q_start) / span) if span else 0.0
+
+    @property
     def success_paper(self) -> bool:
         return self.normalized_distance_paper < SUCCESS_THRESHOLD
 

@@ -301,7 +301,7 @@ class ArticulatedGoalTask:
         p = ep.progress
         return {"normalized_distance": p.normalized_distance, "normalized_distance_paper": p.normalized_distance_paper,
                 "success": p.success, "success_paper": p.success_paper, "is_success": self.succeeded(p),
-                "d0": p.d0, "distance": p.distance,
+                "d0": p.d0, "distance": p.distance, "progress": p.progress,
                 "attached": attached, "on_target_link": on_target, "category": ep.spec.category,
                 "instance": ep.spec.instance, "joint_type": ep.joint_type, "step": ep.steps,
                 "max_steps": ep.max_steps}

@@ -5,6 +5,7 @@ import re
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from articulated_goal.eval.benchmark import run_benchmark
@@ -48,6 +49,13 @@ def test_records_say_per_step_what_the_failure_analysis_needs(full_run):
         assert sum(s["on_target"] for s in r["per_step"]) == r["on_target_steps"]
         # the strict normalized distance is the signed progress's distance to the goal, clipped at the start's
         assert [min(abs(1 - s["progress"]), 1.0) for s in r["per_step"]] == pytest.approx(r["trajectory"][1:])
+
+
+def test_a_step_record_is_read_from_the_step_s_info_alone():
+    info = {"attached": np.True_, "on_target_link": False, "progress": np.float64(1.25), "normalized_distance": 0.25}
+    record = run_benchmark.step_record(info)  # no env: what the env reported of the step, as JSON types
+    assert record == {"attached": True, "on_target": False, "progress": 1.25}
+    assert [type(v) for v in record.values()] == [bool, bool, float]
 
 
 def test_rerun_with_same_seed_gives_identical_numbers(full_run, tmp_path):

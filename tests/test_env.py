@@ -29,10 +29,10 @@ def test_observation_contract(fridge_env):
     j = spec["target_joint"]
     assert obs["qpos"][j] == pytest.approx(spec["qpos_start"][j], abs=1e-5)
     assert obs["goal_qpos"][j] == pytest.approx(spec["qpos_goal"][j], abs=1e-5)
-    for key in ("normalized_distance", "normalized_distance_paper", "success", "d0", "distance", "attached",
-                "on_target_link", "category", "instance", "joint_type", "step"):
+    for key in ("normalized_distance", "normalized_distance_paper", "success", "d0", "distance", "progress",
+                "attached", "on_target_link", "category", "instance", "joint_type", "step"):
         assert key in info
-    assert info["normalized_distance"] == 1.0 and info["step"] == 0
+    assert info["normalized_distance"] == 1.0 and info["step"] == 0 and info["progress"] == 0.0
     frame = fridge_env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 1
 
@@ -124,6 +124,9 @@ def test_suction_on_target_moves_joint_and_base_moves_nothing(door_env):
     assert info["attached"] and info["on_target_link"]
     assert abs(obs["qpos"][j] - q0[j]) > 0.1
     assert r > 0.1 and info["normalized_distance"] < 0.9
+    # the signed progress toward the goal: the normalized distance's complement while short of the goal
+    assert info["progress"] == pytest.approx((obs["qpos"][j] - q0[j]) / (obs["goal_qpos"][j] - q0[j]), abs=1e-4)
+    assert info["progress"] == pytest.approx(1 - info["normalized_distance"])
 
 
 def test_no_attachment_far_from_the_object(door_env):

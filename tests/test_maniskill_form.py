@@ -44,12 +44,14 @@ def _oracle_episode(env: gym.Env, spec, seed: int, view) -> list[tuple]:
     obs, info = env.reset(seed=seed, options={"episode": spec})
     policy = OraclePolicy(env)
     policy.reset(view(obs), info)
-    trace, done = [(view(obs)["pointcloud"], 0.0, info["success"], info["normalized_distance"], 0.0, 0)], False
+    trace, done = [(view(obs)["pointcloud"], 0.0, info["success"], info["normalized_distance"], 0.0, 0,
+                    float(info["progress"]))], False
     while not done:
         obs, reward, terminated, truncated, info = env.step(policy.act(view(obs)))
         done = bool(terminated) or bool(truncated)
         trace.append((view(obs)["pointcloud"], float(reward), bool(info["success"]),
-                      float(info["normalized_distance"]), float(info["normalized_distance_paper"]), int(info["step"])))
+                      float(info["normalized_distance"]), float(info["normalized_distance_paper"]), int(info["step"]),
+                      float(info["progress"])))
     return trace
 
 

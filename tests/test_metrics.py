@@ -24,6 +24,14 @@ def test_partial_progress_is_fraction_of_d0():
     assert not s["success"]
 
 
+def test_signed_progress_tells_overshoot_and_moving_away_apart():
+    progress = EpisodeProgress(q_goal=0.2, q_start=1.8, joint_type="revolute", joint_range=2.0)
+    for q, expected in ((1.8, 0.0), (1.0, 0.5), (0.2, 1.0), (0.0, 1.125), (2.0, -0.125)):
+        progress.update(q)
+        assert progress.progress == pytest.approx(expected)
+    assert EpisodeProgress(1.0, 1.0, "revolute", 2.0).progress == 0.0  # no way to go: no progress either
+
+
 def test_strict_success_below_threshold():
     s = score_trajectory([0.0, 0.95], q_goal=1.0, joint_type="revolute", joint_range=2.0)
     assert s["normalized_distance"] == pytest.approx(0.05) and s["success"]

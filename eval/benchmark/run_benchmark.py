@@ -107,14 +107,12 @@ def task_key(split: str, category: str, index: int) -> str:
     return f"{split}/{category}/{index}"
 
 
-def step_record(env, info: dict) -> dict:
-    """What ``eval/metrics/failures.py`` needs of one step: whether the gripper held something, whether it held the target
-    part, and the signed progress (q − q_start) / (q_goal − q_start) of the target joint (1 = goal, > 1 past it,
-    < 0 moved away from it), which the unsigned normalized distance cannot tell apart."""
-    progress = env.unwrapped.episode.progress
-    span = progress.q_goal - progress.q_start
+def step_record(info: dict) -> dict:
+    """What ``eval/metrics/failures.py`` needs of one step, from the step's ``info``: whether the gripper held
+    something, whether it held the target part, and the target joint's signed progress (``info["progress"]``: 1 =
+    goal, > 1 past it, < 0 moved away from it), which the unsigned normalized distance cannot tell apart."""
     return {"attached": bool(info["attached"]), "on_target": bool(info["on_target_link"]),
-            "progress": float((progress.q_now - progress.q_start) / span) if span else 0.0}
+            "progress": float(info["progress"])}
 
 
 @dataclass
@@ -193,7 +191,7 @@ class EpisodeWorker(Worker):
                 env.mark_keypoints(decided.keypoints, decided.goal_keypoints)
             obs, _, terminated, truncated, info = env.step(action)
             trajectory.append(info["normalized_distance"])
-            per_step.append(step_record(env, info))
+            per_step.append(step_record(info))
             if diagnostics is not None:
                 per_step[-1]["keypoint_diagnostics"] = measured
             attached += info["attached"]
