@@ -16,7 +16,7 @@ from articulated_goal.envs.categories import (
     TEST_SPLITS, TRAIN_CATEGORIES, VAL_NOVEL_CATEGORIES, categories_for_split, check_training_split, evaluation_split,
     procedural_instance_ids, step_budget)
 from articulated_goal.envs.episodes import EpisodeSpec
-from articulated_goal.eval.benchmark.run_benchmark import benchmark_splits
+from articulated_goal.eval.benchmark.config import benchmark_splits
 
 
 def test_novel_groups_are_fixed_and_disjoint():

@@ -185,9 +185,10 @@ def test_video_n_and_record_dir_write_the_same_files_for_the_same_episodes(tmp_p
     (["--video", "1", "--record", "x"], "--video N stands for --record OUT/videos --record-episodes N"),
     (["--record-episodes", "1"], "--record-episodes needs --record DIR"),
 ])
-def test_contradicting_recording_flags_are_one_line_of_error(extra, message, tmp_path):
-    with pytest.raises(SystemExit, match=message):
+def test_contradicting_recording_flags_are_one_line_of_error(extra, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
         run_benchmark.main(["--policy", "oracle", "--categories", "Door", "--out", str(tmp_path / "b"), *extra])
+    assert exc.value.code == 2 and message in capsys.readouterr().err.splitlines()[-1]  # a usage error, one line
     assert not (tmp_path / "b").exists()  # refused before the folder is made
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from articulated_goal.common.jobs import read_jsonl
 from articulated_goal.eval.benchmark.run_perception import PAIR_RECORD
 from articulated_goal.common.cli import command_parser, count, parse_list, positive_int
-from articulated_goal.eval.benchmark.run_benchmark import benchmark_splits
+from articulated_goal.eval.benchmark.config import benchmark_splits
 from articulated_goal.eval.metrics.summary import GROUPS, bootstrap_interval, category_group, read_episodes, wilson_interval
 
 logger = logging.getLogger(__name__)

@@ -42,55 +42,35 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from articulated_goal.common.executor import DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, Interrupted, Worker, WorkerDied
-from articulated_goal.common.jobs import JsonlLog, check_config, check_executor, config_digest, join_cluster, lock_folder, merge_logs, prepare_folder, read_config, run_tasks, shard_tasks
-from articulated_goal.envs.assets.loader import assets_digest, split_categories
+from articulated_goal.common.executor import Interrupted, Worker, WorkerDied
+from articulated_goal.common.jobs import (
+    JsonlLog, check_config, config_digest, join_cluster, lock_folder, merge_logs, prepare_folder, read_config,
+    run_tasks, shard_tasks)
+from articulated_goal.envs.assets.loader import split_categories
 from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION
-from articulated_goal.envs.categories import check_categories
 from articulated_goal.common.cli import (
-    add_executor_arguments, check_executor_arguments, command_parser, count, old_spelling,
-    parse_list, parse_resolution, parse_shard, positive_int)
+    add_executor_arguments, command_parser, count, old_spelling, parse_list, parse_resolution, parse_shard,
+    positive_int)
 from articulated_goal.envs.point_source import add_point_source_argument
 from articulated_goal.envs.episodes import EpisodeSpec, benchmark_seed
 from articulated_goal.envs.observability import reset_observable
-from articulated_goal.envs.point_source import POINT_SOURCES
-from articulated_goal.envs.umpnet_episodes import replay_episodes, shipped_episodes, umpnet_group
+from articulated_goal.envs.umpnet_episodes import replay_episodes, umpnet_group
 from articulated_goal.eval.metrics.keypoint_diagnostics import EpisodeDiagnostics
-from articulated_goal.eval.benchmark.registry import (
-    CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry)
+from articulated_goal.eval.benchmark.config import (
+    MAX_EPISODES_PER_CATEGORY, PROTOCOL_EPISODES, PROTOCOLS, SPLIT_GROUPS, SPLITS, TUNING_SPLITS, UMPNET,
+    BenchmarkConfig)
+from articulated_goal.eval.benchmark.registry import CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy
 from articulated_goal.eval.metrics.summary import EPISODE_RECORD, write_summary
 from articulated_goal.policies.base import DecidingPolicy
 
 logger = logging.getLogger(__name__)
 
-PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
-UMPNET = "umpnet"  # the protocol of UMPNet's official test episodes, and the split its records carry
-PROTOCOLS = (*PROTOCOL_EPISODES, UMPNET)
-UMPNET_NEEDS_OBJECTS = ("the umpnet protocol replays UMPNet's official episodes on PartNet-Mobility objects: pass "
-                        "--asset-root DIR, a PartNet-Mobility tree (https://sapien.ucsd.edu/downloads; README, "
-                        "'use real PartNet-Mobility objects')")
-SPLITS = ("test_seen", "test_unseen", "test_novel")  # what --split all runs
-TUNING_SPLITS = ("val_novel",)  # run only when named: the novel categories to choose and tune on (docs/design.md §3.11)
-SPLIT_GROUPS = {"all": SPLITS, "paper": ("test_seen", "test_unseen")}  # paper: the 19 categories the paper has
 GUARDED = ("policy", "checkpoint", "seed", "env_kwargs", "assets")  # what a resumed run folder must agree on
 LOG = "episodes.jsonl"
-
-
-def benchmark_splits(split: str, asset_root: str | Path | None) -> dict[str, tuple[str, ...]]:
-    """The splits ``split`` names (``all``: the three test splits, ``paper``: test_seen and test_unseen) with their
-    categories under ``asset_root``; a group leaves out a split the tree has no instance of. Raises ``ValueError``
-    when nothing is left."""
-    if split not in (*SPLITS, *TUNING_SPLITS, *SPLIT_GROUPS):
-        raise ValueError(f"unknown split {split!r}; valid: {', '.join((*SPLITS, *TUNING_SPLITS, *SPLIT_GROUPS))}")
-    names = list(SPLIT_GROUPS.get(split, (split,)))
-    found = {s: split_categories(asset_root, s) for s in names}
-    kept = {s: cats for s, cats in found.items() if cats}
-    if not kept:
-        raise ValueError(f"{asset_root}: no instances for split {split!r}")
-    return kept
 
 
 def episode_tasks(splits: dict[str, tuple[str, ...]], categories: list[str] | None,
@@ -116,17 +96,24 @@ def step_record(info: dict) -> dict:
 
 
 @dataclass
+class Played:
+    """What an episode's steps gave: the normalized distance after the reset and each step, the per-step records,
+    how many steps held something and the target part, the last step's ``info``, and the keypoint diagnostics."""
+
+    trajectory: list[float]
+    per_step: list[dict] = field(default_factory=list)
+    attached: int = 0
+    on_target: int = 0
+    info: dict = field(default_factory=dict)
+    diagnostics: EpisodeDiagnostics | None = None
+
+
+@dataclass
 class EpisodeWorker(Worker):
     """One env and policy per split, built on first use in each process; a call runs one benchmark episode."""
 
-    policy: str
+    config: BenchmarkConfig
     entry: PolicyEntry  # carried, not looked up by name: a policy registered in the parent exists only there
-    checkpoint: str | None
-    seed: int
-    env_kwargs: dict
-    record_dir: str | None = None
-    record_episodes: int | None = None  # record the first N episodes of each category (None: all)
-    keypoint_diagnostics: bool = False
     replays: dict = field(default_factory=dict)  # task key -> (env split, spec dict): episodes given, not drawn
     envs: dict = field(default_factory=dict, repr=False)
 
@@ -138,14 +125,15 @@ class EpisodeWorker(Worker):
         import gymnasium as gym
         import articulated_goal.envs  # noqa: F401
         if split not in self.envs:
-            kwargs = {**self.entry.env_kwargs, **self.env_kwargs}
-            if self.record_dir is None:
+            kwargs = {**self.entry.env_kwargs, **self.config.env_kwargs, "asset_root": self.config.asset_root}
+            record_dir = self.config.recording[0]
+            if record_dir is None:
                 env = gym.make("ArticulatedGoal-v0", split=split, **kwargs)
             else:
                 from articulated_goal.envs.recording import RecordEpisode
                 env = RecordEpisode(gym.make("ArticulatedGoal-v0", split=split, render_mode="rgb_array", **kwargs),
-                                    self.record_dir)
-            self.envs[split] = (env, build_policy(self.entry, env, self.checkpoint, self.seed))
+                                    record_dir)
+            self.envs[split] = (env, build_policy(self.entry, env, self.config.checkpoint, self.config.seed))
         return self.envs[split]
 
     def __call__(self, task: tuple[str, str, int]) -> dict:
@@ -154,15 +142,30 @@ class EpisodeWorker(Worker):
         split, category, index = task
         replay = self.replays.get(task_key(*task))
         env, policy = self._env_for(split if replay is None else replay[0])
-        seed = benchmark_seed(split, category, index, self.seed)
+        seed = benchmark_seed(split, category, index, self.config.seed)
         t0 = time.perf_counter()
         np.random.seed(seed % 2**32)  # the authors reseed before every episode; here with the episode's own seed
         torch.manual_seed(seed)
         policy.seed(seed)
-        recording = self.record_dir is not None and (self.record_episodes is None or index < self.record_episodes)
+        record_dir, first = self.config.recording
+        recording = record_dir is not None and (first is None or index < first)
+        obs, info, spec, dropped = self._reset(env, task, seed, replay, recording)
+        policy.reset(obs, info)
+        played = self._play(env, policy, obs, info, recording)
+        record = self._record(task, played, time.perf_counter() - t0, spec, dropped)
+        if replay is not None:
+            record["group"] = umpnet_group(category)  # UMPNet's split decides the train / test columns
+        if played.diagnostics is not None:
+            record["keypoint_diagnostics"] = played.diagnostics.summary()
+        return record
+
+    def _reset(self, env, task: tuple[str, str, int], seed: int, replay: tuple[str, dict] | None,
+               recording: bool) -> tuple[dict, dict, EpisodeSpec, int]:
+        """Start the episode: (obs, info, its spec, draws dropped because their goal was not observable)."""
+        split, category, index = task
 
         def before_reset(draw: int) -> None:
-            if self.record_dir is None:
+            if self.config.recording[0] is None:
                 return
             if draw:
                 env.discard()  # a draw whose goal was not observable: no files for it
@@ -173,158 +176,163 @@ class EpisodeWorker(Worker):
 
         if replay is not None:  # an official episode, as it is
             before_reset(0)
-            spec, dropped = EpisodeSpec.from_dict(replay[1]), 0
+            spec = EpisodeSpec.from_dict(replay[1])
             obs, info = env.reset(seed=seed, options={"episode": spec})
-        else:  # episodes whose goal the clouds cannot show are dropped, the next draw taken (envs/observability.py)
-            obs, info, spec, dropped = reset_observable(env, np.random.default_rng(seed), category, seed, before_reset)
-        policy.reset(obs, info)
-        diagnostics = EpisodeDiagnostics(env, policy) if self.keypoint_diagnostics else None
-        trajectory = [info["normalized_distance"]]
-        per_step = []
-        attached = on_target = 0
+            return obs, info, spec, 0
+        # episodes whose goal the clouds cannot show are dropped, the next draw taken (envs/observability.py)
+        return reset_observable(env, np.random.default_rng(seed), category, seed, before_reset)
+
+    def _play(self, env, policy, obs: dict, info: dict, recording: bool) -> Played:
+        """Step the policy until the episode ends; with ``recording`` the video marks the keypoints it acted on."""
+        played = Played([info["normalized_distance"]], info=info,
+                        diagnostics=EpisodeDiagnostics(env, policy) if self.config.keypoint_diagnostics else None)
+        decides = recording and isinstance(policy, DecidingPolicy)
         done = False
         while not done:
             action = policy.act(obs)
-            measured = diagnostics.observe(obs) if diagnostics is not None else None  # before the step: its state
-            decided = policy.decision if recording and isinstance(policy, DecidingPolicy) else None
+            # before the step: the state the policy decided on
+            measured = played.diagnostics.observe(obs) if played.diagnostics is not None else None
+            decided = policy.decision if decides else None
             if decided is not None and decided.keypoints is not None:  # a keypoint policy's keypoints
                 env.mark_keypoints(decided.keypoints, decided.goal_keypoints)
             obs, _, terminated, truncated, info = env.step(action)
-            trajectory.append(info["normalized_distance"])
-            per_step.append(step_record(info))
-            if diagnostics is not None:
-                per_step[-1]["keypoint_diagnostics"] = measured
-            attached += info["attached"]
-            on_target += info["on_target_link"]
+            played.trajectory.append(info["normalized_distance"])
+            played.per_step.append(step_record(info))
+            if played.diagnostics is not None:
+                played.per_step[-1]["keypoint_diagnostics"] = measured
+            played.attached += info["attached"]
+            played.on_target += info["on_target_link"]
             done = terminated or truncated
-        record = {"key": task_key(*task), "split": split, "category": category, "index": index,
-                "instance": info["instance"], "joint_type": info["joint_type"], "policy": self.policy,
+        played.info = info
+        return played
+
+    def _record(self, task: tuple[str, str, int], played: Played, wall_s: float, spec: EpisodeSpec,
+                dropped: int) -> dict:
+        """The episode's JSON record (``eval.metrics.summary.EPISODE_RECORD``)."""
+        split, category, index = task
+        info = played.info
+        return {"key": task_key(*task), "split": split, "category": category, "index": index,
+                "instance": info["instance"], "joint_type": info["joint_type"], "policy": self.config.policy,
                 "success": bool(info["success"]), "success_paper": bool(info["success_paper"]),
                 "normalized_distance": info["normalized_distance"],
                 "normalized_distance_paper": info["normalized_distance_paper"],
                 "d0": info["d0"], "distance": info["distance"], "steps": info["step"],
-                "max_steps": info["max_steps"], "attached_steps": attached, "on_target_steps": on_target,
-                "trajectory": trajectory, "per_step": per_step, "wall_s": time.perf_counter() - t0,
-                "spec": spec.to_dict(), "unobservable_draws": dropped}
-        if replay is not None:
-            record["group"] = umpnet_group(category)  # UMPNet's split decides the train / test columns
-        if diagnostics is not None:
-            record["keypoint_diagnostics"] = diagnostics.summary()
-        return record
+                "max_steps": info["max_steps"], "attached_steps": played.attached,
+                "on_target_steps": played.on_target, "trajectory": played.trajectory, "per_step": played.per_step,
+                "wall_s": wall_s, "spec": spec.to_dict(), "unobservable_draws": dropped}
 
 
-def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | None = None,
-                  episodes_per_category: int | None = None, protocol: str = "quick", seed: int = 0,
-                  workers: int = 1, out: str | Path | None = None, checkpoint: str | None = None,
-                  shard: tuple[int, int] | None = None, camera_resolution: tuple[int, int] | None = None,
-                  asset_root: str | None = None, video: int = 0, record: str | Path | None = None,
-                  record_episodes: int | None = None, trust_checkpoint: bool = False,
-                  keypoint_diagnostics: bool = False, executor: str = "local", address: str | None = None,
-                  stall_timeout: float = DEFAULT_STALL_TIMEOUT,
-                  connect_timeout: float = DEFAULT_CONNECT_TIMEOUT, point_source: str = "render") -> list[dict]:
-    """Run ``policy`` (a name of ``eval.benchmark.registry``, built-in or registered) on the benchmark episodes; returns the
-    summary rows (per category, then the train/test/all means) that ``OUT/summary.md`` tabulates.
+@dataclass(frozen=True)
+class EpisodePlan:
+    """The episodes a config asks for: the (split, category, index) tasks of its shard, the env splits they run in,
+    the episodes per category (None: UMPNet's official ones), the replayed specs by task key and, for the umpnet
+    protocol, its coverage (recorded in ``config.json``)."""
+
+    tasks: list[tuple[str, str, int]]
+    splits: list[str]
+    per_category: int | None
+    replays: dict = field(default_factory=dict)
+    coverage: dict | None = None
+
+    @property
+    def description(self) -> str:
+        if self.per_category is None:
+            return "UMPNet's official episodes"
+        return f"{self.per_category} per category, {', '.join(self.splits)}"
+
+
+def plan_episodes(config: BenchmarkConfig) -> EpisodePlan:
+    """The episodes of ``config``: drawn per (split, category, index), or UMPNet's official ones replayed."""
+    if config.protocol != UMPNET:
+        per_category = config.episodes_per_category
+        per_category = PROTOCOL_EPISODES[config.protocol] if per_category is None else per_category
+        tasks = episode_tasks(config.split_categories, config.categories, per_category)
+        return EpisodePlan(shard_tasks(tasks, config.shard), list(config.split_categories), per_category)
+    fits, refused, held = replay_episodes(config.asset_root, config.categories)
+    logger.info(umpnet_coverage(fits, refused, held))
+    replays = {task_key(UMPNET, spec.category, r["index"]): (env_split, spec.to_dict()) for env_split, spec, r in fits}
+    coverage = {"run": len(fits), "official": sum(t for _, t in held.values()),
+                "held": {c: h for c, (h, _) in held.items() if h},
+                "refused": {task_key(UMPNET, r["category"], r["index"]): why for r, why in refused}}
+    return EpisodePlan(shard_tasks([(UMPNET, spec.category, r["index"]) for _, spec, r in fits], config.shard),
+                       sorted({env_split for env_split, _, _ in fits}), None, replays, coverage)
+
+
+def run_benchmark(policy: str, **options: Any) -> list[dict]:
+    """Run ``policy`` (a name of ``eval.benchmark.registry``, built-in or registered) on the benchmark episodes; returns
+    the summary rows (per category, then the train/test/all means) that ``OUT/summary.md`` tabulates. ``options``
+    are the fields of :class:`BenchmarkConfig`, the flags of ``articulated-goal-benchmark``:
 
     ``split``: ``test_seen``, ``test_unseen``, ``test_novel``, ``val_novel``, ``all`` (the three test splits) or
     ``paper`` (test_seen and test_unseen); ``episodes_per_category`` overrides ``protocol`` (quick = 10, full =
-    100; umpnet replays UMPNet's official episodes on the objects of ``asset_root``, docs/design.md §3.12); ``out`` defaults to ``results/benchmark/<policy>`` and resumes an interrupted run of
-    the same configuration; ``asset_root`` is the env's (a PartNet-Mobility folder, None for the bundled assets);
-    ``record`` is a folder for the ``envs.recording`` files (episode arrays and GIF) of every episode, or of the
-    first ``record_episodes`` of each category; ``video=N`` is ``record=OUT/videos, record_episodes=N``;
-    ``trust_checkpoint`` lets an SB3 checkpoint's pickled objects be read (they can run code; without it the weights
-    are read as data alone, ``baselines/sb3_agent/agent.py``);
-    ``keypoint_diagnostics`` records the errors of a keypoint policy's keypoints against the ground truth per step
-    and per episode (``eval/metrics/keypoint_diagnostics.py``; a policy without a decision to measure raises ``ValueError``
-    in its first episode); ``executor="ray"`` runs the episodes on ``workers`` actors of the Ray cluster at
-    ``address`` (None: one of this machine alone, started for the run; ``common/ray_executor.py``), with the same
-    records; ``stall_timeout`` and ``connect_timeout`` bound the waits (``common.jobs.run_tasks``); ``point_source`` is the env's (``mesh``:
-    clouds from the meshes' samples, recorded in the folder's env settings like ``camera_resolution``). Bad arguments,
-    and a checkpoint the policy cannot use, raise ``ValueError`` before anything is written; a folder that another
-    run holds or is using, ``SystemExit``.
+    100; umpnet replays UMPNet's official episodes on the objects of ``asset_root``, docs/design.md §3.12); ``out``
+    defaults to ``results/benchmark/<policy>`` and resumes an interrupted run of the same configuration;
+    ``asset_root`` is the env's (a PartNet-Mobility folder, None for the bundled assets); ``record`` is a folder for
+    the ``envs.recording`` files (episode arrays and GIF) of every episode, or of the first ``record_episodes`` of
+    each category; ``video=N`` is ``record=OUT/videos, record_episodes=N``; ``trust_checkpoint`` lets an SB3
+    checkpoint's pickled objects be read (they can run code; without it the weights are read as data alone,
+    ``baselines/sb3_agent/agent.py``); ``keypoint_diagnostics`` records the errors of a keypoint policy's keypoints
+    against the ground truth per step and per episode (``eval/metrics/keypoint_diagnostics.py``; a policy without a
+    decision to measure raises ``ValueError`` in its first episode); ``executor="ray"`` runs the episodes on
+    ``workers`` actors of the Ray cluster at ``address`` (None: one of this machine alone, started for the run;
+    ``common/ray_executor.py``), with the same records; ``stall_timeout`` and ``connect_timeout`` bound the waits
+    (``common.jobs.run_tasks``); ``point_source`` is the env's (``mesh``: clouds from the meshes' samples, recorded
+    in the folder's env settings like ``camera_resolution``). Bad arguments, and a checkpoint the policy cannot use,
+    raise ``ValueError`` before anything is written; a folder that another run holds or is using, ``SystemExit``.
     """
-    entry = policy_entry(policy)
-    if trust_checkpoint:
-        entry = entry.trusting(policy)
-    if protocol not in PROTOCOLS:
-        raise ValueError(f"unknown protocol {protocol!r}; valid: {', '.join(PROTOCOLS)}")
-    if protocol == UMPNET and asset_root is None:
-        raise ValueError(UMPNET_NEEDS_OBJECTS)
-    asset_root = None if asset_root is None else str(Path(asset_root).expanduser().resolve())
-    split_cats = benchmark_splits(split, asset_root)
-    splits = list(split_cats)
-    if categories is not None:
-        valid = tuple(sorted({r["category"] for r in shipped_episodes()})) if protocol == UMPNET else \
-            tuple(c for cats in split_cats.values() for c in cats)
-        check_categories(categories, valid, "the umpnet protocol" if protocol == UMPNET else f"split {split}")
-    per_cat = PROTOCOL_EPISODES.get(protocol, 1) if episodes_per_category is None else episodes_per_category
-    if per_cat < 1 or workers < 1:
-        raise ValueError(f"episodes_per_category and workers must be positive, got {per_cat} and {workers}")
-    check_executor(executor, address)
-    if point_source not in POINT_SOURCES:
-        raise ValueError(f"unknown point_source {point_source!r}; valid: {', '.join(POINT_SOURCES)}")
-    if workers > 1 or executor == "ray":
-        check_picklable(policy)
-    suffix = "-umpnet" if protocol == UMPNET else ""
-    out = Path(out or f"results/benchmark/{policy.replace(':', '-')}{suffix}")  # a plugin's MODULE:FACTORY
-    record, record_episodes = recording_request(out, video, record, record_episodes)
-    env_kwargs = {"camera_resolution": list(camera_resolution)} if camera_resolution else {}
-    if point_source != "render":  # the default stays out of the config: folders of earlier runs resume unchanged
-        env_kwargs["point_source"] = point_source
-    loaded = entry.check_checkpoint(policy, checkpoint)  # before the folder is touched or an env built
+    return run_config(BenchmarkConfig(policy, **options))
+
+
+def run_config(config: BenchmarkConfig) -> list[dict]:
+    """:func:`run_benchmark` of a config made already (the command line's)."""
+    entry = config.entry()
+    check_checkpoint(config, entry)
+    plan = plan_episodes(config)
+    folder_config = config.folder_config(plan.splits, plan.per_category, plan.coverage)
+    join_cluster(config.executor, config.address, config.connect_timeout)  # no answer: nothing written
+    out = config.folder
+    prepare_folder(out, folder_config, GUARDED, shard=config.shard, log=LOG, schema=EPISODE_RECORD)
+    # each record pins the configuration
+    log = JsonlLog(out / LOG, config_digest(folder_config, GUARDED), EPISODE_RECORD)
+    done = log.keys()
+    todo = [t for t in plan.tasks if task_key(*t) not in done]
+    where = " on Ray" if config.executor == "ray" else ""
+    logger.info(f"{config.policy}: {len(plan.tasks)} episodes ({plan.description}), {len(plan.tasks) - len(todo)} "
+                f"already done, {len(todo)} to run, {config.workers} worker(s){where} -> {out}")
+    run_episodes(config, EpisodeWorker(config, entry, plan.replays), todo, log)
+    asked = {task_key(*t) for t in plan.tasks}
+    others = len(log.keys() - asked)
+    if others:
+        logger.info(f"{out} also holds {others} episodes outside this command's request; the summary leaves them out")
+    title = plan.description if config.protocol == UMPNET else ", ".join(plan.splits)
+    rows = write_summary(out, f"{config.policy} ({title})", asked)
+    logger.info((out / "summary.md").read_text())
+    return rows
+
+
+def check_checkpoint(config: BenchmarkConfig, entry: PolicyEntry) -> None:
+    """Refuse (``ValueError``) a checkpoint the policy cannot use, before the folder is touched or an env built; note
+    a Transporter checkpoint trained at another resolution than the run renders at."""
+    loaded = entry.check_checkpoint(config.policy, config.checkpoint)
     settings = getattr(loaded, "settings", None)  # a Transporter's: what its checkpoint tells
-    rendered = tuple(camera_resolution or DEFAULT_CAMERA_RESOLUTION)
+    rendered = tuple(config.camera_resolution or DEFAULT_CAMERA_RESOLUTION)
     if settings is not None and settings.resolution not in (None, rendered):
         logger.info(f"note: {loaded.path}: {settings.describe()}; this run renders at {rendered[0]}x{rendered[1]} "
                     f"(--resolution sets it)")
-    replays: dict = {}
-    coverage = None  # the umpnet protocol's: recorded in config.json
-    if protocol == UMPNET:
-        fits, refused, held = replay_episodes(asset_root, categories)
-        replays = {task_key(UMPNET, spec.category, r["index"]): (env_split, spec.to_dict())
-                   for env_split, spec, r in fits}
-        tasks = shard_tasks([(UMPNET, spec.category, r["index"]) for _, spec, r in fits], shard)
-        splits, per_cat = sorted({env_split for env_split, _, _ in fits}), None
-        coverage = {"run": len(fits), "official": sum(t for _, t in held.values()),
-                    "held": {c: h for c, (h, _) in held.items() if h},
-                    "refused": {task_key(UMPNET, r["category"], r["index"]): why for r, why in refused}}
-        logger.info(umpnet_coverage(fits, refused, held))
-    else:
-        tasks = shard_tasks(episode_tasks(split_cats, categories, per_cat), shard)
-    config = {"policy": policy, "checkpoint": checkpoint, "splits": splits, "categories": categories,
-              "episodes_per_category": per_cat, "seed": seed, "shard": shard, "env_kwargs": env_kwargs,
-              "asset_root": asset_root, "assets": assets_digest(asset_root, splits),
-              "keypoint_diagnostics": bool(keypoint_diagnostics), "protocol": protocol}
-    if coverage is not None:
-        config["umpnet_coverage"] = coverage
-    join_cluster(executor, address, connect_timeout)  # a cluster that does not answer: nothing written
-    prepare_folder(out, config, GUARDED, shard=shard, log=LOG, schema=EPISODE_RECORD)
-    log = JsonlLog(out / LOG, config_digest(config, GUARDED), EPISODE_RECORD)  # each record pins the configuration
-    done = log.keys()
-    todo = [t for t in tasks if task_key(*t) not in done]
-    where = " on Ray" if executor == "ray" else ""
-    what = "UMPNet's official episodes" if protocol == UMPNET else f"{per_cat} per category, {', '.join(splits)}"
-    logger.info(f"{policy}: {len(tasks)} episodes ({what}), "
-                f"{len(tasks) - len(todo)} already done, {len(todo)} to run, {workers} worker(s){where} -> {out}")
-    # absolute paths: a Ray worker need not share this process's working directory
-    worker = EpisodeWorker(policy, entry, checkpoint, seed, {**env_kwargs, "asset_root": asset_root},
-                           None if record is None else str(Path(record).resolve()), record_episodes,
-                           keypoint_diagnostics, replays)
+
+
+def run_episodes(config: BenchmarkConfig, worker: EpisodeWorker, todo: list[tuple[str, str, int]],
+                 log: JsonlLog) -> None:
+    """Run the episodes ``todo`` on ``config.workers`` workers, appending each record to ``log`` as it comes."""
     t0 = time.perf_counter()
     with log:
-        for result in run_tasks(worker, todo, workers, "ep",
-                                lambda r: {"success": r["success"], "category": r["category"]}, executor, address,
-                                stall_timeout, connect_timeout):
+        for result in run_tasks(worker, todo, config.workers, "ep",
+                                lambda r: {"success": r["success"], "category": r["category"]}, config.executor,
+                                config.address, config.stall_timeout, config.connect_timeout):
             log.append(result)
     elapsed = time.perf_counter() - t0
     if todo:
         logger.info(f"ran {len(todo)} episodes in {elapsed:.0f} s ({60 * len(todo) / elapsed:.1f} episodes/min)")
-    asked = {task_key(*t) for t in tasks}
-    others = len(log.keys() - asked)
-    if others:
-        logger.info(f"{out} also holds {others} episodes outside this command's request; the summary leaves them out")
-    rows = write_summary(out, f"{policy} ({what if protocol == UMPNET else ', '.join(splits)})", asked)
-    logger.info((out / "summary.md").read_text())
-    return rows
 
 
 def umpnet_coverage(fits: list, refused: list, held: dict[str, tuple[int, int]]) -> str:
@@ -337,21 +345,6 @@ def umpnet_coverage(fits: list, refused: list, held: dict[str, tuple[int, int]])
             + ", ".join(f"{c} {n}/{held[c][1]}" for c, n in runs.most_common())
             + f"); skipped: {absent} whose object the tree lacks, {len(refused)} whose object differs from UMPNet's "
             + "copy (" + ", ".join(f"{c} {n}" for c, n in sorted(reasons.items())) + ")")
-
-
-def recording_request(out: Path, video: int, record: str | Path | None,
-                      record_episodes: int | None) -> tuple[Path | None, int | None]:
-    """(folder, first N episodes per category or None for all) to record, from ``run_benchmark``'s ``video``,
-    ``record`` and ``record_episodes``; ``ValueError`` for a request that contradicts itself."""
-    if video < 0 or (record_episodes is not None and record_episodes < 1):
-        raise ValueError(f"--video must be >= 0 and --record-episodes >= 1, got {video} and {record_episodes}")
-    if video and (record is not None or record_episodes is not None):
-        raise ValueError("--video N stands for --record OUT/videos --record-episodes N: give one or the other")
-    if video:
-        return out / "videos", video
-    if record_episodes is not None and record is None:
-        raise ValueError("--record-episodes needs --record DIR (or use --video N)")
-    return None if record is None else Path(record), record_episodes
 
 
 # What fixes a run's episode list: shards of one job agree on it, and --merge checks that they hold all of it.
@@ -455,7 +448,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="episode split (default: %(default)s = the three test splits; paper: test_seen and "
                         "test_unseen, the paper's 19 categories; val_novel: the novel categories to tune on)")
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
-    p.add_argument("--episodes-per-category", type=count(high=10**4), help="episodes per category (overrides --protocol)")
+    p.add_argument("--episodes-per-category", type=count(high=MAX_EPISODES_PER_CATEGORY),
+                   help="episodes per category (overrides --protocol)")
     p.add_argument("--protocol", default="quick", choices=PROTOCOLS,
                    help="quick = 10 episodes per category, full = the paper's 100, umpnet = UMPNet's 2,200 official "
                         "test episodes on the objects of --asset-root (default: %(default)s)")
@@ -507,27 +501,13 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--allow-partial goes with --merge")
     if not args.policy:
         parser.error(f"--policy is required; valid policies: {', '.join(POLICIES)}")
-    check_executor_arguments(parser, args)
     try:
-        policy_entry(args.policy)
-    except ValueError as exc:
-        parser.error(str(exc))
-    try:
-        split_cats = benchmark_splits(args.split, args.asset_root)
-        if args.categories is not None:
-            check_categories(args.categories, tuple(c for cats in split_cats.values() for c in cats),
-                             f"split {args.split}")
+        config = BenchmarkConfig.from_args(args)
+        join_cluster(config.executor, config.address, config.connect_timeout)  # no answer: one line, nothing written
     except (ValueError, FileNotFoundError) as exc:
         parser.error(str(exc))
     try:
-        run_benchmark(args.policy, split=args.split, categories=args.categories,
-                      episodes_per_category=args.episodes_per_category, protocol=args.protocol, seed=args.seed,
-                      workers=args.workers, out=args.out, checkpoint=args.checkpoint, shard=args.shard,
-                      camera_resolution=args.camera_resolution, asset_root=args.asset_root, video=args.video,
-                      record=args.record, record_episodes=args.record_episodes, trust_checkpoint=args.trust_checkpoint,
-                      keypoint_diagnostics=args.keypoint_diagnostics, executor=args.executor,
-                      address=args.address, stall_timeout=args.stall_timeout, connect_timeout=args.connect_timeout,
-                      point_source=args.point_source)
+        run_config(config)
     except (ValueError, WorkerDied, Interrupted) as exc:  # one line, no traceback
         raise SystemExit(f"error: {exc}") from None
 

@@ -12,8 +12,9 @@ suction point and the drag):
 - ``ackd``, ``add``, ``rr@0.1``, ``rr@0.05``, ``n_keypoints``: the perception metrics of the live (current, goal)
   keypoint pair (``eval.metrics.perception.pair_metrics``, T and the target part's points of the current cloud), so they
   compare with the perception benchmark's pair ACKD / ADD;
-- ``following``: the fraction of the pair's keypoints that follow the target part (``eval.metrics.perception.following``:
-  moved, and within 3 cm of where the true motion takes them), the error the noise curve singles out;
+- ``following``: the fraction of the pair's keypoints that follow the target part
+  (``eval.metrics.perception.following``: moved, and within 3 cm of where the true motion takes them), the error the
+  noise curve singles out;
 - ``chosen``, ``chosen_error`` (its CKD, m), ``chosen_on_part``: the keypoint that decided suction and drag;
 - ``suction_on_part``, ``true_displacement``: where the ground truth takes the suction point (zero off the part);
 - ``flow`` and ``flow_direction_error_deg``, ``flow_length_ratio``: the chosen keypoint's flow k_goal − k_cur, the

@@ -32,8 +32,8 @@ from articulated_goal.common.cli import (
 from articulated_goal.envs.point_source import add_point_source_argument
 from articulated_goal.eval.metrics.failures import DIAGNOSTIC_COLUMNS, diagnostics_table
 from articulated_goal.eval.benchmark.registry import CORRUPTIBLE
-from articulated_goal.eval.benchmark.run_benchmark import (
-    SPLIT_GROUPS, SPLITS, benchmark_splits, episode_tasks, run_benchmark, task_key)
+from articulated_goal.eval.benchmark.config import SPLIT_GROUPS, SPLITS, benchmark_splits
+from articulated_goal.eval.benchmark.run_benchmark import episode_tasks, run_benchmark, task_key
 from articulated_goal.eval.metrics.summary import GROUPS, SUCCESS_RULES, category_group, read_episodes, run_policy, split_rates
 
 logger = logging.getLogger(__name__)
