@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import inspect
 import logging
 import math
 import re
 import sys
-from typing import Callable
+from typing import Any, Callable
 
 from articulated_goal.common.executor import DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, EXECUTORS
 from articulated_goal.common.jobs import check_executor, join_cluster
@@ -147,10 +148,26 @@ def setup_logging(level: int = logging.INFO) -> None:
 
 
 class CommandParser(argparse.ArgumentParser):
-    """The parser of a console script: parsing sets up logging from ``--quiet`` / ``--verbose``."""
+    """The parser of a console script: parsing sets up logging from ``--quiet`` / ``--verbose``. ``options`` holds
+    the action of each option string ``add_argument`` added, for :func:`old_spelling`; ``required_spelt`` the
+    required options that a former spelling may stand for, checked after parsing (argparse's own ``required``
+    would demand today's spelling)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.options: dict[str, argparse.Action] = {}  # before argparse's __init__ adds --help
+        self.required_spelt: list[argparse.Action] = []
+        super().__init__(*args, **kwargs)
+
+    def add_argument(self, *args: Any, **kwargs: Any) -> argparse.Action:
+        action = super().add_argument(*args, **kwargs)
+        self.options.update(dict.fromkeys(action.option_strings, action))
+        return action
 
     def parse_known_args(self, args=None, namespace=None):
         parsed, rest = super().parse_known_args(args, namespace)
+        missing = [a.option_strings[0] for a in self.required_spelt if getattr(parsed, a.dest, None) is None]
+        if missing:
+            self.error(f"the following arguments are required: {', '.join(missing)}")
         setup_logging({-1: logging.WARNING, 0: logging.INFO, 1: logging.DEBUG}[getattr(parsed, "verbosity", 0)])
         return parsed, rest
 
@@ -170,14 +187,23 @@ def command_parser(doc: str, command: str) -> argparse.ArgumentParser:
     return parser
 
 
-def old_spelling(parser: argparse.ArgumentParser, option: str, *spellings: str) -> None:
+def old_spelling(parser: CommandParser, option: str, *spellings: str) -> None:
     """Accept ``spellings`` (the names an option had before the tools shared one vocabulary; kept for one release)
-    as ``option`` itself: the same action, so types, choices and ``required`` hold, and hidden from ``--help``."""
-    action = parser._option_string_actions[option]
-    for spelling in spellings:
-        if spelling in parser._option_string_actions:
-            raise ValueError(f"{spelling} is already an option of {parser.prog}")
-        parser._option_string_actions[spelling] = action
+    as ``option``, added to ``parser`` itself before: each an option of the same action class, ``dest``, ``type``,
+    ``choices``, ``nargs``, ``const`` and ``metavar`` (argparse's public ``add_argument``), so a command line parses
+    alike whichever spelling it uses; hidden from ``--help`` and setting nothing when absent. A required ``option``
+    is met by a former spelling too. A spelling that is already an option is argparse's own error."""
+    action = parser.options.get(option)
+    if action is None:
+        raise ValueError(f"{option} is not an option of {parser.prog} (add it with the parser's add_argument first)")
+    accepted = inspect.signature(type(action)).parameters  # store_true takes no type, nargs, ...
+    same = {name: getattr(action, name) for name in ("nargs", "const", "type", "choices", "metavar")
+            if name in accepted}
+    parser.add_argument(*spellings, action=type(action), dest=action.dest, default=argparse.SUPPRESS,
+                        help=argparse.SUPPRESS, **same)
+    if action.required:
+        action.required = False  # CommandParser checks it after parsing, whichever spelling met it
+        parser.required_spelt.append(action)
 
 
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:

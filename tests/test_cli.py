@@ -97,6 +97,25 @@ def test_a_former_spelling_parses_as_today_s_and_is_hidden(script, former, today
     assert today[0] in text and former[0] not in re.findall(r"--[a-z0-9-]+", text)
 
 
+def test_a_former_spelling_is_an_option_of_its_own_with_today_s_type_and_choices(capsys):
+    from articulated_goal.common.cli import command_parser, old_spelling
+    parser = command_parser("A tool.", "tool")
+    parser.add_argument("--level", type=int, choices=[1, 2], required=True)
+    old_spelling(parser, "--level", "--grade")
+    assert parser.options["--grade"] is not parser.options["--level"]  # added by add_argument, not an alias entry
+    assert parser.parse_args(["--grade", "2"]).level == parser.parse_args(["--level", "2"]).level == 2
+    for argv, message in ((["--grade", "3"], "argument --grade: invalid choice: 3"),
+                          (["--grade", "x"], "argument --grade: invalid int value: 'x'"),
+                          ([], "the following arguments are required: --level")):  # required, by either spelling
+        with pytest.raises(SystemExit):
+            parser.parse_args(argv)
+        assert message in capsys.readouterr().err
+    with pytest.raises(argparse.ArgumentError, match="conflicting option string: --level"):
+        old_spelling(parser, "--grade", "--level")
+    with pytest.raises(ValueError, match="--rank is not an option of tool"):
+        old_spelling(parser, "--rank", "--position")
+
+
 COUNTED = ("episodes", "pairs", "interactions", "instances", "sequences", "frames", "limit")  # --<what>[-per-<unit>]
 
 
