@@ -82,7 +82,7 @@ class KeypointPolicy:
         if self.gave_up:
             return NO_OP_ACTION.copy()
         cloud = np.asarray(obs["pointcloud"], dtype=np.float64)
-        if self._prev_cloud is not None:
+        if self._prev_cloud is not None and self._prev_point is not None:
             self.rank = 0 if changed(self._prev_cloud, cloud, self._prev_point) else self.rank + 1
         kp_cur, kp_goal = self.detector.detect(obs["pointcloud"], obs["goal_pointcloud"])
         kp_cur, kp_goal = np.asarray(kp_cur, np.float64), np.asarray(kp_goal, np.float64)

@@ -383,7 +383,7 @@ def shard_set_problem(configs: dict[str, dict], records: list[dict]) -> str | No
     parts = [f"they hold {len(expected) - len(missing)} of the {len(expected)} episodes their config promises"]
     if counts and None not in shards.values():
         n = counts.pop()
-        absent = sorted(set(range(n)) - {s[0] for s in shards.values()})
+        absent = sorted(set(range(n)) - {s[0] for s in shards.values() if s is not None})
         if absent:
             parts.append("missing shards " + ", ".join(f"{i}/{n}" for i in absent))
     listed = ", ".join(missing[:LISTED_MISSING])
