@@ -43,7 +43,7 @@ from scipy.spatial import cKDTree
 from articulated_goal.common.geometry import (
     circle_through, icp, kd_tree, rotation_matrix, signed_angle, slide_landing, surface_distance)
 from articulated_goal.envs.suction import MAX_DISPLACEMENT, clip_displacement
-from articulated_goal.policies.base import KeypointDetector
+from articulated_goal.policies.base import Decision, KeypointDetector
 from articulated_goal.common.goal_mask import differs
 from articulated_goal.policies.keypoint import (
     DEFAULT_GAIN, NO_OP_ACTION, ROTATION_THRESHOLD, changed, drag_direction, rotating)
@@ -400,7 +400,7 @@ class KeypointPlusPolicy:
         self.max_displacement = max_displacement
         self.rng = np.random.default_rng(seed)
         self.episode = EpisodeState()
-        self.last: dict | None = None
+        self.decision: Decision | None = None
 
     def seed(self, seed: int) -> None:
         """Seed the retries' random suction points and a stochastic detector's draws."""
@@ -410,7 +410,7 @@ class KeypointPlusPolicy:
     def reset(self, obs: dict, info: dict) -> None:
         """Start an episode: no step taken, nothing learnt of the part."""
         self.episode = EpisodeState()
-        self.last = None
+        self.decision = None
         kd_tree(obs["goal_pointcloud"])  # the goal side, once per episode: every step's masks query its tree
 
     def act(self, obs: dict) -> np.ndarray:
@@ -465,7 +465,7 @@ class KeypointPlusPolicy:
         m = len(kp_cur)
         if m == 0 or (self.episode.failures >= m and not self.options.retry):
             self.episode.last_step = LastStep(look.cloud, look.cloud[0], np.zeros(3), look.gap)
-            self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "gave_up": m > 0}
+            self.decision = Decision(keypoints=kp_cur, goal_keypoints=kp_goal, gave_up=m > 0)
             return NO_OP_ACTION.copy()
         flow = kp_goal - kp_cur
         if self.options.overshoot and look.moved and self._flow_turned_around(flow):  # passed the goal
@@ -482,8 +482,8 @@ class KeypointPlusPolicy:
         goal_region = look.goal_part if self.options.settle and look.diff.moving_goal.any() else None
         self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap, s, flow[s],
                                           goal_region=goal_region)
-        self.last = {"keypoints": kp_cur, "goal_keypoints": kp_goal, "suction_keypoint": s, "point": point,
-                     "displacement": direction * length, "retry_round": retry_round, "scale": self.episode.scale}
+        self.decision = Decision(point, displacement, kp_cur, kp_goal, s, retry_round=retry_round,
+                                 scale=self.episode.scale)
         return np.concatenate([point, displacement]).astype(np.float32)
 
     def _detect(self, look: Look) -> tuple[np.ndarray, np.ndarray]:
@@ -571,7 +571,7 @@ class KeypointPlusPolicy:
             part[int(np.argmin(np.linalg.norm(part - centre, axis=1)))]
         displacement = clip_displacement(goal_part.mean(axis=0) - centre, self.max_displacement)
         self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap)
-        self.last = {"point": point, "displacement": displacement, "faint": True, "scale": self.episode.scale}
+        self.decision = Decision(point, displacement, faint=True, scale=self.episode.scale)
         return np.concatenate([point, displacement]).astype(np.float32)
 
     def _undo(self, look: Look) -> np.ndarray:
@@ -581,7 +581,7 @@ class KeypointPlusPolicy:
         point = suction_point(look.cloud, last.point + last.displacement, look.moving, anywhere=False)
         displacement = -OVERSHOOT_SCALE * last.displacement
         self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap)
-        self.last = {"point": point, "displacement": displacement, "undo": True, "scale": self.episode.scale}
+        self.decision = Decision(point, displacement, undo=True, scale=self.episode.scale)
         return np.concatenate([point, displacement]).astype(np.float32)
 
     def _settle(self, look: Look) -> np.ndarray:
@@ -609,5 +609,5 @@ class KeypointPlusPolicy:
         displacement = way * max(length, SETTLE_MIN * self.episode.distance / MASK_DISTANCE)
         point = suction_point(look.cloud, target, look.moving, anywhere=False)
         self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap, settle=True)
-        self.last = {"point": point, "displacement": displacement, "settle": True, "scale": self.episode.scale}
+        self.decision = Decision(point, displacement, settle=True, scale=self.episode.scale)
         return np.concatenate([point, displacement]).astype(np.float32)
