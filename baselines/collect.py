@@ -37,7 +37,7 @@ from articulated_goal.common.jobs import check_executor, finished_file, join_clu
 from articulated_goal.envs.assets.loader import assets_digest
 from articulated_goal.envs.categories import SPLITS, check_training_split
 from articulated_goal.common.cli import (
-    add_executor_arguments, check_executor_arguments, command_parser, old_spelling,
+    add_executor_arguments, command_parser, old_spelling, parse_job_arguments,
     parse_resolution, parse_shard, positive_int)
 from articulated_goal.envs.point_source import add_point_source_argument
 
@@ -230,9 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    check_executor_arguments(parser, args)
+    args = parse_job_arguments(build_parser(), argv)
     try:
         collect(args.out, args.split, args.episodes, args.steps, args.seed, args.num_points, args.camera_resolution,
                 args.shard, args.workers, args.asset_root, args.executor, args.address, args.stall_timeout,

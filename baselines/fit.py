@@ -114,6 +114,12 @@ def data_mix(folders: list[str]) -> list[dict]:
     return mix
 
 
+def every_interaction(data: InteractionData) -> np.ndarray:
+    """Every interaction as an example (a boolean mask), failures included: the models that learn from them too
+    (where2act's critic, umpnet's position head)."""
+    return np.ones(len(data), dtype=bool)
+
+
 def split_by_episode(data: InteractionData, eligible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(train, val) interaction indices among ``eligible`` (a boolean mask), split by episode."""
     val = data.episode % VAL_EVERY_NTH_EPISODE == 0

@@ -207,3 +207,11 @@ def check_executor_arguments(parser: argparse.ArgumentParser, args: argparse.Nam
         join_cluster(args.executor, args.address, args.connect_timeout)
     except ValueError as exc:
         parser.error(str(exc))
+
+
+def parse_job_arguments(parser: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace:
+    """The arguments of a job runner tool's command line ``argv``, its executor checked and joined
+    (:func:`check_executor_arguments`)."""
+    args = parser.parse_args(argv)
+    check_executor_arguments(parser, args)
+    return args

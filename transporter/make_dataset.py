@@ -38,7 +38,7 @@ from articulated_goal.envs.assets.loader import AssetInstance, list_instances
 from articulated_goal.envs.cameras import DepthCameraRig, sample_points
 from articulated_goal.envs.categories import SPLITS
 from articulated_goal.common.cli import (
-    add_executor_arguments, check_executor_arguments, command_parser, count, old_spelling,
+    add_executor_arguments, command_parser, count, old_spelling, parse_job_arguments,
     parse_resolution, parse_shard, positive_int)
 from articulated_goal.envs.point_source import add_point_source_argument
 from articulated_goal.envs.episodes import sample_initial_qpos, sample_yaw
@@ -208,9 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    check_executor_arguments(parser, args)
+    args = parse_job_arguments(build_parser(), argv)
     try:
         generate(args)
     except (ValueError, FileNotFoundError, WorkerDied, Interrupted) as exc:  # bad categories or asset root, a lost

@@ -9,13 +9,11 @@ is the checkpoint ``--policy umpnet`` loads.
 """
 from __future__ import annotations
 
-import numpy as np
-
-from articulated_goal.baselines.fit import Baseline, fit_main
+from articulated_goal.baselines.fit import Baseline, every_interaction, fit_main
 from articulated_goal.baselines.umpnet.model import UMPNetModel, loss, make_batch
 
 UMPNET = Baseline(UMPNetModel, make_batch, loss,
-                  examples=lambda data: np.ones(len(data), dtype=bool),
+                  examples=every_interaction,
                   describe=lambda data: f"{len(data)} interactions ({int(data.moved.sum())} moved a joint) in "
                                         f"{len(data.clouds)} episodes")
 

@@ -8,13 +8,11 @@ All interactions are examples (the critic needs the failures too). ``OUT/best.pt
 """
 from __future__ import annotations
 
-import numpy as np
-
-from articulated_goal.baselines.fit import Baseline, fit_main
+from articulated_goal.baselines.fit import Baseline, every_interaction, fit_main
 from articulated_goal.baselines.where2act.model import Where2ActModel, loss, make_batch
 
 WHERE2ACT = Baseline(Where2ActModel, make_batch, loss,
-                     examples=lambda data: np.ones(len(data), dtype=bool),
+                     examples=every_interaction,
                      describe=lambda data: f"{len(data)} interactions ({int(data.moved.sum())} moved a joint, "
                                            f"{int((data.reward > 0.05).sum())} toward the goal)")
 

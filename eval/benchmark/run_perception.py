@@ -36,7 +36,7 @@ from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, 
 from articulated_goal.envs.assets.loader import instances_digest, split_categories
 from articulated_goal.envs.categories import HOLDOUT_CATEGORIES, check_categories
 from articulated_goal.common.cli import (
-    add_executor_arguments, check_executor_arguments, command_parser, count, parse_list, positive_int)
+    add_executor_arguments, command_parser, count, parse_job_arguments, parse_list, positive_int)
 from articulated_goal.eval.metrics.perception import RR_THRESHOLDS, pair_metrics, relative_motion
 from articulated_goal.eval.metrics.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs
 from articulated_goal.policies.base import KeypointDetector
@@ -332,9 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    check_executor_arguments(parser, args)
+    args = parse_job_arguments(build_parser(), argv)
     args.data = args.data or f"data/perception/{args.split}"
     if args.out is None:
         suffix = "" if args.detector == "oracle" else ("-mask" if args.mask else "-nomask")
