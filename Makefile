@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat setup.cfg pyproject.toml | cksum | cut -d' ' -f1)
 TORCH_PIN := torch==2.13.0
 
-.PHONY: setup test test-slow benchmark benchmark-baselines benchmark-real validate contact-sheet bench-env clean
+.PHONY: setup lint test test-slow benchmark benchmark-baselines benchmark-real validate contact-sheet bench-env clean
 
 setup: $(STAMP) .render-ok .open3d-ok
 
@@ -29,6 +29,30 @@ $(STAMP): setup.cfg pyproject.toml
 .open3d-ok: $(STAMP)
 	@$(PY) -c "import open3d" 2>/dev/null || { bash scripts/install_open3d_libs.sh && $(PY) -c "import open3d"; }
 	@touch $@
+
+# ruff and mypy at the lint extra's pinned versions, beside what setup installs (kept out of setup so that a fresh
+# `make test` does not wait for them)
+LINT_STAMP := $(VENV)/.lint-installed-$(shell cat setup.cfg | cksum | cut -d' ' -f1)
+$(LINT_STAMP): $(STAMP)
+	$(PY) -m pip install -q -e '.[lint]'
+	@rm -f $(VENV)/.lint-installed-*
+	@touch $@
+
+# mypy cannot follow setup.cfg's package_dir (articulated_goal.<pkg> is the top-level folder <pkg>): it checks the
+# package through build/typecheck/articulated_goal, symlinks that map the names as package_dir does.
+TYPECHECK := build/typecheck
+PACKAGE_DIRS := $(shell sed -n 's/^ *articulated_goal\.[a-z_]* = \([a-z_]*\)$$/\1/p' setup.cfg)
+lint: $(LINT_STAMP)
+	@mkdir -p $(TYPECHECK)/articulated_goal
+	@ln -sfn ../../../articulated_goal/__init__.py $(TYPECHECK)/articulated_goal/__init__.py
+	@ln -sfn ../../../articulated_goal/py.typed $(TYPECHECK)/articulated_goal/py.typed
+	@for d in $(PACKAGE_DIRS); do ln -sfn ../../../$$d $(TYPECHECK)/articulated_goal/$$d; done
+	@check=ok; format=ok; types=ok; \
+	$(PY) -m ruff check --output-format concise . || check=FAILED; \
+	$(PY) -m ruff format --check --output-format concise . || format=FAILED; \
+	(cd $(TYPECHECK) && ../../$(PY) -m mypy --config-file ../../pyproject.toml -p articulated_goal) || types=FAILED; \
+	echo "make lint: ruff check $$check, ruff format --check $$format, mypy $$types"; \
+	test "$$check $$format $$types" = "ok ok ok"
 
 test: setup
 	$(PY) -m pytest -q -m "not slow"
@@ -65,4 +89,4 @@ bench-env: setup
 	$(PY) eval/speed/bench_env.py
 
 clean:
-	rm -rf $(VENV) .render-ok .open3d-ok .pytest_cache
+	rm -rf $(VENV) .render-ok .open3d-ok .pytest_cache .ruff_cache $(TYPECHECK)
