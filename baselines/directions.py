@@ -6,7 +6,7 @@ Fibonacci offset, renormalize, rescore.
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -103,9 +103,9 @@ class PairModel(nn.Module):
         return f, g, torch.cat([f, g[:, None].expand(-1, f.shape[1], -1)], dim=-1)
 
     @classmethod
-    def load(cls, path: str | Path) -> "PairModel":
+    def load(cls, path: str | Path) -> PairModel:
         """The model of a checkpoint written by the baselines' trainer (``CheckpointError`` if it is not one)."""
-        def build(config: dict) -> "PairModel":
+        def build(config: dict) -> PairModel:
             cfg = dataclass_from_dict(cls.Config, config, f"{cls.FORMAT} config")
             check_count(cfg.num_points, MAX_POINTS, "config 'num_points'")  # before anything is allocated
             check_count(cfg.hidden, MAX_WIDTH, "config 'hidden'")

@@ -13,7 +13,8 @@ from __future__ import annotations
 import os
 import zipfile
 from pathlib import Path
-from typing import IO, Any, Callable, Mapping
+from typing import IO, Any
+from collections.abc import Callable, Mapping
 
 import torch
 

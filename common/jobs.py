@@ -35,7 +35,8 @@ from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Generic, Iterable, Iterator, Mapping, Sequence, TypeVar
+from typing import Any, TypeVar
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 
 from filelock import FileLock, Timeout
 
@@ -372,7 +373,7 @@ class JsonlLog:
         """Keys of the finished tasks."""
         return {r["key"] for r in self.records()}
 
-    def __enter__(self) -> "JsonlLog":
+    def __enter__(self) -> JsonlLog:
         self._quarantine_bad_lines()
         self._file = open(self.path, "a")
         return self

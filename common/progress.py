@@ -9,7 +9,7 @@ from tqdm import tqdm
 LOGGER = "articulated_goal"  # the parent of every module's logging.getLogger(__name__)
 
 
-class progress(tqdm):  # noqa: N801 (used as tqdm is)
+class progress(tqdm):  # lower case: used as tqdm is
     """``tqdm`` with ``disable`` also set while the suite's logger skips INFO lines."""
 
     def __init__(self, *args, **kwargs):

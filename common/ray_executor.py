@@ -21,7 +21,8 @@ import threading
 import time
 from collections import deque
 from contextlib import contextmanager
-from typing import Iterator, Sequence, TypeVar
+from typing import TypeVar
+from collections.abc import Iterator, Sequence
 
 from articulated_goal.common.executor import DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, POLL_S, Worker, WorkerDied, WorkerStalled, stalled_message
 
@@ -81,7 +82,7 @@ def _join(ray, address: str, timeout: float) -> None:
     def init() -> None:
         try:
             ray.init(address=address)
-        except BaseException as exc:  # noqa: B036 (handed to the waiting thread)
+        except BaseException as exc:  # handed to the waiting thread
             failure.append(exc)
 
     thread = threading.Thread(target=init, name="ray-connect", daemon=True)

@@ -61,7 +61,7 @@ class EpisodeSpec:
         return zlib.crc32(replace(self, seed=None).to_json().encode())
 
     @classmethod
-    def from_dict(cls, d: "dict | str | EpisodeSpec") -> "EpisodeSpec":
+    def from_dict(cls, d: dict | str | EpisodeSpec) -> EpisodeSpec:
         """A spec from a dict, a JSON string or a spec; ``ValueError`` naming the field for anything malformed.
 
         This checks the spec on its own (types, finiteness, lengths, a yaw within ``MAX_ABS_YAW``);

@@ -37,18 +37,17 @@ import gymnasium as gym
 import numpy as np
 import sapien
 import torch
-from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
 from articulated_goal.common.extras import require
 
 require("mani_skill", "ArticulatedGoal-v1 (the ManiSkill3 form)")
 
-from mani_skill.envs.sapien_env import BaseEnv  # noqa: E402
-from mani_skill.utils import common  # noqa: E402
-from mani_skill.utils.registration import make, register  # noqa: E402
-from mani_skill.utils.structs.types import DefaultMaterialsConfig, SceneConfig, SimConfig  # noqa: E402
-from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper  # noqa: E402
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.utils import common
+from mani_skill.utils.registration import make, register
+from mani_skill.utils.structs.types import DefaultMaterialsConfig, SceneConfig, SimConfig
+from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
 from articulated_goal.envs import MANISKILL_ENV_ID as ENV_ID
 from articulated_goal.envs import MANISKILL_MAX_EPISODE_STEPS as MAX_EPISODE_STEPS

@@ -199,7 +199,7 @@ class MeshPointSource:
         cloud[len(keep_s):] = points[:, keep].T
         return FusedCloud(cloud, np.concatenate([static.link[keep_s], static.moving_link[keep]]))
 
-    def _static(self, obj: LoadedObject) -> "_StaticSamples":
+    def _static(self, obj: LoadedObject) -> _StaticSamples:
         """The static links' samples in the world and, per camera, their pixels, depth tests, density weights and
         z-buffer, for the object's current root pose (recomputed when it changes: a new episode)."""
         s = self.samples(obj)

@@ -16,7 +16,7 @@ times a voxel's face; a goal is observable when it reaches ``MIN_DIFFERING_AREA`
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree

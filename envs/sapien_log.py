@@ -16,7 +16,7 @@ import sys
 import tempfile
 from collections import Counter
 from contextlib import contextmanager
-from typing import Iterator
+from collections.abc import Iterator
 
 # spdlog's default pattern, as SAPIEN 3 sets it: "[2026-12-24 15:52:25.122] [SAPIEN] [critical] message"
 SAPIEN_LINE = re.compile(r"^\[[^\]]*\] \[SAPIEN\] \[(?P<level>\w+)\] (?P<message>.*)$")

@@ -31,7 +31,7 @@ CACHED_BUILDERS = 256  # parsed URDFs a scene keeps, the latest used (a split: t
 
 _render_engine: sapien.render.RenderSystem | None = None  # an idle render system: keeps SAPIEN's render engine alive
 _engine_pid: int | None = None  # the process that made the latest render engine held here
-_live_scenes: "weakref.WeakSet[ArticulatedScene]" = weakref.WeakSet()  # (with _render_engine) what keeps it alive
+_live_scenes: weakref.WeakSet[ArticulatedScene] = weakref.WeakSet()  # (with _render_engine) what keeps it alive
 
 FORKED_ENGINE = ("process {child} is a fork of process {parent}, which holds SAPIEN's render engine: a forked "
                  "child cannot render with it (its first picture would wait forever). Start worker processes with "

@@ -27,7 +27,7 @@ import xml.etree.ElementTree as ET
 from collections import Counter
 from importlib import resources
 from pathlib import Path
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 

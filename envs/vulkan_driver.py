@@ -15,7 +15,6 @@ render (``envs/scene.py``).
 """
 from __future__ import annotations
 
-import argparse
 import logging
 import os
 import re

@@ -190,7 +190,7 @@ def test_fixture_validates_and_buttons_are_movable(scene):
         # the loader's 2 mm floor for prismatic joints, so every button is a movable (target-eligible) joint.
         np.testing.assert_allclose(obj.limits[:, 0], 0.0, atol=1e-9)
         np.testing.assert_allclose(obj.limits[:, 1], 0.005 * PARTNET_SCALE, rtol=1e-5)
-        assert 0.005 * PARTNET_SCALE > MIN_RANGE["prismatic"]
+        assert MIN_RANGE["prismatic"] < 0.005 * PARTNET_SCALE
         assert obj.movable_joints == list(range(57))
         assert inst.movable_joint_indices(joints, obj.limits) == list(range(57))
         # A slightly larger floor would turn them all into fixed joints: the 2 mm threshold is what admits them.

@@ -169,9 +169,9 @@ def test_summary_pools_the_split_and_counts_missing_keypoints_as_wrong():
     good = {"type": "revolute", "type_correct": True, "axis_error_deg": 4.0, "axis_position_error_m": 0.02,
             "amount_error": 0.01, "confidence": 1.0}
     keypoints = [e for e in ESTIMATORS if e != "goal_difference"]
-    records = [{"category": "Door", **{e: good for e in ESTIMATORS}},
-               {"category": "Door", **{e: None for e in keypoints}, "goal_difference": good},
-               {"category": "Safe", **{e: good for e in ESTIMATORS}}]
+    records = [{"category": "Door", **dict.fromkeys(ESTIMATORS, good)},
+               {"category": "Door", **dict.fromkeys(keypoints), "goal_difference": good},
+               {"category": "Safe", **dict.fromkeys(ESTIMATORS, good)}]
     rows = summary_rows(records, ["Door", "Safe", "Oven"])
     assert [r["category"] for r in rows] == ["Door", "Safe", "All pairs"]
     assert rows[0]["keypoints_type_acc"] == 0.5 and rows[0]["keypoints_axis_deg"] == 47.0
@@ -254,7 +254,7 @@ def test_summary_tables_of_the_estimators_and_error_sources():
     sources = {"on_part": 5, "following": 3, "still": 1, "wrong": 2, "correspondence_error_m": 0.05,
                "true_displacement_m": 0.2}
     noisy = dict(sources, correspondence_error_m=0.3)
-    records = [{"category": "Door", "true_amount": 0.5, "sources": sources, **{e: good for e in ESTIMATORS}},
+    records = [{"category": "Door", "true_amount": 0.5, "sources": sources, **dict.fromkeys(ESTIMATORS, good)},
                {"category": "Door", "true_amount": 0.7, "sources": noisy,
                 **{e: dict(good, axis_error_deg=40.0, type_correct=False) for e in ESTIMATORS}}]
     rows, src, noise = summary_rows(records, ["Door"]), source_rows(records, ["Door"]), noise_rows(records)

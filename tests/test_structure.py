@@ -123,7 +123,7 @@ def rooms_against_their_order(graph: dict[str, set[str]], rooms: dict[str, tuple
             for b in targets:
                 room_a, room_b = room_of(a, package, order), room_of(b, package, order)
                 if room_a is not None and room_b is not None and (
-                        room_a[0] < room_b[0] or room_a[0] == room_b[0] and room_a[1] != room_b[1]):
+                        room_a[0] < room_b[0] or (room_a[0] == room_b[0] and room_a[1] != room_b[1])):
                     bad.append(f"{a} -> {b}")
     return sorted(bad)
 

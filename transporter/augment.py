@@ -56,7 +56,7 @@ class Augmentation:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Augmentation":
+    def from_dict(cls, d: dict) -> Augmentation:
         """Inverse of ``to_dict``; ``ValueError`` for unknown keys."""
         names = {f.name for f in fields(cls)}
         if set(d) - names:

@@ -82,7 +82,7 @@ class TransporterConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TransporterConfig":
+    def from_dict(cls, d: dict) -> TransporterConfig:
         """Inverse of ``to_dict``; unknown or missing keys, and sizes past their bounds (:func:`check_sizes`), raise
         ``ValueError`` (an incompatible checkpoint)."""
         config = dataclass_from_dict(cls, d, "config")

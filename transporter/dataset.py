@@ -17,7 +17,7 @@ worker count. Validation indices 0 … size−1 are fixed samples (B4: the autho
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Iterator, Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import torch

@@ -51,7 +51,7 @@ class TransporterDetector:
     @classmethod
     def from_checkpoint(cls, path: str | Path | None = None, device: str | torch.device | None = None,
                         num_points: int | None = None, seed: int = 0,
-                        yaw_views: tuple[float, ...] = DEFAULT_YAW_VIEWS) -> "TransporterDetector":
+                        yaw_views: tuple[float, ...] = DEFAULT_YAW_VIEWS) -> TransporterDetector:
         """Load a checkpoint written by ``transporter.train`` (default: the shipped one); ``FileNotFoundError`` if
         there is none, ``CheckpointError`` if it is unusable."""
         path = Path(path) if path else shipped_checkpoint(SHIPPED_CHECKPOINT)

@@ -31,7 +31,7 @@ import weakref
 import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -53,7 +53,7 @@ DRIVE_DAMPING = 2.0 * math.sqrt(DRIVE_STIFFNESS)
 _CHECK_EVERY = 6  # simulation steps between convergence checks while driving
 _UNBOUNDED_SCALE = {"revolute": 2.0 * math.pi, "prismatic": 1.0}  # drift scale of joints without finite limits
 MIN_VISIBLE_POINTS = 500  # fused object points at 640x480 (a fully visible object gives tens of thousands)
-_rigs: "weakref.WeakKeyDictionary[ArticulatedScene, DepthCameraRig]" = weakref.WeakKeyDictionary()
+_rigs: weakref.WeakKeyDictionary[ArticulatedScene, DepthCameraRig] = weakref.WeakKeyDictionary()
 
 
 @dataclass

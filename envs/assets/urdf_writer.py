@@ -14,8 +14,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
-from xml.sax.saxutils import quoteattr
+from collections.abc import Sequence
 
 import numpy as np
 import trimesh

@@ -60,7 +60,7 @@ SPLIT_CHOICES = ("val", *SPLITS)  # val: the split to tune an estimator on (neve
 # with too few keypoints to estimate from.
 ARTICULATION_RECORD = RecordSchema(
     "articulation pair record",
-    required={"category": str, "true_amount": float, **{name: (dict, None) for name in ESTIMATORS}},
+    required={"category": str, "true_amount": float, **dict.fromkeys(ESTIMATORS, (dict, None))},
     optional={"joint_type": str, "fraction_change": float, "ackd": float, "sources": (dict, None),
               "goal_difference_s": float})
 

@@ -22,14 +22,13 @@ from __future__ import annotations
 
 import logging
 import time
-from pathlib import Path
 
 import numpy as np
 from articulated_goal.common.progress import progress
 
-import gymnasium as gym  # noqa: E402
+import gymnasium as gym
 
-import articulated_goal.envs  # noqa: E402,F401  (registers ArticulatedGoal-v0)
+import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
 from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, prepare_folder, write_atomic
 from articulated_goal.common.cli import command_parser, parse_resolution, positive_int
 from articulated_goal.policies.oracle import OraclePolicy

@@ -12,7 +12,8 @@ import sys
 import types
 from multiprocessing.context import BaseContext
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 THIS_CHECKOUT = str(Path(__file__).resolve().parents[1])
 NAMESPACE = "articulated_goal"

@@ -25,8 +25,7 @@ import gc
 import logging
 import os
 import tracemalloc
-from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -12,7 +12,7 @@ movable parts drawn from its kind's set.
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

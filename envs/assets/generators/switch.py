@@ -11,7 +11,7 @@ of PartNet-Mobility's Switch: lever toggles and rocker paddles on a plate, a few
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
