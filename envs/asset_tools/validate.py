@@ -176,21 +176,41 @@ def validate_loaded(scene: ArticulatedScene, obj: LoadedObject, rest_seconds: fl
 def _check(scene: ArticulatedScene, obj: LoadedObject, instance: AssetInstance, rest_seconds: float,
            report: ValidationReport) -> None:
     joints = obj.articulation.get_active_joints()
-    lo, hi = obj.limits[:, 0], obj.limits[:, 1]
-    finite = np.isfinite(lo) & np.isfinite(hi)
-    ranges = np.where(finite, hi - lo, np.inf)
+    lo, finite, ranges = _limits(obj)
     report.num_joints = len(joints)
     report.joint_ranges = [float(r) for r in ranges]
     report.movable_joints = [int(i) for i in obj.movable_joints]
     if not obj.movable_joints:  # (d); ArticulatedScene.load already refuses this, kept for safety
         report.problems.append("no movable joint")
         return
+    if not _check_rest(scene, obj, instance, rest_seconds, report):
+        return
+    # (c) drive every movable joint across its range (lower -> upper, then upper -> lower).
+    try:
+        for i in obj.movable_joints:
+            if not _check_drive(scene, joints, i, np.where(finite, lo, 0.0), obj.limits[i], ranges[i], report):
+                return
+    finally:
+        _restore_damping(obj, joints)
+
+
+def _limits(obj: LoadedObject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lower limits, whether both limits are finite, ranges: inf where a limit is not) of ``obj``'s joints."""
+    lo, hi = obj.limits[:, 0], obj.limits[:, 1]
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    return lo, finite, np.where(finite, hi - lo, np.inf)
+
+
+def _check_rest(scene: ArticulatedScene, obj: LoadedObject, instance: AssetInstance, rest_seconds: float,
+                report: ValidationReport) -> bool:
+    """(b) rest with zero action, from a seeded random in-range qpos and from the lower limits: each joint's drift
+    into ``report``; False (the problem reported) where the qpos became NaN/inf."""
+    joints = obj.articulation.get_active_joints()
+    lo, finite, ranges = _limits(obj)
     # Drift is measured relative to the joint's range; unbounded joints use a full turn (or 1 m), degenerate
     # (zero-range) joints the smallest range the loader treats as movable.
     scale = np.array([_UNBOUNDED_SCALE[k] if not f else max(r, MIN_RANGE[k])
                       for k, f, r in zip(obj.joint_types, finite, ranges)])
-
-    # (b) rest with zero action, from a seeded random in-range qpos and from the lower limits.
     rng = np.random.default_rng(zlib.crc32(f"{instance.category}/{instance.instance}".encode()))
     q_random = np.where(finite, lo + rng.uniform(0.0, 1.0, len(joints)) * np.where(finite, ranges, 0.0), 0.0)
     q_lower = np.where(finite, lo, 0.0)
@@ -202,54 +222,63 @@ def _check(scene: ArticulatedScene, obj: LoadedObject, instance: AssetInstance, 
         q = scene.qpos()
         if not np.all(np.isfinite(q)):
             report.problems.append("rest: qpos became NaN/inf")
-            return
+            return False
         drift = np.maximum(drift, np.abs(q - start) / scale)
     report.rest_drift = [float(d) for d in drift]
     for i in np.flatnonzero(drift > REST_DRIFT_TOLERANCE):
         report.problems.append(f"rest: joint {i} ({joints[i].name}) drifted {drift[i]:.1%} of its range in "
                                f"{rest_seconds:g} s with zero action (limit {REST_DRIFT_TOLERANCE:.0%})")
+    return True
 
-    # (c) drive every movable joint across its range (lower -> upper, then upper -> lower).
+
+def _check_drive(scene: ArticulatedScene, joints: list, i: int, base: np.ndarray, limits: np.ndarray,
+                 joint_range: float, report: ValidationReport) -> bool:
+    """Joint ``i`` driven from ``base`` (every joint held at its lower limit) to its upper limit and back
+    (``limits``, its range ``joint_range``): its reach and time into ``report``; False (the problem reported) where
+    its qpos became NaN/inf."""
+    lo, hi = limits
+    for k, j in enumerate(joints):  # hold every joint at its start value, the target joint included
+        j.set_drive_properties(DRIVE_STIFFNESS, DRIVE_DAMPING, mode="acceleration")
+        j.set_drive_target(float(base[k]))
+        j.set_drive_velocity_target(0.0)
+    scene.set_qpos(base)
+    covered, seconds = [], []
+    for target, other in ((hi, lo), (lo, hi)):
+        joints[i].set_drive_target(float(target))
+        q_i, steps, reached_at = _settle(scene, i, target, joint_range)
+        if not math.isfinite(q_i):
+            report.problems.append(f"drive: joint {i} ({joints[i].name}) qpos became NaN/inf")
+            return False
+        covered.append(abs(q_i - other) / joint_range)
+        seconds.append((reached_at if reached_at is not None else steps) * SIM_TIMESTEP)
+        if abs(q_i - target) > REACH_TOLERANCE * joint_range:
+            report.problems.append(
+                f"drive: joint {i} ({joints[i].name}) driven toward {target:.4g} stopped at {q_i:.4g} "
+                f"after {DRIVE_SECONDS:g} s (range {lo:.4g}..{hi:.4g}, needs within "
+                f"{REACH_TOLERANCE:.0%})")
+    report.reach.append(float(min(covered)))
+    report.reach_seconds.append(float(max(seconds)))
+    return True
+
+
+def _settle(scene: ArticulatedScene, i: int, target: float, joint_range: float) -> tuple[float, int, int | None]:
+    """(joint ``i``'s final qpos, the steps taken, the step from which it stayed within the tolerance or None),
+    stepping until it settles near ``target`` (a tenth of the tolerance) or DRIVE_SECONDS pass. Pass/fail is the
+    tolerance on the final value (a transient overshoot, e.g. from a coaxial joint's inertial coupling, does not
+    count as reaching); the extra settling only makes ``reach`` informative."""
     max_steps = int(round(DRIVE_SECONDS / SIM_TIMESTEP))
-    try:
-        for i in obj.movable_joints:
-            base = q_lower.copy()
-            for k, j in enumerate(joints):  # hold every joint at its start value, the target joint included
-                j.set_drive_properties(DRIVE_STIFFNESS, DRIVE_DAMPING, mode="acceleration")
-                j.set_drive_target(float(base[k]))
-                j.set_drive_velocity_target(0.0)
-            scene.set_qpos(base)
-            covered, seconds = [], []
-            for target, other in ((hi[i], lo[i]), (lo[i], hi[i])):
-                joints[i].set_drive_target(float(target))
-                # Step until settled near the target (a tenth of the tolerance) or out of time; pass/fail is the
-                # tolerance on the final value (a transient overshoot, e.g. from a coaxial joint's inertial
-                # coupling, does not count as reaching), the extra settling only makes ``reach`` informative.
-                steps, q_i, reached_at = 0, float(scene.qpos()[i]), None
-                while abs(q_i - target) > 0.1 * REACH_TOLERANCE * ranges[i] and steps < max_steps:
-                    scene.step(_CHECK_EVERY)
-                    steps += _CHECK_EVERY
-                    q_i = float(scene.qpos()[i])
-                    if abs(q_i - target) > REACH_TOLERANCE * ranges[i]:
-                        reached_at = None
-                    elif reached_at is None:
-                        reached_at = steps
-                    if not math.isfinite(q_i):
-                        break
-                if not math.isfinite(q_i):
-                    report.problems.append(f"drive: joint {i} ({joints[i].name}) qpos became NaN/inf")
-                    return
-                covered.append(abs(q_i - other) / ranges[i])
-                seconds.append((reached_at if reached_at is not None else steps) * SIM_TIMESTEP)
-                if abs(q_i - target) > REACH_TOLERANCE * ranges[i]:
-                    report.problems.append(
-                        f"drive: joint {i} ({joints[i].name}) driven toward {target:.4g} stopped at {q_i:.4g} "
-                        f"after {DRIVE_SECONDS:g} s (range {lo[i]:.4g}..{hi[i]:.4g}, needs within "
-                        f"{REACH_TOLERANCE:.0%})")
-            report.reach.append(float(min(covered)))
-            report.reach_seconds.append(float(max(seconds)))
-    finally:
-        _restore_damping(obj, joints)
+    steps, q_i, reached_at = 0, float(scene.qpos()[i]), None
+    while abs(q_i - target) > 0.1 * REACH_TOLERANCE * joint_range and steps < max_steps:
+        scene.step(_CHECK_EVERY)
+        steps += _CHECK_EVERY
+        q_i = float(scene.qpos()[i])
+        if abs(q_i - target) > REACH_TOLERANCE * joint_range:
+            reached_at = None
+        elif reached_at is None:
+            reached_at = steps
+        if not math.isfinite(q_i):
+            break
+    return q_i, steps, reached_at
 
 
 def _restore_damping(obj: LoadedObject, joints) -> None:

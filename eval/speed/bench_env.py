@@ -27,12 +27,14 @@ first.
 """
 from __future__ import annotations
 
+import argparse
 import json
 import logging
 import multiprocessing as mp
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import psutil
@@ -288,9 +290,8 @@ def _print_profile(profiles: dict[str, dict]) -> None:
         logger.info(f"default / suite capture: {default['total capture'] / suite['total capture']:.1f}x")
 
 
-def main(argv: list[str] | None = None) -> None:
-    from articulated_goal.common.cli import count, parse_list, parse_resolution, positive_int
-    from articulated_goal.envs.point_source import POINT_SOURCES
+def build_parser() -> argparse.ArgumentParser:
+    from articulated_goal.common.cli import count, parse_list, positive_int
 
     parser = command_parser(__doc__, "articulated-goal-bench-env")
     parser.add_argument("--resolution", dest="resolutions", default="320x240,640x480",
@@ -317,14 +318,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-maniskill", action="store_true", help="skip the PushCube-v1 comparison")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="results/bench_env.json", help="where to write the figures as JSON")
-    args = parser.parse_args(argv)
+    return parser
 
-    resolutions = [parse_resolution(r) for r in args.resolutions.split(",")]
-    unknown = [s for s in args.point_sources if s not in POINT_SOURCES]
-    if unknown:
-        parser.error(f"--point-source: unknown source {unknown[0]!r}; valid: {', '.join(POINT_SOURCES)}")
+
+def measure(args: argparse.Namespace, resolutions: list[tuple[int, int]]) -> dict[str, Any]:
+    """Every figure the command line asks for: the suite's (each checkout, round and source in a fresh process),
+    the decisions' and SB3's (likewise), then PushCube-v1's, the capture profile and the endurance run here."""
     ctx = mp.get_context("spawn")
-    results = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {}, "decisions": [], "sb3": []}
+    results: dict[str, Any] = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {}, "decisions": [], "sb3": []}
     runs = [(r, res, code, source) for r in range(args.rounds) for res in resolutions for code in args.code
             for source in args.point_sources]
     for r, res, code, source in progress(runs, desc="bench_env", unit="run"):
@@ -349,7 +350,12 @@ def main(argv: list[str] | None = None) -> None:
             results["profile"][f"{res[0]}x{res[1]}"] = profile_capture(res, args.episodes, args.seed)
     if args.endurance:
         results["endurance"] = bench_endurance(args.endurance, resolutions[0], args.seed)
+    return results
 
+
+def _print_suite_table(results: dict[str, Any], args: argparse.Namespace,
+                       resolutions: list[tuple[int, int]]) -> None:
+    """The suite's medians per checkout, resolution and source, and their ratios to the first's and PushCube-v1's."""
     push = {ms["resolution"]: ms for ms in results["push_cube"]}
     logger.info(f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions), "
                 f"medians over {args.rounds} round(s), load {os.getloadavg()[0]:.1f}")
@@ -378,6 +384,10 @@ def main(argv: list[str] | None = None) -> None:
                         f"{med['capture_median_s'] / base_med['capture_median_s']:.3f} | "
                         f"{med['step_median_s'] / base_med['step_median_s']:.3f} | "
                         f"{med['step_median_s'] / ms['step_median_s'] if ms else float('nan'):.1f} |")
+
+
+def _print_other_figures(results: dict[str, Any]) -> None:
+    """PushCube-v1's, the decisions', SB3's, the profile's and the endurance run's figures, those that were run."""
     for ms in results["push_cube"]:
         logger.info(f"PushCube-v1 {ms['resolution']} (1 camera): reset {ms['reset_median_s']:.3f} s, "
                     f"step {ms['step_median_s']:.3f} s")
@@ -397,6 +407,21 @@ def main(argv: list[str] | None = None) -> None:
         e = results["endurance"]
         logger.info(f"endurance: {e['cycles']} reset+step cycles, RSS {e['rss_start_mb']:.0f} -> "
                     f"{e['rss_end_mb']:.0f} MB (growth {e['rss_growth_mb']:.1f} MB)")
+
+
+def main(argv: list[str] | None = None) -> None:
+    from articulated_goal.common.cli import parse_resolution
+    from articulated_goal.envs.point_source import POINT_SOURCES
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    resolutions = [parse_resolution(r) for r in args.resolutions.split(",")]
+    unknown = [s for s in args.point_sources if s not in POINT_SOURCES]
+    if unknown:
+        parser.error(f"--point-source: unknown source {unknown[0]!r}; valid: {', '.join(POINT_SOURCES)}")
+    results = measure(args, resolutions)
+    _print_suite_table(results, args, resolutions)
+    _print_other_figures(results)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(results, indent=1))
     logger.info(f"wrote {args.out}")

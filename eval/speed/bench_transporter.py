@@ -18,12 +18,16 @@ mixed precision (``common.precision``, before that ``transporter.precision``) tr
 """
 from __future__ import annotations
 
+import argparse
+import importlib
 import json
 import logging
 import multiprocessing as mp
 import os
 import resource
 import time
+from collections.abc import Callable
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -82,31 +86,41 @@ def bench_inference(preset: str, threads: int, device: str, pairs: int,
     return result
 
 
+def _precision_tools(device: str, precision: str) -> tuple[Callable, Callable, str]:
+    """(autocast_context, optimizer_step, ``precision`` resolved) of the checkout this runs in: common.precision's,
+    transporter.precision's in a checkout from before common.training, fp32 in one from before mixed precision on
+    the CPU."""
+    import torch
+
+    import articulated_goal.transporter as transporter
+    code = Path(transporter.__file__).parents[1]
+    for folder in ("common", "transporter"):
+        if (code / folder / "precision.py").exists():
+            tools = importlib.import_module(f"articulated_goal.{folder}.precision")
+            return tools.autocast_context, tools.optimizer_step, tools.resolve_precision(torch.device(device),
+                                                                                           precision)
+    return _fp32_autocast_context, _fp32_optimizer_step, "fp32"
+
+
+def _fp32_autocast_context(device, precision) -> tuple:
+    """No autocast and no gradient scaler: a checkout from before mixed precision."""
+    return nullcontext(), None
+
+
+def _fp32_optimizer_step(loss, optimizer, scaler) -> None:
+    """A plain backward pass and Adam step: a checkout from before mixed precision."""
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+
+
 def bench_training(preset: str, threads: int, device: str, steps: int, batch: int | None,
                    precision: str, profile: int = 0) -> dict:
     import torch
     from articulated_goal.transporter.config import get_preset
     from articulated_goal.transporter.losses import transporter_loss
     from articulated_goal.transporter.model import Transporter
-    import articulated_goal.transporter as transporter
-    code = Path(transporter.__file__).parents[1]
-    if (code / "common" / "precision.py").exists():
-        from articulated_goal.common.precision import autocast_context, optimizer_step, resolve_precision
-        precision = resolve_precision(torch.device(device), precision)
-    elif (code / "transporter" / "precision.py").exists():  # a checkout from before common.training
-        from articulated_goal.transporter.precision import autocast_context, optimizer_step, resolve_precision
-        precision = resolve_precision(torch.device(device), precision)
-    else:  # a checkout from before mixed precision on the CPU: fp32
-        from contextlib import nullcontext
-        precision = "fp32"
-
-        def autocast_context(device, precision):
-            return nullcontext(), None
-
-        def optimizer_step(loss, optimizer, scaler):
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
+    autocast_context, optimizer_step, precision = _precision_tools(device, precision)
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     cfg = get_preset(preset)
@@ -161,7 +175,7 @@ def _run(job: tuple) -> dict:
     return bench_inference(*args) if kind == "inference" else bench_training(*args)
 
 
-def main(argv: list[str] | None = None) -> None:
+def build_parser() -> argparse.ArgumentParser:
     from articulated_goal.common.precision import PRECISIONS
     p = command_parser(__doc__, "articulated-goal-bench-transporter")
     p.add_argument("--preset", dest="presets", default="cpu,paper", help="comma-separated presets (default: %(default)s)")
@@ -187,25 +201,23 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--profile", type=count(low=0), default=0, metavar="N",
                    help="also print torch.profiler's top N operators of two training steps (default: off)")
     p.add_argument("--out", default="results/bench_transporter.json", help="where to write the figures as JSON")
-    args = p.parse_args(argv)
-    import torch
-    device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
-    presets = args.presets.split(",")
-    jobs = []
+    return p
+
+
+def _jobs(args: argparse.Namespace, device: str, presets: list[str]) -> list[tuple]:
+    """Each preset's inference and training measurement (the paper preset on a CPU: fewer pairs, one step)."""
+    jobs: list[tuple] = []
     for preset in presets:
         slow = preset == "paper" and device == "cpu"
         jobs.append(("inference", preset, args.threads, device, min(args.pairs, 3) if slow else args.pairs,
                      args.yaw_views))
         jobs.append(("training", preset, args.threads, device, 1 if slow else args.train_steps, args.batch,
                      args.precision, args.profile))
-    results = []
-    ctx = mp.get_context("spawn")
-    runs = [(r, code, job) for r in range(args.rounds) for job in jobs for code in args.code]
-    for r, code, job in progress(runs, desc="bench_transporter", unit="job"):
-        row = run_in_checkout(ctx, code, _run, (job,))  # a fresh process: its own peak memory
-        results.append({**row, "code": code, "commit": commit_of(code), "round": r})
-    where = f"{torch.cuda.get_device_name()}" if device == "cuda" else f"{args.threads} thread(s), " \
-            f"{os.cpu_count()} CPU cores, load {os.getloadavg()[0]:.1f}"
+    return jobs
+
+
+def _print_table(results: list[dict], args: argparse.Namespace, presets: list[str], where: str) -> None:
+    """The medians over the rounds per checkout and preset, then the training profiles (round 0)."""
     logger.info(f"\n3D Implicit Transporter on {where}; medians over {args.rounds} round(s)")
     logger.info("| code | preset | inference s/pair | with --yaw-views | peak MB | train batch | precision | s/step | "
                 "samples/s | samples per CPU-s | peak MB |")
@@ -225,6 +237,22 @@ def main(argv: list[str] | None = None) -> None:
     for r in results:
         if r.get("profile") and r["round"] == 0:
             logger.info(f"\nprofile of two training steps, {r['commit']} {r['preset']}:\n{r['profile']}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    import torch
+    device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
+    presets = args.presets.split(",")
+    results = []
+    ctx = mp.get_context("spawn")
+    runs = [(r, code, job) for r in range(args.rounds) for job in _jobs(args, device, presets) for code in args.code]
+    for r, code, job in progress(runs, desc="bench_transporter", unit="job"):
+        row = run_in_checkout(ctx, code, _run, (job,))  # a fresh process: its own peak memory
+        results.append({**row, "code": code, "commit": commit_of(code), "round": r})
+    where = f"{torch.cuda.get_device_name()}" if device == "cuda" else f"{args.threads} thread(s), " \
+            f"{os.cpu_count()} CPU cores, load {os.getloadavg()[0]:.1f}"
+    _print_table(results, args, presets, where)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"device": device, "where": where, "results": results}, indent=1))
