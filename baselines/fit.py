@@ -157,8 +157,8 @@ def fit(make_model: Callable[[], nn.Module], fmt: str, model_config: dict,
 
     job = TrainingJob(model=model, fmt=fmt, config=model_config, batches=batches, val_batches=val_batches, loss=loss,
                       samples_per_step=cfg.batch_size,
-                      meta={**(meta or {}), "fit": asdict(cfg), "train_examples": int(len(train_idx)),
-                            "val_examples": int(len(val_idx))})
+                      meta={**(meta or {}), "fit": asdict(cfg), "train_examples": len(train_idx),
+                            "val_examples": len(val_idx)})
     schedule = Schedule(max_steps=cfg.steps, lr=cfg.lr, weight_decay=cfg.weight_decay, val_every=cfg.val_every,
                         time_limit=cfg.time_limit, precision=cfg.precision, keep_every=cfg.keep_every)
     return train(job, schedule, out, dist, payload)

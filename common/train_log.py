@@ -22,7 +22,7 @@ class TrainLog:
         if append and path.exists() and path.stat().st_size:
             with open(path, newline="") as f:
                 self.header = next(csv.reader(f))
-        self.file = open(path, "a" if self.header else "w", newline="")
+        self.file = open(path, "a" if self.header else "w", newline="")  # noqa: SIM115  (held for the run: close())
         self.writer: csv.DictWriter | None = None
         try:
             from torch.utils.tensorboard import SummaryWriter

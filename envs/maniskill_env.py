@@ -31,7 +31,7 @@ state replay) is not provided: ``get_state_dict`` records the object's joint val
 from __future__ import annotations
 
 import copy
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -82,8 +82,8 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
     oracle runs on this env through :func:`v0_observation`.
     """
 
-    metadata = {"render_modes": ["rgb_array"]}
-    SUPPORTED_ROBOTS = ["none"]
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"]}
+    SUPPORTED_ROBOTS: ClassVar[list] = ["none"]
     SUPPORTED_OBS_MODES = ("pointcloud", "state")
     SUPPORTED_REWARD_MODES = ("dense", "sparse", "none")
 
@@ -122,7 +122,7 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
     @property
     def _default_sim_config(self) -> SimConfig:
         # ManiSkill's control_freq stays unused: an action runs v0's drag, hold and settle (envs/suction.py)
-        return SimConfig(sim_freq=int(round(1.0 / SIM_TIMESTEP)), scene_config=SceneConfig(**SAPIEN_SCENE_CONFIG),
+        return SimConfig(sim_freq=round(1.0 / SIM_TIMESTEP), scene_config=SceneConfig(**SAPIEN_SCENE_CONFIG),
                          default_materials_config=DefaultMaterialsConfig(**SAPIEN_DEFAULT_MATERIAL))
 
     @property
@@ -131,7 +131,7 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         return None
 
     # ------------------------------------------------------------------ scene and episodes
-    def _reconfigure(self, options: dict = dict()) -> None:
+    def _reconfigure(self, options: dict = dict()) -> None:  # noqa: B006  (ManiSkill's BaseEnv signature; not mutated)
         # SAPIEN renders on one device per process: after v0's scenes (envs/scene.py holds their render engine), on
         # theirs, which ManiSkill's render_backend names cannot always name (e.g. a "pci:..." device)
         engine = held_render_engine()

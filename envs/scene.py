@@ -159,7 +159,7 @@ class ArticulatedScene:
         joints = art.get_active_joints()
         joint_types, link_of_joint = [], []
         links = art.get_links()
-        index_of = {id(l): i for i, l in enumerate(links)}
+        index_of = {id(link): i for i, link in enumerate(links)}
         for j in joints:
             kind = "prismatic" if j.type == "prismatic" else "revolute"
             joint_types.append(kind)
@@ -171,9 +171,9 @@ class ArticulatedScene:
         if not movable:
             raise ValueError(f"{instance.urdf}: no movable joint with a finite range (revolute or prismatic)")
         moving_links = set(link_of_joint)
-        part_of_link = [_nearest_moving_ancestor(l, index_of, moving_links) for l in links]
+        part_of_link = [_nearest_moving_ancestor(link, index_of, moving_links) for link in links]
         obj = LoadedObject(art, instance, joint_types, limits, link_of_joint, movable, part_of_link,
-                           {l.entity.per_scene_id: i for i, l in enumerate(links)})
+                           {link.entity.per_scene_id: i for i, link in enumerate(links)})
         self.object = obj
         self._place(obj, yaw)
         return obj

@@ -60,14 +60,14 @@ class SuctionGripper:
         drive.enable()
         length = float(np.linalg.norm(displacement))
         drag_steps = max(1, int(np.ceil(length / DRAG_SPEED / SIM_TIMESTEP)))
-        hold_steps = int(round(HOLD_TIME / SIM_TIMESTEP))
+        hold_steps = round(HOLD_TIME / SIM_TIMESTEP)
         for k in range(1, drag_steps + hold_steps + 1):
             frac = min(1.0, k / drag_steps)
             self.tip.set_kinematic_target(sapien.Pose(point + frac * displacement))
             self.scene.step()
         drive.disable()
         self.park()
-        for _ in range(int(round(SETTLE_TIME / SIM_TIMESTEP))):
+        for _ in range(round(SETTLE_TIME / SIM_TIMESTEP)):
             self.scene.step()
 
     def park(self) -> None:

@@ -83,7 +83,10 @@ def test_generation_is_deterministic(category, tmp_path):
             np.testing.assert_array_equal(pa.mesh.faces, pb.mesh.faces)
     # The seed matters: another instance id gives another object.
     other = build_spec(category, 1)
-    verts = lambda s: np.concatenate([p.mesh.vertices.ravel() for l in s.links.values() for p in l.primitives])
+
+    def verts(s):
+        return np.concatenate([p.mesh.vertices.ravel() for link in s.links.values() for p in link.primitives])
+
     va, vo = verts(a), verts(other)
     assert va.shape != vo.shape or not np.array_equal(va, vo), f"{category}: instances 0 and 1 are identical"
 
@@ -463,8 +466,8 @@ def test_validate_reports_render_failure(gen_root, scene, monkeypatch):
     monkeypatch.setattr(V.DepthCameraRig, "capture", fail)
     report = V.validate_instance(read_instance(ensure_instance("Laptop", 0, root=gen_root)), scene=scene)
     assert not report.ok
-    assert report.problems == ["render: the env's cameras failed to render it (filesystem error: cannot make "
-                               "canonical path)"]
+    assert report.problems == [("render: the env's cameras failed to render it (filesystem error: cannot make "
+                                "canonical path)")]
     assert scene.object is None  # unloaded for the next instance
 
 

@@ -18,6 +18,9 @@ from articulated_goal.baselines.inverse.policy import InversePolicy
 from articulated_goal.baselines.where2act import model as where2act
 from articulated_goal.baselines.where2act import train as where2act_train
 from articulated_goal.baselines.where2act.policy import Where2ActPolicy
+from articulated_goal.baselines.sb3_agent.agent import env_kwargs, load_agent, save_agent
+from articulated_goal.baselines.sb3_agent.features import PointCloudPairExtractor
+from articulated_goal.envs.wrappers import REACH_HIGH, REACH_LOW, NormalizedSuctionActions, to_env_action
 from articulated_goal.common.checkpoint import CheckpointError, save_model_checkpoint
 from articulated_goal.common.resources import shipped_checkpoint
 
@@ -213,9 +216,6 @@ def test_learned_policies_run_episodes_deterministically(trained, door_env):
 
 
 # ------------------------------------------------------------------------------------------------ SB3 agent
-from articulated_goal.baselines.sb3_agent.agent import env_kwargs, load_agent, save_agent
-from articulated_goal.baselines.sb3_agent.features import PointCloudPairExtractor
-from articulated_goal.envs.wrappers import REACH_HIGH, REACH_LOW, NormalizedSuctionActions, to_env_action
 
 
 def test_action_adapter_snaps_onto_the_surface_and_checks_input():

@@ -65,8 +65,8 @@ def test_resume_after_interruption_runs_only_missing_episodes(full_run, tmp_path
             f.write(json.dumps(records[key]) + "\n")
         f.write('{"key": "test_unseen/KitchenPot/1", "trunc')  # killed mid-write
     resumed = _run(out)
-    lines = [json.loads(l) for l in (out / "episodes.jsonl").read_text().splitlines()]
-    assert len(lines) == len(records) and len({l["key"] for l in lines}) == len(records)
+    lines = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert len(lines) == len(records) and len({line["key"] for line in lines}) == len(records)
     assert _metrics(resumed) == _metrics(records)
 
 
@@ -245,7 +245,7 @@ def test_a_success_that_is_not_true_or_false_is_never_counted(full_run, tmp_path
         failures.main([folder, "--out", str(tmp_path / "failures")])
     assert "\n" not in str(exc.value.code)
     _run(Path(folder))  # the rerun sets it aside and runs that episode again
-    rows = {r["category"]: r for r in summarize([r for r in read_episodes(folder)])}
+    rows = {r["category"]: r for r in summarize(list(read_episodes(folder)))}
     assert all(isinstance(r["success"], bool) for r in read_episodes(folder)) and rows["Mean all"]["episodes"] == 4
 
 

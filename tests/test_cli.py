@@ -175,12 +175,12 @@ def test_a_bad_plugin_name_says_what_is_wrong(plugin, name, message):
 
 @pytest.mark.parametrize("name, message", [
     (".my_policies:make", "--policy '.my_policies:make': '.my_policies' is a relative module name"),
-    ("broken_policies:make", "--policy 'broken_policies:make': importing 'broken_policies' raised RuntimeError: "
-                             "this plugin needs a GPU"),
-    ("my_policies:takes_two", "policy 'my_policies:takes_two': the factory my_policies.takes_two(env, checkpoint) "
-                              "cannot be called as factory(env, checkpoint, seed)"),
-    ("my_policies:returns_a_string", "the policy factory my_policies.returns_a_string (plugin "
-                                     "my_policies:returns_a_string) returned a str, which lacks the Policy methods"),
+    ("broken_policies:make", ("--policy 'broken_policies:make': importing 'broken_policies' raised RuntimeError: "
+                              "this plugin needs a GPU")),
+    ("my_policies:takes_two", ("policy 'my_policies:takes_two': the factory my_policies.takes_two(env, checkpoint) "
+                               "cannot be called as factory(env, checkpoint, seed)")),
+    ("my_policies:returns_a_string", ("the policy factory my_policies.returns_a_string (plugin "
+                                      "my_policies:returns_a_string) returned a str, which lacks the Policy methods")),
 ])
 def test_a_broken_plugin_is_one_line_naming_it_and_the_problem(plugin, name, message, tmp_path, capsys):
     from articulated_goal.eval.benchmark.run_benchmark import main

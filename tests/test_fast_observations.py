@@ -93,7 +93,8 @@ def reference_capture(self, obj) -> FusedCloud:
                                [np.zeros(0, np.intp)])
         keep = np.flatnonzero((s.draw[index] * DENSITY_WEIGHT < weight) & above_ground(points.T))
         parts.append((points[:, keep], s.link[index][keep].astype(np.int32)))
-    return FusedCloud(np.concatenate([p for p, _ in parts], axis=1).T.copy(), np.concatenate([l for _, l in parts]))
+    return FusedCloud(np.concatenate([p for p, _ in parts], axis=1).T.copy(),
+                      np.concatenate([labels for _, labels in parts]))
 
 
 def _episode(env, seed: int) -> list[dict]:

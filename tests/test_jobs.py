@@ -29,7 +29,7 @@ def test_a_folder_keeps_its_configuration(tmp_path):
 def test_shards_partition_the_tasks():
     tasks = list(range(11))
     shards = [shard_tasks(tasks, (i, 3)) for i in range(3)]
-    assert sorted(sum(shards, [])) == tasks and shards[1] == [1, 4, 7, 10]
+    assert sorted(t for shard in shards for t in shard) == tasks and shards[1] == [1, 4, 7, 10]
     assert shard_tasks(range(4), None) == [0, 1, 2, 3]
 
 

@@ -156,7 +156,8 @@ def test_nan_weights_are_refused_naming_the_file_and_the_tensor(tmp_path):
     with pytest.raises(CheckpointError, match=r"nan.pt: weight '.+' holds NaN or infinite values"):
         load_model(bad)
     source = shipped_checkpoint("sb3_ppo_state.zip")
-    weights = torch.load(zipfile.ZipFile(source).open("policy.pth"), weights_only=True)
+    with zipfile.ZipFile(source) as archive, archive.open("policy.pth") as f:
+        weights = torch.load(f, weights_only=True)
     weights[next(iter(weights))][0] = float("inf")
     pth = tmp_path / "policy.pth"
     torch.save(weights, pth)

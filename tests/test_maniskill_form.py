@@ -9,7 +9,7 @@ import pytest
 mani_skill = pytest.importorskip("mani_skill", reason="mani_skill is not installed: ArticulatedGoal-v1 needs it")
 
 from articulated_goal.envs.maniskill_env import make_cpu_vector_env, v0_observation  # noqa: E402  (registers ArticulatedGoal-v1)
-from articulated_goal.policies.oracle import OraclePolicy
+from articulated_goal.policies.oracle import OraclePolicy  # noqa: E402  (after the importorskip above)
 
 SMALL = dict(privileged=True, camera_resolution=(160, 120), num_points=1000)
 

@@ -92,7 +92,7 @@ def _check_wheel(wheel: Path) -> None:
     tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
     assert tops == TOP_LEVEL, tops
     assert [d for d in WHEEL_DATA if d not in names] == []
-    assert any(n.endswith(".dist-info/licenses/LICENSE") or n.endswith(".dist-info/LICENSE") for n in names)
+    assert any(n.endswith((".dist-info/licenses/LICENSE", ".dist-info/LICENSE")) for n in names)
 
 
 @pytest.mark.slow
@@ -145,9 +145,9 @@ def test_pip_install_into_a_fresh_venv_runs_the_benchmark_outside_the_checkout(t
     packages = [line.split("==")[0] for line in installed.split()]
     assert not [p for p in packages if p.startswith(CUDA_PACKAGES)], packages
     assert not [p for p in packages if p.startswith(EXTRAS_ONLY)], packages
-    where = subprocess.check_output([py, "-c", "import articulated_goal.eval.benchmark.registry as g, "
-                                     "articulated_goal.common.resources as r; "
-                                     "print(g.__file__); print(r.checkpoints_dir())"],
+    where = subprocess.check_output([py, "-c", ("import articulated_goal.eval.benchmark.registry as g, "
+                                      "articulated_goal.common.resources as r; "
+                                      "print(g.__file__); print(r.checkpoints_dir())")],
                                     cwd=work, env=env, text=True).split()
     assert all(Path(p).is_relative_to(venv) for p in where), where  # the installed copy, not the checkout
     assert (Path(where[1]) / "transporter_cpu.pt").is_file()
@@ -156,9 +156,9 @@ def test_pip_install_into_a_fresh_venv_runs_the_benchmark_outside_the_checkout(t
     assert "| Door | 1 |" in (work / "out" / "summary.md").read_text()
     # Every console script is installed and its entry point loads (in one process: each would import torch).
     assert all((venv / "bin" / script).is_file() for script in _scripts())
-    loaded = subprocess.check_output([py, "-c", "from importlib.metadata import entry_points; print(sum(callable("
-                                      "e.load()) for e in entry_points(group='console_scripts') "
-                                      "if e.name.startswith('articulated-goal-')))"], cwd=work, env=env, text=True)
+    loaded = subprocess.check_output([py, "-c", ("from importlib.metadata import entry_points; print(sum(callable("
+                                       "e.load()) for e in entry_points(group='console_scripts') "
+                                       "if e.name.startswith('articulated-goal-')))")], cwd=work, env=env, text=True)
     assert int(loaded) == len(_scripts())
     size = sum(f.stat().st_size for f in venv.rglob("*") if f.is_file() and not f.is_symlink())
     print(f"fresh venv: {len(packages)} packages, {size / 2**30:.2f} GiB; install, benchmark and "

@@ -85,7 +85,7 @@ def test_the_last_frame_is_the_final_state_after_the_object_settled(recorded, ba
     out, infos, seen = recorded
     frames, renders, goal = _pictures(out / "episode_00000.gif"), seen["renders"], seen["goal_pixels"]
     scene = base_env.unwrapped.world.scene
-    for _ in range(int(round(1.0 / SIM_TIMESTEP))):  # one more second of free motion: nothing left to move
+    for _ in range(round(1.0 / SIM_TIMESTEP)):  # one more second of free motion: nothing left to move
         scene.step()
     settled = base_env.render()
     moved = np.abs(renders[-1].astype(int) - renders[-2]).max(axis=2) > 40  # what the last step changed

@@ -10,7 +10,7 @@ from articulated_goal.eval.studies import resolution_study
 
 def _records(successes_train: int, successes_test: int, n: int = 20) -> list[dict]:
     out = []
-    for group, cats, k in (("train", TRAIN_CATEGORIES, successes_train), ("test", TEST_CATEGORIES, successes_test)):
+    for cats, k in ((TRAIN_CATEGORIES, successes_train), (TEST_CATEGORIES, successes_test)):
         for i in range(n):
             out.append({"category": cats[i % len(cats)], "success": i < k, "success_paper": i < k, "wall_s": 1.0})
     return out

@@ -110,7 +110,7 @@ def drop_view(points: np.ndarray, camera: int, eyes: tuple = CAMERA_EYES) -> np.
 
 def sparse_indices(count: int, keep: float, rng: np.random.Generator) -> np.ndarray:
     """A random subset of U(keep, 1) of ``count`` points (at least ``MIN_KEPT``), sorted."""
-    n = max(min(MIN_KEPT, count), int(round(rng.uniform(keep, 1.0) * count)))
+    n = max(min(MIN_KEPT, count), round(rng.uniform(keep, 1.0) * count))
     return np.sort(rng.choice(count, n, replace=False))
 
 

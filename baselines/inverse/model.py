@@ -60,9 +60,12 @@ def make_batch(data: InteractionData, indices: np.ndarray, rng: np.random.Genera
         near = np.linalg.norm(before[pair.current_index] - before[p], axis=1) <= cfg.soft_radius
         row = int(np.flatnonzero(pair.current_index == p)[0])
         near[row] = True
-        cur.append(pair.current); goal.append(pair.goal)
-        target.append(near / near.sum()); point.append(row)
-        dirs.append(data.direction[k]); lengths.append(data.length[k])
+        cur.append(pair.current)
+        goal.append(pair.goal)
+        target.append(near / near.sum())
+        point.append(row)
+        dirs.append(data.direction[k])
+        lengths.append(data.length[k])
     return {"current": torch.from_numpy(np.stack(cur)), "goal": torch.from_numpy(np.stack(goal)),
             "point_target": torch.from_numpy(np.stack(target).astype(np.float32)),
             "point": torch.tensor(point), "direction": torch.from_numpy(np.array(dirs, dtype=np.float32)),

@@ -55,7 +55,8 @@ def make_batch(data: InteractionData, indices: np.ndarray, rng: np.random.Genera
     for k in indices:
         p = int(data.point_index[k])
         pair = prepare_pair(data.before(k), data.goal(k), cfg.num_points, rng, include=p)
-        cur.append(pair.current); goal.append(pair.goal)
+        cur.append(pair.current)
+        goal.append(pair.goal)
         point.append(int(np.flatnonzero(pair.current_index == p)[0]))
         reward.append(float(np.clip(data.reward[k], -1.0, 1.0)))
     return {"current": torch.from_numpy(np.stack(cur)), "goal": torch.from_numpy(np.stack(goal)),

@@ -214,7 +214,7 @@ def _check_rest(scene: ArticulatedScene, obj: LoadedObject, instance: AssetInsta
     rng = np.random.default_rng(zlib.crc32(f"{instance.category}/{instance.instance}".encode()))
     q_random = np.where(finite, lo + rng.uniform(0.0, 1.0, len(joints)) * np.where(finite, ranges, 0.0), 0.0)
     q_lower = np.where(finite, lo, 0.0)
-    n_rest = max(1, int(round(rest_seconds / SIM_TIMESTEP)))
+    n_rest = max(1, round(rest_seconds / SIM_TIMESTEP))
     drift = np.zeros(len(joints))
     for start in (q_random, q_lower):
         scene.set_qpos(start)
@@ -266,7 +266,7 @@ def _settle(scene: ArticulatedScene, i: int, target: float, joint_range: float) 
     stepping until it settles near ``target`` (a tenth of the tolerance) or DRIVE_SECONDS pass. Pass/fail is the
     tolerance on the final value (a transient overshoot, e.g. from a coaxial joint's inertial coupling, does not
     count as reaching); the extra settling only makes ``reach`` informative."""
-    max_steps = int(round(DRIVE_SECONDS / SIM_TIMESTEP))
+    max_steps = round(DRIVE_SECONDS / SIM_TIMESTEP)
     steps, q_i, reached_at = 0, float(scene.qpos()[i]), None
     while abs(q_i - target) > 0.1 * REACH_TOLERANCE * joint_range and steps < max_steps:
         scene.step(_CHECK_EVERY)

@@ -139,7 +139,7 @@ class ArticulationSpec:
 
     # ---------------------------------------------------------------- output
     def movable_links(self) -> list[str]:
-        return [l.name for l in self.links.values() if l.joint_type in ("revolute", "prismatic")]
+        return [link.name for link in self.links.values() if link.joint_type in ("revolute", "prismatic")]
 
     def write(self, folder: str | os.PathLike, meta: dict) -> Path:
         """Write ``mobility.urdf``, ``textured_objs/*.obj`` and ``meta.json`` atomically into ``folder``."""
@@ -174,7 +174,7 @@ class ArticulationSpec:
                     "    </collision>",
                 ]
             lines.append("  </link>")
-        for i, link in enumerate(l for l in self.links.values() if l.parent is not None):
+        for i, link in enumerate(child for child in self.links.values() if child.parent is not None):
             parent = self.links[link.parent]
             rel = link.origin - parent.origin
             lines += [
@@ -189,7 +189,8 @@ class ArticulationSpec:
             lines.append("  </joint>")
         lines.append("</robot>")
         (tmp / "mobility.urdf").write_text("\n".join(lines) + "\n")
-        semantics = [f"{l.name} {l.joint_type} {l.semantic or 'part'}" for l in self.links.values() if l.parent]
+        semantics = [f"{link.name} {link.joint_type} {link.semantic or 'part'}"
+                     for link in self.links.values() if link.parent]
         (tmp / "semantics.txt").write_text("\n".join(semantics) + "\n")
         full_meta = {"model_cat": self.category, "source": "procedural", **meta,
                      "movable_links": self.movable_links()}

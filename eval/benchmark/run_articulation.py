@@ -22,6 +22,7 @@ over the motion.
 from __future__ import annotations
 
 import argparse
+import itertools
 import logging
 import time
 from dataclasses import dataclass
@@ -138,7 +139,7 @@ def noise_rows(records: list[dict]) -> list[dict]:
     """The pooled pairs binned by ``NOISE_BINS`` of correspondence error over true displacement: per bin the pairs,
     and per keypoint estimator the type accuracy and median axis error."""
     rows = []
-    for low, high in zip(NOISE_BINS[:-1], NOISE_BINS[1:]):
+    for low, high in itertools.pairwise(NOISE_BINS):
         rs = [r for r in records if r.get("sources") and
               low <= r["sources"]["correspondence_error_m"] / max(r["sources"]["true_displacement_m"], 1e-9) < high]
         out = {"bin": f"{low:g}–{high:g}" if np.isfinite(high) else f"≥ {low:g}", "pairs": len(rs)}
@@ -154,15 +155,15 @@ def noise_rows(records: list[dict]) -> list[dict]:
 
 def summary_markdown(rows: list[dict], title: str, sources: list[dict] | None = None,
                      noise: list[dict] | None = None) -> str:
-    lines = [f"# {title}", "", "Type accuracy ↑, median axis error ↓ (degrees), median axis position error ↓ (cm, "
-             "revolute pairs estimated revolute); keypoints = the Kabsch fit of this detector's keypoints, "
-             "consensus = the same on the keypoints one rigid motion agrees with, upright prior = axes snapped "
-             "to vertical or horizontal; keypoints + goal diff. = prismatic if a slide lands the differing points "
-             "on their goal pose (or a level slide what the cameras could see of them, with no turn), revolute if "
-             "none comes near, else the type from the turn of the keypoints and "
-             "of the differing points, then the motion of that type fitted to the differing points; goal diff. = "
-             "ICP on the raw differing points (no keypoints), + upright = with the same prior, + landing = "
-             "upright and typed by the slide first, as keypoints + goal diff. is.", "",
+    lines = [f"# {title}", "", ("Type accuracy ↑, median axis error ↓ (degrees), median axis position error ↓ (cm, "
+              "revolute pairs estimated revolute); keypoints = the Kabsch fit of this detector's keypoints, "
+              "consensus = the same on the keypoints one rigid motion agrees with, upright prior = axes snapped "
+              "to vertical or horizontal; keypoints + goal diff. = prismatic if a slide lands the differing points "
+              "on their goal pose (or a level slide what the cameras could see of them, with no turn), revolute if "
+              "none comes near, else the type from the turn of the keypoints and "
+              "of the differing points, then the motion of that type fitted to the differing points; goal diff. = "
+              "ICP on the raw differing points (no keypoints), + upright = with the same prior, + landing = "
+              "upright and typed by the slide first, as keypoints + goal diff. is."), "",
              "| category | pairs | " + " | ".join(f"type acc. ({LABELS[e]}) | axis ° ({LABELS[e]}) | axis cm "
                                                   f"({LABELS[e]})" for e in ESTIMATORS) + " |",
              "|---|---|" + "---|---|---|" * len(ESTIMATORS)]
@@ -172,11 +173,11 @@ def summary_markdown(rows: list[dict], title: str, sources: list[dict] | None = 
                  for e in ESTIMATORS]
         lines.append(f"| {name} | {r['pairs']} | {' | '.join(cells)} |")
     if sources:
-        lines += ["", "## Where the keypoints stand", "", "Mean keypoints per pair on the moving part, following "
-                  "its true motion (within 3 cm), still (moved < 3 cm) and wrong (neither); medians of the "
-                  "correspondence error and of the true displacement (cm) and of the true motion (rad or m).", "",
-                  "| category | pairs | on part | following | still | wrong | corr. error cm | displacement cm | "
-                  "motion |", "|---|---|---|---|---|---|---|---|---|"]
+        lines += ["", "## Where the keypoints stand", "", ("Mean keypoints per pair on the moving part, following "
+                   "its true motion (within 3 cm), still (moved < 3 cm) and wrong (neither); medians of the "
+                   "correspondence error and of the true displacement (cm) and of the true motion (rad or m)."), "",
+                  ("| category | pairs | on part | following | still | wrong | corr. error cm | displacement cm | "
+                   "motion |"), "|---|---|---|---|---|---|---|---|---|"]
         for r in sources:
             lines.append(f"| {r['category']} | {r['pairs']} | {r['on_part']:.1f} | {r['following']:.1f} | "
                          f"{r['still']:.1f} | {r['wrong']:.1f} | {r['correspondence_error_m']:.1f} | "
@@ -205,7 +206,8 @@ def run(args: argparse.Namespace) -> Path:
               "pairs_per_category": args.pairs_per_category}
     prepare_folder(out, config, GUARDED, log="pairs.jsonl", schema=ARTICULATION_RECORD)
     log = JsonlLog(out / "pairs.jsonl", config_digest(config, GUARDED), ARTICULATION_RECORD)  # pins the config
-    todo = [p for p in pairs if p.key not in log.keys()]
+    done = log.keys()
+    todo = [p for p in pairs if p.key not in done]
     logger.info(f"joint estimation, {args.detector} keypoints on {args.split}: {len(pairs)} pairs, "
                 f"{len(pairs) - len(todo)} already done -> {out}")
     with log:

@@ -130,9 +130,9 @@ def write_summary(out: Path, title: str, rows: list[dict]) -> None:
         for r in rows:
             w.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in r.items()})
     lines = [f"# {title}", "",
-             "ACKD and ADD in metres (lower is better); RR = fraction of keypoints within 0.1 / 0.05 m of the true "
-             "motion (higher is better); 'empty' = pairs where the detector found no keypoint (scored RR 0, "
-             "ACKD = ADD = 0.5 m).", "",
+             ("ACKD and ADD in metres (lower is better); RR = fraction of keypoints within 0.1 / 0.05 m of the true "
+              "motion (higher is better); 'empty' = pairs where the detector found no keypoint (scored RR 0, "
+              "ACKD = ADD = 0.5 m)."), "",
              "| " + " | ".join(["Category", "Pairs", "ACKD", "RR@0.1", "RR@0.05", "ADD", "Empty"]) + " |",
              "|" + "---|" * 7]
     for r in rows:

@@ -87,7 +87,7 @@ def compare(folders: list[str], out: str, labels: list[str] | None = None) -> Pa
         for label, rows in runs.items():
             values = [rows[c][key] if c in rows else None for c in columns]
             lines.append(f"| {label} | " + " | ".join("–" if v is None else f"{v:.2f}" for v in values) + " |")
-            csv_rows.append({"metric": key, "run": label, **{c: v for c, v in zip(columns, values)}})
+            csv_rows.append({"metric": key, "run": label, **dict(zip(columns, values))})
         lines.append("")
     episodes = {p: rows.get("Mean all", {}).get("episodes") for p, rows in runs.items()}
     lines.append("Episodes per run: " + ", ".join(f"{p} {n}" for p, n in episodes.items()) + ".")

@@ -23,6 +23,7 @@ the in-episode keypoint errors (``eval/metrics/keypoint_diagnostics.py``) averag
 from __future__ import annotations
 
 import csv
+import itertools
 import logging
 from collections import Counter
 from pathlib import Path
@@ -57,9 +58,9 @@ def classify(record: dict) -> tuple[str, bool]:
     trajectory = record.get("trajectory")
     if steps:
         progress = [0.0] + [s["progress"] for s in steps]
-        changes = [b - a for a, b in zip(progress, progress[1:])]
+        changes = [b - a for a, b in itertools.pairwise(progress)]
     elif trajectory:  # older records: the unsigned normalized distance (flat below the start: clipped at 1)
-        changes = [b - a for a, b in zip(trajectory, trajectory[1:])]
+        changes = [b - a for a, b in itertools.pairwise(trajectory)]
     else:
         return "unknown", False
     stalled = _stalled(changes)

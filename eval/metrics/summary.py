@@ -155,8 +155,8 @@ def _ci(row: dict, key: str) -> str:
 
 def summary_markdown(rows: list[dict], title: str) -> str:
     lines = [f"## {title}", "",
-             "| category | episodes | success ↑ (95% CI) | success, paper rule ↑ | norm. dist. ↓ (95% CI) | "
-             "norm. dist., paper rule ↓ | steps | wall s |",
+             ("| category | episodes | success ↑ (95% CI) | success, paper rule ↑ | norm. dist. ↓ (95% CI) | "
+              "norm. dist., paper rule ↓ | steps | wall s |"),
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         name = f"**{r['category']}**" if r["group"] == "mean" else r["category"]

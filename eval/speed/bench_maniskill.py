@@ -156,8 +156,8 @@ def agreement(reference: list[dict], runs: list[list[tuple]]) -> int:
 
 
 def summary_table(records: list[dict]) -> str:
-    lines = ["| form | num_envs | episodes | steps | start-up s | wall s (median of rounds) | steps/s | "
-             "agree with v0 |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [("| form | num_envs | episodes | steps | start-up s | wall s (median of rounds) | steps/s | "
+              "agree with v0 |"), "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in records:
         agree = "—" if r["agree"] is None else f"{r['agree']}/{r['episodes']}"
         startup = "—" if r["startup_s"] is None else f"{r['startup_s']:.1f}"
@@ -188,12 +188,13 @@ def main(argv: list[str] | None = None) -> None:
     log = JsonlLog(folder / "results.jsonl", config_digest(config, KEYS), RESULT_RECORD)
     env_kwargs = dict(split=args.split, privileged=True, camera_resolution=tuple(args.camera_resolution),
                       num_points=args.num_points)
-    todo = [n for n in args.num_envs if f"v1 n={n}" not in log.keys()]
-    if todo or "v0" not in log.keys():
+    done = log.keys()
+    todo = [n for n in args.num_envs if f"v1 n={n}" not in done]
+    if todo or "v0" not in done:
         reference = v0_reference(env_kwargs, args.episodes)
         steps = sum(len(ep["actions"]) for ep in reference)
         with log:
-            if "v0" not in log.keys():
+            if "v0" not in done:
                 walls = replay_v0(env_kwargs, reference, args.rounds)["walls_s"]
                 log.append({"key": "v0", "form": "v0", "num_envs": 1, "episodes": len(reference), "steps": steps,
                             "startup_s": None, "walls_s": walls, "wall_s": float(np.median(walls)), "agree": None})

@@ -20,6 +20,7 @@ to 2.7 (env) MiB per cycle inside SAPIEN/Mesa; an env that renders nothing grows
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import gc
 import logging
@@ -39,10 +40,8 @@ SUBJECTS = ("env", "scene", "camera")
 def held_rss(process) -> float:
     """RSS in MiB after a garbage collection and, on glibc, ``malloc_trim(0)``."""
     gc.collect()
-    try:
+    with contextlib.suppress(OSError, AttributeError):  # not glibc: RSS then includes free heap pages
         ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except (OSError, AttributeError):  # not glibc: RSS then includes free heap pages
-        pass
     return process.memory_info().rss / 2**20
 
 

@@ -98,8 +98,8 @@ def measure_clouds(out: Path, categories: list[str], per_category: int, seed: in
 
 def cloud_table(records: list[dict]) -> str:
     """Per category (start and goal states pooled): both mean distances and both shares, means over episodes."""
-    lines = ["| category | states | rendered → mesh (cm) | mesh → rendered (cm) | Chamfer (cm) | rendered within "
-             "1 cm of mesh | mesh within 1 cm of rendered |", "|---|---|---|---|---|---|---|"]
+    lines = [("| category | states | rendered → mesh (cm) | mesh → rendered (cm) | Chamfer (cm) | rendered within "
+              "1 cm of mesh | mesh within 1 cm of rendered |"), "|---|---|---|---|---|---|---|"]
     for category in [c for c in PAPER_CATEGORIES if any(r["category"] == c for r in records)] + ["all"]:
         states = [r[s] for r in records if category in ("all", r["category"]) for s in ("start", "goal")]
         mean = {k: float(np.mean([s[k] for s in states])) for k in states[0]}

@@ -68,8 +68,8 @@ def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], pol
     """Per policy and setting (``resolutions``, or another ``setting`` such as the point source: the reference
     first), the success rates with their intervals, the wall time, and the verdicts against the reference."""
     ref = resolutions[0]
-    lines = [f"| policy | {setting} | strict train | strict test | paper rule train | paper rule test | "
-             f"s / episode | inside {ref}'s intervals | paired p (min) |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [(f"| policy | {setting} | strict train | strict test | paper rule train | paper rule test | "
+              f"s / episode | inside {ref}'s intervals | paired p (min) |"), "|---|---|---|---|---|---|---|---|---|"]
     for policy in policies:
         for res in resolutions:
             row = results[res].get(policy)

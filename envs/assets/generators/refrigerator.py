@@ -1,6 +1,8 @@
 """Refrigerator: a hollow cabinet with one door, or a fridge door above a freezer door; vertical hinges."""
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
@@ -15,7 +17,7 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     splits = [0.0, rng.uniform(0.3, 0.4) * h, h] if two_doors else [0.0, h]
     hinge_right = rng.random() < 0.5  # hinge on +x edge, handle on -x edge
     sign = 1.0 if hinge_right else -1.0
-    for i, (z0, z1) in enumerate(zip(splits[:-1], splits[1:])):
+    for i, (z0, z1) in enumerate(itertools.pairwise(splits)):
         name = f"link_{i}"
         hinge = (sign * w / 2, -d / 2 - door_t / 2, 0.0)
         # Opening swings the free edge toward -y (outward): about +z for a right hinge, -z for a left one.
