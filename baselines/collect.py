@@ -78,8 +78,10 @@ def collect_episode(env, index: int, seed: int, steps: int) -> dict[str, np.ndar
     obs, info = env.reset(seed=s)
     base = env.unwrapped
     dof = base.object.articulation.dof
-    states = {"clouds": [], "segs": [], "qpos": [], "nd": []}  # one entry per state: before, after each step
-    taken = {"action": [], "point": [], "dir": [], "length": [], "attached": [], "on_target": [], "reward": []}
+    # one entry per state: before, after each step
+    states: dict[str, list] = {"clouds": [], "segs": [], "qpos": [], "nd": []}
+    taken: dict[str, list] = {"action": [], "point": [], "dir": [], "length": [], "attached": [], "on_target": [],
+                              "reward": []}
 
     def record_state(obs: dict, info: dict) -> None:
         states["clouds"].append(obs["pointcloud"])
@@ -136,7 +138,7 @@ def read_episode(path: Path) -> dict[str, np.ndarray]:
 
 def save_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
-    np.savez_compressed(tmp, **arrays)
+    np.savez_compressed(tmp, **arrays)  # type: ignore[arg-type]  # numpy's stub: a key might be allow_pickle
     os.replace(tmp, path)
 
 
@@ -193,7 +195,8 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
     indices = shard_tasks(range(episodes), shard)
     todo = [i for i in indices if not finished_file(episode_path(out, i), read_episode)]
     logger.info(f"collecting {len(todo)} episodes ({len(indices) - len(todo)} already in {out})")
-    worker = CollectWorker(split, num_points, tuple(resolution), seed, steps, asset_root, point_source)
+    width, height = resolution
+    worker = CollectWorker(split, num_points, (width, height), seed, steps, asset_root, point_source)
     t0 = time.perf_counter()
     held = 0
     for index, arrays in run_tasks(worker, todo, workers, "ep", executor=executor, address=address,

@@ -15,6 +15,7 @@ import logging
 from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
+from typing import Any
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -61,7 +62,7 @@ class Baseline:
 
     model: type[PairModel]
     make_batch: Callable[..., Batch]  # (data, indices, rng, cfg)
-    loss: Callable[[nn.Module, Batch], dict[str, torch.Tensor]]
+    loss: Callable[[Any, Batch], dict[str, torch.Tensor]]  # (a model of class ``model``, batch)
     examples: Callable[[InteractionData], np.ndarray]
     describe: Callable[[InteractionData], str]
 
@@ -128,7 +129,7 @@ def split_by_episode(data: InteractionData, eligible: np.ndarray) -> tuple[np.nd
 
 def fit(make_model: Callable[[], nn.Module], fmt: str, model_config: dict,
         make_batch: Callable[[np.ndarray, np.random.Generator], Batch],
-        loss_fn: Callable[[nn.Module, Batch], dict[str, torch.Tensor]], train_idx: np.ndarray, val_idx: np.ndarray,
+        loss_fn: Callable[[Any, Batch], dict[str, torch.Tensor]], train_idx: np.ndarray, val_idx: np.ndarray,
         cfg: FitConfig, out: str | Path, resume: bool = False, meta: dict | None = None) -> Path:
     """Train the model ``make_model()`` builds (after seeding torch, so its initial weights follow ``cfg.seed``);
     returns the path of the best checkpoint. ``resume`` continues ``OUT/last.pt`` if there is one."""

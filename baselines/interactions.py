@@ -66,7 +66,8 @@ def load_interactions(folders: str | Path | Sequence[str | Path], max_episodes: 
     directions = fibonacci_sphere()
     clouds, goals = [], []
     joints: dict[str, list[np.ndarray]] = {"qpos": [], "goal_qpos": [], "limits": []}
-    cols = {k: [] for k in ("episode", "step", "point_index", "direction_index", "length", "reward", "moved")}
+    cols: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("episode", "step", "point_index", "direction_index", "length", "reward", "moved")}
     for e, f in enumerate(files):
         d = read_episode(f)
         qpos = d["qpos"]
@@ -81,5 +82,7 @@ def load_interactions(folders: str | Path | Sequence[str | Path], max_episodes: 
         cols["step"].append(np.arange(n))
         cols["moved"].append(np.abs(np.diff(qpos, axis=0)).max(axis=1) > MOVED_THRESHOLD)
     arrays = {k: np.concatenate(v) for k, v in cols.items()}
-    return InteractionData(clouds=clouds, goal_clouds=goals, direction=directions[arrays.pop("direction_index")],
-                           **arrays, **joints)
+    return InteractionData(clouds=clouds, goal_clouds=goals, episode=arrays["episode"], step=arrays["step"],
+                           point_index=arrays["point_index"], direction=directions[arrays["direction_index"]],
+                           length=arrays["length"], reward=arrays["reward"], moved=arrays["moved"],
+                           qpos=joints["qpos"], goal_qpos=joints["goal_qpos"], limits=joints["limits"])

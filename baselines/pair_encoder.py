@@ -86,7 +86,7 @@ class PairModel(nn.Module):
     ``class InverseModel(PairModel, format="articulated-goal/inverse", config=InverseConfig)``."""
 
     FORMAT: str
-    Config: type
+    Config: type[Any]  # the config dataclass: num_points, hidden, ...
 
     def __init_subclass__(cls, format: str, config: type, **kwargs: Any):
         super().__init_subclass__(**kwargs)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import zipfile
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, TypeVar
 from collections.abc import Callable, Mapping
 
 import torch
@@ -21,6 +21,7 @@ import torch
 from articulated_goal.common.limits import MAX_CHECKPOINT_MEMBER_BYTES, MAX_CHECKPOINT_TOTAL_BYTES, MiB
 
 VERSION = 1
+M = TypeVar("M", bound=torch.nn.Module)  # the model class a checkpoint's build function makes
 
 
 class CheckpointError(RuntimeError):
@@ -103,8 +104,7 @@ def read_model_checkpoint(path: str | Path, fmt: str) -> dict[str, Any]:
     return payload
 
 
-def load_model_checkpoint(path: str | Path, fmt: str,
-                          build: Callable[[dict], torch.nn.Module]) -> tuple[torch.nn.Module, dict]:
+def load_model_checkpoint(path: str | Path, fmt: str, build: Callable[[dict], M]) -> tuple[M, dict]:
     """(model in eval mode, payload) of a checkpoint; ``build(config)`` makes the empty model."""
     payload = read_model_checkpoint(path, fmt)
     try:

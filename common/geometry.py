@@ -103,9 +103,11 @@ def icp(src: np.ndarray, dst: np.ndarray, rigid: bool = True, start: tuple[np.nd
     previous = np.inf
     for _ in range(ICP_ITERATIONS):
         dist, idx = tree.query(src @ R.T + t)
-        used = dist < trim if trim is not None else slice(None)
-        if trim is not None and used.sum() < 3:
-            break
+        used: np.ndarray | slice = slice(None)
+        if trim is not None:
+            used = near = dist < trim
+            if near.sum() < 3:
+                break
         if rigid:
             R, t = kabsch(src[used], dst[idx[used]])
         else:
@@ -241,7 +243,7 @@ def farthest_from_axis(points: np.ndarray, axis: np.ndarray, origin: np.ndarray)
 
 # ------------------------------------------------------------------------------------------------ torch
 @cache
-def _polar_rotation() -> type:
+def _polar_rotation() -> type[torch.autograd.Function]:
     """The autograd Function of the Kabsch rotation (built on first use, so the numpy half needs no torch)."""
     import torch
 

@@ -35,7 +35,7 @@ from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import IO, Any, TypeVar
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 
 from filelock import FileLock, Timeout
@@ -158,11 +158,14 @@ def _has_kind(value: Any, kind: Kind) -> bool:
     return isinstance(value, kind)
 
 
+_KIND_NAMES: dict[type | None, str] = {None: "null", bool: "true/false", int: "an integer", float: "a number",
+                                       str: "a string", list: "a list", dict: "an object"}
+
+
 def _kind_name(kind: Kind) -> str:
     if isinstance(kind, tuple):
         return " or ".join(_kind_name(k) for k in kind)
-    return {None: "null", bool: "true/false", int: "an integer", float: "a number", str: "a string",
-            list: "a list", dict: "an object"}[kind]
+    return _KIND_NAMES[kind]
 
 
 @dataclass(frozen=True)
@@ -314,7 +317,7 @@ def finished_file(path: Path, read: Callable[[Path], Any]) -> bool:
 def _jsonl_lines(data: bytes, schema: RecordSchema) -> list[tuple[int, bytes, dict | None, str | None]]:
     """(line number, bytes, record, problem) of each non-blank line; the record is None, and the problem says why,
     unless the line is a JSON object that fits ``schema``."""
-    lines = []
+    lines: list[tuple[int, bytes, dict | None, str | None]] = []
     for k, line in enumerate(data.split(b"\n"), 1):
         if not line.strip():
             continue
@@ -362,7 +365,7 @@ class JsonlLog:
         self.path = Path(path)
         self.config_digest = config_digest
         self.schema = schema
-        self._file = None
+        self._file: IO[str] | None = None  # open inside ``with log:``
 
     def records(self) -> list[dict]:
         if not self.path.exists():
@@ -379,6 +382,7 @@ class JsonlLog:
         return self
 
     def __exit__(self, *exc: Any) -> None:
+        assert self._file is not None  # __enter__ opened it
         self._file.close()
         self._file = None
 
@@ -389,6 +393,8 @@ class JsonlLog:
         if problem:
             raise ValueError(f"{self.path}: refusing to write {_article(self.schema.kind)} that does not fit its "
                              f"schema ({problem})")
+        if self._file is None:
+            raise RuntimeError(f"{self.path}: append() outside `with log:`, which opens the file")
         try:
             self._file.write(json.dumps(record) + "\n")
             self._file.flush()
@@ -452,7 +458,7 @@ def merge_logs(sources: Iterable[str | Path], dest: str | Path, sort_key: Callab
 # The worker of this process, when it is one of run_tasks' pool processes, and the queue on which it tells the
 # parent what it is busy with: a pool initializer has nowhere else to leave them for the tasks that follow.
 _pool_worker: Worker | None = None
-_pool_heartbeat = None
+_pool_heartbeat: Any = None  # the pool's heartbeat queue (a multiprocessing queue), set with _pool_worker
 
 SETUP = "setup"  # what a pool worker is busy with before its first task
 
@@ -467,6 +473,7 @@ def _start_pool_worker(worker: Worker, heartbeat) -> None:
 
 
 def _run_pool_task(index: int, task):
+    assert _pool_worker is not None  # the pool's initializer, _start_pool_worker, set it
     _pool_heartbeat.put((os.getpid(), index, time.time()))
     try:
         return _pool_worker(task)
@@ -582,7 +589,7 @@ def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: 
                 news = now
             for pid, (doing, since) in busy.items():
                 if doing is not None and now - since > stall_timeout:
-                    what = (f"worker process {pid}, on its setup" if doing == SETUP else
+                    what = (f"worker process {pid}, on its setup" if isinstance(doing, str) else  # str: SETUP
                             f"worker process {pid}, on {unit} {tasks[doing]!r}")
                     raise WorkerStalled(stalled_message(what, since, stall_timeout, unit, finished, len(tasks)))
             if pending and now - news > stall_timeout:
@@ -599,7 +606,7 @@ def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: 
         pool.shutdown(wait=False, cancel_futures=True)  # idle workers are asked to exit
         _kill_the_left(processes)
         if manager is not None:
-            manager.join()
+            manager.join()  # type: ignore[attr-defined]  # typeshed names it a _ThreadWakeup; it is the Thread
         heartbeat.close()
     if lost:
         raise WorkerDied(f"a worker process ended abruptly (killed, out of memory, or its setup failed: see above) "

@@ -26,7 +26,7 @@ class TrainLog:
         self.writer: csv.DictWriter | None = None
         try:
             from torch.utils.tensorboard import SummaryWriter
-            self.tb = SummaryWriter(str(path.parent / "tb"))
+            self.tb: SummaryWriter | None = SummaryWriter(str(path.parent / "tb"))
         except ImportError:  # tensorboard is optional
             self.tb = None
 
@@ -34,7 +34,7 @@ class TrainLog:
         """One row: ``step``, ``split`` and numbers (the loss terms, lr, samples_per_s, wall_s)."""
         if self.writer is None:
             new = self.header is None
-            if new:
+            if self.header is None:
                 self.header = [*FIRST, *(k for k in row if k not in FIRST + LAST), *LAST]
             self.writer = csv.DictWriter(self.file, self.header, extrasaction="ignore")
             if new:

@@ -219,8 +219,10 @@ class _Training:
         return self.dist.any(due)  # every rank drops at the same step
 
     def lr(self) -> float:
-        dropped = self.drop_step is not None and self.step >= self.drop_step
-        return self.schedule.lr * (self.schedule.lr_drop if dropped else 1.0)
+        if self.drop_step is None or self.step < self.drop_step:
+            return self.schedule.lr
+        assert self.schedule.lr_drop is not None  # drop_step is set only where the schedule has a drop
+        return self.schedule.lr * self.schedule.lr_drop
 
     def train_step(self, batch: Batch) -> dict[str, float]:
         with self.amp:
@@ -259,6 +261,7 @@ class _Training:
         self.extra_terms = {name: self.validate(batches) for name, batches in self.job.extra_val.items()}
         if not self.dist.main:
             return
+        assert self.log is not None  # the main rank's (dist.main)
         self.log.write({"step": self.step, "split": "val", "lr": self.lr(), **self.val_terms, "wall_s": self.wall()})
         for name, terms in self.extra_terms.items():
             self.log.write({"step": self.step, "split": name, "lr": self.lr(), **terms, "wall_s": self.wall()})

@@ -152,8 +152,8 @@ def check_spec_joints(spec: EpisodeSpec, limits: np.ndarray, movable: list[int],
                          f"(movable: {list(movable)})")
     lo, hi = limits[:, 0], limits[:, 1]
     slack = LIMIT_TOLERANCE * np.where(np.isfinite(hi - lo), hi - lo, 0.0) + 1e-9
-    for name, q in (("qpos_start", spec.qpos_start), ("qpos_goal", spec.qpos_goal)):
-        q = np.asarray(q)
+    for name, values in (("qpos_start", spec.qpos_start), ("qpos_goal", spec.qpos_goal)):
+        q = np.asarray(values)
         bad = np.flatnonzero((q < lo - slack) | (q > hi + slack))
         if len(bad):
             j = int(bad[0])

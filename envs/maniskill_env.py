@@ -107,9 +107,9 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
                              f"articulated_goal.envs.maniskill_env.make_cpu_vector_env ({SEE})")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array'")
-        self.task_kwargs = dict(split=split, categories=categories, asset_root=asset_root, num_points=num_points,
-                                camera_resolution=camera_resolution, privileged=privileged, scoring=scoring,
-                                point_source=point_source)
+        self.task_kwargs: dict[str, Any] = dict(
+            split=split, categories=categories, asset_root=asset_root, num_points=num_points,
+            camera_resolution=camera_resolution, privileged=privileged, scoring=scoring, point_source=point_source)
         self.task: ArticulatedGoalTask | None = None
         self._outcome: StepOutcome | None = None  # the last step's, None right after a reset
         self._reset_seed: int | None = None
@@ -118,6 +118,13 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         self.single_action_space = action_space()
         self._orig_single_action_space = copy.deepcopy(self.single_action_space)
         self.action_space = batch_space(self.single_action_space, 1)
+
+    @property
+    def _task(self) -> ArticulatedGoalTask:
+        """The scene's task: ManiSkill loads the scene in the constructor (``_load_scene``), closing releases it."""
+        if self.task is None:
+            raise RuntimeError("ArticulatedGoal-v1 is closed: its scene and task are released")
+        return self.task
 
     @property
     def _default_sim_config(self) -> SimConfig:
@@ -153,7 +160,7 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
 
     def _clear(self) -> None:
         if getattr(self, "task", None) is not None:
-            self.task.release()
+            self._task.release()
             self.task = None
         super()._clear()
 
@@ -165,7 +172,7 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         spec = None
         if "episode" in options and self.task is not None:
             # checked before anything changes: a refused spec leaves the running episode as it was
-            spec = options["episode"] = self.task.check_episode_spec(options["episode"])
+            spec = options["episode"] = self._task.check_episode_spec(options["episode"])
         given = None if seed is None else int(seed[0] if np.iterable(seed) else seed)
         self._reset_seed = reset_seed(spec, given)  # a spec's own seed replays its clouds
         if self._reset_seed is not None:
@@ -176,17 +183,17 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         # v0's draw: a seeded reset's episode and clouds are v0's for that seed, unseeded ones continue np_random
         spec = options.get("episode")
         if spec is None:
-            spec = self.task.sample_episode_spec(self.np_random)
+            spec = self._task.sample_episode_spec(self.np_random)
         seed = self._reset_seed
         self._outcome = None
-        self.task.start_episode(spec, seed if seed is not None else int(self.np_random.integers(2**31)))
+        self._task.start_episode(spec, seed if seed is not None else int(self.np_random.integers(2**31)))
 
     # ------------------------------------------------------------------ stepping
     def _step_action(self, action) -> torch.Tensor:
         a = common.to_numpy(action)
         if isinstance(a, np.ndarray) and a.shape == (1, 6):
             a = a[0]
-        self._outcome = self.task.apply_action(self.task.validate_action(a))
+        self._outcome = self._task.apply_action(self._task.validate_action(a))
         return torch.as_tensor(a, dtype=torch.float32).reshape(1, 6)
 
     def step(self, action):
@@ -195,7 +202,7 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
 
     def evaluate(self) -> dict[str, torch.Tensor]:
         o = self._outcome
-        values = self.task.info(o is not None and o.attached, o is not None and o.on_target)
+        values = self._task.info(o is not None and o.attached, o is not None and o.on_target)
         # float64, as v0's Python floats: the two forms' distances compare exactly
         info = {k: torch.tensor([values[k]], dtype=torch.float64 if isinstance(values[k], float) else None)
                 for k in INFO_KEYS}
@@ -210,10 +217,11 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
     def get_obs(self, info: dict | None = None, unflattened: bool = False):
         if self._obs_mode != "pointcloud":
             return super().get_obs(info, unflattened)
-        o = self.task.observe(links=True)
-        obj = self.task.object
+        o = self._task.observe(links=True)
+        obj = self._task.object
+        assert obj is not None  # observe() needs a started episode, whose object this is
         extra = {}
-        if self.task.privileged:
+        if self._task.privileged:
             extra = {"part_labels": o["segmentation"], "goal_part_labels": o["goal_segmentation"],
                      "qpos": o["qpos"], "goal_qpos": o["goal_qpos"], "target_joint": o["target_joint"]}
         # no empty "agent" or "extra" dicts: Gymnasium refuses an empty Dict space (gymnasium.utils.env_checker)
@@ -228,43 +236,43 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
 
     def _get_obs_extra(self, info: dict) -> dict:
         """The state mode's observation (ManiSkill flattens it with the empty agent part): v0's 14-d vector."""
-        return {"state": torch.from_numpy(self.task.state_vector())[None]}
+        return {"state": torch.from_numpy(self._task.state_vector())[None]}
 
     def get_state_dict(self) -> dict:
         """The object's joint values, zero-padded to 64 (what ``RecordEpisode`` records as env states)."""
-        return {"object": {"qpos": torch.from_numpy(self.task.observe_qpos())[None]}}
+        return {"object": {"qpos": torch.from_numpy(self._task.observe_qpos())[None]}}
 
     # ------------------------------------------------------------------ rendering
     def render_rgb_array(self, camera_name: str | None = None) -> torch.Tensor:
         """(1, H, W, 3) uint8: v0's lit colour image from camera 0's eye (``render_mode="rgb_array"``)."""
-        return torch.from_numpy(self.task.cameras.color_image())[None]
+        return torch.from_numpy(self._task.cameras.color_image())[None]
 
     # ------------------------------------------------------------------ v0's episode access and privileged helpers
     @property
     def episode_spec(self) -> dict | None:
         """v0's: the current spec in plain types, its observation seed included."""
-        return self.task.episode_spec
+        return self._task.episode_spec
 
     @property
     def privileged(self) -> bool:
-        return self.task.privileged
+        return self._task.privileged
 
     @property
     def object(self) -> LoadedObject | None:
-        return self.task.object
+        return self._task.object
 
     @property
     def surface_points(self) -> np.ndarray:
-        return self.task.surface_points
+        return self._task.surface_points
 
     def joint_axis_world(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.task.joint_axis_world()
+        return self._task.joint_axis_world()
 
     def target_motion_to_goal(self) -> np.ndarray:
-        return self.task.target_motion_to_goal()
+        return self._task.target_motion_to_goal()
 
     def part_labels_of(self, points: np.ndarray) -> np.ndarray:
-        return self.task.part_labels_of(points)
+        return self._task.part_labels_of(points)
 
 
 # ManiSkill's registry; Gymnasium's spec of the id is articulated_goal.envs's, whose entry point is make_env

@@ -91,12 +91,12 @@ class RecordEpisode(gym.Wrapper):
         self.episode_count += 1
         if self._skipping:
             return obs, info
-        self._episode = {"name": name, "seed": seed, "spec": json.dumps(self.env.unwrapped.episode_spec),
+        self._episode = {"name": name, "seed": seed, "spec": json.dumps(self._goal_env.episode_spec),
                          "obs": [obs], "infos": [info], "actions": [], "rewards": [], "terminated": [],
                          "truncated": [], "frames": []}
         if self.save_video:
             self._episode["scene"] = self.env.render()  # the scene before the next step: its frame's picture
-            self._episode["goal_pixels"] = self._visible(self.env.unwrapped.goal_pointcloud)
+            self._episode["goal_pixels"] = self._visible(self._goal_env.goal_pointcloud)
         return obs, info
 
     def step(self, action):
@@ -123,19 +123,25 @@ class RecordEpisode(gym.Wrapper):
         self._flush()
         super().close()
 
+    @property
+    def _goal_env(self) -> Any:
+        """The env under the wrappers: one of the suite's (``episode_spec``, ``goal_pointcloud``, ``render_pixels``),
+        which Gymnasium's types know only as an Env."""
+        return self.env.unwrapped
+
     def _visible(self, points: np.ndarray) -> np.ndarray:
         """The render pixels of the world ``points`` in front of the camera."""
-        pixels, depth = self.env.unwrapped.render_pixels(points)
+        pixels, depth = self._goal_env.render_pixels(points)
         return pixels[depth > 0]
 
     def _step_frame(self, ep: dict, action: np.ndarray, info: dict) -> np.ndarray:
         """The frame of the step just taken: the scene before it, its drag, the distance it started from."""
         p = action[:3]
-        (start, end), depth = self.env.unwrapped.render_pixels(np.stack([p, p + clip_displacement(action[3:])]))
+        (start, end), depth = self._goal_env.render_pixels(np.stack([p, p + clip_displacement(action[3:])]))
         before = ep["infos"][-2]
         keypoints = None
         if self._keypoints is not None:
-            keypoints = tuple(self.env.unwrapped.render_pixels(k)[0] for k in self._keypoints)
+            keypoints = tuple(self._goal_env.render_pixels(k)[0] for k in self._keypoints)
             self._keypoints = None
         caption = (f"{info['category']} | step {info['step']}/{info['max_steps']} | "
                    f"d/d0 {before['normalized_distance']:.2f}"
@@ -157,11 +163,12 @@ class RecordEpisode(gym.Wrapper):
         ep, self._episode = self._episode, None
         if ep is None:
             return
-        arrays = {"spec": np.array(ep["spec"]), "seed": np.array(-1 if ep["seed"] is None else int(ep["seed"])),
-                  "env_kwargs": np.array(json.dumps(_make_kwargs(self.env))),
-                  "actions": np.array(ep["actions"], dtype=np.float64).reshape(-1, 6),
-                  "rewards": np.array(ep["rewards"], dtype=np.float64), "terminated": np.array(ep["terminated"]),
-                  "truncated": np.array(ep["truncated"])}
+        arrays: dict[str, Any] = {
+            "spec": np.array(ep["spec"]), "seed": np.array(-1 if ep["seed"] is None else int(ep["seed"])),
+            "env_kwargs": np.array(json.dumps(_make_kwargs(self.env))),
+            "actions": np.array(ep["actions"], dtype=np.float64).reshape(-1, 6),
+            "rewards": np.array(ep["rewards"], dtype=np.float64), "terminated": np.array(ep["terminated"]),
+            "truncated": np.array(ep["truncated"])}
         arrays.update(_stacked("obs", ep["obs"]))
         for key in ep["infos"][0]:
             arrays[f"info/{key}"] = np.array([info[key] for info in ep["infos"]])
@@ -237,7 +244,7 @@ def replay_episode(episode: str | Path | RecordedEpisode, env: gym.Env | None = 
     recording's. ``env`` defaults to a new ``ArticulatedGoal-v0`` made with the recorded arguments."""
     ep = episode if isinstance(episode, RecordedEpisode) else load_episode(episode)
     own = env is None
-    if own:
+    if env is None:
         import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
         env = gym.make("ArticulatedGoal-v0", **ep.env_kwargs)
     try:

@@ -212,15 +212,22 @@ class ArticulatedScene:
         art.set_root_pose(sapien.Pose(p=shift) * yaw_rot * base_rot)
         self._refresh()
 
+    @property
+    def loaded(self) -> LoadedObject:
+        """The object :meth:`load` put in the scene; ``RuntimeError`` when there is none."""
+        if self.object is None:
+            raise RuntimeError("no object in the scene: load() one first")
+        return self.object
+
     def object_aabb(self) -> tuple[np.ndarray, np.ndarray]:
         los, his = [], []
-        for link in self.object.links:
+        for link in self.loaded.links:
             if link.collision_shapes:
                 lo, hi = link.compute_global_aabb_tight()
                 los.append(lo)
                 his.append(hi)
         if not los:
-            raise ValueError(f"{self.object.instance.urdf}: the object has no geometry")
+            raise ValueError(f"{self.loaded.instance.urdf}: the object has no geometry")
         return np.min(los, axis=0), np.max(his, axis=0)
 
     def unload(self) -> None:
@@ -230,18 +237,18 @@ class ArticulatedScene:
 
     # ------------------------------------------------------------------ state
     def set_qpos(self, qpos: np.ndarray) -> None:
-        art = self.object.articulation
+        art = self.loaded.articulation
         art.set_qpos(np.asarray(qpos, dtype=np.float32))
         art.set_qvel(np.zeros(art.dof, dtype=np.float32))
         self._refresh()
 
     def qpos(self) -> np.ndarray:
-        return np.asarray(self.object.articulation.get_qpos(), dtype=np.float64)
+        return np.asarray(self.loaded.articulation.get_qpos(), dtype=np.float64)
 
     def _refresh(self) -> None:
         """Make link poses valid after load or ``set_qpos`` (PhysX updates them only on a step)."""
         self.scene.step()
-        art = self.object.articulation
+        art = self.loaded.articulation
         art.set_qvel(np.zeros(art.dof, dtype=np.float32))
 
     def step(self, n: int = 1) -> None:

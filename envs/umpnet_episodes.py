@@ -28,6 +28,7 @@ from collections import Counter
 from importlib import resources
 from pathlib import Path
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,6 +36,9 @@ from articulated_goal.common.jobs import write_atomic
 from articulated_goal.envs.categories import TRAIN_CATEGORIES
 from articulated_goal.common.cli import command_parser
 from articulated_goal.envs.episodes import EpisodeSpec
+
+if TYPE_CHECKING:
+    from articulated_goal.envs.assets.loader import AssetInstance
 
 logger = logging.getLogger(__name__)
 
@@ -77,7 +81,7 @@ class EpisodeUnpickler(pickle.Unpickler):
         try:
             from numpy._core import multiarray  # numpy 2
         except ImportError:
-            from numpy.core import multiarray
+            from numpy.core import multiarray  # type: ignore[no-redef]  # numpy 1's name of the same module
         return {"_reconstruct": multiarray._reconstruct, "scalar": multiarray.scalar, "ndarray": np.ndarray,
                 "dtype": np.dtype}[name]
 
@@ -184,10 +188,19 @@ def pybullet_joint_order(urdf: str | Path) -> list[dict]:
     root = ET.parse(urdf).getroot()
     joints = root.findall("joint")
     children: dict[str, list] = {}
+
+    def link_of(joint: ET.Element, end: str) -> str:
+        """The link named by ``joint``'s <parent> or <child> (``end``)."""
+        element = joint.find(end)
+        link = None if element is None else element.get("link")
+        if link is None:
+            raise ValueError(f"{urdf}: joint {joint.get('name')!r} has no <{end} link=...>")
+        return link
+
     for joint in joints:
-        children.setdefault(joint.find("parent").get("link"), []).append(joint)
-    child_links = {j.find("child").get("link") for j in joints}
-    roots = [link.get("name") for link in root.findall("link") if link.get("name") not in child_links]
+        children.setdefault(link_of(joint, "parent"), []).append(joint)
+    child_links = {link_of(j, "child") for j in joints}
+    roots = [link.get("name", "") for link in root.findall("link") if link.get("name") not in child_links]
     order: list[dict] = []
 
     def visit(link: str) -> None:
@@ -196,7 +209,7 @@ def pybullet_joint_order(urdf: str | Path) -> list[dict]:
             order.append({"name": joint.get("name"), "type": joint.get("type"),
                           "lower": float(limit.get("lower", 0)) if limit is not None else 0.0,
                           "upper": float(limit.get("upper", 0)) if limit is not None else 0.0})
-            visit(joint.find("child").get("link"))
+            visit(link_of(joint, "child"))
 
     for link in roots:
         visit(link)
@@ -225,7 +238,7 @@ def recorded_joint(record: dict, urdf: str | Path, order: list[dict] | None = No
     return joint["name"]
 
 
-def held_instances(asset_root: str | Path) -> dict[tuple[str, str], tuple[str, object]]:
+def held_instances(asset_root: str | Path) -> dict[tuple[str, str], tuple[str, AssetInstance]]:
     """(category, id) -> (split, ``AssetInstance``) of every instance under ``asset_root``, in either layout, with the
     split of the tree that holds it."""
     from articulated_goal.envs.assets.loader import list_instances, split_categories
@@ -305,9 +318,10 @@ def replay_episodes(asset_root: str | Path, categories: list[str] | None = None
     held = held_instances(asset_root)
     joints, fits, refused = {}, [], []
     for record in records:
-        split, inst = held.get((record["category"], record["instance"]), (None, None))
-        if inst is None:
+        found = held.get((record["category"], record["instance"]))
+        if found is None:
             continue
+        split, inst = found
         if inst.folder not in joints:
             joints[inst.folder] = read_joints(inst)
         try:

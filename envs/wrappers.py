@@ -11,6 +11,8 @@ somewhere; the last three, times the drag limit (0.3 m), are the displacement.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
@@ -58,4 +60,5 @@ class NormalizedSuctionActions(gym.ActionWrapper):
         self.action_space = normalized_action_space()
 
     def action(self, action: np.ndarray) -> np.ndarray:
-        return to_env_action(action, self.env.unwrapped.surface_points, self.low, self.high)
+        goal_env: Any = self.env.unwrapped  # one with surface_points (__init__ checked), which Env does not declare
+        return to_env_action(action, goal_env.surface_points, self.low, self.high)

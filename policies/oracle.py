@@ -20,7 +20,8 @@ class OraclePolicy:
     """Ground-truth articulation policy; needs an env created with ``privileged=True``."""
 
     def __init__(self, env: gym.Env, max_displacement: float = MAX_DISPLACEMENT):
-        self.env: ArticulatedGoalEnv = env.unwrapped
+        # v0's class, or v1's (envs/maniskill_env.py), which has v0's privileged helpers: typed as v0's interface
+        self.env: ArticulatedGoalEnv = env.unwrapped  # type: ignore[assignment]
         if not self.env.privileged or self.env.obs_mode != "pointcloud":
             raise ValueError("OraclePolicy needs ArticulatedGoal-v0 with privileged=True and obs_mode='pointcloud'")
         self.max_displacement = max_displacement
@@ -35,13 +36,15 @@ class OraclePolicy:
         env = self.env
         j = int(obs["target_joint"])
         q, q_goal = float(obs["qpos"][j]), float(obs["goal_qpos"][j])
-        part = env.object.link_of_joint[j]
+        obj = env.object
+        assert obj is not None  # act follows reset: an episode's object is loaded
+        part = obj.link_of_joint[j]
         points = obs["pointcloud"][obs["segmentation"] == part].astype(np.float64)
         if len(points) == 0:  # the part is hidden: push where the policy would have to guess
             points = obs["pointcloud"].astype(np.float64)
         axis, origin = env.joint_axis_world()
         dq = q_goal - q
-        if env.object.joint_types[j] == "revolute":
+        if obj.joint_types[j] == "revolute":
             k, radius = farthest_from_axis(points, axis, origin)
             # Largest rotation whose chord fits the drag limit, so the target lies on the point's arc; at most a
             # quarter turn, since the chord of a half turn runs through the axis and turns nothing (a cap of 4 cm

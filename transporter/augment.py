@@ -81,8 +81,8 @@ def anisotropic_scale(rng: np.random.Generator, scale: float) -> np.ndarray:
 def depth_noise(points: np.ndarray, sigma: float, rng: np.random.Generator,
                 eyes: tuple = CAMERA_EYES) -> np.ndarray:
     """``points`` (N, 3) world, each moved by N(0, sigma) along the ray from its nearest camera eye."""
-    eyes = np.asarray(eyes, dtype=np.float64)
-    offsets = points[:, None, :] - eyes[None]
+    eye_points = np.asarray(eyes, dtype=np.float64)
+    offsets = points[:, None, :] - eye_points[None]
     dist = np.linalg.norm(offsets, axis=2)
     nearest = dist.argmin(1)
     rows = np.arange(len(points))
@@ -102,8 +102,8 @@ def patch_dropout(points: np.ndarray, fraction: float, rng: np.random.Generator)
 
 def drop_view(points: np.ndarray, camera: int, eyes: tuple = CAMERA_EYES) -> np.ndarray:
     """Indices of the points not nearest to camera ``camera``'s eye (all of them if too few would stay)."""
-    eyes = np.asarray(eyes, dtype=np.float64)
-    nearest = np.linalg.norm(points[:, None, :] - eyes[None], axis=2).argmin(1)
+    eye_points = np.asarray(eyes, dtype=np.float64)
+    nearest = np.linalg.norm(points[:, None, :] - eye_points[None], axis=2).argmin(1)
     kept = np.flatnonzero(nearest != camera)
     return kept if len(kept) >= MIN_KEPT else np.arange(len(points))
 

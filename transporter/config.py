@@ -124,7 +124,7 @@ def dataclass_from_dict(kind: type, d: Any, where: str) -> Any:
     values = {}
     for name in names:
         hint = hints[name]
-        if is_dataclass(hint):
+        if isinstance(hint, type) and is_dataclass(hint):
             values[name] = dataclass_from_dict(hint, d[name], f"{where}.{name}")
         elif get_origin(hint) is tuple:
             values[name] = tuple(d[name])

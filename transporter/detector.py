@@ -96,16 +96,19 @@ class TransporterDetector:
         rng = np.random.default_rng(self.resample_seed)
         picked = [pc[resample_indices(len(pc), self.num_points, rng)] for pc in clouds]
         pivot, _ = shared_frame(picked)
-        views, frames = ([], []), []
+        views: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
+        frames = []
         for yaw in self.yaw_views:
             rotation = yaw_turn(yaw)
             shown = [turn(pc, rotation, pivot) for pc in picked]
             center, scale = shared_frame(shown)
-            for batch, pc in zip(views, shown):
-                batch.append(to_normalized(pc, center, scale))
+            for view_batch, pc in zip(views, shown):
+                view_batch.append(to_normalized(pc, center, scale))
             frames.append((rotation, center, scale))
         batch = [torch.from_numpy(np.stack(v)).to(self.device) for v in views]
         with torch.inference_mode():
             kp_a, kp_b = (kp.cpu().numpy() for kp in self.model.keypoints(*batch))
-        return tuple(average_views([turn_back(keypoints_to_world(kp[v], center, scale), rotation, pivot)
-                                    for v, (rotation, center, scale) in enumerate(frames)]) for kp in (kp_a, kp_b))
+        world_a, world_b = (average_views([turn_back(keypoints_to_world(kp[v], center, scale), rotation, pivot)
+                                           for v, (rotation, center, scale) in enumerate(frames)])
+                            for kp in (kp_a, kp_b))
+        return world_a, world_b

@@ -47,7 +47,8 @@ class KeypointModule(nn.Module):
         """Keypoints (B, m, 3) of P and of Q, i-th rows corresponding."""
         fp, fq = self.backbone(p, q)
         logits = self.unet(self.points(torch.cat([p, q]), torch.cat([fp, fq])))
-        return expected_keypoints(logits).chunk(2)
+        kp_p, kp_q = expected_keypoints(logits).chunk(2)
+        return kp_p, kp_q
 
 
 class Transporter(nn.Module):

@@ -26,9 +26,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from dataclasses import replace
+from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import torch
 from torch.utils.data import DataLoader
@@ -72,7 +73,8 @@ def training_resolution(mix: list[dict]) -> list[int] | None:
     """The camera resolution of the training sequences, what every tool reads off the checkpoint
     (``transporter.checkpoint.checkpoint_settings``); None when the folders differ or one did not record it."""
     found = {tuple(m["resolution"]) if m["resolution"] else None for m in mix}
-    return list(found.pop()) if len(found) == 1 and None not in found else None
+    only = found.pop() if len(found) == 1 else None
+    return list(only) if only is not None else None
 
 
 def resolve_config(args: argparse.Namespace, out: Path) -> tuple[TransporterConfig, dict | None]:
@@ -122,7 +124,8 @@ def initial_weights(path: str, cfg: TransporterConfig) -> tuple[Transporter, dic
     return build_model(payload, path), record
 
 
-PLAIN_RECIPE = {"triplets": "gap", "augmentation": Augmentation().to_dict(), "holdout_categories": []}  # the shipped
+# the shipped checkpoints' recipe
+PLAIN_RECIPE: dict[str, Any] = {"triplets": "gap", "augmentation": Augmentation().to_dict(), "holdout_categories": []}
 
 
 def data_recipe(args: argparse.Namespace, payload: dict | None) -> dict:
@@ -161,8 +164,9 @@ def transporter_job(cfg: TransporterConfig, model: Transporter, data: list[str],
     train_set = TripletDataset(data, cfg.data, tc.seed, categories=seen,
                                aug=Augmentation.from_dict(recipe["augmentation"]), triplet_rule=recipe["triplets"])
     val_set = TripletDataset(val_data, cfg.data, tc.seed, val_size=tc.val_samples, categories=seen)
-    loader_kw = dict(batch_size=tc.batch_size, num_workers=workers, pin_memory=dist.device.type == "cuda")
-    extra_val = {}
+    loader_kw: dict[str, Any] = dict(batch_size=tc.batch_size, num_workers=workers,
+                                     pin_memory=dist.device.type == "cuda")
+    extra_val: dict[str, Iterable[dict[str, torch.Tensor]]] = {}
     if holdout_data:
         data_mix["holdout"] = describe_data(holdout_data, "val", HOLDOUT_CATEGORIES)
         held = TripletDataset(holdout_data, cfg.data, tc.seed, val_size=tc.val_samples, categories=HOLDOUT_CATEGORIES)
@@ -269,4 +273,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

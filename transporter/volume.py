@@ -36,7 +36,7 @@ class OccupiedCells(NamedTuple):
     """Each point's rank among the occupied cells of a batch (B·N,), and how many cells are occupied."""
 
     rank: torch.Tensor
-    count: int
+    count: int  # type: ignore[assignment]  # the field's name shadows tuple.count, which nothing here calls
 
 
 def occupied_cells(index: torch.Tensor, grid: int) -> OccupiedCells:

@@ -17,11 +17,12 @@ MIN_LENGTH = 0.02  # m; a predicted length below this would move nothing measura
 
 class InversePolicy(PairPolicy):
     model_class = InverseModel
+    model: InverseModel  # what PairPolicy loads from model_class
 
     def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray) -> tuple[int, np.ndarray, dict]:
         logits, f, g = self.model(*inputs)
         row = int(np.argmax(torch.softmax(logits[0], dim=0).numpy() * weight))
         vector, length = self.model.action(f[:, row], g)
         direction = vector[0].numpy().astype(np.float64)
-        direction /= max(np.linalg.norm(direction), 1e-9)
+        direction /= max(float(np.linalg.norm(direction)), 1e-9)
         return row, direction * float(np.clip(length.item(), MIN_LENGTH, MAX_DISPLACEMENT)), {}

@@ -17,6 +17,7 @@ import sys
 import zipfile
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 
@@ -150,9 +151,9 @@ def _load_policy_weights(path: Path, meta: dict):
     except ValueError as exc:
         raise CheckpointError(str(exc)) from None
     name, kwargs = policy_spec(obs_mode)
-    expected = {"policy_class": PPO.policy_aliases[name], "policy_kwargs": kwargs,
-                "observation_space": env_observation_space(obs_mode, num_points),
-                "action_space": normalized_action_space(), "use_sde": False}
+    expected: dict[str, Any] = {"policy_class": PPO.policy_aliases[name], "policy_kwargs": kwargs,
+                                "observation_space": env_observation_space(obs_mode, num_points),
+                                "action_space": normalized_action_space(), "use_sde": False}
     try:
         with zipfile.ZipFile(path) as archive:
             data = json.loads(archive.read("data"))
@@ -211,8 +212,8 @@ def _former_module_names():
     """While SB3 unpickles a trusted checkpoint: its former module names (``_FORMER_MODULES``) resolve to this
     package's modules, and whatever held those names before is put back afterwards."""
     names = {}
-    for module in _FORMER_MODULES:
-        parts = module.split(".")
+    for former in _FORMER_MODULES:
+        parts = former.split(".")
         for i in range(1, len(parts) + 1):
             names[".".join(parts[:i])] = importlib.import_module("articulated_goal." + ".".join(parts[:i]))
     saved = {name: sys.modules.get(name) for name in names}

@@ -32,7 +32,7 @@ class PointCloudPairExtractor(BaseFeaturesExtractor):
                              f"{missing} (use ArticulatedGoal-v0 with obs_mode='pointcloud')")
         for key in CLOUD_KEYS:
             shape = observation_space[key].shape
-            if len(shape) != 2 or shape[1] != 3:
+            if shape is None or len(shape) != 2 or shape[1] != 3:
                 raise ValueError(f"observation {key!r} must have shape (N, 3), got {shape}")
         super().__init__(observation_space, features_dim=2 * width + 3)
         half = max(width // 2, 1)

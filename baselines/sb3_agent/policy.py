@@ -7,6 +7,7 @@ repeats that drag for the rest of the episode (docs/results.md gives the benchma
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -20,7 +21,7 @@ class SB3Policy:
 
     def __init__(self, env: gym.Env, checkpoint: str | Path, deterministic: bool = False, seed: int = 0,
                  trust: bool = False):
-        self.env = env.unwrapped
+        self.env: Any = env.unwrapped  # one with surface_points (checked below), which gym.Env does not declare
         if not hasattr(type(self.env), "surface_points"):
             raise ValueError("SB3Policy needs an ArticulatedGoal-v0 env")
         self.policy = load_agent(checkpoint, env.observation_space, trust)  # trust: unpickle (agent.py)

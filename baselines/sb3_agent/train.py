@@ -28,6 +28,7 @@ import logging
 import re
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import Any
 
 import torch
 from stable_baselines3 import PPO
@@ -46,8 +47,8 @@ from articulated_goal.envs.point_source import add_point_source_argument
 logger = logging.getLogger(__name__)
 
 # PPO settings for short (4-16 step) episodes on a CPU: small rollouts, a few epochs, a moderate initial std.
-PPO_KWARGS = dict(n_steps=128, batch_size=64, n_epochs=5, learning_rate=3e-4, gamma=0.95, gae_lambda=0.95,
-                  clip_range=0.2, ent_coef=0.0)
+PPO_KWARGS: dict[str, Any] = dict(n_steps=128, batch_size=64, n_epochs=5, learning_rate=3e-4, gamma=0.95,
+                                  gae_lambda=0.95, clip_range=0.2, ent_coef=0.0)
 
 
 def _env_factory(obs_mode: str, resolution: tuple[int, int], point_source: str = "render"):
@@ -98,6 +99,7 @@ def set_rollout(model: PPO, n_steps: int) -> None:
     if model.n_steps == n_steps:
         return
     model.n_steps = n_steps
+    assert model.rollout_buffer_class is not None  # PPO's constructor chose it (_setup_model)
     model.rollout_buffer = model.rollout_buffer_class(
         n_steps, model.observation_space, model.action_space, device=model.device, gamma=model.gamma,
         gae_lambda=model.gae_lambda, n_envs=model.n_envs, **model.rollout_buffer_kwargs)

@@ -141,7 +141,7 @@ def save_small(sheet: Image.Image, rows: int, tile_h: int, path: Path, max_width
     small.paste(sheet.crop((0, 0, sheet.width, half * tile_h)), (0, 0))
     small.paste(sheet.crop((0, half * tile_h, sheet.width, rows * tile_h)), (sheet.width + gap, 0))
     if small.width > max_width:
-        small = small.resize((max_width, round(small.height * max_width / small.width)), Image.LANCZOS)
+        small = small.resize((max_width, round(small.height * max_width / small.width)), Image.Resampling.LANCZOS)
     path.parent.mkdir(parents=True, exist_ok=True)
     small.quantize(256).save(path, optimize=True)
     return path

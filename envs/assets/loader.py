@@ -105,11 +105,15 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
     scale, quat, movable = PARTNET_SCALE, PARTNET_FRONT_QUAT, None
     if info_path.is_file():
         scale, quat, movable = _meta_info_overrides(info_path, scale, quat)
-    return AssetInstance(cat, folder.name, folder, "partnet-mobility", scale, tuple(quat), movable, meta, untextured,
+    return AssetInstance(cat, folder.name, folder, "partnet-mobility", scale, quat, movable, meta, untextured,
                          files)
 
 
-def _meta_info_overrides(path: Path, scale: float, quat: tuple) -> tuple[float, tuple, tuple[str, ...] | None]:
+Quaternion = tuple[float, float, float, float]  # w, x, y, z
+
+
+def _meta_info_overrides(path: Path, scale: float,
+                         quat: Quaternion) -> tuple[float, Quaternion, tuple[str, ...] | None]:
     """(scale, orientation as w, x, y, z, movable link names or None) from UMPNet's ``object_meta_info.json`` at
     ``path``, each defaulting to the given one; raises ``ValueError`` naming the file and the key of a value of the
     wrong type or shape (a string scale, three orientation numbers, a link name that is not a string)."""
@@ -135,7 +139,7 @@ def _meta_info_overrides(path: Path, scale: float, quat: tuple) -> tuple[float, 
         norm = float(np.linalg.norm([w, x, y, z]))
         if not 1e-6 < norm < 1e6:  # the squares of 1e200 overflow to inf
             raise ValueError(f"{path}: 'orientation' {value!r} is not a rotation (a quaternion of norm {norm:g})")
-        quat = tuple(q / norm for q in (w, x, y, z))
+        quat = (w / norm, x / norm, y / norm, z / norm)
     movable = info.get("moveable_link") or None  # UMPNet: {link name: its joint}; a list of names is taken too
     if movable is not None:
         if not isinstance(movable, (dict, list)) or not all(isinstance(name, str) for name in movable):
@@ -157,7 +161,8 @@ def _check_urdf(urdf: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
         raise ValueError(f"{urdf}: malformed URDF (root element is <{root.tag}>, expected <robot>)")
     if not root.findall("link"):
         raise ValueError(f"{urdf}: malformed URDF (no <link>)")
-    meshes, untextured = [], []
+    meshes: list[Path] = []
+    untextured: list[tuple[Path, str]] = []  # (mesh, what is missing)
     for mesh in root.iter("mesh"):
         name = mesh.get("filename")
         if not name:
@@ -184,10 +189,11 @@ def _check_urdf(urdf: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
 def _check_joint(urdf: Path, joint: ET.Element) -> None:
     """A joint's origin, axis and limits: finite, a direction, and within their bounds (``common/limits.py``)."""
     name, kind = joint.get("name"), joint.get("type")
-    if joint.find("origin") is not None:
-        _check_origin(urdf, joint.find("origin"), f"joint {name!r}")
-    if kind in ("revolute", "prismatic", "continuous") and joint.find("axis") is not None:
-        axis = _vector(urdf, joint.find("axis"), "xyz", f"joint {name!r} axis", default="1 0 0")  # URDF's default
+    origin, axis_element = joint.find("origin"), joint.find("axis")
+    if origin is not None:
+        _check_origin(urdf, origin, f"joint {name!r}")
+    if kind in ("revolute", "prismatic", "continuous") and axis_element is not None:
+        axis = _vector(urdf, axis_element, "xyz", f"joint {name!r} axis", default="1 0 0")  # URDF's default
         if not np.linalg.norm(axis) > 1e-9:  # SAPIEN would take it and move the joint nowhere
             raise ValueError(f"{urdf}: malformed URDF (joint {name!r} axis {' '.join(map(str, axis))} has no "
                              f"direction)")
@@ -461,7 +467,7 @@ def user_split(instances: list[AssetInstance], category: str, split: str) -> lis
     1 in 10 to val (by sorted id), the rest to train; other categories are all in their evaluation split."""
     if category not in TRAIN_CATEGORIES:
         return list(instances) if split_of_user_category(category, split) else []
-    buckets = {"test_seen": [], "val": [], "train": []}
+    buckets: dict[str, list[AssetInstance]] = {"test_seen": [], "val": [], "train": []}
     for k, inst in enumerate(sorted(instances, key=lambda i: i.instance)):
         buckets["test_seen" if k % 5 == 4 else "val" if k % 10 == 8 else "train"].append(inst)
     return buckets.get(split, [])

@@ -175,6 +175,7 @@ class ArticulationSpec:
                 ]
             lines.append("  </link>")
         for i, link in enumerate(child for child in self.links.values() if child.parent is not None):
+            assert link.parent is not None  # the loop takes the links with a parent
             parent = self.links[link.parent]
             rel = link.origin - parent.origin
             lines += [

@@ -27,6 +27,7 @@ import logging
 import time
 from dataclasses import dataclass
 from functools import partial
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -41,14 +42,15 @@ from articulated_goal.eval.metrics.perception_pairs import EvalPair, evaluation_
 from articulated_goal.eval.benchmark.run_perception import (
     SPLITS, _sequence, add_pair_arguments, check_data, detector_views, evaluate_pair, pair_detector, split_selection)
 from articulated_goal.policies.base import KeypointDetector
-from articulated_goal.baselines.joint_estimation import estimate_joint, estimate_joint_ransac
+from articulated_goal.baselines.joint_estimation import JointEstimate, estimate_joint, estimate_joint_ransac
 
 logger = logging.getLogger(__name__)
 
 DEFAULT_PAIRS_PER_CATEGORY = 20
 GUARDED = ("detector", "checkpoint", "yaw_views", "split", "num_keypoints", "seed", "pair_seed", "data", "estimators")
-KEYPOINT_ESTIMATORS = {"keypoints": estimate_joint, "keypoints_ransac": estimate_joint_ransac,
-                       "keypoints_upright": partial(estimate_joint, upright=True)}
+KEYPOINT_ESTIMATORS: dict[str, Callable[[np.ndarray, np.ndarray], JointEstimate]] = {
+    "keypoints": estimate_joint, "keypoints_ransac": estimate_joint_ransac,
+    "keypoints_upright": partial(estimate_joint, upright=True)}
 CLOUD_ESTIMATORS = {"keypoints_difference": estimate_joint_with_difference}  # keypoints and clouds
 BASELINES = ("goal_difference", "goal_difference_upright", "goal_difference_landing")  # the raw points, no keypoints
 ESTIMATORS = (*KEYPOINT_ESTIMATORS, *CLOUD_ESTIMATORS, *BASELINES)
@@ -86,8 +88,8 @@ class ArticulationWorker(Worker):
         pc_a, pc_b = seq["points"][pair.source], seq["points"][pair.target]
         for name, estimator in KEYPOINT_ESTIMATORS.items():
             record[name] = joint_errors(estimator(kp_a, kp_b), truth) if enough else None
-        for name, estimator in CLOUD_ESTIMATORS.items():
-            record[name] = joint_errors(estimator(kp_a, kp_b, pc_a, pc_b), truth) if enough else None
+        for name, cloud_estimator in CLOUD_ESTIMATORS.items():
+            record[name] = joint_errors(cloud_estimator(kp_a, kp_b, pc_a, pc_b), truth) if enough else None
         record["sources"] = keypoint_sources(seq, pair.source, pair.target, kp_a, kp_b) if len(kp_a) else None
         t0 = time.perf_counter()
         record["goal_difference"] = joint_errors(estimate_joint_from_difference(pc_a, pc_b), truth)

@@ -27,6 +27,7 @@ import zlib
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -81,7 +82,7 @@ def evaluate_pair(detector: KeypointDetector, root: Path, pair: EvalPair, use_ma
     T_gt = relative_motion(seq["moving_link_pose"][a], seq["moving_link_pose"][b])
     detector.seed(zlib.crc32(f"{seed}/{pair.key}".encode()))
     if detector.needs_ground_truth:
-        detector.set_pair(T_gt, part_a)
+        detector.set_pair(T_gt, part_a)  # type: ignore[attr-defined]  # KeypointDetector names it in words only
     t0 = time.perf_counter()
     kp_a, kp_b = detector.detect(pc_a, pc_b, part_a if use_mask else None, part_b if use_mask else None)
     wall = time.perf_counter() - t0
@@ -108,7 +109,7 @@ class PairWorker(Worker):
 # ------------------------------------------------------------------------------------------------ tables
 def category_table(records: list[dict], categories: list[str]) -> list[dict]:
     """One row per category with pairs (mean of each metric), then the split mean over those categories."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     for cat in categories:
         rs = [r for r in records if r["category"] == cat]
         if rs:
@@ -230,14 +231,18 @@ def pair_detector(args: argparse.Namespace, views: list[float] | None) -> Keypoi
     """The detector the arguments name (``make_detector``), its keypoint count written back to
     ``args.num_keypoints`` (a Transporter's: its checkpoint's, which ``--num-keypoints`` may not contradict); what a
     checkpoint tells about itself is printed, with the resolution of the ``--data`` sequences where it differs."""
-    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint, views)
-    args.num_keypoints = detector.num_keypoints
+    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint,
+                             None if views is None else tuple(views))
+    # every detector has num_keypoints; the KeypointDetector protocol does not declare it
+    args.num_keypoints = detector.num_keypoints  # type: ignore[attr-defined]
     settings = getattr(detector, "settings", None)
     if settings is not None:
         made = read_config(Path(args.data) / "config.json").get("camera_resolution")
-        other = made is not None and settings.resolution is not None and tuple(made) != settings.resolution
-        logger.info(f"checkpoint {detector.path}: {settings.describe()}"
-                    + ("; the sequences of --data are rendered at {}x{}".format(*made) if other else ""))
+        other = ""
+        if made is not None and settings.resolution is not None and tuple(made) != settings.resolution:
+            other = "; the sequences of --data are rendered at {}x{}".format(*made)
+        path = detector.path  # type: ignore[attr-defined]  # a checkpoint's detector (it has settings) has one
+        logger.info(f"checkpoint {path}: {settings.describe()}{other}")
     return detector
 
 

@@ -84,8 +84,8 @@ def compare(folders: list[str], out: str, labels: list[str] | None = None) -> Pa
     for key, title in METRICS:
         lines += [f"### {title}", "", "| run | " + " | ".join(columns) + " |",
                   "|---" * (len(columns) + 1) + "|"]
-        for label, rows in runs.items():
-            values = [rows[c][key] if c in rows else None for c in columns]
+        for label, by_category in runs.items():
+            values = [by_category[c][key] if c in by_category else None for c in columns]
             lines.append(f"| {label} | " + " | ".join("–" if v is None else f"{v:.2f}" for v in values) + " |")
             csv_rows.append({"metric": key, "run": label, **dict(zip(columns, values))})
         lines.append("")

@@ -59,15 +59,16 @@ def classify(record: dict) -> tuple[str, bool]:
     if steps:
         progress = [0.0] + [s["progress"] for s in steps]
         changes = [b - a for a, b in itertools.pairwise(progress)]
+        distances = [abs(1 - p) for p in progress]  # the signed one is not clipped at d0
     elif trajectory:  # older records: the unsigned normalized distance (flat below the start: clipped at 1)
         changes = [b - a for a, b in itertools.pairwise(trajectory)]
+        distances = trajectory
     else:
         return "unknown", False
     stalled = _stalled(changes)
     held = any(s["on_target"] for s in steps) if steps else record.get("on_target_steps", 1) > 0
     if not held:
         return "never_held", stalled
-    distances = [abs(1 - p) for p in progress] if steps else trajectory  # the signed one is not clipped at d0
     past_goal = bool(steps) and progress[-1] > 1 + SUCCESS_THRESHOLD
     if past_goal or distances[-1] > min(distances) + WORSE_MARGIN:
         return "overshoot", stalled

@@ -10,6 +10,7 @@ import csv
 from collections import defaultdict
 from pathlib import Path
 from collections.abc import Callable, Hashable, Iterable
+from typing import Any
 
 import numpy as np
 from scipy import stats
@@ -65,8 +66,9 @@ def split_rates(records: list[dict]) -> dict:
     out = {}
     for group in GROUPS:
         eps = [r for r in records if category_group(r["category"]) == group]
-        row = {"episodes": len(eps),
-               "wall_s_per_episode": float(np.mean([r["wall_s"] for r in eps])) if eps else float("nan")}
+        row: dict[str, Any] = {
+            "episodes": len(eps),
+            "wall_s_per_episode": float(np.mean([r["wall_s"] for r in eps])) if eps else float("nan")}
         for key, _ in SUCCESS_RULES:
             k = sum(bool(r[key]) for r in eps)
             row[key] = (k / len(eps) if eps else float("nan"), wilson_interval(k, len(eps)))

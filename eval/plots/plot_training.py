@@ -41,7 +41,7 @@ def read_log(run: Path) -> dict[str, list[dict]]:
 def snapshot_ackd(path: Path, roots: list[Path], pairs_per_category: int) -> dict:
     """Mean validation ACKD over the categories of ``roots`` for one checkpoint, and its step."""
     detector = TransporterDetector.from_checkpoint(path, device="cpu")
-    per_category = {}
+    per_category: dict[str, list[float]] = {}
     for root in roots:
         categories = sorted({p.parent.name for p in list_sequences(root)})
         for pair in evaluation_pairs(root, categories, pairs_per_category):

@@ -190,7 +190,8 @@ def bench_sb3(resolution: tuple[int, int], steps: int, seed: int, point_source: 
                 spent[part] += time.perf_counter() - t
         return timed_run
 
-    venv.step_wait, model.train = timed("env", venv.step_wait), timed("train", model.train)
+    # timed in place, as PPO calls them
+    venv.step_wait, model.train = timed("env", venv.step_wait), timed("train", model.train)  # type: ignore[method-assign]
     t = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
     elapsed = time.perf_counter() - t

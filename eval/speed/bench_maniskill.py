@@ -136,8 +136,8 @@ def _replay_vector_round(venv: gym.vector.VectorEnv, reference: list[dict], num_
     for first in range(0, len(reference), num_envs):
         real = reference[first:first + num_envs]
         chunk = [real[i % len(real)] for i in range(num_envs)]
-        venv.reset(seed=[ep["seed"] for ep in chunk])
-        ended = [None] * num_envs
+        venv.reset(seed=[ep["seed"] for ep in chunk])  # type: ignore[arg-type]  # one seed per env, as it takes
+        ended: list[tuple[int, bool, float] | None] = [None] * num_envs
         for t in range(max(len(ep["actions"]) for ep in chunk)):
             actions = np.stack([ep["actions"][t] if t < len(ep["actions"]) else np.zeros(6, np.float32)
                                 for ep in chunk])

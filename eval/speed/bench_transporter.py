@@ -60,7 +60,9 @@ def bench_inference(preset: str, threads: int, device: str, pairs: int,
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     cfg = get_preset(preset)
-    detector_class = getattr(detectors, "TransporterDetector", None) or detectors.KeypointDetector  # older code
+    detector_class = getattr(detectors, "TransporterDetector", None)
+    if detector_class is None:  # a checkout from before TransporterDetector named it KeypointDetector
+        detector_class = detectors.KeypointDetector  # type: ignore[attr-defined]
     detector = detector_class(Transporter(cfg.model), cfg, device=device)
     rng = np.random.default_rng(0)
     pc_a = rng.uniform(-0.5, 0.5, (PAIR_POINTS, 3)) * [1.0, 0.6, 0.9]

@@ -37,6 +37,8 @@ def use_code(code: str) -> None:
     if init.is_file():
         spec = importlib.util.spec_from_file_location(
             NAMESPACE, init, submodule_search_locations=[str(init.parent), str(root)])
+        if spec is None or spec.loader is None:
+            raise RuntimeError(f"{init}: cannot be imported as the {NAMESPACE} package")
         module = importlib.util.module_from_spec(spec)
         sys.modules[NAMESPACE] = module
         spec.loader.exec_module(module)

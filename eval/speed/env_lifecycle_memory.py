@@ -51,17 +51,17 @@ def cycle_function(subject: str, resolution: tuple[int, int], reset: bool,
     import sapien
 
     if subject == "scene":
-        def cycle() -> None:
+        def scene_cycle() -> None:
             sapien.Scene().step()
-        return cycle
+        return scene_cycle
     if subject == "camera":
-        def cycle() -> None:
+        def camera_cycle() -> None:
             scene = sapien.Scene()
             camera = scene.add_camera("probe", *resolution, 1.0, 0.01, 10.0)
             scene.update_render()
             camera.take_picture()
             camera.get_picture("Position")
-        return cycle
+        return camera_cycle
 
     import gymnasium as gym
 
@@ -92,7 +92,8 @@ def measure(cycle: Callable[[], None], cycles: int, warmup: int, release_engine:
         hold_render_engine()  # what every scene of the env does; the bare subjects get it here
     if trace:
         tracemalloc.start()
-    rss, start = [], None
+    rss: list[float] = []
+    start = tracemalloc.take_snapshot() if trace and not warmup else None  # --warmup 0: from the first cycle on
     for k in range(cycles):
         cycle()
         if release_engine:
@@ -102,6 +103,7 @@ def measure(cycle: Callable[[], None], cycles: int, warmup: int, release_engine:
         if trace and k + 1 == warmup:
             start = tracemalloc.take_snapshot()
     if trace:
+        assert start is not None  # taken before the cycles or after the warm-up (main: cycles > warmup + 1)
         diff = tracemalloc.take_snapshot().compare_to(start, "lineno")
         logger.info(f"Python-side growth after warm-up: {sum(d.size_diff for d in diff) / 1024:+.1f} KiB; largest:")
         for d in diff[:5]:

@@ -85,7 +85,8 @@ def measure_clouds(out: Path, categories: list[str], per_category: int, seed: in
                     for s in SOURCES}
             try:
                 for category in cats:
-                    specs = envs["render"].unwrapped.benchmark_episodes(category, per_category, seed)
+                    specs = envs["render"].unwrapped.benchmark_episodes(  # type: ignore[attr-defined]  # v0's own
+                        category, per_category, seed)
                     for index, spec in enumerate(specs):
                         if f"{category}/{index}" not in done:
                             log.append(episode_record(envs, detector, category, index, spec, seed))

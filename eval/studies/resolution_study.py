@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.stats import binomtest
@@ -88,7 +89,7 @@ def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], pol
 def perception_table(root: Path, resolutions: list[str]) -> str | None:
     """ACKD and ADD per resolution and split of the perception run folders under ``root`` (None if the reference
     has none), each mean with its 95% bootstrap interval, and whether both lie inside the reference's."""
-    stats = {}
+    stats: dict[tuple[str, str], dict[str, Any]] = {}
     for res in resolutions:
         for split in PERCEPTION_SPLITS:
             path = root / res / split / "pairs.jsonl"

@@ -57,12 +57,12 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     # The other temple stops where it lies behind the first: its front face clears the first one's back at the
     # start of their overlap (distance wf - length from its hinge).
     stop = float(np.arccos(min(1.0, (t + gap) / (wf - length))))
-    for i, s in enumerate((-1.0, 1.0)):
+    for i, side in enumerate((-1.0, 1.0)):
         name = f"link_{i}"
-        upper = np.pi / 2 if s == flat_side else stop
-        spec.add_link(name, "base", "revolute", (s * wf / 2, y_h, z_t), axis=(0, 0, s), limits=(0.0, upper),
+        upper = np.pi / 2 if side == flat_side else stop
+        spec.add_link(name, "base", "revolute", (side * wf / 2, y_h, z_t), axis=(0, 0, side), limits=(0.0, upper),
                       semantic="temple")
-        x = s * (wf / 2 - t / 2)
+        x = side * (wf / 2 - t / 2)
         spec.add_box(name, (t, length, ht), (x, y_h + length / 2, z_t), role="handle")
         spec.add_box(name, (t, ear, drop), (x, y_h + length - ear / 2, z_t - ht / 2 - drop / 2), role="handle")
     return spec

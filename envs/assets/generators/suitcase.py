@@ -59,13 +59,13 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     _bail(spec, name, (2 * a, arm, g), (0, y_p - arm / 2, z_p), "x")
 
     if rng.random() < 0.5:  # side handle on the +x (-x) face, hanging down; about -y (+y) it swings outward
-        sx = 1.0 if rng.random() < 0.5 else -1.0
+        side = 1.0 if rng.random() < 0.5 else -1.0
         a_s, arm_s = d * rng.uniform(0.25, 0.32), rng.uniform(0.05, 0.08)
-        x_p, z_s = sx * (w / 2 + g / 2 + gap), z0 + h * rng.uniform(0.55, 0.7)
+        x_p, z_s = side * (w / 2 + g / 2 + gap), z0 + h * rng.uniform(0.55, 0.7)
         for s in (-1, 1):
-            spec.add_box("base", (g + gap, 0.025, 0.04), (sx * (w / 2 + (g + gap) / 2), s * (a_s + 0.02), z_s))
+            spec.add_box("base", (g + gap, 0.025, 0.04), (side * (w / 2 + (g + gap) / 2), s * (a_s + 0.02), z_s))
         name = _next(spec)
-        spec.add_link(name, "base", "revolute", (x_p, 0, z_s), axis=(0, -sx, 0),
+        spec.add_link(name, "base", "revolute", (x_p, 0, z_s), axis=(0, -side, 0),
                       limits=(0.0, rng.uniform(1.3, 1.5)), semantic="handle")
         _bail(spec, name, (2 * a_s, arm_s, g), (x_p, 0, z_s - arm_s / 2), "y")
     return spec

@@ -62,13 +62,13 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         # Hinged at the sash's outer front corner; opening swings it out toward -y: about -z for a hinge on the
         # left, +z on the right. Two casements meet in the middle.
         sides = [-1.0, 1.0] if rng.random() < 0.4 else [float(rng.choice([-1.0, 1.0]))]
-        for i, s in enumerate(sides):
-            edge = x0 if s < 0 else x1
-            free = s * gap / 2 if len(sides) == 2 else (x1 if s < 0 else x0)
-            spec.add_link(f"link_{i}", "base", "revolute", (edge, -t / 2, z0), axis=(0, 0, s),
+        for i, side in enumerate(sides):
+            edge = x0 if side < 0 else x1
+            free = side * gap / 2 if len(sides) == 2 else (x1 if side < 0 else x0)
+            spec.add_link(f"link_{i}", "base", "revolute", (edge, -t / 2, z0), axis=(0, 0, side),
                           limits=(0.0, rng.uniform(1.0, 1.6)), semantic="window")
             _sash(spec, f"link_{i}", min(edge, free), max(edge, free), z0, z1, 0.0, bar, t)
-            spec.add_box(f"link_{i}", (0.015, 0.02, 0.12), (free + s * bar / 2, -t / 2 - 0.01, (z0 + z1) / 2),
+            spec.add_box(f"link_{i}", (0.015, 0.02, 0.12), (free + side * bar / 2, -t / 2 - 0.01, (z0 + z1) / 2),
                          role="handle")
     else:
         # Awning: hung from its top front edge, the bottom swings out toward -y (about -x).
