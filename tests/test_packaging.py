@@ -81,7 +81,8 @@ def _sdist(tmp_path: Path) -> Path:
     return next((tmp_path / "sdist").glob("articulated[-_]goal-*.tar.gz"))
 
 
-WHEEL_DATA = ("articulated_goal/envs/shaders/depth_segmentation/gbuffer.frag",
+WHEEL_DATA = ("articulated_goal/py.typed",  # PEP 561: type checkers read the package's hints
+              "articulated_goal/envs/shaders/depth_segmentation/gbuffer.frag",
               "articulated_goal/envs/shaders/depth_segmentation/gbuffer.vert",
               "articulated_goal_data/checkpoints/transporter_cpu.pt", "articulated_goal_data/checkpoints/sb3_ppo.zip",
               "articulated_goal_data/umpnet_manipulation_test.jsonl", "articulated_goal_data/UMPNET_LICENSE")

@@ -326,7 +326,8 @@ def measure(args: argparse.Namespace, resolutions: list[tuple[int, int]]) -> dic
     """Every figure the command line asks for: the suite's (each checkout, round and source in a fresh process),
     the decisions' and SB3's (likewise), then PushCube-v1's, the capture profile and the endurance run here."""
     ctx = mp.get_context("spawn")
-    results: dict[str, Any] = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {}, "decisions": [], "sb3": []}
+    results: dict[str, Any] = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {},
+                               "decisions": [], "sb3": []}
     runs = [(r, res, code, source) for r in range(args.rounds) for res in resolutions for code in args.code
             for source in args.point_sources]
     for r, res, code, source in progress(runs, desc="bench_env", unit="run"):
