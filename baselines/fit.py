@@ -15,7 +15,8 @@ import logging
 from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Any
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import torch
@@ -61,7 +62,7 @@ class Baseline:
 
     model: type[PairModel]
     make_batch: Callable[..., Batch]  # (data, indices, rng, cfg)
-    loss: Callable[[nn.Module, Batch], dict[str, torch.Tensor]]
+    loss: Callable[[Any, Batch], dict[str, torch.Tensor]]  # (a model of class ``model``, batch)
     examples: Callable[[InteractionData], np.ndarray]
     describe: Callable[[InteractionData], str]
 
@@ -114,6 +115,12 @@ def data_mix(folders: list[str]) -> list[dict]:
     return mix
 
 
+def every_interaction(data: InteractionData) -> np.ndarray:
+    """Every interaction as an example (a boolean mask), failures included: the models that learn from them too
+    (where2act's critic, umpnet's position head)."""
+    return np.ones(len(data), dtype=bool)
+
+
 def split_by_episode(data: InteractionData, eligible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(train, val) interaction indices among ``eligible`` (a boolean mask), split by episode."""
     val = data.episode % VAL_EVERY_NTH_EPISODE == 0
@@ -122,7 +129,7 @@ def split_by_episode(data: InteractionData, eligible: np.ndarray) -> tuple[np.nd
 
 def fit(make_model: Callable[[], nn.Module], fmt: str, model_config: dict,
         make_batch: Callable[[np.ndarray, np.random.Generator], Batch],
-        loss_fn: Callable[[nn.Module, Batch], dict[str, torch.Tensor]], train_idx: np.ndarray, val_idx: np.ndarray,
+        loss_fn: Callable[[Any, Batch], dict[str, torch.Tensor]], train_idx: np.ndarray, val_idx: np.ndarray,
         cfg: FitConfig, out: str | Path, resume: bool = False, meta: dict | None = None) -> Path:
     """Train the model ``make_model()`` builds (after seeding torch, so its initial weights follow ``cfg.seed``);
     returns the path of the best checkpoint. ``resume`` continues ``OUT/last.pt`` if there is one."""
@@ -151,8 +158,8 @@ def fit(make_model: Callable[[], nn.Module], fmt: str, model_config: dict,
 
     job = TrainingJob(model=model, fmt=fmt, config=model_config, batches=batches, val_batches=val_batches, loss=loss,
                       samples_per_step=cfg.batch_size,
-                      meta={**(meta or {}), "fit": asdict(cfg), "train_examples": int(len(train_idx)),
-                            "val_examples": int(len(val_idx))})
+                      meta={**(meta or {}), "fit": asdict(cfg), "train_examples": len(train_idx),
+                            "val_examples": len(val_idx)})
     schedule = Schedule(max_steps=cfg.steps, lr=cfg.lr, weight_decay=cfg.weight_decay, val_every=cfg.val_every,
                         time_limit=cfg.time_limit, precision=cfg.precision, keep_every=cfg.keep_every)
     return train(job, schedule, out, dist, payload)

@@ -13,6 +13,7 @@ Transporter's frame).
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -85,7 +86,7 @@ class PairModel(nn.Module):
     ``class InverseModel(PairModel, format="articulated-goal/inverse", config=InverseConfig)``."""
 
     FORMAT: str
-    Config: type
+    Config: type[Any]  # the config dataclass: num_points, hidden, ...
 
     def __init_subclass__(cls, format: str, config: type, **kwargs: Any):
         super().__init_subclass__(**kwargs)
@@ -103,9 +104,9 @@ class PairModel(nn.Module):
         return f, g, torch.cat([f, g[:, None].expand(-1, f.shape[1], -1)], dim=-1)
 
     @classmethod
-    def load(cls, path: str | Path) -> "PairModel":
+    def load(cls, path: str | Path) -> PairModel:
         """The model of a checkpoint written by the baselines' trainer (``CheckpointError`` if it is not one)."""
-        def build(config: dict) -> "PairModel":
+        def build(config: dict) -> PairModel:
             cfg = dataclass_from_dict(cls.Config, config, f"{cls.FORMAT} config")
             check_count(cfg.num_points, MAX_POINTS, "config 'num_points'")  # before anything is allocated
             check_count(cfg.hidden, MAX_WIDTH, "config 'hidden'")
@@ -117,7 +118,7 @@ class PairModel(nn.Module):
 def mlp(*widths: int) -> nn.Sequential:
     """Linear layers with ReLU between them (none after the last)."""
     layers: list[nn.Module] = []
-    for i, (a, b) in enumerate(zip(widths[:-1], widths[1:])):
+    for i, (a, b) in enumerate(itertools.pairwise(widths)):
         layers.append(nn.Linear(a, b))
         if i < len(widths) - 2:
             layers.append(nn.ReLU())

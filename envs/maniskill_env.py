@@ -31,24 +31,23 @@ state replay) is not provided: ``get_state_dict`` records the object's joint val
 from __future__ import annotations
 
 import copy
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 import sapien
 import torch
-from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
 from articulated_goal.common.extras import require
 
 require("mani_skill", "ArticulatedGoal-v1 (the ManiSkill3 form)")
 
-from mani_skill.envs.sapien_env import BaseEnv  # noqa: E402
-from mani_skill.utils import common  # noqa: E402
-from mani_skill.utils.registration import make, register  # noqa: E402
-from mani_skill.utils.structs.types import DefaultMaterialsConfig, SceneConfig, SimConfig  # noqa: E402
-from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper  # noqa: E402
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.utils import common
+from mani_skill.utils.registration import make, register
+from mani_skill.utils.structs.types import DefaultMaterialsConfig, SceneConfig, SimConfig
+from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
 from articulated_goal.envs import MANISKILL_ENV_ID as ENV_ID
 from articulated_goal.envs import MANISKILL_MAX_EPISODE_STEPS as MAX_EPISODE_STEPS
@@ -83,8 +82,8 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
     oracle runs on this env through :func:`v0_observation`.
     """
 
-    metadata = {"render_modes": ["rgb_array"]}
-    SUPPORTED_ROBOTS = ["none"]
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"]}
+    SUPPORTED_ROBOTS: ClassVar[list] = ["none"]
     SUPPORTED_OBS_MODES = ("pointcloud", "state")
     SUPPORTED_REWARD_MODES = ("dense", "sparse", "none")
 
@@ -108,9 +107,9 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
                              f"articulated_goal.envs.maniskill_env.make_cpu_vector_env ({SEE})")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array'")
-        self.task_kwargs = dict(split=split, categories=categories, asset_root=asset_root, num_points=num_points,
-                                camera_resolution=camera_resolution, privileged=privileged, scoring=scoring,
-                                point_source=point_source)
+        self.task_kwargs: dict[str, Any] = dict(
+            split=split, categories=categories, asset_root=asset_root, num_points=num_points,
+            camera_resolution=camera_resolution, privileged=privileged, scoring=scoring, point_source=point_source)
         self.task: ArticulatedGoalTask | None = None
         self._outcome: StepOutcome | None = None  # the last step's, None right after a reset
         self._reset_seed: int | None = None
@@ -121,9 +120,16 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         self.action_space = batch_space(self.single_action_space, 1)
 
     @property
+    def _task(self) -> ArticulatedGoalTask:
+        """The scene's task: ManiSkill loads the scene in the constructor (``_load_scene``), closing releases it."""
+        if self.task is None:
+            raise RuntimeError("ArticulatedGoal-v1 is closed: its scene and task are released")
+        return self.task
+
+    @property
     def _default_sim_config(self) -> SimConfig:
         # ManiSkill's control_freq stays unused: an action runs v0's drag, hold and settle (envs/suction.py)
-        return SimConfig(sim_freq=int(round(1.0 / SIM_TIMESTEP)), scene_config=SceneConfig(**SAPIEN_SCENE_CONFIG),
+        return SimConfig(sim_freq=round(1.0 / SIM_TIMESTEP), scene_config=SceneConfig(**SAPIEN_SCENE_CONFIG),
                          default_materials_config=DefaultMaterialsConfig(**SAPIEN_DEFAULT_MATERIAL))
 
     @property
@@ -132,7 +138,7 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         return None
 
     # ------------------------------------------------------------------ scene and episodes
-    def _reconfigure(self, options: dict = dict()) -> None:
+    def _reconfigure(self, options: dict = dict()) -> None:  # noqa: B006  (ManiSkill's BaseEnv signature; not mutated)
         # SAPIEN renders on one device per process: after v0's scenes (envs/scene.py holds their render engine), on
         # theirs, which ManiSkill's render_backend names cannot always name (e.g. a "pci:..." device)
         engine = held_render_engine()
@@ -154,7 +160,7 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
 
     def _clear(self) -> None:
         if getattr(self, "task", None) is not None:
-            self.task.release()
+            self._task.release()
             self.task = None
         super()._clear()
 
@@ -166,7 +172,7 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         spec = None
         if "episode" in options and self.task is not None:
             # checked before anything changes: a refused spec leaves the running episode as it was
-            spec = options["episode"] = self.task.check_episode_spec(options["episode"])
+            spec = options["episode"] = self._task.check_episode_spec(options["episode"])
         given = None if seed is None else int(seed[0] if np.iterable(seed) else seed)
         self._reset_seed = reset_seed(spec, given)  # a spec's own seed replays its clouds
         if self._reset_seed is not None:
@@ -177,17 +183,17 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         # v0's draw: a seeded reset's episode and clouds are v0's for that seed, unseeded ones continue np_random
         spec = options.get("episode")
         if spec is None:
-            spec = self.task.sample_episode_spec(self.np_random)
+            spec = self._task.sample_episode_spec(self.np_random)
         seed = self._reset_seed
         self._outcome = None
-        self.task.start_episode(spec, seed if seed is not None else int(self.np_random.integers(2**31)))
+        self._task.start_episode(spec, seed if seed is not None else int(self.np_random.integers(2**31)))
 
     # ------------------------------------------------------------------ stepping
     def _step_action(self, action) -> torch.Tensor:
         a = common.to_numpy(action)
         if isinstance(a, np.ndarray) and a.shape == (1, 6):
             a = a[0]
-        self._outcome = self.task.apply_action(self.task.validate_action(a))
+        self._outcome = self._task.apply_action(self._task.validate_action(a))
         return torch.as_tensor(a, dtype=torch.float32).reshape(1, 6)
 
     def step(self, action):
@@ -196,7 +202,7 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
 
     def evaluate(self) -> dict[str, torch.Tensor]:
         o = self._outcome
-        values = self.task.info(o is not None and o.attached, o is not None and o.on_target)
+        values = self._task.info(o is not None and o.attached, o is not None and o.on_target)
         # float64, as v0's Python floats: the two forms' distances compare exactly
         info = {k: torch.tensor([values[k]], dtype=torch.float64 if isinstance(values[k], float) else None)
                 for k in INFO_KEYS}
@@ -211,10 +217,11 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
     def get_obs(self, info: dict | None = None, unflattened: bool = False):
         if self._obs_mode != "pointcloud":
             return super().get_obs(info, unflattened)
-        o = self.task.observe(links=True)
-        obj = self.task.object
+        o = self._task.observe(links=True)
+        obj = self._task.object
+        assert obj is not None  # observe() needs a started episode, whose object this is
         extra = {}
-        if self.task.privileged:
+        if self._task.privileged:
             extra = {"part_labels": o["segmentation"], "goal_part_labels": o["goal_segmentation"],
                      "qpos": o["qpos"], "goal_qpos": o["goal_qpos"], "target_joint": o["target_joint"]}
         # no empty "agent" or "extra" dicts: Gymnasium refuses an empty Dict space (gymnasium.utils.env_checker)
@@ -229,43 +236,43 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
 
     def _get_obs_extra(self, info: dict) -> dict:
         """The state mode's observation (ManiSkill flattens it with the empty agent part): v0's 14-d vector."""
-        return {"state": torch.from_numpy(self.task.state_vector())[None]}
+        return {"state": torch.from_numpy(self._task.state_vector())[None]}
 
     def get_state_dict(self) -> dict:
         """The object's joint values, zero-padded to 64 (what ``RecordEpisode`` records as env states)."""
-        return {"object": {"qpos": torch.from_numpy(self.task.observe_qpos())[None]}}
+        return {"object": {"qpos": torch.from_numpy(self._task.observe_qpos())[None]}}
 
     # ------------------------------------------------------------------ rendering
     def render_rgb_array(self, camera_name: str | None = None) -> torch.Tensor:
         """(1, H, W, 3) uint8: v0's lit colour image from camera 0's eye (``render_mode="rgb_array"``)."""
-        return torch.from_numpy(self.task.cameras.color_image())[None]
+        return torch.from_numpy(self._task.cameras.color_image())[None]
 
     # ------------------------------------------------------------------ v0's episode access and privileged helpers
     @property
     def episode_spec(self) -> dict | None:
         """v0's: the current spec in plain types, its observation seed included."""
-        return self.task.episode_spec
+        return self._task.episode_spec
 
     @property
     def privileged(self) -> bool:
-        return self.task.privileged
+        return self._task.privileged
 
     @property
     def object(self) -> LoadedObject | None:
-        return self.task.object
+        return self._task.object
 
     @property
     def surface_points(self) -> np.ndarray:
-        return self.task.surface_points
+        return self._task.surface_points
 
     def joint_axis_world(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.task.joint_axis_world()
+        return self._task.joint_axis_world()
 
     def target_motion_to_goal(self) -> np.ndarray:
-        return self.task.target_motion_to_goal()
+        return self._task.target_motion_to_goal()
 
     def part_labels_of(self, points: np.ndarray) -> np.ndarray:
-        return self.task.part_labels_of(points)
+        return self._task.part_labels_of(points)
 
 
 # ManiSkill's registry; Gymnasium's spec of the id is articulated_goal.envs's, whose entry point is make_env

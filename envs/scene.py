@@ -31,7 +31,7 @@ CACHED_BUILDERS = 256  # parsed URDFs a scene keeps, the latest used (a split: t
 
 _render_engine: sapien.render.RenderSystem | None = None  # an idle render system: keeps SAPIEN's render engine alive
 _engine_pid: int | None = None  # the process that made the latest render engine held here
-_live_scenes: "weakref.WeakSet[ArticulatedScene]" = weakref.WeakSet()  # (with _render_engine) what keeps it alive
+_live_scenes: weakref.WeakSet[ArticulatedScene] = weakref.WeakSet()  # (with _render_engine) what keeps it alive
 
 FORKED_ENGINE = ("process {child} is a fork of process {parent}, which holds SAPIEN's render engine: a forked "
                  "child cannot render with it (its first picture would wait forever). Start worker processes with "
@@ -159,7 +159,7 @@ class ArticulatedScene:
         joints = art.get_active_joints()
         joint_types, link_of_joint = [], []
         links = art.get_links()
-        index_of = {id(l): i for i, l in enumerate(links)}
+        index_of = {id(link): i for i, link in enumerate(links)}
         for j in joints:
             kind = "prismatic" if j.type == "prismatic" else "revolute"
             joint_types.append(kind)
@@ -171,9 +171,9 @@ class ArticulatedScene:
         if not movable:
             raise ValueError(f"{instance.urdf}: no movable joint with a finite range (revolute or prismatic)")
         moving_links = set(link_of_joint)
-        part_of_link = [_nearest_moving_ancestor(l, index_of, moving_links) for l in links]
+        part_of_link = [_nearest_moving_ancestor(link, index_of, moving_links) for link in links]
         obj = LoadedObject(art, instance, joint_types, limits, link_of_joint, movable, part_of_link,
-                           {l.entity.per_scene_id: i for i, l in enumerate(links)})
+                           {link.entity.per_scene_id: i for i, link in enumerate(links)})
         self.object = obj
         self._place(obj, yaw)
         return obj
@@ -212,15 +212,22 @@ class ArticulatedScene:
         art.set_root_pose(sapien.Pose(p=shift) * yaw_rot * base_rot)
         self._refresh()
 
+    @property
+    def loaded(self) -> LoadedObject:
+        """The object :meth:`load` put in the scene; ``RuntimeError`` when there is none."""
+        if self.object is None:
+            raise RuntimeError("no object in the scene: load() one first")
+        return self.object
+
     def object_aabb(self) -> tuple[np.ndarray, np.ndarray]:
         los, his = [], []
-        for link in self.object.links:
+        for link in self.loaded.links:
             if link.collision_shapes:
                 lo, hi = link.compute_global_aabb_tight()
                 los.append(lo)
                 his.append(hi)
         if not los:
-            raise ValueError(f"{self.object.instance.urdf}: the object has no geometry")
+            raise ValueError(f"{self.loaded.instance.urdf}: the object has no geometry")
         return np.min(los, axis=0), np.max(his, axis=0)
 
     def unload(self) -> None:
@@ -230,18 +237,18 @@ class ArticulatedScene:
 
     # ------------------------------------------------------------------ state
     def set_qpos(self, qpos: np.ndarray) -> None:
-        art = self.object.articulation
+        art = self.loaded.articulation
         art.set_qpos(np.asarray(qpos, dtype=np.float32))
         art.set_qvel(np.zeros(art.dof, dtype=np.float32))
         self._refresh()
 
     def qpos(self) -> np.ndarray:
-        return np.asarray(self.object.articulation.get_qpos(), dtype=np.float64)
+        return np.asarray(self.loaded.articulation.get_qpos(), dtype=np.float64)
 
     def _refresh(self) -> None:
         """Make link poses valid after load or ``set_qpos`` (PhysX updates them only on a step)."""
         self.scene.step()
-        art = self.object.articulation
+        art = self.loaded.articulation
         art.set_qvel(np.zeros(art.dof, dtype=np.float32))
 
     def step(self, n: int = 1) -> None:

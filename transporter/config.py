@@ -82,7 +82,7 @@ class TransporterConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TransporterConfig":
+    def from_dict(cls, d: dict) -> TransporterConfig:
         """Inverse of ``to_dict``; unknown or missing keys, and sizes past their bounds (:func:`check_sizes`), raise
         ``ValueError`` (an incompatible checkpoint)."""
         config = dataclass_from_dict(cls, d, "config")
@@ -124,7 +124,7 @@ def dataclass_from_dict(kind: type, d: Any, where: str) -> Any:
     values = {}
     for name in names:
         hint = hints[name]
-        if is_dataclass(hint):
+        if isinstance(hint, type) and is_dataclass(hint):
             values[name] = dataclass_from_dict(hint, d[name], f"{where}.{name}")
         elif get_origin(hint) is tuple:
             values[name] = tuple(d[name])

@@ -22,10 +22,12 @@ over the motion.
 from __future__ import annotations
 
 import argparse
+import itertools
 import logging
 import time
 from dataclasses import dataclass
 from functools import partial
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -40,14 +42,15 @@ from articulated_goal.eval.metrics.perception_pairs import EvalPair, evaluation_
 from articulated_goal.eval.benchmark.run_perception import (
     SPLITS, _sequence, add_pair_arguments, check_data, detector_views, evaluate_pair, pair_detector, split_selection)
 from articulated_goal.policies.base import KeypointDetector
-from articulated_goal.baselines.joint_estimation import estimate_joint, estimate_joint_ransac
+from articulated_goal.baselines.joint_estimation import JointEstimate, estimate_joint, estimate_joint_ransac
 
 logger = logging.getLogger(__name__)
 
 DEFAULT_PAIRS_PER_CATEGORY = 20
 GUARDED = ("detector", "checkpoint", "yaw_views", "split", "num_keypoints", "seed", "pair_seed", "data", "estimators")
-KEYPOINT_ESTIMATORS = {"keypoints": estimate_joint, "keypoints_ransac": estimate_joint_ransac,
-                       "keypoints_upright": partial(estimate_joint, upright=True)}
+KEYPOINT_ESTIMATORS: dict[str, Callable[[np.ndarray, np.ndarray], JointEstimate]] = {
+    "keypoints": estimate_joint, "keypoints_ransac": estimate_joint_ransac,
+    "keypoints_upright": partial(estimate_joint, upright=True)}
 CLOUD_ESTIMATORS = {"keypoints_difference": estimate_joint_with_difference}  # keypoints and clouds
 BASELINES = ("goal_difference", "goal_difference_upright", "goal_difference_landing")  # the raw points, no keypoints
 ESTIMATORS = (*KEYPOINT_ESTIMATORS, *CLOUD_ESTIMATORS, *BASELINES)
@@ -60,7 +63,7 @@ SPLIT_CHOICES = ("val", *SPLITS)  # val: the split to tune an estimator on (neve
 # with too few keypoints to estimate from.
 ARTICULATION_RECORD = RecordSchema(
     "articulation pair record",
-    required={"category": str, "true_amount": float, **{name: (dict, None) for name in ESTIMATORS}},
+    required={"category": str, "true_amount": float, **dict.fromkeys(ESTIMATORS, (dict, None))},
     optional={"joint_type": str, "fraction_change": float, "ackd": float, "sources": (dict, None),
               "goal_difference_s": float})
 
@@ -85,8 +88,8 @@ class ArticulationWorker(Worker):
         pc_a, pc_b = seq["points"][pair.source], seq["points"][pair.target]
         for name, estimator in KEYPOINT_ESTIMATORS.items():
             record[name] = joint_errors(estimator(kp_a, kp_b), truth) if enough else None
-        for name, estimator in CLOUD_ESTIMATORS.items():
-            record[name] = joint_errors(estimator(kp_a, kp_b, pc_a, pc_b), truth) if enough else None
+        for name, cloud_estimator in CLOUD_ESTIMATORS.items():
+            record[name] = joint_errors(cloud_estimator(kp_a, kp_b, pc_a, pc_b), truth) if enough else None
         record["sources"] = keypoint_sources(seq, pair.source, pair.target, kp_a, kp_b) if len(kp_a) else None
         t0 = time.perf_counter()
         record["goal_difference"] = joint_errors(estimate_joint_from_difference(pc_a, pc_b), truth)
@@ -138,7 +141,7 @@ def noise_rows(records: list[dict]) -> list[dict]:
     """The pooled pairs binned by ``NOISE_BINS`` of correspondence error over true displacement: per bin the pairs,
     and per keypoint estimator the type accuracy and median axis error."""
     rows = []
-    for low, high in zip(NOISE_BINS[:-1], NOISE_BINS[1:]):
+    for low, high in itertools.pairwise(NOISE_BINS):
         rs = [r for r in records if r.get("sources") and
               low <= r["sources"]["correspondence_error_m"] / max(r["sources"]["true_displacement_m"], 1e-9) < high]
         out = {"bin": f"{low:g}–{high:g}" if np.isfinite(high) else f"≥ {low:g}", "pairs": len(rs)}
@@ -154,15 +157,15 @@ def noise_rows(records: list[dict]) -> list[dict]:
 
 def summary_markdown(rows: list[dict], title: str, sources: list[dict] | None = None,
                      noise: list[dict] | None = None) -> str:
-    lines = [f"# {title}", "", "Type accuracy ↑, median axis error ↓ (degrees), median axis position error ↓ (cm, "
-             "revolute pairs estimated revolute); keypoints = the Kabsch fit of this detector's keypoints, "
-             "consensus = the same on the keypoints one rigid motion agrees with, upright prior = axes snapped "
-             "to vertical or horizontal; keypoints + goal diff. = prismatic if a slide lands the differing points "
-             "on their goal pose (or a level slide what the cameras could see of them, with no turn), revolute if "
-             "none comes near, else the type from the turn of the keypoints and "
-             "of the differing points, then the motion of that type fitted to the differing points; goal diff. = "
-             "ICP on the raw differing points (no keypoints), + upright = with the same prior, + landing = "
-             "upright and typed by the slide first, as keypoints + goal diff. is.", "",
+    lines = [f"# {title}", "", ("Type accuracy ↑, median axis error ↓ (degrees), median axis position error ↓ (cm, "
+              "revolute pairs estimated revolute); keypoints = the Kabsch fit of this detector's keypoints, "
+              "consensus = the same on the keypoints one rigid motion agrees with, upright prior = axes snapped "
+              "to vertical or horizontal; keypoints + goal diff. = prismatic if a slide lands the differing points "
+              "on their goal pose (or a level slide what the cameras could see of them, with no turn), revolute if "
+              "none comes near, else the type from the turn of the keypoints and "
+              "of the differing points, then the motion of that type fitted to the differing points; goal diff. = "
+              "ICP on the raw differing points (no keypoints), + upright = with the same prior, + landing = "
+              "upright and typed by the slide first, as keypoints + goal diff. is."), "",
              "| category | pairs | " + " | ".join(f"type acc. ({LABELS[e]}) | axis ° ({LABELS[e]}) | axis cm "
                                                   f"({LABELS[e]})" for e in ESTIMATORS) + " |",
              "|---|---|" + "---|---|---|" * len(ESTIMATORS)]
@@ -172,11 +175,11 @@ def summary_markdown(rows: list[dict], title: str, sources: list[dict] | None = 
                  for e in ESTIMATORS]
         lines.append(f"| {name} | {r['pairs']} | {' | '.join(cells)} |")
     if sources:
-        lines += ["", "## Where the keypoints stand", "", "Mean keypoints per pair on the moving part, following "
-                  "its true motion (within 3 cm), still (moved < 3 cm) and wrong (neither); medians of the "
-                  "correspondence error and of the true displacement (cm) and of the true motion (rad or m).", "",
-                  "| category | pairs | on part | following | still | wrong | corr. error cm | displacement cm | "
-                  "motion |", "|---|---|---|---|---|---|---|---|---|"]
+        lines += ["", "## Where the keypoints stand", "", ("Mean keypoints per pair on the moving part, following "
+                   "its true motion (within 3 cm), still (moved < 3 cm) and wrong (neither); medians of the "
+                   "correspondence error and of the true displacement (cm) and of the true motion (rad or m)."), "",
+                  ("| category | pairs | on part | following | still | wrong | corr. error cm | displacement cm | "
+                   "motion |"), "|---|---|---|---|---|---|---|---|---|"]
         for r in sources:
             lines.append(f"| {r['category']} | {r['pairs']} | {r['on_part']:.1f} | {r['following']:.1f} | "
                          f"{r['still']:.1f} | {r['wrong']:.1f} | {r['correspondence_error_m']:.1f} | "
@@ -205,7 +208,8 @@ def run(args: argparse.Namespace) -> Path:
               "pairs_per_category": args.pairs_per_category}
     prepare_folder(out, config, GUARDED, log="pairs.jsonl", schema=ARTICULATION_RECORD)
     log = JsonlLog(out / "pairs.jsonl", config_digest(config, GUARDED), ARTICULATION_RECORD)  # pins the config
-    todo = [p for p in pairs if p.key not in log.keys()]
+    done = log.keys()
+    todo = [p for p in pairs if p.key not in done]
     logger.info(f"joint estimation, {args.detector} keypoints on {args.split}: {len(pairs)} pairs, "
                 f"{len(pairs) - len(todo)} already done -> {out}")
     with log:

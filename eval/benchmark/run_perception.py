@@ -27,6 +27,7 @@ import zlib
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,7 +37,7 @@ from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, 
 from articulated_goal.envs.assets.loader import instances_digest, split_categories
 from articulated_goal.envs.categories import HOLDOUT_CATEGORIES, check_categories
 from articulated_goal.common.cli import (
-    add_executor_arguments, check_executor_arguments, command_parser, count, parse_list, positive_int)
+    add_executor_arguments, command_parser, count, parse_job_arguments, parse_list, positive_int)
 from articulated_goal.eval.metrics.perception import RR_THRESHOLDS, pair_metrics, relative_motion
 from articulated_goal.eval.metrics.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs
 from articulated_goal.policies.base import KeypointDetector
@@ -81,7 +82,7 @@ def evaluate_pair(detector: KeypointDetector, root: Path, pair: EvalPair, use_ma
     T_gt = relative_motion(seq["moving_link_pose"][a], seq["moving_link_pose"][b])
     detector.seed(zlib.crc32(f"{seed}/{pair.key}".encode()))
     if detector.needs_ground_truth:
-        detector.set_pair(T_gt, part_a)
+        detector.set_pair(T_gt, part_a)  # type: ignore[attr-defined]  # KeypointDetector names it in words only
     t0 = time.perf_counter()
     kp_a, kp_b = detector.detect(pc_a, pc_b, part_a if use_mask else None, part_b if use_mask else None)
     wall = time.perf_counter() - t0
@@ -108,7 +109,7 @@ class PairWorker(Worker):
 # ------------------------------------------------------------------------------------------------ tables
 def category_table(records: list[dict], categories: list[str]) -> list[dict]:
     """One row per category with pairs (mean of each metric), then the split mean over those categories."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     for cat in categories:
         rs = [r for r in records if r["category"] == cat]
         if rs:
@@ -130,9 +131,9 @@ def write_summary(out: Path, title: str, rows: list[dict]) -> None:
         for r in rows:
             w.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in r.items()})
     lines = [f"# {title}", "",
-             "ACKD and ADD in metres (lower is better); RR = fraction of keypoints within 0.1 / 0.05 m of the true "
-             "motion (higher is better); 'empty' = pairs where the detector found no keypoint (scored RR 0, "
-             "ACKD = ADD = 0.5 m).", "",
+             ("ACKD and ADD in metres (lower is better); RR = fraction of keypoints within 0.1 / 0.05 m of the true "
+              "motion (higher is better); 'empty' = pairs where the detector found no keypoint (scored RR 0, "
+              "ACKD = ADD = 0.5 m)."), "",
              "| " + " | ".join(["Category", "Pairs", "ACKD", "RR@0.1", "RR@0.05", "ADD", "Empty"]) + " |",
              "|" + "---|" * 7]
     for r in rows:
@@ -230,14 +231,18 @@ def pair_detector(args: argparse.Namespace, views: list[float] | None) -> Keypoi
     """The detector the arguments name (``make_detector``), its keypoint count written back to
     ``args.num_keypoints`` (a Transporter's: its checkpoint's, which ``--num-keypoints`` may not contradict); what a
     checkpoint tells about itself is printed, with the resolution of the ``--data`` sequences where it differs."""
-    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint, views)
-    args.num_keypoints = detector.num_keypoints
+    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint,
+                             None if views is None else tuple(views))
+    # every detector has num_keypoints; the KeypointDetector protocol does not declare it
+    args.num_keypoints = detector.num_keypoints  # type: ignore[attr-defined]
     settings = getattr(detector, "settings", None)
     if settings is not None:
         made = read_config(Path(args.data) / "config.json").get("camera_resolution")
-        other = made is not None and settings.resolution is not None and tuple(made) != settings.resolution
-        logger.info(f"checkpoint {detector.path}: {settings.describe()}"
-                    + ("; the sequences of --data are rendered at {}x{}".format(*made) if other else ""))
+        other = ""
+        if made is not None and settings.resolution is not None and tuple(made) != settings.resolution:
+            other = "; the sequences of --data are rendered at {}x{}".format(*made)
+        path = detector.path  # type: ignore[attr-defined]  # a checkpoint's detector (it has settings) has one
+        logger.info(f"checkpoint {path}: {settings.describe()}{other}")
     return detector
 
 
@@ -332,9 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    check_executor_arguments(parser, args)
+    args = parse_job_arguments(build_parser(), argv)
     args.data = args.data or f"data/perception/{args.split}"
     if args.out is None:
         suffix = "" if args.detector == "oracle" else ("-mask" if args.mask else "-nomask")

@@ -9,7 +9,8 @@ from __future__ import annotations
 import csv
 from collections import defaultdict
 from pathlib import Path
-from typing import Callable, Hashable, Iterable
+from collections.abc import Callable, Hashable, Iterable
+from typing import Any
 
 import numpy as np
 from scipy import stats
@@ -65,8 +66,9 @@ def split_rates(records: list[dict]) -> dict:
     out = {}
     for group in GROUPS:
         eps = [r for r in records if category_group(r["category"]) == group]
-        row = {"episodes": len(eps),
-               "wall_s_per_episode": float(np.mean([r["wall_s"] for r in eps])) if eps else float("nan")}
+        row: dict[str, Any] = {
+            "episodes": len(eps),
+            "wall_s_per_episode": float(np.mean([r["wall_s"] for r in eps])) if eps else float("nan")}
         for key, _ in SUCCESS_RULES:
             k = sum(bool(r[key]) for r in eps)
             row[key] = (k / len(eps) if eps else float("nan"), wilson_interval(k, len(eps)))
@@ -155,8 +157,8 @@ def _ci(row: dict, key: str) -> str:
 
 def summary_markdown(rows: list[dict], title: str) -> str:
     lines = [f"## {title}", "",
-             "| category | episodes | success ↑ (95% CI) | success, paper rule ↑ | norm. dist. ↓ (95% CI) | "
-             "norm. dist., paper rule ↓ | steps | wall s |",
+             ("| category | episodes | success ↑ (95% CI) | success, paper rule ↑ | norm. dist. ↓ (95% CI) | "
+              "norm. dist., paper rule ↓ | steps | wall s |"),
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         name = f"**{r['category']}**" if r["group"] == "mean" else r["category"]

@@ -22,14 +22,13 @@ from __future__ import annotations
 
 import logging
 import time
-from pathlib import Path
 
 import numpy as np
 from articulated_goal.common.progress import progress
 
-import gymnasium as gym  # noqa: E402
+import gymnasium as gym
 
-import articulated_goal.envs  # noqa: E402,F401  (registers ArticulatedGoal-v0)
+import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
 from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, prepare_folder, write_atomic
 from articulated_goal.common.cli import command_parser, parse_resolution, positive_int
 from articulated_goal.policies.oracle import OraclePolicy
@@ -137,8 +136,8 @@ def _replay_vector_round(venv: gym.vector.VectorEnv, reference: list[dict], num_
     for first in range(0, len(reference), num_envs):
         real = reference[first:first + num_envs]
         chunk = [real[i % len(real)] for i in range(num_envs)]
-        venv.reset(seed=[ep["seed"] for ep in chunk])
-        ended = [None] * num_envs
+        venv.reset(seed=[ep["seed"] for ep in chunk])  # type: ignore[arg-type]  # one seed per env, as it takes
+        ended: list[tuple[int, bool, float] | None] = [None] * num_envs
         for t in range(max(len(ep["actions"]) for ep in chunk)):
             actions = np.stack([ep["actions"][t] if t < len(ep["actions"]) else np.zeros(6, np.float32)
                                 for ep in chunk])
@@ -157,8 +156,8 @@ def agreement(reference: list[dict], runs: list[list[tuple]]) -> int:
 
 
 def summary_table(records: list[dict]) -> str:
-    lines = ["| form | num_envs | episodes | steps | start-up s | wall s (median of rounds) | steps/s | "
-             "agree with v0 |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [("| form | num_envs | episodes | steps | start-up s | wall s (median of rounds) | steps/s | "
+              "agree with v0 |"), "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in records:
         agree = "—" if r["agree"] is None else f"{r['agree']}/{r['episodes']}"
         startup = "—" if r["startup_s"] is None else f"{r['startup_s']:.1f}"
@@ -189,12 +188,13 @@ def main(argv: list[str] | None = None) -> None:
     log = JsonlLog(folder / "results.jsonl", config_digest(config, KEYS), RESULT_RECORD)
     env_kwargs = dict(split=args.split, privileged=True, camera_resolution=tuple(args.camera_resolution),
                       num_points=args.num_points)
-    todo = [n for n in args.num_envs if f"v1 n={n}" not in log.keys()]
-    if todo or "v0" not in log.keys():
+    done = log.keys()
+    todo = [n for n in args.num_envs if f"v1 n={n}" not in done]
+    if todo or "v0" not in done:
         reference = v0_reference(env_kwargs, args.episodes)
         steps = sum(len(ep["actions"]) for ep in reference)
         with log:
-            if "v0" not in log.keys():
+            if "v0" not in done:
                 walls = replay_v0(env_kwargs, reference, args.rounds)["walls_s"]
                 log.append({"key": "v0", "form": "v0", "num_envs": 1, "episodes": len(reference), "steps": steps,
                             "startup_s": None, "walls_s": walls, "wall_s": float(np.median(walls)), "agree": None})

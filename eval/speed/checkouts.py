@@ -12,7 +12,8 @@ import sys
 import types
 from multiprocessing.context import BaseContext
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 THIS_CHECKOUT = str(Path(__file__).resolve().parents[1])
 NAMESPACE = "articulated_goal"
@@ -36,6 +37,8 @@ def use_code(code: str) -> None:
     if init.is_file():
         spec = importlib.util.spec_from_file_location(
             NAMESPACE, init, submodule_search_locations=[str(init.parent), str(root)])
+        if spec is None or spec.loader is None:
+            raise RuntimeError(f"{init}: cannot be imported as the {NAMESPACE} package")
         module = importlib.util.module_from_spec(spec)
         sys.modules[NAMESPACE] = module
         spec.loader.exec_module(module)

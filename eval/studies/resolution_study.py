@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.stats import binomtest
@@ -68,8 +69,8 @@ def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], pol
     """Per policy and setting (``resolutions``, or another ``setting`` such as the point source: the reference
     first), the success rates with their intervals, the wall time, and the verdicts against the reference."""
     ref = resolutions[0]
-    lines = [f"| policy | {setting} | strict train | strict test | paper rule train | paper rule test | "
-             f"s / episode | inside {ref}'s intervals | paired p (min) |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [(f"| policy | {setting} | strict train | strict test | paper rule train | paper rule test | "
+              f"s / episode | inside {ref}'s intervals | paired p (min) |"), "|---|---|---|---|---|---|---|---|---|"]
     for policy in policies:
         for res in resolutions:
             row = results[res].get(policy)
@@ -88,7 +89,7 @@ def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], pol
 def perception_table(root: Path, resolutions: list[str]) -> str | None:
     """ACKD and ADD per resolution and split of the perception run folders under ``root`` (None if the reference
     has none), each mean with its 95% bootstrap interval, and whether both lie inside the reference's."""
-    stats = {}
+    stats: dict[tuple[str, str], dict[str, Any]] = {}
     for res in resolutions:
         for split in PERCEPTION_SPLITS:
             path = root / res / split / "pairs.jsonl"
