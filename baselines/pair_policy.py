@@ -11,6 +11,7 @@ nothing near it (the keypoint policy's change test, :func:`policies.keypoint.cha
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Protocol, cast
 
 import numpy as np
 import torch
@@ -38,7 +39,7 @@ class FailedPoints:
 
     def observe(self, cloud: np.ndarray) -> None:
         """Call with each new observation before choosing: bans the last point if nothing changed around it."""
-        if self._prev_cloud is not None:
+        if self._prev_cloud is not None and self._prev_point is not None:
             self.moved = changed(self._prev_cloud, cloud, self._prev_point)
             if self.moved:
                 self.banned.clear()
@@ -90,9 +91,12 @@ class PairPolicy:
             weight *= goal_difference_weight(points, goal)
         inputs = torch.from_numpy(pair.current)[None], torch.from_numpy(pair.goal)[None]
         with torch.no_grad():
-            self.decision = self.choose(inputs, weight, points)
-        self.failed.record_choice(cloud, self.decision.point)
-        return np.concatenate([self.decision.point, self.decision.displacement]).astype(np.float32)
+            decision = self.choose(inputs, weight, points)
+        if decision.point is None or decision.displacement is None:
+            raise RuntimeError(f"{type(self).__name__}.choose decided no action: it must hold a point and drag it")
+        self.decision = decision
+        self.failed.record_choice(cloud, decision.point)
+        return np.concatenate([decision.point, decision.displacement]).astype(np.float32)
 
     def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray, points: np.ndarray) -> Decision:
         """The step's decision: which of ``points`` (the resampled current cloud, world frame, a row per input point)
@@ -100,11 +104,19 @@ class PairPolicy:
         raise NotImplementedError
 
 
+class ScoresDrags(Protocol):
+    """A model that rates drags: ``score`` of joint features (N, C), unit directions (N, 3) and lengths (N,), (N,)."""
+
+    def score(self, joint_features: torch.Tensor, directions: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        ...
+
+
 class DragSearchPolicy(PairPolicy):
     """A PairPolicy on a model whose ``forward`` gives per-point logits and joint features and whose
     ``score(features, directions, lengths)`` rates drags (higher: closer to the goal), with ``cfg.lengths``."""
 
     def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray, points: np.ndarray) -> Decision:
+        model = cast(ScoresDrags, self.model)  # the subclasses' model classes (where2act's, umpnet's) define score
         logits, joint = self.model(*inputs)
         lengths = torch.tensor(self.model.cfg.lengths, dtype=torch.float32)
         score = torch.sigmoid(logits[0]).numpy() * weight
@@ -116,8 +128,7 @@ class DragSearchPolicy(PairPolicy):
                 """The model's score of each direction (k) × each length (m), (k, m)."""
                 d = torch.from_numpy(dirs.astype(np.float32))
                 k, m = len(d), len(lengths)
-                return self.model.score(feature.expand(k * m, -1), d.repeat_interleave(m, 0),
-                                        lengths.repeat(k)).view(k, m)
+                return model.score(feature.expand(k * m, -1), d.repeat_interleave(m, 0), lengths.repeat(k)).view(k, m)
 
             direction, value = cem_directions(lambda dirs: values(dirs).max(dim=1).values.numpy(), self.rng)
             if value > best[0]:

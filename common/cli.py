@@ -172,7 +172,7 @@ class CommandParser(argparse.ArgumentParser):
         return parsed, rest
 
 
-def command_parser(doc: str, command: str) -> argparse.ArgumentParser:
+def command_parser(doc: str, command: str) -> CommandParser:
     """The parser of the console script ``command`` (setup.cfg): its name in the usage line, the docstring's first
     paragraph before the options and the rest of it (examples, notes) after them, each once; ``--quiet`` (warnings
     and errors only: no progress bars, no status lines, no result tables on stdout; the files are written as

@@ -258,12 +258,12 @@ class ArticulatedGoalTask:
     def capture(self) -> FusedCloud:
         """The full-resolution cloud of the object as it is now, from ``point_source``: the three cameras' fused
         depth images, or the mesh samples they see (``envs/mesh_points.py``)."""
-        return capture_cloud(self.world.object, self.cameras, self.mesh_points)
+        return capture_cloud(self.world.loaded, self.cameras, self.mesh_points)
 
     def observe(self, links: bool = False) -> dict[str, np.ndarray]:
         """The point-cloud observation of ``ArticulatedGoal-v0`` (a new sample of the current render); ``links``
         adds ``link_index`` and ``goal_link_index``, the render link index of each point."""
-        ep = self.episode
+        ep = self._current()
         idx = sample_points(ep.cloud, self.num_points, ep.obs_rng)
         obs = {"pointcloud": ep.cloud.points[idx], "goal_pointcloud": ep.goal_obs["goal_pointcloud"].copy()}
         if self.privileged:
@@ -281,7 +281,7 @@ class ArticulatedGoalTask:
 
     def state_vector(self) -> np.ndarray:
         """The privileged (14,) state observation (the class docstring of ``ArticulatedGoal-v0``)."""
-        ep = self.episode
+        ep = self._current()
         j = ep.spec.target_joint
         q = float(self.world.qpos()[j])
         q_goal = ep.progress.q_goal
@@ -297,7 +297,7 @@ class ArticulatedGoalTask:
 
     def info(self, attached: bool, on_target: bool) -> dict[str, Any]:
         """``ArticulatedGoal-v0``'s ``info`` (its class docstring), given where the last action's suction held."""
-        ep = self.episode
+        ep = self._current()
         p = ep.progress
         return {"normalized_distance": p.normalized_distance, "normalized_distance_paper": p.normalized_distance_paper,
                 "success": p.success, "success_paper": p.success_paper, "is_success": self.succeeded(p),
@@ -330,11 +330,13 @@ class ArticulatedGoalTask:
         return part_labels(ep.object, ep.cloud.link_index[idx])
 
     def release(self) -> None:
-        """Unload the object and drop the scene, cameras and episode."""
+        """Unload the object and drop the scene, cameras, gripper and episode (a released task has none of them)."""
         world = getattr(self, "world", None)
         if world is not None:
             world.unload()
-        self.world = self.cameras = self.gripper = self.episode = None
+        for name in ("world", "cameras", "gripper"):
+            self.__dict__.pop(name, None)
+        self.episode = None
         self._joint_cache = {}
 
 
@@ -344,6 +346,8 @@ def capture_cloud(obj: LoadedObject, cameras: DepthCameraRig | None, mesh_points
     what tools that place objects themselves (``transporter/make_dataset.py``) capture with either source."""
     if mesh_points is not None:
         return mesh_points.capture(obj)
+    if cameras is None:
+        raise ValueError("capture_cloud needs the cameras or the mesh points to capture with")
     return cameras.capture(obj.link_index_of_entity)
 
 

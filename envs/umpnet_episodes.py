@@ -307,13 +307,15 @@ def episode_spec(record: dict, instance, limits: np.ndarray, movable: list[int],
                        j, tuple(float(v) for v in start), tuple(float(v) for v in goal))
 
 
-def replay_episodes(asset_root: str | Path, categories: list[str] | None = None
+def replay_episodes(asset_root: str | Path | None, categories: list[str] | None = None
                     ) -> tuple[list[tuple[str, EpisodeSpec, dict]], list[tuple[dict, str]], dict[str, tuple[int, int]]]:
     """The shipped official episodes on the objects under ``asset_root`` (of ``categories``, None: all): the
     (split, spec, record) of each that fits its object, the split being the one of the tree that holds its instance;
     the (record, reason) of each refused; and :func:`coverage` per category."""
     from articulated_goal.envs.scene import read_joints
 
+    if asset_root is None:
+        raise ValueError("UMPNet's official episodes are replayed on PartNet-Mobility objects: they need an asset root")
     records = [r for r in shipped_episodes() if categories is None or r["category"] in categories]
     held = held_instances(asset_root)
     joints, fits, refused = {}, [], []

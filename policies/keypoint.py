@@ -45,7 +45,7 @@ def drag_direction(kp_cur: np.ndarray, kp_goal: np.ndarray, index: int,
     angle, axis = 0.0, None
     if len(kp_cur) >= 3:  # a rotation needs three non-collinear keypoints to be fitted
         angle, axis = rotation_angle_axis(kabsch(kp_cur, kp_goal)[0])
-    if angle > theta_threshold:
+    if angle > theta_threshold and axis is not None:
         rel = kp_cur[index] - kp_cur.mean(axis=0)
         tangent = rotation_matrix(axis, theta_threshold) @ rel - rel
         norm = np.linalg.norm(tangent)

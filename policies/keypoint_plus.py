@@ -421,13 +421,15 @@ class KeypointPlusPolicy:
         if episode.floor == "faint" and look.diff.reliable:
             return self._faint(look)
         episode.reliable = look.diff.reliable
+        if last is None:  # the first look: nothing to undo or settle
+            return self._keypoint_step(look, None)
         if self.options.overshoot and look.moved and look.gap > last.gap * (1 + GAP_RISE):
-            return self._undo(look)
+            return self._undo(look, last)
         # at a fine distance the search goes on after a step that moved the part less than ``changed`` sees
-        searching = look.moved or (look.diff.fine and last is not None and last.settle)
+        searching = look.moved or (look.diff.fine and last.settle)
         if self.options.settle and not look.diff.reliable and searching and np.any(last.displacement):
-            return self._settle(look)
-        return self._keypoint_step(look)
+            return self._settle(look, last)
+        return self._keypoint_step(look, last)
 
     def _look(self, obs: dict) -> Look:
         """The observation's clouds, their differences, gap to the goal, and whether the last step moved the scene
@@ -450,7 +452,8 @@ class KeypointPlusPolicy:
         levels = DISTANCES if self.options.scale else (MASK_DISTANCE,)
         diff = at_scale(cloud, goal, episode.distance, levels, episode.floor)
         if episode.last_step is None and not diff.reliable and self.options.scale:  # the first look finds no part
-            for floor, floor_levels in (("small", levels), ("faint", FINE_DISTANCES)):
+            floors: tuple[tuple[Floor, tuple[float, ...]], ...] = (("small", levels), ("faint", FINE_DISTANCES))
+            for floor, floor_levels in floors:
                 found = at_scale(cloud, goal, episode.distance, floor_levels, floor)
                 if found.reliable:
                     episode.floor, diff = floor, found
@@ -458,7 +461,7 @@ class KeypointPlusPolicy:
         episode.distance = diff.distance
         return diff
 
-    def _keypoint_step(self, look: Look) -> np.ndarray:
+    def _keypoint_step(self, look: Look, last: LastStep | None) -> np.ndarray:
         """The paper's step, refined: detect, hold near the keypoint of the largest flow (the next one after each
         step that changed nothing), drag it the way and as far as the keypoints and the part's regions allow."""
         kp_cur, kp_goal = self._detect(look)
@@ -468,7 +471,7 @@ class KeypointPlusPolicy:
             self.decision = Decision(keypoints=kp_cur, goal_keypoints=kp_goal, gave_up=m > 0)
             return NO_OP_ACTION.copy()
         flow = kp_goal - kp_cur
-        if self.options.overshoot and look.moved and self._flow_turned_around(flow):  # passed the goal
+        if self.options.overshoot and look.moved and last is not None and self._flow_turned_around(flow, last):  # passed the goal
             self.episode.scale = max(MIN_SCALE, self.episode.scale * OVERSHOOT_SCALE)
         order = np.argsort(-np.linalg.norm(flow, axis=1), kind="stable")
         rank, retry_round = self.episode.failures % m, self.episode.failures // m
@@ -495,10 +498,10 @@ class KeypointPlusPolicy:
                                                  else (look.cloud, look.goal)))
         return np.asarray(kp_cur, np.float64), np.asarray(kp_goal, np.float64)
 
-    def _flow_turned_around(self, flow: np.ndarray) -> bool:
+    @staticmethod
+    def _flow_turned_around(flow: np.ndarray, last: LastStep) -> bool:
         """Whether the last keypoint step's suction keypoint now flows against its flow then (``overshoot``)."""
-        last = self.episode.last_step
-        return last.keypoint is not None and last.keypoint < len(flow) and flow[last.keypoint] @ last.flow < 0
+        return last.keypoint is not None and last.flow is not None and last.keypoint < len(flow) and flow[last.keypoint] @ last.flow < 0
 
     def _keypoint_direction(self, look: Look, kp_cur: np.ndarray, kp_goal: np.ndarray, s: int) -> np.ndarray:
         """The paper's unit drag direction for keypoint ``s``, turned around where it opposes the shift of the
@@ -550,7 +553,8 @@ class KeypointPlusPolicy:
         if episode.first_region is None:
             episode.first_region = now
             return None
-        if episode.turn is not None and not episode.turn.turned(episode.turn_from, now):  # blocked the long way too
+        if episode.turn is not None and episode.turn_from is not None and not episode.turn.turned(episode.turn_from,
+                                                                                                  now):  # blocked the long way too
             episode.turn = None
         elif episode.turn is None and not episode.turned and last is not None and not moved and not last.settle:
             episode.turn = OtherWayRound.of(episode.first_region, now, goal)
@@ -574,9 +578,8 @@ class KeypointPlusPolicy:
         self.decision = Decision(point, displacement, faint=True, scale=self.episode.scale)
         return np.concatenate([point, displacement]).astype(np.float32)
 
-    def _undo(self, look: Look) -> np.ndarray:
+    def _undo(self, look: Look, last: LastStep) -> np.ndarray:
         """The last drag moved the scene away from the goal: drag back, shorter, from where the held point went."""
-        last = self.episode.last_step
         self.episode.scale = max(MIN_SCALE, self.episode.scale * OVERSHOOT_SCALE)
         point = suction_point(look.cloud, last.point + last.displacement, look.moving, anywhere=False)
         displacement = -OVERSHOOT_SCALE * last.displacement
@@ -584,7 +587,7 @@ class KeypointPlusPolicy:
         self.decision = Decision(point, displacement, undo=True, scale=self.episode.scale)
         return np.concatenate([point, displacement]).astype(np.float32)
 
-    def _settle(self, look: Look) -> np.ndarray:
+    def _settle(self, look: Look, last: LastStep) -> np.ndarray:
         """Nothing differs enough to point at the part any more, but the last drag moved the scene: a line search
         along that drag. The part now lies near its goal pose, so it is held where the previous goal region (the
         goal's points that differed) comes nearest the drag's end; the first step reverses the drag if a limit cut
@@ -592,7 +595,6 @@ class KeypointPlusPolicy:
         of the way it got; later steps hold where the last one ended and keep their way and length until the gap
         grows, then reverse at half the length. Every step drags at least ``SETTLE_MIN``, less in proportion at a fine
         distance (``scale``)."""
-        last = self.episode.last_step
         length = float(np.linalg.norm(last.displacement))
         way = last.displacement / length
         end = last.point + last.displacement

@@ -51,7 +51,7 @@ class UMPNetPolicy(DragSearchPolicy):
 
     def choose(self, inputs: tuple[torch.Tensor, torch.Tensor], weight: np.ndarray, points: np.ndarray) -> Decision:
         choice = super().choose(inputs, weight, points)
-        if not self.damping:
+        if not self.damping or choice.displacement is None:
             return choice
         reversed_ = self._previous is not None and float(choice.displacement @ self._previous) < 0
         if self.failed.moved and self._gap_grew and reversed_:
