@@ -17,7 +17,9 @@ from articulated_goal.common.limits import MAX_ASSET_FILE_BYTES, MAX_MESH_FACES,
 from articulated_goal.envs.asset_tools import validate as V
 from articulated_goal.envs.assets.loader import (MIN_RANGE, PARTNET_FRONT_QUAT, PARTNET_SCALE, list_instances, read_instance,
                                 scan_root)
-from articulated_goal.envs.assets.procedural import build_spec, default_cache_root, ensure_instance
+from articulated_goal.envs.assets import procedural
+from articulated_goal.envs.assets.procedural import (GENERATORS, build_spec, default_cache_root, ensure_instance,
+                                                     generator_module)
 from articulated_goal.envs.categories import (ALL_CATEGORIES, SPLITS, TEST_CATEGORIES, TRAIN_CATEGORIES, categories_for_split,
                              procedural_instance_ids)
 from articulated_goal.envs.scene import JOINT_DAMPING_PRISMATIC, JOINT_DAMPING_REVOLUTE, ArticulatedScene
@@ -68,6 +70,24 @@ def _assert_valid(report: V.ValidationReport) -> None:
 
 
 # ------------------------------------------------------------------------------------ procedural generation
+def test_every_category_has_its_generator_module_and_every_generator_module_a_category():
+    modules = {path.stem for path in GENERATORS.glob("*.py")} - {"__init__"}
+    named = {generator_module(c) for c in ALL_CATEGORIES}
+    problems = [f"category {c} (envs/categories.py) has no generator envs/assets/generators/{generator_module(c)}.py"
+                for c in ALL_CATEGORIES if generator_module(c) not in modules]
+    problems += [f"envs/assets/generators/{m}.py is the generator of no category of envs/categories.py (a category "
+                 f"is found by its name in snake case)" for m in sorted(modules - named)]
+    assert not problems, "; ".join(problems)
+    assert [generator_module(c) for c in ("CoffeeMachine", "USB", "TrashCan", "Door")] == [
+        "coffee_machine", "usb", "trash_can", "door"]
+
+
+def test_a_category_without_its_generator_is_refused_naming_the_file(tmp_path, monkeypatch):
+    monkeypatch.setattr(procedural, "GENERATORS", tmp_path)
+    with pytest.raises(RuntimeError, match=f"category 'KitchenPot'.*{tmp_path / 'kitchen_pot'}.py is missing"):
+        build_spec("KitchenPot", 0)
+
+
 @pytest.mark.parametrize("category", ALL_CATEGORIES)
 def test_generation_is_deterministic(category, tmp_path):
     a, b = build_spec(category, 0), build_spec(category, 0)

@@ -9,10 +9,9 @@ import pytest
 import articulated_goal.envs  # noqa: F401
 from articulated_goal.envs import observability
 from articulated_goal.envs.assets.loader import split_of_user_category
-from articulated_goal.envs.assets.procedural import _MODULES
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 from articulated_goal.envs.categories import (
-    ALL_CATEGORIES, DEFAULT_STEP_BUDGET, NOVEL_CATEGORIES, PAPER_CATEGORIES, SPLITS, TEST_CATEGORIES, TEST_NOVEL_CATEGORIES,
+    DEFAULT_STEP_BUDGET, NOVEL_CATEGORIES, PAPER_CATEGORIES, SPLITS, TEST_CATEGORIES, TEST_NOVEL_CATEGORIES,
     TEST_SPLITS, TRAIN_CATEGORIES, VAL_NOVEL_CATEGORIES, categories_for_split, check_training_split, evaluation_split,
     procedural_instance_ids, step_budget)
 from articulated_goal.envs.episodes import EpisodeSpec
@@ -25,7 +24,6 @@ def test_novel_groups_are_fixed_and_disjoint():
     assert not set(VAL_NOVEL_CATEGORIES) & set(TEST_NOVEL_CATEGORIES)
     assert not set(NOVEL_CATEGORIES) & set(PAPER_CATEGORIES)
     assert 0.25 <= len(VAL_NOVEL_CATEGORIES) / len(NOVEL_CATEGORIES) <= 0.4  # about a third to tune on
-    assert set(_MODULES) == set(ALL_CATEGORIES)
     assert categories_for_split("val_novel") == VAL_NOVEL_CATEGORIES
     assert categories_for_split("test_novel") == TEST_NOVEL_CATEGORIES
     for c in NOVEL_CATEGORIES:

@@ -4,22 +4,24 @@ from __future__ import annotations
 import hashlib
 import importlib
 import os
+import re
 import zlib
 from pathlib import Path
 
 import numpy as np
 
-from articulated_goal.envs.categories import ALL_CATEGORIES, check_category
+from articulated_goal.envs.categories import check_category
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 ASSET_FORMAT = "v1"
+GENERATORS = Path(__file__).resolve().parent / "generators"  # one module per category of envs/categories.py
 
 
 def _source_digest() -> str:
     """A digest of the generator and writer sources: editing any of them invalidates the cache by itself."""
-    here = Path(__file__).resolve().parent
+    here = GENERATORS.parent
     h = hashlib.sha1()
-    for path in sorted([here / "urdf_writer.py", here / "procedural.py", *(here / "generators").glob("*.py")]):
+    for path in sorted([here / "urdf_writer.py", here / "procedural.py", *GENERATORS.glob("*.py")]):
         h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:10]
@@ -27,17 +29,11 @@ def _source_digest() -> str:
 
 ASSET_VERSION = f"{ASSET_FORMAT}-{_source_digest()}"
 
-_MODULES = {
-    "Refrigerator": "refrigerator", "FoldingChair": "folding_chair", "Laptop": "laptop", "Stapler": "stapler",
-    "TrashCan": "trash_can", "Microwave": "microwave", "Toilet": "toilet", "Window": "window",
-    "StorageFurniture": "storage_furniture", "Kettle": "kettle", "Box": "box", "Phone": "phone",
-    "Dishwasher": "dishwasher", "Safe": "safe", "Oven": "oven", "WashingMachine": "washing_machine",
-    "Table": "table", "KitchenPot": "kitchen_pot", "Door": "door",
-    "Bottle": "bottle", "Remote": "remote", "Suitcase": "suitcase", "Printer": "printer", "Eyeglasses": "eyeglasses",
-    "Switch": "switch", "Bucket": "bucket", "Faucet": "faucet", "Toaster": "toaster", "Lighter": "lighter",
-    "USB": "usb", "Pen": "pen", "CoffeeMachine": "coffee_machine", "Dispenser": "dispenser", "Display": "display",
-}
-assert set(_MODULES) == set(ALL_CATEGORIES)
+
+def generator_module(category: str) -> str:
+    """The name of ``category``'s generator module, ``generators/<name>.py``: the category in snake case
+    (``CoffeeMachine``: ``coffee_machine``, ``USB``: ``usb``), so a new category needs no list of modules."""
+    return re.sub(r"(?<=[a-z0-9])(?=[A-Z])", "_", category).lower()
 
 
 def default_cache_root() -> Path:
@@ -55,7 +51,11 @@ def instance_seed(category: str, instance_id: int) -> int:
 def build_spec(category: str, instance_id: int) -> ArticulationSpec:
     """Run the category's generator for one instance (no disk I/O)."""
     check_category(category)
-    module = importlib.import_module(f"{__package__}.generators.{_MODULES[category]}")
+    name = generator_module(category)
+    if not (GENERATORS / f"{name}.py").is_file():
+        raise RuntimeError(f"category {category!r} (envs/categories.py) has no generator: {GENERATORS / name}.py "
+                           f"is missing")
+    module = importlib.import_module(f"{__package__}.generators.{name}")
     spec = module.build(np.random.default_rng(instance_seed(category, instance_id)))
     if not spec.movable_links():
         raise RuntimeError(f"generator for {category} produced no movable joint (instance {instance_id})")
