@@ -29,3 +29,8 @@ def checkpoints_dir() -> Path:
 def shipped_checkpoint(name: str) -> Path:
     """The path of shipped checkpoint ``name`` (e.g. ``"transporter_cpu.pt"``); it may not exist under an override."""
     return checkpoints_dir() / name
+
+
+def checkpoint_path(checkpoint: str | os.PathLike | None, shipped: str) -> Path:
+    """``checkpoint``, or the shipped checkpoint ``shipped`` where it is None or empty (a policy's default)."""
+    return Path(checkpoint) if checkpoint else shipped_checkpoint(shipped)

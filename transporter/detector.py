@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from articulated_goal.common.resources import shipped_checkpoint
+from articulated_goal.common.resources import checkpoint_path
 from articulated_goal.transporter.checkpoint import CheckpointSettings, checkpoint_settings, load_model
 from articulated_goal.transporter.config import TransporterConfig
 from articulated_goal.transporter.model import Transporter
@@ -54,7 +54,7 @@ class TransporterDetector:
                         yaw_views: tuple[float, ...] = DEFAULT_YAW_VIEWS) -> "TransporterDetector":
         """Load a checkpoint written by ``transporter.train`` (default: the shipped one); ``FileNotFoundError`` if
         there is none, ``CheckpointError`` if it is unusable."""
-        path = Path(path) if path else shipped_checkpoint(SHIPPED_CHECKPOINT)
+        path = checkpoint_path(path, SHIPPED_CHECKPOINT)
         if not path.is_file():
             raise FileNotFoundError(f"Transporter checkpoint {path} does not exist (train one with "
                                     f"`articulated-goal-train-transporter`, or pass --checkpoint)")
