@@ -10,15 +10,18 @@ nothing near it (the keypoint policy's change test, :func:`policies.keypoint.cha
 """
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from articulated_goal.common.goal_mask import goal_difference_weight
+from articulated_goal.common.resources import checkpoint_path
 from articulated_goal.baselines.directions import cem_directions
 from articulated_goal.baselines.pair_encoder import PairModel, prepare_pair
 from articulated_goal.policies.keypoint import changed
+from articulated_goal.policies.registration import PolicyEntry
 
 BAN_RADIUS = 0.05  # m around a failed suction point
 TOP_POINTS = 8  # points a DragSearchPolicy scores over directions each step
@@ -123,3 +126,22 @@ class DragSearchPolicy(PairPolicy):
                 best = (value, int(row), direction, length)
         value, row, direction, length = best
         return row, direction * length, {"predicted_score": value}
+
+
+def pair_policy_entry(policy_class: type[PairPolicy], shipped: str, description: str, baseline: bool = False,
+                      **options) -> PolicyEntry:
+    """The registry entry of ``policy_class(checkpoint, seed, **options)`` (``goal_mask=False``: the ablation
+    without the mask), on a checkpoint of its model that defaults to the shipped file ``shipped``
+    (``common.resources``)."""
+    return PolicyEntry(partial(_pair_policy, policy_class, shipped, **options), {}, description,
+                       partial(_pair_model, policy_class, shipped), baseline=baseline)
+
+
+def _pair_policy(policy_class: type[PairPolicy], shipped: str, env, checkpoint: str | None, seed: int,
+                 **options) -> PairPolicy:
+    return policy_class(checkpoint_path(checkpoint, shipped), seed, **options)
+
+
+def _pair_model(policy_class: type[PairPolicy], shipped: str, checkpoint: str | None) -> PairModel:
+    """What the policy loads, for the benchmark to check before it builds an env."""
+    return policy_class.model_class.load(checkpoint_path(checkpoint, shipped))

@@ -17,10 +17,13 @@ in a row the policy gives up (it then returns actions that touch nothing), as th
 """
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 from articulated_goal.common.geometry import kabsch, kd_tree, rotation_angle_axis, rotation_matrix
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
 from articulated_goal.policies.base import KeypointDetector
+from articulated_goal.policies.registration import PolicyEntry
 
 DEFAULT_GAIN = 1.0  # λ for this suite's drive (see the module docstring)
 PAPER_GAIN = 8.0  # λ of the paper; the authors' code ran --action_distance_ratio 10
@@ -113,3 +116,22 @@ def changed(previous: np.ndarray, current: np.ndarray, point: np.ndarray) -> boo
         return True
     distance, _ = kd_tree(current).query(local)
     return bool(np.mean(distance > CHANGE_DISTANCE) > CHANGE_FRACTION)
+
+
+def load_transporter(checkpoint: str | None) -> KeypointDetector:
+    """The 3D Implicit Transporter detector of ``checkpoint`` (None: the shipped one); torch is imported here."""
+    from articulated_goal.transporter.detector import TransporterDetector
+    return TransporterDetector.from_checkpoint(checkpoint)
+
+
+def transporter_keypoint_policy(gain: float, env, checkpoint: str | None, seed: int) -> KeypointPolicy:
+    """The keypoint policy with gain ``gain`` on the Transporter of ``checkpoint``."""
+    return KeypointPolicy(load_transporter(checkpoint), gain=gain)
+
+
+POLICY_ENTRIES = {
+    "keypoint": PolicyEntry(partial(transporter_keypoint_policy, DEFAULT_GAIN), {},
+                            "the paper's policy on 3D Implicit Transporter keypoints", load_transporter),
+    "keypoint-paper-gain": PolicyEntry(partial(transporter_keypoint_policy, PAPER_GAIN), {},
+                                       "the same with the paper's gain λ = 8", load_transporter),
+}

@@ -82,6 +82,7 @@ observation changed after them.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from functools import partial
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -95,6 +96,8 @@ from articulated_goal.policies.base import KeypointDetector
 from articulated_goal.common.goal_mask import differs
 from articulated_goal.policies.keypoint import (
     DEFAULT_GAIN, NO_OP_ACTION, ROTATION_THRESHOLD, changed, drag_direction, rotating)
+from articulated_goal.policies.keypoint import load_transporter
+from articulated_goal.policies.registration import PolicyEntry
 
 MASK_DISTANCE = 0.04  # m (module docstring)
 MIN_MASK_POINTS = 50  # fewer differing points than this: nothing reliable differs, detect on the full clouds
@@ -554,3 +557,24 @@ class KeypointPlusPolicy:
                   goal_region: np.ndarray | None = None) -> None:
         self._prev = {"cloud": cloud, "point": point, "displacement": displacement, "gap": gap,
                       "keypoint": keypoint, "flow": flow, "settle": settle, "goal_region": goal_region}
+
+
+def transporter_keypoint_plus(options: Options, env, checkpoint: str | None, seed: int) -> KeypointPlusPolicy:
+    """``keypoint+`` on the Transporter of ``checkpoint`` with its elements ``options`` (the ablation's rows switch
+    one off)."""
+    return KeypointPlusPolicy(load_transporter(checkpoint), options, seed=seed)
+
+
+def _entry(options: Options, description: str) -> PolicyEntry:
+    return PolicyEntry(partial(transporter_keypoint_plus, options), {}, description, load_transporter)
+
+
+POLICY_ENTRIES = {
+    "keypoint+": _entry(Options(), "the keypoint policy that does not give up, on the same detector"),
+    "keypoint-orient": _entry(Options.only("orient"), "the paper's policy with keypoint+'s orient alone: a drag that "
+                                                      "opposes the goal-difference shift is turned around"),
+    **{f"keypoint+-no-{name}": _entry(Options.without(name), f"keypoint+ without its {name} element")
+       for name in Options.default_on()},
+    **{f"keypoint+-with-{name}": _entry(Options.with_(name), f"keypoint+ with its {name} element (off by default)")
+       for name in Options.names() if name not in Options.default_on()},
+}

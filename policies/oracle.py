@@ -12,6 +12,7 @@ import numpy as np
 from articulated_goal.common.geometry import farthest_from_axis, rotation_matrix
 from articulated_goal.envs.articulated_goal_env import ArticulatedGoalEnv
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
+from articulated_goal.policies.registration import PolicyEntry
 
 MAX_TURN = np.pi / 2  # rad: the largest turn one drag asks of a revolute part
 
@@ -54,3 +55,10 @@ class OraclePolicy:
             k = int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))
             u = axis * float(np.clip(dq, -self.max_displacement, self.max_displacement))
         return np.concatenate([points[k], u]).astype(np.float32)
+
+
+def make_oracle(env: gym.Env, checkpoint: str | None, seed: int) -> OraclePolicy:
+    return OraclePolicy(env)
+
+
+POLICY_ENTRIES = {"oracle": PolicyEntry(make_oracle, {"privileged": True}, "ground-truth articulation (upper bound)")}

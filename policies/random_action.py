@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
+from articulated_goal.policies.registration import PolicyEntry
 
 
 class RandomActionPolicy:
@@ -26,3 +27,11 @@ class RandomActionPolicy:
         direction = self.rng.normal(size=3)
         direction /= np.linalg.norm(direction)
         return np.concatenate([point, direction * self.max_displacement]).astype(np.float32)
+
+
+def make_random_action(env, checkpoint: str | None, seed: int) -> RandomActionPolicy:
+    return RandomActionPolicy(seed)
+
+
+POLICY_ENTRIES = {"random-action": PolicyEntry(make_random_action, {}, "random point, random direction (floor)",
+                                               baseline=True)}

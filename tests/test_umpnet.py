@@ -118,7 +118,7 @@ def test_checkpoint_round_trip_and_foreign_files(tmp_path):
 
 def test_the_registry_policy_acts_in_the_env():
     entry = registry.policy_entry("umpnet")
-    entry.check_checkpoint("umpnet", None)  # the shipped checkpoint loads as data
+    registry.check_checkpoint(entry, "umpnet", None)  # the shipped checkpoint loads as data
     env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=(160, 120))
     try:
         policy = registry.build_policy(entry, env, None, seed=0)

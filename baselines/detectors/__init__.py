@@ -1,42 +1,51 @@
-"""Keypoint detectors by name, each a ``policies.base.KeypointDetector`` (docs/design.md §3.5)."""
+"""Keypoint detectors by name, each a ``policies.base.KeypointDetector`` (docs/design.md §3.5): the ones the modules
+of the suite declare in ``DETECTOR_ENTRIES`` (``policies.registration``), each module of this package its own."""
 from __future__ import annotations
+
+from functools import partial
+from collections.abc import Iterable
 
 from articulated_goal.baselines.detectors.base import DEFAULT_NUM_KEYPOINTS
 from articulated_goal.policies.base import KeypointDetector
+from articulated_goal.policies.keypoint import KeypointPolicy
+from articulated_goal.policies.registration import (
+    SUITE_PACKAGES, DetectorEntry, DetectorFactory, PolicyEntry, declared_detectors)
 
-DETECTORS = ("random", "iss", "oracle", "transporter")
+
+def detector_names(packages: Iterable[str] = SUITE_PACKAGES) -> list[str]:
+    """The names of the detectors the modules of ``packages`` declare, in the order of the modules' names."""
+    return list(declared_detectors(packages))
 
 
 def make_detector(name: str, num_keypoints: int | None = None, seed: int = 0,
                   checkpoint: str | None = None, yaw_views: tuple[float, ...] | None = None) -> KeypointDetector:
-    """A detector by name. ``num_keypoints`` defaults to the checkpoint's for the Transporter (a count that
-    contradicts it is a ``ValueError`` naming ``--num-keypoints``), to ``DEFAULT_NUM_KEYPOINTS`` for the others.
-    ``seed`` seeds the random and oracle draws and the Transporter's input resampling (ISS is deterministic);
-    ``checkpoint`` is the learned Transporter's (default: the shipped ``transporter_cpu.pt``,
+    """A detector by name. ``num_keypoints`` defaults to the checkpoint's for a learned detector (the Transporter; a
+    count that contradicts it is a ``ValueError`` naming ``--num-keypoints``), to ``DEFAULT_NUM_KEYPOINTS`` for the
+    others. ``seed`` seeds the random and oracle draws and the Transporter's input resampling (ISS is
+    deterministic); ``checkpoint`` is the learned detector's (default: the shipped ``transporter_cpu.pt``,
     ``common.resources``), ``yaw_views`` its test-time views (default: ``transporter.views.DEFAULT_YAW_VIEWS``)."""
-    if yaw_views is not None and name != "transporter":
-        raise ValueError(f"yaw views are the transporter detector's test-time views; detector {name!r} takes none")
-    if name != "transporter" and num_keypoints is None:
-        num_keypoints = DEFAULT_NUM_KEYPOINTS
-    if name == "random":
-        from articulated_goal.baselines.detectors.random_points import RandomDetector
-        return RandomDetector(num_keypoints, seed)
-    if name == "iss":
-        from articulated_goal.baselines.detectors.iss import ISSDetector
-        return ISSDetector(num_keypoints)
-    if name == "oracle":
-        from articulated_goal.baselines.detectors.oracle import OracleDetector
-        return OracleDetector(num_keypoints, seed)
-    if name == "transporter":
-        from articulated_goal.transporter.detector import TransporterDetector
-        from articulated_goal.transporter.views import DEFAULT_YAW_VIEWS
-        detector = TransporterDetector.from_checkpoint(
-            checkpoint, seed=seed, yaw_views=DEFAULT_YAW_VIEWS if yaw_views is None else yaw_views)
-        if num_keypoints is not None and detector.num_keypoints != num_keypoints:
-            raise ValueError(f"--num-keypoints {num_keypoints} contradicts the checkpoint {detector.path}: "
-                             f"{detector.settings.describe()}; leave --num-keypoints out to use its count")
-        return detector
-    raise ValueError(f"unknown detector {name!r}; valid detectors: {', '.join(DETECTORS)}")
+    detectors = declared_detectors()
+    if name not in detectors:
+        raise ValueError(f"unknown detector {name!r}; valid detectors: {', '.join(detectors)}")
+    entry = detectors[name]
+    if entry.learned:
+        return entry.factory(num_keypoints, seed, checkpoint, yaw_views)
+    if yaw_views is not None:
+        learned = [n for n, e in detectors.items() if e.learned]
+        raise ValueError(f"yaw views are the test-time views of a learned detector ({', '.join(learned)}); detector "
+                         f"{name!r} takes none")
+    return entry.factory(DEFAULT_NUM_KEYPOINTS if num_keypoints is None else num_keypoints, seed)
 
 
-__all__ = ["DETECTORS", "DEFAULT_NUM_KEYPOINTS", "make_detector"]
+def keypoint_on(make: DetectorFactory, env, checkpoint: str | None, seed: int) -> KeypointPolicy:
+    """The paper's keypoint policy on the detector ``make(DEFAULT_NUM_KEYPOINTS, seed)`` (a "NAME-kp" policy)."""
+    return KeypointPolicy(make(DEFAULT_NUM_KEYPOINTS, seed))
+
+
+def keypoint_policies(detectors: dict[str, DetectorEntry]) -> dict[str, PolicyEntry]:
+    """Policy "NAME-kp" of every detector of ``detectors`` that describes one (``DetectorEntry.keypoint_policy``)."""
+    return {f"{name}-kp": PolicyEntry(partial(keypoint_on, entry.factory), {}, entry.keypoint_policy)
+            for name, entry in detectors.items() if entry.keypoint_policy}
+
+
+__all__ = ["DEFAULT_NUM_KEYPOINTS", "detector_names", "keypoint_on", "keypoint_policies", "make_detector"]

@@ -14,6 +14,7 @@ import numpy as np
 from articulated_goal.baselines.detectors.base import DEFAULT_NUM_KEYPOINTS, check_cloud, check_mask, empty
 from articulated_goal.common.extras import require
 from articulated_goal.baselines.detectors.matching import NMS_RADIUS, match_by_descriptor
+from articulated_goal.policies.registration import DetectorEntry
 
 ISS_SALIENT_RADIUS = 0.05
 ISS_NON_MAX_RADIUS = 0.04
@@ -79,3 +80,10 @@ class ISSDetector:
             return empty()
         desc_a, desc_b = fpfh_descriptors(pc_a, idx_a), fpfh_descriptors(pc_b, idx_b)
         return match_by_descriptor(pc_a[idx_a], desc_a, pc_b[idx_b], desc_b, self.num_keypoints, self.nms_radius)
+
+
+def make_iss(num_keypoints: int, seed: int) -> ISSDetector:
+    return ISSDetector(num_keypoints)  # deterministic: no seed
+
+
+DETECTOR_ENTRIES = {"iss": DetectorEntry(make_iss, keypoint_policy="the keypoint policy on ISS+FPFH keypoints")}

@@ -9,9 +9,16 @@ ground truth, so the keypoint policy can run on it.
 """
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 from articulated_goal.baselines.detectors.base import DEFAULT_NUM_KEYPOINTS, check_cloud, check_mask, empty
+from articulated_goal.baselines.detectors.corrupted import Corruption, CorruptedDetector
+from articulated_goal.policies.base import Policy
+from articulated_goal.policies.keypoint import KeypointPolicy
+from articulated_goal.policies.keypoint_plus import KeypointPlusPolicy
+from articulated_goal.policies.registration import DetectorEntry, PolicyEntry
 
 
 def farthest_point_indices(points: np.ndarray, m: int, start: int) -> np.ndarray:
@@ -75,3 +82,31 @@ class GroundTruthKeypoints:
         mask = self.env.part_labels_of(pc_a) == self.env.target_link
         self.oracle.set_pair(self.env.target_motion_to_goal(), mask)
         return self.oracle.detect(pc_a, pc_b)
+
+
+def ground_truth_keypoint_policy(plus: bool, corruption: Corruption | None, env, checkpoint: str | None,
+                                 seed: int) -> Policy:
+    """The keypoint policy (``plus``: ``keypoint+``) on ground-truth keypoints, corrupted by ``corruption``."""
+    detector = GroundTruthKeypoints(env, seed=seed)
+    if corruption is not None:
+        detector = CorruptedDetector(detector, corruption, seed)
+    return KeypointPlusPolicy(detector, seed=seed) if plus else KeypointPolicy(detector)
+
+
+def _ground_truth_entry(plus: bool, description: str) -> PolicyEntry:
+    return PolicyEntry(partial(ground_truth_keypoint_policy, plus, None), {}, description,
+                       corrupted=partial(_corrupted_entry, plus, description))
+
+
+def _corrupted_entry(plus: bool, description: str, text: str) -> PolicyEntry:
+    """The entry of "NAME@``text``": ``Corruption.parse(text)`` (``ValueError`` naming a bad item) of its keypoints."""
+    corruption = Corruption.parse(text)
+    return PolicyEntry(partial(ground_truth_keypoint_policy, plus, corruption), {},
+                       f"{description}, corrupted ({corruption.label()})")
+
+
+DETECTOR_ENTRIES = {"oracle": DetectorEntry(OracleDetector)}
+POLICY_ENTRIES = {
+    "oracle-kp": _ground_truth_entry(False, "the keypoint policy on ground-truth keypoints"),
+    "oracle-kp+": _ground_truth_entry(True, "keypoint+ on ground-truth keypoints"),
+}

@@ -11,6 +11,7 @@ import numpy as np
 from articulated_goal.baselines.detectors.base import DEFAULT_NUM_KEYPOINTS, candidates, check_cloud, check_mask, empty
 from articulated_goal.baselines.detectors.iss import fpfh_descriptors
 from articulated_goal.baselines.detectors.matching import match_by_descriptor
+from articulated_goal.policies.registration import DetectorEntry
 
 
 class RandomDetector:
@@ -34,3 +35,6 @@ class RandomDetector:
         idx_b = self.rng.choice(cand_b, size=m, replace=len(cand_b) < m)
         desc_a, desc_b = fpfh_descriptors(pc_a, idx_a), fpfh_descriptors(pc_b, idx_b)
         return match_by_descriptor(pc_a[idx_a], desc_a, pc_b[idx_b], desc_b, m, nms_radius=0.0)
+
+
+DETECTOR_ENTRIES = {"random": DetectorEntry(RandomDetector, keypoint_policy="the keypoint policy on random keypoints")}

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from articulated_goal.baselines.pair_policy import PairPolicy
+from articulated_goal.baselines.pair_policy import PairPolicy, pair_policy_entry
 from articulated_goal.baselines.inverse.model import InverseModel
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
 
@@ -25,3 +25,12 @@ class InversePolicy(PairPolicy):
         direction = vector[0].numpy().astype(np.float64)
         direction /= max(np.linalg.norm(direction), 1e-9)
         return row, direction * float(np.clip(length.item(), MIN_LENGTH, MAX_DISPLACEMENT)), {}
+
+
+SHIPPED_CHECKPOINT = "inverse.pt"  # in the package data (common.resources)
+POLICY_ENTRIES = {
+    "inverse": pair_policy_entry(InversePolicy, SHIPPED_CHECKPOINT,
+                                 "Agrawal et al.'s inverse model on (current, goal) clouds", baseline=True),
+    "inverse-nomask": pair_policy_entry(InversePolicy, SHIPPED_CHECKPOINT, "the inverse model without UMPNet's "
+                                        "goal-difference mask (ablation)", goal_mask=False),
+}

@@ -6,13 +6,17 @@ repeats that drag for the rest of the episode (docs/results.md gives the benchma
 """
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-from articulated_goal.baselines.sb3_agent.agent import load_agent
+from articulated_goal.baselines.sb3_agent.agent import env_kwargs, load_agent
+from articulated_goal.common.resources import checkpoint_path
+from articulated_goal.envs.articulated_goal_env import observation_space
 from articulated_goal.envs.wrappers import to_env_action
+from articulated_goal.policies.registration import PolicyEntry
 
 
 class SB3Policy:
@@ -37,3 +41,25 @@ class SB3Policy:
     def act(self, obs) -> np.ndarray:
         action, _ = self.policy.predict(obs, deterministic=self.deterministic)
         return to_env_action(action, self.env.surface_points)
+
+
+def make_sb3_policy(shipped: str, env: gym.Env, checkpoint: str | None, seed: int, trust: bool = False) -> SB3Policy:
+    """The agent of ``checkpoint`` (None: the shipped file ``shipped``, ``common.resources``)."""
+    return SB3Policy(env, checkpoint_path(checkpoint, shipped), seed=seed, trust=trust)
+
+
+def load_sb3_checkpoint(obs_mode: str, shipped: str, checkpoint: str | None, trust: bool = False):
+    """What ``make_sb3_policy`` loads, which must be an agent of the observations of ``obs_mode``."""
+    return load_agent(checkpoint_path(checkpoint, shipped), observation_space(**env_kwargs(obs_mode)), trust)
+
+
+def _entry(obs_mode: str, shipped: str, description: str) -> PolicyEntry:
+    return PolicyEntry(partial(make_sb3_policy, shipped), env_kwargs(obs_mode), description,
+                       partial(load_sb3_checkpoint, obs_mode, shipped), pickled_checkpoint=True, baseline=True)
+
+
+POLICY_ENTRIES = {
+    "sb3": _entry("pointcloud", "sb3_ppo.zip", "stable-baselines3 PPO on point clouds (PointNet extractor)"),
+    "sb3-state": _entry("state", "sb3_ppo_state.zip",
+                        "stable-baselines3 PPO on the privileged state vector (RL upper bound)"),
+}

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from articulated_goal.baselines.pair_policy import DragSearchPolicy
+from articulated_goal.baselines.pair_policy import DragSearchPolicy, pair_policy_entry
 from articulated_goal.baselines.umpnet.model import UMPNetModel
 # keypoint+'s overshoot factors (halve, down to a quarter) and gap test, not tuned for this policy
 from articulated_goal.policies.keypoint_plus import GAP_RISE, MIN_SCALE, OVERSHOOT_SCALE, goal_gap
@@ -57,3 +57,12 @@ class UMPNetPolicy(DragSearchPolicy):
         displacement = displacement * self.scale
         self._previous = displacement
         return row, displacement, {**extra, "scale": self.scale}
+
+
+SHIPPED_CHECKPOINT = "umpnet.pt"  # in the package data (common.resources)
+POLICY_ENTRIES = {
+    "umpnet": pair_policy_entry(UMPNetPolicy, SHIPPED_CHECKPOINT, "UMPNet-style position affordance + "
+                                "arrow-of-time direction scores with CEM", baseline=True),
+    "umpnet-undamped": pair_policy_entry(UMPNetPolicy, SHIPPED_CHECKPOINT,
+                                         "umpnet without its damping of reversed drags (ablation)", damping=False),
+}

@@ -8,9 +8,16 @@ not tried again until something moves.
 """
 from __future__ import annotations
 
-from articulated_goal.baselines.pair_policy import DragSearchPolicy
+from articulated_goal.baselines.pair_policy import DragSearchPolicy, pair_policy_entry
 from articulated_goal.baselines.where2act.model import Where2ActModel
 
 
 class Where2ActPolicy(DragSearchPolicy):
     model_class = Where2ActModel
+
+
+SHIPPED_CHECKPOINT = "where2act.pt"  # in the package data (common.resources)
+POLICY_ENTRIES = {
+    "where2act": pair_policy_entry(Where2ActPolicy, SHIPPED_CHECKPOINT,
+                                   "Where2Act-style actionability + goal-conditioned critic with CEM", baseline=True),
+}

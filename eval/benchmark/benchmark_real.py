@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from articulated_goal.baselines.detectors import detector_names
 from articulated_goal.common.jobs import read_jsonl
 from articulated_goal.eval.benchmark.run_perception import PAIR_RECORD
 from articulated_goal.common.cli import command_parser, count, parse_list, positive_int
@@ -33,7 +34,6 @@ logger = logging.getLogger(__name__)
 
 POLICIES = ("oracle", "oracle-kp", "keypoint", "keypoint+", "inverse", "where2act", "umpnet", "sb3", "random-kp",
             "random-action")
-DETECTORS = ("transporter", "iss", "random", "oracle")  # with no mask; the oracle is the ground truth
 DEFAULT_EPISODES = 5  # per category: the whole suite in about an hour on 2 workers of a shared machine (docs/results.md)
 MAX_EPISODES = 10  # per category, hence per instance at most
 EVAL = Path(__file__).resolve().parent
@@ -120,7 +120,8 @@ def main(argv: list[str] | None = None) -> int:
                    help=f"manipulation episodes per category, at most {MAX_EPISODES} (default: %(default)s)")
     p.add_argument("--workers", type=positive_int, default=2, help="worker processes per step (default: 2)")
     p.add_argument("--policies", type=parse_list, default=list(POLICIES), help="comma-separated (default: all)")
-    p.add_argument("--detectors", type=parse_list, default=list(DETECTORS), help="comma-separated (default: all)")
+    p.add_argument("--detectors", type=parse_list, default=detector_names(),
+                   help="comma-separated, run with no mask; the oracle is the ground truth (default: all)")
     p.add_argument("--umpnet", action="store_true",
                    help="also run every policy on UMPNet's official test episodes whose objects the tree holds "
                         "(the benchmark's --protocol umpnet), into OUT/umpnet")

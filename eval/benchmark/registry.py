@@ -1,200 +1,75 @@
 """Policies by name, for ``eval/run_benchmark.py``: each entry says how to build it and what env it needs.
 
-It sits in ``eval``, the top of the import stack, because it names the policies of every package below. A user adds
-a policy with :func:`register_policy` (no edit of this module): it is then a ``run_benchmark`` policy like the
-built-in ones. Factories are module-level functions or ``functools.partial`` of them, so an entry can be sent to
-the worker processes of ``--workers N`` (docs/design.md §3.5).
+The table is built from what the suite's modules declare next to their classes (``POLICY_ENTRIES``, and the
+keypoint policy ``NAME-kp`` on each detector of ``DETECTOR_ENTRIES`` that describes one; ``policies.registration``),
+so adding a policy or a detector is one new module and no edit here. It sits in ``eval``, the top of the import
+stack, because it gathers the policies of every package below. A user adds a policy with :func:`register_policy`
+(no edit of this module): it is then a ``run_benchmark`` policy like the built-in ones. Factories are module-level
+functions or ``functools.partial`` of them, so an entry can be sent to the worker processes of ``--workers N``
+(docs/design.md §3.5).
 """
 from __future__ import annotations
 
 import inspect
 import pickle
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Iterable
+from dataclasses import replace
 from functools import partial
-from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import gymnasium as gym
 
-from articulated_goal.baselines.detectors.corrupted import Corruption
-from articulated_goal.common.resources import shipped_checkpoint
+from articulated_goal.baselines.detectors import keypoint_policies
 from articulated_goal.policies.base import Policy
-from articulated_goal.policies.keypoint import DEFAULT_GAIN, PAPER_GAIN
-from articulated_goal.policies.keypoint_plus import Options
-
-PolicyFactory = Callable[[gym.Env, "str | None", int], Policy]  # (env, checkpoint or None, seed) -> policy
-
-@dataclass(frozen=True)
-class PolicyEntry:
-    factory: PolicyFactory
-    env_kwargs: dict = field(default_factory=dict)  # gym.make arguments the policy needs, e.g. {"obs_mode": "state"}
-    description: str = ""
-    # Loads the checkpoint the factory would use (None: the default one), so a bad file fails before any env is
-    # built; None for a policy that takes no checkpoint.
-    load_checkpoint: Callable[[str | None], Any] | None = None
-    # Whether factory and load_checkpoint take ``trust=True``: its checkpoints hold pickled objects, which are read
-    # only then (``--trust-checkpoint``); without it they load as data alone or are refused.
-    pickled_checkpoint: bool = False
-
-    def trusting(self, name: str) -> "PolicyEntry":
-        """This entry with its checkpoint loaded by the unpickling loader; ``ValueError`` for a policy without one."""
-        if not self.pickled_checkpoint:
-            takers = [n for n, e in POLICIES.items() if e.pickled_checkpoint]
-            raise ValueError(f"--trust-checkpoint: policy {name!r} reads no pickled checkpoint; policies that do: "
-                             f"{', '.join(takers)}")
-        return replace(self, factory=partial(self.factory, trust=True),
-                       load_checkpoint=partial(self.load_checkpoint, trust=True))
-
-    def check_checkpoint(self, name: str, checkpoint: str | None) -> Any:
-        """The checkpoint the policy would use, loaded (None for a policy without one); ``ValueError`` (one line)
-        for a checkpoint this policy cannot use, or any for one that takes none."""
-        if self.load_checkpoint is None:
-            if checkpoint is not None:
-                takers = [n for n, e in POLICIES.items() if e.load_checkpoint is not None]
-                raise ValueError(f"policy {name!r} takes no checkpoint (--checkpoint {checkpoint}); policies that "
-                                 f"do: {', '.join(takers)}")
-            return None
-        try:
-            return self.load_checkpoint(checkpoint)
-        except (OSError, RuntimeError, ValueError) as exc:  # CheckpointError is a RuntimeError
-            lines = str(exc).strip().splitlines() or [type(exc).__name__]
-            raise ValueError(f"policy {name!r}: unusable checkpoint: {lines[0]}") from exc
+from articulated_goal.policies.registration import (
+    SUITE_PACKAGES, PolicyEntry, PolicyFactory, declared_detectors, declared_policies)
 
 
-def _oracle(env, checkpoint, seed):
-    from articulated_goal.policies.oracle import OraclePolicy
-    return OraclePolicy(env)
+def discover(packages: Iterable[str] = SUITE_PACKAGES) -> dict[str, PolicyEntry]:
+    """The policies the modules of ``packages`` declare, then the keypoint policy on each detector they declare that
+    describes one; ``ValueError`` for a name declared twice."""
+    packages = tuple(packages)
+    policies = declared_policies(packages)
+    derived = keypoint_policies(declared_detectors(packages))
+    taken = sorted(set(policies) & set(derived))
+    if taken:
+        raise ValueError(f"policies {taken} are declared in POLICY_ENTRIES and as a detector's keypoint policy")
+    return {**policies, **derived}
 
 
-def _random_action(env, checkpoint, seed):
-    from articulated_goal.policies.random_action import RandomActionPolicy
-    return RandomActionPolicy(seed)
+POLICIES: dict[str, PolicyEntry] = discover()
 
 
-def _keypoint_with(detector_name: str, env, checkpoint, seed):
-    from articulated_goal.baselines.detectors import make_detector
-    from articulated_goal.policies.keypoint import KeypointPolicy
-    return KeypointPolicy(make_detector(detector_name, seed=seed))
+def baselines() -> list[str]:
+    """The policies of the baselines' table (``PolicyEntry.baseline``), which ``make benchmark-baselines`` runs."""
+    return [name for name, entry in POLICIES.items() if entry.baseline]
 
 
-def _oracle_keypoints(plus: bool, corruption: Corruption | None, env, checkpoint, seed):
-    """The keypoint policy (``plus``: ``keypoint+``) on ground-truth keypoints, corrupted by ``corruption``."""
-    from articulated_goal.baselines.detectors.oracle import GroundTruthKeypoints
-    detector = GroundTruthKeypoints(env, seed=seed)
-    if corruption is not None:
-        from articulated_goal.baselines.detectors.corrupted import CorruptedDetector
-        detector = CorruptedDetector(detector, corruption, seed)
-    if plus:
-        from articulated_goal.policies.keypoint_plus import KeypointPlusPolicy
-        return KeypointPlusPolicy(detector, seed=seed)
-    from articulated_goal.policies.keypoint import KeypointPolicy
-    return KeypointPolicy(detector)
+def trusting(entry: PolicyEntry, name: str) -> PolicyEntry:
+    """``entry`` (of policy ``name``) with its checkpoint loaded by the unpickling loader; ``ValueError`` for a
+    policy without one."""
+    if not entry.pickled_checkpoint:
+        takers = [n for n, e in POLICIES.items() if e.pickled_checkpoint]
+        raise ValueError(f"--trust-checkpoint: policy {name!r} reads no pickled checkpoint; policies that do: "
+                         f"{', '.join(takers)}")
+    return replace(entry, factory=partial(entry.factory, trust=True),
+                   load_checkpoint=partial(entry.load_checkpoint, trust=True))
 
 
-def _load_transporter(checkpoint):
-    from articulated_goal.transporter.detector import TransporterDetector
-    return TransporterDetector.from_checkpoint(checkpoint)
-
-
-def _transporter_keypoints(gain: float, env, checkpoint, seed):
-    from articulated_goal.policies.keypoint import KeypointPolicy
-    return KeypointPolicy(_load_transporter(checkpoint), gain=gain)
-
-
-def _keypoint_plus(options: Options, env, checkpoint, seed):
-    """``keypoint+`` on the Transporter with its elements ``options`` (the ablation's rows switch one off)."""
-    from articulated_goal.policies.keypoint_plus import KeypointPlusPolicy
-    return KeypointPlusPolicy(_load_transporter(checkpoint), options, seed=seed)
-
-
-def _learned(kind: str, default: str, env, checkpoint, seed, goal_mask: bool = True, trust: bool = False,
-             damping: bool = True):
-    """A learned baseline, on ``checkpoint`` or its shipped checkpoint ``default`` (``common.resources``)."""
-    path = Path(checkpoint) if checkpoint else shipped_checkpoint(default)
-    if kind == "inverse":
-        from articulated_goal.baselines.inverse.policy import InversePolicy
-        return InversePolicy(path, seed, goal_mask)
-    if kind == "where2act":
-        from articulated_goal.baselines.where2act.policy import Where2ActPolicy
-        return Where2ActPolicy(path, seed, goal_mask)
-    if kind == "umpnet":
-        from articulated_goal.baselines.umpnet.policy import UMPNetPolicy
-        return UMPNetPolicy(path, seed, goal_mask, damping)
-    from articulated_goal.baselines.sb3_agent.policy import SB3Policy
-    return SB3Policy(env, path, seed=seed, trust=trust)
-
-
-def _learned_checkpoint(kind: str, default: str, checkpoint, trust: bool = False):
-    """Loads the checkpoint of a learned baseline (what its factory's policy class loads; an SB3 one must be of the
-    observations its ``kind``, ``sb3`` or ``sb3-state``, sees)."""
-    path = Path(checkpoint) if checkpoint else shipped_checkpoint(default)
-    if kind == "inverse":
-        from articulated_goal.baselines.inverse.model import InverseModel
-        return InverseModel.load(path)
-    if kind == "where2act":
-        from articulated_goal.baselines.where2act.model import Where2ActModel
-        return Where2ActModel.load(path)
-    if kind == "umpnet":
-        from articulated_goal.baselines.umpnet.model import UMPNetModel
-        return UMPNetModel.load(path)
-    from articulated_goal.baselines.sb3_agent.agent import load_agent
-    from articulated_goal.envs.articulated_goal_env import observation_space
-    return load_agent(path, observation_space(**_sb3_env_kwargs(SB3_OBS_MODES[kind])), trust)
-
-
-SB3_OBS_MODES = {"sb3": "pointcloud", "sb3-state": "state"}
-
-
-def _sb3_env_kwargs(obs_mode: str) -> dict:
-    from articulated_goal.baselines.sb3_agent.agent import env_kwargs
-    return env_kwargs(obs_mode)
-
-
-POLICIES: dict[str, PolicyEntry] = {
-    "keypoint": PolicyEntry(partial(_transporter_keypoints, DEFAULT_GAIN), {},
-                            "the paper's policy on 3D Implicit Transporter keypoints", _load_transporter),
-    "keypoint-paper-gain": PolicyEntry(partial(_transporter_keypoints, PAPER_GAIN), {},
-                                       "the same with the paper's gain λ = 8", _load_transporter),
-    "keypoint+": PolicyEntry(partial(_keypoint_plus, Options()), {},
-                             "the keypoint policy that does not give up, on the same detector", _load_transporter),
-    "keypoint-orient": PolicyEntry(partial(_keypoint_plus, Options.only("orient")), {},
-                                   "the paper's policy with keypoint+'s orient alone: a drag that opposes the "
-                                   "goal-difference shift is turned around", _load_transporter),
-    **{f"keypoint+-no-{name}": PolicyEntry(partial(_keypoint_plus, Options.without(name)), {},
-                                           f"keypoint+ without its {name} element", _load_transporter)
-       for name in Options.default_on()},
-    **{f"keypoint+-with-{name}": PolicyEntry(partial(_keypoint_plus, Options.with_(name)), {},
-                                             f"keypoint+ with its {name} element (off by default)", _load_transporter)
-       for name in Options.names() if name not in Options.default_on()},
-    "oracle": PolicyEntry(_oracle, {"privileged": True}, "ground-truth articulation (upper bound)"),
-    "oracle-kp": PolicyEntry(partial(_oracle_keypoints, False, None), {},
-                             "the keypoint policy on ground-truth keypoints"),
-    "oracle-kp+": PolicyEntry(partial(_oracle_keypoints, True, None), {}, "keypoint+ on ground-truth keypoints"),
-    "random-kp": PolicyEntry(partial(_keypoint_with, "random"), {}, "the keypoint policy on random keypoints"),
-    "iss-kp": PolicyEntry(partial(_keypoint_with, "iss"), {}, "the keypoint policy on ISS+FPFH keypoints"),
-    "inverse": PolicyEntry(partial(_learned, "inverse", "inverse.pt"), {},
-                           "Agrawal et al.'s inverse model on (current, goal) clouds",
-                           partial(_learned_checkpoint, "inverse", "inverse.pt")),
-    "inverse-nomask": PolicyEntry(partial(_learned, "inverse", "inverse.pt", goal_mask=False), {},
-                                  "the inverse model without UMPNet's goal-difference mask (ablation)",
-                                  partial(_learned_checkpoint, "inverse", "inverse.pt")),
-    "where2act": PolicyEntry(partial(_learned, "where2act", "where2act.pt"), {},
-                             "Where2Act-style actionability + goal-conditioned critic with CEM",
-                             partial(_learned_checkpoint, "where2act", "where2act.pt")),
-    "umpnet": PolicyEntry(partial(_learned, "umpnet", "umpnet.pt"), {},
-                          "UMPNet-style position affordance + arrow-of-time direction scores with CEM",
-                          partial(_learned_checkpoint, "umpnet", "umpnet.pt")),
-    "umpnet-undamped": PolicyEntry(partial(_learned, "umpnet", "umpnet.pt", damping=False), {},
-                                   "umpnet without its damping of reversed drags (ablation)",
-                                   partial(_learned_checkpoint, "umpnet", "umpnet.pt")),
-    "sb3": PolicyEntry(partial(_learned, "sb3", "sb3_ppo.zip"), _sb3_env_kwargs("pointcloud"),
-                       "stable-baselines3 PPO on point clouds (PointNet extractor)",
-                       partial(_learned_checkpoint, "sb3", "sb3_ppo.zip"), pickled_checkpoint=True),
-    "sb3-state": PolicyEntry(partial(_learned, "sb3-state", "sb3_ppo_state.zip"), _sb3_env_kwargs("state"),
-                             "stable-baselines3 PPO on the privileged state vector (RL upper bound)",
-                             partial(_learned_checkpoint, "sb3-state", "sb3_ppo_state.zip"), pickled_checkpoint=True),
-    "random-action": PolicyEntry(_random_action, {}, "random point, random direction (floor)"),
-}
+def check_checkpoint(entry: PolicyEntry, name: str, checkpoint: str | None) -> Any:
+    """The checkpoint policy ``name`` (of ``entry``) would use, loaded (None for a policy without one);
+    ``ValueError`` (one line) for a checkpoint this policy cannot use, or any for one that takes none."""
+    if entry.load_checkpoint is None:
+        if checkpoint is not None:
+            takers = [n for n, e in POLICIES.items() if e.load_checkpoint is not None]
+            raise ValueError(f"policy {name!r} takes no checkpoint (--checkpoint {checkpoint}); policies that "
+                             f"do: {', '.join(takers)}")
+        return None
+    try:
+        return entry.load_checkpoint(checkpoint)
+    except (OSError, RuntimeError, ValueError) as exc:  # CheckpointError is a RuntimeError
+        lines = str(exc).strip().splitlines() or [type(exc).__name__]
+        raise ValueError(f"policy {name!r}: unusable checkpoint: {lines[0]}") from exc
 
 
 def register_policy(name: str, factory: PolicyFactory, env_kwargs: dict | None = None, description: str = "",
@@ -216,8 +91,8 @@ def register_policy(name: str, factory: PolicyFactory, env_kwargs: dict | None =
 
 
 # Ground-truth keypoint policies that take a corruption suffix: "oracle-kp@sigma=0.02", "oracle-kp+@swap=0.33".
-CORRUPTIBLE = ("oracle-kp", "oracle-kp+")
-CORRUPTED_NAMES = "oracle-kp@CORRUPTION, oracle-kp+@CORRUPTION (CORRUPTION: sigma=M,swap=F,drop=F)"
+CORRUPTIBLE = tuple(name for name, entry in POLICIES.items() if entry.corrupted is not None)
+CORRUPTED_NAMES = f"{', '.join(f'{name}@CORRUPTION' for name in CORRUPTIBLE)} (CORRUPTION: sigma=M,swap=F,drop=F)"
 
 
 # Plugins: a policy of another package, named on the command line as MODULE:FACTORY or installed under this
@@ -297,10 +172,8 @@ def policy_entry(name: str) -> PolicyEntry:
     if name in POLICIES:
         return POLICIES[name]
     base, at, suffix = name.partition("@")
-    if at and base in CORRUPTIBLE:
-        corruption = Corruption.parse(suffix)  # ValueError naming the bad item
-        return PolicyEntry(partial(_oracle_keypoints, base == "oracle-kp+", corruption), {},
-                           f"{POLICIES[base].description}, corrupted ({corruption.label()})")
+    if at and base in POLICIES and POLICIES[base].corrupted is not None:
+        return POLICIES[base].corrupted(suffix)  # ValueError naming the bad item
     plugin = _load_plugin(name)
     if plugin is not None:
         return plugin

@@ -60,7 +60,8 @@ from articulated_goal.envs.point_source import POINT_SOURCES
 from articulated_goal.envs.umpnet_episodes import replay_episodes, shipped_episodes, umpnet_group
 from articulated_goal.eval.metrics.keypoint_diagnostics import EpisodeDiagnostics
 from articulated_goal.eval.benchmark.registry import (
-    CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy, check_picklable, policy_entry)
+    CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy, check_checkpoint, check_picklable, policy_entry,
+    trusting)
 from articulated_goal.eval.metrics.summary import EPISODE_RECORD, write_summary
 
 logger = logging.getLogger(__name__)
@@ -245,7 +246,7 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     """
     entry = policy_entry(policy)
     if trust_checkpoint:
-        entry = entry.trusting(policy)
+        entry = trusting(entry, policy)
     if protocol not in PROTOCOLS:
         raise ValueError(f"unknown protocol {protocol!r}; valid: {', '.join(PROTOCOLS)}")
     if protocol == UMPNET and asset_root is None:
@@ -271,7 +272,7 @@ def run_benchmark(policy: str, *, split: str = "all", categories: list[str] | No
     env_kwargs = {"camera_resolution": list(camera_resolution)} if camera_resolution else {}
     if point_source != "render":  # the default stays out of the config: folders of earlier runs resume unchanged
         env_kwargs["point_source"] = point_source
-    loaded = entry.check_checkpoint(policy, checkpoint)  # before the folder is touched or an env built
+    loaded = check_checkpoint(entry, policy, checkpoint)  # before the folder is touched or an env built
     settings = getattr(loaded, "settings", None)  # a Transporter's: what its checkpoint tells
     rendered = tuple(camera_resolution or DEFAULT_CAMERA_RESOLUTION)
     if settings is not None and settings.resolution not in (None, rendered):

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from articulated_goal.baselines.detectors import DETECTORS, DEFAULT_NUM_KEYPOINTS, make_detector
+from articulated_goal.baselines.detectors import DEFAULT_NUM_KEYPOINTS, detector_names, make_detector
 from articulated_goal.common.executor import Interrupted, Worker, WorkerDied
 from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, prepare_folder, read_config, run_tasks
 from articulated_goal.envs.assets.loader import instances_digest, split_categories
@@ -287,7 +287,7 @@ def add_pair_arguments(p: argparse.ArgumentParser, pairs_per_category: int,
                        splits: tuple[str, ...] = SPLITS) -> None:
     """The arguments that pick a detector and the evaluation pairs, shared by the tools that score detections on
     the perception pairs (this one and ``eval/benchmark/run_articulation.py``, which also takes ``val`` to tune on)."""
-    p.add_argument("--detector", required=True, choices=DETECTORS, help="keypoint detector to evaluate")
+    p.add_argument("--detector", required=True, choices=detector_names(), help="keypoint detector to evaluate")
     p.add_argument("--checkpoint", help="model checkpoint for the transporter detector")
     p.add_argument("--yaw-views", type=parse_yaw_views, metavar="DEG[,DEG...]",
                    help="the transporter detector's test-time views: yaw angles about the vertical whose keypoints "
