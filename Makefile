@@ -40,8 +40,9 @@ test-slow: setup
 benchmark: setup
 	$(PY) eval/run_benchmark.py --policy keypoint --workers 2
 
-# The learned baselines on their shipped checkpoints and the random floor, 20 episodes per category (docs/results.md).
-BASELINES := inverse where2act umpnet sb3 sb3-state random-action
+# The learned baselines on their shipped checkpoints and the random floor, 20 episodes per category (docs/results.md):
+# the registry's policies flagged baseline where they are declared (eval/benchmark/registry.py, baselines()).
+BASELINES = $(shell $(PY) -c 'from articulated_goal.eval.benchmark.registry import baselines; print(*baselines())')
 benchmark-baselines: setup
 	@for p in $(BASELINES); do $(PY) eval/run_benchmark.py --policy $$p --episodes-per-category 20 --workers 2 || exit 1; done
 
