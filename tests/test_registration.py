@@ -83,9 +83,9 @@ def test_a_name_declared_twice_or_an_entry_of_another_type_is_refused_naming_the
     twice = _package(tmp_path, "throwaway_twice", {"a": POLICY_MODULE, "b": POLICY_MODULE})
     with pytest.raises(ValueError, match="'short-drags' is declared by both throwaway_twice.a and throwaway_twice.b"):
         registry.discover([twice])
-    wrong = _package(tmp_path, "throwaway_wrong", {"a": "POLICY_ENTRIES = {'short-drags': print}\n"})
-    with pytest.raises(TypeError, match=r"throwaway_wrong.a.POLICY_ENTRIES\['short-drags'\] is a "
-                                         r"builtin_function_or_method, not a PolicyEntry"):
+    wrong = _package(tmp_path, "throwaway_wrong", {"a": "POLICY_ENTRIES = {'short-drags': 'make'}\n"})
+    with pytest.raises(TypeError, match=r"throwaway_wrong.a.POLICY_ENTRIES\['short-drags'\] is a str, not a "
+                                        r"PolicyEntry"):
         registry.discover([wrong])
 
 
