@@ -92,3 +92,10 @@ class KeypointDetector(Protocol):
 
     def detect(self, pc_a: np.ndarray, pc_b: np.ndarray, mask_a: np.ndarray | None = None,
                mask_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+class GroundTruthDetector(KeypointDetector, Protocol):
+    """A :class:`KeypointDetector` whose ``needs_ground_truth`` is true: ``set_pair(T_gt (4, 4), part_mask_a)``, the
+    pair's true motion of the moving part and its mask in ``pc_a``, before each ``detect``."""
+
+    def set_pair(self, T_gt: np.ndarray, part_mask_a: np.ndarray) -> None: ...

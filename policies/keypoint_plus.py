@@ -32,7 +32,7 @@ element" and "Small parts in `keypoint+`".
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from functools import cached_property
+from functools import cached_property, partial
 from typing import Literal
 
 import numpy as np
@@ -46,7 +46,8 @@ from articulated_goal.envs.suction import MAX_DISPLACEMENT, clip_displacement
 from articulated_goal.policies.base import Decision, KeypointDetector
 from articulated_goal.common.goal_mask import differs
 from articulated_goal.policies.keypoint import (
-    DEFAULT_GAIN, NO_OP_ACTION, ROTATION_THRESHOLD, changed, drag_direction, rotating)
+    DEFAULT_GAIN, NO_OP_ACTION, ROTATION_THRESHOLD, changed, drag_direction, load_transporter, rotating)
+from articulated_goal.policies.registration import PolicyEntry
 
 # Both masks' distance, not the baselines' 2 cm: two samples of one surface are often 2 cm apart, and at 2 cm the
 # differing points lay off the target part far more often (docs/results.md, "Failure analysis and `keypoint+`")
@@ -613,3 +614,24 @@ class KeypointPlusPolicy:
         self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap, settle=True)
         self.decision = Decision(point, displacement, settle=True, scale=self.episode.scale)
         return np.concatenate([point, displacement]).astype(np.float32)
+
+
+def transporter_keypoint_plus(options: Options, env, checkpoint: str | None, seed: int) -> KeypointPlusPolicy:
+    """``keypoint+`` on the Transporter of ``checkpoint`` with its elements ``options`` (the ablation's rows switch
+    one off)."""
+    return KeypointPlusPolicy(load_transporter(checkpoint), options, seed=seed)
+
+
+def _entry(options: Options, description: str) -> PolicyEntry:
+    return PolicyEntry(partial(transporter_keypoint_plus, options), {}, description, load_transporter)
+
+
+POLICY_ENTRIES = {
+    "keypoint+": _entry(Options(), "the keypoint policy that does not give up, on the same detector"),
+    "keypoint-orient": _entry(Options.only("orient"), "the paper's policy with keypoint+'s orient alone: a drag that "
+                                                      "opposes the goal-difference shift is turned around"),
+    **{f"keypoint+-no-{name}": _entry(Options.without(name), f"keypoint+ without its {name} element")
+       for name in Options.default_on()},
+    **{f"keypoint+-with-{name}": _entry(Options.with_(name), f"keypoint+ with its {name} element (off by default)")
+       for name in Options.names() if name not in Options.default_on()},
+}

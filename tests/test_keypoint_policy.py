@@ -85,7 +85,7 @@ def test_fallback_to_next_keypoints_then_give_up_when_nothing_changes():
     policy = KeypointPolicy(FixedDetector(DOOR, goal))
     policy.reset(_obs(cloud), {})
     for rank in range(len(DOOR)):
-        action = policy.act(_obs(cloud))  # the same cloud every step: nothing moved
+        policy.act(_obs(cloud))  # the same cloud every step: nothing moved
         assert policy.decision.suction_keypoint == order[rank]
     assert np.array_equal(policy.act(_obs(cloud)), NO_OP_ACTION)
     assert policy.gave_up

@@ -4,6 +4,8 @@ Every detector here implements ``policies.base.KeypointDetector``.
 """
 from __future__ import annotations
 
+from typing import overload
+
 import numpy as np
 
 DEFAULT_NUM_KEYPOINTS = 6  # m = 6 for every method in the paper (§4.3)
@@ -18,7 +20,16 @@ def check_cloud(pc, name: str) -> np.ndarray:
     return a
 
 
-def check_mask(mask, n: int, name: str) -> np.ndarray | None:
+@overload
+def check_mask(mask: None, n: int, name: str) -> None: ...
+
+
+@overload
+def check_mask(mask: np.ndarray, n: int, name: str) -> np.ndarray: ...
+
+
+def check_mask(mask: np.ndarray | None, n: int, name: str) -> np.ndarray | None:
+    """``mask`` as a boolean array of ``n`` (None stays None); ``ValueError`` naming ``name`` otherwise."""
     if mask is None:
         return None
     m = np.asarray(mask)

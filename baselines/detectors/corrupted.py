@@ -23,10 +23,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import cast
 
 import numpy as np
 
-from articulated_goal.policies.base import KeypointDetector
+from articulated_goal.policies.base import GroundTruthDetector, KeypointDetector
 
 CORRUPTION_STREAM = 0xC0FFEE  # second entropy word of the corruption generator: a stream apart from the detector's
 
@@ -122,7 +123,7 @@ class CorruptedDetector:
 
     def set_pair(self, T_gt, part_mask_a) -> None:
         """Forwarded to a wrapped detector that needs the pair's ground truth (the perception oracle)."""
-        self.detector.set_pair(T_gt, part_mask_a)
+        cast(GroundTruthDetector, self.detector).set_pair(T_gt, part_mask_a)
 
     def detect(self, pc_a, pc_b, mask_a=None, mask_b=None) -> tuple[np.ndarray, np.ndarray]:
         kp_a, kp_b = self.detector.detect(pc_a, pc_b, mask_a, mask_b)

@@ -18,7 +18,7 @@ from articulated_goal.envs.assets.loader import assets_digest, split_categories
 from articulated_goal.envs.categories import check_categories
 from articulated_goal.envs.point_source import POINT_SOURCES
 from articulated_goal.envs.umpnet_episodes import shipped_episodes
-from articulated_goal.eval.benchmark.registry import PolicyEntry, check_picklable, policy_entry
+from articulated_goal.eval.benchmark.registry import PolicyEntry, check_picklable, policy_entry, trusting
 
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
 UMPNET = "umpnet"  # the protocol of UMPNet's official test episodes, and the split its records carry
@@ -156,7 +156,7 @@ class BenchmarkConfig:
     def entry(self) -> PolicyEntry:
         """The policy's registry entry, trusting its checkpoint's pickled objects with ``trust_checkpoint``."""
         entry = policy_entry(self.policy)
-        return entry.trusting(self.policy) if self.trust_checkpoint else entry
+        return trusting(entry, self.policy) if self.trust_checkpoint else entry
 
     @property
     def folder(self) -> Path:

@@ -63,7 +63,8 @@ from articulated_goal.eval.metrics.keypoint_diagnostics import EpisodeDiagnostic
 from articulated_goal.eval.benchmark.config import (
     MAX_EPISODES_PER_CATEGORY, PROTOCOL_EPISODES, PROTOCOLS, SPLIT_GROUPS, SPLITS, TUNING_SPLITS, UMPNET,
     BenchmarkConfig)
-from articulated_goal.eval.benchmark.registry import CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy
+from articulated_goal.eval.benchmark.registry import (
+    CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy, check_checkpoint)
 from articulated_goal.eval.metrics.summary import EPISODE_RECORD, write_summary
 from articulated_goal.policies.base import DecidingPolicy
 
@@ -286,7 +287,7 @@ def run_benchmark(policy: str, **options: Any) -> list[dict]:
 def run_config(config: BenchmarkConfig) -> list[dict]:
     """:func:`run_benchmark` of a config made already (the command line's)."""
     entry = config.entry()
-    check_checkpoint(config, entry)
+    check_run_checkpoint(config, entry)
     plan = plan_episodes(config)
     folder_config = config.folder_config(plan.splits, plan.per_category, plan.coverage)
     join_cluster(config.executor, config.address, config.connect_timeout)  # no answer: nothing written
@@ -310,10 +311,10 @@ def run_config(config: BenchmarkConfig) -> list[dict]:
     return rows
 
 
-def check_checkpoint(config: BenchmarkConfig, entry: PolicyEntry) -> None:
+def check_run_checkpoint(config: BenchmarkConfig, entry: PolicyEntry) -> None:
     """Refuse (``ValueError``) a checkpoint the policy cannot use, before the folder is touched or an env built; note
     a Transporter checkpoint trained at another resolution than the run renders at."""
-    loaded = entry.check_checkpoint(config.policy, config.checkpoint)
+    loaded = check_checkpoint(entry, config.policy, config.checkpoint)
     settings = getattr(loaded, "settings", None)  # a Transporter's: what its checkpoint tells
     rendered = tuple(config.camera_resolution or DEFAULT_CAMERA_RESOLUTION)
     if settings is not None and settings.resolution not in (None, rendered):

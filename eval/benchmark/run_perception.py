@@ -27,11 +27,11 @@ import zlib
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
-from articulated_goal.baselines.detectors import DETECTORS, DEFAULT_NUM_KEYPOINTS, make_detector
+from articulated_goal.baselines.detectors import DEFAULT_NUM_KEYPOINTS, detector_names, make_detector
 from articulated_goal.common.executor import Interrupted, Worker, WorkerDied
 from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, prepare_folder, read_config, run_tasks
 from articulated_goal.envs.assets.loader import instances_digest, split_categories
@@ -40,7 +40,7 @@ from articulated_goal.common.cli import (
     add_executor_arguments, command_parser, count, parse_job_arguments, parse_list, positive_int)
 from articulated_goal.eval.metrics.perception import RR_THRESHOLDS, pair_metrics, relative_motion
 from articulated_goal.eval.metrics.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs
-from articulated_goal.policies.base import KeypointDetector
+from articulated_goal.policies.base import GroundTruthDetector, KeypointDetector
 from articulated_goal.transporter.sequences import load_sequence
 from articulated_goal.transporter.views import DEFAULT_YAW_VIEWS, parse_yaw_views
 
@@ -82,7 +82,7 @@ def evaluate_pair(detector: KeypointDetector, root: Path, pair: EvalPair, use_ma
     T_gt = relative_motion(seq["moving_link_pose"][a], seq["moving_link_pose"][b])
     detector.seed(zlib.crc32(f"{seed}/{pair.key}".encode()))
     if detector.needs_ground_truth:
-        detector.set_pair(T_gt, part_a)  # type: ignore[attr-defined]  # KeypointDetector names it in words only
+        cast(GroundTruthDetector, detector).set_pair(T_gt, part_a)  # what needs_ground_truth promises
     t0 = time.perf_counter()
     kp_a, kp_b = detector.detect(pc_a, pc_b, part_a if use_mask else None, part_b if use_mask else None)
     wall = time.perf_counter() - t0
@@ -292,7 +292,7 @@ def add_pair_arguments(p: argparse.ArgumentParser, pairs_per_category: int,
                        splits: tuple[str, ...] = SPLITS) -> None:
     """The arguments that pick a detector and the evaluation pairs, shared by the tools that score detections on
     the perception pairs (this one and ``eval/benchmark/run_articulation.py``, which also takes ``val`` to tune on)."""
-    p.add_argument("--detector", required=True, choices=DETECTORS, help="keypoint detector to evaluate")
+    p.add_argument("--detector", required=True, choices=detector_names(), help="keypoint detector to evaluate")
     p.add_argument("--checkpoint", help="model checkpoint for the transporter detector")
     p.add_argument("--yaw-views", type=parse_yaw_views, metavar="DEG[,DEG...]",
                    help="the transporter detector's test-time views: yaw angles about the vertical whose keypoints "
