@@ -98,7 +98,7 @@ class ArticulatedGoalEnv(ArticulatedGoalTask, gym.Env):
     - ``scoring``: ``"strict"`` or ``"paper"``: which success rule terminates the episode.
     - ``point_source``: ``"render"`` (default: the cameras' depth images fused) or ``"mesh"`` (each link's visual
       meshes sampled once per object, moved by the link poses, kept where the three cameras see them; the same
-      number of points, frame and labels at a fraction of the cost: ``envs/mesh_points.py``, docs/design.md §3.13).
+      number of points, frame and labels at a fraction of the cost: ``envs/mesh_points.py``, docs/design.md §3.14).
 
     ## Privileged helpers
     Ground truth for oracles, the state observation and tools, never for a policy under test: ``joint_axis_world``

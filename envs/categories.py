@@ -2,7 +2,7 @@
 
 The paper's categories are the 10 train + 9 test UMPNet categories evaluated by the 3D Implicit Transporter paper
 (UMPNet's Switch, Toy and Bucket are not evaluated there; docs/paper_notes.md §5.3). The novel categories go beyond
-them (docs/design.md §3.11): UMPNet's Switch and Bucket and PartNet-Mobility categories chosen for the part families
+them (docs/design.md §3.12): UMPNet's Switch and Bucket and PartNet-Mobility categories chosen for the part families
 the 19 lack, in two fixed groups, ``val_novel`` (for choosing and tuning anything) and ``test_novel`` (never trained
 or tuned on). Step budgets are UMPNet's ``step_num_dict`` (``test_quantitative.py``); an episode gets that many
 direction steps plus the first step.
@@ -17,7 +17,7 @@ TEST_CATEGORIES: tuple[str, ...] = (
     "Box", "Phone", "Dishwasher", "Safe", "Oven", "WashingMachine", "Table", "KitchenPot", "Door",
 )
 PAPER_CATEGORIES: tuple[str, ...] = TRAIN_CATEGORIES + TEST_CATEGORIES
-# Novel categories by the part family they add (docs/design.md §3.11): small buttons and toggles (Remote, Switch,
+# Novel categories by the part family they add (docs/design.md §3.12): small buttons and toggles (Remote, Switch,
 # Toaster, Dispenser), caps and knobs turning about their own axis (Bottle, Faucet, Toaster, CoffeeMachine), thin
 # swinging handles (Suitcase, Bucket), telescoping slides (Suitcase, Pen, USB, Display), flaps and covers with short
 # ranges (Printer, Lighter, Display, USB), several movable parts with one target (Eyeglasses, Remote, Printer, Switch,

@@ -4,7 +4,7 @@ A rendered observation (``envs/cameras.py``) rasterizes three 640×480 depth ima
 most of an env step is that capture. Here each link's visual meshes (the render shapes SAPIEN built from the URDF,
 at the loader's scale) are sampled once per object instance, area-weighted and seeded by (category, instance), and
 cached; each observation moves the samples by the link poses and keeps those that the same three camera eyes see
-(docs/design.md §3.13):
+(docs/design.md §3.14):
 
 - **Visibility**: per camera, the samples are splatted into a z-buffer of ``ZBUFFER_RESOLUTION`` (320×240 pixels over
   the cameras' field of view, 1.2 cm per pixel at the rig's 2.8 m), each pixel keeping its nearest sample; a pixel

@@ -1,5 +1,5 @@
 """Whether an episode's goal can be seen: how much of the goal render differs from the start render
-(docs/design.md §3.11).
+(docs/design.md §3.12).
 
 A point-cloud policy knows the goal only through the goal cloud. A cap turned about its own symmetry axis, a wheel
 spun in place, a button pressed less than the cameras can resolve: their goal clouds look like their start clouds,
@@ -121,4 +121,4 @@ def reset_observable(env, rng: np.random.Generator, category: str, seed: int,
         obs, info = env.reset(seed=seed, options={"episode": spec})
         if task.goal_difference().observable:
             return obs, info, spec, dropped
-    raise RuntimeError(f"{category}: no observable goal in {MAX_DRAWS} episode draws (docs/design.md §3.11)")
+    raise RuntimeError(f"{category}: no observable goal in {MAX_DRAWS} episode draws (docs/design.md §3.12)")

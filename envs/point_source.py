@@ -8,7 +8,7 @@ POINT_SOURCES = ("render", "mesh")  # the cameras' depth images, or the meshes' 
 
 
 def add_point_source_argument(p: argparse.ArgumentParser) -> None:
-    """``--point-source``: the env's ``point_source`` (``render``, the default, or ``mesh``; docs/design.md §3.13)."""
+    """``--point-source``: the env's ``point_source`` (``render``, the default, or ``mesh``; docs/design.md §3.14)."""
     p.add_argument("--point-source", choices=POINT_SOURCES, default="render",
                    help="where observation clouds come from: render (the three depth cameras) or mesh (the visual "
                         "meshes' samples the cameras see, several times cheaper; envs/mesh_points.py) (default: "

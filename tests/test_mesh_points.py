@@ -1,5 +1,5 @@
 """``point_source="mesh"``: clouds sampled from the visual meshes match the rendered ones, see only what the cameras
-see, and are deterministic (docs/design.md §3.13)."""
+see, and are deterministic (docs/design.md §3.14)."""
 from __future__ import annotations
 
 import json

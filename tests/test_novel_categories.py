@@ -1,5 +1,5 @@
 """The novel categories beyond the paper's 19: their fixed groups, splits and budgets, and the observability rule
-that drops episodes whose goal a point cloud cannot show (docs/design.md §3.11)."""
+that drops episodes whose goal a point cloud cannot show (docs/design.md §3.12)."""
 from __future__ import annotations
 
 import gymnasium as gym

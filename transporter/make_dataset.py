@@ -12,7 +12,7 @@ For each instance and sequence k: a random yaw U(±45°), UMPNet's initial-value
 docs/paper_notes.md §3.1), is set to lower + f·range for T fractions f evenly spaced in [0.1, 1.0] (the authors used
 31 states 0.10…1.00). Each state is rendered by the env's three cameras (``envs.cameras``), fused, and sampled to N
 points; ``--point-source mesh`` takes the env's mesh samples the cameras see instead (``envs/mesh_points.py``, as
-``ArticulatedGoal-v0(point_source="mesh")`` observes: a fast approximation, docs/design.md §3.13). Everything is
+``ArticulatedGoal-v0(point_source="mesh")`` observes: a fast approximation, docs/design.md §3.14). Everything is
 deterministic in (seed, split, category, instance, k), so shards and reruns give the same files. The workers
 (processes, or Ray actors elsewhere: docs/ray.md) send the sequences back and this process writes each file
 atomically; a rerun skips the files that exist and read back whole (others are regenerated); ``--shard i/n`` takes

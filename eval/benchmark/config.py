@@ -27,7 +27,7 @@ UMPNET_NEEDS_OBJECTS = ("the umpnet protocol replays UMPNet's official episodes 
                         "--asset-root DIR, a PartNet-Mobility tree (https://sapien.ucsd.edu/downloads; README, "
                         "'use real PartNet-Mobility objects')")
 SPLITS = ("test_seen", "test_unseen", "test_novel")  # what --split all runs
-TUNING_SPLITS = ("val_novel",)  # only when named: the novel categories to choose and tune on (docs/design.md §3.11)
+TUNING_SPLITS = ("val_novel",)  # only when named: the novel categories to choose and tune on (docs/design.md §3.12)
 SPLIT_GROUPS = {"all": SPLITS, "paper": ("test_seen", "test_unseen")}  # paper: the 19 categories the paper has
 MAX_EPISODES_PER_CATEGORY = 10**4  # 100 times the full protocol: more is a typo
 FLAGS = {"camera_resolution": "--resolution"}  # a field whose flag is not its name in dashes

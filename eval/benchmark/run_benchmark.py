@@ -266,7 +266,7 @@ def run_benchmark(policy: str, **options: Any) -> list[dict]:
 
     ``split``: ``test_seen``, ``test_unseen``, ``test_novel``, ``val_novel``, ``all`` (the three test splits) or
     ``paper`` (test_seen and test_unseen); ``episodes_per_category`` overrides ``protocol`` (quick = 10, full =
-    100; umpnet replays UMPNet's official episodes on the objects of ``asset_root``, docs/design.md §3.12); ``out``
+    100; umpnet replays UMPNet's official episodes on the objects of ``asset_root``, docs/design.md §3.13); ``out``
     defaults to ``results/benchmark/<policy>`` and resumes an interrupted run of the same configuration;
     ``asset_root`` is the env's (a PartNet-Mobility folder, None for the bundled assets); ``record`` is a folder for
     the ``envs.recording`` files (episode arrays and GIF) of every episode, or of the first ``record_episodes`` of

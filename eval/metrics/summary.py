@@ -20,7 +20,7 @@ from articulated_goal.envs.categories import ALL_CATEGORIES, TEST_CATEGORIES, TR
 
 CONFIDENCE = 0.95
 # Categories the models trained on (test_seen episodes), the paper's test categories, and the novel ones with any
-# category outside every group (docs/design.md §3.11).
+# category outside every group (docs/design.md §3.12).
 GROUPS = ("train", "test", "novel")
 SUCCESS_RULES = (("success", "strict"), ("success_paper", "paper rule"))  # record field, name in tables
 BOOTSTRAP_SAMPLES = 2000
@@ -170,7 +170,7 @@ def summary_markdown(rows: list[dict], title: str) -> str:
                if r["group"] != "mean" and r["unobservable_draws"]]
     if dropped:
         lines += ["", "Draws dropped because their goal was not observable, each replaced by the next draw "
-                      "(docs/design.md §3.11): " + ", ".join(dropped) + "."]
+                      "(docs/design.md §3.12): " + ", ".join(dropped) + "."]
     return "\n".join(lines) + "\n"
 
 
