@@ -6,6 +6,7 @@ the repository's top-level folders (``envs``, ``transporter``, ``policies``, ``b
 mapped under this name by ``setup.cfg``; the Python API is loaded on first use, so registering the env imports
 neither torch nor the policies.
 """
+
 from __future__ import annotations
 
 from importlib import metadata
@@ -18,13 +19,17 @@ except metadata.PackageNotFoundError:  # imported from a checkout that was never
     __version__ = "0+unknown"
 
 __all__ = ["ENV_ID", "RecordEpisode", "__version__", "register_policy", "run_benchmark"]
-_API = {"run_benchmark": "articulated_goal.eval.benchmark.run_benchmark", "register_policy": "articulated_goal.eval.benchmark.registry",
-        "RecordEpisode": "articulated_goal.envs.recording"}
+_API = {
+    "run_benchmark": "articulated_goal.eval.benchmark.run_benchmark",
+    "register_policy": "articulated_goal.eval.benchmark.registry",
+    "RecordEpisode": "articulated_goal.envs.recording",
+}
 
 
 def __getattr__(name: str):
     if name in _API:
         import importlib
+
         return getattr(importlib.import_module(_API[name]), name)
     raise AttributeError(f"module 'articulated_goal' has no attribute {name!r}")
 

@@ -18,6 +18,7 @@ existing ones are read back and skipped (a truncated or garbled one is collected
 ``--asset-root`` is the env's (a PartNet-Mobility tree); the folder's config records it with a digest of the split's
 instances, so a rerun on other assets is refused.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -30,15 +31,33 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from articulated_goal.baselines.directions import NUM_DIRECTIONS, fibonacci_sphere
-from articulated_goal.common.executor import DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, Interrupted, Worker, WorkerDied
-from articulated_goal.common.jobs import check_executor, finished_file, join_cluster, prepare_folder, run_tasks, shard_tasks
+from articulated_goal.common.cli import (
+    add_executor_arguments,
+    command_parser,
+    old_spelling,
+    parse_job_arguments,
+    parse_resolution,
+    parse_shard,
+    positive_int,
+)
+from articulated_goal.common.executor import (
+    DEFAULT_CONNECT_TIMEOUT,
+    DEFAULT_STALL_TIMEOUT,
+    Interrupted,
+    Worker,
+    WorkerDied,
+)
+from articulated_goal.common.jobs import (
+    check_executor,
+    finished_file,
+    join_cluster,
+    prepare_folder,
+    run_tasks,
+    shard_tasks,
+)
 from articulated_goal.envs.assets.loader import assets_digest
 from articulated_goal.envs.categories import SPLITS, check_training_split
-from articulated_goal.common.cli import (
-    add_executor_arguments, command_parser, old_spelling, parse_job_arguments,
-    parse_resolution, parse_shard, positive_int)
 from articulated_goal.envs.point_source import add_point_source_argument
 
 logger = logging.getLogger(__name__)
@@ -48,9 +67,30 @@ LENGTH_RANGE = (0.05, 0.3)  # m; up to the env's drag limit
 DEFAULT_RESOLUTION = (320, 240)  # 4x cheaper than the benchmark's 640x480; clouds are resampled to N points anyway
 DEFAULT_NUM_POINTS = 2048
 FORMAT_VERSION = 1
-EPISODE_KEYS = ("clouds", "segmentation", "goal_cloud", "goal_segmentation", "qpos", "goal_qpos", "limits",
-                "target_joint", "target_part", "joint_type", "action", "point_index", "direction_index", "length",
-                "attached", "on_target", "reward", "normalized_distance", "category", "instance", "spec", "version")
+EPISODE_KEYS = (
+    "clouds",
+    "segmentation",
+    "goal_cloud",
+    "goal_segmentation",
+    "qpos",
+    "goal_qpos",
+    "limits",
+    "target_joint",
+    "target_part",
+    "joint_type",
+    "action",
+    "point_index",
+    "direction_index",
+    "length",
+    "attached",
+    "on_target",
+    "reward",
+    "normalized_distance",
+    "category",
+    "instance",
+    "spec",
+    "version",
+)
 
 
 def episode_seed(seed: int, index: int) -> int:
@@ -80,8 +120,15 @@ def collect_episode(env, index: int, seed: int, steps: int) -> dict[str, np.ndar
     dof = base.object.articulation.dof
     # one entry per state: before, after each step
     states: dict[str, list] = {"clouds": [], "segs": [], "qpos": [], "nd": []}
-    taken: dict[str, list] = {"action": [], "point": [], "dir": [], "length": [], "attached": [], "on_target": [],
-                              "reward": []}
+    taken: dict[str, list] = {
+        "action": [],
+        "point": [],
+        "dir": [],
+        "length": [],
+        "attached": [],
+        "on_target": [],
+        "reward": [],
+    }
 
     def record_state(obs: dict, info: dict) -> None:
         states["clouds"].append(obs["pointcloud"])
@@ -104,15 +151,23 @@ def collect_episode(env, index: int, seed: int, steps: int) -> dict[str, np.ndar
         "segmentation": np.stack(states["segs"]).astype(np.int16),
         "goal_cloud": obs["goal_pointcloud"].astype(np.float32),
         "goal_segmentation": obs["goal_segmentation"].astype(np.int16),
-        "qpos": np.stack(states["qpos"]).astype(np.float32), "goal_qpos": obs["goal_qpos"][:dof].astype(np.float32),
-        "limits": base.object.limits.astype(np.float32), "target_joint": np.int64(spec.target_joint),
-        "target_part": np.int64(base.target_link), "joint_type": np.array(base.joint_type),
+        "qpos": np.stack(states["qpos"]).astype(np.float32),
+        "goal_qpos": obs["goal_qpos"][:dof].astype(np.float32),
+        "limits": base.object.limits.astype(np.float32),
+        "target_joint": np.int64(spec.target_joint),
+        "target_part": np.int64(base.target_link),
+        "joint_type": np.array(base.joint_type),
         "action": np.asarray(taken["action"], np.float32).reshape(-1, 6),
-        "point_index": np.asarray(taken["point"], np.int64), "direction_index": np.asarray(taken["dir"], np.int64),
-        "length": np.asarray(taken["length"], np.float32), "attached": np.asarray(taken["attached"], bool),
-        "on_target": np.asarray(taken["on_target"], bool), "reward": np.asarray(taken["reward"], np.float32),
+        "point_index": np.asarray(taken["point"], np.int64),
+        "direction_index": np.asarray(taken["dir"], np.int64),
+        "length": np.asarray(taken["length"], np.float32),
+        "attached": np.asarray(taken["attached"], bool),
+        "on_target": np.asarray(taken["on_target"], bool),
+        "reward": np.asarray(taken["reward"], np.float32),
         "normalized_distance": np.asarray(states["nd"], np.float32),
-        "category": np.array(spec.category), "instance": np.array(spec.instance), "spec": np.array(spec.to_json()),
+        "category": np.array(spec.category),
+        "instance": np.array(spec.instance),
+        "spec": np.array(spec.to_json()),
         "version": np.int64(FORMAT_VERSION),
     }
 
@@ -155,24 +210,43 @@ class CollectWorker(Worker):
     point_source: str = "render"
 
     def setup(self) -> None:
+        import articulated_goal.envs  # noqa: F401
         import gymnasium as gym
         import torch
-        import articulated_goal.envs  # noqa: F401
+
         torch.set_num_threads(1)
-        self.env = gym.make("ArticulatedGoal-v0", split=self.split, asset_root=self.asset_root,
-                            num_points=self.num_points, camera_resolution=self.resolution, privileged=True,
-                            point_source=self.point_source)
+        self.env = gym.make(
+            "ArticulatedGoal-v0",
+            split=self.split,
+            asset_root=self.asset_root,
+            num_points=self.num_points,
+            camera_resolution=self.resolution,
+            privileged=True,
+            point_source=self.point_source,
+        )
 
     def __call__(self, index: int) -> tuple[int, dict[str, np.ndarray]]:
         """Collect episode ``index``; returns it with the arrays of its file."""
         return index, collect_episode(self.env, index, self.seed, self.steps)
 
 
-def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: int = 4, seed: int = 0,
-            num_points: int = DEFAULT_NUM_POINTS, resolution: tuple[int, int] = DEFAULT_RESOLUTION,
-            shard: tuple[int, int] | None = None, workers: int = 1, asset_root: str | Path | None = None,
-            executor: str = "local", address: str | None = None, stall_timeout: float = DEFAULT_STALL_TIMEOUT,
-            connect_timeout: float = DEFAULT_CONNECT_TIMEOUT, point_source: str = "render") -> Path:
+def collect(
+    out: str | Path,
+    split: str = "train",
+    episodes: int = 100,
+    steps: int = 4,
+    seed: int = 0,
+    num_points: int = DEFAULT_NUM_POINTS,
+    resolution: tuple[int, int] = DEFAULT_RESOLUTION,
+    shard: tuple[int, int] | None = None,
+    workers: int = 1,
+    asset_root: str | Path | None = None,
+    executor: str = "local",
+    address: str | None = None,
+    stall_timeout: float = DEFAULT_STALL_TIMEOUT,
+    connect_timeout: float = DEFAULT_CONNECT_TIMEOUT,
+    point_source: str = "render",
+) -> Path:
     """Collect episodes ``0..episodes-1`` (or one shard of them) into ``out``; skips the files already there.
     ``asset_root`` is the env's (None: the bundled assets); ``executor``, ``address``: where the ``workers`` run,
     ``stall_timeout``, ``connect_timeout``: how long it waits (``common.jobs.run_tasks``); ``point_source`` the env's
@@ -183,8 +257,14 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
     check_executor(executor, address)
     out = Path(out)
     asset_root = None if asset_root is None else str(Path(asset_root).expanduser().resolve())
-    config = {"split": split, "steps": steps, "seed": seed, "num_points": num_points, "resolution": list(resolution),
-              "version": FORMAT_VERSION}
+    config = {
+        "split": split,
+        "steps": steps,
+        "seed": seed,
+        "num_points": num_points,
+        "resolution": list(resolution),
+        "version": FORMAT_VERSION,
+    }
     if point_source != "render":  # collections of before, all rendered, keep their config
         config["point_source"] = point_source
     if asset_root is not None:  # bundled collections of before keep their config
@@ -199,45 +279,89 @@ def collect(out: str | Path, split: str = "train", episodes: int = 100, steps: i
     worker = CollectWorker(split, num_points, (width, height), seed, steps, asset_root, point_source)
     t0 = time.perf_counter()
     held = 0
-    for index, arrays in run_tasks(worker, todo, workers, "ep", executor=executor, address=address,
-                                   stall_timeout=stall_timeout, connect_timeout=connect_timeout):
+    for index, arrays in run_tasks(
+        worker,
+        todo,
+        workers,
+        "ep",
+        executor=executor,
+        address=address,
+        stall_timeout=stall_timeout,
+        connect_timeout=connect_timeout,
+    ):
         save_atomic(episode_path(out, index), arrays)
         held += int(arrays["on_target"].sum())
     if todo:
-        logger.info(f"{len(todo)} episodes in {time.perf_counter() - t0:.0f} s; {held} interactions held the target "
-                    f"part")
+        logger.info(
+            f"{len(todo)} episodes in {time.perf_counter() - t0:.0f} s; {held} interactions held the target part"
+        )
     return out
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = command_parser(__doc__, "articulated-goal-collect")
-    p.add_argument("--split", default="train", choices=SPLITS,
-                   help="env split to interact with; test splits are refused (default: %(default)s)")
+    p.add_argument(
+        "--split",
+        default="train",
+        choices=SPLITS,
+        help="env split to interact with; test splits are refused (default: %(default)s)",
+    )
     p.add_argument("--out", required=True, help="output folder (one .npz per episode)")
     p.add_argument("--episodes", type=positive_int, required=True, help="number of episodes (indices 0..N-1)")
-    p.add_argument("--interactions-per-episode", dest="steps", metavar="N", type=positive_int, default=4,
-                   help="random interactions per episode (default: %(default)s)")
+    p.add_argument(
+        "--interactions-per-episode",
+        dest="steps",
+        metavar="N",
+        type=positive_int,
+        default=4,
+        help="random interactions per episode (default: %(default)s)",
+    )
     old_spelling(p, "--interactions-per-episode", "--steps")
     p.add_argument("--seed", type=int, default=0, help="base seed (default: %(default)s)")
-    p.add_argument("--num-points", type=positive_int, default=DEFAULT_NUM_POINTS, help="points per cloud (default: %(default)s)")
-    p.add_argument("--resolution", dest="camera_resolution", metavar="WxH", type=parse_resolution, default=DEFAULT_RESOLUTION,
-                   help="camera WxH (default: 320x240)")
+    p.add_argument(
+        "--num-points", type=positive_int, default=DEFAULT_NUM_POINTS, help="points per cloud (default: %(default)s)"
+    )
+    p.add_argument(
+        "--resolution",
+        dest="camera_resolution",
+        metavar="WxH",
+        type=parse_resolution,
+        default=DEFAULT_RESOLUTION,
+        help="camera WxH (default: 320x240)",
+    )
     old_spelling(p, "--resolution", "--camera-resolution")
     p.add_argument("--shard", type=parse_shard, help="collect only episodes i, i+n, ... (i/n), for job arrays")
     p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
     add_executor_arguments(p)
     add_point_source_argument(p)
-    p.add_argument("--asset-root", help="PartNet-Mobility tree for the env, as its asset_root (default: the bundled "
-                                        "assets); train only on train-category instances")
+    p.add_argument(
+        "--asset-root",
+        help="PartNet-Mobility tree for the env, as its asset_root (default: the bundled "
+        "assets); train only on train-category instances",
+    )
     return p
 
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_job_arguments(build_parser(), argv)
     try:
-        collect(args.out, args.split, args.episodes, args.steps, args.seed, args.num_points, args.camera_resolution,
-                args.shard, args.workers, args.asset_root, args.executor, args.address, args.stall_timeout,
-                args.connect_timeout, args.point_source)
+        collect(
+            args.out,
+            args.split,
+            args.episodes,
+            args.steps,
+            args.seed,
+            args.num_points,
+            args.camera_resolution,
+            args.shard,
+            args.workers,
+            args.asset_root,
+            args.executor,
+            args.address,
+            args.stall_timeout,
+            args.connect_timeout,
+            args.point_source,
+        )
     except (ValueError, WorkerDied, Interrupted) as exc:  # a test split, bad categories or asset root, a killed worker
         raise SystemExit(f"collect: {exc}") from None
 

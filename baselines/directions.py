@@ -4,6 +4,7 @@ UMPNet samples drag directions from a Fibonacci sphere (64 at test time, 1024 fo
 best ones by the cross-entropy method (docs/paper_notes.md §8.4): resample ∝ exp(β·score), perturb by a small
 Fibonacci offset, renormalize, rescore.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -26,8 +27,12 @@ def fibonacci_sphere(n: int = NUM_DIRECTIONS) -> np.ndarray:
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
-def cem_directions(score: Callable[[np.ndarray], np.ndarray], rng: np.random.Generator,
-                   candidates: int = NUM_DIRECTIONS, iterations: int = 1) -> tuple[np.ndarray, float]:
+def cem_directions(
+    score: Callable[[np.ndarray], np.ndarray],
+    rng: np.random.Generator,
+    candidates: int = NUM_DIRECTIONS,
+    iterations: int = 1,
+) -> tuple[np.ndarray, float]:
     """Best unit direction and its score under ``score`` ((K, 3) -> (K,)), UMPNet-style CEM from a Fibonacci start."""
     dirs = fibonacci_sphere(candidates)
     scores = np.asarray(score(dirs), dtype=np.float64)

@@ -6,30 +6,30 @@ Step k's batch is drawn with ``np.random.default_rng([seed, k])``, so a resumed 
 uninterrupted one would have; the validation batches are drawn once from their own seeded generator. ``OUT/best.pt``
 (weights only) is the file to ship.
 """
+
 from __future__ import annotations
 
 import argparse
 import itertools
 import json
 import logging
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any
-from collections.abc import Callable, Iterator
 
 import numpy as np
 import torch
 import torch.nn as nn
-
 from articulated_goal.baselines.interactions import InteractionData, load_interactions
 from articulated_goal.baselines.pair_encoder import PairModel
 from articulated_goal.common.checkpoint import read_model_checkpoint
+from articulated_goal.common.cli import STEPS, add_device_argument, command_parser, positive_int
 from articulated_goal.common.distributed import Distributed
 from articulated_goal.common.precision import PRECISIONS
 from articulated_goal.common.training import Schedule, TrainingJob, previous_run, train
 from articulated_goal.envs.categories import check_training_split
-from articulated_goal.common.cli import STEPS, add_device_argument, command_parser, positive_int
 
 logger = logging.getLogger(__name__)
 
@@ -72,31 +72,51 @@ def fit_parser(doc: str, command: str, num_points: int) -> argparse.ArgumentPars
     cloud)."""
     d = FitConfig()
     p = command_parser(doc, command)
-    p.add_argument("--data", required=True, nargs="+",
-                   help="interaction folders written by baselines.collect (several: their episodes together, e.g. "
-                        "the bundled assets' and a PartNet-Mobility tree's train split)")
+    p.add_argument(
+        "--data",
+        required=True,
+        nargs="+",
+        help="interaction folders written by baselines.collect (several: their episodes together, e.g. "
+        "the bundled assets' and a PartNet-Mobility tree's train split)",
+    )
     p.add_argument("--out", required=True, help="run folder (best.pt, last.pt, log.csv)")
     p.add_argument("--steps", type=STEPS, default=d.steps, help="optimizer steps (default: %(default)s)")
     p.add_argument("--batch-size", type=positive_int, default=d.batch_size, help="default: %(default)s")
     p.add_argument("--lr", type=float, default=d.lr, help="Adam learning rate (default: %(default)s)")
     p.add_argument("--val-every", type=positive_int, default=d.val_every, help="steps between validations and saves")
-    p.add_argument("--num-points", type=positive_int, default=num_points, help="points per cloud (default: %(default)s)")
+    p.add_argument(
+        "--num-points", type=positive_int, default=num_points, help="points per cloud (default: %(default)s)"
+    )
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--threads", type=positive_int, default=d.threads, help="torch CPU threads (default: %(default)s)")
     add_device_argument(p)
     p.add_argument("--resume", action="store_true", help="continue OUT/last.pt")
     p.add_argument("--time-limit", type=float, help="stop cleanly (validate, save) after this many minutes")
-    p.add_argument("--precision", default=d.precision, choices=PRECISIONS,
-                   help="autocast of the loss, as transporter.train's (default: %(default)s)")
-    p.add_argument("--keep-every", type=positive_int, help="also keep the weights every this many steps (OUT/step_<k>.pt)")
+    p.add_argument(
+        "--precision",
+        default=d.precision,
+        choices=PRECISIONS,
+        help="autocast of the loss, as transporter.train's (default: %(default)s)",
+    )
+    p.add_argument(
+        "--keep-every", type=positive_int, help="also keep the weights every this many steps (OUT/step_<k>.pt)"
+    )
     return p
 
 
 def fit_config(args: argparse.Namespace) -> FitConfig:
-    return FitConfig(steps=args.steps, batch_size=args.batch_size, lr=args.lr, val_every=args.val_every,
-                     seed=args.seed, threads=args.threads, device=args.device, time_limit=args.time_limit,
-                     precision=args.precision,
-                     keep_every=args.keep_every)
+    return FitConfig(
+        steps=args.steps,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        val_every=args.val_every,
+        seed=args.seed,
+        threads=args.threads,
+        device=args.device,
+        time_limit=args.time_limit,
+        precision=args.precision,
+        keep_every=args.keep_every,
+    )
 
 
 def data_mix(folders: list[str]) -> list[dict]:
@@ -110,8 +130,14 @@ def data_mix(folders: list[str]) -> list[dict]:
             with np.load(path) as d:
                 name = f"{d['category']}/{d['instance']}"
             instances[name] = instances.get(name, 0) + 1
-        mix.append({"folder": folder, "config": json.loads(config.read_text()) if config.is_file() else None,
-                    "episodes": sum(instances.values()), "episodes_per_instance": instances})
+        mix.append(
+            {
+                "folder": folder,
+                "config": json.loads(config.read_text()) if config.is_file() else None,
+                "episodes": sum(instances.values()),
+                "episodes_per_instance": instances,
+            }
+        )
     return mix
 
 
@@ -127,15 +153,26 @@ def split_by_episode(data: InteractionData, eligible: np.ndarray) -> tuple[np.nd
     return np.flatnonzero(eligible & ~val), np.flatnonzero(eligible & val)
 
 
-def fit(make_model: Callable[[], nn.Module], fmt: str, model_config: dict,
-        make_batch: Callable[[np.ndarray, np.random.Generator], Batch],
-        loss_fn: Callable[[Any, Batch], dict[str, torch.Tensor]], train_idx: np.ndarray, val_idx: np.ndarray,
-        cfg: FitConfig, out: str | Path, resume: bool = False, meta: dict | None = None) -> Path:
+def fit(
+    make_model: Callable[[], nn.Module],
+    fmt: str,
+    model_config: dict,
+    make_batch: Callable[[np.ndarray, np.random.Generator], Batch],
+    loss_fn: Callable[[Any, Batch], dict[str, torch.Tensor]],
+    train_idx: np.ndarray,
+    val_idx: np.ndarray,
+    cfg: FitConfig,
+    out: str | Path,
+    resume: bool = False,
+    meta: dict | None = None,
+) -> Path:
     """Train the model ``make_model()`` builds (after seeding torch, so its initial weights follow ``cfg.seed``);
     returns the path of the best checkpoint. ``resume`` continues ``OUT/last.pt`` if there is one."""
     if len(train_idx) == 0 or len(val_idx) == 0:
-        raise ValueError(f"need training and validation examples, got {len(train_idx)} and {len(val_idx)} "
-                         f"(collect more interaction episodes)")
+        raise ValueError(
+            f"need training and validation examples, got {len(train_idx)} and {len(val_idx)} "
+            f"(collect more interaction episodes)"
+        )
     out = Path(out)
     dist = Distributed(cfg.threads, cfg.device)
     torch.manual_seed(cfg.seed)
@@ -156,12 +193,25 @@ def fit(make_model: Callable[[], nn.Module], fmt: str, model_config: dict,
         terms = loss_fn(net, batch)
         return terms["loss"], {k: float(v.detach()) for k, v in terms.items()}
 
-    job = TrainingJob(model=model, fmt=fmt, config=model_config, batches=batches, val_batches=val_batches, loss=loss,
-                      samples_per_step=cfg.batch_size,
-                      meta={**(meta or {}), "fit": asdict(cfg), "train_examples": len(train_idx),
-                            "val_examples": len(val_idx)})
-    schedule = Schedule(max_steps=cfg.steps, lr=cfg.lr, weight_decay=cfg.weight_decay, val_every=cfg.val_every,
-                        time_limit=cfg.time_limit, precision=cfg.precision, keep_every=cfg.keep_every)
+    job = TrainingJob(
+        model=model,
+        fmt=fmt,
+        config=model_config,
+        batches=batches,
+        val_batches=val_batches,
+        loss=loss,
+        samples_per_step=cfg.batch_size,
+        meta={**(meta or {}), "fit": asdict(cfg), "train_examples": len(train_idx), "val_examples": len(val_idx)},
+    )
+    schedule = Schedule(
+        max_steps=cfg.steps,
+        lr=cfg.lr,
+        weight_decay=cfg.weight_decay,
+        val_every=cfg.val_every,
+        time_limit=cfg.time_limit,
+        precision=cfg.precision,
+        keep_every=cfg.keep_every,
+    )
     return train(job, schedule, out, dist, payload)
 
 
@@ -182,7 +232,17 @@ def fit_main(baseline: Baseline, doc: str, command: str, argv: list[str] | None 
     train_idx, val_idx = split_by_episode(data, baseline.examples(data))
     logger.info(f"{baseline.describe(data)}: {len(train_idx)} train, {len(val_idx)} val examples")
     cfg = baseline.model.Config(num_points=args.num_points)
-    best = fit(partial(baseline.model, cfg), baseline.model.FORMAT, asdict(cfg), partial(baseline.make_batch, data, cfg=cfg),
-               baseline.loss, train_idx, val_idx, fit_config(args), args.out, args.resume,
-               {"data": args.data, "data_mix": mix})
+    best = fit(
+        partial(baseline.model, cfg),
+        baseline.model.FORMAT,
+        asdict(cfg),
+        partial(baseline.make_batch, data, cfg=cfg),
+        baseline.loss,
+        train_idx,
+        val_idx,
+        fit_config(args),
+        args.out,
+        args.resume,
+        {"data": args.data, "data_mix": mix},
+    )
     logger.info(f"best checkpoint: {best}")

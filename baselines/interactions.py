@@ -5,14 +5,14 @@ that the interaction reaches, so every interaction that moved a joint is a label
 for a goal-conditioned model. The episode's own (protocol) goal gives a second label per interaction: the reward,
 the decrease of the normalized distance to it, which is negative when the drag went the wrong way.
 """
+
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Sequence
 
 import numpy as np
-
 from articulated_goal.baselines.collect import read_episode
 from articulated_goal.baselines.directions import fibonacci_sphere
 
@@ -23,20 +23,20 @@ MOVED_THRESHOLD = 0.01  # rad or m: Where2Act's "moved" (|Δq| > 0.01, docs/pape
 class InteractionData:
     """Flat arrays over interactions; clouds are shared per episode (``clouds[episode][t]``)."""
 
-    clouds: list[np.ndarray]        # per episode (T+1, N, 3)
-    goal_clouds: list[np.ndarray]   # per episode (N, 3)
-    episode: np.ndarray             # (K,) episode of each interaction
-    step: np.ndarray                # (K,) step t: before = clouds[e][t], after = clouds[e][t+1]
-    point_index: np.ndarray         # (K,) suction point, an index into the before cloud
-    direction: np.ndarray           # (K, 3) unit drag direction
-    length: np.ndarray              # (K,) commanded drag length, m
-    reward: np.ndarray              # (K,) decrease of d/d0 toward the episode's goal
-    moved: np.ndarray               # (K,) any joint moved by more than MOVED_THRESHOLD
+    clouds: list[np.ndarray]  # per episode (T+1, N, 3)
+    goal_clouds: list[np.ndarray]  # per episode (N, 3)
+    episode: np.ndarray  # (K,) episode of each interaction
+    step: np.ndarray  # (K,) step t: before = clouds[e][t], after = clouds[e][t+1]
+    point_index: np.ndarray  # (K,) suction point, an index into the before cloud
+    direction: np.ndarray  # (K, 3) unit drag direction
+    length: np.ndarray  # (K,) commanded drag length, m
+    reward: np.ndarray  # (K,) decrease of d/d0 toward the episode's goal
+    moved: np.ndarray  # (K,) any joint moved by more than MOVED_THRESHOLD
     # per episode, for labels against other states than the goal (UMPNet's arrow of time); empty for data built
     # without joint values (synthetic tests)
-    qpos: list[np.ndarray] = field(default_factory=list)       # (T+1, dof) joint values of every state
+    qpos: list[np.ndarray] = field(default_factory=list)  # (T+1, dof) joint values of every state
     goal_qpos: list[np.ndarray] = field(default_factory=list)  # (dof,)
-    limits: list[np.ndarray] = field(default_factory=list)     # (dof, 2) lower, upper
+    limits: list[np.ndarray] = field(default_factory=list)  # (dof, 2) lower, upper
 
     def __len__(self) -> int:
         return len(self.episode)
@@ -59,15 +59,18 @@ def load_interactions(folders: str | Path | Sequence[str | Path], max_episodes: 
     for folder in folders:
         found = sorted(Path(folder).glob("ep_*.npz"))
         if not found:
-            raise FileNotFoundError(f"{folder}: no ep_*.npz interaction files (collect them with "
-                                    f"`articulated-goal-collect --out {folder} --episodes N`)")
+            raise FileNotFoundError(
+                f"{folder}: no ep_*.npz interaction files (collect them with "
+                f"`articulated-goal-collect --out {folder} --episodes N`)"
+            )
         files += found
     files = files[:max_episodes]
     directions = fibonacci_sphere()
     clouds, goals = [], []
     joints: dict[str, list[np.ndarray]] = {"qpos": [], "goal_qpos": [], "limits": []}
     cols: dict[str, list[np.ndarray]] = {
-        k: [] for k in ("episode", "step", "point_index", "direction_index", "length", "reward", "moved")}
+        k: [] for k in ("episode", "step", "point_index", "direction_index", "length", "reward", "moved")
+    }
     for e, f in enumerate(files):
         d = read_episode(f)
         qpos = d["qpos"]
@@ -82,7 +85,17 @@ def load_interactions(folders: str | Path | Sequence[str | Path], max_episodes: 
         cols["step"].append(np.arange(n))
         cols["moved"].append(np.abs(np.diff(qpos, axis=0)).max(axis=1) > MOVED_THRESHOLD)
     arrays = {k: np.concatenate(v) for k, v in cols.items()}
-    return InteractionData(clouds=clouds, goal_clouds=goals, episode=arrays["episode"], step=arrays["step"],
-                           point_index=arrays["point_index"], direction=directions[arrays["direction_index"]],
-                           length=arrays["length"], reward=arrays["reward"], moved=arrays["moved"],
-                           qpos=joints["qpos"], goal_qpos=joints["goal_qpos"], limits=joints["limits"])
+    return InteractionData(
+        clouds=clouds,
+        goal_clouds=goals,
+        episode=arrays["episode"],
+        step=arrays["step"],
+        point_index=arrays["point_index"],
+        direction=directions[arrays["direction_index"]],
+        length=arrays["length"],
+        reward=arrays["reward"],
+        moved=arrays["moved"],
+        qpos=joints["qpos"],
+        goal_qpos=joints["goal_qpos"],
+        limits=joints["limits"],
+    )

@@ -16,13 +16,13 @@ Two additions, each measured on the perception pairs (docs/results.md, "Joint es
 - :func:`estimate_joint_ransac` — keypoints that follow no common rigid motion (a base keypoint among the part's,
   a wrong correspondence) are left out by a consensus of minimal three-keypoint fits before the joint is read.
 """
+
 from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
 
 import numpy as np
-
 from articulated_goal.common.geometry import as_points, kabsch, rotation_angle_axis
 from articulated_goal.policies.keypoint import ROTATION_THRESHOLD
 
@@ -51,8 +51,14 @@ class JointEstimate:
     confidence: float
 
 
-def joint_from_motion(R: np.ndarray, t: np.ndarray, near: np.ndarray, joint_type: str | None = None,
-                      theta_threshold: float = ROTATION_THRESHOLD, confidence: float = 1.0) -> JointEstimate:
+def joint_from_motion(
+    R: np.ndarray,
+    t: np.ndarray,
+    near: np.ndarray,
+    joint_type: str | None = None,
+    theta_threshold: float = ROTATION_THRESHOLD,
+    confidence: float = 1.0,
+) -> JointEstimate:
     """The joint of the rigid motion (R, t); ``near`` picks the point of a rotation axis; ``joint_type`` forces the
     type (the simulator's, for ground truth), else it is revolute when the angle exceeds ``theta_threshold``."""
     R, t, near = np.asarray(R, float), np.asarray(t, float), np.asarray(near, float)
@@ -74,8 +80,9 @@ def joint_from_motion(R: np.ndarray, t: np.ndarray, near: np.ndarray, joint_type
 def _check_keypoints(kp_a, kp_b) -> tuple[np.ndarray, np.ndarray]:
     kp_a, kp_b = as_points(kp_a, "kp_a"), as_points(kp_b, "kp_b")
     if kp_a.shape != kp_b.shape or len(kp_a) < 3:
-        raise ValueError(f"joint estimation needs two sets of at least 3 corresponding keypoints, got "
-                         f"{kp_a.shape} and {kp_b.shape}")
+        raise ValueError(
+            f"joint estimation needs two sets of at least 3 corresponding keypoints, got {kp_a.shape} and {kp_b.shape}"
+        )
     return kp_a, kp_b
 
 
@@ -159,12 +166,14 @@ def consensus(kp_a, kp_b, max_subsets: int = RANSAC_MAX_SUBSETS, seed: int = 0) 
     return best
 
 
-def estimate_joint_ransac(kp_a, kp_b, theta_threshold: float = ROTATION_THRESHOLD, upright: bool = False,
-                          seed: int = 0) -> JointEstimate:
+def estimate_joint_ransac(
+    kp_a, kp_b, theta_threshold: float = ROTATION_THRESHOLD, upright: bool = False, seed: int = 0
+) -> JointEstimate:
     """:func:`estimate_joint` on the keypoints of the :func:`consensus` only; the confidence is that fit's times
     the share of the keypoints it kept."""
     kp_a, kp_b = _check_keypoints(kp_a, kp_b)
     keep = consensus(kp_a, kp_b, seed=seed)
     estimate = estimate_joint(kp_a[keep], kp_b[keep], theta_threshold, upright)
-    return JointEstimate(estimate.joint_type, estimate.axis, estimate.origin, estimate.amount,
-                         estimate.confidence * float(keep.mean()))
+    return JointEstimate(
+        estimate.joint_type, estimate.axis, estimate.origin, estimate.amount, estimate.confidence * float(keep.mean())
+    )

@@ -12,17 +12,23 @@ distance of the second.
 the turn of the keypoints and of the differing points started from the keypoints' motion; the motion of that type
 from the differing points alone.
 """
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
-
-from articulated_goal.common.geometry import as_points, hidden_from, icp, kabsch, rotation_angle_axis, slide_landing
-from articulated_goal.envs.cameras import CAMERA_EYES
-from articulated_goal.common.goal_mask import DIFF_DISTANCE, differs
 from articulated_goal.baselines.joint_estimation import (
-    JOINT_TYPES, ROTATION_THRESHOLD, JointEstimate, estimate_joint, joint_from_motion, snap_upright)
+    JOINT_TYPES,
+    ROTATION_THRESHOLD,
+    JointEstimate,
+    estimate_joint,
+    joint_from_motion,
+    snap_upright,
+)
+from articulated_goal.common.geometry import as_points, hidden_from, icp, kabsch, rotation_angle_axis, slide_landing
+from articulated_goal.common.goal_mask import DIFF_DISTANCE, differs
+from articulated_goal.envs.cameras import CAMERA_EYES
 
 MIN_POINTS = 3
 TYPE_THRESHOLD = 0.15  # rad, of the mean turn of keypoints and differing points: chosen on the val split
@@ -35,13 +41,20 @@ SLIDE_SAMPLE = 400  # differing points per side the level search slides (every k
 TRIM = 0.03  # m: the pairs that enter the ICP that checks a level slide for a turn
 
 
-def estimate_joint_from_difference(pc_a, pc_b, joint_type: str | None = None, upright: bool = False,
-                                   theta_threshold: float = ROTATION_THRESHOLD, landing: bool = False) -> JointEstimate:
+def estimate_joint_from_difference(
+    pc_a,
+    pc_b,
+    joint_type: str | None = None,
+    upright: bool = False,
+    theta_threshold: float = ROTATION_THRESHOLD,
+    landing: bool = False,
+) -> JointEstimate:
     """The joint of the part that moved between clouds ``pc_a`` and ``pc_b`` (n, 3), from their differing points;
     ``joint_type`` given, the motion of that type, else revolute when the rigid fit turns more than
     ``theta_threshold`` (``landing``: where :func:`slide_share` does not decide, as in
-    :func:`estimate_joint_with_difference`); ``upright``: the axis snapped as ``baselines.joint_estimation.snap_upright``
-    does. With fewer than three differing points on either side, no motion (prismatic, amount 0, confidence 0)."""
+    :func:`estimate_joint_with_difference`); ``upright``: the axis snapped as
+    ``baselines.joint_estimation.snap_upright`` does. With fewer than three differing points on either side, no motion
+    (prismatic, amount 0, confidence 0)."""
     if joint_type is not None and joint_type not in JOINT_TYPES:
         raise ValueError(f"joint_type must be one of {JOINT_TYPES} or None, got {joint_type!r}")
     pc_a, pc_b = as_points(pc_a, "pc_a"), as_points(pc_b, "pc_b")
@@ -59,8 +72,13 @@ def differing_points(pc_a, pc_b) -> tuple[np.ndarray, np.ndarray]:
     return pc_a[differs(pc_a, pc_b)], pc_b[differs(pc_b, pc_a)]
 
 
-def fit_joint(src: np.ndarray, dst: np.ndarray, joint_type: str | None = None, upright: bool = False,
-              theta_threshold: float = ROTATION_THRESHOLD) -> JointEstimate:
+def fit_joint(
+    src: np.ndarray,
+    dst: np.ndarray,
+    joint_type: str | None = None,
+    upright: bool = False,
+    theta_threshold: float = ROTATION_THRESHOLD,
+) -> JointEstimate:
     """The joint of the motion carrying points ``src`` onto ``dst`` (``estimate_joint_from_difference``)."""
     revolute = joint_type == "revolute"
     if joint_type != "prismatic":
@@ -68,8 +86,13 @@ def fit_joint(src: np.ndarray, dst: np.ndarray, joint_type: str | None = None, u
         revolute = revolute or rotation_angle_axis(R)[0] > theta_threshold
     if not revolute:
         R, t, dist = icp(src, dst, rigid=False)
-    estimate = joint_from_motion(R, t, src.mean(axis=0), joint_type="revolute" if revolute else "prismatic",
-                                 confidence=float(np.mean(dist < DIFF_DISTANCE)))
+    estimate = joint_from_motion(
+        R,
+        t,
+        src.mean(axis=0),
+        joint_type="revolute" if revolute else "prismatic",
+        confidence=float(np.mean(dist < DIFF_DISTANCE)),
+    )
     return snap_upright(estimate, src, src @ R.T + t) if upright else estimate
 
 
@@ -84,14 +107,15 @@ def slide_share(pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.nda
     return float(slide_landing(src, dst, pc_a, pc_b, shift / length, LANDING_LONGEST)[1].max())
 
 
-def level_slide(pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.ndarray,
-                eyes=CAMERA_EYES) -> tuple[float, np.ndarray]:
+def level_slide(
+    pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.ndarray, eyes=CAMERA_EYES
+) -> tuple[float, np.ndarray]:
     """(share, shift): the level slide that best carries the differing points ``src`` of cloud ``pc_a`` onto ``dst``
     in ``pc_b`` and back, counting only the points the other cloud's cameras at ``eyes`` could have seen
     (``common.geometry.hidden_from``) unless they land, over ``LEVEL_DIRECTIONS`` directions. An opened drawer hides
     the front below it and shows its sides and inside: counted whole, about a third of its differing points land on
     its true slide (docs/results.md, "Joint estimation from keypoints")."""
-    src, dst = (points[::math.ceil(len(points) / SLIDE_SAMPLE)] for points in (src, dst))
+    src, dst = (points[:: math.ceil(len(points) / SLIDE_SAMPLE)] for points in (src, dst))
     hidden = hidden_from(src, pc_b, eyes), hidden_from(dst, pc_a, eyes)
     best, shift = 0.0, np.zeros(3)
     for angle in np.arange(LEVEL_DIRECTIONS) * 2 * np.pi / LEVEL_DIRECTIONS:
@@ -112,8 +136,10 @@ def slide_type(pc_a: np.ndarray, pc_b: np.ndarray, src: np.ndarray, dst: np.ndar
     if share >= SLIDE_LANDED:
         return "prismatic"
     seen, shift = level_slide(pc_a, pc_b, src, dst, eyes)
-    if seen >= SEEN_SLIDE_LANDED and rotation_angle_axis(icp(src, dst, start=(np.eye(3), shift),
-                                                             trim=TRIM)[0])[0] < ROTATION_THRESHOLD:
+    if (
+        seen >= SEEN_SLIDE_LANDED
+        and rotation_angle_axis(icp(src, dst, start=(np.eye(3), shift), trim=TRIM)[0])[0] < ROTATION_THRESHOLD
+    ):
         return "prismatic"
     return "revolute" if share < TURN_LANDED else None
 

@@ -11,6 +11,7 @@ per-point change from 64 coarse cross-attended centres: the Where2Act-style crit
 ``prepare_pair`` resamples both clouds to a fixed point count and normalizes them by their joint bounding box (the
 Transporter's frame).
 """
+
 from __future__ import annotations
 
 import itertools
@@ -21,7 +22,6 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn as nn
-
 from articulated_goal.common.checkpoint import load_model_checkpoint
 from articulated_goal.common.limits import MAX_POINTS, MAX_WIDTH, check_count
 from articulated_goal.transporter.config import CPU_MODEL, ModelConfig, dataclass_from_dict
@@ -35,15 +35,16 @@ ENCODER = CPU_MODEL  # SA 128/64 centres, FP to 32 features per point
 class PreparedPair:
     """A resampled, normalized (current, goal) pair; ``current_index`` maps rows back to the input cloud."""
 
-    current: np.ndarray        # (n, 3) normalized
-    goal: np.ndarray           # (n, 3) normalized
+    current: np.ndarray  # (n, 3) normalized
+    goal: np.ndarray  # (n, 3) normalized
     current_index: np.ndarray  # (n,) rows of the input current cloud
-    center: np.ndarray         # (3,) world
-    scale: float               # world metres per normalized unit
+    center: np.ndarray  # (3,) world
+    scale: float  # world metres per normalized unit
 
 
-def prepare_pair(current: np.ndarray, goal: np.ndarray, num_points: int, rng: np.random.Generator,
-                 include: int | None = None) -> PreparedPair:
+def prepare_pair(
+    current: np.ndarray, goal: np.ndarray, num_points: int, rng: np.random.Generator, include: int | None = None
+) -> PreparedPair:
     """Resample both clouds to ``num_points`` (``include``: a row of ``current`` that must be kept) and normalize."""
     for name, pc in (("current", current), ("goal", goal)):
         if pc.ndim != 2 or pc.shape[1] != 3 or len(pc) == 0 or not np.isfinite(pc).all():
@@ -62,8 +63,10 @@ def nearest_offsets(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, tor
     distance = torch.cdist(a, b)
     to_b = b.gather(1, distance.argmin(dim=2, keepdim=True).expand(-1, -1, 3)) - a
     to_a = a.gather(1, distance.argmin(dim=1).unsqueeze(-1).expand(-1, -1, 3)) - b
-    return (torch.cat([to_b, to_b.norm(dim=-1, keepdim=True)], -1),
-            torch.cat([to_a, to_a.norm(dim=-1, keepdim=True)], -1))
+    return (
+        torch.cat([to_b, to_b.norm(dim=-1, keepdim=True)], -1),
+        torch.cat([to_a, to_a.norm(dim=-1, keepdim=True)], -1),
+    )
 
 
 class PairEncoder(nn.Module):
@@ -106,11 +109,13 @@ class PairModel(nn.Module):
     @classmethod
     def load(cls, path: str | Path) -> PairModel:
         """The model of a checkpoint written by the baselines' trainer (``CheckpointError`` if it is not one)."""
+
         def build(config: dict) -> PairModel:
             cfg = dataclass_from_dict(cls.Config, config, f"{cls.FORMAT} config")
             check_count(cfg.num_points, MAX_POINTS, "config 'num_points'")  # before anything is allocated
             check_count(cfg.hidden, MAX_WIDTH, "config 'hidden'")
             return cls(cfg)
+
         model, _ = load_model_checkpoint(path, cls.FORMAT, build)
         return model
 

@@ -8,6 +8,7 @@ UMPNet bans directions that did not move the object until something moves (docs/
 per-point suction choice the analogue is to ban the neighbourhood of a suction point after a step that changed
 nothing near it (the keypoint policy's change test, :func:`policies.keypoint.changed`).
 """
+
 from __future__ import annotations
 
 from functools import partial
@@ -16,11 +17,10 @@ from typing import Protocol, cast
 
 import numpy as np
 import torch
-
-from articulated_goal.common.goal_mask import goal_difference_weight
-from articulated_goal.common.resources import checkpoint_path
 from articulated_goal.baselines.directions import cem_directions
 from articulated_goal.baselines.pair_encoder import PairModel, prepare_pair
+from articulated_goal.common.goal_mask import goal_difference_weight
+from articulated_goal.common.resources import checkpoint_path
 from articulated_goal.policies.base import Decision
 from articulated_goal.policies.keypoint import changed
 from articulated_goal.policies.registration import PolicyEntry
@@ -110,8 +110,7 @@ class PairPolicy:
 class ScoresDrags(Protocol):
     """A model that rates drags: ``score`` of joint features (N, C), unit directions (N, 3) and lengths (N,), (N,)."""
 
-    def score(self, joint_features: torch.Tensor, directions: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
-        ...
+    def score(self, joint_features: torch.Tensor, directions: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor: ...
 
 
 class DragSearchPolicy(PairPolicy):
@@ -127,8 +126,8 @@ class DragSearchPolicy(PairPolicy):
         for row in np.argsort(-score, kind="stable")[:TOP_POINTS]:
             feature = joint[0, row]
 
-            def values(dirs: np.ndarray) -> torch.Tensor:
-                """The model's score of each direction (k) × each length (m), (k, m)."""
+            def values(dirs: np.ndarray, feature: torch.Tensor = feature) -> torch.Tensor:
+                """The model's score of each direction (k) × each length (m), (k, m), for the point's ``feature``."""
                 d = torch.from_numpy(dirs.astype(np.float32))
                 k, m = len(d), len(lengths)
                 return model.score(feature.expand(k * m, -1), d.repeat_interleave(m, 0), lengths.repeat(k)).view(k, m)
@@ -141,17 +140,24 @@ class DragSearchPolicy(PairPolicy):
         return Decision(points[row], direction * length, predicted_score=value)
 
 
-def pair_policy_entry(policy_class: type[PairPolicy], shipped: str, description: str, baseline: bool = False,
-                      **options) -> PolicyEntry:
+def pair_policy_entry(
+    policy_class: type[PairPolicy], shipped: str, description: str, baseline: bool = False, **options
+) -> PolicyEntry:
     """The registry entry of ``policy_class(checkpoint, seed, **options)`` (``goal_mask=False``: the ablation
     without the mask), on a checkpoint of its model that defaults to the shipped file ``shipped``
     (``common.resources``)."""
-    return PolicyEntry(partial(_pair_policy, policy_class, shipped, **options), {}, description,
-                       partial(_pair_model, policy_class, shipped), baseline=baseline)
+    return PolicyEntry(
+        partial(_pair_policy, policy_class, shipped, **options),
+        {},
+        description,
+        partial(_pair_model, policy_class, shipped),
+        baseline=baseline,
+    )
 
 
-def _pair_policy(policy_class: type[PairPolicy], shipped: str, env, checkpoint: str | None, seed: int,
-                 **options) -> PairPolicy:
+def _pair_policy(
+    policy_class: type[PairPolicy], shipped: str, env, checkpoint: str | None, seed: int, **options
+) -> PairPolicy:
     return policy_class(checkpoint_path(checkpoint, shipped), seed, **options)
 
 

@@ -8,16 +8,16 @@ weights do not fit its config raises :class:`CheckpointError` naming the file an
 archive, so :func:`check_archive` bounds what loading it inflates (``common/limits.py``) before a byte of it is read;
 weights that are not finite numbers are refused at load, not at the first action.
 """
+
 from __future__ import annotations
 
 import os
 import zipfile
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import IO, Any, TypeVar
-from collections.abc import Callable, Mapping
 
 import torch
-
 from articulated_goal.common.limits import MAX_CHECKPOINT_MEMBER_BYTES, MAX_CHECKPOINT_TOTAL_BYTES, MiB
 
 VERSION = 1
@@ -28,14 +28,20 @@ class CheckpointError(RuntimeError):
     """A checkpoint that cannot be used: corrupt, foreign, or incompatible with this code."""
 
 
-def save_model_checkpoint(path: str | Path, fmt: str, model: torch.nn.Module, config: dict, meta: dict,
-                          train_state: dict | None = None) -> None:
+def save_model_checkpoint(
+    path: str | Path, fmt: str, model: torch.nn.Module, config: dict, meta: dict, train_state: dict | None = None
+) -> None:
     """Write any model's checkpoint in this layout under format tag ``fmt``, atomically (temporary file, then
     rename), so an interrupted save never leaves a broken file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {"format": fmt, "version": VERSION, "config": config,
-               "model": {k: v.detach().cpu() for k, v in model.state_dict().items()}, "meta": meta}
+    payload = {
+        "format": fmt,
+        "version": VERSION,
+        "config": config,
+        "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "meta": meta,
+    }
     if train_state is not None:
         payload["train_state"] = train_state
     tmp = path.with_name(f".{path.name}.tmp")
@@ -61,13 +67,17 @@ def check_members(members: list[zipfile.ZipInfo], name: str | Path) -> None:
     """:func:`check_archive` of an archive already open, given its central directory (``ZipFile.infolist()``)."""
     for member in members:
         if member.file_size > MAX_CHECKPOINT_MEMBER_BYTES:
-            raise CheckpointError(f"{name}: member {member.filename!r} inflates to {member.file_size / MiB:.0f} MiB, "
-                                  f"past the limit of {MAX_CHECKPOINT_MEMBER_BYTES // MiB} MiB per member "
-                                  f"(common/limits.py)")
+            raise CheckpointError(
+                f"{name}: member {member.filename!r} inflates to {member.file_size / MiB:.0f} MiB, "
+                f"past the limit of {MAX_CHECKPOINT_MEMBER_BYTES // MiB} MiB per member "
+                f"(common/limits.py)"
+            )
     total = sum(member.file_size for member in members)
     if total > MAX_CHECKPOINT_TOTAL_BYTES:
-        raise CheckpointError(f"{name}: its {len(members)} members inflate to {total / MiB:.0f} MiB, past the limit "
-                              f"of {MAX_CHECKPOINT_TOTAL_BYTES // MiB} MiB per checkpoint (common/limits.py)")
+        raise CheckpointError(
+            f"{name}: its {len(members)} members inflate to {total / MiB:.0f} MiB, past the limit "
+            f"of {MAX_CHECKPOINT_TOTAL_BYTES // MiB} MiB per checkpoint (common/limits.py)"
+        )
 
 
 def check_finite(name: str | Path, weights: Mapping[str, Any]) -> None:
@@ -91,8 +101,9 @@ def read_model_checkpoint(path: str | Path, fmt: str) -> dict[str, Any]:
         raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {first_line})") from exc
     if not isinstance(payload, dict) or payload.get("format") != fmt:
         found = payload.get("format") if isinstance(payload, dict) else None
-        raise CheckpointError(f"{path}: not a {fmt} checkpoint (format {found!r}: a bare state_dict or another "
-                              f"model's file?)")
+        raise CheckpointError(
+            f"{path}: not a {fmt} checkpoint (format {found!r}: a bare state_dict or another model's file?)"
+        )
     if payload.get("version") != VERSION:
         raise CheckpointError(f"{path}: checkpoint version {payload.get('version')!r}, this code reads {VERSION}")
     for key in ("config", "model", "meta"):

@@ -1,5 +1,6 @@
 """What the suite's command-line tools share: argparse value types, the parser of a console script (with
 ``--quiet`` and ``--verbose``), the logging it sets up, and hidden former spellings of flags."""
+
 from __future__ import annotations
 
 import argparse
@@ -8,7 +9,8 @@ import logging
 import math
 import re
 import sys
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from articulated_goal.common.executor import DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, EXECUTORS
 from articulated_goal.common.jobs import check_executor, join_cluster
@@ -26,9 +28,9 @@ def parse_shard(text: str) -> tuple[int, int]:
     return i, n
 
 
-# The largest camera side: 3.2 times the resolution study's largest (640x480, eval/studies/resolution_study.py). The cameras'
-# buffers grow with the pixels (8000x6000 took 7 GB within 14 s; 100000x100000 failed in SAPIEN with "cannot create
-# image" after the run folder was written), so a typo is refused before anything is allocated or written.
+# The largest camera side: 3.2 times the resolution study's largest (640x480, eval/studies/resolution_study.py). The
+# cameras' buffers grow with the pixels (8000x6000 took 7 GB within 14 s; 100000x100000 failed in SAPIEN with "cannot
+# create image" after the run folder was written), so a typo is refused before anything is allocated or written.
 MAX_RESOLUTION_SIDE = 2048
 
 
@@ -41,8 +43,9 @@ def parse_resolution(text: str) -> tuple[int, int]:
     if w < 16 or h < 16:
         raise argparse.ArgumentTypeError(f"a camera resolution must be at least 16x16, got {text!r}")
     if w > MAX_RESOLUTION_SIDE or h > MAX_RESOLUTION_SIDE:
-        raise argparse.ArgumentTypeError(f"a camera resolution must be at most {MAX_RESOLUTION_SIDE}x"
-                                         f"{MAX_RESOLUTION_SIDE}, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"a camera resolution must be at most {MAX_RESOLUTION_SIDE}x{MAX_RESOLUTION_SIDE}, got {text!r}"
+        )
     return w, h
 
 
@@ -52,6 +55,7 @@ MAX_COUNT = 10**6  # beyond any count the suite takes: 1e12 episodes is a typo t
 def count(low: int = 1, high: int = MAX_COUNT) -> Callable[[str], int]:
     """An argparse type for a count from ``low`` to ``high``: 0 or -1 where a positive count goes is a typo, never a
     request for a default, and a count no run could finish is refused too, each as one line."""
+
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -60,6 +64,7 @@ def count(low: int = 1, high: int = MAX_COUNT) -> Callable[[str], int]:
         if not low <= value <= high:
             raise argparse.ArgumentTypeError(f"must be an integer from {low} to {high:,}, got {value:,}")
         return value
+
     parse.__name__ = f"count from {low} to {high}"  # what argparse names in its own messages
     return parse
 
@@ -70,20 +75,27 @@ def parse_device(text: str) -> str:
         raise argparse.ArgumentTypeError(f"a device is cpu, cuda or cuda:N, got {text!r}")
     if text.startswith("cuda"):
         import torch
+
         have = torch.cuda.device_count() if torch.cuda.is_available() else 0
         if have == 0:
-            raise argparse.ArgumentTypeError(f"{text!r}: no CUDA device on this machine (torch "
-                                             f"{torch.__version__}); use cpu")
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: no CUDA device on this machine (torch {torch.__version__}); use cpu"
+            )
         if ":" in text and int(text.split(":")[1]) >= have:
-            raise argparse.ArgumentTypeError(f"{text!r}: this machine has {have} CUDA device(s), cuda:0 to "
-                                             f"cuda:{have - 1}")
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: this machine has {have} CUDA device(s), cuda:0 to cuda:{have - 1}"
+            )
     return text
 
 
-def add_device_argument(p: argparse.ArgumentParser, default: str = "cuda if this machine has a GPU, else cpu; under "
-                        "torchrun each process its LOCAL_RANK's GPU") -> None:
+def add_device_argument(
+    p: argparse.ArgumentParser,
+    default: str = "cuda if this machine has a GPU, else cpu; under torchrun each process its LOCAL_RANK's GPU",
+) -> None:
     """``--device`` of a trainer: where the model trains (``args.device``; None: the trainer's ``default``)."""
-    p.add_argument("--device", type=parse_device, metavar="cpu|cuda|cuda:N", help=f"where to train (default: {default})")
+    p.add_argument(
+        "--device", type=parse_device, metavar="cpu|cuda|cuda:N", help=f"where to train (default: {default})"
+    )
 
 
 positive_int = count()  # the usual count (episodes per category, workers, points, ...)
@@ -93,15 +105,18 @@ STEPS = count(high=10**9)  # optimizer or env steps: long runs count further
 def seconds(high: float) -> Callable[[str], float]:
     """An argparse type for a duration in seconds, above 0 and at most ``high`` (a timeout of 0 or of years is a
     typo), as one line."""
+
     def parse(text: str) -> float:
         try:
             value = float(text)
         except ValueError as exc:
-            raise argparse.ArgumentTypeError(f"expected seconds, a number above 0 and at most {high:g}, got "
-                                             f"{text!r}") from exc
+            raise argparse.ArgumentTypeError(
+                f"expected seconds, a number above 0 and at most {high:g}, got {text!r}"
+            ) from exc
         if not (math.isfinite(value) and 0 < value <= high):
             raise argparse.ArgumentTypeError(f"must be seconds above 0 and at most {high:g}, got {text}")
         return value
+
     parse.__name__ = f"seconds up to {high:g}"
     return parse
 
@@ -132,7 +147,7 @@ class _ConsoleHandler(logging.Handler):
                 stream = sys.stdout
             stream.write(text + "\n")
             stream.flush()
-        except Exception:  # noqa: BLE001 (logging's contract: a failing handler reports, never raises)
+        except Exception:
             self.handleError(record)
 
 
@@ -178,11 +193,18 @@ def command_parser(doc: str, command: str) -> CommandParser:
     and errors only: no progress bars, no status lines, no result tables on stdout; the files are written as
     always) and ``--verbose`` (debug lines too)."""
     head, _, rest = doc.strip().partition("\n\n")
-    parser = CommandParser(prog=command, description=head, epilog=rest or None,
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = CommandParser(
+        prog=command, description=head, epilog=rest or None, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     loud = parser.add_mutually_exclusive_group()
-    loud.add_argument("--quiet", dest="verbosity", action="store_const", const=-1, default=0,
-                      help="print only warnings and errors (no progress bars, no tables; files are written as always)")
+    loud.add_argument(
+        "--quiet",
+        dest="verbosity",
+        action="store_const",
+        const=-1,
+        default=0,
+        help="print only warnings and errors (no progress bars, no tables; files are written as always)",
+    )
     loud.add_argument("--verbose", dest="verbosity", action="store_const", const=1, help="also print debug lines")
     return parser
 
@@ -197,10 +219,12 @@ def old_spelling(parser: CommandParser, option: str, *spellings: str) -> None:
     if action is None:
         raise ValueError(f"{option} is not an option of {parser.prog} (add it with the parser's add_argument first)")
     accepted = inspect.signature(type(action)).parameters  # store_true takes no type, nargs, ...
-    same = {name: getattr(action, name) for name in ("nargs", "const", "type", "choices", "metavar")
-            if name in accepted}
-    parser.add_argument(*spellings, action=type(action), dest=action.dest, default=argparse.SUPPRESS,
-                        help=argparse.SUPPRESS, **same)
+    same = {
+        name: getattr(action, name) for name in ("nargs", "const", "type", "choices", "metavar") if name in accepted
+    }
+    parser.add_argument(
+        *spellings, action=type(action), dest=action.dest, default=argparse.SUPPRESS, help=argparse.SUPPRESS, **same
+    )
     if action.required:
         action.required = False  # CommandParser checks it after parsing, whichever spelling met it
         parser.required_spelt.append(action)
@@ -209,19 +233,36 @@ def old_spelling(parser: CommandParser, option: str, *spellings: str) -> None:
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     """``--executor`` and ``--address``: where a job runner tool (``common.jobs.run_tasks``) runs its tasks. Check
     them with :func:`check_executor_arguments` after parsing."""
-    p.add_argument("--executor", choices=EXECUTORS, default="local",
-                   help="local: this machine's processes; ray: --workers actors of a Ray cluster, results written "
-                        "here as they come, a task lost with its worker run again (needs the ray extra; default: "
-                        "%(default)s)")
-    p.add_argument("--address", metavar="HOST:PORT",
-                   help="the Ray cluster to join (HOST:6379 of its `ray start --head`, or auto); default: a cluster "
-                        "of this machine alone, started for the run")
-    p.add_argument("--connect-timeout", type=seconds(MAX_TIMEOUT_S), default=DEFAULT_CONNECT_TIMEOUT, metavar="S",
-                   help="give up joining the Ray cluster at --address after S seconds, before anything is written "
-                        "(default: %(default)g)")
-    p.add_argument("--stall-timeout", type=seconds(MAX_TIMEOUT_S), default=DEFAULT_STALL_TIMEOUT, metavar="S",
-                   help="end the run when a worker spends S seconds on one task or its setup (a stopped or stuck "
-                        "process), keeping the finished ones (default: %(default)g)")
+    p.add_argument(
+        "--executor",
+        choices=EXECUTORS,
+        default="local",
+        help="local: this machine's processes; ray: --workers actors of a Ray cluster, results written "
+        "here as they come, a task lost with its worker run again (needs the ray extra; default: "
+        "%(default)s)",
+    )
+    p.add_argument(
+        "--address",
+        metavar="HOST:PORT",
+        help="the Ray cluster to join (HOST:6379 of its `ray start --head`, or auto); default: a cluster "
+        "of this machine alone, started for the run",
+    )
+    p.add_argument(
+        "--connect-timeout",
+        type=seconds(MAX_TIMEOUT_S),
+        default=DEFAULT_CONNECT_TIMEOUT,
+        metavar="S",
+        help="give up joining the Ray cluster at --address after S seconds, before anything is written "
+        "(default: %(default)g)",
+    )
+    p.add_argument(
+        "--stall-timeout",
+        type=seconds(MAX_TIMEOUT_S),
+        default=DEFAULT_STALL_TIMEOUT,
+        metavar="S",
+        help="end the run when a worker spends S seconds on one task or its setup (a stopped or stuck "
+        "process), keeping the finished ones (default: %(default)g)",
+    )
 
 
 def check_executor_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:

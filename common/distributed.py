@@ -4,6 +4,7 @@
 (``main``) writes the checkpoints and the log; the per-rank values that decide something (a validation loss, whether
 the learning rate drops) are reduced over the ranks so that every rank decides the same.
 """
+
 from __future__ import annotations
 
 import os
@@ -40,7 +41,8 @@ class Distributed:
         if self.device.type == "cuda":
             model = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)
         return torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
+            model, device_ids=[self.device.index] if self.device.type == "cuda" else None
+        )
 
     def to_device(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}

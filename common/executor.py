@@ -1,6 +1,7 @@
 """What an executor of :func:`common.jobs.run_tasks` runs and raises: the :class:`Worker` of a job, the errors that
 end a run (a worker that died or stalled, a signal) and the settings both executors share (this machine's processes in
 ``common/jobs.py``, a Ray cluster's actors in ``common/ray_executor.py``)."""
+
 from __future__ import annotations
 
 import time
@@ -38,8 +39,9 @@ class Interrupted(KeyboardInterrupt):
     ``KeyboardInterrupt``, so that no ``except Exception`` of a task swallows it."""
 
     def __init__(self, signal_name: str, unit: str) -> None:
-        super().__init__(f"stopped by {signal_name}: the finished {unit}s are kept; the same command resumes the "
-                         f"others")
+        super().__init__(
+            f"stopped by {signal_name}: the finished {unit}s are kept; the same command resumes the others"
+        )
 
 
 EXECUTORS = ("local", "ray")  # where run_tasks runs the tasks: this machine's processes, or a Ray cluster
@@ -52,7 +54,9 @@ POLL_S = 1.0  # how often a waiting run looks at its workers' progress (and lets
 
 def stalled_message(what: str, since: float, stall_timeout: float, unit: str, finished: int, total: int) -> str:
     """The one line of :class:`WorkerStalled`: which worker and task, since when, and what is kept."""
-    return (f"{what} made no progress since {time.strftime('%Y-%m-%d %H:%M:%S', time.localtime(since))} "
-            f"({time.time() - since:.0f} s, more than the stall timeout of {stall_timeout:g} s) with {finished} of "
-            f"{total} {unit}s finished; it is stopped, the finished ones are kept and the same command resumes the "
-            f"others")
+    return (
+        f"{what} made no progress since {time.strftime('%Y-%m-%d %H:%M:%S', time.localtime(since))} "
+        f"({time.time() - since:.0f} s, more than the stall timeout of {stall_timeout:g} s) with {finished} of "
+        f"{total} {unit}s finished; it is stopped, the finished ones are kept and the same command resumes the "
+        f"others"
+    )

@@ -1,5 +1,6 @@
 """Optional dependencies: the heavy packages a few features need are extras of the package (``setup.cfg``), and a
 feature that needs one names the extra that installs it."""
+
 from __future__ import annotations
 
 import importlib
@@ -15,5 +16,7 @@ def require(module: str, feature: str, hint: str = "") -> ModuleType:
         return importlib.import_module(module)
     except ImportError as exc:
         extra = EXTRA_OF[module.split(".")[0]]
-        raise ImportError(f"{feature} needs {module.split('.')[0]}: pip install '{DISTRIBUTION}[{extra}]'"
-                          f"{' ' + hint if hint else ''} ({exc})") from exc
+        raise ImportError(
+            f"{feature} needs {module.split('.')[0]}: pip install '{DISTRIBUTION}[{extra}]'"
+            f"{' ' + hint if hint else ''} ({exc})"
+        ) from exc

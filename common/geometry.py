@@ -6,6 +6,7 @@ The numpy half is what the perception metrics, the keypoint policy, the oracle a
 (batched, differentiable) is the Transporter's correspondence and axis losses. torch is imported on first use of the
 torch half only, so the env and the data tools load without it.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -90,8 +91,13 @@ def kabsch(src, dst, weights=None) -> tuple[np.ndarray, np.ndarray]:
     return R, c_dst - R @ c_src
 
 
-def icp(src: np.ndarray, dst: np.ndarray, rigid: bool = True, start: tuple[np.ndarray, np.ndarray] | None = None,
-        trim: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def icp(
+    src: np.ndarray,
+    dst: np.ndarray,
+    rigid: bool = True,
+    start: tuple[np.ndarray, np.ndarray] | None = None,
+    trim: float | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(R, t, residuals): the motion carrying ``src`` onto ``dst`` by ICP (nearest neighbours, then :func:`kabsch`)
     from ``start`` (default: the centroid shift), a rigid motion or (``rigid=False``) a translation; ``trim``: only
     pairs nearer than it enter a fit (points with no counterpart do not pull the motion; it stops where fewer than
@@ -118,9 +124,15 @@ def icp(src: np.ndarray, dst: np.ndarray, rigid: bool = True, start: tuple[np.nd
     return R, t, tree.query(src @ R.T + t)[0]
 
 
-def slide_landing(current: np.ndarray, goal: np.ndarray, cloud: np.ndarray, goal_cloud: np.ndarray,
-                  direction: np.ndarray, longest: float,
-                  hidden: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def slide_landing(
+    current: np.ndarray,
+    goal: np.ndarray,
+    cloud: np.ndarray,
+    goal_cloud: np.ndarray,
+    direction: np.ndarray,
+    longest: float,
+    hidden: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """(shifts, shares): for each shift s along unit ``direction`` (every ``LANDING_STEP`` up to ``longest``), how much
     of a part lands on its other pose when slid by s: the smaller of two shares, of the part's points in one cloud
     (``current``) shifted within ``LANDING_NEAR`` of the other cloud (``goal_cloud``), and of its points there
@@ -142,8 +154,9 @@ def slide_landing(current: np.ndarray, goal: np.ndarray, cloud: np.ndarray, goal
     return shifts, np.minimum(landed(current, goal_cloud, 1.0, hidden[0]), landed(goal, cloud, -1.0, hidden[1]))
 
 
-def hidden_from(points: np.ndarray, cloud: np.ndarray, eyes: np.ndarray, cone: float = HIDDEN_CONE,
-                margin: float = HIDDEN_MARGIN) -> np.ndarray:
+def hidden_from(
+    points: np.ndarray, cloud: np.ndarray, eyes: np.ndarray, cone: float = HIDDEN_CONE, margin: float = HIDDEN_MARGIN
+) -> np.ndarray:
     """Which of ``points`` (n, 3) ``cloud`` hides from every eye in ``eyes`` (k, 3): from each eye some point of the
     cloud lies within the angle ``cone`` of the sight line and more than ``margin`` nearer. Where two clouds of an
     object differ, such a point says nothing about the motion: the other cloud's cameras could not have seen it
@@ -161,8 +174,9 @@ def hidden_from(points: np.ndarray, cloud: np.ndarray, eyes: np.ndarray, cone: f
     return hidden
 
 
-def surface_distance(points: np.ndarray, reference: np.ndarray, k: int = SURFACE_NEIGHBOURS
-                     ) -> tuple[np.ndarray, np.ndarray]:
+def surface_distance(
+    points: np.ndarray, reference: np.ndarray, k: int = SURFACE_NEIGHBOURS
+) -> tuple[np.ndarray, np.ndarray]:
     """Per point of ``points`` (n, 3): its distance to the plane fitted to its ``k`` nearest points of
     ``reference`` (m, 3), and to the nearest of them. Two samples of one surface lie apart by the sampling's spacing
     point to point but on one plane: the plane distance sees a button pressed 1 cm where the point distance sees the
@@ -220,8 +234,7 @@ def rotation_angle_axis(rotation: np.ndarray) -> tuple[float, np.ndarray]:
     """Angle (rad, in [0, π]) and unit axis of a rotation matrix; axis is +z for a negligible rotation."""
     cos = np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0)
     angle = float(np.arccos(cos))
-    axis = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
-                     rotation[1, 0] - rotation[0, 1]])
+    axis = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0], rotation[1, 0] - rotation[0, 1]])
     norm = np.linalg.norm(axis)
     if norm < 1e-9:
         if angle < 1e-6:
@@ -272,7 +285,7 @@ def _polar_rotation() -> type[torch.autograd.Function]:
         def backward(ctx, grad_rot: torch.Tensor) -> torch.Tensor:
             rot, v, sigma = ctx.saved_tensors
             pair = sigma.unsqueeze(-1) + sigma.unsqueeze(-2)
-            k = pair / (pair ** 2 + POLAR_EPS)
+            k = pair / (pair**2 + POLAR_EPS)
             w = k * (v.transpose(-1, -2) @ rot.transpose(-1, -2) @ grad_rot @ v)
             return rot @ v @ (w - w.transpose(-1, -2)) @ v.transpose(-1, -2)
 
@@ -299,8 +312,10 @@ def rotation_axis_angle_torch(rot: torch.Tensor) -> tuple[torch.Tensor, torch.Te
     The axis is well-defined for θ away from 0 and π; callers mask those (the angle is always valid).
     """
     import torch
-    skew = torch.stack([rot[..., 2, 1] - rot[..., 1, 2], rot[..., 0, 2] - rot[..., 2, 0],
-                        rot[..., 1, 0] - rot[..., 0, 1]], dim=-1)
-    sin2 = torch.sqrt((skew ** 2).sum(-1) + 1e-12)  # 2 sin θ, never exactly 0 (finite gradients)
+
+    skew = torch.stack(
+        [rot[..., 2, 1] - rot[..., 1, 2], rot[..., 0, 2] - rot[..., 2, 0], rot[..., 1, 0] - rot[..., 0, 1]], dim=-1
+    )
+    sin2 = torch.sqrt((skew**2).sum(-1) + 1e-12)  # 2 sin θ, never exactly 0 (finite gradients)
     cos2 = rot.diagonal(dim1=-2, dim2=-1).sum(-1) - 1  # 2 cos θ
     return skew / sin2.unsqueeze(-1), torch.atan2(sin2, cos2)

@@ -4,6 +4,7 @@ In manipulation mode UMPNet multiplies its position affordance by a mask of the 
 between the current and the goal image (docs/paper_notes.md §8.4): the part to move is where the two states disagree.
 On clouds: a current point with no goal point within ``DIFF_DISTANCE`` differs.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -18,6 +18,7 @@ A driver (``eval/run_benchmark.py``, ``eval/benchmark/run_perception.py``, ``bas
   that makes no progress for ``stall_timeout`` seconds (stopped, deadlocked) with :class:`WorkerStalled`, and SIGTERM
   or SIGINT with :class:`Interrupted`, the workers stopped in each case and the finished tasks kept.
 """
+
 from __future__ import annotations
 
 import errno
@@ -30,20 +31,27 @@ import os
 import signal
 import threading
 import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, TypeVar
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-
-from filelock import FileLock, Timeout
 
 from articulated_goal.common.executor import (
-    DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, EXECUTORS, POLL_S, Interrupted, Worker, WorkerDied, WorkerStalled,
-    stalled_message)
+    DEFAULT_CONNECT_TIMEOUT,
+    DEFAULT_STALL_TIMEOUT,
+    EXECUTORS,
+    POLL_S,
+    Interrupted,
+    Worker,
+    WorkerDied,
+    WorkerStalled,
+    stalled_message,
+)
 from articulated_goal.common.progress import progress
+from filelock import FileLock, Timeout
 
 logger = logging.getLogger(__name__)
 
@@ -83,8 +91,10 @@ def lock_folder(folder: str | Path, shard: tuple[int, int] | None = None) -> Pat
         if shard is None:
             for path in folder.glob(f"{LOCK_NAME}-shard-*-of-*"):
                 if path.suffix != ".holder" and _held_elsewhere(folder, path.name):
-                    raise SystemExit(f"error: {folder} is in use by another run (the shards of a job array); wait "
-                                     f"for it to finish or use another --out")
+                    raise SystemExit(
+                        f"error: {folder} is in use by another run (the shards of a job array); wait "
+                        f"for it to finish or use another --out"
+                    )
             _take(folder, LOCK_NAME)
         else:
             if _held_elsewhere(folder, LOCK_NAME):
@@ -93,8 +103,10 @@ def lock_folder(folder: str | Path, shard: tuple[int, int] | None = None) -> Pat
             for path in folder.glob(f"{prefix}*-of-*"):
                 other = path.name.rsplit("-of-", 1)[1]
                 if path.suffix != ".holder" and other != str(shard[1]) and _held_elsewhere(folder, path.name):
-                    raise SystemExit(f"error: {folder} is in use by the shards of a job of {other} shards; shards of "
-                                     f"{shard[1]} would run some of the same tasks; use another --out")
+                    raise SystemExit(
+                        f"error: {folder} is in use by the shards of a job of {other} shards; shards of "
+                        f"{shard[1]} would run some of the same tasks; use another --out"
+                    )
             _take(folder, f"{prefix}{shard[0]}-of-{shard[1]}")
     finally:
         guard.release()
@@ -118,8 +130,10 @@ def _refuse(folder: Path, name: str) -> None:
     """Refuse (``SystemExit``) ``folder``, naming the process that holds its lock ``name``."""
     holder = folder / f"{name}.holder"
     named = holder.read_text().strip() if holder.exists() else ""
-    raise SystemExit(f"error: {folder} is in use by another run ({named or 'another process'}); wait for it to "
-                     f"finish or use another --out")
+    raise SystemExit(
+        f"error: {folder} is in use by another run ({named or 'another process'}); wait for it to "
+        f"finish or use another --out"
+    )
 
 
 def _take(folder: Path, name: str) -> None:
@@ -158,8 +172,15 @@ def _has_kind(value: Any, kind: Kind) -> bool:
     return isinstance(value, kind)
 
 
-_KIND_NAMES: dict[type | None, str] = {None: "null", bool: "true/false", int: "an integer", float: "a number",
-                                       str: "a string", list: "a list", dict: "an object"}
+_KIND_NAMES: dict[type | None, str] = {
+    None: "null",
+    bool: "true/false",
+    int: "an integer",
+    float: "a number",
+    str: "a string",
+    list: "a list",
+    dict: "an object",
+}
 
 
 def _kind_name(kind: Kind) -> str:
@@ -197,9 +218,15 @@ class RecordSchema:
 RECORD = RecordSchema("record")  # any log's records: a string key (and config digest)
 
 
-def prepare_folder(folder: str | Path, config: dict, keys: Sequence[str] | None = None,
-                   name: str = "config.json", shard: tuple[int, int] | None = None, log: str | None = None,
-                   schema: RecordSchema = RECORD) -> Path:
+def prepare_folder(
+    folder: str | Path,
+    config: dict,
+    keys: Sequence[str] | None = None,
+    name: str = "config.json",
+    shard: tuple[int, int] | None = None,
+    log: str | None = None,
+    schema: RecordSchema = RECORD,
+) -> Path:
     """Lock ``folder`` for this run or ``shard`` (:func:`lock_folder`) and record ``config`` in it; refuse
     (``SystemExit``) a folder that holds results of another configuration (:func:`check_config`)."""
     folder = lock_folder(folder, shard)
@@ -230,8 +257,14 @@ def read_config(path: Path) -> dict:
     return config
 
 
-def check_config(folder: Path, config: dict, keys: Sequence[str] | None = None, name: str = "config.json",
-                 log: str | None = None, schema: RecordSchema = RECORD) -> None:
+def check_config(
+    folder: Path,
+    config: dict,
+    keys: Sequence[str] | None = None,
+    name: str = "config.json",
+    log: str | None = None,
+    schema: RecordSchema = RECORD,
+) -> None:
     """Refuse (``SystemExit``) ``folder`` if it holds results of a configuration other than ``config``.
 
     ``keys``: the entries that must agree with the recorded ones (None: all of them); the others (which categories,
@@ -250,14 +283,20 @@ def check_config(folder: Path, config: dict, keys: Sequence[str] | None = None, 
         checked = sorted(old.keys() | config.keys()) if keys is None else list(keys)
         if any(old.get(k) != config.get(k) for k in checked):
             recorded = {k: old.get(k) for k in checked}
-            raise SystemExit(f"error: {folder} holds a run with a different configuration ({recorded}); use another "
-                             f"--out")
+            raise SystemExit(
+                f"error: {folder} holds a run with a different configuration ({recorded}); use another --out"
+            )
     if log is not None:
         digest = config_digest(config, keys)
-        other = next((r for r in JsonlLog(folder / log, schema=schema).records() if r.get("config_digest", digest) != digest), None)
+        other = next(
+            (r for r in JsonlLog(folder / log, schema=schema).records() if r.get("config_digest", digest) != digest),
+            None,
+        )
         if other is not None:
-            raise SystemExit(f"error: {folder / log} holds records of another configuration ({other['key']!r} has "
-                             f"config digest {other['config_digest']}, this run {digest}); use another --out")
+            raise SystemExit(
+                f"error: {folder / log} holds records of another configuration ({other['key']!r} has "
+                f"config digest {other['config_digest']}, this run {digest}); use another --out"
+            )
 
 
 def write_atomic(path: Path, data: bytes) -> None:
@@ -341,8 +380,10 @@ def read_jsonl(path: str | Path, schema: RecordSchema = RECORD) -> list[dict]:
     lines = _jsonl_lines(path.read_bytes(), schema)
     bad = [(k, problem) for k, _, record, problem in lines[:-1] if record is None]
     if bad:
-        raise ValueError(f"{path}: line {bad[0][0]} is not {_article(schema.kind)} ({bad[0][1]}; the next run into "
-                         f"this folder moves such lines to {path.name}.corrupt)")
+        raise ValueError(
+            f"{path}: line {bad[0][0]} is not {_article(schema.kind)} ({bad[0][1]}; the next run into "
+            f"this folder moves such lines to {path.name}.corrupt)"
+        )
     return [record for _, _, record, _ in lines if record is not None]
 
 
@@ -391,8 +432,9 @@ class JsonlLog:
             record = {**record, "config_digest": self.config_digest}
         problem = self.schema.problem(record)
         if problem:
-            raise ValueError(f"{self.path}: refusing to write {_article(self.schema.kind)} that does not fit its "
-                             f"schema ({problem})")
+            raise ValueError(
+                f"{self.path}: refusing to write {_article(self.schema.kind)} that does not fit its schema ({problem})"
+            )
         if self._file is None:
             raise RuntimeError(f"{self.path}: append() outside `with log:`, which opens the file")
         try:
@@ -400,8 +442,10 @@ class JsonlLog:
             self._file.flush()
             os.fsync(self._file.fileno())
         except OSError as exc:  # a full disk mid-run: a torn line at most, set aside by the next run
-            raise SystemExit(f"error: cannot write {self.path} ({exc.strerror or exc}); the records before it are "
-                             f"kept and the same command resumes once it can be written") from None
+            raise SystemExit(
+                f"error: cannot write {self.path} ({exc.strerror or exc}); the records before it are "
+                f"kept and the same command resumes once it can be written"
+            ) from None
 
     @property
     def quarantine_path(self) -> Path:
@@ -425,12 +469,19 @@ class JsonlLog:
             os.fsync(side.fileno())
         write_atomic(self.path, b"".join(line + b"\n" for _, line, record, _ in lines if record is not None))
         numbers = ", ".join(str(k) for k, _ in bad)
-        logger.warning(f"{self.path}: moved {len(bad)} torn, corrupt or malformed line(s) (line {numbers}) to "
-                       f"{self.quarantine_path}")
+        logger.warning(
+            f"{self.path}: moved {len(bad)} torn, corrupt or malformed line(s) (line {numbers}) to "
+            f"{self.quarantine_path}"
+        )
 
 
-def merge_logs(sources: Iterable[str | Path], dest: str | Path, sort_key: Callable[[dict], Any],
-               schema: RecordSchema = RECORD, check: Callable[[list[dict]], None] | None = None) -> list[dict]:
+def merge_logs(
+    sources: Iterable[str | Path],
+    dest: str | Path,
+    sort_key: Callable[[dict], Any],
+    schema: RecordSchema = RECORD,
+    check: Callable[[list[dict]], None] | None = None,
+) -> list[dict]:
     """Write the records of several logs (the shards of one job) and those already in ``dest`` to ``dest``, each
     key once, sorted; returns them. A line that is not a record of ``schema`` before a log's last is a
     ``ValueError`` naming it (:func:`read_jsonl`); ``check(records)`` may refuse the merged records (raising) before
@@ -446,8 +497,10 @@ def merge_logs(sources: Iterable[str | Path], dest: str | Path, sort_key: Callab
         for r in read_jsonl(source, schema):
             first = records.setdefault(r["key"], (r, source))
             if first[0] != r:
-                raise ValueError(f"{r['key']!r} has two different records, in {first[1]} and {source}: these are "
-                                 f"not the disjoint shards of one job")
+                raise ValueError(
+                    f"{r['key']!r} has two different records, in {first[1]} and {source}: these are "
+                    f"not the disjoint shards of one job"
+                )
     ordered = sorted((r for r, _ in records.values()), key=sort_key)
     if check is not None:
         check(ordered)
@@ -490,6 +543,7 @@ def check_executor(executor: str, address: str | None = None) -> None:
         raise ValueError(f"an address ({address}) is a Ray cluster's: it needs the ray executor")
     if executor == "ray":
         from articulated_goal.common.ray_executor import import_ray
+
         import_ray()
 
 
@@ -499,6 +553,7 @@ def join_cluster(executor: str, address: str | None, timeout: float = DEFAULT_CO
     Nothing to do for the local executor or a cluster of this machine alone (started by ``run_tasks``)."""
     if executor == "ray" and address is not None:
         from articulated_goal.common.ray_executor import connect
+
         connect(address, timeout=timeout)
 
 
@@ -523,10 +578,17 @@ def _signals_stop_the_run(unit: str) -> Iterator[None]:
             signal.signal(name, handler)
 
 
-def run_tasks(worker: Worker[T, R], tasks: Sequence[T], workers: int = 1, unit: str = "task",
-              postfix: Callable[[R], dict] | None = None, executor: str = "local",
-              address: str | None = None, stall_timeout: float = DEFAULT_STALL_TIMEOUT,
-              connect_timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Iterator[R]:
+def run_tasks(
+    worker: Worker[T, R],
+    tasks: Sequence[T],
+    workers: int = 1,
+    unit: str = "task",
+    postfix: Callable[[R], dict] | None = None,
+    executor: str = "local",
+    address: str | None = None,
+    stall_timeout: float = DEFAULT_STALL_TIMEOUT,
+    connect_timeout: float = DEFAULT_CONNECT_TIMEOUT,
+) -> Iterator[R]:
     """Yield ``worker(task)`` for every task as it finishes, under a progress bar (``postfix(result)`` shown).
 
     One worker runs in this process; with ``workers > 1`` (and more than one task) that many spawned processes
@@ -543,8 +605,10 @@ def run_tasks(worker: Worker[T, R], tasks: Sequence[T], workers: int = 1, unit: 
     with _signals_stop_the_run(unit), progress(total=len(tasks), unit=unit) as bar:
         if executor == "ray":
             from articulated_goal.common.ray_executor import ray_results
-            yield from _progress(ray_results(worker, tasks, workers, unit, address, stall_timeout, connect_timeout),
-                                 bar, postfix)
+
+            yield from _progress(
+                ray_results(worker, tasks, workers, unit, address, stall_timeout, connect_timeout), bar, postfix
+            )
         elif workers > 1 and len(tasks) > 1:
             yield from _progress(_pool_results(worker, tasks, workers, unit, stall_timeout), bar, postfix)
         else:
@@ -552,8 +616,9 @@ def run_tasks(worker: Worker[T, R], tasks: Sequence[T], workers: int = 1, unit: 
             yield from _progress(map(worker, tasks), bar, postfix)
 
 
-def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: str,
-                  stall_timeout: float = DEFAULT_STALL_TIMEOUT) -> Iterator[R]:
+def _pool_results(
+    worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: str, stall_timeout: float = DEFAULT_STALL_TIMEOUT
+) -> Iterator[R]:
     """``worker(task)`` of every task in ``workers`` spawned processes, in the order they finish.
 
     ``ProcessPoolExecutor`` notices a worker process that ends (``multiprocessing.Pool`` replaces it and waits for
@@ -566,8 +631,9 @@ def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: 
     """
     context = mp.get_context("spawn")
     heartbeat = context.SimpleQueue()  # written at once: a Queue's feeder thread stops with a stopped process
-    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_start_pool_worker,
-                               initargs=(worker, heartbeat))
+    pool = ProcessPoolExecutor(
+        workers, mp_context=context, initializer=_start_pool_worker, initargs=(worker, heartbeat)
+    )
     busy: dict[int, tuple[int | str | None, float]] = {}  # worker pid -> (task index, SETUP or None: idle; since)
     finished = lost = 0
     try:
@@ -589,8 +655,12 @@ def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: 
                 news = now
             for pid, (doing, since) in busy.items():
                 if doing is not None and now - since > stall_timeout:
-                    what = (f"worker process {pid}, on its setup" if isinstance(doing, str) else  # str: SETUP
-                            f"worker process {pid}, on {unit} {tasks[doing]!r}")
+                    what = (
+                        f"worker process {pid}, on its setup"
+                        if isinstance(doing, str)
+                        # str: SETUP
+                        else f"worker process {pid}, on {unit} {tasks[doing]!r}"
+                    )
                     raise WorkerStalled(stalled_message(what, since, stall_timeout, unit, finished, len(tasks)))
             if pending and now - news > stall_timeout:
                 left = [repr(tasks[k]) for k in sorted(pending.values())]
@@ -609,9 +679,11 @@ def _pool_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: 
             manager.join()  # type: ignore[attr-defined]  # typeshed names it a _ThreadWakeup; it is the Thread
         heartbeat.close()
     if lost:
-        raise WorkerDied(f"a worker process ended abruptly (killed, out of memory, or its setup failed: see above) "
-                         f"with {finished} of {len(tasks)} {unit}s finished; they are kept and the same command "
-                         f"resumes the other {lost}")
+        raise WorkerDied(
+            f"a worker process ended abruptly (killed, out of memory, or its setup failed: see above) "
+            f"with {finished} of {len(tasks)} {unit}s finished; they are kept and the same command "
+            f"resumes the other {lost}"
+        )
 
 
 def _read_heartbeats(heartbeat, busy: dict, pool: ProcessPoolExecutor) -> bool:

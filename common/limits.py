@@ -6,6 +6,7 @@ here before anything of that size is allocated, and a value past it is a ``Value
 checkpoints) naming the file, the key and the bound. Each bound leaves room to spare above what the suite ships or
 reads (the margin is given beside it), so that only a damaged or hostile file meets one.
 """
+
 from __future__ import annotations
 
 import math

@@ -1,5 +1,6 @@
 """Paths built from names that come from files (asset metadata, URDFs, specs, record names) stay under their roots:
 a ``..`` or an absolute name in someone else's file must not make the suite read or write elsewhere."""
+
 from __future__ import annotations
 
 import os

@@ -6,6 +6,7 @@ elsewhere (emulated bf16 on older CPUs is slower than fp32). The forward pass ru
 the optimizer and the losses stay in fp32. ``tests/test_fast_kernels.py`` checks that bf16 losses and gradients
 agree with fp32 on fixed inputs.
 """
+
 from __future__ import annotations
 
 from contextlib import AbstractContextManager, nullcontext
@@ -34,8 +35,9 @@ def resolve_precision(device: torch.device, precision: str = "auto") -> str:
     return "fp16" if device.type == "cuda" else "fp32"
 
 
-def autocast_context(device: torch.device, precision: str = "auto"
-                     ) -> tuple[AbstractContextManager, torch.amp.GradScaler | None]:
+def autocast_context(
+    device: torch.device, precision: str = "auto"
+) -> tuple[AbstractContextManager, torch.amp.GradScaler | None]:
     """The forward pass's autocast context and, for fp16 on CUDA, its gradient scaler."""
     resolved = resolve_precision(device, precision)
     if resolved == "fp32":
@@ -45,8 +47,7 @@ def autocast_context(device: torch.device, precision: str = "auto"
     return torch.autocast("cuda", dtype=torch.float16), torch.amp.GradScaler("cuda")
 
 
-def optimizer_step(loss: torch.Tensor, optimizer: torch.optim.Optimizer,
-                   scaler: torch.amp.GradScaler | None) -> None:
+def optimizer_step(loss: torch.Tensor, optimizer: torch.optim.Optimizer, scaler: torch.amp.GradScaler | None) -> None:
     """Backward and update, through the fp16 grad scaler when AMP uses one."""
     optimizer.zero_grad(set_to_none=True)
     if scaler is not None:

@@ -1,5 +1,6 @@
 """The suite's progress bars: tqdm, off where the console logging (``common.cli.setup_logging``) is quieter than INFO,
 so ``--quiet`` silences them as it silences the status lines."""
+
 from __future__ import annotations
 
 import logging

@@ -12,6 +12,7 @@ Without an address Ray starts a cluster of this machine alone, on the loopback a
 and stops it at the end; with one (``HOST:6379``, or ``auto``) it joins that cluster, giving up after a timeout
 (Ray itself retries forever), and a task that runs longer than the stall timeout ends the run (docs/ray.md).
 """
+
 from __future__ import annotations
 
 import os
@@ -20,11 +21,19 @@ import socket
 import threading
 import time
 from collections import deque
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import TypeVar
-from collections.abc import Iterator, Sequence
 
-from articulated_goal.common.executor import DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT, POLL_S, Worker, WorkerDied, WorkerStalled, stalled_message
+from articulated_goal.common.executor import (
+    DEFAULT_CONNECT_TIMEOUT,
+    DEFAULT_STALL_TIMEOUT,
+    POLL_S,
+    Worker,
+    WorkerDied,
+    WorkerStalled,
+    stalled_message,
+)
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -107,6 +116,7 @@ def _single_node() -> Iterator[None]:
     joined by address is reached at this machine's network address.
     """
     from ray._private import ray_constants
+
     saved = ray_constants.ENABLE_RAY_CLUSTER, os.environ.get(ray_constants.ENABLE_RAY_CLUSTERS_ENV_VAR)
     ray_constants.ENABLE_RAY_CLUSTER = False
     os.environ[ray_constants.ENABLE_RAY_CLUSTERS_ENV_VAR] = "0"
@@ -131,15 +141,22 @@ class _TaskActor:
     def run(self, task):
         if self.worker is None:
             import ray
+
             worker = ray.get(self.shared[0])
             worker.setup()
             self.worker = worker
         return self.worker(task)
 
 
-def ray_results(worker: Worker[T, R], tasks: Sequence[T], workers: int, unit: str = "task",
-                address: str | None = None, stall_timeout: float = DEFAULT_STALL_TIMEOUT,
-                connect_timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Iterator[R]:
+def ray_results(
+    worker: Worker[T, R],
+    tasks: Sequence[T],
+    workers: int,
+    unit: str = "task",
+    address: str | None = None,
+    stall_timeout: float = DEFAULT_STALL_TIMEOUT,
+    connect_timeout: float = DEFAULT_CONNECT_TIMEOUT,
+) -> Iterator[R]:
     """``worker(task)`` of every task on ``workers`` Ray actors, in the order they finish (module docstring).
 
     Uses the cluster this process has joined (:func:`connect`), else joins ``address`` or starts a local one, and
@@ -190,8 +207,16 @@ def _schedule(ray, worker: Worker, tasks: Sequence, workers: int, unit: str, sta
             if not ready:
                 _, index, since = min(running.values(), key=lambda value: value[2])
                 if time.time() - since > stall_timeout:
-                    raise WorkerStalled(stalled_message(f"the Ray worker on {unit} {tasks[index]!r}", since,
-                                                        stall_timeout, unit, finished, len(tasks)))
+                    raise WorkerStalled(
+                        stalled_message(
+                            f"the Ray worker on {unit} {tasks[index]!r}",
+                            since,
+                            stall_timeout,
+                            unit,
+                            finished,
+                            len(tasks),
+                        )
+                    )
                 continue
             ref = ready[0]
             actor, index, _ = running.pop(ref)
@@ -216,6 +241,8 @@ def _schedule(ray, worker: Worker, tasks: Sequence, workers: int, unit: str, sta
         for actor in actors:
             ray.kill(actor)
     if lost:
-        raise WorkerDied(f"{len(lost)} {unit}(s) lost their Ray worker {ATTEMPTS} times (killed, out of memory, or a "
-                         f"node gone: see above) with {len(tasks) - len(lost)} of {len(tasks)} finished; the finished "
-                         f"ones are kept and the same command resumes the others")
+        raise WorkerDied(
+            f"{len(lost)} {unit}(s) lost their Ray worker {ATTEMPTS} times (killed, out of memory, or a "
+            f"node gone: see above) with {len(tasks) - len(lost)} of {len(tasks)} finished; the finished "
+            f"ones are kept and the same command resumes the others"
+        )

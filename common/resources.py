@@ -4,6 +4,7 @@ They are package data of ``articulated_goal_data`` (``setup.cfg``), found throug
 a path beside the source tree, so ``pip install .`` anywhere finds them. ``$ARTICULATED_GOAL_CHECKPOINTS`` names
 another folder holding files of the same names (e.g. retrained models) for every policy at once.
 """
+
 from __future__ import annotations
 
 import os
@@ -21,8 +22,10 @@ def checkpoints_dir() -> Path:
         return Path(override).expanduser()
     folder = resources.files(DATA_PACKAGE) / "checkpoints"
     if not isinstance(folder, Path):  # e.g. imported from a zip archive: torch and SB3 need real files
-        raise RuntimeError(f"{DATA_PACKAGE} is not installed as plain files ({folder!r}); reinstall it with pip, "
-                           f"or set ${CHECKPOINTS_ENV} to a folder of checkpoints")
+        raise RuntimeError(
+            f"{DATA_PACKAGE} is not installed as plain files ({folder!r}); reinstall it with pip, "
+            f"or set ${CHECKPOINTS_ENV} to a folder of checkpoints"
+        )
     return folder
 
 

@@ -4,6 +4,7 @@ scalars as TensorBoard events in ``OUT/tb`` when tensorboard is installed.
 The columns are ``step, split, lr``, the loss terms of the first row, ``samples_per_s`` and ``wall_s``; a resumed
 run appends under the header already in the file.
 """
+
 from __future__ import annotations
 
 import csv
@@ -26,6 +27,7 @@ class TrainLog:
         self.writer: csv.DictWriter | None = None
         try:
             from torch.utils.tensorboard import SummaryWriter
+
             self.tb: SummaryWriter | None = SummaryWriter(str(path.parent / "tb"))
         except ImportError:  # tensorboard is optional
             self.tb = None

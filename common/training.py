@@ -17,6 +17,7 @@ Checkpoints use ``common.checkpoint``'s layout; their ``train_state`` is {optimi
 lr_drop_step}. Files from before this module load too: the Transporter's lack ``lr_drop_step`` in the oldest ones,
 and the baselines' kept ``wall_s`` in the metadata only.
 """
+
 from __future__ import annotations
 
 import logging
@@ -24,17 +25,16 @@ import math
 import signal
 import threading
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from collections.abc import Callable, Iterable
 
 import torch
-from articulated_goal.common.progress import progress
-
 from articulated_goal.common.checkpoint import CheckpointError, git_commit, save_model_checkpoint
 from articulated_goal.common.distributed import Distributed
 from articulated_goal.common.precision import autocast_context, optimizer_step, resolve_precision
+from articulated_goal.common.progress import progress
 from articulated_goal.common.train_log import TrainLog
 
 logger = logging.getLogger(__name__)
@@ -109,8 +109,7 @@ def previous_run(out: Path, resume: bool, read: Callable[[Path], dict], required
     return payload
 
 
-def train(job: TrainingJob, schedule: Schedule, out: str | Path, dist: Distributed,
-          resume: dict | None = None) -> Path:
+def train(job: TrainingJob, schedule: Schedule, out: str | Path, dist: Distributed, resume: dict | None = None) -> Path:
     """Train ``job`` into the run folder ``out`` (continuing the ``last.pt`` payload ``resume``, from
     :func:`previous_run`); returns the path of ``best.pt``."""
     return _Training(job, schedule, Path(out), dist, resume).train()
@@ -126,8 +125,7 @@ class _Training:
     def __init__(self, job: TrainingJob, schedule: Schedule, out: Path, dist: Distributed, resume: dict | None):
         self.job, self.schedule, self.out, self.dist = job, schedule, out, dist
         self.model = job.model.to(dist.device).train()
-        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=schedule.lr,
-                                          weight_decay=schedule.weight_decay)
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=schedule.lr, weight_decay=schedule.weight_decay)
         self.step, self.best_val, self.wall_before, self.drop_step = 0, math.inf, 0.0, None
         if resume:
             state = resume["train_state"]
@@ -137,9 +135,14 @@ class _Training:
             self.drop_step = state.get("lr_drop_step")  # absent in files from before the time-aware drop
         self.net = dist.wrap(self.model)
         self.amp, self.scaler = autocast_context(dist.device, schedule.precision)
-        self.meta = {**job.meta, "git_commit": git_commit(), "torch": str(torch.__version__),
-                     "world_size": dist.world, "device": dist.device.type,
-                     "precision": resolve_precision(dist.device, schedule.precision)}
+        self.meta = {
+            **job.meta,
+            "git_commit": git_commit(),
+            "torch": str(torch.__version__),
+            "world_size": dist.world,
+            "device": dist.device.type,
+            "precision": resolve_precision(dist.device, schedule.precision),
+        }
         self.val_terms: dict[str, float] | None = None
         self.extra_terms: dict[str, dict[str, float]] = {}
         self.val_step: int | None = None
@@ -149,8 +152,9 @@ class _Training:
             if resume:
                 logger.info(f"resuming {out / 'last.pt'} at step {self.step}")
         self.log = TrainLog(out / "log.csv", append=resume is not None) if dist.main else None
-        self.bar = progress(total=schedule.max_steps, initial=self.step, unit="step", disable=not dist.main,
-                        dynamic_ncols=True)
+        self.bar = progress(
+            total=schedule.max_steps, initial=self.step, unit="step", disable=not dist.main, dynamic_ncols=True
+        )
 
     def train(self) -> Path:
         s = self.schedule
@@ -179,8 +183,11 @@ class _Training:
                 window_n += 1
                 if self.step % s.log_every == 0:
                     now = time.perf_counter()
-                    self.log_train(lr, {k: v / window_n for k, v in window.items()},
-                                   window_n * self.job.samples_per_step / (now - window_t))
+                    self.log_train(
+                        lr,
+                        {k: v / window_n for k, v in window.items()},
+                        window_n * self.job.samples_per_step / (now - window_t),
+                    )
                     window, window_n, window_t = {}, 0, now
                 if self.step % s.val_every == 0:
                     self.validate_and_save()
@@ -199,8 +206,10 @@ class _Training:
             if self.log:
                 self.log.close()
         if self.dist.main:
-            logger.info(f"stopped ({stop}) at step {self.step} after {self.wall() / 60:.1f} min; best val loss "
-                        f"{self.best_val:.4f} -> {self.out / 'best.pt'}")
+            logger.info(
+                f"stopped ({stop}) at step {self.step} after {self.wall() / 60:.1f} min; best val loss "
+                f"{self.best_val:.4f} -> {self.out / 'best.pt'}"
+            )
         self.dist.close()
         return self.out / "best.pt"
 
@@ -215,7 +224,8 @@ class _Training:
     def drop_due(self) -> bool:
         s = self.schedule
         due = self.step >= s.lr_drop_at * s.max_steps or bool(
-            s.time_limit and self.minutes() >= s.lr_drop_at * s.time_limit)
+            s.time_limit and self.minutes() >= s.lr_drop_at * s.time_limit
+        )
         return self.dist.any(due)  # every rank drops at the same step
 
     def lr(self) -> float:
@@ -234,8 +244,9 @@ class _Training:
 
     def log_train(self, lr: float, mean: dict[str, float], rate: float) -> None:
         if self.log:
-            self.log.write({"step": self.step, "split": "train", "lr": lr, **mean, "samples_per_s": rate,
-                            "wall_s": self.wall()})
+            self.log.write(
+                {"step": self.step, "split": "train", "lr": lr, **mean, "samples_per_s": rate, "wall_s": self.wall()}
+            )
         shown = {k: f"{mean[k]:.4f}" for k in ("loss", *self.job.shown)}
         self.bar.set_postfix(**shown, sps=f"{rate:.1f}")
 
@@ -271,15 +282,35 @@ class _Training:
         self.save("last.pt", with_state=True)
         shown = ", ".join(f"{k} {self.val_terms[k]:.4f}" for k in self.job.shown)
         extra = "".join(f", {name} loss {terms['loss']:.4f}" for name, terms in self.extra_terms.items())
-        self.bar.write(f"step {self.step}: val loss {self.val_terms['loss']:.4f}" + (f" ({shown})" if shown else "")
-                       + f", best {self.best_val:.4f}{extra}")
+        self.bar.write(
+            f"step {self.step}: val loss {self.val_terms['loss']:.4f}"
+            + (f" ({shown})" if shown else "")
+            + f", best {self.best_val:.4f}{extra}"
+        )
 
     def save(self, name: str, with_state: bool) -> None:
-        meta = {**self.meta, "step": self.step, "cumulative_step": self.job.steps_before + self.step,
-                "wall_s": self.wall(),
-                "saved": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                "metrics": {"val": self.val_terms, "val_step": self.val_step, "best_val_loss": self.best_val,
-                             **self.extra_terms}}
-        state = ({"optimizer": self.optimizer.state_dict(), "step": self.step, "best_val": self.best_val,
-                  "wall_s": meta["wall_s"], "lr_drop_step": self.drop_step} if with_state else None)
+        meta = {
+            **self.meta,
+            "step": self.step,
+            "cumulative_step": self.job.steps_before + self.step,
+            "wall_s": self.wall(),
+            "saved": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "metrics": {
+                "val": self.val_terms,
+                "val_step": self.val_step,
+                "best_val_loss": self.best_val,
+                **self.extra_terms,
+            },
+        }
+        state = (
+            {
+                "optimizer": self.optimizer.state_dict(),
+                "step": self.step,
+                "best_val": self.best_val,
+                "wall_s": meta["wall_s"],
+                "lr_drop_step": self.drop_step,
+            }
+            if with_state
+            else None
+        )
         save_model_checkpoint(self.out / name, self.job.fmt, self.model, self.job.config, meta, state)

@@ -1,10 +1,10 @@
 """Goal-conditioned articulated-object manipulation environments on SAPIEN 3: ``ArticulatedGoal-v0`` (Gymnasium) and
 ``ArticulatedGoal-v1`` (the same task on ManiSkill3, the ``maniskill`` extra; ``envs/maniskill_env.py``)."""
+
 import warnings
 
-from gymnasium.envs.registration import WrapperSpec, register, registry
-
 from articulated_goal.envs.categories import ALL_CATEGORIES, step_budget
+from gymnasium.envs.registration import WrapperSpec, register, registry
 
 ENV_ID = "ArticulatedGoal-v0"
 MANISKILL_ENV_ID = "ArticulatedGoal-v1"
@@ -21,6 +21,7 @@ def make_maniskill_env(**kwargs):
     """``ArticulatedGoal-v1`` through ManiSkill's ``make``; imports mani_skill only now (``ImportError`` naming the
     ``maniskill`` extra when it is missing)."""
     from articulated_goal.envs.maniskill_env import make_env
+
     return make_env(**kwargs)
 
 
@@ -28,7 +29,16 @@ if MANISKILL_ENV_ID not in registry:
     # The spec ManiSkill's register_env gives its envs (mani-skill 3.0.1: its TimeLimitWrapper, no env checker), made
     # here so that gym.make("articulated_goal:ArticulatedGoal-v1") finds it before mani_skill is imported;
     # envs/maniskill_env.py registers the class with ManiSkill's own registry.
-    register(id=MANISKILL_ENV_ID, entry_point="articulated_goal.envs:make_maniskill_env",
-             max_episode_steps=MANISKILL_MAX_EPISODE_STEPS, disable_env_checker=True,
-             additional_wrappers=(WrapperSpec("MSTimeLimit", "mani_skill.utils.registration:TimeLimitWrapper",
-                                              {"max_episode_steps": MANISKILL_MAX_EPISODE_STEPS}),))
+    register(
+        id=MANISKILL_ENV_ID,
+        entry_point="articulated_goal.envs:make_maniskill_env",
+        max_episode_steps=MANISKILL_MAX_EPISODE_STEPS,
+        disable_env_checker=True,
+        additional_wrappers=(
+            WrapperSpec(
+                "MSTimeLimit",
+                "mani_skill.utils.registration:TimeLimitWrapper",
+                {"max_episode_steps": MANISKILL_MAX_EPISODE_STEPS},
+            ),
+        ),
+    )

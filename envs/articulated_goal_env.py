@@ -1,15 +1,15 @@
 """``ArticulatedGoal-v0``: move one joint of an articulated object to a goal state with a suction gripper."""
+
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
-
 from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION, world_to_pixel
 from articulated_goal.envs.episodes import reset_seed
 from articulated_goal.envs.task import MAX_JOINTS, STATE_DIM, ArticulatedGoalTask, action_space
+from gymnasium import spaces
 
 OBS_MODES = ("pointcloud", "state")
 
@@ -24,8 +24,7 @@ def observation_space(obs_mode: str = "pointcloud", num_points: int = 5000, priv
     if privileged:
         seg = spaces.Box(-1, 10_000, shape=(num_points,), dtype=np.int32)
         q = spaces.Box(-np.inf, np.inf, shape=(MAX_JOINTS,), dtype=np.float32)
-        d.update(segmentation=seg, goal_segmentation=seg, qpos=q, goal_qpos=q,
-                 target_joint=spaces.Discrete(MAX_JOINTS))
+        d.update(segmentation=seg, goal_segmentation=seg, qpos=q, goal_qpos=q, target_joint=spaces.Discrete(MAX_JOINTS))
     return spaces.Dict(d)
 
 
@@ -107,18 +106,36 @@ class ArticulatedGoalEnv(ArticulatedGoalTask, gym.Env):
     gripper attaches to (what the SB3 action adapter and ``eval/speed/bench_env.py`` read). All need a ``reset`` first.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 2}
 
-    def __init__(self, split: str = "train", categories: list[str] | None = None, asset_root: str | None = None,
-                 num_points: int = 5000, camera_resolution: tuple[int, int] = DEFAULT_CAMERA_RESOLUTION,
-                 obs_mode: str = "pointcloud", privileged: bool = False, render_mode: str | None = None,
-                 scoring: str = "strict", point_source: str = "render"):
+    def __init__(
+        self,
+        split: str = "train",
+        categories: list[str] | None = None,
+        asset_root: str | None = None,
+        num_points: int = 5000,
+        camera_resolution: tuple[int, int] = DEFAULT_CAMERA_RESOLUTION,
+        obs_mode: str = "pointcloud",
+        privileged: bool = False,
+        render_mode: str | None = None,
+        scoring: str = "strict",
+        point_source: str = "render",
+    ):
         if obs_mode not in OBS_MODES:
             raise ValueError(f"unknown obs_mode {obs_mode!r}; valid: {', '.join(OBS_MODES)}")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array'")
-        super().__init__(split, categories, asset_root, num_points, camera_resolution, privileged, scoring,
-                         color=render_mode == "rgb_array", point_source=point_source)
+        super().__init__(
+            split,
+            categories,
+            asset_root,
+            num_points,
+            camera_resolution,
+            privileged,
+            scoring,
+            color=render_mode == "rgb_array",
+            point_source=point_source,
+        )
         self.obs_mode, self.render_mode = obs_mode, render_mode
 
         self.action_space = action_space()
@@ -142,8 +159,13 @@ class ArticulatedGoalEnv(ArticulatedGoalTask, gym.Env):
     def step(self, action):
         self._check_open()
         outcome = self.apply_action(self.validate_action(action))
-        return (self._observe(), outcome.reward, outcome.terminated, outcome.truncated,
-                self.info(outcome.attached, outcome.on_target))
+        return (
+            self._observe(),
+            outcome.reward,
+            outcome.terminated,
+            outcome.truncated,
+            self.info(outcome.attached, outcome.on_target),
+        )
 
     def _observe(self):
         return self.state_vector() if self.obs_mode == "state" else self.observe()
@@ -180,4 +202,3 @@ class ArticulatedGoalEnv(ArticulatedGoalTask, gym.Env):
     def _check_open(self) -> None:
         if getattr(self, "closed", False):
             raise RuntimeError("this env is closed; make a new one with gym.make")
-

@@ -9,6 +9,7 @@ writes camera-frame positions and segmentation ids, nothing else. SAPIEN's defau
 composites every frame, 79% of a capture's time on the CPU renderer (``eval/speed/bench_env.py --profile``); the
 positions and ids are bit for bit the default pack's (docs/design.md §3.1, "Cameras").
 """
+
 from __future__ import annotations
 
 import os
@@ -18,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 import sapien
-
 from articulated_goal.envs.scene import check_render_process
 
 CAMERA_EYES = ((0.0, -2.0, 2.0), (1.732, 1.0, 2.0), (-1.732, 1.0, 2.0))
@@ -79,8 +79,15 @@ def world_to_pixel(camera: sapien.render.RenderCameraComponent, points) -> tuple
         return pixel[:, :2] / depth[:, None], depth
 
 
-def add_camera(scene: sapien.Scene, name: str, resolution: tuple[int, int], fovy: float, shader_dir: str | Path,
-               near: float = NEAR, far: float = FAR) -> sapien.render.RenderCameraComponent:
+def add_camera(
+    scene: sapien.Scene,
+    name: str,
+    resolution: tuple[int, int],
+    fovy: float,
+    shader_dir: str | Path,
+    near: float = NEAR,
+    far: float = FAR,
+) -> sapien.render.RenderCameraComponent:
     """A camera rendering with ``shader_dir``. The shader pack is global SAPIEN state read when a camera is made
     (ManiSkill and this suite set it to different packs), so it is set for this camera and then restored."""
     previous = sapien.render.get_camera_shader_dir()
@@ -99,8 +106,14 @@ class DepthCameraRig:
     default layout gives the same clouds.
     """
 
-    def __init__(self, scene: sapien.Scene, resolution: tuple[int, int], eyes=CAMERA_EYES, color: bool = False,
-                 shader_dir: str | Path = DEPTH_SHADER_DIR):
+    def __init__(
+        self,
+        scene: sapien.Scene,
+        resolution: tuple[int, int],
+        eyes=CAMERA_EYES,
+        color: bool = False,
+        shader_dir: str | Path = DEPTH_SHADER_DIR,
+    ):
         width, height = (int(v) for v in resolution)
         if width < 16 or height < 16:
             raise ValueError(f"camera_resolution must be at least 16x16, got {resolution}")
@@ -167,8 +180,9 @@ def _link_lookup(link_index_of_entity: dict[int, int]) -> np.ndarray:
     so ids beyond the object's clip onto it."""
     size = max(link_index_of_entity, default=-1) + 2
     lut = np.full(size, -1, dtype=np.int32)
-    lut[np.fromiter(link_index_of_entity.keys(), dtype=np.int64, count=len(link_index_of_entity))] = \
-        np.fromiter(link_index_of_entity.values(), dtype=np.int32, count=len(link_index_of_entity))
+    lut[np.fromiter(link_index_of_entity.keys(), dtype=np.int64, count=len(link_index_of_entity))] = np.fromiter(
+        link_index_of_entity.values(), dtype=np.int32, count=len(link_index_of_entity)
+    )
     return lut
 
 

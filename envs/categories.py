@@ -7,14 +7,31 @@ the 19 lack, in two fixed groups, ``val_novel`` (for choosing and tuning anythin
 or tuned on). Step budgets are UMPNet's ``step_num_dict`` (``test_quantitative.py``); an episode gets that many
 direction steps plus the first step.
 """
+
 from __future__ import annotations
 
 TRAIN_CATEGORIES: tuple[str, ...] = (
-    "Refrigerator", "FoldingChair", "Laptop", "Stapler", "TrashCan",
-    "Microwave", "Toilet", "Window", "StorageFurniture", "Kettle",
+    "Refrigerator",
+    "FoldingChair",
+    "Laptop",
+    "Stapler",
+    "TrashCan",
+    "Microwave",
+    "Toilet",
+    "Window",
+    "StorageFurniture",
+    "Kettle",
 )
 TEST_CATEGORIES: tuple[str, ...] = (
-    "Box", "Phone", "Dishwasher", "Safe", "Oven", "WashingMachine", "Table", "KitchenPot", "Door",
+    "Box",
+    "Phone",
+    "Dishwasher",
+    "Safe",
+    "Oven",
+    "WashingMachine",
+    "Table",
+    "KitchenPot",
+    "Door",
 )
 PAPER_CATEGORIES: tuple[str, ...] = TRAIN_CATEGORIES + TEST_CATEGORIES
 # Novel categories by the part family they add (docs/design.md §3.12): small buttons and toggles (Remote, Switch,
@@ -24,7 +41,16 @@ PAPER_CATEGORIES: tuple[str, ...] = TRAIN_CATEGORIES + TEST_CATEGORIES
 # Faucet, CoffeeMachine). Every family has members in both groups.
 VAL_NOVEL_CATEGORIES: tuple[str, ...] = ("Bottle", "Remote", "Suitcase", "Printer", "Eyeglasses")
 TEST_NOVEL_CATEGORIES: tuple[str, ...] = (
-    "Switch", "Bucket", "Faucet", "Toaster", "Lighter", "USB", "Pen", "CoffeeMachine", "Dispenser", "Display",
+    "Switch",
+    "Bucket",
+    "Faucet",
+    "Toaster",
+    "Lighter",
+    "USB",
+    "Pen",
+    "CoffeeMachine",
+    "Dispenser",
+    "Display",
 )
 NOVEL_CATEGORIES: tuple[str, ...] = VAL_NOVEL_CATEGORIES + TEST_NOVEL_CATEGORIES
 ALL_CATEGORIES: tuple[str, ...] = PAPER_CATEGORIES + NOVEL_CATEGORIES
@@ -36,11 +62,28 @@ HOLDOUT_CATEGORIES: tuple[str, ...] = ("Microwave", "Window", "Kettle")  # in TR
 
 # UMPNet test_quantitative.py step_num_dict (direction steps after the position step).
 UMPNET_STEP_BUDGET: dict[str, int] = {
-    "Refrigerator": 12, "FoldingChair": 8, "Laptop": 12, "Stapler": 15, "TrashCan": 9, "Microwave": 8,
-    "Toilet": 7, "Window": 6, "StorageFurniture": 9, "Kettle": 3,
-    "Box": 10, "Phone": 12, "Dishwasher": 10, "Safe": 10, "Oven": 9, "WashingMachine": 9, "Table": 7,
-    "KitchenPot": 3, "Door": 10,
-    "Switch": 7, "Bucket": 13, "Toy": 10,
+    "Refrigerator": 12,
+    "FoldingChair": 8,
+    "Laptop": 12,
+    "Stapler": 15,
+    "TrashCan": 9,
+    "Microwave": 8,
+    "Toilet": 7,
+    "Window": 6,
+    "StorageFurniture": 9,
+    "Kettle": 3,
+    "Box": 10,
+    "Phone": 12,
+    "Dishwasher": 10,
+    "Safe": 10,
+    "Oven": 9,
+    "WashingMachine": 9,
+    "Table": 7,
+    "KitchenPot": 3,
+    "Door": 10,
+    "Switch": 7,
+    "Bucket": 13,
+    "Toy": 10,
 }
 # Categories UMPNet has no budget for (every novel one but Switch and Bucket) get UMPNet's median budget, 9 direction
 # steps (the median of the 21 budgets above).
@@ -59,8 +102,12 @@ NOVEL_INSTANCES_PER_CATEGORY = 8  # per novel category, in its group's split (as
 SPLITS: tuple[str, ...] = ("train", "val", "test_seen", "test_unseen", "val_novel", "test_novel")
 TEST_SPLITS: tuple[str, ...] = ("test_seen", "test_unseen", "test_novel")
 _GROUPS: dict[str, tuple[str, ...]] = {
-    "train": TRAIN_CATEGORIES, "val": TRAIN_CATEGORIES, "test_seen": TRAIN_CATEGORIES,
-    "test_unseen": TEST_CATEGORIES, "val_novel": VAL_NOVEL_CATEGORIES, "test_novel": TEST_NOVEL_CATEGORIES,
+    "train": TRAIN_CATEGORIES,
+    "val": TRAIN_CATEGORIES,
+    "test_seen": TRAIN_CATEGORIES,
+    "test_unseen": TEST_CATEGORIES,
+    "val_novel": VAL_NOVEL_CATEGORIES,
+    "test_novel": TEST_NOVEL_CATEGORIES,
 }
 
 
@@ -68,8 +115,9 @@ def check_training_split(split: object, what: str) -> None:
     """Refuse (``ValueError``, naming ``what``) data of a test split where training or validation data goes: a model
     that saw the test instances would be scored on them (docs/design.md §5.2)."""
     if split in TEST_SPLITS:
-        raise ValueError(f"{what}: {split!r} is a test split; never train or validate on test instances "
-                         f"(use train or val)")
+        raise ValueError(
+            f"{what}: {split!r} is a test split; never train or validate on test instances (use train or val)"
+        )
 
 
 def step_budget(category: str) -> int:
@@ -120,8 +168,10 @@ def check_categories(requested: list[str] | tuple[str, ...], valid: tuple[str, .
     if bad:
         by_lower = {v.lower(): v for v in valid}
         hints = "".join(f" ({c!r}: did you mean {by_lower[c.lower()]!r}?)" for c in bad if c.lower() in by_lower)
-        raise ValueError(f"unknown categor{'y' if len(bad) == 1 else 'ies'} {bad} for {where}{hints}; "
-                         f"valid categories: {', '.join(valid) or '(none)'}")
+        raise ValueError(
+            f"unknown categor{'y' if len(bad) == 1 else 'ies'} {bad} for {where}{hints}; "
+            f"valid categories: {', '.join(valid) or '(none)'}"
+        )
     return list(requested)
 
 

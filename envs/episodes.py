@@ -8,6 +8,7 @@ An episode is a JSON-able :class:`EpisodeSpec`. Sampling, given the object's joi
   same value in start and goal;
 - the object gets a uniform yaw in ±45°.
 """
+
 from __future__ import annotations
 
 import json
@@ -76,15 +77,18 @@ class EpisodeSpec:
             except json.JSONDecodeError as exc:
                 raise ValueError(f"episode spec is not valid JSON ({exc})") from exc
         if not isinstance(d, dict):
-            raise ValueError(f"episode spec must be a dict, a JSON string or an EpisodeSpec, got "
-                             f"{type(d).__name__} {d!r:.60}")
+            raise ValueError(
+                f"episode spec must be a dict, a JSON string or an EpisodeSpec, got {type(d).__name__} {d!r:.60}"
+            )
         missing = [k for k in SPEC_FIELDS if k not in d]
         if missing:
             raise ValueError(f"episode spec is missing {missing}")
         unknown = sorted(set(d) - set(SPEC_FIELDS) - set(OPTIONAL_FIELDS))
         if unknown:
-            raise ValueError(f"episode spec has unknown keys {unknown}; valid: {', '.join(SPEC_FIELDS)}, "
-                             f"{', '.join(OPTIONAL_FIELDS)}")
+            raise ValueError(
+                f"episode spec has unknown keys {unknown}; valid: {', '.join(SPEC_FIELDS)}, "
+                f"{', '.join(OPTIONAL_FIELDS)}"
+            )
         version = _integer(d.get("version", SPEC_VERSION), "version")
         if version != SPEC_VERSION:
             raise ValueError(f"episode spec version {version} is not supported (expected {SPEC_VERSION})")
@@ -96,13 +100,22 @@ class EpisodeSpec:
             raise ValueError(f"episode spec: qpos_start has {len(start)} values, qpos_goal {len(goal)}")
         yaw = _numbers([d["yaw"]], "yaw")[0]
         if abs(yaw) > MAX_ABS_YAW:
-            raise ValueError(f"episode spec yaw {yaw:.6g} rad is outside [-2π, 2π] (±{MAX_ABS_YAW:.4f}): every "
-                             f"orientation about z has a yaw inside it")
+            raise ValueError(
+                f"episode spec yaw {yaw:.6g} rad is outside [-2π, 2π] (±{MAX_ABS_YAW:.4f}): every "
+                f"orientation about z has a yaw inside it"
+            )
         seed = None if d.get("seed") is None else _integer(d["seed"], "seed")
         if seed is not None and seed < 0:
             raise ValueError(f"episode spec seed must be non-negative, got {seed}")
-        return cls(str(d["category"]), str(d["instance"]), yaw, _integer(d["target_joint"], "target_joint"),
-                   start, goal, seed=seed)
+        return cls(
+            str(d["category"]),
+            str(d["instance"]),
+            yaw,
+            _integer(d["target_joint"], "target_joint"),
+            start,
+            goal,
+            seed=seed,
+        )
 
 
 SPEC_FIELDS = ("category", "instance", "yaw", "target_joint", "qpos_start", "qpos_goal")
@@ -115,15 +128,20 @@ def reset_seed(spec: EpisodeSpec | None, seed: int | None) -> int | None:
     if spec is None or spec.seed is None:
         return seed
     if seed is not None and int(seed) != spec.seed:
-        raise ValueError(f"reset(seed={seed}) contradicts the episode spec's seed {spec.seed} (the seed its clouds "
-                         f"were sampled with): pass one of them, or drop 'seed' from the spec to sample anew")
+        raise ValueError(
+            f"reset(seed={seed}) contradicts the episode spec's seed {spec.seed} (the seed its clouds "
+            f"were sampled with): pass one of them, or drop 'seed' from the spec to sample anew"
+        )
     return spec.seed
 
 
 def _integer(value, name: str) -> int:
     """An integer field: ints and integral floats (JSON writers may emit 2.0), never bools or 0.7."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not float(value).is_integer():
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not float(value).is_integer()
+    ):
         raise ValueError(f"episode spec {name} must be an integer, got {value!r}")
     return int(value)
 
@@ -145,11 +163,14 @@ def check_spec_joints(spec: EpisodeSpec, limits: np.ndarray, movable: list[int],
     equal to the goal (an episode nobody can succeed in; docs/design.md §3.2). ``where`` names the object."""
     limits = np.asarray(limits, dtype=float)
     if len(spec.qpos_start) != len(limits):
-        raise ValueError(f"episode spec has {len(spec.qpos_start)} joint values but {where} has {len(limits)} "
-                         f"active joints")
+        raise ValueError(
+            f"episode spec has {len(spec.qpos_start)} joint values but {where} has {len(limits)} active joints"
+        )
     if spec.target_joint not in movable:
-        raise ValueError(f"episode spec target_joint {spec.target_joint} is not a movable joint of {where} "
-                         f"(movable: {list(movable)})")
+        raise ValueError(
+            f"episode spec target_joint {spec.target_joint} is not a movable joint of {where} "
+            f"(movable: {list(movable)})"
+        )
     lo, hi = limits[:, 0], limits[:, 1]
     slack = LIMIT_TOLERANCE * np.where(np.isfinite(hi - lo), hi - lo, 0.0) + 1e-9
     for name, values in (("qpos_start", spec.qpos_start), ("qpos_goal", spec.qpos_goal)):
@@ -157,12 +178,16 @@ def check_spec_joints(spec: EpisodeSpec, limits: np.ndarray, movable: list[int],
         bad = np.flatnonzero((q < lo - slack) | (q > hi + slack))
         if len(bad):
             j = int(bad[0])
-            raise ValueError(f"episode spec {name}[{j}] = {q[j]:.6g} is outside joint {j}'s limits "
-                             f"[{lo[j]:.6g}, {hi[j]:.6g}] of {where}")
+            raise ValueError(
+                f"episode spec {name}[{j}] = {q[j]:.6g} is outside joint {j}'s limits "
+                f"[{lo[j]:.6g}, {hi[j]:.6g}] of {where}"
+            )
     j = spec.target_joint
     if abs(spec.qpos_start[j] - spec.qpos_goal[j]) <= 1e-9:
-        raise ValueError(f"episode spec starts the target joint {j} at its goal ({spec.qpos_goal[j]:.6g}): "
-                         f"nothing to do, the episode could never succeed")
+        raise ValueError(
+            f"episode spec starts the target joint {j} at its goal ({spec.qpos_goal[j]:.6g}): "
+            f"nothing to do, the episode could never succeed"
+        )
 
 
 def sample_initial_qpos(rng: np.random.Generator, limits: np.ndarray, movable: list[int]) -> np.ndarray:
@@ -182,8 +207,9 @@ def sample_initial_qpos(rng: np.random.Generator, limits: np.ndarray, movable: l
     return qpos
 
 
-def sample_joint_values(rng: np.random.Generator, limits: np.ndarray, movable: list[int]
-                        ) -> tuple[int, np.ndarray, np.ndarray]:
+def sample_joint_values(
+    rng: np.random.Generator, limits: np.ndarray, movable: list[int]
+) -> tuple[int, np.ndarray, np.ndarray]:
     """(target joint, start qpos, goal qpos) per the protocol above."""
     limits = np.asarray(limits, dtype=float)
     lo, hi = limits[:, 0], limits[:, 1]

@@ -9,6 +9,7 @@ nothing) and the drag an arrow from ``p`` to ``p + u``; a keypoint policy's keyp
 colour per keypoint and their goal positions rings of the same colour. The caption strip under the picture names the
 step, the normalized distance and the outcome.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -21,8 +22,17 @@ GOAL_TINT = 0.45  # how much of GOAL_COLOUR a goal pixel takes; the object under
 DRAG_COLOUR = (235, 20, 20)
 CAPTION_TEXT, CAPTION_BACKGROUND = (255, 255, 255), (0, 0, 0)
 KEYPOINT_COLOURS = (  # matplotlib's tab10 (tab:red, tab:blue, ...)
-    (214, 39, 40), (31, 119, 180), (44, 160, 44), (255, 127, 14), (148, 103, 189), (140, 86, 75), (227, 119, 194),
-    (188, 189, 34), (23, 190, 207), (127, 127, 127))
+    (214, 39, 40),
+    (31, 119, 180),
+    (44, 160, 44),
+    (255, 127, 14),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (188, 189, 34),
+    (23, 190, 207),
+    (127, 127, 127),
+)
 
 
 @dataclass
@@ -34,8 +44,13 @@ class Drag:
     attached: bool
 
 
-def annotate_frame(image: np.ndarray, goal_pixels: np.ndarray, caption: str, drag: Drag | None = None,
-                   keypoints: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+def annotate_frame(
+    image: np.ndarray,
+    goal_pixels: np.ndarray,
+    caption: str,
+    drag: Drag | None = None,
+    keypoints: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
     """``image`` (H, W, 3) uint8 with the goal region of ``goal_pixels`` (n, 2), the ``drag`` and the ``keypoints``
     (pixels of the current and the goal keypoints, row i a pair) drawn over it, and ``caption`` in a strip below:
     (H + strip, W, 3) uint8. Pixel coordinates are ``envs.cameras.world_to_pixel``'s."""
@@ -112,4 +127,5 @@ def _caption_strip(caption: str, width: int) -> np.ndarray:
 @cache
 def _font(size: int):
     from PIL import ImageFont
+
     return ImageFont.load_default(size=size)

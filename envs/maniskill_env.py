@@ -28,6 +28,7 @@ episodes at one registered horizon (the largest category budget), so the categor
 as v0's does through ManiSkill's ``fail`` key (``terminated``, ``info["fail"]``). ``set_state_dict`` (ManiSkill's
 state replay) is not provided: ``get_state_dict`` records the object's joint values for ``RecordEpisode``.
 """
+
 from __future__ import annotations
 
 import copy
@@ -37,17 +38,10 @@ import gymnasium as gym
 import numpy as np
 import sapien
 import torch
+from articulated_goal.common.extras import require
 from gymnasium.vector.utils import batch_space
 
-from articulated_goal.common.extras import require
-
 require("mani_skill", "ArticulatedGoal-v1 (the ManiSkill3 form)")
-
-from mani_skill.envs.sapien_env import BaseEnv
-from mani_skill.utils import common
-from mani_skill.utils.registration import make, register
-from mani_skill.utils.structs.types import DefaultMaterialsConfig, SceneConfig, SimConfig
-from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
 from articulated_goal.envs import MANISKILL_ENV_ID as ENV_ID
 from articulated_goal.envs import MANISKILL_MAX_EPISODE_STEPS as MAX_EPISODE_STEPS
@@ -56,18 +50,44 @@ from articulated_goal.envs.episodes import reset_seed
 from articulated_goal.envs.scene import SIM_TIMESTEP, LoadedObject, held_render_engine
 from articulated_goal.envs.task import ArticulatedGoalTask, StepOutcome, action_space
 from articulated_goal.envs.vulkan_driver import is_render_failure, render_failure
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.utils import common
+from mani_skill.utils.registration import make, register
+from mani_skill.utils.structs.types import DefaultMaterialsConfig, SceneConfig, SimConfig
+from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
 # where errors send a user: the full contract, which an installed package has (docs/ is not in the wheel)
 SEE = "the docstring of articulated_goal.envs.maniskill_env"
 # SAPIEN 3's defaults, what v0's sapien.Scene() runs with (physx.get_scene_config(), get_body_config(),
 # get_shape_config() and get_default_material() of a fresh process; tests/test_maniskill_form.py checks them).
-SAPIEN_SCENE_CONFIG = dict(solver_position_iterations=10, solver_velocity_iterations=1, contact_offset=0.01,
-                           rest_offset=0.0, sleep_threshold=0.005, bounce_threshold=2.0, enable_pcm=True,
-                           enable_tgs=True, enable_ccd=False, enable_enhanced_determinism=False,
-                           enable_friction_every_iteration=True)
+SAPIEN_SCENE_CONFIG = dict(
+    solver_position_iterations=10,
+    solver_velocity_iterations=1,
+    contact_offset=0.01,
+    rest_offset=0.0,
+    sleep_threshold=0.005,
+    bounce_threshold=2.0,
+    enable_pcm=True,
+    enable_tgs=True,
+    enable_ccd=False,
+    enable_enhanced_determinism=False,
+    enable_friction_every_iteration=True,
+)
 SAPIEN_DEFAULT_MATERIAL = dict(static_friction=0.3, dynamic_friction=0.3, restitution=0.1)
-INFO_KEYS = ("normalized_distance", "normalized_distance_paper", "success", "success_paper", "is_success", "d0",
-             "distance", "progress", "attached", "on_target_link", "step", "max_steps")  # v0's info without its strings
+INFO_KEYS = (
+    "normalized_distance",
+    "normalized_distance_paper",
+    "success",
+    "success_paper",
+    "is_success",
+    "d0",
+    "distance",
+    "progress",
+    "attached",
+    "on_target_link",
+    "step",
+    "max_steps",
+)  # v0's info without its strings
 
 
 class ArticulatedGoalManiSkillEnv(BaseEnv):
@@ -87,34 +107,66 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
     SUPPORTED_OBS_MODES = ("pointcloud", "state")
     SUPPORTED_REWARD_MODES = ("dense", "sparse", "none")
 
-    def __init__(self, *args, split: str = "train", categories: list[str] | None = None,
-                 asset_root: str | None = None, num_points: int = 5000,
-                 camera_resolution: tuple[int, int] = DEFAULT_CAMERA_RESOLUTION, privileged: bool = False,
-                 scoring: str = "strict", point_source: str = "render", robot_uids: str = "none",
-                 num_envs: int = 1, sim_backend: str = "cpu",
-                 render_mode: str | None = None, obs_mode: str | None = None, reward_mode: str | None = None,
-                 **kwargs):
-        for name, value, served in (("obs_mode", obs_mode, self.SUPPORTED_OBS_MODES),
-                                    ("reward_mode", reward_mode, self.SUPPORTED_REWARD_MODES)):
+    def __init__(
+        self,
+        *args,
+        split: str = "train",
+        categories: list[str] | None = None,
+        asset_root: str | None = None,
+        num_points: int = 5000,
+        camera_resolution: tuple[int, int] = DEFAULT_CAMERA_RESOLUTION,
+        privileged: bool = False,
+        scoring: str = "strict",
+        point_source: str = "render",
+        robot_uids: str = "none",
+        num_envs: int = 1,
+        sim_backend: str = "cpu",
+        render_mode: str | None = None,
+        obs_mode: str | None = None,
+        reward_mode: str | None = None,
+        **kwargs,
+    ):
+        for name, value, served in (
+            ("obs_mode", obs_mode, self.SUPPORTED_OBS_MODES),
+            ("reward_mode", reward_mode, self.SUPPORTED_REWARD_MODES),
+        ):
             if value is not None and value not in served:  # None: the first (ManiSkill's rule)
-                raise ValueError(f"ArticulatedGoal-v1 serves {name} {', '.join(map(repr, served))}, not {value!r} "
-                                 f"({SEE})")
+                raise ValueError(
+                    f"ArticulatedGoal-v1 serves {name} {', '.join(map(repr, served))}, not {value!r} ({SEE})"
+                )
         if robot_uids != "none":
             raise ValueError(f"ArticulatedGoal-v1 has no robot (robot_uids='none'), got {robot_uids!r}")
         if num_envs != 1 or sim_backend not in ("cpu", "physx_cpu", "auto"):
-            raise ValueError(f"ArticulatedGoal-v1 runs on ManiSkill's CPU backend with num_envs=1, got num_envs="
-                             f"{num_envs}, sim_backend={sim_backend!r}; for several episodes at once use "
-                             f"articulated_goal.envs.maniskill_env.make_cpu_vector_env ({SEE})")
+            raise ValueError(
+                f"ArticulatedGoal-v1 runs on ManiSkill's CPU backend with num_envs=1, got num_envs="
+                f"{num_envs}, sim_backend={sim_backend!r}; for several episodes at once use "
+                f"articulated_goal.envs.maniskill_env.make_cpu_vector_env ({SEE})"
+            )
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array'")
         self.task_kwargs: dict[str, Any] = dict(
-            split=split, categories=categories, asset_root=asset_root, num_points=num_points,
-            camera_resolution=camera_resolution, privileged=privileged, scoring=scoring, point_source=point_source)
+            split=split,
+            categories=categories,
+            asset_root=asset_root,
+            num_points=num_points,
+            camera_resolution=camera_resolution,
+            privileged=privileged,
+            scoring=scoring,
+            point_source=point_source,
+        )
         self.task: ArticulatedGoalTask | None = None
         self._outcome: StepOutcome | None = None  # the last step's, None right after a reset
         self._reset_seed: int | None = None
-        super().__init__(*args, robot_uids=robot_uids, num_envs=1, sim_backend="physx_cpu", render_mode=render_mode,
-                         obs_mode=obs_mode, reward_mode=reward_mode, **kwargs)
+        super().__init__(
+            *args,
+            robot_uids=robot_uids,
+            num_envs=1,
+            sim_backend="physx_cpu",
+            render_mode=render_mode,
+            obs_mode=obs_mode,
+            reward_mode=reward_mode,
+            **kwargs,
+        )
         self.single_action_space = action_space()
         self._orig_single_action_space = copy.deepcopy(self.single_action_space)
         self.action_space = batch_space(self.single_action_space, 1)
@@ -129,8 +181,11 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
     @property
     def _default_sim_config(self) -> SimConfig:
         # ManiSkill's control_freq stays unused: an action runs v0's drag, hold and settle (envs/suction.py)
-        return SimConfig(sim_freq=round(1.0 / SIM_TIMESTEP), scene_config=SceneConfig(**SAPIEN_SCENE_CONFIG),
-                         default_materials_config=DefaultMaterialsConfig(**SAPIEN_DEFAULT_MATERIAL))
+        return SimConfig(
+            sim_freq=round(1.0 / SIM_TIMESTEP),
+            scene_config=SceneConfig(**SAPIEN_SCENE_CONFIG),
+            default_materials_config=DefaultMaterialsConfig(**SAPIEN_DEFAULT_MATERIAL),
+        )
 
     @property
     def control_mode(self) -> None:
@@ -152,8 +207,9 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
             raise
 
     def _load_scene(self, options: dict) -> None:
-        self.task = ArticulatedGoalTask(**self.task_kwargs, color=self.render_mode == "rgb_array",
-                                        scene=self.scene.sub_scenes[0])
+        self.task = ArticulatedGoalTask(
+            **self.task_kwargs, color=self.render_mode == "rgb_array", scene=self.scene.sub_scenes[0]
+        )
 
     def _load_lighting(self, options: dict) -> None:
         """v0's lights and floor come with the task's scene (``envs/scene.py``)."""
@@ -204,8 +260,10 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         o = self._outcome
         values = self._task.info(o is not None and o.attached, o is not None and o.on_target)
         # float64, as v0's Python floats: the two forms' distances compare exactly
-        info = {k: torch.tensor([values[k]], dtype=torch.float64 if isinstance(values[k], float) else None)
-                for k in INFO_KEYS}
+        info = {
+            k: torch.tensor([values[k]], dtype=torch.float64 if isinstance(values[k], float) else None)
+            for k in INFO_KEYS
+        }
         info["fail"] = torch.tensor([o is not None and o.truncated])  # the category's step budget ran out
         return info
 
@@ -222,11 +280,18 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         assert obj is not None  # observe() needs a started episode, whose object this is
         extra = {}
         if self._task.privileged:
-            extra = {"part_labels": o["segmentation"], "goal_part_labels": o["goal_segmentation"],
-                     "qpos": o["qpos"], "goal_qpos": o["goal_qpos"], "target_joint": o["target_joint"]}
+            extra = {
+                "part_labels": o["segmentation"],
+                "goal_part_labels": o["goal_segmentation"],
+                "qpos": o["qpos"],
+                "goal_qpos": o["goal_qpos"],
+                "target_joint": o["target_joint"],
+            }
         # no empty "agent" or "extra" dicts: Gymnasium refuses an empty Dict space (gymnasium.utils.env_checker)
-        obs = {"pointcloud": _batched(_maniskill_cloud(obj, o["pointcloud"], o["link_index"])),
-               "goal_pointcloud": _batched(_maniskill_cloud(obj, o["goal_pointcloud"], o["goal_link_index"]))}
+        obs = {
+            "pointcloud": _batched(_maniskill_cloud(obj, o["pointcloud"], o["link_index"])),
+            "goal_pointcloud": _batched(_maniskill_cloud(obj, o["goal_pointcloud"], o["goal_link_index"])),
+        }
         if extra:
             obs["extra"] = _batched(extra)
         return obs
@@ -289,8 +354,11 @@ def _maniskill_cloud(obj: LoadedObject, points: np.ndarray, link_index: np.ndarr
     the point's link index in ``obj.links``. Not the link's per-scene render id, which grows with every object the
     scene loads: the same episode would be segmented differently after another had run."""
     colors = np.array([_base_color(link.entity) for link in obj.links], dtype=np.uint8)
-    return {"xyzw": np.concatenate([points, np.ones((len(points), 1), np.float32)], axis=1),
-            "rgb": colors[link_index], "segmentation": link_index.astype(np.int16)[:, None]}
+    return {
+        "xyzw": np.concatenate([points, np.ones((len(points), 1), np.float32)], axis=1),
+        "rgb": colors[link_index],
+        "segmentation": link_index.astype(np.int16)[:, None],
+    }
 
 
 def _base_color(entity: sapien.Entity) -> np.ndarray:
@@ -310,12 +378,19 @@ def _batched(d: dict) -> dict:
 def v0_observation(obs: dict) -> dict[str, np.ndarray]:
     """The ``ArticulatedGoal-v0`` observation inside a (batched) v1 point-cloud observation: what policies written
     for v0 (``policies/``) act on."""
-    out = {"pointcloud": common.to_numpy(obs["pointcloud"]["xyzw"])[0, :, :3],
-           "goal_pointcloud": common.to_numpy(obs["goal_pointcloud"]["xyzw"])[0, :, :3]}
+    out = {
+        "pointcloud": common.to_numpy(obs["pointcloud"]["xyzw"])[0, :, :3],
+        "goal_pointcloud": common.to_numpy(obs["goal_pointcloud"]["xyzw"])[0, :, :3],
+    }
     extra = {k: common.to_numpy(v)[0] for k, v in obs.get("extra", {}).items()}
     if extra:
-        out.update(segmentation=extra["part_labels"], goal_segmentation=extra["goal_part_labels"],
-                   qpos=extra["qpos"], goal_qpos=extra["goal_qpos"], target_joint=np.int64(extra["target_joint"]))
+        out.update(
+            segmentation=extra["part_labels"],
+            goal_segmentation=extra["goal_part_labels"],
+            qpos=extra["qpos"],
+            goal_qpos=extra["goal_qpos"],
+            target_joint=np.int64(extra["target_joint"]),
+        )
     return out
 
 
@@ -337,4 +412,5 @@ class _EnvFactory:
 
     def __call__(self) -> gym.Env:
         import articulated_goal.envs.maniskill_env  # noqa: F401  (registers ArticulatedGoal-v1 in the worker)
+
         return CPUGymWrapper(gym.make(ENV_ID, **self.kwargs))

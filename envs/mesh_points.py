@@ -28,6 +28,7 @@ cached; each observation moves the samples by the link poses and keeps those tha
 - **Cost**: the static links' samples (no moving joint above them: about 70% of an object's surface) are projected
   once per object pose, with their z-buffer; each observation projects the moving links' samples into a copy of it.
 """
+
 from __future__ import annotations
 
 import zlib
@@ -36,7 +37,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import sapien
-
 from articulated_goal.envs.cameras import CAMERA_EYES, NEAR, FusedCloud, above_ground, look_at_pose, vertical_fov
 from articulated_goal.envs.scene import LoadedObject
 
@@ -68,7 +68,7 @@ def link_triangles(link) -> np.ndarray:
     """The triangles (T, 3, 3) of a link's visual shapes in the link's frame, at the scale they render."""
     body = link.entity.find_component_by_type(sapien.render.RenderBodyComponent)
     out = [np.zeros((0, 3, 3))]
-    for shape in ([] if body is None else body.render_shapes):
+    for shape in [] if body is None else body.render_shapes:
         pose = shape.local_pose.to_transformation_matrix()
         scale = np.asarray(shape.get_scale(), dtype=np.float64) if hasattr(shape, "get_scale") else np.ones(3)
         for part in shape.get_parts():
@@ -103,9 +103,13 @@ def sample_surface(obj: LoadedObject, density: float = SAMPLE_DENSITY, max_sampl
     normals = np.repeat(cross / np.maximum(2 * area, 1e-30)[:, None], per_triangle, axis=0)
     link = np.repeat(owner, per_triangle)
     bounds = np.searchsorted(link, np.arange(len(obj.links) + 1))
-    return MeshSamples(np.ascontiguousarray(points.T, np.float32), np.ascontiguousarray(normals.T, np.float32), link,
-                       rng.random(count).astype(np.float32),
-                       tuple(slice(int(bounds[i]), int(bounds[i + 1])) for i in range(len(obj.links))))
+    return MeshSamples(
+        np.ascontiguousarray(points.T, np.float32),
+        np.ascontiguousarray(normals.T, np.float32),
+        link,
+        rng.random(count).astype(np.float32),
+        tuple(slice(int(bounds[i]), int(bounds[i + 1])) for i in range(len(obj.links))),
+    )
 
 
 def linear(matrix: np.ndarray, points: np.ndarray, offset: np.ndarray | None = None) -> np.ndarray:
@@ -132,7 +136,7 @@ def fill_holes(image: np.ndarray) -> np.ndarray:
     h, w = image.shape
 
     def shifted(dy: int, dx: int) -> np.ndarray:
-        return padded[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
+        return padded[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
 
     out = image.copy()
     for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
@@ -144,15 +148,20 @@ class MeshPointSource:
     """Fused clouds of the object from its mesh samples, seen from the depth cameras' eyes (the module docstring);
     ``capture(obj)`` stands in for ``DepthCameraRig.capture``. Samples are cached per asset instance."""
 
-    def __init__(self, camera_resolution: tuple[int, int], eyes=CAMERA_EYES,
-                 zbuffer_resolution: tuple[int, int] = ZBUFFER_RESOLUTION):
+    def __init__(
+        self,
+        camera_resolution: tuple[int, int],
+        eyes=CAMERA_EYES,
+        zbuffer_resolution: tuple[int, int] = ZBUFFER_RESOLUTION,
+    ):
         self.width, self.height = (int(v) for v in zbuffer_resolution)
         fovy = vertical_fov(camera_resolution)  # the cameras' own field of view, whatever their pixel count
         self.focal = self.height / 2 / np.tan(fovy / 2)  # z-buffer pixels per unit of x/z
         # rows: the view axis, image right, image down (SAPIEN's camera frame is x forward, y left, z up)
-        self.views = [(np.asarray(eye, np.float32),
-                       np.stack([m[:3, 0], -m[:3, 1], -m[:3, 2]]).astype(np.float32))
-                      for eye, m in ((eye, look_at_pose(eye).to_transformation_matrix()) for eye in eyes)]
+        self.views = [
+            (np.asarray(eye, np.float32), np.stack([m[:3, 0], -m[:3, 1], -m[:3, 2]]).astype(np.float32))
+            for eye, m in ((eye, look_at_pose(eye).to_transformation_matrix()) for eye in eyes)
+        ]
         self._samples: OrderedDict[tuple, MeshSamples] = OrderedDict()
         self._static_cache: tuple | None = None  # (object and root pose, _StaticSamples) of the latest capture
 
@@ -195,8 +204,8 @@ class MeshPointSource:
         keep_s = np.flatnonzero(static.threshold < weight_static)  # above the ground: kept in _static
         keep = np.flatnonzero((static.moving_draw * DENSITY_WEIGHT < weight) & above_ground(points.T))
         cloud = np.empty((len(keep_s) + len(keep), 3), dtype=np.float32)
-        np.take(static.points, keep_s, axis=0, out=cloud[:len(keep_s)])
-        cloud[len(keep_s):] = points[:, keep].T
+        np.take(static.points, keep_s, axis=0, out=cloud[: len(keep_s)])
+        cloud[len(keep_s) :] = points[:, keep].T
         return FusedCloud(cloud, np.concatenate([static.link[keep_s], static.moving_link[keep]]))
 
     def _static(self, obj: LoadedObject) -> _StaticSamples:
@@ -216,17 +225,28 @@ class MeshPointSource:
                 views.append((pixel, test, np.where(above_ground(points.T), w, 0), zbuffer))
 
             def index(of: list[int]) -> np.ndarray:
-                return np.concatenate([np.arange(s.slices[i].start, s.slices[i].stop) for i in of] or
-                                      [np.zeros(0, np.intp)])
+                return np.concatenate(
+                    [np.arange(s.slices[i].start, s.slices[i].stop) for i in of] or [np.zeros(0, np.intp)]
+                )
 
             static, movers = index(links), index(moving)
-            self._static_cache = (key, _StaticSamples(points.T.copy(), s.link[static].astype(np.int32),
-                                                      s.draw[static] * DENSITY_WEIGHT, views, moving,
-                                                      s.link[movers].astype(np.int32), s.draw[movers]))
+            self._static_cache = (
+                key,
+                _StaticSamples(
+                    points.T.copy(),
+                    s.link[static].astype(np.int32),
+                    s.draw[static] * DENSITY_WEIGHT,
+                    views,
+                    moving,
+                    s.link[movers].astype(np.int32),
+                    s.draw[movers],
+                ),
+            )
         return self._static_cache[1]
 
-    def _project(self, points: np.ndarray, normals: np.ndarray, eye: np.ndarray,
-                 axes: np.ndarray) -> tuple[np.ndarray, ...]:
+    def _project(
+        self, points: np.ndarray, normals: np.ndarray, eye: np.ndarray, axes: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
         """One camera's view of world ``points`` and ``normals`` (3, S), from its ``eye`` and ``axes`` (rows: view
         axis, right, down): each sample's z-buffer pixel (a spare one past the image where the camera cannot see
         it), depth, depth less its tolerance (it is seen where that is not behind its pixel's depth), and density

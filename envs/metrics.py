@@ -8,6 +8,7 @@
   capped at range / 3.5 (UMPNet ``get_init_boundary``). The released code keeps the true residual when the goal is
   reached exactly on the last step; this implementation applies the rule uniformly. Reported beside the strict metric.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -34,9 +35,11 @@ def reach_tolerance(joint_type: str, joint_range: float) -> float:
 
 def reached_paper_rule(q_prev: float, q_now: float, q_goal: float, tolerance: float) -> bool:
     """UMPNet's reach test: within tolerance, or crossing the goal from either side."""
-    return ((q_prev > q_goal and q_now < q_goal + tolerance)
-            or (q_prev < q_goal and q_now > q_goal - tolerance)
-            or abs(q_now - q_goal) < tolerance)
+    return (
+        (q_prev > q_goal and q_now < q_goal + tolerance)
+        or (q_prev < q_goal and q_now > q_goal - tolerance)
+        or abs(q_now - q_goal) < tolerance
+    )
 
 
 @dataclass
@@ -96,8 +99,9 @@ class EpisodeProgress:
         return self.normalized_distance_paper < SUCCESS_THRESHOLD
 
 
-def score_trajectory(q: np.ndarray | list[float], q_goal: float, joint_type: str,
-                     joint_range: float) -> dict[str, float | bool]:
+def score_trajectory(
+    q: np.ndarray | list[float], q_goal: float, joint_type: str, joint_range: float
+) -> dict[str, float | bool]:
     """Metrics of a whole target-joint trajectory q_0 … q_T (q_0 = start)."""
     q = np.asarray(q, dtype=float)
     if q.ndim != 1 or len(q) < 1:
@@ -105,7 +109,11 @@ def score_trajectory(q: np.ndarray | list[float], q_goal: float, joint_type: str
     progress = EpisodeProgress(q_goal, float(q[0]), joint_type, joint_range)
     for value in q[1:]:
         progress.update(float(value))
-    return {"normalized_distance": progress.normalized_distance,
-            "normalized_distance_paper": progress.normalized_distance_paper,
-            "success": progress.success, "success_paper": progress.success_paper,
-            "d0": progress.d0, "distance": progress.distance}
+    return {
+        "normalized_distance": progress.normalized_distance,
+        "normalized_distance_paper": progress.normalized_distance_paper,
+        "success": progress.success,
+        "success_paper": progress.success_paper,
+        "d0": progress.d0,
+        "distance": progress.distance,
+    }

@@ -10,13 +10,15 @@ The measure is taken on the full-resolution fused renders of the goal and start 
 are sampled from, so sampling plays no part): both are thinned to one point per ``VOXEL`` cube, and a point of one
 render *differs* when the other render has no point within ``TOLERANCE``. Rendering is deterministic and noise-free,
 so identical geometry differs nowhere; a faceted round part of radius r and n sides turned about its axis moves its
-surface by at most r(1 − cos(π/n)), under a millimetre for 24 sides and 10 cm, far inside the tolerance. The differing area is the number of differing voxels of both renders
-times a voxel's face; a goal is observable when it reaches ``MIN_DIFFERING_AREA``.
+surface by at most r(1 − cos(π/n)), under a millimetre for 24 sides and 10 cm, far inside the tolerance. The differing
+area is the number of differing voxels of both renders times a voxel's face; a goal is observable when it reaches
+``MIN_DIFFERING_AREA``.
 """
+
 from __future__ import annotations
 
-from dataclasses import dataclass
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -37,7 +39,7 @@ class GoalDifference:
     @property
     def area(self) -> float:
         """Differing surface, m² (voxel count times a voxel's face)."""
-        return (self.goal_voxels + self.start_voxels) * VOXEL ** 2
+        return (self.goal_voxels + self.start_voxels) * VOXEL**2
 
     @property
     def observable(self) -> bool:
@@ -64,8 +66,10 @@ def goal_difference(goal_points: np.ndarray, start_points: np.ndarray) -> GoalDi
     (goal_first, goal_voxels), (start_first, start_voxels) = (_voxels(k, lo, span) for k in (goal_keys, start_keys))
     # thinned as thin() thins, in voxel order (a count does not depend on the order)
     goal, start = np.asarray(goal_points)[goal_first], np.asarray(start_points)[start_first]
-    return GoalDifference(_unmatched(goal, _members(goal_voxels, start_voxels), start),
-                          _unmatched(start, _members(start_voxels, goal_voxels), goal))
+    return GoalDifference(
+        _unmatched(goal, _members(goal_voxels, start_voxels), start),
+        _unmatched(start, _members(start_voxels, goal_voxels), goal),
+    )
 
 
 def voxel_keys(points: np.ndarray, voxel: float = VOXEL) -> np.ndarray:
@@ -79,7 +83,7 @@ def _voxels(keys: np.ndarray, lo: np.ndarray, span: np.ndarray) -> tuple[np.ndar
     sorted: one sort of integers, where the unique rows of the keys (a sort of rows) cost a benchmark episode more
     than its reset."""
     count = len(keys)
-    if float(np.prod(span.astype(np.float64))) * count >= 2.0 ** 62:
+    if float(np.prod(span.astype(np.float64))) * count >= 2.0**62:
         raise ValueError(f"{count} points spanning {span.tolist()} voxels: too many to thin")
     offset = keys - lo
     packed = np.sort(((offset[:, 0] * span[1] + offset[:, 1]) * span[2] + offset[:, 2]) * count + np.arange(count))
@@ -102,13 +106,13 @@ def _unmatched(points: np.ndarray, shares_a_voxel: np.ndarray, other: np.ndarray
     rest = points[~shares_a_voxel]
     if not len(rest):
         return 0
-    distance, _ = cKDTree(other, balanced_tree=False, compact_nodes=False).query(
-        rest, distance_upper_bound=TOLERANCE)
+    distance, _ = cKDTree(other, balanced_tree=False, compact_nodes=False).query(rest, distance_upper_bound=TOLERANCE)
     return int(np.isinf(distance).sum())
 
 
-def reset_observable(env, rng: np.random.Generator, category: str, seed: int,
-                     before_reset: Callable[[int], None] | None = None):
+def reset_observable(
+    env, rng: np.random.Generator, category: str, seed: int, before_reset: Callable[[int], None] | None = None
+):
     """Draw episodes of ``category`` from ``rng`` and reset ``env`` (a Gymnasium env of ``ArticulatedGoal-v0``,
     wrapped or not) into each under ``seed`` until one's goal is observable; returns ``(obs, info, spec, dropped)``,
     ``dropped`` the number of draws set aside. ``before_reset(k)`` runs before the reset of draw ``k`` (a recorder

@@ -15,6 +15,7 @@ and a caption (step, normalized distance, outcome). An episode is written when i
 or ``close`` cuts it short; each file atomically.
 Replay works because the env is deterministic given (spec, seed, actions): docs/design.md §3.1.
 """
+
 from __future__ import annotations
 
 import json
@@ -25,7 +26,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-
 from articulated_goal.common.paths import plain_name
 from articulated_goal.envs.frames import Drag, annotate_frame
 from articulated_goal.envs.suction import clip_displacement
@@ -42,8 +42,15 @@ class RecordEpisode(gym.Wrapper):
     :meth:`skip_next` leaves the next one out (``eval/run_benchmark.py`` records the first N of each category).
     """
 
-    def __init__(self, env: gym.Env, output_dir: str | Path, save_video: bool | None = None,
-                 video_format: str = "gif", fps: float | None = None, name_prefix: str = "episode"):
+    def __init__(
+        self,
+        env: gym.Env,
+        output_dir: str | Path,
+        save_video: bool | None = None,
+        video_format: str = "gif",
+        fps: float | None = None,
+        name_prefix: str = "episode",
+    ):
         super().__init__(env)
         if video_format not in VIDEO_FORMATS:
             raise ValueError(f"unknown video_format {video_format!r}; valid: {', '.join(VIDEO_FORMATS)}")
@@ -79,8 +86,10 @@ class RecordEpisode(gym.Wrapper):
     def mark_keypoints(self, keypoints, goal_keypoints) -> None:
         """Draw these corresponding keypoints (world, (m, 3) each: a keypoint policy's decision) on the frame of the
         next step: dots, and rings of the same colour at their goal positions."""
-        self._keypoints = (np.asarray(keypoints, dtype=np.float64).reshape(-1, 3),
-                           np.asarray(goal_keypoints, dtype=np.float64).reshape(-1, 3))
+        self._keypoints = (
+            np.asarray(keypoints, dtype=np.float64).reshape(-1, 3),
+            np.asarray(goal_keypoints, dtype=np.float64).reshape(-1, 3),
+        )
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         self._flush()
@@ -91,9 +100,18 @@ class RecordEpisode(gym.Wrapper):
         self.episode_count += 1
         if self._skipping:
             return obs, info
-        self._episode = {"name": name, "seed": seed, "spec": json.dumps(self._goal_env.episode_spec),
-                         "obs": [obs], "infos": [info], "actions": [], "rewards": [], "terminated": [],
-                         "truncated": [], "frames": []}
+        self._episode = {
+            "name": name,
+            "seed": seed,
+            "spec": json.dumps(self._goal_env.episode_spec),
+            "obs": [obs],
+            "infos": [info],
+            "actions": [],
+            "rewards": [],
+            "terminated": [],
+            "truncated": [],
+            "frames": [],
+        }
         if self.save_video:
             self._episode["scene"] = self.env.render()  # the scene before the next step: its frame's picture
             self._episode["goal_pixels"] = self._visible(self._goal_env.goal_pointcloud)
@@ -143,9 +161,10 @@ class RecordEpisode(gym.Wrapper):
         if self._keypoints is not None:
             keypoints = tuple(self._goal_env.render_pixels(k)[0] for k in self._keypoints)
             self._keypoints = None
-        caption = (f"{info['category']} | step {info['step']}/{info['max_steps']} | "
-                   f"d/d0 {before['normalized_distance']:.2f}"
-                   + ("" if info["attached"] else " | held nothing"))
+        caption = (
+            f"{info['category']} | step {info['step']}/{info['max_steps']} | "
+            f"d/d0 {before['normalized_distance']:.2f}" + ("" if info["attached"] else " | held nothing")
+        )
         drag = Drag(start, end, bool(info["attached"])) if (depth > 0).all() else None
         return annotate_frame(ep["scene"], ep["goal_pixels"], caption, drag, keypoints)
 
@@ -154,8 +173,9 @@ class RecordEpisode(gym.Wrapper):
         info = ep["infos"][-1]
         ended = bool(ep["actions"]) and (ep["terminated"][-1] or ep["truncated"][-1])
         outcome = "SUCCESS" if info["is_success"] else "failure" if ended else "stopped"
-        caption = (f"{info['category']} | final, {info['step']} steps | d/d0 {info['normalized_distance']:.2f} | "
-                   f"{outcome}")
+        caption = (
+            f"{info['category']} | final, {info['step']} steps | d/d0 {info['normalized_distance']:.2f} | {outcome}"
+        )
         return annotate_frame(ep["scene"], ep["goal_pixels"], caption)
 
     def _flush(self) -> None:
@@ -164,11 +184,14 @@ class RecordEpisode(gym.Wrapper):
         if ep is None:
             return
         arrays: dict[str, Any] = {
-            "spec": np.array(ep["spec"]), "seed": np.array(-1 if ep["seed"] is None else int(ep["seed"])),
+            "spec": np.array(ep["spec"]),
+            "seed": np.array(-1 if ep["seed"] is None else int(ep["seed"])),
             "env_kwargs": np.array(json.dumps(_make_kwargs(self.env))),
             "actions": np.array(ep["actions"], dtype=np.float64).reshape(-1, 6),
-            "rewards": np.array(ep["rewards"], dtype=np.float64), "terminated": np.array(ep["terminated"]),
-            "truncated": np.array(ep["truncated"])}
+            "rewards": np.array(ep["rewards"], dtype=np.float64),
+            "terminated": np.array(ep["terminated"]),
+            "truncated": np.array(ep["truncated"]),
+        }
         arrays.update(_stacked("obs", ep["obs"]))
         for key in ep["infos"][0]:
             arrays[f"info/{key}"] = np.array([info[key] for info in ep["infos"]])
@@ -177,8 +200,9 @@ class RecordEpisode(gym.Wrapper):
         np.savez_compressed(tmp, **arrays)
         os.replace(tmp, path)
         if self.save_video:
-            _write_video(self.output_dir / f"{ep['name']}.{self.video_format}", [*ep["frames"], self._final_frame(ep)],
-                         self.fps)
+            _write_video(
+                self.output_dir / f"{ep['name']}.{self.video_format}", [*ep["frames"], self._final_frame(ep)], self.fps
+            )
 
 
 def _make_kwargs(env: gym.Env) -> dict:
@@ -195,6 +219,7 @@ def _stacked(prefix: str, observations: list) -> dict[str, np.ndarray]:
 
 def _write_video(path: Path, frames: list[np.ndarray], fps: float) -> None:
     import imageio.v3 as iio
+
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
     if path.suffix == ".gif":
         durations = [1000.0 / fps] * (len(frames) - 1) + [FINAL_FRAME_HOLD * 1000.0 / fps]
@@ -225,10 +250,17 @@ def load_episode(path: str | Path) -> RecordedEpisode:
         arrays = {k: data[k] for k in data.files}
     seed = int(arrays["seed"])
     obs = arrays["obs"] if "obs" in arrays else {k[4:]: v for k, v in arrays.items() if k.startswith("obs/")}
-    return RecordedEpisode(json.loads(str(arrays["spec"])), None if seed < 0 else seed,
-                           json.loads(str(arrays["env_kwargs"])), arrays["actions"], arrays["rewards"],
-                           arrays["terminated"], arrays["truncated"], obs,
-                           {k[5:]: v for k, v in arrays.items() if k.startswith("info/")})
+    return RecordedEpisode(
+        json.loads(str(arrays["spec"])),
+        None if seed < 0 else seed,
+        json.loads(str(arrays["env_kwargs"])),
+        arrays["actions"],
+        arrays["rewards"],
+        arrays["terminated"],
+        arrays["truncated"],
+        obs,
+        {k[5:]: v for k, v in arrays.items() if k.startswith("info/")},
+    )
 
 
 class ReplayMismatch(AssertionError):
@@ -246,6 +278,7 @@ def replay_episode(episode: str | Path | RecordedEpisode, env: gym.Env | None = 
     own = env is None
     if env is None:
         import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
+
         env = gym.make("ArticulatedGoal-v0", **ep.env_kwargs)
     try:
         _, info = env.reset(seed=ep.seed, options={"episode": ep.spec})

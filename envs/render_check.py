@@ -5,6 +5,7 @@ fail with ``ErrorFeatureNotPresent``). A failure is one line naming the cause an
 (``envs/vulkan_driver.py``); ``make setup`` runs this check and, when it fails, the driver installer
 ``articulated-goal-install-vulkan-driver``.
 """
+
 from __future__ import annotations
 
 import logging
@@ -21,7 +22,6 @@ def check() -> str:
     and the fix) when SAPIEN finds no usable Vulkan device."""
     import numpy as np
     import sapien
-
     from articulated_goal.envs.scene import hold_render_engine
 
     hold_render_engine()  # the device first, as the env finds it

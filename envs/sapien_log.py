@@ -7,6 +7,7 @@ silence those lines or keep them all; :func:`sapien_log_lines` instead catches w
 (other lines pass through), and :func:`warn_once` turns them into one line per object and process, through the
 ``articulated_goal.envs.sapien_log`` logger.
 """
+
 from __future__ import annotations
 
 import logging
@@ -15,8 +16,8 @@ import re
 import sys
 import tempfile
 from collections import Counter
-from contextlib import contextmanager
 from collections.abc import Iterator
+from contextlib import contextmanager
 
 # spdlog's default pattern, as SAPIEN 3 sets it: "[2026-12-24 15:52:25.122] [SAPIEN] [critical] message"
 SAPIEN_LINE = re.compile(r"^\[[^\]]*\] \[SAPIEN\] \[(?P<level>\w+)\] (?P<message>.*)$")
@@ -58,5 +59,11 @@ def warn_once(what: str, messages: list[str]) -> None:
     counts = Counter(messages).most_common()
     shown = "; ".join(f"{m} (x{n})" for m, n in counts[:SHOWN_MESSAGES])
     more = f"; {len(counts) - SHOWN_MESSAGES} more kinds" if len(counts) > SHOWN_MESSAGES else ""
-    logger.warning("%s: SAPIEN logged %d warning%s while loading it: %s%s", what, len(messages),
-                   "" if len(messages) == 1 else "s", shown, more)
+    logger.warning(
+        "%s: SAPIEN logged %d warning%s while loading it: %s%s",
+        what,
+        len(messages),
+        "" if len(messages) == 1 else "s",
+        shown,
+        more,
+    )

@@ -5,6 +5,7 @@ fixed, and its links collide with nothing (PyBullet, which UMPNet and the 3D Imp
 self-collision by default; with PartNet-Mobility's raw collision meshes self-collision makes parts drift at rest). A
 viscous joint damping stops parts once the suction releases them. A part can therefore only move as its joint allows.
 """
+
 from __future__ import annotations
 
 import os
@@ -16,11 +17,10 @@ from pathlib import Path
 import numpy as np
 import sapien
 import sapien.physx as physx
-from sapien.wrapper.articulation_builder import ArticulationBuilder
-
 from articulated_goal.envs.assets.loader import AssetInstance, untextured_copy
 from articulated_goal.envs.sapien_log import sapien_log_lines, warn_once
 from articulated_goal.envs.vulkan_driver import render_failure
+from sapien.wrapper.articulation_builder import ArticulationBuilder
 
 SIM_TIMESTEP = 1.0 / 240.0  # PyBullet's default rate, used by UMPNet
 JOINT_DAMPING_REVOLUTE = 8.0  # N·m·s/rad
@@ -33,10 +33,12 @@ _render_engine: sapien.render.RenderSystem | None = None  # an idle render syste
 _engine_pid: int | None = None  # the process that made the latest render engine held here
 _live_scenes: weakref.WeakSet[ArticulatedScene] = weakref.WeakSet()  # (with _render_engine) what keeps it alive
 
-FORKED_ENGINE = ("process {child} is a fork of process {parent}, which holds SAPIEN's render engine: a forked "
-                 "child cannot render with it (its first picture would wait forever). Start worker processes with "
-                 "multiprocessing.get_context(\"spawn\") (gym.make_vec: vector_kwargs={{\"context\": \"spawn\"}}), "
-                 "or fork before the parent makes an env")
+FORKED_ENGINE = (
+    "process {child} is a fork of process {parent}, which holds SAPIEN's render engine: a forked "
+    "child cannot render with it (its first picture would wait forever). Start worker processes with "
+    'multiprocessing.get_context("spawn") (gym.make_vec: vector_kwargs={{"context": "spawn"}}), '
+    "or fork before the parent makes an env"
+)
 
 
 def check_render_process(pid: int | None = None) -> None:
@@ -172,8 +174,16 @@ class ArticulatedScene:
             raise ValueError(f"{instance.urdf}: no movable joint with a finite range (revolute or prismatic)")
         moving_links = set(link_of_joint)
         part_of_link = [_nearest_moving_ancestor(link, index_of, moving_links) for link in links]
-        obj = LoadedObject(art, instance, joint_types, limits, link_of_joint, movable, part_of_link,
-                           {link.entity.per_scene_id: i for i, link in enumerate(links)})
+        obj = LoadedObject(
+            art,
+            instance,
+            joint_types,
+            limits,
+            link_of_joint,
+            movable,
+            part_of_link,
+            {link.entity.per_scene_id: i for i, link in enumerate(links)},
+        )
         self.object = obj
         self._place(obj, yaw)
         return obj
@@ -289,4 +299,3 @@ def _nearest_moving_ancestor(link, index_of: dict, moving: set[int]) -> int:
 
 def _quat_z(yaw: float) -> list[float]:
     return [float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2))]
-

@@ -6,12 +6,12 @@ far as its joint allows (docs/paper_notes.md §10: the floating-gripper PD of Ma
 force-limited drive works). One drive per link is created when an object is loaded and toggled on for the link
 being held, since PhysX scenes are cheapest to keep with a fixed topology.
 """
+
 from __future__ import annotations
 
 import numpy as np
 import sapien
 import sapien.physx as physx
-
 from articulated_goal.envs.scene import SIM_TIMESTEP, LoadedObject
 
 MAX_DISPLACEMENT = 0.3  # m; |u| is clipped to this (UMPNet drags 0.18 m per direction step)

@@ -5,6 +5,7 @@ Gymnasium's API; ``ArticulatedGoal-v1`` (``envs/maniskill_env.py``, a ManiSkill3
 ManiSkill builds. Episodes, objects, cameras, suction, metrics, observations and the privileged helpers live here
 once, so the two forms cannot drift apart.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -12,21 +13,25 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import sapien
-from gymnasium import spaces
-from scipy.spatial import cKDTree
-
 from articulated_goal.common.geometry import farthest_from_axis
 from articulated_goal.envs.assets.loader import AssetInstance, list_instances
 from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION, DepthCameraRig, FusedCloud, sample_points
 from articulated_goal.envs.categories import step_budget
 from articulated_goal.envs.episodes import (
-    EpisodeSpec, benchmark_seed, check_spec_joints, sample_joint_values, sample_yaw)
+    EpisodeSpec,
+    benchmark_seed,
+    check_spec_joints,
+    sample_joint_values,
+    sample_yaw,
+)
 from articulated_goal.envs.mesh_points import MeshPointSource
 from articulated_goal.envs.metrics import EpisodeProgress
-from articulated_goal.envs.point_source import POINT_SOURCES
 from articulated_goal.envs.observability import GoalDifference, goal_difference
+from articulated_goal.envs.point_source import POINT_SOURCES
 from articulated_goal.envs.scene import ArticulatedScene, LoadedObject, read_joints
 from articulated_goal.envs.suction import ATTACH_RADIUS, MAX_DISPLACEMENT, SuctionGripper, clip_displacement
+from gymnasium import spaces
+from scipy.spatial import cKDTree
 
 MAX_JOINTS = 64  # privileged qpos vectors are zero-padded to this length
 STATE_DIM = 14
@@ -38,9 +43,11 @@ SCORINGS = ("strict", "paper")
 def action_space() -> spaces.Box:
     """``Box(6)``: the suction point (within the workspace) and the displacement (each coordinate within the drag
     limit), metres, world frame."""
-    return spaces.Box(low=np.concatenate([WORKSPACE_LOW, np.full(3, -MAX_DISPLACEMENT, np.float32)]),
-                      high=np.concatenate([WORKSPACE_HIGH, np.full(3, MAX_DISPLACEMENT, np.float32)]),
-                      dtype=np.float32)
+    return spaces.Box(
+        low=np.concatenate([WORKSPACE_LOW, np.full(3, -MAX_DISPLACEMENT, np.float32)]),
+        high=np.concatenate([WORKSPACE_HIGH, np.full(3, MAX_DISPLACEMENT, np.float32)]),
+        dtype=np.float32,
+    )
 
 
 @dataclass
@@ -82,10 +89,19 @@ class ArticulatedGoalTask:
     of ``render_mode="rgb_array"``.
     """
 
-    def __init__(self, split: str = "train", categories: list[str] | None = None, asset_root: str | None = None,
-                 num_points: int = 5000, camera_resolution: tuple[int, int] = DEFAULT_CAMERA_RESOLUTION,
-                 privileged: bool = False, scoring: str = "strict", color: bool = False,
-                 scene: sapien.Scene | None = None, point_source: str = "render"):
+    def __init__(
+        self,
+        split: str = "train",
+        categories: list[str] | None = None,
+        asset_root: str | None = None,
+        num_points: int = 5000,
+        camera_resolution: tuple[int, int] = DEFAULT_CAMERA_RESOLUTION,
+        privileged: bool = False,
+        scoring: str = "strict",
+        color: bool = False,
+        scene: sapien.Scene | None = None,
+        point_source: str = "render",
+    ):
         if scoring not in SCORINGS:
             raise ValueError(f"unknown scoring {scoring!r}; valid: {', '.join(SCORINGS)}")
         if point_source not in POINT_SOURCES:
@@ -116,8 +132,14 @@ class ArticulatedGoalTask:
         instance = pool[int(rng.integers(len(pool)))]
         limits, movable = self._joint_info(instance)
         target, start, goal = sample_joint_values(rng, limits, movable)
-        return EpisodeSpec(instance.category, instance.instance, sample_yaw(rng), target,
-                           tuple(float(v) for v in start), tuple(float(v) for v in goal))
+        return EpisodeSpec(
+            instance.category,
+            instance.instance,
+            sample_yaw(rng),
+            target,
+            tuple(float(v) for v in start),
+            tuple(float(v) for v in goal),
+        )
 
     def _joint_info(self, instance: AssetInstance) -> tuple[np.ndarray, list[int]]:
         """Joint limits and movable joints of an instance (loaded once into a scratch scene, then cached)."""
@@ -128,8 +150,12 @@ class ArticulatedGoalTask:
 
     def benchmark_episodes(self, category: str, count: int, base_seed: int = 0) -> list[EpisodeSpec]:
         """The fixed benchmark episodes 0..count-1 of (this split, ``category``)."""
-        return [self.sample_episode_spec(np.random.default_rng(benchmark_seed(self.split, category, i, base_seed)),
-                                         category) for i in range(count)]
+        return [
+            self.sample_episode_spec(
+                np.random.default_rng(benchmark_seed(self.split, category, i, base_seed)), category
+            )
+            for i in range(count)
+        ]
 
     @property
     def episode_spec(self) -> dict | None:
@@ -159,17 +185,21 @@ class ArticulatedGoalTask:
             raise RuntimeError("no episode yet; call reset() first")
         return self.episode
 
-    def check_episode_spec(self, spec: "EpisodeSpec | dict | str") -> EpisodeSpec:
+    def check_episode_spec(self, spec: EpisodeSpec | dict | str) -> EpisodeSpec:
         """``spec`` parsed and checked against this env's split and categories and against its object's joints
         (loaded into a scratch scene, never the env's); ``ValueError`` naming the problem and the valid values."""
         spec = EpisodeSpec.from_dict(spec)
         if spec.category not in self.categories:
-            raise ValueError(f"episode spec category {spec.category!r} is not in this env (split {self.split}); "
-                             f"valid categories: {', '.join(self.categories)}")
+            raise ValueError(
+                f"episode spec category {spec.category!r} is not in this env (split {self.split}); "
+                f"valid categories: {', '.join(self.categories)}"
+            )
         ids = [i.instance for i in self.instances if i.category == spec.category]
         if spec.instance not in ids:
-            raise ValueError(f"episode spec instance {spec.instance!r} is not a {spec.category} instance of split "
-                             f"{self.split}; valid instances: {', '.join(ids)}")
+            raise ValueError(
+                f"episode spec instance {spec.instance!r} is not a {spec.category} instance of split "
+                f"{self.split}; valid instances: {', '.join(ids)}"
+            )
         instance = self._instances_by_key[(spec.category, spec.instance)]
         limits, movable = self._joint_info(instance)
         check_spec_joints(spec, limits, movable, str(instance.urdf))
@@ -196,15 +226,30 @@ class ArticulatedGoalTask:
         goal_link_pose = obj.links[target_link].entity_pose.to_transformation_matrix()
         goal_cloud = self.capture()
         idx = sample_points(goal_cloud, self.num_points, obs_rng)
-        goal_obs = {"goal_pointcloud": goal_cloud.points[idx],
-                    "goal_segmentation": part_labels(obj, goal_cloud.link_index[idx]),
-                    "goal_qpos": padded(spec.qpos_goal)}
+        goal_obs = {
+            "goal_pointcloud": goal_cloud.points[idx],
+            "goal_segmentation": part_labels(obj, goal_cloud.link_index[idx]),
+            "goal_qpos": padded(spec.qpos_goal),
+        }
         self.world.set_qpos(np.asarray(spec.qpos_start))
         cloud = self.capture()
         grasp_local = _far_point_on_part(obj, cloud, target_link, joint_type, _joint_frame(obj, j))
-        return EpisodeState(spec, obj, joint_type, target_link, progress, step_budget(spec.category), obs_rng,
-                            goal_obs, goal_cloud.link_index[idx], goal_link_pose, cloud, grasp_local,
-                            goal_cloud.points, cloud.points)
+        return EpisodeState(
+            spec,
+            obj,
+            joint_type,
+            target_link,
+            progress,
+            step_budget(spec.category),
+            obs_rng,
+            goal_obs,
+            goal_cloud.link_index[idx],
+            goal_link_pose,
+            cloud,
+            grasp_local,
+            goal_cloud.points,
+            cloud.points,
+        )
 
     def goal_difference(self) -> GoalDifference:
         """How far this episode's goal render differs from its start render (``envs.observability``): whether a
@@ -267,10 +312,13 @@ class ArticulatedGoalTask:
         idx = sample_points(ep.cloud, self.num_points, ep.obs_rng)
         obs = {"pointcloud": ep.cloud.points[idx], "goal_pointcloud": ep.goal_obs["goal_pointcloud"].copy()}
         if self.privileged:
-            obs.update(segmentation=part_labels(ep.object, ep.cloud.link_index[idx]),
-                       goal_segmentation=ep.goal_obs["goal_segmentation"].copy(),
-                       qpos=self.observe_qpos(), goal_qpos=ep.goal_obs["goal_qpos"].copy(),
-                       target_joint=np.int64(ep.spec.target_joint))
+            obs.update(
+                segmentation=part_labels(ep.object, ep.cloud.link_index[idx]),
+                goal_segmentation=ep.goal_obs["goal_segmentation"].copy(),
+                qpos=self.observe_qpos(),
+                goal_qpos=ep.goal_obs["goal_qpos"].copy(),
+                target_joint=np.int64(ep.spec.target_joint),
+            )
         if links:
             obs.update(link_index=ep.cloud.link_index[idx], goal_link_index=ep.goal_link_index.copy())
         return obs
@@ -288,8 +336,9 @@ class ArticulatedGoalTask:
         axis, origin = self.joint_axis_world()
         grasp = (ep.object.links[ep.target_link].entity_pose * _pose_at(ep.grasp_local)).p
         lo, hi = ep.object.limits[j]
-        return np.concatenate([[q, q_goal, q_goal - q, hi - lo, float(ep.joint_type == "revolute")],
-                               axis, origin, grasp]).astype(np.float32)
+        return np.concatenate(
+            [[q, q_goal, q_goal - q, hi - lo, float(ep.joint_type == "revolute")], axis, origin, grasp]
+        ).astype(np.float32)
 
     def succeeded(self, progress: EpisodeProgress) -> bool:
         """Success under this env's ``scoring`` rule: what terminates the episode, and ``info["is_success"]``."""
@@ -299,12 +348,23 @@ class ArticulatedGoalTask:
         """``ArticulatedGoal-v0``'s ``info`` (its class docstring), given where the last action's suction held."""
         ep = self._current()
         p = ep.progress
-        return {"normalized_distance": p.normalized_distance, "normalized_distance_paper": p.normalized_distance_paper,
-                "success": p.success, "success_paper": p.success_paper, "is_success": self.succeeded(p),
-                "d0": p.d0, "distance": p.distance, "progress": p.progress,
-                "attached": attached, "on_target_link": on_target, "category": ep.spec.category,
-                "instance": ep.spec.instance, "joint_type": ep.joint_type, "step": ep.steps,
-                "max_steps": ep.max_steps}
+        return {
+            "normalized_distance": p.normalized_distance,
+            "normalized_distance_paper": p.normalized_distance_paper,
+            "success": p.success,
+            "success_paper": p.success_paper,
+            "is_success": self.succeeded(p),
+            "d0": p.d0,
+            "distance": p.distance,
+            "progress": p.progress,
+            "attached": attached,
+            "on_target_link": on_target,
+            "category": ep.spec.category,
+            "instance": ep.spec.instance,
+            "joint_type": ep.joint_type,
+            "step": ep.steps,
+            "max_steps": ep.max_steps,
+        }
 
     # ------------------------------------------------------------------ privileged helpers
     @property
@@ -376,8 +436,9 @@ def _joint_frame(obj: LoadedObject, joint: int) -> tuple[np.ndarray, np.ndarray]
     return pose[:3, 0].copy(), pose[:3, 3].copy()  # PhysX joints move along / about their frame's x axis
 
 
-def _far_point_on_part(obj: LoadedObject, cloud: FusedCloud, part: int, joint_type: str,
-                       joint_frame: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+def _far_point_on_part(
+    obj: LoadedObject, cloud: FusedCloud, part: int, joint_type: str, joint_frame: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray:
     """A visible point of ``part`` far from the joint axis (revolute) or its centroid (prismatic), in the part's
     frame: the state observation's grasp point."""
     mask = part_labels(obj, cloud.link_index) == part

@@ -15,6 +15,7 @@ episode, its source commit and licence in :data:`UMPNET_SOURCE`), which ships wi
 
     articulated-goal-import-umpnet umpnet/test_data --out articulated_goal_data/umpnet_manipulation_test.jsonl
 """
+
 from __future__ import annotations
 
 import io
@@ -25,16 +26,15 @@ import pickle
 import re
 import xml.etree.ElementTree as ET
 from collections import Counter
+from collections.abc import Iterable
 from importlib import resources
 from pathlib import Path
-from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
 import numpy as np
-
+from articulated_goal.common.cli import command_parser
 from articulated_goal.common.jobs import write_atomic
 from articulated_goal.envs.categories import TRAIN_CATEGORIES
-from articulated_goal.common.cli import command_parser
 from articulated_goal.envs.episodes import EpisodeSpec
 
 if TYPE_CHECKING:
@@ -48,7 +48,7 @@ UMPNET_SOURCE = {
     "commit": "dbfb831ff3b268cfa739a107c75a67f90e8e6619",
     "path": "test_data/manipulation/<Category>/test/<i>.pkl",
     "license": "MIT License, Copyright (c) 2022 Columbia Artificial Intelligence and Robotics Lab "
-               "(articulated_goal_data/UMPNET_LICENSE, the whole text)",
+    "(articulated_goal_data/UMPNET_LICENSE, the whole text)",
 }
 SHIPPED_RECORDS = "umpnet_manipulation_test.jsonl"  # package data of articulated_goal_data, beside UMPNET_LICENSE
 # UMPNet's train categories (its split-full.json): the paper's ten and Switch and Toy; the other ten are its test ones.
@@ -57,13 +57,28 @@ MAX_PICKLE_BYTES = 1 << 20  # an episode pickle is under 1 KB; a larger file is 
 YAW_RANGE = np.deg2rad(45.0)  # UMPNet's yaw: uniform in ±45° about z (sim.py)
 YAW_TOLERANCE = np.deg2rad(0.1)  # rad: what float32 quaternions leave of a yaw outside it, or of a tilt
 LIMIT_TOLERANCE = 1e-4  # rad or m: a recorded joint limit and the URDF's agree this closely (they print 1e-16 apart)
-RECORD_FIELDS = ("category", "index", "instance", "joint", "min", "max", "start", "goal", "joints",
-                 "base_orientation", "base_position", "scale")
+RECORD_FIELDS = (
+    "category",
+    "index",
+    "instance",
+    "joint",
+    "min",
+    "max",
+    "start",
+    "goal",
+    "joints",
+    "base_orientation",
+    "base_position",
+    "scale",
+)
 # What numpy pickles an array, a scalar and a dtype with (numpy 1 wrote numpy.core, numpy 2 writes numpy._core).
 _ALLOWED = {
-    ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
-    ("numpy", "ndarray"), ("numpy", "dtype"),
+    ("numpy.core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"),
+    ("numpy._core.multiarray", "scalar"),
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
 }
 
 
@@ -76,14 +91,20 @@ class EpisodeUnpickler(pickle.Unpickler):
 
     def find_class(self, module: str, name: str):
         if (module, name) not in _ALLOWED:
-            raise pickle.UnpicklingError(f"{self.where}: refuses the global {module}.{name}; an UMPNet episode "
-                                         f"holds numpy arrays, scalars and dtypes only")
+            raise pickle.UnpicklingError(
+                f"{self.where}: refuses the global {module}.{name}; an UMPNet episode "
+                f"holds numpy arrays, scalars and dtypes only"
+            )
         try:
             from numpy._core import multiarray  # numpy 2
         except ImportError:
             from numpy.core import multiarray  # type: ignore[no-redef]  # numpy 1's name of the same module
-        return {"_reconstruct": multiarray._reconstruct, "scalar": multiarray.scalar, "ndarray": np.ndarray,
-                "dtype": np.dtype}[name]
+        return {
+            "_reconstruct": multiarray._reconstruct,
+            "scalar": multiarray.scalar,
+            "ndarray": np.ndarray,
+            "dtype": np.dtype,
+        }[name]
 
 
 def umpnet_group(category: str) -> str:
@@ -101,12 +122,24 @@ def read_scene_state(path: str | Path) -> dict:
     try:
         state = EpisodeUnpickler(io.BytesIO(path.read_bytes()), str(path)).load()
     except pickle.UnpicklingError as exc:
-        raise ValueError(str(exc) if str(exc).startswith(str(path)) else f"{path}: not an UMPNet pickle ({exc})") \
-            from None
+        raise ValueError(
+            str(exc) if str(exc).startswith(str(path)) else f"{path}: not an UMPNet pickle ({exc})"
+        ) from None
     except Exception as exc:  # a truncated or garbled file raises EOFError, IndexError, ...
         raise ValueError(f"{path}: not an UMPNet pickle ({type(exc).__name__}: {exc})") from None
-    missing = [k for k in ("category_name", "instance_id", "base_orientation", "base_position", "scaling",
-                           "selected_joint", "joint_states") if not isinstance(state, dict) or k not in state]
+    missing = [
+        k
+        for k in (
+            "category_name",
+            "instance_id",
+            "base_orientation",
+            "base_position",
+            "scaling",
+            "selected_joint",
+            "joint_states",
+        )
+        if not isinstance(state, dict) or k not in state
+    ]
     if missing:
         raise ValueError(f"{path}: not an UMPNet episode (missing {missing})")
     return state
@@ -123,8 +156,10 @@ def episode_record(state: dict, index: int, where: str) -> dict:
     """The plain JSON record of one episode (:data:`RECORD_FIELDS`); ``ValueError`` naming ``where`` for a value
     of the wrong kind."""
     try:
-        joints = {int(j): {k: _number(v[k], f"joint {j} {k}") for k in ("min_val", "max_val", "init_val", "cur_val")}
-                  for j, v in state["joint_states"].items()}
+        joints = {
+            int(j): {k: _number(v[k], f"joint {j} {k}") for k in ("min_val", "max_val", "init_val", "cur_val")}
+            for j, v in state["joint_states"].items()
+        }
         joint = int(state["selected_joint"])
         if joint not in joints:
             raise ValueError(f"the selected joint {joint} has no joint state")
@@ -136,12 +171,23 @@ def episode_record(state: dict, index: int, where: str) -> dict:
     except (TypeError, KeyError, AttributeError, ValueError) as exc:
         raise ValueError(f"{where}: {exc}") from None
     target = joints[joint]
-    return {"category": str(state["category_name"]), "index": int(index), "instance": str(state["instance_id"]),
-            "joint": joint, "min": target["min_val"], "max": target["max_val"], "start": target["cur_val"],
-            "goal": target["init_val"],
-            "joints": {str(j): {"min": v["min_val"], "max": v["max_val"], "value": v["init_val"]}
-                       for j, v in sorted(joints.items())},
-            "base_orientation": quat, "base_position": position, "scale": scale}
+    return {
+        "category": str(state["category_name"]),
+        "index": int(index),
+        "instance": str(state["instance_id"]),
+        "joint": joint,
+        "min": target["min_val"],
+        "max": target["max_val"],
+        "start": target["cur_val"],
+        "goal": target["init_val"],
+        "joints": {
+            str(j): {"min": v["min_val"], "max": v["max_val"], "value": v["init_val"]}
+            for j, v in sorted(joints.items())
+        },
+        "base_orientation": quat,
+        "base_position": position,
+        "scale": scale,
+    }
 
 
 def episode_files(test_data: str | Path) -> list[tuple[str, int, Path]]:
@@ -206,9 +252,14 @@ def pybullet_joint_order(urdf: str | Path) -> list[dict]:
     def visit(link: str) -> None:
         for joint in children.get(link, []):
             limit = joint.find("limit")
-            order.append({"name": joint.get("name"), "type": joint.get("type"),
-                          "lower": float(limit.get("lower", 0)) if limit is not None else 0.0,
-                          "upper": float(limit.get("upper", 0)) if limit is not None else 0.0})
+            order.append(
+                {
+                    "name": joint.get("name"),
+                    "type": joint.get("type"),
+                    "lower": float(limit.get("lower", 0)) if limit is not None else 0.0,
+                    "upper": float(limit.get("upper", 0)) if limit is not None else 0.0,
+                }
+            )
             visit(link_of(joint, "child"))
 
     for link in roots:
@@ -228,13 +279,16 @@ def recorded_joint(record: dict, urdf: str | Path, order: list[dict] | None = No
         raise ValueError(f"{where}: joint {index} does not exist in {urdf} ({len(order)} joints)")
     joint = order[index]
     if joint["type"] not in ("revolute", "prismatic"):
-        raise ValueError(f"{where}: joint {index} ({joint['name']}) is {joint['type']} in {urdf}, movable in "
-                         f"UMPNet's copy")
+        raise ValueError(
+            f"{where}: joint {index} ({joint['name']}) is {joint['type']} in {urdf}, movable in UMPNet's copy"
+        )
     scale = record["scale"] if joint["type"] == "prismatic" else 1.0
     lower, upper = joint["lower"] * scale, joint["upper"] * scale
     if abs(lower - record["min"]) > LIMIT_TOLERANCE or abs(upper - record["max"]) > LIMIT_TOLERANCE:
-        raise ValueError(f"{where}: joint {index} ({joint['name']}) has limits [{lower:.4g}, {upper:.4g}] in {urdf}, "
-                         f"[{record['min']:.4g}, {record['max']:.4g}] in the episode")
+        raise ValueError(
+            f"{where}: joint {index} ({joint['name']}) has limits [{lower:.4g}, {upper:.4g}] in {urdf}, "
+            f"[{record['min']:.4g}, {record['max']:.4g}] in the episode"
+        )
     return joint["name"]
 
 
@@ -273,9 +327,11 @@ def record_yaw(record: dict, orientation: tuple[float, float, float, float], whe
     rest = (Rotation.from_quat(record["base_orientation"]) * Rotation.from_quat([x, y, z, w]).inv()).as_rotvec()
     tilt, yaw = float(np.linalg.norm(rest[:2])), float(rest[2])
     if tilt > YAW_TOLERANCE or abs(yaw) > YAW_RANGE + YAW_TOLERANCE:
-        raise ValueError(f"{where}: its base orientation is this tree's canonical one turned by "
-                         f"{np.degrees(yaw):.1f}° about z and {np.degrees(tilt):.1f}° about a level axis, not a yaw "
-                         f"within ±45°: UMPNet's canonical orientation of the instance is another")
+        raise ValueError(
+            f"{where}: its base orientation is this tree's canonical one turned by "
+            f"{np.degrees(yaw):.1f}° about z and {np.degrees(tilt):.1f}° about a level axis, not a yaw "
+            f"within ±45°: UMPNet's canonical orientation of the instance is another"
+        )
     return float(np.clip(yaw, -YAW_RANGE, YAW_RANGE))
 
 
@@ -283,16 +339,22 @@ def episode_spec(record: dict, instance, limits: np.ndarray, movable: list[int],
     """The :class:`EpisodeSpec` of an official episode on ``instance`` (an ``AssetInstance`` of its category and
     id) whose active joints have ``limits`` (J, 2; prismatic ones at the instance's scale, as UMPNet's are),
     ``movable`` targets and ``names`` (``envs.scene.read_joints``). Every joint the record lists is found by
-    PyBullet's order and checked by its limits; the target starts at ``cur_val`` and ends at ``init_val``, the others stay at ``init_val``, and a joint
-    UMPNet does not list stays where PyBullet leaves it, at 0 (within its limits). ``ValueError`` naming the
-    episode for anything that does not fit: the target refused, limits that differ, a yaw out of range."""
+    PyBullet's order and checked by its limits; the target starts at ``cur_val`` and ends at ``init_val``, the others
+    stay at ``init_val``, and a joint UMPNet does not list stays where PyBullet leaves it, at 0 (within its limits).
+    ``ValueError`` naming the episode for anything that does not fit: the target refused, limits that differ, a yaw out
+    of range."""
     where = f"UMPNet episode {record['category']}/{record['index']} (instance {record['instance']})"
     order = pybullet_joint_order(instance.urdf)
     target = recorded_joint(record, instance.urdf, order)
     values = {}
     for key, joint in record["joints"].items():
-        other = recorded_joint({**record, "joint": int(key), "min": joint["min"], "max": joint["max"]},
-                               instance.urdf, order) if int(key) != record["joint"] else target
+        other = (
+            recorded_joint(
+                {**record, "joint": int(key), "min": joint["min"], "max": joint["max"]}, instance.urdf, order
+            )
+            if int(key) != record["joint"]
+            else target
+        )
         values[other] = joint["value"]
     if target not in names or names.index(target) not in movable:
         raise ValueError(f"{where}: joint {target} is no movable joint of {instance.urdf} here")
@@ -303,12 +365,19 @@ def episode_spec(record: dict, instance, limits: np.ndarray, movable: list[int],
     start, goal = qpos.copy(), qpos.copy()
     j = names.index(target)
     start[j], goal[j] = record["start"], record["goal"]
-    return EpisodeSpec(record["category"], str(instance.instance), record_yaw(record, instance.orientation, where),
-                       j, tuple(float(v) for v in start), tuple(float(v) for v in goal))
+    return EpisodeSpec(
+        record["category"],
+        str(instance.instance),
+        record_yaw(record, instance.orientation, where),
+        j,
+        tuple(float(v) for v in start),
+        tuple(float(v) for v in goal),
+    )
 
 
-def replay_episodes(asset_root: str | Path | None, categories: list[str] | None = None
-                    ) -> tuple[list[tuple[str, EpisodeSpec, dict]], list[tuple[dict, str]], dict[str, tuple[int, int]]]:
+def replay_episodes(
+    asset_root: str | Path | None, categories: list[str] | None = None
+) -> tuple[list[tuple[str, EpisodeSpec, dict]], list[tuple[dict, str]], dict[str, tuple[int, int]]]:
     """The shipped official episodes on the objects under ``asset_root`` (of ``categories``, None: all): the
     (split, spec, record) of each that fits its object, the split being the one of the tree that holds its instance;
     the (record, reason) of each refused; and :func:`coverage` per category."""
@@ -349,8 +418,10 @@ def main(argv: list[str] | None = None) -> None:
     except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"error: {exc}") from None
     counts = Counter(r["category"] for r in records)
-    logger.info(f"wrote {len(records)} episodes of {len(counts)} categories to {args.out} "
-                f"({', '.join(f'{c} {n}' for c, n in sorted(counts.items()))})")
+    logger.info(
+        f"wrote {len(records)} episodes of {len(counts)} categories to {args.out} "
+        f"({', '.join(f'{c} {n}' for c, n in sorted(counts.items()))})"
+    )
 
 
 if __name__ == "__main__":

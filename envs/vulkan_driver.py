@@ -13,6 +13,7 @@ and Ubuntu 24.10+ ship Mesa >= 24.3 in their main suites. Elsewhere it prints wh
 read from ``/etc/os-release``): what ``articulated-goal-render-check`` prints and the env raises when it cannot
 render (``envs/scene.py``).
 """
+
 from __future__ import annotations
 
 import logging
@@ -34,8 +35,11 @@ OS_RELEASE = Path("/etc/os-release")
 APT_SOURCES = Path("/etc/apt")
 BACKPORTS_FILE = "sources.list.d/articulated-goal-backports.sources"
 # SAPIEN's messages when it finds no device, or one it cannot use (vk:: errors of the device's creation)
-_RENDER_ERRORS = re.compile(r"rendering device|ErrorFeatureNotPresent|ErrorIncompatibleDriver|"
-                            r"ErrorInitializationFailed|ErrorExtensionNotPresent|vulkan", re.IGNORECASE)
+_RENDER_ERRORS = re.compile(
+    r"rendering device|ErrorFeatureNotPresent|ErrorIncompatibleDriver|"
+    r"ErrorInitializationFailed|ErrorExtensionNotPresent|vulkan",
+    re.IGNORECASE,
+)
 
 
 class RenderDeviceError(RuntimeError):
@@ -76,13 +80,17 @@ def fix(release: dict[str, str]) -> str:
     """What to do on a machine of this distro, in one sentence."""
     kind = distro(release)
     if kind == "debian12":
-        return (f"run `{INSTALLER}` as root or with sudo (Debian 12: it adds bookworm-backports to the system's "
-                f"Debian apt source and installs {' '.join(PACKAGES)} from it, Mesa >= {MESA_MIN} lavapipe)")
+        return (
+            f"run `{INSTALLER}` as root or with sudo (Debian 12: it adds bookworm-backports to the system's "
+            f"Debian apt source and installs {' '.join(PACKAGES)} from it, Mesa >= {MESA_MIN} lavapipe)"
+        )
     if kind == "apt":
         return f"run `{INSTALLER}` as root or with sudo (`apt-get install {' '.join(PACKAGES)}`, Mesa >= {MESA_MIN})"
-    return (f"install a GPU driver with its Vulkan ICD, or a Mesa >= {MESA_MIN} build with lavapipe and set "
-            f"VK_ICD_FILENAMES to its lvp_icd.*.json (Debian 12: `{INSTALLER}`; Debian 13, Ubuntu 24.10+: "
-            f"`apt-get install {' '.join(PACKAGES)}`)")
+    return (
+        f"install a GPU driver with its Vulkan ICD, or a Mesa >= {MESA_MIN} build with lavapipe and set "
+        f"VK_ICD_FILENAMES to its lvp_icd.*.json (Debian 12: `{INSTALLER}`; Debian 13, Ubuntu 24.10+: "
+        f"`apt-get install {' '.join(PACKAGES)}`)"
+    )
 
 
 def _missing_manifests() -> tuple[str, list[str]] | None:
@@ -100,8 +108,10 @@ def cause(exc: BaseException) -> str:
     if named:
         return f"{named[0]} names {', '.join(named[1])}, which does not exist"
     if "ErrorFeatureNotPresent" in str(exc):
-        return (f"the Vulkan driver lacks a feature SAPIEN needs (Mesa's lavapipe before {MESA_MIN} lacks "
-                f"VK_KHR_external_semaphore_fd)")
+        return (
+            f"the Vulkan driver lacks a feature SAPIEN needs (Mesa's lavapipe before {MESA_MIN} lacks "
+            f"VK_KHR_external_semaphore_fd)"
+        )
     if not any(os.environ.get(var) for var in ICD_ENV) and not any(Path(d).glob("*.json") for d in ICD_DIRS):
         return f"no Vulkan driver is installed (no driver manifest in {' or '.join(ICD_DIRS)})"
     return "no usable Vulkan device"
@@ -112,10 +122,13 @@ def render_failure(exc: BaseException, release: dict[str, str] | None = None) ->
     release = os_release() if release is None else release
     first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     named = _missing_manifests()
-    remedy = f"unset {named[0]} or point it at an existing driver manifest, or {fix(release)}" if named \
-        else fix(release)
-    return RenderDeviceError(f"SAPIEN cannot render: {cause(exc)} ({type(exc).__name__}: {first}). Fix: {remedy}; "
-                             f"then check with `articulated-goal-render-check`")
+    remedy = (
+        f"unset {named[0]} or point it at an existing driver manifest, or {fix(release)}" if named else fix(release)
+    )
+    return RenderDeviceError(
+        f"SAPIEN cannot render: {cause(exc)} ({type(exc).__name__}: {first}). Fix: {remedy}; "
+        f"then check with `articulated-goal-render-check`"
+    )
 
 
 def is_render_failure(exc: BaseException) -> bool:
@@ -147,8 +160,15 @@ def backports_source(apt: Path = APT_SOURCES) -> str | None:
                     break
     if uri is None:
         raise RuntimeError(f"found no Debian apt source in {apt} to add bookworm-backports to")
-    return "".join(["Types: deb\n", f"URIs: {uri}\n", "Suites: bookworm-backports\n", "Components: main\n",
-                    f"Signed-By: {key}\n" if key else ""])
+    return "".join(
+        [
+            "Types: deb\n",
+            f"URIs: {uri}\n",
+            "Suites: bookworm-backports\n",
+            "Components: main\n",
+            f"Signed-By: {key}\n" if key else "",
+        ]
+    )
 
 
 def install_plan(release: dict[str, str], apt: Path = APT_SOURCES) -> tuple[str | None, list[list[str]]]:
@@ -156,8 +176,9 @@ def install_plan(release: dict[str, str], apt: Path = APT_SOURCES) -> tuple[str 
     ``RuntimeError`` naming what to do instead where the installer cannot."""
     kind = distro(release)
     if kind == "other" or shutil.which("apt-get") is None:
-        raise RuntimeError(f"{release.get('PRETTY_NAME', 'this system')} is not a system this installer knows: "
-                           f"{fix({})}")
+        raise RuntimeError(
+            f"{release.get('PRETTY_NAME', 'this system')} is not a system this installer knows: {fix({})}"
+        )
     source = backports_source(apt) if kind == "debian12" else None
     suite = ["-t", "bookworm-backports"] if kind == "debian12" else []
     return source, [["apt-get", "update", "-qq"], ["apt-get", "install", "-y", "-qq", *suite, *PACKAGES]]
@@ -181,15 +202,22 @@ def install(dry_run: bool = False, release: dict[str, str] | None = None, apt: P
         logger.info(f"[vulkan-setup] adding bookworm-backports: {target}")
         subprocess.run([*sudo, "tee", str(target)], input=source, text=True, check=True, stdout=subprocess.DEVNULL)
     for command in commands:
-        subprocess.run([*sudo, *(["env", "DEBIAN_FRONTEND=noninteractive"] if sudo else []), *command], env=env,
-                       check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(
+            [*sudo, *(["env", "DEBIAN_FRONTEND=noninteractive"] if sudo else []), *command],
+            env=env,
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
     version = subprocess.run(["dpkg-query", "-W", "-f=${Version}", PACKAGES[0]], capture_output=True, text=True)
-    logger.info(f"[vulkan-setup] installed {PACKAGES[0]} {version.stdout.strip() or '(version unknown)'}; check with "
-                f"`articulated-goal-render-check`")
+    logger.info(
+        f"[vulkan-setup] installed {PACKAGES[0]} {version.stdout.strip() or '(version unknown)'}; check with "
+        f"`articulated-goal-render-check`"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     from articulated_goal.common.cli import command_parser  # the command line only: envs/scene.py imports this module
+
     parser = command_parser(__doc__, INSTALLER)
     parser.add_argument("--dry-run", action="store_true", help="print the source file and commands, run nothing")
     args = parser.parse_args(argv)

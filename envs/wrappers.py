@@ -9,22 +9,23 @@ somewhere; the last three, times the drag limit (0.3 m), are the displacement.
 
     env = NormalizedSuctionActions(gym.make("ArticulatedGoal-v0", obs_mode="state"))
 """
+
 from __future__ import annotations
 
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
-
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
+from gymnasium import spaces
 
 REACH_LOW = np.array([-0.8, -1.0, 0.0])  # m; the bundled objects span about [-0.6, 0.6] x [-0.8, 0.4] x [0, 1.1]
 REACH_HIGH = np.array([0.8, 0.6, 1.2])
 
 
-def to_env_action(action: np.ndarray, surface_points: np.ndarray, low: np.ndarray = REACH_LOW,
-                  high: np.ndarray = REACH_HIGH) -> np.ndarray:
+def to_env_action(
+    action: np.ndarray, surface_points: np.ndarray, low: np.ndarray = REACH_LOW, high: np.ndarray = REACH_HIGH
+) -> np.ndarray:
     """Map a normalized action (6,) in [-1, 1] to the env's action, snapping the point onto ``surface_points``."""
     a = np.asarray(action, dtype=np.float64)
     if a.shape != (6,):

@@ -2,6 +2,7 @@
 
 Contracts in ``docs/design.md`` (§ Contracts).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -90,8 +91,9 @@ class KeypointDetector(Protocol):
 
     def seed(self, seed: int) -> None: ...
 
-    def detect(self, pc_a: np.ndarray, pc_b: np.ndarray, mask_a: np.ndarray | None = None,
-               mask_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]: ...
+    def detect(
+        self, pc_a: np.ndarray, pc_b: np.ndarray, mask_a: np.ndarray | None = None, mask_b: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 class GroundTruthDetector(KeypointDetector, Protocol):

@@ -15,6 +15,7 @@ measurements are in docs/results.md). The paper's λ stays available (``PAPER_GA
 When a step changed nothing the next step uses the keypoint with the next-largest flow; after all m keypoints failed
 in a row the policy gives up (it then returns actions that touch nothing), as the authors' loop stops.
 """
+
 from __future__ import annotations
 
 from functools import partial
@@ -41,8 +42,9 @@ def rotating(kp_cur: np.ndarray, kp_goal: np.ndarray, theta_threshold: float = R
     return len(kp_cur) >= 3 and rotation_angle_axis(kabsch(kp_cur, kp_goal)[0])[0] > theta_threshold
 
 
-def drag_direction(kp_cur: np.ndarray, kp_goal: np.ndarray, index: int,
-                   theta_threshold: float = ROTATION_THRESHOLD) -> np.ndarray:
+def drag_direction(
+    kp_cur: np.ndarray, kp_goal: np.ndarray, index: int, theta_threshold: float = ROTATION_THRESHOLD
+) -> np.ndarray:
     """Unit drag direction for keypoint ``index``: the rotation tangent if the keypoints turn, else their flow."""
     flow = kp_goal[index] - kp_cur[index]
     angle, axis = 0.0, None
@@ -62,8 +64,13 @@ def drag_direction(kp_cur: np.ndarray, kp_goal: np.ndarray, index: int,
 class KeypointPolicy:
     """Closed-loop keypoint policy; ``detector`` is anything with docs/design.md §3.5's ``detect``."""
 
-    def __init__(self, detector: KeypointDetector, gain: float = DEFAULT_GAIN,
-                 theta_threshold: float = ROTATION_THRESHOLD, max_displacement: float = MAX_DISPLACEMENT):
+    def __init__(
+        self,
+        detector: KeypointDetector,
+        gain: float = DEFAULT_GAIN,
+        theta_threshold: float = ROTATION_THRESHOLD,
+        max_displacement: float = MAX_DISPLACEMENT,
+    ):
         self.detector = detector
         self.gain = gain
         self.theta_threshold = theta_threshold
@@ -120,6 +127,7 @@ def changed(previous: np.ndarray, current: np.ndarray, point: np.ndarray) -> boo
 def load_transporter(checkpoint: str | None) -> KeypointDetector:
     """The 3D Implicit Transporter detector of ``checkpoint`` (None: the shipped one); torch is imported here."""
     from articulated_goal.transporter.detector import TransporterDetector
+
     return TransporterDetector.from_checkpoint(checkpoint)
 
 
@@ -129,8 +137,13 @@ def transporter_keypoint_policy(gain: float, env, checkpoint: str | None, seed: 
 
 
 POLICY_ENTRIES = {
-    "keypoint": PolicyEntry(partial(transporter_keypoint_policy, DEFAULT_GAIN), {},
-                            "the paper's policy on 3D Implicit Transporter keypoints", load_transporter),
-    "keypoint-paper-gain": PolicyEntry(partial(transporter_keypoint_policy, PAPER_GAIN), {},
-                                       "the same with the paper's gain λ = 8", load_transporter),
+    "keypoint": PolicyEntry(
+        partial(transporter_keypoint_policy, DEFAULT_GAIN),
+        {},
+        "the paper's policy on 3D Implicit Transporter keypoints",
+        load_transporter,
+    ),
+    "keypoint-paper-gain": PolicyEntry(
+        partial(transporter_keypoint_policy, PAPER_GAIN), {}, "the same with the paper's gain λ = 8", load_transporter
+    ),
 }

@@ -29,6 +29,7 @@ observation changed after them. Why each element and constant is what it is, wit
 tried and not kept: docs/results.md, "Failure analysis and `keypoint+`", "`keypoint+`: the choices behind each
 element" and "Small parts in `keypoint+`".
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
@@ -36,18 +37,31 @@ from functools import cached_property, partial
 from typing import Literal
 
 import numpy as np
+from articulated_goal.common.geometry import (
+    circle_through,
+    icp,
+    kd_tree,
+    rotation_matrix,
+    signed_angle,
+    slide_landing,
+    surface_distance,
+)
+from articulated_goal.common.goal_mask import differs
+from articulated_goal.envs.suction import MAX_DISPLACEMENT, clip_displacement
+from articulated_goal.policies.base import Decision, KeypointDetector
+from articulated_goal.policies.keypoint import (
+    DEFAULT_GAIN,
+    NO_OP_ACTION,
+    ROTATION_THRESHOLD,
+    changed,
+    drag_direction,
+    load_transporter,
+    rotating,
+)
+from articulated_goal.policies.registration import PolicyEntry
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
-
-from articulated_goal.common.geometry import (
-    circle_through, icp, kd_tree, rotation_matrix, signed_angle, slide_landing, surface_distance)
-from articulated_goal.envs.suction import MAX_DISPLACEMENT, clip_displacement
-from articulated_goal.policies.base import Decision, KeypointDetector
-from articulated_goal.common.goal_mask import differs
-from articulated_goal.policies.keypoint import (
-    DEFAULT_GAIN, NO_OP_ACTION, ROTATION_THRESHOLD, changed, drag_direction, load_transporter, rotating)
-from articulated_goal.policies.registration import PolicyEntry
 
 # Both masks' distance, not the baselines' 2 cm: two samples of one surface are often 2 cm apart, and at 2 cm the
 # differing points lay off the target part far more often (docs/results.md, "Failure analysis and `keypoint+`")
@@ -104,17 +118,17 @@ class Options:
     scale: bool = True
 
     @classmethod
-    def without(cls, name: str) -> "Options":
+    def without(cls, name: str) -> Options:
         """The defaults with ``name`` off (the ablation's rows)."""
         return cls(**{cls._known(name): False})
 
     @classmethod
-    def with_(cls, name: str) -> "Options":
+    def with_(cls, name: str) -> Options:
         """The defaults with ``name`` on (the ablation's row of an element that is off by default)."""
         return cls(**{cls._known(name): True})
 
     @classmethod
-    def only(cls, name: str) -> "Options":
+    def only(cls, name: str) -> Options:
         """The paper's policy with the one element ``name`` (what that element does alone)."""
         return cls(**{n: n == cls._known(name) for n in cls.names()})
 
@@ -162,8 +176,13 @@ def moving_points(cloud: np.ndarray, goal: np.ndarray) -> np.ndarray:
     return largest_region(cloud, differs(cloud, goal, MASK_DISTANCE))
 
 
-def suction_point(cloud: np.ndarray, target: np.ndarray, moving: np.ndarray | None = None,
-                  rng: np.random.Generator | None = None, anywhere: bool = True) -> np.ndarray:
+def suction_point(
+    cloud: np.ndarray,
+    target: np.ndarray,
+    moving: np.ndarray | None = None,
+    rng: np.random.Generator | None = None,
+    anywhere: bool = True,
+) -> np.ndarray:
     """The observed point to hold for ``target``: given ``moving`` (the part that must move, :func:`moving_points`),
     its nearest point within ``SUCTION_RADIUS``, else (``anywhere``) its nearest point anywhere, else the nearest
     point; with ``rng`` a random one of the candidates within ``SUCTION_RADIUS``."""
@@ -198,8 +217,14 @@ def region_motion(current: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np
     return R, t
 
 
-def landing(current: np.ndarray, goal: np.ndarray, cloud: np.ndarray, goal_cloud: np.ndarray,
-            direction: np.ndarray, longest: float) -> float | None:
+def landing(
+    current: np.ndarray,
+    goal: np.ndarray,
+    cloud: np.ndarray,
+    goal_cloud: np.ndarray,
+    direction: np.ndarray,
+    longest: float,
+) -> float | None:
     """How far the part must slide along unit ``direction`` to land on its goal pose, or None: the first shift (up to
     ``longest``) whose share of landed points (``common.geometry.slide_landing``: the part's region in the current
     cloud, ``current``, slid onto the goal cloud and its region in the goal cloud, ``goal``, slid back onto the
@@ -223,7 +248,7 @@ class OtherWayRound:
     sense: float
 
     @classmethod
-    def of(cls, first: np.ndarray, now: np.ndarray, goal: np.ndarray) -> "OtherWayRound | None":
+    def of(cls, first: np.ndarray, now: np.ndarray, goal: np.ndarray) -> OtherWayRound | None:
         """From the region's centroids at the first look, now and in the goal; None unless they lie on a circle
         smaller than ``SUCTION_RADIUS`` (an axis through the part, not a door's hinge) along which the part turned at
         least ``MIN_TURN``."""
@@ -262,8 +287,9 @@ class Differences:
     least: int = MIN_MASK_POINTS  # differing points each cloud needs for the differences to be reliable
 
     @classmethod
-    def of(cls, cloud: np.ndarray, goal: np.ndarray, distance: float = MASK_DISTANCE,
-           floor: Floor = "regular") -> "Differences":
+    def of(
+        cls, cloud: np.ndarray, goal: np.ndarray, distance: float = MASK_DISTANCE, floor: Floor = "regular"
+    ) -> Differences:
         """At ``MASK_DISTANCE`` the points with no point of the other cloud that near; at a finer distance
         (``scale``) those or the points that far from its surface, and of them only the largest regions, since
         sampling alone makes scattered points differ there; the ``floor`` says how many points those regions need
@@ -323,8 +349,13 @@ def _off_surface(points: np.ndarray, reference: np.ndarray, distance: float) -> 
     return (to_plane > distance) | (to_point > MASK_DISTANCE)
 
 
-def at_scale(cloud: np.ndarray, goal: np.ndarray, coarsest: float, levels: tuple[float, ...] = DISTANCES,
-             floor: Floor = "regular") -> Differences:
+def at_scale(
+    cloud: np.ndarray,
+    goal: np.ndarray,
+    coarsest: float,
+    levels: tuple[float, ...] = DISTANCES,
+    floor: Floor = "regular",
+) -> Differences:
     """The clouds' :class:`Differences` at the coarsest of ``levels`` not above ``coarsest`` at which they are
     reliable, else at ``coarsest``: the distance follows how far the part still has to move (a button pressed
     2.5 cm differs at 2 cm, a flap near its goal at 1.5 cm), not a fixed size."""
@@ -387,13 +418,24 @@ class Look:
         """The part's region in the goal cloud."""
         return self.goal[self.diff.moving_goal]
 
+    @cached_property
+    def difference_shift(self) -> np.ndarray:
+        """From the centroid of the current cloud's differing points to the goal's (``orient``)."""
+        return self.goal[self.diff.goal].mean(axis=0) - self.cloud[self.diff.current].mean(axis=0)
+
 
 class KeypointPlusPolicy:
     """``keypoint+`` over any ``policies.base.KeypointDetector``."""
 
-    def __init__(self, detector: KeypointDetector, options: Options = Options(), gain: float = DEFAULT_GAIN,
-                 theta_threshold: float = ROTATION_THRESHOLD, max_displacement: float = MAX_DISPLACEMENT,
-                 seed: int = 0):
+    def __init__(
+        self,
+        detector: KeypointDetector,
+        options: Options = Options(),
+        gain: float = DEFAULT_GAIN,
+        theta_threshold: float = ROTATION_THRESHOLD,
+        max_displacement: float = MAX_DISPLACEMENT,
+        seed: int = 0,
+    ):
         self.detector = detector
         self.options = options
         self.gain = gain
@@ -472,7 +514,9 @@ class KeypointPlusPolicy:
             self.decision = Decision(keypoints=kp_cur, goal_keypoints=kp_goal, gave_up=m > 0)
             return NO_OP_ACTION.copy()
         flow = kp_goal - kp_cur
-        if self.options.overshoot and look.moved and last is not None and self._flow_turned_around(flow, last):  # passed the goal
+        if (
+            self.options.overshoot and look.moved and last is not None and self._flow_turned_around(flow, last)
+        ):  # passed the goal
             self.episode.scale = max(MIN_SCALE, self.episode.scale * OVERSHOOT_SCALE)
         order = np.argsort(-np.linalg.norm(flow, axis=1), kind="stable")
         rank, retry_round = self.episode.failures % m, self.episode.failures // m
@@ -484,10 +528,12 @@ class KeypointPlusPolicy:
             direction, length = self._along_regions(look, point, direction, length)
         displacement = direction * length
         goal_region = look.goal_part if self.options.settle and look.diff.moving_goal.any() else None
-        self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap, s, flow[s],
-                                          goal_region=goal_region)
-        self.decision = Decision(point, displacement, kp_cur, kp_goal, s, retry_round=retry_round,
-                                 scale=self.episode.scale)
+        self.episode.last_step = LastStep(
+            look.cloud, point, displacement, look.gap, s, flow[s], goal_region=goal_region
+        )
+        self.decision = Decision(
+            point, displacement, kp_cur, kp_goal, s, retry_round=retry_round, scale=self.episode.scale
+        )
         return np.concatenate([point, displacement]).astype(np.float32)
 
     def _detect(self, look: Look) -> tuple[np.ndarray, np.ndarray]:
@@ -495,27 +541,32 @@ class KeypointPlusPolicy:
         (``mask_detect``)."""
         diff = look.diff
         on_masks = diff.reliable and self.options.mask_detect
-        kp_cur, kp_goal = self.detector.detect(*((look.cloud[diff.current], look.goal[diff.goal]) if on_masks
-                                                 else (look.cloud, look.goal)))
+        kp_cur, kp_goal = self.detector.detect(
+            *((look.cloud[diff.current], look.goal[diff.goal]) if on_masks else (look.cloud, look.goal))
+        )
         return np.asarray(kp_cur, np.float64), np.asarray(kp_goal, np.float64)
 
     @staticmethod
     def _flow_turned_around(flow: np.ndarray, last: LastStep) -> bool:
         """Whether the last keypoint step's suction keypoint now flows against its flow then (``overshoot``)."""
-        return last.keypoint is not None and last.flow is not None and last.keypoint < len(flow) and flow[last.keypoint] @ last.flow < 0
+        return (
+            last.keypoint is not None
+            and last.flow is not None
+            and last.keypoint < len(flow)
+            and flow[last.keypoint] @ last.flow < 0
+        )
 
     def _keypoint_direction(self, look: Look, kp_cur: np.ndarray, kp_goal: np.ndarray, s: int) -> np.ndarray:
         """The paper's unit drag direction for keypoint ``s``, turned around where it opposes the shift of the
         reliable differing points (``orient``)."""
         direction = drag_direction(kp_cur, kp_goal, s, self.theta_threshold)
-        diff = look.diff
-        if self.options.orient and diff.reliable:
-            if direction @ (look.goal[diff.goal].mean(axis=0) - look.cloud[diff.current].mean(axis=0)) < 0:
-                direction = -direction
+        if self.options.orient and look.diff.reliable and direction @ look.difference_shift < 0:
+            direction = -direction
         return direction
 
-    def _keypoint_length(self, look: Look, kp_cur: np.ndarray, kp_goal: np.ndarray, flow: np.ndarray,
-                         retry_round: int) -> float:
+    def _keypoint_length(
+        self, look: Look, kp_cur: np.ndarray, kp_goal: np.ndarray, flow: np.ndarray, retry_round: int
+    ) -> float:
         """λ·‖F‖ times the overshoot scale and the retry round's factor (at least ``RETRY_MIN_LENGTH`` on a
         retry), at most the largest displacement and, for keypoints that fit no rotation, the regions' shift
         (``shift_bound``)."""
@@ -528,8 +579,9 @@ class KeypointPlusPolicy:
                 length = min(length, float(np.linalg.norm(shift)))
         return length
 
-    def _along_regions(self, look: Look, point: np.ndarray, direction: np.ndarray,
-                       length: float) -> tuple[np.ndarray, float]:
+    def _along_regions(
+        self, look: Look, point: np.ndarray, direction: np.ndarray, length: float
+    ) -> tuple[np.ndarray, float]:
         """The keypoints' drag of ``point`` (unit ``direction``, ``length``) where the part's reliable regions say
         it goes (``region_drag``: no farther than the keypoints' step) and no farther than the slide that lands
         the part on its goal pose (``land_bound``, off at a fine distance: its tolerance is the size of the task)."""
@@ -554,8 +606,11 @@ class KeypointPlusPolicy:
         if episode.first_region is None:
             episode.first_region = now
             return None
-        if episode.turn is not None and episode.turn_from is not None and not episode.turn.turned(episode.turn_from,
-                                                                                                  now):  # blocked the long way too
+        if (
+            episode.turn is not None
+            and episode.turn_from is not None
+            and not episode.turn.turned(episode.turn_from, now)
+        ):  # blocked the long way too
             episode.turn = None
         elif episode.turn is None and not episode.turned and last is not None and not moved and not last.settle:
             episode.turn = OtherWayRound.of(episode.first_region, now, goal)
@@ -572,8 +627,11 @@ class KeypointPlusPolicy:
         from the region's centroid to the goal region's."""
         part, goal_part = look.part, look.goal_part
         centre = part.mean(axis=0)
-        point = part[int(self.rng.integers(len(part)))] if self.episode.failures else \
-            part[int(np.argmin(np.linalg.norm(part - centre, axis=1)))]
+        point = (
+            part[int(self.rng.integers(len(part)))]
+            if self.episode.failures
+            else part[int(np.argmin(np.linalg.norm(part - centre, axis=1)))]
+        )
         displacement = clip_displacement(goal_part.mean(axis=0) - centre, self.max_displacement)
         self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap)
         self.decision = Decision(point, displacement, faint=True, scale=self.episode.scale)
@@ -628,10 +686,18 @@ def _entry(options: Options, description: str) -> PolicyEntry:
 
 POLICY_ENTRIES = {
     "keypoint+": _entry(Options(), "the keypoint policy that does not give up, on the same detector"),
-    "keypoint-orient": _entry(Options.only("orient"), "the paper's policy with keypoint+'s orient alone: a drag that "
-                                                      "opposes the goal-difference shift is turned around"),
-    **{f"keypoint+-no-{name}": _entry(Options.without(name), f"keypoint+ without its {name} element")
-       for name in Options.default_on()},
-    **{f"keypoint+-with-{name}": _entry(Options.with_(name), f"keypoint+ with its {name} element (off by default)")
-       for name in Options.names() if name not in Options.default_on()},
+    "keypoint-orient": _entry(
+        Options.only("orient"),
+        "the paper's policy with keypoint+'s orient alone: a drag that "
+        "opposes the goal-difference shift is turned around",
+    ),
+    **{
+        f"keypoint+-no-{name}": _entry(Options.without(name), f"keypoint+ without its {name} element")
+        for name in Options.default_on()
+    },
+    **{
+        f"keypoint+-with-{name}": _entry(Options.with_(name), f"keypoint+ with its {name} element (off by default)")
+        for name in Options.names()
+        if name not in Options.default_on()
+    },
 }

@@ -4,11 +4,11 @@ It reads the target joint's axis and value from the environment (ground truth) a
 privileged segmentation; it bounds what any policy can reach in the suite and proves each task solvable (like
 FlowBot3D's ground-truth-flow agent).
 """
+
 from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
-
 from articulated_goal.common.geometry import farthest_from_axis, rotation_matrix
 from articulated_goal.envs.articulated_goal_env import ArticulatedGoalEnv
 from articulated_goal.envs.suction import MAX_DISPLACEMENT

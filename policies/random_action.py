@@ -2,10 +2,10 @@
 
 The floor of every comparison table: what an agent that knows nothing about articulation achieves.
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
 from articulated_goal.policies.registration import PolicyEntry
 
@@ -33,5 +33,6 @@ def make_random_action(env, checkpoint: str | None, seed: int) -> RandomActionPo
     return RandomActionPolicy(seed)
 
 
-POLICY_ENTRIES = {"random-action": PolicyEntry(make_random_action, {}, "random point, random direction (floor)",
-                                               baseline=True)}
+POLICY_ENTRIES = {
+    "random-action": PolicyEntry(make_random_action, {}, "random point, random direction (floor)", baseline=True)
+}

@@ -3,23 +3,24 @@
 A module of the suite (or of any package scanned) assigns a module-level dict ``POLICY_ENTRIES`` of
 :class:`PolicyEntry` or ``DETECTOR_ENTRIES`` of :class:`DetectorEntry`, by name, at the start of a line;
 :func:`declared_policies` and :func:`declared_detectors` import the modules of the packages they are given that do
-and collect their entries, so adding a policy or a detector is one new file (docs/design.md §3.5). ``eval.benchmark.registry`` builds its table from them and
-``baselines.detectors.make_detector`` its detectors. Factories are module-level functions or ``functools.partial``
-of them, so an entry can be sent to the worker processes of ``--workers N``.
+and collect their entries, so adding a policy or a detector is one new file (docs/design.md §3.5).
+``eval.benchmark.registry`` builds its table from them and ``baselines.detectors.make_detector`` its detectors.
+Factories are module-level functions or ``functools.partial`` of them, so an entry can be sent to the worker processes
+of ``--workers N``.
 """
+
 from __future__ import annotations
 
 import importlib
 import importlib.util
 import pkgutil
 import re
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Callable, Iterable
 from typing import Any
 
 import gymnasium as gym
-
 from articulated_goal.policies.base import KeypointDetector, Policy
 
 PolicyFactory = Callable[[gym.Env, "str | None", int], Policy]  # (env, checkpoint or None, seed) -> policy
@@ -80,8 +81,9 @@ def _declared(attribute: str, kind: type, packages: Iterable[str]) -> dict[str, 
     for module in _declaring(packages, attribute):
         for name, entry in getattr(module, attribute, {}).items():
             if not isinstance(entry, kind):
-                raise TypeError(f"{module.__name__}.{attribute}[{name!r}] is a {type(entry).__name__}, not a "
-                                 f"{kind.__name__}")
+                raise TypeError(
+                    f"{module.__name__}.{attribute}[{name!r}] is a {type(entry).__name__}, not a {kind.__name__}"
+                )
             if name in where:
                 raise ValueError(f"{attribute}: {name!r} is declared by both {where[name]} and {module.__name__}")
             found[name], where[name] = entry, module.__name__

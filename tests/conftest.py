@@ -1,5 +1,6 @@
 """Shared fixtures: environments are expensive to build (SAPIEN compiles shaders once per process); scripts that may
 hang run in a process of their own."""
+
 import os
 import signal
 import subprocess
@@ -7,10 +8,9 @@ import sys
 import time
 from pathlib import Path
 
+import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
 import gymnasium as gym
 import pytest
-
-import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
 from articulated_goal.common.cli import setup_logging
 
 
@@ -23,16 +23,18 @@ def console_logging():
 
 @pytest.fixture(scope="session")
 def door_env():
-    env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], privileged=True,
-                   camera_resolution=(320, 240))
+    env = gym.make(
+        "ArticulatedGoal-v0", split="test_unseen", categories=["Door"], privileged=True, camera_resolution=(320, 240)
+    )
     yield env
     env.close()
 
 
 @pytest.fixture(scope="session")
 def fridge_env():
-    env = gym.make("ArticulatedGoal-v0", split="test_seen", categories=["Refrigerator"], privileged=True,
-                   render_mode="rgb_array")
+    env = gym.make(
+        "ArticulatedGoal-v0", split="test_seen", categories=["Refrigerator"], privileged=True, render_mode="rgb_array"
+    )
     yield env
     env.close()
 
@@ -47,8 +49,14 @@ def run_script():
 def _script(code: str, *args: str, timeout: float) -> str:
     """Run ``code`` in a Python process of its own session; fail if it (or a process it left) outlives ``timeout``."""
     root = Path(__file__).resolve().parents[1]
-    proc = subprocess.Popen([sys.executable, "-c", code, *args], cwd=root, text=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, *args],
+        cwd=root,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     try:
         out, _ = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:

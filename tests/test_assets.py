@@ -1,5 +1,6 @@
 """Assets: deterministic procedural generation, physical validity (envs.asset_tools.validate), splits, the real
 PartNet-Mobility fixture in both layouts, and errors on malformed inputs that name the file and the problem."""
+
 from __future__ import annotations
 
 import json
@@ -9,26 +10,44 @@ import shutil
 import time
 from pathlib import Path
 
+import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
 import numpy as np
 import pytest
-
-import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
 from articulated_goal.common.limits import MAX_ASSET_FILE_BYTES, MAX_MESH_FACES, MiB
 from articulated_goal.envs.asset_tools import validate as V
-from articulated_goal.envs.assets.loader import (MIN_RANGE, PARTNET_FRONT_QUAT, PARTNET_SCALE, list_instances, read_instance,
-                                scan_root)
 from articulated_goal.envs.assets import procedural
-from articulated_goal.envs.assets.procedural import (GENERATORS, build_spec, default_cache_root, ensure_instance,
-                                                     generator_module)
-from articulated_goal.envs.categories import (ALL_CATEGORIES, SPLITS, TEST_CATEGORIES, TRAIN_CATEGORIES, categories_for_split,
-                             procedural_instance_ids)
+from articulated_goal.envs.assets.loader import (
+    MIN_RANGE,
+    PARTNET_FRONT_QUAT,
+    PARTNET_SCALE,
+    list_instances,
+    read_instance,
+    scan_root,
+)
+from articulated_goal.envs.assets.procedural import (
+    GENERATORS,
+    build_spec,
+    default_cache_root,
+    ensure_instance,
+    generator_module,
+)
+from articulated_goal.envs.categories import (
+    ALL_CATEGORIES,
+    SPLITS,
+    TEST_CATEGORIES,
+    TRAIN_CATEGORIES,
+    categories_for_split,
+    procedural_instance_ids,
+)
 from articulated_goal.envs.scene import JOINT_DAMPING_PRISMATIC, JOINT_DAMPING_REVOLUTE, ArticulatedScene
 
 # tests/test_assets.py -> parents[0] = tests, [1] = the repo root, [2] = the folder holding it and shared/
 FIXTURE_ROOT = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "partnet_mobility"
 FIXTURE_ID = "100809"
-needs_fixture = pytest.mark.skipif(not (FIXTURE_ROOT / FIXTURE_ID / "mobility.urdf").is_file(),
-                                   reason=f"PartNet-Mobility fixture not present at {FIXTURE_ROOT}")
+needs_fixture = pytest.mark.skipif(
+    not (FIXTURE_ROOT / FIXTURE_ID / "mobility.urdf").is_file(),
+    reason=f"PartNet-Mobility fixture not present at {FIXTURE_ROOT}",
+)
 
 
 # ----------------------------------------------------------------------------------------------- fixtures
@@ -73,13 +92,23 @@ def _assert_valid(report: V.ValidationReport) -> None:
 def test_every_category_has_its_generator_module_and_every_generator_module_a_category():
     modules = {path.stem for path in GENERATORS.glob("*.py")} - {"__init__"}
     named = {generator_module(c) for c in ALL_CATEGORIES}
-    problems = [f"category {c} (envs/categories.py) has no generator envs/assets/generators/{generator_module(c)}.py"
-                for c in ALL_CATEGORIES if generator_module(c) not in modules]
-    problems += [f"envs/assets/generators/{m}.py is the generator of no category of envs/categories.py (a category "
-                 f"is found by its name in snake case)" for m in sorted(modules - named)]
+    problems = [
+        f"category {c} (envs/categories.py) has no generator envs/assets/generators/{generator_module(c)}.py"
+        for c in ALL_CATEGORIES
+        if generator_module(c) not in modules
+    ]
+    problems += [
+        f"envs/assets/generators/{m}.py is the generator of no category of envs/categories.py (a category "
+        f"is found by its name in snake case)"
+        for m in sorted(modules - named)
+    ]
     assert not problems, "; ".join(problems)
     assert [generator_module(c) for c in ("CoffeeMachine", "USB", "TrashCan", "Door")] == [
-        "coffee_machine", "usb", "trash_can", "door"]
+        "coffee_machine",
+        "usb",
+        "trash_can",
+        "door",
+    ]
 
 
 def test_a_category_without_its_generator_is_refused_naming_the_file(tmp_path, monkeypatch):
@@ -246,8 +275,14 @@ def test_fixture_moveable_link_meta_restricts_targets(tmp_path, scene):
 @needs_fixture
 def test_fixture_in_gym_env():
     import gymnasium as gym
-    env = gym.make("ArticulatedGoal-v0", asset_root=str(FIXTURE_ROOT), split="val_novel",
-                   camera_resolution=(96, 72), num_points=256)
+
+    env = gym.make(
+        "ArticulatedGoal-v0",
+        asset_root=str(FIXTURE_ROOT),
+        split="val_novel",
+        camera_resolution=(96, 72),
+        num_points=256,
+    )
     try:
         obs, info = env.reset(seed=0)
         assert (info["category"], info["instance"], info["joint_type"]) == ("Remote", FIXTURE_ID, "prismatic")
@@ -272,19 +307,22 @@ def test_broken_xml_names_file(gen_root, tmp_path):
     assert str(urdf) in str(exc.value)
 
 
-@pytest.mark.parametrize("info, message", [
-    ({"scale": "big"}, "'scale' must hold finite numbers, got 'big'"),
-    ({"scale": [0.5]}, "'scale' must hold finite numbers"),
-    ({"scale": 0}, "'scale' must be positive"),
-    ({"scale": 1e30}, r"'scale' must lie in \[0.01, 100.0\] \(common/limits.py\), got 1e\+30"),
-    ({"orientation": [0, 0, 0, 0]}, r"'orientation' \[0, 0, 0, 0\] is not a rotation"),
-    ({"orientation": [0, 0, 1]}, r"'orientation' must be a quaternion \[x, y, z, w\], got \[0, 0, 1\]"),
-    ({"orientation": 1.0}, "'orientation' must be a quaternion"),
-    ({"orientation": [0, 0, "z", 1]}, "'orientation' must hold finite numbers, got 'z'"),
-    ({"moveable_link": "link_0"}, "'moveable_link' must name links"),
-    ({"moveable_link": [0, 1]}, "'moveable_link' must name links"),
-    ([1, 2], "expected a JSON object, got list"),
-])
+@pytest.mark.parametrize(
+    "info, message",
+    [
+        ({"scale": "big"}, "'scale' must hold finite numbers, got 'big'"),
+        ({"scale": [0.5]}, "'scale' must hold finite numbers"),
+        ({"scale": 0}, "'scale' must be positive"),
+        ({"scale": 1e30}, r"'scale' must lie in \[0.01, 100.0\] \(common/limits.py\), got 1e\+30"),
+        ({"orientation": [0, 0, 0, 0]}, r"'orientation' \[0, 0, 0, 0\] is not a rotation"),
+        ({"orientation": [0, 0, 1]}, r"'orientation' must be a quaternion \[x, y, z, w\], got \[0, 0, 1\]"),
+        ({"orientation": 1.0}, "'orientation' must be a quaternion"),
+        ({"orientation": [0, 0, "z", 1]}, "'orientation' must hold finite numbers, got 'z'"),
+        ({"moveable_link": "link_0"}, "'moveable_link' must name links"),
+        ({"moveable_link": [0, 1]}, "'moveable_link' must name links"),
+        ([1, 2], "expected a JSON object, got list"),
+    ],
+)
 def test_object_meta_info_values_of_the_wrong_type_name_the_file_and_the_key(gen_root, tmp_path, info, message):
     folder = _copy_instance(gen_root, tmp_path / "inst")
     meta = json.loads((folder / "meta.json").read_text())
@@ -299,8 +337,9 @@ def test_object_meta_info_overrides_in_umpnet_form(gen_root, tmp_path):
     folder = _copy_instance(gen_root, tmp_path / "inst")
     meta = json.loads((folder / "meta.json").read_text())
     (folder / "meta.json").write_text(json.dumps({k: v for k, v in meta.items() if k != "source"}))
-    (folder / "object_meta_info.json").write_text(json.dumps(
-        {"scale": 0.4, "orientation": [0, 0, 0, 1], "moveable_link": {"link_1": {"joint_type": "hinge"}}}))
+    (folder / "object_meta_info.json").write_text(
+        json.dumps({"scale": 0.4, "orientation": [0, 0, 0, 1], "moveable_link": {"link_1": {"joint_type": "hinge"}}})
+    )
     inst = read_instance(folder, "Laptop")
     assert (inst.scale, inst.orientation, inst.movable_links) == (0.4, (1.0, 0.0, 0.0, 0.0), ("link_1",))
 
@@ -316,16 +355,29 @@ def test_missing_mesh_names_file_and_mesh(gen_root, tmp_path):
 JOINT = r'(<joint name="joint_0"[^>]*>\s*)'  # the Laptop's lid joint, then its origin, axis and limit
 
 
-@pytest.mark.parametrize("pattern, new, message", [
-    (JOINT + r'<origin xyz="[^"]*"/>', r'\1<origin xyz="nan 0.22 0.04"/>',
-     r"joint 'joint_0' origin xyz 'nan 0.22 0.04': not three finite numbers"),
-    (JOINT + r'<origin xyz="[^"]*"/>', r'\1<origin xyz="0 0.22 0.04" rpy="0 inf 0"/>',
-     r"joint 'joint_0' origin rpy '0 inf 0': not three finite numbers"),
-    (r'<axis xyz="[^"]*"/>', '<axis xyz="0 0 0"/>', r"joint 'joint_0' axis 0.0 0.0 0.0 has no direction"),
-    (r'<axis xyz="[^"]*"/>', '<axis xyz="1 0"/>', r"joint 'joint_0' axis '1 0': not three finite numbers"),
-    (r'upper="[^"]*"', 'upper="1e6"', r"joint 'joint_0' limits 0.0..1000000.0 reach past ±12.5664 \(rad"),
-    (r'<origin xyz="0 0 0"/>', '<origin xyz="1e9 0 0"/>', r"link 'base' origin xyz 1e9 0 0 lies past 100 URDF units"),
-])
+@pytest.mark.parametrize(
+    "pattern, new, message",
+    [
+        (
+            JOINT + r'<origin xyz="[^"]*"/>',
+            r'\1<origin xyz="nan 0.22 0.04"/>',
+            r"joint 'joint_0' origin xyz 'nan 0.22 0.04': not three finite numbers",
+        ),
+        (
+            JOINT + r'<origin xyz="[^"]*"/>',
+            r'\1<origin xyz="0 0.22 0.04" rpy="0 inf 0"/>',
+            r"joint 'joint_0' origin rpy '0 inf 0': not three finite numbers",
+        ),
+        (r'<axis xyz="[^"]*"/>', '<axis xyz="0 0 0"/>', r"joint 'joint_0' axis 0.0 0.0 0.0 has no direction"),
+        (r'<axis xyz="[^"]*"/>', '<axis xyz="1 0"/>', r"joint 'joint_0' axis '1 0': not three finite numbers"),
+        (r'upper="[^"]*"', 'upper="1e6"', r"joint 'joint_0' limits 0.0..1000000.0 reach past ±12.5664 \(rad"),
+        (
+            r'<origin xyz="0 0 0"/>',
+            '<origin xyz="1e9 0 0"/>',
+            r"link 'base' origin xyz 1e9 0 0 lies past 100 URDF units",
+        ),
+    ],
+)
 def test_urdf_values_past_their_bounds_name_the_file_and_the_joint(gen_root, tmp_path, pattern, new, message):
     folder = _copy_instance(gen_root, tmp_path / "inst")
     urdf = folder / "mobility.urdf"
@@ -367,12 +419,18 @@ def test_a_mesh_past_its_size_or_face_bound_is_refused_before_it_is_read(gen_roo
     mesh = folder / "textured_objs" / "original-0.obj"
     with open(mesh, "r+b") as f:  # sparse: 65 MiB that take no disk and, unread, no memory
         f.truncate(MAX_ASSET_FILE_BYTES + MiB)
-    with pytest.raises(ValueError, match=r"mobility.urdf: mesh file textured_objs/original-0.obj: 65 MiB, past the "
-                                         r"limit of 64 MiB for a file of an instance"):
+    with pytest.raises(
+        ValueError,
+        match=r"mobility.urdf: mesh file textured_objs/original-0.obj: 65 MiB, past the "
+        r"limit of 64 MiB for a file of an instance",
+    ):
         read_instance(folder)
     mesh.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n" + "f 1 2 3\n" * (MAX_MESH_FACES + 1))
-    with pytest.raises(ValueError, match=r"original-0.obj is not a usable mesh \(1000001 faces, past the limit of "
-                                         r"1000000"):
+    with pytest.raises(
+        ValueError,
+        match=r"original-0.obj is not a usable mesh \(1000001 faces, past the limit of "
+        r"1000000",
+    ):
         read_instance(folder)
 
 
@@ -423,9 +481,13 @@ def test_raw_layout_without_meta_names_file(gen_root, tmp_path):
 
 def test_missing_asset_root_names_path(tmp_path):
     import gymnasium as gym
+
     missing = tmp_path / "no_such_root"
-    for call in (lambda: scan_root(missing), lambda: list_instances(missing, "test_unseen"),
-                 lambda: gym.make("ArticulatedGoal-v0", asset_root=str(missing), split="test_unseen")):
+    for call in (
+        lambda: scan_root(missing),
+        lambda: list_instances(missing, "test_unseen"),
+        lambda: gym.make("ArticulatedGoal-v0", asset_root=str(missing), split="test_unseen"),
+    ):
         with pytest.raises(FileNotFoundError, match="no such directory") as exc:
             call()
         assert str(missing) in str(exc.value)
@@ -486,8 +548,9 @@ def test_validate_reports_render_failure(gen_root, scene, monkeypatch):
     monkeypatch.setattr(V.DepthCameraRig, "capture", fail)
     report = V.validate_instance(read_instance(ensure_instance("Laptop", 0, root=gen_root)), scene=scene)
     assert not report.ok
-    assert report.problems == [("render: the env's cameras failed to render it (filesystem error: cannot make "
-                                "canonical path)")]
+    assert report.problems == [
+        ("render: the env's cameras failed to render it (filesystem error: cannot make canonical path)")
+    ]
     assert scene.object is None  # unloaded for the next instance
 
 
@@ -527,8 +590,9 @@ def test_validate_loaded_restores_env_drives(gen_root, scene):
         _assert_valid(report)
         for kind, j in zip(obj.joint_types, obj.articulation.get_active_joints()):
             assert j.stiffness == 0.0
-            assert j.damping == pytest.approx(JOINT_DAMPING_PRISMATIC if kind == "prismatic"
-                                              else JOINT_DAMPING_REVOLUTE)
+            assert j.damping == pytest.approx(
+                JOINT_DAMPING_PRISMATIC if kind == "prismatic" else JOINT_DAMPING_REVOLUTE
+            )
             assert j.drive_mode == "force"
     finally:
         scene.unload()
@@ -541,8 +605,11 @@ def test_cli_bundled_subset(bundled_cache, tmp_path, capsys):
     assert rc == 0
     rows = [json.loads(line) for line in out.read_text().splitlines()]
     assert [(r["split"], r["category"], r["instance"]) for r in rows] == [
-        ("train", "Laptop", "0"), ("val", "Laptop", "24"), ("test_seen", "Laptop", "26"),
-        ("test_unseen", "Box", "0")]
+        ("train", "Laptop", "0"),
+        ("val", "Laptop", "24"),
+        ("test_seen", "Laptop", "26"),
+        ("test_unseen", "Box", "0"),
+    ]
     assert all(r["ok"] and r["max_rest_drift"] <= 0.01 and r["min_reach"] >= 0.98 for r in rows)
     assert "validated 4 instances" in capsys.readouterr().out
 
@@ -581,6 +648,7 @@ def test_random_bytes_in_a_mesh_fail_loading_and_validation(gen_root, tmp_path, 
 
 def test_generation_removes_temp_folders_a_killed_writer_left(tmp_path):
     from articulated_goal.envs.assets.urdf_writer import STALE_TEMP_SECONDS
+
     parent = tmp_path / "Laptop"
     stale, live = parent / ".0.dead1234", parent / ".0.live5678"  # a kill -9 mid-write; another process writing
     for tmp in (stale, live):

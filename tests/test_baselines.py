@@ -1,4 +1,5 @@
 """Learned manipulation baselines: interaction collection, the inverse and Where2Act-style models, the SB3 agent."""
+
 import json
 import shutil
 from dataclasses import asdict
@@ -7,7 +8,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-
 from articulated_goal.baselines import collect
 from articulated_goal.baselines.directions import cem_directions, fibonacci_sphere
 from articulated_goal.baselines.fit import FitConfig, fit, split_by_episode
@@ -15,14 +15,14 @@ from articulated_goal.baselines.interactions import InteractionData, load_intera
 from articulated_goal.baselines.inverse import model as inverse
 from articulated_goal.baselines.inverse import train as inverse_train
 from articulated_goal.baselines.inverse.policy import InversePolicy
+from articulated_goal.baselines.sb3_agent.agent import env_kwargs, load_agent, save_agent
+from articulated_goal.baselines.sb3_agent.features import PointCloudPairExtractor
 from articulated_goal.baselines.where2act import model as where2act
 from articulated_goal.baselines.where2act import train as where2act_train
 from articulated_goal.baselines.where2act.policy import Where2ActPolicy
-from articulated_goal.baselines.sb3_agent.agent import env_kwargs, load_agent, save_agent
-from articulated_goal.baselines.sb3_agent.features import PointCloudPairExtractor
-from articulated_goal.envs.wrappers import REACH_HIGH, REACH_LOW, NormalizedSuctionActions, to_env_action
 from articulated_goal.common.checkpoint import CheckpointError, save_model_checkpoint
 from articulated_goal.common.resources import shipped_checkpoint
+from articulated_goal.envs.wrappers import REACH_HIGH, REACH_LOW, NormalizedSuctionActions, to_env_action
 
 TINY = dict(num_points=256, resolution=(160, 120))
 
@@ -121,11 +121,20 @@ def test_loading_interactions_labels_motion(interactions, tmp_path):
 
 
 MODELS = {
-    "inverse": (inverse, inverse.InverseModel, inverse.InverseConfig(num_points=128), inverse.InverseModel.load,
-                InversePolicy),
-    "where2act": (where2act, where2act.Where2ActModel, where2act.Where2ActConfig(num_points=128),
-                  where2act.Where2ActModel.load,
-                  Where2ActPolicy),
+    "inverse": (
+        inverse,
+        inverse.InverseModel,
+        inverse.InverseConfig(num_points=128),
+        inverse.InverseModel.load,
+        InversePolicy,
+    ),
+    "where2act": (
+        where2act,
+        where2act.Where2ActModel,
+        where2act.Where2ActConfig(num_points=128),
+        where2act.Where2ActModel.load,
+        Where2ActPolicy,
+    ),
 }
 
 
@@ -165,15 +174,34 @@ def test_training_writes_checkpoints_and_a_log_and_resumes(trained):
     model = loader(best)
     assert model.cfg == cfg
     with pytest.raises(SystemExit, match="--resume"):
-        fit(lambda: cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx,
-            FitConfig(steps=3, batch_size=2, val_every=3, val_batches=1, threads=1), out)
-    fit(lambda: cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx,
-        FitConfig(steps=4, batch_size=2, val_every=2, val_batches=1, threads=1), out, resume=True)
+        fit(
+            lambda: cls(cfg),
+            module.FORMAT,
+            asdict(cfg),
+            batch_fn,
+            module.loss,
+            train_idx,
+            val_idx,
+            FitConfig(steps=3, batch_size=2, val_every=3, val_batches=1, threads=1),
+            out,
+        )
+    fit(
+        lambda: cls(cfg),
+        module.FORMAT,
+        asdict(cfg),
+        batch_fn,
+        module.loss,
+        train_idx,
+        val_idx,
+        FitConfig(steps=4, batch_size=2, val_every=2, val_batches=1, threads=1),
+        out,
+        resume=True,
+    )
     assert torch.load(out / "last.pt", weights_only=True)["train_state"]["step"] == 4
 
 
 def test_missing_corrupt_or_foreign_checkpoints_fail_clearly(trained, tmp_path):
-    name, best, *_ , (module, cls, cfg, loader, *_rest) = trained
+    name, best, *_, (module, cls, cfg, loader, *_rest) = trained
     with pytest.raises(CheckpointError, match="no such checkpoint"):
         loader(tmp_path / "missing.pt")
     (tmp_path / "bad.pt").write_bytes(b"\x00garbage")
@@ -241,8 +269,9 @@ def test_action_adapter_snaps_to_the_point_a_kd_tree_finds():
 
 
 def test_features_extractor_output_and_errors():
-    space = gym.spaces.Dict({k: gym.spaces.Box(-np.inf, np.inf, (64, 3), np.float32)
-                             for k in ("pointcloud", "goal_pointcloud")})
+    space = gym.spaces.Dict(
+        {k: gym.spaces.Box(-np.inf, np.inf, (64, 3), np.float32) for k in ("pointcloud", "goal_pointcloud")}
+    )
     ex = PointCloudPairExtractor(space, width=32)
     obs = {k: torch.randn(5, 64, 3) for k in space.spaces}
     out = ex(obs)
@@ -257,17 +286,22 @@ def test_features_extractor_output_and_errors():
 
 @pytest.fixture(scope="module")
 def sb3_env():
-    env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=(160, 120),
-                   **env_kwargs("pointcloud"))
+    env = gym.make(
+        "ArticulatedGoal-v0",
+        split="test_unseen",
+        categories=["Door"],
+        camera_resolution=(160, 120),
+        **env_kwargs("pointcloud"),
+    )
     yield env
     env.close()
 
 
 def test_sb3_agent_saves_loads_and_acts_as_a_policy(sb3_env, tmp_path):
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
     from articulated_goal.baselines.sb3_agent.policy import SB3Policy
     from articulated_goal.baselines.sb3_agent.train import build_model
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
     venv = DummyVecEnv([lambda: NormalizedSuctionActions(sb3_env)])
     model = build_model("pointcloud", venv, seed=0)
     before = [p.detach().clone() for p in model.policy.parameters()]
@@ -283,6 +317,7 @@ def test_sb3_agent_saves_loads_and_acts_as_a_policy(sb3_env, tmp_path):
 
 def test_sb3_checkpoint_errors_are_clear(sb3_env, tmp_path):
     from articulated_goal.baselines.sb3_agent.policy import SB3Policy
+
     with pytest.raises(FileNotFoundError, match="articulated-goal-train-sb3"):
         SB3Policy(sb3_env, tmp_path / "none.zip")
     (tmp_path / "bad.zip").write_bytes(b"junk")
@@ -291,10 +326,10 @@ def test_sb3_checkpoint_errors_are_clear(sb3_env, tmp_path):
 
 
 def test_sb3_agent_refuses_an_env_with_other_observations(sb3_env, door_env, tmp_path):
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
     from articulated_goal.baselines.sb3_agent.policy import SB3Policy
     from articulated_goal.baselines.sb3_agent.train import build_model
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
     model = build_model("pointcloud", DummyVecEnv([lambda: NormalizedSuctionActions(sb3_env)]), seed=0)
     save_agent(model, tmp_path / "agent.zip", {"algorithm": "PPO", "obs_mode": "pointcloud"})
     with pytest.raises(CheckpointError, match="trained on observations"):
@@ -309,8 +344,17 @@ def test_training_is_reproducible_from_its_seed(trained, tmp_path):
     fit_cfg = FitConfig(steps=2, batch_size=2, val_every=2, val_batches=1, threads=1, seed=3)
     weights = []
     for run in ("a", "b"):
-        best = fit(lambda: cls(cfg), module.FORMAT, asdict(cfg), batch_fn, module.loss, train_idx, val_idx, fit_cfg,
-                   tmp_path / run)
+        best = fit(
+            lambda: cls(cfg),
+            module.FORMAT,
+            asdict(cfg),
+            batch_fn,
+            module.loss,
+            train_idx,
+            val_idx,
+            fit_cfg,
+            tmp_path / run,
+        )
         weights.append(torch.load(best, weights_only=True)["model"])
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
 
@@ -323,10 +367,17 @@ def synthetic_interactions(seed: int = 0, episodes: int = 4, steps: int = 3, poi
     k = episodes * steps
     d = rng.normal(size=(k, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    return InteractionData(clouds=clouds, goal_clouds=goals, episode=np.repeat(np.arange(episodes), steps),
-                           step=np.tile(np.arange(steps), episodes), point_index=rng.integers(0, points, k),
-                           direction=d.astype(np.float32), length=rng.uniform(0.05, 0.2, k).astype(np.float32),
-                           reward=rng.normal(0, 0.2, k), moved=rng.random(k) < 0.6)
+    return InteractionData(
+        clouds=clouds,
+        goal_clouds=goals,
+        episode=np.repeat(np.arange(episodes), steps),
+        step=np.tile(np.arange(steps), episodes),
+        point_index=rng.integers(0, points, k),
+        direction=d.astype(np.float32),
+        length=rng.uniform(0.05, 0.2, k).astype(np.float32),
+        reward=rng.normal(0, 0.2, k),
+        moved=rng.random(k) < 0.6,
+    )
 
 
 # Training losses of the first four steps and the validation losses at steps 2 and 4 of a tiny fit (seed 3) on
@@ -337,10 +388,14 @@ def synthetic_interactions(seed: int = 0, episodes: int = 4, steps: int = 3, poi
 # same machine, tightly.
 CROSS_CPU_REL = 5e-3
 PREVIOUS_FIT_LOSSES = {
-    "inverse": ([5.889916896820068, 6.282370567321777, 6.396976947784424, 5.383512020111084],
-                [6.046558380126953, 6.067744731903076]),
-    "where2act": ([1.2105332612991333, 1.5571117401123047, 0.6640186905860901, 0.9891090989112854],
-                  [0.74564129114151, 0.7511853575706482]),
+    "inverse": (
+        [5.889916896820068, 6.282370567321777, 6.396976947784424, 5.383512020111084],
+        [6.046558380126953, 6.067744731903076],
+    ),
+    "where2act": (
+        [1.2105332612991333, 1.5571117401123047, 0.6640186905860901, 0.9891090989112854],
+        [0.74564129114151, 0.7511853575706482],
+    ),
 }
 
 
@@ -358,9 +413,18 @@ def test_fit_matches_the_previous_trainer_and_resumes_its_last_pt(name, tmp_path
         return terms
 
     def run(out, steps: int, resume: bool = False) -> None:
-        fit(lambda: cls(cfg), module.FORMAT, asdict(cfg), lambda ix, rng: module.make_batch(data, ix, rng, cfg), loss,
-            train_idx, val_idx, FitConfig(steps=steps, batch_size=2, val_every=2, val_batches=1, threads=1, seed=3),
-            out, resume)
+        fit(
+            lambda: cls(cfg),
+            module.FORMAT,
+            asdict(cfg),
+            lambda ix, rng: module.make_batch(data, ix, rng, cfg),
+            loss,
+            train_idx,
+            val_idx,
+            FitConfig(steps=steps, batch_size=2, val_every=2, val_batches=1, threads=1, seed=3),
+            out,
+            resume,
+        )
 
     losses, val_losses = PREVIOUS_FIT_LOSSES[name]
     run(tmp_path / "whole", 4)
@@ -375,8 +439,15 @@ def test_fit_matches_the_previous_trainer_and_resumes_its_last_pt(name, tmp_path
     payload = torch.load(cut / "last.pt", weights_only=True)
     state = payload["train_state"]
     payload["train_state"] = {k: state[k] for k in ("optimizer", "step", "best_val")}
-    payload["meta"] = {"fit": payload["meta"]["fit"], "train_examples": len(train_idx), "val_examples": len(val_idx),
-                       "commit": None, "step": 2, "wall_s": 0.5, "val_loss": state["best_val"]}
+    payload["meta"] = {
+        "fit": payload["meta"]["fit"],
+        "train_examples": len(train_idx),
+        "val_examples": len(val_idx),
+        "commit": None,
+        "step": 2,
+        "wall_s": 0.5,
+        "val_loss": state["best_val"],
+    }
     torch.save(payload, cut / "last.pt")
     seen.clear()
     run(cut, 4, resume=True)
@@ -393,8 +464,24 @@ def test_the_shipped_checkpoints_load(name):
 @pytest.mark.parametrize("name", sorted(MODELS))
 def test_training_command_lines_train_keep_snapshots_and_resume(name, interactions, tmp_path, capsys):
     main = {"inverse": inverse_train.main, "where2act": where2act_train.main}[name]
-    args = ["--data", str(interactions), "--out", str(tmp_path), "--steps", "2", "--batch-size", "2",
-            "--val-every", "2", "--num-points", "128", "--threads", "1", "--keep-every", "1"]
+    args = [
+        "--data",
+        str(interactions),
+        "--out",
+        str(tmp_path),
+        "--steps",
+        "2",
+        "--batch-size",
+        "2",
+        "--val-every",
+        "2",
+        "--num-points",
+        "128",
+        "--threads",
+        "1",
+        "--keep-every",
+        "1",
+    ]
     try:
         main(args)
     except ValueError as exc:  # the inverse model needs interactions of the validation episode that moved a joint
@@ -410,11 +497,14 @@ def test_training_command_lines_train_keep_snapshots_and_resume(name, interactio
 
 def test_sb3_monitor_segments_are_read_in_time_order(tmp_path):
     from articulated_goal.baselines.sb3_agent.learning_curve import read_monitor
+
     # Two segments of a resumed run in SB3's Monitor format; the second started 100 s after the first.
     (tmp_path / "monitor-01.monitor.csv").write_text(
-        '#{"t_start": 1100.0, "env_id": "x"}\nr,l,t,success\n0.5,3,2.0,True\n')
+        '#{"t_start": 1100.0, "env_id": "x"}\nr,l,t,success\n0.5,3,2.0,True\n'
+    )
     (tmp_path / "monitor-00.monitor.csv").write_text(
-        '#{"t_start": 1000.0, "env_id": "x"}\nr,l,t,success\n0.1,5,1.5,False\n0.9,2,4.0,True\n')
+        '#{"t_start": 1000.0, "env_id": "x"}\nr,l,t,success\n0.1,5,1.5,False\n0.9,2,4.0,True\n'
+    )
     m = read_monitor(tmp_path)
     assert m["steps"].tolist() == [5, 7, 10] and m["return"].tolist() == [0.1, 0.9, 0.5]
     assert m["success"].tolist() == [0.0, 1.0, 1.0] and m["time"].tolist() == [1.5, 4.0, 102.0]
@@ -429,6 +519,7 @@ def test_sb3_monitor_segments_are_read_in_time_order(tmp_path):
 def test_sb3_training_trains_exactly_the_steps_asked_with_a_progress_bar(steps, tmp_path, capsys):
     from articulated_goal.baselines.sb3_agent.agent import read_meta
     from articulated_goal.baselines.sb3_agent.train import train
+
     model = train(tmp_path / "run", "state", timesteps=steps, envs=1, save_every=10**6, resolution=(80, 60))
     assert read_meta(model)["timesteps"] == steps
     err = capsys.readouterr().err
@@ -437,5 +528,6 @@ def test_sb3_training_trains_exactly_the_steps_asked_with_a_progress_bar(steps, 
 
 def test_sb3_training_refuses_a_step_count_the_envs_cannot_reach(tmp_path, capsys):
     from articulated_goal.baselines.sb3_agent.train import main
+
     with pytest.raises(SystemExit, match=r"--steps 63 is not a multiple of --workers 2 .*take 62 or 64"):
         main(["--steps", "63", "--workers", "2", "--out", str(tmp_path)])

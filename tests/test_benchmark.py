@@ -1,5 +1,6 @@
 """eval/run_benchmark.py end to end: records, resume after an interruption, shards merging, reproducibility, and
 clear refusals of bad arguments."""
+
 import json
 import re
 import shutil
@@ -7,12 +8,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from articulated_goal.eval.benchmark import run_benchmark
 from articulated_goal.eval.metrics.summary import read_episodes, summarize
 
-ARGS = ["--split", "test_unseen", "--categories", "Box,KitchenPot", "--episodes-per-category", "2",
-        "--camera-resolution", "160x120"]
+ARGS = [
+    "--split",
+    "test_unseen",
+    "--categories",
+    "Box,KitchenPot",
+    "--episodes-per-category",
+    "2",
+    "--camera-resolution",
+    "160x120",
+]
 
 
 def _run(out, *extra):
@@ -21,8 +29,15 @@ def _run(out, *extra):
 
 
 def _metrics(records):
-    keys = ("success", "success_paper", "normalized_distance", "normalized_distance_paper", "steps", "trajectory",
-            "spec")
+    keys = (
+        "success",
+        "success_paper",
+        "normalized_distance",
+        "normalized_distance_paper",
+        "steps",
+        "trajectory",
+        "spec",
+    )
     return {k: {m: r[m] for m in keys} for k, r in records.items()}
 
 
@@ -102,8 +117,11 @@ def _fake_shards(full_run, folder: Path, count: int) -> tuple[dict, list[dict], 
     out, records = full_run
     config = json.loads((out / "config.json").read_text())
     ordered = [records[k] for k in sorted(records)]
-    return config, ordered, [_fake_run(folder / f"s{i}", {**config, "shard": [i, count]}, ordered[i::count])
-                             for i in range(count)]
+    return (
+        config,
+        ordered,
+        [_fake_run(folder / f"s{i}", {**config, "shard": [i, count]}, ordered[i::count]) for i in range(count)],
+    )
 
 
 def test_merge_checks_its_destination_and_refuses_duplicate_episodes(full_run, tmp_path):
@@ -119,8 +137,9 @@ def test_merge_checks_its_destination_and_refuses_duplicate_episodes(full_run, t
     assert not (tmp_path / "merged" / "episodes.jsonl").exists()
     for _ in range(2):  # a repeated merge changes nothing
         run_benchmark.main(["--merge", *shards, "--out", str(tmp_path / "merged")])
-        assert read_episodes(tmp_path / "merged") == sorted(ordered, key=lambda r: (r["split"], r["category"],
-                                                                                   r["index"]))
+        assert read_episodes(tmp_path / "merged") == sorted(
+            ordered, key=lambda r: (r["split"], r["category"], r["index"])
+        )
     with pytest.raises(SystemExit, match="not a benchmark run folder"):
         run_benchmark.main(["--merge", str(tmp_path / "missing"), "--out", str(tmp_path / "merged")])
 
@@ -164,21 +183,24 @@ def test_an_out_that_is_a_file_is_one_line_of_error(tmp_path):
         run_benchmark.main(["--policy", "random-action", *ARGS, "--out", str(tmp_path / "results")])
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--episodes-per-category", "0"], "--episodes-per-category: must be an integer from 1 to [0-9,]+, got 0"),
-    (["--episodes-per-category", "-2"], "--episodes-per-category: must be an integer from 1 to [0-9,]+, got -2"),
-    (["--workers", "0"], "--workers: must be an integer from 1 to [0-9,]+, got 0"),
-    (["--workers", "-3"], "--workers: must be an integer from 1 to [0-9,]+, got -3"),
-    (["--categories", "door"], "unknown category \\['door'\\].*did you mean 'Door'.*valid categories: .*Door"),
-    (["--categories", "Foo"], "unknown category \\['Foo'\\].*valid categories: Refrigerator.*Door"),
-    (["--categories", "Door,Foo"], "unknown category \\['Foo'\\]"),
-    (["--split", "test_seen", "--categories", "Door"], "unknown category \\['Door'\\] for split test_seen"),
-    (["--categories", "Door,"], "comma-separated list"),
-    (["--resolution", "8000x6000"], "--resolution: a camera resolution must be at most 2048x2048, got '8000x6000'"),
-    (["--resolution", "100000x100000"], "at most 2048x2048, got '100000x100000'"),
-    (["--stall-timeout", "0"], "--stall-timeout: must be seconds above 0 and at most 604800, got 0"),
-    (["--connect-timeout", "nan"], "--connect-timeout: must be seconds above 0"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--episodes-per-category", "0"], "--episodes-per-category: must be an integer from 1 to [0-9,]+, got 0"),
+        (["--episodes-per-category", "-2"], "--episodes-per-category: must be an integer from 1 to [0-9,]+, got -2"),
+        (["--workers", "0"], "--workers: must be an integer from 1 to [0-9,]+, got 0"),
+        (["--workers", "-3"], "--workers: must be an integer from 1 to [0-9,]+, got -3"),
+        (["--categories", "door"], "unknown category \\['door'\\].*did you mean 'Door'.*valid categories: .*Door"),
+        (["--categories", "Foo"], "unknown category \\['Foo'\\].*valid categories: Refrigerator.*Door"),
+        (["--categories", "Door,Foo"], "unknown category \\['Foo'\\]"),
+        (["--split", "test_seen", "--categories", "Door"], "unknown category \\['Door'\\] for split test_seen"),
+        (["--categories", "Door,"], "comma-separated list"),
+        (["--resolution", "8000x6000"], "--resolution: a camera resolution must be at most 2048x2048, got '8000x6000'"),
+        (["--resolution", "100000x100000"], "at most 2048x2048, got '100000x100000'"),
+        (["--stall-timeout", "0"], "--stall-timeout: must be seconds above 0 and at most 604800, got 0"),
+        (["--connect-timeout", "nan"], "--connect-timeout: must be seconds above 0"),
+    ],
+)
 def test_bad_arguments_are_refused_with_the_valid_values(extra, message, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         run_benchmark.main(["--policy", "random-action", *extra, "--out", str(tmp_path / "run")])
@@ -239,15 +261,22 @@ def test_a_record_that_parses_but_is_not_a_record_is_set_aside_by_the_next_run(f
 
 def test_a_success_that_is_not_true_or_false_is_never_counted(full_run, tmp_path):
     from articulated_goal.eval.metrics import failures
+
     out, records = full_run
     ordered = [records[k] for k in sorted(records)]
     truth = [True, False, False, False]  # a success rate of 0.25
     fixed = [{**r, "success": ok} for r, ok in zip(ordered, truth)]
-    folder = _fake_run(tmp_path / "no", json.loads((out / "config.json").read_text()),
-                       [fixed[0], {**fixed[1], "success": "no"}, *fixed[2:]])
+    folder = _fake_run(
+        tmp_path / "no",
+        json.loads((out / "config.json").read_text()),
+        [fixed[0], {**fixed[1], "success": "no"}, *fixed[2:]],
+    )
     for read in (read_episodes, lambda f: failures.write_failures([f], tmp_path / "failures")):
-        with pytest.raises(ValueError, match=r"line 2 is not an episode record \('success' is 'no', not "
-                                             r"true/false"):
+        with pytest.raises(
+            ValueError,
+            match=r"line 2 is not an episode record \('success' is 'no', not "
+            r"true/false",
+        ):
             read(folder)
     with pytest.raises(SystemExit, match=r"error: .*line 2 is not an episode record") as exc:
         failures.main([folder, "--out", str(tmp_path / "failures")])
@@ -260,9 +289,12 @@ def test_a_success_that_is_not_true_or_false_is_never_counted(full_run, tmp_path
 def test_merge_refuses_an_incomplete_shard_set_by_name_unless_allowed(full_run, tmp_path):
     _, ordered, shards = _fake_shards(full_run, tmp_path, 4)
     merged = tmp_path / "merged"
-    with pytest.raises(SystemExit, match=r"incomplete or inconsistent shard set: they hold 2 of the 4 episodes their "
-                                         r"config promises; missing shards 1/4, 3/4; missing episodes "
-                                         rf"{ordered[1]['key']}, {ordered[3]['key']} \(pass --allow-partial"):
+    with pytest.raises(
+        SystemExit,
+        match=r"incomplete or inconsistent shard set: they hold 2 of the 4 episodes their "
+        r"config promises; missing shards 1/4, 3/4; missing episodes "
+        rf"{ordered[1]['key']}, {ordered[3]['key']} \(pass --allow-partial",
+    ):
         run_benchmark.main(["--merge", shards[0], shards[2], "--out", str(merged)])
     assert not (merged / "episodes.jsonl").exists()
     with pytest.raises(SystemExit, match=r"they hold 3 of the 4 episodes.*missing shards 3/4"):
@@ -288,8 +320,22 @@ def test_merge_refuses_shards_of_different_counts_or_episode_lists(full_run, tmp
 
 @pytest.mark.slow
 def test_keypoint_policy_with_the_shipped_checkpoint_runs_end_to_end(tmp_path):
-    run_benchmark.main(["--policy", "keypoint", "--split", "test_unseen", "--categories", "Door",
-                        "--episodes-per-category", "2", "--camera-resolution", "320x240", "--out", str(tmp_path)])
+    run_benchmark.main(
+        [
+            "--policy",
+            "keypoint",
+            "--split",
+            "test_unseen",
+            "--categories",
+            "Door",
+            "--episodes-per-category",
+            "2",
+            "--camera-resolution",
+            "320x240",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     records = read_episodes(tmp_path)
     assert len(records) == 2 and all(r["attached_steps"] >= 1 for r in records)
     assert min(r["normalized_distance"] for r in records) < 1.0  # the detected keypoints moved the door
@@ -298,8 +344,22 @@ def test_keypoint_policy_with_the_shipped_checkpoint_runs_end_to_end(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("policy", ["inverse", "where2act", "umpnet", "sb3", "sb3-state"])
 def test_learned_baselines_with_shipped_checkpoints_run_end_to_end(policy, tmp_path):
-    run_benchmark.main(["--policy", policy, "--split", "test_unseen", "--categories", "Door",
-                        "--episodes-per-category", "2", "--camera-resolution", "320x240", "--out", str(tmp_path)])
+    run_benchmark.main(
+        [
+            "--policy",
+            policy,
+            "--split",
+            "test_unseen",
+            "--categories",
+            "Door",
+            "--episodes-per-category",
+            "2",
+            "--camera-resolution",
+            "320x240",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     records = read_episodes(tmp_path)
     assert len(records) == 2 and all(r["policy"] == policy and r["steps"] >= 1 for r in records)
     assert all(r["attached_steps"] >= 1 for r in records)

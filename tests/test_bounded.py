@@ -1,6 +1,7 @@
 """What a run leaves and says when its surroundings fail: temporary files of killed processes are swept, a full disk
 is one line naming the file and leaves no temporary file, and tools given a missing data folder or an unwritable
 asset cache say so in one line (docs/robustness.md)."""
+
 import errno
 import os
 import signal
@@ -11,14 +12,23 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-
 from articulated_goal.common import jobs
 from articulated_goal.envs.assets import loader
 from articulated_goal.eval.benchmark import run_benchmark
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = ["--policy", "random-action", "--split", "test_unseen", "--categories", "Door", "--episodes-per-category",
-         "1", "--resolution", "64x48"]
+SMALL = [
+    "--policy",
+    "random-action",
+    "--split",
+    "test_unseen",
+    "--categories",
+    "Door",
+    "--episodes-per-category",
+    "1",
+    "--resolution",
+    "64x48",
+]
 
 
 def _one_line_error(argv: list[str], cwd: Path = ROOT, **env: str) -> subprocess.CompletedProcess:
@@ -44,8 +54,14 @@ def test_a_killed_process_s_untextured_folder_is_swept_by_the_next_and_a_live_on
     monkeypatch.setattr(tempfile, "tempdir", None)  # gettempdir() reads TMPDIR again
     mesh = tmp_path / "m.obj"
     mesh.write_text("mtllib gone.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
-    killed = subprocess.run([sys.executable, "-c", KILLED_WITH_A_COPY, str(mesh)], cwd=ROOT, capture_output=True,
-                            text=True, env=os.environ.copy(), timeout=120)
+    killed = subprocess.run(
+        [sys.executable, "-c", KILLED_WITH_A_COPY, str(mesh)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=os.environ.copy(),
+        timeout=120,
+    )
     assert killed.returncode == -signal.SIGKILL
     orphan = Path(killed.stdout.strip())
     assert orphan.is_dir() and orphan.parent == tmp_path  # what the kill left (nothing removed it, before)
@@ -102,8 +118,9 @@ def test_a_disk_that_fills_mid_run_is_one_line_and_the_rerun_resumes(tmp_path, m
     monkeypatch.setattr(os, "fsync", fsync_of_the_second_record)
     with pytest.raises(SystemExit) as exc:
         run_benchmark.main(argv)
-    assert exc.value.code.startswith(f"error: cannot write {out / 'episodes.jsonl'} (No space left on device); the "
-                                     f"records before it are kept")
+    assert exc.value.code.startswith(
+        f"error: cannot write {out / 'episodes.jsonl'} (No space left on device); the records before it are kept"
+    )
     assert "Traceback" not in capsys.readouterr().err
     monkeypatch.setattr(os, "fsync", real_fsync)
     run_benchmark.main(argv)  # room again: the torn second line set aside, the episode run again
@@ -115,33 +132,58 @@ def test_a_disk_that_fills_mid_run_is_one_line_and_the_rerun_resumes(tmp_path, m
 def test_an_asset_cache_variable_naming_a_file_is_one_line_naming_the_variable(tmp_path):
     not_a_folder = tmp_path / "assets"
     not_a_folder.write_text("a file")
-    proc = _one_line_error([sys.executable, "eval/run_benchmark.py", *SMALL, "--out", str(tmp_path / "run")],
-                           ARTICULATED_GOAL_ASSETS=str(not_a_folder))
-    assert proc.stderr.strip().splitlines()[-1].startswith(
-        f"error: cannot write the bundled assets under ARTICULATED_GOAL_ASSETS={not_a_folder} (Not a directory")
+    proc = _one_line_error(
+        [sys.executable, "eval/run_benchmark.py", *SMALL, "--out", str(tmp_path / "run")],
+        ARTICULATED_GOAL_ASSETS=str(not_a_folder),
+    )
+    assert (
+        proc.stderr.strip()
+        .splitlines()[-1]
+        .startswith(
+            f"error: cannot write the bundled assets under ARTICULATED_GOAL_ASSETS={not_a_folder} (Not a directory"
+        )
+    )
 
 
 def test_an_unwritable_asset_cache_is_one_line_naming_the_variable(tmp_path, monkeypatch):
     """A read-only place (simulated: this test may run as root, whom permissions do not stop)."""
     from articulated_goal.envs.assets import procedural
+
     monkeypatch.setenv("ARTICULATED_GOAL_ASSETS", str(tmp_path / "read-only"))
 
     def read_only(*args, **kwargs):
         raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(tmp_path / "read-only"))
 
     monkeypatch.setattr(procedural, "build_spec", lambda category, instance: SimpleNamespace(write=read_only))
-    with pytest.raises(ValueError, match=f"^cannot write the bundled assets under ARTICULATED_GOAL_ASSETS="
-                                         f"{tmp_path / 'read-only'} \\(Permission denied: .*\\); point "
-                                         f"ARTICULATED_GOAL_ASSETS at a writable folder$"):
+    with pytest.raises(
+        ValueError,
+        match=f"^cannot write the bundled assets under ARTICULATED_GOAL_ASSETS="
+        f"{tmp_path / 'read-only'} \\(Permission denied: .*\\); point "
+        f"ARTICULATED_GOAL_ASSETS at a writable folder$",
+    ):
         procedural.ensure_instance("Door", 0)
 
 
 def test_train_inverse_without_its_data_folder_is_one_usage_line(tmp_path):
-    proc = _one_line_error([sys.executable, "-m", "articulated_goal.baselines.inverse.train", "--data",
-                            str(tmp_path / "missing"), "--out", str(tmp_path / "run")])
+    proc = _one_line_error(
+        [
+            sys.executable,
+            "-m",
+            "articulated_goal.baselines.inverse.train",
+            "--data",
+            str(tmp_path / "missing"),
+            "--out",
+            str(tmp_path / "run"),
+        ]
+    )
     assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines()[-1].startswith(
-        f"articulated-goal-train-inverse: error: --data: {tmp_path / 'missing'}: no ep_*.npz interaction files")
+    assert (
+        proc.stderr.strip()
+        .splitlines()[-1]
+        .startswith(
+            f"articulated-goal-train-inverse: error: --data: {tmp_path / 'missing'}: no ep_*.npz interaction files"
+        )
+    )
 
 
 def test_plot_transporter_without_arguments_is_one_usage_line(tmp_path):
@@ -149,4 +191,5 @@ def test_plot_transporter_without_arguments_is_one_usage_line(tmp_path):
     assert proc.returncode == 2 and proc.stderr.startswith("usage: articulated-goal-plot-transporter")
     assert proc.stderr.strip().splitlines()[-1] == (
         "articulated-goal-plot-transporter: error: --data: sequence root data/perception/test_unseen: no such "
-        "directory (make it with articulated-goal-make-dataset)")
+        "directory (make it with articulated-goal-make-dataset)"
+    )

@@ -1,9 +1,14 @@
 """The depth cameras' own shader pack gives the clouds of SAPIEN's default pack, bit for bit (docs/design.md §3.1)."""
+
 import numpy as np
 import pytest
-
 from articulated_goal.envs.cameras import (
-    DEFAULT_CAMERA_RESOLUTION, GROUND_CROP_Z, DepthCameraRig, FusedCloud, world_to_pixel)
+    DEFAULT_CAMERA_RESOLUTION,
+    GROUND_CROP_Z,
+    DepthCameraRig,
+    FusedCloud,
+    world_to_pixel,
+)
 
 
 def _reference_capture(rig: DepthCameraRig, link_index_of_entity: dict[int, int]) -> FusedCloud:
@@ -52,8 +57,14 @@ def test_capture_reports_its_stages(fridge_env):
     env.reset(seed=5)
     timings: dict[str, float] = {}
     env.cameras.capture(env.episode.object.link_index_of_entity, timings)
-    assert {"update_render", "render wait + Segmentation read-back", "Position read-back", "object mask",
-            "transform + ground crop", "concatenate"} <= set(timings)
+    assert {
+        "update_render",
+        "render wait + Segmentation read-back",
+        "Position read-back",
+        "object mask",
+        "transform + ground crop",
+        "concatenate",
+    } <= set(timings)
     assert all(t >= 0 for t in timings.values())
 
 

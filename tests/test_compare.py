@@ -1,20 +1,31 @@
 """``articulated-goal-compare``: one row per run folder, never merged, and a warning naming what differs."""
+
 from __future__ import annotations
 
 import json
 
 import pytest
-
 from articulated_goal.eval.metrics.compare import compare, main
 
 
 def _run(folder, policy: str, asset_root, successes: list[bool]):
     folder.mkdir(parents=True)
     (folder / "config.json").write_text(json.dumps({"policy": policy, "asset_root": asset_root, "env_kwargs": {}}))
-    records = [{"key": f"test_seen/Laptop/{i}", "split": "test_seen", "category": "Laptop", "index": i,
-                "success": s, "success_paper": s, "normalized_distance": 0.0 if s else 1.0,
-                "normalized_distance_paper": 0.0 if s else 1.0, "steps": 2, "wall_s": 1.0}
-               for i, s in enumerate(successes)]
+    records = [
+        {
+            "key": f"test_seen/Laptop/{i}",
+            "split": "test_seen",
+            "category": "Laptop",
+            "index": i,
+            "success": s,
+            "success_paper": s,
+            "normalized_distance": 0.0 if s else 1.0,
+            "normalized_distance_paper": 0.0 if s else 1.0,
+            "steps": 2,
+            "wall_s": 1.0,
+        }
+        for i, s in enumerate(successes)
+    ]
     (folder / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
     return str(folder)
 

@@ -1,12 +1,12 @@
 """Ground-truth keypoints with controlled errors: the noise gives the ACKD it is asked for, swaps and drops the
 fraction of wrong correspondences, the same seed the same corruption; the corrupted-oracle policy names."""
+
 from __future__ import annotations
 
 import pickle
 
 import numpy as np
 import pytest
-
 from articulated_goal.baselines.detectors.corrupted import CorruptedDetector, Corruption, corrupt
 from articulated_goal.baselines.detectors.oracle import OracleDetector
 from articulated_goal.common.geometry import rotation_matrix, to_matrix
@@ -37,16 +37,16 @@ def _errors(corruption: Corruption, m: int = 6) -> np.ndarray:
 @pytest.mark.parametrize("sigma", [0.01, 0.05])
 def test_noise_gives_the_analytic_ackd(sigma):
     # CKD = ‖n_goal − R·n_cur‖ ~ a 3-d Gaussian of covariance 2σ²I: E = 2σ·√2·√(2/π) = 4σ/√π
-    measured = np.array([ackd(*_detector(Corruption(sigma=sigma), seed=s).detect(CLOUD, CLOUD), T)
-                         for s in range(DRAWS)])
+    measured = np.array(
+        [ackd(*_detector(Corruption(sigma=sigma), seed=s).detect(CLOUD, CLOUD), T) for s in range(DRAWS)]
+    )
     expected = 4 * sigma / np.sqrt(np.pi)
     assert measured.mean() == pytest.approx(expected, rel=0.02)
     # the spread of a mean of six: the Maxwell variance (3π − 8)/π · 2σ², over 6
     assert measured.std() == pytest.approx(np.sqrt((3 * np.pi - 8) / np.pi * 2 * sigma**2 / 6), rel=0.1)
 
 
-@pytest.mark.parametrize("kind, fraction", [("swap", 0.2), ("swap", 0.5), ("swap", 1.0), ("drop", 0.2),
-                                            ("drop", 0.5)])
+@pytest.mark.parametrize("kind, fraction", [("swap", 0.2), ("swap", 0.5), ("swap", 1.0), ("drop", 0.2), ("drop", 0.5)])
 def test_correspondence_errors_give_the_asked_fraction(kind, fraction):
     errors = _errors(Corruption(**{kind: fraction}))
     wrong = errors > 1e-9
@@ -85,18 +85,31 @@ def test_empty_detection_stays_empty():
     assert out[0].shape == (0, 3) and out[1].shape == (0, 3)
 
 
-@pytest.mark.parametrize("kwargs, message", [({"sigma": -0.01}, "cannot be negative"),
-                                             ({"swap": 1.5}, r"in \[0, 1\]"), ({"drop": -0.1}, r"in \[0, 1\]"),
-                                             ({"sigma": float("nan")}, "finite number"),
-                                             ({"sigma": "0.1"}, "finite number")])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"sigma": -0.01}, "cannot be negative"),
+        ({"swap": 1.5}, r"in \[0, 1\]"),
+        ({"drop": -0.1}, r"in \[0, 1\]"),
+        ({"sigma": float("nan")}, "finite number"),
+        ({"sigma": "0.1"}, "finite number"),
+    ],
+)
 def test_bad_corruptions_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
         Corruption(**kwargs)
 
 
-@pytest.mark.parametrize("text, message", [("sigma", "name=value"), ("noise=0.1", "sigma, swap, drop"),
-                                           ("sigma=abc", "must be a number"), ("sigma=0.1,sigma=0.2", "twice"),
-                                           ("sigma=-1", "cannot be negative")])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("sigma", "name=value"),
+        ("noise=0.1", "sigma, swap, drop"),
+        ("sigma=abc", "must be a number"),
+        ("sigma=0.1,sigma=0.2", "twice"),
+        ("sigma=-1", "cannot be negative"),
+    ],
+)
 def test_bad_corruption_texts_name_the_problem(text, message):
     with pytest.raises(ValueError, match=message):
         Corruption.parse(text)

@@ -1,10 +1,10 @@
 """What a policy decided (``policies.base.Decision``): set by each deciding policy's ``act`` to the action it
 returned, None after ``reset``; a Decision that contradicts itself is refused."""
+
 from dataclasses import asdict
 
 import numpy as np
 import pytest
-
 from articulated_goal.baselines.inverse import model as inverse
 from articulated_goal.baselines.inverse.policy import InversePolicy
 from articulated_goal.baselines.umpnet import model as umpnet
@@ -12,9 +12,10 @@ from articulated_goal.baselines.umpnet.policy import UMPNetPolicy
 from articulated_goal.baselines.where2act import model as where2act
 from articulated_goal.baselines.where2act.policy import Where2ActPolicy
 from articulated_goal.common.checkpoint import save_model_checkpoint
-from articulated_goal.policies.base import Decision, DecidingPolicy
+from articulated_goal.policies.base import DecidingPolicy, Decision
 from articulated_goal.policies.keypoint import NO_OP_ACTION, KeypointPolicy
 from articulated_goal.policies.keypoint_plus import KeypointPlusPolicy
+
 from tests.test_keypoint_plus import CLOUD
 from tests.test_keypoint_policy import DOOR, FixedDetector, _obs, _rotated
 
@@ -60,10 +61,11 @@ def test_a_keypoint_policy_that_gives_up_says_so():
     assert policy.decision.gave_up and not policy.decision.acts
 
 
-CHECKPOINTS = {"umpnet": (umpnet, umpnet.UMPNetModel, umpnet.UMPNetConfig(num_points=128), UMPNetPolicy),
-               "inverse": (inverse, inverse.InverseModel, inverse.InverseConfig(num_points=128), InversePolicy),
-               "where2act": (where2act, where2act.Where2ActModel, where2act.Where2ActConfig(num_points=128),
-                             Where2ActPolicy)}
+CHECKPOINTS = {
+    "umpnet": (umpnet, umpnet.UMPNetModel, umpnet.UMPNetConfig(num_points=128), UMPNetPolicy),
+    "inverse": (inverse, inverse.InverseModel, inverse.InverseConfig(num_points=128), InversePolicy),
+    "where2act": (where2act, where2act.Where2ActModel, where2act.Where2ActConfig(num_points=128), Where2ActPolicy),
+}
 
 
 @pytest.mark.parametrize("name", sorted(CHECKPOINTS))
@@ -83,12 +85,17 @@ def test_a_learned_baseline_decides_on_a_point_of_its_cloud(name, tmp_path):
     assert decision.scale == 1.0  # umpnet's damping: no overshoot yet
 
 
-@pytest.mark.parametrize("fields, message", [
-    ({"point": np.zeros(3)}, "both a point and a displacement"),
-    ({"keypoints": np.zeros((2, 3))}, "both keypoints and goal_keypoints"),
-    ({"keypoints": np.zeros((2, 3)), "goal_keypoints": np.zeros((2, 3)), "suction_keypoint": 0},
-     "suction_keypoint needs"),
-])
+@pytest.mark.parametrize(
+    "fields, message",
+    [
+        ({"point": np.zeros(3)}, "both a point and a displacement"),
+        ({"keypoints": np.zeros((2, 3))}, "both keypoints and goal_keypoints"),
+        (
+            {"keypoints": np.zeros((2, 3)), "goal_keypoints": np.zeros((2, 3)), "suction_keypoint": 0},
+            "suction_keypoint needs",
+        ),
+    ],
+)
 def test_a_decision_that_contradicts_itself_is_refused(fields, message):
     with pytest.raises(ValueError, match=message):
         Decision(**fields)

@@ -1,14 +1,14 @@
 """ArticulatedGoal-v0: API checkers, determinism, suction physics, bad inputs (docs/design.md §3.1)."""
+
 import json
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
 from articulated_goal.envs.articulated_goal_env import ArticulatedGoalEnv
 from articulated_goal.policies.oracle import OraclePolicy
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 
 @pytest.mark.parametrize("kwargs", [{}, {"privileged": True}, {"obs_mode": "state"}])
@@ -29,8 +29,20 @@ def test_observation_contract(fridge_env):
     j = spec["target_joint"]
     assert obs["qpos"][j] == pytest.approx(spec["qpos_start"][j], abs=1e-5)
     assert obs["goal_qpos"][j] == pytest.approx(spec["qpos_goal"][j], abs=1e-5)
-    for key in ("normalized_distance", "normalized_distance_paper", "success", "d0", "distance", "progress",
-                "attached", "on_target_link", "category", "instance", "joint_type", "step"):
+    for key in (
+        "normalized_distance",
+        "normalized_distance_paper",
+        "success",
+        "d0",
+        "distance",
+        "progress",
+        "attached",
+        "on_target_link",
+        "category",
+        "instance",
+        "joint_type",
+        "step",
+    ):
         assert key in info
     assert info["normalized_distance"] == 1.0 and info["step"] == 0 and info["progress"] == 0.0
     frame = fridge_env.render()
@@ -158,13 +170,16 @@ def test_truncated_at_category_budget(door_env):
         door_env.step(np.zeros(6, dtype=np.float32))
 
 
-@pytest.mark.parametrize("action, message", [
-    (np.zeros(5, dtype=np.float32), "shape"),
-    (np.zeros((2, 3), dtype=np.float32), "shape"),
-    (np.array(["a"] * 6), "dtype"),
-    (np.array([0, 0, 0.5, np.nan, 0, 0], dtype=np.float32), "NaN"),
-    (np.array([0, 0, 0.5, 0, np.inf, 0], dtype=np.float64), "NaN or inf"),
-])
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (np.zeros(5, dtype=np.float32), "shape"),
+        (np.zeros((2, 3), dtype=np.float32), "shape"),
+        (np.array(["a"] * 6), "dtype"),
+        (np.array([0, 0, 0.5, np.nan, 0, 0], dtype=np.float32), "NaN"),
+        (np.array([0, 0, 0.5, 0, np.inf, 0], dtype=np.float64), "NaN or inf"),
+    ],
+)
 def test_bad_actions_raise_and_change_nothing(door_env, action, message):
     obs, _ = door_env.reset(seed=4)
     u = door_env.unwrapped
@@ -240,9 +255,11 @@ def test_refused_reset_leaves_the_env_usable_in_a_subprocess():
     import subprocess
     import sys
     from pathlib import Path
+
     root = Path(__file__).resolve().parents[1]
-    proc = subprocess.run([sys.executable, "-c", REFUSED_RESET_SCRIPT], cwd=root, capture_output=True, text=True,
-                          timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-c", REFUSED_RESET_SCRIPT], cwd=root, capture_output=True, text=True, timeout=600
+    )
     assert proc.returncode == 0, f"exit {proc.returncode}\n{proc.stdout}\n{proc.stderr[-3000:]}"
     assert "not a movable joint" in proc.stdout and "joint values" in proc.stdout
     assert "after close: this env is closed" in proc.stdout and proc.stdout.rstrip().endswith("OK")
@@ -264,9 +281,18 @@ def test_close_lets_go_of_every_sapien_object_and_the_render_engine_stays_for_th
     base = env.unwrapped
     engine = held_render_engine()
     assert engine is not None
-    refs = [weakref.ref(o) for o in (base.world.scene, base.world.floor, *base.cameras.cameras,
-                                     base.gripper.tip_entity, *base.gripper.drives, base.object.articulation,
-                                     *base.object.links)]
+    refs = [
+        weakref.ref(o)
+        for o in (
+            base.world.scene,
+            base.world.floor,
+            *base.cameras.cameras,
+            base.gripper.tip_entity,
+            *base.gripper.drives,
+            base.object.articulation,
+            *base.object.links,
+        )
+    ]
     env.close()
     del env, base
     gc.collect()
@@ -283,15 +309,21 @@ def _door_spec(env, **change):
     return {**env.unwrapped.episode_spec, **change}
 
 
-@pytest.mark.parametrize("change, message", [
-    (lambda s: {"qpos_start": [93.4] * len(s["qpos_start"])}, "outside joint 0's limits"),
-    (lambda s: {"qpos_goal": list(s["qpos_start"])}, "at its goal"),
-    (lambda s: {"target_joint": 0.7}, "target_joint must be an integer"),
-    (lambda s: {"instance": "999"}, "instance '999' is not a Door instance of split test_unseen; valid instances: 0"),
-    (lambda s: {"instance": -1}, "instance '-1' is not a Door instance"),
-    (lambda s: {"instance": "abc"}, "instance 'abc' is not a Door instance"),
-    (lambda s: {"category": "Laptop"}, "category 'Laptop' is not in this env.*valid categories: Door"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda s: {"qpos_start": [93.4] * len(s["qpos_start"])}, "outside joint 0's limits"),
+        (lambda s: {"qpos_goal": list(s["qpos_start"])}, "at its goal"),
+        (lambda s: {"target_joint": 0.7}, "target_joint must be an integer"),
+        (
+            lambda s: {"instance": "999"},
+            "instance '999' is not a Door instance of split test_unseen; valid instances: 0",
+        ),
+        (lambda s: {"instance": -1}, "instance '-1' is not a Door instance"),
+        (lambda s: {"instance": "abc"}, "instance 'abc' is not a Door instance"),
+        (lambda s: {"category": "Laptop"}, "category 'Laptop' is not in this env.*valid categories: Door"),
+    ],
+)
 def test_episode_spec_is_checked_against_the_object_and_the_split(door_env, change, message):
     spec = _door_spec(door_env)
     before = door_env.unwrapped.episode_spec
@@ -300,12 +332,15 @@ def test_episode_spec_is_checked_against_the_object_and_the_split(door_env, chan
     assert door_env.unwrapped.episode_spec == before  # refused before anything changed
 
 
-@pytest.mark.parametrize("bad, message", [
-    (None, "must be a dict, a JSON string or an EpisodeSpec, got NoneType"),
-    (42, "must be a dict.*got int"),
-    ('{"category": "Door", ', "not valid JSON"),
-    ([1, 2], "must be a dict"),
-])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (None, "must be a dict, a JSON string or an EpisodeSpec, got NoneType"),
+        (42, "must be a dict.*got int"),
+        ('{"category": "Door", ', "not valid JSON"),
+        ([1, 2], "must be a dict"),
+    ],
+)
 def test_malformed_episode_specs_give_clear_errors(door_env, bad, message):
     door_env.reset(seed=3)
     with pytest.raises(ValueError, match=message):
@@ -313,8 +348,13 @@ def test_malformed_episode_specs_give_clear_errors(door_env, bad, message):
 
 
 def test_render_before_the_first_reset_says_to_reset():
-    env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=(64, 48),
-                   render_mode="rgb_array")
+    env = gym.make(
+        "ArticulatedGoal-v0",
+        split="test_unseen",
+        categories=["Door"],
+        camera_resolution=(64, 48),
+        render_mode="rgb_array",
+    )
     with pytest.raises(RuntimeError, match=r"no episode yet; call reset\(\) first"):
         env.unwrapped.render()  # SAPIEN's own error was "IndexError: _Map_base::at"
     env.close()
@@ -365,8 +405,14 @@ def test_make_vec_async_with_the_default_context_matches_the_sync_vector_env(run
     engine that env left held is let go before the fork, so each worker makes its own (envs/scene.py)."""
     run_script(ASYNC_VECTOR_SCRIPT, str(tmp_path / "async.npz"), timeout=300)
     got = np.load(tmp_path / "async.npz")
-    vec = gym.make_vec("ArticulatedGoal-v0", num_envs=2, vectorization_mode="sync", split="test_unseen",
-                       categories=["Door"], camera_resolution=(64, 48))
+    vec = gym.make_vec(
+        "ArticulatedGoal-v0",
+        num_envs=2,
+        vectorization_mode="sync",
+        split="test_unseen",
+        categories=["Door"],
+        camera_resolution=(64, 48),
+    )
     obs, _ = vec.reset(seed=[3, 4])
     actions = np.concatenate([obs["pointcloud"][:, 0], np.full((2, 3), 0.05, np.float32)], axis=1)
     stepped, reward, _, _, info = vec.step(actions)
@@ -396,13 +442,16 @@ def test_a_huge_finite_displacement_is_clipped_like_any_long_one(door_env):
 def test_v0_is_not_called_out_of_date_by_v1s_registration(run_script):
     """ArticulatedGoal-v1 is registered with Gymnasium on import (so its id works without importing mani_skill);
     Gymnasium's version check would then warn that v0 is out of date on every make."""
-    out = run_script("""
+    out = run_script(
+        """
 import warnings
 import gymnasium as gym, articulated_goal
 with warnings.catch_warnings(record=True) as caught:
     gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=(80, 60)).close()
 print("ArticulatedGoal-v1" in gym.registry, [str(w.message) for w in caught])
-""", timeout=120)
+""",
+        timeout=120,
+    )
     assert out.strip().splitlines()[-1] == "True []", out
 
 
@@ -410,6 +459,7 @@ def test_the_joints_read_without_visuals_are_the_loaded_objects(door_env):
     """The scratch scene that samples episodes reads joints with no meshes loaded: the same limits and movable
     joints as the object the episode loads with them."""
     from articulated_goal.envs.scene import read_joints
+
     door_env.reset(seed=3)
     obj = door_env.unwrapped.world.object
     limits, movable, names = read_joints(obj.instance)

@@ -1,11 +1,16 @@
 """The UMPNet manipulation protocol's statistics, and episode specs as JSON."""
+
 import json
 
 import numpy as np
 import pytest
-
 from articulated_goal.envs.episodes import (
-    EpisodeSpec, benchmark_seed, check_spec_joints, sample_joint_values, sample_yaw)
+    EpisodeSpec,
+    benchmark_seed,
+    check_spec_joints,
+    sample_joint_values,
+    sample_yaw,
+)
 
 LIMITS = np.array([[0.0, 1.6], [0.0, 0.4], [-0.5, 1.0], [0.0, 0.001]])
 MOVABLE = [0, 1, 2]
@@ -80,29 +85,34 @@ def test_a_yaw_beyond_a_full_turn_is_refused(yaw):
 
 def test_benchmark_seeds_are_stable_and_distinct():
     assert benchmark_seed("test_seen", "Laptop", 3) == benchmark_seed("test_seen", "Laptop", 3)
-    seeds = {benchmark_seed(s, c, i) for s in ("test_seen", "test_unseen") for c in ("Laptop", "Door")
-             for i in range(50)}
+    seeds = {
+        benchmark_seed(s, c, i) for s in ("test_seen", "test_unseen") for c in ("Laptop", "Door") for i in range(50)
+    }
     assert len(seeds) == 200
 
 
 def test_spec_fields_are_typed_and_checked_against_joints():
     spec = EpisodeSpec("Door", "3", 0.25, 0, (0.3, 0.0), (1.2, 0.0))
-    for change, message in [({"target_joint": 0.7}, "target_joint must be an integer"),
-                            ({"target_joint": True}, "target_joint must be an integer"),
-                            ({"qpos_start": "0.3"}, "qpos_start must be a list"),
-                            ({"qpos_goal": [1.2, None]}, "numbers only"),
-                            ({"instance": None}, "instance must be a non-empty string"),
-                            ({"colour": "red"}, "unknown keys"),
-                            ({"version": 7}, "version 7")]:
+    for change, message in [
+        ({"target_joint": 0.7}, "target_joint must be an integer"),
+        ({"target_joint": True}, "target_joint must be an integer"),
+        ({"qpos_start": "0.3"}, "qpos_start must be a list"),
+        ({"qpos_goal": [1.2, None]}, "numbers only"),
+        ({"instance": None}, "instance must be a non-empty string"),
+        ({"colour": "red"}, "unknown keys"),
+        ({"version": 7}, "version 7"),
+    ]:
         with pytest.raises(ValueError, match=message):
             EpisodeSpec.from_dict({**spec.to_dict(), **change})
     assert EpisodeSpec.from_dict({**spec.to_dict(), "target_joint": 0.0, "instance": 3}) == spec
     limits, movable = np.array([[0.0, 1.5], [0.0, 0.4]]), [0, 1]
     check_spec_joints(spec, limits, movable, "door.urdf")
-    for bad, message in [(EpisodeSpec("Door", "3", 0.0, 0, (93.4, 0.0), (1.2, 0.0)), r"qpos_start\[0\] = 93.4"),
-                         (EpisodeSpec("Door", "3", 0.0, 1, (0.3, 0.5), (0.3, 0.0)), r"qpos_start\[1\] .* \[0, 0.4\]"),
-                         (EpisodeSpec("Door", "3", 0.0, 0, (0.3, 0.0), (0.3, 0.0)), "at its goal"),
-                         (EpisodeSpec("Door", "3", 0.0, 2, (0.3, 0.0), (1.2, 0.0)), "not a movable joint"),
-                         (EpisodeSpec("Door", "3", 0.0, 0, (0.3,), (1.2,)), "1 joint values but door.urdf has 2")]:
+    for bad, message in [
+        (EpisodeSpec("Door", "3", 0.0, 0, (93.4, 0.0), (1.2, 0.0)), r"qpos_start\[0\] = 93.4"),
+        (EpisodeSpec("Door", "3", 0.0, 1, (0.3, 0.5), (0.3, 0.0)), r"qpos_start\[1\] .* \[0, 0.4\]"),
+        (EpisodeSpec("Door", "3", 0.0, 0, (0.3, 0.0), (0.3, 0.0)), "at its goal"),
+        (EpisodeSpec("Door", "3", 0.0, 2, (0.3, 0.0), (1.2, 0.0)), "not a movable joint"),
+        (EpisodeSpec("Door", "3", 0.0, 0, (0.3,), (1.2,)), "1 joint values but door.urdf has 2"),
+    ]:
         with pytest.raises(ValueError, match=message):
             check_spec_joints(bad, limits, movable, "door.urdf")

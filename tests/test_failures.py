@@ -1,17 +1,26 @@
-"""eval/metrics/failures.py on a small synthetic run folder: one episode of each class, and an old record without per-step
-fields; the keypoint-diagnostics columns per category and class."""
+"""eval/metrics/failures.py on a small synthetic run folder: one episode of each class, and an old record without
+per-step fields; the keypoint-diagnostics columns per category and class."""
+
 import json
 
 import pytest
-
 from articulated_goal.eval.metrics import failures
 
 
 def _record(key, progress, on_target, success=False, joint="revolute", policy="keypoint", per_step=True):
     trajectory = [1.0] + [min(abs(1 - p), 1.0) for p in progress]
-    record = {"key": key, "split": "test_seen", "category": "Microwave", "index": 0, "policy": policy,
-              "joint_type": joint, "success": success, "trajectory": trajectory,
-              "on_target_steps": sum(on_target), "steps": len(progress)}
+    record = {
+        "key": key,
+        "split": "test_seen",
+        "category": "Microwave",
+        "index": 0,
+        "policy": policy,
+        "joint_type": joint,
+        "success": success,
+        "trajectory": trajectory,
+        "on_target_steps": sum(on_target),
+        "steps": len(progress),
+    }
     if per_step:
         record["per_step"] = [{"attached": True, "on_target": t, "progress": p} for p, t in zip(progress, on_target)]
     return record
@@ -37,8 +46,17 @@ def test_each_class_is_recognized():
 
 
 def test_old_records_without_per_step_fields_stay_readable():
-    old = {k: _record(r["key"], [s["progress"] for s in r["per_step"]], [s["on_target"] for s in r["per_step"]],
-                      r["success"], r["joint_type"], per_step=False) for k, r in EPISODES.items()}
+    old = {
+        k: _record(
+            r["key"],
+            [s["progress"] for s in r["per_step"]],
+            [s["on_target"] for s in r["per_step"]],
+            r["success"],
+            r["joint_type"],
+            per_step=False,
+        )
+        for k, r in EPISODES.items()
+    }
     assert failures.classify(old["success"])[0] == "success"
     assert failures.classify(old["never_held"])[0] == "never_held"  # from on_target_steps
     assert failures.classify(old["overshoot_away"])[0] == "overshoot"  # ended worse than its best
@@ -55,8 +73,13 @@ def test_table_per_policy_and_joint_type_written_as_markdown_and_csv(tmp_path):
     (run / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
     failures.main([str(run), "--out", str(tmp_path / "out")])
     rows = {(r["policy"], r["joint_type"]): r for r in failures.write_failures([str(run)], tmp_path / "out")}
-    assert set(rows) == {("keypoint", "prismatic"), ("keypoint", "revolute"), ("keypoint", "all"),
-                         ("keypoint+", "revolute"), ("keypoint+", "all")}
+    assert set(rows) == {
+        ("keypoint", "prismatic"),
+        ("keypoint", "revolute"),
+        ("keypoint", "all"),
+        ("keypoint+", "revolute"),
+        ("keypoint+", "all"),
+    }
     total = rows[("keypoint", "all")]
     assert total["episodes"] == 7 and total["overshoot"] == 2 and total["stalled_end"] == 2
     assert rows[("keypoint", "prismatic")]["out_of_steps"] == 1
@@ -81,26 +104,46 @@ def test_a_record_given_twice_counts_once_and_two_different_records_of_an_episod
 
 def _diagnosed(record, ackd, ratio, category="Microwave", policy="keypoint"):
     """``record`` with the episode means that --keypoint-diagnostics writes."""
-    return {**record, "category": category, "policy": policy,
-            "keypoint_diagnostics": {"steps": 3, "keypoint_steps": 3, "ackd": ackd, "add": ackd / 2,
-                                     "following": 1 - 2 * ackd, "chosen_error": 2 * ackd,
-                                     "flow_direction_error_deg": 100 * ackd, "flow_away": ackd > 0.25,
-                                     "flow_length_ratio": ratio, "drag_length_ratio": None}}
+    return {
+        **record,
+        "category": category,
+        "policy": policy,
+        "keypoint_diagnostics": {
+            "steps": 3,
+            "keypoint_steps": 3,
+            "ackd": ackd,
+            "add": ackd / 2,
+            "following": 1 - 2 * ackd,
+            "chosen_error": 2 * ackd,
+            "flow_direction_error_deg": 100 * ackd,
+            "flow_away": ackd > 0.25,
+            "flow_length_ratio": ratio,
+            "drag_length_ratio": None,
+        },
+    }
 
 
 def test_diagnostic_columns_per_category_and_class_skip_records_without_them(tmp_path):
     run = tmp_path / "run"
     run.mkdir()
-    records = [_diagnosed(EPISODES["success"], 0.1, 1.0), _diagnosed(EPISODES["overshoot_past"], 0.2, 1.5),
-               _diagnosed(EPISODES["overshoot_away"], 0.4, 3.0, category="Door"),
-               _diagnosed({**EPISODES["success"], "key": "s2"}, 0.3, 9.0, category="Door"),
-               EPISODES["never_held"]]  # an old record: no diagnostics
+    records = [
+        _diagnosed(EPISODES["success"], 0.1, 1.0),
+        _diagnosed(EPISODES["overshoot_past"], 0.2, 1.5),
+        _diagnosed(EPISODES["overshoot_away"], 0.4, 3.0, category="Door"),
+        _diagnosed({**EPISODES["success"], "key": "s2"}, 0.3, 9.0, category="Door"),
+        EPISODES["never_held"],
+    ]  # an old record: no diagnostics
     (run / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
     out = tmp_path / "out"
     assert failures.write_failures([str(run)], out)[-1]["episodes"] == 5  # the failure table keeps every record
     rows = {(r["by"], r["group"]): r for r in failures.diagnostics_table(records)}
-    assert list(rows) == [("category", "Microwave"), ("category", "Door"), ("class", "success"),
-                          ("class", "overshoot"), ("all", "all")]  # benchmark order, then the classes' order
+    assert list(rows) == [
+        ("category", "Microwave"),
+        ("category", "Door"),
+        ("class", "success"),
+        ("class", "overshoot"),
+        ("all", "all"),
+    ]  # benchmark order, then the classes' order
     assert rows[("all", "all")]["episodes"] == 4  # the record without diagnostics is left out
     assert rows[("category", "Microwave")]["ackd"] == pytest.approx(0.15)
     assert rows[("class", "overshoot")]["ackd"] == pytest.approx(0.3)
@@ -110,11 +153,14 @@ def test_diagnostic_columns_per_category_and_class_skip_records_without_them(tmp
     assert rows[("all", "all")]["flow_length_ratio"] == pytest.approx(2.25)  # the median of the episodes' medians
     assert rows[("all", "all")]["drag_length_ratio"] is None
     table = (out / "diagnostics.md").read_text()
-    assert table.startswith("| policy | by | group | episodes | ACKD | ADD | following | chosen error | "
-                            "direction error °")
+    assert table.startswith(
+        "| policy | by | group | episodes | ACKD | ADD | following | chosen error | direction error °"
+    )
     assert "| keypoint | class | overshoot | 2 | 0.300 | 0.150 | 0.400 | 0.600 | 30.0 | 0.500 | 2.250 | — |" in table
-    old = {**records[0], "keypoint_diagnostics": {k: v for k, v in records[0]["keypoint_diagnostics"].items()
-                                                  if k != "following"}}  # written before the field existed
+    old = {
+        **records[0],
+        "keypoint_diagnostics": {k: v for k, v in records[0]["keypoint_diagnostics"].items() if k != "following"},
+    }  # written before the field existed
     assert failures.diagnostics_table([old])[-1]["following"] is None
     assert (out / "diagnostics.csv").read_text().splitlines()[0].startswith("policy,by,group,episodes,ackd,add")
 

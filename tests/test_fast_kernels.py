@@ -4,18 +4,22 @@ The references below are the straightforward forms the fast kernels replaced (a 
 xyz, ``topk`` nearest neighbours with gathered features, fp32 training, the default memory layout); they live here
 only to pin the results.
 """
+
 from __future__ import annotations
 
 import pytest
 import torch
-
+from articulated_goal.common.precision import autocast_context, bf16_supported
+from articulated_goal.transporter import unet3d
 from articulated_goal.transporter.config import get_preset
 from articulated_goal.transporter.losses import transporter_loss
 from articulated_goal.transporter.model import Transporter
-from articulated_goal.transporter import unet3d
 from articulated_goal.transporter.pointnet2 import (
-    INTERP_EPS, farthest_point_sample, gather_points, interpolation_weights)
-from articulated_goal.common.precision import autocast_context, bf16_supported
+    INTERP_EPS,
+    farthest_point_sample,
+    gather_points,
+    interpolation_weights,
+)
 from articulated_goal.transporter.volume import local_max_pool, occupied_cells, voxel_index
 
 
@@ -41,9 +45,10 @@ def reference_interpolation(fine_xyz, coarse_xyz, coarse_feat):
 
 def reference_local_max_pool(features: torch.Tensor, index: torch.Tensor, grid: int) -> torch.Tensor:
     b, n, c = features.shape
-    flat = (index + torch.arange(b).unsqueeze(1) * grid ** 3).reshape(-1)
-    pooled = features.new_zeros(b * grid ** 3, c).index_reduce(0, flat, features.reshape(-1, c), "amax",
-                                                               include_self=False)
+    flat = (index + torch.arange(b).unsqueeze(1) * grid**3).reshape(-1)
+    pooled = features.new_zeros(b * grid**3, c).index_reduce(
+        0, flat, features.reshape(-1, c), "amax", include_self=False
+    )
     return pooled[flat].view(b, n, c)
 
 

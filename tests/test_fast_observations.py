@@ -6,22 +6,30 @@ of the voxel keys and a balanced k-d tree of every point for the observability m
 pin the results: seeded resets and a step with them patched in must give identical observations, and the measure
 the same counts.
 """
+
 from __future__ import annotations
 
 import zlib
 
+import articulated_goal.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
-
-import articulated_goal.envs  # noqa: F401
 from articulated_goal.envs import mesh_points, observability
 from articulated_goal.envs.cameras import NEAR, FusedCloud, above_ground
 from articulated_goal.envs.mesh_points import (
-    DENSITY_WEIGHT, DEPTH_TOLERANCE, MAX_SAMPLES, MAX_SLOPE, SAMPLE_DENSITY, MeshPointSource, MeshSamples,
-    fill_holes, link_triangles)
+    DENSITY_WEIGHT,
+    DEPTH_TOLERANCE,
+    MAX_SAMPLES,
+    MAX_SLOPE,
+    SAMPLE_DENSITY,
+    MeshPointSource,
+    MeshSamples,
+    fill_holes,
+    link_triangles,
+)
 from articulated_goal.policies.oracle import OraclePolicy
+from scipy.spatial import cKDTree
 
 
 def reference_sample_surface(obj, density: float = SAMPLE_DENSITY, max_samples: int = MAX_SAMPLES) -> MeshSamples:
@@ -40,9 +48,13 @@ def reference_sample_surface(obj, density: float = SAMPLE_DENSITY, max_samples: 
     normals = cross[picked] / np.maximum(2 * area[picked], 1e-30)[:, None]
     link = owner[picked]
     bounds = np.searchsorted(link, np.arange(len(obj.links) + 1))
-    return MeshSamples(np.ascontiguousarray(points.T, np.float32), np.ascontiguousarray(normals.T, np.float32), link,
-                       rng.random(count).astype(np.float32),
-                       tuple(slice(int(bounds[i]), int(bounds[i + 1])) for i in range(len(obj.links))))
+    return MeshSamples(
+        np.ascontiguousarray(points.T, np.float32),
+        np.ascontiguousarray(normals.T, np.float32),
+        link,
+        rng.random(count).astype(np.float32),
+        tuple(slice(int(bounds[i]), int(bounds[i + 1])) for i in range(len(obj.links))),
+    )
 
 
 def reference_linear(matrix, points, offset=None):
@@ -89,12 +101,14 @@ def reference_capture(self, obj) -> FusedCloud:
         for zbuffer, projected in zip(zbuffers, tests):
             pixel, _, test, w = projected[k]
             weight += np.where(test <= zbuffer[pixel], np.where(above_ground(points.T), w, 0), 0)
-        index = np.concatenate([np.arange(s.slices[i].start, s.slices[i].stop) for i in links] or
-                               [np.zeros(0, np.intp)])
+        index = np.concatenate(
+            [np.arange(s.slices[i].start, s.slices[i].stop) for i in links] or [np.zeros(0, np.intp)]
+        )
         keep = np.flatnonzero((s.draw[index] * DENSITY_WEIGHT < weight) & above_ground(points.T))
         parts.append((points[:, keep], s.link[index][keep].astype(np.int32)))
-    return FusedCloud(np.concatenate([p for p, _ in parts], axis=1).T.copy(),
-                      np.concatenate([labels for _, labels in parts]))
+    return FusedCloud(
+        np.concatenate([p for p, _ in parts], axis=1).T.copy(), np.concatenate([labels for _, labels in parts])
+    )
 
 
 def _episode(env, seed: int) -> list[dict]:
@@ -110,11 +124,18 @@ def _episode(env, seed: int) -> list[dict]:
     return out
 
 
-@pytest.mark.parametrize("split,categories", [("test_seen", ["Refrigerator", "StorageFurniture"]),
-                                              ("test_unseen", ["Door", "Safe"])])
+@pytest.mark.parametrize(
+    "split,categories", [("test_seen", ["Refrigerator", "StorageFurniture"]), ("test_unseen", ["Door", "Safe"])]
+)
 def test_fast_mesh_source_gives_the_plain_forms_observations(split, categories, monkeypatch):
-    env = gym.make("ArticulatedGoal-v0", split=split, categories=categories, privileged=True, point_source="mesh",
-                   camera_resolution=(160, 120))
+    env = gym.make(
+        "ArticulatedGoal-v0",
+        split=split,
+        categories=categories,
+        privileged=True,
+        point_source="mesh",
+        camera_resolution=(160, 120),
+    )
     u = env.unwrapped
     try:
         fast = [_episode(env, seed) for seed in (3, 11, 42)]
@@ -138,19 +159,22 @@ def _parse_every_time(builder):
     def parse(self, instance, visuals):
         self._builders.clear()
         return builder(self, instance, visuals)
+
     return parse
 
 
 def test_a_scene_parses_each_urdf_once(monkeypatch):
-    from sapien.wrapper.urdf_loader import URDFLoader
-
     from articulated_goal.envs.assets.loader import list_instances
     from articulated_goal.envs.scene import ArticulatedScene
+    from sapien.wrapper.urdf_loader import URDFLoader
 
     parses = []
     parse = URDFLoader.load_file_as_articulation_builder
-    monkeypatch.setattr(URDFLoader, "load_file_as_articulation_builder",
-                        lambda self, urdf, *a, **k: parses.append(urdf) or parse(self, urdf, *a, **k))
+    monkeypatch.setattr(
+        URDFLoader,
+        "load_file_as_articulation_builder",
+        lambda self, urdf, *a, **k: parses.append(urdf) or parse(self, urdf, *a, **k),
+    )
     first, second = list_instances(None, "test_unseen", ["Door", "Safe"])[:2]
     world = ArticulatedScene(lights=False)
     objects = [world.load(instance, 0.3) for instance in (first, second, first)]
@@ -180,21 +204,27 @@ def test_observability_measure_counts_as_its_plain_form():
         n = int(rng.integers(1, 2000))
         dtype = (np.float32, np.float64)[trial % 2]
         goal = (rng.integers(-50, 50, (n, 3)) * 0.0025 + rng.choice([0, 1e-9, 0.001], (n, 3))).astype(dtype)
-        start = goal[rng.permutation(n)[:max(1, n // 2)]]
+        start = goal[rng.permutation(n)[: max(1, n // 2)]]
         start = start + (trial % 3 > 0) * rng.normal(0, 0.006, start.shape).astype(dtype)
         assert np.array_equal(observability.thin(goal), reference_thin(goal))
         difference = observability.goal_difference(goal, start)
         assert (difference.goal_voxels, difference.start_voxels) == reference_goal_difference(goal, start)
     empty = np.zeros((0, 3))
     assert observability.goal_difference(empty, goal).start_voxels == len(reference_thin(goal))
-    env = gym.make("ArticulatedGoal-v0", split="test_seen", categories=["Refrigerator", "Microwave"],
-                   point_source="mesh", camera_resolution=(160, 120))
+    env = gym.make(
+        "ArticulatedGoal-v0",
+        split="test_seen",
+        categories=["Refrigerator", "Microwave"],
+        point_source="mesh",
+        camera_resolution=(160, 120),
+    )
     try:
         for seed in range(3):
             env.reset(seed=seed)
             ep = env.unwrapped.episode
             difference = env.unwrapped.goal_difference()
-            assert (difference.goal_voxels, difference.start_voxels) == \
-                reference_goal_difference(ep.goal_render, ep.start_render)
+            assert (difference.goal_voxels, difference.start_voxels) == reference_goal_difference(
+                ep.goal_render, ep.start_render
+            )
     finally:
         env.close()

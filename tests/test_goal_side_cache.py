@@ -1,12 +1,12 @@
 """The goal side once per episode: the k-d trees of clouds a policy queries again (the goal cloud at every step,
 each step's cloud at every mask distance) are kept by content, and the decisions are those of trees built anew."""
+
 from __future__ import annotations
 
+import articulated_goal.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import articulated_goal.envs  # noqa: F401
 from articulated_goal.common.geometry import TreeCache, kd_tree
 from articulated_goal.eval.benchmark.registry import build_policy, policy_entry
 
@@ -27,8 +27,13 @@ def _actions(env, policy, seeds) -> list[np.ndarray]:
 
 @pytest.mark.parametrize("name", ["keypoint+", "keypoint"])
 def test_cached_goal_side_gives_the_same_actions(name, monkeypatch):
-    env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door", "Box"], camera_resolution=(160, 120),
-                   point_source="mesh")
+    env = gym.make(
+        "ArticulatedGoal-v0",
+        split="test_unseen",
+        categories=["Door", "Box"],
+        camera_resolution=(160, 120),
+        point_source="mesh",
+    )
     policy = build_policy(policy_entry(name), env, None, 0)
     try:
         cached = _actions(env, policy, range(3))

@@ -1,5 +1,6 @@
 """common.jobs on its own: the config guard, the folder lock, shards, the JSON-lines log with a torn or corrupt tail,
 merging, workers."""
+
 import json
 import os
 import re
@@ -10,9 +11,17 @@ import time
 from pathlib import Path
 
 import pytest
-
 from articulated_goal.common.executor import Worker
-from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, merge_logs, prepare_folder, read_jsonl, run_tasks, shard_tasks
+from articulated_goal.common.jobs import (
+    JsonlLog,
+    RecordSchema,
+    config_digest,
+    merge_logs,
+    prepare_folder,
+    read_jsonl,
+    run_tasks,
+    shard_tasks,
+)
 
 
 def test_a_folder_keeps_its_configuration(tmp_path):
@@ -163,8 +172,13 @@ sys.stdin.read()
 def _hold(folder, shard=None):
     """Another process that prepares ``folder`` (for ``shard``) and holds it until its stdin closes."""
     root = Path(__file__).resolve().parents[1]
-    holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(folder), repr(shard)], cwd=root, text=True,
-                              stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD_LOCK, str(folder), repr(shard)],
+        cwd=root,
+        text=True,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+    )
     assert holder.stdout.readline().strip() == "held"
     return holder
 
@@ -192,11 +206,14 @@ def test_a_killed_holder_leaves_no_stale_lock(tmp_path):
 
 def test_the_folder_lock_needs_no_posix_only_module(tmp_path):
     """Windows has no ``fcntl``: the locks come from ``filelock``, which picks the platform's own."""
-    code = ("import sys; sys.modules['fcntl'] = None  # as on Windows: importing it fails\n"
-            "from articulated_goal.common.jobs import prepare_folder\n"
-            "prepare_folder(sys.argv[1], {'policy': 'a'}); print('locked')\n")
-    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "run")], capture_output=True, text=True,
-                         timeout=120)
+    code = (
+        "import sys; sys.modules['fcntl'] = None  # as on Windows: importing it fails\n"
+        "from articulated_goal.common.jobs import prepare_folder\n"
+        "prepare_folder(sys.argv[1], {'policy': 'a'}); print('locked')\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "run")], capture_output=True, text=True, timeout=120
+    )
     assert out.returncode == 0 and out.stdout.strip() == "locked", out.stderr[-2000:]
 
 
@@ -242,8 +259,9 @@ def test_records_pin_the_configuration_when_the_config_file_is_lost(tmp_path):
     prepare_folder(run, {"policy": "a", "episodes": 5}, keys, log="log.jsonl")  # the same run resumes
 
 
-@pytest.mark.parametrize("text, message", [("{\"policy\": ", "is not valid JSON"),
-                                           ("[1, 2]", "holds a JSON list, not an object")])
+@pytest.mark.parametrize(
+    "text, message", [('{"policy": ', "is not valid JSON"), ("[1, 2]", "holds a JSON list, not an object")]
+)
 def test_a_garbled_config_file_is_one_line_of_error(tmp_path, text, message):
     run = tmp_path / "run"
     prepare_folder(run, {"policy": "a"})
@@ -281,17 +299,24 @@ def test_a_torn_or_corrupt_last_line_is_quarantined(tmp_path, tail):
     assert (tmp_path / "log.jsonl.corrupt").read_text().rstrip("\n") == tail.rstrip("\n")
 
 
-SCORE = RecordSchema("score record", required={"score": float, "passed": bool}, optional={"n": int, "note": (str, None)})
+SCORE = RecordSchema(
+    "score record", required={"score": float, "passed": bool}, optional={"n": int, "note": (str, None)}
+)
 
 
-@pytest.mark.parametrize("line, problem", [
-    ('{"foo": 1}', "no 'key' field"), ('{"key": 3, "score": 1, "passed": true}', "'key' is 3, not a string"),
-    ('{"key": "x", "score": 1, "passed": "no"}', "'passed' is 'no', not true/false"),
-    ('{"key": "x", "score": true, "passed": true}', "'score' is True, not a number"),
-    ('{"key": "x", "score": 1, "passed": true, "n": 1.5}', "'n' is 1.5, not an integer"),
-    ('{"key": "x", "score": 1, "passed": true, "note": 7}', "'note' is 7, not a string or null"),
-    ('{"key": "x", "score": 1, "passed": true, "config_digest": 5}', "'config_digest' is 5, not a string"),
-    ('[1, 2]', "a JSON list, not an object")])
+@pytest.mark.parametrize(
+    "line, problem",
+    [
+        ('{"foo": 1}', "no 'key' field"),
+        ('{"key": 3, "score": 1, "passed": true}', "'key' is 3, not a string"),
+        ('{"key": "x", "score": 1, "passed": "no"}', "'passed' is 'no', not true/false"),
+        ('{"key": "x", "score": true, "passed": true}', "'score' is True, not a number"),
+        ('{"key": "x", "score": 1, "passed": true, "n": 1.5}', "'n' is 1.5, not an integer"),
+        ('{"key": "x", "score": 1, "passed": true, "note": 7}', "'note' is 7, not a string or null"),
+        ('{"key": "x", "score": 1, "passed": true, "config_digest": 5}', "'config_digest' is 5, not a string"),
+        ("[1, 2]", "a JSON list, not an object"),
+    ],
+)
 def test_records_that_do_not_fit_their_schema_are_set_aside_like_torn_lines(tmp_path, line, problem):
     path = tmp_path / "log.jsonl"
     good = ['{"key": "a", "score": 0.5, "passed": false, "note": null}', '{"key": "b", "score": 2, "passed": true}']

@@ -1,22 +1,47 @@
 """Joint estimation from keypoints (baselines.joint_estimation), its no-keypoint baseline and its scores."""
+
 import numpy as np
 import pytest
-
+from articulated_goal.baselines.joint_estimation import (
+    JointEstimate,
+    consensus,
+    estimate_joint,
+    estimate_joint_ransac,
+    joint_from_motion,
+    rotation_about,
+    upright_axis,
+)
 from articulated_goal.baselines.joint_from_points import (
-    SEEN_SLIDE_LANDED, SLIDE_LANDED, TURN_LANDED, differing_points, estimate_joint_from_difference,
-    estimate_joint_with_difference, level_slide, slide_share, slide_type)
+    SEEN_SLIDE_LANDED,
+    SLIDE_LANDED,
+    TURN_LANDED,
+    differing_points,
+    estimate_joint_from_difference,
+    estimate_joint_with_difference,
+    level_slide,
+    slide_share,
+    slide_type,
+)
 from articulated_goal.common.geometry import hidden_from, icp, rotation_matrix, slide_landing
-from articulated_goal.eval.metrics.articulation import axis_error_deg, axis_position_error, joint_errors, keypoint_sources
-from articulated_goal.eval.benchmark.run_articulation import ESTIMATORS, noise_rows, source_rows, summary_markdown, summary_rows
-from articulated_goal.baselines.joint_estimation import (JointEstimate, consensus, estimate_joint, estimate_joint_ransac,
-                                       joint_from_motion, rotation_about, upright_axis)
+from articulated_goal.eval.benchmark.run_articulation import (
+    ESTIMATORS,
+    noise_rows,
+    source_rows,
+    summary_markdown,
+    summary_rows,
+)
+from articulated_goal.eval.metrics.articulation import (
+    axis_error_deg,
+    axis_position_error,
+    joint_errors,
+    keypoint_sources,
+)
 
 AXIS = np.array([0.0, 0.6, 0.8])
 PIVOT = np.array([0.3, -0.2, 0.5])
 
 
-def _door_keypoints(angle: float, n: int = 10, seed: int = 0, axis: np.ndarray = AXIS) -> tuple[np.ndarray,
-                                                                                                   np.ndarray]:
+def _door_keypoints(angle: float, n: int = 10, seed: int = 0, axis: np.ndarray = AXIS) -> tuple[np.ndarray, np.ndarray]:
     """Keypoints on a plate beside the hinge (``axis`` through PIVOT), before and after turning it by ``angle``."""
     rng = np.random.default_rng(seed)
     side = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
@@ -74,11 +99,13 @@ def test_noisy_or_wrong_keypoints_lower_the_confidence():
 
 
 def test_scores_of_an_estimate():
-    truth = joint_from_motion(rotation_matrix(AXIS, 0.5), PIVOT - rotation_matrix(AXIS, 0.5) @ PIVOT, PIVOT,
-                              joint_type="revolute")
+    truth = joint_from_motion(
+        rotation_matrix(AXIS, 0.5), PIVOT - rotation_matrix(AXIS, 0.5) @ PIVOT, PIVOT, joint_type="revolute"
+    )
     tilted = rotation_matrix([1.0, 0.0, 0.0], np.radians(10)) @ AXIS
-    shifted = JointEstimate("revolute", -tilted, PIVOT + 0.03 * np.cross(AXIS, tilted) / np.linalg.norm(
-        np.cross(AXIS, tilted)), 0.45, 0.9)
+    shifted = JointEstimate(
+        "revolute", -tilted, PIVOT + 0.03 * np.cross(AXIS, tilted) / np.linalg.norm(np.cross(AXIS, tilted)), 0.45, 0.9
+    )
     assert axis_error_deg(shifted, truth) == pytest.approx(10.0, abs=1e-6)  # the sign of an axis does not count
     assert axis_position_error(shifted, truth) == pytest.approx(0.03, abs=1e-3)
     scores = joint_errors(shifted, truth)
@@ -105,8 +132,9 @@ def _slab_and_door(angle: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A static slab and a door plate on a vertical hinge at x = 0.3, y = 0.2, closed and turned by ``angle``."""
     rng = np.random.default_rng(1)
     base = rng.uniform([-0.5, -0.5, 0.0], [0.5, 0.5, 0.02], (3000, 3))
-    door = np.column_stack([rng.uniform(0.3, 0.7, 800), np.full(800, 0.2) + rng.normal(0, 0.002, 800),
-                            rng.uniform(0.1, 0.6, 800)])
+    door = np.column_stack(
+        [rng.uniform(0.3, 0.7, 800), np.full(800, 0.2) + rng.normal(0, 0.002, 800), rng.uniform(0.1, 0.6, 800)]
+    )
     hinge = np.array([0.3, 0.2, 0.0])
     turned = (door - hinge) @ rotation_matrix(np.array([0.0, 0.0, 1.0]), angle).T + hinge
     return base, door, turned
@@ -132,9 +160,12 @@ def test_keypoint_type_with_the_motion_of_the_differing_points():
     kp_a, kp_b = door[picks], turned[picks]
     noisy_b = kp_b + np.random.default_rng(3).normal(0.0, 0.04, kp_b.shape)  # a detector's error, 4 cm
     est = estimate_joint_with_difference(kp_a, noisy_b, pc_a, pc_b)
-    truth = joint_from_motion(rotation_matrix(np.array([0.0, 0.0, 1.0]), 0.6),
-                              np.array([0.3, 0.2, 0.0]) - rotation_matrix(np.array([0.0, 0.0, 1.0]), 0.6)
-                              @ np.array([0.3, 0.2, 0.0]), door.mean(axis=0), joint_type="revolute")
+    truth = joint_from_motion(
+        rotation_matrix(np.array([0.0, 0.0, 1.0]), 0.6),
+        np.array([0.3, 0.2, 0.0]) - rotation_matrix(np.array([0.0, 0.0, 1.0]), 0.6) @ np.array([0.3, 0.2, 0.0]),
+        door.mean(axis=0),
+        joint_type="revolute",
+    )
     assert est.joint_type == "revolute" and axis_error_deg(est, truth) < 1.0
     assert axis_error_deg(estimate_joint(kp_a, noisy_b), truth) > 2.0  # the keypoints alone are further off
     # the keypoints say "slide" when they move in parallel: the clouds then give the slide of that type
@@ -166,12 +197,20 @@ def test_a_slide_that_lands_the_part_decides_the_type_before_the_keypoints():
 
 
 def test_summary_pools_the_split_and_counts_missing_keypoints_as_wrong():
-    good = {"type": "revolute", "type_correct": True, "axis_error_deg": 4.0, "axis_position_error_m": 0.02,
-            "amount_error": 0.01, "confidence": 1.0}
+    good = {
+        "type": "revolute",
+        "type_correct": True,
+        "axis_error_deg": 4.0,
+        "axis_position_error_m": 0.02,
+        "amount_error": 0.01,
+        "confidence": 1.0,
+    }
     keypoints = [e for e in ESTIMATORS if e != "goal_difference"]
-    records = [{"category": "Door", **dict.fromkeys(ESTIMATORS, good)},
-               {"category": "Door", **dict.fromkeys(keypoints), "goal_difference": good},
-               {"category": "Safe", **dict.fromkeys(ESTIMATORS, good)}]
+    records = [
+        {"category": "Door", **dict.fromkeys(ESTIMATORS, good)},
+        {"category": "Door", **dict.fromkeys(keypoints), "goal_difference": good},
+        {"category": "Safe", **dict.fromkeys(ESTIMATORS, good)},
+    ]
     rows = summary_rows(records, ["Door", "Safe", "Oven"])
     assert [r["category"] for r in rows] == ["Door", "Safe", "All pairs"]
     assert rows[0]["keypoints_type_acc"] == 0.5 and rows[0]["keypoints_axis_deg"] == 47.0
@@ -239,8 +278,12 @@ def test_keypoint_sources_count_following_still_and_wrong_keypoints():
     moved = np.eye(4)
     moved[:3, :3], moved[:3, 3] = R, PIVOT - R @ PIVOT
     base = np.array([[1.0, 1.0, 0.0]])
-    seq = {"moving_link_pose": np.stack([pose, moved]), "points": [np.vstack([kp_a, base])],
-           "link_index": [np.array([3] * 6 + [0])], "moving_link": 3}
+    seq = {
+        "moving_link_pose": np.stack([pose, moved]),
+        "points": [np.vstack([kp_a, base])],
+        "link_index": [np.array([3] * 6 + [0])],
+        "moving_link": 3,
+    }
     wrong_b = kp_b.copy()
     wrong_b[0] += 0.2
     src = keypoint_sources(seq, 0, 1, np.vstack([kp_a, base]), np.vstack([wrong_b, base]))
@@ -249,14 +292,32 @@ def test_keypoint_sources_count_following_still_and_wrong_keypoints():
 
 
 def test_summary_tables_of_the_estimators_and_error_sources():
-    good = {"type": "revolute", "type_correct": True, "axis_error_deg": 4.0, "axis_position_error_m": 0.02,
-            "amount_error": 0.01, "confidence": 1.0}
-    sources = {"on_part": 5, "following": 3, "still": 1, "wrong": 2, "correspondence_error_m": 0.05,
-               "true_displacement_m": 0.2}
+    good = {
+        "type": "revolute",
+        "type_correct": True,
+        "axis_error_deg": 4.0,
+        "axis_position_error_m": 0.02,
+        "amount_error": 0.01,
+        "confidence": 1.0,
+    }
+    sources = {
+        "on_part": 5,
+        "following": 3,
+        "still": 1,
+        "wrong": 2,
+        "correspondence_error_m": 0.05,
+        "true_displacement_m": 0.2,
+    }
     noisy = dict(sources, correspondence_error_m=0.3)
-    records = [{"category": "Door", "true_amount": 0.5, "sources": sources, **dict.fromkeys(ESTIMATORS, good)},
-               {"category": "Door", "true_amount": 0.7, "sources": noisy,
-                **{e: dict(good, axis_error_deg=40.0, type_correct=False) for e in ESTIMATORS}}]
+    records = [
+        {"category": "Door", "true_amount": 0.5, "sources": sources, **dict.fromkeys(ESTIMATORS, good)},
+        {
+            "category": "Door",
+            "true_amount": 0.7,
+            "sources": noisy,
+            **{e: dict(good, axis_error_deg=40.0, type_correct=False) for e in ESTIMATORS},
+        },
+    ]
     rows, src, noise = summary_rows(records, ["Door"]), source_rows(records, ["Door"]), noise_rows(records)
     assert src[-1]["following"] == 3.0 and src[-1]["correspondence_error_m"] == pytest.approx(17.5)
     assert [r["pairs"] for r in noise] == [1, 0, 1]
@@ -295,8 +356,9 @@ def test_a_hidden_point_counts_in_a_landing_only_where_it_lands():
     current, goal = front, np.vstack([front + out, sides + out])
     direction = out / np.linalg.norm(out)
     share = slide_landing(current, goal, current, goal, direction, 0.3)[1].max()
-    seen = slide_landing(current, goal, current, goal, direction, 0.3,
-                         (np.zeros(len(current), bool), np.arange(len(goal)) >= len(front)))[1].max()
+    seen = slide_landing(
+        current, goal, current, goal, direction, 0.3, (np.zeros(len(current), bool), np.arange(len(goal)) >= len(front))
+    )[1].max()
     assert share == pytest.approx(0.5, abs=0.02) and seen == pytest.approx(1.0)
 
 
@@ -305,10 +367,14 @@ def _rendered_pair(instance: str, k: int, a: int, b: int) -> tuple[str, np.ndarr
     ``articulated-goal-make-dataset --split train`` renders it: (joint type, cloud a, cloud b)."""
     from articulated_goal.transporter import make_dataset
 
-    task = next(t for t in make_dataset.make_tasks("train", ["StorageFurniture"], k + 1)
-                if t.instance.instance == instance and t.k == k)
-    worker = make_dataset.SequenceWorker("train", 0, make_dataset.DEFAULT_FRAMES, make_dataset.DEFAULT_POINTS,
-                                         make_dataset.DEFAULT_CAMERA_RESOLUTION)
+    task = next(
+        t
+        for t in make_dataset.make_tasks("train", ["StorageFurniture"], k + 1)
+        if t.instance.instance == instance and t.k == k
+    )
+    worker = make_dataset.SequenceWorker(
+        "train", 0, make_dataset.DEFAULT_FRAMES, make_dataset.DEFAULT_POINTS, make_dataset.DEFAULT_CAMERA_RESOLUTION
+    )
     worker.setup()
     seq = worker(task)[1]
     return seq["joint_type"], seq["points"][a], seq["points"][b]

@@ -1,17 +1,16 @@
 """In-episode keypoint diagnostics: the ground-truth correspondence on a hand-made articulation (a known rotation
 about a known hinge and a known slide give the known displacement of each point), the per-step errors of a known
 decision, and that the benchmark's diagnostics only observe (the episodes stay the same, the records repeat)."""
+
 from __future__ import annotations
 
 import json
 from dataclasses import replace
 
+import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
 import gymnasium as gym
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
-
-import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
 from articulated_goal.common.geometry import rotation_matrix, to_matrix
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 from articulated_goal.envs.episodes import EpisodeSpec
@@ -19,7 +18,7 @@ from articulated_goal.eval.benchmark import run_benchmark
 from articulated_goal.eval.metrics.keypoint_diagnostics import GroundTruth, episode_diagnostics, step_diagnostics
 from articulated_goal.eval.metrics.summary import read_episodes
 from articulated_goal.policies.base import Decision
-
+from scipy.spatial import cKDTree
 
 HINGE = (-0.22, -0.2, 0.32)  # the door's hinge, object frame: a vertical axis at the body's front left edge
 DOOR_LIMITS, DRAWER_LIMITS = (0.0, 1.5), (0.0, 0.25)
@@ -32,8 +31,9 @@ def _cabinet(root) -> None:
     spec.add_box("base", (0.5, 0.4, 0.6), (0.0, 0.0, 0.3))
     spec.add_link("door", "base", "revolute", HINGE, axis=(0, 0, -1), limits=DOOR_LIMITS, semantic="door")
     spec.add_box("door", (0.44, 0.02, 0.26), (0.0, -0.21, 0.45))
-    spec.add_link("drawer", "base", "prismatic", (0.0, -0.2, 0.15), axis=(0, -1, 0), limits=DRAWER_LIMITS,
-                  semantic="drawer")
+    spec.add_link(
+        "drawer", "base", "prismatic", (0.0, -0.2, 0.15), axis=(0, -1, 0), limits=DRAWER_LIMITS, semantic="drawer"
+    )
     spec.add_box("drawer", (0.44, 0.3, 0.2), (0.0, -0.06, 0.15))
     spec.write(root / "Door" / "0", {})
 
@@ -42,8 +42,15 @@ def _cabinet(root) -> None:
 def cabinet_env(tmp_path_factory):
     root = tmp_path_factory.mktemp("assets")
     _cabinet(root)
-    env = gym.make("ArticulatedGoal-v0", asset_root=str(root), split="test_unseen", categories=["Door"],
-                   privileged=True, camera_resolution=(320, 240), num_points=3000)
+    env = gym.make(
+        "ArticulatedGoal-v0",
+        asset_root=str(root),
+        split="test_unseen",
+        categories=["Door"],
+        privileged=True,
+        camera_resolution=(320, 240),
+        num_points=3000,
+    )
     yield env
     env.close()
 
@@ -52,8 +59,9 @@ def cabinet_env(tmp_path_factory):
 def test_true_goal_positions_follow_the_known_rotation_and_slide(cabinet_env, joint, start, goal):
     qpos_start, qpos_goal = [0.0, 0.0], [0.0, 0.0]
     qpos_start[joint], qpos_goal[joint] = start, goal
-    spec = EpisodeSpec("Door", "0", yaw=0.3, target_joint=joint, qpos_start=tuple(qpos_start),
-                       qpos_goal=tuple(qpos_goal))
+    spec = EpisodeSpec(
+        "Door", "0", yaw=0.3, target_joint=joint, qpos_start=tuple(qpos_start), qpos_goal=tuple(qpos_goal)
+    )
     obs, _ = cabinet_env.reset(seed=0, options={"episode": spec})
     env = cabinet_env.unwrapped
     truth = GroundTruth.of(cabinet_env)
@@ -67,8 +75,9 @@ def test_true_goal_positions_follow_the_known_rotation_and_slide(cabinet_env, jo
     yaw = rotation_matrix(np.array([0.0, 0.0, 1.0]), 0.3)
     if joint == 0:
         np.testing.assert_allclose(axis, [0.0, 0.0, -1.0], atol=1e-6)
-        np.testing.assert_allclose(np.cross(origin - env.object.links[0].entity_pose.p, axis),
-                                   np.cross(yaw @ np.array(HINGE), axis), atol=1e-5)  # the same vertical line
+        np.testing.assert_allclose(
+            np.cross(origin - env.object.links[0].entity_pose.p, axis), np.cross(yaw @ np.array(HINGE), axis), atol=1e-5
+        )  # the same vertical line
         expected = (cloud[on] - origin) @ rotation_matrix(axis, goal - start).T + origin
     else:
         np.testing.assert_allclose(axis, yaw @ np.array([0.0, -1.0, 0.0]), atol=1e-6)
@@ -131,9 +140,12 @@ def test_step_errors_of_a_known_decision():
 
 
 def test_episode_summary_means_errors_and_takes_the_median_ratio():
-    steps = [{"ackd": 0.1, "chosen": 0, "flow_length_ratio": 1.0, "drag_length_ratio": None},
-             {"ackd": 0.3, "chosen": 1, "flow_length_ratio": 50.0},  # a ratio to a tiny true displacement
-             {"drag_length_ratio": 2.0}, None]
+    steps = [
+        {"ackd": 0.1, "chosen": 0, "flow_length_ratio": 1.0, "drag_length_ratio": None},
+        {"ackd": 0.3, "chosen": 1, "flow_length_ratio": 50.0},  # a ratio to a tiny true displacement
+        {"drag_length_ratio": 2.0},
+        None,
+    ]
     summary = episode_diagnostics(steps)
     assert summary["steps"] == 3 and summary["keypoint_steps"] == 2
     assert summary["ackd"] == pytest.approx(0.2) and summary["add"] is None
@@ -141,8 +153,16 @@ def test_episode_summary_means_errors_and_takes_the_median_ratio():
     assert episode_diagnostics([None])["ackd"] is None
 
 
-ARGS = ["--split", "test_unseen", "--categories", "Box,Door", "--episodes-per-category", "1",
-        "--camera-resolution", "160x120"]
+ARGS = [
+    "--split",
+    "test_unseen",
+    "--categories",
+    "Box,Door",
+    "--episodes-per-category",
+    "1",
+    "--camera-resolution",
+    "160x120",
+]
 
 
 def _records(out, policy, *extra):
@@ -168,8 +188,9 @@ def test_benchmark_diagnostics_observe_only_and_repeat(tmp_path):
         assert r["keypoint_diagnostics"]["keypoint_steps"] == r["steps"]
         assert r["keypoint_diagnostics"]["ackd"] == pytest.approx(np.mean([s["ackd"] for s in steps]))
         assert r["keypoint_diagnostics"]["ackd"] > 0.02  # noise of σ = 3 cm on every keypoint
-        assert [s["keypoint_diagnostics"] for s in again[key]["per_step"]] == \
-            [s["keypoint_diagnostics"] for s in r["per_step"]]
+        assert [s["keypoint_diagnostics"] for s in again[key]["per_step"]] == [
+            s["keypoint_diagnostics"] for s in r["per_step"]
+        ]
 
 
 def test_oracle_keypoints_measure_exact(tmp_path):
@@ -182,6 +203,12 @@ def test_oracle_keypoints_measure_exact(tmp_path):
 
 def test_diagnostics_refuse_a_policy_without_a_decision(tmp_path):
     with pytest.raises(ValueError, match="exposes no decision"):
-        run_benchmark.run_benchmark("random-action", split="test_unseen", categories=["Box"],
-                                    episodes_per_category=1, camera_resolution=(160, 120), out=tmp_path / "r",
-                                    keypoint_diagnostics=True)
+        run_benchmark.run_benchmark(
+            "random-action",
+            split="test_unseen",
+            categories=["Box"],
+            episodes_per_category=1,
+            camera_resolution=(160, 120),
+            out=tmp_path / "r",
+            keypoint_diagnostics=True,
+        )

@@ -1,17 +1,33 @@
-"""eval/studies/keypoint_noise.py end to end on a tiny setting: every level a resumable run folder with diagnostics on the
-same episodes, the table, the JSON and the figure; a marked run; bad levels and policies refused."""
+"""eval/studies/keypoint_noise.py end to end on a tiny setting: every level a resumable run folder with diagnostics on
+the same episodes, the table, the JSON and the figure; a marked run; bad levels and policies refused."""
+
 from __future__ import annotations
 
 import json
 
 import pytest
-
 from articulated_goal.eval.benchmark import run_benchmark
-from articulated_goal.eval.studies import keypoint_noise
 from articulated_goal.eval.metrics.summary import read_episodes
+from articulated_goal.eval.studies import keypoint_noise
 
-TINY = ["--policies", "oracle-kp", "--sigmas", "0", "--swaps", "0.5", "--drops", "", "--split", "test_unseen",
-        "--categories", "Box", "--episodes-per-category", "1", "--camera-resolution", "160x120"]
+TINY = [
+    "--policies",
+    "oracle-kp",
+    "--sigmas",
+    "0",
+    "--swaps",
+    "0.5",
+    "--drops",
+    "",
+    "--split",
+    "test_unseen",
+    "--categories",
+    "Box",
+    "--episodes-per-category",
+    "1",
+    "--camera-resolution",
+    "160x120",
+]
 
 
 def test_tiny_sweep_runs_resumes_and_marks_a_run(tmp_path, capsys, monkeypatch):
@@ -44,11 +60,26 @@ def test_bad_levels_policies_and_marks_are_refused(tmp_path, capsys):
         keypoint_noise.main([*TINY, "--policies", "keypoint", "--out", str(tmp_path / "b")])
     assert "takes no corruption" in capsys.readouterr().err
     plain = tmp_path / "plain"
-    run_benchmark.main(["--policy", "oracle-kp", "--split", "test_unseen", "--categories", "Box",
-                        "--episodes-per-category", "1", "--camera-resolution", "160x120", "--out", str(plain)])
+    run_benchmark.main(
+        [
+            "--policy",
+            "oracle-kp",
+            "--split",
+            "test_unseen",
+            "--categories",
+            "Box",
+            "--episodes-per-category",
+            "1",
+            "--camera-resolution",
+            "160x120",
+            "--out",
+            str(plain),
+        ]
+    )
     with pytest.raises(SystemExit, match="no episode has keypoint diagnostics"):
-        keypoint_noise.main([*TINY, "--out", str(tmp_path / "c"), "--plot", str(tmp_path / "c.png"),
-                             "--mark", str(plain)])
+        keypoint_noise.main(
+            [*TINY, "--out", str(tmp_path / "c"), "--plot", str(tmp_path / "c.png"), "--mark", str(plain)]
+        )
     with pytest.raises(SystemExit, match="no corruption level"):
         keypoint_noise.main([*TINY, "--sigmas", "", "--swaps", "", "--out", str(tmp_path / "d")])
 

@@ -1,20 +1,33 @@
 """keypoint+ on hand-made keypoints: retries instead of giving up, overshoot correction, mask-based suction."""
+
 import numpy as np
 import pytest
-
 from articulated_goal.common.geometry import LANDING_NEAR
 from articulated_goal.eval.benchmark.registry import POLICIES
 from articulated_goal.policies.keypoint import NO_OP_ACTION, KeypointPolicy
-from articulated_goal.policies.keypoint_plus import (OVERSHOOT_SCALE, RETRY_LENGTH_FACTORS, RETRY_MIN_LENGTH,
-                                                     SETTLE_FRACTION, SUCTION_RADIUS, KeypointPlusPolicy, Options,
-                                                     goal_gap, landing, moving_points, region_shift, suction_point)
+from articulated_goal.policies.keypoint_plus import (
+    OVERSHOOT_SCALE,
+    RETRY_LENGTH_FACTORS,
+    RETRY_MIN_LENGTH,
+    SETTLE_FRACTION,
+    SUCTION_RADIUS,
+    KeypointPlusPolicy,
+    Options,
+    goal_gap,
+    landing,
+    moving_points,
+    region_shift,
+    suction_point,
+)
+
 from tests.test_keypoint_policy import DOOR, HINGE, FixedDetector, _obs, _rotated
 
 RNG = np.random.default_rng(3)
 REGIONS_OFF = {"region_drag": False, "land_bound": False}  # the elements that read the regions' motion
 # the keypoints, points around each (candidates for a perturbed suction point), and clutter
-CLOUD = np.concatenate([DOOR, (DOOR[:, None] + RNG.normal(0, 0.02, (len(DOOR), 10, 3))).reshape(-1, 3),
-                        RNG.uniform(-0.6, 0.6, (500, 3))])
+CLOUD = np.concatenate(
+    [DOOR, (DOOR[:, None] + RNG.normal(0, 0.02, (len(DOOR), 10, 3))).reshape(-1, 3), RNG.uniform(-0.6, 0.6, (500, 3))]
+)
 
 
 class ScriptedDetector:
@@ -56,7 +69,7 @@ def test_give_up_is_replaced_by_retries_with_other_points_and_lengths():
 
 def _moved(cloud, shift):
     out = cloud.copy()
-    out[len(DOOR):] += shift  # everything but the keypoints moved: the scene around the suction point changed
+    out[len(DOOR) :] += shift  # everything but the keypoints moved: the scene around the suction point changed
     return out
 
 
@@ -64,8 +77,9 @@ def test_flow_that_turned_around_shrinks_the_step_and_reverses_it():
     shift = np.array([0.2, 0.0, 0.0])
     past = np.array([-0.05, 0.0, 0.0])  # after the first step the goal lies behind the keypoints
     # (the clouds below show no difference, where ``settle`` would take over: test_settle_... has that case)
-    policy = KeypointPlusPolicy(ScriptedDetector([(DOOR, DOOR + shift), (DOOR, DOOR + past)]),
-                                Options(overshoot=True, settle=False))
+    policy = KeypointPlusPolicy(
+        ScriptedDetector([(DOOR, DOOR + shift), (DOOR, DOOR + past)]), Options(overshoot=True, settle=False)
+    )
     policy.reset(_obs(CLOUD), {})
     first = policy.act(_obs(CLOUD))
     np.testing.assert_allclose(first[3:], shift, atol=1e-6)
@@ -78,8 +92,9 @@ def test_flow_that_turned_around_shrinks_the_step_and_reverses_it():
 def test_a_step_that_moved_away_from_the_goal_is_undone_shorter():
     goal = CLOUD.copy()
     # (scale off: to it the clutter 1 cm from its goal is a faint part, which the detector is not asked about)
-    policy = KeypointPlusPolicy(ScriptedDetector([(DOOR, DOOR + [0.1, 0.0, 0.0])]),
-                                Options(overshoot=True, scale=False))
+    policy = KeypointPlusPolicy(
+        ScriptedDetector([(DOOR, DOOR + [0.1, 0.0, 0.0])]), Options(overshoot=True, scale=False)
+    )
     near = _moved(CLOUD, [0.01, 0.0, 0.0])
     policy.reset({"pointcloud": near, "goal_pointcloud": goal}, {})
     first = policy.act({"pointcloud": near, "goal_pointcloud": goal})
@@ -101,7 +116,9 @@ def test_suction_prefers_points_where_current_and_goal_differ():
     np.testing.assert_allclose(suction_point(cloud, keypoint), static[0])
     far = np.concatenate([static, moving + [0.3, 0.0, 0.0]])  # out of reach: still the part that must move
     np.testing.assert_allclose(suction_point(far, keypoint, moving_points(far, goal)), far[2])
-    np.testing.assert_allclose(suction_point(cloud, keypoint, moving_points(cloud, cloud)), static[0])  # nothing differs
+    np.testing.assert_allclose(
+        suction_point(cloud, keypoint, moving_points(cloud, cloud)), static[0]
+    )  # nothing differs
 
 
 def _plate(n, size, z):
@@ -118,13 +135,14 @@ def test_the_part_that_must_move_is_the_largest_differing_region_not_what_it_unc
     cloud = np.concatenate([rim, pot_bottom[:60], lid_up])  # a little of the bottom shows under the raised lid
     goal = np.concatenate([rim, lid_down])
     moving = moving_points(cloud, goal)
-    assert moving[len(rim) + 60:].all() and not moving[:len(rim) + 60].any()
+    assert moving[len(rim) + 60 :].all() and not moving[: len(rim) + 60].any()
     keypoint = pot_bottom[0]  # the detector's keypoint on the uncovered bottom
     held = suction_point(cloud, keypoint, moving)
     assert held[2] == pytest.approx(0.3)  # on the lid, not on the bottom next to the keypoint
     assert suction_point(cloud, keypoint)[2] == pytest.approx(0.0)
-    np.testing.assert_allclose(region_shift(cloud[moving], goal[moving_points(goal, cloud)]), [0.0, 0.0, -0.2],
-                               atol=0.02)
+    np.testing.assert_allclose(
+        region_shift(cloud[moving], goal[moving_points(goal, cloud)]), [0.0, 0.0, -0.2], atol=0.02
+    )
 
 
 def test_a_translating_drag_is_bounded_by_the_moving_region_shift():
@@ -146,8 +164,9 @@ def test_a_translating_drag_is_bounded_by_the_moving_region_shift():
     turning = KeypointPlusPolicy(ScriptedDetector([(DOOR, _rotated(DOOR, -0.6))]), alone)  # a turn: not bounded
     door_obs = {"pointcloud": cloud + [0.0, 0.0, 0.3], "goal_pointcloud": goal}
     turning.reset(door_obs, {})
-    unbounded = KeypointPlusPolicy(ScriptedDetector([(DOOR, _rotated(DOOR, -0.6))]),
-                                   Options(shift_bound=False, **REGIONS_OFF))
+    unbounded = KeypointPlusPolicy(
+        ScriptedDetector([(DOOR, _rotated(DOOR, -0.6))]), Options(shift_bound=False, **REGIONS_OFF)
+    )
     unbounded.reset(door_obs, {})
     np.testing.assert_allclose(turning.act(door_obs)[3:], unbounded.act(door_obs)[3:])
 
@@ -214,9 +233,10 @@ def test_settle_pulls_back_from_a_limit_the_differences_no_longer_show():
     worse = _front(0.039)  # past the goal, the gap grew: reverse at half the length
     reverse = policy.act({"pointcloud": worse, "goal_pointcloud": goal})
     np.testing.assert_allclose(reverse[3:], -OVERSHOOT_SCALE * back[3:], atol=1e-6)
-    plain = KeypointPlusPolicy(ScriptedDetector([(keypoints, keypoints - [0.3, 0.0, 0.0]),
-                                                 (pressed[:6], pressed[:6] + [0.3, 0.0, 0.0])]),
-                               Options(shift_bound=False, settle=False, scale=False, **REGIONS_OFF))
+    plain = KeypointPlusPolicy(
+        ScriptedDetector([(keypoints, keypoints - [0.3, 0.0, 0.0]), (pressed[:6], pressed[:6] + [0.3, 0.0, 0.0])]),
+        Options(shift_bound=False, settle=False, scale=False, **REGIONS_OFF),
+    )
     plain.reset({"pointcloud": start, "goal_pointcloud": goal}, {})
     plain.act({"pointcloud": start, "goal_pointcloud": goal})
     plain.act({"pointcloud": pressed, "goal_pointcloud": goal})
@@ -234,9 +254,10 @@ def test_the_drag_goes_where_the_regions_motion_takes_the_held_point():
     cloud, goal = np.concatenate([door, floor]), np.concatenate([_rotated(door, -0.3), floor])
     wrong = (DOOR, DOOR + [0.2, 0.0, 0.1])  # the detector's correspondences: a slide, the wrong way and too far
     obs = {"pointcloud": cloud, "goal_pointcloud": goal}
-    policy, flow_only = (KeypointPlusPolicy(ScriptedDetector([wrong]), Options(shift_bound=False, land_bound=False,
-                                                                              region_drag=r))
-                         for r in (True, False))  # (shift_bound off: the keypoints' step is their flow's length)
+    policy, flow_only = (
+        KeypointPlusPolicy(ScriptedDetector([wrong]), Options(shift_bound=False, land_bound=False, region_drag=r))
+        for r in (True, False)
+    )  # (shift_bound off: the keypoints' step is their flow's length)
     for p in (policy, flow_only):
         p.reset(obs, {})
     drag, off = policy.act(obs), flow_only.act(obs)
@@ -289,7 +310,7 @@ def _button_plate(z_button: float, seed: int, button: float = 0.05, n: int = 400
     rng = np.random.default_rng(seed)
     plate = np.column_stack([rng.uniform(-0.25, 0.25, (n, 2)), np.zeros(n)])
     plate = plate[np.abs(plate[:, :2]).max(axis=1) > button / 2]
-    k = int(n * button ** 2 / 0.25)
+    k = int(n * button**2 / 0.25)
     top = np.column_stack([rng.uniform(-button / 2, button / 2, (k, 2)), np.full(k, z_button)])
     along, height = rng.uniform(-button / 2, button / 2, 4 * k), rng.uniform(0, z_button, 4 * k)
     edge = np.repeat(np.arange(4), k)  # the sides at x = -b/2, x = +b/2, y = -b/2, y = +b/2
@@ -302,6 +323,7 @@ def _button_plate(z_button: float, seed: int, button: float = 0.05, n: int = 400
 
 def test_surface_distance_sees_a_small_press_that_point_distances_do_not():
     from articulated_goal.common.geometry import surface_distance
+
     a, on = _button_plate(0.03, 0)
     b, _ = _button_plate(0.03, 1)  # the same state, sampled again
     to_plane, to_point = surface_distance(a, b)
@@ -316,6 +338,7 @@ def test_surface_distance_sees_a_small_press_that_point_distances_do_not():
 
 def test_scale_finds_a_pressed_button_and_only_the_button():
     from articulated_goal.policies.keypoint_plus import DISTANCES, Differences, at_scale
+
     raised, on = _button_plate(0.04, 3)
     pressed, on_goal = _button_plate(0.02, 4)  # pressed 2 cm: nothing differs by the 4 cm of the large parts
     assert not Differences.of(raised, pressed).reliable
@@ -330,6 +353,7 @@ def test_scale_finds_a_pressed_button_and_only_the_button():
 
 def test_an_unknown_floor_is_named():
     from articulated_goal.policies.keypoint_plus import min_region_points
+
     assert min_region_points(0.01, "small") == 15 and min_region_points(0.01, "faint") == 3
     with pytest.raises(ValueError, match="unknown floor 'tiny'"):
         min_region_points(0.01, "tiny")

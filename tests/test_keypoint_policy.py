@@ -1,14 +1,15 @@
 """The keypoint policy's geometry on hand-made keypoints (paper §3.2)."""
+
 import numpy as np
 import pytest
-
 from articulated_goal.common.geometry import rotation_angle_axis, rotation_matrix
-from articulated_goal.policies.keypoint import KeypointPolicy, NO_OP_ACTION, ROTATION_THRESHOLD, drag_direction
+from articulated_goal.policies.keypoint import NO_OP_ACTION, ROTATION_THRESHOLD, KeypointPolicy, drag_direction
 
 HINGE = np.array([0.3, -0.2, 0.0])
 # keypoints on a door leaf at different distances from a vertical hinge through HINGE
-DOOR = HINGE + np.array([[-0.1, 0, 0.2], [-0.2, 0, 0.5], [-0.35, 0, 0.3], [-0.5, 0, 0.6], [-0.15, 0, 0.8],
-                         [-0.45, 0, 0.1]])
+DOOR = HINGE + np.array(
+    [[-0.1, 0, 0.2], [-0.2, 0, 0.5], [-0.35, 0, 0.3], [-0.5, 0, 0.6], [-0.15, 0, 0.8], [-0.45, 0, 0.1]]
+)
 
 
 class FixedDetector:
@@ -93,6 +94,6 @@ def test_fallback_to_next_keypoints_then_give_up_when_nothing_changes():
     policy.act(_obs(cloud))
     moved = cloud.copy()
     moved[: len(DOOR)] = _rotated(DOOR, -0.3)
-    moved[len(DOOR):] += [0.0, -0.1, 0.0]  # the scene around the suction point changed
+    moved[len(DOOR) :] += [0.0, -0.1, 0.0]  # the scene around the suction point changed
     policy.act(_obs(moved))
     assert policy.decision.suction_keypoint == order[0]  # back to the largest flow

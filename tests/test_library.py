@@ -1,5 +1,6 @@
 """The package as a library: shipped checkpoints as package data, a console script for every CLI, the Python API
 (``run_benchmark``, ``register_policy``) and the README's "add my own policy" example, scipy's intervals."""
+
 import ast
 import configparser
 import re
@@ -7,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from articulated_goal.common.resources import CHECKPOINTS_ENV, checkpoints_dir, shipped_checkpoint
 from articulated_goal.eval.benchmark import registry, run_benchmark
 from articulated_goal.eval.metrics.summary import bootstrap_interval, read_episodes, wilson_interval
@@ -22,8 +22,14 @@ EPISODE = dict(split="test_unseen", categories=["Door"], episodes_per_category=1
 # ------------------------------------------------------------------------------------------------ checkpoints
 def test_shipped_checkpoints_are_package_data_and_an_override_wins(tmp_path, monkeypatch):
     shipped = sorted(p.name for p in checkpoints_dir().iterdir() if p.suffix in (".pt", ".zip"))
-    assert shipped == ["inverse.pt", "sb3_ppo.zip", "sb3_ppo_state.zip", "transporter_cpu.pt", "umpnet.pt",
-                       "where2act.pt"]
+    assert shipped == [
+        "inverse.pt",
+        "sb3_ppo.zip",
+        "sb3_ppo_state.zip",
+        "transporter_cpu.pt",
+        "umpnet.pt",
+        "where2act.pt",
+    ]
     globs = [g.strip() for g in SETUP["options.package_data"]["articulated_goal_data"].split(",")]
     assert all(any(Path("checkpoints", name).match(g) for g in globs) for name in shipped)  # all go in the wheel
     monkeypatch.setenv(CHECKPOINTS_ENV, str(tmp_path))
@@ -86,11 +92,23 @@ def test_a_registered_policy_runs_through_the_api_and_the_cli(registered, tmp_pa
     assert [r["category"] for r in rows] == ["Door", "Mean test", "Mean all"] and rows[0]["episodes"] == 1
     (record,) = read_episodes(tmp_path / "api")
     assert record["policy"] == registered and record["steps"] == record["max_steps"]
-    assert sorted(p.name for p in (tmp_path / "rec").iterdir()) == ["test_unseen_Door_0.gif",
-                                                                    "test_unseen_Door_0.npz"]
-    run_benchmark.main(["--policy", registered, "--split", "test_unseen", "--categories", "Door",
-                        "--episodes-per-category", "1", "--camera-resolution", "160x120", "--out",
-                        str(tmp_path / "cli")])
+    assert sorted(p.name for p in (tmp_path / "rec").iterdir()) == ["test_unseen_Door_0.gif", "test_unseen_Door_0.npz"]
+    run_benchmark.main(
+        [
+            "--policy",
+            registered,
+            "--split",
+            "test_unseen",
+            "--categories",
+            "Door",
+            "--episodes-per-category",
+            "1",
+            "--camera-resolution",
+            "160x120",
+            "--out",
+            str(tmp_path / "cli"),
+        ]
+    )
     assert read_episodes(tmp_path / "cli")[0]["normalized_distance"] == record["normalized_distance"]
 
 
@@ -116,7 +134,7 @@ def test_register_policy_and_run_benchmark_refuse_bad_input(registered, tmp_path
 
 def test_the_readme_python_example_runs(tmp_path, monkeypatch):
     readme = (ROOT / "README.md").read_text()
-    section = readme[readme.index("**…add my own policy?**"):]
+    section = readme[readme.index("**…add my own policy?**") :]
     code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
     monkeypatch.chdir(tmp_path)
     try:
@@ -129,14 +147,24 @@ def test_the_readme_python_example_runs(tmp_path, monkeypatch):
 # ------------------------------------------------------------------------------------------------ intervals
 def test_scipy_intervals_give_the_numbers_of_the_former_hand_written_ones():
     # Outputs of the hand-written Wilson interval (z = 1.959964) and seeded percentile bootstrap they replace.
-    wilson = {(0, 1): (0.0, 0.7934506882081973), (1, 1): (0.2065493117918027, 1.0),
-              (0, 20): (0.0, 0.16112516018512965), (20, 20): (0.8388748398148705, 1.0),
-              (7, 10): (0.3967781453459709, 0.892208733443606), (3, 10): (0.10779126655639398, 0.6032218546540291),
-              (11, 19): (0.362759033831258, 0.7685810883382846), (50, 100): (0.40383152963549296, 0.596168470364507)}
+    wilson = {
+        (0, 1): (0.0, 0.7934506882081973),
+        (1, 1): (0.2065493117918027, 1.0),
+        (0, 20): (0.0, 0.16112516018512965),
+        (20, 20): (0.8388748398148705, 1.0),
+        (7, 10): (0.3967781453459709, 0.892208733443606),
+        (3, 10): (0.10779126655639398, 0.6032218546540291),
+        (11, 19): (0.362759033831258, 0.7685810883382846),
+        (50, 100): (0.40383152963549296, 0.596168470364507),
+    }
     for (k, n), expected in wilson.items():
         assert wilson_interval(k, n) == pytest.approx(expected, abs=1e-8)  # z to 7 digits before, exact now
-    bootstrap = {(0.5,): (0.5, 0.5), (0.1, 0.9): (0.1, 0.9), (0.0, 0.2, 0.4, 1.0, 0.03): (0.052, 0.68),
-                 tuple(np.linspace(0, 1, 20) ** 2): (0.2067832409972299, 0.4806232686980608)}
+    bootstrap = {
+        (0.5,): (0.5, 0.5),
+        (0.1, 0.9): (0.1, 0.9),
+        (0.0, 0.2, 0.4, 1.0, 0.03): (0.052, 0.68),
+        tuple(np.linspace(0, 1, 20) ** 2): (0.2067832409972299, 0.4806232686980608),
+    }
     for values, expected in bootstrap.items():
         assert bootstrap_interval([float(v) for v in values]) == pytest.approx(expected, abs=1e-12)
     assert all(np.isnan(wilson_interval(0, 0))) and all(np.isnan(bootstrap_interval([])))

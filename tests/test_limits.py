@@ -1,4 +1,5 @@
 """Bounded by construction: every size read from a file meets its bound (common/limits.py) before it is allocated."""
+
 import json
 import subprocess
 import sys
@@ -7,7 +8,6 @@ from pathlib import Path
 
 import pytest
 import torch
-
 from articulated_goal.baselines.inverse.model import InverseModel
 from articulated_goal.baselines.sb3_agent.agent import load_agent
 from articulated_goal.common import checkpoint as checkpoint_module
@@ -53,8 +53,11 @@ def pt_bomb(tmp_path: Path) -> Path:
 
 @pytest.mark.parametrize("member", ["articulated_goal.json", "policy.pth", "data"])
 def test_an_sb3_zip_bomb_is_refused_by_member_name_before_inflating(tmp_path, member):
-    with pytest.raises(CheckpointError, match=rf"bomb-{member}.zip: member '{member}' inflates to 80 MiB, past the "
-                                              rf"limit of 64 MiB per member"):
+    with pytest.raises(
+        CheckpointError,
+        match=rf"bomb-{member}.zip: member '{member}' inflates to 80 MiB, past the "
+        rf"limit of 64 MiB per member",
+    ):
         load_agent(sb3_bomb(tmp_path, member))
 
 
@@ -75,8 +78,11 @@ def test_a_pt_bomb_is_refused_by_storage_name_before_inflating(tmp_path):
 
 def test_a_checkpoint_past_the_total_limit_is_refused(tmp_path, monkeypatch):
     monkeypatch.setattr(checkpoint_module, "MAX_CHECKPOINT_TOTAL_BYTES", 2 * MiB)  # the shipped file is 2.35 MiB
-    with pytest.raises(CheckpointError, match=r"transporter_cpu.pt: its 230 members inflate to 2 MiB, past the "
-                                              r"limit of 2 MiB per checkpoint"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"transporter_cpu.pt: its 230 members inflate to 2 MiB, past the "
+        r"limit of 2 MiB per checkpoint",
+    ):
         load_model(shipped_checkpoint("transporter_cpu.pt"))
 
 
@@ -123,28 +129,42 @@ def rewrite_torch(source: Path, dest: Path, edit) -> Path:
 
 
 # Values just past the bounds where the code before them would allocate what they say (num_keypoints = 10^9 did).
-@pytest.mark.parametrize("key, value", [("grid", 4096), ("num_keypoints", 257), ("point_blocks", 33),
-                                        ("feat_dim", 0), ("grid", 16.0)])
+@pytest.mark.parametrize(
+    "key, value", [("grid", 4096), ("num_keypoints", 257), ("point_blocks", 33), ("feat_dim", 0), ("grid", 16.0)]
+)
 def test_transporter_sizes_past_their_bounds_are_refused_at_load(tmp_path, key, value):
-    bad = rewrite_torch(shipped_checkpoint("transporter_cpu.pt"), tmp_path / "big.pt",
-                        lambda p: p["config"]["model"].update({key: value}))
-    with pytest.raises(CheckpointError, match=rf"big.pt: incompatible config \(config 'model.{key}' must be an "
-                                              rf"integer in \[1, \d+\], got {value!r}"):
+    bad = rewrite_torch(
+        shipped_checkpoint("transporter_cpu.pt"),
+        tmp_path / "big.pt",
+        lambda p: p["config"]["model"].update({key: value}),
+    )
+    with pytest.raises(
+        CheckpointError,
+        match=rf"big.pt: incompatible config \(config 'model.{key}' must be an "
+        rf"integer in \[1, \d+\], got {value!r}",
+    ):
         load_model(bad)
 
 
 def test_transporter_point_counts_past_their_bound_are_refused_at_load(tmp_path):
-    bad = rewrite_torch(shipped_checkpoint("transporter_cpu.pt"), tmp_path / "many.pt",
-                        lambda p: p["config"]["data"].update(num_points=10**8))
+    bad = rewrite_torch(
+        shipped_checkpoint("transporter_cpu.pt"),
+        tmp_path / "many.pt",
+        lambda p: p["config"]["data"].update(num_points=10**8),
+    )
     with pytest.raises(CheckpointError, match=r"many.pt: incompatible config \(config 'data.num_points' must be"):
         load_model(bad)
 
 
 def test_pair_model_sizes_past_their_bounds_are_refused_at_load(tmp_path):
-    bad = rewrite_torch(shipped_checkpoint("inverse.pt"), tmp_path / "inverse.pt",
-                        lambda p: p["config"].update(num_points=10**11))
-    with pytest.raises(CheckpointError, match=r"inverse.pt: incompatible config \(config 'num_points' must be an "
-                                              r"integer in \[1, 65536\], got 100000000000"):
+    bad = rewrite_torch(
+        shipped_checkpoint("inverse.pt"), tmp_path / "inverse.pt", lambda p: p["config"].update(num_points=10**11)
+    )
+    with pytest.raises(
+        CheckpointError,
+        match=r"inverse.pt: incompatible config \(config 'num_points' must be an "
+        r"integer in \[1, 65536\], got 100000000000",
+    ):
         InverseModel.load(bad)
 
 
@@ -152,6 +172,7 @@ def test_nan_weights_are_refused_naming_the_file_and_the_tensor(tmp_path):
     def poison(payload):
         name = next(iter(payload["model"]))
         payload["model"][name] = payload["model"][name] * float("nan")
+
     bad = rewrite_torch(shipped_checkpoint("transporter_cpu.pt"), tmp_path / "nan.pt", poison)
     with pytest.raises(CheckpointError, match=r"nan.pt: weight '.+' holds NaN or infinite values"):
         load_model(bad)
@@ -175,9 +196,17 @@ def test_sb3_metadata_that_is_not_an_object_or_sizes_past_their_bound_are_one_li
         load_agent(sb3_with_meta(tmp_path, ["PPO"]))
     meta = json.loads(zipfile.ZipFile(shipped_checkpoint("sb3_ppo.zip")).read("articulated_goal.json"))
     meta["env_kwargs"]["num_points"] = 2**16 + 1  # 10^11 asked the allocator for 1.1 TiB
-    with pytest.raises(CheckpointError, match=r"meta.zip: articulated_goal.json 'env_kwargs.num_points' must be an "
-                                              r"integer in \[1, 65536\], got 65537"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"meta.zip: articulated_goal.json 'env_kwargs.num_points' must be an "
+        r"integer in \[1, 65536\], got 65537",
+    ):
         load_agent(sb3_with_meta(tmp_path, meta))
     with pytest.raises(CheckpointError, match=r"meta.zip: not an articulated-goal SB3 checkpoint \(UnicodeDecodeError"):
-        load_agent(rezip(shipped_checkpoint("sb3_ppo.zip"), tmp_path / "meta.zip",
-                         {"articulated_goal.json": b'{"algorithm": "\xff"}'}))
+        load_agent(
+            rezip(
+                shipped_checkpoint("sb3_ppo.zip"),
+                tmp_path / "meta.zip",
+                {"articulated_goal.json": b'{"algorithm": "\xff"}'},
+            )
+        )

@@ -1,5 +1,6 @@
 """``ArticulatedGoal-v1`` (the ManiSkill3 form) runs v0's episodes bit for bit: same clouds, rewards, success and
 normalized distances under the oracle; ManiSkill's ``RecordEpisode`` records it (docs/design.md §3.10)."""
+
 import json
 
 import gymnasium as gym
@@ -21,8 +22,10 @@ def forms():
 
     def get(split: str) -> tuple[gym.Env, gym.Env]:
         if split not in made:
-            made[split] = (gym.make("ArticulatedGoal-v0", split=split, **SMALL),
-                           gym.make("ArticulatedGoal-v1", split=split, **SMALL))
+            made[split] = (
+                gym.make("ArticulatedGoal-v0", split=split, **SMALL),
+                gym.make("ArticulatedGoal-v1", split=split, **SMALL),
+            )
         return made[split]
 
     yield get
@@ -44,14 +47,24 @@ def _oracle_episode(env: gym.Env, spec, seed: int, view) -> list[tuple]:
     obs, info = env.reset(seed=seed, options={"episode": spec})
     policy = OraclePolicy(env)
     policy.reset(view(obs), info)
-    trace, done = [(view(obs)["pointcloud"], 0.0, info["success"], info["normalized_distance"], 0.0, 0,
-                    float(info["progress"]))], False
+    trace, done = (
+        [(view(obs)["pointcloud"], 0.0, info["success"], info["normalized_distance"], 0.0, 0, float(info["progress"]))],
+        False,
+    )
     while not done:
         obs, reward, terminated, truncated, info = env.step(policy.act(view(obs)))
         done = bool(terminated) or bool(truncated)
-        trace.append((view(obs)["pointcloud"], float(reward), bool(info["success"]),
-                      float(info["normalized_distance"]), float(info["normalized_distance_paper"]), int(info["step"]),
-                      float(info["progress"])))
+        trace.append(
+            (
+                view(obs)["pointcloud"],
+                float(reward),
+                bool(info["success"]),
+                float(info["normalized_distance"]),
+                float(info["normalized_distance_paper"]),
+                int(info["step"]),
+                float(info["progress"]),
+            )
+        )
     return trace
 
 
@@ -111,10 +124,15 @@ def test_state_mode_is_v0_state_vector(forms):
 
 def test_record_episode_writes_trajectory_and_video(tmp_path):
     from mani_skill.utils.wrappers.record import RecordEpisode
+
     h5py = pytest.importorskip("h5py")
-    env = RecordEpisode(gym.make("ArticulatedGoal-v1", split="test_unseen", categories=["Door"],
-                                 render_mode="rgb_array", **SMALL),
-                        str(tmp_path), trajectory_name="traj", save_video=True, video_fps=2)
+    env = RecordEpisode(
+        gym.make("ArticulatedGoal-v1", split="test_unseen", categories=["Door"], render_mode="rgb_array", **SMALL),
+        str(tmp_path),
+        trajectory_name="traj",
+        save_video=True,
+        video_fps=2,
+    )
     obs, info = env.reset(seed=3)
     policy = OraclePolicy(env)
     actions, done = [], False
@@ -133,13 +151,21 @@ def test_record_episode_writes_trajectory_and_video(tmp_path):
     assert (tmp_path / "0.mp4").stat().st_size > 0
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(num_envs=2), "num_envs=1.*make_cpu_vector_env \\(the docstring of articulated_goal.envs.maniskill_env\\)"),
-    (dict(sim_backend="gpu"), "CPU"), (dict(robot_uids="panda"), "no robot"),
-    (dict(render_mode="human"), "render_mode"),
-    (dict(obs_mode="rgb"), "serves obs_mode 'pointcloud', 'state', not 'rgb' \\(the docstring of"),
-    (dict(obs_mode="sensor_data"), "serves obs_mode 'pointcloud', 'state', not 'sensor_data'"),
-    (dict(reward_mode="normalized_dense"), "serves reward_mode 'dense', 'sparse', 'none', not 'normalized_dense'")])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (
+            dict(num_envs=2),
+            "num_envs=1.*make_cpu_vector_env \\(the docstring of articulated_goal.envs.maniskill_env\\)",
+        ),
+        (dict(sim_backend="gpu"), "CPU"),
+        (dict(robot_uids="panda"), "no robot"),
+        (dict(render_mode="human"), "render_mode"),
+        (dict(obs_mode="rgb"), "serves obs_mode 'pointcloud', 'state', not 'rgb' \\(the docstring of"),
+        (dict(obs_mode="sensor_data"), "serves obs_mode 'pointcloud', 'state', not 'sensor_data'"),
+        (dict(reward_mode="normalized_dense"), "serves reward_mode 'dense', 'sparse', 'none', not 'normalized_dense'"),
+    ],
+)
 def test_refuses_what_it_cannot_run(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gym.make("ArticulatedGoal-v1", split="test_unseen", **kwargs)
@@ -147,18 +173,22 @@ def test_refuses_what_it_cannot_run(kwargs, match):
 
 def test_made_by_its_id_from_the_package_alone(run_script):
     """``gym.make("articulated_goal:ArticulatedGoal-v1")`` in a process that imported nothing of the suite."""
-    out = run_script("""
+    out = run_script(
+        """
 import gymnasium as gym
 env = gym.make("articulated_goal:ArticulatedGoal-v1", split="test_unseen", categories=["Door"], num_points=100,
                camera_resolution=(80, 60))
 obs, _ = env.reset(seed=0)
 print(type(env.unwrapped).__name__, type(env).__name__, env._max_episode_steps, sorted(obs))
-""", timeout=300)
+""",
+        timeout=300,
+    )
     assert "ArticulatedGoalManiSkillEnv TimeLimitWrapper 16 ['goal_pointcloud', 'pointcloud']" in out, out
 
 
 def test_without_mani_skill_the_error_names_the_extra(run_script):
-    out = run_script("""
+    out = run_script(
+        """
 import sys
 sys.modules["mani_skill"] = None  # as if it were not installed
 import gymnasium as gym
@@ -166,7 +196,9 @@ try:
     gym.make("articulated_goal:ArticulatedGoal-v1")
 except ImportError as exc:
     print(exc)
-""", timeout=120)
+""",
+        timeout=120,
+    )
     assert "ArticulatedGoal-v1 (the ManiSkill3 form) needs mani_skill: pip install 'articulated-goal[maniskill]'" in out
 
 
@@ -177,8 +209,15 @@ def test_gymnasiums_env_checker_passes(kwargs):
     recreation of the close check is skipped: ManiSkill's time-limit wrapper records no constructor arguments."""
     from gymnasium.utils.env_checker import check_env
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
-    env = gym.make("ArticulatedGoal-v1", split="test_unseen", categories=["Door"], camera_resolution=(80, 60),
-                   num_points=100, **kwargs)
+
+    env = gym.make(
+        "ArticulatedGoal-v1",
+        split="test_unseen",
+        categories=["Door"],
+        camera_resolution=(80, 60),
+        num_points=100,
+        **kwargs,
+    )
     check_env(CPUGymWrapper(env.unwrapped), skip_render_check=True, skip_close_check=True)
     env.close()
 
@@ -201,7 +240,8 @@ scene, body, shape, mat = px.get_scene_config(), px.get_body_config(), px.get_sh
 import numpy as np
 import envs.maniskill_env as m
 now = {k: getattr(scene, k, None) for k in m.SAPIEN_SCENE_CONFIG}
-now.update({k: getattr(body, k) for k in ("solver_position_iterations", "solver_velocity_iterations", "sleep_threshold")})
+solver = ("solver_position_iterations", "solver_velocity_iterations", "sleep_threshold")
+now.update({k: getattr(body, k) for k in solver})
 now.update({k: getattr(shape, k) for k in ("contact_offset", "rest_offset")})
 for k, v in m.SAPIEN_SCENE_CONFIG.items():
     assert np.isclose(now[k], v, rtol=1e-6), (k, now[k], v)
@@ -229,6 +269,7 @@ def test_cpu_vector_env_runs_v0_episodes(forms):
 
 def test_bench_script_measures_v1_against_v0(tmp_path, capsys):
     from articulated_goal.eval.speed.bench_maniskill import main
+
     main(["--episodes", "2", "--rounds", "1", "--split", "test_unseen", "--out", str(tmp_path)])
     table = (tmp_path / "summary.md").read_text()
     assert "| v0 | 1 | 2 |" in table and "| v1 | 1 | 2 |" in table and "| 2/2 |" in table

@@ -1,18 +1,18 @@
 """``point_source="mesh"``: clouds sampled from the visual meshes match the rendered ones, see only what the cameras
 see, and are deterministic (docs/design.md §3.14)."""
+
 from __future__ import annotations
 
 import json
 
+import articulated_goal.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
-
-import articulated_goal.envs  # noqa: F401
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 from articulated_goal.envs.episodes import EpisodeSpec
 from articulated_goal.envs.mesh_points import MeshPointSource
+from scipy.spatial import cKDTree
 
 # Tolerances of the match with the rendered 640x480 cloud of the same state (module docstring of
 # envs/mesh_points.py): mean distances each way, and the shares of points with a point of the other within 1 cm.
@@ -25,8 +25,7 @@ def _box_with_a_door(spec: ArticulationSpec) -> None:
     """A cabinet open toward camera 0 (-y), a door hinged at its left edge, and a block inside that only an open
     door shows."""
     spec.add_hollow_box("base", (0.5, 0.4, 0.5), (0, 0, 0.25), 0.02, open_side="-y")
-    spec.add_link("door", "base", "revolute", (-0.25, -0.21, 0.25), axis=(0, 0, -1), limits=(0.0, 1.6),
-                  semantic="door")
+    spec.add_link("door", "base", "revolute", (-0.25, -0.21, 0.25), axis=(0, 0, -1), limits=(0.0, 1.6), semantic="door")
     spec.add_box("door", (0.5, 0.02, 0.5), (0, -0.21, 0.25))
     spec.add_link("block", "base", "fixed", (0, 0, 0.02))
     spec.add_box("block", (0.2, 0.2, 0.2), (0, 0, 0.12))
@@ -38,8 +37,9 @@ def box_env(tmp_path_factory):
     spec = ArticulationSpec("Safe")
     _box_with_a_door(spec)
     spec.write(root / "Safe" / "box", {"source": "procedural", "instance": "box"})
-    env = gym.make("ArticulatedGoal-v0", split="test_unseen", asset_root=str(root), privileged=True,
-                   point_source="mesh")
+    env = gym.make(
+        "ArticulatedGoal-v0", split="test_unseen", asset_root=str(root), privileged=True, point_source="mesh"
+    )
     yield env
     env.close()
 
@@ -107,9 +107,11 @@ def test_unknown_point_source_is_refused():
 
 def test_a_benchmark_folder_pins_its_point_source(tmp_path):
     from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
+
     out = tmp_path / "oracle"
-    kwargs = dict(split="test_unseen", categories=["Door"], episodes_per_category=1, camera_resolution=(160, 120),
-                  out=out)
+    kwargs = dict(
+        split="test_unseen", categories=["Door"], episodes_per_category=1, camera_resolution=(160, 120), out=out
+    )
     rows = run_benchmark("oracle", point_source="mesh", **kwargs)
     assert rows[0]["success_rate"] == 1.0
     assert json.loads((out / "config.json").read_text())["env_kwargs"]["point_source"] == "mesh"

@@ -1,9 +1,14 @@
 """Manipulation metrics on hand-made trajectories (docs/design.md §3.2)."""
+
 import numpy as np
 import pytest
-
-from articulated_goal.envs.metrics import (EpisodeProgress, normalized_distance, reach_tolerance, reached_paper_rule,
-                          score_trajectory)
+from articulated_goal.envs.metrics import (
+    EpisodeProgress,
+    normalized_distance,
+    reach_tolerance,
+    reached_paper_rule,
+    score_trajectory,
+)
 
 
 def test_no_motion_scores_one_and_fails():

@@ -1,19 +1,31 @@
 """The novel categories beyond the paper's 19: their fixed groups, splits and budgets, and the observability rule
 that drops episodes whose goal a point cloud cannot show (docs/design.md §3.12)."""
+
 from __future__ import annotations
 
+import articulated_goal.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import articulated_goal.envs  # noqa: F401
 from articulated_goal.envs import observability
 from articulated_goal.envs.assets.loader import split_of_user_category
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 from articulated_goal.envs.categories import (
-    DEFAULT_STEP_BUDGET, NOVEL_CATEGORIES, PAPER_CATEGORIES, SPLITS, TEST_CATEGORIES, TEST_NOVEL_CATEGORIES,
-    TEST_SPLITS, TRAIN_CATEGORIES, VAL_NOVEL_CATEGORIES, categories_for_split, check_training_split, evaluation_split,
-    procedural_instance_ids, step_budget)
+    DEFAULT_STEP_BUDGET,
+    NOVEL_CATEGORIES,
+    PAPER_CATEGORIES,
+    SPLITS,
+    TEST_CATEGORIES,
+    TEST_NOVEL_CATEGORIES,
+    TEST_SPLITS,
+    TRAIN_CATEGORIES,
+    VAL_NOVEL_CATEGORIES,
+    categories_for_split,
+    check_training_split,
+    evaluation_split,
+    procedural_instance_ids,
+    step_budget,
+)
 from articulated_goal.envs.episodes import EpisodeSpec
 from articulated_goal.eval.benchmark.config import benchmark_splits
 
@@ -128,9 +140,9 @@ def test_reset_observable_drops_and_counts(hand_made, monkeypatch):
     np.testing.assert_array_equal(again[0]["pointcloud"], first[0]["pointcloud"])
     rng = np.random.default_rng(0)
     # A category with no observable goal at all fails by name instead of looping forever.
-    monkeypatch.setattr(env.unwrapped, "sample_episode_spec",
-                        lambda rng, category: EpisodeSpec("Bottle", "cap", 0.0, 0, (0.5,), (6.0,)))
+    monkeypatch.setattr(
+        env.unwrapped, "sample_episode_spec", lambda rng, category: EpisodeSpec("Bottle", "cap", 0.0, 0, (0.5,), (6.0,))
+    )
     monkeypatch.setattr(observability, "MAX_DRAWS", 3)
     with pytest.raises(RuntimeError, match="Bottle: no observable goal in 3"):
         observability.reset_observable(env, rng, "Bottle", seed=5)
-

@@ -1,6 +1,7 @@
 """The package as a user installs it: one name in site-packages (``articulated_goal`` and its data package), usable
 from a folder with its own ``envs/`` and ``eval/``, no CUDA package beside a CPU torch, no heavy extra by default;
 installed into a fresh virtualenv it finds its checkpoints and runs the benchmark from its console script."""
+
 import configparser
 import os
 import subprocess
@@ -26,8 +27,11 @@ def _scripts() -> list[str]:
 
 
 def _requirements() -> list[str]:
-    return [line.split(";")[0].strip() for line in SETUP["options"]["install_requires"].strip().splitlines()
-            if line.strip() and not line.strip().startswith("#")]
+    return [
+        line.split(";")[0].strip()
+        for line in SETUP["options"]["install_requires"].strip().splitlines()
+        if line.strip() and not line.strip().startswith("#")
+    ]
 
 
 def test_every_package_folder_is_in_the_namespace():
@@ -51,41 +55,75 @@ def test_import_from_a_folder_with_its_own_envs_and_eval(tmp_path):
     for clash in ("envs", "eval", "baselines"):
         (tmp_path / clash).mkdir()
         (tmp_path / clash / "__init__.py").write_text("MINE = True\n")
-    code = ("import gymnasium as gym, envs, eval\n"
-            "assert envs.MINE and eval.MINE\n"
-            "env = gym.make('articulated_goal:ArticulatedGoal-v0', split='test_unseen', categories=['Door'],"
-            " camera_resolution=(80, 60))\n"
-            "obs, info = env.reset(seed=0)\n"
-            "import articulated_goal\n"
-            "assert gym.make is not None and callable(articulated_goal.run_benchmark)\n"
-            "assert callable(articulated_goal.register_policy) and articulated_goal.RecordEpisode\n"
-            "print(type(env.unwrapped).__module__, obs['pointcloud'].shape)\n")
+    code = (
+        "import gymnasium as gym, envs, eval\n"
+        "assert envs.MINE and eval.MINE\n"
+        "env = gym.make('articulated_goal:ArticulatedGoal-v0', split='test_unseen', categories=['Door'],"
+        " camera_resolution=(80, 60))\n"
+        "obs, info = env.reset(seed=0)\n"
+        "import articulated_goal\n"
+        "assert gym.make is not None and callable(articulated_goal.run_benchmark)\n"
+        "assert callable(articulated_goal.register_policy) and articulated_goal.RecordEpisode\n"
+        "print(type(env.unwrapped).__module__, obs['pointcloud'].shape)\n"
+    )
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
-                         timeout=600)
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.split() == ["articulated_goal.envs.articulated_goal_env", "(5000,", "3)"]
 
 
 def _wheel(tmp_path: Path, source: Path = ROOT) -> Path:
     """The wheel pip builds of ``source`` (the checkout, or an sdist), offline: no build isolation, no dependencies."""
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w",
-                    str(tmp_path / "dist"), str(source)], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(tmp_path / "dist"),
+            str(source),
+        ],
+        check=True,
+    )
     return next((tmp_path / "dist").glob("articulated_goal-*.whl"))
 
 
 def _sdist(tmp_path: Path) -> Path:
     """The sdist setuptools builds of the checkout (its egg-info kept out of the checkout)."""
-    subprocess.run([sys.executable, "-c", "from setuptools import setup; setup()", "-q", "egg_info", "--egg-base",
-                    str(tmp_path), "sdist", "-d", str(tmp_path / "sdist")], cwd=ROOT, check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from setuptools import setup; setup()",
+            "-q",
+            "egg_info",
+            "--egg-base",
+            str(tmp_path),
+            "sdist",
+            "-d",
+            str(tmp_path / "sdist"),
+        ],
+        cwd=ROOT,
+        check=True,
+    )
     return next((tmp_path / "sdist").glob("articulated[-_]goal-*.tar.gz"))
 
 
-WHEEL_DATA = ("articulated_goal/py.typed",  # PEP 561: type checkers read the package's hints
-              "articulated_goal/envs/shaders/depth_segmentation/gbuffer.frag",
-              "articulated_goal/envs/shaders/depth_segmentation/gbuffer.vert",
-              "articulated_goal_data/checkpoints/transporter_cpu.pt", "articulated_goal_data/checkpoints/sb3_ppo.zip",
-              "articulated_goal_data/umpnet_manipulation_test.jsonl", "articulated_goal_data/UMPNET_LICENSE")
+WHEEL_DATA = (
+    "articulated_goal/py.typed",  # PEP 561: type checkers read the package's hints
+    "articulated_goal/envs/shaders/depth_segmentation/gbuffer.frag",
+    "articulated_goal/envs/shaders/depth_segmentation/gbuffer.vert",
+    "articulated_goal_data/checkpoints/transporter_cpu.pt",
+    "articulated_goal_data/checkpoints/sb3_ppo.zip",
+    "articulated_goal_data/umpnet_manipulation_test.jsonl",
+    "articulated_goal_data/UMPNET_LICENSE",
+)
 
 
 def _check_wheel(wheel: Path) -> None:
@@ -107,11 +145,25 @@ def test_the_sdist_holds_the_docs_tests_and_data_and_builds_the_same_wheel(tmp_p
     sdist = _sdist(tmp_path)
     with tarfile.open(sdist) as tar:
         names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
-    shipped = {"LICENSE", "README.md", "Makefile", "setup.cfg", "pyproject.toml", "MANIFEST.in", "docs/design.md",
-               "docs/results.md", "docs/keypoint_noise.png", "tests/conftest.py", "tests/test_packaging.py",
-               "tests/umpnet_pickles/umpnet_Box_0.pkl", "scripts/install_open3d_libs.sh",
-               "envs/shaders/depth_segmentation/gbuffer.frag", "articulated_goal_data/checkpoints/transporter_cpu.pt",
-               "articulated_goal_data/umpnet_manipulation_test.jsonl", "eval/run_benchmark.py"}
+    shipped = {
+        "LICENSE",
+        "README.md",
+        "Makefile",
+        "setup.cfg",
+        "pyproject.toml",
+        "MANIFEST.in",
+        "docs/design.md",
+        "docs/results.md",
+        "docs/keypoint_noise.png",
+        "tests/conftest.py",
+        "tests/test_packaging.py",
+        "tests/umpnet_pickles/umpnet_Box_0.pkl",
+        "scripts/install_open3d_libs.sh",
+        "envs/shaders/depth_segmentation/gbuffer.frag",
+        "articulated_goal_data/checkpoints/transporter_cpu.pt",
+        "articulated_goal_data/umpnet_manipulation_test.jsonl",
+        "eval/run_benchmark.py",
+    }
     assert sorted(shipped - names) == []
     assert not [n for n in names if n.startswith((".venv", "results/", "runs/", "data/"))]
     _check_wheel(_wheel(tmp_path, sdist))
@@ -121,6 +173,7 @@ def test_the_version_and_the_public_api_are_visible():
     import configparser
 
     import articulated_goal
+
     version = configparser.ConfigParser()
     version.read(ROOT / "setup.cfg")
     assert articulated_goal.__version__ == version["metadata"]["version"]
@@ -146,30 +199,70 @@ def test_pip_install_into_a_fresh_venv_runs_the_benchmark_outside_the_checkout(t
     packages = [line.split("==")[0] for line in installed.split()]
     assert not [p for p in packages if p.startswith(CUDA_PACKAGES)], packages
     assert not [p for p in packages if p.startswith(EXTRAS_ONLY)], packages
-    where = subprocess.check_output([py, "-c", ("import articulated_goal.eval.benchmark.registry as g, "
-                                      "articulated_goal.common.resources as r; "
-                                      "print(g.__file__); print(r.checkpoints_dir())")],
-                                    cwd=work, env=env, text=True).split()
+    where = subprocess.check_output(
+        [
+            py,
+            "-c",
+            (
+                "import articulated_goal.eval.benchmark.registry as g, "
+                "articulated_goal.common.resources as r; "
+                "print(g.__file__); print(r.checkpoints_dir())"
+            ),
+        ],
+        cwd=work,
+        env=env,
+        text=True,
+    ).split()
     assert all(Path(p).is_relative_to(venv) for p in where), where  # the installed copy, not the checkout
     assert (Path(where[1]) / "transporter_cpu.pt").is_file()
-    subprocess.run([venv / "bin" / "articulated-goal-benchmark", "--policy", "keypoint", "--episodes-per-category",
-                    "1", "--categories", "Door", "--out", "out"], cwd=work, env=env, check=True)
+    subprocess.run(
+        [
+            venv / "bin" / "articulated-goal-benchmark",
+            "--policy",
+            "keypoint",
+            "--episodes-per-category",
+            "1",
+            "--categories",
+            "Door",
+            "--out",
+            "out",
+        ],
+        cwd=work,
+        env=env,
+        check=True,
+    )
     assert "| Door | 1 |" in (work / "out" / "summary.md").read_text()
     # Every console script is installed and its entry point loads (in one process: each would import torch).
     assert all((venv / "bin" / script).is_file() for script in _scripts())
-    loaded = subprocess.check_output([py, "-c", ("from importlib.metadata import entry_points; print(sum(callable("
-                                       "e.load()) for e in entry_points(group='console_scripts') "
-                                       "if e.name.startswith('articulated-goal-')))")], cwd=work, env=env, text=True)
+    loaded = subprocess.check_output(
+        [
+            py,
+            "-c",
+            (
+                "from importlib.metadata import entry_points; print(sum(callable("
+                "e.load()) for e in entry_points(group='console_scripts') "
+                "if e.name.startswith('articulated-goal-')))"
+            ),
+        ],
+        cwd=work,
+        env=env,
+        text=True,
+    )
     assert int(loaded) == len(_scripts())
     size = sum(f.stat().st_size for f in venv.rglob("*") if f.is_file() and not f.is_symlink())
-    print(f"fresh venv: {len(packages)} packages, {size / 2**30:.2f} GiB; install, benchmark and "
-          f"{len(_scripts())} entry points: {time.perf_counter() - t0:.0f} s")
+    print(
+        f"fresh venv: {len(packages)} packages, {size / 2**30:.2f} GiB; install, benchmark and "
+        f"{len(_scripts())} entry points: {time.perf_counter() - t0:.0f} s"
+    )
 
 
 def test_registering_the_env_imports_neither_torch_nor_an_extra(tmp_path):
-    code = ("import sys, articulated_goal\n"
-            "print(sorted(m for m in ('torch', 'mani_skill', 'open3d', 'ray') if m in sys.modules))")
+    code = (
+        "import sys, articulated_goal\n"
+        "print(sorted(m for m in ('torch', 'mani_skill', 'open3d', 'ray') if m in sys.modules))"
+    )
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
-                         timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr[-2000:]

@@ -1,5 +1,6 @@
 """Perception data, metrics and keypoint detectors: a tiny sequence set rendered end to end, hand-made poses for the
 metrics, and each detector on one pair."""
+
 from __future__ import annotations
 
 import json
@@ -7,22 +8,41 @@ import shutil
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
-
 from articulated_goal.baselines.detectors import make_detector
-from articulated_goal.eval.benchmark import run_perception
 from articulated_goal.common.geometry import kabsch, to_matrix
-from articulated_goal.eval.metrics.perception import (EMPTY_PENALTY, ackd, add, apply, keypoint_errors, pair_metrics, relative_motion,
-                             repeatability)
+from articulated_goal.eval.benchmark import run_perception
+from articulated_goal.eval.metrics.perception import (
+    EMPTY_PENALTY,
+    ackd,
+    add,
+    apply,
+    keypoint_errors,
+    pair_metrics,
+    relative_motion,
+    repeatability,
+)
 from articulated_goal.eval.metrics.perception_pairs import MIN_FRAME_GAP, evaluation_pairs
 from articulated_goal.transporter import make_dataset
 from articulated_goal.transporter.sequences import list_sequences, load_sequence, save_sequence
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 CATEGORIES = ["Laptop", "Refrigerator"]
 # One sequence per instance and shard 0/6 of 2 categories x 6 test_seen instances: instance 26 of each category.
-TINY = ["--split", "test_seen", "--categories", ",".join(CATEGORIES), "--sequences-per-instance", "1",
-        "--frames", "3", "--points", "2048", "--camera-resolution", "160x120"]
+TINY = [
+    "--split",
+    "test_seen",
+    "--categories",
+    ",".join(CATEGORIES),
+    "--sequences-per-instance",
+    "1",
+    "--frames",
+    "3",
+    "--points",
+    "2048",
+    "--camera-resolution",
+    "160x120",
+]
 
 
 @pytest.fixture(scope="module")
@@ -85,8 +105,9 @@ def test_rerun_skips_and_shards_partition(tiny_root, tmp_path, capsys):
     assert {p: p.stat().st_mtime_ns for p in list_sequences(tiny_root)} == before
     tasks = make_dataset.make_tasks("test_seen", CATEGORIES, 2)
     shards = [tasks[i::3] for i in range(3)]
-    assert sorted((t.instance.category, t.instance.instance, t.k) for s in shards for t in s) == \
-        sorted((t.instance.category, t.instance.instance, t.k) for t in tasks)
+    assert sorted((t.instance.category, t.instance.instance, t.k) for s in shards for t in s) == sorted(
+        (t.instance.category, t.instance.instance, t.k) for t in tasks
+    )
     # A task gives the same file whatever shard renders it: here Laptop 26 alone (shard 0/12).
     make_dataset.main([*TINY, "--shard", "0/12", "--out", str(tmp_path)])
     again, first = load_sequence(tmp_path / "Laptop" / "26_0.npz"), load_sequence(tiny_root / "Laptop" / "26_0.npz")
@@ -119,8 +140,7 @@ def test_load_sequence_rejects_bad_files(tiny_root, tmp_path):
 
 
 # ------------------------------------------------------------------------------------------------ metrics
-KP = np.array([[0.5, 0.0, 0.2], [0.8, 0.1, 0.6], [0.3, -0.2, 1.0], [0.6, 0.3, 0.4], [0.2, 0.2, 0.1],
-               [0.9, -0.1, 0.8]])
+KP = np.array([[0.5, 0.0, 0.2], [0.8, 0.1, 0.6], [0.3, -0.2, 1.0], [0.6, 0.3, 0.4], [0.2, 0.2, 0.1], [0.9, -0.1, 0.8]])
 PART = np.random.default_rng(0).uniform([0.1, -0.3, 0.0], [1.0, 0.3, 1.2], size=(200, 3))
 
 
@@ -165,8 +185,9 @@ def test_kabsch_recovers_rigid_motion_and_never_reflects():
     assert np.linalg.det(R_m) == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize("kp", [KP[:1], np.repeat(KP[:1], 6, axis=0), KP[:1] + np.outer(np.arange(6), [1, 2, 0]),
-                                KP[:2], np.zeros((6, 3))])
+@pytest.mark.parametrize(
+    "kp", [KP[:1], np.repeat(KP[:1], 6, axis=0), KP[:1] + np.outer(np.arange(6), [1, 2, 0]), KP[:2], np.zeros((6, 3))]
+)
 def test_kabsch_degenerate_sets(kp):
     """One point, repeated points, collinear points, two points: a proper rotation, no NaN, exact on the points."""
     T = _hinge(0.4)
@@ -238,8 +259,20 @@ def test_detector_registry_errors(tmp_path):
 
 def test_run_perception_end_to_end_and_resume(tiny_root, tmp_path, capsys):
     out = tmp_path / "oracle"
-    argv = ["--detector", "oracle", "--split", "test_seen", "--categories", ",".join(CATEGORIES),
-            "--pairs-per-category", "2", "--data", str(tiny_root), "--out", str(out)]
+    argv = [
+        "--detector",
+        "oracle",
+        "--split",
+        "test_seen",
+        "--categories",
+        ",".join(CATEGORIES),
+        "--pairs-per-category",
+        "2",
+        "--data",
+        str(tiny_root),
+        "--out",
+        str(out),
+    ]
     run_perception.main(argv)
     records = [json.loads(line) for line in (out / "pairs.jsonl").read_text().splitlines()]
     assert len(records) == 4 and all(r["ackd"] < 1e-6 for r in records)
@@ -251,8 +284,20 @@ def test_run_perception_end_to_end_and_resume(tiny_root, tmp_path, capsys):
     with pytest.raises(SystemExit, match="different configuration"):
         run_perception.main([*argv, "--seed", "1"])
     with pytest.raises(SystemExit, match="does not exist"):
-        run_perception.main(["--detector", "transporter", "--checkpoint", str(tmp_path / "missing.pt"),
-                             "--split", "test_seen", "--data", str(tiny_root), "--out", str(tmp_path / "t")])
+        run_perception.main(
+            [
+                "--detector",
+                "transporter",
+                "--checkpoint",
+                str(tmp_path / "missing.pt"),
+                "--split",
+                "test_seen",
+                "--data",
+                str(tiny_root),
+                "--out",
+                str(tmp_path / "t"),
+            ]
+        )
     with pytest.raises(SystemExit, match="--yaw-views applies to --detector transporter"):
         run_perception.main([*argv, "--yaw-views=0,45"])
     for bad in ["0,nan", "", "0,x"]:
@@ -263,8 +308,20 @@ def test_run_perception_end_to_end_and_resume(tiny_root, tmp_path, capsys):
 
 def test_run_perception_pins_the_transporter_views(tiny_root, tmp_path, capsys):
     out = tmp_path / "transporter"
-    argv = ["--detector", "transporter", "--split", "test_seen", "--categories", CATEGORIES[0],
-            "--pairs-per-category", "1", "--data", str(tiny_root), "--out", str(out)]
+    argv = [
+        "--detector",
+        "transporter",
+        "--split",
+        "test_seen",
+        "--categories",
+        CATEGORIES[0],
+        "--pairs-per-category",
+        "1",
+        "--data",
+        str(tiny_root),
+        "--out",
+        str(out),
+    ]
     run_perception.main([*argv, "--yaw-views=-45,0,45"])
     assert json.loads((out / "config.json").read_text())["yaw_views"] == [-45.0, 0.0, 45.0]
     with pytest.raises(SystemExit, match="different configuration"):
@@ -276,8 +333,18 @@ def test_run_perception_refuses_sequences_of_another_split(tiny_root, tmp_path):
     shutil.copytree(tiny_root, train)
     config = json.loads((train / "config.json").read_text())
     (train / "config.json").write_text(json.dumps({**config, "split": "train"}))
-    argv = ["--detector", "random", "--split", "test_seen", "--categories", ",".join(CATEGORIES), "--data", str(train),
-            "--out", str(tmp_path / "out")]
+    argv = [
+        "--detector",
+        "random",
+        "--split",
+        "test_seen",
+        "--categories",
+        ",".join(CATEGORIES),
+        "--data",
+        str(train),
+        "--out",
+        str(tmp_path / "out"),
+    ]
     with pytest.raises(SystemExit, match="holds train sequences .* not test_seen"):
         run_perception.main(argv)
     (train / "config.json").unlink()
@@ -306,26 +373,74 @@ def test_a_checkpoint_tells_the_tools_its_keypoints_resolution_and_preset(tiny_r
     from articulated_goal.eval.benchmark import run_articulation
     from articulated_goal.transporter import TransporterDetector
     from articulated_goal.transporter import train as train_cli
+
     data = {}
     for split, shard in (("train", "0/24"), ("val", "0/2")):  # one Laptop instance each
         data[split] = tmp_path / split
-        make_dataset.main(["--split", split, "--categories", "Laptop", "--sequences-per-instance", "1", "--frames",
-                           "3", "--points", "512", "--resolution", "160x120", "--shard", shard, "--out",
-                           str(data[split])])
-    train_cli.main(["--preset", "tiny", "--data", str(data["train"]), "--val-data", str(data["val"]),
-                    "--out", str(tmp_path / "run"), "--steps", "2", "--threads", "1"])
+        make_dataset.main(
+            [
+                "--split",
+                split,
+                "--categories",
+                "Laptop",
+                "--sequences-per-instance",
+                "1",
+                "--frames",
+                "3",
+                "--points",
+                "512",
+                "--resolution",
+                "160x120",
+                "--shard",
+                shard,
+                "--out",
+                str(data[split]),
+            ]
+        )
+    train_cli.main(
+        [
+            "--preset",
+            "tiny",
+            "--data",
+            str(data["train"]),
+            "--val-data",
+            str(data["val"]),
+            "--out",
+            str(tmp_path / "run"),
+            "--steps",
+            "2",
+            "--threads",
+            "1",
+        ]
+    )
     checkpoint = str(tmp_path / "run" / "best.pt")
     settings = TransporterDetector.from_checkpoint(checkpoint).settings
     assert (settings.preset, settings.num_keypoints, settings.resolution) == ("tiny", 4, (160, 120))
     shipped = TransporterDetector.from_checkpoint().settings
     assert (shipped.preset, shipped.num_keypoints, shipped.resolution) == ("cpu", 6, (640, 480))
     out = tmp_path / "scored"
-    argv = ["--detector", "transporter", "--checkpoint", checkpoint, "--split", "test_seen", "--categories",
-            "Laptop", "--pairs-per-category", "1", "--data", str(tiny_root), "--out", str(out)]
+    argv = [
+        "--detector",
+        "transporter",
+        "--checkpoint",
+        checkpoint,
+        "--split",
+        "test_seen",
+        "--categories",
+        "Laptop",
+        "--pairs-per-category",
+        "1",
+        "--data",
+        str(tiny_root),
+        "--out",
+        str(out),
+    ]
     capsys.readouterr()
     run_perception.main(argv)
-    assert f"checkpoint {checkpoint}: preset tiny, 4 keypoints, trained on clouds rendered at 160x120" \
+    assert (
+        f"checkpoint {checkpoint}: preset tiny, 4 keypoints, trained on clouds rendered at 160x120"
         in capsys.readouterr().out
+    )
     assert json.loads((out / "config.json").read_text())["num_keypoints"] == 4
     assert len(json.loads((out / "pairs.jsonl").read_text().splitlines()[0])["kp_source"]) == 4
     refused = f"--num-keypoints 6 contradicts the checkpoint {checkpoint}: preset tiny, 4 keypoints"
@@ -335,11 +450,21 @@ def test_a_checkpoint_tells_the_tools_its_keypoints_resolution_and_preset(tiny_r
         run_articulation.main([*argv[:-1], str(tmp_path / "joints"), "--num-keypoints", "6"])
     assert not (tmp_path / "other").exists() and not (tmp_path / "joints").exists()
     from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
-    rows = run_benchmark("keypoint", split="test_unseen", categories=["Door"], episodes_per_category=1,
-                         camera_resolution=(80, 60), checkpoint=checkpoint, out=tmp_path / "benchmark")
+
+    rows = run_benchmark(
+        "keypoint",
+        split="test_unseen",
+        categories=["Door"],
+        episodes_per_category=1,
+        camera_resolution=(80, 60),
+        checkpoint=checkpoint,
+        out=tmp_path / "benchmark",
+    )
     assert rows[0]["category"] == "Door"
-    assert (f"note: {checkpoint}: preset tiny, 4 keypoints, trained on clouds rendered at 160x120; this run renders "
-            f"at 80x60") in capsys.readouterr().out
+    assert (
+        f"note: {checkpoint}: preset tiny, 4 keypoints, trained on clouds rendered at 160x120; this run renders "
+        f"at 80x60"
+    ) in capsys.readouterr().out
 
 
 def test_a_dataset_of_the_mesh_source_pins_it(tiny_root, tmp_path):

@@ -1,5 +1,7 @@
 """Perception generalization (docs/results.md, "Generalization to unseen categories"): the leave-categories-out
-split, the augmentations' exact correspondences, the benchmark-like triplets, the trainer's recipe and the varied instances."""
+split, the augmentations' exact correspondences, the benchmark-like triplets, the trainer's recipe and the varied
+instances."""
+
 from __future__ import annotations
 
 import json
@@ -8,15 +10,22 @@ import math
 import numpy as np
 import pytest
 import torch
-
 from articulated_goal.envs.asset_tools.variety import VARIETY_FIRST_ID, varied_spec, write_varied
 from articulated_goal.envs.cameras import CAMERA_EYES
 from articulated_goal.envs.categories import HOLDOUT_CATEGORIES, TEST_CATEGORIES, TRAIN_CATEGORIES
 from articulated_goal.envs.episodes import GOAL_LOW_FRACTION, START_DISTANCE_FRACTION
 from articulated_goal.eval.benchmark.run_perception import split_selection
 from articulated_goal.transporter import train as train_cli
-from articulated_goal.transporter.augment import (Augmentation, anisotropic_scale, augment_frames, depth_noise, drop_view,
-                                 patch_dropout, rotation, sparse_indices)
+from articulated_goal.transporter.augment import (
+    Augmentation,
+    anisotropic_scale,
+    augment_frames,
+    depth_noise,
+    drop_view,
+    patch_dropout,
+    rotation,
+    sparse_indices,
+)
 from articulated_goal.transporter.checkpoint import read_checkpoint
 from articulated_goal.transporter.config import get_preset
 from articulated_goal.transporter.dataset import benchmark_triplets, make_sample, ordered_triplets, sequence_triplets
@@ -58,9 +67,32 @@ def roots(tmp_path_factory):
 def test_trainer_leaves_the_holdout_categories_out_and_reports_their_loss(roots, tmp_path):
     torch.set_num_threads(1)
     out = tmp_path / "run"
-    base = ["--config", "tiny", "--data", str(roots["train"]), "--val-data", str(roots["val"]),
-            "--holdout-data", str(roots["val"]), "--out", str(out), "--threads", "1", "--triplets", "both",
-            "--tilt", "20", "--scale", "0.1", "--dropout", "0.5", "--depth-noise", "0.003", "--sparse", "0.7"]
+    base = [
+        "--config",
+        "tiny",
+        "--data",
+        str(roots["train"]),
+        "--val-data",
+        str(roots["val"]),
+        "--holdout-data",
+        str(roots["val"]),
+        "--out",
+        str(out),
+        "--threads",
+        "1",
+        "--triplets",
+        "both",
+        "--tilt",
+        "20",
+        "--scale",
+        "0.1",
+        "--dropout",
+        "0.5",
+        "--depth-noise",
+        "0.003",
+        "--sparse",
+        "0.7",
+    ]
     train_cli.main([*base, "--max-steps", "2", "--lr", "0.002"])
     payload = read_checkpoint(out / "last.pt")
     meta = payload["meta"]
@@ -70,7 +102,8 @@ def test_trainer_leaves_the_holdout_categories_out_and_reports_their_loss(roots,
     assert mix["val"][0]["sequences_per_category"] == {"Laptop": 2}
     assert mix["holdout"][0]["sequences_per_category"] == {HOLDOUT_CATEGORIES[0]: 2}
     assert meta["recipe"]["triplets"] == "both" and meta["recipe"]["augmentation"]["tilt"] == pytest.approx(
-        math.radians(20))
+        math.radians(20)
+    )
     assert meta["metrics"]["holdout"]["loss"] > 0 and meta["cumulative_step"] == 2
     assert sum(",holdout," in r for r in (out / "log.csv").read_text().splitlines()) == 1
     with pytest.raises(SystemExit, match="--resume: the run was trained with"):
@@ -149,13 +182,19 @@ def test_occupancy_targets_follow_the_augmented_inputs():
     targets and the inputs share the sample's map and normalization."""
     seq = door_sequence(np.random.default_rng(10), points=128)
     data = TINY.data.__class__(num_points=128, on_queries=64, off_queries=8, jitter_sigma=0.0, jitter_clip=0.0)
-    sample = make_sample(seq["points"], ordered_triplets(seq["fractions"], data.gap_range), data,
-                         np.random.default_rng(11), Augmentation(tilt=0.6, scale=0.25))
+    sample = make_sample(
+        seq["points"],
+        ordered_triplets(seq["fractions"], data.gap_range),
+        data,
+        np.random.default_rng(11),
+        Augmentation(tilt=0.6, scale=0.25),
+    )
     pc2, on = sample["pc2"].numpy(), sample["queries"][:64].numpy()
     dist = np.linalg.norm(on[:, None] - pc2[None], axis=2).min(1)
     assert dist.max() < 1e-5
-    plain = make_sample(seq["points"], ordered_triplets(seq["fractions"], data.gap_range), data,
-                        np.random.default_rng(11))
+    plain = make_sample(
+        seq["points"], ordered_triplets(seq["fractions"], data.gap_range), data, np.random.default_rng(11)
+    )
     assert not np.allclose(plain["pc2"].numpy(), pc2)
 
 
@@ -191,8 +230,9 @@ def test_varied_instances_are_deterministic_new_and_train_only():
 @pytest.mark.slow
 @pytest.mark.parametrize("category", TRAIN_CATEGORIES)
 def test_varied_instances_validate(category, tmp_path):
-    from articulated_goal.envs.assets.loader import read_instance
     from articulated_goal.envs.asset_tools.validate import validate_instance
+    from articulated_goal.envs.assets.loader import read_instance
+
     for k in range(2):
         report = validate_instance(read_instance(write_varied(category, k, tmp_path), category))
         assert report.ok, report.problems

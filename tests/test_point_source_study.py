@@ -1,8 +1,8 @@
 """The point-source study and the speed benchmark's point sources run as their docstrings say (their figures are
 not tested)."""
+
 import numpy as np
 import pytest
-
 from articulated_goal.eval.speed import bench_env
 from articulated_goal.eval.studies import point_source_study
 
@@ -26,8 +26,9 @@ def test_the_study_refuses_a_category_outside_the_papers(capsys):
 
 @pytest.mark.slow
 def test_the_study_runs_both_sources_on_the_same_episodes(tmp_path, capsys):
-    point_source_study.main(["--categories", "Door", "--episodes-per-category", "1", "--policies", "oracle",
-                             "--out", str(tmp_path)])
+    point_source_study.main(
+        ["--categories", "Door", "--episodes-per-category", "1", "--policies", "oracle", "--out", str(tmp_path)]
+    )
     table = (tmp_path / "study.md").read_text()
     assert "| Door | 2 |" in table and "| mesh − render (paired) | 1 |" in table
     assert "| oracle | render |" in table and "| oracle | mesh |" in table
@@ -36,7 +37,18 @@ def test_the_study_runs_both_sources_on_the_same_episodes(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_bench_env_times_both_sources(tmp_path, capsys):
-    bench_env.main(["--resolutions", "64x48", "--episodes", "1", "--no-maniskill", "--point-source", "render,mesh",
-                    "--out", str(tmp_path / "b.json")])
+    bench_env.main(
+        [
+            "--resolutions",
+            "64x48",
+            "--episodes",
+            "1",
+            "--no-maniskill",
+            "--point-source",
+            "render,mesh",
+            "--out",
+            str(tmp_path / "b.json"),
+        ]
+    )
     out = capsys.readouterr().out
     assert "| 64x48 | render |" in out and "| 64x48 | mesh |" in out

@@ -1,6 +1,7 @@
 """common/ray_executor.py on a Ray cluster of this machine (127.0.0.1 only): the job runner's tasks give what the
 local executor gives, a task whose worker is killed runs again and counts once, a benchmark whose worker is killed
 writes the records of a local run; without Ray, the ray executor is one line naming the extra."""
+
 import functools
 import importlib.util
 import os
@@ -10,15 +11,15 @@ import time
 
 import psutil
 import pytest
-
 from articulated_goal.common.executor import Worker, WorkerDied, WorkerStalled
 from articulated_goal.common.jobs import JsonlLog, check_executor, run_tasks
 from articulated_goal.eval.benchmark import run_benchmark
 from articulated_goal.eval.benchmark.registry import POLICIES, policy_entry, register_policy
 from articulated_goal.eval.metrics.summary import read_episodes
 
-needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
-                               reason="Ray is not installed: pip install 'articulated-goal[ray]'")
+needs_ray = pytest.mark.skipif(
+    importlib.util.find_spec("ray") is None, reason="Ray is not installed: pip install 'articulated-goal[ray]'"
+)
 EXTRA = "pip install 'articulated-goal[ray]'"
 
 
@@ -34,8 +35,12 @@ def test_without_ray_the_ray_executor_is_one_line_naming_the_extra(monkeypatch, 
     assert capsys.readouterr().err.splitlines()[-1].endswith(EXTRA)
 
 
-TOOLS = {"run_benchmark": ["--policy", "random-action"], "run_perception": ["--detector", "random", "--split",
-         "test_seen"], "collect": ["--out", "o", "--episodes", "1"], "make_dataset": ["--split", "train", "--out", "o"]}
+TOOLS = {
+    "run_benchmark": ["--policy", "random-action"],
+    "run_perception": ["--detector", "random", "--split", "test_seen"],
+    "collect": ["--out", "o", "--episodes", "1"],
+    "make_dataset": ["--split", "train", "--out", "o"],
+}
 
 
 @pytest.mark.parametrize("tool", sorted(TOOLS))
@@ -43,8 +48,13 @@ def test_every_job_tool_takes_the_executor_flags(tool, monkeypatch, tmp_path, ca
     from articulated_goal.baselines import collect
     from articulated_goal.eval.benchmark import run_perception
     from articulated_goal.transporter import make_dataset
-    main = {"run_benchmark": run_benchmark.main, "run_perception": run_perception.main, "collect": collect.main,
-            "make_dataset": make_dataset.main}[tool]
+
+    main = {
+        "run_benchmark": run_benchmark.main,
+        "run_perception": run_perception.main,
+        "collect": collect.main,
+        "make_dataset": make_dataset.main,
+    }[tool]
     monkeypatch.chdir(tmp_path)
     monkeypatch.setitem(sys.modules, "ray", None)
     with pytest.raises(SystemExit):
@@ -93,8 +103,10 @@ def test_an_address_where_nothing_answers_gives_up_after_the_connect_timeout(tmp
     out = run_script(NOTHING_LISTENS, str(tmp_path / "run"), timeout=90).splitlines()
     rc, seconds = out[-3].split()[1], int(out[-3].split()[3])
     assert rc == "2" and 3 <= seconds < 30, out
-    assert out[-2].startswith("articulated-goal-benchmark: error: cannot join the Ray cluster at 127.0.0.1:1: no "
-                              "answer within 3 s (--connect-timeout); 127.0.0.1:1: Connection refused"), out
+    assert out[-2].startswith(
+        "articulated-goal-benchmark: error: cannot join the Ray cluster at 127.0.0.1:1: no "
+        "answer within 3 s (--connect-timeout); 127.0.0.1:1: Connection refused"
+    ), out
     assert out[-1] == "False" and not (tmp_path / "run").exists()
 
 
@@ -109,6 +121,7 @@ def cluster():
     """One local cluster for the module (it takes seconds to start); the runs below join it."""
     ray = pytest.importorskip("ray", reason=f"Ray is not installed: {EXTRA}")
     from articulated_goal.common.ray_executor import connect
+
     # this module's workers and policy go to the actors by value: pytest imported it under a name they cannot import
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
     connect(workers=2)
@@ -171,8 +184,12 @@ class Fails(Worker):
 @needs_ray
 def test_the_local_cluster_is_on_the_loopback_address_alone(cluster):
     assert [node["NodeManagerAddress"] for node in cluster.nodes()] == ["127.0.0.1"]
-    listening = {c.laddr.ip for p in psutil.Process().children(recursive=True) for c in p.net_connections("inet")
-                 if c.status == psutil.CONN_LISTEN}
+    listening = {
+        c.laddr.ip
+        for p in psutil.Process().children(recursive=True)
+        for c in p.net_connections("inet")
+        if c.status == psutil.CONN_LISTEN
+    }
     assert listening and listening <= {"127.0.0.1", "::ffff:127.0.0.1"}  # its servers: GCS, raylet, workers
 
 
@@ -196,6 +213,7 @@ def test_a_task_whose_worker_is_killed_runs_again_and_is_written_once(cluster, t
 @needs_ray
 def test_a_task_that_kills_every_worker_ends_the_run_once_the_others_are_done(cluster):
     from articulated_goal.common.ray_executor import ATTEMPTS
+
     done = []
     with pytest.raises(WorkerDied, match=f"1 task.s. lost their Ray worker {ATTEMPTS} times .* 5 of 6 finished"):
         for record in run_tasks(KilledOnFirstTry(2, None), range(6), workers=2, executor="ray"):
@@ -248,8 +266,12 @@ def test_a_ray_benchmark_with_a_killed_worker_writes_the_records_of_a_local_run(
     marker = tmp_path / "killed"
     name = "random-action-killed-once"
     register_policy(name, functools.partial(killed_once, marker=str(marker)), policy_entry("random-action").env_kwargs)
-    kwargs = dict(split="test_unseen", categories=["Box", "KitchenPot", "Door"], episodes_per_category=1,
-                  camera_resolution=(160, 120))
+    kwargs = dict(
+        split="test_unseen",
+        categories=["Box", "KitchenPot", "Door"],
+        episodes_per_category=1,
+        camera_resolution=(160, 120),
+    )
     try:
         marker.touch()  # the local run kills nothing
         run_benchmark.run_benchmark(name, out=tmp_path / "local", **kwargs)
@@ -261,6 +283,7 @@ def test_a_ray_benchmark_with_a_killed_worker_writes_the_records_of_a_local_run(
 
     def records(folder):
         return {r["key"]: {k: v for k, v in r.items() if k != "wall_s"} for r in read_episodes(folder)}
+
     lines = (tmp_path / "ray" / "episodes.jsonl").read_text().splitlines()
     assert len(lines) == 3 and records(tmp_path / "ray") == records(tmp_path / "local")
 
@@ -272,11 +295,26 @@ def test_the_file_per_task_tools_on_ray_write_the_files_of_a_local_run(cluster, 
     from articulated_goal.baselines import collect
     from articulated_goal.transporter import make_dataset
     from articulated_goal.transporter.sequences import list_sequences
+
     tiny = dict(episodes=2, steps=2, seed=5, num_points=256, resolution=(160, 120))
     collect.collect(tmp_path / "local", **tiny)
     collect.collect(tmp_path / "ray", executor="ray", workers=2, **tiny)
-    sequences = ["--split", "test_seen", "--categories", "Laptop", "--sequences-per-instance", "1", "--frames", "2",
-                 "--points", "512", "--camera-resolution", "160x120", "--shard", "0/3"]
+    sequences = [
+        "--split",
+        "test_seen",
+        "--categories",
+        "Laptop",
+        "--sequences-per-instance",
+        "1",
+        "--frames",
+        "2",
+        "--points",
+        "512",
+        "--camera-resolution",
+        "160x120",
+        "--shard",
+        "0/3",
+    ]
     make_dataset.main([*sequences, "--out", str(tmp_path / "seq-local")])
     make_dataset.main([*sequences, "--out", str(tmp_path / "seq-ray"), "--executor", "ray", "--workers", "2"])
     pairs = [(tmp_path / "local" / f"ep_{i:06d}.npz", tmp_path / "ray" / f"ep_{i:06d}.npz") for i in range(2)]
@@ -303,8 +341,11 @@ class HangsOnTask(Worker):
 @needs_ray
 def test_a_task_stuck_on_its_actor_ends_the_run_after_the_stall_timeout(cluster):
     results = []
-    with pytest.raises(WorkerStalled, match=r"the Ray worker on task 1 made no progress since .* more than the stall "
-                                            r"timeout of 5 s\) with 3 of 4 tasks finished"):
+    with pytest.raises(
+        WorkerStalled,
+        match=r"the Ray worker on task 1 made no progress since .* more than the stall "
+        r"timeout of 5 s\) with 3 of 4 tasks finished",
+    ):
         for result in run_tasks(HangsOnTask(1), range(4), workers=2, executor="ray", stall_timeout=5):
             results.append(result)
     assert sorted(results) == [0, 2, 3]

@@ -1,19 +1,26 @@
 """envs.recording: an episode recorded to .npz (+ GIF/mp4) replays through reset(options={"episode": spec}) to the same
 outcome, and a replay that diverges says so; its video shows the goal, each step's suction point and drag, and the
 final state; run_benchmark's --video N and --record DIR write the same files (envs/frames.py)."""
+
 import gymnasium as gym
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from PIL import Image
-
 from articulated_goal.envs.frames import (
-    DRAG_COLOUR, GOAL_COLOUR, GOAL_TINT, KEYPOINT_COLOURS, Drag, annotate_frame, goal_region)
+    DRAG_COLOUR,
+    GOAL_COLOUR,
+    GOAL_TINT,
+    KEYPOINT_COLOURS,
+    Drag,
+    annotate_frame,
+    goal_region,
+)
 from articulated_goal.envs.recording import RecordEpisode, ReplayMismatch, load_episode, replay_episode
 from articulated_goal.envs.scene import SIM_TIMESTEP
 from articulated_goal.envs.suction import clip_displacement
 from articulated_goal.eval.benchmark import run_benchmark
 from articulated_goal.policies.oracle import OraclePolicy
+from PIL import Image
 
 KWARGS = dict(split="test_unseen", categories=["Door"], camera_resolution=(160, 120), privileged=True)
 HEIGHT, WIDTH = 120, 160
@@ -110,7 +117,7 @@ def test_the_goal_is_drawn_where_its_points_fall_and_nowhere_else(recorded, base
     ends, _ = base_env.unwrapped.render_pixels(np.stack([p, p + u]))
     (left, top), (right, bottom) = np.floor(ends.min(axis=0)) - 6, np.ceil(ends.max(axis=0)) + 6
     outside = goal_region(goal, (HEIGHT, WIDTH)) == 0
-    outside[max(0, int(top)):int(bottom), max(0, int(left)):int(right)] = False  # the drag's box
+    outside[max(0, int(top)) : int(bottom), max(0, int(left)) : int(right)] = False  # the drag's box
     assert outside.mean() > 0.5
     assert np.abs(frame - render)[outside].mean() < GIF_TOLERANCE
 
@@ -125,10 +132,11 @@ def test_each_step_frame_shows_its_suction_point_and_drag(recorded, base_env):
         assert (depth > 0).all() and infos[k + 1]["attached"]
         for x, y in (start, middle):  # the dot at p, the arrow halfway to p + u
             c, r = int(x), int(y)
-            near = frames[k][r - 1:r + 2, c - 1:c + 2].reshape(-1, 3)
+            near = frames[k][r - 1 : r + 2, c - 1 : c + 2].reshape(-1, 3)
             assert (np.abs(near - red).max(axis=1) < 60).any(), (k, x, y)
-            assert not (np.abs(seen["renders"][k][r - 1:r + 2, c - 1:c + 2].reshape(-1, 3) - red).max(axis=1)
-                        < 60).any()  # red because drawn, not in the scene
+            assert not (
+                np.abs(seen["renders"][k][r - 1 : r + 2, c - 1 : c + 2].reshape(-1, 3) - red).max(axis=1) < 60
+            ).any()  # red because drawn, not in the scene
 
 
 def test_replay_reaches_the_recorded_outcome_and_a_divergence_is_reported(recorded, base_env):
@@ -164,11 +172,22 @@ def test_annotate_frame_draws_keypoint_pairs_drag_and_caption():
 
 
 def test_video_n_and_record_dir_write_the_same_files_for_the_same_episodes(tmp_path):
-    args = ["--policy", "oracle-kp", "--split", "test_unseen", "--categories", "Door", "--episodes-per-category", "2",
-            "--camera-resolution", "160x120"]  # a keypoint policy: its keypoints are drawn too
+    args = [
+        "--policy",
+        "oracle-kp",
+        "--split",
+        "test_unseen",
+        "--categories",
+        "Door",
+        "--episodes-per-category",
+        "2",
+        "--camera-resolution",
+        "160x120",
+    ]  # a keypoint policy: its keypoints are drawn too
     run_benchmark.main([*args, "--video", "1", "--out", str(tmp_path / "video")])
-    run_benchmark.main([*args, "--record", str(tmp_path / "rec"), "--record-episodes", "1",
-                        "--out", str(tmp_path / "record")])
+    run_benchmark.main(
+        [*args, "--record", str(tmp_path / "rec"), "--record-episodes", "1", "--out", str(tmp_path / "record")]
+    )
     videos, records = tmp_path / "video" / "videos", tmp_path / "rec"
     names = ["test_unseen_Door_0.gif", "test_unseen_Door_0.npz"]  # the first episode of the category, not the second
     assert sorted(p.name for p in videos.iterdir()) == sorted(p.name for p in records.iterdir()) == names
@@ -181,10 +200,13 @@ def test_video_n_and_record_dir_write_the_same_files_for_the_same_episodes(tmp_p
     assert orange[0].sum() >= 4 and not orange[-1].any()  # on the step frames, not on the final state
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--video", "1", "--record", "x"], "--video N stands for --record OUT/videos --record-episodes N"),
-    (["--record-episodes", "1"], "--record-episodes needs --record DIR"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--video", "1", "--record", "x"], "--video N stands for --record OUT/videos --record-episodes N"),
+        (["--record-episodes", "1"], "--record-episodes needs --record DIR"),
+    ],
+)
 def test_contradicting_recording_flags_are_one_line_of_error(extra, message, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         run_benchmark.main(["--policy", "oracle", "--categories", "Door", "--out", str(tmp_path / "b"), *extra])

@@ -1,5 +1,6 @@
 """Entries declared where they are defined: a new policy module or detector module is found by the registry with no
 edit of another file (policies.registration), and the suite's own modules declare the policies it has always had."""
+
 from __future__ import annotations
 
 import pickle
@@ -7,12 +8,11 @@ import textwrap
 
 import numpy as np
 import pytest
-
 from articulated_goal.baselines.detectors import detector_names
 from articulated_goal.eval.benchmark import registry
 from articulated_goal.policies.keypoint import KeypointPolicy
 
-POLICY_MODULE = '''
+POLICY_MODULE = """
 from functools import partial
 
 from articulated_goal.policies.random_action import RandomActionPolicy
@@ -24,8 +24,8 @@ def short_drags(length, env, checkpoint, seed):
 
 
 POLICY_ENTRIES = {"short-drags": PolicyEntry(partial(short_drags, 0.01), {"num_points": 256}, "random drags of 1 cm")}
-'''
-DETECTOR_MODULE = '''
+"""
+DETECTOR_MODULE = """
 import numpy as np
 
 from articulated_goal.policies.registration import DetectorEntry
@@ -45,7 +45,7 @@ class FirstPoints:
 
 
 DETECTOR_ENTRIES = {"first-points": DetectorEntry(FirstPoints, keypoint_policy="the keypoint policy on first points")}
-'''
+"""
 
 
 def _package(root, name: str, modules: dict[str, str]) -> str:
@@ -61,8 +61,9 @@ def _package(root, name: str, modules: dict[str, str]) -> str:
 
 def test_a_new_policy_module_and_a_new_detector_module_are_found_with_no_other_edit(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
-    package = _package(tmp_path, "throwaway_extensions",
-                       {"short_drags": POLICY_MODULE, "more/first_points": DETECTOR_MODULE})
+    package = _package(
+        tmp_path, "throwaway_extensions", {"short_drags": POLICY_MODULE, "more/first_points": DETECTOR_MODULE}
+    )
     table = registry.discover([package])
     assert list(table) == ["short-drags", "first-points-kp"]
     assert detector_names([package]) == ["first-points"]
@@ -84,18 +85,44 @@ def test_a_name_declared_twice_or_an_entry_of_another_type_is_refused_naming_the
     with pytest.raises(ValueError, match="'short-drags' is declared by both throwaway_twice.a and throwaway_twice.b"):
         registry.discover([twice])
     wrong = _package(tmp_path, "throwaway_wrong", {"a": "POLICY_ENTRIES = {'short-drags': 'make'}\n"})
-    with pytest.raises(TypeError, match=r"throwaway_wrong.a.POLICY_ENTRIES\['short-drags'\] is a str, not a "
-                                        r"PolicyEntry"):
+    with pytest.raises(
+        TypeError,
+        match=r"throwaway_wrong.a.POLICY_ENTRIES\['short-drags'\] is a str, not a "
+        r"PolicyEntry",
+    ):
         registry.discover([wrong])
 
 
 def test_the_suite_declares_its_policies_and_detectors_next_to_their_classes():
     assert set(registry.POLICIES) == {
-        "keypoint", "keypoint-paper-gain", "keypoint+", "keypoint-orient", "keypoint+-no-retry", "keypoint+-no-mask",
-        "keypoint+-no-mask_detect", "keypoint+-no-orient", "keypoint+-no-shift_bound", "keypoint+-no-settle",
-        "keypoint+-no-region_drag", "keypoint+-no-land_bound", "keypoint+-no-scale", "keypoint+-with-overshoot",
-        "oracle", "oracle-kp", "oracle-kp+", "random-kp", "iss-kp", "inverse", "inverse-nomask", "where2act", "umpnet",
-        "umpnet-undamped", "sb3", "sb3-state", "random-action"}
+        "keypoint",
+        "keypoint-paper-gain",
+        "keypoint+",
+        "keypoint-orient",
+        "keypoint+-no-retry",
+        "keypoint+-no-mask",
+        "keypoint+-no-mask_detect",
+        "keypoint+-no-orient",
+        "keypoint+-no-shift_bound",
+        "keypoint+-no-settle",
+        "keypoint+-no-region_drag",
+        "keypoint+-no-land_bound",
+        "keypoint+-no-scale",
+        "keypoint+-with-overshoot",
+        "oracle",
+        "oracle-kp",
+        "oracle-kp+",
+        "random-kp",
+        "iss-kp",
+        "inverse",
+        "inverse-nomask",
+        "where2act",
+        "umpnet",
+        "umpnet-undamped",
+        "sb3",
+        "sb3-state",
+        "random-action",
+    }
     assert detector_names() == ["iss", "oracle", "random", "transporter"]
     assert registry.CORRUPTIBLE == ("oracle-kp", "oracle-kp+")
     assert sorted(registry.baselines()) == ["inverse", "random-action", "sb3", "sb3-state", "umpnet", "where2act"]

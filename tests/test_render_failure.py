@@ -1,5 +1,6 @@
 """Without a usable Vulkan device the render check and the env say in one line why and what fixes it on this machine
 (envs/vulkan_driver.py); SAPIEN's per-mesh log lines while an object loads become one warning (envs/sapien_log.py)."""
+
 import os
 import shutil
 import subprocess
@@ -7,7 +8,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from articulated_goal.envs import vulkan_driver
 from articulated_goal.envs.assets.procedural import ensure_instance
 
@@ -57,13 +57,16 @@ def _release(tmp_path: Path, text: str) -> dict:
 APT_LINE = "`apt-get install mesa-vulkan-drivers libvulkan1`"
 
 
-@pytest.mark.parametrize("text, kind, shown", [
-    ('ID=debian\nVERSION_ID="12"\nVERSION_CODENAME=bookworm\n', "debian12", "adds bookworm-backports"),
-    ('ID=debian\nVERSION_ID="13"\nVERSION_CODENAME=trixie\n', "apt", APT_LINE),
-    ('ID=ubuntu\nVERSION_ID="24.10"\n', "apt", APT_LINE),
-    ('ID=ubuntu\nVERSION_ID="24.04"\n', "other", "set VK_ICD_FILENAMES to its lvp_icd.*.json"),
-    ('ID=fedora\nVERSION_ID=40\n', "other", "set VK_ICD_FILENAMES to its lvp_icd.*.json"),
-])
+@pytest.mark.parametrize(
+    "text, kind, shown",
+    [
+        ('ID=debian\nVERSION_ID="12"\nVERSION_CODENAME=bookworm\n', "debian12", "adds bookworm-backports"),
+        ('ID=debian\nVERSION_ID="13"\nVERSION_CODENAME=trixie\n', "apt", APT_LINE),
+        ('ID=ubuntu\nVERSION_ID="24.10"\n', "apt", APT_LINE),
+        ('ID=ubuntu\nVERSION_ID="24.04"\n', "other", "set VK_ICD_FILENAMES to its lvp_icd.*.json"),
+        ("ID=fedora\nVERSION_ID=40\n", "other", "set VK_ICD_FILENAMES to its lvp_icd.*.json"),
+    ],
+)
 def test_the_fix_shown_is_the_one_for_the_distro(tmp_path, text, kind, shown):
     release = _release(tmp_path, text)
     assert vulkan_driver.distro(release) == kind
@@ -77,14 +80,25 @@ def test_the_installer_adds_backports_on_the_systems_own_debian_source(tmp_path,
     (apt / "sources.list.d").mkdir(parents=True)
     (apt / "sources.list.d" / "debian.sources").write_text(
         "Types: deb\nURIs: http://mirror.example/debian\nSuites: bookworm bookworm-updates\nComponents: main\n"
-        "Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg\n")
+        "Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg\n"
+    )
     bookworm = _release(tmp_path, 'ID=debian\nVERSION_ID="12"\nVERSION_CODENAME=bookworm\n')
     monkeypatch.setattr(shutil, "which", lambda name: f"/usr/bin/{name}")
     source, commands = vulkan_driver.install_plan(bookworm, apt)
-    assert source == ("Types: deb\nURIs: http://mirror.example/debian\nSuites: bookworm-backports\n"
-                      "Components: main\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n")
-    assert commands[-1] == ["apt-get", "install", "-y", "-qq", "-t", "bookworm-backports", "mesa-vulkan-drivers",
-                            "libvulkan1"]
+    assert source == (
+        "Types: deb\nURIs: http://mirror.example/debian\nSuites: bookworm-backports\n"
+        "Components: main\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n"
+    )
+    assert commands[-1] == [
+        "apt-get",
+        "install",
+        "-y",
+        "-qq",
+        "-t",
+        "bookworm-backports",
+        "mesa-vulkan-drivers",
+        "libvulkan1",
+    ]
     (apt / "sources.list").write_text("deb http://mirror.example/debian bookworm-backports main\n")
     assert vulkan_driver.install_plan(bookworm, apt)[0] is None  # the suite is there already
     with pytest.raises(RuntimeError, match="not a system this installer knows: install a GPU driver"):
@@ -96,8 +110,10 @@ def test_the_installer_dry_run_prints_the_commands(tmp_path, capsys):
     if shutil.which("apt-get") is None:
         pytest.skip("no apt-get here")
     vulkan_driver.install(dry_run=True, release=release, apt=tmp_path)
-    assert capsys.readouterr().out.splitlines() == ["apt-get update -qq",
-                                                    "apt-get install -y -qq mesa-vulkan-drivers libvulkan1"]
+    assert capsys.readouterr().out.splitlines() == [
+        "apt-get update -qq",
+        "apt-get install -y -qq mesa-vulkan-drivers libvulkan1",
+    ]
 
 
 # A mesh PhysX cannot cook: three vertices closer than its tolerance ("Less than four valid vertices").
@@ -118,8 +134,13 @@ def test_sapien_mesh_warnings_become_one_line_per_object(tmp_path):
     shutil.copytree(ensure_instance("Laptop", 0, root=tmp_path / "procedural"), folder)
     (folder / "textured_objs" / "sliver.obj").write_text(SLIVER)
     urdf = folder / "mobility.urdf"
-    urdf.write_text(urdf.read_text().replace("</collision>", '</collision><collision><geometry><mesh filename='
-                                             '"textured_objs/sliver.obj"/></geometry></collision>', 1))
+    urdf.write_text(
+        urdf.read_text().replace(
+            "</collision>",
+            '</collision><collision><geometry><mesh filename="textured_objs/sliver.obj"/></geometry></collision>',
+            1,
+        )
+    )
     done = _run(["-c", LOAD_SCRIPT, str(folder)])
     assert done.returncode == 0, done.stderr
     lines = done.stderr.strip().splitlines()

@@ -1,6 +1,7 @@
 """Runs end on time: SIGTERM and SIGINT stop a ``--workers 2`` benchmark and its workers within seconds, keeping the
 finished records, and a worker that makes no progress (stopped with SIGSTOP) ends the run instead of blocking it
 (``common/jobs.py``)."""
+
 import os
 import re
 import signal
@@ -12,21 +13,37 @@ from pathlib import Path
 
 import psutil
 import pytest
-
 from articulated_goal.common.executor import WorkerStalled
 from articulated_goal.common.jobs import read_jsonl, run_tasks
+
 from tests.test_jobs import Square
 
 ROOT = Path(__file__).resolve().parents[1]
-BENCHMARK = ["eval/run_benchmark.py", "--policy", "random-action", "--split", "test_unseen", "--categories", "Box",
-             "--resolution", "64x48", "--workers", "2"]
+BENCHMARK = [
+    "eval/run_benchmark.py",
+    "--policy",
+    "random-action",
+    "--split",
+    "test_unseen",
+    "--categories",
+    "Box",
+    "--resolution",
+    "64x48",
+    "--workers",
+    "2",
+]
 
 
 def _start(out: Path, *extra: str, episodes: int = 40) -> subprocess.Popen:
     """The benchmark in a session of its own (its workers and multiprocessing's resource tracker share its group)."""
-    return subprocess.Popen([sys.executable, *BENCHMARK, "--episodes-per-category", str(episodes), "--out", str(out),
-                             *extra], cwd=ROOT, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, *BENCHMARK, "--episodes-per-category", str(episodes), "--out", str(out), *extra],
+        cwd=ROOT,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
 
 
 def _wait_for_records(log: Path, count: int, proc: subprocess.Popen, timeout: float = 150) -> None:
@@ -70,8 +87,10 @@ def _stop_and_check(tmp_path: Path, signum: int, to_the_group: bool = False) -> 
     assert proc.returncode != 0
     assert "Traceback" not in err, err
     last = err.strip().splitlines()[-1]
-    assert last == f"error: stopped by {signal.Signals(signum).name}: the finished eps are kept; the same command " \
-                   f"resumes the others", err
+    assert (
+        last == f"error: stopped by {signal.Signals(signum).name}: the finished eps are kept; the same command "
+        f"resumes the others"
+    ), err
     kept = read_jsonl(out / "episodes.jsonl")
     assert kept and len({r["key"] for r in kept}) == len(kept)
 
@@ -108,10 +127,13 @@ def test_a_benchmark_worker_stopped_with_sigstop_ends_the_run_keeping_the_record
     if proc.returncode == 0:
         assert len(kept) == 12
     else:
-        assert re.fullmatch(r"error: (worker process \d+, on ep \('test_unseen', 'Box', \d+\)|no worker, with \d+ "
-                            r"ep\(s\) left .*,) made no progress since .* more than the stall timeout of 30 s\) with "
-                            r"\d+ of 12 eps finished; it is stopped, the finished ones are kept and the same command "
-                            r"resumes the others", err.strip().splitlines()[-1]), err
+        assert re.fullmatch(
+            r"error: (worker process \d+, on ep \('test_unseen', 'Box', \d+\)|no worker, with \d+ "
+            r"ep\(s\) left .*,) made no progress since .* more than the stall timeout of 30 s\) with "
+            r"\d+ of 12 eps finished; it is stopped, the finished ones are kept and the same command "
+            r"resumes the others",
+            err.strip().splitlines()[-1],
+        ), err
         assert 1 <= len(kept) < 12
 
 
@@ -123,9 +145,12 @@ def test_a_stopped_worker_ends_the_run_naming_its_task():
         for result in run_tasks(StoppedOnTask(2), range(6), workers=2, stall_timeout=4):
             results.append(result)
     message = str(caught.value)
-    match = re.fullmatch(r"worker process (\d+), on task 2 made no progress since \S+ \S+ \((\d+) s, more than the "
-                         r"stall timeout of 4 s\) with (\d) of 6 tasks finished; it is stopped, the finished ones are "
-                         r"kept and the same command resumes the others", message)
+    match = re.fullmatch(
+        r"worker process (\d+), on task 2 made no progress since \S+ \S+ \((\d+) s, more than the "
+        r"stall timeout of 4 s\) with (\d) of 6 tasks finished; it is stopped, the finished ones are "
+        r"kept and the same command resumes the others",
+        message,
+    )
     assert match, message
     assert int(match.group(2)) >= 4 and int(match.group(3)) == len(results) >= 1
     assert set(results) <= {t * t + 1 for t in range(6) if t != 2}
@@ -194,8 +219,11 @@ class StopsItsWorkerWhenReceived:
 
 def test_a_worker_stopped_before_it_announced_its_task_ends_the_run_when_nothing_comes():
     results = []
-    with pytest.raises(WorkerStalled, match=r"^no worker, with 1 task\(s\) left \(the stopper\), made no progress "
-                                            r"since .* more than the stall timeout of 4 s\) with 3 of 4 tasks"):
+    with pytest.raises(
+        WorkerStalled,
+        match=r"^no worker, with 1 task\(s\) left \(the stopper\), made no progress "
+        r"since .* more than the stall timeout of 4 s\) with 3 of 4 tasks",
+    ):
         for result in run_tasks(Square(), [1, 2, StopsItsWorkerWhenReceived(), 3], workers=2, stall_timeout=4):
             results.append(result)
     assert sorted(results) == [2, 5, 10]

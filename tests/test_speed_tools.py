@@ -1,8 +1,8 @@
 """The speed and resolution tools run and judge agreement as their docstrings say (their figures are not tested)."""
+
 from pathlib import Path
 
 import pytest
-
 from articulated_goal.envs.categories import TEST_CATEGORIES, TRAIN_CATEGORIES
 from articulated_goal.eval.speed import bench_env
 from articulated_goal.eval.studies import resolution_study
@@ -28,8 +28,21 @@ def test_a_resolution_agrees_only_inside_the_references_intervals():
 
 @pytest.mark.slow
 def test_bench_env_prints_the_capture_split_and_the_ratio(tmp_path, capsys):
-    bench_env.main(["--resolutions", "64x48", "--episodes", "2", "--no-maniskill", "--profile",
-                    "--code", bench_env.THIS_CHECKOUT, bench_env.THIS_CHECKOUT, "--out", str(tmp_path / "b.json")])
+    bench_env.main(
+        [
+            "--resolutions",
+            "64x48",
+            "--episodes",
+            "2",
+            "--no-maniskill",
+            "--profile",
+            "--code",
+            bench_env.THIS_CHECKOUT,
+            bench_env.THIS_CHECKOUT,
+            "--out",
+            str(tmp_path / "b.json"),
+        ]
+    )
     out = capsys.readouterr().out
     assert "| 64x48 |" in out and "capture / first code" in out
     assert "Capture profile at 64x48" in out and "| Position read-back |" in out
@@ -37,8 +50,9 @@ def test_bench_env_prints_the_capture_split_and_the_ratio(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_resolution_study_runs_every_policy_at_every_resolution(tmp_path, capsys):
-    resolution_study.main(["--policies", "oracle", "--resolutions", "96x72,64x48", "--episodes-per-category", "1",
-                           "--out", str(tmp_path)])
+    resolution_study.main(
+        ["--policies", "oracle", "--resolutions", "96x72,64x48", "--episodes-per-category", "1", "--out", str(tmp_path)]
+    )
     table = (tmp_path / "study.md").read_text()
     assert "| oracle | 96x72 |" in table and "| oracle | 64x48 |" in table
     assert (tmp_path / "64x48" / "oracle" / "episodes.jsonl").exists()
@@ -53,8 +67,18 @@ def test_perception_agreement_uses_the_references_bootstrap_intervals(tmp_path):
     for res, shift in (("640x480", 0.0), ("320x240", 0.002), ("240x180", 0.08)):
         folder = tmp_path / res / "test_seen"
         folder.mkdir(parents=True)
-        rows = [{"key": f"Laptop/{k}", "category": "Laptop", "ackd": float(a) + shift, "add": float(a) + shift,
-                 "rr@0.1": 1.0, "rr@0.05": 1.0, "n_keypoints": 6} for k, a in enumerate(rng.uniform(0.05, 0.15, 50))]
+        rows = [
+            {
+                "key": f"Laptop/{k}",
+                "category": "Laptop",
+                "ackd": float(a) + shift,
+                "add": float(a) + shift,
+                "rr@0.1": 1.0,
+                "rr@0.05": 1.0,
+                "n_keypoints": 6,
+            }
+            for k, a in enumerate(rng.uniform(0.05, 0.15, 50))
+        ]
         (folder / "pairs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     table = resolution_study.perception_table(tmp_path, ["640x480", "320x240", "240x180"])
     lines = {line.split(" | ")[0].strip("| "): line for line in table.splitlines()[2:]}
@@ -68,12 +92,11 @@ def test_the_paired_test_sees_a_shift_the_intervals_hide():
     same = [dict(r) for r in ref]
     assert resolution_study.paired_p(same, ref) == 1.0
     worse = [{**r, "success": r["success"] and int(r["key"]) >= 6} for r in ref]  # 6 of 10 successes lost
-    assert resolution_study.paired_p(worse, ref) == pytest.approx(2 * 0.5 ** 6)  # two-sided sign test, 6 vs 0
+    assert resolution_study.paired_p(worse, ref) == pytest.approx(2 * 0.5**6)  # two-sided sign test, 6 vs 0
 
 
 def test_env_lifecycle_memory_cycles_an_env_of_the_mesh_source(capsys, monkeypatch):
     import gymnasium as gym
-
     from articulated_goal.eval.speed import env_lifecycle_memory
 
     made = []
@@ -107,14 +130,15 @@ def test_use_code_imports_the_project_from_the_other_checkout_only(tmp_path):
     (other / "envs").mkdir()
     (other / "envs" / "__init__.py").write_text("")
     (other / "envs" / "marker.py").write_text("CHECKOUT = 'other'\n")
-    script = ("import articulated_goal.eval.speed.bench_env, articulated_goal.common.cli\n"
-              "from articulated_goal.eval.speed.checkouts import use_code\n"
-              f"use_code({str(other)!r})\n"
-              "import sys, articulated_goal.envs.marker as m\n"
-              "print(m.CHECKOUT, sys.modules['articulated_goal.eval.speed.bench_env'].__file__)\n")  # as pickle finds it
+    script = (
+        "import articulated_goal.eval.speed.bench_env, articulated_goal.common.cli\n"
+        "from articulated_goal.eval.speed.checkouts import use_code\n"
+        f"use_code({str(other)!r})\n"
+        "import sys, articulated_goal.envs.marker as m\n"
+        "print(m.CHECKOUT, sys.modules['articulated_goal.eval.speed.bench_env'].__file__)\n"
+    )  # as pickle finds it
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout.split()
     assert out[0] == "other" and out[1] == bench_env.__file__  # the benchmark script stays this checkout's
-
 
 
 def test_a_measuring_process_exits_by_itself(tmp_path):
@@ -133,5 +157,6 @@ def test_a_measuring_process_exits_by_itself(tmp_path):
 def _mark_exit(path: str) -> int:
     """Runs in the measuring process: writes ``path`` when the process exits normally (its finalizers run)."""
     from multiprocessing.util import Finalize
+
     Finalize(None, Path(path).write_text, args=("exited",), exitpriority=10)
     return 1

@@ -1,6 +1,7 @@
 """Imports run one way (docs/design.md, § Layers): each top-level package imports only those below it, so nothing
 imports ``eval``; inside a package, its rooms (sub-packages and modules) import only rooms below them; and no module
 imports, through any chain, a module that imports it back."""
+
 from __future__ import annotations
 
 import ast
@@ -107,7 +108,7 @@ def room_of(module: str, package: str, rooms: tuple) -> tuple[int, str] | None:
     prefix = f"{NAMESPACE}.{package}."
     if not module.startswith(prefix):
         return None
-    head = module[len(prefix):].split(".")[0]
+    head = module[len(prefix) :].split(".")[0]
     for level, room in enumerate(rooms):
         if head in (room if isinstance(room, tuple) else (room,)):
             return level, head
@@ -122,8 +123,11 @@ def rooms_against_their_order(graph: dict[str, set[str]], rooms: dict[str, tuple
         for a, targets in graph.items():
             for b in targets:
                 room_a, room_b = room_of(a, package, order), room_of(b, package, order)
-                if room_a is not None and room_b is not None and (
-                        room_a[0] < room_b[0] or (room_a[0] == room_b[0] and room_a[1] != room_b[1])):
+                if (
+                    room_a is not None
+                    and room_b is not None
+                    and (room_a[0] < room_b[0] or (room_a[0] == room_b[0] and room_a[1] != room_b[1]))
+                ):
                     bad.append(f"{a} -> {b}")
     return sorted(bad)
 
@@ -149,13 +153,16 @@ def test_every_import_goes_down_the_rooms_of_its_package():
 
 
 def test_the_room_checks_catch_an_import_up_or_across(tmp_path):
-    files = {"eval/__init__.py": "", "eval/run.py": "from articulated_goal.eval.benchmark import runner\n",
-             "eval/benchmark/runner.py": "from articulated_goal.eval.metrics.summary import table\n",
-             "eval/metrics/summary.py": "def lazy():\n    import articulated_goal.eval.benchmark.runner\n",
-             "eval/studies/noise.py": "from articulated_goal.eval.speed import bench\n",
-             "eval/speed/bench.py": "from articulated_goal.eval.benchmark import runner\n",
-             "envs/assets/loader.py": "from articulated_goal.envs import scene\nfrom articulated_goal.envs import assets\n",
-             "envs/scene.py": "from articulated_goal.envs.assets.loader import load\n"}
+    files = {
+        "eval/__init__.py": "",
+        "eval/run.py": "from articulated_goal.eval.benchmark import runner\n",
+        "eval/benchmark/runner.py": "from articulated_goal.eval.metrics.summary import table\n",
+        "eval/metrics/summary.py": "def lazy():\n    import articulated_goal.eval.benchmark.runner\n",
+        "eval/studies/noise.py": "from articulated_goal.eval.speed import bench\n",
+        "eval/speed/bench.py": "from articulated_goal.eval.benchmark import runner\n",
+        "envs/assets/loader.py": "from articulated_goal.envs import scene\nfrom articulated_goal.envs import assets\n",
+        "envs/scene.py": "from articulated_goal.envs.assets.loader import load\n",
+    }
     for name, text in files.items():
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / name).write_text(text)
@@ -164,25 +171,35 @@ def test_the_room_checks_catch_an_import_up_or_across(tmp_path):
     assert rooms_against_their_order(graph) == [
         "articulated_goal.envs.assets.loader -> articulated_goal.envs.scene",
         "articulated_goal.eval.metrics.summary -> articulated_goal.eval.benchmark.runner",
-        "articulated_goal.eval.studies.noise -> articulated_goal.eval.speed.bench"]
+        "articulated_goal.eval.studies.noise -> articulated_goal.eval.speed.bench",
+    ]
     edges = {(a, b): [] for a, targets in graph.items() for b in targets}
-    assert cycles(edges) == [["articulated_goal.envs.assets.loader", "articulated_goal.envs.scene"],
-                             ["articulated_goal.eval.benchmark.runner", "articulated_goal.eval.metrics.summary"]]
+    assert cycles(edges) == [
+        ["articulated_goal.envs.assets.loader", "articulated_goal.envs.scene"],
+        ["articulated_goal.eval.benchmark.runner", "articulated_goal.eval.metrics.summary"],
+    ]
 
 
 def test_the_checks_catch_a_cycle_and_an_import_of_eval(tmp_path):
-    files = {"common/geo.py": "import numpy\n",
-             "envs/env.py": "from articulated_goal.common.geo import x\n",
-             "policies/p.py": "def lazy():\n    from articulated_goal.baselines.b import y\n",
-             "baselines/b.py": "import articulated_goal.policies.p\nfrom . import sibling\nimport common\n",
-             "eval/e.py": "import articulated_goal.policies\n",
-             "transporter/t.py": "def f():\n    import articulated_goal.eval.e\n"}
+    files = {
+        "common/geo.py": "import numpy\n",
+        "envs/env.py": "from articulated_goal.common.geo import x\n",
+        "policies/p.py": "def lazy():\n    from articulated_goal.baselines.b import y\n",
+        "baselines/b.py": "import articulated_goal.policies.p\nfrom . import sibling\nimport common\n",
+        "eval/e.py": "import articulated_goal.policies\n",
+        "transporter/t.py": "def f():\n    import articulated_goal.eval.e\n",
+    }
     for name, text in files.items():
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / name).write_text(text)
     edges = package_imports(tmp_path)
-    assert set(edges) == {("envs", "common"), ("policies", "baselines"), ("baselines", "policies"),
-                          ("eval", "policies"), ("transporter", "eval")}
+    assert set(edges) == {
+        ("envs", "common"),
+        ("policies", "baselines"),
+        ("baselines", "policies"),
+        ("eval", "policies"),
+        ("transporter", "eval"),
+    }
     assert cycles(edges) == [["baselines", "policies"]]
     assert set(upward_imports(edges)) == {("policies", "baselines"), ("transporter", "eval")}
     assert cycles({("a", "b"): [], ("b", "c"): [], ("c", "a"): []}) == [["a", "b", "c"]]

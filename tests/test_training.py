@@ -1,5 +1,6 @@
 """common.training on its own, with a toy regression: exact resume after SIGTERM (also from the two trainers' older
 ``last.pt`` layouts), weights-only snapshots, the time limit, the learning-rate drop, and clear refusals."""
+
 from __future__ import annotations
 
 import os
@@ -9,7 +10,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-
 from articulated_goal.common.checkpoint import read_model_checkpoint
 from articulated_goal.common.distributed import Distributed
 from articulated_goal.common.training import Schedule, TrainingJob, previous_run, train
@@ -31,6 +31,7 @@ def toy_loss(net: torch.nn.Module, batch: dict[str, torch.Tensor]) -> tuple[torc
 
 def toy_job(sigterm_at: int | None = None, loss=toy_loss) -> TrainingJob:
     """A linear model; with ``sigterm_at`` the process gets SIGTERM when the batch of that step is drawn."""
+
     def batches(start: int):
         step = start
         while True:
@@ -40,8 +41,15 @@ def toy_job(sigterm_at: int | None = None, loss=toy_loss) -> TrainingJob:
             step += 1
 
     torch.manual_seed(0)
-    return TrainingJob(model=torch.nn.Linear(3, 1), fmt=FMT, config={"size": 3}, batches=batches,
-                       val_batches=[toy_batch(10**6)], loss=loss, samples_per_step=4)
+    return TrainingJob(
+        model=torch.nn.Linear(3, 1),
+        fmt=FMT,
+        config={"size": 3},
+        batches=batches,
+        val_batches=[toy_batch(10**6)],
+        loss=loss,
+        samples_per_step=4,
+    )
 
 
 def resume(out, job: TrainingJob, schedule: Schedule = SCHEDULE):

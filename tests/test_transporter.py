@@ -4,6 +4,7 @@ degenerate sets, gradients, a tiny overfit, checkpoints, the training CLI and th
 Everything runs on the ``tiny`` preset and synthetic sequences (a box with a hinged door), so no rendered data is
 needed.
 """
+
 from __future__ import annotations
 
 import json
@@ -12,24 +13,23 @@ import math
 import numpy as np
 import pytest
 import torch
-from torch.utils.data import default_collate
-
-from articulated_goal.common.geometry import kabsch_torch as kabsch
-from articulated_goal.common.resources import shipped_checkpoint
-from articulated_goal.common.geometry import rotation_axis_angle_torch as rotation_axis_angle
-from articulated_goal.transporter import TransporterDetector
 from articulated_goal.common.checkpoint import CheckpointError
+from articulated_goal.common.geometry import kabsch_torch as kabsch
+from articulated_goal.common.geometry import rotation_axis_angle_torch as rotation_axis_angle
+from articulated_goal.common.resources import shipped_checkpoint
+from articulated_goal.transporter import TransporterDetector
+from articulated_goal.transporter import train as train_cli
 from articulated_goal.transporter.checkpoint import load_model, read_checkpoint, save_checkpoint
 from articulated_goal.transporter.config import PRESETS, TransporterConfig, get_preset
 from articulated_goal.transporter.dataset import SampleStream, TripletDataset, make_sample, ordered_triplets
 from articulated_goal.transporter.keypoints import expected_keypoints, gaussian_heatmaps, transport
 from articulated_goal.transporter.losses import axis_loss, correspondence_loss, transporter_loss
-from articulated_goal.transporter.normalize import resample_indices
 from articulated_goal.transporter.model import Transporter
+from articulated_goal.transporter.normalize import resample_indices
 from articulated_goal.transporter.pointnet2 import ball_query, farthest_point_sample
 from articulated_goal.transporter.sequences import save_sequence, sequence_path
 from articulated_goal.transporter.volume import cell_centres, sample_volume, scatter_mean, voxel_index
-from articulated_goal.transporter import train as train_cli
+from torch.utils.data import default_collate
 
 TINY = get_preset("tiny")
 PAPER_PARAMETERS = 8_965_991  # docs/paper_notes.md §1.5 / §7: the released model, [measured]
@@ -43,8 +43,9 @@ def door_sequence(rng: np.random.Generator, frames: int = 11, points: int = 512)
     base = rng.uniform(lo, hi, (n_base, 3))
     face = rng.integers(0, 3, n_base)
     base[np.arange(n_base), face] = np.where(rng.random(n_base) < 0.5, lo[face], hi[face])
-    door = np.stack([rng.uniform(0, 1, points - n_base), np.zeros(points - n_base),
-                     rng.uniform(0, 0.8, points - n_base)], 1)
+    door = np.stack(
+        [rng.uniform(0, 1, points - n_base), np.zeros(points - n_base), rng.uniform(0, 0.8, points - n_base)], 1
+    )
     clouds, poses = [], []
     for f in fractions:
         a = f * math.pi / 2
@@ -54,10 +55,19 @@ def door_sequence(rng: np.random.Generator, frames: int = 11, points: int = 512)
         clouds.append(np.concatenate([base, door @ pose[:3, :3].T + pose[:3, 3]]))
         poses.append(pose)
     labels = np.r_[-np.ones(n_base), np.ones(points - n_base)].astype(np.int16)
-    return {"points": np.stack(clouds), "link_index": np.tile(labels, (frames, 1)),
-            "qpos": (fractions * math.pi / 2)[:, None], "moving_link_pose": np.stack(poses),
-            "fractions": fractions, "joint_index": 0, "moving_link": 1, "joint_type": "revolute",
-            "category": "Synthetic", "instance": "0", "yaw": 0.0}
+    return {
+        "points": np.stack(clouds),
+        "link_index": np.tile(labels, (frames, 1)),
+        "qpos": (fractions * math.pi / 2)[:, None],
+        "moving_link_pose": np.stack(poses),
+        "fractions": fractions,
+        "joint_index": 0,
+        "moving_link": 1,
+        "joint_type": "revolute",
+        "category": "Synthetic",
+        "instance": "0",
+        "yaw": 0.0,
+    }
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -85,8 +95,9 @@ def data_roots(tmp_path_factory):
 def tiny_batch(size: int = 2, seed: int = 0) -> dict[str, torch.Tensor]:
     seq = door_sequence(np.random.default_rng(seed))
     triplets = ordered_triplets(seq["fractions"], TINY.data.gap_range)
-    return default_collate([make_sample(seq["points"], triplets, TINY.data, np.random.default_rng(seed + i))
-                            for i in range(size)])
+    return default_collate(
+        [make_sample(seq["points"], triplets, TINY.data, np.random.default_rng(seed + i)) for i in range(size)]
+    )
 
 
 # ------------------------------------------------------------------------------------------------ presets
@@ -94,8 +105,12 @@ def test_paper_preset_has_the_authors_parameter_count():
     model = Transporter(PRESETS["paper"].model)
     count = lambda m: sum(p.numel() for p in m.parameters())  # noqa: E731
     assert count(model) == PAPER_PARAMETERS
-    assert (count(model.geometry), count(model.keypoint), count(model.keypoint.backbone), count(model.decoder)) \
-        == (4_150_656, 4_799_334, 649_792, 16_001)
+    assert (count(model.geometry), count(model.keypoint), count(model.keypoint.backbone), count(model.decoder)) == (
+        4_150_656,
+        4_799_334,
+        649_792,
+        16_001,
+    )
 
 
 def test_config_round_trip_and_incompatible_dicts():
@@ -145,7 +160,7 @@ def test_gaussian_heatmap_peak_and_radius():
     heat = gaussian_heatmaps(kp, g, sigma)
     assert heat.shape == (1, 1, g, g, g) and heat[0, 0, 5, 20, 10].item() == pytest.approx(1.0)
     d = (centres[10 + 4] - centres[10]).item()
-    assert heat[0, 0, 5, 20, 14].item() == pytest.approx(math.exp(-d ** 2 / sigma ** 2), rel=1e-5)
+    assert heat[0, 0, 5, 20, 14].item() == pytest.approx(math.exp(-(d**2) / sigma**2), rel=1e-5)
 
 
 def test_transport_equation_on_hand_made_volumes():
@@ -153,7 +168,7 @@ def test_transport_equation_on_hand_made_volumes():
     torch.manual_seed(0)
     f1, f2 = torch.randn(1, 2, 4, 4, 4), torch.randn(1, 2, 4, 4, 4)
     s, t = torch.rand(1, 2, 4, 4, 4), torch.rand(1, 2, 4, 4, 4)
-    keep = lambda k: (1 - s[:, k:k + 1]) * (1 - t[:, k:k + 1])  # noqa: E731
+    keep = lambda k: (1 - s[:, k : k + 1]) * (1 - t[:, k : k + 1])  # noqa: E731
     expected = f1 * keep(0) * keep(1) + t[:, :1] * keep(1) * f2 + t[:, 1:2] * f2
     torch.testing.assert_close(transport(s, t, f1, f2), expected)
     zero, one = torch.zeros(1, 1, 4, 4, 4), torch.ones(1, 1, 4, 4, 4)
@@ -190,19 +205,23 @@ def test_kabsch_recovers_a_rigid_motion():
     got_axis, got_angle = rotation_axis_angle(r)
     torch.testing.assert_close(got_angle, angle)
     torch.testing.assert_close(got_axis[:3], axis[:3])  # θ = 3.0 is near π: the axis is masked there
-    assert torch.autograd.gradcheck(lambda x, y: kabsch(x, y), (a[:2].clone().requires_grad_(),
-                                                                 b[:2].clone().requires_grad_()))
+    assert torch.autograd.gradcheck(
+        lambda x, y: kabsch(x, y), (a[:2].clone().requires_grad_(), b[:2].clone().requires_grad_())
+    )
 
 
 @pytest.mark.parametrize("case", ["coincident", "identity", "collinear", "planar_symmetric", "tiny_noise"])
 def test_pose_losses_stay_finite_on_degenerate_keypoints(case):
     torch.manual_seed(1)
-    base = {"coincident": torch.full((2, 6, 3), 0.2),
-            "identity": torch.randn(2, 6, 3),
-            "collinear": torch.linspace(-1, 1, 6).view(1, 6, 1) * torch.tensor([0.3, -0.2, 0.1]).expand(2, 6, 3),
-            "planar_symmetric": torch.tensor([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 0],
-                                              [0, 0, 0]]).expand(2, 6, 3),
-            "tiny_noise": torch.full((2, 6, 3), 0.1)}[case].clone()
+    base = {
+        "coincident": torch.full((2, 6, 3), 0.2),
+        "identity": torch.randn(2, 6, 3),
+        "collinear": torch.linspace(-1, 1, 6).view(1, 6, 1) * torch.tensor([0.3, -0.2, 0.1]).expand(2, 6, 3),
+        "planar_symmetric": torch.tensor([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 0], [0, 0, 0]]).expand(
+            2, 6, 3
+        ),
+        "tiny_noise": torch.full((2, 6, 3), 0.1),
+    }[case].clone()
     a = base.clone().requires_grad_()
     b = (base + (1e-7 * torch.randn_like(base) if case == "tiny_noise" else 0)).clone().requires_grad_()
     corr, rot = correspondence_loss(a, b)
@@ -219,6 +238,7 @@ def test_axis_loss_ignores_sign_and_skips_negligible_rotations():
         i, j = [(1, 2), (2, 0), (0, 1)][axis]
         m[i, i], m[i, j], m[j, i], m[j, j] = c, -s, s, c
         return m.unsqueeze(0)
+
     assert axis_loss(rz(0.5), rz(-0.7), 0.05).item() == pytest.approx(0.0, abs=1e-6)  # parallel, opposite sign
     assert axis_loss(rz(0.5), rz(0.5, axis=0), 0.05).item() == pytest.approx(1.0, abs=1e-6)  # perpendicular
     assert axis_loss(rz(0.01), rz(0.5, axis=0), 0.05).item() == 0.0  # negligible rotation: no axis term
@@ -315,8 +335,14 @@ def test_checkpoint_round_trip_and_clear_errors(tmp_path):
     torch.save(payload, tmp_path / "mismatch.pt")
     payload["config"] = {**TINY.to_dict(), "extra": 1}
     torch.save(payload, tmp_path / "badconfig.pt")
-    expected = {"garbage.pt": "not a readable", "truncated.pt": "not a readable", "bare.pt": "not a",
-                "mismatch.pt": "do not match", "badconfig.pt": "incompatible config", "absent.pt": "no such"}
+    expected = {
+        "garbage.pt": "not a readable",
+        "truncated.pt": "not a readable",
+        "bare.pt": "not a",
+        "mismatch.pt": "do not match",
+        "badconfig.pt": "incompatible config",
+        "absent.pt": "no such",
+    }
     for name, message in expected.items():
         with pytest.raises(CheckpointError, match=message):
             load_model(tmp_path / name)
@@ -375,8 +401,10 @@ def test_yaw_views_average_the_single_view_detections(tmp_path):
     pc_a, pc_b = seq["points"][0], seq["points"][7]
     views = (-45.0, 0.0, 45.0)
     joint = TransporterDetector.from_checkpoint(tmp_path / "tiny.pt", device="cpu", yaw_views=views)
-    singles = [TransporterDetector.from_checkpoint(tmp_path / "tiny.pt", device="cpu", yaw_views=(v,)).detect(
-        pc_a, pc_b) for v in views]
+    singles = [
+        TransporterDetector.from_checkpoint(tmp_path / "tiny.pt", device="cpu", yaw_views=(v,)).detect(pc_a, pc_b)
+        for v in views
+    ]
     kp_a, kp_b = joint.detect(pc_a, pc_b)
     np.testing.assert_allclose(kp_a, np.mean([s[0] for s in singles], axis=0), atol=1e-5)
     np.testing.assert_allclose(kp_b, np.mean([s[1] for s in singles], axis=0), atol=1e-5)
@@ -389,8 +417,20 @@ def test_yaw_views_average_the_single_view_detections(tmp_path):
 # ------------------------------------------------------------------------------------------------ training CLI
 def test_train_cli_saves_logs_and_resumes(data_roots, tmp_path):
     out = tmp_path / "run"
-    base = ["--config", "tiny", "--data", str(data_roots["train"]), "--val-data", str(data_roots["val"]),
-            "--out", str(out), "--threads", "1", "--log-every", "2"]
+    base = [
+        "--config",
+        "tiny",
+        "--data",
+        str(data_roots["train"]),
+        "--val-data",
+        str(data_roots["val"]),
+        "--out",
+        str(out),
+        "--threads",
+        "1",
+        "--log-every",
+        "2",
+    ]
     train_cli.main([*base, "--max-steps", "4"])
     assert {p.name for p in out.iterdir()} >= {"best.pt", "last.pt", "log.csv"}
     with pytest.raises(SystemExit, match="--resume"):
@@ -412,8 +452,18 @@ def test_train_cli_saves_logs_and_resumes(data_roots, tmp_path):
 
 
 def test_train_cli_starts_a_new_run_from_earlier_weights(data_roots, tmp_path):
-    base = ["--config", "tiny", "--data", str(data_roots["train"]), "--val-data", str(data_roots["val"]),
-            "--threads", "1", "--max-steps", "2"]
+    base = [
+        "--config",
+        "tiny",
+        "--data",
+        str(data_roots["train"]),
+        "--val-data",
+        str(data_roots["val"]),
+        "--threads",
+        "1",
+        "--max-steps",
+        "2",
+    ]
     train_cli.main([*base, "--out", str(tmp_path / "first")])
     first = read_checkpoint(tmp_path / "first" / "best.pt")
     train_cli.main([*base, "--out", str(tmp_path / "second"), "--init-from", str(tmp_path / "first" / "best.pt")])
@@ -428,8 +478,17 @@ def test_train_cli_starts_a_new_run_from_earlier_weights(data_roots, tmp_path):
     with pytest.raises(SystemExit, match="--init-from starts a new run"):
         train_cli.main([*base, "--out", str(third_out), "--resume", "--init-from", str(tmp_path / "first" / "best.pt")])
     with pytest.raises(SystemExit, match="differs from the 'cpu' preset"):
-        train_cli.main([*base[:1], "cpu", *base[2:], "--out", str(tmp_path / "other"),
-                        "--init-from", str(tmp_path / "first" / "best.pt")])
+        train_cli.main(
+            [
+                *base[:1],
+                "cpu",
+                *base[2:],
+                "--out",
+                str(tmp_path / "other"),
+                "--init-from",
+                str(tmp_path / "first" / "best.pt"),
+            ]
+        )
     (tmp_path / "broken.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(SystemExit, match="--init-from: .*broken.pt"):
         train_cli.main([*base, "--out", str(tmp_path / "other"), "--init-from", str(tmp_path / "broken.pt")])
@@ -449,8 +508,20 @@ def logged_losses(out, split: str) -> list[float]:
 
 
 def test_training_matches_the_previous_trainer_and_resumes_its_last_pt(data_roots, tmp_path):
-    base = ["--config", "tiny", "--data", str(data_roots["train"]), "--val-data", str(data_roots["val"]),
-            "--threads", "1", "--precision", "fp32", "--log-every", "1"]
+    base = [
+        "--config",
+        "tiny",
+        "--data",
+        str(data_roots["train"]),
+        "--val-data",
+        str(data_roots["val"]),
+        "--threads",
+        "1",
+        "--precision",
+        "fp32",
+        "--log-every",
+        "1",
+    ]
     whole = tmp_path / "whole"
     train_cli.main([*base, "--out", str(whole), "--max-steps", "4", "--keep-every", "2"])
     assert logged_losses(whole, "train") == pytest.approx(PREVIOUS_TRAINER_LOSSES, rel=1e-4)

@@ -1,11 +1,12 @@
-"""The UMPNet-style baseline: its labels, its model's outputs, that it learns, its checkpoint and its registry policy."""
+"""The UMPNet-style baseline: its labels, its model's outputs, that it learns, its checkpoint and its registry
+policy."""
+
 from dataclasses import asdict
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-
 from articulated_goal.baselines.fit import FitConfig, fit
 from articulated_goal.baselines.interactions import InteractionData
 from articulated_goal.baselines.umpnet import model as umpnet
@@ -25,13 +26,20 @@ def joint_interactions(seed: int = 0, episodes: int = 3, steps: int = 4, points:
     d = rng.normal(size=(k, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     moved = np.concatenate([np.abs(np.diff(q[:, 0])) > 0.01 for q in qpos])
-    return InteractionData(clouds=clouds, goal_clouds=[rng.normal(size=(points, 3)).astype(np.float32)
-                                                       for _ in range(episodes)],
-                           episode=np.repeat(np.arange(episodes), steps), step=np.tile(np.arange(steps), episodes),
-                           point_index=rng.integers(0, points, k), direction=d.astype(np.float32),
-                           length=rng.uniform(0.05, 0.3, k).astype(np.float32), reward=np.zeros(k), moved=moved,
-                           qpos=qpos, goal_qpos=[np.array([1.0]) for _ in range(episodes)],
-                           limits=[np.array([[0.0, 1.0]]) for _ in range(episodes)])
+    return InteractionData(
+        clouds=clouds,
+        goal_clouds=[rng.normal(size=(points, 3)).astype(np.float32) for _ in range(episodes)],
+        episode=np.repeat(np.arange(episodes), steps),
+        step=np.tile(np.arange(steps), episodes),
+        point_index=rng.integers(0, points, k),
+        direction=d.astype(np.float32),
+        length=rng.uniform(0.05, 0.3, k).astype(np.float32),
+        reward=np.zeros(k),
+        moved=moved,
+        qpos=qpos,
+        goal_qpos=[np.array([1.0]) for _ in range(episodes)],
+        limits=[np.array([[0.0, 1.0]]) for _ in range(episodes)],
+    )
 
 
 def test_progress_and_arrow_of_time_labels():
@@ -106,9 +114,17 @@ def test_balanced_position_weights():
 def test_checkpoint_round_trip_and_foreign_files(tmp_path):
     data = joint_interactions()
     train_idx, val_idx = np.flatnonzero(data.episode != 0), np.flatnonzero(data.episode == 0)
-    best = fit(lambda: umpnet.UMPNetModel(CFG), umpnet.FORMAT, asdict(CFG),
-               lambda ix, rng: umpnet.make_batch(data, ix, rng, CFG), umpnet.loss, train_idx, val_idx,
-               FitConfig(steps=2, batch_size=2, val_every=2, val_batches=1, threads=1), tmp_path / "run")
+    best = fit(
+        lambda: umpnet.UMPNetModel(CFG),
+        umpnet.FORMAT,
+        asdict(CFG),
+        lambda ix, rng: umpnet.make_batch(data, ix, rng, CFG),
+        umpnet.loss,
+        train_idx,
+        val_idx,
+        FitConfig(steps=2, batch_size=2, val_every=2, val_batches=1, threads=1),
+        tmp_path / "run",
+    )
     assert umpnet.UMPNetModel.load(best).cfg == CFG
     other = where2act.Where2ActConfig(num_points=128)
     save_model_checkpoint(tmp_path / "w2a.pt", where2act.FORMAT, where2act.Where2ActModel(other), asdict(other), {})
@@ -139,11 +155,13 @@ def _damping_run(tmp_path, monkeypatch, damping: bool) -> list[np.ndarray]:
     from articulated_goal.baselines.pair_policy import DragSearchPolicy
     from articulated_goal.baselines.umpnet.policy import UMPNetPolicy
     from articulated_goal.policies.base import Decision
+
     path = tmp_path / "umpnet.pt"
     save_model_checkpoint(path, umpnet.FORMAT, umpnet.UMPNetModel(CFG), asdict(CFG), {})
     drags = iter([np.array([0.2, 0.0, 0.0]), np.array([-0.2, 0.0, 0.0]), np.array([0.2, 0.0, 0.0])])
-    monkeypatch.setattr(DragSearchPolicy, "choose",
-                        lambda self, inputs, weight, points: Decision(points[0], next(drags)))
+    monkeypatch.setattr(
+        DragSearchPolicy, "choose", lambda self, inputs, weight, points: Decision(points[0], next(drags))
+    )
     rng = np.random.default_rng(0)
     goal = rng.uniform(0, 1, size=(400, 3))
     clouds = [goal + [0.0, 0.0, 0.05], goal + [0.0, 0.0, 0.3], goal + [0.0, 0.0, 0.02]]  # gap: small, grown, small

@@ -1,6 +1,7 @@
 """UMPNet's official test episodes: the safe reader, the converter, the shipped records, PyBullet's joint order and
 the coverage of a tree (envs/umpnet_episodes.py). tests/umpnet_pickles holds two of UMPNet's pickles
 (real-stanford/umpnet at the commit of ``UMPNET_SOURCE``; MIT licence, tests/umpnet_pickles/UMPNET_LICENSE)."""
+
 from __future__ import annotations
 
 import json
@@ -11,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from articulated_goal.envs import umpnet_episodes as U
 
 DATA = Path(__file__).parent / "umpnet_pickles"
@@ -97,21 +97,30 @@ def test_the_shipped_records_are_all_2200_official_episodes():
     assert all(sorted(v) == list(range(100)) for v in by_category.values())
     assert U.UMPNET_SOURCE["commit"] and "MIT" in U.UMPNET_SOURCE["license"]
     from importlib import resources
+
     licence = (resources.files("articulated_goal_data") / "UMPNET_LICENSE").read_text()
     assert licence.startswith("MIT License") and "Columbia Artificial Intelligence and Robotics Lab" in licence
     # UMPNet's split: Switch and Toy are train categories there, Bucket a test one
-    assert [U.umpnet_group(c) for c in ("Microwave", "Switch", "Toy", "Bucket", "Box")] == \
-        ["train", "train", "train", "test", "test"]
+    assert [U.umpnet_group(c) for c in ("Microwave", "Switch", "Toy", "Bucket", "Box")] == [
+        "train",
+        "train",
+        "train",
+        "test",
+        "test",
+    ]
 
 
 def test_pybullet_numbers_joints_depth_first_in_file_order(tmp_path):
     urdf = tmp_path / "mobility.urdf"
-    joint = ('<joint name="{n}" type="{t}"><parent link="{p}"/><child link="{c}"/>'
-             '<limit lower="0" upper="{u}"/></joint>')
-    urdf.write_text('<robot name="x">' + "".join(f'<link name="{n}"/>' for n in ("base", "a", "b", "c"))
-                    + joint.format(n="j_a", t="fixed", p="base", c="a", u=0)
-                    + joint.format(n="j_b", t="revolute", p="base", c="b", u=1)
-                    + joint.format(n="j_c", t="prismatic", p="a", c="c", u=2) + "</robot>")
+    joint = '<joint name="{n}" type="{t}"><parent link="{p}"/><child link="{c}"/><limit lower="0" upper="{u}"/></joint>'
+    urdf.write_text(
+        '<robot name="x">'
+        + "".join(f'<link name="{n}"/>' for n in ("base", "a", "b", "c"))
+        + joint.format(n="j_a", t="fixed", p="base", c="a", u=0)
+        + joint.format(n="j_b", t="revolute", p="base", c="b", u=1)
+        + joint.format(n="j_c", t="prismatic", p="a", c="c", u=2)
+        + "</robot>"
+    )
     assert [j["name"] for j in U.pybullet_joint_order(urdf)] == ["j_a", "j_c", "j_b"]  # not the file's j_a, j_b, j_c
     record = {"category": "Box", "index": 0, "instance": "x", "joint": 1, "min": 0.0, "max": 1.1, "scale": 0.55}
     assert U.recorded_joint(record, urdf) == "j_c"  # prismatic: its limits times the scale
@@ -128,8 +137,20 @@ def test_shared_objects_map_by_limits_and_a_mismatch_is_refused():
     counts = U.coverage(records, U.held_instances(SHARED))
     held = {c: h for c, (h, _) in counts.items() if h}
     assert sum(held.values()) == 283
-    assert held == {"Box": 55, "Microwave": 100, "Laptop": 31, "Safe": 26, "WashingMachine": 13, "Table": 12,
-                    "Window": 12, "Dishwasher": 10, "Refrigerator": 10, "Oven": 6, "KitchenPot": 5, "Door": 3}
+    assert held == {
+        "Box": 55,
+        "Microwave": 100,
+        "Laptop": 31,
+        "Safe": 26,
+        "WashingMachine": 13,
+        "Table": 12,
+        "Window": 12,
+        "Dishwasher": 10,
+        "Refrigerator": 10,
+        "Oven": 6,
+        "KitchenPot": 5,
+        "Door": 3,
+    }
 
     def urdf(r):
         return SHARED / r["category"] / r["instance"] / "mobility.urdf"
@@ -165,13 +186,16 @@ def test_the_yaw_is_recovered_from_the_base_orientation():
 
 def test_coverage_counts_the_instances_a_tree_holds():
     counts = U.coverage(U.shipped_episodes(), {("Box", "102456")})
-    assert counts["Box"] == (sum(r["instance"] == "102456" for r in U.shipped_episodes() if r["category"] == "Box"),
-                             100)
+    assert counts["Box"] == (
+        sum(r["instance"] == "102456" for r in U.shipped_episodes() if r["category"] == "Box"),
+        100,
+    )
     assert counts["Microwave"] == (0, 100) and sum(t for _, t in counts.values()) == 2200
 
 
 def test_the_protocol_needs_objects_and_says_where_to_get_them():
     from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
+
     with pytest.raises(ValueError, match="^the umpnet protocol .*--asset-root DIR.*sapien.ucsd.edu"):
         run_benchmark("oracle", protocol="umpnet")
 
@@ -179,16 +203,21 @@ def test_the_protocol_needs_objects_and_says_where_to_get_them():
 @pytest.mark.slow
 @needs_shared
 def test_an_official_episode_replays_its_joint_values_in_the_env(tmp_path):
-    import gymnasium as gym
-
     import articulated_goal.envs  # noqa: F401
+    import gymnasium as gym
     from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
 
     fits, refused, held = U.replay_episodes(SHARED, ["Window"])
     assert held["Window"] == (12, 100) and len(fits) + len(refused) == 12
     split, spec, record = fits[0]
-    env = gym.make("ArticulatedGoal-v0", split=split, asset_root=str(SHARED), privileged=True,
-                   camera_resolution=(160, 120), num_points=512)
+    env = gym.make(
+        "ArticulatedGoal-v0",
+        split=split,
+        asset_root=str(SHARED),
+        privileged=True,
+        camera_resolution=(160, 120),
+        num_points=512,
+    )
     try:
         obs, _ = env.reset(seed=0, options={"episode": spec})
         j = int(obs["target_joint"])
@@ -196,8 +225,9 @@ def test_an_official_episode_replays_its_joint_values_in_the_env(tmp_path):
         assert obs["goal_qpos"][j] == pytest.approx(record["goal"], abs=1e-4)  # init_val
     finally:
         env.close()
-    rows = run_benchmark("oracle", protocol="umpnet", asset_root=str(SHARED), categories=["Window"],
-                         out=tmp_path / "run")
+    rows = run_benchmark(
+        "oracle", protocol="umpnet", asset_root=str(SHARED), categories=["Window"], out=tmp_path / "run"
+    )
     keys = [json.loads(line)["key"] for line in (tmp_path / "run" / "episodes.jsonl").read_text().splitlines()]
     assert sorted(keys) == sorted(f"umpnet/Window/{r['index']}" for _, _, r in fits)
     assert rows[0]["category"] == "Window" and rows[0]["episodes"] == len(fits)

@@ -1,4 +1,5 @@
 """Files from elsewhere stay data: checkpoints run no code, asset metadata writes nothing outside its folder."""
+
 import base64
 import json
 import pickle
@@ -11,19 +12,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from stable_baselines3.common.utils import set_random_seed
-
 from articulated_goal.baselines.sb3_agent.agent import load_agent
 from articulated_goal.common.checkpoint import CheckpointError
 from articulated_goal.common.resources import shipped_checkpoint
 from articulated_goal.envs.articulated_goal_env import observation_space
+from articulated_goal.envs.asset_tools.validate import validate_instance
 from articulated_goal.envs.assets.loader import assets_digest, read_instance, untextured_copy
 from articulated_goal.envs.assets.procedural import ensure_instance
-from articulated_goal.envs.asset_tools.validate import validate_instance
 from articulated_goal.envs.recording import RecordEpisode
 from articulated_goal.eval.benchmark import run_benchmark
 from articulated_goal.transporter import make_dataset
 from articulated_goal.transporter.sequences import sequence_path
+from stable_baselines3.common.utils import set_random_seed
 
 SB3_ZIPS = {"sb3_ppo.zip": observation_space("pointcloud", 512), "sb3_ppo_state.zip": observation_space("state")}
 
@@ -73,13 +73,33 @@ def test_shipped_sb3_checkpoints_load_without_unpickling_and_act_as_sb3_loads_th
 
 def test_a_pickle_payload_in_an_sb3_checkpoint_never_runs(tmp_path):
     marker = tmp_path / "payload_ran"
-    evil = rewrite_data(shipped_checkpoint("sb3_ppo_state.zip"), tmp_path / "evil.zip",
-                        lambda d: d.update(evil={":type:": "<class 'function'>", ":serialized:": payload(marker)}))
+    evil = rewrite_data(
+        shipped_checkpoint("sb3_ppo_state.zip"),
+        tmp_path / "evil.zip",
+        lambda d: d.update(evil={":type:": "<class 'function'>", ":serialized:": payload(marker)}),
+    )
     out = tmp_path / "run"
-    with pytest.raises(SystemExit, match=r"unusable checkpoint: .*evil.zip: data entry 'evil' holds a pickled "
-                                         r".*--trust-checkpoint") as exc:
-        run_benchmark.main(["--policy", "sb3-state", "--checkpoint", str(evil), "--split", "test_unseen",
-                            "--categories", "Door", "--episodes-per-category", "1", "--out", str(out)])
+    with pytest.raises(
+        SystemExit,
+        match=r"unusable checkpoint: .*evil.zip: data entry 'evil' holds a pickled "
+        r".*--trust-checkpoint",
+    ) as exc:
+        run_benchmark.main(
+            [
+                "--policy",
+                "sb3-state",
+                "--checkpoint",
+                str(evil),
+                "--split",
+                "test_unseen",
+                "--categories",
+                "Door",
+                "--episodes-per-category",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
     assert "\n" not in str(exc.value.code) and not out.exists() and not marker.exists()
 
     # A payload in place of the pickles the loader does not need: the weights load, the payload stays data.
@@ -87,6 +107,7 @@ def test_a_pickle_payload_in_an_sb3_checkpoint_never_runs(tmp_path):
         for value in data.values():
             if isinstance(value, dict) and ":serialized:" in value:
                 value[":serialized:"] = payload(marker)
+
     swapped = rewrite_data(shipped_checkpoint("sb3_ppo.zip"), tmp_path / "swapped.zip", swap_every_pickle)
     assert load_agent(swapped, SB3_ZIPS["sb3_ppo.zip"]) is not None and not marker.exists()
     with pytest.raises(CheckpointError):  # trusting it runs the payload: the file is as dangerous as it looks
@@ -95,18 +116,36 @@ def test_a_pickle_payload_in_an_sb3_checkpoint_never_runs(tmp_path):
 
 
 def test_an_sb3_checkpoint_of_another_architecture_needs_trust(tmp_path):
-    other = rewrite_data(shipped_checkpoint("sb3_ppo_state.zip"), tmp_path / "wide.zip",
-                         lambda d: d["policy_kwargs"].update(net_arch=[256, 256]))
+    other = rewrite_data(
+        shipped_checkpoint("sb3_ppo_state.zip"),
+        tmp_path / "wide.zip",
+        lambda d: d["policy_kwargs"].update(net_arch=[256, 256]),
+    )
     with pytest.raises(CheckpointError, match="data entry 'policy_kwargs' describes another policy.*--trust"):
         load_agent(other)
 
 
 def test_an_sb3_checkpoint_of_the_wrong_kind_is_refused_before_the_run_folder(tmp_path):
     out = tmp_path / "run"
-    with pytest.raises(SystemExit, match=r"policy 'sb3-state': unusable checkpoint: .*sb3_ppo.zip: trained on "
-                                         r"observations Dict") as exc:
-        run_benchmark.main(["--policy", "sb3-state", "--checkpoint", str(shipped_checkpoint("sb3_ppo.zip")),
-                            "--split", "test_unseen", "--categories", "Door", "--out", str(out)])
+    with pytest.raises(
+        SystemExit,
+        match=r"policy 'sb3-state': unusable checkpoint: .*sb3_ppo.zip: trained on "
+        r"observations Dict",
+    ) as exc:
+        run_benchmark.main(
+            [
+                "--policy",
+                "sb3-state",
+                "--checkpoint",
+                str(shipped_checkpoint("sb3_ppo.zip")),
+                "--split",
+                "test_unseen",
+                "--categories",
+                "Door",
+                "--out",
+                str(out),
+            ]
+        )
     assert "\n" not in str(exc.value.code) and not out.exists()
     with pytest.raises(SystemExit, match="--trust-checkpoint: policy 'oracle' reads no pickled checkpoint"):
         run_benchmark.main(["--policy", "oracle", "--trust-checkpoint", "--split", "test_unseen", "--out", str(out)])
@@ -131,14 +170,44 @@ def raw_tree(laptop: Path, root: Path, model_cat: str) -> Path:
 def test_a_traversing_model_cat_writes_nothing_outside_out(laptop, tmp_path, capsys):
     tree = raw_tree(laptop, tmp_path / "tree", "../escaped")  # OUT/../escaped: a sibling of --out
     with pytest.raises(SystemExit, match=r"1/meta.json: field 'model_cat' must be a plain name.*'\.\./escaped'"):
-        make_dataset.main(["--split", "test_unseen", "--asset-root", str(tree), "--out", str(tmp_path / "out"),
-                           "--sequences-per-instance", "1", "--frames", "2", "--points", "64",
-                           "--camera-resolution", "64x48"])
+        make_dataset.main(
+            [
+                "--split",
+                "test_unseen",
+                "--asset-root",
+                str(tree),
+                "--out",
+                str(tmp_path / "out"),
+                "--sequences-per-instance",
+                "1",
+                "--frames",
+                "2",
+                "--points",
+                "64",
+                "--camera-resolution",
+                "64x48",
+            ]
+        )
     assert not (tmp_path / "escaped").exists()
     with pytest.raises(SystemExit):  # --record on that tree: one line of error, no traceback
-        run_benchmark.main(["--policy", "random-action", "--asset-root", str(tree), "--split", "test_unseen",
-                            "--episodes-per-category", "1", "--camera-resolution", "64x48",
-                            "--record", str(tmp_path / "rec"), "--out", str(tmp_path / "bench")])
+        run_benchmark.main(
+            [
+                "--policy",
+                "random-action",
+                "--asset-root",
+                str(tree),
+                "--split",
+                "test_unseen",
+                "--episodes-per-category",
+                "1",
+                "--camera-resolution",
+                "64x48",
+                "--record",
+                str(tmp_path / "rec"),
+                "--out",
+                str(tmp_path / "bench"),
+            ]
+        )
     err = capsys.readouterr().err
     assert "field 'model_cat' must be a plain name" in err and "Traceback" not in err
     assert not (tmp_path / "escaped").exists() and not (tmp_path / "rec").exists()
@@ -197,23 +266,35 @@ def _mains():
     from articulated_goal.baselines.inverse import train as inverse_train
     from articulated_goal.eval.benchmark import run_perception
     from articulated_goal.transporter import train as transporter_train
-    return {"transporter.train": (transporter_train.main, ["--data", "d", "--val-data", "v", "--out", "o"]),
-            "make_dataset": (make_dataset.main, ["--split", "train", "--out", "o"]),
-            "collect": (collect.main, ["--episodes", "1", "--out", "o"]),
-            "inverse.train": (inverse_train.main, ["--data", "d", "--out", "o"]),
-            "run_benchmark": (run_benchmark.main, ["--policy", "random-action"]),
-            "run_perception": (run_perception.main, ["--detector", "random", "--split", "test_seen"])}
+
+    return {
+        "transporter.train": (transporter_train.main, ["--data", "d", "--val-data", "v", "--out", "o"]),
+        "make_dataset": (make_dataset.main, ["--split", "train", "--out", "o"]),
+        "collect": (collect.main, ["--episodes", "1", "--out", "o"]),
+        "inverse.train": (inverse_train.main, ["--data", "d", "--out", "o"]),
+        "run_benchmark": (run_benchmark.main, ["--policy", "random-action"]),
+        "run_perception": (run_perception.main, ["--detector", "random", "--split", "test_seen"]),
+    }
 
 
-@pytest.mark.parametrize("tool, flag, value", [
-    ("transporter.train", "--steps", "-1"), ("transporter.train", "--steps", "0"),
-    ("transporter.train", "--batch-size", "0"), ("transporter.train", "--loader-workers", "-1"),
-    ("make_dataset", "--workers", "0"), ("make_dataset", "--frames-per-sequence", "1"), ("collect", "--workers", "-1"),
-    ("collect", "--episodes", "0"), ("inverse.train", "--steps", "0"), ("run_benchmark", "--workers", "0"),
-    ("run_benchmark", "--episodes-per-category", "1000000000000"), ("run_perception", "--pairs-per-category", "0"),
-])
-def test_count_flags_refuse_nonpositive_and_absurd_values_in_one_line(tool, flag, value, tmp_path, capsys,
-                                                                      monkeypatch):
+@pytest.mark.parametrize(
+    "tool, flag, value",
+    [
+        ("transporter.train", "--steps", "-1"),
+        ("transporter.train", "--steps", "0"),
+        ("transporter.train", "--batch-size", "0"),
+        ("transporter.train", "--loader-workers", "-1"),
+        ("make_dataset", "--workers", "0"),
+        ("make_dataset", "--frames-per-sequence", "1"),
+        ("collect", "--workers", "-1"),
+        ("collect", "--episodes", "0"),
+        ("inverse.train", "--steps", "0"),
+        ("run_benchmark", "--workers", "0"),
+        ("run_benchmark", "--episodes-per-category", "1000000000000"),
+        ("run_perception", "--pairs-per-category", "0"),
+    ],
+)
+def test_count_flags_refuse_nonpositive_and_absurd_values_in_one_line(tool, flag, value, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)  # whatever a tool would write lands here, and nothing may be written
     main, required = _mains()[tool]
     with pytest.raises(SystemExit) as exc:

@@ -8,12 +8,12 @@ points away (patch dropout, a dropped view, sparser resampling) and leave the ke
 sequence files keep the fused cloud, not each camera's points, so :func:`drop_view` approximates a missing camera by
 removing the points that lie nearest to one camera's eye (the side that camera sees best).
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
-
 from articulated_goal.common.geometry import rotation_matrix
 from articulated_goal.envs.cameras import CAMERA_EYES
 
@@ -46,7 +46,9 @@ class Augmentation:
                 raise ValueError(f"augmentation {name} must be non-negative, got {getattr(self, name)}")
         for name in ("dropout", "dropout_fraction", "view_dropout"):
             if getattr(self, name) > 1:
-                raise ValueError(f"augmentation {name} is a probability or fraction in [0, 1], got {getattr(self, name)}")
+                raise ValueError(
+                    f"augmentation {name} is a probability or fraction in [0, 1], got {getattr(self, name)}"
+                )
         if not 0 < self.sparse <= 1:
             raise ValueError(f"augmentation sparse must lie in (0, 1], got {self.sparse}")
         if self.scale >= 1:
@@ -78,8 +80,7 @@ def anisotropic_scale(rng: np.random.Generator, scale: float) -> np.ndarray:
     return np.diag(rng.uniform(1 - scale, 1 + scale, 3)) if scale else np.eye(3)
 
 
-def depth_noise(points: np.ndarray, sigma: float, rng: np.random.Generator,
-                eyes: tuple = CAMERA_EYES) -> np.ndarray:
+def depth_noise(points: np.ndarray, sigma: float, rng: np.random.Generator, eyes: tuple = CAMERA_EYES) -> np.ndarray:
     """``points`` (N, 3) world, each moved by N(0, sigma) along the ray from its nearest camera eye."""
     eye_points = np.asarray(eyes, dtype=np.float64)
     offsets = points[:, None, :] - eye_points[None]
@@ -114,8 +115,9 @@ def sparse_indices(count: int, keep: float, rng: np.random.Generator) -> np.ndar
     return np.sort(rng.choice(count, n, replace=False))
 
 
-def augment_frames(frames: list[np.ndarray], aug: Augmentation, yaw_range: float,
-                   rng: np.random.Generator) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
+def augment_frames(
+    frames: list[np.ndarray], aug: Augmentation, yaw_range: float, rng: np.random.Generator
+) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
     """Augment one sample's world clouds: (the input clouds, the indices of each frame's points they kept, the
     linear map A applied to all). Input cloud k is A·(frames[k][kept[k]] + depth noise along the rays); the
     occupancy targets take A·p of the clean points, so every frame and target share the map."""

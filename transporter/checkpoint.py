@@ -4,6 +4,7 @@ format tag, with the config as a :class:`TransporterConfig`.
 An unusable file, or one whose config or weights do not fit this code, raises :class:`CheckpointError` naming the
 file and the problem.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -17,8 +18,9 @@ from articulated_goal.transporter.model import Transporter
 FORMAT = "articulated-goal/transporter"
 
 
-def save_checkpoint(path: str | Path, model: Transporter, config: TransporterConfig, meta: dict,
-                    train_state: dict | None = None) -> None:
+def save_checkpoint(
+    path: str | Path, model: Transporter, config: TransporterConfig, meta: dict, train_state: dict | None = None
+) -> None:
     save_model_checkpoint(path, FORMAT, model, config.to_dict(), meta, train_state)
 
 
@@ -59,8 +61,11 @@ class CheckpointSettings:
 
 def checkpoint_settings(config: TransporterConfig, meta: dict) -> CheckpointSettings:
     resolution = meta.get("resolution")
-    return CheckpointSettings(config.name, config.model.num_keypoints,
-                              None if resolution is None else (int(resolution[0]), int(resolution[1])))
+    return CheckpointSettings(
+        config.name,
+        config.model.num_keypoints,
+        None if resolution is None else (int(resolution[0]), int(resolution[1])),
+    )
 
 
 def load_model(path: str | Path) -> tuple[Transporter, TransporterConfig, dict]:

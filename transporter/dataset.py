@@ -14,20 +14,20 @@ Training indices are global sample numbers 0, 1, 2, … (see :class:`SampleStrea
 RNG of (seed, k) from a per-epoch permutation, so a run is reproducible and resumes mid-epoch exactly, whatever the
 worker count. Validation indices 0 … size−1 are fixed samples (B4: the authors' val set was re-augmented each time).
 """
+
 from __future__ import annotations
 
-from pathlib import Path
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 
 import numpy as np
 import torch
-from torch.utils.data import Dataset, Sampler
-
 from articulated_goal.envs.episodes import GOAL_LOW_FRACTION, START_DISTANCE_FRACTION
 from articulated_goal.transporter.augment import Augmentation, augment_frames
 from articulated_goal.transporter.config import DataConfig
 from articulated_goal.transporter.normalize import resample_indices, shared_frame, to_normalized
 from articulated_goal.transporter.sequences import list_sequences, load_sequence
+from torch.utils.data import Dataset, Sampler
 
 TRAIN_STREAM, VAL_STREAM = 0, 1  # RNG stream ids: train and val never share draws
 
@@ -38,8 +38,10 @@ def ordered_triplets(fractions: np.ndarray, gap_range: tuple[float, float]) -> n
     gap = np.abs(fractions[None, :] - fractions[:, None])
     ok = (gap >= lo - 1e-6) & (gap <= hi + 1e-6)  # tolerance: fractions are float32 multiples of the step
     t = len(fractions)
-    return np.array([(a, b, c) for a in range(t) for b in range(a + 1, t) for c in range(b + 1, t)
-                     if ok[a, b] and ok[b, c]], dtype=np.int64).reshape(-1, 3)
+    return np.array(
+        [(a, b, c) for a in range(t) for b in range(a + 1, t) for c in range(b + 1, t) if ok[a, b] and ok[b, c]],
+        dtype=np.int64,
+    ).reshape(-1, 3)
 
 
 def benchmark_triplets(fractions: np.ndarray) -> np.ndarray:
@@ -50,9 +52,16 @@ def benchmark_triplets(fractions: np.ndarray) -> np.ndarray:
     lo, hi = START_DISTANCE_FRACTION
     goal = (np.abs(fractions - GOAL_LOW_FRACTION) < 1e-4) | (np.abs(fractions - 1.0) < 1e-4)
     t = len(fractions)
-    return np.array([(a, b, c) for a in range(t) for c in range(a + 2, t) for b in range(a + 1, c)
-                     if (goal[a] or goal[c]) and lo - 1e-4 <= abs(fractions[c] - fractions[a]) <= hi + 1e-4],
-                    dtype=np.int64).reshape(-1, 3)
+    return np.array(
+        [
+            (a, b, c)
+            for a in range(t)
+            for c in range(a + 2, t)
+            for b in range(a + 1, c)
+            if (goal[a] or goal[c]) and lo - 1e-4 <= abs(fractions[c] - fractions[a]) <= hi + 1e-4
+        ],
+        dtype=np.int64,
+    ).reshape(-1, 3)
 
 
 TRIPLET_RULES = ("gap", "benchmark", "both")
@@ -63,8 +72,9 @@ def sequence_triplets(fractions: np.ndarray, cfg: DataConfig, rule: str) -> np.n
     ``benchmark`` (:func:`benchmark_triplets`) or ``both`` (their union)."""
     if rule not in TRIPLET_RULES:
         raise ValueError(f"unknown triplet rule {rule!r}; valid: {', '.join(TRIPLET_RULES)}")
-    parts = ([ordered_triplets(fractions, cfg.gap_range)] if rule != "benchmark" else []) + \
-            ([benchmark_triplets(fractions)] if rule != "gap" else [])
+    parts = ([ordered_triplets(fractions, cfg.gap_range)] if rule != "benchmark" else []) + (
+        [benchmark_triplets(fractions)] if rule != "gap" else []
+    )
     return np.unique(np.concatenate(parts), axis=0) if len(parts) > 1 else parts[0]
 
 
@@ -77,24 +87,38 @@ class TripletDataset(Dataset):
     per epoch, so each root is drawn in proportion to its frames.
     """
 
-    def __init__(self, roots: str | Path | Sequence[str | Path], cfg: DataConfig, seed: int,
-                 val_size: int | None = None, categories: list[str] | tuple[str, ...] | None = None,
-                 aug: Augmentation | None = None, triplet_rule: str = "gap"):
+    def __init__(
+        self,
+        roots: str | Path | Sequence[str | Path],
+        cfg: DataConfig,
+        seed: int,
+        val_size: int | None = None,
+        categories: list[str] | tuple[str, ...] | None = None,
+        aug: Augmentation | None = None,
+        triplet_rule: str = "gap",
+    ):
         self.cfg, self.seed, self.val_size = cfg, seed, val_size
         self.aug = aug or Augmentation()
         roots = [roots] if isinstance(roots, (str, Path)) else list(roots)
-        paths = [p for root in roots for p in list_sequences(root)  # a root may lack some of ``categories``
-                 if categories is None or p.parent.name in categories]
+        paths = [
+            p
+            for root in roots
+            for p in list_sequences(root)  # a root may lack some of ``categories``
+            if categories is None or p.parent.name in categories
+        ]
         if not paths:
-            raise FileNotFoundError(f"{', '.join(map(str, roots))}: no sequence files "
-                                    f"(expected <Category>/<instance>_<k>.npz)")
+            raise FileNotFoundError(
+                f"{', '.join(map(str, roots))}: no sequence files (expected <Category>/<instance>_<k>.npz)"
+            )
         self.points, self.triplets = [], []
         for path in paths:
             seq = load_sequence(path)
             triplets = sequence_triplets(seq["fractions"], cfg, triplet_rule)
             if not len(triplets):
-                raise ValueError(f"{path}: no frame triplet under the {triplet_rule!r} rule (gap range {cfg.gap_range}, "
-                                 f"fractions {np.round(seq['fractions'], 3).tolist()})")
+                raise ValueError(
+                    f"{path}: no frame triplet under the {triplet_rule!r} rule (gap range {cfg.gap_range}, "
+                    f"fractions {np.round(seq['fractions'], 3).tolist()})"
+                )
             self.points.append(seq["points"].astype(np.float16))  # the files' precision; halves the memory
             self.triplets.append(triplets)
         self.paths = paths
@@ -121,8 +145,9 @@ class TripletDataset(Dataset):
         return make_sample(self.points[s], self.triplets[s], self.cfg, rng, self.aug)
 
 
-def make_sample(points: np.ndarray, triplets: np.ndarray, cfg: DataConfig, rng: np.random.Generator,
-                aug: Augmentation | None = None) -> dict[str, torch.Tensor]:
+def make_sample(
+    points: np.ndarray, triplets: np.ndarray, cfg: DataConfig, rng: np.random.Generator, aug: Augmentation | None = None
+) -> dict[str, torch.Tensor]:
     """One training sample from a sequence's frames (T, N, 3) world metres and its valid triplets; ``aug``
     (``transporter.augment``) maps the inputs and the occupancy targets alike."""
     frames = triplets[rng.integers(len(triplets))]
@@ -142,8 +167,13 @@ def make_sample(points: np.ndarray, triplets: np.ndarray, cfg: DataConfig, rng: 
     queries = np.concatenate([to_normalized(on, center, scale), off])
     labels = np.concatenate([np.ones(cfg.on_queries), np.zeros(cfg.off_queries)]).astype(np.float32)
     pc1, pc2, pc3 = (torch.from_numpy(to_normalized(c, center, scale)) for c in inputs)
-    return {"pc1": pc1, "pc2": pc2, "pc3": pc3, "queries": torch.from_numpy(queries),
-            "labels": torch.from_numpy(labels)}
+    return {
+        "pc1": pc1,
+        "pc2": pc2,
+        "pc3": pc3,
+        "queries": torch.from_numpy(queries),
+        "labels": torch.from_numpy(labels),
+    }
 
 
 class SampleStream(Sampler[int]):

@@ -6,11 +6,11 @@ The query's own coordinates are embedded by a linear layer (q_e, paper Eq. 4); a
 trilinearly sampled volume feature is added before a residual MLP block. Logits are returned, and the loss applies
 BCE-with-logits (the authors' probabilities + 1e-5 are replaced, docs/paper_notes.md §6.2 B5).
 """
+
 from __future__ import annotations
 
 import torch
 import torch.nn as nn
-
 from articulated_goal.transporter.pointnet import ResnetBlockFC
 from articulated_goal.transporter.volume import sample_volume
 

@@ -10,20 +10,26 @@ setting for its baselines), only the masked points are given to the network, so 
 Test-time views (``yaw_views``, ``transporter.views``): the pair is also shown turned about the vertical through its
 centre, in one batched pass; each view's keypoints are turned back and the views averaged row by row.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 import torch
-
 from articulated_goal.common.resources import checkpoint_path
 from articulated_goal.transporter.checkpoint import CheckpointSettings, checkpoint_settings, load_model
 from articulated_goal.transporter.config import TransporterConfig
 from articulated_goal.transporter.model import Transporter
 from articulated_goal.transporter.normalize import keypoints_to_world, resample_indices, shared_frame, to_normalized
-from articulated_goal.transporter.views import (DEFAULT_YAW_VIEWS, average_views, check_yaw_views, turn, turn_back,
-                                                yaw_turn)
+from articulated_goal.transporter.views import (
+    DEFAULT_YAW_VIEWS,
+    average_views,
+    check_yaw_views,
+    turn,
+    turn_back,
+    yaw_turn,
+)
 
 SHIPPED_CHECKPOINT = "transporter_cpu.pt"  # in the package data (common.resources)
 
@@ -36,9 +42,16 @@ class TransporterDetector:
 
     needs_ground_truth = False
 
-    def __init__(self, model: Transporter, config: TransporterConfig, num_points: int | None = None,
-                 device: str | torch.device = "cpu", seed: int = 0, meta: dict | None = None,
-                 yaw_views: tuple[float, ...] = DEFAULT_YAW_VIEWS):
+    def __init__(
+        self,
+        model: Transporter,
+        config: TransporterConfig,
+        num_points: int | None = None,
+        device: str | torch.device = "cpu",
+        seed: int = 0,
+        meta: dict | None = None,
+        yaw_views: tuple[float, ...] = DEFAULT_YAW_VIEWS,
+    ):
         self.model = model.to(device).eval()
         self.yaw_views = check_yaw_views(yaw_views)
         self.config = config
@@ -49,15 +62,22 @@ class TransporterDetector:
         self.path: Path | None = None  # the checkpoint file, when loaded from one
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path | None = None, device: str | torch.device | None = None,
-                        num_points: int | None = None, seed: int = 0,
-                        yaw_views: tuple[float, ...] = DEFAULT_YAW_VIEWS) -> TransporterDetector:
+    def from_checkpoint(
+        cls,
+        path: str | Path | None = None,
+        device: str | torch.device | None = None,
+        num_points: int | None = None,
+        seed: int = 0,
+        yaw_views: tuple[float, ...] = DEFAULT_YAW_VIEWS,
+    ) -> TransporterDetector:
         """Load a checkpoint written by ``transporter.train`` (default: the shipped one); ``FileNotFoundError`` if
         there is none, ``CheckpointError`` if it is unusable."""
         path = checkpoint_path(path, SHIPPED_CHECKPOINT)
         if not path.is_file():
-            raise FileNotFoundError(f"Transporter checkpoint {path} does not exist (train one with "
-                                    f"`articulated-goal-train-transporter`, or pass --checkpoint)")
+            raise FileNotFoundError(
+                f"Transporter checkpoint {path} does not exist (train one with "
+                f"`articulated-goal-train-transporter`, or pass --checkpoint)"
+            )
         model, config, meta = load_model(path)
         device = device or ("cuda" if torch.cuda.is_available() else "cpu")
         detector = cls(model, config, num_points=num_points, device=device, seed=seed, meta=meta, yaw_views=yaw_views)
@@ -76,8 +96,9 @@ class TransporterDetector:
     def seed(self, seed: int) -> None:
         """Nothing to reseed: the same pair always gives the same keypoints (the resampling seed is fixed)."""
 
-    def detect(self, pc_a: np.ndarray, pc_b: np.ndarray, mask_a: np.ndarray | None = None,
-               mask_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def detect(
+        self, pc_a: np.ndarray, pc_b: np.ndarray, mask_a: np.ndarray | None = None, mask_b: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """pc_a (N, 3), pc_b (M, 3) world metres [, boolean part masks] -> kp_a, kp_b (m, 3) float64 world metres."""
         clouds = []
         for name, pc, mask in (("pc_a", pc_a, mask_a), ("pc_b", pc_b, mask_b)):
@@ -87,8 +108,9 @@ class TransporterDetector:
             if mask is not None:
                 mask = np.asarray(mask)
                 if mask.dtype != bool or mask.shape != (len(pc),):
-                    raise ValueError(f"mask of {name} must be boolean of shape ({len(pc)},), got {mask.dtype} "
-                                     f"{mask.shape}")
+                    raise ValueError(
+                        f"mask of {name} must be boolean of shape ({len(pc)},), got {mask.dtype} {mask.shape}"
+                    )
                 if not mask.any():
                     return np.zeros((0, 3)), np.zeros((0, 3))
                 pc = pc[mask]
@@ -108,7 +130,13 @@ class TransporterDetector:
         batch = [torch.from_numpy(np.stack(v)).to(self.device) for v in views]
         with torch.inference_mode():
             kp_a, kp_b = (kp.cpu().numpy() for kp in self.model.keypoints(*batch))
-        world_a, world_b = (average_views([turn_back(keypoints_to_world(kp[v], center, scale), rotation, pivot)
-                                           for v, (rotation, center, scale) in enumerate(frames)])
-                            for kp in (kp_a, kp_b))
+        world_a, world_b = (
+            average_views(
+                [
+                    turn_back(keypoints_to_world(kp[v], center, scale), rotation, pivot)
+                    for v, (rotation, center, scale) in enumerate(frames)
+                ]
+            )
+            for kp in (kp_a, kp_b)
+        )
         return world_a, world_b

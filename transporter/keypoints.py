@@ -1,8 +1,8 @@
 """Saliency volumes -> keypoints, keypoints -> Gaussian heatmaps, and the feature transport of paper Eq. 3."""
+
 from __future__ import annotations
 
 import torch
-
 from articulated_goal.transporter.volume import cell_centres
 
 
@@ -27,13 +27,14 @@ def gaussian_heatmaps(keypoints: torch.Tensor, grid: int, sigma: float) -> torch
     (docs/paper_notes.md §1.7, B9).
     """
     centres = cell_centres(grid, device=keypoints.device, dtype=keypoints.dtype)
-    d2 = (centres.view(1, 1, grid) - keypoints.unsqueeze(-1)) ** 2 / sigma ** 2  # (B, m, 3, G) per axis
+    d2 = (centres.view(1, 1, grid) - keypoints.unsqueeze(-1)) ** 2 / sigma**2  # (B, m, 3, G) per axis
     gx, gy, gz = torch.exp(-d2[:, :, 0]), torch.exp(-d2[:, :, 1]), torch.exp(-d2[:, :, 2])
     return gz[..., :, None, None] * gy[..., None, :, None] * gx[..., None, None, :]
 
 
-def transport(source_heat: torch.Tensor, target_heat: torch.Tensor, source_feat: torch.Tensor,
-              target_feat: torch.Tensor) -> torch.Tensor:
+def transport(
+    source_heat: torch.Tensor, target_heat: torch.Tensor, source_feat: torch.Tensor, target_feat: torch.Tensor
+) -> torch.Tensor:
     """Paper Eq. 3, applied keypoint by keypoint as the released code does (docs/paper_notes.md §1.8).
 
     out_0 = Φ(o_s); out_k = (1 − H_s,k)(1 − H_t,k)·out_{k−1} + H_t,k·Φ(o_t): erase the source features at both
@@ -42,6 +43,6 @@ def transport(source_heat: torch.Tensor, target_heat: torch.Tensor, source_feat:
     """
     out = source_feat
     for k in range(source_heat.shape[1]):
-        s, t = source_heat[:, k:k + 1], target_heat[:, k:k + 1]
+        s, t = source_heat[:, k : k + 1], target_heat[:, k : k + 1]
         out = (1 - s) * (1 - t) * out + t * target_feat
     return out

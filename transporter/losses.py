@@ -10,13 +10,13 @@
 The Kabsch fit and the rotation axes come from ``common.geometry`` (``kabsch_torch``: ``torch.linalg.svd`` on the
 tensors' device, with a backward that stays finite on coincident, collinear or identity keypoint sets).
 """
+
 from __future__ import annotations
 
 import math
 
 import torch
 import torch.nn.functional as F
-
 from articulated_goal.common.geometry import kabsch_torch as kabsch
 from articulated_goal.common.geometry import rotation_axis_angle_torch as rotation_axis_angle
 from articulated_goal.transporter.config import TrainConfig
@@ -33,14 +33,19 @@ def axis_loss(rot_ab: torch.Tensor, rot_bc: torch.Tensor, min_angle: float) -> t
     """Mean of 1 − |μ_ab·μ_bc| over samples with both angles in [min_angle, π − min_angle] (0 if there are none)."""
     axis_ab, angle_ab = rotation_axis_angle(rot_ab)
     axis_bc, angle_bc = rotation_axis_angle(rot_bc)
-    valid = ((angle_ab > min_angle) & (angle_ab < math.pi - min_angle)
-             & (angle_bc > min_angle) & (angle_bc < math.pi - min_angle)).to(rot_ab.dtype)
+    valid = (
+        (angle_ab > min_angle)
+        & (angle_ab < math.pi - min_angle)
+        & (angle_bc > min_angle)
+        & (angle_bc < math.pi - min_angle)
+    ).to(rot_ab.dtype)
     per_sample = 1 - (axis_ab * axis_bc).sum(-1).abs()
     return (per_sample * valid).sum() / valid.sum().clamp(min=1)
 
 
-def transporter_loss(out: dict[str, torch.Tensor], labels: torch.Tensor,
-                     cfg: TrainConfig) -> tuple[torch.Tensor, dict[str, float]]:
+def transporter_loss(
+    out: dict[str, torch.Tensor], labels: torch.Tensor, cfg: TrainConfig
+) -> tuple[torch.Tensor, dict[str, float]]:
     """Total loss and its float terms, from the model's training outputs and frame 2's occupancy labels (B, M)."""
     occ_t = F.binary_cross_entropy_with_logits(out["occ_t"].float(), labels)
     occ_s = F.binary_cross_entropy_with_logits(out["occ_s"].float(), labels)
@@ -48,10 +53,15 @@ def transporter_loss(out: dict[str, torch.Tensor], labels: torch.Tensor,
     corr_23, rot_23 = correspondence_loss(out["kp2b"].float(), out["kp3"].float())
     corr = (corr_12 + corr_23) / 2
     axis = axis_loss(rot_12, rot_23, cfg.min_axis_angle)
-    total = (cfg.occ_t_weight * occ_t + cfg.occ_s_weight * occ_s + cfg.corr_weight * corr
-             + cfg.axis_weight * axis)
+    total = cfg.occ_t_weight * occ_t + cfg.occ_s_weight * occ_s + cfg.corr_weight * corr + cfg.axis_weight * axis
     with torch.no_grad():
         acc = ((out["occ_t"] > 0) == (labels > 0.5)).float().mean()
-    terms = {"loss": total.item(), "occ_t": occ_t.item(), "occ_s": occ_s.item(), "corr": corr.item(),
-             "axis": axis.item(), "occ_t_acc": acc.item()}
+    terms = {
+        "loss": total.item(),
+        "occ_t": occ_t.item(),
+        "occ_s": occ_s.item(),
+        "corr": corr.item(),
+        "axis": axis.item(),
+        "occ_t_acc": acc.item(),
+    }
     return total, terms

@@ -19,6 +19,7 @@ atomically; a rerun skips the files that exist and read back whole (others are r
 every n-th task.
 Format: ``transporter.sequences``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -31,18 +32,24 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-
+from articulated_goal.common.cli import (
+    add_executor_arguments,
+    command_parser,
+    count,
+    old_spelling,
+    parse_job_arguments,
+    parse_resolution,
+    parse_shard,
+    positive_int,
+)
 from articulated_goal.common.executor import Interrupted, Worker, WorkerDied
 from articulated_goal.common.jobs import finished_file, prepare_folder, run_tasks, shard_tasks
 from articulated_goal.envs.assets.loader import AssetInstance, list_instances
 from articulated_goal.envs.cameras import DepthCameraRig, sample_points
 from articulated_goal.envs.categories import SPLITS
-from articulated_goal.common.cli import (
-    add_executor_arguments, command_parser, count, old_spelling, parse_job_arguments,
-    parse_resolution, parse_shard, positive_int)
-from articulated_goal.envs.point_source import add_point_source_argument
 from articulated_goal.envs.episodes import sample_initial_qpos, sample_yaw
 from articulated_goal.envs.mesh_points import MeshPointSource
+from articulated_goal.envs.point_source import add_point_source_argument
 from articulated_goal.envs.scene import ArticulatedScene
 from articulated_goal.envs.task import capture_cloud
 from articulated_goal.transporter.sequences import load_sequence, save_sequence, sequence_path
@@ -55,8 +62,14 @@ DEFAULT_CAMERA_RESOLUTION = (640, 480)  # the env's default (envs.articulated_go
 SWEEP_FRACTIONS = (0.1, 1.0)  # authors: np.arange(0.1, 1.0, 0.03) -> 0.10..1.00 (docs/paper_notes.md §3.1)
 # Enough test sequences for 100 evaluation pairs per category from 6 (seen) or 8 (unseen) instances with distinct
 # objects and poses; training gets two sweeps per instance (different joint, yaw and other joints).
-DEFAULT_SEQUENCES_PER_INSTANCE = {"train": 2, "val": 2, "test_seen": 4, "test_unseen": 3,
-                                  "val_novel": 3, "test_novel": 3}  # novel splits: 8 instances each, as test_unseen
+DEFAULT_SEQUENCES_PER_INSTANCE = {
+    "train": 2,
+    "val": 2,
+    "test_seen": 4,
+    "test_unseen": 3,
+    "val_novel": 3,
+    "test_novel": 3,
+}  # novel splits: 8 instances each, as test_unseen
 
 
 @dataclass(frozen=True)
@@ -81,8 +94,9 @@ def sweep_fractions(frames: int) -> np.ndarray:
     return np.linspace(*SWEEP_FRACTIONS, frames)
 
 
-def make_tasks(split: str, categories: list[str] | None, sequences_per_instance: int,
-               asset_root: str | None = None) -> list[Task]:
+def make_tasks(
+    split: str, categories: list[str] | None, sequences_per_instance: int, asset_root: str | None = None
+) -> list[Task]:
     if sequences_per_instance < 1:
         raise ValueError(f"--sequences-per-instance must be positive, got {sequences_per_instance}")
     instances = list_instances(asset_root, split, categories)
@@ -113,17 +127,28 @@ class SequenceRenderer:
             self.world.set_qpos(qpos)
             cloud = capture_cloud(obj, self.rig, self.mesh_points)
             if len(cloud.points) == 0:
-                raise RuntimeError(f"{instance.urdf}: the cameras see no point of the object at yaw {yaw:.3f}, "
-                                   f"joint {joint} at {f:.2f} of its range")
+                raise RuntimeError(
+                    f"{instance.urdf}: the cameras see no point of the object at yaw {yaw:.3f}, "
+                    f"joint {joint} at {f:.2f} of its range"
+                )
             idx = sample_points(cloud, points, rng)
             clouds.append(cloud.points[idx])
             labels.append(part_of_link[cloud.link_index[idx]])
             qs.append(self.world.qpos())
             poses.append(obj.links[moving_link].entity_pose.to_transformation_matrix())
-        return {"points": np.stack(clouds), "link_index": np.stack(labels), "qpos": np.stack(qs),
-                "moving_link_pose": np.stack(poses), "fractions": fractions, "joint_index": joint,
-                "moving_link": moving_link, "joint_type": obj.joint_types[joint],
-                "category": instance.category, "instance": instance.instance, "yaw": yaw}
+        return {
+            "points": np.stack(clouds),
+            "link_index": np.stack(labels),
+            "qpos": np.stack(qs),
+            "moving_link_pose": np.stack(poses),
+            "fractions": fractions,
+            "joint_index": joint,
+            "moving_link": moving_link,
+            "joint_type": obj.joint_types[joint],
+            "category": instance.category,
+            "instance": instance.instance,
+            "yaw": yaw,
+        }
 
 
 # ------------------------------------------------------------------------------------------------ workers
@@ -149,38 +174,62 @@ class SequenceWorker(Worker):
         self.renderer = _renderer(self.camera_resolution, self.point_source)
 
     def __call__(self, task: Task) -> tuple[Task, dict]:
-        rng = np.random.default_rng(sequence_seed(self.seed, self.split, task.instance.category,
-                                                  task.instance.instance, task.k))
+        rng = np.random.default_rng(
+            sequence_seed(self.seed, self.split, task.instance.category, task.instance.instance, task.k)
+        )
         return task, self.renderer.render(task.instance, rng, self.frames, self.points)
 
 
 # ------------------------------------------------------------------------------------------------ driver
 def generate(args: argparse.Namespace) -> None:
     out = Path(args.out)
-    per_instance = (DEFAULT_SEQUENCES_PER_INSTANCE[args.split] if args.sequences_per_instance is None
-                    else args.sequences_per_instance)
+    per_instance = (
+        DEFAULT_SEQUENCES_PER_INSTANCE[args.split]
+        if args.sequences_per_instance is None
+        else args.sequences_per_instance
+    )
     tasks = make_tasks(args.split, args.categories, per_instance, args.asset_root)
-    config = {"split": args.split, "categories": args.categories, "asset_root": args.asset_root,
-              "sequences_per_instance": per_instance, "frames": args.frames, "points": args.points,
-              "camera_resolution": list(args.camera_resolution), "seed": args.seed}
+    config = {
+        "split": args.split,
+        "categories": args.categories,
+        "asset_root": args.asset_root,
+        "sequences_per_instance": per_instance,
+        "frames": args.frames,
+        "points": args.points,
+        "camera_resolution": list(args.camera_resolution),
+        "seed": args.seed,
+    }
     if args.point_source != "render":  # the default stays out of the config: folders of earlier runs resume unchanged
         config["point_source"] = args.point_source
     prepare_folder(out, config, shard=args.shard)
     tasks = shard_tasks(tasks, args.shard)
     todo = [t for t in tasks if not finished_file(t.path(out), load_sequence)]
-    logger.info(f"{args.split}: {len(tasks)} sequences ({per_instance} per instance, {args.frames} frames, "
-                f"{args.points} points), {len(tasks) - len(todo)} already done, {len(todo)} to generate -> {out}")
-    worker = SequenceWorker(args.split, args.seed, args.frames, args.points, tuple(args.camera_resolution),
-                            args.point_source)
+    logger.info(
+        f"{args.split}: {len(tasks)} sequences ({per_instance} per instance, {args.frames} frames, "
+        f"{args.points} points), {len(tasks) - len(todo)} already done, {len(todo)} to generate -> {out}"
+    )
+    worker = SequenceWorker(
+        args.split, args.seed, args.frames, args.points, tuple(args.camera_resolution), args.point_source
+    )
     t0 = time.perf_counter()
-    for task, seq in run_tasks(worker, todo, args.workers, "seq", executor=args.executor, address=args.address,
-                               stall_timeout=args.stall_timeout, connect_timeout=args.connect_timeout):
+    for task, seq in run_tasks(
+        worker,
+        todo,
+        args.workers,
+        "seq",
+        executor=args.executor,
+        address=args.address,
+        stall_timeout=args.stall_timeout,
+        connect_timeout=args.connect_timeout,
+    ):
         save_sequence(task.path(out), seq)
     elapsed = time.perf_counter() - t0
     size = sum(t.path(out).stat().st_size for t in tasks if t.path(out).exists())
-    logger.info(f"generated {len(todo)} sequences in {elapsed:.0f} s"
-                + (f" ({elapsed / len(todo):.1f} s each)" if todo else "")
-                + f"; {len(tasks)} sequences of this run take {size / 2**20:.1f} MiB on disk")
+    logger.info(
+        f"generated {len(todo)} sequences in {elapsed:.0f} s"
+        + (f" ({elapsed / len(todo):.1f} s each)" if todo else "")
+        + f"; {len(tasks)} sequences of this run take {size / 2**20:.1f} MiB on disk"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -189,15 +238,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder (files go to OUT/<Category>/<instance>_<k>.npz)")
     p.add_argument("--categories", type=lambda s: s.split(","), help="comma-separated categories (default: all)")
     p.add_argument("--asset-root", help="PartNet-Mobility folder (default: the bundled procedural assets)")
-    p.add_argument("--sequences-per-instance", type=positive_int,
-                   help=f"sequences per instance (default per split: {DEFAULT_SEQUENCES_PER_INSTANCE})")
-    p.add_argument("--frames-per-sequence", dest="frames", metavar="N", type=count(low=2), default=DEFAULT_FRAMES,
-                   help="states per sequence (default: %(default)s)")
+    p.add_argument(
+        "--sequences-per-instance",
+        type=positive_int,
+        help=f"sequences per instance (default per split: {DEFAULT_SEQUENCES_PER_INSTANCE})",
+    )
+    p.add_argument(
+        "--frames-per-sequence",
+        dest="frames",
+        metavar="N",
+        type=count(low=2),
+        default=DEFAULT_FRAMES,
+        help="states per sequence (default: %(default)s)",
+    )
     old_spelling(p, "--frames-per-sequence", "--frames")
-    p.add_argument("--num-points", dest="points", metavar="N", type=positive_int, default=DEFAULT_POINTS, help="points per frame (default: %(default)s)")
+    p.add_argument(
+        "--num-points",
+        dest="points",
+        metavar="N",
+        type=positive_int,
+        default=DEFAULT_POINTS,
+        help="points per frame (default: %(default)s)",
+    )
     old_spelling(p, "--num-points", "--points")
-    p.add_argument("--resolution", dest="camera_resolution", metavar="WxH", type=parse_resolution, default=DEFAULT_CAMERA_RESOLUTION,
-                   help="camera resolution WxH (default: 640x480, the env's)")
+    p.add_argument(
+        "--resolution",
+        dest="camera_resolution",
+        metavar="WxH",
+        type=parse_resolution,
+        default=DEFAULT_CAMERA_RESOLUTION,
+        help="camera resolution WxH (default: 640x480, the env's)",
+    )
     old_spelling(p, "--resolution", "--camera-resolution")
     add_point_source_argument(p)
     p.add_argument("--shard", type=parse_shard, help="generate only shard i of n (i/n), for job arrays")

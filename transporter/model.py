@@ -5,11 +5,11 @@ Inputs are clouds in normalized object coordinates (shared bounding box, longest
 keypoints for the pairs (1, 2) and (2, 3), frame 2 reconstructed from frame 1's features with frame 2's features
 transported in.
 """
+
 from __future__ import annotations
 
 import torch
 import torch.nn as nn
-
 from articulated_goal.transporter.config import ModelConfig
 from articulated_goal.transporter.decoder import OccupancyDecoder
 from articulated_goal.transporter.keypoints import expected_keypoints, gaussian_heatmaps, transport
@@ -63,8 +63,9 @@ class Transporter(nn.Module):
         """Inference: corresponding keypoints of two normalized clouds (B, N, 3) -> 2 × (B, m, 3) grid units."""
         return self.keypoint(p, q)
 
-    def forward(self, pc1: torch.Tensor, pc2: torch.Tensor, pc3: torch.Tensor,
-                queries: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(
+        self, pc1: torch.Tensor, pc2: torch.Tensor, pc3: torch.Tensor, queries: torch.Tensor
+    ) -> dict[str, torch.Tensor]:
         """Training pass on a triplet; ``queries`` (B, M, 3) are frame 2's occupancy queries.
 
         Both keypoint passes run as one batch. Gradient paths are the authors' (docs/paper_notes.md §1.10): frame 1's
@@ -79,5 +80,11 @@ class Transporter(nn.Module):
         f2 = self.geometry(pc2)
         grid, sigma = self.cfg.grid, self.cfg.sigma
         moved = transport(gaussian_heatmaps(kp1.detach(), grid, sigma), gaussian_heatmaps(kp2, grid, sigma), f1, f2)
-        return {"kp1": kp1, "kp2": kp2, "kp2b": kp2b, "kp3": kp3,
-                "occ_t": self.decoder(queries, moved), "occ_s": self.decoder(queries, f2)}
+        return {
+            "kp1": kp1,
+            "kp2": kp2,
+            "kp2b": kp2b,
+            "kp3": kp3,
+            "occ_t": self.decoder(queries, moved),
+            "occ_s": self.decoder(queries, f2),
+        }

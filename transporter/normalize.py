@@ -4,6 +4,7 @@ center = middle of the axis-aligned bounding box of *all* the frames given (the 
 frame, docs/paper_notes.md §6.2 B1), scale = its longest side, so the object spans [-0.5, 0.5] on its longest axis (no
 padding). Keypoints come out of the network in grid units [-1, 1]: world = kp / 2 · scale + center.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -6,11 +6,11 @@ Block 0 maps the input features to the hidden width; every later block first max
 point's voxel and concatenates that with the point's own features, so a point sees its neighbourhood. The final
 features are averaged into the grid (scatter-mean). Used by the geometry encoder Φ and by the keypoint module Ψ.
 """
+
 from __future__ import annotations
 
 import torch
 import torch.nn as nn
-
 from articulated_goal.transporter.volume import local_max_pool, occupied_cells, scatter_mean, voxel_index
 
 
@@ -36,8 +36,9 @@ class LocalPoolPointNet(nn.Module):
     def __init__(self, c_in: int, c_out: int, hidden: int, blocks: int, grid: int):
         super().__init__()
         self.grid = grid
-        self.blocks = nn.ModuleList([ResnetBlockFC(c_in, hidden)]
-                                    + [ResnetBlockFC(2 * hidden, hidden) for _ in range(blocks - 1)])
+        self.blocks = nn.ModuleList(
+            [ResnetBlockFC(c_in, hidden)] + [ResnetBlockFC(2 * hidden, hidden) for _ in range(blocks - 1)]
+        )
         self.fc_c = nn.Linear(hidden, c_out)
 
     def forward(self, points: torch.Tensor, features: torch.Tensor) -> torch.Tensor:

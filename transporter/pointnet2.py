@@ -8,6 +8,7 @@ feature-propagation levels (3-NN inverse-squared-distance interpolation) back to
 Farthest-point sampling starts at point 0 instead of a random point (docs/paper_notes.md §6.2 B7): callers feed seeded
 random resamples of the clouds, so the start is still a random surface point, but a reproducible one.
 """
+
 from __future__ import annotations
 
 import math
@@ -15,7 +16,6 @@ import math
 import numpy as np
 import torch
 import torch.nn as nn
-
 from articulated_goal.transporter.config import ModelConfig, SetAbstractionConfig
 
 INTERP_EPS = 1e-8  # docs/paper_notes.md §1.5 C: weights ∝ 1/(d² + 1e-8)
@@ -151,8 +151,13 @@ class FeaturePropagation(nn.Module):
         super().__init__()
         self.mlp = SharedMLP(c_in, widths)
 
-    def forward(self, fine_xyz: torch.Tensor, coarse_xyz: torch.Tensor, fine_feat: torch.Tensor | None,
-                coarse_feat: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self,
+        fine_xyz: torch.Tensor,
+        coarse_xyz: torch.Tensor,
+        fine_feat: torch.Tensor | None,
+        coarse_feat: torch.Tensor,
+    ) -> torch.Tensor:
         weights = interpolation_weights(fine_xyz, coarse_xyz)
         x = weights @ coarse_feat
         if fine_feat is not None:
@@ -181,13 +186,16 @@ class PointNet2Cross(nn.Module):
         self.fp2 = FeaturePropagation(cfg.sa1.mlp[-1] + 2 * cfg.sa2.mlp[-1], cfg.fp2)
         self.fp1 = FeaturePropagation(cfg.fp2[-1] + extra_features, cfg.fp1)
 
-    def forward(self, p: torch.Tensor, q: torch.Tensor,
-                features: tuple[torch.Tensor, torch.Tensor] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, p: torch.Tensor, q: torch.Tensor, features: tuple[torch.Tensor, torch.Tensor] | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         if p.shape[1] != q.shape[1]:
             raise ValueError(f"both clouds need the same point count, got {p.shape[1]} and {q.shape[1]}")
         if (features is None) != (self.extra == 0):
-            raise ValueError(f"this network takes {self.extra} extra features per point; got "
-                             f"{'none' if features is None else features[0].shape[-1]}")
+            raise ValueError(
+                f"this network takes {self.extra} extra features per point; got "
+                f"{'none' if features is None else features[0].shape[-1]}"
+            )
         xyz = torch.cat([p, q])  # one pass for both clouds: the weights are shared
         extra = torch.cat(features) if features is not None else None
         xyz1, f1 = self.sa1(xyz, xyz if extra is None else torch.cat([xyz, extra], dim=-1))

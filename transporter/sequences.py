@@ -14,6 +14,7 @@ written by ``transporter.make_dataset``. Keys (T frames, N points per frame, J a
 - ``category`` str, ``instance`` str, ``yaw`` float (radians), ``fractions`` (T,) float32: the swept joint's value
   per frame as a fraction of its range.
 """
+
 from __future__ import annotations
 
 import zipfile
@@ -21,7 +22,6 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-
 from articulated_goal.common.paths import inside
 
 ARRAY_KEYS = ("points", "link_index", "qpos", "moving_link_pose", "fractions")
@@ -32,8 +32,11 @@ SUFFIX = ".npz"
 
 def sequence_path(root: str | Path, category: str, instance: str, k: int) -> Path:
     """Where sequence ``k`` of (category, instance) lives under ``root``; ``ValueError`` for names that lead out."""
-    return inside(root, Path(root) / category / f"{instance}_{int(k)}{SUFFIX}",
-                  f"sequence file of category {category!r}, instance {instance!r}")
+    return inside(
+        root,
+        Path(root) / category / f"{instance}_{int(k)}{SUFFIX}",
+        f"sequence file of category {category!r}, instance {instance!r}",
+    )
 
 
 def list_sequences(root: str | Path, categories: list[str] | tuple[str, ...] | None = None) -> list[Path]:
@@ -78,13 +81,17 @@ def load_sequence(path: str | Path) -> dict:
         "yaw": float(raw["yaw"]),
     }
     t = out["points"].shape[0]
-    shapes_ok = (out["points"].ndim == 3 and out["points"].shape[2] == 3
-                 and out["link_index"].shape == out["points"].shape[:2]
-                 and out["qpos"].ndim == 2 and out["qpos"].shape[0] == t
-                 and out["moving_link_pose"].shape == (t, 4, 4) and out["fractions"].shape == (t,))
+    shapes_ok = (
+        out["points"].ndim == 3
+        and out["points"].shape[2] == 3
+        and out["link_index"].shape == out["points"].shape[:2]
+        and out["qpos"].ndim == 2
+        and out["qpos"].shape[0] == t
+        and out["moving_link_pose"].shape == (t, 4, 4)
+        and out["fractions"].shape == (t,)
+    )
     if not shapes_ok:
-        raise ValueError(f"{path}: inconsistent shapes "
-                         f"{ {k: tuple(out[k].shape) for k in ARRAY_KEYS} }")
+        raise ValueError(f"{path}: inconsistent shapes { {k: tuple(out[k].shape) for k in ARRAY_KEYS} }")
     return out
 
 

@@ -12,6 +12,7 @@ faster one and stays. The layout changes no value beyond float rounding (``tests
 (no gradient) keeps the default layout, so detections and benchmark episodes round as before, and the output is
 returned in the default layout.
 """
+
 from __future__ import annotations
 
 import math
@@ -29,14 +30,17 @@ def conv_memory_format(x: torch.Tensor) -> torch.memory_format:
 
 
 def conv_gcr(c_in: int, c_out: int, groups: int) -> nn.Sequential:
-    return nn.Sequential(nn.GroupNorm(math.gcd(c_in, groups), c_in),
-                         nn.Conv3d(c_in, c_out, 3, padding=1, bias=False), nn.ReLU(inplace=True))
+    return nn.Sequential(
+        nn.GroupNorm(math.gcd(c_in, groups), c_in),
+        nn.Conv3d(c_in, c_out, 3, padding=1, bias=False),
+        nn.ReLU(inplace=True),
+    )
 
 
 class UNet3D(nn.Module):
     def __init__(self, c_in: int, c_out: int, f_maps: int = 32, levels: int = 4, groups: int = 8):
         super().__init__()
-        widths = [f_maps * 2 ** i for i in range(levels)]
+        widths = [f_maps * 2**i for i in range(levels)]
         self.encoders = nn.ModuleList()
         prev = c_in
         for w in widths:

@@ -6,13 +6,13 @@ keypoints row by row keeps what they agree on. Three views 45° apart, chosen on
 the pair ACKD by 14–20%, but no policy succeeds more often with them, so the default is the network alone
 (docs/results.md, "Test-time yaw views").
 """
+
 from __future__ import annotations
 
 import argparse
 from collections.abc import Iterable, Sequence
 
 import numpy as np
-
 from articulated_goal.common.geometry import rotation_matrix
 
 DEFAULT_YAW_VIEWS = (0.0,)  # degrees: one pass (docs/results.md, "Test-time yaw views")

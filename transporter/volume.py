@@ -7,6 +7,7 @@ sampling (``align_corners=False``), heatmaps and the keypoint expectation all us
 cell-centred binning with corner-aligned sampling, off by up to half a voxel (docs/paper_notes.md §1.2, §6.2 B8).
 Scatter operations are pure PyTorch (no torch_scatter), as docs/paper_notes.md §1.11 describes.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -26,9 +27,10 @@ def scatter_mean(features: torch.Tensor, index: torch.Tensor, grid: int) -> torc
     """Average point features (B, N, C) into their cells -> volume (B, C, G, G, G); empty cells are 0."""
     b, _, c = features.shape
     idx = index.unsqueeze(1).expand(b, c, -1)
-    total = features.new_zeros(b, c, grid ** 3).scatter_add_(2, idx, features.transpose(1, 2))
-    count = features.new_zeros(b, 1, grid ** 3).scatter_add_(2, index.unsqueeze(1), features.new_ones(b, 1,
-                                                                                               index.shape[1]))
+    total = features.new_zeros(b, c, grid**3).scatter_add_(2, idx, features.transpose(1, 2))
+    count = features.new_zeros(b, 1, grid**3).scatter_add_(
+        2, index.unsqueeze(1), features.new_ones(b, 1, index.shape[1])
+    )
     return (total / count.clamp_(min=1)).view(b, c, grid, grid, grid)
 
 
@@ -45,7 +47,7 @@ def occupied_cells(index: torch.Tensor, grid: int) -> OccupiedCells:
     Computed once per point set and shared by its pooling layers: pooling into the occupied cells only (a few
     thousand) instead of all B·G³ cells is about twice as fast, forward and backward.
     """
-    flat = index + torch.arange(index.shape[0], device=index.device).unsqueeze(1) * grid ** 3
+    flat = index + torch.arange(index.shape[0], device=index.device).unsqueeze(1) * grid**3
     cells, rank = torch.unique(flat.reshape(-1), return_inverse=True)
     return OccupiedCells(rank, len(cells))
 
@@ -58,8 +60,9 @@ def local_max_pool(features: torch.Tensor, cells: OccupiedCells) -> torch.Tensor
     b, n, c = features.shape
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="index_reduce", category=UserWarning)  # "in beta" notice
-        pooled = features.new_zeros(cells.count, c).index_reduce(0, cells.rank, features.reshape(-1, c), "amax",
-                                                                   include_self=False)
+        pooled = features.new_zeros(cells.count, c).index_reduce(
+            0, cells.rank, features.reshape(-1, c), "amax", include_self=False
+        )
     return pooled[cells.rank].view(b, n, c)
 
 

@@ -2,6 +2,7 @@
 
 Every detector here implements ``policies.base.KeypointDetector``.
 """
+
 from __future__ import annotations
 
 from typing import overload

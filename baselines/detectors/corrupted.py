@@ -19,6 +19,7 @@ episode) and advanced once per ``detect`` (per step): the same episode gives the
 detector's own draws (the oracle's farthest-point start) are the ones it makes unwrapped, so every corruption level
 perturbs the same keypoints.
 """
+
 from __future__ import annotations
 
 import math
@@ -26,7 +27,6 @@ from dataclasses import dataclass, fields
 from typing import cast
 
 import numpy as np
-
 from articulated_goal.policies.base import GroundTruthDetector, KeypointDetector
 
 CORRUPTION_STREAM = 0xC0FFEE  # second entropy word of the corruption generator: a stream apart from the detector's
@@ -46,15 +46,17 @@ class Corruption:
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
                 raise ValueError(f"corruption {f.name} must be a finite number, got {value!r}")
         if self.sigma < 0:
-            raise ValueError(f"corruption sigma is a standard deviation in metres and cannot be negative, "
-                             f"got {self.sigma}")
+            raise ValueError(
+                f"corruption sigma is a standard deviation in metres and cannot be negative, got {self.sigma}"
+            )
         for name in ("swap", "drop"):
             if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"corruption {name} is a fraction of the keypoints, in [0, 1], got "
-                                 f"{getattr(self, name)}")
+                raise ValueError(
+                    f"corruption {name} is a fraction of the keypoints, in [0, 1], got {getattr(self, name)}"
+                )
 
     @classmethod
-    def parse(cls, text: str) -> "Corruption":
+    def parse(cls, text: str) -> Corruption:
         """``"sigma=0.02"``, ``"swap=0.2,sigma=0.01"``: the ``@`` suffix of a corrupted-oracle policy name."""
         valid = ", ".join(f.name for f in fields(cls))
         values: dict[str, float] = {}
@@ -62,8 +64,10 @@ class Corruption:
             key, sep, value = item.partition("=")
             key = key.strip()
             if not sep or key not in {f.name for f in fields(cls)}:
-                raise ValueError(f"corruption {text!r}: expected comma-separated name=value items with names "
-                                 f"among {valid}, got {item!r}")
+                raise ValueError(
+                    f"corruption {text!r}: expected comma-separated name=value items with names "
+                    f"among {valid}, got {item!r}"
+                )
             if key in values:
                 raise ValueError(f"corruption {text!r}: {key} given twice")
             try:
@@ -84,8 +88,14 @@ def stochastic_count(expected: float, rng: np.random.Generator) -> int:
     return whole + int(rng.random() < expected - whole)
 
 
-def corrupt(kp_a: np.ndarray, kp_b: np.ndarray, pc_a: np.ndarray, pc_b: np.ndarray, corruption: Corruption,
-            rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def corrupt(
+    kp_a: np.ndarray,
+    kp_b: np.ndarray,
+    pc_a: np.ndarray,
+    pc_b: np.ndarray,
+    corruption: Corruption,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
     """Corrupted copies of the corresponding keypoints ``kp_a`` ↔ ``kp_b`` (rows), drawing replacement points of
     ``drop`` from the clouds ``pc_a`` and ``pc_b`` (module docstring)."""
     kp_a, kp_b = np.array(kp_a, dtype=np.float64), np.array(kp_b, dtype=np.float64)
@@ -99,7 +109,7 @@ def corrupt(kp_a: np.ndarray, kp_b: np.ndarray, pc_a: np.ndarray, pc_b: np.ndarr
     kp_b[dropped] = pc_b[rng.integers(len(pc_b), size=n_drop)]
     kept = order[n_drop:]
     n_pairs = min(stochastic_count(corruption.swap * m / 2, rng), len(kept) // 2)
-    first, second = kept[:n_pairs], kept[n_pairs:2 * n_pairs]
+    first, second = kept[:n_pairs], kept[n_pairs : 2 * n_pairs]
     kp_b[first], kp_b[second] = kp_b[second].copy(), kp_b[first].copy()
     if corruption.sigma > 0:
         kp_a += rng.normal(0.0, corruption.sigma, kp_a.shape)
@@ -127,5 +137,6 @@ class CorruptedDetector:
 
     def detect(self, pc_a, pc_b, mask_a=None, mask_b=None) -> tuple[np.ndarray, np.ndarray]:
         kp_a, kp_b = self.detector.detect(pc_a, pc_b, mask_a, mask_b)
-        return corrupt(kp_a, kp_b, np.asarray(pc_a, np.float64), np.asarray(pc_b, np.float64), self.corruption,
-                       self.rng)
+        return corrupt(
+            kp_a, kp_b, np.asarray(pc_a, np.float64), np.asarray(pc_b, np.float64), self.corruption, self.rng
+        )

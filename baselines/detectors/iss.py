@@ -1,19 +1,19 @@
 """ISS keypoints (Zhong 2009) described with FPFH (Rusu 2009) and matched by nearest descriptor: the paper's
 hand-crafted baseline (§4.2), with Open3D's implementations.
 
-Open3D is imported lazily, here only (the ``open3d`` extra, ``pip install 'articulated-goal[open3d]'``; on Linux it needs the system's
-libusb-1.0). Radii are this project's choice for clouds of 4096 points over objects of 0.3–2 m (median point
-spacing 0.5–1.1 cm): ISS salient radius 5 cm and non-maximum radius 4 cm give tens to a few hundred keypoints per
-cloud; normals from 4 cm neighbourhoods (unoriented, as in the authors' code); FPFH over 10 cm. The authors'
-evaluation does not give its radii.
+Open3D is imported lazily, here only (the ``open3d`` extra, ``pip install 'articulated-goal[open3d]'``; on Linux it
+needs the system's libusb-1.0). Radii are this project's choice for clouds of 4096 points over objects of 0.3–2 m
+(median point spacing 0.5–1.1 cm): ISS salient radius 5 cm and non-maximum radius 4 cm give tens to a few hundred
+keypoints per cloud; normals from 4 cm neighbourhoods (unoriented, as in the authors' code); FPFH over 10 cm. The
+authors' evaluation does not give its radii.
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.baselines.detectors.base import DEFAULT_NUM_KEYPOINTS, check_cloud, check_mask, empty
-from articulated_goal.common.extras import require
 from articulated_goal.baselines.detectors.matching import NMS_RADIUS, match_by_descriptor
+from articulated_goal.common.extras import require
 from articulated_goal.policies.registration import DetectorEntry
 
 ISS_SALIENT_RADIUS = 0.05
@@ -23,8 +23,11 @@ FPFH_RADIUS, FPFH_MAX_NN = 0.10, 100
 
 
 def _open3d():
-    return require("open3d", "the ISS and random keypoint detectors",
-                   "(on Linux also the system library libusb-1.0, e.g. apt-get install libusb-1.0-0)")
+    return require(
+        "open3d",
+        "the ISS and random keypoint detectors",
+        "(on Linux also the system library libusb-1.0, e.g. apt-get install libusb-1.0-0)",
+    )
 
 
 def _point_cloud(points: np.ndarray):
@@ -40,7 +43,8 @@ def fpfh_descriptors(points: np.ndarray, indices: np.ndarray) -> np.ndarray:
     # Open3D returns the features of the selected points in increasing index order, whatever the order given.
     unique, inverse = np.unique(np.asarray(indices, dtype=np.int64), return_inverse=True)
     feature = o3d.pipelines.registration.compute_fpfh_feature(
-        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=FPFH_RADIUS, max_nn=FPFH_MAX_NN), unique.tolist())
+        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=FPFH_RADIUS, max_nn=FPFH_MAX_NN), unique.tolist()
+    )
     return np.asarray(feature.data).T[inverse.reshape(-1)]
 
 
@@ -48,8 +52,9 @@ def iss_indices(points: np.ndarray) -> np.ndarray:
     """Indices of the ISS keypoints of the cloud (Open3D returns coordinates; they are points of the cloud)."""
     o3d = _open3d()
     pcd = _point_cloud(points)
-    kp = o3d.geometry.keypoint.compute_iss_keypoints(pcd, salient_radius=ISS_SALIENT_RADIUS,
-                                                     non_max_radius=ISS_NON_MAX_RADIUS)
+    kp = o3d.geometry.keypoint.compute_iss_keypoints(
+        pcd, salient_radius=ISS_SALIENT_RADIUS, non_max_radius=ISS_NON_MAX_RADIUS
+    )
     kp_points = np.asarray(kp.points)
     if len(kp_points) == 0:
         return np.zeros(0, dtype=int)

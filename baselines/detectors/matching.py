@@ -2,6 +2,7 @@
 descriptors, nearest-neighbour search) with the authors' selection (docs/paper_notes.md §4.2: mutual nearest
 neighbours first, non-maximum suppression at 0.05 m, at most m kept).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -10,8 +11,9 @@ from scipy.spatial.distance import cdist
 NMS_RADIUS = 0.05  # metres (tools/eval_repeat.py)
 
 
-def match_by_descriptor(pts_a: np.ndarray, desc_a: np.ndarray, pts_b: np.ndarray, desc_b: np.ndarray, m: int,
-                        nms_radius: float = NMS_RADIUS) -> tuple[np.ndarray, np.ndarray]:
+def match_by_descriptor(
+    pts_a: np.ndarray, desc_a: np.ndarray, pts_b: np.ndarray, desc_b: np.ndarray, m: int, nms_radius: float = NMS_RADIUS
+) -> tuple[np.ndarray, np.ndarray]:
     """Pair each candidate of A with the candidate of B nearest in descriptor space; keep up to ``m`` pairs.
 
     Pairs are ranked mutual-nearest first, then by descriptor distance; a pair whose A point lies within

@@ -7,14 +7,14 @@ boolean moving-part mask of ``pc_a``. Points are chosen by farthest-point sampli
 Kabsch fit of ADD is well conditioned; ``pc_b`` is not used. :class:`GroundTruthKeypoints` feeds it from an env's
 ground truth, so the keypoint policy can run on it.
 """
+
 from __future__ import annotations
 
 from functools import partial
 
 import numpy as np
-
 from articulated_goal.baselines.detectors.base import DEFAULT_NUM_KEYPOINTS, check_cloud, check_mask, empty
-from articulated_goal.baselines.detectors.corrupted import Corruption, CorruptedDetector
+from articulated_goal.baselines.detectors.corrupted import CorruptedDetector, Corruption
 from articulated_goal.policies.base import KeypointDetector, Policy
 from articulated_goal.policies.keypoint import KeypointPolicy
 from articulated_goal.policies.keypoint_plus import KeypointPlusPolicy
@@ -75,16 +75,18 @@ class GroundTruthKeypoints:
     def seed(self, seed: int) -> None:
         self.oracle.seed(seed)
 
-    def detect(self, pc_a: np.ndarray, pc_b: np.ndarray, mask_a: np.ndarray | None = None,
-               mask_b: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def detect(
+        self, pc_a: np.ndarray, pc_b: np.ndarray, mask_a: np.ndarray | None = None, mask_b: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Masks are not needed: the part is the env's target part."""
         mask = self.env.part_labels_of(pc_a) == self.env.target_link
         self.oracle.set_pair(self.env.target_motion_to_goal(), mask)
         return self.oracle.detect(pc_a, pc_b)
 
 
-def ground_truth_keypoint_policy(plus: bool, corruption: Corruption | None, env, checkpoint: str | None,
-                                 seed: int) -> Policy:
+def ground_truth_keypoint_policy(
+    plus: bool, corruption: Corruption | None, env, checkpoint: str | None, seed: int
+) -> Policy:
     """The keypoint policy (``plus``: ``keypoint+``) on ground-truth keypoints, corrupted by ``corruption``."""
     detector: KeypointDetector = GroundTruthKeypoints(env, seed=seed)
     if corruption is not None:
@@ -93,15 +95,20 @@ def ground_truth_keypoint_policy(plus: bool, corruption: Corruption | None, env,
 
 
 def _ground_truth_entry(plus: bool, description: str) -> PolicyEntry:
-    return PolicyEntry(partial(ground_truth_keypoint_policy, plus, None), {}, description,
-                       corrupted=partial(_corrupted_entry, plus, description))
+    return PolicyEntry(
+        partial(ground_truth_keypoint_policy, plus, None),
+        {},
+        description,
+        corrupted=partial(_corrupted_entry, plus, description),
+    )
 
 
 def _corrupted_entry(plus: bool, description: str, text: str) -> PolicyEntry:
     """The entry of "NAME@``text``": ``Corruption.parse(text)`` (``ValueError`` naming a bad item) of its keypoints."""
     corruption = Corruption.parse(text)
-    return PolicyEntry(partial(ground_truth_keypoint_policy, plus, corruption), {},
-                       f"{description}, corrupted ({corruption.label()})")
+    return PolicyEntry(
+        partial(ground_truth_keypoint_policy, plus, corruption), {}, f"{description}, corrupted ({corruption.label()})"
+    )
 
 
 DETECTOR_ENTRIES = {"oracle": DetectorEntry(OracleDetector)}

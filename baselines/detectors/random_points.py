@@ -4,10 +4,10 @@ FPFH descriptor like the paper's other baselines (§4.2). A floor for every lear
 All m pairs are kept (no suppression), so the detector always returns m rows. ``seed`` it per pair for
 reproducible draws (``eval/benchmark/run_perception.py`` does).
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.baselines.detectors.base import DEFAULT_NUM_KEYPOINTS, candidates, check_cloud, check_mask, empty
 from articulated_goal.baselines.detectors.iss import fpfh_descriptors
 from articulated_goal.baselines.detectors.matching import match_by_descriptor

@@ -8,9 +8,10 @@ the unit direction, normalized at test time) and so is the length. Direction and
 suction point (the true one in training, the predicted one at test time). Regression rather than Agrawal's angle bins: a
 constrained part reveals only the component of the drag along its path, so many directions explain one transition; the
 regressed vector is their mean, the direction along the path, where a classifier's arg-max picks one arbitrary member of
-the set (a 64-bin classifier stayed at chance: docs/results.md, learned baselines). Agrawal et al.'s forward model (a regularizer
-of the feature space) is left out: the training signal here is already dense (one label per point).
+the set (a 64-bin classifier stayed at chance: docs/results.md, learned baselines). Agrawal et al.'s forward model (a
+regularizer of the feature space) is left out: the training signal here is already dense (one label per point).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -18,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.nn.functional as F
-
 from articulated_goal.baselines.interactions import InteractionData
 from articulated_goal.baselines.pair_encoder import PairModel, mlp, prepare_pair
 
@@ -50,8 +50,9 @@ class InverseModel(PairModel, format=FORMAT, config=InverseConfig):
         return out[:, :3], out[:, 3]
 
 
-def make_batch(data: InteractionData, indices: np.ndarray, rng: np.random.Generator,
-               cfg: InverseConfig) -> dict[str, torch.Tensor]:
+def make_batch(
+    data: InteractionData, indices: np.ndarray, rng: np.random.Generator, cfg: InverseConfig
+) -> dict[str, torch.Tensor]:
     """Hindsight examples: goal = the cloud after the interaction."""
     cur, goal, target, point, dirs, lengths = [], [], [], [], [], []
     for k in indices:
@@ -66,10 +67,14 @@ def make_batch(data: InteractionData, indices: np.ndarray, rng: np.random.Genera
         point.append(row)
         dirs.append(data.direction[k])
         lengths.append(data.length[k])
-    return {"current": torch.from_numpy(np.stack(cur)), "goal": torch.from_numpy(np.stack(goal)),
-            "point_target": torch.from_numpy(np.stack(target).astype(np.float32)),
-            "point": torch.tensor(point), "direction": torch.from_numpy(np.array(dirs, dtype=np.float32)),
-            "length": torch.tensor(np.array(lengths), dtype=torch.float32)}
+    return {
+        "current": torch.from_numpy(np.stack(cur)),
+        "goal": torch.from_numpy(np.stack(goal)),
+        "point_target": torch.from_numpy(np.stack(target).astype(np.float32)),
+        "point": torch.tensor(point),
+        "direction": torch.from_numpy(np.array(dirs, dtype=np.float32)),
+        "length": torch.tensor(np.array(lengths), dtype=torch.float32),
+    }
 
 
 def loss(model: InverseModel, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -82,5 +87,11 @@ def loss(model: InverseModel, batch: dict[str, torch.Tensor]) -> dict[str, torch
     with torch.no_grad():
         cosine = F.cosine_similarity(direction, batch["direction"], dim=-1).mean()
         hit = batch["point_target"][torch.arange(len(f)), logits.argmax(-1)] > 0
-    return {"loss": point_loss + dir_loss + model.cfg.length_weight * length_loss, "point": point_loss,
-            "direction": dir_loss, "length": length_loss, "direction_cosine": cosine, "point_hit": hit.float().mean()}
+    return {
+        "loss": point_loss + dir_loss + model.cfg.length_weight * length_loss,
+        "point": point_loss,
+        "direction": dir_loss,
+        "length": length_loss,
+        "direction_cosine": cosine,
+        "point_hit": hit.float().mean(),
+    }

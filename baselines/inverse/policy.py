@@ -3,13 +3,13 @@
 The point is the arg-max of the location head after UMPNet's manipulation-mode mask (``common.goal_mask``, as the
 Where2Act-style policy uses it) and after removing points whose drag changed nothing (``baselines.pair_policy``).
 """
+
 from __future__ import annotations
 
 import numpy as np
 import torch
-
-from articulated_goal.baselines.pair_policy import PairPolicy, pair_policy_entry
 from articulated_goal.baselines.inverse.model import InverseModel
+from articulated_goal.baselines.pair_policy import PairPolicy, pair_policy_entry
 from articulated_goal.envs.suction import MAX_DISPLACEMENT
 from articulated_goal.policies.base import Decision
 
@@ -31,8 +31,13 @@ class InversePolicy(PairPolicy):
 
 SHIPPED_CHECKPOINT = "inverse.pt"  # in the package data (common.resources)
 POLICY_ENTRIES = {
-    "inverse": pair_policy_entry(InversePolicy, SHIPPED_CHECKPOINT,
-                                 "Agrawal et al.'s inverse model on (current, goal) clouds", baseline=True),
-    "inverse-nomask": pair_policy_entry(InversePolicy, SHIPPED_CHECKPOINT, "the inverse model without UMPNet's "
-                                        "goal-difference mask (ablation)", goal_mask=False),
+    "inverse": pair_policy_entry(
+        InversePolicy, SHIPPED_CHECKPOINT, "Agrawal et al.'s inverse model on (current, goal) clouds", baseline=True
+    ),
+    "inverse-nomask": pair_policy_entry(
+        InversePolicy,
+        SHIPPED_CHECKPOINT,
+        "the inverse model without UMPNet's goal-difference mask (ablation)",
+        goal_mask=False,
+    ),
 }

@@ -6,13 +6,19 @@
 Examples are the interactions that moved a joint (``baselines.interactions.MOVED_THRESHOLD``), with the cloud
 after the interaction as the goal. ``OUT/best.pt`` is the checkpoint ``--policy inverse`` loads.
 """
+
 from __future__ import annotations
 
 from articulated_goal.baselines.fit import Baseline, fit_main
 from articulated_goal.baselines.inverse.model import InverseModel, loss, make_batch
 
-INVERSE = Baseline(InverseModel, make_batch, loss, examples=lambda data: data.moved,
-                   describe=lambda data: f"{len(data)} interactions, {int(data.moved.sum())} moved a joint")
+INVERSE = Baseline(
+    InverseModel,
+    make_batch,
+    loss,
+    examples=lambda data: data.moved,
+    describe=lambda data: f"{len(data)} interactions, {int(data.moved.sum())} moved a joint",
+)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -6,6 +6,7 @@ the trainer builds (:func:`policy_spec`, the spaces the checkpoint's metadata na
 ``torch.load(weights_only=True)``; the JSON beside each pickled entry that shapes the network must describe that
 policy, or the file is refused. ``trust=True`` (``--trust-checkpoint``) loads any zip with SB3's own loader instead.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -20,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-
 from articulated_goal.common.checkpoint import CheckpointError, check_archive, check_finite, check_members
 from articulated_goal.common.limits import MAX_POINTS, check_count
 from articulated_goal.envs.articulated_goal_env import observation_space as env_observation_space
@@ -34,9 +34,20 @@ EXTRACTOR_WIDTH = 128
 # The entries of an SB3 zip's ``data`` that shape the policy network (checked against what policy_spec builds), and
 # those that hold training state only (never read here); a pickled entry of neither kind is refused.
 SHAPING = ("policy_class", "policy_kwargs", "observation_space", "action_space", "use_sde")
-TRAINING_STATE = frozenset({"_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer",
-                            "ep_success_buffer", "rollout_buffer_class", "lr_schedule", "clip_range",
-                            "clip_range_vf", "action_noise"})
+TRAINING_STATE = frozenset(
+    {
+        "_last_obs",
+        "_last_episode_starts",
+        "_last_original_obs",
+        "ep_info_buffer",
+        "ep_success_buffer",
+        "rollout_buffer_class",
+        "lr_schedule",
+        "clip_range",
+        "clip_range_vf",
+        "action_noise",
+    }
+)
 # Parts of that JSON that differ between two saves of the same policy: the pickle itself, docstrings, RNG states
 # and the memory addresses in reprs.
 _UNDESCRIPTIVE = frozenset({":serialized:", "__doc__", "_np_random"})
@@ -63,17 +74,27 @@ def policy_spec(obs_mode: str) -> tuple[str, dict]:
     kwargs: dict = {}
     if obs_mode == "pointcloud":
         from articulated_goal.baselines.sb3_agent.features import PointCloudPairExtractor
-        kwargs = {"features_extractor_class": PointCloudPairExtractor,
-                  "features_extractor_kwargs": {"width": EXTRACTOR_WIDTH}}
+
+        kwargs = {
+            "features_extractor_class": PointCloudPairExtractor,
+            "features_extractor_kwargs": {"width": EXTRACTOR_WIDTH},
+        }
     kwargs.update(net_arch=[128, 128], log_std_init=LOG_STD_INIT)
     return ("MultiInputPolicy" if obs_mode == "pointcloud" else "MlpPolicy"), kwargs
 
 
-def make_train_env(obs_mode: str, split: str = "train", resolution: tuple[int, int] = TRAIN_RESOLUTION,
-                   point_source: str = "render") -> gym.Env:
+def make_train_env(
+    obs_mode: str, split: str = "train", resolution: tuple[int, int] = TRAIN_RESOLUTION, point_source: str = "render"
+) -> gym.Env:
     import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
-    env = gym.make("ArticulatedGoal-v0", split=split, camera_resolution=resolution, point_source=point_source,
-                   **env_kwargs(obs_mode))
+
+    env = gym.make(
+        "ArticulatedGoal-v0",
+        split=split,
+        camera_resolution=resolution,
+        point_source=point_source,
+        **env_kwargs(obs_mode),
+    )
     return NormalizedSuctionActions(env)
 
 
@@ -94,8 +115,9 @@ def read_meta(path: str | Path) -> dict:
     reader, the weights-only one or SB3's."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"SB3 checkpoint {path} does not exist (train one with "
-                                f"`articulated-goal-train-sb3`, or pass --checkpoint)")
+        raise FileNotFoundError(
+            f"SB3 checkpoint {path} does not exist (train one with `articulated-goal-train-sb3`, or pass --checkpoint)"
+        )
     try:
         with zipfile.ZipFile(path) as archive:
             check_members(archive.infolist(), path)
@@ -119,6 +141,7 @@ def load_agent(path: str | Path, observation_space: gym.Space | None = None, tru
         raise CheckpointError(f"{path}: holds a {meta.get('algorithm')!r} agent, this code loads {ALGORITHM}")
     if trust:
         from stable_baselines3 import PPO
+
         try:
             with _former_module_names():
                 policy = PPO.load(path, device="cpu").policy
@@ -127,8 +150,10 @@ def load_agent(path: str | Path, observation_space: gym.Space | None = None, tru
     else:
         policy = _load_policy_weights(Path(path), meta)
     if observation_space is not None and policy.observation_space != observation_space:
-        raise CheckpointError(f"{path}: trained on observations {policy.observation_space}, but this env gives "
-                              f"{observation_space} (obs_mode / num_points differ)")
+        raise CheckpointError(
+            f"{path}: trained on observations {policy.observation_space}, but this env gives "
+            f"{observation_space} (obs_mode / num_points differ)"
+        )
     return policy
 
 
@@ -146,14 +171,19 @@ def _load_policy_weights(path: Path, meta: dict):
         raise CheckpointError(f"{path}: articulated_goal.json 'env_kwargs' must be an object, got {stored!r:.80}")
     settings = {**env_kwargs(obs_mode), **stored}
     try:  # the observation space is allocated at this size
-        num_points = check_count(settings.get("num_points", NUM_POINTS), MAX_POINTS,
-                                 f"{path}: articulated_goal.json 'env_kwargs.num_points'")
+        num_points = check_count(
+            settings.get("num_points", NUM_POINTS), MAX_POINTS, f"{path}: articulated_goal.json 'env_kwargs.num_points'"
+        )
     except ValueError as exc:
         raise CheckpointError(str(exc)) from None
     name, kwargs = policy_spec(obs_mode)
-    expected: dict[str, Any] = {"policy_class": PPO.policy_aliases[name], "policy_kwargs": kwargs,
-                                "observation_space": env_observation_space(obs_mode, num_points),
-                                "action_space": normalized_action_space(), "use_sde": False}
+    expected: dict[str, Any] = {
+        "policy_class": PPO.policy_aliases[name],
+        "policy_kwargs": kwargs,
+        "observation_space": env_observation_space(obs_mode, num_points),
+        "action_space": normalized_action_space(),
+        "use_sde": False,
+    }
     try:
         with zipfile.ZipFile(path) as archive:
             data = json.loads(archive.read("data"))
@@ -166,8 +196,9 @@ def _load_policy_weights(path: Path, meta: dict):
         raise CheckpointError(f"{path}: policy.pth holds a {type(weights).__name__}, not a state_dict")
     check_finite(f"{path}: policy.pth", weights)
     _check_data(path, data, expected)
-    policy = expected["policy_class"](expected["observation_space"], expected["action_space"], ConstantSchedule(0.0),
-                                      use_sde=False, **kwargs)
+    policy = expected["policy_class"](
+        expected["observation_space"], expected["action_space"], ConstantSchedule(0.0), use_sde=False, **kwargs
+    )
     try:
         policy.load_state_dict(weights)
     except (RuntimeError, TypeError) as exc:
@@ -187,12 +218,16 @@ def _check_data(path: Path, data: dict, expected: dict) -> None:
     described = json.loads(data_to_json(expected))
     for key in SHAPING:
         if _description(data.get(key)) != _description(described[key]):
-            raise CheckpointError(f"{path}: data entry {key!r} describes another policy than the trainer's "
-                                  f"({_description(data.get(key))!r:.200}); {TRUST_HINT}")
+            raise CheckpointError(
+                f"{path}: data entry {key!r} describes another policy than the trainer's "
+                f"({_description(data.get(key))!r:.200}); {TRUST_HINT}"
+            )
     for key, value in data.items():
         if isinstance(value, dict) and ":serialized:" in value and key not in SHAPING and key not in TRAINING_STATE:
-            raise CheckpointError(f"{path}: data entry {key!r} holds a pickled {value.get(':type:', 'object')} that "
-                                  f"an SB3 PPO checkpoint does not have; {TRUST_HINT}")
+            raise CheckpointError(
+                f"{path}: data entry {key!r} holds a pickled {value.get(':type:', 'object')} that "
+                f"an SB3 PPO checkpoint does not have; {TRUST_HINT}"
+            )
 
 
 def _description(entry):

@@ -11,6 +11,7 @@ shared point MLP (4 → width/2 → width/2 → width) embeds the points of both
 ``[max-pool(current), max-pool(goal), centre]``, ``2·width + 3`` numbers; the centre gives back the absolute position
 the action space needs. Cost is O(N·M) for the nearest-neighbour distances: a few hundred points per cloud suit a CPU.
 """
+
 from __future__ import annotations
 
 import gymnasium as gym
@@ -28,16 +29,19 @@ class PointCloudPairExtractor(BaseFeaturesExtractor):
     def __init__(self, observation_space: gym.spaces.Dict, width: int = 128):
         missing = [k for k in CLOUD_KEYS if k not in getattr(observation_space, "spaces", {})]
         if missing:
-            raise ValueError(f"PointCloudPairExtractor needs a Dict observation with keys {CLOUD_KEYS}; missing "
-                             f"{missing} (use ArticulatedGoal-v0 with obs_mode='pointcloud')")
+            raise ValueError(
+                f"PointCloudPairExtractor needs a Dict observation with keys {CLOUD_KEYS}; missing "
+                f"{missing} (use ArticulatedGoal-v0 with obs_mode='pointcloud')"
+            )
         for key in CLOUD_KEYS:
             shape = observation_space[key].shape
             if shape is None or len(shape) != 2 or shape[1] != 3:
                 raise ValueError(f"observation {key!r} must have shape (N, 3), got {shape}")
         super().__init__(observation_space, features_dim=2 * width + 3)
         half = max(width // 2, 1)
-        self.point_mlp = nn.Sequential(nn.Linear(4, half), nn.ReLU(), nn.Linear(half, half), nn.ReLU(),
-                                       nn.Linear(half, width))
+        self.point_mlp = nn.Sequential(
+            nn.Linear(4, half), nn.ReLU(), nn.Linear(half, half), nn.ReLU(), nn.Linear(half, width)
+        )
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         current, goal = observations["pointcloud"], observations["goal_pointcloud"]

@@ -3,6 +3,7 @@
     articulated-goal-learning-curve runs/sb3_ppo runs/sb3_ppo_state --out docs/sb3_learning_curve.png \
         --labels "PPO on point clouds" "PPO on the privileged state"
 """
+
 from __future__ import annotations
 
 import csv
@@ -11,7 +12,6 @@ import logging
 from pathlib import Path
 
 import numpy as np
-
 from articulated_goal.common.cli import command_parser
 
 logger = logging.getLogger(__name__)
@@ -38,12 +38,17 @@ def read_monitor(run: str | Path) -> dict[str, np.ndarray]:
             t_start = float(json.loads(first[1:])["t_start"])
             segments.append((t_start, list(csv.DictReader(f))))
     t0 = min(t for t, _ in segments)
-    rows = sorted(((t - t0 + float(row["t"]), row) for t, episodes in segments for row in episodes),
-                  key=lambda item: item[0])
+    rows = sorted(
+        ((t - t0 + float(row["t"]), row) for t, episodes in segments for row in episodes), key=lambda item: item[0]
+    )
     lengths = np.array([int(row["l"]) for _, row in rows], int)
     success = [row.get("success") in ("True", "1", "1.0") for _, row in rows]
-    return {"steps": np.cumsum(lengths), "return": np.array([float(row["r"]) for _, row in rows]),
-            "success": np.array(success, float), "time": np.array([t for t, _ in rows], float)}
+    return {
+        "steps": np.cumsum(lengths),
+        "return": np.array([float(row["r"]) for _, row in rows]),
+        "success": np.array(success, float),
+        "time": np.array([t for t, _ in rows], float),
+    }
 
 
 def rolling(x: np.ndarray, window: int = WINDOW) -> np.ndarray:
@@ -54,14 +59,16 @@ def rolling(x: np.ndarray, window: int = WINDOW) -> np.ndarray:
 
 def plot(runs: list[str], out: str | Path, labels: list[str] | None = None) -> Path:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     for run, label in zip(runs, labels or [Path(r).name for r in runs]):
         m = read_monitor(run)
         window = min(WINDOW, len(m["steps"]))
-        axes[0].plot(m["steps"][window - 1:], rolling(m["success"], window), label=label)
-        axes[1].plot(m["steps"][window - 1:], rolling(m["return"], window), label=label)
+        axes[0].plot(m["steps"][window - 1 :], rolling(m["success"], window), label=label)
+        axes[1].plot(m["steps"][window - 1 :], rolling(m["return"], window), label=label)
     axes[0].set_ylabel(f"training success rate ({WINDOW}-episode mean)")
     axes[1].set_ylabel("episode return = 1 − d_T/d_0")
     for ax in axes:

@@ -4,6 +4,7 @@ Actions are sampled from PPO's Gaussian policy (seeded per episode), as in train
 function of the observation, and a drag that moves nothing leaves the observation unchanged, so the mean policy
 repeats that drag for the rest of the episode (docs/results.md gives the benchmark numbers of both).
 """
+
 from __future__ import annotations
 
 from functools import partial
@@ -12,7 +13,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-
 from articulated_goal.baselines.sb3_agent.agent import env_kwargs, load_agent
 from articulated_goal.common.resources import checkpoint_path
 from articulated_goal.envs.articulated_goal_env import observation_space
@@ -23,8 +23,9 @@ from articulated_goal.policies.registration import PolicyEntry
 class SB3Policy:
     """Actions of a PPO checkpoint (sampled, or the mean with ``deterministic=True``), through the action adapter."""
 
-    def __init__(self, env: gym.Env, checkpoint: str | Path, deterministic: bool = False, seed: int = 0,
-                 trust: bool = False):
+    def __init__(
+        self, env: gym.Env, checkpoint: str | Path, deterministic: bool = False, seed: int = 0, trust: bool = False
+    ):
         self.env: Any = env.unwrapped  # one with surface_points (checked below), which gym.Env does not declare
         if not hasattr(type(self.env), "surface_points"):
             raise ValueError("SB3Policy needs an ArticulatedGoal-v0 env")
@@ -34,6 +35,7 @@ class SB3Policy:
 
     def seed(self, seed: int) -> None:
         from stable_baselines3.common.utils import set_random_seed
+
         set_random_seed(seed)  # torch (and numpy, random), which the Gaussian sampling draws from, as PPO's seeding
 
     def reset(self, obs, info: dict) -> None:
@@ -55,12 +57,19 @@ def load_sb3_checkpoint(obs_mode: str, shipped: str, checkpoint: str | None, tru
 
 
 def _entry(obs_mode: str, shipped: str, description: str) -> PolicyEntry:
-    return PolicyEntry(partial(make_sb3_policy, shipped), env_kwargs(obs_mode), description,
-                       partial(load_sb3_checkpoint, obs_mode, shipped), pickled_checkpoint=True, baseline=True)
+    return PolicyEntry(
+        partial(make_sb3_policy, shipped),
+        env_kwargs(obs_mode),
+        description,
+        partial(load_sb3_checkpoint, obs_mode, shipped),
+        pickled_checkpoint=True,
+        baseline=True,
+    )
 
 
 POLICY_ENTRIES = {
     "sb3": _entry("pointcloud", "sb3_ppo.zip", "stable-baselines3 PPO on point clouds (PointNet extractor)"),
-    "sb3-state": _entry("state", "sb3_ppo_state.zip",
-                        "stable-baselines3 PPO on the privileged state vector (RL upper bound)"),
+    "sb3-state": _entry(
+        "state", "sb3_ppo_state.zip", "stable-baselines3 PPO on the privileged state vector (RL upper bound)"
+    ),
 }

@@ -21,6 +21,7 @@ a tqdm bar shows the steps (``--quiet`` hides it); ``VecMonitor`` writes episode
 ``rollout/success_rate`` included (``info["is_success"]``), go to ``OUT/tb`` (as the other trainers'). The end writes
 ``OUT/model.zip`` (with our metadata, ``agent.save_agent``) and ``OUT/learning_curve.png``.
 """
+
 from __future__ import annotations
 
 import importlib.util
@@ -31,45 +32,67 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from articulated_goal.baselines.sb3_agent.agent import (
+    ALGORITHM,
+    TRAIN_RESOLUTION,
+    env_kwargs,
+    make_train_env,
+    policy_spec,
+    save_agent,
+)
+from articulated_goal.baselines.sb3_agent.learning_curve import plot, read_monitor
+from articulated_goal.common.checkpoint import git_commit
+from articulated_goal.common.cli import STEPS, add_device_argument, command_parser, old_spelling, positive_int
+from articulated_goal.common.jobs import prepare_folder
+from articulated_goal.common.progress import progress
+from articulated_goal.envs.point_source import add_point_source_argument
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
-from articulated_goal.baselines.sb3_agent.agent import (ALGORITHM, TRAIN_RESOLUTION, env_kwargs, make_train_env, policy_spec,
-                                       save_agent)
-from articulated_goal.baselines.sb3_agent.learning_curve import plot, read_monitor
-from articulated_goal.common.checkpoint import git_commit
-from articulated_goal.common.jobs import prepare_folder
-from articulated_goal.common.progress import progress
-from articulated_goal.common.cli import STEPS, add_device_argument, command_parser, old_spelling, positive_int
-from articulated_goal.envs.point_source import add_point_source_argument
-
 logger = logging.getLogger(__name__)
 
 # PPO settings for short (4-16 step) episodes on a CPU: small rollouts, a few epochs, a moderate initial std.
-PPO_KWARGS: dict[str, Any] = dict(n_steps=128, batch_size=64, n_epochs=5, learning_rate=3e-4, gamma=0.95,
-                                  gae_lambda=0.95, clip_range=0.2, ent_coef=0.0)
+PPO_KWARGS: dict[str, Any] = dict(
+    n_steps=128,
+    batch_size=64,
+    n_epochs=5,
+    learning_rate=3e-4,
+    gamma=0.95,
+    gae_lambda=0.95,
+    clip_range=0.2,
+    ent_coef=0.0,
+)
 
 
 def _env_factory(obs_mode: str, resolution: tuple[int, int], point_source: str = "render"):
     def make():
         return make_train_env(obs_mode, resolution=resolution, point_source=point_source)
+
     return make
 
 
-def make_vec_env(obs_mode: str, n: int, seed: int, monitor: Path | None, resolution=TRAIN_RESOLUTION,
-                 point_source: str = "render"):
+def make_vec_env(
+    obs_mode: str, n: int, seed: int, monitor: Path | None, resolution=TRAIN_RESOLUTION, point_source: str = "render"
+):
     factories = [_env_factory(obs_mode, resolution, point_source) for _ in range(n)]
     venv = SubprocVecEnv(factories, start_method="forkserver") if n > 1 else DummyVecEnv(factories)
     venv.seed(seed)
     return VecMonitor(venv, str(monitor) if monitor else None, info_keywords=("success",))
 
 
-def build_model(obs_mode: str, venv, seed: int, tensorboard_log: str | Path | None = None,
-                device: str = "cpu") -> PPO:
+def build_model(obs_mode: str, venv, seed: int, tensorboard_log: str | Path | None = None, device: str = "cpu") -> PPO:
     policy, kwargs = policy_spec(obs_mode)
-    return PPO(policy, venv, seed=seed, device=device, policy_kwargs=kwargs, verbose=0,
-               tensorboard_log=None if tensorboard_log is None else str(tensorboard_log), **PPO_KWARGS)
+    return PPO(
+        policy,
+        venv,
+        seed=seed,
+        device=device,
+        policy_kwargs=kwargs,
+        verbose=0,
+        tensorboard_log=None if tensorboard_log is None else str(tensorboard_log),
+        **PPO_KWARGS,
+    )
 
 
 class StepBar(BaseCallback):
@@ -90,8 +113,9 @@ def check_steps(timesteps: int, envs: int) -> None:
     if timesteps % envs:
         below = timesteps - timesteps % envs
         nearest = f"{below:,} or {below + envs:,}" if below else f"{envs:,}"
-        raise ValueError(f"--steps {timesteps:,} is not a multiple of --workers {envs} (the envs step together); "
-                         f"take {nearest}")
+        raise ValueError(
+            f"--steps {timesteps:,} is not a multiple of --workers {envs} (the envs step together); take {nearest}"
+        )
 
 
 def set_rollout(model: PPO, n_steps: int) -> None:
@@ -101,8 +125,15 @@ def set_rollout(model: PPO, n_steps: int) -> None:
     model.n_steps = n_steps
     assert model.rollout_buffer_class is not None  # PPO's constructor chose it (_setup_model)
     model.rollout_buffer = model.rollout_buffer_class(
-        n_steps, model.observation_space, model.action_space, device=model.device, gamma=model.gamma,
-        gae_lambda=model.gae_lambda, n_envs=model.n_envs, **model.rollout_buffer_kwargs)
+        n_steps,
+        model.observation_space,
+        model.action_space,
+        device=model.device,
+        gamma=model.gamma,
+        gae_lambda=model.gae_lambda,
+        n_envs=model.n_envs,
+        **model.rollout_buffer_kwargs,
+    )
 
 
 def learn_exactly(model: PPO, timesteps: int, callbacks: list[BaseCallback]) -> None:
@@ -125,14 +156,26 @@ CHECKPOINT_PREFIX = "ppo"
 
 def latest_checkpoint(folder: Path) -> Path | None:
     """The ``CheckpointCallback`` file of ``folder`` with the most steps (None if there is none)."""
-    found = [(int(m.group(1)), p) for p in folder.glob(f"{CHECKPOINT_PREFIX}_*_steps.zip")
-             if (m := re.fullmatch(rf"{CHECKPOINT_PREFIX}_(\d+)_steps\.zip", p.name))]
+    found = [
+        (int(m.group(1)), p)
+        for p in folder.glob(f"{CHECKPOINT_PREFIX}_*_steps.zip")
+        if (m := re.fullmatch(rf"{CHECKPOINT_PREFIX}_(\d+)_steps\.zip", p.name))
+    ]
     return max(found)[1] if found else None
 
 
-def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_064, envs: int = 2, seed: int = 0,
-          save_every: int = 1024, resume: bool = False, resolution: tuple[int, int] = TRAIN_RESOLUTION,
-          device: str = "cpu", point_source: str = "render") -> Path:
+def train(
+    out: str | Path,
+    obs_mode: str = "pointcloud",
+    timesteps: int = 24_064,
+    envs: int = 2,
+    seed: int = 0,
+    save_every: int = 1024,
+    resume: bool = False,
+    resolution: tuple[int, int] = TRAIN_RESOLUTION,
+    device: str = "cpu",
+    point_source: str = "render",
+) -> Path:
     """Train (or with ``resume`` continue) a PPO agent in ``out`` until it has taken ``timesteps`` env steps."""
     check_steps(timesteps, envs)
     out = Path(out)
@@ -143,9 +186,18 @@ def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_064
     settings = env_kwargs(obs_mode)
     if point_source != "render":  # runs of before, all rendered, resume unchanged
         settings["point_source"] = point_source
-    meta = {"algorithm": ALGORITHM, "obs_mode": obs_mode, "env_kwargs": settings, "split": "train",
-            "train_resolution": list(resolution), "envs": envs, "seed": seed, "commit": git_commit(),
-            "ppo": PPO_KWARGS, "timesteps_target": timesteps}
+    meta = {
+        "algorithm": ALGORITHM,
+        "obs_mode": obs_mode,
+        "env_kwargs": settings,
+        "split": "train",
+        "train_resolution": list(resolution),
+        "envs": envs,
+        "seed": seed,
+        "commit": git_commit(),
+        "ppo": PPO_KWARGS,
+        "timesteps_target": timesteps,
+    }
     prepare_folder(out, meta, keys=("algorithm", "obs_mode", "env_kwargs", "seed"))  # a resume must agree
     torch.set_num_threads(1)
     segment = len(list(out.glob("monitor-*.monitor.csv")))
@@ -159,16 +211,24 @@ def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_064
     logger.debug(f"PPO {PPO_KWARGS} on {model.device}, {envs} env(s), to {timesteps} steps")
     saver = CheckpointCallback(max(save_every // envs, 1), str(checkpoints), name_prefix=CHECKPOINT_PREFIX)
     try:
-        with progress(total=timesteps, initial=min(model.num_timesteps, timesteps), unit="step",
-                      dynamic_ncols=True) as bar:
+        with progress(
+            total=timesteps, initial=min(model.num_timesteps, timesteps), unit="step", dynamic_ncols=True
+        ) as bar:
             learn_exactly(model, timesteps, [saver, StepBar(bar)])
     finally:
         model.save(checkpoints / f"{CHECKPOINT_PREFIX}_{model.num_timesteps}_steps.zip")
         venv.close()
     elapsed = read_monitor(out)["time"]  # from the first segment's start to the last episode, pauses included
-    save_agent(model, out / "model.zip", {**meta, "timesteps": int(model.num_timesteps),
-                                          "wall_s": round(float(elapsed[-1]), 1) if len(elapsed) else 0.0,
-                                          "saved": datetime.now(timezone.utc).isoformat(timespec="seconds")})
+    save_agent(
+        model,
+        out / "model.zip",
+        {
+            **meta,
+            "timesteps": int(model.num_timesteps),
+            "wall_s": round(float(elapsed[-1]), 1) if len(elapsed) else 0.0,
+            "saved": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        },
+    )
     curve = plot([str(out)], out / "learning_curve.png", [f"PPO ({obs_mode})"])
     logger.info(f"{model.num_timesteps} steps; model -> {out / 'model.zip'}; curve -> {curve}")
     return out / "model.zip"
@@ -177,11 +237,24 @@ def train(out: str | Path, obs_mode: str = "pointcloud", timesteps: int = 24_064
 def main(argv: list[str] | None = None) -> None:
     p = command_parser(__doc__, "articulated-goal-train-sb3")
     p.add_argument("--obs-mode", default="pointcloud", choices=["pointcloud", "state"], help="observation mode")
-    p.add_argument("--steps", dest="timesteps", metavar="N", type=STEPS, default=24_064,
-                   help="env steps trained, exactly; a multiple of --workers (default: %(default)s, about an hour on 2 "
-                        "cores for pointcloud)")
+    p.add_argument(
+        "--steps",
+        dest="timesteps",
+        metavar="N",
+        type=STEPS,
+        default=24_064,
+        help="env steps trained, exactly; a multiple of --workers (default: %(default)s, about an hour on 2 "
+        "cores for pointcloud)",
+    )
     old_spelling(p, "--steps", "--timesteps")
-    p.add_argument("--workers", dest="envs", metavar="N", type=positive_int, default=2, help="parallel env processes (default: %(default)s)")
+    p.add_argument(
+        "--workers",
+        dest="envs",
+        metavar="N",
+        type=positive_int,
+        default=2,
+        help="parallel env processes (default: %(default)s)",
+    )
     old_spelling(p, "--workers", "--envs")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--save-every", type=STEPS, default=1024, help="steps between checkpoints in OUT/checkpoints")
@@ -191,8 +264,17 @@ def main(argv: list[str] | None = None) -> None:
     add_point_source_argument(p)
     args = p.parse_args(argv)
     try:
-        train(args.out, args.obs_mode, args.timesteps, args.envs, args.seed, args.save_every, args.resume,
-              device=args.device or "cpu", point_source=args.point_source)
+        train(
+            args.out,
+            args.obs_mode,
+            args.timesteps,
+            args.envs,
+            args.seed,
+            args.save_every,
+            args.resume,
+            device=args.device or "cpu",
+            point_source=args.point_source,
+        )
     except ValueError as exc:
         raise SystemExit(f"articulated-goal-train-sb3: {exc}") from None
 

@@ -11,6 +11,7 @@ length choice can stop at it), and the reference is the episode's goal (``make_b
 draws other states of the same random episode, which measured far worse: docs/results.md, "umpnet").
 docs/paper_notes.md §11 lists every difference.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -18,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.nn.functional as F
-
 from articulated_goal.baselines.interactions import InteractionData
 from articulated_goal.baselines.pair_encoder import PairModel, mlp, prepare_pair
 
@@ -50,8 +50,9 @@ class UMPNetModel(PairModel, format=FORMAT, config=UMPNetConfig):
         _, _, joint = self.features(current, goal)
         return self.position(joint).squeeze(-1), joint
 
-    def direction_heads(self, joint_features: torch.Tensor, directions: torch.Tensor,
-                        lengths: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def direction_heads(
+        self, joint_features: torch.Tensor, directions: torch.Tensor, lengths: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Arrow-of-time logits (…, 3) and predicted |progress| (…,) of dragging the point(s) of ``joint_features``
         (…, C + G) by ``directions`` (…, 3) × ``lengths`` (…,)."""
         x = torch.cat([joint_features, directions, lengths[..., None]], dim=-1)
@@ -77,8 +78,9 @@ def arrow_class(value: float, static: float) -> int:
     return TOWARD if value > static else AWAY if value < -static else STATIC
 
 
-def reference_state(data: InteractionData, k: int, rng: np.random.Generator,
-                    goal_fraction: float) -> tuple[np.ndarray, np.ndarray]:
+def reference_state(
+    data: InteractionData, k: int, rng: np.random.Generator, goal_fraction: float
+) -> tuple[np.ndarray, np.ndarray]:
     """(reference cloud, its joint values) for interaction ``k``: the episode's goal, or with probability
     1 − ``goal_fraction`` a state of the episode other than the interaction's own before and after (those would
     label every direction away, resp. toward)."""
@@ -90,8 +92,9 @@ def reference_state(data: InteractionData, k: int, rng: np.random.Generator,
     return data.goal(k), data.goal_qpos[e]
 
 
-def make_batch(data: InteractionData, indices: np.ndarray, rng: np.random.Generator,
-               cfg: UMPNetConfig) -> dict[str, torch.Tensor]:
+def make_batch(
+    data: InteractionData, indices: np.ndarray, rng: np.random.Generator, cfg: UMPNetConfig
+) -> dict[str, torch.Tensor]:
     if not data.qpos:
         raise ValueError("UMPNet's labels need the joint values of every state (load_interactions reads them)")
     cur, goal, point, arrow, magnitude = [], [], [], [], []
@@ -105,11 +108,16 @@ def make_batch(data: InteractionData, indices: np.ndarray, rng: np.random.Genera
         value = progress(data.qpos[e][t], data.qpos[e][t + 1], q_ref, data.limits[e])
         arrow.append(arrow_class(value, cfg.static_progress))
         magnitude.append(min(abs(value), 1.0))
-    return {"current": torch.from_numpy(np.stack(cur)), "goal": torch.from_numpy(np.stack(goal)),
-            "point": torch.tensor(point), "direction": torch.from_numpy(data.direction[indices].astype(np.float32)),
-            "length": torch.from_numpy(data.length[indices].astype(np.float32)),
-            "moved": torch.from_numpy(data.moved[indices].astype(np.float32)),
-            "arrow": torch.tensor(arrow), "magnitude": torch.tensor(magnitude, dtype=torch.float32)}
+    return {
+        "current": torch.from_numpy(np.stack(cur)),
+        "goal": torch.from_numpy(np.stack(goal)),
+        "point": torch.tensor(point),
+        "direction": torch.from_numpy(data.direction[indices].astype(np.float32)),
+        "length": torch.from_numpy(data.length[indices].astype(np.float32)),
+        "moved": torch.from_numpy(data.moved[indices].astype(np.float32)),
+        "arrow": torch.tensor(arrow),
+        "magnitude": torch.tensor(magnitude, dtype=torch.float32),
+    }
 
 
 def balanced_weights(moved: torch.Tensor) -> torch.Tensor:
@@ -132,5 +140,11 @@ def loss(model: UMPNetModel, batch: dict[str, torch.Tensor]) -> dict[str, torch.
     with torch.no_grad():
         position_acc = ((chosen > 0).float() == batch["moved"]).float().mean()
         arrow_acc = (arrow_logits.argmax(-1) == batch["arrow"]).float().mean()
-    return {"loss": position + arrow + model.cfg.magnitude_weight * mag, "position": position, "arrow": arrow,
-            "magnitude": mag, "position_acc": position_acc, "arrow_acc": arrow_acc}
+    return {
+        "loss": position + arrow + model.cfg.magnitude_weight * mag,
+        "position": position,
+        "arrow": arrow,
+        "magnitude": mag,
+        "position_acc": position_acc,
+        "arrow_acc": arrow_acc,
+    }

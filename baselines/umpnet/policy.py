@@ -12,6 +12,7 @@ halves that drag and every later one, down to ``MIN_SCALE``. Without it the loop
 limit: pressed into the limit, pulled out by a third of the range or more, pressed in again (docs/results.md,
 "umpnet").
 """
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -19,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-
 from articulated_goal.baselines.pair_policy import DragSearchPolicy, pair_policy_entry
 from articulated_goal.baselines.umpnet.model import UMPNetModel
 from articulated_goal.policies.base import Decision
+
 # keypoint+'s overshoot factors (halve, down to a quarter) and gap test, not tuned for this policy
 from articulated_goal.policies.keypoint_plus import GAP_RISE, MIN_SCALE, OVERSHOOT_SCALE, goal_gap
 
@@ -63,8 +64,13 @@ class UMPNetPolicy(DragSearchPolicy):
 
 SHIPPED_CHECKPOINT = "umpnet.pt"  # in the package data (common.resources)
 POLICY_ENTRIES = {
-    "umpnet": pair_policy_entry(UMPNetPolicy, SHIPPED_CHECKPOINT, "UMPNet-style position affordance + "
-                                "arrow-of-time direction scores with CEM", baseline=True),
-    "umpnet-undamped": pair_policy_entry(UMPNetPolicy, SHIPPED_CHECKPOINT,
-                                         "umpnet without its damping of reversed drags (ablation)", damping=False),
+    "umpnet": pair_policy_entry(
+        UMPNetPolicy,
+        SHIPPED_CHECKPOINT,
+        "UMPNet-style position affordance + arrow-of-time direction scores with CEM",
+        baseline=True,
+    ),
+    "umpnet-undamped": pair_policy_entry(
+        UMPNetPolicy, SHIPPED_CHECKPOINT, "umpnet without its damping of reversed drags (ablation)", damping=False
+    ),
 }

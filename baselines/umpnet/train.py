@@ -7,15 +7,21 @@ All interactions are examples: the position head learns from whether each moved 
 its arrow of time and progress toward the episode's goal (``baselines.umpnet.model.make_batch``). ``OUT/best.pt``
 is the checkpoint ``--policy umpnet`` loads.
 """
+
 from __future__ import annotations
 
 from articulated_goal.baselines.fit import Baseline, every_interaction, fit_main
 from articulated_goal.baselines.umpnet.model import UMPNetModel, loss, make_batch
 
-UMPNET = Baseline(UMPNetModel, make_batch, loss,
-                  examples=every_interaction,
-                  describe=lambda data: f"{len(data)} interactions ({int(data.moved.sum())} moved a joint) in "
-                                        f"{len(data.clouds)} episodes")
+UMPNET = Baseline(
+    UMPNetModel,
+    make_batch,
+    loss,
+    examples=every_interaction,
+    describe=lambda data: (
+        f"{len(data)} interactions ({int(data.moved.sum())} moved a joint) in {len(data.clouds)} episodes"
+    ),
+)
 
 
 def main(argv: list[str] | None = None) -> None:

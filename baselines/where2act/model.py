@@ -10,6 +10,7 @@ the point (in a random direction) moves a part. The critic learns from the episo
 either sign: hindsight goals (the state reached, reward 1) carry that reward for whatever direction they are shown with,
 so they teach nothing about directions and let the critic score the goal alone (docs/results.md gives the measurement).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -17,7 +18,6 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.nn.functional as F
-
 from articulated_goal.baselines.interactions import InteractionData
 from articulated_goal.baselines.pair_encoder import PairModel, mlp, prepare_pair
 
@@ -49,8 +49,9 @@ class Where2ActModel(PairModel, format=FORMAT, config=Where2ActConfig):
         return self.critic(torch.cat([joint_features, directions, lengths[..., None]], dim=-1)).squeeze(-1)
 
 
-def make_batch(data: InteractionData, indices: np.ndarray, rng: np.random.Generator,
-               cfg: Where2ActConfig) -> dict[str, torch.Tensor]:
+def make_batch(
+    data: InteractionData, indices: np.ndarray, rng: np.random.Generator, cfg: Where2ActConfig
+) -> dict[str, torch.Tensor]:
     cur, goal, point, reward = [], [], [], []
     for k in indices:
         p = int(data.point_index[k])
@@ -59,11 +60,15 @@ def make_batch(data: InteractionData, indices: np.ndarray, rng: np.random.Genera
         goal.append(pair.goal)
         point.append(int(np.flatnonzero(pair.current_index == p)[0]))
         reward.append(float(np.clip(data.reward[k], -1.0, 1.0)))
-    return {"current": torch.from_numpy(np.stack(cur)), "goal": torch.from_numpy(np.stack(goal)),
-            "point": torch.tensor(point), "direction": torch.from_numpy(data.direction[indices].astype(np.float32)),
-            "length": torch.from_numpy(data.length[indices].astype(np.float32)),
-            "moved": torch.from_numpy(data.moved[indices].astype(np.float32)),
-            "reward": torch.tensor(reward, dtype=torch.float32)}
+    return {
+        "current": torch.from_numpy(np.stack(cur)),
+        "goal": torch.from_numpy(np.stack(goal)),
+        "point": torch.tensor(point),
+        "direction": torch.from_numpy(data.direction[indices].astype(np.float32)),
+        "length": torch.from_numpy(data.length[indices].astype(np.float32)),
+        "moved": torch.from_numpy(data.moved[indices].astype(np.float32)),
+        "reward": torch.tensor(reward, dtype=torch.float32),
+    }
 
 
 def loss(model: Where2ActModel, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -75,5 +80,10 @@ def loss(model: Where2ActModel, batch: dict[str, torch.Tensor]) -> dict[str, tor
     with torch.no_grad():
         act_acc = ((logits[rows, batch["point"]] > 0).float() == batch["moved"]).float().mean()
         sign_acc = ((predicted > 0.05) == (batch["reward"] > 0.05)).float().mean()
-    return {"loss": act + model.cfg.critic_weight * critic, "actionability": act, "critic": critic,
-            "actionability_acc": act_acc, "critic_sign_acc": sign_acc}
+    return {
+        "loss": act + model.cfg.critic_weight * critic,
+        "actionability": act,
+        "critic": critic,
+        "actionability_acc": act_acc,
+        "critic_sign_acc": sign_acc,
+    }

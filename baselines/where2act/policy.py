@@ -6,6 +6,7 @@ Fibonacci directions × the configured drag lengths, refined by one CEM round (U
 direction, length) is executed (``baselines.pair_policy.DragSearchPolicy``). Points whose drag changed nothing are
 not tried again until something moves.
 """
+
 from __future__ import annotations
 
 from articulated_goal.baselines.pair_policy import DragSearchPolicy, pair_policy_entry
@@ -18,6 +19,10 @@ class Where2ActPolicy(DragSearchPolicy):
 
 SHIPPED_CHECKPOINT = "where2act.pt"  # in the package data (common.resources)
 POLICY_ENTRIES = {
-    "where2act": pair_policy_entry(Where2ActPolicy, SHIPPED_CHECKPOINT,
-                                   "Where2Act-style actionability + goal-conditioned critic with CEM", baseline=True),
+    "where2act": pair_policy_entry(
+        Where2ActPolicy,
+        SHIPPED_CHECKPOINT,
+        "Where2Act-style actionability + goal-conditioned critic with CEM",
+        baseline=True,
+    )
 }

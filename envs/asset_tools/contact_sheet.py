@@ -6,6 +6,7 @@ instance in colour with every movable joint opened to 75 % of its range, seen fr
 object, and labels each tile with the category, the instance id and the object's size (its bounding box, opened).
 Set ``ARTICULATED_GOAL_ASSETS`` to an empty folder to regenerate the bundled assets instead of reusing the cache.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -15,14 +16,13 @@ from pathlib import Path
 
 import numpy as np
 import sapien
-from PIL import Image, ImageDraw, ImageFont
+from articulated_goal.common.cli import command_parser, old_spelling, positive_int
 from articulated_goal.common.progress import progress
-
 from articulated_goal.envs.assets.loader import AssetInstance, list_instances
 from articulated_goal.envs.cameras import look_at_pose
 from articulated_goal.envs.categories import ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, evaluation_split
-from articulated_goal.common.cli import command_parser, old_spelling, positive_int
 from articulated_goal.envs.scene import ArticulatedScene
+from PIL import Image, ImageDraw, ImageFont
 
 logger = logging.getLogger(__name__)
 
@@ -42,7 +42,9 @@ def pick_instances(asset_root: str | None, category: str, split: str, k: int) ->
     return out[:k]
 
 
-def render_tile(scene: ArticulatedScene, camera: sapien.render.RenderCameraComponent, inst: AssetInstance, size: tuple[int, int]) -> Image.Image:
+def render_tile(
+    scene: ArticulatedScene, camera: sapien.render.RenderCameraComponent, inst: AssetInstance, size: tuple[int, int]
+) -> Image.Image:
     """Load ``inst``, open its movable joints, frame it and return the labelled RGB render."""
     obj = scene.load(inst, yaw=0.0)
     qpos = np.clip(np.zeros(len(obj.limits)), obj.limits[:, 0], obj.limits[:, 1])
@@ -86,17 +88,31 @@ def main(argv: list[str] | None = None) -> None:
     parser = command_parser(__doc__, "articulated-goal-contact-sheet")
     parser.add_argument("--asset-root", default=None, help="PartNet-Mobility root (default: the bundled assets)")
     parser.add_argument("--categories", default=None, help="comma-separated categories (default: all)")
-    parser.add_argument("--instances-per-category", dest="per_category", metavar="N", type=positive_int, default=3,
-                        help="instances (columns) per category (default: %(default)s)")
+    parser.add_argument(
+        "--instances-per-category",
+        dest="per_category",
+        metavar="N",
+        type=positive_int,
+        default=3,
+        help="instances (columns) per category (default: %(default)s)",
+    )
     old_spelling(parser, "--instances-per-category", "--per-category")
-    parser.add_argument("--split", default="default", choices=("default", "all") + SPLITS,
-                        help="instances to show; default: the split a benchmark draws each category from (test_seen "
-                        "for train categories, test_unseen for test categories, val_novel / test_novel for novel "
-                        "ones); all: spread over every split")
+    parser.add_argument(
+        "--split",
+        default="default",
+        choices=("default", "all") + SPLITS,
+        help="instances to show; default: the split a benchmark draws each category from (test_seen "
+        "for train categories, test_unseen for test categories, val_novel / test_novel for novel "
+        "ones); all: spread over every split",
+    )
     parser.add_argument("--resolution", default=(320, 240), type=_resolution, help="tile size WxH (default 320x240)")
     parser.add_argument("--out", default="results/contact_sheet.png", help="output PNG")
-    parser.add_argument("--readme-out", default=None, help="also write a small copy (e.g. docs/contact_sheet.png): "
-                        "the rows in two side-by-side blocks, at most 1400 px wide, 256 colours")
+    parser.add_argument(
+        "--readme-out",
+        default=None,
+        help="also write a small copy (e.g. docs/contact_sheet.png): "
+        "the rows in two side-by-side blocks, at most 1400 px wide, 256 colours",
+    )
     args = parser.parse_args(argv)
     start = time.time()
     cats = args.categories.split(",") if args.categories else list(ALL_CATEGORIES)

@@ -20,6 +20,7 @@ CLI::
     articulated-goal-validate                         # every bundled procedural instance, all splits
     articulated-goal-validate --asset-root ~/partnet  # a user's PartNet-Mobility tree (raw or UMPNet layout)
 """
+
 from __future__ import annotations
 
 import json
@@ -29,17 +30,21 @@ import sys
 import time
 import weakref
 import zlib
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from collections.abc import Sequence
 
 import numpy as np
-
+from articulated_goal.common.cli import command_parser, positive_int
 from articulated_goal.envs.assets.loader import MIN_RANGE, AssetInstance, _check_urdf
 from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION, DepthCameraRig
-from articulated_goal.common.cli import command_parser, positive_int
-from articulated_goal.envs.scene import (JOINT_DAMPING_PRISMATIC, JOINT_DAMPING_REVOLUTE, SIM_TIMESTEP, ArticulatedScene,
-                        LoadedObject)
+from articulated_goal.envs.scene import (
+    JOINT_DAMPING_PRISMATIC,
+    JOINT_DAMPING_REVOLUTE,
+    SIM_TIMESTEP,
+    ArticulatedScene,
+    LoadedObject,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -92,8 +97,9 @@ class ValidationReport:
         return json.dumps(d)
 
 
-def validate_instance(instance: AssetInstance, rest_seconds: float = 2.0,
-                      scene: ArticulatedScene | None = None) -> ValidationReport:
+def validate_instance(
+    instance: AssetInstance, rest_seconds: float = 2.0, scene: ArticulatedScene | None = None
+) -> ValidationReport:
     """Validate one instance; never raises for a bad instance. Pass ``scene`` to reuse one across instances (the
     instance is loaded into it and unloaded again)."""
     t0 = time.perf_counter()
@@ -133,8 +139,10 @@ def _render_check(scene: ArticulatedScene, obj: LoadedObject, report: Validation
         return False
     report.visible_points = len(cloud.points)
     if report.visible_points < MIN_VISIBLE_POINTS:
-        report.problems.append(f"render: the env's cameras see {report.visible_points} points of the object "
-                               f"(needs {MIN_VISIBLE_POINTS}; is it outside their view, or without visual meshes?)")
+        report.problems.append(
+            f"render: the env's cameras see {report.visible_points} points of the object "
+            f"(needs {MIN_VISIBLE_POINTS}; is it outside their view, or without visual meshes?)"
+        )
         return False
     unseen = _unseen_parts(obj, cloud.link_index)
     if unseen:  # a part may hide inside the object at rest (a dishwasher's rack): look again with it opened
@@ -147,9 +155,11 @@ def _render_check(scene: ArticulatedScene, obj: LoadedObject, report: Validation
     joints = obj.articulation.get_active_joints()
     for i in unseen:  # a target part nobody sees: no policy could find what it must move
         link = obj.links[obj.link_of_joint[i]].name
-        report.problems.append(f"render: the env's cameras see no point of link {link!r}, which joint {i} "
-                               f"({joints[i].name}) moves, at rest or with every joint at a limit (has it no visual "
-                               f"mesh?)")
+        report.problems.append(
+            f"render: the env's cameras see no point of link {link!r}, which joint {i} "
+            f"({joints[i].name}) moves, at rest or with every joint at a limit (has it no visual "
+            f"mesh?)"
+        )
     return True
 
 
@@ -157,12 +167,12 @@ def _unseen_parts(obj: LoadedObject, link_index: np.ndarray) -> list[int]:
     """The movable joints none of whose moving links (the joint's child and what it carries) has a point among the
     points labelled ``link_index``."""
     labelled = set(np.unique(link_index).tolist())
-    return [i for i in obj.movable_joints
-            if not any(obj.moves_with(k, obj.link_of_joint[i]) for k in labelled)]
+    return [i for i in obj.movable_joints if not any(obj.moves_with(k, obj.link_of_joint[i]) for k in labelled)]
 
 
-def validate_loaded(scene: ArticulatedScene, obj: LoadedObject, rest_seconds: float = 2.0,
-                    report: ValidationReport | None = None) -> ValidationReport:
+def validate_loaded(
+    scene: ArticulatedScene, obj: LoadedObject, rest_seconds: float = 2.0, report: ValidationReport | None = None
+) -> ValidationReport:
     """Run checks (b)-(d) on the object loaded in ``scene``; it stays loaded, with the env's damping-only joint
     drives restored (its qpos is left wherever the last check put it). Errors propagate."""
     inst = obj.instance
@@ -173,8 +183,9 @@ def validate_loaded(scene: ArticulatedScene, obj: LoadedObject, rest_seconds: fl
     return report
 
 
-def _check(scene: ArticulatedScene, obj: LoadedObject, instance: AssetInstance, rest_seconds: float,
-           report: ValidationReport) -> None:
+def _check(
+    scene: ArticulatedScene, obj: LoadedObject, instance: AssetInstance, rest_seconds: float, report: ValidationReport
+) -> None:
     joints = obj.articulation.get_active_joints()
     lo, finite, ranges = _limits(obj)
     report.num_joints = len(joints)
@@ -201,16 +212,18 @@ def _limits(obj: LoadedObject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return lo, finite, np.where(finite, hi - lo, np.inf)
 
 
-def _check_rest(scene: ArticulatedScene, obj: LoadedObject, instance: AssetInstance, rest_seconds: float,
-                report: ValidationReport) -> bool:
+def _check_rest(
+    scene: ArticulatedScene, obj: LoadedObject, instance: AssetInstance, rest_seconds: float, report: ValidationReport
+) -> bool:
     """(b) rest with zero action, from a seeded random in-range qpos and from the lower limits: each joint's drift
     into ``report``; False (the problem reported) where the qpos became NaN/inf."""
     joints = obj.articulation.get_active_joints()
     lo, finite, ranges = _limits(obj)
     # Drift is measured relative to the joint's range; unbounded joints use a full turn (or 1 m), degenerate
     # (zero-range) joints the smallest range the loader treats as movable.
-    scale = np.array([_UNBOUNDED_SCALE[k] if not f else max(r, MIN_RANGE[k])
-                      for k, f, r in zip(obj.joint_types, finite, ranges)])
+    scale = np.array(
+        [_UNBOUNDED_SCALE[k] if not f else max(r, MIN_RANGE[k]) for k, f, r in zip(obj.joint_types, finite, ranges)]
+    )
     rng = np.random.default_rng(zlib.crc32(f"{instance.category}/{instance.instance}".encode()))
     q_random = np.where(finite, lo + rng.uniform(0.0, 1.0, len(joints)) * np.where(finite, ranges, 0.0), 0.0)
     q_lower = np.where(finite, lo, 0.0)
@@ -226,13 +239,22 @@ def _check_rest(scene: ArticulatedScene, obj: LoadedObject, instance: AssetInsta
         drift = np.maximum(drift, np.abs(q - start) / scale)
     report.rest_drift = [float(d) for d in drift]
     for i in np.flatnonzero(drift > REST_DRIFT_TOLERANCE):
-        report.problems.append(f"rest: joint {i} ({joints[i].name}) drifted {drift[i]:.1%} of its range in "
-                               f"{rest_seconds:g} s with zero action (limit {REST_DRIFT_TOLERANCE:.0%})")
+        report.problems.append(
+            f"rest: joint {i} ({joints[i].name}) drifted {drift[i]:.1%} of its range in "
+            f"{rest_seconds:g} s with zero action (limit {REST_DRIFT_TOLERANCE:.0%})"
+        )
     return True
 
 
-def _check_drive(scene: ArticulatedScene, joints: list, i: int, base: np.ndarray, limits: np.ndarray,
-                 joint_range: float, report: ValidationReport) -> bool:
+def _check_drive(
+    scene: ArticulatedScene,
+    joints: list,
+    i: int,
+    base: np.ndarray,
+    limits: np.ndarray,
+    joint_range: float,
+    report: ValidationReport,
+) -> bool:
     """Joint ``i`` driven from ``base`` (every joint held at its lower limit) to its upper limit and back
     (``limits``, its range ``joint_range``): its reach and time into ``report``; False (the problem reported) where
     its qpos became NaN/inf."""
@@ -255,7 +277,8 @@ def _check_drive(scene: ArticulatedScene, joints: list, i: int, base: np.ndarray
             report.problems.append(
                 f"drive: joint {i} ({joints[i].name}) driven toward {target:.4g} stopped at {q_i:.4g} "
                 f"after {DRIVE_SECONDS:g} s (range {lo:.4g}..{hi:.4g}, needs within "
-                f"{REACH_TOLERANCE:.0%})")
+                f"{REACH_TOLERANCE:.0%})"
+            )
     report.reach.append(float(min(covered)))
     report.reach_seconds.append(float(max(seconds)))
     return True
@@ -290,8 +313,9 @@ def _restore_damping(obj: LoadedObject, joints) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------- CLI
-def _collect(asset_root: str | None, splits: Sequence[str], categories: Sequence[str] | None,
-             limit: int | None) -> tuple[list[tuple[str | None, AssetInstance]], list[ValidationReport]]:
+def _collect(
+    asset_root: str | None, splits: Sequence[str], categories: Sequence[str] | None, limit: int | None
+) -> tuple[list[tuple[str | None, AssetInstance]], list[ValidationReport]]:
     """Instances to validate (with their split), and failed reports for folders that could not even be read."""
     from articulated_goal.envs.assets.loader import split_of_user_category, user_split
     from articulated_goal.envs.categories import categories_for_split, procedural_instance_ids
@@ -301,6 +325,7 @@ def _collect(asset_root: str | None, splits: Sequence[str], categories: Sequence
     if asset_root is None:
         from articulated_goal.envs.assets.loader import read_instance
         from articulated_goal.envs.assets.procedural import ensure_instance
+
         for split in splits:
             cats = [c for c in categories_for_split(split) if categories is None or c in categories]
             for c in cats:
@@ -309,8 +334,11 @@ def _collect(asset_root: str | None, splits: Sequence[str], categories: Sequence
                     try:
                         out.append((split, read_instance(ensure_instance(c, i))))
                     except Exception as exc:  # a generator bug must not stop the sweep
-                        unreadable.append(ValidationReport(c, str(i), "", "procedural",
-                                                           problems=[f"generate: {type(exc).__name__}: {exc}"]))
+                        unreadable.append(
+                            ValidationReport(
+                                c, str(i), "", "procedural", problems=[f"generate: {type(exc).__name__}: {exc}"]
+                            )
+                        )
         return out, unreadable
     by_cat = _scan_tolerant(Path(asset_root), unreadable)
     for split in splits:
@@ -324,6 +352,7 @@ def _collect(asset_root: str | None, splits: Sequence[str], categories: Sequence
 def _scan_tolerant(root: Path, unreadable: list[ValidationReport]) -> dict[str, list[AssetInstance]]:
     """Like ``loader.scan_root`` but a broken instance becomes a failed report instead of aborting the scan."""
     from articulated_goal.envs.assets.loader import read_instance, scan_root
+
     try:
         return scan_root(root)
     except FileNotFoundError:
@@ -336,19 +365,35 @@ def _scan_tolerant(root: Path, unreadable: list[ValidationReport]) -> dict[str, 
     for child in sorted(root.iterdir(), key=lambda p: p.name):
         if not child.is_dir():
             continue
-        folders = ([(child, None)] if (child / "mobility.urdf").exists() else
-                   [(sub, child.name) for sub in sorted(child.iterdir(), key=lambda p: p.name)
-                    if (sub / "mobility.urdf").exists()])
+        folders = (
+            [(child, None)]
+            if (child / "mobility.urdf").exists()
+            else [
+                (sub, child.name)
+                for sub in sorted(child.iterdir(), key=lambda p: p.name)
+                if (sub / "mobility.urdf").exists()
+            ]
+        )
         for folder, cat in folders:
             try:
                 inst = read_instance(folder, category=cat)
                 found.setdefault(inst.category, []).append(inst)
             except (ValueError, FileNotFoundError) as exc:
-                unreadable.append(ValidationReport(cat or "?", folder.name, str(folder), "partnet-mobility",
-                                                   problems=[f"load: {exc}"]))
+                unreadable.append(
+                    ValidationReport(
+                        cat or "?", folder.name, str(folder), "partnet-mobility", problems=[f"load: {exc}"]
+                    )
+                )
             except Exception as exc:  # a file the loader's checks miss: still a failed instance, never a crash
-                unreadable.append(ValidationReport(cat or "?", folder.name, str(folder), "partnet-mobility",
-                                                   problems=[f"load: {folder}: {type(exc).__name__}: {exc}"]))
+                unreadable.append(
+                    ValidationReport(
+                        cat or "?",
+                        folder.name,
+                        str(folder),
+                        "partnet-mobility",
+                        problems=[f"load: {folder}: {type(exc).__name__}: {exc}"],
+                    )
+                )
     if not found and not unreadable:
         raise FileNotFoundError(f"asset_root {root}: no <id>/mobility.urdf or <Category>/<id>/mobility.urdf found")
     return found
@@ -356,24 +401,39 @@ def _scan_tolerant(root: Path, unreadable: list[ValidationReport]) -> dict[str, 
 
 def main(argv: Sequence[str] | None = None) -> int:
     from articulated_goal.envs.categories import SPLITS
+
     parser = command_parser(__doc__, "articulated-goal-validate")
-    parser.add_argument("--asset-root", default=None,
-                        help="a PartNet-Mobility tree (raw <id>/mobility.urdf + meta.json, or UMPNet's "
-                             "<Category>/<id>/ layout); default: the bundled procedural assets")
-    parser.add_argument("--split", nargs="+", choices=SPLITS, default=list(SPLITS),
-                        help="splits to validate (default: all)")
+    parser.add_argument(
+        "--asset-root",
+        default=None,
+        help="a PartNet-Mobility tree (raw <id>/mobility.urdf + meta.json, or UMPNet's "
+        "<Category>/<id>/ layout); default: the bundled procedural assets",
+    )
+    parser.add_argument(
+        "--split", nargs="+", choices=SPLITS, default=list(SPLITS), help="splits to validate (default: all)"
+    )
     parser.add_argument("--categories", default=None, help="comma-separated categories (default: all)")
-    parser.add_argument("--limit-per-category", type=positive_int, default=None, metavar="K",
-                        help="validate at most K instances per category and split")
-    parser.add_argument("--rest-seconds", type=float, default=2.0,
-                        help="simulated seconds of the zero-action rest check (default: 2)")
-    parser.add_argument("--out", default="results/validation.jsonl",
-                        help="JSON-lines report, one line per instance (default: results/validation.jsonl)")
+    parser.add_argument(
+        "--limit-per-category",
+        type=positive_int,
+        default=None,
+        metavar="K",
+        help="validate at most K instances per category and split",
+    )
+    parser.add_argument(
+        "--rest-seconds", type=float, default=2.0, help="simulated seconds of the zero-action rest check (default: 2)"
+    )
+    parser.add_argument(
+        "--out",
+        default="results/validation.jsonl",
+        help="JSON-lines report, one line per instance (default: results/validation.jsonl)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     categories = [c.strip() for c in args.categories.split(",") if c.strip()] if args.categories else None
     if categories is not None and args.asset_root is None:
         from articulated_goal.envs.categories import ALL_CATEGORIES
+
         bad = [c for c in categories if c not in ALL_CATEGORIES]
         if bad:
             parser.error(f"unknown categories {bad}; valid: {', '.join(ALL_CATEGORIES)}")
@@ -390,6 +450,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     from articulated_goal.common.progress import progress
+
     with out.open("w") as fh:
         for r in reports:  # folders that could not be read at all
             fh.write(json.dumps({"split": None, **json.loads(r.to_json())}) + "\n")
@@ -416,8 +477,10 @@ def _print_summary(reports: list[ValidationReport], seconds: float, out: Path) -
     for r in reports:
         cats.setdefault(r.category, []).append(r)
     failed = [r for r in reports if not r.ok]
-    logger.info(f"validated {len(reports)} instances in {seconds:.1f} s: {len(reports) - len(failed)} ok, "
-                f"{len(failed)} failed  (report: {out})")
+    logger.info(
+        f"validated {len(reports)} instances in {seconds:.1f} s: {len(reports) - len(failed)} ok, "
+        f"{len(failed)} failed  (report: {out})"
+    )
     width = max((len(c) for c in cats), default=8)
     logger.info(f"  {'category':<{width}}  instances  failed  max rest drift  min reach")
     for c in sorted(cats):

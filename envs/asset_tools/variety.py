@@ -18,6 +18,7 @@ user-tree split gives the ``train`` split 7 in 10 of them)::
 
     articulated-goal-variety --out data/assets/variety --instances-per-category 30
 """
+
 from __future__ import annotations
 
 import json
@@ -30,14 +31,13 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from articulated_goal.common.cli import command_parser, old_spelling, parse_list, positive_int
 from articulated_goal.common.progress import progress
-
+from articulated_goal.envs.asset_tools.validate import validate_instance
 from articulated_goal.envs.assets.loader import read_instance
 from articulated_goal.envs.assets.procedural import ASSET_VERSION, build_spec
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
-from articulated_goal.envs.asset_tools.validate import validate_instance
 from articulated_goal.envs.categories import TRAIN_CATEGORIES, check_categories
-from articulated_goal.common.cli import command_parser, old_spelling, parse_list, positive_int
 from articulated_goal.envs.scene import ArticulatedScene
 
 logger = logging.getLogger(__name__)
@@ -111,22 +111,36 @@ def write_varied(category: str, k: int, out: str | Path) -> Path:
     """Write varied instance ``k`` to ``out/<category>/v<k>`` (if not there yet); returns the folder."""
     folder = Path(out) / category / f"v{int(k)}"
     if not (folder / "mobility.urdf").exists():
-        varied_spec(category, k).write(folder, {"seed": variety_seed(category, k), "instance": f"v{int(k)}",
-                                                "asset_version": ASSET_VERSION, "variety": True})
+        varied_spec(category, k).write(
+            folder,
+            {
+                "seed": variety_seed(category, k),
+                "instance": f"v{int(k)}",
+                "asset_version": ASSET_VERSION,
+                "variety": True,
+            },
+        )
     return folder
 
 
 def main(argv: list[str] | None = None) -> int:
     p = command_parser(__doc__, "articulated-goal-variety")
     p.add_argument("--out", required=True, help="asset tree to write (OUT/<Category>/v<k>/)")
-    p.add_argument("--instances-per-category", dest="per_category", metavar="N", type=positive_int, default=30,
-                   help="instances per category (default: %(default)s)")
+    p.add_argument(
+        "--instances-per-category",
+        dest="per_category",
+        metavar="N",
+        type=positive_int,
+        default=30,
+        help="instances per category (default: %(default)s)",
+    )
     old_spelling(p, "--instances-per-category", "--per-category")
     p.add_argument("--categories", type=parse_list, help="comma-separated train categories (default: all ten)")
     args = p.parse_args(argv)
     try:
-        categories = check_categories(args.categories or list(TRAIN_CATEGORIES), TRAIN_CATEGORIES,
-                                      "varied instances (train categories only)")
+        categories = check_categories(
+            args.categories or list(TRAIN_CATEGORIES), TRAIN_CATEGORIES, "varied instances (train categories only)"
+        )
     except ValueError as exc:
         sys.exit(f"variety: {exc}")
     out = Path(args.out)
@@ -148,8 +162,10 @@ def main(argv: list[str] | None = None) -> int:
                 else:
                     failed.append(f"{category}/v{k}: {'; '.join(report.problems)}")
                     shutil.rmtree(folder)
-    logger.info(f"{checked} instances validated in {time.perf_counter() - t0:.0f} s; {len(failed)} failed and were "
-                f"removed{':' if failed else ''}")
+    logger.info(
+        f"{checked} instances validated in {time.perf_counter() - t0:.0f} s; {len(failed)} failed and were "
+        f"removed{':' if failed else ''}"
+    )
     for line in failed:
         logger.info(f"  {line}")
     logger.info(json.dumps({"out": str(out), "categories": categories, "per_category": args.per_category}))

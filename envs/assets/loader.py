@@ -9,6 +9,7 @@ PartNet-Mobility objects are normalized to about two units and y-up in their mes
 them z-up. UMPNet loads them at scale 0.55 (docs/paper_notes.md §8.1); ``object_meta_info.json`` (UMPNet) may override
 ``scale``, ``orientation`` (x, y, z, w as PyBullet writes it) and ``moveable_link``.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -20,17 +21,30 @@ import shutil
 import tempfile
 import warnings
 import xml.etree.ElementTree as ET
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Iterable
 
 import numpy as np
-
-from articulated_goal.common.limits import (MAX_ASSET_FILE_BYTES, MAX_MESH_FACES, MAX_ORIGIN, MAX_PRISMATIC_LIMIT,
-                                            MAX_REVOLUTE_LIMIT, SCALE_RANGE, MiB)
+from articulated_goal.common.limits import (
+    MAX_ASSET_FILE_BYTES,
+    MAX_MESH_FACES,
+    MAX_ORIGIN,
+    MAX_PRISMATIC_LIMIT,
+    MAX_REVOLUTE_LIMIT,
+    SCALE_RANGE,
+    MiB,
+)
 from articulated_goal.common.paths import inside, plain_name
-from articulated_goal.envs.categories import (ALL_CATEGORIES, SPLITS, TRAIN_CATEGORIES, categories_for_split,
-                                              check_categories, evaluation_split, procedural_instance_ids)
+from articulated_goal.envs.categories import (
+    ALL_CATEGORIES,
+    SPLITS,
+    TRAIN_CATEGORIES,
+    categories_for_split,
+    check_categories,
+    evaluation_split,
+    procedural_instance_ids,
+)
 
 PARTNET_SCALE = 0.55  # UMPNet sim.py: every PartNet-Mobility test instance is loaded at 0.55
 # PartNet-Mobility fronts face -x once z-up (ManiSkill places robots on -x of its cabinets); a quarter turn makes
@@ -100,20 +114,30 @@ def read_instance(folder: Path, category: str | None = None) -> AssetInstance:
         movable = meta.get("movable_links", [])
         if not isinstance(movable, list) or not all(isinstance(name, str) for name in movable):
             raise ValueError(f"{meta_path}: 'movable_links' must be a list of link names, got {movable!r:.80}")
-        return AssetInstance(cat, folder.name, folder, "procedural", 1.0, (1.0, 0.0, 0.0, 0.0),
-                             tuple(movable) or None, meta, untextured, files)
+        return AssetInstance(
+            cat,
+            folder.name,
+            folder,
+            "procedural",
+            1.0,
+            (1.0, 0.0, 0.0, 0.0),
+            tuple(movable) or None,
+            meta,
+            untextured,
+            files,
+        )
     scale, quat, movable = PARTNET_SCALE, PARTNET_FRONT_QUAT, None
     if info_path.is_file():
         scale, quat, movable = _meta_info_overrides(info_path, scale, quat)
-    return AssetInstance(cat, folder.name, folder, "partnet-mobility", scale, quat, movable, meta, untextured,
-                         files)
+    return AssetInstance(cat, folder.name, folder, "partnet-mobility", scale, quat, movable, meta, untextured, files)
 
 
 Quaternion = tuple[float, float, float, float]  # w, x, y, z
 
 
-def _meta_info_overrides(path: Path, scale: float,
-                         quat: Quaternion) -> tuple[float, Quaternion, tuple[str, ...] | None]:
+def _meta_info_overrides(
+    path: Path, scale: float, quat: Quaternion
+) -> tuple[float, Quaternion, tuple[str, ...] | None]:
     """(scale, orientation as w, x, y, z, movable link names or None) from UMPNet's ``object_meta_info.json`` at
     ``path``, each defaulting to the given one; raises ``ValueError`` naming the file and the key of a value of the
     wrong type or shape (a string scale, three orientation numbers, a link name that is not a string)."""
@@ -129,8 +153,10 @@ def _meta_info_overrides(path: Path, scale: float,
         if scale <= 0:
             raise ValueError(f"{path}: 'scale' must be positive, got {info['scale']!r}")
         if not SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]:
-            raise ValueError(f"{path}: 'scale' must lie in [{SCALE_RANGE[0]}, {SCALE_RANGE[1]}] (common/limits.py), "
-                             f"got {info['scale']!r}")
+            raise ValueError(
+                f"{path}: 'scale' must lie in [{SCALE_RANGE[0]}, {SCALE_RANGE[1]}] (common/limits.py), "
+                f"got {info['scale']!r}"
+            )
     if "orientation" in info:
         value = info["orientation"]
         if not isinstance(value, list) or len(value) != 4:
@@ -143,8 +169,9 @@ def _meta_info_overrides(path: Path, scale: float,
     movable = info.get("moveable_link") or None  # UMPNet: {link name: its joint}; a list of names is taken too
     if movable is not None:
         if not isinstance(movable, (dict, list)) or not all(isinstance(name, str) for name in movable):
-            raise ValueError(f"{path}: 'moveable_link' must name links (a list of names or an object keyed by "
-                             f"them), got {movable!r}")
+            raise ValueError(
+                f"{path}: 'moveable_link' must name links (a list of names or an object keyed by them), got {movable!r}"
+            )
         movable = tuple(movable)
     return scale, quat, movable
 
@@ -195,8 +222,9 @@ def _check_joint(urdf: Path, joint: ET.Element) -> None:
     if kind in ("revolute", "prismatic", "continuous") and axis_element is not None:
         axis = _vector(urdf, axis_element, "xyz", f"joint {name!r} axis", default="1 0 0")  # URDF's default
         if not np.linalg.norm(axis) > 1e-9:  # SAPIEN would take it and move the joint nowhere
-            raise ValueError(f"{urdf}: malformed URDF (joint {name!r} axis {' '.join(map(str, axis))} has no "
-                             f"direction)")
+            raise ValueError(
+                f"{urdf}: malformed URDF (joint {name!r} axis {' '.join(map(str, axis))} has no direction)"
+            )
     if kind not in ("revolute", "prismatic"):
         return
     limit = joint.find("limit")
@@ -210,16 +238,19 @@ def _check_joint(urdf: Path, joint: ET.Element) -> None:
         raise ValueError(f"{urdf}: malformed URDF (joint {name!r} limits {lo}..{hi})")
     bound = MAX_REVOLUTE_LIMIT if kind == "revolute" else MAX_PRISMATIC_LIMIT
     if max(abs(lo), abs(hi)) > bound:
-        raise ValueError(f"{urdf}: joint {name!r} limits {lo}..{hi} reach past ±{bound:g} "
-                         f"({'rad' if kind == 'revolute' else 'URDF units'}; common/limits.py)")
+        raise ValueError(
+            f"{urdf}: joint {name!r} limits {lo}..{hi} reach past ±{bound:g} "
+            f"({'rad' if kind == 'revolute' else 'URDF units'}; common/limits.py)"
+        )
 
 
 def _check_origin(urdf: Path, origin: ET.Element, owner: str) -> None:
     xyz = _vector(urdf, origin, "xyz", f"{owner} origin xyz")
     _vector(urdf, origin, "rpy", f"{owner} origin rpy")
     if np.abs(xyz).max() > MAX_ORIGIN:
-        raise ValueError(f"{urdf}: {owner} origin xyz {origin.get('xyz')} lies past {MAX_ORIGIN:g} URDF units "
-                         f"(common/limits.py)")
+        raise ValueError(
+            f"{urdf}: {owner} origin xyz {origin.get('xyz')} lies past {MAX_ORIGIN:g} URDF units (common/limits.py)"
+        )
 
 
 def _vector(urdf: Path, element: ET.Element, attribute: str, what: str, default: str = "0 0 0") -> np.ndarray:
@@ -240,8 +271,10 @@ def read_asset_file(path: Path, name: str | Path) -> bytes:
     from its size, before it is read: an asset tree is someone else's, and a 500 MB "mesh" took 48 s and 1.4 GB."""
     size = path.stat().st_size
     if size > MAX_ASSET_FILE_BYTES:
-        raise ValueError(f"{name}: {size / MiB:.0f} MiB, past the limit of {MAX_ASSET_FILE_BYTES // MiB} MiB for a "
-                         f"file of an instance (common/limits.py)")
+        raise ValueError(
+            f"{name}: {size / MiB:.0f} MiB, past the limit of {MAX_ASSET_FILE_BYTES // MiB} MiB for a "
+            f"file of an instance (common/limits.py)"
+        )
     return path.read_bytes()
 
 
@@ -329,16 +362,17 @@ def _missing_texture(path: Path, data: bytes, root: Path) -> str | None:
         mtl = inside(root, path.parent / name, f"{path}: material library {name}")
         if not mtl.is_file():
             return f"{path}: material library {mtl.name} does not exist"
-        for texture in _MTL_MAP.findall(read_asset_file(mtl, f"{path}: material library {name}").decode(
-                "utf-8", "replace")):
+        for texture in _MTL_MAP.findall(
+            read_asset_file(mtl, f"{path}: material library {name}").decode("utf-8", "replace")
+        ):
             if not inside(root, mtl.parent / texture, f"{mtl}: texture {texture}").is_file():
                 return f"{mtl}: texture {texture} does not exist"
     return None
 
 
 def _mesh_problem(path: Path, data: bytes) -> str | None:
-    """Why ``path`` (its bytes ``data``) is not a mesh SAPIEN can use, or None. SAPIEN only logs a "critical" line for a garbled mesh
-    and loads the object without that geometry; this check makes such a file an error naming it.
+    """Why ``path`` (its bytes ``data``) is not a mesh SAPIEN can use, or None. SAPIEN only logs a "critical" line for a
+    garbled mesh and loads the object without that geometry; this check makes such a file an error naming it.
 
     OBJ (PartNet-Mobility's and the bundled format) is checked as text with vertex and face lines, cheaply, since
     every env reads its instances; other formats must parse with trimesh and hold faces.
@@ -353,8 +387,11 @@ def _mesh_problem(path: Path, data: bytes) -> str | None:
         if not (_OBJ_VERTEX.search(data) and _OBJ_FACE.search(data)):
             return "no vertex or face lines"
         faces = len(_OBJ_FACE.findall(data))
-        return f"{faces} faces, past the limit of {MAX_MESH_FACES} (common/limits.py)" if faces > MAX_MESH_FACES else None
+        return (
+            f"{faces} faces, past the limit of {MAX_MESH_FACES} (common/limits.py)" if faces > MAX_MESH_FACES else None
+        )
     import trimesh
+
     try:
         mesh = trimesh.load(path, force="mesh")
     except Exception as exc:  # trimesh raises many types for a garbled file
@@ -366,13 +403,15 @@ def _mesh_problem(path: Path, data: bytes) -> str | None:
 
 
 # ---------------------------------------------------------------------------------------------- collections
-def list_instances(asset_root: str | Path | None, split: str,
-                   categories: list[str] | tuple[str, ...] | None = None) -> list[AssetInstance]:
+def list_instances(
+    asset_root: str | Path | None, split: str, categories: list[str] | tuple[str, ...] | None = None
+) -> list[AssetInstance]:
     """All instances of ``split`` (restricted to ``categories``), in a deterministic order."""
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; valid splits: {', '.join(SPLITS)}")
     if asset_root is None:
         from articulated_goal.envs.assets.procedural import ensure_instance
+
         cats = _check_categories(categories, categories_for_split(split), "the bundled assets of split " + split)
         return [read_instance(ensure_instance(c, i)) for c in cats for i in procedural_instance_ids(c, split)]
     by_cat = scan_root(asset_root)
@@ -410,9 +449,12 @@ def assets_digest(asset_root: str | Path | None, splits: Iterable[str]) -> str |
     if asset_root is None:
         return None
     by_cat = scan_root(asset_root)
-    return instances_digest(f"{split}/{c}/{i.instance}:" + ",".join(
-        f"{f.relative_to(i.folder)}={_file_digest(f)}" for f in i.files)
-        for split in splits for c in by_cat for i in user_split(by_cat[c], c, split))
+    return instances_digest(
+        f"{split}/{c}/{i.instance}:" + ",".join(f"{f.relative_to(i.folder)}={_file_digest(f)}" for f in i.files)
+        for split in splits
+        for c in by_cat
+        for i in user_split(by_cat[c], c, split)
+    )
 
 
 _file_digests: dict[tuple[str, int, int], str] = {}  # (absolute path, size, mtime_ns) -> size and hash
@@ -471,5 +513,3 @@ def user_split(instances: list[AssetInstance], category: str, split: str) -> lis
     for k, inst in enumerate(sorted(instances, key=lambda i: i.instance)):
         buckets["test_seen" if k % 5 == 4 else "val" if k % 10 == 8 else "train"].append(inst)
     return buckets.get(split, [])
-
-

@@ -1,4 +1,5 @@
 """The bundled procedural assets: one generator module per category, deterministic in (category, id), cached."""
+
 from __future__ import annotations
 
 import hashlib
@@ -9,9 +10,8 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-
-from articulated_goal.envs.categories import check_category
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
+from articulated_goal.envs.categories import check_category
 
 ASSET_FORMAT = "v1"
 GENERATORS = Path(__file__).resolve().parent / "generators"  # one module per category of envs/categories.py
@@ -53,8 +53,9 @@ def build_spec(category: str, instance_id: int) -> ArticulationSpec:
     check_category(category)
     name = generator_module(category)
     if not (GENERATORS / f"{name}.py").is_file():
-        raise RuntimeError(f"category {category!r} (envs/categories.py) has no generator: {GENERATORS / name}.py "
-                           f"is missing")
+        raise RuntimeError(
+            f"category {category!r} (envs/categories.py) has no generator: {GENERATORS / name}.py is missing"
+        )
     module = importlib.import_module(f"{__package__}.generators.{name}")
     spec = module.build(np.random.default_rng(instance_seed(category, instance_id)))
     if not spec.movable_links():
@@ -69,11 +70,21 @@ def ensure_instance(category: str, instance_id: int, root: str | os.PathLike | N
     if not (folder / "mobility.urdf").exists():
         try:
             build_spec(category, instance_id).write(
-                folder, {"seed": instance_seed(category, instance_id), "instance": str(instance_id),
-                         "asset_version": ASSET_VERSION})
+                folder,
+                {
+                    "seed": instance_seed(category, instance_id),
+                    "instance": str(instance_id),
+                    "asset_version": ASSET_VERSION,
+                },
+            )
         except OSError as exc:  # a file, a read-only place, a full disk: one line naming what to change
-            where = f"ARTICULATED_GOAL_ASSETS={os.environ['ARTICULATED_GOAL_ASSETS']}" \
-                if root == default_cache_root() and os.environ.get("ARTICULATED_GOAL_ASSETS") else str(root)
-            raise ValueError(f"cannot write the bundled assets under {where} ({exc.strerror}: {exc.filename}); "
-                             f"point ARTICULATED_GOAL_ASSETS at a writable folder") from None
+            where = (
+                f"ARTICULATED_GOAL_ASSETS={os.environ['ARTICULATED_GOAL_ASSETS']}"
+                if root == default_cache_root() and os.environ.get("ARTICULATED_GOAL_ASSETS")
+                else str(root)
+            )
+            raise ValueError(
+                f"cannot write the bundled assets under {where} ({exc.strerror}: {exc.filename}); "
+                f"point ARTICULATED_GOAL_ASSETS at a writable folder"
+            ) from None
     return folder

@@ -5,6 +5,7 @@ q = 0 and every link frame world-aligned. This module turns that description int
 and one ``<collision>`` per primitive, each a convex OBJ under ``textured_objs/``, the layout of real PartNet-Mobility
 folders) plus ``meta.json``. Geometry is given in object coordinates; the writer expresses it in each link's frame.
 """
+
 from __future__ import annotations
 
 import json
@@ -12,9 +13,9 @@ import os
 import shutil
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Sequence
 
 import numpy as np
 import trimesh
@@ -88,33 +89,65 @@ class ArticulationSpec:
         return name
 
     # ---------------------------------------------------------------- geometry
-    def add_box(self, link: str, size: Sequence[float], center: Sequence[float], role: str | None = None,
-                rotation_z: float = 0.0) -> None:
+    def add_box(
+        self,
+        link: str,
+        size: Sequence[float],
+        center: Sequence[float],
+        role: str | None = None,
+        rotation_z: float = 0.0,
+    ) -> None:
         """An axis-aligned (optionally yawed) box of ``size`` centred at ``center`` (object coordinates, q = 0)."""
         tf = trimesh.transformations.rotation_matrix(rotation_z, [0, 0, 1])
         tf[:3, 3] = center
         self._add(link, trimesh.creation.box(extents=np.asarray(size, float), transform=tf), role)
 
-    def add_cylinder(self, link: str, radius: float, height: float, center: Sequence[float],
-                     axis: str = "z", role: str | None = None, sections: int = 20) -> None:
+    def add_cylinder(
+        self,
+        link: str,
+        radius: float,
+        height: float,
+        center: Sequence[float],
+        axis: str = "z",
+        role: str | None = None,
+        sections: int = 20,
+    ) -> None:
         """A cylinder along a coordinate axis centred at ``center``."""
-        tf = {"x": trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]),
-              "y": trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]),
-              "z": np.eye(4)}[axis].copy()
+        tf = {
+            "x": trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]),
+            "y": trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]),
+            "z": np.eye(4),
+        }[axis].copy()
         tf[:3, 3] = center
         self._add(link, trimesh.creation.cylinder(radius=radius, height=height, sections=sections, transform=tf), role)
 
-    def add_tube(self, link: str, inner_radius: float, outer_radius: float, height: float,
-                 center: Sequence[float], role: str | None = None, sections: int = 24) -> None:
+    def add_tube(
+        self,
+        link: str,
+        inner_radius: float,
+        outer_radius: float,
+        height: float,
+        center: Sequence[float],
+        role: str | None = None,
+        sections: int = 24,
+    ) -> None:
         """A vertical open tube (pot, bin, kettle wall) centred at ``center``."""
         tf = np.eye(4)
         tf[:3, 3] = center
-        mesh = trimesh.creation.annulus(r_min=inner_radius, r_max=outer_radius, height=height,
-                                        sections=sections, transform=tf)
+        mesh = trimesh.creation.annulus(
+            r_min=inner_radius, r_max=outer_radius, height=height, sections=sections, transform=tf
+        )
         self._add(link, mesh, role)
 
-    def add_hollow_box(self, link: str, size: Sequence[float], center: Sequence[float], wall: float,
-                       open_side: str | None, role: str | None = None) -> None:
+    def add_hollow_box(
+        self,
+        link: str,
+        size: Sequence[float],
+        center: Sequence[float],
+        wall: float,
+        open_side: str | None,
+        role: str | None = None,
+    ) -> None:
         """Five or six wall plates forming a container; ``open_side`` in {'-y','+y','+z','-z','-x','+x', None}."""
         sx, sy, sz = (float(v) for v in size)
         cx, cy, cz = (float(v) for v in center)
@@ -186,22 +219,26 @@ class ArticulationSpec:
                 f'    <parent link="{link.parent}"/>',
             ]
             if link.joint_type != "fixed":
-                lines.append(f'    <limit lower="{link.lower:.6f}" upper="{link.upper:.6f}" effort="100" velocity="10"/>')
+                lines.append(
+                    f'    <limit lower="{link.lower:.6f}" upper="{link.upper:.6f}" effort="100" velocity="10"/>'
+                )
             lines.append("  </joint>")
         lines.append("</robot>")
         (tmp / "mobility.urdf").write_text("\n".join(lines) + "\n")
-        semantics = [f"{link.name} {link.joint_type} {link.semantic or 'part'}"
-                     for link in self.links.values() if link.parent]
+        semantics = [
+            f"{link.name} {link.joint_type} {link.semantic or 'part'}" for link in self.links.values() if link.parent
+        ]
         (tmp / "semantics.txt").write_text("\n".join(semantics) + "\n")
-        full_meta = {"model_cat": self.category, "source": "procedural", **meta,
-                     "movable_links": self.movable_links()}
+        full_meta = {"model_cat": self.category, "source": "procedural", **meta, "movable_links": self.movable_links()}
         (tmp / "meta.json").write_text(json.dumps(full_meta, indent=1) + "\n")
         try:
             os.replace(tmp, folder)
         except OSError:
             if not (folder / "mobility.urdf").exists():
                 raise
-            shutil.rmtree(tmp, ignore_errors=True)  # another process wrote the same (deterministic) instance first; keep its output
+            shutil.rmtree(
+                tmp, ignore_errors=True
+            )  # another process wrote the same (deterministic) instance first; keep its output
         return folder
 
 

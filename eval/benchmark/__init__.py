@@ -1,2 +1,2 @@
-"""The benchmark drivers: the policy registry, the manipulation, perception and articulation benchmarks, and both on real
-objects."""
+"""The benchmark drivers: the policy registry, the manipulation, perception and articulation benchmarks, and both on
+real objects."""

@@ -5,15 +5,16 @@ benchmark-real``), with their tables.
     articulated-goal-benchmark-real --asset-root DIR --episodes-per-category 3 --policies oracle,keypoint
     articulated-goal-benchmark-real --asset-root DIR --umpnet            # also UMPNet's official test episodes
 
-The tree is the env's ``asset_root`` (README, "How do I… use real PartNet-Mobility objects?"); a missing tree is skipped with a
-message, not an error, so the target runs anywhere. Each step is one of the suite's own commands, run as a
+The tree is the env's ``asset_root`` (README, "How do I… use real PartNet-Mobility objects?"); a missing tree is skipped
+with a message, not an error, so the target runs anywhere. Each step is one of the suite's own commands, run as a
 subprocess into its own folder (``common.jobs``: an interrupted run resumes where it stopped): per test split the
 tree has instances of, ``transporter.make_dataset`` renders its sequences into ``DATA/<split>``, then
-``eval/benchmark/run_perception.py`` scores every detector on them (no mask); ``eval/run_benchmark.py`` runs every policy on
-both splits. ``OUT/tables.md`` holds both tables: manipulation success (successes/episodes per category, 95% Wilson
-intervals on the means) and normalized distance (bootstrap intervals), perception ACKD, ADD and RR@0.1 per category
-(bootstrap intervals over the pairs on the means).
+``eval/benchmark/run_perception.py`` scores every detector on them (no mask); ``eval/run_benchmark.py`` runs every
+policy on both splits. ``OUT/tables.md`` holds both tables: manipulation success (successes/episodes per category, 95%
+Wilson intervals on the means) and normalized distance (bootstrap intervals), perception ACKD, ADD and RR@0.1 per
+category (bootstrap intervals over the pairs on the means).
 """
+
 from __future__ import annotations
 
 import logging
@@ -22,19 +23,36 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
 from articulated_goal.baselines.detectors import detector_names
-from articulated_goal.common.jobs import read_jsonl
-from articulated_goal.eval.benchmark.run_perception import PAIR_RECORD
 from articulated_goal.common.cli import command_parser, count, parse_list, positive_int
+from articulated_goal.common.jobs import read_jsonl
 from articulated_goal.eval.benchmark.config import benchmark_splits
-from articulated_goal.eval.metrics.summary import GROUPS, bootstrap_interval, category_group, read_episodes, wilson_interval
+from articulated_goal.eval.benchmark.run_perception import PAIR_RECORD
+from articulated_goal.eval.metrics.summary import (
+    GROUPS,
+    bootstrap_interval,
+    category_group,
+    read_episodes,
+    wilson_interval,
+)
 
 logger = logging.getLogger(__name__)
 
-POLICIES = ("oracle", "oracle-kp", "keypoint", "keypoint+", "inverse", "where2act", "umpnet", "sb3", "random-kp",
-            "random-action")
-DEFAULT_EPISODES = 5  # per category: the whole suite in about an hour on 2 workers of a shared machine (docs/results.md)
+POLICIES = (
+    "oracle",
+    "oracle-kp",
+    "keypoint",
+    "keypoint+",
+    "inverse",
+    "where2act",
+    "umpnet",
+    "sb3",
+    "random-kp",
+    "random-action",
+)
+DEFAULT_EPISODES = (
+    5  # per category: the whole suite in about an hour on 2 workers of a shared machine (docs/results.md)
+)
 MAX_EPISODES = 10  # per category, hence per instance at most
 EVAL = Path(__file__).resolve().parent
 
@@ -53,23 +71,26 @@ def perception_folder(out: Path, split: str, detector: str) -> Path:
 def manipulation_table(out: Path, policies: list[str], per_category: int | None) -> list[str]:
     """Success (successes/episodes per category) and normalized distance per category, policies as rows, of
     episodes ``0..per_category-1`` (a folder may hold more; None: all of them)."""
-    runs = {p: [r for r in read_episodes(out / p) if per_category is None or r["index"] < per_category]
-            for p in policies if (out / p / "episodes.jsonl").exists()}
+    runs = {
+        p: [r for r in read_episodes(out / p) if per_category is None or r["index"] < per_category]
+        for p in policies
+        if (out / p / "episodes.jsonl").exists()
+    }
     if not runs:
         return []
     cats = list(dict.fromkeys(r["category"] for rows in runs.values() for r in rows))
     lines = []
-    for metric, title in (("success_rate", "Success rate (strict) ↑: successes/episodes; means with 95% Wilson "
-                                           "intervals"),
-                          ("normalized_distance", "Normalized distance (strict) ↓; means with 95% bootstrap "
-                                                  "intervals")):
+    for metric, title in (
+        ("success_rate", "Success rate (strict) ↑: successes/episodes; means with 95% Wilson intervals"),
+        ("normalized_distance", "Normalized distance (strict) ↓; means with 95% bootstrap intervals"),
+    ):
         groups = [(f"Mean {group}", [c for c in cats if category_group(c) == group]) for group in GROUPS]
         groups = [(name, members) for name, members in groups if members]
         header = [c for name, members in groups for c in (*members, name)]
         lines += [f"**{title}**", "", "| policy | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
         for policy, episodes in runs.items():
             cells = []
-            for name, members in groups:
+            for _, members in groups:
                 for c in members:
                     eps = [r for r in episodes if r["category"] == c]
                     cells.append(_cell(metric, eps, per_category=True))
@@ -102,61 +123,147 @@ def perception_table(out: Path, split: str, detectors: list[str]) -> list[str]:
     if not records:
         return []
     cats = list(dict.fromkeys(r["category"] for rs in records.values() for r in rs))
-    lines = [f"**{split}**", "",
-             "| detector | metric | " + " | ".join(cats) + " | mean |", "|---" * (len(cats) + 3) + "|"]
+    lines = [
+        f"**{split}**",
+        "",
+        "| detector | metric | " + " | ".join(cats) + " | mean |",
+        "|---" * (len(cats) + 3) + "|",
+    ]
     for detector, rs in records.items():
         for metric, label in (("ackd", "ACKD ↓"), ("add", "ADD ↓"), ("rr@0.1", "RR@0.1 ↑")):
             means = [np.mean([r[metric] for r in rs if r["category"] == c]) for c in cats]
             lo, hi = bootstrap_interval([float(r[metric]) for r in rs])
-            lines.append(f"| {detector} | {label} | " + " | ".join(f"{m:.2f}" for m in means)
-                         + f" | {np.mean(means):.2f} [{lo:.2f}, {hi:.2f}] |")
+            lines.append(
+                f"| {detector} | {label} | "
+                + " | ".join(f"{m:.2f}" for m in means)
+                + f" | {np.mean(means):.2f} [{lo:.2f}, {hi:.2f}] |"
+            )
     return lines + [""]
 
 
 def main(argv: list[str] | None = None) -> int:
     p = command_parser(__doc__, "articulated-goal-benchmark-real")
     p.add_argument("--asset-root", required=True, help="the PartNet-Mobility tree (raw or UMPNet layout)")
-    p.add_argument("--episodes-per-category", type=count(high=10**4), default=DEFAULT_EPISODES,
-                   help=f"manipulation episodes per category, at most {MAX_EPISODES} (default: %(default)s)")
+    p.add_argument(
+        "--episodes-per-category",
+        type=count(high=10**4),
+        default=DEFAULT_EPISODES,
+        help=f"manipulation episodes per category, at most {MAX_EPISODES} (default: %(default)s)",
+    )
     p.add_argument("--workers", type=positive_int, default=2, help="worker processes per step (default: 2)")
     p.add_argument("--policies", type=parse_list, default=list(POLICIES), help="comma-separated (default: all)")
-    p.add_argument("--detectors", type=parse_list, default=detector_names(),
-                   help="comma-separated, run with no mask; the oracle is the ground truth (default: all)")
-    p.add_argument("--umpnet", action="store_true",
-                   help="also run every policy on UMPNet's official test episodes whose objects the tree holds "
-                        "(the benchmark's --protocol umpnet), into OUT/umpnet")
-    p.add_argument("--data", default="data/perception/real", help="sequence folders, DATA/<split> (default: "
-                                                                   "%(default)s)")
+    p.add_argument(
+        "--detectors",
+        type=parse_list,
+        default=detector_names(),
+        help="comma-separated, run with no mask; the oracle is the ground truth (default: all)",
+    )
+    p.add_argument(
+        "--umpnet",
+        action="store_true",
+        help="also run every policy on UMPNet's official test episodes whose objects the tree holds "
+        "(the benchmark's --protocol umpnet), into OUT/umpnet",
+    )
+    p.add_argument(
+        "--data", default="data/perception/real", help="sequence folders, DATA/<split> (default: %(default)s)"
+    )
     p.add_argument("--out", default="results/benchmark-real", help="results folder (default: %(default)s)")
     args = p.parse_args(argv)
     if args.episodes_per_category > MAX_EPISODES:
         p.error(f"--episodes-per-category is at most {MAX_EPISODES}, got {args.episodes_per_category}")
     if not Path(args.asset_root).expanduser().is_dir():
-        logger.info(f"skipping the real-object benchmarks: no PartNet-Mobility tree at {args.asset_root} (the README's "
-                    f"'use real PartNet-Mobility objects' says where to get one; pass ASSETS=DIR to make)")
+        logger.info(
+            f"skipping the real-object benchmarks: no PartNet-Mobility tree at {args.asset_root} (the README's "
+            f"'use real PartNet-Mobility objects' says where to get one; pass ASSETS=DIR to make)"
+        )
         return 0
     splits = list(benchmark_splits("all", args.asset_root))
     out, data, workers = Path(args.out), Path(args.data), str(args.workers)
     for split in splits:
-        run(["-m", "articulated_goal.transporter.make_dataset", "--split", split, "--asset-root", args.asset_root,
-             "--out", str(data / split), "--workers", workers])
+        run(
+            [
+                "-m",
+                "articulated_goal.transporter.make_dataset",
+                "--split",
+                split,
+                "--asset-root",
+                args.asset_root,
+                "--out",
+                str(data / split),
+                "--workers",
+                workers,
+            ]
+        )
         for detector in args.detectors:
-            run([str(EVAL / "run_perception.py"), "--detector", detector, "--split", split, "--no-mask",
-                 "--asset-root", args.asset_root, "--data", str(data / split),
-                 "--out", str(perception_folder(out, split, detector))])
+            run(
+                [
+                    str(EVAL / "run_perception.py"),
+                    "--detector",
+                    detector,
+                    "--split",
+                    split,
+                    "--no-mask",
+                    "--asset-root",
+                    args.asset_root,
+                    "--data",
+                    str(data / split),
+                    "--out",
+                    str(perception_folder(out, split, detector)),
+                ]
+            )
     for policy in args.policies:
-        run([str(EVAL / "run_benchmark.py"), "--policy", policy, "--asset-root", args.asset_root,
-             "--episodes-per-category", str(args.episodes_per_category), "--workers", workers,
-             "--out", str(out / policy)])
+        run(
+            [
+                str(EVAL / "run_benchmark.py"),
+                "--policy",
+                policy,
+                "--asset-root",
+                args.asset_root,
+                "--episodes-per-category",
+                str(args.episodes_per_category),
+                "--workers",
+                workers,
+                "--out",
+                str(out / policy),
+            ]
+        )
         if args.umpnet:
-            run([str(EVAL / "run_benchmark.py"), "--policy", policy, "--asset-root", args.asset_root,
-                 "--protocol", "umpnet", "--workers", workers, "--out", str(out / "umpnet" / policy)])
-    lines = ["# Real PartNet-Mobility objects", "", f"Assets: {args.asset_root}", "", "## Manipulation", "",
-             *manipulation_table(out, args.policies, args.episodes_per_category),
-             *(["## Manipulation, UMPNet's official test episodes", "",
-                *manipulation_table(out / "umpnet", args.policies, None)] if args.umpnet else []),
-             "## Perception (no mask)", "",
-             *(line for split in splits for line in perception_table(out, split, args.detectors))]
+            run(
+                [
+                    str(EVAL / "run_benchmark.py"),
+                    "--policy",
+                    policy,
+                    "--asset-root",
+                    args.asset_root,
+                    "--protocol",
+                    "umpnet",
+                    "--workers",
+                    workers,
+                    "--out",
+                    str(out / "umpnet" / policy),
+                ]
+            )
+    lines = [
+        "# Real PartNet-Mobility objects",
+        "",
+        f"Assets: {args.asset_root}",
+        "",
+        "## Manipulation",
+        "",
+        *manipulation_table(out, args.policies, args.episodes_per_category),
+        *(
+            [
+                "## Manipulation, UMPNet's official test episodes",
+                "",
+                *manipulation_table(out / "umpnet", args.policies, None),
+            ]
+            if args.umpnet
+            else []
+        ),
+        "## Perception (no mask)",
+        "",
+        *(line for split in splits for line in perception_table(out, split, args.detectors)),
+    ]
     (out / "tables.md").write_text("\n".join(lines) + "\n")
     logger.info("\n".join(lines))
     logger.info(f"wrote {out / 'tables.md'}")

@@ -4,6 +4,7 @@ the run folder's ``config.json`` records and the episode workers carry, as one d
 A :class:`BenchmarkConfig` is checked when it is made: a bad option raises ``ValueError`` (``FileNotFoundError`` for
 an asset tree that is not there) with one line naming the field and its flag, before anything is built or written.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -23,9 +24,11 @@ from articulated_goal.eval.benchmark.registry import PolicyEntry, check_picklabl
 PROTOCOL_EPISODES = {"quick": 10, "full": 100}  # full: the paper's 100 episodes per category
 UMPNET = "umpnet"  # the protocol of UMPNet's official test episodes, and the split its records carry
 PROTOCOLS = (*PROTOCOL_EPISODES, UMPNET)
-UMPNET_NEEDS_OBJECTS = ("the umpnet protocol replays UMPNet's official episodes on PartNet-Mobility objects: pass "
-                        "--asset-root DIR, a PartNet-Mobility tree (https://sapien.ucsd.edu/downloads; README, "
-                        "'use real PartNet-Mobility objects')")
+UMPNET_NEEDS_OBJECTS = (
+    "the umpnet protocol replays UMPNet's official episodes on PartNet-Mobility objects: pass "
+    "--asset-root DIR, a PartNet-Mobility tree (https://sapien.ucsd.edu/downloads; README, "
+    "'use real PartNet-Mobility objects')"
+)
 SPLITS = ("test_seen", "test_unseen", "test_novel")  # what --split all runs
 TUNING_SPLITS = ("val_novel",)  # only when named: the novel categories to choose and tune on (docs/design.md §3.12)
 SPLIT_GROUPS = {"all": SPLITS, "paper": ("test_seen", "test_unseen")}  # paper: the 19 categories the paper has
@@ -117,18 +120,25 @@ class BenchmarkConfig:
                 valid, where = tuple(c for cats in self.split_categories.values() for c in cats), f"split {self.split}"
             check_categories(self.categories, valid, where)
         if self.point_source not in POINT_SOURCES:
-            raise ValueError(f"unknown point_source {self.point_source!r} ({flag('point_source')}); valid: "
-                             f"{', '.join(POINT_SOURCES)}")
+            raise ValueError(
+                f"unknown point_source {self.point_source!r} ({flag('point_source')}); valid: "
+                f"{', '.join(POINT_SOURCES)}"
+            )
         if self.camera_resolution is not None and not all(
-                16 <= side <= MAX_RESOLUTION_SIDE for side in self.camera_resolution):
-            raise ValueError(f"camera_resolution ({flag('camera_resolution')}) must be (width, height), each side "
-                             f"from 16 to {MAX_RESOLUTION_SIDE} pixels, got {self.camera_resolution}")
+            16 <= side <= MAX_RESOLUTION_SIDE for side in self.camera_resolution
+        ):
+            raise ValueError(
+                f"camera_resolution ({flag('camera_resolution')}) must be (width, height), each side "
+                f"from 16 to {MAX_RESOLUTION_SIDE} pixels, got {self.camera_resolution}"
+            )
 
     def _check_counts(self) -> None:
         per_category = self.episodes_per_category
         if per_category is not None and not 1 <= per_category <= MAX_EPISODES_PER_CATEGORY:
-            raise ValueError(f"episodes_per_category ({flag('episodes_per_category')}) must be from 1 to "
-                             f"{MAX_EPISODES_PER_CATEGORY:,}, got {per_category}")
+            raise ValueError(
+                f"episodes_per_category ({flag('episodes_per_category')}) must be from 1 to "
+                f"{MAX_EPISODES_PER_CATEGORY:,}, got {per_category}"
+            )
         if self.workers < 1:
             raise ValueError(f"workers ({flag('workers')}) must be at least 1, got {self.workers}")
         if self.shard is not None and not (len(self.shard) == 2 and 0 <= self.shard[0] < self.shard[1]):
@@ -176,11 +186,20 @@ class BenchmarkConfig:
     def folder_config(self, splits: list[str], per_category: int | None, coverage: dict | None) -> dict:
         """``config.json`` of the run folder, for the env ``splits`` its episodes run in, ``per_category`` episodes
         each (None: UMPNet's official ones) and, for the umpnet protocol, its ``coverage``."""
-        config = {"policy": self.policy, "checkpoint": self.checkpoint, "splits": splits,
-                  "categories": self.categories, "episodes_per_category": per_category, "seed": self.seed,
-                  "shard": self.shard, "env_kwargs": self.env_kwargs, "asset_root": self.asset_root,
-                  "assets": assets_digest(self.asset_root, splits),
-                  "keypoint_diagnostics": bool(self.keypoint_diagnostics), "protocol": self.protocol}
+        config = {
+            "policy": self.policy,
+            "checkpoint": self.checkpoint,
+            "splits": splits,
+            "categories": self.categories,
+            "episodes_per_category": per_category,
+            "seed": self.seed,
+            "shard": self.shard,
+            "env_kwargs": self.env_kwargs,
+            "asset_root": self.asset_root,
+            "assets": assets_digest(self.asset_root, splits),
+            "keypoint_diagnostics": bool(self.keypoint_diagnostics),
+            "protocol": self.protocol,
+        }
         if coverage is not None:
             config["umpnet_coverage"] = coverage
         return config

@@ -8,6 +8,7 @@ stack, because it gathers the policies of every package below. A user adds a pol
 functions or ``functools.partial`` of them, so an entry can be sent to the worker processes of ``--workers N``
 (docs/design.md §3.5).
 """
+
 from __future__ import annotations
 
 import inspect
@@ -18,11 +19,15 @@ from functools import partial
 from typing import Any, cast
 
 import gymnasium as gym
-
 from articulated_goal.baselines.detectors import keypoint_policies
 from articulated_goal.policies.base import Policy
 from articulated_goal.policies.registration import (
-    SUITE_PACKAGES, PolicyEntry, PolicyFactory, declared_detectors, declared_policies)
+    SUITE_PACKAGES,
+    PolicyEntry,
+    PolicyFactory,
+    declared_detectors,
+    declared_policies,
+)
 
 
 def discover(packages: Iterable[str] = SUITE_PACKAGES) -> dict[str, PolicyEntry]:
@@ -51,8 +56,9 @@ def trusting(entry: PolicyEntry, name: str) -> PolicyEntry:
     load = entry.load_checkpoint
     if not entry.pickled_checkpoint or load is None:
         takers = [n for n, e in POLICIES.items() if e.pickled_checkpoint]
-        raise ValueError(f"--trust-checkpoint: policy {name!r} reads no pickled checkpoint; policies that do: "
-                         f"{', '.join(takers)}")
+        raise ValueError(
+            f"--trust-checkpoint: policy {name!r} reads no pickled checkpoint; policies that do: {', '.join(takers)}"
+        )
     factory = cast(Callable[..., Policy], entry.factory)  # pickled_checkpoint: it takes trust=True too
     loader = cast(Callable[..., Any], load)
     return replace(entry, factory=partial(factory, trust=True), load_checkpoint=partial(loader, trust=True))
@@ -64,8 +70,10 @@ def check_checkpoint(entry: PolicyEntry, name: str, checkpoint: str | None) -> A
     if entry.load_checkpoint is None:
         if checkpoint is not None:
             takers = [n for n, e in POLICIES.items() if e.load_checkpoint is not None]
-            raise ValueError(f"policy {name!r} takes no checkpoint (--checkpoint {checkpoint}); policies that "
-                             f"do: {', '.join(takers)}")
+            raise ValueError(
+                f"policy {name!r} takes no checkpoint (--checkpoint {checkpoint}); policies that "
+                f"do: {', '.join(takers)}"
+            )
         return None
     try:
         return entry.load_checkpoint(checkpoint)
@@ -74,8 +82,14 @@ def check_checkpoint(entry: PolicyEntry, name: str, checkpoint: str | None) -> A
         raise ValueError(f"policy {name!r}: unusable checkpoint: {lines[0]}") from exc
 
 
-def register_policy(name: str, factory: PolicyFactory, env_kwargs: dict | None = None, description: str = "",
-                    load_checkpoint: Callable[[str | None], Any] | None = None, replace: bool = False) -> PolicyEntry:
+def register_policy(
+    name: str,
+    factory: PolicyFactory,
+    env_kwargs: dict | None = None,
+    description: str = "",
+    load_checkpoint: Callable[[str | None], Any] | None = None,
+    replace: bool = False,
+) -> PolicyEntry:
     """Add a policy to the benchmark under ``name``: ``factory(env, checkpoint, seed)`` builds a ``Policy``
     (``policies.base``: ``seed``, ``reset``, ``act``) for an env made with ``env_kwargs``. ``checkpoint`` is
     ``run_benchmark``'s (None by default); a policy that takes one gives ``load_checkpoint``, which the benchmark
@@ -109,13 +123,17 @@ def _plugin_entry(name: str, target: object) -> PolicyEntry:
     if isinstance(target, PolicyEntry):
         return target
     if not callable(target):
-        raise ValueError(f"policy {name!r}: {type(target).__name__} is neither a PolicyEntry nor a factory "
-                         f"(env, checkpoint, seed) -> Policy")
+        raise ValueError(
+            f"policy {name!r}: {type(target).__name__} is neither a PolicyEntry nor a factory "
+            f"(env, checkpoint, seed) -> Policy"
+        )
     try:
         inspect.signature(target).bind(None, None, 0)
     except TypeError as exc:
-        raise ValueError(f"policy {name!r}: the factory {_factory_name(target)}{inspect.signature(target)} cannot "
-                         f"be called as factory(env, checkpoint, seed) ({exc})") from None
+        raise ValueError(
+            f"policy {name!r}: the factory {_factory_name(target)}{inspect.signature(target)} cannot "
+            f"be called as factory(env, checkpoint, seed) ({exc})"
+        ) from None
     except ValueError:  # a builtin without a signature: its first call tells
         pass
     return PolicyEntry(target, {}, f"plugin {name}")
@@ -133,20 +151,24 @@ def _load_plugin(name: str) -> PolicyEntry | None:
     the plugin and the problem, in one line."""
     from importlib import import_module
     from importlib.metadata import entry_points
+
     module, colon, attribute = name.partition(":")
     if colon:
         if not module or not attribute:
             raise ValueError(f"--policy {name!r}: a plugin is named MODULE:FACTORY, e.g. my_package.policies:make")
         if module.startswith("."):
-            raise ValueError(f"--policy {name!r}: {module!r} is a relative module name; name the module from its "
-                             f"top-level package (my_package.policies:make)")
+            raise ValueError(
+                f"--policy {name!r}: {module!r} is a relative module name; name the module from its "
+                f"top-level package (my_package.policies:make)"
+            )
         try:
             target = import_module(module)
         except ImportError as exc:
             raise ValueError(f"--policy {name!r}: cannot import {module!r}: {exc}") from exc
         except Exception as exc:  # the plugin's own code failed: one line saying where, not its traceback
-            raise ValueError(f"--policy {name!r}: importing {module!r} raised {type(exc).__name__}: "
-                             f"{_first_line(exc)}") from exc
+            raise ValueError(
+                f"--policy {name!r}: importing {module!r} raised {type(exc).__name__}: {_first_line(exc)}"
+            ) from exc
         for part in attribute.split("."):
             if not hasattr(target, part):
                 raise ValueError(f"--policy {name!r}: module {module!r} has no {attribute!r}")
@@ -157,8 +179,10 @@ def _load_plugin(name: str) -> PolicyEntry | None:
         try:
             target = point.load()
         except Exception as exc:
-            raise ValueError(f"--policy {name!r}: loading entry point {point.value!r} raised "
-                             f"{type(exc).__name__}: {_first_line(exc)}") from exc
+            raise ValueError(
+                f"--policy {name!r}: loading entry point {point.value!r} raised "
+                f"{type(exc).__name__}: {_first_line(exc)}"
+            ) from exc
         return _plugin_entry(name, target)
     return None
 
@@ -180,8 +204,9 @@ def policy_entry(name: str) -> PolicyEntry:
     plugin = _load_plugin(name)
     if plugin is not None:
         return plugin
-    raise ValueError(f"unknown policy {name!r}; valid policies: {', '.join(POLICIES)}, {CORRUPTED_NAMES}, "
-                     f"{PLUGIN_NAMES}")
+    raise ValueError(
+        f"unknown policy {name!r}; valid policies: {', '.join(POLICIES)}, {CORRUPTED_NAMES}, {PLUGIN_NAMES}"
+    )
 
 
 def build_policy(entry: PolicyEntry, env: gym.Env, checkpoint: str | None = None, seed: int = 0) -> Policy:
@@ -189,9 +214,11 @@ def build_policy(entry: PolicyEntry, env: gym.Env, checkpoint: str | None = None
     something that is not a ``Policy``."""
     policy = entry.factory(env, checkpoint, seed)
     if not isinstance(policy, Policy):
-        raise ValueError(f"the policy factory {_factory_name(entry.factory)} ({entry.description or 'no description'}"
-                         f") returned a {type(policy).__name__}, which lacks the Policy methods seed(seed), "
-                         f"reset(obs, info) and act(obs) (policies/base.py)")
+        raise ValueError(
+            f"the policy factory {_factory_name(entry.factory)} ({entry.description or 'no description'}"
+            f") returned a {type(policy).__name__}, which lacks the Policy methods seed(seed), "
+            f"reset(obs, info) and act(obs) (policies/base.py)"
+        )
     return policy
 
 
@@ -200,5 +227,7 @@ def check_picklable(name: str) -> None:
     try:
         pickle.dumps(policy_entry(name))
     except (pickle.PicklingError, AttributeError, TypeError) as exc:
-        raise ValueError(f"policy {name!r} cannot be sent to worker processes ({exc}); register a module-level "
-                         f"function as its factory, or run with workers=1") from exc
+        raise ValueError(
+            f"policy {name!r} cannot be sent to worker processes ({exc}); register a module-level "
+            f"function as its factory, or run with workers=1"
+        ) from exc

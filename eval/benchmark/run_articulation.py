@@ -7,56 +7,71 @@ on the perception benchmark's pairs and scored against the simulator's joints.
     articulated-goal-articulation --detector iss --split test_unseen --workers 2
 
 Each pair of ``eval.metrics.perception_pairs`` (sequences of ``--data``, default ``data/perception/<split>``, written by
-``articulated-goal-make-dataset``) gets the detector's keypoints on both clouds (as ``eval/benchmark/run_perception.py`` finds
-them) and the joints ``baselines.joint_estimation`` reads from them (``ESTIMATORS``: the Kabsch fit of all keypoints,
-the consensus fit, the upright prior), the joint read off the keypoints and the clouds' differing points together
-(``baselines.joint_from_points.estimate_joint_with_difference``), and, beside them, the joint that baseline fits to
-the raw goal-difference points without keypoints, with and without the upright prior, and with it and the slide test;
-all are scored by ``eval.metrics.articulation``, and where the keypoints stand against the true motion
-(``eval.metrics.articulation.keypoint_sources``) is recorded. Pairs are appended to ``OUT/pairs.jsonl`` as they finish (an
-interrupted run resumes); ``OUT/summary.md`` holds per category and per split: type accuracy, median axis error
+``articulated-goal-make-dataset``) gets the detector's keypoints on both clouds (as ``eval/benchmark/run_perception.py``
+finds them) and the joints ``baselines.joint_estimation`` reads from them (``ESTIMATORS``: the Kabsch fit of all
+keypoints, the consensus fit, the upright prior), the joint read off the keypoints and the clouds' differing points
+together (``baselines.joint_from_points.estimate_joint_with_difference``), and, beside them, the joint that baseline
+fits to the raw goal-difference points without keypoints, with and without the upright prior, and with it and the slide
+test; all are scored by ``eval.metrics.articulation``, and where the keypoints stand against the true motion
+(``eval.metrics.articulation.keypoint_sources``) is recorded. Pairs are appended to ``OUT/pairs.jsonl`` as they finish
+(an interrupted run resumes); ``OUT/summary.md`` holds per category and per split: type accuracy, median axis error
 (degrees) and median axis position error (cm, revolute pairs estimated revolute), pooled over the split's pairs in
 the mean row; then the keypoints' error sources per category, and the axis error against the correspondence error
 over the motion.
 """
+
 from __future__ import annotations
 
 import argparse
 import itertools
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-
-from articulated_goal.baselines.joint_from_points import (
-    estimate_joint_from_difference, estimate_joint_with_difference)
+from articulated_goal.baselines.joint_estimation import JointEstimate, estimate_joint, estimate_joint_ransac
+from articulated_goal.baselines.joint_from_points import estimate_joint_from_difference, estimate_joint_with_difference
+from articulated_goal.common.cli import command_parser, positive_int
 from articulated_goal.common.executor import Worker
 from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, prepare_folder, run_tasks
-from articulated_goal.common.cli import command_parser, positive_int
+from articulated_goal.eval.benchmark.run_perception import (
+    SPLITS,
+    _sequence,
+    add_pair_arguments,
+    check_data,
+    detector_views,
+    evaluate_pair,
+    pair_detector,
+    split_selection,
+)
 from articulated_goal.eval.metrics.articulation import joint_errors, keypoint_sources, true_joint
 from articulated_goal.eval.metrics.perception_pairs import EvalPair, evaluation_pairs
-from articulated_goal.eval.benchmark.run_perception import (
-    SPLITS, _sequence, add_pair_arguments, check_data, detector_views, evaluate_pair, pair_detector, split_selection)
 from articulated_goal.policies.base import KeypointDetector
-from articulated_goal.baselines.joint_estimation import JointEstimate, estimate_joint, estimate_joint_ransac
 
 logger = logging.getLogger(__name__)
 
 DEFAULT_PAIRS_PER_CATEGORY = 20
 GUARDED = ("detector", "checkpoint", "yaw_views", "split", "num_keypoints", "seed", "pair_seed", "data", "estimators")
 KEYPOINT_ESTIMATORS: dict[str, Callable[[np.ndarray, np.ndarray], JointEstimate]] = {
-    "keypoints": estimate_joint, "keypoints_ransac": estimate_joint_ransac,
-    "keypoints_upright": partial(estimate_joint, upright=True)}
+    "keypoints": estimate_joint,
+    "keypoints_ransac": estimate_joint_ransac,
+    "keypoints_upright": partial(estimate_joint, upright=True),
+}
 CLOUD_ESTIMATORS = {"keypoints_difference": estimate_joint_with_difference}  # keypoints and clouds
 BASELINES = ("goal_difference", "goal_difference_upright", "goal_difference_landing")  # the raw points, no keypoints
 ESTIMATORS = (*KEYPOINT_ESTIMATORS, *CLOUD_ESTIMATORS, *BASELINES)
-LABELS = {"keypoints": "keypoints", "keypoints_ransac": "consensus", "keypoints_upright": "upright prior",
-          "keypoints_difference": "keypoints + goal diff.", "goal_difference": "goal diff.",
-          "goal_difference_upright": "goal diff. + upright", "goal_difference_landing": "goal diff. + landing"}
+LABELS = {
+    "keypoints": "keypoints",
+    "keypoints_ransac": "consensus",
+    "keypoints_upright": "upright prior",
+    "keypoints_difference": "keypoints + goal diff.",
+    "goal_difference": "goal diff.",
+    "goal_difference_upright": "goal diff. + upright",
+    "goal_difference_landing": "goal diff. + landing",
+}
 NOISE_BINS = (0.0, 0.5, 1.0, np.inf)  # correspondence error over true displacement (the keypoints' medians)
 SPLIT_CHOICES = ("val", *SPLITS)  # val: the split to tune an estimator on (never a test split)
 # The record of one pair in this driver's pairs.jsonl (PairJointWorker): each estimator's errors, or null for a pair
@@ -64,8 +79,14 @@ SPLIT_CHOICES = ("val", *SPLITS)  # val: the split to tune an estimator on (neve
 ARTICULATION_RECORD = RecordSchema(
     "articulation pair record",
     required={"category": str, "true_amount": float, **dict.fromkeys(ESTIMATORS, (dict, None))},
-    optional={"joint_type": str, "fraction_change": float, "ackd": float, "sources": (dict, None),
-              "goal_difference_s": float})
+    optional={
+        "joint_type": str,
+        "fraction_change": float,
+        "ackd": float,
+        "sources": (dict, None),
+        "goal_difference_s": float,
+    },
+)
 
 
 @dataclass
@@ -81,8 +102,7 @@ class ArticulationWorker(Worker):
         seq = _sequence(str(self.root / pair.sequence))
         truth = true_joint(seq, pair.source, pair.target)
         kp_a, kp_b = np.asarray(perception["kp_source"]), np.asarray(perception["kp_target"])
-        record = {k: perception[k] for k in ("key", "category", "instance", "joint_type", "fraction_change",
-                                             "ackd")}
+        record = {k: perception[k] for k in ("key", "category", "instance", "joint_type", "fraction_change", "ackd")}
         record["true_amount"] = truth.amount
         enough = len(kp_a) >= 3
         pc_a, pc_b = seq["points"][pair.source], seq["points"][pair.target]
@@ -94,16 +114,19 @@ class ArticulationWorker(Worker):
         t0 = time.perf_counter()
         record["goal_difference"] = joint_errors(estimate_joint_from_difference(pc_a, pc_b), truth)
         record["goal_difference_s"] = time.perf_counter() - t0
-        record["goal_difference_upright"] = joint_errors(estimate_joint_from_difference(pc_a, pc_b, upright=True),
-                                                         truth)
+        record["goal_difference_upright"] = joint_errors(
+            estimate_joint_from_difference(pc_a, pc_b, upright=True), truth
+        )
         record["goal_difference_landing"] = joint_errors(
-            estimate_joint_from_difference(pc_a, pc_b, upright=True, landing=True), truth)
+            estimate_joint_from_difference(pc_a, pc_b, upright=True, landing=True), truth
+        )
         return record
 
 
 def summary_rows(records: list[dict], categories: list[str]) -> list[dict]:
     """Per category with pairs, then the split's pooled row: per estimator type accuracy, median axis error (deg) and
     median axis position error (cm). A pair with fewer than three keypoints counts as a wrong type and a 90° axis."""
+
     def row(name: str, rs: list[dict]) -> dict:
         out = {"category": name, "pairs": len(rs)}
         for est in ESTIMATORS:
@@ -114,15 +137,19 @@ def summary_rows(records: list[dict], categories: list[str]) -> list[dict]:
             out[f"{est}_position_cm"] = float(np.median(pos)) * 100 if pos else float("nan")
         return out
 
-    rows = [row(c, [r for r in records if r["category"] == c]) for c in categories
-            if any(r["category"] == c for r in records)]
+    rows = [
+        row(c, [r for r in records if r["category"] == c])
+        for c in categories
+        if any(r["category"] == c for r in records)
+    ]
     return rows + [row("All pairs", records)] if records else rows
 
 
 def source_rows(records: list[dict], categories: list[str]) -> list[dict]:
     """Per category with pairs, then pooled: the mean keypoints on the part, following its motion, still and wrong
-    (``eval.metrics.articulation.keypoint_sources``), the medians of the correspondence error and the true displacement (cm)
-    and of the true motion (rad or m)."""
+    (``eval.metrics.articulation.keypoint_sources``), the medians of the correspondence error and the true displacement
+    (cm) and of the true motion (rad or m)."""
+
     def row(name: str, rs: list[dict]) -> dict:
         ss = [r["sources"] for r in rs if r.get("sources")]
         out = {"category": name, "pairs": len(rs), "amount": float(np.median([r["true_amount"] for r in rs]))}
@@ -132,8 +159,11 @@ def source_rows(records: list[dict], categories: list[str]) -> list[dict]:
             out[k] = float(np.median([s[k] for s in ss])) * 100 if ss else float("nan")
         return out
 
-    rows = [row(c, [r for r in records if r["category"] == c]) for c in categories
-            if any(r["category"] == c for r in records)]
+    rows = [
+        row(c, [r for r in records if r["category"] == c])
+        for c in categories
+        if any(r["category"] == c for r in records)
+    ]
     return rows + [row("All pairs", records)] if records else rows
 
 
@@ -142,53 +172,84 @@ def noise_rows(records: list[dict]) -> list[dict]:
     and per keypoint estimator the type accuracy and median axis error."""
     rows = []
     for low, high in itertools.pairwise(NOISE_BINS):
-        rs = [r for r in records if r.get("sources") and
-              low <= r["sources"]["correspondence_error_m"] / max(r["sources"]["true_displacement_m"], 1e-9) < high]
+        rs = [
+            r
+            for r in records
+            if r.get("sources")
+            and low <= r["sources"]["correspondence_error_m"] / max(r["sources"]["true_displacement_m"], 1e-9) < high
+        ]
         out = {"bin": f"{low:g}–{high:g}" if np.isfinite(high) else f"≥ {low:g}", "pairs": len(rs)}
         for est in KEYPOINT_ESTIMATORS:
             scores = [r[est] for r in rs]
-            out[f"{est}_type_acc"] = float(np.mean([bool(s and s["type_correct"]) for s in scores])) if rs else \
-                float("nan")
-            out[f"{est}_axis_deg"] = float(np.median([s["axis_error_deg"] if s else 90.0 for s in scores])) if rs \
-                else float("nan")
+            out[f"{est}_type_acc"] = (
+                float(np.mean([bool(s and s["type_correct"]) for s in scores])) if rs else float("nan")
+            )
+            out[f"{est}_axis_deg"] = (
+                float(np.median([s["axis_error_deg"] if s else 90.0 for s in scores])) if rs else float("nan")
+            )
         rows.append(out)
     return rows
 
 
-def summary_markdown(rows: list[dict], title: str, sources: list[dict] | None = None,
-                     noise: list[dict] | None = None) -> str:
-    lines = [f"# {title}", "", ("Type accuracy ↑, median axis error ↓ (degrees), median axis position error ↓ (cm, "
-              "revolute pairs estimated revolute); keypoints = the Kabsch fit of this detector's keypoints, "
-              "consensus = the same on the keypoints one rigid motion agrees with, upright prior = axes snapped "
-              "to vertical or horizontal; keypoints + goal diff. = prismatic if a slide lands the differing points "
-              "on their goal pose (or a level slide what the cameras could see of them, with no turn), revolute if "
-              "none comes near, else the type from the turn of the keypoints and "
-              "of the differing points, then the motion of that type fitted to the differing points; goal diff. = "
-              "ICP on the raw differing points (no keypoints), + upright = with the same prior, + landing = "
-              "upright and typed by the slide first, as keypoints + goal diff. is."), "",
-             "| category | pairs | " + " | ".join(f"type acc. ({LABELS[e]}) | axis ° ({LABELS[e]}) | axis cm "
-                                                  f"({LABELS[e]})" for e in ESTIMATORS) + " |",
-             "|---|---|" + "---|---|---|" * len(ESTIMATORS)]
+def summary_markdown(
+    rows: list[dict], title: str, sources: list[dict] | None = None, noise: list[dict] | None = None
+) -> str:
+    lines = [
+        f"# {title}",
+        "",
+        (
+            "Type accuracy ↑, median axis error ↓ (degrees), median axis position error ↓ (cm, "
+            "revolute pairs estimated revolute); keypoints = the Kabsch fit of this detector's keypoints, "
+            "consensus = the same on the keypoints one rigid motion agrees with, upright prior = axes snapped "
+            "to vertical or horizontal; keypoints + goal diff. = prismatic if a slide lands the differing points "
+            "on their goal pose (or a level slide what the cameras could see of them, with no turn), revolute if "
+            "none comes near, else the type from the turn of the keypoints and "
+            "of the differing points, then the motion of that type fitted to the differing points; goal diff. = "
+            "ICP on the raw differing points (no keypoints), + upright = with the same prior, + landing = "
+            "upright and typed by the slide first, as keypoints + goal diff. is."
+        ),
+        "",
+        "| category | pairs | "
+        + " | ".join(f"type acc. ({LABELS[e]}) | axis ° ({LABELS[e]}) | axis cm ({LABELS[e]})" for e in ESTIMATORS)
+        + " |",
+        "|---|---|" + "---|---|---|" * len(ESTIMATORS),
+    ]
     for r in rows:
         name = f"**{r['category']}**" if r["category"] == "All pairs" else r["category"]
-        cells = [f"{r[f'{e}_type_acc']:.2f} | {r[f'{e}_axis_deg']:.1f} | {r[f'{e}_position_cm']:.1f}"
-                 for e in ESTIMATORS]
+        cells = [
+            f"{r[f'{e}_type_acc']:.2f} | {r[f'{e}_axis_deg']:.1f} | {r[f'{e}_position_cm']:.1f}" for e in ESTIMATORS
+        ]
         lines.append(f"| {name} | {r['pairs']} | {' | '.join(cells)} |")
     if sources:
-        lines += ["", "## Where the keypoints stand", "", ("Mean keypoints per pair on the moving part, following "
-                   "its true motion (within 3 cm), still (moved < 3 cm) and wrong (neither); medians of the "
-                   "correspondence error and of the true displacement (cm) and of the true motion (rad or m)."), "",
-                  ("| category | pairs | on part | following | still | wrong | corr. error cm | displacement cm | "
-                   "motion |"), "|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "## Where the keypoints stand",
+            "",
+            (
+                "Mean keypoints per pair on the moving part, following "
+                "its true motion (within 3 cm), still (moved < 3 cm) and wrong (neither); medians of the "
+                "correspondence error and of the true displacement (cm) and of the true motion (rad or m)."
+            ),
+            "",
+            ("| category | pairs | on part | following | still | wrong | corr. error cm | displacement cm | motion |"),
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for r in sources:
-            lines.append(f"| {r['category']} | {r['pairs']} | {r['on_part']:.1f} | {r['following']:.1f} | "
-                         f"{r['still']:.1f} | {r['wrong']:.1f} | {r['correspondence_error_m']:.1f} | "
-                         f"{r['true_displacement_m']:.1f} | {r['amount']:.2f} |")
+            lines.append(
+                f"| {r['category']} | {r['pairs']} | {r['on_part']:.1f} | {r['following']:.1f} | "
+                f"{r['still']:.1f} | {r['wrong']:.1f} | {r['correspondence_error_m']:.1f} | "
+                f"{r['true_displacement_m']:.1f} | {r['amount']:.2f} |"
+            )
     if noise:
-        lines += ["", "## Axis error against correspondence error over motion", "",
-                  "| error / displacement | pairs | " + " | ".join(
-                      f"type acc. ({LABELS[e]}) | axis ° ({LABELS[e]})" for e in KEYPOINT_ESTIMATORS) + " |",
-                  "|---|---|" + "---|---|" * len(KEYPOINT_ESTIMATORS)]
+        lines += [
+            "",
+            "## Axis error against correspondence error over motion",
+            "",
+            "| error / displacement | pairs | "
+            + " | ".join(f"type acc. ({LABELS[e]}) | axis ° ({LABELS[e]})" for e in KEYPOINT_ESTIMATORS)
+            + " |",
+            "|---|---|" + "---|---|" * len(KEYPOINT_ESTIMATORS),
+        ]
         for r in noise:
             cells = [f"{r[f'{e}_type_acc']:.2f} | {r[f'{e}_axis_deg']:.1f}" for e in KEYPOINT_ESTIMATORS]
             lines.append(f"| {r['bin']} | {r['pairs']} | {' | '.join(cells)} |")
@@ -202,25 +263,46 @@ def run(args: argparse.Namespace) -> Path:
     views = detector_views(args)
     detector = pair_detector(args, views)
     pairs = evaluation_pairs(root, categories, args.pairs_per_category, args.pair_seed)
-    config = {"detector": args.detector, "checkpoint": args.checkpoint, "yaw_views": views, "split": args.split,
-              "num_keypoints": args.num_keypoints, "seed": args.seed, "pair_seed": args.pair_seed,
-              "data": str(root), "estimators": list(ESTIMATORS), "categories": categories,
-              "pairs_per_category": args.pairs_per_category}
+    config = {
+        "detector": args.detector,
+        "checkpoint": args.checkpoint,
+        "yaw_views": views,
+        "split": args.split,
+        "num_keypoints": args.num_keypoints,
+        "seed": args.seed,
+        "pair_seed": args.pair_seed,
+        "data": str(root),
+        "estimators": list(ESTIMATORS),
+        "categories": categories,
+        "pairs_per_category": args.pairs_per_category,
+    }
     prepare_folder(out, config, GUARDED, log="pairs.jsonl", schema=ARTICULATION_RECORD)
     log = JsonlLog(out / "pairs.jsonl", config_digest(config, GUARDED), ARTICULATION_RECORD)  # pins the config
     done = log.keys()
     todo = [p for p in pairs if p.key not in done]
-    logger.info(f"joint estimation, {args.detector} keypoints on {args.split}: {len(pairs)} pairs, "
-                f"{len(pairs) - len(todo)} already done -> {out}")
+    logger.info(
+        f"joint estimation, {args.detector} keypoints on {args.split}: {len(pairs)} pairs, "
+        f"{len(pairs) - len(todo)} already done -> {out}"
+    )
     with log:
-        for record in run_tasks(ArticulationWorker(detector, root.resolve(), args.seed), todo, args.workers, "pair",
-                                lambda r: {"category": r["category"]}):
+        for record in run_tasks(
+            ArticulationWorker(detector, root.resolve(), args.seed),
+            todo,
+            args.workers,
+            "pair",
+            lambda r: {"category": r["category"]},
+        ):
             log.append(record)
     keys = {p.key for p in pairs}
     records = [r for r in log.records() if r["key"] in keys]
-    (out / "summary.md").write_text(summary_markdown(
-        summary_rows(records, categories), f"Joint estimation: {args.detector} keypoints, {args.split}",
-        source_rows(records, categories), noise_rows(records)))
+    (out / "summary.md").write_text(
+        summary_markdown(
+            summary_rows(records, categories),
+            f"Joint estimation: {args.detector} keypoints, {args.split}",
+            source_rows(records, categories),
+            noise_rows(records),
+        )
+    )
     logger.info((out / "summary.md").read_text())
     return out
 

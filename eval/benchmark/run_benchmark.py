@@ -33,6 +33,7 @@ random points of each cloud), e.g. ``oracle-kp@sigma=0.02``, ``oracle-kp+@swap=0
 (``baselines/detectors/corrupted.py``). From Python: :func:`run_benchmark`, with policies of your own added by
 ``eval.benchmark.registry.register_policy`` (README, "How do I… add my own policy?").
 """
+
 from __future__ import annotations
 
 import argparse
@@ -45,26 +46,54 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
+from articulated_goal.common.cli import (
+    add_executor_arguments,
+    command_parser,
+    count,
+    old_spelling,
+    parse_list,
+    parse_resolution,
+    parse_shard,
+    positive_int,
+)
 from articulated_goal.common.executor import Interrupted, Worker, WorkerDied
 from articulated_goal.common.jobs import (
-    JsonlLog, check_config, config_digest, join_cluster, lock_folder, merge_logs, prepare_folder, read_config,
-    run_tasks, shard_tasks)
+    JsonlLog,
+    check_config,
+    config_digest,
+    join_cluster,
+    lock_folder,
+    merge_logs,
+    prepare_folder,
+    read_config,
+    run_tasks,
+    shard_tasks,
+)
 from articulated_goal.envs.assets.loader import split_categories
 from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION
-from articulated_goal.common.cli import (
-    add_executor_arguments, command_parser, count, old_spelling, parse_list, parse_resolution, parse_shard,
-    positive_int)
-from articulated_goal.envs.point_source import add_point_source_argument
 from articulated_goal.envs.episodes import EpisodeSpec, benchmark_seed
 from articulated_goal.envs.observability import reset_observable
+from articulated_goal.envs.point_source import add_point_source_argument
 from articulated_goal.envs.umpnet_episodes import replay_episodes, umpnet_group
-from articulated_goal.eval.metrics.keypoint_diagnostics import EpisodeDiagnostics
 from articulated_goal.eval.benchmark.config import (
-    MAX_EPISODES_PER_CATEGORY, PROTOCOL_EPISODES, PROTOCOLS, SPLIT_GROUPS, SPLITS, TUNING_SPLITS, UMPNET,
-    BenchmarkConfig)
+    MAX_EPISODES_PER_CATEGORY,
+    PROTOCOL_EPISODES,
+    PROTOCOLS,
+    SPLIT_GROUPS,
+    SPLITS,
+    TUNING_SPLITS,
+    UMPNET,
+    BenchmarkConfig,
+)
 from articulated_goal.eval.benchmark.registry import (
-    CORRUPTED_NAMES, PLUGIN_NAMES, POLICIES, PolicyEntry, build_policy, check_checkpoint)
+    CORRUPTED_NAMES,
+    PLUGIN_NAMES,
+    POLICIES,
+    PolicyEntry,
+    build_policy,
+    check_checkpoint,
+)
+from articulated_goal.eval.metrics.keypoint_diagnostics import EpisodeDiagnostics
 from articulated_goal.eval.metrics.summary import EPISODE_RECORD, write_summary
 from articulated_goal.policies.base import DecidingPolicy
 
@@ -74,8 +103,9 @@ GUARDED = ("policy", "checkpoint", "seed", "env_kwargs", "assets")  # what a res
 LOG = "episodes.jsonl"
 
 
-def episode_tasks(splits: dict[str, tuple[str, ...]], categories: list[str] | None,
-                  per_category: int) -> list[tuple[str, str, int]]:
+def episode_tasks(
+    splits: dict[str, tuple[str, ...]], categories: list[str] | None, per_category: int
+) -> list[tuple[str, str, int]]:
     tasks = []
     for split, split_cats in splits.items():
         for cat in split_cats:
@@ -92,8 +122,11 @@ def step_record(info: dict) -> dict:
     """What ``eval/metrics/failures.py`` needs of one step, from the step's ``info``: whether the gripper held
     something, whether it held the target part, and the target joint's signed progress (``info["progress"]``: 1 =
     goal, > 1 past it, < 0 moved away from it), which the unsigned normalized distance cannot tell apart."""
-    return {"attached": bool(info["attached"]), "on_target": bool(info["on_target_link"]),
-            "progress": float(info["progress"])}
+    return {
+        "attached": bool(info["attached"]),
+        "on_target": bool(info["on_target_link"]),
+        "progress": float(info["progress"]),
+    }
 
 
 @dataclass
@@ -120,11 +153,13 @@ class EpisodeWorker(Worker):
 
     def setup(self) -> None:
         import torch
+
         torch.set_num_threads(1)
 
     def _env_for(self, split: str):
-        import gymnasium as gym
         import articulated_goal.envs  # noqa: F401
+        import gymnasium as gym
+
         if split not in self.envs:
             kwargs = {**self.entry.env_kwargs, **self.config.env_kwargs, "asset_root": self.config.asset_root}
             record_dir = self.config.recording[0]
@@ -132,14 +167,17 @@ class EpisodeWorker(Worker):
                 env = gym.make("ArticulatedGoal-v0", split=split, **kwargs)
             else:
                 from articulated_goal.envs.recording import RecordEpisode
-                env = RecordEpisode(gym.make("ArticulatedGoal-v0", split=split, render_mode="rgb_array", **kwargs),
-                                    record_dir)
+
+                env = RecordEpisode(
+                    gym.make("ArticulatedGoal-v0", split=split, render_mode="rgb_array", **kwargs), record_dir
+                )
             self.envs[split] = (env, build_policy(self.entry, env, self.config.checkpoint, self.config.seed))
         return self.envs[split]
 
     def __call__(self, task: tuple[str, str, int]) -> dict:
         """Run one benchmark episode; returns its JSON record."""
         import torch
+
         split, category, index = task
         replay = self.replays.get(task_key(*task))
         env, policy = self._env_for(split if replay is None else replay[0])
@@ -160,8 +198,9 @@ class EpisodeWorker(Worker):
             record["keypoint_diagnostics"] = played.diagnostics.summary()
         return record
 
-    def _reset(self, env, task: tuple[str, str, int], seed: int, replay: tuple[str, dict] | None,
-               recording: bool) -> tuple[dict, dict, EpisodeSpec, int]:
+    def _reset(
+        self, env, task: tuple[str, str, int], seed: int, replay: tuple[str, dict] | None, recording: bool
+    ) -> tuple[dict, dict, EpisodeSpec, int]:
         """Start the episode: (obs, info, its spec, draws dropped because their goal was not observable)."""
         split, category, index = task
 
@@ -185,8 +224,11 @@ class EpisodeWorker(Worker):
 
     def _play(self, env, policy, obs: dict, info: dict, recording: bool) -> Played:
         """Step the policy until the episode ends; with ``recording`` the video marks the keypoints it acted on."""
-        played = Played([info["normalized_distance"]], info=info,
-                        diagnostics=EpisodeDiagnostics(env, policy) if self.config.keypoint_diagnostics else None)
+        played = Played(
+            [info["normalized_distance"]],
+            info=info,
+            diagnostics=EpisodeDiagnostics(env, policy) if self.config.keypoint_diagnostics else None,
+        )
         decides = recording and isinstance(policy, DecidingPolicy)
         done = False
         while not done:
@@ -207,20 +249,36 @@ class EpisodeWorker(Worker):
         played.info = info
         return played
 
-    def _record(self, task: tuple[str, str, int], played: Played, wall_s: float, spec: EpisodeSpec,
-                dropped: int) -> dict:
+    def _record(
+        self, task: tuple[str, str, int], played: Played, wall_s: float, spec: EpisodeSpec, dropped: int
+    ) -> dict:
         """The episode's JSON record (``eval.metrics.summary.EPISODE_RECORD``)."""
         split, category, index = task
         info = played.info
-        return {"key": task_key(*task), "split": split, "category": category, "index": index,
-                "instance": info["instance"], "joint_type": info["joint_type"], "policy": self.config.policy,
-                "success": bool(info["success"]), "success_paper": bool(info["success_paper"]),
-                "normalized_distance": info["normalized_distance"],
-                "normalized_distance_paper": info["normalized_distance_paper"],
-                "d0": info["d0"], "distance": info["distance"], "steps": info["step"],
-                "max_steps": info["max_steps"], "attached_steps": played.attached,
-                "on_target_steps": played.on_target, "trajectory": played.trajectory, "per_step": played.per_step,
-                "wall_s": wall_s, "spec": spec.to_dict(), "unobservable_draws": dropped}
+        return {
+            "key": task_key(*task),
+            "split": split,
+            "category": category,
+            "index": index,
+            "instance": info["instance"],
+            "joint_type": info["joint_type"],
+            "policy": self.config.policy,
+            "success": bool(info["success"]),
+            "success_paper": bool(info["success_paper"]),
+            "normalized_distance": info["normalized_distance"],
+            "normalized_distance_paper": info["normalized_distance_paper"],
+            "d0": info["d0"],
+            "distance": info["distance"],
+            "steps": info["step"],
+            "max_steps": info["max_steps"],
+            "attached_steps": played.attached,
+            "on_target_steps": played.on_target,
+            "trajectory": played.trajectory,
+            "per_step": played.per_step,
+            "wall_s": wall_s,
+            "spec": spec.to_dict(),
+            "unobservable_draws": dropped,
+        }
 
 
 @dataclass(frozen=True)
@@ -252,11 +310,19 @@ def plan_episodes(config: BenchmarkConfig) -> EpisodePlan:
     fits, refused, held = replay_episodes(config.asset_root, config.categories)
     logger.info(umpnet_coverage(fits, refused, held))
     replays = {task_key(UMPNET, spec.category, r["index"]): (env_split, spec.to_dict()) for env_split, spec, r in fits}
-    coverage = {"run": len(fits), "official": sum(t for _, t in held.values()),
-                "held": {c: h for c, (h, _) in held.items() if h},
-                "refused": {task_key(UMPNET, r["category"], r["index"]): why for r, why in refused}}
-    return EpisodePlan(shard_tasks([(UMPNET, spec.category, r["index"]) for _, spec, r in fits], config.shard),
-                       sorted({env_split for env_split, _, _ in fits}), None, replays, coverage)
+    coverage = {
+        "run": len(fits),
+        "official": sum(t for _, t in held.values()),
+        "held": {c: h for c, (h, _) in held.items() if h},
+        "refused": {task_key(UMPNET, r["category"], r["index"]): why for r, why in refused},
+    }
+    return EpisodePlan(
+        shard_tasks([(UMPNET, spec.category, r["index"]) for _, spec, r in fits], config.shard),
+        sorted({env_split for env_split, _, _ in fits}),
+        None,
+        replays,
+        coverage,
+    )
 
 
 def run_benchmark(policy: str, **options: Any) -> list[dict]:
@@ -298,8 +364,10 @@ def run_config(config: BenchmarkConfig) -> list[dict]:
     done = log.keys()
     todo = [t for t in plan.tasks if task_key(*t) not in done]
     where = " on Ray" if config.executor == "ray" else ""
-    logger.info(f"{config.policy}: {len(plan.tasks)} episodes ({plan.description}), {len(plan.tasks) - len(todo)} "
-                f"already done, {len(todo)} to run, {config.workers} worker(s){where} -> {out}")
+    logger.info(
+        f"{config.policy}: {len(plan.tasks)} episodes ({plan.description}), {len(plan.tasks) - len(todo)} "
+        f"already done, {len(todo)} to run, {config.workers} worker(s){where} -> {out}"
+    )
     run_episodes(config, EpisodeWorker(config, entry, plan.replays), todo, log)
     asked = {task_key(*t) for t in plan.tasks}
     others = len(log.keys() - asked)
@@ -318,18 +386,29 @@ def check_run_checkpoint(config: BenchmarkConfig, entry: PolicyEntry) -> None:
     settings = getattr(loaded, "settings", None)  # a Transporter's: what its checkpoint tells
     rendered = tuple(config.camera_resolution or DEFAULT_CAMERA_RESOLUTION)
     if settings is not None and settings.resolution not in (None, rendered):
-        logger.info(f"note: {loaded.path}: {settings.describe()}; this run renders at {rendered[0]}x{rendered[1]} "
-                    f"(--resolution sets it)")
+        logger.info(
+            f"note: {loaded.path}: {settings.describe()}; this run renders at {rendered[0]}x{rendered[1]} "
+            f"(--resolution sets it)"
+        )
 
 
-def run_episodes(config: BenchmarkConfig, worker: EpisodeWorker, todo: list[tuple[str, str, int]],
-                 log: JsonlLog) -> None:
+def run_episodes(
+    config: BenchmarkConfig, worker: EpisodeWorker, todo: list[tuple[str, str, int]], log: JsonlLog
+) -> None:
     """Run the episodes ``todo`` on ``config.workers`` workers, appending each record to ``log`` as it comes."""
     t0 = time.perf_counter()
     with log:
-        for result in run_tasks(worker, todo, config.workers, "ep",
-                                lambda r: {"success": r["success"], "category": r["category"]}, config.executor,
-                                config.address, config.stall_timeout, config.connect_timeout):
+        for result in run_tasks(
+            worker,
+            todo,
+            config.workers,
+            "ep",
+            lambda r: {"success": r["success"], "category": r["category"]},
+            config.executor,
+            config.address,
+            config.stall_timeout,
+            config.connect_timeout,
+        ):
             log.append(result)
     elapsed = time.perf_counter() - t0
     if todo:
@@ -342,10 +421,14 @@ def umpnet_coverage(fits: list, refused: list, held: dict[str, tuple[int, int]])
     runs = Counter(spec.category for _, spec, _ in fits)
     reasons = Counter(record["category"] for record, _ in refused)
     absent = total - sum(h for h, _ in held.values())
-    return (f"umpnet protocol: {len(fits)} of {total} official episodes run here ("
-            + ", ".join(f"{c} {n}/{held[c][1]}" for c, n in runs.most_common())
-            + f"); skipped: {absent} whose object the tree lacks, {len(refused)} whose object differs from UMPNet's "
-            + "copy (" + ", ".join(f"{c} {n}" for c, n in sorted(reasons.items())) + ")")
+    return (
+        f"umpnet protocol: {len(fits)} of {total} official episodes run here ("
+        + ", ".join(f"{c} {n}/{held[c][1]}" for c, n in runs.most_common())
+        + f"); skipped: {absent} whose object the tree lacks, {len(refused)} whose object differs from UMPNet's "
+        + "copy ("
+        + ", ".join(f"{c} {n}" for c, n in sorted(reasons.items()))
+        + ")"
+    )
 
 
 # What fixes a run's episode list: shards of one job agree on it, and --merge checks that they hold all of it.
@@ -370,13 +453,19 @@ def shard_set_problem(configs: dict[str, dict], records: list[dict]) -> str | No
     for key in TASK_LIST:
         seen = {json.dumps(c.get(key, "quick" if key == "protocol" else None)) for c in configs.values()}
         if len(seen) > 1:
-            return (f"the folders list different episodes ({key}: "
-                    + "; ".join(f"{f} {c.get(key)!r}" for f, c in configs.items()) + ")")
+            return (
+                f"the folders list different episodes ({key}: "
+                + "; ".join(f"{f} {c.get(key)!r}" for f, c in configs.items())
+                + ")"
+            )
     shards = {f: c.get("shard") for f, c in configs.items()}
     counts = {s[1] for s in shards.values() if s is not None}
     if len(counts) > 1:
-        return "the folders are shards of different counts (" + ", ".join(
-            f"{f} {'unsharded' if s is None else f'{s[0]}/{s[1]}'}" for f, s in shards.items()) + ")"
+        return (
+            "the folders are shards of different counts ("
+            + ", ".join(f"{f} {'unsharded' if s is None else f'{s[0]}/{s[1]}'}" for f, s in shards.items())
+            + ")"
+        )
     expected = [task_key(*t) for t in expected_tasks(next(iter(configs.values())))]
     missing = [k for k in expected if k not in {r["key"] for r in records}]
     if not missing:
@@ -418,13 +507,19 @@ def merge(folders: list[str], out: str, allow_partial: bool = False) -> None:
     def whole_run(records: list[dict]) -> None:
         problem = shard_set_problem(configs, records)
         if problem and not allow_partial:
-            raise ValueError(f"an incomplete or inconsistent shard set: {problem} (pass --allow-partial to merge "
-                             f"what is there)")
+            raise ValueError(
+                f"an incomplete or inconsistent shard set: {problem} (pass --allow-partial to merge what is there)"
+            )
         partial.extend([problem] if problem else [])
 
     try:
-        ordered = merge_logs([Path(f) / LOG for f in folders], dest / LOG,
-                             lambda r: (r["split"], r["category"], r["index"]), EPISODE_RECORD, whole_run)
+        ordered = merge_logs(
+            [Path(f) / LOG for f in folders],
+            dest / LOG,
+            lambda r: (r["split"], r["category"], r["index"]),
+            EPISODE_RECORD,
+            whole_run,
+        )
     except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"cannot merge into {dest}: {exc}") from None
     if partial:
@@ -438,50 +533,97 @@ def merge(folders: list[str], out: str, allow_partial: bool = False) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     p = command_parser(__doc__, "articulated-goal-benchmark")
-    p.add_argument("--policy", help=f"policy to evaluate: {', '.join(POLICIES)}; ground truth with controlled "
-                                    f"errors: {CORRUPTED_NAMES}, e.g. oracle-kp@sigma=0.02 (see below); a policy "
-                                    f"of your own: {PLUGIN_NAMES}")
+    p.add_argument(
+        "--policy",
+        help=f"policy to evaluate: {', '.join(POLICIES)}; ground truth with controlled "
+        f"errors: {CORRUPTED_NAMES}, e.g. oracle-kp@sigma=0.02 (see below); a policy "
+        f"of your own: {PLUGIN_NAMES}",
+    )
     p.add_argument("--checkpoint", help="model checkpoint for learned policies (default: the shipped one)")
-    p.add_argument("--trust-checkpoint", action="store_true",
-                   help="read the pickled objects of an SB3 checkpoint (they can run code: only for a file you "
-                        "trust); without it the weights are read as data and a checkpoint that needs more is refused")
-    p.add_argument("--split", default="all", choices=[*SPLITS, *TUNING_SPLITS, *SPLIT_GROUPS],
-                   help="episode split (default: %(default)s = the three test splits; paper: test_seen and "
-                        "test_unseen, the paper's 19 categories; val_novel: the novel categories to tune on)")
+    p.add_argument(
+        "--trust-checkpoint",
+        action="store_true",
+        help="read the pickled objects of an SB3 checkpoint (they can run code: only for a file you "
+        "trust); without it the weights are read as data and a checkpoint that needs more is refused",
+    )
+    p.add_argument(
+        "--split",
+        default="all",
+        choices=[*SPLITS, *TUNING_SPLITS, *SPLIT_GROUPS],
+        help="episode split (default: %(default)s = the three test splits; paper: test_seen and "
+        "test_unseen, the paper's 19 categories; val_novel: the novel categories to tune on)",
+    )
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
-    p.add_argument("--episodes-per-category", type=count(high=MAX_EPISODES_PER_CATEGORY),
-                   help="episodes per category (overrides --protocol)")
-    p.add_argument("--protocol", default="quick", choices=PROTOCOLS,
-                   help="quick = 10 episodes per category, full = the paper's 100, umpnet = UMPNet's 2,200 official "
-                        "test episodes on the objects of --asset-root (default: %(default)s)")
+    p.add_argument(
+        "--episodes-per-category",
+        type=count(high=MAX_EPISODES_PER_CATEGORY),
+        help="episodes per category (overrides --protocol)",
+    )
+    p.add_argument(
+        "--protocol",
+        default="quick",
+        choices=PROTOCOLS,
+        help="quick = 10 episodes per category, full = the paper's 100, umpnet = UMPNet's 2,200 official "
+        "test episodes on the objects of --asset-root (default: %(default)s)",
+    )
     p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
     add_executor_arguments(p)
     p.add_argument("--shard", type=parse_shard, help="run only shard i of n (i/n), for job arrays")
     p.add_argument("--seed", type=int, default=0, help="benchmark seed: selects the episode set (default: 0)")
-    p.add_argument("--resolution", dest="camera_resolution", metavar="WxH", type=parse_resolution,
-                   help="override the env's camera resolution, WxH")
+    p.add_argument(
+        "--resolution",
+        dest="camera_resolution",
+        metavar="WxH",
+        type=parse_resolution,
+        help="override the env's camera resolution, WxH",
+    )
     old_spelling(p, "--resolution", "--camera-resolution")
     add_point_source_argument(p)
-    p.add_argument("--video", type=count(low=0), default=0, metavar="N",
-                   help="record the first N episodes of each category to OUT/videos: short for --record OUT/videos "
-                        "--record-episodes N (default: none)")
-    p.add_argument("--asset-root", help="PartNet-Mobility tree for the env, as its asset_root: raw or UMPNet layout; "
-                                        "--split all takes the test splits it has instances of (default: the "
-                                        "bundled assets)")
-    p.add_argument("--record", metavar="DIR",
-                   help="save every episode (observations, actions, rewards, infos, and a GIF with the goal, the "
-                        "suction point and drag, and the final state) to DIR (envs/recording.py)")
-    p.add_argument("--record-episodes", type=positive_int, metavar="N",
-                   help="with --record: only the first N episodes of each category (default: all)")
-    p.add_argument("--keypoint-diagnostics", action="store_true",
-                   help="record per step the error of the keypoints a keypoint policy acted on against the ground "
-                        "truth (ACKD, ADD, chosen keypoint, suction displacement), and episode means")
+    p.add_argument(
+        "--video",
+        type=count(low=0),
+        default=0,
+        metavar="N",
+        help="record the first N episodes of each category to OUT/videos: short for --record OUT/videos "
+        "--record-episodes N (default: none)",
+    )
+    p.add_argument(
+        "--asset-root",
+        help="PartNet-Mobility tree for the env, as its asset_root: raw or UMPNet layout; "
+        "--split all takes the test splits it has instances of (default: the "
+        "bundled assets)",
+    )
+    p.add_argument(
+        "--record",
+        metavar="DIR",
+        help="save every episode (observations, actions, rewards, infos, and a GIF with the goal, the "
+        "suction point and drag, and the final state) to DIR (envs/recording.py)",
+    )
+    p.add_argument(
+        "--record-episodes",
+        type=positive_int,
+        metavar="N",
+        help="with --record: only the first N episodes of each category (default: all)",
+    )
+    p.add_argument(
+        "--keypoint-diagnostics",
+        action="store_true",
+        help="record per step the error of the keypoints a keypoint policy acted on against the ground "
+        "truth (ACKD, ADD, chosen keypoint, suction displacement), and episode means",
+    )
     p.add_argument("--out", help="results folder (default: results/benchmark/<policy>)")
-    p.add_argument("--merge", nargs="+", metavar="DIR", help="merge these shard folders into --out and exit; "
-                                                              "refused unless they hold every episode of the run")
-    p.add_argument("--allow-partial", action="store_true",
-                   help="with --merge: merge the episodes the folders hold even when shards or episodes are missing "
-                        "(the summary says which)")
+    p.add_argument(
+        "--merge",
+        nargs="+",
+        metavar="DIR",
+        help="merge these shard folders into --out and exit; refused unless they hold every episode of the run",
+    )
+    p.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="with --merge: merge the episodes the folders hold even when shards or episodes are missing "
+        "(the summary says which)",
+    )
     p.add_argument("--compare", nargs="+", metavar="DIR", help="write a comparison table of these runs and exit")
     return p
 
@@ -491,6 +633,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.compare:
         from articulated_goal.eval.metrics.compare import compare
+
         compare(args.compare, args.out or "results/comparison")
         return
     if args.merge:

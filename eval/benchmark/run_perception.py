@@ -17,6 +17,7 @@ scores sequences that ``make_dataset --asset-root DIR`` made of a PartNet-Mobili
 ``--workers N`` scores pairs in N processes, ``--executor ray`` on N actors of a Ray cluster (docs/ray.md:
 its nodes read ``--data`` at the same path).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -30,14 +31,19 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
-
 from articulated_goal.baselines.detectors import DEFAULT_NUM_KEYPOINTS, detector_names, make_detector
+from articulated_goal.common.cli import (
+    add_executor_arguments,
+    command_parser,
+    count,
+    parse_job_arguments,
+    parse_list,
+    positive_int,
+)
 from articulated_goal.common.executor import Interrupted, Worker, WorkerDied
 from articulated_goal.common.jobs import JsonlLog, RecordSchema, config_digest, prepare_folder, read_config, run_tasks
 from articulated_goal.envs.assets.loader import instances_digest, split_categories
 from articulated_goal.envs.categories import HOLDOUT_CATEGORIES, check_categories
-from articulated_goal.common.cli import (
-    add_executor_arguments, command_parser, count, parse_job_arguments, parse_list, positive_int)
 from articulated_goal.eval.metrics.perception import RR_THRESHOLDS, pair_metrics, relative_motion
 from articulated_goal.eval.metrics.perception_pairs import DEFAULT_PAIRS_PER_CATEGORY, EvalPair, evaluation_pairs
 from articulated_goal.policies.base import GroundTruthDetector, KeypointDetector
@@ -50,8 +56,18 @@ SPLITS = ("test_seen", "test_unseen", "val_novel", "test_novel", "holdout")
 # The leave-categories-out selection split: the val-split sequences of envs.categories.HOLDOUT_CATEGORIES (made by
 # `make_dataset --split val`), to rank training runs that held those categories out without a test category.
 HOLDOUT_SPLIT, HOLDOUT_DATA_SPLIT = "holdout", "val"
-GUARDED = ("detector", "checkpoint", "yaw_views", "split", "mask", "num_keypoints", "seed", "pair_seed", "data",
-           "assets")
+GUARDED = (
+    "detector",
+    "checkpoint",
+    "yaw_views",
+    "split",
+    "mask",
+    "num_keypoints",
+    "seed",
+    "pair_seed",
+    "data",
+    "assets",
+)
 METRICS = ("ackd", *(f"rr@{r:g}" for r in RR_THRESHOLDS), "add")
 FIGURE_PAIRS = 4
 FIGURE_POINTS = 1500  # per cloud, so the keypoints stay visible
@@ -66,10 +82,24 @@ def _sequence(path: str) -> dict:
 # eval/studies/resolution_study.py read it.
 PAIR_RECORD = RecordSchema(
     "pair record",
-    required={"category": str, "ackd": float, "add": float, "n_keypoints": int,
-              **{f"rr@{r:g}": float for r in RR_THRESHOLDS}},
-    optional={"sequence": str, "source": int, "target": int, "joint_type": str, "fraction_change": float,
-              "kp_source": list, "kp_target": list, "detect_s": float})
+    required={
+        "category": str,
+        "ackd": float,
+        "add": float,
+        "n_keypoints": int,
+        **{f"rr@{r:g}": float for r in RR_THRESHOLDS},
+    },
+    optional={
+        "sequence": str,
+        "source": int,
+        "target": int,
+        "joint_type": str,
+        "fraction_change": float,
+        "kp_source": list,
+        "kp_target": list,
+        "detect_s": float,
+    },
+)
 
 
 def evaluate_pair(detector: KeypointDetector, root: Path, pair: EvalPair, use_mask: bool, seed: int) -> dict:
@@ -87,10 +117,20 @@ def evaluate_pair(detector: KeypointDetector, root: Path, pair: EvalPair, use_ma
     kp_a, kp_b = detector.detect(pc_a, pc_b, part_a if use_mask else None, part_b if use_mask else None)
     wall = time.perf_counter() - t0
     metrics = pair_metrics(kp_a, kp_b, T_gt, pc_a[part_a])
-    return {"key": pair.key, "category": pair.category, "instance": seq["instance"], "sequence": pair.sequence,
-            "source": a, "target": b, "joint_type": seq["joint_type"],
-            "fraction_change": float(abs(seq["fractions"][b] - seq["fractions"][a])), **metrics,
-            "kp_source": np.round(kp_a, 5).tolist(), "kp_target": np.round(kp_b, 5).tolist(), "detect_s": wall}
+    return {
+        "key": pair.key,
+        "category": pair.category,
+        "instance": seq["instance"],
+        "sequence": pair.sequence,
+        "source": a,
+        "target": b,
+        "joint_type": seq["joint_type"],
+        "fraction_change": float(abs(seq["fractions"][b] - seq["fractions"][a])),
+        **metrics,
+        "kp_source": np.round(kp_a, 5).tolist(),
+        "kp_target": np.round(kp_b, 5).tolist(),
+        "detect_s": wall,
+    }
 
 
 @dataclass
@@ -113,13 +153,23 @@ def category_table(records: list[dict], categories: list[str]) -> list[dict]:
     for cat in categories:
         rs = [r for r in records if r["category"] == cat]
         if rs:
-            rows.append({"category": cat, "pairs": len(rs),
-                         **{m: float(np.mean([r[m] for r in rs])) for m in METRICS},
-                         "empty": sum(r["n_keypoints"] == 0 for r in rs)})
+            rows.append(
+                {
+                    "category": cat,
+                    "pairs": len(rs),
+                    **{m: float(np.mean([r[m] for r in rs])) for m in METRICS},
+                    "empty": sum(r["n_keypoints"] == 0 for r in rs),
+                }
+            )
     if rows:
-        rows.append({"category": "Mean", "pairs": sum(r["pairs"] for r in rows),
-                     **{m: float(np.mean([r[m] for r in rows])) for m in METRICS},
-                     "empty": sum(r["empty"] for r in rows)})
+        rows.append(
+            {
+                "category": "Mean",
+                "pairs": sum(r["pairs"] for r in rows),
+                **{m: float(np.mean([r[m] for r in rows])) for m in METRICS},
+                "empty": sum(r["empty"] for r in rows),
+            }
+        )
     return rows
 
 
@@ -130,22 +180,28 @@ def write_summary(out: Path, title: str, rows: list[dict]) -> None:
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in r.items()})
-    lines = [f"# {title}", "",
-             ("ACKD and ADD in metres (lower is better); RR = fraction of keypoints within 0.1 / 0.05 m of the true "
-              "motion (higher is better); 'empty' = pairs where the detector found no keypoint (scored RR 0, "
-              "ACKD = ADD = 0.5 m)."), "",
-             "| " + " | ".join(["Category", "Pairs", "ACKD", "RR@0.1", "RR@0.05", "ADD", "Empty"]) + " |",
-             "|" + "---|" * 7]
+    lines = [
+        f"# {title}",
+        "",
+        (
+            "ACKD and ADD in metres (lower is better); RR = fraction of keypoints within 0.1 / 0.05 m of the true "
+            "motion (higher is better); 'empty' = pairs where the detector found no keypoint (scored RR 0, "
+            "ACKD = ADD = 0.5 m)."
+        ),
+        "",
+        "| " + " | ".join(["Category", "Pairs", "ACKD", "RR@0.1", "RR@0.05", "ADD", "Empty"]) + " |",
+        "|" + "---|" * 7,
+    ]
     for r in rows:
         name = f"**{r['category']}**" if r["category"] == "Mean" else r["category"]
-        lines.append(f"| {name} | {r['pairs']} | " + " | ".join(f"{r[m]:.3f}" for m in METRICS)
-                     + f" | {r['empty']} |")
+        lines.append(f"| {name} | {r['pairs']} | " + " | ".join(f"{r[m]:.3f}" for m in METRICS) + f" | {r['empty']} |")
     (out / "summary.md").write_text("\n".join(lines) + "\n")
 
 
 def write_figure(out: Path, root: Path, records: list[dict], title: str) -> None:
     """Source and target clouds of a few pairs (one per category), keypoints i drawn in colour i in both."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -174,8 +230,11 @@ def write_figure(out: Path, root: Path, records: list[dict], title: str) -> None
             ax.scatter(*pts[idx][moving].T, s=1, c="0.45", depthshade=False)
             for i, k in enumerate(kps[col]):
                 ax.scatter(*k, s=60, color=colours(i % 10), edgecolors="k", depthshade=False)
-            ax.set_title(f"{r['category']} {r['instance']} {'source' if col == 0 else 'target'} "
-                         f"(frame {frames[col]})" + (f"\nACKD {r['ackd']:.3f} m" if col else ""), fontsize=8)
+            ax.set_title(
+                f"{r['category']} {r['instance']} {'source' if col == 0 else 'target'} "
+                f"(frame {frames[col]})" + (f"\nACKD {r['ackd']:.3f} m" if col else ""),
+                fontsize=8,
+            )
             ax.set_box_aspect(np.ptp(pts, axis=0) + 1e-3)
             ax.set_axis_off()
     fig.suptitle(title, fontsize=10)
@@ -192,22 +251,28 @@ def check_data(root: Path, split: str, asset_root: str | None) -> None:
     would be filed under the wrong table."""
     path = root / "config.json"
     if not path.is_file():
-        raise SystemExit(f"{root}: no config.json naming the split of its sequences (written by "
-                         f"`articulated-goal-make-dataset`); cannot check it is {split} data")
+        raise SystemExit(
+            f"{root}: no config.json naming the split of its sequences (written by "
+            f"`articulated-goal-make-dataset`); cannot check it is {split} data"
+        )
     try:
         config = read_config(path)
     except ValueError as exc:
         raise SystemExit(f"error: {exc}") from None
     recorded = config.get("split")
     if recorded != split:
-        raise SystemExit(f"{root} holds {recorded} sequences (its config.json), not {split}; pass the {split} "
-                         f"data folder with --data")
+        raise SystemExit(
+            f"{root} holds {recorded} sequences (its config.json), not {split}; pass the {split} "
+            f"data folder with --data"
+        )
     made_from = config.get("asset_root")
     if _resolved(made_from) != _resolved(asset_root):
-        raise SystemExit(f"{root} holds sequences of {made_from or 'the bundled assets'} (its config.json), not of "
-                         f"{asset_root or 'the bundled assets'}; make them with `articulated-goal-make-dataset "
-                         f"--split {split}{f' --asset-root {asset_root}' if asset_root else ''} --out DIR` and "
-                         f"pass --data DIR")
+        raise SystemExit(
+            f"{root} holds sequences of {made_from or 'the bundled assets'} (its config.json), not of "
+            f"{asset_root or 'the bundled assets'}; make them with `articulated-goal-make-dataset "
+            f"--split {split}{f' --asset-root {asset_root}' if asset_root else ''} --out DIR` and "
+            f"pass --data DIR"
+        )
 
 
 def _resolved(path: str | None) -> str | None:
@@ -231,8 +296,9 @@ def pair_detector(args: argparse.Namespace, views: list[float] | None) -> Keypoi
     """The detector the arguments name (``make_detector``), its keypoint count written back to
     ``args.num_keypoints`` (a Transporter's: its checkpoint's, which ``--num-keypoints`` may not contradict); what a
     checkpoint tells about itself is printed, with the resolution of the ``--data`` sequences where it differs."""
-    detector = make_detector(args.detector, args.num_keypoints, args.seed, args.checkpoint,
-                             None if views is None else tuple(views))
+    detector = make_detector(
+        args.detector, args.num_keypoints, args.seed, args.checkpoint, None if views is None else tuple(views)
+    )
     # every detector has num_keypoints; the KeypointDetector protocol does not declare it
     args.num_keypoints = detector.num_keypoints  # type: ignore[attr-defined]
     settings = getattr(detector, "settings", None)
@@ -257,25 +323,44 @@ def run(args: argparse.Namespace) -> Path:
     for c, n in short.items():
         if n < args.pairs_per_category:
             logger.warning(f"{c} has only {n} evaluation pairs in {root}")
-    config = {"detector": args.detector, "checkpoint": args.checkpoint, "yaw_views": views, "split": args.split,
-              "mask": args.mask,
-              "num_keypoints": args.num_keypoints, "seed": args.seed, "pair_seed": args.pair_seed,
-              "data": str(root), "categories": categories, "pairs_per_category": args.pairs_per_category,
-              "asset_root": _resolved(args.asset_root),
-              "assets": None if args.asset_root is None else instances_digest({p.sequence for p in pairs})}
+    config = {
+        "detector": args.detector,
+        "checkpoint": args.checkpoint,
+        "yaw_views": views,
+        "split": args.split,
+        "mask": args.mask,
+        "num_keypoints": args.num_keypoints,
+        "seed": args.seed,
+        "pair_seed": args.pair_seed,
+        "data": str(root),
+        "categories": categories,
+        "pairs_per_category": args.pairs_per_category,
+        "asset_root": _resolved(args.asset_root),
+        "assets": None if args.asset_root is None else instances_digest({p.sequence for p in pairs}),
+    }
     prepare_folder(out, config, GUARDED, log="pairs.jsonl", schema=PAIR_RECORD)
     log = JsonlLog(out / "pairs.jsonl", config_digest(config, GUARDED), PAIR_RECORD)  # each record pins the config
     done = log.keys()
     todo = [p for p in pairs if p.key not in done]
     setting = "w/ mask" if args.mask else "w/o mask"
-    logger.info(f"{args.detector} ({setting}) on {args.split}: {len(pairs)} pairs, {len(pairs) - len(todo)} already "
-                f"done, {len(todo)} to run -> {out}")
+    logger.info(
+        f"{args.detector} ({setting}) on {args.split}: {len(pairs)} pairs, {len(pairs) - len(todo)} already "
+        f"done, {len(todo)} to run -> {out}"
+    )
     t0 = time.perf_counter()
     with log:
         # the data folder as an absolute path: a Ray worker need not share this process's working directory
-        for record in run_tasks(PairWorker(detector, root.resolve(), args.mask, args.seed), todo, args.workers,
-                                "pair", lambda r: {"category": r["category"], "ackd": f"{r['ackd']:.3f}"},
-                                args.executor, args.address, args.stall_timeout, args.connect_timeout):
+        for record in run_tasks(
+            PairWorker(detector, root.resolve(), args.mask, args.seed),
+            todo,
+            args.workers,
+            "pair",
+            lambda r: {"category": r["category"], "ackd": f"{r['ackd']:.3f}"},
+            args.executor,
+            args.address,
+            args.stall_timeout,
+            args.connect_timeout,
+        ):
             log.append(record)
     if todo:
         logger.info(f"ran {len(todo)} pairs in {time.perf_counter() - t0:.0f} s")
@@ -288,26 +373,40 @@ def run(args: argparse.Namespace) -> Path:
     return out
 
 
-def add_pair_arguments(p: argparse.ArgumentParser, pairs_per_category: int,
-                       splits: tuple[str, ...] = SPLITS) -> None:
+def add_pair_arguments(p: argparse.ArgumentParser, pairs_per_category: int, splits: tuple[str, ...] = SPLITS) -> None:
     """The arguments that pick a detector and the evaluation pairs, shared by the tools that score detections on
     the perception pairs (this one and ``eval/benchmark/run_articulation.py``, which also takes ``val`` to tune on)."""
     p.add_argument("--detector", required=True, choices=detector_names(), help="keypoint detector to evaluate")
     p.add_argument("--checkpoint", help="model checkpoint for the transporter detector")
-    p.add_argument("--yaw-views", type=parse_yaw_views, metavar="DEG[,DEG...]",
-                   help="the transporter detector's test-time views: yaw angles about the vertical whose keypoints "
-                        "are averaged (default: " + ",".join(f"{v:g}" for v in DEFAULT_YAW_VIEWS) + ", the network "
-                        "alone; --yaw-views=-45,0,45 is the best set measured, docs/results.md)")
-    p.add_argument("--split", required=True, choices=splits,
-                   help="test split, val_novel (the novel categories to tune on), or holdout: the val sequences of "
-                        "the held-out train categories "
-                        f"({', '.join(HOLDOUT_CATEGORIES)}), for model selection")
+    p.add_argument(
+        "--yaw-views",
+        type=parse_yaw_views,
+        metavar="DEG[,DEG...]",
+        help="the transporter detector's test-time views: yaw angles about the vertical whose keypoints "
+        "are averaged (default: " + ",".join(f"{v:g}" for v in DEFAULT_YAW_VIEWS) + ", the network "
+        "alone; --yaw-views=-45,0,45 is the best set measured, docs/results.md)",
+    )
+    p.add_argument(
+        "--split",
+        required=True,
+        choices=splits,
+        help="test split, val_novel (the novel categories to tune on), or holdout: the val sequences of "
+        "the held-out train categories "
+        f"({', '.join(HOLDOUT_CATEGORIES)}), for model selection",
+    )
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
-    p.add_argument("--pairs-per-category", type=count(high=10**4), default=pairs_per_category,
-                   help="evaluation pairs per category (default: %(default)s)")
-    p.add_argument("--num-keypoints", type=positive_int,
-                   help="keypoints per cloud, m (default: the checkpoint's for the transporter detector, "
-                        f"{DEFAULT_NUM_KEYPOINTS} (the paper's) for the others)")
+    p.add_argument(
+        "--pairs-per-category",
+        type=count(high=10**4),
+        default=pairs_per_category,
+        help="evaluation pairs per category (default: %(default)s)",
+    )
+    p.add_argument(
+        "--num-keypoints",
+        type=positive_int,
+        help="keypoints per cloud, m (default: the checkpoint's for the transporter detector, "
+        f"{DEFAULT_NUM_KEYPOINTS} (the paper's) for the others)",
+    )
     p.add_argument("--data", help="sequence folder (default: data/perception/<split>)")
     p.add_argument("--seed", type=int, default=0, help="seed of the detector's random draws (default: 0)")
     p.add_argument("--pair-seed", type=int, default=0, help="seed that selects the evaluation pairs (default: 0)")
@@ -325,11 +424,18 @@ def detector_views(args: argparse.Namespace) -> list[float] | None:
 def build_parser() -> argparse.ArgumentParser:
     p = command_parser(__doc__, "articulated-goal-perception")
     add_pair_arguments(p, DEFAULT_PAIRS_PER_CATEGORY)  # the paper's 100
-    p.add_argument("--mask", action=argparse.BooleanOptionalAction, default=False,
-                   help="give the detector the ground-truth moving-part masks (default: --no-mask)")
-    p.add_argument("--asset-root", help="the PartNet-Mobility tree the sequences of --data were made from "
-                                        "(make_dataset's --asset-root; checked against their config.json) and "
-                                        "whose categories are scored (default: the bundled assets)")
+    p.add_argument(
+        "--mask",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="give the detector the ground-truth moving-part masks (default: --no-mask)",
+    )
+    p.add_argument(
+        "--asset-root",
+        help="the PartNet-Mobility tree the sequences of --data were made from "
+        "(make_dataset's --asset-root; checked against their config.json) and "
+        "whose categories are scored (default: the bundled assets)",
+    )
     p.add_argument("--out", help="results folder (default: results/perception/<split>/<detector>[-mask])")
     p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
     add_executor_arguments(p)

@@ -1,8 +1,8 @@
 """Scores of a joint estimate against the simulator's joint (``eval/benchmark/run_articulation.py``).
 
-The ground truth of a perception pair is its moving link's true rigid motion (``eval.metrics.perception.relative_motion``
-of the recorded link poses) read as a joint of the type the simulator reports (``baselines.joint_estimation``):
-exact, since in a perception sequence only that joint moves.
+The ground truth of a perception pair is its moving link's true rigid motion
+(``eval.metrics.perception.relative_motion`` of the recorded link poses) read as a joint of the type the simulator
+reports (``baselines.joint_estimation``): exact, since in a perception sequence only that joint moves.
 - axis error: the angle between the estimated and the true axis lines, in degrees (0–90: an axis has no sign);
 - axis position error (revolute pairs estimated revolute): the distance from the true axis point nearest the part to
   the estimated axis line, in metres;
@@ -13,14 +13,13 @@ exact, since in a perception sequence only that joint moves.
 how many stay still (on the static base), how many do neither (a wrong correspondence), and the size of the
 correspondence error against the motion itself.
 """
+
 from __future__ import annotations
 
 import numpy as np
-
-from scipy.spatial import cKDTree
-
-from articulated_goal.eval.metrics.perception import FOLLOWING_DISTANCE, following, relative_motion
 from articulated_goal.baselines.joint_estimation import JointEstimate, joint_from_motion
+from articulated_goal.eval.metrics.perception import FOLLOWING_DISTANCE, following, relative_motion
+from scipy.spatial import cKDTree
 
 
 def true_joint(seq: dict, source: int, target: int) -> JointEstimate:
@@ -33,9 +32,9 @@ def true_joint(seq: dict, source: int, target: int) -> JointEstimate:
 
 def keypoint_sources(seq: dict, source: int, target: int, kp_a: np.ndarray, kp_b: np.ndarray) -> dict:
     """Where keypoints ``kp_a`` → ``kp_b`` of a pair stand against its true motion, JSON-able: ``on_part`` (the
-    source cloud's point nearest the keypoint is on the moving link), ``following`` (``eval.metrics.perception.following``),
-    ``still`` (moved less than ``FOLLOWING_DISTANCE``), ``wrong`` (the rest), and the medians over keypoints of the
-    correspondence error and of the true displacement (m)."""
+    source cloud's point nearest the keypoint is on the moving link), ``following``
+    (``eval.metrics.perception.following``), ``still`` (moved less than ``FOLLOWING_DISTANCE``), ``wrong`` (the rest),
+    and the medians over keypoints of the correspondence error and of the true displacement (m)."""
     T = relative_motion(seq["moving_link_pose"][source], seq["moving_link_pose"][target])
     moved = kp_a @ T[:3, :3].T + T[:3, 3]
     error = np.linalg.norm(moved - kp_b, axis=1)
@@ -43,10 +42,14 @@ def keypoint_sources(seq: dict, source: int, target: int, kp_a: np.ndarray, kp_b
     nearest = cKDTree(seq["points"][source]).query(kp_a)[1]
     still = shift < FOLLOWING_DISTANCE
     follow = following(kp_a, kp_b, T)
-    return {"on_part": int(np.sum(seq["link_index"][source][nearest] == seq["moving_link"])),
-            "following": int(follow.sum()), "still": int(still.sum()), "wrong": int(np.sum(~follow & ~still)),
-            "correspondence_error_m": float(np.median(error)),
-            "true_displacement_m": float(np.median(np.linalg.norm(moved - kp_a, axis=1)))}
+    return {
+        "on_part": int(np.sum(seq["link_index"][source][nearest] == seq["moving_link"])),
+        "following": int(follow.sum()),
+        "still": int(still.sum()),
+        "wrong": int(np.sum(~follow & ~still)),
+        "correspondence_error_m": float(np.median(error)),
+        "true_displacement_m": float(np.median(np.linalg.norm(moved - kp_a, axis=1))),
+    }
 
 
 def axis_error_deg(estimate: JointEstimate, truth: JointEstimate) -> float:
@@ -65,7 +68,11 @@ def axis_position_error(estimate: JointEstimate, truth: JointEstimate) -> float 
 def joint_errors(estimate: JointEstimate, truth: JointEstimate) -> dict:
     """The scores of one estimate, JSON-able (None where a score does not apply)."""
     same_type = estimate.joint_type == truth.joint_type
-    return {"type": estimate.joint_type, "type_correct": same_type, "axis_error_deg": axis_error_deg(estimate, truth),
-            "axis_position_error_m": axis_position_error(estimate, truth),
-            "amount_error": abs(estimate.amount - truth.amount) if same_type else None,
-            "confidence": estimate.confidence}
+    return {
+        "type": estimate.joint_type,
+        "type_correct": same_type,
+        "axis_error_deg": axis_error_deg(estimate, truth),
+        "axis_position_error_m": axis_position_error(estimate, truth),
+        "amount_error": abs(estimate.amount - truth.amount) if same_type else None,
+        "confidence": estimate.confidence,
+    }

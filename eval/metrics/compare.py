@@ -8,6 +8,7 @@ mean); one block for strict success rate, one for strict normalized distance, on
 distance. Runs of different episode sets, asset trees or env settings are compared all the same, with a warning
 that names what differs.
 """
+
 from __future__ import annotations
 
 import csv
@@ -15,14 +16,17 @@ import json
 import logging
 from pathlib import Path
 
-from articulated_goal.common.jobs import read_config
 from articulated_goal.common.cli import command_parser, parse_list
+from articulated_goal.common.jobs import read_config
 from articulated_goal.eval.metrics.summary import GROUPS, episode_key, read_episodes, run_policy, summarize
 
 logger = logging.getLogger(__name__)
 
-METRICS = (("success_rate", "Success rate ↑"), ("normalized_distance", "Normalized distance ↓"),
-           ("normalized_distance_paper", "Normalized distance, paper rule ↓"))
+METRICS = (
+    ("success_rate", "Success rate ↑"),
+    ("normalized_distance", "Normalized distance ↓"),
+    ("normalized_distance_paper", "Normalized distance, paper rule ↓"),
+)
 
 
 def run_labels(folders: list[str], labels: list[str] | None = None) -> list[str]:
@@ -51,14 +55,18 @@ def differences(folders: list[str], labels: list[str]) -> list[str]:
     for key, what in (("asset_root", "asset trees"), ("env_kwargs", "env settings"), ("protocol", "protocols")):
         seen = {label: c.get(key) for label, c in configs.items()}
         if len({json.dumps(v, sort_keys=True) for v in seen.values()}) > 1:
-            warnings.append(f"the runs differ in {what}: "
-                            + "; ".join(f"{label}: {value}" for label, value in seen.items()))
+            warnings.append(
+                f"the runs differ in {what}: " + "; ".join(f"{label}: {value}" for label, value in seen.items())
+            )
     keys = {label: {episode_key(r) for r in read_episodes(folder)} for folder, label in zip(folders, labels)}
     common = set.intersection(*keys.values())
     if any(k != common for k in keys.values()):
-        warnings.append("the runs hold different episodes (" + ", ".join(
-            f"{label} {len(k)}" for label, k in keys.items()) + f", {len(common)} in all of them): their rows are "
-            "of unlike episode sets")
+        warnings.append(
+            "the runs hold different episodes ("
+            + ", ".join(f"{label} {len(k)}" for label, k in keys.items())
+            + f", {len(common)} in all of them): their rows are "
+            "of unlike episode sets"
+        )
     return warnings
 
 
@@ -76,14 +84,14 @@ def compare(folders: list[str], out: str, labels: list[str] | None = None) -> Pa
         logger.warning(warning)
     present = set().union(*(set(v) for v in runs.values()))
     groups = {c: row["group"] for rows in runs.values() for c, row in rows.items()}
-    columns = [c for group in GROUPS
-               for c in [c for c in groups if groups[c] == group] + [f"Mean {group}"] if c in present]
+    columns = [
+        c for group in GROUPS for c in [c for c in groups if groups[c] == group] + [f"Mean {group}"] if c in present
+    ]
     dest = Path(out)
     dest.mkdir(parents=True, exist_ok=True)
     lines, csv_rows = [], []
     for key, title in METRICS:
-        lines += [f"### {title}", "", "| run | " + " | ".join(columns) + " |",
-                  "|---" * (len(columns) + 1) + "|"]
+        lines += [f"### {title}", "", "| run | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
         for label, by_category in runs.items():
             values = [by_category[c][key] if c in by_category else None for c in columns]
             lines.append(f"| {label} | " + " | ".join("–" if v is None else f"{v:.2f}" for v in values) + " |")
@@ -104,6 +112,7 @@ def compare(folders: list[str], out: str, labels: list[str] | None = None) -> Pa
 
 def _bar_chart(runs: dict, columns: list[str], path: Path) -> None:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
@@ -133,8 +142,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = command_parser(__doc__, "articulated-goal-compare")
     parser.add_argument("runs", nargs="+", help="run folders written by articulated-goal-benchmark")
     parser.add_argument("--out", default="results/comparison", help="output folder (default: %(default)s)")
-    parser.add_argument("--label", type=parse_list, help="comma-separated row labels, one per run folder (default: "
-                                                         "the folders' names)")
+    parser.add_argument(
+        "--label", type=parse_list, help="comma-separated row labels, one per run folder (default: the folders' names)"
+    )
     args = parser.parse_args(argv)
     compare(args.runs, args.out, args.label)
 

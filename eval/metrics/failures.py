@@ -20,6 +20,7 @@ Runs with ``--keypoint-diagnostics`` also get ``diagnostics.md`` / ``.csv``: per
 the in-episode keypoint errors (``eval/metrics/keypoint_diagnostics.py``) averaged over the episodes that recorded them
 (``DIAGNOSTIC_COLUMNS``); records without them are left out of that table, not of the failure table.
 """
+
 from __future__ import annotations
 
 import csv
@@ -29,10 +30,9 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from articulated_goal.common.progress import progress
-
-from articulated_goal.envs.categories import ALL_CATEGORIES
 from articulated_goal.common.cli import command_parser
+from articulated_goal.common.progress import progress
+from articulated_goal.envs.categories import ALL_CATEGORIES
 from articulated_goal.envs.metrics import SUCCESS_THRESHOLD
 from articulated_goal.eval.metrics.keypoint_diagnostics import MEDIAN_FIELDS
 from articulated_goal.eval.metrics.summary import episode_key, read_episodes, unique_episodes
@@ -103,8 +103,15 @@ def failure_table(records: list[dict]) -> list[dict]:
         joints = sorted(j for p, j in counts if p == policy and j != "all") + ["all"]
         for joint in joints:
             c = counts[(policy, joint)]
-            rows.append({"policy": policy, "joint_type": joint, "episodes": c["episodes"],
-                         **{k: c[k] for k in CLASSES}, "stalled_end": c["stalled_end"]})
+            rows.append(
+                {
+                    "policy": policy,
+                    "joint_type": joint,
+                    "episodes": c["episodes"],
+                    **{k: c[k] for k in CLASSES},
+                    "stalled_end": c["stalled_end"],
+                }
+            )
     return rows
 
 
@@ -113,17 +120,25 @@ def table_markdown(rows: list[dict]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
     for r in rows:
         joint = f"**{r['joint_type']}**" if r["joint_type"] == "all" else r["joint_type"]
-        lines.append(f"| {r['policy']} | {joint} | {r['episodes']} | "
-                     + " | ".join(str(r[k]) for k in (*CLASSES, "stalled_end")) + " |")
+        lines.append(
+            f"| {r['policy']} | {joint} | {r['episodes']} | "
+            + " | ".join(str(r[k]) for k in (*CLASSES, "stalled_end"))
+            + " |"
+        )
     return "\n".join(lines) + "\n"
 
 
 # (column, episode field of ``keypoint_diagnostics``): episodes' means averaged, their median ratios' median taken
-DIAGNOSTIC_COLUMNS = (("ACKD", "ackd"), ("ADD", "add"), ("following", "following"),
-                      ("chosen error", "chosen_error"),
-                      ("direction error °", "flow_direction_error_deg"), ("flow away", "flow_away"),
-                      ("length ratio", "flow_length_ratio"),
-                      ("drag length ratio", "drag_length_ratio"))
+DIAGNOSTIC_COLUMNS = (
+    ("ACKD", "ackd"),
+    ("ADD", "add"),
+    ("following", "following"),
+    ("chosen error", "chosen_error"),
+    ("direction error °", "flow_direction_error_deg"),
+    ("flow away", "flow_away"),
+    ("length ratio", "flow_length_ratio"),
+    ("drag length ratio", "drag_length_ratio"),
+)
 
 
 def diagnostics_table(records: list[dict]) -> list[dict]:
@@ -141,8 +156,10 @@ def diagnostics_table(records: list[dict]) -> list[dict]:
     rank = {**{c: i for i, c in enumerate(ALL_CATEGORIES)}, **{c: i for i, c in enumerate(CLASSES)}}
     policies = list(dict.fromkeys(p for p, _, _ in groups))
     rows = []
-    for key in sorted(groups, key=lambda k: (policies.index(k[0]), ("category", "class", "all").index(k[1]),
-                                             rank.get(k[2], len(rank)), k[2])):
+    for key in sorted(
+        groups,
+        key=lambda k: (policies.index(k[0]), ("category", "class", "all").index(k[1]), rank.get(k[2], len(rank)), k[2]),
+    ):
         found = groups[key]
         row = {"policy": key[0], "by": key[1], "group": key[2], "episodes": len(found)}
         for _, field in DIAGNOSTIC_COLUMNS:
@@ -157,8 +174,9 @@ def diagnostics_markdown(rows: list[dict]) -> str:
     header = ["policy", "by", "group", "episodes", *(name for name, _ in DIAGNOSTIC_COLUMNS)]
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
     for r in rows:
-        cells = ["—" if r[f] is None else f"{r[f]:.3f}" if "deg" not in f else f"{r[f]:.1f}"
-                 for _, f in DIAGNOSTIC_COLUMNS]
+        cells = [
+            "—" if r[f] is None else f"{r[f]:.3f}" if "deg" not in f else f"{r[f]:.1f}" for _, f in DIAGNOSTIC_COLUMNS
+        ]
         group = f"**{r['group']}**" if r["by"] == "all" else r["group"]
         lines.append(f"| {r['policy']} | {r['by']} | {group} | {r['episodes']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

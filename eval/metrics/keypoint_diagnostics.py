@@ -28,22 +28,40 @@ off the target part, or the part is at its goal). Steps whose action came from n
 settling steps) keep the suction and drag fields only; a step with no decision (the policy gave up, or the detector
 found nothing) records None.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
-
-from articulated_goal.policies.base import Decision, DecidingPolicy
 from articulated_goal.eval.metrics.perception import (
-    RR_THRESHOLDS, ackd, apply, following, keypoint_errors, pair_metrics, repeatability)
+    RR_THRESHOLDS,
+    ackd,
+    apply,
+    following,
+    keypoint_errors,
+    pair_metrics,
+    repeatability,
+)
+from articulated_goal.policies.base import DecidingPolicy, Decision
 
 MIN_DISPLACEMENT = 1e-4  # m: a shorter true displacement has no direction to compare with
 # Episode means of these per-step fields; the length ratios get medians (a ratio to a small true displacement is
 # unbounded, one such step would decide a mean).
-MEAN_FIELDS = ("ackd", "add", "rr@0.1", "following", "chosen_error", "chosen_on_part", "suction_on_part",
-               "flow_direction_error_deg", "flow_away", "drag_direction_error_deg")
+MEAN_FIELDS = (
+    "ackd",
+    "add",
+    "rr@0.1",
+    "following",
+    "chosen_error",
+    "chosen_on_part",
+    "suction_on_part",
+    "flow_direction_error_deg",
+    "flow_away",
+    "drag_direction_error_deg",
+)
 MEDIAN_FIELDS = ("flow_length_ratio", "drag_length_ratio")
 
 
@@ -55,13 +73,14 @@ class GroundTruth:
     on_part: Callable[[np.ndarray], np.ndarray]  # (n, 3) points -> (n,) bool
 
     @classmethod
-    def of(cls, env) -> "GroundTruth":
+    def of(cls, env) -> GroundTruth:
         """Read from an ``ArticulatedGoal-v0`` env in its current state (the privileged helpers, docs/design.md
         §3.1), as ``GroundTruthKeypoints`` reads it."""
         env = env.unwrapped
         target = env.target_link
-        return cls(np.asarray(env.target_motion_to_goal(), np.float64),
-                   lambda points: env.part_labels_of(points) == target)
+        return cls(
+            np.asarray(env.target_motion_to_goal(), np.float64), lambda points: env.part_labels_of(points) == target
+        )
 
     def goal_positions(self, points: np.ndarray, on: np.ndarray | None = None) -> np.ndarray:
         """Where the goal state has ``points`` (n, 3) of the current state: moved by the motion on the part,
@@ -104,11 +123,15 @@ def step_diagnostics(truth: GroundTruth, decision: Decision | None, cloud: np.nd
     kp_cur = np.asarray(decision.keypoints, np.float64).reshape(-1, 3) if s is not None else np.zeros((0, 3))
     cloud = np.asarray(cloud, np.float64).reshape(-1, 3) if s is not None else np.zeros((0, 3))
     on = np.asarray(truth.on_part(np.concatenate([point, kp_cur, cloud])), bool)  # one label look-up
-    on_point, on_kp, on_cloud = on[0], on[1:1 + len(kp_cur)], on[1 + len(kp_cur):]
+    on_point, on_kp, on_cloud = on[0], on[1 : 1 + len(kp_cur)], on[1 + len(kp_cur) :]
     true = truth.displacements(point, on[:1])[0]
-    out: dict[str, Any] = {"suction_on_part": bool(on_point), "true_displacement": _vector(true),
-                           "drag": _vector(drag), "drag_direction_error_deg": direction_error_deg(drag, true),
-                           "drag_length_ratio": length_ratio(drag, true)}
+    out: dict[str, Any] = {
+        "suction_on_part": bool(on_point),
+        "true_displacement": _vector(true),
+        "drag": _vector(drag),
+        "drag_direction_error_deg": direction_error_deg(drag, true),
+        "drag_length_ratio": length_ratio(drag, true),
+    }
     if s is None:
         return out
     kp_goal = np.asarray(decision.goal_keypoints, np.float64).reshape(-1, 3)
@@ -116,15 +139,25 @@ def step_diagnostics(truth: GroundTruth, decision: Decision | None, cloud: np.nd
     if len(part):
         out.update(pair_metrics(kp_cur, kp_goal, truth.motion, part))
     else:  # no point of the part in view: ADD has nothing to average over
-        out.update(ackd=ackd(kp_cur, kp_goal, truth.motion), add=None, n_keypoints=len(kp_cur),
-                   **{f"rr@{r:g}": repeatability(kp_cur, kp_goal, truth.motion, r) for r in RR_THRESHOLDS})
+        out.update(
+            ackd=ackd(kp_cur, kp_goal, truth.motion),
+            add=None,
+            n_keypoints=len(kp_cur),
+            **{f"rr@{r:g}": repeatability(kp_cur, kp_goal, truth.motion, r) for r in RR_THRESHOLDS},
+        )
     out["following"] = float(following(kp_cur, kp_goal, truth.motion).mean())
     flow = kp_goal[s] - kp_cur[s]
-    chosen_error = keypoint_errors(kp_cur[s:s + 1], kp_goal[s:s + 1], truth.motion)[0]
+    chosen_error = keypoint_errors(kp_cur[s : s + 1], kp_goal[s : s + 1], truth.motion)[0]
     angle = direction_error_deg(flow, true)
-    out.update(chosen=int(s), chosen_error=float(chosen_error), chosen_on_part=bool(on_kp[s]), flow=_vector(flow),
-               flow_direction_error_deg=angle, flow_away=None if angle is None else angle > 90.0,
-               flow_length_ratio=length_ratio(flow, true))
+    out.update(
+        chosen=int(s),
+        chosen_error=float(chosen_error),
+        chosen_on_part=bool(on_kp[s]),
+        flow=_vector(flow),
+        flow_direction_error_deg=angle,
+        flow_away=None if angle is None else angle > 90.0,
+        flow_length_ratio=length_ratio(flow, true),
+    )
     return out
 
 
@@ -146,8 +179,10 @@ class EpisodeDiagnostics:
 
     def __init__(self, env, policy) -> None:
         if not isinstance(policy, DecidingPolicy):
-            raise ValueError(f"{type(policy).__name__} exposes no decision (a `decision` attribute, "
-                             f"policies.base.DecidingPolicy); keypoint diagnostics need a keypoint policy")
+            raise ValueError(
+                f"{type(policy).__name__} exposes no decision (a `decision` attribute, "
+                f"policies.base.DecidingPolicy); keypoint diagnostics need a keypoint policy"
+            )
         self.env, self.policy = env, policy
         self.steps: list[dict | None] = []
 

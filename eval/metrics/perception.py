@@ -11,10 +11,10 @@ moving link, T = pose_tgt · pose_src⁻¹. With predicted keypoints kp_src[i] �
 A detector that returns no keypoint scores the authors' penalty: RR 0, ACKD and ADD 0.5 m (docs/paper_notes.md §4.2).
 The Kabsch fit is ``common.geometry.kabsch``, the one the keypoint policy uses.
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.common.geometry import as_points, kabsch, to_matrix
 
 RR_THRESHOLDS = (0.1, 0.05)  # metres; 0.1 is the paper's (tools/eval_repeat.py --inlier_radius default)

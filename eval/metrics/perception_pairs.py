@@ -7,6 +7,7 @@ about equally and the set depends only on the files, the seed and the count. Pai
 than ``MIN_PART_POINTS`` points of the moving part are left out: the metrics need the part (the authors skipped
 such pairs: docs/paper_notes.md §4.2).
 """
+
 from __future__ import annotations
 
 import zlib
@@ -14,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from articulated_goal.transporter.sequences import list_sequences, load_sequence
 
 DEFAULT_PAIRS_PER_CATEGORY = 100  # the paper's 100 test pairs per category (docs/paper_notes.md §3.2)
@@ -39,12 +39,12 @@ class EvalPair:
 def _candidates(seq: dict) -> list[tuple[int, int]]:
     visible = (seq["link_index"] == seq["moving_link"]).sum(axis=1) >= MIN_PART_POINTS
     t = len(visible)
-    return [(a, b) for a in range(t) for b in range(t)
-            if abs(a - b) >= MIN_FRAME_GAP and visible[a] and visible[b]]
+    return [(a, b) for a in range(t) for b in range(t) if abs(a - b) >= MIN_FRAME_GAP and visible[a] and visible[b]]
 
 
-def category_pairs(root: str | Path, category: str, per_category: int = DEFAULT_PAIRS_PER_CATEGORY,
-                   seed: int = 0) -> list[EvalPair]:
+def category_pairs(
+    root: str | Path, category: str, per_category: int = DEFAULT_PAIRS_PER_CATEGORY, seed: int = 0
+) -> list[EvalPair]:
     """Up to ``per_category`` pairs of ``category`` (fewer only if its sequences hold fewer candidates)."""
     root = Path(root)
     paths = list_sequences(root, [category])
@@ -68,8 +68,12 @@ def category_pairs(root: str | Path, category: str, per_category: int = DEFAULT_
     return pairs
 
 
-def evaluation_pairs(root: str | Path, categories: list[str] | tuple[str, ...],
-                     per_category: int = DEFAULT_PAIRS_PER_CATEGORY, seed: int = 0) -> list[EvalPair]:
+def evaluation_pairs(
+    root: str | Path,
+    categories: list[str] | tuple[str, ...],
+    per_category: int = DEFAULT_PAIRS_PER_CATEGORY,
+    seed: int = 0,
+) -> list[EvalPair]:
     """The pairs of every category in ``categories``, in category order."""
     if per_category < 1:
         raise ValueError(f"pairs per category must be positive, got {per_category}")

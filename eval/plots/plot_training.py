@@ -4,10 +4,11 @@
         --val-data data/perception/val data/perception/real_val --out docs/transporter_training.png
 
 The losses come from the run's ``log.csv`` (``transporter.train``). ACKD (paper §4.3) is measured on fixed pairs of
-the validation sequences (``eval.metrics.perception_pairs``, no mask) for every checkpoint ``*.pt`` under ``--snapshots``
-(e.g. ``step_<k>.pt`` files kept during training) plus the run's ``last.pt``; each checkpoint's figures are cached
-in ``results/plot_training/<figure name>.json``, so a rerun only scores new snapshots.
+the validation sequences (``eval.metrics.perception_pairs``, no mask) for every checkpoint ``*.pt`` under
+``--snapshots`` (e.g. ``step_<k>.pt`` files kept during training) plus the run's ``last.pt``; each checkpoint's figures
+are cached in ``results/plot_training/<figure name>.json``, so a rerun only scores new snapshots.
 """
+
 from __future__ import annotations
 
 import csv
@@ -16,11 +17,10 @@ import logging
 from pathlib import Path
 
 import numpy as np
-from articulated_goal.common.progress import progress
-
 from articulated_goal.common.cli import command_parser, count
-from articulated_goal.eval.metrics.perception_pairs import evaluation_pairs
+from articulated_goal.common.progress import progress
 from articulated_goal.eval.benchmark.run_perception import evaluate_pair
+from articulated_goal.eval.metrics.perception_pairs import evaluation_pairs
 from articulated_goal.transporter.checkpoint import read_checkpoint
 from articulated_goal.transporter.detector import TransporterDetector
 from articulated_goal.transporter.sequences import list_sequences
@@ -34,7 +34,9 @@ def read_log(run: Path) -> dict[str, list[dict]]:
     rows: dict[str, list[dict]] = {"train": [], "val": []}
     with open(run / "log.csv", newline="") as f:
         for row in csv.DictReader(f):
-            rows.setdefault(row["split"], []).append({k: float(v) for k, v in row.items() if k != "split" and v not in ("", None)})
+            rows.setdefault(row["split"], []).append(
+                {k: float(v) for k, v in row.items() if k != "split" and v not in ("", None)}
+            )
     return rows
 
 
@@ -48,14 +50,19 @@ def snapshot_ackd(path: Path, roots: list[Path], pairs_per_category: int) -> dic
             record = evaluate_pair(detector, root, pair, use_mask=False, seed=0)
             per_category.setdefault(f"{root.name}/{pair.category}", []).append(record["ackd"])
     means = {k: float(np.mean(v)) for k, v in per_category.items()}
-    return {"step": int(read_checkpoint(path)["meta"]["step"]), "ackd": float(np.mean(list(means.values()))),
-            "per_category": means}
+    return {
+        "step": int(read_checkpoint(path)["meta"]["step"]),
+        "ackd": float(np.mean(list(means.values()))),
+        "per_category": means,
+    }
 
 
 def plot(log: dict[str, list[dict]], scores: list[dict], out: Path, title: str) -> None:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, (ax_loss, ax_ackd) = plt.subplots(1, 2, figsize=(11, 4))
     train = log["train"]
     ax_loss.plot([r["step"] for r in train], [r["loss"] for r in train], lw=0.8, alpha=0.7, label="training loss")
@@ -81,9 +88,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("run", type=Path, help="run folder of transporter.train (log.csv, last.pt)")
     p.add_argument("--snapshots", type=Path, help="folder of checkpoints saved during the run (default: none)")
     p.add_argument("--val-data", type=Path, nargs="+", required=True, help="validation sequence folders")
-    p.add_argument("--pairs-per-category", type=count(high=10**4), default=20, help="validation pairs per category (default: 20)")
-    p.add_argument("--out", type=Path, default=Path("results/transporter_training.png"),
-                   help="figure path (default: %(default)s)")
+    p.add_argument(
+        "--pairs-per-category", type=count(high=10**4), default=20, help="validation pairs per category (default: 20)"
+    )
+    p.add_argument(
+        "--out", type=Path, default=Path("results/transporter_training.png"), help="figure path (default: %(default)s)"
+    )
     args = p.parse_args(argv)
     checkpoints = sorted(args.snapshots.glob("*.pt")) if args.snapshots else []
     if (args.run / "last.pt").is_file():
@@ -99,8 +109,9 @@ def main(argv: list[str] | None = None) -> None:
     scores = list({s["step"]: s for s in cache.values()}.values())
     plot(read_log(args.run), scores, args.out, f"Transporter training ({args.run.name})")
     best = min(scores, key=lambda s: s["ackd"]) if scores else None
-    logger.info(f"wrote {args.out}"
-                + (f"; best validation ACKD {best['ackd']:.3f} at step {best['step']}" if best else ""))
+    logger.info(
+        f"wrote {args.out}" + (f"; best validation ACKD {best['ackd']:.3f} at step {best['step']}" if best else "")
+    )
 
 
 if __name__ == "__main__":

@@ -6,14 +6,14 @@ keypoints in the same colours, and the target reconstructed by the implicit deco
 
     articulated-goal-plot-transporter --data data/perception/test_unseen --out docs/transporter_keypoints.png
 """
+
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
-import logging
 import numpy as np
 import torch
-
 from articulated_goal.common.cli import command_parser
 from articulated_goal.envs.frames import KEYPOINT_COLOURS
 from articulated_goal.transporter.detector import TransporterDetector
@@ -35,22 +35,31 @@ def decode_pair(detector: TransporterDetector, src: np.ndarray, tgt: np.ndarray,
     center, scale = shared_frame(picked)
     p, q = (torch.from_numpy(to_normalized(pc, center, scale)).unsqueeze(0) for pc in picked)
     kp_src, kp_tgt = model.keypoints(p, q)
-    moved = transport(gaussian_heatmaps(kp_src, cfg.grid, cfg.sigma), gaussian_heatmaps(kp_tgt, cfg.grid, cfg.sigma),
-                      model.geometry(p), model.geometry(q))
+    moved = transport(
+        gaussian_heatmaps(kp_src, cfg.grid, cfg.sigma),
+        gaussian_heatmaps(kp_tgt, cfg.grid, cfg.sigma),
+        model.geometry(p),
+        model.geometry(q),
+    )
     axis = (np.arange(GRID_QUERIES) + 0.5) / GRID_QUERIES - 0.5
     queries = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3).astype(np.float32)
     occupancy = torch.sigmoid(model.decoder(torch.from_numpy(queries).unsqueeze(0), moved))[0].numpy()
-    return {"kp_src": keypoints_to_world(kp_src[0].numpy(), center, scale),
-            "kp_tgt": keypoints_to_world(kp_tgt[0].numpy(), center, scale),
-            "occupied": queries[occupancy > 0.5] * scale + center}
+    return {
+        "kp_src": keypoints_to_world(kp_src[0].numpy(), center, scale),
+        "kp_tgt": keypoints_to_world(kp_tgt[0].numpy(), center, scale),
+        "occupied": queries[occupancy > 0.5] * scale + center,
+    }
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = command_parser(__doc__, "articulated-goal-plot-transporter")
     parser.add_argument("--checkpoint", default=None, help="Transporter checkpoint (default: the shipped one)")
     parser.add_argument("--data", default="data/perception/test_unseen", help="sequence folder to draw pairs from")
-    parser.add_argument("--categories", default="Door,Oven,Dishwasher,Table",
-                        help="comma-separated categories, one pair each (default: %(default)s)")
+    parser.add_argument(
+        "--categories",
+        default="Door,Oven,Dishwasher,Table",
+        help="comma-separated categories, one pair each (default: %(default)s)",
+    )
     parser.add_argument("--out", default="results/transporter_keypoints.png", help="output PNG (default: %(default)s)")
     args = parser.parse_args(argv)
     categories = args.categories.split(",")
@@ -60,11 +69,15 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--data: {exc} (make it with articulated-goal-make-dataset)")
 
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    detector = (TransporterDetector.from_checkpoint(args.checkpoint) if args.checkpoint
-                else TransporterDetector.from_checkpoint())
+    detector = (
+        TransporterDetector.from_checkpoint(args.checkpoint)
+        if args.checkpoint
+        else TransporterDetector.from_checkpoint()
+    )
     fig = plt.figure(figsize=(10.5, 3.2 * len(categories)))
     for row, cat in enumerate(categories):
         paths = sequences[cat]
@@ -74,17 +87,28 @@ def main(argv: list[str] | None = None) -> None:
         a, b = 1, len(seq["points"]) - 2  # two well separated states of the sweep
         src, tgt = seq["points"][a], seq["points"][b]
         out = decode_pair(detector, src, tgt)
-        panels = (("source", src, out["kp_src"]), ("target", tgt, out["kp_tgt"]),
-                  ("target decoded from transported features", out["occupied"], None))
+        panels = (
+            ("source", src, out["kp_src"]),
+            ("target", tgt, out["kp_tgt"]),
+            ("target decoded from transported features", out["occupied"], None),
+        )
         everything = np.concatenate([src, tgt])
         for col, (title, cloud, kps) in enumerate(panels):
             ax = fig.add_subplot(len(categories), 3, 3 * row + col + 1, projection="3d")
             shown = cloud[np.random.default_rng(0).permutation(len(cloud))[:3000]]
             ax.scatter(*shown.T, s=0.6, c="0.55" if kps is not None else "tab:cyan", depthshade=False)
             if kps is not None:
-                ax.scatter(*kps.T, s=55, depthshade=False, edgecolors="k",
-                           c=[np.array(KEYPOINT_COLOURS[i % len(KEYPOINT_COLOURS)]) / 255 for i in range(len(kps))])
-            centre, half = (everything.max(0) + everything.min(0)) / 2, (everything.max(0) - everything.min(0)).max() / 2
+                ax.scatter(
+                    *kps.T,
+                    s=55,
+                    depthshade=False,
+                    edgecolors="k",
+                    c=[np.array(KEYPOINT_COLOURS[i % len(KEYPOINT_COLOURS)]) / 255 for i in range(len(kps))],
+                )
+            centre, half = (
+                (everything.max(0) + everything.min(0)) / 2,
+                (everything.max(0) - everything.min(0)).max() / 2,
+            )
             for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
                 setter(c - half, c + half)
             ax.view_init(elev=25, azim=-70)

@@ -25,6 +25,7 @@ first.
         --no-maniskill
     git worktree add /tmp/old <commit> && articulated-goal-bench-env --code /tmp/old . --rounds 3 --no-maniskill
 """
+
 from __future__ import annotations
 
 import argparse
@@ -38,26 +39,37 @@ from typing import Any
 
 import numpy as np
 import psutil
-from articulated_goal.common.progress import progress
-
 from articulated_goal.common.cli import command_parser, old_spelling
+from articulated_goal.common.progress import progress
 from articulated_goal.eval.speed.checkouts import THIS_CHECKOUT, commit_of, run_in_checkout
 
 logger = logging.getLogger(__name__)
 
 CAPTURES_PER_EPISODE = 3  # timed captures of each episode's start state
 # The policies of the README's results table, whose decisions --decisions times
-DECISION_POLICIES = ("oracle", "oracle-kp", "keypoint+", "umpnet", "inverse", "where2act", "keypoint-orient",
-                     "keypoint", "sb3", "sb3-state", "random-kp", "random-action", "iss-kp")
+DECISION_POLICIES = (
+    "oracle",
+    "oracle-kp",
+    "keypoint+",
+    "umpnet",
+    "inverse",
+    "where2act",
+    "keypoint-orient",
+    "keypoint",
+    "sb3",
+    "sb3-state",
+    "random-kp",
+    "random-action",
+    "iss-kp",
+)
 UNCACHED = " (goal side uncached)"  # the row suffix of a policy timed with every k-d tree built anew
 
 
 def _benchmark_envs(resolution: tuple[int, int], seed: int, **kwargs) -> dict:
     """One env per test split, reset once (its first render compiles the shaders: not timed). Imports the project
     here, not at the top: under ``--code`` this runs in a process importing another checkout."""
-    import gymnasium as gym
-
     import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
+    import gymnasium as gym
 
     handles = {}
     for split in ("test_seen", "test_unseen"):
@@ -83,8 +95,9 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int, point_sou
     from articulated_goal.policies.oracle import OraclePolicy
 
     captures, resets, warm_resets, steps, full_points = [], [], [], [], []
-    handles = _benchmark_envs(resolution, seed, privileged=True,
-                              **({} if point_source == "render" else {"point_source": point_source}))
+    handles = _benchmark_envs(
+        resolution, seed, privileged=True, **({} if point_source == "render" else {"point_source": point_source})
+    )
     for k in progress(range(episodes), desc=f"ArticulatedGoal {resolution[0]}x{resolution[1]}", leave=False):
         env, _, spec = _episode(handles, k, seed)
         t = time.perf_counter()
@@ -108,12 +121,18 @@ def bench_suite(resolution: tuple[int, int], episodes: int, seed: int, point_sou
                 break
     for env in handles.values():
         env.close()
-    return {"resolution": f"{resolution[0]}x{resolution[1]}", "point_source": point_source,
-            "capture_median_s": float(np.median(captures)),
-            "reset_median_s": float(np.median(resets)), "warm_reset_median_s": float(np.median(warm_resets)),
-            "step_median_s": float(np.median(steps)),
-            "fused_points_median": int(np.median(full_points)),
-            "points_per_observation": int(obs["pointcloud"].shape[0]), "episodes": episodes, "steps": len(steps)}
+    return {
+        "resolution": f"{resolution[0]}x{resolution[1]}",
+        "point_source": point_source,
+        "capture_median_s": float(np.median(captures)),
+        "reset_median_s": float(np.median(resets)),
+        "warm_reset_median_s": float(np.median(warm_resets)),
+        "step_median_s": float(np.median(steps)),
+        "fused_points_median": int(np.median(full_points)),
+        "points_per_observation": int(obs["pointcloud"].shape[0]),
+        "episodes": episodes,
+        "steps": len(steps),
+    }
 
 
 def bench_decisions(resolution: tuple[int, int], episodes: int, seed: int, policies: tuple[str, ...]) -> dict:
@@ -123,7 +142,6 @@ def bench_decisions(resolution: tuple[int, int], episodes: int, seed: int, polic
     ways in turn so that both see the same load. A policy that cannot be built here (a missing extra or checkpoint)
     gets the reason instead."""
     import torch
-
     from articulated_goal.common.geometry import kd_tree
     from articulated_goal.eval.benchmark.registry import build_policy, policy_entry
 
@@ -170,10 +188,9 @@ def bench_sb3(resolution: tuple[int, int], steps: int, seed: int, point_source: 
     env (its step, reset and action adapter), the policy in the rollout (the rest of collecting it) and PPO's
     training epochs, whose share alone bounds the rate however fast the env."""
     import torch
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
     from articulated_goal.baselines.sb3_agent.agent import make_train_env
     from articulated_goal.baselines.sb3_agent.train import PPO_KWARGS, build_model
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     torch.set_num_threads(1)
     venv = DummyVecEnv([lambda: make_train_env("pointcloud", resolution=resolution, point_source=point_source)])
@@ -188,6 +205,7 @@ def bench_sb3(resolution: tuple[int, int], steps: int, seed: int, point_source: 
                 return run(*args, **kwargs)
             finally:
                 spent[part] += time.perf_counter() - t
+
         return timed_run
 
     # timed in place, as PPO calls them
@@ -196,9 +214,14 @@ def bench_sb3(resolution: tuple[int, int], steps: int, seed: int, point_source: 
     model.learn(steps, reset_num_timesteps=False)
     elapsed = time.perf_counter() - t
     venv.close()
-    return {"point_source": point_source, "steps": steps, "steps_per_s": steps / elapsed,
-            "env_s_per_step": spent["env"] / steps, "train_s_per_step": spent["train"] / steps,
-            "rollout_policy_s_per_step": (elapsed - spent["env"] - spent["train"]) / steps}
+    return {
+        "point_source": point_source,
+        "steps": steps,
+        "steps_per_s": steps / elapsed,
+        "env_s_per_step": spent["env"] / steps,
+        "train_s_per_step": spent["train"] / steps,
+        "rollout_policy_s_per_step": (elapsed - spent["env"] - spent["train"]) / steps,
+    }
 
 
 def profile_capture(resolution: tuple[int, int], episodes: int, seed: int) -> dict:
@@ -238,10 +261,16 @@ def bench_push_cube(resolution: tuple[int, int], episodes: int, seed: int) -> di
     """ManiSkill3's PushCube-v1 in pointcloud mode on the CPU, one camera at ``resolution``."""
     import gymnasium as gym
     from articulated_goal.common.extras import require
+
     require("mani_skill.envs", "the PushCube-v1 comparison", "or pass --no-maniskill")  # registers PushCube-v1
 
-    env = gym.make("PushCube-v1", obs_mode="pointcloud", sim_backend="physx_cpu", render_backend="cpu",
-                   sensor_configs=dict(width=resolution[0], height=resolution[1]))
+    env = gym.make(
+        "PushCube-v1",
+        obs_mode="pointcloud",
+        sim_backend="physx_cpu",
+        render_backend="cpu",
+        sensor_configs=dict(width=resolution[0], height=resolution[1]),
+    )
     env.reset(seed=seed)
     resets, steps = [], []
     for k in progress(range(episodes), desc=f"PushCube-v1 {resolution[0]}x{resolution[1]}", leave=False):
@@ -258,9 +287,8 @@ def bench_push_cube(resolution: tuple[int, int], episodes: int, seed: int) -> di
 
 def bench_endurance(cycles: int, resolution: tuple[int, int], seed: int) -> dict:
     """Resident memory before and after ``cycles`` reset+step cycles in one env."""
-    import gymnasium as gym
-
     import articulated_goal.envs  # noqa: F401
+    import gymnasium as gym
     from articulated_goal.policies.oracle import OraclePolicy
 
     env = gym.make("ArticulatedGoal-v0", split="test_unseen", privileged=True, camera_resolution=resolution)
@@ -274,8 +302,12 @@ def bench_endurance(cycles: int, resolution: tuple[int, int], seed: int) -> dict
         env.step(policy.act(obs))
     rss1 = proc.memory_info().rss
     env.close()
-    return {"cycles": cycles, "rss_start_mb": rss0 / 2**20, "rss_end_mb": rss1 / 2**20,
-            "rss_growth_mb": (rss1 - rss0) / 2**20}
+    return {
+        "cycles": cycles,
+        "rss_start_mb": rss0 / 2**20,
+        "rss_end_mb": rss1 / 2**20,
+        "rss_growth_mb": (rss1 - rss0) / 2**20,
+    }
 
 
 def _print_profile(profiles: dict[str, dict]) -> None:
@@ -285,8 +317,12 @@ def _print_profile(profiles: dict[str, dict]) -> None:
         logger.info("| stage | suite's pack | SAPIEN default pack |")
         logger.info("|---|---|---|")
         for name in suite:
-            cells = [f"{p[name] * 1e3:.2f} ({100 * p[name] / p['total capture']:.0f}%)"
-                     if name != "total capture" else f"**{p[name] * 1e3:.1f}**" for p in (suite, default)]
+            cells = [
+                f"{p[name] * 1e3:.2f} ({100 * p[name] / p['total capture']:.0f}%)"
+                if name != "total capture"
+                else f"**{p[name] * 1e3:.1f}**"
+                for p in (suite, default)
+            ]
             logger.info(f"| {name} | {cells[0]} | {cells[1]} |")
         logger.info(f"default / suite capture: {default['total capture'] / suite['total capture']:.1f}x")
 
@@ -295,27 +331,62 @@ def build_parser() -> argparse.ArgumentParser:
     from articulated_goal.common.cli import count, parse_list, positive_int
 
     parser = command_parser(__doc__, "articulated-goal-bench-env")
-    parser.add_argument("--resolution", dest="resolutions", default="320x240,640x480",
-                        help="comma-separated camera resolutions WxH to time (default: %(default)s)")
+    parser.add_argument(
+        "--resolution",
+        dest="resolutions",
+        default="320x240,640x480",
+        help="comma-separated camera resolutions WxH to time (default: %(default)s)",
+    )
     old_spelling(parser, "--resolution", "--resolutions")
-    parser.add_argument("--episodes-per-resolution", dest="episodes", metavar="N", type=positive_int, default=19,
-                        help="episodes per resolution (default: %(default)s)")
+    parser.add_argument(
+        "--episodes-per-resolution",
+        dest="episodes",
+        metavar="N",
+        type=positive_int,
+        default=19,
+        help="episodes per resolution (default: %(default)s)",
+    )
     old_spelling(parser, "--episodes-per-resolution", "--episodes")
-    parser.add_argument("--endurance", type=count(low=0), default=0,
-                        help="also run this many reset+step cycles and report memory growth (default: off)")
+    parser.add_argument(
+        "--endurance",
+        type=count(low=0),
+        default=0,
+        help="also run this many reset+step cycles and report memory growth (default: off)",
+    )
     parser.add_argument("--profile", action="store_true", help="also print the capture's time per stage")
-    parser.add_argument("--code", nargs="+", default=[THIS_CHECKOUT],
-                        help="checkouts of the project to time, the first is the baseline (default: this one)")
-    parser.add_argument("--rounds", type=positive_int, default=1,
-                        help="interleaved repetitions per checkout (default: %(default)s)")
-    parser.add_argument("--point-source", dest="point_sources", type=parse_list, default=["render"],
-                        help="comma-separated observation sources to time, render and/or mesh (default: render)")
-    parser.add_argument("--decisions", action="store_true",
-                        help="also time every policy's decision (act) on the mesh source's observations")
-    parser.add_argument("--decision-policies", type=parse_list, default=list(DECISION_POLICIES),
-                        help="the policies --decisions times (default: the README's table)")
-    parser.add_argument("--sb3-steps", type=count(low=0), default=0,
-                        help="also time this many SB3 PPO training steps with each --point-source (default: off)")
+    parser.add_argument(
+        "--code",
+        nargs="+",
+        default=[THIS_CHECKOUT],
+        help="checkouts of the project to time, the first is the baseline (default: this one)",
+    )
+    parser.add_argument(
+        "--rounds", type=positive_int, default=1, help="interleaved repetitions per checkout (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--point-source",
+        dest="point_sources",
+        type=parse_list,
+        default=["render"],
+        help="comma-separated observation sources to time, render and/or mesh (default: render)",
+    )
+    parser.add_argument(
+        "--decisions",
+        action="store_true",
+        help="also time every policy's decision (act) on the mesh source's observations",
+    )
+    parser.add_argument(
+        "--decision-policies",
+        type=parse_list,
+        default=list(DECISION_POLICIES),
+        help="the policies --decisions times (default: the README's table)",
+    )
+    parser.add_argument(
+        "--sb3-steps",
+        type=count(low=0),
+        default=0,
+        help="also time this many SB3 PPO training steps with each --point-source (default: off)",
+    )
     parser.add_argument("--no-maniskill", action="store_true", help="skip the PushCube-v1 comparison")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="results/bench_env.json", help="where to write the figures as JSON")
@@ -326,27 +397,43 @@ def measure(args: argparse.Namespace, resolutions: list[tuple[int, int]]) -> dic
     """Every figure the command line asks for: the suite's (each checkout, round and source in a fresh process),
     the decisions' and SB3's (likewise), then PushCube-v1's, the capture profile and the endurance run here."""
     ctx = mp.get_context("spawn")
-    results: dict[str, Any] = {"cpu_count": os.cpu_count(), "suite": [], "push_cube": [], "profile": {},
-                               "decisions": [], "sb3": []}
-    runs = [(r, res, code, source) for r in range(args.rounds) for res in resolutions for code in args.code
-            for source in args.point_sources]
+    results: dict[str, Any] = {
+        "cpu_count": os.cpu_count(),
+        "suite": [],
+        "push_cube": [],
+        "profile": {},
+        "decisions": [],
+        "sb3": [],
+    }
+    runs = [
+        (r, res, code, source)
+        for r in range(args.rounds)
+        for res in resolutions
+        for code in args.code
+        for source in args.point_sources
+    ]
     for r, res, code, source in progress(runs, desc="bench_env", unit="run"):
         extra = () if source == "render" else (source,)  # what older checkouts' bench_suite takes
         row = run_in_checkout(ctx, code, bench_suite, (res, args.episodes, args.seed, *extra))  # a fresh process
         results["suite"].append({**row, "point_source": source, "code": code, "commit": commit_of(code), "round": r})
     # decisions and SB3 training for every checkout too, each in a fresh process, interleaved over the rounds
     for r, code in [(r, code) for r in range(args.rounds) for code in args.code] if args.decisions else ():
-        times = run_in_checkout(ctx, code, bench_decisions, (resolutions[0], args.episodes, args.seed,
-                                                             tuple(args.decision_policies)))
+        times = run_in_checkout(
+            ctx, code, bench_decisions, (resolutions[0], args.episodes, args.seed, tuple(args.decision_policies))
+        )
         results["decisions"].append({"code": code, "commit": commit_of(code), "round": r, "times": times})
-    for r, code, source in [(r, code, source) for r in range(args.rounds) for code in args.code
-                            for source in args.point_sources] if args.sb3_steps else ():
+    for r, code, source in (
+        [(r, code, source) for r in range(args.rounds) for code in args.code for source in args.point_sources]
+        if args.sb3_steps
+        else ()
+    ):
         row = run_in_checkout(ctx, code, bench_sb3, (resolutions[0], args.sb3_steps, args.seed, source))
         results["sb3"].append({**row, "code": code, "commit": commit_of(code), "round": r})
     if not args.no_maniskill:
         for res in resolutions:
-            results["push_cube"].append({**bench_push_cube(res, args.episodes, args.seed),
-                                         "resolution": f"{res[0]}x{res[1]}"})
+            results["push_cube"].append(
+                {**bench_push_cube(res, args.episodes, args.seed), "resolution": f"{res[0]}x{res[1]}"}
+            )
     if args.profile:
         for res in resolutions:
             results["profile"][f"{res[0]}x{res[1]}"] = profile_capture(res, args.episodes, args.seed)
@@ -355,60 +442,81 @@ def measure(args: argparse.Namespace, resolutions: list[tuple[int, int]]) -> dic
     return results
 
 
-def _print_suite_table(results: dict[str, Any], args: argparse.Namespace,
-                       resolutions: list[tuple[int, int]]) -> None:
+def _print_suite_table(results: dict[str, Any], args: argparse.Namespace, resolutions: list[tuple[int, int]]) -> None:
     """The suite's medians per checkout, resolution and source, and their ratios to the first's and PushCube-v1's."""
     push = {ms["resolution"]: ms for ms in results["push_cube"]}
-    logger.info(f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions), "
-                f"medians over {args.rounds} round(s), load {os.getloadavg()[0]:.1f}")
-    logger.info("| code | resolution | source | capture (s) | reset (s) | warm reset (s) | step (s) | "
-                "steps/s per core | fused points | obs points | capture / first code | step / first code | "
-                "step / PushCube |")
+    logger.info(
+        f"\nArticulatedGoal-v0 on {results['cpu_count']} CPU cores (3 depth cameras, oracle actions), "
+        f"medians over {args.rounds} round(s), load {os.getloadavg()[0]:.1f}"
+    )
+    logger.info(
+        "| code | resolution | source | capture (s) | reset (s) | warm reset (s) | step (s) | "
+        "steps/s per core | fused points | obs points | capture / first code | step / first code | "
+        "step / PushCube |"
+    )
     logger.info("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     first = (args.code[0], args.point_sources[0])  # the baseline: the first checkout with the first source
     for code, source in [(c, src) for c in args.code for src in args.point_sources]:
         for res in resolutions:
             name = f"{res[0]}x{res[1]}"
-            rows = [row for row in results["suite"] if (row["code"], row["resolution"], row["point_source"]) ==
-                    (code, name, source)]
-            base = [row for row in results["suite"] if (row["code"], row["resolution"], row["point_source"]) ==
-                    (first[0], name, first[1])]
-            med = {key: float(np.median([row[key] for row in rows]))
-                   for key in ("capture_median_s", "reset_median_s", "warm_reset_median_s", "step_median_s")}
+            rows = [
+                row
+                for row in results["suite"]
+                if (row["code"], row["resolution"], row["point_source"]) == (code, name, source)
+            ]
+            base = [
+                row
+                for row in results["suite"]
+                if (row["code"], row["resolution"], row["point_source"]) == (first[0], name, first[1])
+            ]
+            med = {
+                key: float(np.median([row[key] for row in rows]))
+                for key in ("capture_median_s", "reset_median_s", "warm_reset_median_s", "step_median_s")
+            }
             base_med = {key: float(np.median([row[key] for row in base])) for key in med}
             ms = push.get(name)
-            logger.info(f"| {rows[0]['commit']} | {name} | {source} | {med['capture_median_s']:.4f} | "
-                        f"{med['reset_median_s']:.3f} | {med['warm_reset_median_s']:.3f} | "
-                        f"{med['step_median_s']:.4f} | "
-                        f"{1 / med['step_median_s']:.0f} | "
-                        f"{rows[0]['fused_points_median']} | "
-                        f"{rows[0]['points_per_observation']} | "
-                        f"{med['capture_median_s'] / base_med['capture_median_s']:.3f} | "
-                        f"{med['step_median_s'] / base_med['step_median_s']:.3f} | "
-                        f"{med['step_median_s'] / ms['step_median_s'] if ms else float('nan'):.1f} |")
+            logger.info(
+                f"| {rows[0]['commit']} | {name} | {source} | {med['capture_median_s']:.4f} | "
+                f"{med['reset_median_s']:.3f} | {med['warm_reset_median_s']:.3f} | "
+                f"{med['step_median_s']:.4f} | "
+                f"{1 / med['step_median_s']:.0f} | "
+                f"{rows[0]['fused_points_median']} | "
+                f"{rows[0]['points_per_observation']} | "
+                f"{med['capture_median_s'] / base_med['capture_median_s']:.3f} | "
+                f"{med['step_median_s'] / base_med['step_median_s']:.3f} | "
+                f"{med['step_median_s'] / ms['step_median_s'] if ms else float('nan'):.1f} |"
+            )
 
 
 def _print_other_figures(results: dict[str, Any]) -> None:
     """PushCube-v1's, the decisions', SB3's, the profile's and the endurance run's figures, those that were run."""
     for ms in results["push_cube"]:
-        logger.info(f"PushCube-v1 {ms['resolution']} (1 camera): reset {ms['reset_median_s']:.3f} s, "
-                    f"step {ms['step_median_s']:.3f} s")
+        logger.info(
+            f"PushCube-v1 {ms['resolution']} (1 camera): reset {ms['reset_median_s']:.3f} s, "
+            f"step {ms['step_median_s']:.3f} s"
+        )
     for row in results["decisions"]:
         for name, t in row["times"].items():
-            logger.info(f"decision {name} ({row['commit']}, round {row['round']}): "
-                        + (f"{t * 1e3:.1f} ms CPU" if isinstance(t, float) else t))
+            logger.info(
+                f"decision {name} ({row['commit']}, round {row['round']}): "
+                + (f"{t * 1e3:.1f} ms CPU" if isinstance(t, float) else t)
+            )
     for row in results["sb3"]:
-        logger.info(f"SB3 PPO training ({row['commit']}, round {row['round']}), {row['point_source']}: "
-                    f"{row['steps_per_s']:.0f} env steps/s on one core "
-                    f"({row['steps']} steps): per step env {row['env_s_per_step'] * 1e3:.1f} ms, policy in the "
-                    f"rollout {row['rollout_policy_s_per_step'] * 1e3:.1f} ms, training epochs "
-                    f"{row['train_s_per_step'] * 1e3:.1f} ms (they alone allow {1 / row['train_s_per_step']:.0f} "
-                    f"steps/s)")
+        logger.info(
+            f"SB3 PPO training ({row['commit']}, round {row['round']}), {row['point_source']}: "
+            f"{row['steps_per_s']:.0f} env steps/s on one core "
+            f"({row['steps']} steps): per step env {row['env_s_per_step'] * 1e3:.1f} ms, policy in the "
+            f"rollout {row['rollout_policy_s_per_step'] * 1e3:.1f} ms, training epochs "
+            f"{row['train_s_per_step'] * 1e3:.1f} ms (they alone allow {1 / row['train_s_per_step']:.0f} "
+            f"steps/s)"
+        )
     _print_profile(results["profile"])
     if "endurance" in results:
         e = results["endurance"]
-        logger.info(f"endurance: {e['cycles']} reset+step cycles, RSS {e['rss_start_mb']:.0f} -> "
-                    f"{e['rss_end_mb']:.0f} MB (growth {e['rss_growth_mb']:.1f} MB)")
+        logger.info(
+            f"endurance: {e['cycles']} reset+step cycles, RSS {e['rss_start_mb']:.0f} -> "
+            f"{e['rss_end_mb']:.0f} MB (growth {e['rss_growth_mb']:.1f} MB)"
+        )
 
 
 def main(argv: list[str] | None = None) -> None:

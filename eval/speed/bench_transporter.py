@@ -16,6 +16,7 @@ mixed precision (``common.precision``, before that ``transporter.precision``) tr
     articulated-goal-bench-transporter --preset cpu --threads 1 --profile 15   # + the top of the step's profile
     git worktree add /tmp/old <commit> && articulated-goal-bench-transporter --preset cpu --code /tmp/old . --rounds 3
 """
+
 from __future__ import annotations
 
 import argparse
@@ -31,11 +32,9 @@ from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
-from articulated_goal.common.progress import progress
-
-from articulated_goal.eval.speed.checkouts import THIS_CHECKOUT, commit_of, run_in_checkout
-
 from articulated_goal.common.cli import command_parser, count, old_spelling, positive_int
+from articulated_goal.common.progress import progress
+from articulated_goal.eval.speed.checkouts import THIS_CHECKOUT, commit_of, run_in_checkout
 from articulated_goal.transporter.views import parse_yaw_views
 
 logger = logging.getLogger(__name__)
@@ -46,17 +45,20 @@ PAPER_CPU_BATCH = 1  # the paper preset needs ≈ 6.4 GB of activations per trai
 
 def _peak_memory_mb(device: str) -> float:
     import torch
+
     if device == "cuda":
-        return torch.cuda.max_memory_allocated() / 2 ** 20
+        return torch.cuda.max_memory_allocated() / 2**20
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
 
 
-def bench_inference(preset: str, threads: int, device: str, pairs: int,
-                    yaw_views: tuple[float, ...] | None = None) -> dict:
+def bench_inference(
+    preset: str, threads: int, device: str, pairs: int, yaw_views: tuple[float, ...] | None = None
+) -> dict:
     import torch
-    from articulated_goal.transporter.config import get_preset
     from articulated_goal.transporter import detector as detectors
+    from articulated_goal.transporter.config import get_preset
     from articulated_goal.transporter.model import Transporter
+
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     cfg = get_preset(preset)
@@ -80,8 +82,14 @@ def bench_inference(preset: str, threads: int, device: str, pairs: int,
         return times
 
     times = seconds_per_pair()
-    result = {"preset": preset, "mode": "inference", "s_per_pair_median": float(np.median(times)),
-              "s_per_pair_min": float(np.min(times)), "pairs": pairs, "peak_mb": _peak_memory_mb(device)}
+    result = {
+        "preset": preset,
+        "mode": "inference",
+        "s_per_pair_median": float(np.median(times)),
+        "s_per_pair_min": float(np.min(times)),
+        "pairs": pairs,
+        "peak_mb": _peak_memory_mb(device),
+    }
     if yaw_views and hasattr(detector, "yaw_views"):  # older code has one view only
         detector.yaw_views = yaw_views
         result.update(yaw_views=list(yaw_views), s_per_pair_views_median=float(np.median(seconds_per_pair())))
@@ -92,15 +100,18 @@ def _precision_tools(device: str, precision: str) -> tuple[Callable, Callable, s
     """(autocast_context, optimizer_step, ``precision`` resolved) of the checkout this runs in: common.precision's,
     transporter.precision's in a checkout from before common.training, fp32 in one from before mixed precision on
     the CPU."""
+    import articulated_goal.transporter as transporter
     import torch
 
-    import articulated_goal.transporter as transporter
     code = Path(transporter.__file__).parents[1]
     for folder in ("common", "transporter"):
         if (code / folder / "precision.py").exists():
             tools = importlib.import_module(f"articulated_goal.{folder}.precision")
-            return tools.autocast_context, tools.optimizer_step, tools.resolve_precision(torch.device(device),
-                                                                                           precision)
+            return (
+                tools.autocast_context,
+                tools.optimizer_step,
+                tools.resolve_precision(torch.device(device), precision),
+            )
     return _fp32_autocast_context, _fp32_optimizer_step, "fp32"
 
 
@@ -116,12 +127,14 @@ def _fp32_optimizer_step(loss, optimizer, scaler) -> None:
     optimizer.step()
 
 
-def bench_training(preset: str, threads: int, device: str, steps: int, batch: int | None,
-                   precision: str, profile: int = 0) -> dict:
+def bench_training(
+    preset: str, threads: int, device: str, steps: int, batch: int | None, precision: str, profile: int = 0
+) -> dict:
     import torch
     from articulated_goal.transporter.config import get_preset
     from articulated_goal.transporter.losses import transporter_loss
     from articulated_goal.transporter.model import Transporter
+
     autocast_context, optimizer_step, precision = _precision_tools(device, precision)
     torch.set_num_threads(threads)
     torch.manual_seed(0)
@@ -153,9 +166,18 @@ def bench_training(preset: str, threads: int, device: str, steps: int, batch: in
         cpu_times.append(time.process_time() - c)
     per_step = float(np.median(times))
     cpu_per_step = float(np.median(cpu_times))
-    result = {"preset": preset, "mode": "training", "batch": b, "precision": precision,
-              "s_per_step_median": per_step, "samples_per_s": b / per_step, "cpu_s_per_step_median": cpu_per_step,
-              "samples_per_cpu_s": b / cpu_per_step, "steps": steps, "peak_mb": _peak_memory_mb(device)}
+    result = {
+        "preset": preset,
+        "mode": "training",
+        "batch": b,
+        "precision": precision,
+        "s_per_step_median": per_step,
+        "samples_per_s": b / per_step,
+        "cpu_s_per_step_median": cpu_per_step,
+        "samples_per_cpu_s": b / cpu_per_step,
+        "steps": steps,
+        "peak_mb": _peak_memory_mb(device),
+    }
     if profile:
         result["profile"] = profile_training_step(step, device, profile)
     return result
@@ -164,6 +186,7 @@ def bench_training(preset: str, threads: int, device: str, steps: int, batch: in
 def profile_training_step(step, device: str, rows: int) -> str:
     """torch.profiler's table of the ``rows`` operators with the most self time over two training steps."""
     from torch.profiler import ProfilerActivity, profile
+
     activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if device == "cuda" else [])
     with profile(activities=activities) as prof:
         for _ in range(2):
@@ -179,29 +202,65 @@ def _run(job: tuple) -> dict:
 
 def build_parser() -> argparse.ArgumentParser:
     from articulated_goal.common.precision import PRECISIONS
+
     p = command_parser(__doc__, "articulated-goal-bench-transporter")
-    p.add_argument("--preset", dest="presets", default="cpu,paper", help="comma-separated presets (default: %(default)s)")
+    p.add_argument(
+        "--preset", dest="presets", default="cpu,paper", help="comma-separated presets (default: %(default)s)"
+    )
     old_spelling(p, "--preset", "--presets")
     p.add_argument("--threads", type=positive_int, default=2, help="torch CPU threads (default: %(default)s)")
     p.add_argument("--device", default=None, help="cpu or cuda (default: cuda if available)")
-    p.add_argument("--yaw-views", type=parse_yaw_views, metavar="DEG[,DEG...]",
-                   help="also time inference with these test-time views (transporter.views), "
-                        "e.g. --yaw-views=-45,0,45")
-    p.add_argument("--pairs-per-preset", dest="pairs", metavar="N", type=positive_int, default=10,
-                   help="timed inference pairs per preset (default: %(default)s)")
+    p.add_argument(
+        "--yaw-views",
+        type=parse_yaw_views,
+        metavar="DEG[,DEG...]",
+        help="also time inference with these test-time views (transporter.views), e.g. --yaw-views=-45,0,45",
+    )
+    p.add_argument(
+        "--pairs-per-preset",
+        dest="pairs",
+        metavar="N",
+        type=positive_int,
+        default=10,
+        help="timed inference pairs per preset (default: %(default)s)",
+    )
     old_spelling(p, "--pairs-per-preset", "--pairs")
-    p.add_argument("--steps", dest="train_steps", metavar="N", type=positive_int, default=5, help="timed training steps (default: %(default)s; "
-                                                               "the paper preset on a CPU always takes 1)")
+    p.add_argument(
+        "--steps",
+        dest="train_steps",
+        metavar="N",
+        type=positive_int,
+        default=5,
+        help="timed training steps (default: %(default)s; the paper preset on a CPU always takes 1)",
+    )
     old_spelling(p, "--steps", "--train-steps")
-    p.add_argument("--batch-size", dest="batch", metavar="N", type=positive_int, help="training batch (default: the preset's; paper on CPU: 1)")
+    p.add_argument(
+        "--batch-size",
+        dest="batch",
+        metavar="N",
+        type=positive_int,
+        help="training batch (default: the preset's; paper on CPU: 1)",
+    )
     old_spelling(p, "--batch-size", "--batch")
-    p.add_argument("--precision", default="auto", choices=PRECISIONS,
-                   help="training autocast, as transporter.train's --precision (default: %(default)s)")
-    p.add_argument("--code", nargs="+", default=[THIS_CHECKOUT],
-                   help="checkouts of the project to measure (default: this one)")
-    p.add_argument("--rounds", type=positive_int, default=1, help="interleaved repetitions per checkout (default: %(default)s)")
-    p.add_argument("--profile", type=count(low=0), default=0, metavar="N",
-                   help="also print torch.profiler's top N operators of two training steps (default: off)")
+    p.add_argument(
+        "--precision",
+        default="auto",
+        choices=PRECISIONS,
+        help="training autocast, as transporter.train's --precision (default: %(default)s)",
+    )
+    p.add_argument(
+        "--code", nargs="+", default=[THIS_CHECKOUT], help="checkouts of the project to measure (default: this one)"
+    )
+    p.add_argument(
+        "--rounds", type=positive_int, default=1, help="interleaved repetitions per checkout (default: %(default)s)"
+    )
+    p.add_argument(
+        "--profile",
+        type=count(low=0),
+        default=0,
+        metavar="N",
+        help="also print torch.profiler's top N operators of two training steps (default: off)",
+    )
     p.add_argument("--out", default="results/bench_transporter.json", help="where to write the figures as JSON")
     return p
 
@@ -211,18 +270,31 @@ def _jobs(args: argparse.Namespace, device: str, presets: list[str]) -> list[tup
     jobs: list[tuple] = []
     for preset in presets:
         slow = preset == "paper" and device == "cpu"
-        jobs.append(("inference", preset, args.threads, device, min(args.pairs, 3) if slow else args.pairs,
-                     args.yaw_views))
-        jobs.append(("training", preset, args.threads, device, 1 if slow else args.train_steps, args.batch,
-                     args.precision, args.profile))
+        jobs.append(
+            ("inference", preset, args.threads, device, min(args.pairs, 3) if slow else args.pairs, args.yaw_views)
+        )
+        jobs.append(
+            (
+                "training",
+                preset,
+                args.threads,
+                device,
+                1 if slow else args.train_steps,
+                args.batch,
+                args.precision,
+                args.profile,
+            )
+        )
     return jobs
 
 
 def _print_table(results: list[dict], args: argparse.Namespace, presets: list[str], where: str) -> None:
     """The medians over the rounds per checkout and preset, then the training profiles (round 0)."""
     logger.info(f"\n3D Implicit Transporter on {where}; medians over {args.rounds} round(s)")
-    logger.info("| code | preset | inference s/pair | with --yaw-views | peak MB | train batch | precision | s/step | "
-                "samples/s | samples per CPU-s | peak MB |")
+    logger.info(
+        "| code | preset | inference s/pair | with --yaw-views | peak MB | train batch | precision | s/step | "
+        "samples/s | samples per CPU-s | peak MB |"
+    )
     logger.info("|---|---|---|---|---|---|---|---|---|---|---|")
     for code in args.code:
         for preset in presets:
@@ -231,11 +303,13 @@ def _print_table(results: list[dict], args: argparse.Namespace, presets: list[st
             med = lambda rows, key: float(np.median([row[key] for row in rows]))  # noqa: E731
             timed = [row["s_per_pair_views_median"] for row in inf if "s_per_pair_views_median" in row]
             views = f"{np.median(timed):.3f}" if timed else "—"
-            logger.info(f"| {tr[0]['commit']} | {preset} | {med(inf, 's_per_pair_median'):.3f} | {views} | "
-                        f"{med(inf, 'peak_mb'):.0f} | "
-                        f"{tr[0]['batch']} | {tr[0]['precision']} | {med(tr, 's_per_step_median'):.2f} | "
-                        f"{med(tr, 'samples_per_s'):.2f} | {med(tr, 'samples_per_cpu_s'):.2f} | "
-                        f"{med(tr, 'peak_mb'):.0f} |")
+            logger.info(
+                f"| {tr[0]['commit']} | {preset} | {med(inf, 's_per_pair_median'):.3f} | {views} | "
+                f"{med(inf, 'peak_mb'):.0f} | "
+                f"{tr[0]['batch']} | {tr[0]['precision']} | {med(tr, 's_per_step_median'):.2f} | "
+                f"{med(tr, 'samples_per_s'):.2f} | {med(tr, 'samples_per_cpu_s'):.2f} | "
+                f"{med(tr, 'peak_mb'):.0f} |"
+            )
     for r in results:
         if r.get("profile") and r["round"] == 0:
             logger.info(f"\nprofile of two training steps, {r['commit']} {r['preset']}:\n{r['profile']}")
@@ -244,6 +318,7 @@ def _print_table(results: list[dict], args: argparse.Namespace, presets: list[st
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     import torch
+
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     presets = args.presets.split(",")
     results = []
@@ -252,8 +327,11 @@ def main(argv: list[str] | None = None) -> None:
     for r, code, job in progress(runs, desc="bench_transporter", unit="job"):
         row = run_in_checkout(ctx, code, _run, (job,))  # a fresh process: its own peak memory
         results.append({**row, "code": code, "commit": commit_of(code), "round": r})
-    where = f"{torch.cuda.get_device_name()}" if device == "cuda" else f"{args.threads} thread(s), " \
-            f"{os.cpu_count()} CPU cores, load {os.getloadavg()[0]:.1f}"
+    where = (
+        f"{torch.cuda.get_device_name()}"
+        if device == "cuda"
+        else f"{args.threads} thread(s), {os.cpu_count()} CPU cores, load {os.getloadavg()[0]:.1f}"
+    )
     _print_table(results, args, presets, where)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

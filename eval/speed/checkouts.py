@@ -4,16 +4,17 @@ A benchmark runs each measurement in a fresh spawned process whose initializer m
 checkout's package, so ``articulated_goal.envs``, ``articulated_goal.transporter``, … come from it. The benchmark
 script itself must import the project only inside the functions it runs there.
 """
+
 from __future__ import annotations
 
 import importlib.util
 import subprocess
 import sys
 import types
+from collections.abc import Callable
 from multiprocessing.context import BaseContext
 from pathlib import Path
 from typing import Any
-from collections.abc import Callable
 
 THIS_CHECKOUT = str(Path(__file__).resolve().parents[1])
 NAMESPACE = "articulated_goal"
@@ -36,7 +37,8 @@ def use_code(code: str) -> None:
     init = root / NAMESPACE / "__init__.py"
     if init.is_file():
         spec = importlib.util.spec_from_file_location(
-            NAMESPACE, init, submodule_search_locations=[str(init.parent), str(root)])
+            NAMESPACE, init, submodule_search_locations=[str(init.parent), str(root)]
+        )
         if spec is None or spec.loader is None:
             raise RuntimeError(f"{init}: cannot be imported as the {NAMESPACE} package")
         module = importlib.util.module_from_spec(spec)
@@ -63,14 +65,15 @@ def run_in_checkout(context: BaseContext, code: str, function: Callable, args: t
 
 
 def _benchmark_script(module: str) -> bool:
-    """Whether ``module`` is one of the benchmark scripts (``eval/speed/bench_*.py``, this module): what runs the measurement,
-    from this checkout, importing the project only inside the functions it runs."""
+    """Whether ``module`` is one of the benchmark scripts (``eval/speed/bench_*.py``, this module): what runs the
+    measurement, from this checkout, importing the project only inside the functions it runs."""
     return module == __name__ or module.startswith(f"{NAMESPACE}.eval.speed.bench_")
 
 
 def commit_of(code: str) -> str:
     """Short commit hash of the checkout, ``+changes`` when tracked files differ from it."""
     out = subprocess.run(["git", "-C", code, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    dirty = subprocess.run(["git", "-C", code, "status", "--porcelain", "--untracked-files=no"],
-                           capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(
+        ["git", "-C", code, "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True
+    ).stdout.strip()
     return (out.stdout.strip() or "?") + ("+changes" if dirty else "")

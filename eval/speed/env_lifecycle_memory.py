@@ -18,6 +18,7 @@ to 2.7 (env) MiB per cycle inside SAPIEN/Mesa; an env that renders nothing grows
     articulated-goal-env-lifecycle-memory --cycles 45 --warmup 5 --resolution 320x240
     articulated-goal-env-lifecycle-memory --cycles 45 --warmup 5 --point-source mesh
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -29,7 +30,6 @@ import tracemalloc
 from collections.abc import Callable
 
 import numpy as np
-
 from articulated_goal.common.cli import command_parser, old_spelling
 
 logger = logging.getLogger(__name__)
@@ -45,46 +45,54 @@ def held_rss(process) -> float:
     return process.memory_info().rss / 2**20
 
 
-def cycle_function(subject: str, resolution: tuple[int, int], reset: bool,
-                   point_source: str = "render") -> Callable[[], None]:
+def cycle_function(
+    subject: str, resolution: tuple[int, int], reset: bool, point_source: str = "render"
+) -> Callable[[], None]:
     """One build/use/close cycle of ``subject`` (an env's observations from ``point_source``)."""
     import sapien
 
     if subject == "scene":
+
         def scene_cycle() -> None:
             sapien.Scene().step()
+
         return scene_cycle
     if subject == "camera":
+
         def camera_cycle() -> None:
             scene = sapien.Scene()
             camera = scene.add_camera("probe", *resolution, 1.0, 0.01, 10.0)
             scene.update_render()
             camera.take_picture()
             camera.get_picture("Position")
+
         return camera_cycle
 
-    import gymnasium as gym
-
     import articulated_goal.envs  # noqa: F401  (registers ArticulatedGoal-v0)
+    import gymnasium as gym
 
     action = np.array([0.0, 0.0, 0.5, 0.0, 0.1, 0.0], dtype=np.float32)
 
     def cycle() -> None:
-        env = gym.make("ArticulatedGoal-v0", split="test_unseen", categories=["Door"], camera_resolution=resolution,
-                       point_source=point_source)
+        env = gym.make(
+            "ArticulatedGoal-v0",
+            split="test_unseen",
+            categories=["Door"],
+            camera_resolution=resolution,
+            point_source=point_source,
+        )
         if reset:
             env.reset(seed=0)
             env.step(action)
         env.close()
+
     return cycle
 
 
-def measure(cycle: Callable[[], None], cycles: int, warmup: int, release_engine: bool,
-            trace: bool) -> list[float]:
+def measure(cycle: Callable[[], None], cycles: int, warmup: int, release_engine: bool, trace: bool) -> list[float]:
     """Held RSS (MiB) after each of ``cycles`` cycles; with ``trace``, prints the Python-side growth after
     ``warmup`` cycles."""
     import psutil
-
     from articulated_goal.envs.scene import hold_render_engine, release_render_engine
 
     process = psutil.Process(os.getpid())
@@ -112,21 +120,32 @@ def measure(cycle: Callable[[], None], cycles: int, warmup: int, release_engine:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION
     from articulated_goal.common.cli import count, parse_resolution, positive_int
+    from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION
     from articulated_goal.envs.point_source import add_point_source_argument
 
     p = command_parser(__doc__, "articulated-goal-env-lifecycle-memory")
     p.add_argument("--subject", choices=SUBJECTS, default="env", help="what each cycle builds (default: %(default)s)")
     p.add_argument("--cycles", type=positive_int, default=45, help="build/use/close cycles (default: %(default)s)")
-    p.add_argument("--warmup", type=count(low=0), default=5, help="cycles left out of the growth figure (default: %(default)s)")
-    p.add_argument("--resolution", dest="camera_resolution", metavar="WxH", type=parse_resolution, default=DEFAULT_CAMERA_RESOLUTION,
-                   help="camera WxH (default: 640x480, the env's)")
+    p.add_argument(
+        "--warmup", type=count(low=0), default=5, help="cycles left out of the growth figure (default: %(default)s)"
+    )
+    p.add_argument(
+        "--resolution",
+        dest="camera_resolution",
+        metavar="WxH",
+        type=parse_resolution,
+        default=DEFAULT_CAMERA_RESOLUTION,
+        help="camera WxH (default: 640x480, the env's)",
+    )
     old_spelling(p, "--resolution", "--camera-resolution")
     p.add_argument("--no-reset", action="store_true", help="env: make and close only (nothing is rendered)")
     add_point_source_argument(p)
-    p.add_argument("--release-render-engine", action="store_true",
-                   help="do not hold SAPIEN's render engine across cycles (release_render_engine after each)")
+    p.add_argument(
+        "--release-render-engine",
+        action="store_true",
+        help="do not hold SAPIEN's render engine across cycles (release_render_engine after each)",
+    )
     p.add_argument("--tracemalloc", action="store_true", help="also report the Python-side growth (slower)")
     args = p.parse_args(argv)
     if args.cycles <= args.warmup + 1:
@@ -135,13 +154,17 @@ def main(argv: list[str] | None = None) -> None:
         p.error("--no-reset applies to --subject env only")
     if args.point_source != "render" and args.subject != "env":
         p.error("--point-source applies to --subject env only")
-    cycle = cycle_function(args.subject, args.camera_resolution, reset=not args.no_reset, point_source=args.point_source)
+    cycle = cycle_function(
+        args.subject, args.camera_resolution, reset=not args.no_reset, point_source=args.point_source
+    )
     rss = measure(cycle, args.cycles, args.warmup, args.release_render_engine, args.tracemalloc)
-    after = rss[args.warmup:]
+    after = rss[args.warmup :]
     per_cycle = np.polyfit(np.arange(len(after)), after, 1)[0]
     subject = f"env ({args.point_source} source)" if args.subject == "env" else args.subject
-    logger.info(f"{subject}: {args.cycles} cycles: RSS {rss[0]:.1f} -> {rss[-1]:.1f} MiB; after {args.warmup} "
-                f"warm-up cycles {per_cycle:+.3f} MiB per cycle")
+    logger.info(
+        f"{subject}: {args.cycles} cycles: RSS {rss[0]:.1f} -> {rss[-1]:.1f} MiB; after {args.warmup} "
+        f"warm-up cycles {per_cycle:+.3f} MiB per cycle"
+    )
 
 
 if __name__ == "__main__":

@@ -7,8 +7,9 @@ both clouds' keypoints (``--sigmas``; σ = 0 is the exact oracle every series st
 errors, a fraction of the keypoints swapped in pairs (``--swaps``) or dropped for random surface points
 (``--drops``). The plot gives strict and paper-rule success of each policy (``oracle-kp``: the paper's rules,
 ``oracle-kp+``: ``keypoint+``) on train and test categories against the in-episode ACKD the level produced (the
-mean over episodes of ``keypoint_diagnostics.ackd``, ``eval/metrics/keypoint_diagnostics.py``); ``--mark RUN_DIR`` places a
-run of any keypoint policy recorded with ``--keypoint-diagnostics`` (the shipped Transporter's ``keypoint``) on it.
+mean over episodes of ``keypoint_diagnostics.ackd``, ``eval/metrics/keypoint_diagnostics.py``); ``--mark RUN_DIR``
+places a run of any keypoint policy recorded with ``--keypoint-diagnostics`` (the shipped Transporter's ``keypoint``) on
+it.
 
     articulated-goal-keypoint-noise --workers 2                       # the sweep: 20 episodes per category
     articulated-goal-keypoint-noise --mark results/benchmark/keypoint-diag   # ... with the Transporter marked
@@ -19,6 +20,7 @@ run of any keypoint policy recorded with ``--keypoint-diagnostics`` (the shipped
 Writes ``OUT/sweep.md`` (the markdown table it prints), ``OUT/sweep.json`` and the plot (``--plot``, default
 ``OUT/keypoint_noise.png``; the README's figure is ``--plot docs/keypoint_noise.png``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,14 +29,20 @@ import logging
 from pathlib import Path
 
 from articulated_goal.baselines.detectors.corrupted import Corruption
-from articulated_goal.common.cli import (
-    command_parser, old_spelling, parse_list, parse_resolution, positive_int)
+from articulated_goal.common.cli import command_parser, old_spelling, parse_list, parse_resolution, positive_int
 from articulated_goal.envs.point_source import add_point_source_argument
-from articulated_goal.eval.metrics.failures import DIAGNOSTIC_COLUMNS, diagnostics_table
-from articulated_goal.eval.benchmark.registry import CORRUPTIBLE
 from articulated_goal.eval.benchmark.config import SPLIT_GROUPS, SPLITS, benchmark_splits
+from articulated_goal.eval.benchmark.registry import CORRUPTIBLE
 from articulated_goal.eval.benchmark.run_benchmark import episode_tasks, run_benchmark, task_key
-from articulated_goal.eval.metrics.summary import GROUPS, SUCCESS_RULES, category_group, read_episodes, run_policy, split_rates
+from articulated_goal.eval.metrics.failures import DIAGNOSTIC_COLUMNS, diagnostics_table
+from articulated_goal.eval.metrics.summary import (
+    GROUPS,
+    SUCCESS_RULES,
+    category_group,
+    read_episodes,
+    run_policy,
+    split_rates,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -106,8 +114,14 @@ def _cell(value: float | None, digits: int = 3) -> str:
 
 def sweep_table(rows: list[dict]) -> str:
     """Markdown: per point and group of categories, the in-episode errors and the success rates."""
-    header = ["policy", "corruption", "categories", "episodes", *(name for name, _ in DIAGNOSTIC_COLUMNS),
-              *(f"{title} success" for _, title in SUCCESS_RULES)]
+    header = [
+        "policy",
+        "corruption",
+        "categories",
+        "episodes",
+        *(name for name, _ in DIAGNOSTIC_COLUMNS),
+        *(f"{title} success" for _, title in SUCCESS_RULES),
+    ]
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
     for r in rows:
         corruption = r["corruption"] if r["kind"] != "mark" else f"**{r['corruption']}** (marked)"
@@ -117,8 +131,9 @@ def sweep_table(rows: list[dict]) -> str:
                 continue
             errors = [_cell(g[f], 1 if f.endswith("_deg") else 3) for _, f in DIAGNOSTIC_COLUMNS]
             rates = [f"{g[key][0]:.2f} [{g[key][1][0]:.2f}, {g[key][1][1]:.2f}]" for key, _ in SUCCESS_RULES]
-            lines.append(f"| {r['policy']} | {corruption} | {group} | {g['episodes']} | "
-                         + " | ".join(errors + rates) + " |")
+            lines.append(
+                f"| {r['policy']} | {corruption} | {group} | {g['episodes']} | " + " | ".join(errors + rates) + " |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -126,14 +141,16 @@ def plot_curve(rows: list[dict], path: str | Path) -> Path:
     """Success (rows: strict, paper rule) against in-episode ACKD, per group of categories (columns), one line
     per policy and kind of corruption (each through the exact oracle's σ = 0 point), marked runs as stars."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     groups = [g for g in GROUPS if any(r["groups"][g]["episodes"] for r in rows)]
-    fig, axes = plt.subplots(len(SUCCESS_RULES), len(groups), figsize=(5.2 * len(groups), 7.5), squeeze=False,
-                             sharex=True, sharey=True)
+    fig, axes = plt.subplots(
+        len(SUCCESS_RULES), len(groups), figsize=(5.2 * len(groups), 7.5), squeeze=False, sharex=True, sharey=True
+    )
     policies = list(dict.fromkeys(r["policy"] for r in rows if r["kind"] != "mark"))
     colours = dict(zip(policies, ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown")))
     styles = {"noise": ("-", "o"), "swap": ("--", "s"), "drop": (":", "^")}
@@ -146,19 +163,39 @@ def plot_curve(rows: list[dict], path: str | Path) -> Path:
                     series = [r for r in rows if r["policy"] == policy and r["kind"] == kind and r not in exact]
                     if not series and not (kind == "noise" and exact):
                         continue
-                    points = sorted((r["groups"][group] for r in exact + series if r["groups"][group]["episodes"]),
-                                    key=lambda p: p["ackd"])
-                    ax.plot([p["ackd"] for p in points], [p[key][0] for p in points], line, marker=marker,
-                            color=colours.get(policy, "k"), label=f"{policy}, {kind}")
+                    points = sorted(
+                        (r["groups"][group] for r in exact + series if r["groups"][group]["episodes"]),
+                        key=lambda p: p["ackd"],
+                    )
+                    ax.plot(
+                        [p["ackd"] for p in points],
+                        [p[key][0] for p in points],
+                        line,
+                        marker=marker,
+                        color=colours.get(policy, "k"),
+                        label=f"{policy}, {kind}",
+                    )
             for r in rows:
                 point = r["groups"][group]
                 if r["kind"] == "mark" and point["episodes"]:
                     ax.plot([point["ackd"]], [point[key][0]], "*", color="k", markersize=14)
-                    ax.annotate(r["policy"], (point["ackd"], point[key][0]), textcoords="offset points",
-                                xytext=(6, -12), fontsize=8)
+                    ax.annotate(
+                        r["policy"],
+                        (point["ackd"], point[key][0]),
+                        textcoords="offset points",
+                        xytext=(6, -12),
+                        fontsize=8,
+                    )
             ax.axhline(PAPER_SUCCESS[group], color="0.5", linewidth=1, linestyle="-.")
-            ax.text(0.0, PAPER_SUCCESS[group], f" paper {PAPER_SUCCESS[group]:.2f}", va="bottom", fontsize=8,
-                    color="0.4", transform=ax.get_yaxis_transform())
+            ax.text(
+                0.0,
+                PAPER_SUCCESS[group],
+                f" paper {PAPER_SUCCESS[group]:.2f}",
+                va="bottom",
+                fontsize=8,
+                color="0.4",
+                transform=ax.get_yaxis_transform(),
+            )
             ax.set_title(f"{title} success, {group} categories", fontsize=10)
             ax.set_ylim(-0.02, 1.02)
             ax.grid(alpha=0.3)
@@ -173,10 +210,20 @@ def plot_curve(rows: list[dict], path: str | Path) -> Path:
     return path
 
 
-def sweep(policies: list[str], levels: list[tuple[str, Corruption]], *, split: str = "paper",
-          categories: list[str] | None = None, episodes_per_category: int = 20, seed: int = 0, workers: int = 1,
-          out: str | Path = "results/keypoint_noise", camera_resolution: tuple[int, int] | None = None,
-          asset_root: str | None = None, point_source: str = "render") -> tuple[list[dict], set[str]]:
+def sweep(
+    policies: list[str],
+    levels: list[tuple[str, Corruption]],
+    *,
+    split: str = "paper",
+    categories: list[str] | None = None,
+    episodes_per_category: int = 20,
+    seed: int = 0,
+    workers: int = 1,
+    out: str | Path = "results/keypoint_noise",
+    camera_resolution: tuple[int, int] | None = None,
+    asset_root: str | None = None,
+    point_source: str = "render",
+) -> tuple[list[dict], set[str]]:
     """Run (or resume) every (policy, level) folder, with the env's ``point_source`` (each folder's config.json
     records it, as ``eval/run_benchmark.py`` does); returns the curve's rows and the keys of its episodes."""
     out = Path(out)
@@ -187,36 +234,81 @@ def sweep(policies: list[str], levels: list[tuple[str, Corruption]], *, split: s
         for kind, corruption in levels:
             name = f"{policy}@{corruption.label()}"
             folder = out / name
-            run_benchmark(name, split=split, categories=categories, episodes_per_category=episodes_per_category,
-                          seed=seed, workers=workers, out=folder, camera_resolution=camera_resolution,
-                          asset_root=asset_root, keypoint_diagnostics=True, point_source=point_source)
+            run_benchmark(
+                name,
+                split=split,
+                categories=categories,
+                episodes_per_category=episodes_per_category,
+                seed=seed,
+                workers=workers,
+                out=folder,
+                camera_resolution=camera_resolution,
+                asset_root=asset_root,
+                keypoint_diagnostics=True,
+                point_source=point_source,
+            )
             rows.append(run_row(asked_records(folder, asked), policy, kind, corruption.label()))
     return rows, asked
 
 
 def main(argv: list[str] | None = None) -> None:
     p = command_parser(__doc__, "articulated-goal-keypoint-noise")
-    p.add_argument("--sigmas", type=parse_values, default=list(DEFAULT_SIGMAS),
-                   help="noise levels σ, metres per coordinate (default: %(default)s)")
-    p.add_argument("--swaps", type=parse_values, default=list(DEFAULT_SWAPS),
-                   help="fractions of keypoints swapped in pairs (default: %(default)s; \"\" for none)")
-    p.add_argument("--drops", type=parse_values, default=list(DEFAULT_DROPS),
-                   help="fractions of keypoints replaced by random surface points (default: %(default)s)")
-    p.add_argument("--policies", type=parse_list, default=list(DEFAULT_POLICIES),
-                   help="ground-truth keypoint policies to corrupt (default: %(default)s)")
-    p.add_argument("--split", default="paper", choices=[*SPLITS, *SPLIT_GROUPS],
-                   help="episode split (default: %(default)s = test_seen and test_unseen; all adds test_novel)")
+    p.add_argument(
+        "--sigmas",
+        type=parse_values,
+        default=list(DEFAULT_SIGMAS),
+        help="noise levels σ, metres per coordinate (default: %(default)s)",
+    )
+    p.add_argument(
+        "--swaps",
+        type=parse_values,
+        default=list(DEFAULT_SWAPS),
+        help='fractions of keypoints swapped in pairs (default: %(default)s; "" for none)',
+    )
+    p.add_argument(
+        "--drops",
+        type=parse_values,
+        default=list(DEFAULT_DROPS),
+        help="fractions of keypoints replaced by random surface points (default: %(default)s)",
+    )
+    p.add_argument(
+        "--policies",
+        type=parse_list,
+        default=list(DEFAULT_POLICIES),
+        help="ground-truth keypoint policies to corrupt (default: %(default)s)",
+    )
+    p.add_argument(
+        "--split",
+        default="paper",
+        choices=[*SPLITS, *SPLIT_GROUPS],
+        help="episode split (default: %(default)s = test_seen and test_unseen; all adds test_novel)",
+    )
     p.add_argument("--categories", type=parse_list, help="comma-separated categories (default: all)")
-    p.add_argument("--episodes-per-category", type=positive_int, default=20,
-                   help="episodes per category, the same for every level (default: %(default)s)")
+    p.add_argument(
+        "--episodes-per-category",
+        type=positive_int,
+        default=20,
+        help="episodes per category, the same for every level (default: %(default)s)",
+    )
     p.add_argument("--seed", type=int, default=0, help="benchmark seed (default: %(default)s)")
     p.add_argument("--workers", type=positive_int, default=1, help="worker processes (default: %(default)s)")
-    p.add_argument("--resolution", dest="camera_resolution", metavar="WxH", type=parse_resolution, help="override the env's camera resolution, WxH")
+    p.add_argument(
+        "--resolution",
+        dest="camera_resolution",
+        metavar="WxH",
+        type=parse_resolution,
+        help="override the env's camera resolution, WxH",
+    )
     old_spelling(p, "--resolution", "--camera-resolution")
     p.add_argument("--asset-root", help="PartNet-Mobility tree for the env (default: the bundled assets)")
     add_point_source_argument(p)
-    p.add_argument("--mark", action="append", default=[], metavar="RUN_DIR",
-                   help="a benchmark run folder with --keypoint-diagnostics to place on the curve (repeatable)")
+    p.add_argument(
+        "--mark",
+        action="append",
+        default=[],
+        metavar="RUN_DIR",
+        help="a benchmark run folder with --keypoint-diagnostics to place on the curve (repeatable)",
+    )
     p.add_argument("--out", default="results/keypoint_noise", help="results folder (default: %(default)s)")
     p.add_argument("--plot", help="the figure (default: OUT/keypoint_noise.png)")
     args = p.parse_args(argv)
@@ -228,10 +320,19 @@ def main(argv: list[str] | None = None) -> None:
             p.error(f"--mark {run_dir}: not a benchmark run folder (no episodes.jsonl)")
     try:
         levels = sweep_levels(args.sigmas, args.swaps, args.drops)
-        rows, asked = sweep(args.policies, levels, split=args.split, categories=args.categories,
-                            episodes_per_category=args.episodes_per_category, seed=args.seed, workers=args.workers,
-                            out=args.out, camera_resolution=args.camera_resolution, asset_root=args.asset_root,
-                            point_source=args.point_source)
+        rows, asked = sweep(
+            args.policies,
+            levels,
+            split=args.split,
+            categories=args.categories,
+            episodes_per_category=args.episodes_per_category,
+            seed=args.seed,
+            workers=args.workers,
+            out=args.out,
+            camera_resolution=args.camera_resolution,
+            asset_root=args.asset_root,
+            point_source=args.point_source,
+        )
         rows += [mark_row(run_dir, asked) for run_dir in args.mark]
     except ValueError as exc:
         raise SystemExit(f"error: {exc}") from None

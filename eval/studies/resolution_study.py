@@ -7,17 +7,18 @@ same results for less rendering. Each (resolution, policy) is one resumable ``ev
 strict and paper-rule success; beside it, the paired test of the same episodes (``paired_p``), which a
 resolution passes with p ≥ 0.05. Wall time per episode is the runs' own (``wall_s`` of each record).
 
-The perception half: ``eval/benchmark/run_perception.py`` run folders ``PERCEPTION/<W>x<H>/<split>`` on the sequences that
-``transporter.make_dataset --resolution WxH`` made of the same objects and states (same seed), tabulated as
+The perception half: ``eval/benchmark/run_perception.py`` run folders ``PERCEPTION/<W>x<H>/<split>`` on the sequences
+that ``transporter.make_dataset --resolution WxH`` made of the same objects and states (same seed), tabulated as
 ACKD and ADD with 95% bootstrap intervals; a resolution agrees when both means lie inside the reference's intervals.
 
-    articulated-goal-resolution-study --workers 2                           # the study of docs/results.md, 20 per category
+    articulated-goal-resolution-study --workers 2          # the study of docs/results.md, 20 per category
     articulated-goal-resolution-study --policies oracle --resolution 640x480,320x240 --episodes-per-category 2
     for r in 640x480 320x240; do for s in test_seen test_unseen; do
       articulated-goal-make-dataset --split $s --resolution $r --out data/resolution/$r/$s
       articulated-goal-perception --detector transporter --split $s --no-mask --pairs-per-category 20 \
         --data data/resolution/$r/$s --out results/resolution_study/perception/$r/$s; done; done
 """
+
 from __future__ import annotations
 
 import json
@@ -26,13 +27,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import binomtest
-
 from articulated_goal.common.cli import command_parser, old_spelling, parse_list, parse_resolution, positive_int
-from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
 from articulated_goal.common.jobs import read_jsonl
+from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
 from articulated_goal.eval.benchmark.run_perception import PAIR_RECORD
-from articulated_goal.eval.metrics.summary import SUCCESS_RULES, bootstrap_interval, category_group, read_episodes, split_rates
+from articulated_goal.eval.metrics.summary import (
+    SUCCESS_RULES,
+    bootstrap_interval,
+    category_group,
+    read_episodes,
+    split_rates,
+)
+from scipy.stats import binomtest
 
 logger = logging.getLogger(__name__)
 
@@ -60,27 +66,40 @@ def paired_p(records: list[dict], reference: list[dict]) -> float:
 
 def agrees(row: dict, reference: dict) -> bool:
     """Every rate of ``row`` inside the reference's 95% interval, on both groups."""
-    return all(reference[g][key][1][0] <= row[g][key][0] <= reference[g][key][1][1]
-               for g in GROUPS for key, _ in SUCCESS_RULES)
+    return all(
+        reference[g][key][1][0] <= row[g][key][0] <= reference[g][key][1][1] for g in GROUPS for key, _ in SUCCESS_RULES
+    )
 
 
-def study_table(results: dict[str, dict[str, dict]], resolutions: list[str], policies: list[str],
-                setting: str = "resolution") -> str:
+def study_table(
+    results: dict[str, dict[str, dict]], resolutions: list[str], policies: list[str], setting: str = "resolution"
+) -> str:
     """Per policy and setting (``resolutions``, or another ``setting`` such as the point source: the reference
     first), the success rates with their intervals, the wall time, and the verdicts against the reference."""
     ref = resolutions[0]
-    lines = [(f"| policy | {setting} | strict train | strict test | paper rule train | paper rule test | "
-              f"s / episode | inside {ref}'s intervals | paired p (min) |"), "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        (
+            f"| policy | {setting} | strict train | strict test | paper rule train | paper rule test | "
+            f"s / episode | inside {ref}'s intervals | paired p (min) |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for policy in policies:
         for res in resolutions:
             row = results[res].get(policy)
             if row is None:
                 continue
-            cells = [f"{row[g][key][0]:.2f} [{row[g][key][1][0]:.2f}, {row[g][key][1][1]:.2f}]"
-                     for key, _ in SUCCESS_RULES for g in GROUPS]
+            cells = [
+                f"{row[g][key][0]:.2f} [{row[g][key][1][0]:.2f}, {row[g][key][1][1]:.2f}]"
+                for key, _ in SUCCESS_RULES
+                for g in GROUPS
+            ]
             wall = np.mean([row[g]["wall_s_per_episode"] for g in GROUPS])
-            verdict = "—" if res == ref or policy not in results[ref] else ("yes" if agrees(row, results[ref][policy])
-                                                                            else "**no**")
+            verdict = (
+                "—"
+                if res == ref or policy not in results[ref]
+                else ("yes" if agrees(row, results[ref][policy]) else "**no**")
+            )
             paired = f"{row['paired_p']:.2f}" if "paired_p" in row else "—"
             lines.append(f"| {policy} | {res} | {' | '.join(cells)} | {wall:.2f} | {verdict} | {paired} |")
     return "\n".join(lines) + "\n"
@@ -95,8 +114,10 @@ def perception_table(root: Path, resolutions: list[str]) -> str | None:
             path = root / res / split / "pairs.jsonl"
             if path.is_file():
                 records = read_jsonl(path, PAIR_RECORD)
-                stats[res, split] = {m: (float(np.mean([r[m] for r in records])),
-                                         bootstrap_interval([r[m] for r in records])) for m in PERCEPTION_METRICS}
+                stats[res, split] = {
+                    m: (float(np.mean([r[m] for r in records])), bootstrap_interval([r[m] for r in records]))
+                    for m in PERCEPTION_METRICS
+                }
                 stats[res, split]["pairs"] = len(records)
     ref = resolutions[0]
     if not any((ref, split) in stats for split in PERCEPTION_SPLITS):
@@ -135,13 +156,26 @@ def policy_study(out: Path, settings: dict[str, dict], policies: list[str], **be
 
 def main(argv: list[str] | None = None) -> None:
     p = command_parser(__doc__, "articulated-goal-resolution-study")
-    p.add_argument("--policies", type=parse_list, default=list(DEFAULT_POLICIES),
-                   help="comma-separated policies (default: %(default)s)")
-    p.add_argument("--resolution", dest="resolutions", type=parse_list, default=list(DEFAULT_RESOLUTIONS),
-                   help="comma-separated camera resolutions WxH, the reference first (default: %(default)s)")
+    p.add_argument(
+        "--policies",
+        type=parse_list,
+        default=list(DEFAULT_POLICIES),
+        help="comma-separated policies (default: %(default)s)",
+    )
+    p.add_argument(
+        "--resolution",
+        dest="resolutions",
+        type=parse_list,
+        default=list(DEFAULT_RESOLUTIONS),
+        help="comma-separated camera resolutions WxH, the reference first (default: %(default)s)",
+    )
     old_spelling(p, "--resolution", "--resolutions")
-    p.add_argument("--episodes-per-category", type=positive_int, default=20,
-                   help="episodes per category, both test splits (default: %(default)s)")
+    p.add_argument(
+        "--episodes-per-category",
+        type=positive_int,
+        default=20,
+        help="episodes per category, both test splits (default: %(default)s)",
+    )
     p.add_argument("--workers", type=positive_int, default=1, help="worker processes (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="benchmark seed (default: %(default)s)")
     p.add_argument("--out", default="results/resolution_study", help="results folder (default: %(default)s)")
@@ -149,8 +183,14 @@ def main(argv: list[str] | None = None) -> None:
     args = p.parse_args(argv)
     sizes = {r: parse_resolution(r) for r in args.resolutions}
     out = Path(args.out)
-    results = policy_study(out, {r: {"camera_resolution": size} for r, size in sizes.items()}, args.policies,
-                           episodes_per_category=args.episodes_per_category, seed=args.seed, workers=args.workers)
+    results = policy_study(
+        out,
+        {r: {"camera_resolution": size} for r, size in sizes.items()},
+        args.policies,
+        episodes_per_category=args.episodes_per_category,
+        seed=args.seed,
+        workers=args.workers,
+    )
     table = study_table(results, list(args.resolutions), list(args.policies))
     perception = perception_table(Path(args.perception or out / "perception"), list(args.resolutions))
     if perception:

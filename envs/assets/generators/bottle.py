@@ -2,14 +2,15 @@
 
 Styles, after PartNet-Mobility's bottles: a screw cap turning about the neck's own vertical axis (0 to 1.5-1.9 pi:
 PartNet-Mobility's caps turn without a limit, but a range past a full turn would give one look to two joint values,
-and a goal no cloud could tell from another; in about half the instances the cap is a plain round cylinder, so its turn cannot be seen, in the rest it carries a
-flip spout, a side tab or a carry loop); a pull-off cap or the spout of a push-pull sport cap sliding up along z
-(2-5 cm); a flip-top cap, a fixed cap ring with a small lid hinged at its back rim edge (0 to 1.7-2.2 rad).
+and a goal no cloud could tell from another; in about half the instances the cap is a plain round cylinder, so its turn
+cannot be seen, in the rest it carries a flip spout, a side tab or a carry loop); a pull-off cap or the spout of a
+push-pull sport cap sliding up along z (2-5 cm); a flip-top cap, a fixed cap ring with a small lid hinged at its back
+rim edge (0 to 1.7-2.2 rad).
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -43,15 +44,23 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     rc, hc = rn + 0.008, rng.uniform(0.04, 0.07)  # cap radius and height
     zc = top - hc * 0.6  # the cap's skirt covers the neck's top
     if style == "screw":
-        spec.add_link("link_0", "base", "revolute", (0, 0, zc), axis=(0, 0, 1),
-                      limits=(0.0, rng.uniform(1.5, 1.9) * np.pi), semantic="lid")
+        spec.add_link(
+            "link_0",
+            "base",
+            "revolute",
+            (0, 0, zc),
+            axis=(0, 0, 1),
+            limits=(0.0, rng.uniform(1.5, 1.9) * np.pi),
+            semantic="lid",
+        )
         spec.add_cylinder("link_0", rc, hc, (0, 0, zc + hc / 2), sections=32)
         _cap_feature(spec, rng, rc, zc + hc)
     elif style == "pull":
         travel = rng.uniform(0.02, 0.05)
         if rng.random() < 0.5:  # pull-off cap: the whole cap slides up off the neck
-            spec.add_link("link_0", "base", "prismatic", (0, 0, zc), axis=(0, 0, 1), limits=(0.0, travel),
-                          semantic="lid")
+            spec.add_link(
+                "link_0", "base", "prismatic", (0, 0, zc), axis=(0, 0, 1), limits=(0.0, travel), semantic="lid"
+            )
             spec.add_cylinder("link_0", rc, hc, (0, 0, zc + hc / 2), sections=32)
             spec.add_tube("link_0", rc, rc + 0.006, 0.012, (0, 0, zc + 0.006), sections=32)  # grip rim
         else:  # push-pull sport cap: a fixed cap with a spout sleeve that slides up
@@ -59,8 +68,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
             rs, hsl = rng.uniform(0.022, 0.035), travel + rng.uniform(0.02, 0.03)
             spec.add_tube("base", rs, rs + 0.008, 0.015, (0, 0, zc + hc + 0.0075), sections=24)  # spout collar
             z_s = zc + hc + 0.015 - hsl + 0.012  # the sleeve's foot, hidden inside the cap
-            spec.add_link("link_0", "base", "prismatic", (0, 0, z_s), axis=(0, 0, 1), limits=(0.0, travel),
-                          semantic="lid")
+            spec.add_link(
+                "link_0", "base", "prismatic", (0, 0, z_s), axis=(0, 0, 1), limits=(0.0, travel), semantic="lid"
+            )
             spec.add_cylinder("link_0", rs, hsl, (0, 0, z_s + hsl / 2), role="handle", sections=24)
             spec.add_cylinder("link_0", rs * 0.4, 0.006, (0, 0, z_s + hsl + 0.003), sections=12)  # nozzle tip
     else:
@@ -69,8 +79,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         spec.add_cylinder("base", rc, hc - hl, (0, 0, zc + (hc - hl) / 2), sections=32)
         spec.add_box("base", (0.03, 0.012, 0.015), (0, rc + 0.004, zc + hc - hl - 0.006))  # hinge block
         z_l = zc + hc - hl + gap
-        spec.add_link("link_0", "base", "revolute", (0, rc, z_l), axis=(-1, 0, 0),
-                      limits=(0.0, rng.uniform(1.7, 2.2)), semantic="lid")
+        spec.add_link(
+            "link_0",
+            "base",
+            "revolute",
+            (0, rc, z_l),
+            axis=(-1, 0, 0),
+            limits=(0.0, rng.uniform(1.7, 2.2)),
+            semantic="lid",
+        )
         spec.add_cylinder("link_0", rc, hl, (0, 0, z_l + hl / 2), sections=32)
         spec.add_box("link_0", (0.03, 0.015, hl * 0.7), (0, -rc - 0.006, z_l + hl * 0.35), role="handle")  # thumb tab
     return spec

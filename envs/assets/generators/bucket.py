@@ -9,10 +9,10 @@ PartNet-Mobility's Buckets are mostly round pails with a wire bail, a few square
   back side, or 0..1.5-1.7 rad (to upright) when there is a lid;
 - lid: revolute about -x at the back edge of the rim, 0..1.3-1.8 rad (its front rises).
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -45,38 +45,47 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     x_ear, x_bar = half + 0.012, half + 0.024 + g / 2
     for s in (-1, 1):
         spec.add_box("base", (0.024, 0.05, 0.07), (s * half, 0, zp))
-        spec.add_cylinder("base", 0.008, x_bar - x_ear + g, (s * (x_ear + x_bar) / 2, 0, zp), axis="x",
-                          role="handle", sections=12)
+        spec.add_cylinder(
+            "base", 0.008, x_bar - x_ear + g, (s * (x_ear + x_bar) / 2, 0, zp), axis="x", role="handle", sections=12
+        )
     reach = np.hypot(half + 0.02, h - zp + 0.04)  # the bail clears the rim as it swings over
     ls = reach * rng.uniform(1.1, 1.35)
     lid = rng.random() < 0.3
     upright = not lid and rng.random() < 0.5
     if upright:
         swing = rng.uniform(1.2, 1.45)
-        spec.add_link("link_0", "base", "revolute", (0, 0, zp), axis=(1, 0, 0), limits=(-swing, swing),
-                      semantic="handle")
+        spec.add_link(
+            "link_0", "base", "revolute", (0, 0, zp), axis=(1, 0, 0), limits=(-swing, swing), semantic="handle"
+        )
         for s in (-1, 1):
             spec.add_box("link_0", (g, g, ls), (s * x_bar, 0, zp + ls / 2), role="handle")
         spec.add_box("link_0", (2 * x_bar + g, g, g), (0, 0, zp + ls), role="handle")
         grip_at = (0.0, 0.0, zp + ls)
     else:
         upper = rng.uniform(1.5, 1.7) if lid else rng.uniform(2.6, 2.9)
-        spec.add_link("link_0", "base", "revolute", (0, 0, zp), axis=(-1, 0, 0), limits=(0.0, upper),
-                      semantic="handle")
+        spec.add_link("link_0", "base", "revolute", (0, 0, zp), axis=(-1, 0, 0), limits=(0.0, upper), semantic="handle")
         for s in (-1, 1):
             spec.add_box("link_0", (g, ls, g), (s * x_bar, -ls / 2, zp), role="handle")
         spec.add_box("link_0", (2 * x_bar + g, g, g), (0, -ls, zp), role="handle")
         grip_at = (0.0, -ls, zp)
     if rng.random() < 0.6:  # a round grip on the middle of the bail
-        spec.add_cylinder("link_0", g * rng.uniform(0.9, 1.2), rng.uniform(0.1, 0.16), grip_at, axis="x",
-                          role="handle", sections=16)
+        spec.add_cylinder(
+            "link_0", g * rng.uniform(0.9, 1.2), rng.uniform(0.1, 0.16), grip_at, axis="x", role="handle", sections=16
+        )
 
     if lid:
         lt = rng.uniform(0.015, 0.025)
         z0 = h + gap
         spec.add_box("base", (0.08, 0.02, 0.03), (0, half + 0.005, h - 0.01))  # hinge block
-        spec.add_link("link_1", "base", "revolute", (0, half + 0.01, z0), axis=(-1, 0, 0),
-                      limits=(0.0, rng.uniform(1.3, 1.8)), semantic="lid")
+        spec.add_link(
+            "link_1",
+            "base",
+            "revolute",
+            (0, half + 0.01, z0),
+            axis=(-1, 0, 0),
+            limits=(0.0, rng.uniform(1.3, 1.8)),
+            semantic="lid",
+        )
         if round_pail:
             spec.add_cylinder("link_1", half + 0.005, lt, (0, 0, z0 + lt / 2), sections=32)
         else:

@@ -10,12 +10,12 @@ movable parts drawn from its kind's set.
 - both: a water-tank lid on top, hinged at its back edge (revolute about -x, 0..1.1-1.5 rad); a knob with a pointer
   (revolute about its own y axis, 0..1.5-2.6 rad); one or two push buttons (prismatic along +y, 1.5-2.5 cm).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 LinkFn = Callable[..., str]  # adds a link with the next free name: (parent, joint type, origin, axis, limits, semantic)
@@ -26,8 +26,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     dc, hh = d * rng.uniform(0.5, 0.6), rng.uniform(0.12, 0.16)  # column depth, head height
     spec = ArticulationSpec("CoffeeMachine")
     espresso = rng.random() < 0.5
-    candidates = ["portafilter", "tray", "wand", "lid", "knob", "buttons"] if espresso else \
-        ["filter", "lid", "knob", "buttons"]
+    candidates = (
+        ["portafilter", "tray", "wand", "lid", "knob", "buttons"] if espresso else ["filter", "lid", "knob", "buttons"]
+    )
     k = int(rng.integers(2, 5))
     parts = [str(p) for p in rng.choice(candidates, size=min(k, len(candidates)), replace=False)]
     n_buttons = 0
@@ -38,10 +39,17 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     spec.add_box("base", (w, d - dc, hh), (0, (y_col - d / 2) / 2, h - hh / 2))  # head
     counter = iter(range(8))
 
-    def link(parent: str, joint: str, origin: tuple[float, ...], axis: tuple[float, ...],
-             limits: tuple[float, float], semantic: str) -> str:
-        return spec.add_link(f"link_{next(counter)}", parent, joint, origin, axis=axis, limits=limits,
-                             semantic=semantic)
+    def link(
+        parent: str,
+        joint: str,
+        origin: tuple[float, ...],
+        axis: tuple[float, ...],
+        limits: tuple[float, float],
+        semantic: str,
+    ) -> str:
+        return spec.add_link(
+            f"link_{next(counter)}", parent, joint, origin, axis=axis, limits=limits, semantic=semantic
+        )
 
     if espresso:
         zc = h - hh / 2  # controls on the head's front
@@ -65,8 +73,17 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     return spec
 
 
-def _espresso(spec: ArticulationSpec, rng: np.random.Generator, parts: list[str], link: LinkFn, w: float, d: float,
-              h: float, hh: float, y_col: float) -> None:
+def _espresso(
+    spec: ArticulationSpec,
+    rng: np.random.Generator,
+    parts: list[str],
+    link: LinkFn,
+    w: float,
+    d: float,
+    h: float,
+    hh: float,
+    y_col: float,
+) -> None:
     ht, cheek, gap = rng.uniform(0.04, 0.06), 0.015, 0.004
     depth = y_col + d / 2  # the free depth in front of the column
     for s in (-1, 1):  # side cheeks flanking the tray
@@ -74,8 +91,14 @@ def _espresso(spec: ArticulationSpec, rng: np.random.Generator, parts: list[str]
     tray = "base"
     yt0 = -d / 2 - 0.01  # the tray's front, a little proud of the cheeks
     if "tray" in parts:
-        tray = link("base", "prismatic", (0, yt0, ht / 2), (0, -1, 0),
-                    (0.0, rng.uniform(0.05, min(0.15, 0.8 * depth))), "drawer")
+        tray = link(
+            "base",
+            "prismatic",
+            (0, yt0, ht / 2),
+            (0, -1, 0),
+            (0.0, rng.uniform(0.05, min(0.15, 0.8 * depth))),
+            "drawer",
+        )
     tw = w - 2 * cheek - 2 * gap
     spec.add_box(tray, (tw, depth + 0.01 - gap, ht), (0, (yt0 + y_col - gap) / 2, ht / 2))
     spec.add_box(tray, (tw * 0.85, depth * 0.7, 0.004), (0, y_col - gap - depth * 0.4, ht + 0.002), role="handle")
@@ -85,8 +108,14 @@ def _espresso(spec: ArticulationSpec, rng: np.random.Generator, parts: list[str]
     spec.add_cylinder("base", rg + 0.01, 0.02, (0, yg, zh - 0.01), sections=20)
     pf = "base"
     if "portafilter" in parts:
-        pf = link("base", "revolute", (0, yg, zh - 0.02), (0, 0, rng.choice([-1.0, 1.0])),
-                  (0.0, rng.uniform(0.5, 0.9)), "lever")
+        pf = link(
+            "base",
+            "revolute",
+            (0, yg, zh - 0.02),
+            (0, 0, rng.choice([-1.0, 1.0])),
+            (0.0, rng.uniform(0.5, 0.9)),
+            "lever",
+        )
     hb_ = rng.uniform(0.04, 0.05)
     spec.add_cylinder(pf, rg, hb_, (0, yg, zh - 0.02 - hb_ / 2), sections=20)
     lh = rng.uniform(0.12, 0.17)
@@ -102,8 +131,17 @@ def _espresso(spec: ArticulationSpec, rng: np.random.Generator, parts: list[str]
     _lid(spec, rng, parts, link, w, d, h, y_col)
 
 
-def _drip(spec: ArticulationSpec, rng: np.random.Generator, parts: list[str], link: LinkFn, w: float, d: float,
-          h: float, hh: float, y_col: float) -> float:
+def _drip(
+    spec: ArticulationSpec,
+    rng: np.random.Generator,
+    parts: list[str],
+    link: LinkFn,
+    w: float,
+    d: float,
+    h: float,
+    hh: float,
+    y_col: float,
+) -> float:
     """Builds the drip machine's parts; returns the height of its controls."""
     hb = rng.uniform(0.06, 0.09)
     spec.add_box("base", (w, y_col + d / 2, hb), (0, (y_col - d / 2) / 2, hb / 2))  # warming plate
@@ -130,8 +168,16 @@ def _drip(spec: ArticulationSpec, rng: np.random.Generator, parts: list[str], li
     return hb / 2
 
 
-def _lid(spec: ArticulationSpec, rng: np.random.Generator, parts: list[str], link: LinkFn, w: float, d: float, h: float,
-         y_col: float) -> None:
+def _lid(
+    spec: ArticulationSpec,
+    rng: np.random.Generator,
+    parts: list[str],
+    link: LinkFn,
+    w: float,
+    d: float,
+    h: float,
+    y_col: float,
+) -> None:
     """The water tank's lid on the column's top (a fixed plate when the lid is not a movable part)."""
     lt, y1 = rng.uniform(0.015, 0.025), d / 2 - 0.015
     y0 = y_col + 0.02

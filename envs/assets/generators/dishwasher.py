@@ -1,8 +1,8 @@
 """Dishwasher: a hollow tub on a recessed plinth, a drop-down door hinged at its bottom edge, 0-2 sliding racks."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -18,8 +18,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     back = -d / 2 - gap
     z0 = plinth + gap
     dh = h - gap - z0
-    spec.add_link("link_0", "base", "revolute", (0, back, z0), axis=(1, 0, 0),
-                  limits=(0.0, rng.uniform(1.5, 1.57)), semantic="door")
+    spec.add_link(
+        "link_0",
+        "base",
+        "revolute",
+        (0, back, z0),
+        axis=(1, 0, 0),
+        limits=(0.0, rng.uniform(1.5, 1.57)),
+        semantic="door",
+    )
     spec.add_box("link_0", (w - 2 * gap, door_t, dh), (0, back - door_t / 2, z0 + dh / 2))
     spec.add_box("link_0", (w - 2 * gap, 0.004, 0.07), (0, back - door_t - 0.002, h - gap - 0.035), role="handle")
     spec.add_box("link_0", (0.5 * w, 0.025, 0.02), (0, back - door_t - 0.0125, h - gap - 0.1), role="handle")
@@ -32,7 +39,14 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     for i, zb in enumerate(bottoms):
         rh = rng.uniform(0.1, 0.14) if i == 0 else min(rng.uniform(0.1, 0.14), h - wall - 0.02 - zb)
         name = f"link_{i + 1}"
-        spec.add_link(name, "base", "prismatic", (0, rack_y, zb), axis=(0, -1, 0),
-                      limits=(0.0, rng.uniform(0.55, 0.75) * rack_d), semantic="drawer")
+        spec.add_link(
+            name,
+            "base",
+            "prismatic",
+            (0, rack_y, zb),
+            axis=(0, -1, 0),
+            limits=(0.0, rng.uniform(0.55, 0.75) * rack_d),
+            semantic="drawer",
+        )
         spec.add_hollow_box(name, (w - 2 * wall - 0.02, rack_d, rh), (0, rack_y, zb + rh / 2), 0.01, open_side="+z")
     return spec

@@ -8,10 +8,10 @@
   hinged at its top whose bottom swings in (revolute about x, 0..0.2-0.4 rad) or a push button (prismatic along +y,
   2-3 cm).
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -47,8 +47,15 @@ def _pump(spec: ArticulationSpec, rng: np.random.Generator) -> None:
     spec.add_cylinder("link_0", rs, hs + 0.03, (0, 0, zh - (hs + 0.03) / 2), sections=16)
     head = "link_0"
     if rng.random() < 0.6:  # the head turns about the stem (lock twist)
-        head = spec.add_link("link_1", "link_0", "revolute", (0, 0, zh), axis=(0, 0, rng.choice([-1.0, 1.0])),
-                             limits=(0.0, rng.uniform(1.2, 1.6)), semantic="pump")
+        head = spec.add_link(
+            "link_1",
+            "link_0",
+            "revolute",
+            (0, 0, zh),
+            axis=(0, 0, rng.choice([-1.0, 1.0])),
+            limits=(0.0, rng.uniform(1.2, 1.6)),
+            semantic="pump",
+        )
     rh, th = rng.uniform(0.03, 0.045), rng.uniform(0.03, 0.045)
     spec.add_cylinder(head, rh, th, (0, 0, zh + th / 2), sections=20, role="handle")
     # Nozzle: a horizontal spout from the head toward direction v, its open end bent down.
@@ -56,8 +63,7 @@ def _pump(spec: ArticulationSpec, rng: np.random.Generator) -> None:
     ln, rnz = rng.uniform(0.06, 0.1), rng.uniform(0.01, 0.014)
     zn = zh + th * 0.6
     mid = v * (rh + ln / 2 - 0.01)
-    spec.add_cylinder(head, rnz, ln + 0.02, (mid[0], mid[1], zn), axis="x" if v[0] else "y", role="handle",
-                      sections=12)
+    spec.add_cylinder(head, rnz, ln + 0.02, (mid[0], mid[1], zn), axis="x" if v[0] else "y", role="handle", sections=12)
     tip = v * (rh + ln - 0.01)
     spec.add_cylinder(head, rnz, 0.025, (tip[0], tip[1], zn - 0.0125), role="handle", sections=12)
 
@@ -73,8 +79,15 @@ def _wall(spec: ArticulationSpec, rng: np.random.Generator) -> None:
     z0, z1 = zb + gap, h
     top_hinge = rng.random() < 0.5
     # Hinge along the cover's back edge; about -x (top hinge) or +x (bottom hinge) the free edge swings out (-y).
-    spec.add_link("link_0", "base", "revolute", (0, y_back, z1 if top_hinge else z0),
-                  axis=(-1 if top_hinge else 1, 0, 0), limits=(0.0, rng.uniform(0.9, 1.2)), semantic="lid")
+    spec.add_link(
+        "link_0",
+        "base",
+        "revolute",
+        (0, y_back, z1 if top_hinge else z0),
+        axis=(-1 if top_hinge else 1, 0, 0),
+        limits=(0.0, rng.uniform(0.9, 1.2)),
+        semantic="lid",
+    )
     spec.add_box("link_0", (w, t, z1 - z0), (0, y_back - t / 2, (z0 + z1) / 2))
     zw = (z0 + z1) / 2
     spec.add_box("link_0", (w * 0.35, 0.004, (z1 - z0) * 0.3), (0, y_back - t - 0.002, zw), role="glass")  # window
@@ -85,16 +98,31 @@ def _wall(spec: ArticulationSpec, rng: np.random.Generator) -> None:
         hbar, tb = zb * rng.uniform(0.6, 0.75), 0.02
         zt = zb - gap
         for s in (-1, 1):  # hinge brackets under the housing
-            spec.add_box("base", (0.015, tb + gap + t + 0.01, 0.02),
-                         (s * (w * 0.36 + 0.01), front + tb / 2 + 0.005, zt))
+            spec.add_box(
+                "base", (0.015, tb + gap + t + 0.01, 0.02), (s * (w * 0.36 + 0.01), front + tb / 2 + 0.005, zt)
+            )
         # Hinge along the bar's top edge; about +x its bottom swings in (+y) toward the recessed face.
-        spec.add_link("link_1", "base", "revolute", (0, front + tb / 2, zt), axis=(1, 0, 0),
-                      limits=(0.0, rng.uniform(0.2, 0.4)), semantic="handle")
+        spec.add_link(
+            "link_1",
+            "base",
+            "revolute",
+            (0, front + tb / 2, zt),
+            axis=(1, 0, 0),
+            limits=(0.0, rng.uniform(0.2, 0.4)),
+            semantic="handle",
+        )
         spec.add_box("link_1", (w * 0.7, tb, hbar), (0, front + tb / 2, zt - hbar / 2), role="handle")
     else:
         bw, bh, bd = rng.uniform(0.06, 0.1), rng.uniform(0.04, 0.06), rng.uniform(0.035, 0.045)
         y_face = -d / 2 + rec  # the recessed face
         travel = rng.uniform(0.02, 0.03)
-        spec.add_link("link_1", "base", "prismatic", (0, y_face - bd, zb / 2), axis=(0, 1, 0),
-                      limits=(0.0, travel), semantic="button")
+        spec.add_link(
+            "link_1",
+            "base",
+            "prismatic",
+            (0, y_face - bd, zb / 2),
+            axis=(0, 1, 0),
+            limits=(0.0, travel),
+            semantic="button",
+        )
         spec.add_box("link_1", (bw, bd, bh), (0, y_face - bd / 2 + 0.005, zb / 2), role="handle")

@@ -7,10 +7,10 @@ Joints, a chain from the foot up: in height-adjustable stands the upper neck sli
 to 0.3..0.45 rad, positive tips its top back); some adjustable instances also pivot the screen to portrait
 (revolute about y through the screen's centre, 0..pi/2), their screen high enough to clear the foot.
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -40,22 +40,37 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         travel = rng.uniform(0.05, 0.15)
         z_s = z_t - rng.uniform(0.06, 0.1)  # top of the lower neck (a sleeve)
         spec.add_box("base", (nw, nd, z_s - ft), (0, y_n, (ft + z_s) / 2))
-        parent = spec.add_link("link_slide", "base", "prismatic", (0, y_n, z_s), axis=(0, 0, 1),
-                               limits=(0.0, travel), semantic="slider")
+        parent = spec.add_link(
+            "link_slide", "base", "prismatic", (0, y_n, z_s), axis=(0, 0, 1), limits=(0.0, travel), semantic="slider"
+        )
         lo = z_s - 0.12  # the upper neck reaches down inside the sleeve
         spec.add_box(parent, (nw * 0.75, nd * 0.75, z_t - lo), (0, y_n, (lo + z_t) / 2))
     else:
         spec.add_box("base", (nw, nd, z_t - ft), (0, y_n, (ft + z_t) / 2))
     head = (nw + 0.01, nd + 0.02, 0.05), (0, y_n - 0.01, z_t)  # the hinge head on the neck's top
     if swivel:
-        parent = spec.add_link("link_swivel", parent, "revolute", (0, y_n, z_t), axis=(0, 0, 1),
-                               limits=(-rng.uniform(0.4, 0.6), rng.uniform(0.4, 0.6)), semantic="stand")
+        parent = spec.add_link(
+            "link_swivel",
+            parent,
+            "revolute",
+            (0, y_n, z_t),
+            axis=(0, 0, 1),
+            limits=(-rng.uniform(0.4, 0.6), rng.uniform(0.4, 0.6)),
+            semantic="stand",
+        )
     spec.add_box(parent, *head)
 
     # Tilt about the hinge at the head's front; about -x a positive angle moves the screen's top back (+y).
     y_hinge = y_nf - 0.012
-    tilt = spec.add_link("link_tilt", parent, "revolute", (0, y_hinge, z_t), axis=(-1, 0, 0),
-                         limits=(-rng.uniform(0.05, 0.15), rng.uniform(0.3, 0.45)), semantic="screen")
+    tilt = spec.add_link(
+        "link_tilt",
+        parent,
+        "revolute",
+        (0, y_hinge, z_t),
+        axis=(-1, 0, 0),
+        limits=(-rng.uniform(0.05, 0.15), rng.uniform(0.3, 0.45)),
+        semantic="screen",
+    )
     spec.add_cylinder(tilt, 0.014, nw + 0.03, (0, y_hinge, z_t), axis="x", role="handle")
     y_bump = y_hinge - 0.02  # back face of the housing bump
     spec.add_box(tilt, (0.1, y_hinge - y_bump + 0.005, 0.1), (0, (y_hinge + y_bump) / 2, z_t))  # mount plate
@@ -63,12 +78,21 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     zc = z_t + (0.0 if pivot else rng.uniform(0.0, 0.06))
     screen = tilt
     if pivot:
-        screen = spec.add_link("link_pivot", tilt, "revolute", (0, y_back - ts / 2, zc),
-                               axis=(0, rng.choice([-1.0, 1.0]), 0), limits=(0.0, np.pi / 2), semantic="screen")
-    spec.add_box(screen, (w * rng.uniform(0.45, 0.65), bd + 0.002, h * rng.uniform(0.45, 0.65)),
-                 (0, y_back + bd / 2, zc))
+        screen = spec.add_link(
+            "link_pivot",
+            tilt,
+            "revolute",
+            (0, y_back - ts / 2, zc),
+            axis=(0, rng.choice([-1.0, 1.0]), 0),
+            limits=(0.0, np.pi / 2),
+            semantic="screen",
+        )
+    spec.add_box(
+        screen, (w * rng.uniform(0.45, 0.65), bd + 0.002, h * rng.uniform(0.45, 0.65)), (0, y_back + bd / 2, zc)
+    )
     spec.add_box(screen, (w, ts, h), (0, y_back - ts / 2, zc))
     bezel = rng.uniform(0.01, 0.025)
-    spec.add_box(screen, (w - 2 * bezel, 0.003, h - 2 * bezel - 0.015), (0, y_back - ts - 0.0015, zc + 0.0075),
-                 role="glass")
+    spec.add_box(
+        screen, (w - 2 * bezel, 0.003, h - 2 * bezel - 0.015), (0, y_back - ts - 0.0015, zc + 0.0075), role="glass"
+    )
     return spec

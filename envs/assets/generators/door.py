@@ -1,8 +1,8 @@
 """Door: a free-standing frame (feet, threshold, two posts, lintel) with a leaf on a vertical hinge at one side."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -21,8 +21,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     front = -t / 2
     z0, lh = plate + gap, h - 2 * gap
     # Hinge on the leaf's front face edge; about +z (-z) the free edge swings toward -y.
-    spec.add_link("link_0", "base", "revolute", (sign * (w / 2 - gap), front, z0), axis=(0, 0, sign),
-                  limits=(0.0, rng.uniform(1.2, 1.7)), semantic="door")
+    spec.add_link(
+        "link_0",
+        "base",
+        "revolute",
+        (sign * (w / 2 - gap), front, z0),
+        axis=(0, 0, sign),
+        limits=(0.0, rng.uniform(1.2, 1.7)),
+        semantic="door",
+    )
     lw = w - 2 * gap
     spec.add_box("link_0", (lw, t, lh), (0, 0, z0 + lh / 2))
     n_panels = int(rng.integers(0, 3))  # raised panels on the front face

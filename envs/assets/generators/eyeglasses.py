@@ -7,10 +7,10 @@ inward behind the frame, as in PartNet-Mobility's eyeglasses. One temple (chosen
 frame (0 to pi/2); the other stops at an angle where it lies on the first one's back (about 1.3-1.5 rad), so the
 two folded temples lie stacked instead of passing through each other.
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -30,8 +30,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         xc = s * (bw / 2 + lw / 2)
         if round_rims:  # a rim disc behind a smaller lens disc
             spec.add_cylinder("base", lw / 2, ft, (xc, 0, zc), axis="y", sections=32)
-            spec.add_cylinder("base", lw / 2 - rim, 0.006, (xc, -ft / 2 - 0.002, zc), axis="y", role="glass",
-                              sections=32)
+            spec.add_cylinder(
+                "base", lw / 2 - rim, 0.006, (xc, -ft / 2 - 0.002, zc), axis="y", role="glass", sections=32
+            )
         else:
             for dz in (-1, 1):
                 spec.add_box("base", (lw, ft, rim), (xc, 0, zc + dz * (lh - rim) / 2))
@@ -60,8 +61,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     for i, side in enumerate((-1.0, 1.0)):
         name = f"link_{i}"
         upper = np.pi / 2 if side == flat_side else stop
-        spec.add_link(name, "base", "revolute", (side * wf / 2, y_h, z_t), axis=(0, 0, side), limits=(0.0, upper),
-                      semantic="temple")
+        spec.add_link(
+            name,
+            "base",
+            "revolute",
+            (side * wf / 2, y_h, z_t),
+            axis=(0, 0, side),
+            limits=(0.0, upper),
+            semantic="temple",
+        )
         x = side * (wf / 2 - t / 2)
         spec.add_box(name, (t, length, ht), (x, y_h + length / 2, z_t), role="handle")
         spec.add_box(name, (t, ear, drop), (x, y_h + length - ear / 2, z_t - ht / 2 - drop / 2), role="handle")

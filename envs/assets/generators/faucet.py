@@ -11,10 +11,10 @@ styles after PartNet-Mobility's Faucets:
   forward).
 In any style the spout may swivel about the column's axis (revolute about z, +-0.8-1.2 rad).
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -28,12 +28,18 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     spec.add_cylinder("base", rc + 0.015, 0.015, (0, yc, td + 0.0075), sections=24)  # escutcheon
     links = 0
 
-    def new_link(origin: tuple[float, float, float], axis: tuple[float, float, float],
-                 limits: tuple[float, float], semantic: str, parent: str = "base") -> str:
+    def new_link(
+        origin: tuple[float, float, float],
+        axis: tuple[float, float, float],
+        limits: tuple[float, float],
+        semantic: str,
+        parent: str = "base",
+    ) -> str:
         nonlocal links
         links += 1
-        return spec.add_link(f"link_{links - 1}", parent, "revolute", origin, axis=axis, limits=limits,
-                             semantic=semantic)
+        return spec.add_link(
+            f"link_{links - 1}", parent, "revolute", origin, axis=axis, limits=limits, semantic=semantic
+        )
 
     if style == "two_handle":
         s, zr = rng.uniform(0.13, 0.19), td + rng.uniform(0.03, 0.05)  # handle offset and riser top
@@ -79,11 +85,13 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
                 spec.add_cylinder(name, 0.025, hk, (x, yc, zr + hk / 2), role="handle", sections=16)
                 if kind == "cross":
                     for r in (rot, rot + np.pi / 2):
-                        spec.add_box(name, (2 * spokes, 0.018, 0.018), (x, yc, zr + hk * 0.7), role="handle",
-                                     rotation_z=r)
+                        spec.add_box(
+                            name, (2 * spokes, 0.018, 0.018), (x, yc, zr + hk * 0.7), role="handle", rotation_z=r
+                        )
                 else:
-                    spec.add_box(name, (0.03, spokes + 0.04, 0.018), (x, yc - (spokes + 0.04) / 2, zr + hk * 0.7),
-                                 role="handle")
+                    spec.add_box(
+                        name, (0.03, spokes + 0.04, 0.018), (x, yc - (spokes + 0.04) / 2, zr + hk * 0.7), role="handle"
+                    )
     else:
         zl, hub_l, al = td + (hc - td) * rng.uniform(0.35, 0.55), rng.uniform(0.03, 0.04), rng.uniform(0.08, 0.13)
         xl = rc + hub_l / 2

@@ -1,9 +1,9 @@
 """FoldingChair: a fixed tube frame (front legs, rear posts rising into a backrest panel or slats, side rails and
 floor stretchers) and a seat hinged at its back edge that folds up against the backrest (about a horizontal x axis)."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -43,7 +43,8 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     # Seat from the front legs back to the hinge at its rear edge (mid-thickness). It extends toward -y from the
     # axis, so rotating about -x folds it up; near pi/2 it stands just in front of the backrest.
     hinge = (0, sd / 2 + y_off, hs)
-    spec.add_link("link_0", "base", "revolute", hinge, axis=(-1, 0, 0),
-                  limits=(0.0, rng.uniform(1.3, 1.55)), semantic="seat")
+    spec.add_link(
+        "link_0", "base", "revolute", hinge, axis=(-1, 0, 0), limits=(0.0, rng.uniform(1.3, 1.55)), semantic="seat"
+    )
     spec.add_box("link_0", (sw, sd + r, st), (0, (hinge[1] - sd / 2 - r + y_off) / 2, hs))
     return spec

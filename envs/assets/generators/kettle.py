@@ -1,9 +1,9 @@
 """Kettle (scaled up): a round hollow body (tube and bottom, optional shoulder and neck), a side handle, a spout
 opposite it, optionally an electric base plate, and a lid hinged at its handle-side edge that flips up."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -44,8 +44,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
 
     # Lid on the rim, hinged at its +u edge; rotating about z x u lifts the far edge up toward the handle side.
     rl, lt = rn + 0.008, rng.uniform(0.015, 0.025)
-    spec.add_link("link_0", "base", "revolute", at(rl, top + gap), axis=tuple(np.cross((0, 0, 1), (*u, 0))),
-                  limits=(0.0, rng.uniform(1.2, 1.9)), semantic="lid")
+    spec.add_link(
+        "link_0",
+        "base",
+        "revolute",
+        at(rl, top + gap),
+        axis=tuple(np.cross((0, 0, 1), (*u, 0))),
+        limits=(0.0, rng.uniform(1.2, 1.9)),
+        semantic="lid",
+    )
     spec.add_cylinder("link_0", rl, lt, (0, 0, top + gap + lt / 2), sections=24)
     spec.add_cylinder("link_0", 0.025, 0.03, (0, 0, top + gap + lt + 0.015), role="handle", sections=12)  # knob
     return spec

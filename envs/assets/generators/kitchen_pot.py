@@ -1,8 +1,8 @@
 """KitchenPot: a pot (wall tube, bottom disc, side or long handles) with a lid that lifts straight up."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -22,8 +22,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     # Lid: a disc resting on the rim with a centring lip inside the wall; slides up along +z.
     lid_t = rng.uniform(0.012, 0.02)
     z0 = h + gap
-    spec.add_link("link_0", "base", "prismatic", (0, 0, z0), axis=(0, 0, 1),
-                  limits=(0.0, rng.uniform(0.12, 0.25)), semantic="lid")
+    spec.add_link(
+        "link_0", "base", "prismatic", (0, 0, z0), axis=(0, 0, 1), limits=(0.0, rng.uniform(0.12, 0.25)), semantic="lid"
+    )
     spec.add_cylinder("link_0", r + 0.01, lid_t, (0, 0, z0 + lid_t / 2), sections=32)
     spec.add_tube("link_0", r - wall - 0.025, r - wall - 0.008, 0.02, (0, 0, z0 - 0.01), sections=32)
     if rng.random() < 0.7:

@@ -8,10 +8,10 @@
   of it a press lever over the nozzle: either prismatic down (axis -z) 2-3 cm, or revolute about x at its back end
   (its front goes down), 0..0.32-0.42 rad, raised on a post.
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -41,8 +41,9 @@ def _zippo(spec: ArticulationSpec, rng: np.random.Generator) -> None:
     # Lid over the top, hinged just outside its bottom edge on the s side; the free side (-s) lifts about s*y.
     hinge, z0 = (s * (w / 2 + 0.006), 0.0, hc + gap / 2), hc + gap
     spec.add_cylinder("base", 0.012, d * 0.3, hinge, axis="y", role="handle", sections=12)
-    spec.add_link("link_0", "base", "revolute", hinge, axis=(0, s, 0), limits=(0.0, rng.uniform(1.8, 2.6)),
-                  semantic="lid")
+    spec.add_link(
+        "link_0", "base", "revolute", hinge, axis=(0, s, 0), limits=(0.0, rng.uniform(1.8, 2.6)), semantic="lid"
+    )
     spec.add_hollow_box("link_0", (w, d, hl), (0, 0, z0 + hl / 2), wall, open_side="-z")
     for y in (-1, 1):  # the lid's two hinge knuckles either side of the case's one
         spec.add_cylinder("link_0", 0.012, d * 0.3, (hinge[0], y * d * 0.33, hinge[2]), axis="y", sections=12)
@@ -53,8 +54,15 @@ def _zippo(spec: ArticulationSpec, rng: np.random.Generator) -> None:
         zw = hc + rw + 0.01
         for y in (-1, 1):
             spec.add_box("base", (2 * rw + 0.01, 0.006, rw + 0.01), (xw, y * (ww / 2 + 0.005), hc + (rw + 0.01) / 2))
-        spec.add_link("link_1", "base", "revolute", (xw, 0, zw), axis=(0, 1, 0),
-                      limits=(0.0, rng.uniform(5.0, 6.2)), semantic="wheel")
+        spec.add_link(
+            "link_1",
+            "base",
+            "revolute",
+            (xw, 0, zw),
+            axis=(0, 1, 0),
+            limits=(0.0, rng.uniform(5.0, 6.2)),
+            semantic="wheel",
+        )
         spec.add_cylinder("link_1", rw, ww, (xw, 0, zw), axis="y", role="handle", sections=24)
         spec.add_box("link_1", (2.1 * rw, ww * 0.9, 0.008), (xw, 0, zw))
         spec.add_box("link_1", (0.008, ww * 0.9, 2.1 * rw), (xw, 0, zw))
@@ -71,8 +79,9 @@ def _disposable(spec: ArticulationSpec, rng: np.random.Generator) -> None:
     yw, zw = ly / 2 - rw - 0.012, hb + rw + 0.006
     for x in (-1, 1):
         spec.add_box("base", (0.008, 2 * rw + 0.02, rw + 0.01), (x * (wx / 2 - 0.004), yw, hb + (rw + 0.01) / 2))
-    spec.add_link("link_0", "base", "revolute", (0, yw, zw), axis=(1, 0, 0), limits=(0.0, rng.uniform(5.0, 6.2)),
-                  semantic="wheel")
+    spec.add_link(
+        "link_0", "base", "revolute", (0, yw, zw), axis=(1, 0, 0), limits=(0.0, rng.uniform(5.0, 6.2)), semantic="wheel"
+    )
     spec.add_cylinder("link_0", rw, ww, (0, yw, zw), axis="x", role="handle", sections=24)
     spec.add_box("link_0", (ww * 0.9, 2.1 * rw, 0.008), (0, yw, zw))
     spec.add_box("link_0", (ww * 0.9, 0.008, 2.1 * rw), (0, yw, zw))
@@ -84,13 +93,27 @@ def _disposable(spec: ArticulationSpec, rng: np.random.Generator) -> None:
     if rng.random() < 0.5:
         travel = rng.uniform(0.02, 0.03)
         z_bot = hb + travel + 0.004
-        spec.add_link("link_1", "base", "prismatic", (0, (y_back + y_front) / 2, z_bot + lt), axis=(0, 0, -1),
-                      limits=(0.0, travel), semantic="button")
+        spec.add_link(
+            "link_1",
+            "base",
+            "prismatic",
+            (0, (y_back + y_front) / 2, z_bot + lt),
+            axis=(0, 0, -1),
+            limits=(0.0, travel),
+            semantic="button",
+        )
         spec.add_box("link_1", (0.02, 0.02, travel + 0.01), (0, y_back - 0.02, hb + travel / 2))  # stem into the body
     else:  # raised on a post at its back so its front can go down by ll * sin(upper)
         upper = rng.uniform(0.32, 0.42)
         z_bot = hb + 0.004 + ll * np.sin(upper)
         spec.add_box("base", (wx - 0.02, 0.016, z_bot - hb), (0, y_back - 0.008, (hb + z_bot) / 2))
-        spec.add_link("link_1", "base", "revolute", (0, y_back, z_bot + lt / 2), axis=(1, 0, 0),
-                      limits=(0.0, upper), semantic="lever")
+        spec.add_link(
+            "link_1",
+            "base",
+            "revolute",
+            (0, y_back, z_bot + lt / 2),
+            axis=(1, 0, 0),
+            limits=(0.0, upper),
+            semantic="lever",
+        )
     spec.add_box("link_1", (wx - 0.01, ll, lt), (0, (y_back + y_front) / 2, z_bot + lt / 2), role="handle")

@@ -1,8 +1,8 @@
 """Oven: a hollow range on feet with a knob panel on top; one oven door, two stacked ones, or a door over a drawer."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -33,8 +33,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         name, dh = f"link_{i}", z1 - z0 - 2 * gap
         # Hinge on the door's back bottom edge (against the body); about +x the top edge swings toward -y and down
         # to horizontal.
-        spec.add_link(name, "base", "revolute", (0, back, z0 + gap), axis=(1, 0, 0),
-                      limits=(0.0, rng.uniform(1.4, 1.57)), semantic="door")
+        spec.add_link(
+            name,
+            "base",
+            "revolute",
+            (0, back, z0 + gap),
+            axis=(1, 0, 0),
+            limits=(0.0, rng.uniform(1.4, 1.57)),
+            semantic="door",
+        )
         spec.add_box(name, (w - 2 * gap, door_t, dh), (0, back - door_t / 2, z0 + gap + dh / 2))
         spec.add_box(name, (0.6 * w, 0.004, 0.45 * dh), (0, front - 0.002, z0 + gap + 0.45 * dh), role="glass")
         zh = z0 + gap + dh - 0.04
@@ -45,8 +52,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         # Warming drawer: front plate and an open-topped tray sliding toward -y.
         name, fh = f"link_{len(doors)}", split - foot - 2 * gap
         depth = d - wall - 0.03
-        spec.add_link(name, "base", "prismatic", (0, back - door_t / 2, foot + gap + fh / 2), axis=(0, -1, 0),
-                      limits=(0.0, rng.uniform(0.6, 0.8) * depth), semantic="drawer")
+        spec.add_link(
+            name,
+            "base",
+            "prismatic",
+            (0, back - door_t / 2, foot + gap + fh / 2),
+            axis=(0, -1, 0),
+            limits=(0.0, rng.uniform(0.6, 0.8) * depth),
+            semantic="drawer",
+        )
         spec.add_box(name, (w - 2 * gap, door_t, fh), (0, back - door_t / 2, foot + gap + fh / 2))
         tray_h = split - foot - 1.5 * wall - 2 * gap
         tray_c = (0, back + depth / 2, foot + wall + gap + tray_h / 2)

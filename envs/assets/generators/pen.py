@@ -6,10 +6,10 @@ with a stepped nose at the writing end and a clip, in one of the three styles Pa
 - slide: a slide-retract pen; a thumb slider on top of the barrel carries the refill, whose point slides out of the
   nose along the axis, prismatic 2-4 cm (q = 0 retracted; the clip is on the barrel).
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -54,8 +54,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         rod("base", r * 0.85, a0 - 0.012, a0, n=16)  # end plug
         tip = nose("base", ab)
         rod("base", r * 0.15, tip - 0.002, tip + 0.012, role="handle", n=8)  # writing point
-        spec.add_link("link_0", "base", "prismatic", at(ab + gap), axis=(u[0], u[1], 0),
-                      limits=(0.0, rng.uniform(0.04, 0.12)), semantic="lid")
+        spec.add_link(
+            "link_0",
+            "base",
+            "prismatic",
+            at(ab + gap),
+            axis=(u[0], u[1], 0),
+            limits=(0.0, rng.uniform(0.04, 0.12)),
+            semantic="lid",
+        )
         rod("link_0", r, ab + gap, length / 2)
         clip("link_0", length / 2 - 0.01, length / 2 - lcap * rng.uniform(0.6, 0.8))
         return spec
@@ -69,8 +76,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         rod("base", r * 0.8, a0 - 0.01, a0 + 0.001, n=16)  # back collar
         rod("base", r * 0.15, tip - 0.002, tip + 0.012, role="handle", n=8)
         clip("base", a0 + 0.01, a0 + length * rng.uniform(0.22, 0.3))
-        spec.add_link("link_0", "base", "prismatic", at(a0 - 0.01 - lb), axis=(u[0], u[1], 0),
-                      limits=(0.0, rng.uniform(0.02, 0.03)), semantic="button")
+        spec.add_link(
+            "link_0",
+            "base",
+            "prismatic",
+            at(a0 - 0.01 - lb),
+            axis=(u[0], u[1], 0),
+            limits=(0.0, rng.uniform(0.02, 0.03)),
+            semantic="button",
+        )
         rod("link_0", rb, a0 - 0.01 - lb, a0 + 0.01, role="handle", n=16)
         return spec
 
@@ -79,10 +93,10 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     clip("base", a0 + 0.01, a0 + length * rng.uniform(0.22, 0.3))
     travel, kl = rng.uniform(0.02, 0.04), rng.uniform(0.035, 0.05)
     ak = ab - 0.03 - travel - kl / 2  # the slider's centre at q = 0
-    spec.add_box("base", size(kl + travel + 0.01, r * 0.6, 0.004), at(ak + travel / 2, 2 * zc + 0.002),
-                 role="handle")  # the slot's dark bed
-    spec.add_link("link_0", "base", "prismatic", at(ak), axis=(u[0], u[1], 0), limits=(0.0, travel),
-                  semantic="slider")
+    spec.add_box(
+        "base", size(kl + travel + 0.01, r * 0.6, 0.004), at(ak + travel / 2, 2 * zc + 0.002), role="handle"
+    )  # the slot's dark bed
+    spec.add_link("link_0", "base", "prismatic", at(ak), axis=(u[0], u[1], 0), limits=(0.0, travel), semantic="slider")
     spec.add_box("link_0", size(kl, max(0.03, r * 1.1), 0.016), at(ak, 2 * zc + 0.012), role="handle")
     for k in (-1, 0, 1):  # grip ridges on the slider
         spec.add_box("link_0", size(0.004, max(0.03, r * 1.1), 0.004), at(ak + k * kl / 4, 2 * zc + 0.021))

@@ -1,8 +1,8 @@
 """Phone: a flip phone lying on its back; the keypad half is the base, the screen half is hinged at its back edge."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -23,8 +23,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     spec.add_cylinder("base", 0.12 * w, 0.003, (0, 0.15 * length, tb + 0.0015), role="handle")
     # Hinge on the back edge at the seam; about -x the screen half's front edge rises and folds over backwards.
     seam = tb + gap / 2
-    spec.add_link("link_0", "base", "revolute", (0, length / 2, seam), axis=(-1, 0, 0),
-                  limits=(0.0, rng.uniform(2.5, 2.9)), semantic="lid")
+    spec.add_link(
+        "link_0",
+        "base",
+        "revolute",
+        (0, length / 2, seam),
+        axis=(-1, 0, 0),
+        limits=(0.0, rng.uniform(2.5, 2.9)),
+        semantic="lid",
+    )
     spec.add_box("link_0", (w, length, tt), (0, 0, tb + gap + tt / 2))
     spec.add_box("link_0", (0.8 * w, 0.55 * length, 0.002), (0, -0.05 * length, tb + gap - 0.001), role="glass")
     return spec

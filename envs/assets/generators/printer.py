@@ -5,10 +5,10 @@ Joints, after PartNet-Mobility's printers: the scanner cover (lid) is hinged at 
 and out (0 to 1.2-1.6 rad). Optional: a rear manual-feed flap on the back face that tilts back (0 to 0.5-0.8 rad),
 and 1-4 push buttons on a control strip in front of the cover (prismatic along -z, 1.5-2.5 cm).
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -25,8 +25,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     lid_d = d - strip - gap
     name = next(links)
     # Hinge on the cover's bottom back edge; about -x the front edge rises.
-    spec.add_link(name, "base", "revolute", (0, d / 2, h + gap), axis=(-1, 0, 0),
-                  limits=(0.0, rng.uniform(1.0, 1.5)), semantic="lid")
+    spec.add_link(
+        name,
+        "base",
+        "revolute",
+        (0, d / 2, h + gap),
+        axis=(-1, 0, 0),
+        limits=(0.0, rng.uniform(1.0, 1.5)),
+        semantic="lid",
+    )
     spec.add_box(name, (w, lid_d, lt), (0, d / 2 - lid_d / 2, h + gap + lt / 2))
     spec.add_box(name, (0.12, 0.02, 0.012), (0, d / 2 - lid_d - 0.008, h + gap + lt * 0.6), role="handle")  # lip
     spec.add_box("base", (w * 0.85, lid_d * 0.85, 0.004), (0, d / 2 - lid_d / 2, h + 0.002), role="glass")  # platen
@@ -41,8 +48,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
             x = -w * 0.1 + size / 2 + k * (size + 0.025)
             # A key standing travel + 5 mm above the strip, its foot inside the body; pressing moves it along -z.
             hk = travel + 0.015
-            spec.add_link(name, "base", "prismatic", (x, y_b, h), axis=(0, 0, -1), limits=(0.0, travel),
-                          semantic="button")
+            spec.add_link(
+                name, "base", "prismatic", (x, y_b, h), axis=(0, 0, -1), limits=(0.0, travel), semantic="button"
+            )
             if rng.random() < 0.5:
                 spec.add_cylinder(name, size / 2, hk, (x, y_b, h + travel + 0.005 - hk / 2), role="handle", sections=16)
             else:
@@ -55,8 +63,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     fh = min(rng.uniform(0.5, 0.7) * h, h - zb - 0.03)
     spec.add_box("base", (fw - 0.02, 0.01, fh - 0.02), (0, -d / 2 - 0.001, zb + fh / 2), role="handle")  # slot shadow
     name = next(links)
-    spec.add_link(name, "base", "revolute", (0, -d / 2 - 0.002, zb), axis=(1, 0, 0),
-                  limits=(0.0, rng.uniform(1.2, 1.6)), semantic="door")
+    spec.add_link(
+        name,
+        "base",
+        "revolute",
+        (0, -d / 2 - 0.002, zb),
+        axis=(1, 0, 0),
+        limits=(0.0, rng.uniform(1.2, 1.6)),
+        semantic="door",
+    )
     spec.add_box(name, (fw, ft, fh), (0, -d / 2 - 0.002 - ft / 2, zb + fh / 2))
     spec.add_box(name, (0.1, 0.012, 0.015), (0, -d / 2 - 0.002 - ft - 0.006, zb + fh - 0.025), role="handle")  # pull
 
@@ -65,8 +80,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         rw_, rh = w * rng.uniform(0.5, 0.75), h * rng.uniform(0.35, 0.55)
         zr = h - 0.02 - rh
         name = next(links)
-        spec.add_link(name, "base", "revolute", (0, d / 2 + 0.002, zr), axis=(-1, 0, 0),
-                      limits=(0.0, rng.uniform(0.5, 0.8)), semantic="door")
+        spec.add_link(
+            name,
+            "base",
+            "revolute",
+            (0, d / 2 + 0.002, zr),
+            axis=(-1, 0, 0),
+            limits=(0.0, rng.uniform(0.5, 0.8)),
+            semantic="door",
+        )
         spec.add_box(name, (rw_, 0.015, rh), (0, d / 2 + 0.002 + 0.0075, zr + rh / 2))
         spec.add_box(name, (0.08, 0.012, 0.012), (0, d / 2 + 0.002 + 0.021, zr + rh - 0.02), role="handle")
     return spec

@@ -1,10 +1,10 @@
 """Refrigerator: a hollow cabinet with one door, or a fridge door above a freezer door; vertical hinges."""
+
 from __future__ import annotations
 
 import itertools
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -21,12 +21,12 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         name = f"link_{i}"
         hinge = (sign * w / 2, -d / 2 - door_t / 2, 0.0)
         # Opening swings the free edge toward -y (outward): about +z for a right hinge, -z for a left one.
-        spec.add_link(name, "base", "revolute", hinge, axis=(0, 0, sign),
-                      limits=(0.0, rng.uniform(1.5, 2.0)), semantic="door")
+        spec.add_link(
+            name, "base", "revolute", hinge, axis=(0, 0, sign), limits=(0.0, rng.uniform(1.5, 2.0)), semantic="door"
+        )
         gap = 0.005
         spec.add_box(name, (w, door_t, z1 - z0 - 2 * gap), (0, hinge[1], (z0 + z1) / 2))
         hz = (z0 + z1) / 2 if two_doors and i == 0 else z0 + 0.6 * (z1 - z0)
         hl = min(0.25, 0.5 * (z1 - z0))
-        spec.add_box(name, (0.025, 0.04, hl), (-sign * (w / 2 - 0.05), hinge[1] - door_t / 2 - 0.02, hz),
-                     role="handle")
+        spec.add_box(name, (0.025, 0.04, hl), (-sign * (w / 2 - 0.05), hinge[1] - door_t / 2 - 0.02, hz), role="handle")
     return spec

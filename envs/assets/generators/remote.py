@@ -5,10 +5,10 @@ Each button is its own link sliding down into the body (prismatic about -z, 1.5-
 PartNet-Mobility's TV and air-conditioner remotes. Some instances also carry a rocker (volume/channel) key turning
 about x through its own centre (about -0.2 to +0.2 rad).
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -57,14 +57,22 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     return spec
 
 
-def _button(spec: ArticulationSpec, rng: np.random.Generator, name: str, xy: tuple[float, float], t: float,
-            size: float, round_key: bool) -> None:
+def _button(
+    spec: ArticulationSpec,
+    rng: np.random.Generator,
+    name: str,
+    xy: tuple[float, float],
+    t: float,
+    size: float,
+    round_key: bool,
+) -> None:
     """A key whose top stands ``travel`` + 5 mm above the body; pressing (q up to ``travel``) moves it along -z."""
     travel = rng.uniform(0.015, 0.03)
     hk = travel + 0.005 + 0.01  # the bottom 1 cm stays inside the body
     zc = t + travel + 0.005 - hk / 2
-    spec.add_link(name, "base", "prismatic", (xy[0], xy[1], t), axis=(0, 0, -1), limits=(0.0, travel),
-                  semantic="button")
+    spec.add_link(
+        name, "base", "prismatic", (xy[0], xy[1], t), axis=(0, 0, -1), limits=(0.0, travel), semantic="button"
+    )
     if round_key:
         spec.add_cylinder(name, size / 2, hk, (xy[0], xy[1], zc), role="handle", sections=20)
     else:

@@ -1,8 +1,8 @@
 """Safe: a thick-walled hollow box with 0-2 shelves and a front door on a vertical side hinge, with dial and lever."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -19,8 +19,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     front = -d / 2 - gap - door_t
     # Hinge on the door's back face edge (flush with the body), so the open door stays against the body;
     # about +z (-z) the free edge swings toward -y.
-    spec.add_link("link_0", "base", "revolute", (sign * (w / 2 - gap), front + door_t, h / 2), axis=(0, 0, sign),
-                  limits=(0.0, rng.uniform(1.4, 1.9)), semantic="door")
+    spec.add_link(
+        "link_0",
+        "base",
+        "revolute",
+        (sign * (w / 2 - gap), front + door_t, h / 2),
+        axis=(0, 0, sign),
+        limits=(0.0, rng.uniform(1.4, 1.9)),
+        semantic="door",
+    )
     spec.add_box("link_0", (w - 2 * gap, door_t, h - 2 * gap), (0, front + door_t / 2, h / 2))
     # Dial in the upper middle, a hub with a horizontal lever below it toward the free edge.
     r_dial = rng.uniform(0.04, 0.06)

@@ -3,10 +3,10 @@
 Some instances are two-piece: the arm is a staple magazine with a cover hinged on the same axis as a child link, so
 lifting the magazine carries the cover, and the cover can also be lifted alone to load staples.
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -32,23 +32,39 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     y_front = -length / 2 + length * rng.uniform(0.0, 0.04)
     two_piece = rng.random() < 0.4
     # Opening lifts the arm's front: the arm extends toward -y from the axis, so rotate about -x.
-    spec.add_link("link_0", "base", "revolute", (0, y_h, z_h), axis=(-1, 0, 0),
-                  limits=(0.0, rng.uniform(0.9, 1.2 if two_piece else 1.5)), semantic="lid")
+    spec.add_link(
+        "link_0",
+        "base",
+        "revolute",
+        (0, y_h, z_h),
+        axis=(-1, 0, 0),
+        limits=(0.0, rng.uniform(0.9, 1.2 if two_piece else 1.5)),
+        semantic="lid",
+    )
     if not two_piece:
         spec.add_box("link_0", (wa, y_h - y_front, ta), (0, (y_h + y_front) / 2, z_h))
         spec.add_cylinder("link_0", r, wa, (0, y_h, z_h), axis="x")
         pad_l = (y_h - y_front) * rng.uniform(0.3, 0.5)
-        spec.add_box("link_0", (wa * 0.7, pad_l, 0.006), (0, y_front + 0.04 + pad_l / 2, z_h + r + 0.003),
-                     role="handle")
+        spec.add_box(
+            "link_0", (wa * 0.7, pad_l, 0.006), (0, y_front + 0.04 + pad_l / 2, z_h + r + 0.003), role="handle"
+        )
         return spec
     # Magazine (lower part, a channel open at the top) and the cover above it, both about the same axis.
     tm, wm = ta * 0.45, wa - 0.024
     mag_front = y_front + length * 0.03
-    spec.add_hollow_box("link_0", (wm, y_h - mag_front, tm), (0, (y_h + mag_front) / 2, z_h - r + tm / 2),
-                        0.006, open_side="+z")
+    spec.add_hollow_box(
+        "link_0", (wm, y_h - mag_front, tm), (0, (y_h + mag_front) / 2, z_h - r + tm / 2), 0.006, open_side="+z"
+    )
     spec.add_cylinder("link_0", r, wm, (0, y_h, z_h), axis="x")
-    spec.add_link("link_1", "link_0", "revolute", (0, y_h, z_h), axis=(-1, 0, 0),
-                  limits=(0.0, rng.uniform(0.9, 1.2)), semantic="lid")
+    spec.add_link(
+        "link_1",
+        "link_0",
+        "revolute",
+        (0, y_h, z_h),
+        axis=(-1, 0, 0),
+        limits=(0.0, rng.uniform(0.9, 1.2)),
+        semantic="lid",
+    )
     tc = ta - tm - gap
     spec.add_box("link_1", (wa, y_h - y_front - r, tc), (0, (y_h - r + y_front) / 2, z_h + r - tc / 2))
     for s in (-1, 1):  # cover side plates reaching down to the axis, outside the magazine cylinder

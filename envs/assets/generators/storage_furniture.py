@@ -1,10 +1,10 @@
 """StorageFurniture: a hollow cabinet (plinth, legs or none) split by divider plates into compartments holding
 drawers (prismatic, open-top drawer boxes sliding out along -y) and/or hinged doors (vertical axes), in layouts that
 are drawers-only, doors-only, drawers above doors, or a drawer column beside a door."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 WALL, FRONT_T, GAP = 0.018, 0.02, 0.005
@@ -29,8 +29,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     elif w > 0.7 and rng.random() < 0.5:  # a drawer column beside a one-door column
         h, rows, f = rng.uniform(0.6, 1.05), int(rng.integers(2, 4)), rng.uniform(0.4, 0.55)
         drawers, door = [(1 / rows, "drawer")] * rows, [(1.0, "door1")]
-        layout = [(0.0, f, drawers), (f, 1.0, door)] if rng.random() < 0.5 else \
-            [(0.0, 1 - f, door), (1 - f, 1.0, drawers)]
+        layout = (
+            [(0.0, f, drawers), (f, 1.0, door)] if rng.random() < 0.5 else [(0.0, 1 - f, door), (1 - f, 1.0, drawers)]
+        )
     else:  # drawer rows above doors
         h, rows = rng.uniform(0.6, 1.05), int(rng.integers(1, 3))
         fr = rng.uniform(0.14, 0.2) / (h - p)
@@ -63,15 +64,30 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
             fz1 = z1 - (GAP / 2 if z1 < zt - 1e-9 else GAP - WALL / 2)
             if kind == "drawer":
                 name, dd = f"link_{n}", y_in * rng.uniform(0.8, 0.95) - GAP
-                spec.add_link(name, "base", "prismatic", ((fx0 + fx1) / 2, -d / 2, (fz0 + fz1) / 2), axis=(0, -1, 0),
-                              limits=(0.0, dd * rng.uniform(0.7, 0.9)), semantic="drawer")
+                spec.add_link(
+                    name,
+                    "base",
+                    "prismatic",
+                    ((fx0 + fx1) / 2, -d / 2, (fz0 + fz1) / 2),
+                    axis=(0, -1, 0),
+                    limits=(0.0, dd * rng.uniform(0.7, 0.9)),
+                    semantic="drawer",
+                )
                 spec.add_box(name, (fx1 - fx0, FRONT_T, fz1 - fz0), ((fx0 + fx1) / 2, yf, (fz0 + fz1) / 2))
                 bh = z1 - z0 - WALL - 2 * GAP - 0.01
-                spec.add_hollow_box(name, (x1 - x0 - WALL - 2 * GAP, dd, bh),
-                                    ((x0 + x1) / 2, -d / 2 + dd / 2, z0 + WALL / 2 + GAP + bh / 2), 0.012, "+z")
-                spec.add_box(name, (min(0.25, 0.4 * (fx1 - fx0)), 0.03, 0.02),
-                             ((fx0 + fx1) / 2, yf - FRONT_T / 2 - 0.015, fz1 - min(0.06, (fz1 - fz0) / 2)),
-                             role="handle")
+                spec.add_hollow_box(
+                    name,
+                    (x1 - x0 - WALL - 2 * GAP, dd, bh),
+                    ((x0 + x1) / 2, -d / 2 + dd / 2, z0 + WALL / 2 + GAP + bh / 2),
+                    0.012,
+                    "+z",
+                )
+                spec.add_box(
+                    name,
+                    (min(0.25, 0.4 * (fx1 - fx0)), 0.03, 0.02),
+                    ((fx0 + fx1) / 2, yf - FRONT_T / 2 - 0.015, fz1 - min(0.06, (fz1 - fz0) / 2)),
+                    role="handle",
+                )
                 n += 1
                 z0 = z1
                 continue
@@ -87,12 +103,23 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
                 edge = fx1 if s > 0 else fx0
                 free = (xm + s * GAP / 2) if nd == 2 else (fx0 if s > 0 else fx1)
                 name = f"link_{n}"
-                spec.add_link(name, "base", "revolute", (edge, -d / 2 - FRONT_T, fz0), axis=(0, 0, s),
-                              limits=(0.0, rng.uniform(1.4, 2.0)), semantic="door")
+                spec.add_link(
+                    name,
+                    "base",
+                    "revolute",
+                    (edge, -d / 2 - FRONT_T, fz0),
+                    axis=(0, 0, s),
+                    limits=(0.0, rng.uniform(1.4, 2.0)),
+                    semantic="door",
+                )
                 spec.add_box(name, (abs(edge - free), FRONT_T, fz1 - fz0), ((edge + free) / 2, yf, (fz0 + fz1) / 2))
                 hz = (fz0 + fz1) / 2 if fz1 - fz0 < 0.5 else fz0 + 0.6 * (fz1 - fz0)
-                spec.add_box(name, (0.02, 0.03, min(0.2, 0.5 * (fz1 - fz0))),
-                             (free + s * 0.04, yf - FRONT_T / 2 - 0.015, hz), role="handle")
+                spec.add_box(
+                    name,
+                    (0.02, 0.03, min(0.2, 0.5 * (fz1 - fz0))),
+                    (free + s * 0.04, yf - FRONT_T / 2 - 0.015, hz),
+                    role="handle",
+                )
                 n += 1
             z0 = z1
     return spec

@@ -7,10 +7,10 @@ its two end pivots (0 to 1.3-1.5 rad). Some instances also have a side carry han
 swinging out about its own pivot axis. Decorative wheels (two or four) under the base, after PartNet-Mobility's
 suitcases.
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -42,8 +42,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     inner = _next(spec)
     spec.add_link(inner, parent, "prismatic", (0, y_t, z2), axis=(0, 0, 1), limits=(0.0, travel), semantic="handle")
     for s in (-1, 1):  # rods reaching down into the body so they stay engaged at full extension
-        spec.add_box(inner, (rod, rod, travel + 0.06), (s * span / 2, y_t, z2 + 0.04 - (travel + 0.06) / 2),
-                     role="handle")
+        spec.add_box(
+            inner, (rod, rod, travel + 0.06), (s * span / 2, y_t, z2 + 0.04 - (travel + 0.06) / 2), role="handle"
+        )
     spec.add_box(inner, (span + rod + 0.03, grip * 1.4, grip), (0, y_t, z2 + 0.04 + grip / 2), role="handle")
     for s in (-1, 1):  # grip end blocks over the rods
         spec.add_box(inner, (rod + 0.012, rod + 0.012, 0.04), (s * span / 2, y_t, z2 + 0.02), role="handle")
@@ -54,8 +55,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     for s in (-1, 1):
         spec.add_box("base", (0.025, 0.04, g + gap), (s * (a + 0.02), y_p, top + (g + gap) / 2))  # pivot mounts
     name = _next(spec)
-    spec.add_link(name, "base", "revolute", (0, y_p, z_p), axis=(-1, 0, 0), limits=(0.0, rng.uniform(1.3, 1.5)),
-                  semantic="handle")
+    spec.add_link(
+        name, "base", "revolute", (0, y_p, z_p), axis=(-1, 0, 0), limits=(0.0, rng.uniform(1.3, 1.5)), semantic="handle"
+    )
     _bail(spec, name, (2 * a, arm, g), (0, y_p - arm / 2, z_p), "x")
 
     if rng.random() < 0.5:  # side handle on the +x (-x) face, hanging down; about -y (+y) it swings outward
@@ -65,8 +67,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         for s in (-1, 1):
             spec.add_box("base", (g + gap, 0.025, 0.04), (side * (w / 2 + (g + gap) / 2), s * (a_s + 0.02), z_s))
         name = _next(spec)
-        spec.add_link(name, "base", "revolute", (x_p, 0, z_s), axis=(0, -side, 0),
-                      limits=(0.0, rng.uniform(1.3, 1.5)), semantic="handle")
+        spec.add_link(
+            name,
+            "base",
+            "revolute",
+            (x_p, 0, z_s),
+            axis=(0, -side, 0),
+            limits=(0.0, rng.uniform(1.3, 1.5)),
+            semantic="handle",
+        )
         _bail(spec, name, (2 * a_s, arm_s, g), (x_p, 0, z_s - arm_s / 2), "y")
     return spec
 
@@ -76,8 +85,9 @@ def _next(spec: ArticulationSpec) -> str:
     return f"link_{len(spec.links) - 1}"
 
 
-def _bail(spec: ArticulationSpec, link: str, dims: tuple[float, float, float], center: tuple[float, float, float],
-          along: str) -> None:
+def _bail(
+    spec: ArticulationSpec, link: str, dims: tuple[float, float, float], center: tuple[float, float, float], along: str
+) -> None:
     """A flat U of ``dims`` (span, arm length, thickness) centred at ``center``: two arms from the pivots at the
     back and a grip bar ``g`` thick at the far end. The span runs along ``along``; the arms along -y (top handle)
     or -z (side handle)."""

@@ -1,8 +1,8 @@
 """Table: a tabletop on four legs with a drawer housing under the top holding 1-3 side-by-side drawers."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -14,8 +14,11 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     spec.add_box("base", (w, d, top_t), (0, 0, h - top_t / 2))
     for sx in (-1, 1):
         for sy in (-1, 1):
-            spec.add_box("base", (leg, leg, h - top_t),
-                         (sx * (w / 2 - inset - leg / 2), sy * (d / 2 - inset - leg / 2), (h - top_t) / 2))
+            spec.add_box(
+                "base",
+                (leg, leg, h - top_t),
+                (sx * (w / 2 - inset - leg / 2), sy * (d / 2 - inset - leg / 2), (h - top_t) / 2),
+            )
     # Drawer housing between the legs, open at the front, with vertical dividers.
     hw, hd, hh = w - 2 * (inset + leg), d - 2 * inset, rng.uniform(0.1, 0.16)
     hz = h - top_t - hh / 2
@@ -29,8 +32,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         if i:
             spec.add_box("base", (wall, hd - wall, hh - 2 * wall), (x - cell / 2 - wall / 2, -wall / 2, hz))
         name = f"link_{i}"
-        spec.add_link(name, "base", "prismatic", (x, back - front_t / 2, hz), axis=(0, -1, 0),
-                      limits=(0.0, rng.uniform(0.6, 0.85) * depth), semantic="drawer")
+        spec.add_link(
+            name,
+            "base",
+            "prismatic",
+            (x, back - front_t / 2, hz),
+            axis=(0, -1, 0),
+            limits=(0.0, rng.uniform(0.6, 0.85) * depth),
+            semantic="drawer",
+        )
         spec.add_box(name, (cell + wall - 2 * gap, front_t, hh - 2 * gap), (x, back - front_t / 2, hz))
         bh = hh - 2 * wall - 2 * gap
         spec.add_hollow_box(name, (cell - 2 * gap, depth, bh), (x, back + depth / 2, hz), 0.01, open_side="+z")

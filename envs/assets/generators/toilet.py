@@ -1,9 +1,9 @@
 """Toilet: pedestal, round bowl, rear deck and cistern tank as the body; a seat ring and a lid on top of it, both
 hinged about the same horizontal x axis behind the bowl."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -17,8 +17,11 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     zh = hs + gap + ts + gap / 2
     yt = yh + rng.uniform(0.02, 0.05)  # tank front
     spec = ArticulationSpec("Toilet")
-    spec.add_box("base", (rb * 1.1, yt + td * 0.8 - yb + rb * 0.5, hs - bh + 0.01),
-                 (0, (yb - rb * 0.5 + yt + td * 0.8) / 2, (hs - bh + 0.01) / 2))  # pedestal
+    spec.add_box(
+        "base",
+        (rb * 1.1, yt + td * 0.8 - yb + rb * 0.5, hs - bh + 0.01),
+        (0, (yb - rb * 0.5 + yt + td * 0.8) / 2, (hs - bh + 0.01) / 2),
+    )  # pedestal
     spec.add_tube("base", rb - 0.025, rb, bh, (0, yb, hs - bh / 2))
     spec.add_cylinder("base", rb - 0.025, 0.02, (0, yb, hs - bh * 0.6), role="glass", sections=24)  # water
     spec.add_box("base", (rb * 1.6, yt - yb - rb + 0.02, bh), (0, (yb + rb - 0.02 + yt) / 2, hs - bh / 2))  # deck
@@ -34,8 +37,10 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     # which passes c from the axis; the seat stops just in front of the lid.
     ey, ez, c = yt - 0.005 - yh, hs - 0.05 + th + 0.025 - zh, gap / 2 + tl
     lid_up = np.pi / 2 + np.arccos(c / np.hypot(ey, ez)) - np.arctan2(ez, ey)
-    for name, z0, t, up, sem in (("link_0", hs + gap, ts, lid_up - 0.03, "seat"),
-                                 ("link_1", zh + gap / 2, tl, lid_up, "lid")):
+    for name, z0, t, up, sem in (
+        ("link_0", hs + gap, ts, lid_up - 0.03, "seat"),
+        ("link_1", zh + gap / 2, tl, lid_up, "lid"),
+    ):
         spec.add_link(name, "base", "revolute", (0, yh, zh), axis=(-1, 0, 0), limits=(0.0, up), semantic=sem)
         if sem == "seat":
             spec.add_tube(name, rb - 0.07, rb + 0.01, t, (0, yb, z0 + t / 2))

@@ -1,9 +1,9 @@
 """TrashCan: a round (tube) or square (hollow box) bin with a back-hinged lid, or (square only) a two-flap
 butterfly lid or a fixed hood with a front swing flap."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -29,8 +29,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     if style == "back":
         # Hinge at the lid's bottom back edge; the lid extends toward -y, so rotating about -x lifts it.
         spec.add_box("base", (0.08, 0.02, 0.04), (0, d / 2 + 0.005, h - 0.02))  # hinge block
-        spec.add_link("link_0", "base", "revolute", (0, d / 2 + 0.01, z0), axis=(-1, 0, 0),
-                      limits=(0.0, rng.uniform(1.2, 1.9)), semantic="lid")
+        spec.add_link(
+            "link_0",
+            "base",
+            "revolute",
+            (0, d / 2 + 0.01, z0),
+            axis=(-1, 0, 0),
+            limits=(0.0, rng.uniform(1.2, 1.9)),
+            semantic="lid",
+        )
         if round_bin:
             spec.add_cylinder("link_0", d / 2 + 0.01, lt, (0, 0, z0 + lt / 2), sections=24)
         else:
@@ -39,8 +46,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     elif style == "butterfly":
         # Two halves hinged at the side edges (axes along y); the left half turns about -y, the right about +y.
         for i, s in enumerate((-1, 1)):
-            spec.add_link(f"link_{i}", "base", "revolute", (s * (w / 2 + 0.005), 0, z0), axis=(0, s, 0),
-                          limits=(0.0, rng.uniform(1.2, 1.8)), semantic="lid")
+            spec.add_link(
+                f"link_{i}",
+                "base",
+                "revolute",
+                (s * (w / 2 + 0.005), 0, z0),
+                axis=(0, s, 0),
+                limits=(0.0, rng.uniform(1.2, 1.8)),
+                semantic="lid",
+            )
             spec.add_box(f"link_{i}", (w / 2 + 0.005 - gap / 2, d + 0.01, lt), (s * (w / 4 + gap / 2), 0, z0 + lt / 2))
             spec.add_box(f"link_{i}", (0.03, 0.1, 0.02), (s * 0.03, 0, z0 + lt + 0.01), role="handle")
     else:
@@ -53,9 +67,11 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
             spec.add_box("base", (wall, d - 2 * wall, hh - wall), (s * (w - wall) / 2, 0, hb + (hh - wall) / 2))
         spec.add_box("base", (w, wall, band), (0, -d / 2 + wall / 2, h - wall - band / 2))
         hinge = (0, -d / 2 + wall / 2, h - wall - band - gap)
-        spec.add_link("link_0", "base", "revolute", hinge, axis=(-1, 0, 0),
-                      limits=(0.0, rng.uniform(1.0, 1.4)), semantic="lid")
-        spec.add_box("link_0", (w - 2 * wall - 2 * gap, wall, hinge[2] - hb - 2 * gap),
-                     (0, hinge[1], (hb + hinge[2]) / 2 + gap))
+        spec.add_link(
+            "link_0", "base", "revolute", hinge, axis=(-1, 0, 0), limits=(0.0, rng.uniform(1.0, 1.4)), semantic="lid"
+        )
+        spec.add_box(
+            "link_0", (w - 2 * wall - 2 * gap, wall, hinge[2] - hb - 2 * gap), (0, hinge[1], (hb + hinge[2]) / 2 + gap)
+        )
         spec.add_box("link_0", (0.1, 0.02, 0.025), (0, hinge[1] - wall / 2 - 0.01, hb + 0.05), role="handle")
     return spec

@@ -7,10 +7,10 @@ the three movable parts PartNet-Mobility's USB sticks show:
 - slide: a sleeve body with a thumb slider in a slot on top; the slider carries the connector, which slides out of
   the front end along the long axis, 4-8 cm (q = 0 retracted).
 """
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 _OPEN_SIDE = {(1, 0): "-x", (-1, 0): "+x", (0, -1): "+y", (0, 1): "-y"}  # the side facing -u
@@ -28,10 +28,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     def size(along: float, across: float, tall: float) -> tuple[float, float, float]:
         return (along, across, tall) if u[0] else (across, along, tall)
 
-    def box(link: str, along: tuple[float, float], across: float, zs: tuple[float, float],
-            role: str | None = None) -> None:
-        spec.add_box(link, size(along[1] - along[0], across, zs[1] - zs[0]),
-                     at((along[0] + along[1]) / 2, 0.0, (zs[0] + zs[1]) / 2), role)
+    def box(
+        link: str, along: tuple[float, float], across: float, zs: tuple[float, float], role: str | None = None
+    ) -> None:
+        spec.add_box(
+            link,
+            size(along[1] - along[0], across, zs[1] - zs[0]),
+            at((along[0] + along[1]) / 2, 0.0, (zs[0] + zs[1]) / 2),
+            role,
+        )
 
     style = rng.choice(["swivel", "cap", "slide"])
     gap = 0.004
@@ -48,8 +53,15 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         ap, pr = a0 + w * rng.uniform(0.5, 0.6), rng.uniform(0.012, 0.018)
         spec.add_cylinder("base", pr, z1 + 2 * gap + 2 * tc, at(ap, 0, (z1 + 2 * gap + 2 * tc) / 2), role="handle")
         top = z1 + gap + tc
-        spec.add_link("link_0", "base", "revolute", at(ap, 0, top / 2), axis=(0, 0, rng.choice([-1.0, 1.0])),
-                      limits=(0.0, rng.uniform(2.8, np.pi)), semantic="lid")
+        spec.add_link(
+            "link_0",
+            "base",
+            "revolute",
+            at(ap, 0, top / 2),
+            axis=(0, 0, rng.choice([-1.0, 1.0])),
+            limits=(0.0, rng.uniform(2.8, np.pi)),
+            semantic="lid",
+        )
         wp, tip = w * rng.uniform(0.85, 1.0), a1 + lc + gap
         for zs in ((0.0, tc), (top - tc, top)):
             box("link_0", (ap, tip), wp, zs)
@@ -68,11 +80,19 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
             box("base", (a0 - 0.04, a0 - 0.03), lw, (t * 0.3, t * 0.7))
             for s in (-1, 1):
                 spec.add_box("base", size(0.04, 0.01, t * 0.4), at(a0 - 0.02, s * (lw - 0.01) / 2, t / 2))
-        spec.add_link("link_0", "base", "prismatic", at(a1 + gap, 0, t / 2), axis=(u[0], u[1], 0),
-                      limits=(0.0, rng.uniform(0.05, 0.12)), semantic="lid")
+        spec.add_link(
+            "link_0",
+            "base",
+            "prismatic",
+            at(a1 + gap, 0, t / 2),
+            axis=(u[0], u[1], 0),
+            limits=(0.0, rng.uniform(0.05, 0.12)),
+            semantic="lid",
+        )
         wcap = w * rng.uniform(0.9, 1.0)
-        spec.add_hollow_box("link_0", size(lcap, wcap, t), at(a1 + gap + lcap / 2, 0, t / 2), wall,
-                            open_side=_OPEN_SIDE[u])
+        spec.add_hollow_box(
+            "link_0", size(lcap, wcap, t), at(a1 + gap + lcap / 2, 0, t / 2), wall, open_side=_OPEN_SIDE[u]
+        )
         for k in range(3):  # grip ridges on the cap's top
             ak = a1 + gap + lcap * (0.3 + 0.2 * k)
             spec.add_box("link_0", size(0.008, wcap * 0.6, 0.006), at(ak, 0, t + 0.003), role="handle")
@@ -93,8 +113,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         spec.add_box("base", size(a1 - a0, strip, wall), at((a0 + a1) / 2, s * (w - strip) / 2, t - wall / 2))
     ca1 = a1 - lc + e  # the carriage's front end at q = 0
     lcar = min((a1 - a0) * 0.3, ca1 - a0 - wall - gap)
-    spec.add_link("link_0", "base", "prismatic", at(ca1, 0, t / 2), axis=(u[0], u[1], 0),
-                  limits=(0.0, travel), semantic="slider")
+    spec.add_link(
+        "link_0", "base", "prismatic", at(ca1, 0, t / 2), axis=(u[0], u[1], 0), limits=(0.0, travel), semantic="slider"
+    )
     inner_w, inner_t = w - 2 * wall - 2 * gap, t - 2 * wall - 2 * gap
     box("link_0", (ca1 - lcar, ca1), inner_w, (t / 2 - inner_t / 2, t / 2 + inner_t / 2))
     box("link_0", (ca1, ca1 + lc), wc, (t / 2 - tcn / 2, t / 2 + tcn / 2), role="handle")

@@ -1,8 +1,8 @@
 """WashingMachine: a front loader with a porthole door on a vertical side hinge, or a top loader with a back lid."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
@@ -17,8 +17,9 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
     return spec
 
 
-def _front_loader(spec: ArticulationSpec, rng: np.random.Generator, w: float, d: float, h: float,
-                  wall: float, gap: float) -> None:
+def _front_loader(
+    spec: ArticulationSpec, rng: np.random.Generator, w: float, d: float, h: float, wall: float, gap: float
+) -> None:
     spec.add_hollow_box("base", (w, d, h), (0, 0, h / 2), wall, open_side="-y")
     r, cz = rng.uniform(0.17, 0.21), rng.uniform(0.42, 0.5) * h
     a = 0.68 * r  # half-side of the square opening, hidden behind the round door
@@ -35,8 +36,15 @@ def _front_loader(spec: ArticulationSpec, rng: np.random.Generator, w: float, d:
     front = -d / 2 - gap - t
     sign = 1.0 if rng.random() < 0.5 else -1.0  # hinge on the +x (-x) edge of the door
     # Hinge on the door's back face edge, against the front panel; about +z (-z) the free edge swings toward -y.
-    spec.add_link("link_0", "base", "revolute", (sign * r, front + t, cz), axis=(0, 0, sign),
-                  limits=(0.0, rng.uniform(1.4, 1.9)), semantic="door")
+    spec.add_link(
+        "link_0",
+        "base",
+        "revolute",
+        (sign * r, front + t, cz),
+        axis=(0, 0, sign),
+        limits=(0.0, rng.uniform(1.4, 1.9)),
+        semantic="door",
+    )
     if rng.random() < 0.7:
         spec.add_cylinder("link_0", r, t, (0, front + t / 2, cz), axis="y", sections=32)
     else:
@@ -45,8 +53,9 @@ def _front_loader(spec: ArticulationSpec, rng: np.random.Generator, w: float, d:
     spec.add_box("link_0", (0.03, 0.04, 0.12), (-sign * (r - 0.04), front - 0.02, cz), role="handle")
 
 
-def _top_loader(spec: ArticulationSpec, rng: np.random.Generator, w: float, d: float, h: float,
-                wall: float, gap: float) -> None:
+def _top_loader(
+    spec: ArticulationSpec, rng: np.random.Generator, w: float, d: float, h: float, wall: float, gap: float
+) -> None:
     spec.add_hollow_box("base", (w, d, h), (0, 0, h / 2), wall, open_side="+z")
     spec.add_tube("base", 0.38 * min(w, d), 0.38 * min(w, d) + 0.01, 0.8 * h, (0, 0, 0.5 * h), sections=32)
     pd, ph = rng.uniform(0.08, 0.12), rng.uniform(0.08, 0.12)
@@ -57,7 +66,14 @@ def _top_loader(spec: ArticulationSpec, rng: np.random.Generator, w: float, d: f
     hinge_y, top = d / 2 - pd - gap, h + gap + t
     lid_d = hinge_y + d / 2
     # Hinge on the lid's top back edge, in front of the panel; about -x the front edge rises.
-    spec.add_link("link_0", "base", "revolute", (0, hinge_y, top), axis=(-1, 0, 0),
-                  limits=(0.0, rng.uniform(1.2, 1.55)), semantic="lid")
+    spec.add_link(
+        "link_0",
+        "base",
+        "revolute",
+        (0, hinge_y, top),
+        axis=(-1, 0, 0),
+        limits=(0.0, rng.uniform(1.2, 1.55)),
+        semantic="lid",
+    )
     spec.add_box("link_0", (w - 2 * gap, lid_d, t), (0, hinge_y - lid_d / 2, top - t / 2))
     spec.add_box("link_0", (0.2 * w, 0.025, 0.015), (0, -d / 2 - 0.0125, top - t / 2), role="handle")

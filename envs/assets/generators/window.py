@@ -1,14 +1,15 @@
 """Window: a frame standing on a sill block with a sliding pair of sashes (vertical double/single-hung or
 horizontal slider, in front and rear tracks), one or two side-hinged casements, or a top-hung awning sash."""
+
 from __future__ import annotations
 
 import numpy as np
-
 from articulated_goal.envs.assets.urdf_writer import ArticulationSpec
 
 
-def _sash(spec: ArticulationSpec, link: str, x0: float, x1: float, z0: float, z1: float, y: float,
-          bar: float, t: float) -> None:
+def _sash(
+    spec: ArticulationSpec, link: str, x0: float, x1: float, z0: float, z1: float, y: float, bar: float, t: float
+) -> None:
     """A glazed sash: four bars around a glass pane, in the plane y (thickness t along y)."""
     cx, cz = (x0 + x1) / 2, (z0 + z1) / 2
     for zc in (z0 + bar / 2, z1 - bar / 2):
@@ -42,13 +43,23 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         mid0, mid1 = ((z0 + z1) / 2, (x0 + x1) / 2) if v else ((x0 + x1) / 2, (z0 + z1) / 2)
         travel = (z1 - z0 if v else x1 - x0) / 2 - bar / 2
         for i, (sign, y) in enumerate(((1.0, yf), (-1.0, yr))):
-            lo, hi = ((z0, mid0 + bar / 2) if sign > 0 else (mid0 - bar / 2, z1)) if v else \
-                ((x0, mid0 + bar / 2) if sign > 0 else (mid0 - bar / 2, x1))
+            lo, hi = (
+                ((z0, mid0 + bar / 2) if sign > 0 else (mid0 - bar / 2, z1))
+                if v
+                else ((x0, mid0 + bar / 2) if sign > 0 else (mid0 - bar / 2, x1))
+            )
             link = "base"
             if i == 0 or both:
                 axis = (0, 0, sign) if v else (sign, 0, 0)
-                link = spec.add_link(f"link_{i}", "base", "prismatic", (0, y, mid1), axis=axis,
-                                     limits=(0.0, travel * rng.uniform(0.8, 1.0)), semantic="window")
+                link = spec.add_link(
+                    f"link_{i}",
+                    "base",
+                    "prismatic",
+                    (0, y, mid1),
+                    axis=axis,
+                    limits=(0.0, travel * rng.uniform(0.8, 1.0)),
+                    semantic="window",
+                )
             if v:
                 _sash(spec, link, x0, x1, lo, hi, y, bar, t)
             else:
@@ -65,15 +76,30 @@ def build(rng: np.random.Generator) -> ArticulationSpec:
         for i, side in enumerate(sides):
             edge = x0 if side < 0 else x1
             free = side * gap / 2 if len(sides) == 2 else (x1 if side < 0 else x0)
-            spec.add_link(f"link_{i}", "base", "revolute", (edge, -t / 2, z0), axis=(0, 0, side),
-                          limits=(0.0, rng.uniform(1.0, 1.6)), semantic="window")
+            spec.add_link(
+                f"link_{i}",
+                "base",
+                "revolute",
+                (edge, -t / 2, z0),
+                axis=(0, 0, side),
+                limits=(0.0, rng.uniform(1.0, 1.6)),
+                semantic="window",
+            )
             _sash(spec, f"link_{i}", min(edge, free), max(edge, free), z0, z1, 0.0, bar, t)
-            spec.add_box(f"link_{i}", (0.015, 0.02, 0.12), (free + side * bar / 2, -t / 2 - 0.01, (z0 + z1) / 2),
-                         role="handle")
+            spec.add_box(
+                f"link_{i}", (0.015, 0.02, 0.12), (free + side * bar / 2, -t / 2 - 0.01, (z0 + z1) / 2), role="handle"
+            )
     else:
         # Awning: hung from its top front edge, the bottom swings out toward -y (about -x).
-        spec.add_link("link_0", "base", "revolute", (0, -t / 2, z1), axis=(-1, 0, 0),
-                      limits=(0.0, rng.uniform(0.8, 1.3)), semantic="window")
+        spec.add_link(
+            "link_0",
+            "base",
+            "revolute",
+            (0, -t / 2, z1),
+            axis=(-1, 0, 0),
+            limits=(0.0, rng.uniform(0.8, 1.3)),
+            semantic="window",
+        )
         _sash(spec, "link_0", x0, x1, z0, z1, 0.0, bar, t)
         spec.add_box("link_0", (0.12, 0.02, 0.015), (0, -t / 2 - 0.01, z0 + bar / 2), role="handle")
     return spec
