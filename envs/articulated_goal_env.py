@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -106,7 +106,7 @@ class ArticulatedGoalEnv(ArticulatedGoalTask, gym.Env):
     gripper attaches to (what the SB3 action adapter and ``eval/speed/bench_env.py`` read). All need a ``reset`` first.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 2}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}  # noqa: RUF012  # gymnasium.Env declares it an attribute
 
     def __init__(
         self,

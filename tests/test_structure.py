@@ -203,3 +203,39 @@ def test_the_checks_catch_a_cycle_and_an_import_of_eval(tmp_path):
     assert cycles(edges) == [["baselines", "policies"]]
     assert set(upward_imports(edges)) == {("policies", "baselines"), ("transporter", "eval")}
     assert cycles({("a", "b"): [], ("b", "c"): [], ("c", "a"): []}) == [["a", "b", "c"]]
+
+
+MAX_FUNCTION_LINES = 60  # longer, a function is a sequence of steps that want names (docs/design.md, § Layers)
+LONG_ALLOWED = ("envs/assets/generators/",)  # a procedural generator is one object's geometry, read top to bottom
+
+
+def long_functions(root: Path, packages: tuple[str, ...] = LAYERS, limit: int = MAX_FUNCTION_LINES) -> list[str]:
+    """'file:line name (n lines)' for every function (methods and nested ones too) spanning more than ``limit``
+    lines, its decorators left out, outside ``LONG_ALLOWED``."""
+    found = []
+    for package in packages:
+        for path in sorted((root / package).rglob("*.py")):
+            name = path.relative_to(root).as_posix()
+            if name.startswith(LONG_ALLOWED):
+                continue
+            for node in ast.walk(ast.parse(path.read_text(), name)):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    lines = node.end_lineno - node.lineno + 1
+                    if lines > limit:
+                        found.append(f"{name}:{node.lineno} {node.name} ({lines} lines)")
+    return found
+
+
+def test_no_function_is_longer_than_sixty_lines():
+    assert long_functions(ROOT) == []
+
+
+def test_the_length_check_counts_the_span_of_every_function(tmp_path):
+    def body(lines: int, indent: str) -> str:
+        return "\n".join(f"{indent}x{i} = {i}" for i in range(lines))
+
+    (tmp_path / "envs" / "assets" / "generators").mkdir(parents=True)
+    (tmp_path / "envs" / "short.py").write_text(f"def f():\n{body(59, '    ')}\n")  # 60 lines: allowed
+    (tmp_path / "envs" / "long.py").write_text(f"class C:\n    def g(self):\n{body(60, '        ')}\n")
+    (tmp_path / "envs" / "assets" / "generators" / "box.py").write_text(f"def build():\n{body(80, '    ')}\n")
+    assert long_functions(tmp_path, ("envs",)) == ["envs/long.py:2 g (61 lines)"]
