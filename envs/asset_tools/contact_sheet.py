@@ -84,7 +84,7 @@ def _label(tile: Image.Image, text: str, colour: tuple[int, int, int] = (0, 0, 0
     draw.multiline_text((4, 3), text, fill=colour, font=font)
 
 
-def main(argv: list[str] | None = None) -> None:
+def build_parser() -> argparse.ArgumentParser:
     parser = command_parser(__doc__, "articulated-goal-contact-sheet")
     parser.add_argument("--asset-root", default=None, help="PartNet-Mobility root (default: the bundled assets)")
     parser.add_argument("--categories", default=None, help="comma-separated categories (default: all)")
@@ -113,13 +113,13 @@ def main(argv: list[str] | None = None) -> None:
         help="also write a small copy (e.g. docs/contact_sheet.png): "
         "the rows in two side-by-side blocks, at most 1400 px wide, 256 colours",
     )
-    args = parser.parse_args(argv)
-    start = time.time()
-    cats = args.categories.split(",") if args.categories else list(ALL_CATEGORIES)
-    bad = [c for c in cats if c not in ALL_CATEGORIES] if args.asset_root is None else []
-    if bad:
-        parser.error(f"unknown categories {bad}; valid categories: {', '.join(ALL_CATEGORIES)}")
-    (w, h), k = args.resolution, max(1, args.per_category)
+    return parser
+
+
+def _render_sheet(asset_root: str | None, cats: list[str], split: str, size: tuple[int, int], k: int) -> Image.Image:
+    """One row of ``k`` tiles per category; a category or instance that fails to load or render gets a red tile
+    saying why instead of stopping the sheet."""
+    w, h = size
     scene = ArticulatedScene()
     camera = scene.scene.add_camera("contact_sheet", w, h, float(np.deg2rad(FOVY_DEG)), 0.01, 50.0)
     sheet = Image.new("RGB", (w * k, h * len(cats)), (255, 255, 255))
@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> None:
         for row, cat in enumerate(cats):
             error = "no instance"
             try:
-                instances = pick_instances(args.asset_root, cat, args.split, k)
+                instances = pick_instances(asset_root, cat, split, k)
             except Exception as exc:  # a category's generator may be missing or broken: show it, go on
                 instances, error = [], f"FAILED: {exc}"
             for col in range(k):
@@ -141,6 +141,19 @@ def main(argv: list[str] | None = None) -> None:
                         _label(tile, f"{cat} #{instances[col].instance}\nFAILED: {exc}"[:200], (160, 0, 0))
                 sheet.paste(tile, (col * w, row * h))
                 bar.update()
+    return sheet
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    start = time.time()
+    cats = args.categories.split(",") if args.categories else list(ALL_CATEGORIES)
+    bad = [c for c in cats if c not in ALL_CATEGORIES] if args.asset_root is None else []
+    if bad:
+        parser.error(f"unknown categories {bad}; valid categories: {', '.join(ALL_CATEGORIES)}")
+    (w, h), k = args.resolution, max(1, args.per_category)
+    sheet = _render_sheet(args.asset_root, cats, args.split, (w, h), k)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     sheet.save(out)

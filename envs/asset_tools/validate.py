@@ -23,6 +23,7 @@ CLI::
 
 from __future__ import annotations
 
+import argparse
 import json
 import logging
 import math
@@ -399,7 +400,7 @@ def _scan_tolerant(root: Path, unreadable: list[ValidationReport]) -> dict[str, 
     return found
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     from articulated_goal.envs.categories import SPLITS
 
     parser = command_parser(__doc__, "articulated-goal-validate")
@@ -429,7 +430,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="JSON-lines report, one line per instance (default: results/validation.jsonl)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _parse_categories(parser: argparse.ArgumentParser, args: argparse.Namespace) -> list[str] | None:
+    """--categories as a list (None: all); without --asset-root every name must be a known category."""
     categories = [c.strip() for c in args.categories.split(",") if c.strip()] if args.categories else None
     if categories is not None and args.asset_root is None:
         from articulated_goal.envs.categories import ALL_CATEGORIES
@@ -437,7 +442,43 @@ def main(argv: Sequence[str] | None = None) -> int:
         bad = [c for c in categories if c not in ALL_CATEGORIES]
         if bad:
             parser.error(f"unknown categories {bad}; valid: {', '.join(ALL_CATEGORIES)}")
+    return categories
 
+
+def _validate_all(
+    todo: list[tuple[str | None, AssetInstance]],
+    reports: list[ValidationReport],
+    out: Path,
+    rest_seconds: float,
+    no_progress: bool,
+) -> None:
+    """Validates each instance in one shared scene, appending to ``reports`` and writing one JSON line each to
+    ``out`` as it finishes (the unreadable folders already in ``reports`` first, with no split)."""
+    from articulated_goal.common.progress import progress
+
+    with out.open("w") as fh:
+        for r in reports:  # folders that could not be read at all
+            fh.write(json.dumps({"split": None, **json.loads(r.to_json())}) + "\n")
+        bar = progress(total=len(todo), unit="inst", disable=no_progress, dynamic_ncols=True)
+        scene = ArticulatedScene(lights=False)
+        for split, inst in todo:
+            bar.set_postfix_str(f"{inst.category}/{inst.instance}", refresh=False)
+            r = validate_instance(inst, rest_seconds, scene=scene)
+            reports.append(r)
+            fh.write(json.dumps({"split": split, **json.loads(r.to_json())}) + "\n")
+            fh.flush()
+            if not r.ok:
+                bar.write(f"FAIL {r.category}/{r.instance}: {'; '.join(r.problems)}")
+            for note in r.untextured:
+                bar.write(f"untextured {r.category}/{r.instance}: {note}")
+            bar.update(1)
+        bar.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    categories = _parse_categories(parser, args)
     t0 = time.perf_counter()
     try:
         todo, reports = _collect(args.asset_root, args.split, categories, args.limit_per_category)
@@ -449,25 +490,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    from articulated_goal.common.progress import progress
-
-    with out.open("w") as fh:
-        for r in reports:  # folders that could not be read at all
-            fh.write(json.dumps({"split": None, **json.loads(r.to_json())}) + "\n")
-        bar = progress(total=len(todo), unit="inst", disable=args.no_progress, dynamic_ncols=True)
-        scene = ArticulatedScene(lights=False)
-        for split, inst in todo:
-            bar.set_postfix_str(f"{inst.category}/{inst.instance}", refresh=False)
-            r = validate_instance(inst, args.rest_seconds, scene=scene)
-            reports.append(r)
-            fh.write(json.dumps({"split": split, **json.loads(r.to_json())}) + "\n")
-            fh.flush()
-            if not r.ok:
-                bar.write(f"FAIL {r.category}/{r.instance}: {'; '.join(r.problems)}")
-            for note in r.untextured:
-                bar.write(f"untextured {r.category}/{r.instance}: {note}")
-            bar.update(1)
-        bar.close()
+    _validate_all(todo, reports, out, args.rest_seconds, args.no_progress)
     _print_summary(reports, time.perf_counter() - t0, out)
     return 1 if any(not r.ok for r in reports) else 0
 

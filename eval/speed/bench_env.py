@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 import psutil
-from articulated_goal.common.cli import command_parser, old_spelling
+from articulated_goal.common.cli import CommandParser, command_parser, count, old_spelling, parse_list, positive_int
 from articulated_goal.common.progress import progress
 from articulated_goal.eval.speed.checkouts import THIS_CHECKOUT, commit_of, run_in_checkout
 
@@ -327,10 +327,8 @@ def _print_profile(profiles: dict[str, dict]) -> None:
         logger.info(f"default / suite capture: {default['total capture'] / suite['total capture']:.1f}x")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from articulated_goal.common.cli import count, parse_list, positive_int
-
-    parser = command_parser(__doc__, "articulated-goal-bench-env")
+def _add_capture_arguments(parser: CommandParser) -> None:
+    """What the suite's capture is timed on: resolutions, episodes, the endurance run and the stage profile."""
     parser.add_argument(
         "--resolution",
         dest="resolutions",
@@ -354,6 +352,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="also run this many reset+step cycles and report memory growth (default: off)",
     )
     parser.add_argument("--profile", action="store_true", help="also print the capture's time per stage")
+
+
+def _add_checkout_arguments(parser: CommandParser) -> None:
+    """Which checkouts are compared, and how many interleaved rounds."""
     parser.add_argument(
         "--code",
         nargs="+",
@@ -363,6 +365,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--rounds", type=positive_int, default=1, help="interleaved repetitions per checkout (default: %(default)s)"
     )
+
+
+def _add_workload_arguments(parser: CommandParser) -> None:
+    """The observation sources timed, and the optional decision and SB3 training timings on them."""
     parser.add_argument(
         "--point-source",
         dest="point_sources",
@@ -387,6 +393,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=0,
         help="also time this many SB3 PPO training steps with each --point-source (default: off)",
     )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = command_parser(__doc__, "articulated-goal-bench-env")
+    _add_capture_arguments(parser)
+    _add_checkout_arguments(parser)
+    _add_workload_arguments(parser)
     parser.add_argument("--no-maniskill", action="store_true", help="skip the PushCube-v1 comparison")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="results/bench_env.json", help="where to write the figures as JSON")

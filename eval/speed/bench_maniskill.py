@@ -21,6 +21,7 @@ Each count's record lands in ``--out``'s ``results.jsonl`` (a rerun skips the co
 
 from __future__ import annotations
 
+import argparse
 import logging
 import time
 
@@ -194,7 +195,7 @@ def summary_table(records: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str] | None = None) -> None:
+def build_parser() -> argparse.ArgumentParser:
     parser = command_parser(__doc__, "articulated-goal-bench-maniskill")
     parser.add_argument(
         "--num-envs",
@@ -221,8 +222,55 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--num-points", type=positive_int, default=1000, help="points per observed cloud")
     parser.add_argument("--out", default="results/bench_maniskill", help="results folder")
-    args = parser.parse_args(argv)
+    return parser
 
+
+def _form_record(
+    key: str,
+    form: str,
+    num_envs: int,
+    reference: list[dict],
+    startup_s: float | None,
+    walls_s: list[float],
+    agree: int | None,
+) -> dict:
+    """One row of results.jsonl: a form's replays of the reference episodes, wall time as the median of rounds."""
+    return {
+        "key": key,
+        "form": form,
+        "num_envs": num_envs,
+        "episodes": len(reference),
+        "steps": sum(len(ep["actions"]) for ep in reference),
+        "startup_s": startup_s,
+        "walls_s": walls_s,
+        "wall_s": float(np.median(walls_s)),
+        "agree": agree,
+    }
+
+
+def _measure_missing(log: JsonlLog, env_kwargs: dict, num_envs: list[int], episodes: int, rounds: int) -> None:
+    """Replays v0 and each v1 env count that results.jsonl lacks (the v0 reference is rolled out only if needed)."""
+    done = log.keys()
+    todo = [n for n in num_envs if f"v1 n={n}" not in done]
+    if not todo and "v0" in done:
+        return
+    reference = v0_reference(env_kwargs, episodes)
+    with log:
+        if "v0" not in done:
+            walls = replay_v0(env_kwargs, reference, rounds)["walls_s"]
+            log.append(_form_record("v0", "v0", 1, reference, None, walls, None))
+        for n in todo:
+            run = (
+                replay_single(env_kwargs, reference, rounds)
+                if n == 1
+                else replay_vector(env_kwargs, reference, n, rounds)
+            )
+            agree = agreement(reference, run["outcomes"])
+            log.append(_form_record(f"v1 n={n}", "v1", n, reference, run["startup_s"], run["walls_s"], agree))
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
     logger.info(device_line())
     config = {
         "split": args.split,
@@ -236,46 +284,7 @@ def main(argv: list[str] | None = None) -> None:
     env_kwargs = dict(
         split=args.split, privileged=True, camera_resolution=tuple(args.camera_resolution), num_points=args.num_points
     )
-    done = log.keys()
-    todo = [n for n in args.num_envs if f"v1 n={n}" not in done]
-    if todo or "v0" not in done:
-        reference = v0_reference(env_kwargs, args.episodes)
-        steps = sum(len(ep["actions"]) for ep in reference)
-        with log:
-            if "v0" not in done:
-                walls = replay_v0(env_kwargs, reference, args.rounds)["walls_s"]
-                log.append(
-                    {
-                        "key": "v0",
-                        "form": "v0",
-                        "num_envs": 1,
-                        "episodes": len(reference),
-                        "steps": steps,
-                        "startup_s": None,
-                        "walls_s": walls,
-                        "wall_s": float(np.median(walls)),
-                        "agree": None,
-                    }
-                )
-            for n in todo:
-                run = (
-                    replay_single(env_kwargs, reference, args.rounds)
-                    if n == 1
-                    else replay_vector(env_kwargs, reference, n, args.rounds)
-                )
-                log.append(
-                    {
-                        "key": f"v1 n={n}",
-                        "form": "v1",
-                        "num_envs": n,
-                        "episodes": len(reference),
-                        "steps": steps,
-                        "startup_s": run["startup_s"],
-                        "walls_s": run["walls_s"],
-                        "wall_s": float(np.median(run["walls_s"])),
-                        "agree": agreement(reference, run["outcomes"]),
-                    }
-                )
+    _measure_missing(log, env_kwargs, args.num_envs, args.episodes, args.rounds)
     wanted = {"v0", *(f"v1 n={n}" for n in args.num_envs)}
     records = sorted((r for r in log.records() if r["key"] in wanted), key=lambda r: (r["form"], r["num_envs"]))
     table = summary_table(records)

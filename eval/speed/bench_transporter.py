@@ -32,7 +32,7 @@ from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
-from articulated_goal.common.cli import command_parser, count, old_spelling, positive_int
+from articulated_goal.common.cli import CommandParser, command_parser, count, old_spelling, positive_int
 from articulated_goal.common.progress import progress
 from articulated_goal.eval.speed.checkouts import THIS_CHECKOUT, commit_of, run_in_checkout
 from articulated_goal.transporter.views import parse_yaw_views
@@ -200,10 +200,8 @@ def _run(job: tuple) -> dict:
     return bench_inference(*args) if kind == "inference" else bench_training(*args)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from articulated_goal.common.precision import PRECISIONS
-
-    p = command_parser(__doc__, "articulated-goal-bench-transporter")
+def _add_inference_arguments(p: CommandParser) -> None:
+    """What is timed: presets, threads and device, and the inference pairs (with optional test-time views)."""
     p.add_argument(
         "--preset", dest="presets", default="cpu,paper", help="comma-separated presets (default: %(default)s)"
     )
@@ -225,6 +223,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="timed inference pairs per preset (default: %(default)s)",
     )
     old_spelling(p, "--pairs-per-preset", "--pairs")
+
+
+def _add_training_arguments(p: CommandParser) -> None:
+    """The timed training steps: how many, their batch and their autocast precision."""
+    from articulated_goal.common.precision import PRECISIONS
+
     p.add_argument(
         "--steps",
         dest="train_steps",
@@ -248,6 +252,12 @@ def build_parser() -> argparse.ArgumentParser:
         choices=PRECISIONS,
         help="training autocast, as transporter.train's --precision (default: %(default)s)",
     )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = command_parser(__doc__, "articulated-goal-bench-transporter")
+    _add_inference_arguments(p)
+    _add_training_arguments(p)
     p.add_argument(
         "--code", nargs="+", default=[THIS_CHECKOUT], help="checkouts of the project to measure (default: this one)"
     )
