@@ -653,37 +653,65 @@ def _pool_results(
             now = time.time()
             if done or _read_heartbeats(heartbeat, busy, pool):
                 news = now
-            for pid, (doing, since) in busy.items():
-                if doing is not None and now - since > stall_timeout:
-                    what = (
-                        f"worker process {pid}, on its setup"
-                        if isinstance(doing, str)
-                        # str: SETUP
-                        else f"worker process {pid}, on {unit} {tasks[doing]!r}"
-                    )
-                    raise WorkerStalled(stalled_message(what, since, stall_timeout, unit, finished, len(tasks)))
-            if pending and now - news > stall_timeout:
-                left = [repr(tasks[k]) for k in sorted(pending.values())]
-                named = ", ".join(left[:3]) + (", …" if len(left) > 3 else "")
-                what = f"no worker, with {len(left)} {unit}(s) left ({named}),"
-                raise WorkerStalled(stalled_message(what, news, stall_timeout, unit, finished, len(tasks)))
+            _raise_if_a_worker_stalled(busy, now, tasks, unit, stall_timeout, finished)
+            _raise_if_the_pool_stalled(pending, news, now, tasks, unit, stall_timeout, finished)
     finally:
-        processes = list((pool._processes or {}).values())
-        manager = pool._executor_manager_thread
-        if finished < len(tasks):
-            for process in processes:  # Python 3.14 names this pool.terminate_workers()
-                process.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)  # idle workers are asked to exit
-        _kill_the_left(processes)
-        if manager is not None:
-            manager.join()  # type: ignore[attr-defined]  # typeshed names it a _ThreadWakeup; it is the Thread
-        heartbeat.close()
+        _stop_pool(pool, heartbeat, stop_workers=finished < len(tasks))
     if lost:
         raise WorkerDied(
             f"a worker process ended abruptly (killed, out of memory, or its setup failed: see above) "
             f"with {finished} of {len(tasks)} {unit}s finished; they are kept and the same command "
             f"resumes the other {lost}"
         )
+
+
+def _raise_if_a_worker_stalled(
+    busy: dict[int, tuple[int | str | None, float]],
+    now: float,
+    tasks: Sequence,
+    unit: str,
+    stall_timeout: float,
+    finished: int,
+) -> None:
+    """:class:`WorkerStalled` when a worker process has been on its setup or on one task for ``stall_timeout``
+    seconds (``busy``: pid -> task index, SETUP or None: idle; since)."""
+    for pid, (doing, since) in busy.items():
+        if doing is not None and now - since > stall_timeout:
+            what = (
+                f"worker process {pid}, on its setup"
+                if isinstance(doing, str)
+                # str: SETUP
+                else f"worker process {pid}, on {unit} {tasks[doing]!r}"
+            )
+            raise WorkerStalled(stalled_message(what, since, stall_timeout, unit, finished, len(tasks)))
+
+
+def _raise_if_the_pool_stalled(
+    pending: Mapping[Any, int], news: float, now: float, tasks: Sequence, unit: str, stall_timeout: float, finished: int
+) -> None:
+    """:class:`WorkerStalled` when tasks are left (``pending``: future -> task index) and nothing, no result and no
+    worker's news, came since ``news`` for ``stall_timeout`` seconds."""
+    if pending and now - news > stall_timeout:
+        left = [repr(tasks[k]) for k in sorted(pending.values())]
+        named = ", ".join(left[:3]) + (", …" if len(left) > 3 else "")
+        what = f"no worker, with {len(left)} {unit}(s) left ({named}),"
+        raise WorkerStalled(stalled_message(what, news, stall_timeout, unit, finished, len(tasks)))
+
+
+def _stop_pool(pool: ProcessPoolExecutor, heartbeat, stop_workers: bool) -> None:
+    """End ``pool`` at any end of :func:`_pool_results`: its workers stopped first when tasks are left unfinished
+    (``stop_workers``), idle ones asked to exit, any still there seconds later killed; then the pool's manager thread
+    joined and ``heartbeat`` closed."""
+    processes = list((pool._processes or {}).values())
+    manager = pool._executor_manager_thread
+    if stop_workers:
+        for process in processes:  # Python 3.14 names this pool.terminate_workers()
+            process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)  # idle workers are asked to exit
+    _kill_the_left(processes)
+    if manager is not None:
+        manager.join()  # type: ignore[attr-defined]  # typeshed names it a _ThreadWakeup; it is the Thread
+    heartbeat.close()
 
 
 def _read_heartbeats(heartbeat, busy: dict, pool: ProcessPoolExecutor) -> bool:

@@ -177,72 +177,93 @@ def ray_results(
             ray.shutdown()
 
 
+class _ActorTasks:
+    """The actors of one :func:`_schedule` and their tasks: the queue, each task's tries, the tasks in flight (the
+    result reference of each -> its actor, the task's index, since when) and those lost ``ATTEMPTS`` times."""
+
+    def __init__(self, ray, worker: Worker, tasks: Sequence) -> None:
+        self.ray = ray
+        self.actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(_TaskActor)
+        self.shared = ray.put(worker)  # sent once, not once per actor
+        self.tasks = tasks
+        self.queue = deque(range(len(tasks)))
+        self.tries = [0] * len(tasks)
+        self.running: dict = {}
+        self.actors: list = []
+        self.lost: list[int] = []
+
+    def start_actor_with_task(self) -> None:
+        actor = self.actor_class.remote([self.shared])
+        self.actors.append(actor)
+        self.give_next_task(actor)
+
+    def give_next_task(self, actor) -> None:
+        index = self.queue.popleft()
+        self.tries[index] += 1
+        self.running[actor.run.remote(self.tasks[index])] = (actor, index, time.time())
+
+    def replace_lost(self, actor, index: int) -> None:
+        """``actor``'s process or node is gone with task ``index``: the task goes back first in the queue unless it
+        has had its ``ATTEMPTS`` tries, and a new actor takes the queue's next task."""
+        self.ray.kill(actor)  # an actor only unreachable for now must not come back and finish it too
+        if self.tries[index] < ATTEMPTS:
+            self.queue.appendleft(index)
+        else:
+            self.lost.append(index)
+        if self.queue:
+            self.start_actor_with_task()
+
+    def raise_if_stalled(self, unit: str, stall_timeout: float, finished: int) -> None:
+        """:class:`~common.executor.WorkerStalled` when the oldest task in flight has run ``stall_timeout`` seconds."""
+        _, index, since = min(self.running.values(), key=lambda value: value[2])
+        if time.time() - since > stall_timeout:
+            raise WorkerStalled(
+                stalled_message(
+                    f"the Ray worker on {unit} {self.tasks[index]!r}",
+                    since,
+                    stall_timeout,
+                    unit,
+                    finished,
+                    len(self.tasks),
+                )
+            )
+
+    def kill_all(self) -> None:
+        for actor in self.actors:
+            self.ray.kill(actor)
+
+
 def _schedule(ray, worker: Worker, tasks: Sequence, workers: int, unit: str, stall_timeout: float) -> Iterator:
     from ray.exceptions import ObjectLostError, RayActorError, RayTaskError
 
-    actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(_TaskActor)
-    shared = ray.put(worker)  # sent once, not once per actor
-    queue = deque(range(len(tasks)))
-    tries = [0] * len(tasks)
-    running: dict = {}  # the result reference of each task in flight -> (its actor, the task's index, since when)
-    actors: list = []
-    lost: list[int] = []
-
-    def start_actor_with_task() -> None:
-        actor = actor_class.remote([shared])
-        actors.append(actor)
-        give_next_task(actor)
-
-    def give_next_task(actor) -> None:
-        index = queue.popleft()
-        tries[index] += 1
-        running[actor.run.remote(tasks[index])] = (actor, index, time.time())
-
+    pool = _ActorTasks(ray, worker, tasks)
     try:
         for _ in range(min(workers, len(tasks))):
-            start_actor_with_task()
+            pool.start_actor_with_task()
         finished = 0
-        while running:
-            ready, _ = ray.wait(list(running), num_returns=1, timeout=POLL_S)  # a timeout: signals get in
+        while pool.running:
+            ready, _ = ray.wait(list(pool.running), num_returns=1, timeout=POLL_S)  # a timeout: signals get in
             if not ready:
-                _, index, since = min(running.values(), key=lambda value: value[2])
-                if time.time() - since > stall_timeout:
-                    raise WorkerStalled(
-                        stalled_message(
-                            f"the Ray worker on {unit} {tasks[index]!r}",
-                            since,
-                            stall_timeout,
-                            unit,
-                            finished,
-                            len(tasks),
-                        )
-                    )
+                pool.raise_if_stalled(unit, stall_timeout, finished)
                 continue
             ref = ready[0]
-            actor, index, _ = running.pop(ref)
+            actor, index, _ = pool.running.pop(ref)
             try:
                 result = ray.get(ref)
             except RayTaskError as exc:  # the task's own error, not a lost worker
                 raise exc.cause from exc
             except (RayActorError, ObjectLostError):  # the actor's process or node is gone, with this task
-                ray.kill(actor)  # an actor only unreachable for now must not come back and finish it too
-                if tries[index] < ATTEMPTS:
-                    queue.appendleft(index)
-                else:
-                    lost.append(index)
-                if queue:
-                    start_actor_with_task()
+                pool.replace_lost(actor, index)
                 continue
             finished += 1
             yield result
-            if queue:
-                give_next_task(actor)
+            if pool.queue:
+                pool.give_next_task(actor)
     finally:
-        for actor in actors:
-            ray.kill(actor)
-    if lost:
+        pool.kill_all()
+    if pool.lost:
         raise WorkerDied(
-            f"{len(lost)} {unit}(s) lost their Ray worker {ATTEMPTS} times (killed, out of memory, or a "
-            f"node gone: see above) with {len(tasks) - len(lost)} of {len(tasks)} finished; the finished "
+            f"{len(pool.lost)} {unit}(s) lost their Ray worker {ATTEMPTS} times (killed, out of memory, or a "
+            f"node gone: see above) with {len(tasks) - len(pool.lost)} of {len(tasks)} finished; the finished "
             f"ones are kept and the same command resumes the others"
         )
