@@ -34,15 +34,23 @@ from typing import Any
 
 import torch
 from articulated_goal.common.checkpoint import CheckpointError
-from articulated_goal.common.cli import STEPS, add_device_argument, command_parser, count, old_spelling, positive_int
+from articulated_goal.common.cli import (
+    STEPS,
+    CommandParser,
+    add_device_argument,
+    command_parser,
+    count,
+    old_spelling,
+    positive_int,
+)
 from articulated_goal.common.distributed import Distributed
 from articulated_goal.common.precision import PRECISIONS, without_autocast
-from articulated_goal.common.training import Schedule, TrainingJob, previous_run
+from articulated_goal.common.training import LossFn, Schedule, TrainingJob, previous_run
 from articulated_goal.common.training import train as run_training
 from articulated_goal.envs.categories import HOLDOUT_CATEGORIES
 from articulated_goal.transporter.augment import Augmentation
 from articulated_goal.transporter.checkpoint import FORMAT, build_model, read_checkpoint
-from articulated_goal.transporter.config import PRESETS, TransporterConfig, get_preset
+from articulated_goal.transporter.config import PRESETS, TrainConfig, TransporterConfig, get_preset
 from articulated_goal.transporter.dataset import TRIPLET_RULES, SampleStream, TripletDataset
 from articulated_goal.transporter.losses import transporter_loss
 from articulated_goal.transporter.model import Transporter
@@ -179,6 +187,66 @@ def data_recipe(args: argparse.Namespace, payload: dict | None) -> dict:
     return recipe
 
 
+def seen_categories(folders: list[str]) -> tuple[str, ...]:
+    """The categories of the sequence ``folders`` less ``HOLDOUT_CATEGORIES``: what a run with held-out categories
+    trains and validates on."""
+    found = {d.name for root in folders for d in Path(root).iterdir() if d.is_dir()}
+    return tuple(sorted(found - set(HOLDOUT_CATEGORIES)))
+
+
+def triplet_sets(
+    cfg: TransporterConfig, data: list[str], val_data: list[str], seen: tuple[str, ...] | None, recipe: dict
+) -> tuple[TripletDataset, TripletDataset]:
+    """The training triplets, drawn by ``recipe``'s rule and augmentation, and the fixed, seeded val subset."""
+    tc = cfg.train
+    train_set = TripletDataset(
+        data,
+        cfg.data,
+        tc.seed,
+        categories=seen,
+        aug=Augmentation.from_dict(recipe["augmentation"]),
+        triplet_rule=recipe["triplets"],
+    )
+    val_set = TripletDataset(val_data, cfg.data, tc.seed, val_size=tc.val_samples, categories=seen)
+    return train_set, val_set
+
+
+def triplet_loss(tc: TrainConfig) -> LossFn:
+    """The Transporter's loss on a batch of triplets; only the forward pass is autocast (common/precision.py)."""
+
+    def loss(net: torch.nn.Module, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        outputs = net(batch["pc1"], batch["pc2"], batch["pc3"], batch["queries"])
+        with without_autocast(batch["labels"].device):
+            return transporter_loss(outputs, batch["labels"], tc)
+
+    return loss
+
+
+def run_meta(
+    cfg: TransporterConfig,
+    data: list[str],
+    val_data: list[str],
+    holdout_data: list[str] | None,
+    data_mix: dict,
+    recipe: dict,
+    train_set: TripletDataset,
+    val_set: TripletDataset,
+) -> dict:
+    """What every checkpoint of the run records of its data: folders, mix, recipe, resolution and sizes."""
+    return {
+        "config_name": cfg.name,
+        "resolution": training_resolution(data_mix["train"]),
+        "data": [str(d) for d in data],
+        "val_data": [str(d) for d in val_data],
+        "holdout_data": [str(d) for d in holdout_data or []],
+        "data_mix": data_mix,
+        "recipe": recipe,
+        "train_sequences": len(train_set.paths),
+        "val_sequences": len(val_set.paths),
+        "val_samples": len(val_set),
+    }
+
+
 def transporter_job(
     cfg: TransporterConfig,
     model: Transporter,
@@ -196,26 +264,9 @@ def transporter_job(
     leave-categories-out model selection, docs/results.md, "Generalization to unseen categories")."""
     tc = cfg.train
     recipe = recipe or PLAIN_RECIPE
-    seen = (
-        None
-        if not holdout_data
-        else tuple(
-            sorted(
-                {d.name for root in [*data, *val_data] for d in Path(root).iterdir() if d.is_dir()}
-                - set(HOLDOUT_CATEGORIES)
-            )
-        )
-    )
+    seen = seen_categories([*data, *val_data]) if holdout_data else None
     data_mix = {"train": describe_data(data, "train", seen), "val": describe_data(val_data, "val", seen), **recipe}
-    train_set = TripletDataset(
-        data,
-        cfg.data,
-        tc.seed,
-        categories=seen,
-        aug=Augmentation.from_dict(recipe["augmentation"]),
-        triplet_rule=recipe["triplets"],
-    )
-    val_set = TripletDataset(val_data, cfg.data, tc.seed, val_size=tc.val_samples, categories=seen)
+    train_set, val_set = triplet_sets(cfg, data, val_data, seen, recipe)
     loader_kw: dict[str, Any] = dict(
         batch_size=tc.batch_size, num_workers=workers, pin_memory=dist.device.type == "cuda"
     )
@@ -229,30 +280,14 @@ def transporter_job(
         stream = SampleStream(start=step * tc.batch_size * dist.world, rank=dist.rank, world=dist.world)
         return DataLoader(train_set, sampler=stream, persistent_workers=workers > 0, **loader_kw)
 
-    def loss(net: torch.nn.Module, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
-        outputs = net(batch["pc1"], batch["pc2"], batch["pc3"], batch["queries"])
-        with without_autocast(batch["labels"].device):  # only the forward pass is autocast (common/precision.py)
-            return transporter_loss(outputs, batch["labels"], tc)
-
-    meta = {
-        "config_name": cfg.name,
-        "resolution": training_resolution(data_mix["train"]),
-        "data": [str(d) for d in data],
-        "val_data": [str(d) for d in val_data],
-        "holdout_data": [str(d) for d in holdout_data or []],
-        "data_mix": data_mix,
-        "recipe": recipe,
-        "train_sequences": len(train_set.paths),
-        "val_sequences": len(val_set.paths),
-        "val_samples": len(val_set),
-    }
+    meta = run_meta(cfg, data, val_data, holdout_data, data_mix, recipe, train_set, val_set)
     return TrainingJob(
         model=model,
         fmt=FORMAT,
         config=cfg.to_dict(),
         batches=batches,
         val_batches=DataLoader(val_set, sampler=range(dist.rank, len(val_set), dist.world), **loader_kw),
-        loss=loss,
+        loss=triplet_loss(tc),
         samples_per_step=tc.batch_size * dist.world,
         meta=meta,
         shown=("occ_t", "corr"),
@@ -298,8 +333,8 @@ def train(args: argparse.Namespace) -> Path:
     return out
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = command_parser(__doc__, "articulated-goal-train-transporter")
+def _add_data_arguments(p: CommandParser) -> None:
+    """The preset and the sequence folders, and how training triplets are drawn from them."""
     p.add_argument("--preset", dest="config", required=True, choices=sorted(PRESETS), help="network/training preset")
     old_spelling(p, "--preset", "--config")
     p.add_argument(
@@ -329,6 +364,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="training triplets: gap (consecutive joint changes in the preset's gap range), benchmark "
         "(ends at a benchmark episode's goal and start, envs.episodes) or both (default: %(default)s)",
     )
+
+
+def _add_augmentation_arguments(p: CommandParser) -> None:
+    """The augmentation of training samples (transporter.augment)."""
     aug = p.add_argument_group("augmentation (training samples only; transporter.augment)")
     aug.add_argument("--tilt", type=float, default=0.0, help="max tilt after the yaw, degrees (default: 0)")
     aug.add_argument("--scale", type=float, default=0.0, help="per-axis scale U(1 ± SCALE) (default: 0)")
@@ -348,6 +387,10 @@ def build_parser() -> argparse.ArgumentParser:
         default=1.0,
         help="keep U(SPARSE, 1) of each frame's points before resampling (default: 1)",
     )
+
+
+def _add_run_arguments(p: CommandParser) -> None:
+    """The run folder, its length and learning rate, and where it starts from."""
     p.add_argument("--out", required=True, help="run folder: best.pt, last.pt, log.csv")
     p.add_argument("--steps", dest="max_steps", metavar="N", type=STEPS, help="optimizer steps (default: the preset's)")
     old_spelling(p, "--steps", "--max-steps")
@@ -364,6 +407,10 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="CKPT",
         help="start a new run from the weights of CKPT (same model; fresh optimizer and schedule)",
     )
+
+
+def _add_compute_arguments(p: CommandParser) -> None:
+    """Time limit, loader processes, threads, device, precision and how often to log and keep weights."""
     p.add_argument("--time-limit", type=float, help="stop cleanly (validate, save) after this many minutes")
     p.add_argument(
         "--loader-workers",
@@ -387,6 +434,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--keep-every", type=positive_int, help="also keep the weights every this many steps (OUT/step_<k>.pt)"
     )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = command_parser(__doc__, "articulated-goal-train-transporter")
+    _add_data_arguments(p)
+    _add_augmentation_arguments(p)
+    _add_run_arguments(p)
+    _add_compute_arguments(p)
     return p
 
 
