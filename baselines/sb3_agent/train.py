@@ -48,7 +48,7 @@ from articulated_goal.common.progress import progress
 from articulated_goal.envs.point_source import add_point_source_argument
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor
 
 logger = logging.getLogger(__name__)
 
@@ -164,6 +164,56 @@ def latest_checkpoint(folder: Path) -> Path | None:
     return max(found)[1] if found else None
 
 
+def run_meta(
+    obs_mode: str, timesteps: int, envs: int, seed: int, resolution: tuple[int, int], point_source: str
+) -> dict:
+    """What the run folder records of the run (``prepare_folder``); a resume must agree on its env and seed."""
+    settings = env_kwargs(obs_mode)
+    if point_source != "render":  # runs of before, all rendered, resume unchanged
+        settings["point_source"] = point_source
+    return {
+        "algorithm": ALGORITHM,
+        "obs_mode": obs_mode,
+        "env_kwargs": settings,
+        "split": "train",
+        "train_resolution": list(resolution),
+        "envs": envs,
+        "seed": seed,
+        "commit": git_commit(),
+        "ppo": PPO_KWARGS,
+        "timesteps_target": timesteps,
+    }
+
+
+def start_model(
+    latest: Path | None, venv: VecEnv, obs_mode: str, seed: int, tensorboard: Path | None, device: str
+) -> PPO:
+    """The newest checkpoint ``latest`` on ``venv`` to resume from, or a new agent when there is none."""
+    if latest is None:
+        return build_model(obs_mode, venv, seed, tensorboard, device)
+    model = PPO.load(latest, env=venv, device=device, tensorboard_log=tensorboard)
+    logger.info(f"resuming {latest} at {model.num_timesteps} steps")
+    return model
+
+
+def save_run(model: PPO, out: Path, meta: dict, obs_mode: str) -> Path:
+    """Save the trained agent as ``out/model.zip`` with its steps and wall time, and plot its learning curve."""
+    elapsed = read_monitor(out)["time"]  # from the first segment's start to the last episode, pauses included
+    save_agent(
+        model,
+        out / "model.zip",
+        {
+            **meta,
+            "timesteps": int(model.num_timesteps),
+            "wall_s": round(float(elapsed[-1]), 1) if len(elapsed) else 0.0,
+            "saved": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        },
+    )
+    curve = plot([str(out)], out / "learning_curve.png", [f"PPO ({obs_mode})"])
+    logger.info(f"{model.num_timesteps} steps; model -> {out / 'model.zip'}; curve -> {curve}")
+    return out / "model.zip"
+
+
 def train(
     out: str | Path,
     obs_mode: str = "pointcloud",
@@ -183,31 +233,13 @@ def train(
     latest = latest_checkpoint(checkpoints)
     if latest is not None and not resume:
         raise SystemExit(f"{out} already holds a run; pass --resume to continue it or use another --out")
-    settings = env_kwargs(obs_mode)
-    if point_source != "render":  # runs of before, all rendered, resume unchanged
-        settings["point_source"] = point_source
-    meta = {
-        "algorithm": ALGORITHM,
-        "obs_mode": obs_mode,
-        "env_kwargs": settings,
-        "split": "train",
-        "train_resolution": list(resolution),
-        "envs": envs,
-        "seed": seed,
-        "commit": git_commit(),
-        "ppo": PPO_KWARGS,
-        "timesteps_target": timesteps,
-    }
+    meta = run_meta(obs_mode, timesteps, envs, seed, resolution, point_source)
     prepare_folder(out, meta, keys=("algorithm", "obs_mode", "env_kwargs", "seed"))  # a resume must agree
     torch.set_num_threads(1)
     segment = len(list(out.glob("monitor-*.monitor.csv")))
     venv = make_vec_env(obs_mode, envs, seed + segment, out / f"monitor-{segment:02d}", resolution, point_source)
     tensorboard = out / "tb" if importlib.util.find_spec("tensorboard") else None
-    if latest is not None:
-        model = PPO.load(latest, env=venv, device=device, tensorboard_log=tensorboard)
-        logger.info(f"resuming {latest} at {model.num_timesteps} steps")
-    else:
-        model = build_model(obs_mode, venv, seed, tensorboard, device)
+    model = start_model(latest, venv, obs_mode, seed, tensorboard, device)
     logger.debug(f"PPO {PPO_KWARGS} on {model.device}, {envs} env(s), to {timesteps} steps")
     saver = CheckpointCallback(max(save_every // envs, 1), str(checkpoints), name_prefix=CHECKPOINT_PREFIX)
     try:
@@ -218,20 +250,7 @@ def train(
     finally:
         model.save(checkpoints / f"{CHECKPOINT_PREFIX}_{model.num_timesteps}_steps.zip")
         venv.close()
-    elapsed = read_monitor(out)["time"]  # from the first segment's start to the last episode, pauses included
-    save_agent(
-        model,
-        out / "model.zip",
-        {
-            **meta,
-            "timesteps": int(model.num_timesteps),
-            "wall_s": round(float(elapsed[-1]), 1) if len(elapsed) else 0.0,
-            "saved": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        },
-    )
-    curve = plot([str(out)], out / "learning_curve.png", [f"PPO ({obs_mode})"])
-    logger.info(f"{model.num_timesteps} steps; model -> {out / 'model.zip'}; curve -> {curve}")
-    return out / "model.zip"
+    return save_run(model, out, meta, obs_mode)
 
 
 def main(argv: list[str] | None = None) -> None:
