@@ -27,6 +27,7 @@ import os
 import time
 import zipfile
 import zlib
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -230,6 +231,43 @@ class CollectWorker(Worker):
         return index, collect_episode(self.env, index, self.seed, self.steps)
 
 
+def collection_config(
+    split: str,
+    steps: int,
+    seed: int,
+    num_points: int,
+    resolution: tuple[int, int],
+    asset_root: str | None,
+    point_source: str,
+) -> dict:
+    """What the folder's ``collect_config.json`` records, so a rerun with other settings or assets is refused."""
+    config = {
+        "split": split,
+        "steps": steps,
+        "seed": seed,
+        "num_points": num_points,
+        "resolution": list(resolution),
+        "version": FORMAT_VERSION,
+    }
+    if point_source != "render":  # collections of before, all rendered, keep their config
+        config["point_source"] = point_source
+    if asset_root is not None:  # bundled collections of before keep their config
+        config.update(asset_root=asset_root, assets=assets_digest(asset_root, [split]))
+    return config
+
+
+def write_episodes(out: Path, episodes: Iterable[tuple[int, dict[str, np.ndarray]]], count: int) -> None:
+    """Write each of the ``count`` episodes' files as it arrives (``run_tasks`` collects them lazily), then log the
+    time taken and how many of their interactions held the target part."""
+    t0 = time.perf_counter()
+    held = 0
+    for index, arrays in episodes:
+        save_atomic(episode_path(out, index), arrays)
+        held += int(arrays["on_target"].sum())
+    if count:
+        logger.info(f"{count} episodes in {time.perf_counter() - t0:.0f} s; {held} interactions held the target part")
+
+
 def collect(
     out: str | Path,
     split: str = "train",
@@ -257,18 +295,7 @@ def collect(
     check_executor(executor, address)
     out = Path(out)
     asset_root = None if asset_root is None else str(Path(asset_root).expanduser().resolve())
-    config = {
-        "split": split,
-        "steps": steps,
-        "seed": seed,
-        "num_points": num_points,
-        "resolution": list(resolution),
-        "version": FORMAT_VERSION,
-    }
-    if point_source != "render":  # collections of before, all rendered, keep their config
-        config["point_source"] = point_source
-    if asset_root is not None:  # bundled collections of before keep their config
-        config.update(asset_root=asset_root, assets=assets_digest(asset_root, [split]))
+    config = collection_config(split, steps, seed, num_points, resolution, asset_root, point_source)
     guarded = sorted(set(config) - {"asset_root"} | {"assets"})  # the digest, not the path the tree is at
     join_cluster(executor, address, connect_timeout)  # a cluster that does not answer: nothing written
     prepare_folder(out, config, guarded, name="collect_config.json", shard=shard)
@@ -277,24 +304,20 @@ def collect(
     logger.info(f"collecting {len(todo)} episodes ({len(indices) - len(todo)} already in {out})")
     width, height = resolution
     worker = CollectWorker(split, num_points, (width, height), seed, steps, asset_root, point_source)
-    t0 = time.perf_counter()
-    held = 0
-    for index, arrays in run_tasks(
-        worker,
-        todo,
-        workers,
-        "ep",
-        executor=executor,
-        address=address,
-        stall_timeout=stall_timeout,
-        connect_timeout=connect_timeout,
-    ):
-        save_atomic(episode_path(out, index), arrays)
-        held += int(arrays["on_target"].sum())
-    if todo:
-        logger.info(
-            f"{len(todo)} episodes in {time.perf_counter() - t0:.0f} s; {held} interactions held the target part"
-        )
+    write_episodes(
+        out,
+        run_tasks(
+            worker,
+            todo,
+            workers,
+            "ep",
+            executor=executor,
+            address=address,
+            stall_timeout=stall_timeout,
+            connect_timeout=connect_timeout,
+        ),
+        len(todo),
+    )
     return out
 
 
