@@ -184,7 +184,27 @@ class ArticulationSpec:
         remove_stale_temp_folders(folder)
         tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
         (tmp / "textured_objs").mkdir()
-        lines = ['<?xml version="1.0" ?>', f'<robot name="{self.category.lower()}">']
+        lines = [
+            '<?xml version="1.0" ?>',
+            f'<robot name="{self.category.lower()}">',
+            *self._link_lines(tmp),
+            *self._joint_lines(),
+            "</robot>",
+        ]
+        (tmp / "mobility.urdf").write_text("\n".join(lines) + "\n")
+        semantics = [
+            f"{link.name} {link.joint_type} {link.semantic or 'part'}" for link in self.links.values() if link.parent
+        ]
+        (tmp / "semantics.txt").write_text("\n".join(semantics) + "\n")
+        full_meta = {"model_cat": self.category, "source": "procedural", **meta, "movable_links": self.movable_links()}
+        (tmp / "meta.json").write_text(json.dumps(full_meta, indent=1) + "\n")
+        _publish(tmp, folder)
+        return folder
+
+    def _link_lines(self, tmp: Path) -> list[str]:
+        """The URDF ``<link>`` elements, one visual and one collision per primitive; exports each primitive, in
+        its link's frame, as ``tmp/textured_objs/original-<k>.obj``."""
+        lines = []
         count = 0
         for link in self.links.values():
             lines.append(f'  <link name="{link.name}">')
@@ -207,6 +227,11 @@ class ArticulationSpec:
                     "    </collision>",
                 ]
             lines.append("  </link>")
+        return lines
+
+    def _joint_lines(self) -> list[str]:
+        """The URDF ``<joint>`` elements, one per link with a parent, origins relative to the parent's frame."""
+        lines = []
         for i, link in enumerate(child for child in self.links.values() if child.parent is not None):
             assert link.parent is not None  # the loop takes the links with a parent
             parent = self.links[link.parent]
@@ -223,23 +248,18 @@ class ArticulationSpec:
                     f'    <limit lower="{link.lower:.6f}" upper="{link.upper:.6f}" effort="100" velocity="10"/>'
                 )
             lines.append("  </joint>")
-        lines.append("</robot>")
-        (tmp / "mobility.urdf").write_text("\n".join(lines) + "\n")
-        semantics = [
-            f"{link.name} {link.joint_type} {link.semantic or 'part'}" for link in self.links.values() if link.parent
-        ]
-        (tmp / "semantics.txt").write_text("\n".join(semantics) + "\n")
-        full_meta = {"model_cat": self.category, "source": "procedural", **meta, "movable_links": self.movable_links()}
-        (tmp / "meta.json").write_text(json.dumps(full_meta, indent=1) + "\n")
-        try:
-            os.replace(tmp, folder)
-        except OSError:
-            if not (folder / "mobility.urdf").exists():
-                raise
-            shutil.rmtree(
-                tmp, ignore_errors=True
-            )  # another process wrote the same (deterministic) instance first; keep its output
-        return folder
+        return lines
+
+
+def _publish(tmp: Path, folder: Path) -> None:
+    """Rename the finished ``tmp`` folder to ``folder``; if another process wrote the same (deterministic) instance
+    first, keep its output and drop ``tmp``."""
+    try:
+        os.replace(tmp, folder)
+    except OSError:
+        if not (folder / "mobility.urdf").exists():
+            raise
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def remove_stale_temp_folders(folder: Path, max_age: float = STALE_TEMP_SECONDS) -> list[Path]:
