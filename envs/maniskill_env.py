@@ -126,24 +126,7 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         reward_mode: str | None = None,
         **kwargs,
     ):
-        for name, value, served in (
-            ("obs_mode", obs_mode, self.SUPPORTED_OBS_MODES),
-            ("reward_mode", reward_mode, self.SUPPORTED_REWARD_MODES),
-        ):
-            if value is not None and value not in served:  # None: the first (ManiSkill's rule)
-                raise ValueError(
-                    f"ArticulatedGoal-v1 serves {name} {', '.join(map(repr, served))}, not {value!r} ({SEE})"
-                )
-        if robot_uids != "none":
-            raise ValueError(f"ArticulatedGoal-v1 has no robot (robot_uids='none'), got {robot_uids!r}")
-        if num_envs != 1 or sim_backend not in ("cpu", "physx_cpu", "auto"):
-            raise ValueError(
-                f"ArticulatedGoal-v1 runs on ManiSkill's CPU backend with num_envs=1, got num_envs="
-                f"{num_envs}, sim_backend={sim_backend!r}; for several episodes at once use "
-                f"articulated_goal.envs.maniskill_env.make_cpu_vector_env ({SEE})"
-            )
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array'")
+        self._check_maniskill_arguments(obs_mode, reward_mode, robot_uids, num_envs, sim_backend, render_mode)
         self.task_kwargs: dict[str, Any] = dict(
             split=split,
             categories=categories,
@@ -170,6 +153,36 @@ class ArticulatedGoalManiSkillEnv(BaseEnv):
         self.single_action_space = action_space()
         self._orig_single_action_space = copy.deepcopy(self.single_action_space)
         self.action_space = batch_space(self.single_action_space, 1)
+
+    @classmethod
+    def _check_maniskill_arguments(
+        cls,
+        obs_mode: str | None,
+        reward_mode: str | None,
+        robot_uids: str,
+        num_envs: int,
+        sim_backend: str,
+        render_mode: str | None,
+    ) -> None:
+        """Refuse ManiSkill's arguments this env does not serve (``ValueError`` naming the ones it does)."""
+        for name, value, served in (
+            ("obs_mode", obs_mode, cls.SUPPORTED_OBS_MODES),
+            ("reward_mode", reward_mode, cls.SUPPORTED_REWARD_MODES),
+        ):
+            if value is not None and value not in served:  # None: the first (ManiSkill's rule)
+                raise ValueError(
+                    f"ArticulatedGoal-v1 serves {name} {', '.join(map(repr, served))}, not {value!r} ({SEE})"
+                )
+        if robot_uids != "none":
+            raise ValueError(f"ArticulatedGoal-v1 has no robot (robot_uids='none'), got {robot_uids!r}")
+        if num_envs != 1 or sim_backend not in ("cpu", "physx_cpu", "auto"):
+            raise ValueError(
+                f"ArticulatedGoal-v1 runs on ManiSkill's CPU backend with num_envs=1, got num_envs="
+                f"{num_envs}, sim_backend={sim_backend!r}; for several episodes at once use "
+                f"articulated_goal.envs.maniskill_env.make_cpu_vector_env ({SEE})"
+            )
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: None, 'rgb_array'")
 
     @property
     def _task(self) -> ArticulatedGoalTask:
