@@ -181,72 +181,62 @@ def test_the_version_and_the_public_api_are_visible():
     assert (ROOT / "LICENSE").read_text().startswith("MIT License")
 
 
-@pytest.mark.slow
-def test_pip_install_into_a_fresh_venv_runs_the_benchmark_outside_the_checkout(tmp_path):
-    """A CPU torch first, then the wheel with its dependencies resolved by pip, as the README tells a pip user."""
-    wheel = _wheel(tmp_path)
+def _fresh_venv(tmp_path: Path) -> tuple[Path, dict[str, str], Path]:
+    """A new venv, the environment to run it in (no PYTHONPATH, no checkpoint folder of the checkout) and a working
+    folder outside the checkout."""
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
-    py = venv / "bin" / "python"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "ARTICULATED_GOAL_CHECKPOINTS")}
     work = tmp_path / "elsewhere"
     work.mkdir()
-    t0 = time.perf_counter()
+    return venv, env, work
+
+
+def _pip_install(py: Path, wheel: Path, work: Path, env: dict[str, str]) -> list[str]:
+    """A CPU torch first, then the wheel with its dependencies resolved by pip; returns the installed packages."""
     torch_pin = f"torch=={__import__('torch').__version__.split('+')[0]}"  # the CPU build the project venv tested
     subprocess.run([py, "-m", "pip", "install", "-q", torch_pin], cwd=work, env=env, check=True)
     subprocess.run([py, "-m", "pip", "install", "-q", str(wheel)], cwd=work, env=env, check=True)
     installed = subprocess.check_output([py, "-m", "pip", "list", "--format=freeze"], env=env, text=True).lower()
-    packages = [line.split("==")[0] for line in installed.split()]
+    return [line.split("==")[0] for line in installed.split()]
+
+
+def _python_output(py: Path, code: str, work: Path, env: dict[str, str]) -> str:
+    """What ``code`` prints, run by the venv's ``py`` in ``work``."""
+    return subprocess.check_output([py, "-c", code], cwd=work, env=env, text=True)
+
+
+@pytest.mark.slow
+def test_pip_install_into_a_fresh_venv_runs_the_benchmark_outside_the_checkout(tmp_path):
+    """A CPU torch first, then the wheel with its dependencies resolved by pip, as the README tells a pip user."""
+    wheel = _wheel(tmp_path)
+    venv, env, work = _fresh_venv(tmp_path)
+    py = venv / "bin" / "python"
+    t0 = time.perf_counter()
+    packages = _pip_install(py, wheel, work, env)
     assert not [p for p in packages if p.startswith(CUDA_PACKAGES)], packages
     assert not [p for p in packages if p.startswith(EXTRAS_ONLY)], packages
-    where = subprocess.check_output(
-        [
-            py,
-            "-c",
-            (
-                "import articulated_goal.eval.benchmark.registry as g, "
-                "articulated_goal.common.resources as r; "
-                "print(g.__file__); print(r.checkpoints_dir())"
-            ),
-        ],
-        cwd=work,
-        env=env,
-        text=True,
+    where = _python_output(
+        py,
+        "import articulated_goal.eval.benchmark.registry as g, articulated_goal.common.resources as r; "
+        "print(g.__file__); print(r.checkpoints_dir())",
+        work,
+        env,
     ).split()
     assert all(Path(p).is_relative_to(venv) for p in where), where  # the installed copy, not the checkout
     assert (Path(where[1]) / "transporter_cpu.pt").is_file()
-    subprocess.run(
-        [
-            venv / "bin" / "articulated-goal-benchmark",
-            "--policy",
-            "keypoint",
-            "--episodes-per-category",
-            "1",
-            "--categories",
-            "Door",
-            "--out",
-            "out",
-        ],
-        cwd=work,
-        env=env,
-        check=True,
-    )
+    benchmark = [venv / "bin" / "articulated-goal-benchmark", "--policy", "keypoint", "--episodes-per-category", "1"]
+    subprocess.run([*benchmark, "--categories", "Door", "--out", "out"], cwd=work, env=env, check=True)
     assert "| Door | 1 |" in (work / "out" / "summary.md").read_text()
     # Every console script is installed and its entry point loads (in one process: each would import torch).
     assert all((venv / "bin" / script).is_file() for script in _scripts())
-    loaded = subprocess.check_output(
-        [
-            py,
-            "-c",
-            (
-                "from importlib.metadata import entry_points; print(sum(callable("
-                "e.load()) for e in entry_points(group='console_scripts') "
-                "if e.name.startswith('articulated-goal-')))"
-            ),
-        ],
-        cwd=work,
-        env=env,
-        text=True,
+    loaded = _python_output(
+        py,
+        "from importlib.metadata import entry_points; print(sum(callable("
+        "e.load()) for e in entry_points(group='console_scripts') "
+        "if e.name.startswith('articulated-goal-')))",
+        work,
+        env,
     )
     assert int(loaded) == len(_scripts())
     size = sum(f.stat().st_size for f in venv.rglob("*") if f.is_file() and not f.is_symlink())
