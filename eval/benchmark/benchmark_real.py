@@ -17,6 +17,7 @@ category (bootstrap intervals over the pairs on the means).
 
 from __future__ import annotations
 
+import argparse
 import logging
 import subprocess
 import sys
@@ -141,7 +142,8 @@ def perception_table(out: Path, split: str, detectors: list[str]) -> list[str]:
     return lines + [""]
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The suite's options: the tree, how many episodes and workers, which policies and detectors, where to write."""
     p = command_parser(__doc__, "articulated-goal-benchmark-real")
     p.add_argument("--asset-root", required=True, help="the PartNet-Mobility tree (raw or UMPNet layout)")
     p.add_argument(
@@ -168,6 +170,59 @@ def main(argv: list[str] | None = None) -> int:
         "--data", default="data/perception/real", help="sequence folders, DATA/<split> (default: %(default)s)"
     )
     p.add_argument("--out", default="results/benchmark-real", help="results folder (default: %(default)s)")
+    return p
+
+
+def score_detectors(args: argparse.Namespace, splits: list[str], out: Path, data: Path) -> None:
+    """Per split: render its sequences into ``DATA/<split>``, then score every detector on them with no mask."""
+    assets = ["--asset-root", args.asset_root]
+    for split in splits:
+        make_dataset = ["-m", "articulated_goal.transporter.make_dataset", "--split", split, *assets]
+        run([*make_dataset, "--out", str(data / split), "--workers", str(args.workers)])
+        for detector in args.detectors:
+            perception = [str(EVAL / "run_perception.py"), "--detector", detector, "--split", split, "--no-mask"]
+            folder = perception_folder(out, split, detector)
+            run([*perception, *assets, "--data", str(data / split), "--out", str(folder)])
+
+
+def run_policies(args: argparse.Namespace, out: Path) -> None:
+    """Every policy on both splits into ``OUT/<policy>``; with ``--umpnet`` also on UMPNet's episodes."""
+    episodes, workers = ["--episodes-per-category", str(args.episodes_per_category)], ["--workers", str(args.workers)]
+    for policy in args.policies:
+        benchmark = [str(EVAL / "run_benchmark.py"), "--policy", policy, "--asset-root", args.asset_root]
+        run([*benchmark, *episodes, *workers, "--out", str(out / policy)])
+        if args.umpnet:
+            run([*benchmark, "--protocol", "umpnet", *workers, "--out", str(out / "umpnet" / policy)])
+
+
+def tables(args: argparse.Namespace, splits: list[str], out: Path) -> list[str]:
+    """The lines of ``OUT/tables.md``: manipulation (and UMPNet's episodes with ``--umpnet``), then perception."""
+    umpnet = (
+        [
+            "## Manipulation, UMPNet's official test episodes",
+            "",
+            *manipulation_table(out / "umpnet", args.policies, None),
+        ]
+        if args.umpnet
+        else []
+    )
+    return [
+        "# Real PartNet-Mobility objects",
+        "",
+        f"Assets: {args.asset_root}",
+        "",
+        "## Manipulation",
+        "",
+        *manipulation_table(out, args.policies, args.episodes_per_category),
+        *umpnet,
+        "## Perception (no mask)",
+        "",
+        *(line for split in splits for line in perception_table(out, split, args.detectors)),
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = build_parser()
     args = p.parse_args(argv)
     if args.episodes_per_category > MAX_EPISODES:
         p.error(f"--episodes-per-category is at most {MAX_EPISODES}, got {args.episodes_per_category}")
@@ -178,92 +233,10 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 0
     splits = list(benchmark_splits("all", args.asset_root))
-    out, data, workers = Path(args.out), Path(args.data), str(args.workers)
-    for split in splits:
-        run(
-            [
-                "-m",
-                "articulated_goal.transporter.make_dataset",
-                "--split",
-                split,
-                "--asset-root",
-                args.asset_root,
-                "--out",
-                str(data / split),
-                "--workers",
-                workers,
-            ]
-        )
-        for detector in args.detectors:
-            run(
-                [
-                    str(EVAL / "run_perception.py"),
-                    "--detector",
-                    detector,
-                    "--split",
-                    split,
-                    "--no-mask",
-                    "--asset-root",
-                    args.asset_root,
-                    "--data",
-                    str(data / split),
-                    "--out",
-                    str(perception_folder(out, split, detector)),
-                ]
-            )
-    for policy in args.policies:
-        run(
-            [
-                str(EVAL / "run_benchmark.py"),
-                "--policy",
-                policy,
-                "--asset-root",
-                args.asset_root,
-                "--episodes-per-category",
-                str(args.episodes_per_category),
-                "--workers",
-                workers,
-                "--out",
-                str(out / policy),
-            ]
-        )
-        if args.umpnet:
-            run(
-                [
-                    str(EVAL / "run_benchmark.py"),
-                    "--policy",
-                    policy,
-                    "--asset-root",
-                    args.asset_root,
-                    "--protocol",
-                    "umpnet",
-                    "--workers",
-                    workers,
-                    "--out",
-                    str(out / "umpnet" / policy),
-                ]
-            )
-    lines = [
-        "# Real PartNet-Mobility objects",
-        "",
-        f"Assets: {args.asset_root}",
-        "",
-        "## Manipulation",
-        "",
-        *manipulation_table(out, args.policies, args.episodes_per_category),
-        *(
-            [
-                "## Manipulation, UMPNet's official test episodes",
-                "",
-                *manipulation_table(out / "umpnet", args.policies, None),
-            ]
-            if args.umpnet
-            else []
-        ),
-        "## Perception (no mask)",
-        "",
-        *(line for split in splits for line in perception_table(out, split, args.detectors)),
-    ]
+    out, data = Path(args.out), Path(args.data)
+    score_detectors(args, splits, out, data)
+    run_policies(args, out)
+    lines = tables(args, splits, out)
     (out / "tables.md").write_text("\n".join(lines) + "\n")
     logger.info("\n".join(lines))
     logger.info(f"wrote {out / 'tables.md'}")
