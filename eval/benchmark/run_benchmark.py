@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 from articulated_goal.common.cli import (
+    CommandParser,
     add_executor_arguments,
     command_parser,
     count,
@@ -531,8 +532,8 @@ def merge(folders: list[str], out: str, allow_partial: bool = False) -> None:
     logger.info((dest / "summary.md").read_text())
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = command_parser(__doc__, "articulated-goal-benchmark")
+def _add_policy_arguments(p: CommandParser) -> None:
+    """Which policy to evaluate, and the checkpoint it loads."""
     p.add_argument(
         "--policy",
         help=f"policy to evaluate: {', '.join(POLICIES)}; ground truth with controlled "
@@ -546,6 +547,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="read the pickled objects of an SB3 checkpoint (they can run code: only for a file you "
         "trust); without it the weights are read as data and a checkpoint that needs more is refused",
     )
+
+
+def _add_episode_arguments(p: CommandParser) -> None:
+    """Which episodes: the split, the categories, how many per category."""
     p.add_argument(
         "--split",
         default="all",
@@ -566,10 +571,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="quick = 10 episodes per category, full = the paper's 100, umpnet = UMPNet's 2,200 official "
         "test episodes on the objects of --asset-root (default: %(default)s)",
     )
+
+
+def _add_execution_arguments(p: CommandParser) -> None:
+    """How the episodes run: worker processes, the executor, a shard, the seed."""
     p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
     add_executor_arguments(p)
     p.add_argument("--shard", type=parse_shard, help="run only shard i of n (i/n), for job arrays")
     p.add_argument("--seed", type=int, default=0, help="benchmark seed: selects the episode set (default: 0)")
+
+
+def _add_env_arguments(p: CommandParser) -> None:
+    """The env the episodes run in: its camera, its point source, videos of it, its assets."""
     p.add_argument(
         "--resolution",
         dest="camera_resolution",
@@ -593,6 +606,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--split all takes the test splits it has instances of (default: the "
         "bundled assets)",
     )
+
+
+def _add_output_arguments(p: CommandParser) -> None:
+    """What is kept of a run: recordings, keypoint diagnostics, the results folder."""
     p.add_argument(
         "--record",
         metavar="DIR",
@@ -612,6 +629,10 @@ def build_parser() -> argparse.ArgumentParser:
         "truth (ACKD, ADD, chosen keypoint, suction displacement), and episode means",
     )
     p.add_argument("--out", help="results folder (default: results/benchmark/<policy>)")
+
+
+def _add_folder_arguments(p: CommandParser) -> None:
+    """The commands on finished folders: merging shards, comparing runs."""
     p.add_argument(
         "--merge",
         nargs="+",
@@ -625,6 +646,16 @@ def build_parser() -> argparse.ArgumentParser:
         "(the summary says which)",
     )
     p.add_argument("--compare", nargs="+", metavar="DIR", help="write a comparison table of these runs and exit")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = command_parser(__doc__, "articulated-goal-benchmark")
+    _add_policy_arguments(p)
+    _add_episode_arguments(p)
+    _add_execution_arguments(p)
+    _add_env_arguments(p)
+    _add_output_arguments(p)
+    _add_folder_arguments(p)
     return p
 
 
