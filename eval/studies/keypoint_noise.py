@@ -27,9 +27,17 @@ import argparse
 import json
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from articulated_goal.baselines.detectors.corrupted import Corruption
-from articulated_goal.common.cli import command_parser, old_spelling, parse_list, parse_resolution, positive_int
+from articulated_goal.common.cli import (
+    CommandParser,
+    command_parser,
+    old_spelling,
+    parse_list,
+    parse_resolution,
+    positive_int,
+)
 from articulated_goal.envs.point_source import add_point_source_argument
 from articulated_goal.eval.benchmark.config import SPLIT_GROUPS, SPLITS, benchmark_splits
 from articulated_goal.eval.benchmark.registry import CORRUPTIBLE
@@ -43,6 +51,9 @@ from articulated_goal.eval.metrics.summary import (
     run_policy,
     split_rates,
 )
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 logger = logging.getLogger(__name__)
 
@@ -137,6 +148,67 @@ def sweep_table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _plot_policy_lines(
+    ax: Axes, rows: list[dict], policies: list[str], colours: dict[str, str], group: str, key: str
+) -> None:
+    """One line per policy and kind of corruption, each through the exact oracle's σ = 0 point."""
+    styles = {"noise": ("-", "o"), "swap": ("--", "s"), "drop": (":", "^")}
+    for policy in policies:
+        exact = [r for r in rows if r["policy"] == policy and r["corruption"] == "sigma=0"]
+        for kind, (line, marker) in styles.items():
+            series = [r for r in rows if r["policy"] == policy and r["kind"] == kind and r not in exact]
+            if not series and not (kind == "noise" and exact):
+                continue
+            points = sorted(
+                (r["groups"][group] for r in exact + series if r["groups"][group]["episodes"]),
+                key=lambda p: p["ackd"],
+            )
+            ax.plot(
+                [p["ackd"] for p in points],
+                [p[key][0] for p in points],
+                line,
+                marker=marker,
+                color=colours.get(policy, "k"),
+                label=f"{policy}, {kind}",
+            )
+
+
+def _plot_marks(ax: Axes, rows: list[dict], group: str, key: str) -> None:
+    """The marked runs as black stars, each named by its policy."""
+    for r in rows:
+        point = r["groups"][group]
+        if r["kind"] == "mark" and point["episodes"]:
+            ax.plot([point["ackd"]], [point[key][0]], "*", color="k", markersize=14)
+            ax.annotate(
+                r["policy"],
+                (point["ackd"], point[key][0]),
+                textcoords="offset points",
+                xytext=(6, -12),
+                fontsize=8,
+            )
+
+
+def _label_panel(ax: Axes, title: str, group: str, bottom: bool, left: bool) -> None:
+    """The paper's success as a reference line, the panel's title and grid; axis labels on the bottom and left."""
+    ax.axhline(PAPER_SUCCESS[group], color="0.5", linewidth=1, linestyle="-.")
+    ax.text(
+        0.0,
+        PAPER_SUCCESS[group],
+        f" paper {PAPER_SUCCESS[group]:.2f}",
+        va="bottom",
+        fontsize=8,
+        color="0.4",
+        transform=ax.get_yaxis_transform(),
+    )
+    ax.set_title(f"{title} success, {group} categories", fontsize=10)
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    if bottom:
+        ax.set_xlabel("in-episode ACKD (m)")
+    if left:
+        ax.set_ylabel("success rate")
+
+
 def plot_curve(rows: list[dict], path: str | Path) -> Path:
     """Success (rows: strict, paper rule) against in-episode ACKD, per group of categories (columns), one line
     per policy and kind of corruption (each through the exact oracle's σ = 0 point), marked runs as stars."""
@@ -153,56 +225,11 @@ def plot_curve(rows: list[dict], path: str | Path) -> Path:
     )
     policies = list(dict.fromkeys(r["policy"] for r in rows if r["kind"] != "mark"))
     colours = dict(zip(policies, ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown")))
-    styles = {"noise": ("-", "o"), "swap": ("--", "s"), "drop": (":", "^")}
     for i, (key, title) in enumerate(SUCCESS_RULES):
         for j, group in enumerate(groups):
-            ax = axes[i][j]
-            for policy in policies:
-                exact = [r for r in rows if r["policy"] == policy and r["corruption"] == "sigma=0"]
-                for kind, (line, marker) in styles.items():
-                    series = [r for r in rows if r["policy"] == policy and r["kind"] == kind and r not in exact]
-                    if not series and not (kind == "noise" and exact):
-                        continue
-                    points = sorted(
-                        (r["groups"][group] for r in exact + series if r["groups"][group]["episodes"]),
-                        key=lambda p: p["ackd"],
-                    )
-                    ax.plot(
-                        [p["ackd"] for p in points],
-                        [p[key][0] for p in points],
-                        line,
-                        marker=marker,
-                        color=colours.get(policy, "k"),
-                        label=f"{policy}, {kind}",
-                    )
-            for r in rows:
-                point = r["groups"][group]
-                if r["kind"] == "mark" and point["episodes"]:
-                    ax.plot([point["ackd"]], [point[key][0]], "*", color="k", markersize=14)
-                    ax.annotate(
-                        r["policy"],
-                        (point["ackd"], point[key][0]),
-                        textcoords="offset points",
-                        xytext=(6, -12),
-                        fontsize=8,
-                    )
-            ax.axhline(PAPER_SUCCESS[group], color="0.5", linewidth=1, linestyle="-.")
-            ax.text(
-                0.0,
-                PAPER_SUCCESS[group],
-                f" paper {PAPER_SUCCESS[group]:.2f}",
-                va="bottom",
-                fontsize=8,
-                color="0.4",
-                transform=ax.get_yaxis_transform(),
-            )
-            ax.set_title(f"{title} success, {group} categories", fontsize=10)
-            ax.set_ylim(-0.02, 1.02)
-            ax.grid(alpha=0.3)
-            if i == len(SUCCESS_RULES) - 1:
-                ax.set_xlabel("in-episode ACKD (m)")
-            if j == 0:
-                ax.set_ylabel("success rate")
+            _plot_policy_lines(axes[i][j], rows, policies, colours, group, key)
+            _plot_marks(axes[i][j], rows, group, key)
+            _label_panel(axes[i][j], title, group, bottom=i == len(SUCCESS_RULES) - 1, left=j == 0)
     axes[0][0].legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -251,8 +278,8 @@ def sweep(
     return rows, asked
 
 
-def main(argv: list[str] | None = None) -> None:
-    p = command_parser(__doc__, "articulated-goal-keypoint-noise")
+def _add_level_arguments(p: CommandParser) -> None:
+    """The corruption levels of the sweep and the policies they corrupt."""
     p.add_argument(
         "--sigmas",
         type=parse_values,
@@ -277,6 +304,10 @@ def main(argv: list[str] | None = None) -> None:
         default=list(DEFAULT_POLICIES),
         help="ground-truth keypoint policies to corrupt (default: %(default)s)",
     )
+
+
+def _add_episode_arguments(p: CommandParser) -> None:
+    """The benchmark episodes every level runs on, and how many workers run them."""
     p.add_argument(
         "--split",
         default="paper",
@@ -292,6 +323,10 @@ def main(argv: list[str] | None = None) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="benchmark seed (default: %(default)s)")
     p.add_argument("--workers", type=positive_int, default=1, help="worker processes (default: %(default)s)")
+
+
+def _add_env_arguments(p: CommandParser) -> None:
+    """The env the episodes run in: its camera, its assets, its point source."""
     p.add_argument(
         "--resolution",
         dest="camera_resolution",
@@ -302,6 +337,10 @@ def main(argv: list[str] | None = None) -> None:
     old_spelling(p, "--resolution", "--camera-resolution")
     p.add_argument("--asset-root", help="PartNet-Mobility tree for the env (default: the bundled assets)")
     add_point_source_argument(p)
+
+
+def _add_output_arguments(p: CommandParser) -> None:
+    """The runs to mark on the curve, and where the results and the figure go."""
     p.add_argument(
         "--mark",
         action="append",
@@ -311,6 +350,19 @@ def main(argv: list[str] | None = None) -> None:
     )
     p.add_argument("--out", default="results/keypoint_noise", help="results folder (default: %(default)s)")
     p.add_argument("--plot", help="the figure (default: OUT/keypoint_noise.png)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = command_parser(__doc__, "articulated-goal-keypoint-noise")
+    _add_level_arguments(p)
+    _add_episode_arguments(p)
+    _add_env_arguments(p)
+    _add_output_arguments(p)
+    return p
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = build_parser()
     args = p.parse_args(argv)
     for policy in args.policies:
         if policy not in CORRUPTIBLE:
