@@ -72,6 +72,7 @@ LABELS = {
     "goal_difference_upright": "goal diff. + upright",
     "goal_difference_landing": "goal diff. + landing",
 }
+ESTIMATOR_CELLS = (("type_acc", ".2f"), ("axis_deg", ".1f"), ("position_cm", ".1f"))  # summary.md's columns
 NOISE_BINS = (0.0, 0.5, 1.0, np.inf)  # correspondence error over true displacement (the keypoints' medians)
 SPLIT_CHOICES = ("val", *SPLITS)  # val: the split to tune an estimator on (never a test split)
 # The record of one pair in this driver's pairs.jsonl (PairJointWorker): each estimator's errors, or null for a pair
@@ -191,10 +192,28 @@ def noise_rows(records: list[dict]) -> list[dict]:
     return rows
 
 
-def summary_markdown(
-    rows: list[dict], title: str, sources: list[dict] | None = None, noise: list[dict] | None = None
-) -> str:
-    lines = [
+def _markdown_table(header: list[str], rows: list[list]) -> list[str]:
+    """The lines of a markdown table: the header, its separator and a line of cells per row."""
+    return [
+        "| " + " | ".join(header) + " |",
+        "|---" * len(header) + "|",
+        *("| " + " | ".join(map(str, r)) + " |" for r in rows),
+    ]
+
+
+def _estimator_table(rows: list[dict], title: str) -> list[str]:
+    """The title, the legend of the estimators and their type accuracy and axis errors per category."""
+    header = ["category", "pairs"]
+    header += [f"{column} ({LABELS[e]})" for e in ESTIMATORS for column in ("type acc.", "axis °", "axis cm")]
+    cells = [
+        [
+            f"**{r['category']}**" if r["category"] == "All pairs" else r["category"],
+            r["pairs"],
+            *(f"{r[f'{e}_{field}']:{digits}}" for e in ESTIMATORS for field, digits in ESTIMATOR_CELLS),
+        ]
+        for r in rows
+    ]
+    return [
         f"# {title}",
         "",
         (
@@ -209,50 +228,54 @@ def summary_markdown(
             "upright and typed by the slide first, as keypoints + goal diff. is."
         ),
         "",
-        "| category | pairs | "
-        + " | ".join(f"type acc. ({LABELS[e]}) | axis ° ({LABELS[e]}) | axis cm ({LABELS[e]})" for e in ESTIMATORS)
-        + " |",
-        "|---|---|" + "---|---|---|" * len(ESTIMATORS),
+        *_markdown_table(header, cells),
     ]
-    for r in rows:
-        name = f"**{r['category']}**" if r["category"] == "All pairs" else r["category"]
-        cells = [
-            f"{r[f'{e}_type_acc']:.2f} | {r[f'{e}_axis_deg']:.1f} | {r[f'{e}_position_cm']:.1f}" for e in ESTIMATORS
+
+
+def _sources_table(sources: list[dict]) -> list[str]:
+    """Where the keypoints stand: on the moving part, following it, still or wrong, per category."""
+    header = ["category", "pairs", "on part", "following", "still", "wrong"]
+    header += ["corr. error cm", "displacement cm", "motion"]
+    fields = ("on_part", "following", "still", "wrong", "correspondence_error_m", "true_displacement_m")
+    cells = [[r["category"], r["pairs"], *(f"{r[f]:.1f}" for f in fields), f"{r['amount']:.2f}"] for r in sources]
+    return [
+        "",
+        "## Where the keypoints stand",
+        "",
+        (
+            "Mean keypoints per pair on the moving part, following "
+            "its true motion (within 3 cm), still (moved < 3 cm) and wrong (neither); medians of the "
+            "correspondence error and of the true displacement (cm) and of the true motion (rad or m)."
+        ),
+        "",
+        *_markdown_table(header, cells),
+    ]
+
+
+def _noise_table(noise: list[dict]) -> list[str]:
+    """The keypoint estimators' type accuracy and axis error per bin of correspondence error over motion."""
+    header = ["error / displacement", "pairs"]
+    header += [f"{column} ({LABELS[e]})" for e in KEYPOINT_ESTIMATORS for column in ("type acc.", "axis °")]
+    cells = [
+        [
+            r["bin"],
+            r["pairs"],
+            *(f"{r[f'{e}_{field}']:{digits}}" for e in KEYPOINT_ESTIMATORS for field, digits in ESTIMATOR_CELLS[:2]),
         ]
-        lines.append(f"| {name} | {r['pairs']} | {' | '.join(cells)} |")
+        for r in noise
+    ]
+    return ["", "## Axis error against correspondence error over motion", "", *_markdown_table(header, cells)]
+
+
+def summary_markdown(
+    rows: list[dict], title: str, sources: list[dict] | None = None, noise: list[dict] | None = None
+) -> str:
+    """summary.md: the estimators per category, then where the keypoints stand and the error bins, when given."""
+    lines = _estimator_table(rows, title)
     if sources:
-        lines += [
-            "",
-            "## Where the keypoints stand",
-            "",
-            (
-                "Mean keypoints per pair on the moving part, following "
-                "its true motion (within 3 cm), still (moved < 3 cm) and wrong (neither); medians of the "
-                "correspondence error and of the true displacement (cm) and of the true motion (rad or m)."
-            ),
-            "",
-            ("| category | pairs | on part | following | still | wrong | corr. error cm | displacement cm | motion |"),
-            "|---|---|---|---|---|---|---|---|---|",
-        ]
-        for r in sources:
-            lines.append(
-                f"| {r['category']} | {r['pairs']} | {r['on_part']:.1f} | {r['following']:.1f} | "
-                f"{r['still']:.1f} | {r['wrong']:.1f} | {r['correspondence_error_m']:.1f} | "
-                f"{r['true_displacement_m']:.1f} | {r['amount']:.2f} |"
-            )
+        lines += _sources_table(sources)
     if noise:
-        lines += [
-            "",
-            "## Axis error against correspondence error over motion",
-            "",
-            "| error / displacement | pairs | "
-            + " | ".join(f"type acc. ({LABELS[e]}) | axis ° ({LABELS[e]})" for e in KEYPOINT_ESTIMATORS)
-            + " |",
-            "|---|---|" + "---|---|" * len(KEYPOINT_ESTIMATORS),
-        ]
-        for r in noise:
-            cells = [f"{r[f'{e}_type_acc']:.2f} | {r[f'{e}_axis_deg']:.1f}" for e in KEYPOINT_ESTIMATORS]
-            lines.append(f"| {r['bin']} | {r['pairs']} | {' | '.join(cells)} |")
+        lines += _noise_table(noise)
     return "\n".join(lines) + "\n"
 
 
