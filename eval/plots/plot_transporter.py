@@ -9,8 +9,10 @@ keypoints in the same colours, and the target reconstructed by the implicit deco
 
 from __future__ import annotations
 
+import argparse
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -20,6 +22,9 @@ from articulated_goal.transporter.detector import TransporterDetector
 from articulated_goal.transporter.keypoints import gaussian_heatmaps, transport
 from articulated_goal.transporter.normalize import keypoints_to_world, resample_indices, shared_frame, to_normalized
 from articulated_goal.transporter.sequences import list_sequences, load_sequence
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 logger = logging.getLogger(__name__)
 
@@ -51,7 +56,7 @@ def decode_pair(detector: TransporterDetector, src: np.ndarray, tgt: np.ndarray,
     }
 
 
-def main(argv: list[str] | None = None) -> None:
+def build_parser() -> argparse.ArgumentParser:
     parser = command_parser(__doc__, "articulated-goal-plot-transporter")
     parser.add_argument("--checkpoint", default=None, help="Transporter checkpoint (default: the shipped one)")
     parser.add_argument("--data", default="data/perception/test_unseen", help="sequence folder to draw pairs from")
@@ -61,6 +66,51 @@ def main(argv: list[str] | None = None) -> None:
         help="comma-separated categories, one pair each (default: %(default)s)",
     )
     parser.add_argument("--out", default="results/transporter_keypoints.png", help="output PNG (default: %(default)s)")
+    return parser
+
+
+def _draw_cloud(ax: Any, cloud: np.ndarray, kps: np.ndarray | None, everything: np.ndarray) -> None:
+    """At most 3,000 points of a cloud, its keypoints (if any) in their colours, in a cube around the whole pair;
+    ``ax`` a 3-D axes (mpl_toolkits.mplot3d has no type information)."""
+    shown = cloud[np.random.default_rng(0).permutation(len(cloud))[:3000]]
+    ax.scatter(*shown.T, s=0.6, c="0.55" if kps is not None else "tab:cyan", depthshade=False)
+    if kps is not None:
+        ax.scatter(
+            *kps.T,
+            s=55,
+            depthshade=False,
+            edgecolors="k",
+            c=[np.array(KEYPOINT_COLOURS[i % len(KEYPOINT_COLOURS)]) / 255 for i in range(len(kps))],
+        )
+    centre, half = (
+        (everything.max(0) + everything.min(0)) / 2,
+        (everything.max(0) - everything.min(0)).max() / 2,
+    )
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+        setter(c - half, c + half)
+    ax.view_init(elev=25, azim=-70)
+    ax.set_axis_off()
+
+
+def _draw_pair(fig: Figure, row: int, rows: int, cat: str, seq: dict, detector: TransporterDetector) -> None:
+    """Row ``row`` of the figure: a pair of ``seq`` with its keypoints, and the target decoded from the source."""
+    a, b = 1, len(seq["points"]) - 2  # two well separated states of the sweep
+    src, tgt = seq["points"][a], seq["points"][b]
+    out = decode_pair(detector, src, tgt)
+    panels = (
+        ("source", src, out["kp_src"]),
+        ("target", tgt, out["kp_tgt"]),
+        ("target decoded from transported features", out["occupied"], None),
+    )
+    everything = np.concatenate([src, tgt])
+    for col, (title, cloud, kps) in enumerate(panels):
+        ax = fig.add_subplot(rows, 3, 3 * row + col + 1, projection="3d")
+        _draw_cloud(ax, cloud, kps, everything)
+        ax.set_title(f"{cat} #{seq['instance']}: {title}" if col == 0 else title, fontsize=9)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = build_parser()
     args = parser.parse_args(argv)
     categories = args.categories.split(",")
     try:
@@ -83,37 +133,7 @@ def main(argv: list[str] | None = None) -> None:
         paths = sequences[cat]
         if not paths:
             raise SystemExit(f"{args.data}: no sequences of {cat}")
-        seq = load_sequence(paths[0])
-        a, b = 1, len(seq["points"]) - 2  # two well separated states of the sweep
-        src, tgt = seq["points"][a], seq["points"][b]
-        out = decode_pair(detector, src, tgt)
-        panels = (
-            ("source", src, out["kp_src"]),
-            ("target", tgt, out["kp_tgt"]),
-            ("target decoded from transported features", out["occupied"], None),
-        )
-        everything = np.concatenate([src, tgt])
-        for col, (title, cloud, kps) in enumerate(panels):
-            ax = fig.add_subplot(len(categories), 3, 3 * row + col + 1, projection="3d")
-            shown = cloud[np.random.default_rng(0).permutation(len(cloud))[:3000]]
-            ax.scatter(*shown.T, s=0.6, c="0.55" if kps is not None else "tab:cyan", depthshade=False)
-            if kps is not None:
-                ax.scatter(
-                    *kps.T,
-                    s=55,
-                    depthshade=False,
-                    edgecolors="k",
-                    c=[np.array(KEYPOINT_COLOURS[i % len(KEYPOINT_COLOURS)]) / 255 for i in range(len(kps))],
-                )
-            centre, half = (
-                (everything.max(0) + everything.min(0)) / 2,
-                (everything.max(0) - everything.min(0)).max() / 2,
-            )
-            for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
-                setter(c - half, c + half)
-            ax.view_init(elev=25, azim=-70)
-            ax.set_axis_off()
-            ax.set_title(f"{cat} #{seq['instance']}: {title}" if col == 0 else title, fontsize=9)
+        _draw_pair(fig, row, len(categories), cat, load_sequence(paths[0]), detector)
     fig.tight_layout()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=90)
