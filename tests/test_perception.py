@@ -367,13 +367,13 @@ def test_make_dataset_regenerates_a_truncated_file_on_rerun(tiny_root, tmp_path,
     np.testing.assert_array_equal(again["points"], first["points"])
 
 
-def test_a_checkpoint_tells_the_tools_its_keypoints_resolution_and_preset(tiny_root, tmp_path, capsys):
-    """The README's smoke run: a tiny-preset Transporter (4 keypoints) scored with no --num-keypoints; a count
-    that contradicts it is refused by name, in both tools that score detections."""
-    from articulated_goal.eval.benchmark import run_articulation
-    from articulated_goal.transporter import TransporterDetector
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory) -> str:
+    """The README's smoke run: a tiny-preset Transporter (4 keypoints) trained two steps on clouds rendered at
+    160x120 (one Laptop instance each of train and val); the path of its best.pt."""
     from articulated_goal.transporter import train as train_cli
 
+    tmp_path = tmp_path_factory.mktemp("checkpoint")
     data = {}
     for split, shard in (("train", "0/24"), ("val", "0/2")):  # one Laptop instance each
         data[split] = tmp_path / split
@@ -413,17 +413,31 @@ def test_a_checkpoint_tells_the_tools_its_keypoints_resolution_and_preset(tiny_r
             "1",
         ]
     )
-    checkpoint = str(tmp_path / "run" / "best.pt")
-    settings = TransporterDetector.from_checkpoint(checkpoint).settings
+    return str(tmp_path / "run" / "best.pt")
+
+
+def test_a_checkpoint_tells_its_keypoints_resolution_and_preset(tiny_checkpoint):
+    from articulated_goal.transporter import TransporterDetector
+
+    settings = TransporterDetector.from_checkpoint(tiny_checkpoint).settings
     assert (settings.preset, settings.num_keypoints, settings.resolution) == ("tiny", 4, (160, 120))
     shipped = TransporterDetector.from_checkpoint().settings
     assert (shipped.preset, shipped.num_keypoints, shipped.resolution) == ("cpu", 6, (640, 480))
+
+
+def test_the_scoring_tools_take_the_checkpoints_keypoints_and_refuse_a_count_that_contradicts_them(
+    tiny_checkpoint, tiny_root, tmp_path, capsys
+):
+    """Scored with no --num-keypoints; a count that contradicts the checkpoint is refused by name, in both tools
+    that score detections."""
+    from articulated_goal.eval.benchmark import run_articulation
+
     out = tmp_path / "scored"
     argv = [
         "--detector",
         "transporter",
         "--checkpoint",
-        checkpoint,
+        tiny_checkpoint,
         "--split",
         "test_seen",
         "--categories",
@@ -435,20 +449,22 @@ def test_a_checkpoint_tells_the_tools_its_keypoints_resolution_and_preset(tiny_r
         "--out",
         str(out),
     ]
-    capsys.readouterr()
     run_perception.main(argv)
     assert (
-        f"checkpoint {checkpoint}: preset tiny, 4 keypoints, trained on clouds rendered at 160x120"
+        f"checkpoint {tiny_checkpoint}: preset tiny, 4 keypoints, trained on clouds rendered at 160x120"
         in capsys.readouterr().out
     )
     assert json.loads((out / "config.json").read_text())["num_keypoints"] == 4
     assert len(json.loads((out / "pairs.jsonl").read_text().splitlines()[0])["kp_source"]) == 4
-    refused = f"--num-keypoints 6 contradicts the checkpoint {checkpoint}: preset tiny, 4 keypoints"
+    refused = f"--num-keypoints 6 contradicts the checkpoint {tiny_checkpoint}: preset tiny, 4 keypoints"
     with pytest.raises(SystemExit, match=refused):
         run_perception.main([*argv, "--num-keypoints", "6", "--out", str(tmp_path / "other")])
     with pytest.raises(SystemExit, match=refused):
         run_articulation.main([*argv[:-1], str(tmp_path / "joints"), "--num-keypoints", "6"])
     assert not (tmp_path / "other").exists() and not (tmp_path / "joints").exists()
+
+
+def test_the_benchmark_notes_a_resolution_other_than_the_checkpoints(tiny_checkpoint, tmp_path, capsys):
     from articulated_goal.eval.benchmark.run_benchmark import run_benchmark
 
     rows = run_benchmark(
@@ -457,12 +473,12 @@ def test_a_checkpoint_tells_the_tools_its_keypoints_resolution_and_preset(tiny_r
         categories=["Door"],
         episodes_per_category=1,
         camera_resolution=(80, 60),
-        checkpoint=checkpoint,
+        checkpoint=tiny_checkpoint,
         out=tmp_path / "benchmark",
     )
     assert rows[0]["category"] == "Door"
     assert (
-        f"note: {checkpoint}: preset tiny, 4 keypoints, trained on clouds rendered at 160x120; this run renders "
+        f"note: {tiny_checkpoint}: preset tiny, 4 keypoints, trained on clouds rendered at 160x120; this run renders "
         f"at 80x60"
     ) in capsys.readouterr().out
 
