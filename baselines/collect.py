@@ -34,11 +34,11 @@ from pathlib import Path
 import numpy as np
 from articulated_goal.baselines.directions import NUM_DIRECTIONS, fibonacci_sphere
 from articulated_goal.common.cli import (
+    add_camera_resolution_argument,
     add_executor_arguments,
     command_parser,
     old_spelling,
     parse_job_arguments,
-    parse_resolution,
     parse_shard,
     positive_int,
 )
@@ -344,15 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--num-points", type=positive_int, default=DEFAULT_NUM_POINTS, help="points per cloud (default: %(default)s)"
     )
-    p.add_argument(
-        "--resolution",
-        dest="camera_resolution",
-        metavar="WxH",
-        type=parse_resolution,
-        default=DEFAULT_RESOLUTION,
-        help="camera WxH (default: 320x240)",
-    )
-    old_spelling(p, "--resolution", "--camera-resolution")
+    add_camera_resolution_argument(p, "camera WxH (default: 320x240)", default=DEFAULT_RESOLUTION)
     p.add_argument("--shard", type=parse_shard, help="collect only episodes i, i+n, ... (i/n), for job arrays")
     p.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (default: %(default)s)")
     add_executor_arguments(p)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
 from articulated_goal.baselines.collect import read_episode
 from articulated_goal.baselines.directions import fibonacci_sphere
 
@@ -99,3 +100,18 @@ def load_interactions(folders: str | Path | Sequence[str | Path], max_episodes: 
         goal_qpos=joints["goal_qpos"],
         limits=joints["limits"],
     )
+
+
+def drag_batch(
+    data: InteractionData, indices: np.ndarray, current: list, goal: list, point: list
+) -> dict[str, torch.Tensor]:
+    """The tensors a drag-scoring baseline's batch shares: the resampled ``current`` and ``goal`` clouds, the row of
+    the held ``point`` in each, and the interactions' drags (direction, length) and whether they moved a joint."""
+    return {
+        "current": torch.from_numpy(np.stack(current)),
+        "goal": torch.from_numpy(np.stack(goal)),
+        "point": torch.tensor(point),
+        "direction": torch.from_numpy(data.direction[indices].astype(np.float32)),
+        "length": torch.from_numpy(data.length[indices].astype(np.float32)),
+        "moved": torch.from_numpy(data.moved[indices].astype(np.float32)),
+    }

@@ -230,6 +230,14 @@ def old_spelling(parser: CommandParser, option: str, *spellings: str) -> None:
         parser.required_spelt.append(action)
 
 
+def add_camera_resolution_argument(p: CommandParser, help: str, default: tuple[int, int] | None = None) -> None:
+    """``--resolution WxH`` (``camera_resolution``; formerly ``--camera-resolution``): the env's camera size."""
+    p.add_argument(
+        "--resolution", dest="camera_resolution", metavar="WxH", type=parse_resolution, default=default, help=help
+    )
+    old_spelling(p, "--resolution", "--camera-resolution")
+
+
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     """``--executor`` and ``--address``: where a job runner tool (``common.jobs.run_tasks``) runs its tasks. Check
     them with :func:`check_executor_arguments` after parsing."""

@@ -33,12 +33,12 @@ from pathlib import Path
 
 import numpy as np
 from articulated_goal.common.cli import (
+    add_camera_resolution_argument,
     add_executor_arguments,
     command_parser,
     count,
     old_spelling,
     parse_job_arguments,
-    parse_resolution,
     parse_shard,
     positive_int,
 )
@@ -261,15 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="points per frame (default: %(default)s)",
     )
     old_spelling(p, "--num-points", "--points")
-    p.add_argument(
-        "--resolution",
-        dest="camera_resolution",
-        metavar="WxH",
-        type=parse_resolution,
-        default=DEFAULT_CAMERA_RESOLUTION,
-        help="camera resolution WxH (default: 640x480, the env's)",
+    add_camera_resolution_argument(
+        p, "camera resolution WxH (default: 640x480, the env's)", default=DEFAULT_CAMERA_RESOLUTION
     )
-    old_spelling(p, "--resolution", "--camera-resolution")
     add_point_source_argument(p)
     p.add_argument("--shard", type=parse_shard, help="generate only shard i of n (i/n), for job arrays")
     p.add_argument("--seed", type=int, default=0, help="data seed (default: %(default)s)")

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.nn.functional as F
-from articulated_goal.baselines.interactions import InteractionData
+from articulated_goal.baselines.interactions import InteractionData, drag_batch
 from articulated_goal.baselines.pair_encoder import PairModel, mlp, prepare_pair
 
 FORMAT = "articulated-goal/umpnet"
@@ -109,12 +109,7 @@ def make_batch(
         arrow.append(arrow_class(value, cfg.static_progress))
         magnitude.append(min(abs(value), 1.0))
     return {
-        "current": torch.from_numpy(np.stack(cur)),
-        "goal": torch.from_numpy(np.stack(goal)),
-        "point": torch.tensor(point),
-        "direction": torch.from_numpy(data.direction[indices].astype(np.float32)),
-        "length": torch.from_numpy(data.length[indices].astype(np.float32)),
-        "moved": torch.from_numpy(data.moved[indices].astype(np.float32)),
+        **drag_batch(data, indices, cur, goal, point),
         "arrow": torch.tensor(arrow),
         "magnitude": torch.tensor(magnitude, dtype=torch.float32),
     }

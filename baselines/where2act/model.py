@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.nn.functional as F
-from articulated_goal.baselines.interactions import InteractionData
+from articulated_goal.baselines.interactions import InteractionData, drag_batch
 from articulated_goal.baselines.pair_encoder import PairModel, mlp, prepare_pair
 
 FORMAT = "articulated-goal/where2act"
@@ -61,12 +61,7 @@ def make_batch(
         point.append(int(np.flatnonzero(pair.current_index == p)[0]))
         reward.append(float(np.clip(data.reward[k], -1.0, 1.0)))
     return {
-        "current": torch.from_numpy(np.stack(cur)),
-        "goal": torch.from_numpy(np.stack(goal)),
-        "point": torch.tensor(point),
-        "direction": torch.from_numpy(data.direction[indices].astype(np.float32)),
-        "length": torch.from_numpy(data.length[indices].astype(np.float32)),
-        "moved": torch.from_numpy(data.moved[indices].astype(np.float32)),
+        **drag_batch(data, indices, cur, goal, point),
         "reward": torch.tensor(reward, dtype=torch.float32),
     }
 

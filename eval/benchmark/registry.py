@@ -29,6 +29,22 @@ from articulated_goal.policies.registration import (
     declared_policies,
 )
 
+# The policies of the README's results table, in its order: what the studies and the speed tools compare by default
+RESULTS_TABLE_POLICIES = (
+    "oracle",
+    "oracle-kp",
+    "keypoint+",
+    "umpnet",
+    "inverse",
+    "where2act",
+    "keypoint-orient",
+    "keypoint",
+    "sb3",
+    "sb3-state",
+    "random-kp",
+    "random-action",
+)
+
 
 def discover(packages: Iterable[str] = SUITE_PACKAGES) -> dict[str, PolicyEntry]:
     """The policies the modules of ``packages`` declare, then the keypoint policy on each detector they declare that

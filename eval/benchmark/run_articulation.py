@@ -124,6 +124,16 @@ class ArticulationWorker(Worker):
         return record
 
 
+def per_category_rows(row: Callable[[str, list[dict]], dict], records: list[dict], categories: list[str]) -> list[dict]:
+    """``row(category, its records)`` for each of ``categories`` with records, then ``row("All pairs", records)``."""
+    rows = [
+        row(c, [r for r in records if r["category"] == c])
+        for c in categories
+        if any(r["category"] == c for r in records)
+    ]
+    return rows + [row("All pairs", records)] if records else rows
+
+
 def summary_rows(records: list[dict], categories: list[str]) -> list[dict]:
     """Per category with pairs, then the split's pooled row: per estimator type accuracy, median axis error (deg) and
     median axis position error (cm). A pair with fewer than three keypoints counts as a wrong type and a 90° axis."""
@@ -138,12 +148,7 @@ def summary_rows(records: list[dict], categories: list[str]) -> list[dict]:
             out[f"{est}_position_cm"] = float(np.median(pos)) * 100 if pos else float("nan")
         return out
 
-    rows = [
-        row(c, [r for r in records if r["category"] == c])
-        for c in categories
-        if any(r["category"] == c for r in records)
-    ]
-    return rows + [row("All pairs", records)] if records else rows
+    return per_category_rows(row, records, categories)
 
 
 def source_rows(records: list[dict], categories: list[str]) -> list[dict]:
@@ -160,12 +165,7 @@ def source_rows(records: list[dict], categories: list[str]) -> list[dict]:
             out[k] = float(np.median([s[k] for s in ss])) * 100 if ss else float("nan")
         return out
 
-    rows = [
-        row(c, [r for r in records if r["category"] == c])
-        for c in categories
-        if any(r["category"] == c for r in records)
-    ]
-    return rows + [row("All pairs", records)] if records else rows
+    return per_category_rows(row, records, categories)
 
 
 def noise_rows(records: list[dict]) -> list[dict]:

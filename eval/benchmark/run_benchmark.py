@@ -48,12 +48,11 @@ from typing import Any
 import numpy as np
 from articulated_goal.common.cli import (
     CommandParser,
+    add_camera_resolution_argument,
     add_executor_arguments,
     command_parser,
     count,
-    old_spelling,
     parse_list,
-    parse_resolution,
     parse_shard,
     positive_int,
 )
@@ -583,14 +582,7 @@ def _add_execution_arguments(p: CommandParser) -> None:
 
 def _add_env_arguments(p: CommandParser) -> None:
     """The env the episodes run in: its camera, its point source, videos of it, its assets."""
-    p.add_argument(
-        "--resolution",
-        dest="camera_resolution",
-        metavar="WxH",
-        type=parse_resolution,
-        help="override the env's camera resolution, WxH",
-    )
-    old_spelling(p, "--resolution", "--camera-resolution")
+    add_camera_resolution_argument(p, "override the env's camera resolution, WxH")
     add_point_source_argument(p)
     p.add_argument(
         "--video",

@@ -46,22 +46,6 @@ from articulated_goal.eval.speed.checkouts import THIS_CHECKOUT, commit_of, run_
 logger = logging.getLogger(__name__)
 
 CAPTURES_PER_EPISODE = 3  # timed captures of each episode's start state
-# The policies of the README's results table, whose decisions --decisions times
-DECISION_POLICIES = (
-    "oracle",
-    "oracle-kp",
-    "keypoint+",
-    "umpnet",
-    "inverse",
-    "where2act",
-    "keypoint-orient",
-    "keypoint",
-    "sb3",
-    "sb3-state",
-    "random-kp",
-    "random-action",
-    "iss-kp",
-)
 UNCACHED = " (goal side uncached)"  # the row suffix of a policy timed with every k-d tree built anew
 
 
@@ -369,6 +353,8 @@ def _add_checkout_arguments(parser: CommandParser) -> None:
 
 def _add_workload_arguments(parser: CommandParser) -> None:
     """The observation sources timed, and the optional decision and SB3 training timings on them."""
+    from articulated_goal.eval.benchmark.registry import RESULTS_TABLE_POLICIES  # the project only where it runs
+
     parser.add_argument(
         "--point-source",
         dest="point_sources",
@@ -384,7 +370,7 @@ def _add_workload_arguments(parser: CommandParser) -> None:
     parser.add_argument(
         "--decision-policies",
         type=parse_list,
-        default=list(DECISION_POLICIES),
+        default=[*RESULTS_TABLE_POLICIES, "iss-kp"],
         help="the policies --decisions times (default: the README's table)",
     )
     parser.add_argument(

@@ -30,7 +30,7 @@ import tracemalloc
 from collections.abc import Callable
 
 import numpy as np
-from articulated_goal.common.cli import command_parser, old_spelling
+from articulated_goal.common.cli import add_camera_resolution_argument, command_parser
 
 logger = logging.getLogger(__name__)
 
@@ -120,7 +120,7 @@ def measure(cycle: Callable[[], None], cycles: int, warmup: int, release_engine:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from articulated_goal.common.cli import count, parse_resolution, positive_int
+    from articulated_goal.common.cli import count, positive_int
     from articulated_goal.envs.cameras import DEFAULT_CAMERA_RESOLUTION
     from articulated_goal.envs.point_source import add_point_source_argument
 
@@ -130,15 +130,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument(
         "--warmup", type=count(low=0), default=5, help="cycles left out of the growth figure (default: %(default)s)"
     )
-    p.add_argument(
-        "--resolution",
-        dest="camera_resolution",
-        metavar="WxH",
-        type=parse_resolution,
-        default=DEFAULT_CAMERA_RESOLUTION,
-        help="camera WxH (default: 640x480, the env's)",
-    )
-    old_spelling(p, "--resolution", "--camera-resolution")
+    add_camera_resolution_argument(p, "camera WxH (default: 640x480, the env's)", default=DEFAULT_CAMERA_RESOLUTION)
     p.add_argument("--no-reset", action="store_true", help="env: make and close only (nothing is rendered)")
     add_point_source_argument(p)
     p.add_argument(

@@ -32,10 +32,9 @@ from typing import TYPE_CHECKING
 from articulated_goal.baselines.detectors.corrupted import Corruption
 from articulated_goal.common.cli import (
     CommandParser,
+    add_camera_resolution_argument,
     command_parser,
-    old_spelling,
     parse_list,
-    parse_resolution,
     positive_int,
 )
 from articulated_goal.envs.point_source import add_point_source_argument
@@ -327,14 +326,7 @@ def _add_episode_arguments(p: CommandParser) -> None:
 
 def _add_env_arguments(p: CommandParser) -> None:
     """The env the episodes run in: its camera, its assets, its point source."""
-    p.add_argument(
-        "--resolution",
-        dest="camera_resolution",
-        metavar="WxH",
-        type=parse_resolution,
-        help="override the env's camera resolution, WxH",
-    )
-    old_spelling(p, "--resolution", "--camera-resolution")
+    add_camera_resolution_argument(p, "override the env's camera resolution, WxH")
     p.add_argument("--asset-root", help="PartNet-Mobility tree for the env (default: the bundled assets)")
     add_point_source_argument(p)
 

@@ -26,6 +26,7 @@ import numpy as np
 from articulated_goal.common.cli import command_parser, parse_list, positive_int
 from articulated_goal.common.jobs import JsonlLog, config_digest, prepare_folder
 from articulated_goal.envs.categories import PAPER_CATEGORIES, check_categories, evaluation_split
+from articulated_goal.eval.benchmark.registry import RESULTS_TABLE_POLICIES
 from articulated_goal.eval.metrics.perception import pair_metrics
 from articulated_goal.eval.metrics.summary import bootstrap_interval
 from articulated_goal.eval.studies.resolution_study import PERCEPTION_METRICS, policy_study, study_table
@@ -34,20 +35,7 @@ from scipy.spatial import cKDTree
 logger = logging.getLogger(__name__)
 
 SOURCES = ("render", "mesh")  # the reference first
-DEFAULT_POLICIES = (
-    "oracle",
-    "oracle-kp",
-    "keypoint+",
-    "umpnet",
-    "inverse",
-    "where2act",
-    "keypoint-orient",
-    "keypoint",
-    "sb3",
-    "sb3-state",
-    "random-kp",
-    "random-action",
-)
+DEFAULT_POLICIES = RESULTS_TABLE_POLICIES
 NEAR = 0.01  # m: a point with a point of the other cloud this near is matched
 CLOUD_LOG = "clouds.jsonl"
 GUARDED = ("categories", "episodes_per_category", "seed")
