@@ -32,17 +32,25 @@ def parse_shard(text: str) -> tuple[int, int]:
 # cameras' buffers grow with the pixels (8000x6000 took 7 GB within 14 s; 100000x100000 failed in SAPIEN with "cannot
 # create image" after the run folder was written), so a typo is refused before anything is allocated or written.
 MAX_RESOLUTION_SIDE = 2048
+MIN_RESOLUTION_SIDE = 16  # smaller, a camera sees too few points of any object to act on
+
+
+def resolution_fits(resolution: tuple[int, ...]) -> bool:
+    """Whether each side of a camera ``resolution`` is from ``MIN_RESOLUTION_SIDE`` to ``MAX_RESOLUTION_SIDE``."""
+    return all(MIN_RESOLUTION_SIDE <= side <= MAX_RESOLUTION_SIDE for side in resolution)
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
-    """``WxH`` → (width, height) of a camera, each side from 16 to ``MAX_RESOLUTION_SIDE`` pixels."""
+    """``WxH`` → (width, height) of a camera that :func:`resolution_fits`."""
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"a camera resolution looks like 640x480, got {text!r}") from exc
-    if w < 16 or h < 16:
-        raise argparse.ArgumentTypeError(f"a camera resolution must be at least 16x16, got {text!r}")
-    if w > MAX_RESOLUTION_SIDE or h > MAX_RESOLUTION_SIDE:
+    if min(w, h) < MIN_RESOLUTION_SIDE:
+        raise argparse.ArgumentTypeError(
+            f"a camera resolution must be at least {MIN_RESOLUTION_SIDE}x{MIN_RESOLUTION_SIDE}, got {text!r}"
+        )
+    if not resolution_fits((w, h)):
         raise argparse.ArgumentTypeError(
             f"a camera resolution must be at most {MAX_RESOLUTION_SIDE}x{MAX_RESOLUTION_SIDE}, got {text!r}"
         )

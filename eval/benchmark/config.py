@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from articulated_goal.common.cli import MAX_RESOLUTION_SIDE
+from articulated_goal.common.cli import MAX_RESOLUTION_SIDE, MIN_RESOLUTION_SIDE, resolution_fits
 from articulated_goal.common.executor import DEFAULT_CONNECT_TIMEOUT, DEFAULT_STALL_TIMEOUT
 from articulated_goal.common.jobs import check_executor
 from articulated_goal.envs.assets.loader import assets_digest, split_categories
@@ -124,12 +124,10 @@ class BenchmarkConfig:
                 f"unknown point_source {self.point_source!r} ({flag('point_source')}); valid: "
                 f"{', '.join(POINT_SOURCES)}"
             )
-        if self.camera_resolution is not None and not all(
-            16 <= side <= MAX_RESOLUTION_SIDE for side in self.camera_resolution
-        ):
+        if self.camera_resolution is not None and not resolution_fits(self.camera_resolution):
             raise ValueError(
                 f"camera_resolution ({flag('camera_resolution')}) must be (width, height), each side "
-                f"from 16 to {MAX_RESOLUTION_SIDE} pixels, got {self.camera_resolution}"
+                f"from {MIN_RESOLUTION_SIDE} to {MAX_RESOLUTION_SIDE} pixels, got {self.camera_resolution}"
             )
 
     def _check_counts(self) -> None:

@@ -94,8 +94,7 @@ def check_checkpoint(entry: PolicyEntry, name: str, checkpoint: str | None) -> A
     try:
         return entry.load_checkpoint(checkpoint)
     except (OSError, RuntimeError, ValueError) as exc:  # CheckpointError is a RuntimeError
-        lines = str(exc).strip().splitlines() or [type(exc).__name__]
-        raise ValueError(f"policy {name!r}: unusable checkpoint: {lines[0]}") from exc
+        raise ValueError(f"policy {name!r}: unusable checkpoint: {_first_line(exc) or type(exc).__name__}") from exc
 
 
 def register_policy(
