@@ -89,7 +89,8 @@ OVERSHOOT_SCALE = 0.5  # step length factor after each detected overshoot
 MIN_SCALE = 0.25  # the step length factor shrinks no further: steps this short still move a part off its limit
 RETRY_MIN_LENGTH = 0.05  # m: a retry drags at least this far (a near-zero flow gives a drag that moves nothing)
 GAP_CAP = 0.1  # m: a point's distance to the other cloud counts at most this much in the gap
-GAP_RISE = 0.1  # the gap grew: more than 10% above the previous step's (resampling noise stays below)
+GAP_RISE = 0.1  # the gap grew: more than 10% above the reference gap (resampling noise stays below)
+GAP_MARGIN = 0.03  # m: the settling search's gap counts the points this near the part's regions (PartWindow)
 CUT_SHORT = 0.8  # the held point travelled less than this fraction of its drag: a joint limit stopped it
 SETTLE_FRACTION = 0.2  # first settling step: this fraction of the last drag's travel
 SETTLE_MIN = 0.01  # m: settling steps drag at least this far
@@ -154,6 +155,34 @@ def goal_gap(cloud: np.ndarray, goal: np.ndarray) -> float:
     to_goal = np.minimum(kd_tree(goal).query(cloud)[0], GAP_CAP)
     to_cloud = np.minimum(kd_tree(cloud).query(goal)[0], GAP_CAP)
     return float((to_goal.mean() + to_cloud.mean()) / 2)
+
+
+@dataclass(frozen=True)
+class PartWindow:
+    """The ball about the part's regions in the current and goal clouds (with ``GAP_MARGIN``), in which the settling
+    search measures the gap to the goal: over the whole scene a lever of a few centimetres a quarter of its way from
+    its goal changes the gap by as little as resampling does (docs/results.md, "Small parts in `keypoint+`")."""
+
+    centre: np.ndarray
+    radius: float
+
+    @classmethod
+    def around(cls, *regions: np.ndarray) -> PartWindow:
+        points = np.concatenate(regions)
+        centre = points.mean(axis=0)
+        return cls(centre, float(np.linalg.norm(points - centre, axis=1).max()) + GAP_MARGIN)
+
+    def gap(self, cloud: np.ndarray, goal: np.ndarray) -> float:
+        """The mean distance (each capped at ``GAP_CAP``) of each cloud's points inside the window to the other
+        cloud's local surface (``common.geometry.surface_distance``), both ways: two samples of one surface lie on
+        it, so the part's own motion is what the gap shows; the whole clouds' :func:`goal_gap` when either cloud
+        has no point inside."""
+        inside = [np.linalg.norm(points - self.centre, axis=1) <= self.radius for points in (cloud, goal)]
+        if not all(mask.any() for mask in inside):
+            return goal_gap(cloud, goal)
+        to_goal = np.minimum(surface_distance(cloud[inside[0]], goal)[0], GAP_CAP)
+        to_cloud = np.minimum(surface_distance(goal[inside[1]], cloud)[0], GAP_CAP)
+        return float((to_goal.mean() + to_cloud.mean()) / 2)
 
 
 def largest_region(points: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -394,6 +423,8 @@ class EpisodeState:
     turn: OtherWayRound | None = None  # the long way round, while it lasts
     turned: bool = False  # the long way was tried (once per episode)
     turn_from: np.ndarray | None = None  # the region's centroid at the last region drag
+    window: PartWindow | None = None  # where the part's regions were at the last step that found them (``settle``)
+    search_best: float = 0.0  # the settling search's least gap since its way was last set (``settle``)
     last_step: LastStep | None = None  # None before the episode's first step
 
 
@@ -528,6 +559,8 @@ class KeypointPlusPolicy:
             direction, length = self._along_regions(look, point, direction, length)
         displacement = direction * length
         goal_region = look.goal_part if self.options.settle and look.diff.moving_goal.any() else None
+        if goal_region is not None and look.diff.moving_current.any():
+            self.episode.window = PartWindow.around(look.part, goal_region)
         self.episode.last_step = LastStep(
             look.cloud, point, displacement, look.gap, s, flow[s], goal_region=goal_region
         )
@@ -633,6 +666,7 @@ class KeypointPlusPolicy:
             else part[int(np.argmin(np.linalg.norm(part - centre, axis=1)))]
         )
         displacement = clip_displacement(goal_part.mean(axis=0) - centre, self.max_displacement)
+        self.episode.window = PartWindow.around(part, goal_part)
         self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap)
         self.decision = Decision(point, displacement, faint=True, scale=self.episode.scale)
         return np.concatenate([point, displacement]).astype(np.float32)
@@ -652,16 +686,22 @@ class KeypointPlusPolicy:
         goal's points that differed) comes nearest the drag's end; the first step reverses the drag if a limit cut
         it short (the held point got less than ``CUT_SHORT`` of the way), else continues it, by ``SETTLE_FRACTION``
         of the way it got; later steps hold where the last one ended and keep their way and length until the gap
-        grows, then reverse at half the length. Every step drags at least ``SETTLE_MIN``, less in proportion at a fine
-        distance (``scale``)."""
+        near the part (:class:`PartWindow`) rises ``GAP_RISE`` above the least it had since the way was set, then
+        reverse at half the length. Every step drags at least ``SETTLE_MIN``, less in proportion at a fine distance
+        (``scale``)."""
         length = float(np.linalg.norm(last.displacement))
         way = last.displacement / length
         end = last.point + last.displacement
+        gap = self._part_gap(look)
         if last.settle:
             target = end
-            if look.gap > last.gap * (1 + GAP_RISE):
+            if gap > self.episode.search_best * (1 + GAP_RISE):
                 way, length = -way, length * OVERSHOOT_SCALE
+                self.episode.search_best = gap
+            else:
+                self.episode.search_best = min(self.episode.search_best, gap)
         else:
+            self.episode.search_best = gap
             region = last.goal_region
             target = region[np.argmin(np.linalg.norm(region - end, axis=1))] if region is not None else end
             travel = float(np.linalg.norm(target - last.point))
@@ -672,6 +712,12 @@ class KeypointPlusPolicy:
         self.episode.last_step = LastStep(look.cloud, point, displacement, look.gap, settle=True)
         self.decision = Decision(point, displacement, settle=True, scale=self.episode.scale)
         return np.concatenate([point, displacement]).astype(np.float32)
+
+    def _part_gap(self, look: Look) -> float:
+        """The gap to the goal where the part is (:class:`PartWindow`) once its regions were found, else
+        :func:`goal_gap`'s."""
+        window = self.episode.window
+        return look.gap if window is None else window.gap(look.cloud, look.goal)
 
 
 def transporter_keypoint_plus(options: Options, env, checkpoint: str | None, seed: int) -> KeypointPlusPolicy:

@@ -336,6 +336,20 @@ def test_surface_distance_sees_a_small_press_that_point_distances_do_not():
     assert to_point[top].max() < 0.04  # point to point, no 4 cm mask sees it
 
 
+def test_the_settling_search_measures_the_gap_where_the_part_is():
+    from articulated_goal.policies.keypoint_plus import GAP_RISE, PartWindow
+
+    goal, on_goal = _button_plate(0.02, 0)
+    near, on_near = _button_plate(0.024, 1)  # a button 4 mm from its goal's height
+    window = PartWindow.around(goal[on_goal], near[on_near])
+    resampled, _ = _button_plate(0.024, 2)  # the same state, sampled again
+    farther, _ = _button_plate(0.03, 3)  # pushed 6 mm farther from its goal
+    assert window.gap(resampled, goal) < (1 + GAP_RISE) * window.gap(near, goal)
+    assert window.gap(farther, goal) > 1.5 * window.gap(near, goal)  # the part's motion shows in its window...
+    assert goal_gap(farther, goal) < (1 + GAP_RISE) * goal_gap(near, goal)  # ...and is lost in the whole plate's
+    assert PartWindow(np.array([5.0, 5.0, 5.0]), 0.01).gap(farther, goal) == goal_gap(farther, goal)  # nothing inside
+
+
 def test_scale_finds_a_pressed_button_and_only_the_button():
     from articulated_goal.policies.keypoint_plus import DISTANCES, Differences, at_scale
 
