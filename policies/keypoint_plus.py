@@ -152,9 +152,12 @@ class Options:
 def goal_gap(cloud: np.ndarray, goal: np.ndarray) -> float:
     """Symmetric mean distance (each point's capped at ``GAP_CAP``) between the current and goal clouds: how far,
     as seen by the cameras, the scene is from the goal."""
-    to_goal = np.minimum(kd_tree(goal).query(cloud)[0], GAP_CAP)
-    to_cloud = np.minimum(kd_tree(cloud).query(goal)[0], GAP_CAP)
-    return float((to_goal.mean() + to_cloud.mean()) / 2)
+    return two_way_gap(kd_tree(goal).query(cloud)[0], kd_tree(cloud).query(goal)[0])
+
+
+def two_way_gap(to_goal: np.ndarray, to_cloud: np.ndarray) -> float:
+    """The mean of each cloud's per-point distances to the other (each capped at ``GAP_CAP``), averaged both ways."""
+    return float((np.minimum(to_goal, GAP_CAP).mean() + np.minimum(to_cloud, GAP_CAP).mean()) / 2)
 
 
 @dataclass(frozen=True)
@@ -180,9 +183,7 @@ class PartWindow:
         inside = [np.linalg.norm(points - self.centre, axis=1) <= self.radius for points in (cloud, goal)]
         if not all(mask.any() for mask in inside):
             return goal_gap(cloud, goal)
-        to_goal = np.minimum(surface_distance(cloud[inside[0]], goal)[0], GAP_CAP)
-        to_cloud = np.minimum(surface_distance(goal[inside[1]], cloud)[0], GAP_CAP)
-        return float((to_goal.mean() + to_cloud.mean()) / 2)
+        return two_way_gap(surface_distance(cloud[inside[0]], goal)[0], surface_distance(goal[inside[1]], cloud)[0])
 
 
 def largest_region(points: np.ndarray, mask: np.ndarray) -> np.ndarray:

@@ -110,16 +110,6 @@ def test_the_spec_is_json_and_replays_the_episode_alone(door_env):
         door_env.reset(seed=7, options={"episode": {**old, "seed": 5}})
 
 
-def _target_point(env, obs, far=True):
-    u = env.unwrapped
-    part = u.object.link_of_joint[int(obs["target_joint"])]
-    pts = obs["pointcloud"][obs["segmentation"] == part]
-    axis, origin = u.joint_axis_world()
-    rel = pts - origin
-    radial = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
-    return pts[np.argmax(radial) if far else np.argmin(radial)]
-
-
 def test_suction_on_target_moves_joint_and_base_moves_nothing(door_env):
     obs, _ = door_env.reset(seed=7)
     j = int(obs["target_joint"])
